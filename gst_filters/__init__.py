@@ -1,0 +1,140 @@
+"""Garment style transfer as a pymeshlab-style filter suite.
+
+The public API mirrors pymeshlab's::
+
+    import pymeshlab, gst_filters
+    ms = pymeshlab.MeshSet()
+    ...
+    out = gst_filters.apply_filter(ms, "compute_scalar_by_fold_curvature_per_vertex", garment=2)
+    gst_filters.filter_list()
+    gst_filters.print_filter_parameter_list("apply_garment_style_transfer")
+    gst_filters.filter_parameter_values("apply_garment_style_transfer", ms)
+
+Layer convention of our projects and batch jobs (the defaults of every mesh
+parameter): 0 standard body, 1 target body, 2 standard garment, 3 re-draped
+target garment (where there is one).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .errors import (
+    BadDatasetError,
+    BadFileError,
+    BadMeshError,
+    BadModelError,
+    BadParameterError,
+    BadProjectError,
+    BadScriptError,
+    DrapeFailedError,
+    GSTError,
+    UnknownFilterError,
+)
+from .registry import (
+    Absolute,
+    MeshParam,
+    Percentage,
+    PercentParam,
+    all_filters,
+    get_filter,
+    validate_params,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "apply_filter",
+    "filter_list",
+    "print_filter_parameter_list",
+    "filter_parameter_values",
+    "GSTError",
+    "BadMeshError",
+    "BadParameterError",
+    "UnknownFilterError",
+    "BadScriptError",
+    "BadProjectError",
+    "BadModelError",
+    "BadDatasetError",
+    "BadFileError",
+    "DrapeFailedError",
+]
+
+
+def _resolve_lengths(desc, values: dict, ms) -> dict:
+    """Turn Percentage values into absolute lengths on the reference layer."""
+    from .layers import read_layer
+
+    out = dict(values)
+    for p in desc.params:
+        if isinstance(p, PercentParam):
+            v = out[p.name]
+            if isinstance(v, Percentage):
+                V, _ = read_layer(ms, out[p.reference], desc.name, p.reference, need_faces=False)
+                diag = float(((V.max(0) - V.min(0)) ** 2).sum() ** 0.5)
+                out[p.name] = v.value / 100.0 * diag
+            else:
+                out[p.name] = v.value
+    return out
+
+
+def apply_filter(ms, name: str, **params: Any) -> dict:
+    """Apply filter ``name`` to MeshSet ``ms``; return its values as a dict.
+
+    Raises
+    ------
+    UnknownFilterError
+        ``name`` is not one of ours.
+    BadParameterError
+        a parameter is unknown (case matters), ill-typed or out of range.
+    BadMeshError, BadModelError, ...
+        the layers or files do not fit the filter.
+    """
+    desc = get_filter(name)
+    values = validate_params(desc, params)
+    values = _resolve_lengths(desc, values, ms)
+    result = desc.func(ms, **values)
+    return {} if result is None else result
+
+
+def filter_list() -> list[str]:
+    """Python names of all our filters, sorted."""
+    return [d.name for d in all_filters()]
+
+
+def print_filter_parameter_list(name: str) -> None:
+    """Print a filter's description and parameters (as pymeshlab does)."""
+    print(describe_filter(name))
+
+
+def describe_filter(name: str) -> str:
+    """The text that :func:`print_filter_parameter_list` prints."""
+    d = get_filter(name)
+    lines = [f"{d.name} ({d.display_name})", "", d.description, "", "Parameters:"]
+    for p in d.params:
+        lines.append(
+            f"  {p.name} [{p.mlx_name}] : {p.describe_type()} = {p.to_json()['default']!r}"
+        )
+        lines.append(f"      {p.description}")
+    if not d.params:
+        lines.append("  (none)")
+    return "\n".join(lines)
+
+
+def filter_parameter_values(name: str, ms=None) -> dict:
+    """Default parameter values of filter ``name``.
+
+    With a MeshSet, percentages are given as absolute lengths on the
+    reference layer (as pymeshlab does for the current mesh).
+    """
+    desc = get_filter(name)
+    values = validate_params(desc, {})
+    if ms is None:
+        return values
+    out = dict(values)
+    for p in desc.params:
+        if isinstance(p, PercentParam) and isinstance(values[p.name], Percentage):
+            ref = values[p.reference]
+            if ms.mesh_id_exists(ref):
+                out[p.name] = Absolute(_resolve_lengths(desc, values, ms)[p.name])
+    return out

@@ -1,0 +1,173 @@
+"""Reading and writing MeshSet layers (the only module of the filter room
+that talks to pymeshlab meshes directly, beside the registry).
+
+Conventions
+-----------
+* A layer is addressed by its MeshLab layer id (``RichMesh``), which equals
+  its 0-based position while no layer of the MeshSet was deleted.
+* Filters compute in world coordinates: each layer's transformation matrix is
+  applied on read.  Layers we add carry frozen coordinates and an identity
+  matrix.
+* A per-vertex scalar that a filter computes is stored as vertex quality
+  (``v_scalar_array``); where a filter computes several, each is also stored
+  as a named custom per-vertex attribute.  Vertices are coloured by the main
+  quality with :func:`gst_filters.colormap.quality_to_rgba`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .colormap import quality_to_rgba
+from .errors import BadMeshError, BadParameterError
+
+__all__ = ["read_layer", "add_layer", "layer_label"]
+
+
+def _mesh(ms, layer: int, filter_name: str, param: str):
+    n = ms.mesh_number()
+    if n == 0:
+        raise BadParameterError(
+            f"filter '{filter_name}': parameter '{param}' = {layer} but the MeshSet has no layers"
+        )
+    if not ms.mesh_id_exists(int(layer)):
+        raise BadParameterError(
+            f"filter '{filter_name}': parameter '{param}' = {layer} is not a layer; "
+            f"the MeshSet has {n} layer(s), ids 0..{n - 1}"
+        )
+    return ms.mesh(int(layer))
+
+
+def layer_label(ms, layer: int) -> str:
+    """The label (name) of layer ``layer``."""
+    return ms.mesh(int(layer)).label()
+
+
+def read_layer(ms, layer: int, filter_name: str, param: str, *, need_faces: bool = True):
+    """World-coordinate vertices and faces of a layer.
+
+    Returns
+    -------
+    V : (n, 3) float64
+    F : (m, 3) int64
+
+    Raises
+    ------
+    BadMeshError
+        empty layer, non-finite vertex, face index out of range.
+    """
+    m = _mesh(ms, layer, filter_name, param)
+    label = m.label()
+    V = np.asarray(m.transformed_vertex_matrix(), dtype=np.float64)
+    F = np.asarray(m.face_matrix(), dtype=np.int64).reshape(-1, 3)
+    if V.shape[0] == 0:
+        raise BadMeshError(f"filter '{filter_name}': layer {layer} ('{label}') is empty (no vertices)")
+    if need_faces and F.shape[0] == 0:
+        raise BadMeshError(f"filter '{filter_name}': layer {layer} ('{label}') has no faces")
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        raise BadMeshError(
+            f"filter '{filter_name}': layer {layer} ('{label}') has {int(bad.sum())} "
+            f"non-finite (NaN or inf) vertices, first is vertex {int(np.flatnonzero(bad)[0])}"
+        )
+    return V, F
+
+
+def add_layer(
+    ms,
+    V,
+    F,
+    label: str,
+    *,
+    quality=None,
+    attributes: dict | None = None,
+    colors=None,
+    color_range: tuple[float, float] | None = None,
+) -> int:
+    """Add a new layer and make it current; return its layer id.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    label : str
+        layer name shown by MeshLab.
+    quality : (n,) float, optional
+        vertex quality; the vertices are coloured by it unless ``colors`` is given.
+    attributes : dict of name -> (n,) float, optional
+        named custom per-vertex scalar attributes.
+    colors : (n, 4) float in [0, 1], optional
+    color_range : (lo, hi), optional
+        quality range of the colour map (default: min and max of ``quality``).
+    """
+    import pymeshlab
+
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int32).reshape(-1, 3)
+    kwargs = {"vertex_matrix": V, "face_matrix": F}
+    if quality is not None:
+        q = np.ascontiguousarray(quality, dtype=np.float64).reshape(-1)
+        if q.shape[0] != V.shape[0]:
+            raise ValueError("quality must have one value per vertex")
+        kwargs["v_scalar_array"] = q
+        if colors is None:
+            colors = quality_to_rgba(q, color_range)
+    if colors is not None:
+        kwargs["v_color_matrix"] = np.ascontiguousarray(colors, dtype=np.float64)
+    mesh = pymeshlab.Mesh(**kwargs)
+    for name, arr in (attributes or {}).items():
+        a = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1)
+        mesh.add_vertex_custom_scalar_attribute(a, name)
+    ms.add_mesh(mesh, label)
+    return ms.current_mesh_id()
+
+
+def set_vertex_fields(
+    ms,
+    layer: int,
+    quality,
+    name: str,
+    *,
+    attributes: dict | None = None,
+    color_range: tuple[float, float] | None = None,
+) -> None:
+    """Store a per-vertex field on an existing layer, in place.
+
+    The field becomes the custom per-vertex attribute ``name`` and the vertex
+    quality, and the vertices are coloured by it with the ramp of
+    :mod:`gst_filters.colormap` (evaluated by MeshLab's per-vertex colour
+    function, so the colours match :func:`quality_to_rgba` to 8 bits).
+    Further ``attributes`` are added as named custom attributes.
+
+    Parameters
+    ----------
+    quality : (n,) float, finite
+    name : str
+        attribute name (letters, digits, underscore).
+    """
+    m = ms.mesh(int(layer))
+    q = np.ascontiguousarray(quality, dtype=np.float64).reshape(-1)
+    if q.shape[0] != m.vertex_number():
+        raise ValueError("field must have one value per vertex")
+    m.add_vertex_custom_scalar_attribute(q, name)
+    for an, arr in (attributes or {}).items():
+        m.add_vertex_custom_scalar_attribute(
+            np.ascontiguousarray(arr, dtype=np.float64).reshape(-1), an
+        )
+    ms.set_current_mesh(int(layer))
+    ms.compute_scalar_by_function_per_vertex(q=name)
+    if color_range is None:
+        lo, hi = (float(q.min()), float(q.max())) if q.size else (0.0, 1.0)
+    else:
+        lo, hi = map(float, color_range)
+    span = hi - lo
+    if span <= 0:
+        ms.compute_color_by_function_per_vertex(x="255", y="0", z="0", a="255")
+        return
+    h = f"(4*(q-({lo!r}))/({span!r}))"
+    ms.compute_color_by_function_per_vertex(
+        x=f"255*max(0,min(1,2-{h}))",
+        y=f"255*({h}<3 ? max(0,min(1,{h})) : max(0,min(1,4-{h})))",
+        z=f"255*max(0,min(1,{h}-2))",
+        a="255",
+    )
