@@ -114,11 +114,13 @@ def add_layer(
             colors = quality_to_rgba(q, color_range)
     if colors is not None:
         kwargs["v_color_matrix"] = np.ascontiguousarray(colors, dtype=np.float64)
-    mesh = pymeshlab.Mesh(**kwargs)
+    ms.add_mesh(pymeshlab.Mesh(**kwargs), label)
+    # custom attributes only on a mesh owned by the MeshSet (on a free
+    # pymeshlab.Mesh, add_vertex_custom_scalar_attribute crashes the process)
+    mesh = ms.current_mesh()
     for name, arr in (attributes or {}).items():
         a = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1)
         mesh.add_vertex_custom_scalar_attribute(a, name)
-    ms.add_mesh(mesh, label)
     return ms.current_mesh_id()
 
 
