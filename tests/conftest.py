@@ -19,3 +19,13 @@ def grid_mesh(nx=6, ny=5, size=1.0):
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
     return V, F
+
+
+def empty_layer(ms, label="empty"):
+    """Add a layer with no vertices (pymeshlab refuses to build one directly)."""
+    import pymeshlab
+
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.eye(3)), label)
+    ms.apply_filter("compute_selection_by_condition_per_vertex", condselect="x>-1e30")
+    ms.apply_filter("meshing_remove_selected_vertices")
+    return ms.current_mesh_id()

@@ -1,0 +1,95 @@
+"""Filter: transfer a standard garment to the target body (METHOD.md step 4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import BadParameterError
+from ..kernels.deformation_model import MODES, load_model
+from ..kernels.transfer import ANCHOR_LENGTH, CLEARANCE, GarmentTransfer, result_fields
+from ..layers import add_layer, layer_label, read_layer
+from ..registry import (
+    BoolParam,
+    EnumParam,
+    FloatParam,
+    MeshParam,
+    OpenFileParam,
+    PercentParam,
+    register_filter,
+)
+
+NAME = "apply_garment_style_transfer"
+
+
+@register_filter(
+    name=NAME,
+    display_name="Apply Garment Style Transfer",
+    description=(
+        "Transfers the standard garment to the target body with a learned deformation "
+        "model. Each garment triangle takes the transform of its nearest standard-body "
+        "triangle (pass 2); the vertices are the sparse least-squares fit of those "
+        "transforms (factorised once per garment), translation pinned per connected "
+        "component by the body displacement; then the garment is pushed out of the target "
+        "body to Clearance, keeping folds. Mode says what is applied: 'mean' (the model's "
+        "mean deformation), 'predicted' (mean + components with coefficients predicted from "
+        "the garment's looseness), 'body' (the body's own per-triangle transform; no model "
+        "needed), 'identity' (a solver check). Adds the layer '<garment>_transferred' with "
+        "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
+        "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
+        "The bodies must be those the model was learned on."
+    ),
+    params=[
+        OpenFileParam("model_file", "ModelFile", "",
+                      "Deformation model (.npz) from 'Learn Deformation Model'; required for "
+                      "modes mean and predicted.", extensions=(".npz",)),
+        MeshParam("standard_body", "StandardBody", 0, "The standard body (layer 0)."),
+        MeshParam("target_body", "TargetBody", 1, "The target body (layer 1)."),
+        MeshParam("garment", "Garment", 2, "The garment on the standard body (layer 2)."),
+        EnumParam("mode", "Mode", "mean", "What is applied to the garment.", values=MODES),
+        BoolParam("resolve_collisions", "ResolveCollisions", True,
+                  "Push the result out of the target body."),
+        PercentParam("clearance", "Clearance", CLEARANCE,
+                     "Gap kept between garment and target body (absolute, metres, or % of the "
+                     "target body's bbox diagonal).", reference="target_body"),
+        FloatParam("anchor_length", "AnchorLength", ANCHOR_LENGTH,
+                   "Length (metres) above which the body displacement corrects drift.",
+                   min=1e-3, max=1e3),
+    ],
+)
+def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
+                                 resolve_collisions, clearance, anchor_length) -> dict:
+    Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
+    Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
+    Vg, Fg = read_layer(ms, garment, NAME, "garment")
+    if Vs.shape != Vt.shape or not np.array_equal(Fs, Ft):
+        raise BadParameterError(
+            f"filter '{NAME}': standard body ({Vs.shape[0]} vertices, {Fs.shape[0]} faces) and "
+            f"target body ({Vt.shape[0]} vertices, {Ft.shape[0]} faces) must share one topology"
+        )
+    model = None
+    if mode in ("mean", "predicted"):
+        if not model_file:
+            raise BadParameterError(
+                f"filter '{NAME}': mode '{mode}' needs parameter 'model_file' (ModelFile)"
+            )
+        model = load_model(model_file)
+    elif model_file:
+        model = load_model(model_file)
+        model.check_bodies(Vs, Fs, Vt, Ft)
+    gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
+    res = gt.to_body(Vt, model=model, mode=mode,
+                     clearance=clearance if resolve_collisions else None)
+    fields = result_fields(Vg, Fg, res)
+    label = f"{layer_label(ms, garment)}_transferred"
+    layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,
+                      color_range=(-1.0, 1.0))
+    return {
+        "layer": layer,
+        "label": label,
+        "mode": mode,
+        "r_ab": float(fields["fold_curvature_diff"].mean()),
+        "mean_displacement": float(fields["displacement"].mean()),
+        "beta": None if res.beta is None else [float(b) for b in res.beta],
+        "stats": res.stats,
+        "timings": res.timings,
+    }

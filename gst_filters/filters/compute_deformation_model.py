@@ -1,0 +1,126 @@
+"""Filter: learn the PCA deformation model (Eqs. 7-14) and write the model file."""
+
+from __future__ import annotations
+
+import re
+
+from ..errors import BadParameterError
+from ..kernels.correspondence import VARIANTS
+from ..kernels.deformation_model import build_training_set, fit_model, training_set_from_dataset
+from ..layers import layer_label, read_layer
+from ..registry import (
+    BoolParam,
+    EnumParam,
+    FloatParam,
+    IntParam,
+    MeshParam,
+    OpenFileParam,
+    PercentParam,
+    SaveFileParam,
+    StringParam,
+    register_filter,
+)
+
+NAME = "compute_deformation_model"
+
+
+def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
+    """``"2:3, 4:5"`` -> ``[(2, 3), (4, 5)]`` (standard:target garment layers)."""
+    pairs = []
+    for part in [p.strip() for p in text.split(",") if p.strip()]:
+        m = re.fullmatch(r"(\d+)\s*:\s*(\d+)", part)
+        if not m:
+            raise BadParameterError(
+                f"filter '{NAME}': parameter 'garment_layers' item '{part}' is not "
+                "'<standard layer>:<target layer>' (e.g. '2:3, 4:5')"
+            )
+        pairs.append((int(m.group(1)), int(m.group(2))))
+    return pairs
+
+
+@register_filter(
+    name=NAME,
+    display_name="Learn Deformation Model",
+    description=(
+        "Learns the deformation model of the seed paper (Eqs. 7-14) from k garment pairs "
+        "(style i on the standard body, A_i, and on the target body, B_i) and writes it to "
+        "ModelFile (a versioned .npz). Pairs come from a dataset folder (Dataset, with "
+        "TargetBodyName; see docs/dataset.md) or, when Dataset is empty, from MeshSet "
+        "layers: StandardBody, TargetBody and GarmentLayers ('2:3, 4:5' = standard:target "
+        "layer of each style). Per body triangle the transform of its nearest garment "
+        "triangle (pass 1, or the average of the garment triangles mapped to it), a "
+        "validity mask (MaxDistance), the masked mean, PCA via the k x k Gram matrix, and a "
+        "ridge regression from garment looseness to PCA coefficients (alpha by "
+        "leave-one-out). Body triangles valid in fewer than MinCount styles take the body's "
+        "own transform. Returns the model summary."
+    ),
+    params=[
+        SaveFileParam("model_file", "ModelFile", "", "Model file to write (.npz). Required.",
+                      extensions=(".npz",)),
+        OpenFileParam("dataset", "Dataset", "",
+                      "Dataset folder to learn from; empty: learn from the MeshSet layers."),
+        StringParam("target_body_name", "TargetBodyName", "",
+                    "With Dataset: the manifest's name of the target body."),
+        MeshParam("standard_body", "StandardBody", 0, "Without Dataset: the standard body layer."),
+        MeshParam("target_body", "TargetBody", 1, "Without Dataset: the target body layer."),
+        StringParam("garment_layers", "GarmentLayers", "2:3",
+                    "Without Dataset: comma-separated 'standard:target' layer pairs, one per style."),
+        IntParam("components", "Components", 0,
+                 "Principal components to keep; 0 = choose by ExplainedVariance.", min=0),
+        FloatParam("variance", "ExplainedVariance", 0.95,
+                   "With Components = 0: keep the fewest components reaching this "
+                   "explained-variance fraction.", min=1e-6, max=1.0),
+        IntParam("min_count", "MinCount", 1,
+                 "Body triangles valid in fewer styles fall back to the body transform.", min=1),
+        PercentParam("max_distance", "MaxDistance", 0.08,
+                     "Coverage threshold of the correspondence (absolute, metres, or % of the "
+                     "standard body's bbox diagonal).", reference="standard_body"),
+        EnumParam("variant", "Variant", "pass1",
+                  "Per body triangle: the pass-1 garment triangle's transform (pass1) or the "
+                  "mean of the garment triangles pass 2 maps to it (averaged).", values=VARIANTS),
+        BoolParam("overwrite", "Overwrite", False, "Replace an existing model file."),
+    ],
+)
+def compute_deformation_model(ms, *, model_file, dataset, target_body_name, standard_body,
+                              target_body, garment_layers, components, variance, min_count,
+                              max_distance, variant, overwrite) -> dict:
+    import os
+
+    if not model_file:
+        raise BadParameterError(f"filter '{NAME}': parameter 'model_file' (ModelFile) is required")
+    if os.path.exists(model_file) and not overwrite:
+        raise BadParameterError(
+            f"filter '{NAME}': model file {model_file} exists; set 'overwrite' to replace it"
+        )
+    kw = dict(max_distance=max_distance, variant=variant)
+    if dataset:
+        if not target_body_name:
+            raise BadParameterError(
+                f"filter '{NAME}': with 'dataset', parameter 'target_body_name' is required"
+            )
+        ts = training_set_from_dataset(dataset, target_body_name, **kw)
+        source = {"dataset": dataset, "target_body": target_body_name}
+    else:
+        Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
+        Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
+        pairs = []
+        for a, b in parse_layer_pairs(garment_layers):
+            VA, FA = read_layer(ms, a, NAME, "garment_layers")
+            VB, _ = read_layer(ms, b, NAME, "garment_layers")
+            pairs.append((layer_label(ms, a), VA, VB, FA))
+        if not pairs:
+            raise BadParameterError(f"filter '{NAME}': 'garment_layers' names no layer pair")
+        if Vs.shape != Vt.shape or Fs.shape != Ft.shape:
+            raise BadParameterError(
+                f"filter '{NAME}': standard body ({Vs.shape[0]} vertices) and target body "
+                f"({Vt.shape[0]} vertices) differ in topology"
+            )
+        ts = build_training_set(Vs, Vt, Fs, pairs, **kw)
+        source = {"layers": garment_layers}
+    model = fit_model(ts, components=components or None,
+                      variance=None if components else variance, min_count=min_count)
+    model.save(model_file, overwrite=overwrite)
+    out = model.summary()
+    out.update(source=source, model_file=model_file,
+               degenerate_faces={k: int(v) for k, v in ts.degenerate.items()})
+    return out

@@ -1,0 +1,37 @@
+"""Filter: per-vertex signed distance to a body, with inside counts."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels.fit_metrics import SurfaceQuery, inside_counts
+from ..layers import read_layer, set_vertex_fields
+from ..registry import MeshParam, register_filter
+
+NAME = "compute_scalar_by_body_signed_distance"
+
+
+@register_filter(
+    name=NAME,
+    display_name="Signed Distance to Body",
+    description=(
+        "Per-vertex signed distance from a garment to a closed body surface (positive "
+        "outside, negative inside; open3d RaycastingScene, sign by ray parity). Stored in "
+        "place on the garment as vertex quality and attribute 'body_signed_distance', "
+        "coloured on a range symmetric about 0 (red inside, green on the surface, blue "
+        "outside). Returns the counts of vertices inside deeper than 0, 1, 2 and 5 mm, and "
+        "the min and mean distance."
+    ),
+    params=[
+        MeshParam("mesh", "Mesh", 2, "The garment layer to measure (default 2)."),
+        MeshParam("body", "Body", 1, "The body layer (default 1: the target body)."),
+    ],
+)
+def compute_scalar_by_body_signed_distance(ms, *, mesh: int, body: int) -> dict:
+    V, _ = read_layer(ms, mesh, NAME, "mesh", need_faces=False)
+    Vb, Fb = read_layer(ms, body, NAME, "body")
+    sd = SurfaceQuery(Vb, Fb, what=f"filter '{NAME}': body").signed_distance(V)
+    r = float(np.abs(sd).max()) or 1.0
+    set_vertex_fields(ms, mesh, sd, "body_signed_distance", color_range=(-r, r))
+    return {**inside_counts(sd), "min_signed_distance": float(sd.min()),
+            "mean_signed_distance": float(sd.mean()), "vertex_count": int(sd.shape[0])}

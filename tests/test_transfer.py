@@ -1,0 +1,197 @@
+import numpy as np
+import pymeshlab
+import pytest
+
+import gst_filters
+from gst_filters.errors import BadModelError, BadParameterError
+from gst_filters.kernels.correspondence import face_centroids
+from gst_filters.kernels.deformation_model import learn_deformation_model, load_model
+from gst_filters.kernels.fit_metrics import SurfaceQuery
+from gst_filters.kernels.transfer import (
+    GarmentTransfer,
+    resolve_penetration,
+    transfer_garment,
+)
+from gst_filters.synthetic import garment_mesh, make_sample, random_style
+
+BODY = (24, 20)
+GARMENT = (30, 14)
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return make_sample(5, n_styles=5, targets=("pear",), body_res=BODY, garment_res=GARMENT)
+
+
+def pairs_of(smp, target="pear"):
+    return [(n, smp.styles[n]["banana"][0], smp.styles[n][target][0], smp.styles[n]["banana"][1])
+            for n in sorted(smp.styles)]
+
+
+def new_garment(seed=99, body="banana"):
+    st = random_style(np.random.default_rng(seed), "new")
+    return garment_mesh(st, body, n_around=36, n_rows=16)
+
+
+def test_identity_model_returns_garment_unchanged(sample):
+    Vs, F = sample.bodies["banana"]
+    pairs = [(n, A, A, FA) for n, A, _, FA in pairs_of(sample)]
+    model = learn_deformation_model(Vs, Vs, F, pairs)
+    Vg, Fg = new_garment()
+    r = transfer_garment(Vs, Vs, F, Vg, Fg, model=model, mode="mean", clearance=None)
+    np.testing.assert_allclose(r.V, Vg, atol=1e-6)  # the model is float32
+    r = transfer_garment(Vs, Vs, F, Vg, Fg, mode="identity", clearance=None)
+    np.testing.assert_allclose(r.V, Vg, atol=1e-10)
+    # with collision handling on: the garment clears the body by more than the clearance
+    sd = SurfaceQuery(Vs, F).signed_distance(Vg)
+    assert sd.min() > 0.003
+    r = transfer_garment(Vs, Vs, F, Vg, Fg, mode="identity", clearance=0.003)
+    np.testing.assert_allclose(r.V, Vg, atol=1e-10)
+    assert r.stats["moved"] == 0 and r.stats["inside_0mm"] == 0
+
+
+def test_global_similarity_is_reproduced(sample):
+    """Pairs that differ by one similarity S(x) = sRx + t: every Q is sR
+    (Sumner's square root), so the gradient term is minimised by S(V) + c;
+    the anchors v + (S(c_j) - c_j) differ from S(v) by (I - sR)(v - c_j), so
+    the result lies within ||I - sR||_2 * max_v |v - c_j(v)| of S(V)."""
+    th = np.deg2rad(4.0)
+    R = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1.0]])
+    s, t = 1.05, np.array([0.03, -0.02, 0.04])
+    S = lambda X: s * X @ R.T + t  # noqa: E731
+    Vs, F = sample.bodies["banana"]
+    pairs = [(n, A, S(A), FA) for n, A, _, FA in pairs_of(sample)]
+    model = learn_deformation_model(Vs, S(Vs), F, pairs)
+    np.testing.assert_allclose(model.mean.reshape(-1, 3, 3), np.broadcast_to(s * R, (len(F), 3, 3)),
+                               atol=1e-5)
+    Vg, Fg = new_garment()
+    r = transfer_garment(Vs, S(Vs), F, Vg, Fg, model=model, mode="mean", clearance=None)
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    offset = np.linalg.norm(Vg - face_centroids(Vs, F)[gt.vertex_to_body], axis=1).max()
+    bound = np.linalg.norm(np.eye(3) - s * R, 2) * offset
+    err = np.linalg.norm(r.V - S(Vg), axis=1).max()
+    moved = np.linalg.norm(S(Vg) - Vg, axis=1).min()
+    assert err <= bound + 1e-6
+    assert moved > 5 * bound  # the check is not vacuous
+
+
+def test_translation_pinned_per_component(sample):
+    """Each component's area-weighted centroid moves by the area-weighted
+    mean body displacement under it, exactly (summed normal equations)."""
+    Vs, F = sample.bodies["banana"]
+    Vt, _ = sample.bodies["pear"]
+    st = random_style(np.random.default_rng(1), "a")
+    st.z_lo, st.z_hi = 0.5, 0.8
+    VA, FA = garment_mesh(st, "banana", n_around=24, n_rows=8)
+    st.z_lo, st.z_hi = 1.0, 1.3
+    VB, FB = garment_mesh(st, "banana", n_around=20, n_rows=7)
+    Vg = np.vstack([VA, VB])
+    Fg = np.vstack([FA, FB + len(VA)])
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    r = gt.to_body(Vt, mode="body", clearance=None)
+    m = gt.solver.mass
+    disp = (face_centroids(Vt, F) - face_centroids(Vs, F))[gt.vertex_to_body]
+    for sel in (slice(0, len(VA)), slice(len(VA), None)):
+        got = (m[sel, None] * (r.V[sel] - Vg[sel])).sum(0) / m[sel].sum()
+        want = (m[sel, None] * disp[sel]).sum(0) / m[sel].sum()
+        np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def sphere(radius=0.2, n=40):
+    # a UV sphere of our own, outward oriented like body_mesh
+    th = np.pi * (np.arange(n) + 0.5) / n
+    ph = 2 * np.pi * np.arange(2 * n) / (2 * n)
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    ring = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), -np.cos(T)], -1).reshape(-1, 3)
+    V = radius * np.concatenate([[[0, 0, -1.0]], ring, [[0, 0, 1.0]]])
+    idx = 1 + np.arange(n * 2 * n).reshape(n, 2 * n)
+    nxt = np.roll(idx, -1, axis=1)
+    quads = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
+                            np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    top = len(V) - 1
+    F = np.concatenate([np.stack([np.zeros(2 * n, int), nxt[0], idx[0]], 1), quads,
+                        np.stack([np.full(2 * n, top), idx[-1], nxt[-1]], 1)])
+    return V, F
+
+
+def test_penetration_resolution_leaves_nothing_inside_a_sphere():
+    Vb, Fb = sphere()
+    # a wavy tube around the sphere's equator, half of every fold inside
+    n_a, n_z = 64, 30
+    ph = 2 * np.pi * np.arange(n_a) / n_a
+    z = np.linspace(-0.06, 0.3, n_z)
+    Z, P = np.meshgrid(z, ph, indexing="ij")
+    rho = 0.19 + 0.03 * np.sin(6 * P)
+    Vg = np.stack([rho * np.cos(P), rho * np.sin(P), Z], -1).reshape(-1, 3)
+    idx = np.arange(n_z * n_a).reshape(n_z, n_a)
+    nxt = np.roll(idx, -1, axis=1)
+    Fg = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
+                         np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    q = SurfaceQuery(Vb, Fb)
+    before = q.signed_distance(Vg)
+    assert (before < -0.005).sum() > 100
+    V, info = resolve_penetration(Vg, Fg, q, clearance=0.003)
+    sd = q.signed_distance(V)
+    assert not q.inside(V).any()
+    assert sd.min() >= 0.0
+    assert info["moved"] > 0
+    # rows beyond the reach of the push (spread = 4 rings) above the contact
+    # stay where they were
+    contact_top = Vg[before < 0.003, 2].max()
+    far = Vg[:, 2] > contact_top + 5 * (z[1] - z[0])
+    assert far.sum() >= 5 * n_a
+    np.testing.assert_allclose(V[far], Vg[far], atol=1e-12)
+
+
+def test_solver_reused_across_bodies(sample):
+    Vs, F = sample.bodies["banana"]
+    Vt, _ = sample.bodies["pear"]
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    lu = gt.solver._lu
+    a = gt.to_body(Vt, mode="body")
+    b = gt.to_body(Vs, mode="body", clearance=None)
+    assert gt.solver._lu is lu
+    np.testing.assert_allclose(a.V, transfer_garment(Vs, Vt, F, Vg, Fg, mode="body").V, atol=1e-12)
+    np.testing.assert_allclose(b.V, Vg, atol=1e-9)  # body onto itself: Q = I, anchors = v
+
+
+def test_transfer_errors(sample):
+    Vs, F = sample.bodies["banana"]
+    Vt, _ = sample.bodies["pear"]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
+    Vg, Fg = new_garment()
+    with pytest.raises(BadModelError, match="learned on another target body"):
+        transfer_garment(Vs, Vt * 1.02, F, Vg, Fg, model=model)
+    with pytest.raises(BadParameterError, match="mode 'mean' needs a deformation model"):
+        transfer_garment(Vs, Vt, F, Vg, Fg, mode="mean")
+    with pytest.raises(BadParameterError, match="mode 'avg' is not one of mean, predicted, body, identity"):
+        transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="avg")
+    r = transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="predicted")
+    assert r.beta is not None and r.beta.shape == (model.n_components,)
+    assert r.stats["inside_1mm"] == 0
+
+
+def test_filter_apply_garment_style_transfer(sample, tmp_path):
+    Vs, F = sample.bodies["banana"]
+    Vt, _ = sample.bodies["pear"]
+    learn_deformation_model(Vs, Vt, F, pairs_of(sample)).save(tmp_path / "m.npz")
+    Vg, Fg = new_garment()
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vs, face_matrix=F), "banana")
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vt, face_matrix=F), "pear")
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "dress")
+    with pytest.raises(BadParameterError, match="mode 'mean' needs parameter 'model_file'"):
+        gst_filters.apply_filter(ms, "apply_garment_style_transfer")
+    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer",
+                                   model_file=str(tmp_path / "m.npz"), mode="mean")
+    assert out["label"] == "dress_transferred" and ms.mesh(out["layer"]).label() == "dress_transferred"
+    assert out["stats"]["inside_0mm"] == 0
+    m = ms.mesh(out["layer"])
+    r = m.vertex_scalar_array()
+    assert r.shape == (len(Vg),) and r.max() <= 1.0
+    np.testing.assert_allclose(m.vertex_custom_scalar_attribute_array("fold_curvature"), r)
+    assert out["r_ab"] == pytest.approx(m.vertex_custom_scalar_attribute_array("fold_curvature_diff").mean())
+    model = load_model(tmp_path / "m.npz")
+    ref = transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="mean")
+    np.testing.assert_allclose(m.vertex_matrix(), ref.V, atol=1e-12)
