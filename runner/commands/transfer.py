@@ -1,0 +1,69 @@
+"""``gst transfer MODEL ...``: transfer a standard garment to the target body."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import click
+
+from gst_filters.errors import BadFileError
+
+
+@click.command("transfer")
+@click.argument("model", type=click.Path(dir_okay=False))
+@click.option("--standard-body", required=True, type=click.Path(dir_okay=False),
+              help="The standard body the model was learned on.")
+@click.option("--target-body", required=True, type=click.Path(dir_okay=False),
+              help="The target body the model was learned on.")
+@click.option("--garment", required=True, type=click.Path(dir_okay=False),
+              help="The new garment on the standard body.")
+@click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
+              help="Transferred garment (.ply).")
+@click.option("--mode", type=click.Choice(["mean", "predicted", "body", "identity"]),
+              default="mean", show_default=True, help="What is applied to the garment.")
+@click.option("--clearance", type=float, default=0.003, show_default=True,
+              help="Gap kept between garment and target body (metres).")
+@click.option("--no-collisions", is_flag=True, help="Skip penetration resolution.")
+@click.option("--anchor-length", type=float, default=0.3, show_default=True,
+              help="Length (metres) above which the body displacement corrects drift.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
+                 no_collisions, anchor_length, force):
+    """Transfer GARMENT from the standard body to the target body with MODEL.
+
+    Writes a binary PLY whose vertex quality is the fold curvature r (Eq. 15)
+    and whose custom attributes are fold_curvature, fold_curvature_diff,
+    displacement and body_signed_distance.
+    """
+    from gst_filters.colormap import quality_to_rgba
+    from gst_filters.kernels.deformation_model import load_model
+    from gst_filters.kernels.transfer import GarmentTransfer, result_fields
+    from gst_filters.meshio import read_mesh, write_mesh
+
+    if not output.lower().endswith(".ply"):
+        raise BadFileError(f"{output}: the output must be a .ply file")
+    if os.path.exists(output) and not force:
+        raise BadFileError(f"{output}: exists; use --force to overwrite")
+    m = load_model(model)
+    Vs, Fs = read_mesh(standard_body)
+    Vt, Ft = read_mesh(target_body)
+    m.check_bodies(Vs, Fs, Vt, Ft)
+    Vg, Fg = read_mesh(garment)
+    gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
+    res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance)
+    fields = result_fields(Vg, Fg, res)
+    r = fields["fold_curvature"]
+    write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
+               attributes=fields, overwrite=force)
+    out = {"output": output, "mode": mode, "r_ab": float(fields["fold_curvature_diff"].mean()),
+           "mean_displacement": float(fields["displacement"].mean()), **res.stats,
+           "seconds": {k: round(v, 4) for k, v in res.timings.items()}}
+    if res.beta is not None:
+        out["beta"] = [float(b) for b in res.beta]
+    click.echo(f"{output}: {Vg.shape[0]} vertices transferred ({mode}), r_AB {out['r_ab']:.4f}, "
+               f"{res.stats.get('inside_1mm', 'n/a')} vertices more than 1 mm inside the body")
+    click.echo(json.dumps(out, sort_keys=True))
+
+
+COMMANDS = [transfer_cmd]
