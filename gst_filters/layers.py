@@ -16,12 +16,44 @@ Conventions
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from .colormap import quality_to_rgba
 from .errors import BadMeshError, BadParameterError
 
-__all__ = ["read_layer", "add_layer", "layer_label"]
+__all__ = ["read_layer", "add_layer", "layer_label", "record_vertex_attribute",
+           "vertex_attribute_names"]
+
+# pymeshlab cannot list a mesh's custom attributes: the names we attach are
+# recorded here (MeshSet -> {mesh id: [names]}), so projects can save them.
+_ATTRIBUTE_NAMES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_ALL_NAMES: set[str] = set()
+
+
+def record_vertex_attribute(ms, layer: int, name: str) -> None:
+    """Remember that layer ``layer`` of ``ms`` carries custom attribute ``name``."""
+    names = _ATTRIBUTE_NAMES.setdefault(ms, {}).setdefault(int(layer), [])
+    if name not in names:
+        names.append(name)
+    _ALL_NAMES.add(name)
+
+
+def vertex_attribute_names(ms, layer: int) -> list[str]:
+    """Names of the custom per-vertex scalar attributes of a layer: those
+    attached through this module (or by a project load), and any other name
+    attached that way in this process that the layer has; in attaching order."""
+    m = ms.mesh(int(layer))
+    recorded = list(_ATTRIBUTE_NAMES.get(ms, {}).get(int(layer), []))
+    out = []
+    for name in recorded + sorted(_ALL_NAMES.difference(recorded)):
+        try:
+            m.vertex_custom_scalar_attribute_array(name)
+        except Exception:  # noqa: BLE001 - pymeshlab: "No valid ... attribute named"
+            continue
+        out.append(name)
+    return out
 
 
 def _mesh(ms, layer: int, filter_name: str, param: str):
@@ -121,6 +153,7 @@ def add_layer(
     for name, arr in (attributes or {}).items():
         a = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1)
         mesh.add_vertex_custom_scalar_attribute(a, name)
+        record_vertex_attribute(ms, ms.current_mesh_id(), name)
     return ms.current_mesh_id()
 
 
@@ -152,10 +185,12 @@ def set_vertex_fields(
     if q.shape[0] != m.vertex_number():
         raise ValueError("field must have one value per vertex")
     m.add_vertex_custom_scalar_attribute(q, name)
+    record_vertex_attribute(ms, layer, name)
     for an, arr in (attributes or {}).items():
         m.add_vertex_custom_scalar_attribute(
             np.ascontiguousarray(arr, dtype=np.float64).reshape(-1), an
         )
+        record_vertex_attribute(ms, layer, an)
     ms.set_current_mesh(int(layer))
     ms.compute_scalar_by_function_per_vertex(q=name)
     if color_range is None:

@@ -1,0 +1,234 @@
+"""``gst batch``: one script replay per style and target body of a dataset.
+
+Layout of ``OUT``::
+
+    OUT/
+      batch_report.json          one entry per job: ok / failed (+ message)
+      batch_timings.json         seconds per job (apart, so reports compare)
+      <style>/<body>/            a job's output folder, as ``gst run`` writes it
+        project.mlp, NN_<label>.ply, results.json, timings.json
+        COMPLETE                 the completion marker, written last
+
+Each job's MeshSet has the layers, in this order: 0 the standard body, 1 the
+target body, 2 the garment of the style on the standard body, 3 the garment
+of the style draped on the target body (only where the dataset has it).
+
+A job's folder is built under a temporary name beside it and renamed into
+place; the marker is written after the rename.  ``--resume`` skips jobs with
+a marker and removes anything else a killed run left (temporary folders,
+folders without marker), so no partial or duplicate output survives.
+
+Jobs run in worker processes (``spawn``; BLAS/OpenMP threads pinned to 1 a
+worker) or, with ``dask_address``, on a Dask distributed cluster.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Callable
+
+from gst_filters.errors import BadFileError, GSTError
+
+from .manifest import Job, batch_jobs, read_manifest
+
+__all__ = ["MARKER", "REPORT", "TIMINGS", "run_batch", "run_job"]
+
+MARKER = "COMPLETE"
+REPORT = "batch_report.json"
+TIMINGS = "batch_timings.json"
+_PIN = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
+        "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def _job_dir(out: str, job: Job) -> str:
+    return os.path.join(out, job.style, job.body)
+
+
+def _is_complete(out: str, job: Job) -> bool:
+    return os.path.isfile(os.path.join(_job_dir(out, job), MARKER))
+
+
+def _write_atomic(path: str, text: str) -> None:
+    from gst_filters.meshio import atomic_path
+
+    tmp = atomic_path(path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+        from .engine import _umask
+
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def run_job(job: Job, script_path: str, out: str) -> dict:
+    """Run one job (in a worker); never raises: returns its report entry."""
+    import pymeshlab
+
+    from .engine import bind_script, dump_json, publish_dir, run_steps, temp_dir_beside, write_outputs
+    from .mlp import load_meshes
+
+    t0 = time.perf_counter()
+    final = _job_dir(out, job)
+    tmp = None
+    try:
+        os.makedirs(os.path.dirname(final), exist_ok=True)
+        steps = bind_script(script_path)
+        ms = pymeshlab.MeshSet()
+        load_meshes(ms, [p for _, p in job.layers], labels=[lab for lab, _ in job.layers])
+        results, times = run_steps(ms, steps, os.path.basename(script_path))
+        tmp = temp_dir_beside(final)
+        write_outputs(tmp, ms, steps, results, times, script_name=os.path.basename(script_path),
+                      inputs=[os.path.relpath(p, os.path.dirname(os.path.dirname(p))) for _, p in job.layers])
+        publish_dir(tmp, final, force=True)
+        tmp = None
+        _write_atomic(os.path.join(final, MARKER), dump_json({"job": job.id, "status": "complete"}))
+        return {"id": job.id, "style": job.style, "body": job.body, "status": "ok",
+                "seconds": time.perf_counter() - t0}
+    except GSTError as exc:
+        err = str(exc)
+    except Exception as exc:  # noqa: BLE001 - a job's internal failure is recorded, others go on
+        err = f"internal error: {type(exc).__name__}: {exc}"
+        traceback.print_exc(file=sys.stderr)
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+    return {"id": job.id, "style": job.style, "body": job.body, "status": "failed", "error": err,
+            "seconds": time.perf_counter() - t0}
+
+
+def _clean_leftovers(out: str, jobs: list[Job]) -> int:
+    """Remove temporary folders and marker-less job folders; return how many."""
+    n = 0
+    for pat in (os.path.join(out, "*", ".*.tmp-*"), os.path.join(out, "*", ".*.old-*"),
+                os.path.join(out, ".*.tmp*")):
+        for p in glob.glob(pat):
+            shutil.rmtree(p, ignore_errors=True) if os.path.isdir(p) else os.unlink(p)
+            n += 1
+    for j in jobs:
+        d = _job_dir(out, j)
+        if os.path.isdir(d) and not _is_complete(out, j):
+            shutil.rmtree(d)
+            n += 1
+    return n
+
+
+def _report(jobs: list[Job], entries: dict[str, dict], dataset: str, script: str) -> str:
+    from .engine import dump_json
+
+    rows = []
+    for j in jobs:
+        e = entries.get(j.id)
+        status = e["status"] if e else "pending"
+        row = {"id": j.id, "style": j.style, "body": j.body, "status": status,
+               "layers": [lab for lab, _ in j.layers]}
+        if e and e.get("error"):
+            row["error"] = e["error"]
+        rows.append(row)
+    counts = {}
+    for r in rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    return dump_json({"format": "gst-batch-report", "version": 1, "dataset": os.path.basename(dataset),
+                      "script": os.path.basename(script), "counts": counts, "jobs": rows})
+
+
+def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None,
+              resume: bool = False, force: bool = False, dask_address: str | None = None,
+              progress: Callable[[int, int, dict], None] | None = None) -> dict:
+    """Run every job; return {"report": dict, "failed": int, "skipped": int, "ran": int}.
+
+    Raises GSTError before any job runs when the dataset or script is bad,
+    or ``out`` exists (without ``resume`` or ``force``).
+    """
+    from .engine import bind_script, dump_json
+
+    man = read_manifest(dataset)
+    jobs = batch_jobs(man)
+    bind_script(script)  # a bad script fails here, before any job
+    script = os.path.abspath(script)
+    out = os.path.abspath(out)
+    if os.path.exists(out) and not (resume or force):
+        raise BadFileError(f"{out}: exists; use --resume to complete it or --force to start again")
+    if os.path.exists(out) and force and not resume:
+        shutil.rmtree(out)
+    if not os.path.isdir(os.path.dirname(out)):
+        raise BadFileError(f"{out}: parent folder {os.path.dirname(out)} does not exist")
+    os.makedirs(out, exist_ok=True)
+    _clean_leftovers(out, jobs)
+    entries: dict[str, dict] = {}
+    timings: dict[str, float] = {}
+    old_timings = os.path.join(out, TIMINGS)
+    if resume and os.path.isfile(old_timings):
+        try:
+            with open(old_timings) as f:
+                timings.update(json.load(f).get("jobs", {}))
+        except (OSError, ValueError):
+            pass
+    todo = []
+    for j in jobs:
+        if _is_complete(out, j):
+            entries[j.id] = {"status": "ok"}
+        else:
+            todo.append(j)
+    skipped = len(jobs) - len(todo)
+    report_path = os.path.join(out, REPORT)
+    _write_atomic(report_path, _report(jobs, entries, dataset, script))
+    done = 0
+
+    def finish(e):
+        nonlocal done
+        done += 1
+        entries[e["id"]] = e
+        timings[e["id"]] = round(e.get("seconds", 0.0), 6)
+        _write_atomic(report_path, _report(jobs, entries, dataset, script))
+        if progress:
+            progress(done, len(todo), e)
+
+    if todo and dask_address:
+        try:
+            from dask.distributed import Client, as_completed as dask_completed
+        except ImportError:
+            raise BadFileError(
+                "--dask needs dask.distributed: pip install 'garment-style-transfer[dask]'"
+            ) from None
+        client = Client(dask_address)
+        try:
+            futs = [client.submit(run_job, j, script, out, pure=False, key=f"gst-job-{j.id}")
+                    for j in todo]
+            for fut in dask_completed(futs):
+                finish(fut.result())
+        finally:
+            client.close()
+    elif todo:
+        n = workers or os.cpu_count() or 1
+        import multiprocessing
+
+        saved = {k: os.environ.get(k) for k in _PIN}
+        os.environ.update({k: "1" for k in _PIN})  # spawned workers inherit this
+        try:
+            with ProcessPoolExecutor(max_workers=min(n, len(todo)),
+                                     mp_context=multiprocessing.get_context("spawn")) as pool:
+                futs = [pool.submit(run_job, j, script, out) for j in todo]
+                for fut in as_completed(futs):
+                    finish(fut.result())
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+    _write_atomic(old_timings, dump_json({"jobs": dict(sorted(timings.items()))}))
+    with open(report_path) as f:
+        report = json.load(f)
+    failed = sum(1 for e in entries.values() if e["status"] == "failed")
+    return {"report": report, "failed": failed, "skipped": skipped, "ran": len(todo)}

@@ -1,0 +1,328 @@
+"""MeshLab projects (``.mlp``): read, load into a MeshSet, save with the meshes.
+
+The format MeshLab writes::
+
+    <!DOCTYPE MeshLabDocument>
+    <MeshLabProject>
+     <MeshGroup>
+      <MLMesh label="garment" filename="garment.ply" visible="1">
+       <MLMatrix44>
+    1 0 0 0
+    0 1 0 0
+    0 0 1 0
+    0 0 0 1
+    </MLMatrix44>
+      </MLMesh>
+     </MeshGroup>
+     <RasterGroup/>
+    </MeshLabProject>
+
+* ``filename`` is relative to the project file (absolute paths are kept).
+* ``MLMatrix44``: 16 numbers, row-major, translation in the last column
+  (MeshLab writes four rows; pymeshlab one line; both are read).
+* Hidden layers (``visible="0"``) are loaded and saved as hidden (pymeshlab's
+  ``save_project`` drops them).
+* MeshLab keeps a layer's matrix apart from its vertices.  On load the matrix
+  is kept on the layer (``set_matrix(freeze=False)``), so built-in filters
+  see what MeshLab shows them and our filters read world coordinates
+  (:func:`gst_filters.layers.read_layer` applies the matrix).  On save every
+  layer is written with frozen (world) coordinates and an identity matrix.
+* On save every layer's mesh is written beside the project as binary PLY,
+  ``NN_<label>.ply``, with vertex quality, vertex colour and the named
+  custom per-vertex attributes (pymeshlab's ``save_project`` writes no mesh
+  data).  On load the custom attributes of PLY layers are read back with
+  ``plyfile`` and attached to the layer again (pymeshlab does not read them).
+* ``RasterGroup`` is kept as it is, with its image paths re-expressed
+  relative to the new project file.
+
+Errors are :class:`~gst_filters.errors.BadProjectError` naming the project
+file and the layer.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gst_filters.errors import BadFileError, BadProjectError, GSTError
+
+__all__ = [
+    "ProjectLayer",
+    "Project",
+    "read_project",
+    "load_project",
+    "load_meshes",
+    "save_project",
+    "project_text",
+    "layer_file_name",
+]
+
+
+@dataclass
+class ProjectLayer:
+    """One ``MLMesh``: label, absolute file path, visibility, matrix (4, 4)."""
+
+    label: str
+    filename: str
+    visible: bool = True
+    matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+
+@dataclass
+class Project:
+    """A project file's content (``rasters``: the RasterGroup element, kept)."""
+
+    layers: list[ProjectLayer] = field(default_factory=list)
+    rasters: ET.Element | None = None
+    path: str = ""
+    hidden: set[int] = field(default_factory=set)
+    """mesh ids of hidden layers once loaded into a MeshSet"""
+
+
+def _parse_matrix(text: str, where: str) -> np.ndarray:
+    parts = (text or "").split()
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        raise BadProjectError(f"{where}: MLMatrix44 has a value that is not a number") from None
+    if len(vals) != 16:
+        raise BadProjectError(f"{where}: MLMatrix44 has {len(vals)} numbers, expected 16")
+    M = np.array(vals, dtype=np.float64).reshape(4, 4)
+    if not np.isfinite(M).all():
+        raise BadProjectError(f"{where}: MLMatrix44 is not finite")
+    return M
+
+
+def read_project(path) -> Project:
+    """Parse the ``.mlp`` file ``path`` (files are resolved, not loaded)."""
+    path = os.fspath(path)
+    try:
+        tree = ET.parse(path)
+    except OSError as exc:
+        raise BadProjectError(f"{path}: cannot read project ({exc.strerror or exc})") from None
+    except ET.ParseError as exc:
+        raise BadProjectError(f"{path}:{exc.position[0]}: not well-formed XML") from None
+    root = tree.getroot()
+    if root.tag != "MeshLabProject":
+        raise BadProjectError(f"{path}: root element is <{root.tag}>, expected <MeshLabProject>")
+    base = os.path.dirname(os.path.abspath(path))
+    proj = Project(path=os.path.abspath(path))
+    groups = root.findall("MeshGroup")
+    if len(groups) > 1:
+        raise BadProjectError(f"{path}: more than one <MeshGroup>")
+    for i, el in enumerate(groups[0].findall("MLMesh") if groups else []):
+        label = el.get("label")
+        where = f"{path}: layer {i}" + (f" ('{label}')" if label else "")
+        if not label:
+            label = f"layer{i}"
+        fn = el.get("filename")
+        if not fn:
+            raise BadProjectError(f"{where}: no filename (the mesh was never saved)")
+        full = fn if os.path.isabs(fn) else os.path.normpath(os.path.join(base, fn))
+        vis = el.get("visible", "1")
+        if vis not in ("0", "1"):
+            raise BadProjectError(f"{where}: visible={vis!r}, expected 0 or 1")
+        mel = el.find("MLMatrix44")
+        M = np.eye(4) if mel is None else _parse_matrix(mel.text, where)
+        proj.layers.append(ProjectLayer(label, full, vis == "1", M))
+    rg = root.find("RasterGroup")
+    if rg is not None:
+        rg = copy.deepcopy(rg)
+        for plane in rg.iter("Plane"):
+            fn = plane.get("fileName")
+            if fn and not os.path.isabs(fn):
+                plane.set("fileName", os.path.normpath(os.path.join(base, fn)))
+    proj.rasters = rg
+    return proj
+
+
+def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
+    from gst_filters.layers import record_vertex_attribute
+    from gst_filters.meshio import read_vertex_attributes
+
+    attrs = read_vertex_attributes(path)
+    m = ms.mesh(layer_id)
+    n = m.vertex_number()
+    for name, arr in attrs.items():
+        if name == "quality":
+            continue
+        if arr.shape[0] != n:
+            raise BadProjectError(
+                f"{where}: attribute '{name}' has {arr.shape[0]} values, the mesh {n} vertices"
+            )
+        m.add_vertex_custom_scalar_attribute(np.ascontiguousarray(arr, dtype=np.float64), name)
+        record_vertex_attribute(ms, layer_id, name)
+
+
+def load_meshes(ms, paths, labels=None) -> list[int]:
+    """Add mesh files as new layers (identity matrix); return their ids.
+
+    PLY custom attributes are attached; the label defaults to the file stem.
+    """
+    import pymeshlab
+
+    ids = []
+    for i, p in enumerate(paths):
+        p = os.fspath(p)
+        if not os.path.isfile(p):
+            raise BadFileError(f"{p}: no such file")
+        try:
+            ms.load_new_mesh(os.path.abspath(p))
+        except pymeshlab.PyMeshLabException as exc:
+            raise BadFileError(f"{p}: cannot read mesh ({str(exc).strip()})") from None
+        lid = ms.current_mesh_id()
+        label = labels[i] if labels else os.path.splitext(os.path.basename(p))[0]
+        ms.current_mesh().set_label(label)
+        if p.lower().endswith(".ply"):
+            _attach_attributes(ms, lid, p, p)
+        ids.append(lid)
+    return ids
+
+
+def load_project(path, ms=None):
+    """Load project ``path`` into a MeshSet (new unless ``ms`` is given).
+
+    Returns
+    -------
+    ms : pymeshlab.MeshSet
+    project : Project
+        with ``hidden`` holding the mesh ids of the hidden layers.
+    """
+    import pymeshlab
+
+    proj = read_project(path)
+    if ms is None:
+        ms = pymeshlab.MeshSet()
+    for i, layer in enumerate(proj.layers):
+        where = f"{proj.path}: layer {i} ('{layer.label}')"
+        if not os.path.isfile(layer.filename):
+            raise BadProjectError(f"{where}: mesh file {layer.filename} does not exist")
+        try:
+            ms.load_new_mesh(layer.filename)
+        except pymeshlab.PyMeshLabException as exc:
+            raise BadProjectError(f"{where}: cannot read {layer.filename} ({str(exc).strip()})") from None
+        lid = ms.current_mesh_id()
+        ms.current_mesh().set_label(layer.label)
+        if layer.filename.lower().endswith(".ply"):
+            try:
+                _attach_attributes(ms, lid, layer.filename, where)
+            except BadFileError as exc:
+                raise BadProjectError(f"{where}: {exc}") from None
+        if not np.array_equal(layer.matrix, np.eye(4)):
+            ms.set_matrix(transformmatrix=layer.matrix, freeze=False)
+        if not layer.visible:
+            proj.hidden.add(lid)
+    return ms, proj
+
+
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def layer_file_name(index: int, label: str) -> str:
+    """The file name a layer gets beside a saved project: ``NN_<label>.ply``."""
+    stem = _SAFE.sub("_", label).strip("._") or "layer"
+    return f"{index:02d}_{stem[:80]}.ply"
+
+
+def project_text(layers: list[ProjectLayer], base: str, rasters: ET.Element | None = None) -> str:
+    """The ``.mlp`` text for ``layers`` with paths relative to folder ``base``."""
+    out = ["<!DOCTYPE MeshLabDocument>", "<MeshLabProject>", " <MeshGroup>"]
+    for L in layers:
+        fn = os.path.relpath(L.filename, base) if os.path.isabs(L.filename) else L.filename
+        attrs = ET.Element("x", {"label": L.label, "filename": fn.replace(os.sep, "/"),
+                                 "visible": "1" if L.visible else "0"})
+        a = ET.tostring(attrs, encoding="unicode")[2:-2].strip()
+        # ElementTree writes attributes in insertion order: label filename visible
+        out.append(f"  <MLMesh {a}>")
+        out.append("   <MLMatrix44>")
+        for row in np.asarray(L.matrix, dtype=np.float64).reshape(4, 4):
+            out.append(" ".join(_num(v) for v in row) + " ")
+        out.append("</MLMatrix44>")
+        out.append("  </MLMesh>")
+    out.append(" </MeshGroup>")
+    if rasters is None or len(rasters) == 0:
+        out.append(" <RasterGroup/>")
+    else:
+        rg = copy.deepcopy(rasters)
+        for plane in rg.iter("Plane"):
+            fn = plane.get("fileName")
+            if fn and os.path.isabs(fn):
+                plane.set("fileName", os.path.relpath(fn, base).replace(os.sep, "/"))
+        ET.indent(rg, space=" ", level=1)
+        out.append(" " + ET.tostring(rg, encoding="unicode").strip())
+    out.append("</MeshLabProject>")
+    return "\n".join(out) + "\n"
+
+
+def _num(v: float) -> str:
+    v = float(v)
+    if v == 0:
+        return "0"
+    return str(int(v)) if v == int(v) and abs(v) < 1e15 else repr(v)
+
+
+def save_project(ms, path, *, project: Project | None = None, overwrite: bool = False) -> list[str]:
+    """Save every layer of ``ms`` beside ``path`` and write the project.
+
+    Each layer is written as binary PLY ``NN_<label>.ply`` (world coordinates,
+    quality, colour, custom attributes); the project lists them with identity
+    matrices, hidden layers (``project.hidden``) as ``visible="0"``.
+
+    Returns the written file paths (meshes, then the project).
+    """
+    from gst_filters.layers import vertex_attribute_names
+    from gst_filters.meshio import atomic_path, write_mesh
+
+    path = os.path.abspath(os.fspath(path))
+    base = os.path.dirname(path)
+    if not os.path.isdir(base):
+        raise BadFileError(f"{path}: folder {base} does not exist")
+    if os.path.exists(path) and not overwrite:
+        raise BadFileError(f"{path}: exists; refusing to overwrite (use --force)")
+    hidden = project.hidden if project is not None else set()
+    layers: list[ProjectLayer] = []
+    written: list[str] = []
+    ids = _mesh_ids(ms)
+    for pos, lid in enumerate(ids):
+        m = ms.mesh(lid)
+        fn = os.path.join(base, layer_file_name(pos, m.label()))
+        V = np.asarray(m.transformed_vertex_matrix(), dtype=np.float64)
+        F = np.asarray(m.face_matrix(), dtype=np.int64).reshape(-1, 3)
+        q = np.asarray(m.vertex_scalar_array(), dtype=np.float64) if m.has_vertex_scalar() else None
+        C = np.asarray(m.vertex_color_matrix(), dtype=np.float64) if m.has_vertex_color() else None
+        attrs = {n: np.asarray(m.vertex_custom_scalar_attribute_array(n), dtype=np.float64)
+                 for n in vertex_attribute_names(ms, lid)}
+        try:
+            write_mesh(fn, V, F, quality=q, colors=C, attributes=attrs, overwrite=overwrite)
+        except GSTError as exc:
+            raise BadFileError(f"layer {pos} ('{m.label()}'): {exc}") from None
+        written.append(fn)
+        layers.append(ProjectLayer(m.label(), fn, lid not in hidden, np.eye(4)))
+    text = project_text(layers, base, project.rasters if project is not None else None)
+    tmp = atomic_path(path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    written.append(path)
+    return written
+
+
+def _mesh_ids(ms) -> list[int]:
+    """Ids of the MeshSet's layers in order (ids survive deletions)."""
+    n = ms.mesh_number()
+    ids: list[int] = []
+    i = 0
+    while len(ids) < n and i < n + 10000:
+        if ms.mesh_id_exists(i):
+            ids.append(i)
+        i += 1
+    return ids

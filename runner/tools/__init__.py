@@ -1,0 +1,1 @@
+"""Maintenance tools (not commands): regenerate committed data files."""
