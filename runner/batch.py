@@ -20,6 +20,11 @@ folders without marker), so no partial or duplicate output survives.
 
 Jobs run in worker processes (``spawn``; BLAS/OpenMP threads pinned to 1 a
 worker) or, with ``dask_address``, on a Dask distributed cluster.
+
+pymeshlab is not thread-safe (two filters running at once in one process
+crash it: measured with a threaded Dask worker), so jobs that share a
+process take turns (a process-wide lock); parallelism comes from processes:
+Dask workers with ``--nthreads 1`` and several ``--nworkers``.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import json
 import os
 import shutil
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -71,8 +77,19 @@ def _write_atomic(path: str, text: str) -> None:
             os.unlink(tmp)
 
 
+_PYMESHLAB_LOCK = threading.Lock()
+
+
 def run_job(job: Job, script_path: str, out: str) -> dict:
-    """Run one job (in a worker); never raises: returns its report entry."""
+    """Run one job (in a worker); never raises: returns its report entry.
+
+    Jobs in one process run one at a time (pymeshlab is not thread-safe).
+    """
+    with _PYMESHLAB_LOCK:
+        return _run_job(job, script_path, out)
+
+
+def _run_job(job: Job, script_path: str, out: str) -> dict:
     import pymeshlab
 
     from .engine import bind_script, dump_json, publish_dir, run_steps, temp_dir_beside, write_outputs
@@ -89,7 +106,7 @@ def run_job(job: Job, script_path: str, out: str) -> dict:
         results, times = run_steps(ms, steps, os.path.basename(script_path))
         tmp = temp_dir_beside(final)
         write_outputs(tmp, ms, steps, results, times, script_name=os.path.basename(script_path),
-                      inputs=[os.path.relpath(p, os.path.dirname(os.path.dirname(p))) for _, p in job.layers])
+                      inputs=[os.path.relpath(p, job.root).replace(os.sep, "/") for _, p in job.layers])
         publish_dir(tmp, final, force=True)
         tmp = None
         _write_atomic(os.path.join(final, MARKER), dump_json({"job": job.id, "status": "complete"}))

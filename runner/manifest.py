@@ -38,6 +38,8 @@ class Job:
     style: str
     body: str
     layers: tuple[tuple[str, str], ...]
+    root: str = ""
+    """the dataset folder (inputs are reported relative to it)"""
 
     @property
     def id(self) -> str:
@@ -152,5 +154,5 @@ def batch_jobs(man: Manifest) -> list[Job]:
             ]
             if b in g:
                 layers.append((f"target_garment_{s}_{b}", g[b]))
-            jobs.append(Job(s, b, tuple(layers)))
+            jobs.append(Job(s, b, tuple(layers), man.root))
     return jobs
