@@ -51,6 +51,7 @@ class Step:
     params: dict[str, Any]
     line: int
     stated: dict[str, Any] = field(default_factory=dict)
+    total: int = 0
 
 
 def bind_script(script: FilterScript | str) -> list[Step]:
@@ -74,6 +75,7 @@ def bind_script(script: FilterScript | str) -> list[Step]:
         steps.append(Step(i, sf.name, bf.python_name, "pymeshlab", params, sf.line))
     for s in steps:
         s.stated = {k: jsonable(v) for k, v in s.params.items()}
+        s.total = len(steps)
     return steps
 
 

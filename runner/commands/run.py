@@ -74,19 +74,24 @@ def run_cmd(script, project, meshes, outdir, force, quiet, as_json):
     from ..engine import dump_json
 
     show = not quiet and not as_json
-    n_total = [0]
+    open_line = [False]
 
     def on_step(step, phase, seconds):
         if not show:
             return
         if phase == "start":
-            click.echo(f"[{step.index + 1}] {step.display_name} ...", err=True, nl=False)
+            click.echo(f"[{step.index + 1}/{step.total}] {step.display_name} ...", err=True, nl=False)
+            open_line[0] = True
         else:
             click.echo(f" {seconds:.2f} s", err=True)
-        n_total[0] += 1
+            open_line[0] = False
 
-    doc = run_script_to_folder(script, outdir, project_path=project, meshes=meshes, force=force,
-                               on_step=on_step)
+    try:
+        doc = run_script_to_folder(script, outdir, project_path=project, meshes=meshes, force=force,
+                                   on_step=on_step)
+    finally:
+        if open_line[0]:
+            click.echo("", err=True)  # end the progress line before the error line
     if as_json:
         click.echo(dump_json(doc), nl=False)
     elif show:
