@@ -81,6 +81,11 @@ def atomic_path(path) -> str:
     ext = os.path.splitext(base)[1]
     fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=".tmp" + ext, dir=d)
     os.close(fd)
+    # mkstemp makes the file private (0600); give it the permissions an
+    # ordinary new file gets (0666 less the umask), as the renamed output keeps them
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     return tmp
 
 

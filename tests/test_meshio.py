@@ -36,3 +36,16 @@ def test_deterministic_bytes(tmp_path):
     write_mesh(tmp_path / "a.ply", V, F, quality=V[:, 0])
     write_mesh(tmp_path / "b.ply", V, F, quality=V[:, 0])
     assert (tmp_path / "a.ply").read_bytes() == (tmp_path / "b.ply").read_bytes()
+
+
+def test_written_file_has_ordinary_permissions(tmp_path):
+    import os
+
+    V, F = grid_mesh(3, 3)
+    p = tmp_path / "m.ply"
+    umask = os.umask(0o022)
+    try:
+        write_mesh(p, V, F)
+    finally:
+        os.umask(umask)
+    assert (p.stat().st_mode & 0o777) == 0o644
