@@ -117,7 +117,7 @@ def run_demo(out, *, seed: int = 0, force: bool = False, n_styles: int = 8,
             # baselines: the untouched garment, and the reference itself
             from .kernels.transfer import resolve_penetration
 
-            Vu, _ = resolve_penetration(Vg, Fg, q, neighbours=gt.neighbours)
+            Vu, _, _ = resolve_penetration(Vg, Fg, q, neighbours=gt.neighbours)
             modes["untouched_pushed_out"] = _metrics(Vg, Fg, Vu, Vref, q.signed_distance)
             modes["redraped_reference"] = _metrics(Vg, Fg, Vref, Vref, q.signed_distance)
             summary["targets"][tb] = {"model": f"model_{tb}.npz", **model.summary(),

@@ -130,8 +130,9 @@ def test_penetration_resolution_leaves_nothing_inside_a_sphere():
     q = SurfaceQuery(Vb, Fb)
     before = q.signed_distance(Vg)
     assert (before < -0.005).sum() > 100
-    V, info = resolve_penetration(Vg, Fg, q, clearance=0.003)
+    V, sd_r, info = resolve_penetration(Vg, Fg, q, clearance=0.003)
     sd = q.signed_distance(V)
+    np.testing.assert_allclose(sd_r, sd, atol=1e-7)
     assert not q.inside(V).any()
     assert sd.min() >= 0.0
     assert info["moved"] > 0

@@ -41,6 +41,7 @@ __all__ = [
     "triangle_frames",
     "affine_transforms",
     "body_transforms",
+    "FrameInverse",
 ]
 
 #: default relative area threshold of :func:`degenerate_faces`
@@ -70,6 +71,33 @@ class AffineTransforms:
         return int(self.degenerate.shape[0])
 
 
+def _frames(V, F, rel_area: float):
+    """Frames X (Eq. 2, columns) and the degenerate mask, from one pass over
+    the edges."""
+    e1 = V[F[:, 1]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 0]]
+    e3 = e2 - e1
+    n = np.cross(e1, e2)
+    nn = np.sqrt(np.einsum("ij,ij->i", n, n))
+    lmax2 = np.maximum(np.maximum(np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)),
+                       np.einsum("ij,ij->i", e3, e3))
+    scale = max(float(np.abs(V).max()), 1e-300)
+    degenerate = (nn <= rel_area * lmax2) | (lmax2 <= (1e-12 * scale) ** 2)
+    s = np.zeros_like(nn)
+    ok = nn > 0
+    s[ok] = 1.0 / np.sqrt(nn[ok])
+    return np.stack([e1, e2, n * s[:, None]], axis=2), degenerate
+
+
+def _inv3(X):
+    """Inverse of a stack of 3x3 matrices by the adjugate (rows of X^-1 are
+    the cross products of X's columns over det X)."""
+    a, b, c = X[:, :, 0], X[:, :, 1], X[:, :, 2]
+    r0, r1, r2 = np.cross(b, c), np.cross(c, a), np.cross(a, b)
+    det = np.einsum("ij,ij->i", a, r0)
+    return np.stack([r0, r1, r2], axis=1) / det[:, None, None]
+
+
 def degenerate_faces(V, F, rel_area: float = REL_AREA) -> np.ndarray:
     """Boolean mask of degenerate triangles (see the module notes).
 
@@ -78,20 +106,14 @@ def degenerate_faces(V, F, rel_area: float = REL_AREA) -> np.ndarray:
     V : (n, 3) float64
     F : (m, 3) int64
     rel_area : float
-        threshold on ``2 * area / longest_edge**2`` (1 for no triangle is
-        ever above ~0.87, the equilateral value).
+        threshold on ``2 * area / longest_edge**2`` (no triangle is above
+        ~0.87, the equilateral value).
 
     Returns
     -------
     (m,) bool
     """
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
-    e3 = V[F[:, 2]] - V[F[:, 1]]
-    lmax2 = np.maximum(np.maximum((e1 * e1).sum(1), (e2 * e2).sum(1)), (e3 * e3).sum(1))
-    dbl_area = np.linalg.norm(np.cross(e1, e2), axis=1)
-    scale = max(float(np.abs(V).max()), 1e-300)
-    return (dbl_area <= rel_area * lmax2) | (lmax2 <= (1e-12 * scale) ** 2)
+    return _frames(V, F, rel_area)[1]
 
 
 def triangle_frames(V, F):
@@ -109,18 +131,13 @@ def triangle_frames(V, F):
         ``n / sqrt(|n|)`` with ``n = (x2 - x1) x (x3 - x1)`` (zero where
         ``|n| = 0``).
     """
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
-    n = np.cross(e1, e2)
-    nn = np.linalg.norm(n, axis=1)
-    s = np.zeros_like(nn)
-    ok = nn > 0
-    s[ok] = 1.0 / np.sqrt(nn[ok])
-    return np.stack([e1, e2, n * s[:, None]], axis=2)
+    return _frames(V, F, REL_AREA)[0]
 
 
 def _pair_transforms(VA, VB, F, rel_area: float, what: str) -> AffineTransforms:
-    valid = ~(degenerate_faces(VA, F, rel_area) | degenerate_faces(VB, F, rel_area))
+    XA, dA = _frames(VA, F, rel_area)
+    XB, dB = _frames(VB, F, rel_area)
+    valid = ~(dA | dB)
     m = F.shape[0]
     if not valid.any():
         raise BadMeshError(
@@ -128,9 +145,7 @@ def _pair_transforms(VA, VB, F, rel_area: float, what: str) -> AffineTransforms:
             "no affine transform can be computed"
         )
     Q = np.broadcast_to(np.eye(3), (m, 3, 3)).copy()
-    X = triangle_frames(VA, F[valid])
-    Y = triangle_frames(VB, F[valid])
-    Q[valid] = Y @ np.linalg.inv(X)
+    Q[valid] = XB[valid] @ _inv3(XA[valid])
     # a finite input with a non-degenerate frame cannot give NaN; keep the
     # promise even under overflow
     bad = ~np.isfinite(Q).all(axis=(1, 2))
@@ -191,3 +206,47 @@ def body_transforms(V_standard, V_target, F, *, rel_area: float = REL_AREA) -> A
     """
     return affine_transforms(V_standard, F, V_target, F, rel_area=rel_area,
                              what="body transforms (standard -> target body)")
+
+
+class FrameInverse:
+    """``X^-1`` of every triangle of one (standard) mesh, kept to map it onto
+    many targets: :meth:`transforms` costs one frame and one 3x3 product per
+    triangle (what a size run needs: one standard body, many target bodies).
+
+    Parameters
+    ----------
+    V : (n, 3) float, F : (m, 3) int
+    rel_area : float
+    """
+
+    def __init__(self, V, F, *, rel_area: float = REL_AREA, what: str = "standard body"):
+        self.V, self.F = validate_mesh(V, F, what)
+        self.rel_area = rel_area
+        self.what = what
+        X, deg = _frames(self.V, self.F, rel_area)
+        self.valid = ~deg
+        if not self.valid.any():
+            raise BadMeshError(f"{what}: all {self.F.shape[0]} triangles are degenerate")
+        self.Xinv = _inv3(X[self.valid])
+
+    def transforms(self, V_target) -> AffineTransforms:
+        """Eq. (4) from this mesh onto ``V_target`` (same topology)."""
+        Vt = np.asarray(V_target, dtype=np.float64)
+        if Vt.shape != self.V.shape:
+            raise BadMeshError(
+                f"{self.what}: target has {Vt.shape[0]} vertices, expected {self.V.shape[0]}"
+            )
+        if not np.isfinite(Vt).all():
+            raise BadMeshError(f"{self.what}: target has NaN or inf vertices")
+        m = self.F.shape[0]
+        Y, deg = _frames(Vt, self.F, self.rel_area)
+        valid = self.valid & ~deg
+        Q = np.broadcast_to(np.eye(3), (m, 3, 3)).copy()
+        Qv = Y[self.valid] @ self.Xinv
+        keep = valid[self.valid]
+        Q[np.flatnonzero(self.valid)[keep]] = Qv[keep]
+        bad = ~np.isfinite(Q).all(axis=(1, 2))
+        if bad.any():
+            valid &= ~bad
+            Q[bad] = np.eye(3)
+        return AffineTransforms(Q=Q, valid=valid, degenerate=np.flatnonzero(~valid))

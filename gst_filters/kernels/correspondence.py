@@ -42,6 +42,8 @@ __all__ = [
 #: how a body triangle's transform is taken from the garment's (see
 #: :func:`body_transform_field`)
 VARIANTS = ("pass1", "averaged")
+#: cKDTree options (measured fastest for centroids of surface meshes)
+TREE_OPTIONS = {"leafsize": 32, "balanced_tree": False, "compact_nodes": False}
 
 
 def face_centroids(V, F) -> np.ndarray:
@@ -56,7 +58,8 @@ class Correspondence:
     Attributes
     ----------
     body_to_garment : (t_b,) int64
-        pass 1: nearest garment triangle of each body triangle.
+        pass 1: nearest garment triangle of each body triangle (-1 beyond
+        ``max_distance`` in a bounded search).
     body_distance : (t_b,) float64
         centroid distance of each pass-1 pair.
     garment_to_body : (t_g,) int64
@@ -83,7 +86,8 @@ class Correspondence:
 
 
 def garment_body_correspondence(V_body, F_body, V_garment, F_garment, *,
-                                max_distance: float = 0.08, body_tree=None) -> Correspondence:
+                                max_distance: float = 0.08, body_tree=None,
+                                bounded: bool = False) -> Correspondence:
     """Both passes of the nearest-centroid correspondence.
 
     Parameters
@@ -97,6 +101,10 @@ def garment_body_correspondence(V_body, F_body, V_garment, F_garment, *,
         covered (``body_valid`` False).  Metres for our meshes.
     body_tree : cKDTree, optional
         a tree on the body's centroids, to reuse across garments.
+    bounded : bool
+        search pass 1 only within ``max_distance`` (faster): body triangles
+        beyond get ``body_to_garment = -1`` and ``body_distance = inf``
+        (they are not covered either way).
 
     Returns
     -------
@@ -106,10 +114,17 @@ def garment_body_correspondence(V_body, F_body, V_garment, F_garment, *,
     V_garment, F_garment = validate_mesh(V_garment, F_garment, "correspondence, garment")
     cb = face_centroids(V_body, F_body)
     cg = face_centroids(V_garment, F_garment)
-    tree_b = body_tree if body_tree is not None else cKDTree(cb)
-    tree_g = cKDTree(cg)
-    d1, k1 = tree_g.query(cb, k=1)
-    d2, k2 = tree_b.query(cg, k=1)
+    tree_b = body_tree if body_tree is not None else cKDTree(cb, **TREE_OPTIONS)
+    tree_g = cKDTree(cg, **TREE_OPTIONS)
+    if bounded:
+        # far body triangles are invalid anyway: skip their (slow) exact search
+        d1, k1 = tree_g.query(cb, k=1, distance_upper_bound=float(max_distance) * (1 + 1e-12),
+                              workers=-1)
+        far = ~np.isfinite(d1)
+        k1 = np.where(far, -1, k1)
+    else:
+        d1, k1 = tree_g.query(cb, k=1, workers=-1)
+    d2, k2 = tree_b.query(cg, k=1, workers=-1)
     return Correspondence(
         body_to_garment=np.asarray(k1, dtype=np.int64),
         body_distance=np.asarray(d1, dtype=np.float64),
@@ -154,8 +169,11 @@ def body_transform_field(corr: Correspondence, Q, Q_valid=None, *, variant: str 
     tg = Q.shape[0]
     Qv = np.ones(tg, dtype=bool) if Q_valid is None else np.asarray(Q_valid, dtype=bool)
     k1 = corr.body_to_garment
+    far = k1 < 0
+    k1 = np.where(far, 0, k1)
     D = Q[k1].copy()
-    valid = corr.body_valid & Qv[k1]
+    D[far] = np.eye(3)
+    valid = corr.body_valid & Qv[k1] & ~far
     if variant == "averaged":
         tb = k1.shape[0]
         rows = corr.garment_to_body[Qv]
@@ -165,7 +183,8 @@ def body_transform_field(corr: Correspondence, Q, Q_valid=None, *, variant: str 
         has = cnt > 0
         avg = (S @ Q.reshape(tg, 9)).reshape(tb, 3, 3)
         D[has] = avg[has] / cnt[has, None, None]
-        valid = corr.body_valid & (has | Qv[k1])
+        D[far & ~has] = np.eye(3)
+        valid = corr.body_valid & (has | (Qv[k1] & ~far))
     return D, valid
 
 

@@ -48,7 +48,13 @@ from scipy.spatial import cKDTree
 
 from ..errors import BadDatasetError, BadModelError, BadParameterError
 from .affine import AffineTransforms, affine_transforms, body_transforms
-from .correspondence import VARIANTS, body_transform_field, face_centroids, garment_body_correspondence
+from .correspondence import (
+    TREE_OPTIONS,
+    VARIANTS,
+    body_transform_field,
+    face_centroids,
+    garment_body_correspondence,
+)
 from .mesh import face_areas, validate_mesh
 
 __all__ = [
@@ -133,7 +139,7 @@ class BodyPair:
         region_edges = np.asarray(region_edges, dtype=np.float64)
         nr = region_edges.shape[0] - 1
         reg = np.clip(np.searchsorted(region_edges, c[:, 2], side="right") - 1, 0, nr - 1)
-        return cls(Vs, Vt, F, tr, c, face_centroids(Vt, F), cKDTree(c), region_edges, reg)
+        return cls(Vs, Vt, F, tr, c, face_centroids(Vt, F), cKDTree(c, **TREE_OPTIONS), region_edges, reg)
 
     @property
     def n_regions(self) -> int:
@@ -247,7 +253,8 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
         VA = np.asarray(VA, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)
         corr = garment_body_correspondence(body.V_standard, body.F, VA, F,
-                                           max_distance=max_distance, body_tree=body.tree)
+                                           max_distance=max_distance, body_tree=body.tree,
+                                           bounded=True)
         Di, vi = body_transform_field(corr, tr.Q, tr.valid, variant=variant)
         D[i] = Di.reshape(t, 9)
         valid[i] = vi

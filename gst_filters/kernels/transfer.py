@@ -31,8 +31,9 @@
 
 3. **Translation and drift.**  Gradients fix a shape up to a translation per
    connected component.  The anchor of vertex v is v moved by the body
-   displacement at its nearest standard-body triangle j (centroid c_j, its
-   twin c'_j on the target body): ``anchor_v = v + (c'_j - c_j)``.  Summing
+   displacement at the standard-body triangle j that pass 2 gives one of v's
+   faces (centroid c_j, its twin c'_j on the target body):
+   ``anchor_v = v + (c'_j - c_j)``.  Summing
    the normal equations over one component, the Laplacian and divergence
    terms cancel, so *each component's area-weighted centroid moves exactly
    by the area-weighted mean body displacement under it*, whatever ``lam``:
@@ -67,7 +68,7 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from ..errors import BadMeshError, BadParameterError
-from .affine import body_transforms, degenerate_faces
+from .affine import FrameInverse, degenerate_faces
 from .correspondence import face_centroids, garment_body_correspondence
 from .deformation_model import MODES, BodyPair, DeformationModel, garment_features
 from .fit_metrics import SurfaceQuery, inside_counts
@@ -89,29 +90,32 @@ ANCHOR_LENGTH = 0.3
 CLEARANCE = 0.003
 
 
-def _gradient_operator(V, F, weight_mask=None):
-    """Per-triangle gradient operator G (3m x n), triangle areas and unit normals."""
-    m, n = F.shape[0], V.shape[0]
+def _gradient_basis(V, F, ok):
+    """Gradients of the barycentric hat functions, (m, 3 vertices, 3 comps):
+    ``grad B_i = (n x e_i) / (2 area)``, e_i the edge opposite vertex i
+    (zero rows where ``ok`` is False); and the triangle areas (0 there)."""
     p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     N = np.cross(p1 - p0, p2 - p0)
     dbl = np.linalg.norm(N, axis=1)
-    ok = dbl > 0 if weight_mask is None else (weight_mask & (dbl > 0))
-    Nu = np.zeros_like(N)
-    Nu[ok] = N[ok] / dbl[ok, None]
-    inv = np.zeros(m)
+    ok = ok & (dbl > 0)
+    inv = np.zeros(F.shape[0])
     inv[ok] = 1.0 / dbl[ok]
-    # grad B_i = (n x e_i) / (2 area), e_i the edge opposite vertex i (ccw)
-    E = np.stack([p2 - p1, p0 - p2, p1 - p0], axis=1)  # (m, 3, 3) edge i, comp c
-    gB = np.cross(Nu[:, None, :], E) * inv[:, None, None]  # (m, 3 vertices, 3 comps)
-    rows = (3 * np.arange(m)[:, None, None] + np.arange(3)[None, None, :]).repeat(3, axis=1)
-    cols = np.broadcast_to(F[:, :, None], (m, 3, 3))
-    G = sp.csr_matrix((gB.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, n))
-    area = np.where(ok, 0.5 * dbl, 0.0)
-    return G, area, Nu, ok
+    Nu = N * inv[:, None]
+    E = np.stack([p2 - p1, p0 - p2, p1 - p0], axis=1)
+    gB = np.cross(Nu[:, None, :], E) * inv[:, None, None]
+    return gB, np.where(ok, 0.5 * dbl, 0.0)
 
 
 class GarmentSolver:
     """The factorised reconstruction system of one standard garment.
+
+    The system matrix ``K = L + lam M`` (cotangent Laplacian ``L = G^T A G``
+    assembled per triangle from the hat-function gradients, lumped vertex
+    areas ``M``) depends only on the standard garment; it is factorised once
+    (``splu``, ``MMD_AT_PLUS_A`` ordering, symmetric mode) and
+    :meth:`solve` is three back-substitutions.  The right-hand side
+    ``G^T A (T P)`` is assembled per triangle as ``a_k T_k grad B_i`` (the
+    projector P drops out: the hat gradients lie in the triangle's plane).
 
     Parameters
     ----------
@@ -123,9 +127,11 @@ class GarmentSolver:
     Attributes
     ----------
     factor_seconds : float
-        time spent building and factorising.
+        time spent assembling and factorising.
     degenerate : (d,) int
         garment triangles left out of the energy (zero weight).
+    mass : (n,) float
+        lumped vertex areas (the anchor weights are ``lam * mass``).
     """
 
     def __init__(self, V, F, *, anchor_length: float = ANCHOR_LENGTH):
@@ -134,21 +140,32 @@ class GarmentSolver:
         if not (anchor_length > 0 and np.isfinite(anchor_length)):
             raise BadParameterError(f"anchor_length must be > 0, got {anchor_length!r}")
         self.V, self.F = V, F
-        self.n, self.m = V.shape[0], F.shape[0]
+        self.n, self.m = n, m = V.shape[0], F.shape[0]
         good = ~degenerate_faces(V, F)
         if not good.any():
-            raise BadMeshError(f"garment: all {self.m} triangles are degenerate")
+            raise BadMeshError(f"garment: all {m} triangles are degenerate")
         self.degenerate = np.flatnonzero(~good)
-        G, area, Nu, ok = _gradient_operator(V, F, good)
-        self.G, self.area, self.normals, self.ok = G, area, Nu, ok
-        self.P = np.eye(3)[None] - Nu[:, :, None] * Nu[:, None, :]
-        mass = np.bincount(F.ravel(), weights=np.repeat(area / 3.0, 3), minlength=self.n)
+        gB, area = _gradient_basis(V, F, good)
+        self.area = area
+        self._agB = gB * area[:, None, None]  # a_k grad B_i
+        mass = np.bincount(F.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
         floor = 1e-6 * float(mass[mass > 0].mean())
         self.mass = np.maximum(mass, floor)
         self.lam = 1.0 / float(anchor_length) ** 2
-        Aw = sp.diags(np.repeat(area, 3))
-        self.GtA = (G.T @ Aw).tocsr()
-        K = (self.GtA @ G + sp.diags(self.lam * self.mass)).tocsc()
+        Wl = np.einsum("tic,tjc->tij", self._agB, gB)  # a_k gB_i . gB_j
+        rows = np.repeat(F, 3, axis=1).ravel()
+        cols = np.tile(F, (1, 3)).ravel()
+        diag = np.arange(n)
+        K = sp.csc_matrix(
+            (np.concatenate([Wl.ravel(), self.lam * self.mass]),
+             (np.concatenate([rows, diag]), np.concatenate([cols, diag]))),
+            shape=(n, n),
+        )
+        K.sum_duplicates()
+        self.K = K
+        # scatter of per-(triangle, corner) values onto vertices
+        self._scatter = sp.csr_matrix(
+            (np.ones(3 * m), (F.ravel(), np.arange(3 * m))), shape=(n, 3 * m))
         self._lu = splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                         options={"SymmetricMode": True})
         self.factor_seconds = time.perf_counter() - t0
@@ -173,10 +190,18 @@ class GarmentSolver:
         anchors = np.asarray(anchors, dtype=np.float64)
         if anchors.shape != (self.n, 3):
             raise BadParameterError(f"expected ({self.n}, 3) anchors, got {anchors.shape}")
-        TP = T @ self.P  # (m, 3 coords, 3 grad comps)
-        g = np.transpose(TP, (0, 2, 1)).reshape(3 * self.m, 3)  # rows: grad comp, cols: coord
-        rhs = self.GtA @ g + (self.lam * self.mass)[:, None] * anchors
+        div = np.matmul(self._agB, np.transpose(T, (0, 2, 1))).reshape(3 * self.m, 3)
+        rhs = self._scatter @ div + (self.lam * self.mass)[:, None] * anchors
         return self._lu.solve(np.asfortranarray(rhs))
+
+    def neighbours(self) -> sp.csr_matrix:
+        """Row-normalised vertex adjacency (n x n), from the matrix's pattern."""
+        K = self.K.tocsr()
+        A = sp.csr_matrix((np.ones(K.indices.shape[0]), K.indices, K.indptr), shape=K.shape)
+        A.setdiag(0.0)
+        A.eliminate_zeros()
+        deg = np.asarray(A.sum(axis=1)).ravel()
+        return (sp.diags(1.0 / np.maximum(deg, 1)) @ A).tocsr()
 
 
 def _neighbour_operator(F, n):
@@ -213,6 +238,8 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
     Returns
     -------
     V : (n, 3) float64
+    sd : (n,) float64
+        signed distance of the returned vertices to the body.
     info : dict
         ``moved`` (vertices displaced), ``projected`` (vertices that needed
         the final projection), ``max_push``.
@@ -224,47 +251,54 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
     A = neighbours if neighbours is not None else _neighbour_operator(F, n)
     moved = np.zeros(n, dtype=bool)
     max_push = 0.0
-    # first round on every vertex; later rounds only where something moved
+    tol = 1e-6 * max(clearance, 1e-3)
+    sd_all = None
+    # the first round queries every vertex; later rounds only those that moved
     active = np.arange(n)
     for _ in range(int(rounds)):
-        if active.size == 0:
-            break
         sd, _, nrm = body.signed_distance(V[active], with_closest=True)
+        if sd_all is None:
+            sd_all = sd.copy()
+        else:
+            sd_all[active] = sd
         need = clearance - sd
-        hit = need > 1e-6 * max(clearance, 1e-3)
+        hit = need > tol
         if not hit.any():
             break
-        push = np.zeros(n)
-        push[active[hit]] = need[hit]
-        direction = np.zeros((n, 3))
-        direction[active[hit]] = nrm[hit]
-        p = push.copy()
-        d = direction.copy()
+        p = np.zeros(n)
+        p[active[hit]] = need[hit]
+        d = np.zeros((n, 3))
+        d[active[hit]] = nrm[hit]
         for _ in range(int(spread)):
             p_n = falloff * (A @ p)
             d_n = A @ (d * p[:, None])
             take = p_n > p
-            p = np.where(take, p_n, p)
             nd = np.linalg.norm(d_n, axis=1)
             upd = take & (nd > 0)
+            p = np.where(upd, p_n, p)
             d[upd] = d_n[upd] / nd[upd, None]
-        sel = p > 0
+        sel = np.flatnonzero(p > 0)
         V[sel] += p[sel, None] * d[sel]
-        moved |= sel
+        moved[sel] = True
         max_push = max(max_push, float(p.max()))
-        active = np.flatnonzero(sel)
-    # final projection of whatever is still inside
+        active = sel
+    else:
+        if sd_all is None:
+            sd_all = body.signed_distance(V)
+        elif moved.any():
+            sd_all[active] = body.signed_distance(V[active])
+    # last: project whatever is still inside onto closest point + clearance
     projected = np.zeros(n, dtype=bool)
     for _ in range(3):
-        idx = np.flatnonzero(moved) if moved.any() else np.arange(n)
-        sd, pts, nrm = body.signed_distance(V[idx], with_closest=True)
-        bad = sd < 0
-        if not bad.any():
+        bad = np.flatnonzero(sd_all < 0)
+        if bad.size == 0:
             break
-        V[idx[bad]] = pts[bad] + max(clearance, 1e-4) * nrm[bad]
-        projected[idx[bad]] = True
-        moved[idx[bad]] = True
-    return V, {"moved": int(moved.sum()), "projected": int(projected.sum()), "max_push": max_push}
+        pts, nrm, _ = body.closest(V[bad])
+        V[bad] = pts + max(clearance, 1e-4) * nrm
+        projected[bad] = moved[bad] = True
+        sd_all[bad] = body.signed_distance(V[bad])
+    info = {"moved": int(moved.sum()), "projected": int(projected.sum()), "max_push": max_push}
+    return V, sd_all, info
 
 
 @dataclass
@@ -318,16 +352,32 @@ class GarmentTransfer:
         self.Vb, self.Fb = validate_mesh(V_standard_body, F_body, "standard body")
         self.Vg, self.Fg = validate_mesh(V_garment, F_garment, "garment")
         self.cb = face_centroids(self.Vb, self.Fb)
-        self.tree = cKDTree(self.cb)
-        _, g2b = self.tree.query(face_centroids(self.Vg, self.Fg), k=1)
+        self.tree = cKDTree(self.cb, leafsize=32, balanced_tree=False, compact_nodes=False)
+        _, g2b = self.tree.query(face_centroids(self.Vg, self.Fg), k=1, workers=-1)
         self.garment_to_body = np.asarray(g2b, dtype=np.int64)
-        _, v2b = self.tree.query(self.Vg, k=1)
-        self.vertex_to_body = np.asarray(v2b, dtype=np.int64)
+        # a vertex takes the body triangle of one of its faces (any: they are
+        # neighbours); isolated vertices query the tree
+        n, m = self.Vg.shape[0], self.Fg.shape[0]
+        vface = np.full(n, -1, dtype=np.int64)
+        vface[self.Fg.ravel()] = np.repeat(np.arange(m), 3)
+        v2b = np.where(vface >= 0, self.garment_to_body[np.maximum(vface, 0)], -1)
+        lone = np.flatnonzero(vface < 0)
+        if lone.size:
+            v2b[lone] = self.tree.query(self.Vg[lone], k=1)[1]
+        self.vertex_to_body = v2b
         self.timings = {"correspondence": time.perf_counter() - t0}
+        self._body_frames = None
         self.solver = GarmentSolver(self.Vg, self.Fg, anchor_length=anchor_length)
         self.timings["factorisation"] = self.solver.factor_seconds
-        self.neighbours = _neighbour_operator(self.Fg, self.Vg.shape[0])
+        self.neighbours = self.solver.neighbours()
         self._features = {}
+
+    @property
+    def body_frames(self) -> FrameInverse:
+        """Frame inverses of the standard body (for the body transform), built once."""
+        if self._body_frames is None:
+            self._body_frames = FrameInverse(self.Vb, self.Fb)
+        return self._body_frames
 
     def features(self, model: DeformationModel) -> np.ndarray:
         """:func:`garment_features` with the model's regions and coverage threshold."""
@@ -351,7 +401,7 @@ class GarmentTransfer:
             return np.broadcast_to(np.eye(3), (t, 3, 3)), None
         if mode == "body":
             if body_Q is None:
-                body_Q = body_transforms(self.Vb, V_target_body, self.Fb).Q
+                body_Q = self.body_frames.transforms(V_target_body).Q
             return body_Q, None
         if model is None:
             raise BadParameterError(f"mode '{mode}' needs a deformation model")
@@ -386,8 +436,7 @@ class GarmentTransfer:
                 "the two bodies must share one topology"
             )
         t0 = time.perf_counter()
-        BQ = body_transforms(self.Vb, V_t, self.Fb).Q
-        D, beta = self.body_field(V_t, model=model, mode=mode, body_Q=BQ)
+        D, beta = self.body_field(V_t, model=model, mode=mode)
         T = D[self.garment_to_body]
         j = self.vertex_to_body
         anchors = self.Vg + (face_centroids(V_t, self.Fb) - self.cb)[j]
@@ -400,10 +449,9 @@ class GarmentTransfer:
         if clearance is not None:
             t1 = time.perf_counter()
             q = body if body is not None else SurfaceQuery(V_t, self.Fb, what="target body")
-            V, info = resolve_penetration(Vs, self.Fg, q, clearance=float(clearance),
-                                          neighbours=self.neighbours)
+            V, sd, info = resolve_penetration(Vs, self.Fg, q, clearance=float(clearance),
+                                              neighbours=self.neighbours)
             timings["collision"] = time.perf_counter() - t1
-            sd = q.signed_distance(V)
             stats.update(info)
             stats.update(inside_counts(sd))
             stats["min_signed_distance"] = float(sd.min())
