@@ -609,7 +609,7 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
         raise BadParameterError(f"min_count must be >= 1, got {min_count!r}")
     k = len(idx)
     t = ts.D.shape[1]
-    D = ts.D[idx]
+    D = ts.D[np.asarray(idx)]
     M = ts.valid[idx]
     count = M.sum(axis=0)
     fallback = count < int(min_count)
@@ -619,7 +619,10 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
         np.einsum("kt,ktc->tc", M.astype(np.float64), D) / np.maximum(count, 1)[:, None],
     )
     use = M & ~fallback[None, :]
-    L = np.where(use[:, :, None], D - mean[None], 0.0).reshape(k, t * 9)
+    L = D  # a copy of the subset (fancy indexing): centred in place
+    L -= mean[None]
+    L[~use] = 0.0
+    L = L.reshape(k, t * 9)
     G = L @ L.T
     lam, W = np.linalg.eigh(G)
     order = np.argsort(lam)[::-1]
