@@ -344,13 +344,37 @@ class GarmentTransfer:
         the new garment on the standard body.
     anchor_length : float
         see :class:`GarmentSolver`.
+    overlap : bool
+        factorise in a second thread while the correspondence is computed
+        (``timings`` then holds each stage's own duration; they overlap).
     """
 
     def __init__(self, V_standard_body, F_body, V_garment, F_garment, *,
-                 anchor_length: float = ANCHOR_LENGTH):
-        t0 = time.perf_counter()
+                 anchor_length: float = ANCHOR_LENGTH, overlap: bool = True):
         self.Vb, self.Fb = validate_mesh(V_standard_body, F_body, "standard body")
         self.Vg, self.Fg = validate_mesh(V_garment, F_garment, "garment")
+        if not (anchor_length > 0 and np.isfinite(anchor_length)):
+            raise BadParameterError(f"anchor_length must be > 0, got {anchor_length!r}")
+        self._body_frames = None
+        self._features = {}
+        if overlap:
+            # the factorisation (SuperLU releases the GIL) runs beside the
+            # correspondence's KD-tree queries; the results do not depend on it
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                fut = pool.submit(GarmentSolver, self.Vg, self.Fg, anchor_length=anchor_length)
+                t_corr = self._correspond()
+                self.solver = fut.result()
+        else:
+            t_corr = self._correspond()
+            self.solver = GarmentSolver(self.Vg, self.Fg, anchor_length=anchor_length)
+        self.timings = {"correspondence": t_corr, "factorisation": self.solver.factor_seconds}
+        self.neighbours = self.solver.neighbours()
+
+    def _correspond(self) -> float:
+        """Pass 2 for the garment's triangles and vertices; returns seconds."""
+        t0 = time.perf_counter()
         self.cb = face_centroids(self.Vb, self.Fb)
         self.tree = cKDTree(self.cb, leafsize=32, balanced_tree=False, compact_nodes=False)
         _, g2b = self.tree.query(face_centroids(self.Vg, self.Fg), k=1, workers=-1)
@@ -365,12 +389,7 @@ class GarmentTransfer:
         if lone.size:
             v2b[lone] = self.tree.query(self.Vg[lone], k=1)[1]
         self.vertex_to_body = v2b
-        self.timings = {"correspondence": time.perf_counter() - t0}
-        self._body_frames = None
-        self.solver = GarmentSolver(self.Vg, self.Fg, anchor_length=anchor_length)
-        self.timings["factorisation"] = self.solver.factor_seconds
-        self.neighbours = self.solver.neighbours()
-        self._features = {}
+        return time.perf_counter() - t0
 
     @property
     def body_frames(self) -> FrameInverse:
