@@ -34,13 +34,16 @@ RichSaveFile       value (path)                                   str
 =================  =============================================  =======================
 
 Lengths (RichAbsPerc) follow pymeshlab: the value is read as a percentage of
-``max - min``, and that percentage is applied to the bounding-box diagonal of
-the filter's reference layer, so a script saved on one mesh rescales on
-another exactly as pymeshlab's ``apply_filter_script`` does.  Our writer
-writes a percentage ``p`` as ``value=p min=0 max=100``; an absolute length
-with a known reference diagonal ``D`` as ``value=x min=0 max=D``; an absolute
-length without one carries the extra attribute ``absolute="true"`` (read by
-``gst`` only; MeshLab ignores unknown attributes).
+``max - min`` (MeshLab writes ``min=0 max=<bbox diagonal>``), and that
+percentage is applied to the bounding-box diagonal of the filter's reference
+layer, so a script saved on one mesh rescales on another exactly as
+pymeshlab's ``apply_filter_script`` does (and on the mesh it was saved on,
+it is the absolute value MeshLab shows).  Our writer writes a percentage
+``p`` as ``value=p min=0 max=100``, or, given the diagonal ``D`` of the mesh
+the script is meant for, as MeshLab does: ``value=p/100*D min=0 max=D``.  An
+absolute length without a diagonal carries the extra attribute
+``absolute="true"`` (read by ``gst``, which then does not rescale it;
+MeshLab and pymeshlab ignore unknown attributes).
 
 Every problem is a :class:`~gst_filters.errors.BadScriptError` whose message
 starts with ``FILE:LINE:`` and names the filter and the parameter.
@@ -109,7 +112,8 @@ class EnumValue:
 
 @dataclass(frozen=True)
 class AbsPerc:
-    """A RichAbsPerc: ``value`` within ``[min, max]`` (``absolute``: our extension)."""
+    """A RichAbsPerc: ``value`` and the slider range ``[min, max]``
+    (``absolute``: our extension, the value is a length, not rescaled)."""
 
     value: float
     min: float
@@ -229,8 +233,11 @@ def _parse_enum(a):
 def _range3(a, cls):
     v, lo, hi = _float(a, "value"), _float(a, "min"), _float(a, "max")
     if not hi > lo:
-        raise _Fail(f"{cls.__name__ if cls is DynamicFloat else 'RichAbsPerc'} needs max > min, got min={lo!r} max={hi!r}")
-    if not lo <= v <= hi:
+        raise _Fail(f"{'RichDynamicFloat' if cls is DynamicFloat else 'RichAbsPerc'} needs max > min, "
+                    f"got min={lo!r} max={hi!r}")
+    # RichAbsPerc: min/max are the slider's range; the value may lie beyond it
+    # (a percentage over 100); a RichDynamicFloat must lie within its range.
+    if cls is DynamicFloat and not lo <= v <= hi:
         raise _Fail(f"value={v!r} is outside [min, max] = [{lo!r}, {hi!r}]")
     return v, lo, hi
 
@@ -489,13 +496,17 @@ def param_to_mlx(p: Param, value: Any, diagonal: float | None = None) -> ScriptP
         idx = p.values.index(value) if isinstance(value, str) else int(value)
         return ScriptParam(p.mlx_name, "RichEnum", EnumValue(idx, tuple(p.values)), extra)
     if isinstance(p, PercentParam):
-        if isinstance(value, Percentage):
-            v = AbsPerc(float(value.value), 0.0, 100.0)
-        elif diagonal is not None and diagonal > 0:
-            v = AbsPerc(float(value.value), 0.0, float(diagonal))
+        x = float(value.value)
+        if diagonal is not None and diagonal > 0:
+            D = float(diagonal)
+            if isinstance(value, Percentage):
+                v = AbsPerc(x / 100.0 * D, 0.0, D)
+            else:
+                v = AbsPerc(x, 0.0, D)
+        elif isinstance(value, Percentage):
+            v = AbsPerc(x, 0.0, 100.0)
         else:
-            x = float(value.value)
-            v = AbsPerc(x, 0.0, max(100.0, x), absolute=True)
+            v = AbsPerc(x, 0.0, 100.0, absolute=True)
         return ScriptParam(p.mlx_name, "RichAbsPerc", v, extra)
     if isinstance(p, MeshParam):
         return ScriptParam(p.mlx_name, "RichMesh", int(value), extra)
@@ -510,13 +521,19 @@ def param_to_mlx(p: Param, value: Any, diagonal: float | None = None) -> ScriptP
     raise TypeError(f"no Rich form for parameter type {type(p).__name__}")
 
 
-def filter_to_mlx(desc: FilterDescriptor, values: dict | None = None) -> ScriptFilter:
+def filter_to_mlx(desc: FilterDescriptor, values: dict | None = None,
+                  diagonal: float | None = None) -> ScriptFilter:
     """Script form of our filter ``desc``: every parameter, defaults unless
-    ``values`` (python names) says otherwise."""
+    ``values`` (python names) says otherwise.
+
+    ``diagonal``: bounding-box diagonal of the mesh the script is meant for;
+    lengths are then written as MeshLab writes them (absolute value,
+    ``min=0 max=diagonal``), which MeshLab, pymeshlab and gst all read alike.
+    """
     from gst_filters.registry import validate_params
 
     vals = validate_params(desc, values or {})
-    return ScriptFilter(desc.display_name, [param_to_mlx(p, vals[p.name]) for p in desc.params])
+    return ScriptFilter(desc.display_name, [param_to_mlx(p, vals[p.name], diagonal) for p in desc.params])
 
 
 def _loc(script_path: str, f: ScriptFilter, prm: ScriptParam | None = None) -> str:

@@ -143,3 +143,24 @@ def test_pymeshlab_saved_script_replays_like_apply_filter_script(tmp_path):
     assert np.allclose(g.vertex_matrix(), e.vertex_matrix(), atol=1e-12)
     assert np.array_equal(g.face_matrix(), e.face_matrix())
     assert np.allclose(g.vertex_scalar_array(), e.vertex_scalar_array(), rtol=1e-12, atol=1e-12)
+
+
+@needs_meshlab
+def test_exported_script_replays_in_meshlab_like_gst_run(tmp_path):
+    """`gst script export` of built-ins whose parameters MeshLab 2020.09 has:
+    meshlabserver -s and gst run give the same mesh (MeshLab computes in float)."""
+    V, F = _wavy(10)
+    write_mesh(tmp_path / "in.ply", V, F)
+    s = tmp_path / "smooth.mlx"
+    r = CliRunner().invoke(main, ["script", "export", "apply_coord_laplacian_smoothing", "Taubin Smooth",
+                                  "-o", str(s), "--mesh", str(tmp_path / "in.ply")])
+    assert r.exit_code == 0, r.output
+    meshlabserver("-i", tmp_path / "in.ply", "-o", tmp_path / "ml.ply", "-s", s, cwd=tmp_path)
+    r = CliRunner().invoke(main, ["run", str(s), "-i", str(tmp_path / "in.ply"), "-o", str(tmp_path / "o"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    a = plyfile.PlyData.read(str(tmp_path / "ml.ply"))["vertex"]
+    b = plyfile.PlyData.read(str(tmp_path / "o" / "00_in.ply"))["vertex"]
+    A = np.column_stack([a["x"], a["y"], a["z"]]).astype(np.float64)
+    B = np.column_stack([b["x"], b["y"], b["z"]])
+    assert np.abs(B - V).max() > 1e-3  # the smoothing moved vertices
+    assert np.allclose(A, B, atol=1e-6)

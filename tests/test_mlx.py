@@ -155,8 +155,8 @@ def _one(param):
          "s.mlx:4: filter 'F': parameter 'E': RichEnum attribute 'enum_val1' is beyond enum_cardinality=1"),
         ('<Param name="A" type="RichAbsPerc" value="0.1"/>',
          "s.mlx:4: filter 'F': parameter 'A': missing attribute 'min'"),
-        ('<Param name="A" type="RichAbsPerc" value="5" min="0" max="2"/>',
-         "s.mlx:4: filter 'F': parameter 'A': value=5.0 is outside [min, max] = [0.0, 2.0]"),
+        ('<Param name="D" type="RichDynamicFloat" value="5" min="0" max="2"/>',
+         "s.mlx:4: filter 'F': parameter 'D': value=5.0 is outside [min, max] = [0.0, 2.0]"),
         ('<Param name="A" type="RichAbsPerc" value="0" min="1" max="1"/>',
          "s.mlx:4: filter 'F': parameter 'A': RichAbsPerc needs max > min, got min=1.0 max=1.0"),
         ('<Param name="B" type="RichBool" value="yes"/>',
@@ -184,7 +184,7 @@ def _one(param):
         ('<Param name="Q" type="RichInt" value="1"/><Param name="Q" type="RichInt" value="2"/>',
          "s.mlx:4: filter 'F': parameter 'Q': given twice"),
         ('<Param name="D" type="RichDynamicFloat" value="0.5" min="1" max="0"/>',
-         "s.mlx:4: filter 'F': parameter 'D': DynamicFloat needs max > min, got min=1.0 max=0.0"),
+         "s.mlx:4: filter 'F': parameter 'D': RichDynamicFloat needs max > min, got min=1.0 max=0.0"),
         ("<Other/>", "s.mlx:4: filter 'F': unexpected element <Other>"),
     ],
 )
@@ -279,11 +279,21 @@ def test_each_param_type_maps_to_its_rich_form(param, value, back):
 
 def test_absperc_reads_as_percentage_of_range():
     p = PercentParam("l", "L", Percentage(2.0), "d", reference="m")
-    sp = ScriptParam("L", "RichAbsPerc", AbsPerc(0.5, 0.0, 2.0), line=7)
-    got = mlx_to_params(_Desc(p), ScriptFilter("X", [sp]), "p.mlx")["l"]
-    assert got == Percentage(25.0)
-    sp = param_to_mlx(p, Absolute(0.2), diagonal=4.0)
-    assert sp.value == AbsPerc(0.2, 0.0, 4.0)
+
+    def back(v):
+        return mlx_to_params(_Desc(p), ScriptFilter("X", [ScriptParam("L", "RichAbsPerc", v, line=7)]), "p.mlx")["l"]
+
+    assert back(AbsPerc(0.5, 0.0, 2.0)) == Percentage(25.0)
+    assert back(AbsPerc(250.0, 0.0, 100.0)) == Percentage(250.0)  # beyond the slider: kept, not clamped
+    # with the diagonal of the mesh the script is for, lengths are written as MeshLab writes them
+    assert param_to_mlx(p, Absolute(0.2), diagonal=4.0).value == AbsPerc(0.2, 0.0, 4.0)
+    assert param_to_mlx(p, Percentage(5.0), diagonal=4.0).value == AbsPerc(0.2, 0.0, 4.0)
+    assert back(AbsPerc(0.2, 0.0, 4.0)) == Percentage(5.0)
+    # an absolute length without a mesh keeps its meaning through our extension attribute
+    sp = param_to_mlx(p, Absolute(0.2))
+    assert sp.value == AbsPerc(0.2, 0.0, 100.0, absolute=True)
+    assert 'absolute="true"' in script_text(FilterScript([ScriptFilter("X", [sp])]))
+    assert back(sp.value) == Absolute(0.2)
 
 
 def test_binding_errors_name_file_line_filter_parameter(tmp_path):
