@@ -161,8 +161,11 @@ def _report(jobs: list[Job], entries: dict[str, dict], dataset: str, script: str
 
 def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None,
               resume: bool = False, force: bool = False, dask_address: str | None = None,
-              progress: Callable[[int, int, dict], None] | None = None) -> dict:
+              progress: Callable[[int, int, dict | None], None] | None = None) -> dict:
     """Run every job; return {"report": dict, "failed": int, "skipped": int, "ran": int}.
+
+    ``progress(done, total, entry)`` is called once with ``done=0`` before
+    the first job, then after each job with its report entry.
 
     Raises GSTError before any job runs when the dataset or script is bad,
     or ``out`` exists (without ``resume`` or ``force``).
@@ -201,6 +204,8 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
     report_path = os.path.join(out, REPORT)
     _write_atomic(report_path, _report(jobs, entries, dataset, script))
     done = 0
+    if progress and todo:
+        progress(0, len(todo), None)
 
     def finish(e):
         nonlocal done

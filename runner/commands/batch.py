@@ -39,6 +39,8 @@ def batch_cmd(dataset, script, out, workers, resume, force, dask_address, quiet)
             state["bar"] = click.progressbar(length=total, label="batch", show_eta=True,
                                              show_pos=True, file=sys.stderr)
             state["bar"].__enter__()
+        if entry is None:
+            return
         state["bar"].update(1)
         if entry["status"] != "ok":
             click.echo(f"\njob {entry['id']} failed: {entry.get('error')}", err=True)

@@ -336,9 +336,9 @@ def build(jobs: int) -> dict:
                     p["mlx_name_candidates"] = camel
     for r in filters:
         pass
-    import pymeshlab as _pm
+    from importlib.metadata import version as _dist_version
 
-    version = getattr(_pm, "__version__", None) or "2025.7.post1"
+    version = _dist_version("pymeshlab")
     return {
         "format": "gst-pymeshlab-filters",
         "pymeshlab_version": version,
