@@ -141,11 +141,61 @@ def read_project(path) -> Project:
     return proj
 
 
-def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
-    from gst_filters.layers import record_vertex_attribute
+_PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}
+_NOT_ATTRIBUTES = {"x", "y", "z", "red", "green", "blue", "alpha", "nx", "ny", "nz"}
+
+
+def vertex_attributes(path: str) -> dict[str, np.ndarray]:
+    """Per-vertex scalar properties of a PLY file besides position, colour and
+    normal (``quality`` and named custom attributes).
+
+    Binary PLY whose first element is the vertex element (as pymeshlab and
+    MeshLab write them) is read straight with numpy, without parsing the
+    faces; anything else goes through :func:`gst_filters.meshio.read_vertex_attributes`
+    (plyfile, which reads the face lists in Python: 0.18 s for 20k faces).
+    """
     from gst_filters.meshio import read_vertex_attributes
 
-    attrs = read_vertex_attributes(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(65536)
+    except OSError as exc:
+        raise BadFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    end = head.find(b"end_header\n")
+    if not head.startswith(b"ply") or end < 0:
+        return read_vertex_attributes(path)
+    lines = head[:end].decode("ascii", "replace").splitlines()
+    fmt = next((ln.split()[1] for ln in lines if ln.startswith("format ")), "")
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    elements = [ln.split() for ln in lines if ln.startswith("element ")]
+    if order is None or not elements or elements[0][1] != "vertex":
+        return read_vertex_attributes(path)
+    n = int(elements[0][2])
+    fields = []
+    in_vertex = False
+    for ln in lines:
+        parts = ln.split()
+        if parts[:1] == ["element"]:
+            in_vertex = parts[1] == "vertex"
+        elif in_vertex and parts[:1] == ["property"]:
+            if parts[1] == "list" or parts[1] not in _PLY_TYPES:
+                return read_vertex_attributes(path)
+            fields.append((parts[2], order + _PLY_TYPES[parts[1]]))
+    data = np.fromfile(path, dtype=np.dtype(fields), count=n, offset=end + len(b"end_header\n"))
+    if data.shape[0] != n:
+        raise BadFileError(f"{path}: PLY ends before its {n} vertices")
+    return {name: np.asarray(data[name], dtype=np.float64) for name, _ in fields
+            if name not in _NOT_ATTRIBUTES}
+
+
+def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
+    from gst_filters.layers import record_vertex_attribute
+
+    attrs = vertex_attributes(path)
     m = ms.mesh(layer_id)
     n = m.vertex_number()
     for name, arr in attrs.items():

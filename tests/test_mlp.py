@@ -148,3 +148,23 @@ def test_project_document_errors(tmp_path):
         read_project(p)
     with pytest.raises(BadProjectError, match="cannot read project"):
         read_project(tmp_path / "none.mlp")
+
+
+def test_fast_vertex_attribute_reader_agrees_with_plyfile(tmp_path):
+    V, F = grid_mesh(6, 5)
+    write_mesh(tmp_path / "b.ply", V, F, quality=V[:, 0], colors=np.full((len(V), 4), 0.5),
+               attributes={"fold_curvature": V[:, 1], "heat": -V[:, 0]})
+    from runner.mlp import vertex_attributes
+
+    fast, ref = vertex_attributes(str(tmp_path / "b.ply")), read_vertex_attributes(tmp_path / "b.ply")
+    assert list(fast) == ["quality", "fold_curvature", "heat"] and list(ref) == list(fast)
+    assert all(np.array_equal(fast[k], ref[k]) for k in fast)
+    (tmp_path / "a.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+        "property float quality\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0 1.5\n1 0 0 2.5\n0 1 0 3.5\n3 0 1 2\n")
+    assert np.array_equal(vertex_attributes(str(tmp_path / "a.ply"))["quality"], [1.5, 2.5, 3.5])
+    data = (tmp_path / "b.ply").read_bytes()
+    (tmp_path / "t.ply").write_bytes(data[: data.index(b"end_header\n") + 11 + 50])
+    with pytest.raises(Exception, match="PLY ends before its 30 vertices"):
+        vertex_attributes(str(tmp_path / "t.ply"))
