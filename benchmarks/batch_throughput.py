@@ -66,6 +66,11 @@ def make(root, styles, bodies, n):
                    "styles": st}, f)
 
 
+def _median_job(out):
+    with open(os.path.join(out, "batch_timings.json")) as f:
+        return float(np.median(list(json.load(f)["jobs"].values())))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--styles", type=int, default=3)
@@ -88,7 +93,7 @@ def main():
             res = run_batch(os.path.join(td, "ds"), script, out, **kw)
             dt = time.perf_counter() - t0
             assert res["failed"] == 0
-            rows.append((label, dt))
+            rows.append((label, dt, _median_job(out)))
         if not a.no_dask:
             try:
                 from dask.distributed import LocalCluster
@@ -100,11 +105,12 @@ def main():
                     out = os.path.join(td, "dask")
                     t0 = time.perf_counter()
                     res = run_batch(os.path.join(td, "ds"), script, out, dask_address=cl.scheduler_address)
-                    rows.append((f"dask LocalCluster {cores} procs", time.perf_counter() - t0))
+                    rows.append((f"dask LocalCluster {cores} procs", time.perf_counter() - t0, _median_job(out)))
         print(f"{jobs} jobs, {a.grid * a.grid} vertices / {2 * (a.grid - 1) ** 2} triangles a mesh, 4 layers a job")
-        print(f"{'mode':<28} {'wall s':>8} {'jobs/s':>8} {'s/job':>8}")
-        for label, dt in rows:
-            print(f"{label:<28} {dt:8.2f} {jobs / dt:8.2f} {dt / jobs:8.3f}")
+        print(f"{'mode':<28} {'wall s':>8} {'jobs/s':>8} {'wall/job':>9} {'median job s':>13}")
+        for label, dt, med in rows:
+            print(f"{label:<28} {dt:8.2f} {jobs / dt:8.2f} {dt / jobs:9.3f} {med:13.3f}")
+        print("(wall includes starting the workers and their first pymeshlab plugin load)")
     finally:
         shutil.rmtree(td, ignore_errors=True)
 

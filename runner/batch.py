@@ -124,6 +124,24 @@ def _run_job(job: Job, script_path: str, out: str) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
+def _run_pool(jobs, job_fn, script, out, n, ctx, finish) -> list:
+    """Run ``jobs`` in a pool of ``n`` spawned workers; return the jobs lost
+    to a dead worker (BrokenProcessPool)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    lost = []
+    with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+        futs = {pool.submit(job_fn, j, script, out): j for j in jobs}
+        for fut in as_completed(futs):
+            try:
+                e = fut.result()
+            except BrokenProcessPool:
+                lost.append(futs[fut])
+                continue
+            finish(e)
+    return sorted(lost, key=lambda j: j.id)
+
+
 def _clean_leftovers(out: str, jobs: list[Job]) -> int:
     """Remove temporary folders and marker-less job folders; return how many."""
     n = 0
@@ -161,11 +179,14 @@ def _report(jobs: list[Job], entries: dict[str, dict], dataset: str, script: str
 
 def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None,
               resume: bool = False, force: bool = False, dask_address: str | None = None,
-              progress: Callable[[int, int, dict | None], None] | None = None) -> dict:
+              progress: Callable[[int, int, dict | None], None] | None = None,
+              job_fn: Callable[[Job, str, str], dict] = run_job) -> dict:
     """Run every job; return {"report": dict, "failed": int, "skipped": int, "ran": int}.
 
     ``progress(done, total, entry)`` is called once with ``done=0`` before
     the first job, then after each job with its report entry.
+    ``job_fn`` is what runs a job (default :func:`run_job`; a module-level
+    function, since it is sent to worker processes).
 
     Raises GSTError before any job runs when the dataset or script is bad,
     or ``out`` exists (without ``resume`` or ``force``).
@@ -225,10 +246,17 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
             ) from None
         client = Client(dask_address)
         try:
-            futs = [client.submit(run_job, j, script, out, pure=False, key=f"gst-job-{j.id}")
+            futs = [client.submit(job_fn, j, script, out, pure=False, key=f"gst-job-{j.id}")
                     for j in todo]
+            jobs_by_key = {f.key: j for f, j in zip(futs, todo)}
             for fut in dask_completed(futs):
-                finish(fut.result())
+                try:
+                    e = fut.result()
+                except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+                    j = jobs_by_key[fut.key]
+                    e = {"id": j.id, "style": j.style, "body": j.body, "status": "failed",
+                         "error": f"dask: {type(exc).__name__}: {exc}", "seconds": 0.0}
+                finish(e)
         finally:
             client.close()
     elif todo:
@@ -237,12 +265,18 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
 
         saved = {k: os.environ.get(k) for k in _PIN}
         os.environ.update({k: "1" for k in _PIN})  # spawned workers inherit this
+        ctx = multiprocessing.get_context("spawn")
         try:
-            with ProcessPoolExecutor(max_workers=min(n, len(todo)),
-                                     mp_context=multiprocessing.get_context("spawn")) as pool:
-                futs = [pool.submit(run_job, j, script, out) for j in todo]
-                for fut in as_completed(futs):
-                    finish(fut.result())
+            crashed = _run_pool(todo, job_fn, script, out, min(n, len(todo)), ctx, finish)
+            # a worker died (a pymeshlab filter can abort the interpreter): every job
+            # still pending in that pool failed with it; run those one per fresh
+            # worker, so the job that crashes is the only one recorded as failed
+            for j in crashed:
+                again = _run_pool([j], job_fn, script, out, 1, ctx, finish)
+                if again:
+                    finish({"id": j.id, "style": j.style, "body": j.body, "status": "failed",
+                            "error": "the worker process died while running this job "
+                                     "(a filter crashed the interpreter)", "seconds": 0.0})
         finally:
             for k, v in saved.items():
                 if v is None:

@@ -136,6 +136,29 @@ def test_failing_job_is_recorded_while_others_finish(dataset, tmp_path):
     assert not [p for p in os.listdir(out / "s1") if p.startswith(".")]
 
 
+def crash_on_s1_c(job, script, out):
+    """A job function whose worker dies on job s1/c (as when a filter aborts)."""
+    from runner.batch import run_job
+
+    if job.id == "s1/c":
+        os._exit(70)
+    return run_job(job, script, out)
+
+
+def test_worker_crash_fails_only_its_job(tmp_path):
+    root = str(tmp_path / "ds")
+    make_dataset(root, styles=(("s1", "abc"),))
+    script = tmp_path / "s.mlx"
+    script.write_text(SCRIPT)
+    res = run_batch(root, str(script), str(tmp_path / "out"), workers=2, job_fn=crash_on_s1_c)
+    jobs = {j["id"]: j for j in res["report"]["jobs"]}
+    assert res["failed"] == 1 and jobs["s1/c"]["status"] == "failed"
+    assert jobs["s1/c"]["error"] == (
+        "the worker process died while running this job (a filter crashed the interpreter)")
+    assert jobs["s1/b"]["status"] == "ok" and (tmp_path / "out" / "s1/b" / MARKER).is_file()
+    assert not (tmp_path / "out" / "s1" / "c").exists()
+
+
 def test_bad_dataset_and_script_fail_before_any_job(dataset, tmp_path):
     root, script = dataset
     r = CliRunner().invoke(main, ["batch", str(tmp_path / "none"), "--script", script, "-o", str(tmp_path / "o")])
