@@ -42,8 +42,10 @@ class BuiltinParam:
     rich_type: str | None
     python_type: str | None
     default: dict
+    """the Rich attributes measured on the generator's test mesh (value, enum values, ...)"""
     description: str
     python_default: str | None = None
+    """pymeshlab's listed default (``print_filter_parameter_list``, on its 1x1x1 cube)"""
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,8 @@ class BuiltinFilter:
             "source": self.source,
             "params": [
                 {"name": p.python_name, "mlx_name": p.mlx_name, "rich_type": p.rich_type,
-                 "python_type": p.python_type, "default": p.default, "description": p.description}
+                 "python_type": p.python_type, "default": p.python_default,
+                 "mlx_attributes": p.default, "description": p.description}
                 for p in self.params
             ],
         }

@@ -14,9 +14,11 @@ from gst_filters.registry import all_filters, get_filter_by_display_name
 
 def _describe_builtin(bf) -> str:
     lines = [f"{bf.python_name} ({bf.display_name})  [pymeshlab built-in, {bf.source}]", "",
-             "Parameters (MeshLab name : Rich type = default):"]
+             "Parameters: python name [MeshLab name] : Rich type = pymeshlab's default"]
     for p in bf.params:
-        d = p.default.get("value") if p.default else None
+        d = p.python_default
+        if d is None and p.default:
+            d = p.default.get("value")
         if p.rich_type == "RichEnum" and p.default:
             n = int(p.default.get("enum_cardinality", 0))
             vals = [p.default.get(f"enum_val{i}", "?") for i in range(n)]
