@@ -123,7 +123,10 @@ class AbsPerc:
     @property
     def percentage(self) -> float:
         """The value as a percentage of ``max - min`` (pymeshlab's reading)."""
-        return 100.0 * self.value / (self.max - self.min)
+        span = self.max - self.min
+        if span == 100.0:
+            return self.value  # exact (100 * v / 100 is not always v in floating point)
+        return 100.0 * self.value / span
 
 
 @dataclass(frozen=True)

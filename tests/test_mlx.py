@@ -260,6 +260,7 @@ class _Desc:
         (EnumParam("e", "E", "b", "d", values=("a", "b", "c")), "c", "c"),
         (PercentParam("l", "L", Percentage(2.0), "d", reference="m"), Percentage(2.5), Percentage(2.5)),
         (PercentParam("l", "L", Percentage(2.0), "d", reference="m"), 0.03, Absolute(0.03)),
+        (PercentParam("l", "L", Percentage(2.0), "d", reference="m"), Percentage(0.57), Percentage(0.57)),
         (MeshParam("m", "M", 0, "d"), 3, 3),
         (OpenFileParam("o", "O", "", "d"), "/abs/in.obj", "/abs/in.obj"),
         (SaveFileParam("o", "O", "", "d"), "/abs/out.ply", "/abs/out.ply"),
@@ -271,10 +272,7 @@ def test_each_param_type_maps_to_its_rich_form(param, value, back):
     sp = _fake(param, value)
     assert sp.rich_type == param.rich_type
     got = mlx_to_params(_Desc(param), ScriptFilter("X", [sp]), "p.mlx")[param.name]
-    if isinstance(back, Percentage):
-        assert isinstance(got, Percentage) and got.value == pytest.approx(back.value, rel=1e-12)
-    else:
-        assert got == back
+    assert got == back  # exactly: the meta-test round trip compares defaults with ==
 
 
 def test_absperc_reads_as_percentage_of_range():
@@ -400,3 +398,59 @@ def test_relative_file_paths_are_relative_to_the_script(tmp_path):
     sp = ScriptParam("O", "RichOpenFile", "sub/in.obj", line=3)
     got = mlx_to_params(_Desc(p), ScriptFilter("X", [sp]), "x.mlx", base_dir=str(tmp_path))
     assert got["o"] == os.path.join(str(tmp_path), "sub/in.obj")
+
+
+# ---------------------------------------------------------------- property test
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+_text = st.text(st.characters(blacklist_categories=("Cs", "Cc"), blacklist_characters="\ufffe\uffff")
+                | st.sampled_from("\t\n\r"), max_size=20)
+
+
+@st.composite
+def _param(draw, i):
+    t = draw(st.sampled_from(RICH_TYPES))
+    if t == "RichBool":
+        v = draw(st.booleans())
+    elif t in ("RichInt",):
+        v = draw(st.integers(-2**40, 2**40))
+    elif t == "RichMesh":
+        v = draw(st.integers(0, 2**20))
+    elif t == "RichFloat":
+        v = draw(_finite)
+    elif t in ("RichString", "RichOpenFile", "RichSaveFile"):
+        v = draw(_text)
+    elif t == "RichEnum":
+        vals = tuple(draw(st.lists(_text, min_size=1, max_size=5)))
+        v = EnumValue(draw(st.integers(0, len(vals) - 1)), vals)
+    elif t in ("RichAbsPerc", "RichDynamicFloat"):
+        lo = draw(st.floats(-1e6, 1e6))
+        hi = lo + draw(st.floats(1e-3, 1e6))
+        x = draw(st.floats(lo, hi))
+        v = AbsPerc(x, lo, hi, draw(st.booleans())) if t == "RichAbsPerc" else DynamicFloat(x, lo, hi)
+    elif t == "RichColor":
+        v = tuple(draw(st.lists(st.integers(0, 255), min_size=4, max_size=4)))
+    elif t == "RichMatrix44f":
+        v = tuple(draw(st.lists(_finite, min_size=16, max_size=16)))
+    else:
+        v = tuple(draw(st.lists(_finite, min_size=3, max_size=3)))
+    return ScriptParam(f"P{i}", t, v, {"description": draw(_text)})
+
+
+@st.composite
+def _scripts(draw):
+    filters = []
+    for k in range(draw(st.integers(0, 3))):
+        n = draw(st.integers(0, 4))
+        filters.append(ScriptFilter(draw(_text.filter(lambda s: s.strip())), [draw(_param(i)) for i in range(n)]))
+    return FilterScript(filters, "h.mlx")
+
+
+@settings(max_examples=150, deadline=None)
+@given(_scripts())
+def test_any_script_round_trips_through_text(script):
+    back = parse_script(script_text(script), "h.mlx")
+    assert [(f.name, [(p.name, p.rich_type, p.value, p.extra) for p in f.params]) for f in back.filters] == [
+        (f.name, [(p.name, p.rich_type, p.value, p.extra) for p in f.params]) for f in script.filters]
