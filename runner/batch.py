@@ -42,7 +42,7 @@ from typing import Callable
 
 from gst_filters.errors import BadFileError, GSTError
 
-from .manifest import Job, batch_jobs, read_manifest
+from .manifest import Job, read_jobs
 
 __all__ = ["MARKER", "REPORT", "TIMINGS", "run_batch", "run_job"]
 
@@ -193,8 +193,7 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
     """
     from .engine import bind_script, dump_json
 
-    man = read_manifest(dataset)
-    jobs = batch_jobs(man)
+    jobs = read_jobs(dataset)
     bind_script(script)  # a bad script fails here, before any job
     script = os.path.abspath(script)
     out = os.path.abspath(out)

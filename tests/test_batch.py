@@ -16,7 +16,7 @@ from gst_filters.errors import BadDatasetError
 from gst_filters.meshio import read_vertex_attributes, write_mesh
 from runner.batch import MARKER, run_batch
 from runner.cli import main
-from runner.manifest import batch_jobs, read_manifest
+from runner.manifest import read_jobs
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -83,7 +83,7 @@ def dataset(tmp_path):
 
 def test_jobs_and_layer_order(dataset):
     root, _ = dataset
-    jobs = batch_jobs(read_manifest(root))
+    jobs = read_jobs(root)
     assert [j.id for j in jobs] == ["s1/b", "s1/c", "s2/b", "s2/c"]
     assert [lab for lab, _ in jobs[0].layers] == [
         "standard_body_a", "target_body_b", "standard_garment_s1", "target_garment_s1_b"]
@@ -118,22 +118,27 @@ def test_batch_outputs(dataset, tmp_path):
 
 
 def test_failing_job_is_recorded_while_others_finish(dataset, tmp_path):
-    root, script = dataset
-    bad = os.path.join(root, "garments", "s1", "c.ply")
-    data = open(bad, "rb").read()
-    with open(bad, "wb") as f:  # header intact (the manifest check passes), data truncated
-        f.write(data[: data.index(b"end_header\n") + 11 + 40])
+    root, _ = dataset
+    script = tmp_path / "diff.mlx"  # needs layer 3, the re-draped garment, which job s2/c lacks
+    script.write_text(SCRIPT.replace("</FilterScript>", """ <filter name="Garment Style Transfer: Fold Curvature Difference">
+  <Param type="RichMesh" value="2" name="MeshA"/><Param type="RichMesh" value="3" name="MeshB"/>
+ </filter>
+</FilterScript>"""))
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["batch", root, "--script", script, "-o", str(out), "-j", "2", "--quiet"])
+    r = CliRunner().invoke(main, ["batch", root, "--script", str(script), "-o", str(out), "-j", "2", "--quiet"])
     assert r.exit_code == 1
     assert r.output.strip().endswith(f"error: 1 of 4 job(s) failed; see {out / 'batch_report.json'}")
     report = json.loads((out / "batch_report.json").read_text())
     assert report["counts"] == {"failed": 1, "ok": 3}
     (failed,) = [j for j in report["jobs"] if j["status"] == "failed"]
-    assert failed["id"] == "s1/c" and failed["error"].startswith(f"{bad}: cannot read mesh")
-    assert not (out / "s1" / "c").exists()
-    assert all((out / j / MARKER).is_file() for j in ("s1/b", "s2/b", "s2/c"))
-    assert not [p for p in os.listdir(out / "s1") if p.startswith(".")]
+    assert failed["id"] == "s2/c"
+    assert failed["error"] == (
+        "diff.mlx:12: filter 'Garment Style Transfer: Fold Curvature Difference': filter "
+        "'compute_scalar_by_fold_curvature_difference': parameter 'mesh_b' = 3 is not a layer; "
+        "the MeshSet has 3 layer(s), ids 0..2")
+    assert not (out / "s2" / "c").exists()
+    assert all((out / j / MARKER).is_file() for j in ("s1/b", "s1/c", "s2/b"))
+    assert not [p for p in os.listdir(out / "s2") if p.startswith(".")]
 
 
 def crash_on_s1_c(job, script, out):
@@ -162,7 +167,7 @@ def test_worker_crash_fails_only_its_job(tmp_path):
 def test_bad_dataset_and_script_fail_before_any_job(dataset, tmp_path):
     root, script = dataset
     r = CliRunner().invoke(main, ["batch", str(tmp_path / "none"), "--script", script, "-o", str(tmp_path / "o")])
-    assert r.exit_code == 2 and r.output.strip() == f"error: {tmp_path / 'none'}: no such dataset folder"
+    assert r.exit_code == 2 and r.output.strip() == f"error: {tmp_path / 'none'}: dataset folder does not exist"
     bad = tmp_path / "bad.mlx"
     bad.write_text('<FilterScript>\n<filter name="No Such Filter"/></FilterScript>')
     r = CliRunner().invoke(main, ["batch", root, "--script", str(bad), "-o", str(tmp_path / "o")])
@@ -172,7 +177,7 @@ def test_bad_dataset_and_script_fail_before_any_job(dataset, tmp_path):
     del m["styles"]["s2"]["garments"]["a"]
     json.dump(m, open(os.path.join(root, "manifest.json"), "w"))
     with pytest.raises(BadDatasetError, match="style 's2' has no garment on the standard body 'a'"):
-        read_manifest(root)
+        read_jobs(root)
 
 
 def test_dask_cluster_equals_local_run(dataset, tmp_path):
