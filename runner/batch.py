@@ -103,8 +103,9 @@ def _run_job(job: Job, script_path: str, out: str) -> dict:
         steps = bind_script(script_path)
         ms = pymeshlab.MeshSet()
         load_meshes(ms, [p for _, p in job.layers], labels=[lab for lab, _ in job.layers])
-        results, times = run_steps(ms, steps, os.path.basename(script_path))
         tmp = temp_dir_beside(final)
+        results, times = run_steps(ms, steps, os.path.basename(script_path), save_dir=tmp,
+                                   script_dir=os.path.dirname(os.path.abspath(script_path)))
         write_outputs(tmp, ms, steps, results, times, script_name=os.path.basename(script_path),
                       inputs=[os.path.relpath(p, job.root).replace(os.sep, "/") for _, p in job.layers])
         publish_dir(tmp, final, force=True)

@@ -52,6 +52,8 @@ class Step:
     line: int
     stated: dict[str, Any] = field(default_factory=dict)
     total: int = 0
+    files: dict[str, str] = field(default_factory=dict)
+    """python name -> "open" or "save" for file parameters"""
 
 
 def bind_script(script: FilterScript | str) -> list[Step]:
@@ -60,19 +62,25 @@ def bind_script(script: FilterScript | str) -> list[Step]:
 
     if not isinstance(script, FilterScript):
         script = read_script(script)
-    base = os.path.dirname(os.path.abspath(script.path)) if os.path.exists(script.path) else None
+    from gst_filters.registry import OpenFileParam, SaveFileParam
+
     steps = []
     for i, sf in enumerate(script.filters):
         desc = get_filter_by_display_name(sf.name)
         if desc is not None:
-            params = mlx_to_params(desc, sf, script.path, base_dir=base)
-            steps.append(Step(i, sf.name, desc.name, "gst", params, sf.line))
+            params = mlx_to_params(desc, sf, script.path)
+            files = {p.name: ("save" if isinstance(p, SaveFileParam) else "open")
+                     for p in desc.params if isinstance(p, OpenFileParam) and p.name in params}
+            steps.append(Step(i, sf.name, desc.name, "gst", params, sf.line, files=files))
             continue
         bf = find_builtin(sf.name)
         if bf is None:
             raise unknown_filter_error(f"{script.path}:{sf.line}", sf.name)
-        params = builtin_params(bf, sf, script.path, base_dir=base)
-        steps.append(Step(i, sf.name, bf.python_name, "pymeshlab", params, sf.line))
+        params = builtin_params(bf, sf, script.path)
+        by_mlx = {p.mlx_name: p.python_name for p in bf.params}
+        files = {by_mlx[q.name]: ("save" if q.rich_type == "RichSaveFile" else "open")
+                 for q in sf.params if q.rich_type in ("RichOpenFile", "RichSaveFile")}
+        steps.append(Step(i, sf.name, bf.python_name, "pymeshlab", params, sf.line, files=files))
     for s in steps:
         s.stated = {k: jsonable(v) for k, v in s.params.items()}
         s.total = len(steps)
@@ -117,27 +125,59 @@ def dump_json(obj: Any) -> str:
     return json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
+def _file_params(steps: list[Step], script_dir: str, save_dir: str) -> list[dict]:
+    """Each step's parameters with relative file paths resolved.
+
+    A relative save path is taken inside ``save_dir`` (the run's output
+    folder, so the file is part of the atomic output); a relative open path
+    names the file an earlier step of this run saved under that name, or
+    else a file relative to ``script_dir`` (the script's folder).
+    """
+    saved: dict[str, str] = {}
+    out = []
+    for s in steps:
+        params = dict(s.params)
+        for name, kind in s.files.items():
+            v = params.get(name)
+            if not isinstance(v, str) or not v or os.path.isabs(v):
+                continue
+            key = os.path.normpath(v)
+            if kind == "save":
+                params[name] = saved[key] = os.path.join(save_dir, key)
+            else:
+                params[name] = saved.get(key) or os.path.join(script_dir, key)
+        out.append(params)
+    return out
+
+
 def run_steps(ms, steps: list[Step], script_path: str,
-              on_step: Callable[[Step, str, float], None] | None = None) -> tuple[list[dict], list[float]]:
+              on_step: Callable[[Step, str, float], None] | None = None,
+              *, save_dir: str | None = None,
+              script_dir: str | None = None) -> tuple[list[dict], list[float]]:
     """Apply ``steps`` to ``ms`` in order; return (results, seconds per step).
 
     ``on_step(step, phase, seconds)`` is called with phase "start" and "done".
+    ``script_path`` names the script in messages; relative file paths: see
+    :func:`_file_params` (``script_dir`` defaults to the folder of
+    ``script_path``, ``save_dir`` to ``script_dir``).
     """
     import pymeshlab
 
     import gst_filters
 
+    script_dir = script_dir or os.path.dirname(os.path.abspath(script_path))
+    resolved = _file_params(steps, script_dir, save_dir or script_dir)
     results, times = [], []
-    for s in steps:
+    for s, params in zip(steps, resolved):
         if on_step:
             on_step(s, "start", 0.0)
         t0 = time.perf_counter()
         where = f"{script_path}:{s.line}: filter '{s.display_name}'"
         try:
             if s.kind == "gst":
-                out = gst_filters.apply_filter(ms, s.python_name, **s.params)
+                out = gst_filters.apply_filter(ms, s.python_name, **params)
             else:
-                out = ms.apply_filter(s.python_name, **s.params)
+                out = ms.apply_filter(s.python_name, **params)
         except pymeshlab.PyMeshLabException as exc:
             msg = " ".join(str(exc).split())
             raise BadMeshError(f"{where} (pymeshlab {s.python_name}) failed: {msg}") from None
@@ -232,7 +272,7 @@ def write_outputs(folder: str, ms, steps: list[Step], results: list[dict], times
         "inputs": inputs,
         "filters": [
             {"index": s.index, "display_name": s.display_name, "name": s.python_name,
-             "kind": s.kind, "params": s.stated, "result": r}
+             "kind": s.kind, "params": s.stated, "result": _relative_paths(r, folder)}
             for s, r in zip(steps, results)
         ],
         "layers": layers,
@@ -246,6 +286,20 @@ def write_outputs(folder: str, ms, steps: list[Step], results: list[dict], times
     timing.update(extra_timings or {})
     _write_text(os.path.join(folder, "timings.json"), dump_json(timing))
     return doc
+
+
+def _relative_paths(v: Any, folder: str) -> Any:
+    """Filter results with paths inside the (temporary) output folder made
+    relative to it, so results.json does not depend on where it was built."""
+    if isinstance(v, dict):
+        return {k: _relative_paths(x, folder) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_relative_paths(x, folder) for x in v]
+    if isinstance(v, str) and os.path.isabs(v):
+        rel = os.path.relpath(v, folder)
+        if not rel.startswith(".."):
+            return rel.replace(os.sep, "/")
+    return v
 
 
 def _write_text(path: str, text: str) -> None:

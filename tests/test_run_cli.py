@@ -223,3 +223,40 @@ def test_script_export_then_run(inputs, tmp_path):
         "error: unknown filter 'nope': neither one of ours nor a supported pymeshlab built-in (see `gst filters`)\n")
     r = invoke("script", "export", names[0], "-o", s)
     assert r.exit_code == 2 and r.output == f"error: {s}: exists; refusing to overwrite (use --force)\n"
+
+
+def test_saved_files_go_into_the_output_folder_and_feed_later_filters(tmp_path):
+    """Learn a model (RichSaveFile 'model.npz'), then apply it (RichOpenFile
+    'model.npz'): the file is written inside OUTDIR and read back from there."""
+    from test_batch import make_dataset
+
+    make_dataset(str(tmp_path / "ds"), bodies="ab", styles=(("s1", "ab"),))
+    s = tmp_path / "learn.mlx"
+    assert invoke("script", "export", "compute_deformation_model", "apply_garment_style_transfer",
+                  "-o", s).exit_code == 0
+    s.write_text(s.read_text().replace('name="ModelFile" type="RichSaveFile" value=""',
+                                       'name="ModelFile" type="RichSaveFile" value="model.npz"')
+                 .replace('name="ModelFile" type="RichOpenFile" value=""',
+                          'name="ModelFile" type="RichOpenFile" value="model.npz"'))
+    d = tmp_path / "ds"
+    ins = [d / "bodies/a.ply", d / "bodies/b.ply", d / "garments/s1/a.ply", d / "garments/s1/b.ply"]
+    out = tmp_path / "out"
+    r = invoke("run", s, *[x for p in ins for x in ("-i", p)], "-o", out, "--quiet")
+    assert r.exit_code == 0, r.output
+    assert (out / "model.npz").is_file() and not (tmp_path / "model.npz").exists()
+    res = json.loads((out / "results.json").read_text())
+    assert [f["params"]["model_file"] for f in res["filters"]] == ["model.npz", "model.npz"]
+    assert res["layers"][-1]["label"].endswith("_transferred")
+    assert str(tmp_path) not in (out / "results.json").read_text()
+
+
+def test_file_parameter_resolution():
+    from runner.engine import Step, _file_params
+
+    steps = [Step(0, "A", "a", "gst", {"out": "m.npz", "inp": "data/x.obj"}, 3,
+                  files={"out": "save", "inp": "open"}),
+             Step(1, "B", "b", "gst", {"inp": "./m.npz", "other": "/abs/y"}, 4,
+                  files={"inp": "open", "other": "open"})]
+    first, second = _file_params(steps, "/scripts", "/out/tmp")
+    assert first == {"out": "/out/tmp/m.npz", "inp": "/scripts/data/x.obj"}
+    assert second == {"inp": "/out/tmp/m.npz", "other": "/abs/y"}

@@ -39,9 +39,10 @@ def run_script_to_folder(script_path: str, outdir: str, *, project_path: str | N
         load_meshes(ms, meshes)
         inputs = [os.path.basename(m) for m in meshes]
     load_s = time.perf_counter() - t0
-    results, times = run_steps(ms, steps, script_path, on_step)
     tmp = temp_dir_beside(outdir)
     try:
+        # files the script saves under relative names go into the output folder
+        results, times = run_steps(ms, steps, script_path, on_step, save_dir=tmp)
         doc = write_outputs(tmp, ms, steps, results, times, project=project,
                             script_name=os.path.basename(script_path), inputs=inputs,
                             extra_timings={"load_seconds": round(load_s, 6),
