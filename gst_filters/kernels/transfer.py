@@ -331,7 +331,10 @@ class GarmentTransfer:
 
     def features(self, model: DeformationModel) -> np.ndarray:
         """:func:`garment_features` with the model's regions and coverage threshold."""
-        key = id(model)
+        # keyed by what the features depend on (not id(model): ids of freed
+        # models are reused, and models differ in regions and threshold)
+        key = (np.asarray(model.region_edges, dtype=np.float64).tobytes(),
+               float(model.params["max_distance"]))
         if key not in self._features:
             body = BodyPair.from_arrays(self.Vb, self.Vb, self.Fb,
                                         region_edges=model.region_edges.astype(np.float64))

@@ -1,0 +1,854 @@
+"""Leave-one-out evaluation of the garment style transfer (issue 5; METHOD.md
+"Evaluation"): the seed paper's Table 1 on a dataset folder, beside
+baselines and fit metrics.
+
+For every target body (pear and apple by default) and every style that has
+a garment on it, the style is held out: a model is fitted on the other
+styles, the held-out standard garment ``A`` is transferred to the target
+body, and the result ``X`` is compared with the held-out style's own drape
+on the target body ``B`` (the "re-draped" garment) and with ``A``.
+
+Rows ("methods")
+----------------
+* every *variant* of the method (:class:`Variant`): what is applied to the
+  new garment (``mean``: the model's mean, beta = 0; ``predicted``: mean +
+  components with beta predicted from the garment's looseness by ridge
+  regression), the correspondence (``pass1`` as in the paper, or
+  ``averaged``), with or without the coverage mask (``mask``:
+  ``max_distance``; ``nomask``: every body triangle valid, as the paper
+  does), and for ``predicted`` the number of components (a count ``x=N``
+  or an explained-variance fraction ``var=F``);
+* ``method``: the variant chosen on the selection body (pear) by
+  :func:`selection_score`, reported under this name on every body, so that
+  the default is not picked on the numbers it is judged by (apple);
+* baselines: ``pushed_out`` (the untouched standard garment pushed out of
+  the target body), ``mean_only`` (the mean deformation alone with the
+  paper's correspondence and the mask: the variant ``mean/pass1/mask``),
+  ``body_transform`` (the body's own per-triangle transform, Eq. 4 on the
+  standard -> target body pair, carried to the garment through the
+  correspondence), ``noise_floor`` (only where the dataset has a perturbed
+  drape: the same style re-draped on the standard body from a perturbed
+  start, compared with the standard drape ``A``; ``docs/dataset.md``,
+  ``perturbed``), and ``redraped`` (``B`` itself: its r_AB against ``A`` is
+  the paper's second column).
+
+Metrics per (target, style, row)
+--------------------------------
+``r_ab`` = r_AB(X, A) (Eq. 16; the paper's "ours"), ``r_ab_redraped`` =
+r_AB(B, A) (the paper's "re-draped"), ``r_ab_vs_redraped`` = r_AB(X, B);
+``inside_0mm`` .. ``inside_5mm`` (vertices of X deeper inside the target
+body); ``vertex_mean/p95`` (|x_i - b_i|, same indices) and
+``surface_mean/p95`` (every vertex of X to the surface of B), in mm.
+Times (transfer vs re-drape) are kept apart (:attr:`Evaluation.times`),
+so the results are the same bytes on every run.
+
+Cost
+----
+The per-style work of learning (Eq. 4 on every garment pair, the
+correspondence) is done once per (target, correspondence, mask) in
+:func:`~gst_filters.kernels.deformation_model.build_training_set`; every
+leave-one-out model is then :func:`fit_model` with ``exclude`` on that one
+training set: the masked mean and the (k-1) x (k-1) Gram matrix of the
+remaining styles, O(k^2 * 9 t_m) per fold, no correspondence or transform
+is recomputed.  (With per-entry masked means the fold's centred Gram matrix
+is not a sub-block of one k x k Gram matrix: excluding a style moves the
+mean at every entry it covers, so it is recomputed from the stored ``D``.)
+Each held-out garment is factorised once (:class:`GarmentTransfer`) and
+serves every target body and row.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import BadDatasetError, BadParameterError
+
+__all__ = [
+    "PAPER_TABLE1",
+    "Variant",
+    "DEFAULT_VARIANTS",
+    "QUICK_VARIANTS",
+    "BASELINES",
+    "DELTA_R_BINS",
+    "SIGNED_DISTANCE_BINS_MM",
+    "Evaluation",
+    "parse_variant",
+    "paper_garment",
+    "selection_score",
+    "evaluate_dataset",
+]
+
+#: the seed paper's Table 1 (standard body -> apple body)
+PAPER_TABLE1 = (
+    {"garment": "mid-sleeve dress", "key": "dress", "vertices": 18352, "faces": 36475,
+     "body_faces": 37744, "r_ab": 0.0440, "r_ab_redraped": 0.0700},
+    {"garment": "short-sleeve T-shirt", "key": "tshirt", "vertices": 11413, "faces": 22866,
+     "body_faces": 37744, "r_ab": 0.0974, "r_ab_redraped": 0.2619},
+    {"garment": "short-sleeve gown", "key": "gown", "vertices": 78169, "faces": 156054,
+     "body_faces": 37744, "r_ab": 0.0606, "r_ab_redraped": 0.2107},
+)
+
+#: rows that are not variants of the method
+BASELINES = ("pushed_out", "mean_only", "body_transform", "noise_floor", "redraped")
+
+#: histogram bins of the per-vertex |delta r| (Eq. 16 before the mean)
+DELTA_R_BINS = tuple(float(x) for x in np.round(np.linspace(0.0, 1.0, 41), 6)) + (2.0,)
+#: histogram bins (mm) of the signed distance to the target body
+SIGNED_DISTANCE_BINS_MM = (-1e9,) + tuple(float(x) for x in np.arange(-10.0, 30.5, 1.0)) + (1e9,)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One variant of the method (module notes)."""
+
+    mode: str = "mean"
+    correspondence: str = "pass1"
+    mask: bool = True
+    components: int | None = None
+    variance: float | None = None
+
+    @property
+    def name(self) -> str:
+        parts = [self.mode, self.correspondence, "mask" if self.mask else "nomask"]
+        if self.mode == "predicted":
+            parts.append(f"x={self.components}" if self.components is not None
+                         else f"var={self.variance:g}")
+        return "/".join(parts)
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
+                "mask": self.mask, "components": self.components, "variance": self.variance}
+
+
+def parse_variant(text: str) -> Variant:
+    """``"predicted/pass1/mask/var=0.95"`` -> :class:`Variant` (the inverse of
+    :attr:`Variant.name`).
+
+    Raises
+    ------
+    BadParameterError
+        the text is not of that form.
+    """
+    parts = [p.strip() for p in str(text).split("/")]
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F] with MODE mean or "
+             "predicted, CORRESPONDENCE pass1 or averaged, MASK mask or nomask "
+             f"(e.g. mean/pass1/mask, predicted/averaged/nomask/x=3); got '{text}'")
+    if len(parts) < 3 or parts[0] not in ("mean", "predicted") or \
+            parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
+        raise BadParameterError(usage)
+    mode, corr, mask = parts[0], parts[1], parts[2] == "mask"
+    if mode == "mean":
+        if len(parts) != 3:
+            raise BadParameterError(usage)
+        return Variant(mode, corr, mask)
+    if len(parts) != 4:
+        raise BadParameterError(usage)
+    key, _, val = parts[3].partition("=")
+    try:
+        if key == "x" and int(val) >= 1:
+            return Variant(mode, corr, mask, components=int(val))
+        if key == "var" and 0.0 < float(val) <= 1.0:
+            return Variant(mode, corr, mask, variance=float(val))
+    except ValueError:
+        pass
+    raise BadParameterError(usage)
+
+
+def _grid(comp_options):
+    out = []
+    for corr in ("pass1", "averaged"):
+        for mask in (True, False):
+            out.append(Variant("mean", corr, mask))
+            for c in comp_options:
+                if isinstance(c, int):
+                    out.append(Variant("predicted", corr, mask, components=c))
+                else:
+                    out.append(Variant("predicted", corr, mask, variance=c))
+    return tuple(out)
+
+
+#: the measured grid (issue 5, section 2)
+DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95))
+#: a smaller grid (tests, quick looks)
+QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
+                  Variant("predicted", "pass1", True, variance=0.95),
+                  Variant("mean", "averaged", True))
+
+_MEAN_ONLY = Variant("mean", "pass1", True)
+
+
+def paper_garment(style_type) -> dict | None:
+    """The row of :data:`PAPER_TABLE1` a dataset style type stands for
+    (``tshirt`` / ``t_shirt``..., ``dress`` with ``sleeve``, ``gown``), or None."""
+    t = str(style_type or "").lower().replace("-", "_")
+    if "gown" in t:
+        key = "gown"
+    elif "tshirt" in t or "t_shirt" in t:
+        key = "tshirt"
+    elif "dress" in t and "sleeve" in t:
+        key = "dress"
+    else:
+        return None
+    return next(dict(p) for p in PAPER_TABLE1 if p["key"] == key)
+
+
+def selection_score(rows: list[dict], baseline_rows: dict) -> float:
+    """Score of one row over the held-out garments of the selection body
+    (lower is better): the mean over garments of
+
+        surface_mean(X) / surface_mean(pushed_out)  +  r_AB(X, A) / r_AB(B, A)
+
+    the sum of the two ratios the issue's floors bound by 0.5 each (fit:
+    point-to-surface distance to the re-draped garment against the
+    untouched-and-pushed-out garment; style: against re-draping).  A
+    garment whose reference ratio has a zero denominator adds only the
+    other term.  ``baseline_rows`` maps style -> its ``pushed_out`` row.
+    """
+    terms = []
+    for r in rows:
+        b = baseline_rows[r["style"]]
+        t = 0.0
+        if b["surface_mean"] > 0:
+            t += r["surface_mean"] / b["surface_mean"]
+        if r["r_ab_redraped"] > 0:
+            t += r["r_ab"] / r["r_ab_redraped"]
+        terms.append(t)
+    return float(np.mean(terms)) if terms else float("inf")
+
+
+@dataclass
+class Evaluation:
+    """Result of :func:`evaluate_dataset`.
+
+    Attributes
+    ----------
+    results : dict
+        deterministic, JSON-serialisable (see :func:`evaluate_dataset`).
+    times : dict
+        seconds (wall clock; not deterministic).
+    meshes : dict (target, style) -> dict row -> (n, 3) float32
+        the result of the ``method`` row and the baselines ``pushed_out``,
+        ``mean_only`` and ``body_transform`` (for renders and files).
+    fold_curvature : dict (target, style) -> dict row -> (n,) float32
+        r (Eq. 15) of those meshes, and of ``standard`` and ``redraped``.
+    dataset : Dataset
+        the dataset evaluated (bodies, garments).
+    """
+
+    results: dict
+    times: dict
+    meshes: dict
+    fold_curvature: dict
+    dataset: object = None
+
+
+def _r(x: float, nd: int = 6) -> float:
+    return float(round(float(x), nd))
+
+
+def _hist(x, bins) -> list[int]:
+    return [int(c) for c in np.histogram(np.clip(x, bins[0], bins[-1]), bins=bins)[0]]
+
+
+def _drape_seconds(entry: dict, body: str):
+    """Re-drape time of a style on a body from the manifest (``drape`` or
+    ``build_times``), or None."""
+    d = entry.get("drape")
+    if isinstance(d, dict) and isinstance(d.get(body), dict):
+        s = d[body].get("seconds")
+        if isinstance(s, (int, float)) and math.isfinite(s):
+            return float(s)
+    bt = entry.get("build_times")
+    if isinstance(bt, dict):
+        s = bt.get(body)
+        if isinstance(s, dict):
+            s = s.get("seconds")
+        if isinstance(s, (int, float)) and math.isfinite(s):
+            return float(s)
+    return None
+
+
+def _perturbed(ds, style: str):
+    """The perturbed standard drape of ``style`` (``docs/dataset.md``), or None."""
+    from .dataset import _load, _rel_file
+
+    entry = ds.manifest["styles"][style]
+    p = entry.get("perturbed")
+    if p is None:
+        return None
+    mpath = os.path.join(ds.root, "manifest.json")
+    if not isinstance(p, dict) or ds.standard_body not in p:
+        raise BadDatasetError(
+            f"{mpath}: style '{style}': 'perturbed' must be an object naming a file for the "
+            f"standard body '{ds.standard_body}'"
+        )
+    path = _rel_file(ds.root, mpath, p[ds.standard_body], f"style '{style}' perturbed drape")
+    V, F = _load(path)
+    F0 = ds.garments[style][ds.standard_body][1]
+    if V.shape[0] != ds.garments[style][ds.standard_body][0].shape[0] or not np.array_equal(F, F0):
+        raise BadDatasetError(
+            f"{path}: the perturbed drape of style '{style}' must have the style's topology "
+            f"({ds.garments[style][ds.standard_body][0].shape[0]} vertices, {F0.shape[0]} faces), "
+            f"it has {V.shape[0]} vertices and {F.shape[0]} faces"
+        )
+    return V
+
+
+class _Reference:
+    """What every row of one (target, style) is compared with."""
+
+    def __init__(self, VA, VB, F, body_query):
+        from .kernels.curvature import fold_curvature
+        from .kernels.fit_metrics import SurfaceQuery
+
+        self.VA, self.VB, self.F = VA, VB, F
+        self.rA = fold_curvature(VA, F)
+        self.rB = fold_curvature(VB, F)
+        self.body = body_query
+        self.ref = SurfaceQuery(VB, F, what="re-draped garment")
+        self.r_ab_redraped = float(np.abs(self.rB - self.rA).mean())
+
+    def metrics(self, V, *, r=None, sd=None, VR=None, ref_query=None, rR=None) -> tuple[dict, dict]:
+        """Scalar metrics and histograms of result V (against B, or against
+        ``VR``/``ref_query``/``rR`` for the noise floor)."""
+        from .kernels.curvature import fold_curvature
+        from .kernels.fit_metrics import inside_counts
+
+        if r is None:
+            r = fold_curvature(V, self.F)
+        VR = self.VB if VR is None else VR
+        rR = self.rB if rR is None else rR
+        q = self.ref if ref_query is None else ref_query
+        if sd is None:
+            sd = self.body.signed_distance(V)
+        delta = np.abs(r - self.rA)
+        vd = np.linalg.norm(V - VR, axis=1)
+        sdist = q.distance(V)
+        m = {
+            "r_ab": _r(delta.mean()),
+            "r_ab_redraped": _r(self.r_ab_redraped),
+            "r_ab_vs_redraped": _r(np.abs(r - rR).mean()),
+            **inside_counts(sd),
+            "min_signed_distance": _r(sd.min() * 1000, 4),
+            "vertex_mean": _r(vd.mean() * 1000, 4),
+            "vertex_p95": _r(np.percentile(vd, 95) * 1000, 4),
+            "surface_mean": _r(sdist.mean() * 1000, 4),
+            "surface_p95": _r(np.percentile(sdist, 95) * 1000, 4),
+        }
+        h = {"delta_r": _hist(delta, DELTA_R_BINS),
+             "signed_distance": _hist(sd * 1000, SIGNED_DISTANCE_BINS_MM)}
+        return m, h
+
+
+def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: str = "pear",
+                     max_distance: float = 0.08, min_count: int = 1, clearance: float | None = None,
+                     anchor_length: float | None = None, log=None) -> Evaluation:
+    """Leave-one-out evaluation of a dataset folder (module notes).
+
+    Parameters
+    ----------
+    dataset : str, path or :class:`gst_filters.dataset.Dataset`
+    targets : sequence of str, optional
+        target bodies (default: ``pear`` and ``apple`` where the dataset has
+        them, else every non-standard body).
+    variants : sequence of Variant or str, optional
+        the variants measured (default :data:`DEFAULT_VARIANTS`);
+        ``mean/pass1/mask`` (the ``mean_only`` baseline) is always added.
+    selection_body : str
+        the body on which the ``method`` row is chosen (default pear; the
+        first target when the dataset has no such body).
+    max_distance : float
+        coverage threshold (metres) of the ``mask`` variants.
+    min_count : int
+        :func:`fit_model`'s ``min_count``.
+    clearance, anchor_length : float, optional
+        of the transfer (defaults: the transfer kernel's).
+    log : callable(str), optional
+        progress lines.
+
+    Returns
+    -------
+    Evaluation
+        ``results`` holds ``dataset``, ``standard_body``, ``targets``,
+        ``variants``, ``selection`` (``body``, ``scores`` per variant,
+        ``chosen``), ``rows`` (one dict per target, style and row),
+        ``summary`` (per target and row: the means over garments),
+        ``table1`` (per target: the paper-shaped rows), ``floors``,
+        ``distributions`` (histograms per target and row, summed over
+        garments), ``bins``, ``paper`` and ``params``.
+
+    Raises
+    ------
+    BadDatasetError
+        unknown target, no style to hold out, fewer than 2 styles on a target.
+    BadParameterError
+        bad variant or parameter.
+    """
+    from .dataset import Dataset, read_dataset
+    from .kernels.deformation_model import build_training_set, fit_model
+    from .kernels.fit_metrics import SurfaceQuery
+    from .kernels.transfer import ANCHOR_LENGTH, CLEARANCE, GarmentTransfer, resolve_penetration
+
+    log = log or (lambda m: None)
+    clearance = CLEARANCE if clearance is None else float(clearance)
+    anchor_length = ANCHOR_LENGTH if anchor_length is None else float(anchor_length)
+    if not (max_distance > 0):
+        raise BadParameterError(f"max_distance must be > 0, got {max_distance!r}")
+    ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
+    mpath = os.path.join(ds.root, "manifest.json")
+    std = ds.standard_body
+    others = sorted(b for b in ds.bodies if b != std)
+    if targets is None:
+        targets = [b for b in ("pear", "apple") if b in ds.bodies] or others
+    targets = list(dict.fromkeys(targets))
+    if not targets:
+        raise BadDatasetError(f"{mpath}: the dataset has no body besides the standard body '{std}'")
+    for t in targets:
+        if t not in ds.bodies:
+            raise BadDatasetError(f"{mpath}: no body '{t}'; bodies: " + ", ".join(sorted(ds.bodies)))
+        if t == std:
+            raise BadDatasetError(f"{mpath}: target '{t}' is the standard body")
+    sel_body = selection_body if selection_body in targets else targets[0]
+    vlist = [parse_variant(v) if isinstance(v, str) else v for v in (variants or DEFAULT_VARIANTS)]
+    if _MEAN_ONLY not in vlist:
+        vlist.insert(0, _MEAN_ONLY)
+    vlist = list(dict.fromkeys(vlist))
+    names = [v.name for v in vlist]
+
+    Vs, Fb = ds.bodies[std]
+    times = {"training_sets": {}, "transfer": {}, "redrape": {}, "folds": {}}
+    # ---- training sets: once per (target, correspondence, mask) ------------
+    tsets = {}
+    pairs_of = {}
+    for t in targets:
+        pairs = ds.pairs(t)
+        if len(pairs) < 2:
+            raise BadDatasetError(
+                f"{mpath}: body '{t}' has {len(pairs)} style(s) draped on it; leave-one-out "
+                "needs at least 2"
+            )
+        pairs_of[t] = [p[0] for p in pairs]
+        body = None
+        for corr, mask in sorted({(v.correspondence, v.mask) for v in vlist}):
+            t0 = time.perf_counter()
+            ts = build_training_set(Vs, ds.bodies[t][0], Fb, pairs,
+                                    max_distance=max_distance if mask else np.inf,
+                                    variant=corr, body=body)
+            body = ts.body
+            tsets[(t, corr, mask)] = ts
+            times["training_sets"][f"{t}/{corr}/{'mask' if mask else 'nomask'}"] = \
+                time.perf_counter() - t0
+        log(f"{t}: training sets of {len(pairs)} styles built")
+    queries = {t: SurfaceQuery(ds.bodies[t][0], Fb, what=f"body '{t}'") for t in targets}
+    std_query = SurfaceQuery(Vs, Fb, what=f"body '{std}'")
+
+    rows: list[dict] = []
+    hists: dict = {t: {} for t in targets}
+    meshes: dict = {}
+    curv: dict = {}
+    variant_V: dict = {}  # (target, style, name) -> float32 result, kept until selection
+    variant_r: dict = {}
+    styles = sorted({s for t in targets for s in pairs_of[t]})
+    for si, s in enumerate(styles):
+        VA, F = ds.garments[s][std]
+        t0 = time.perf_counter()
+        gt = GarmentTransfer(Vs, Fb, VA, F, anchor_length=anchor_length)
+        prep = time.perf_counter() - t0
+        VP = _perturbed(ds, s)
+        entry = ds.manifest["styles"][s]
+        for t in targets:
+            if s not in pairs_of[t]:
+                continue
+            VB = ds.garments[s][t][0]
+            ref = _Reference(VA, VB, F, queries[t])
+            Vt = ds.bodies[t][0]
+            key = (t, s)
+            meshes[key], curv[key] = {}, {"standard": ref.rA.astype(np.float32),
+                                          "redraped": ref.rB.astype(np.float32)}
+            tt = {"prepare": prep}
+            base = {"target": t, "style": s, "type": str(entry.get("type", "")),
+                    "vertices": int(VA.shape[0]), "faces": int(F.shape[0]),
+                    "body_faces": int(Fb.shape[0])}
+
+            def add(row_name, m, h):
+                rows.append({**base, "method": row_name, **m})
+                acc = hists[t].setdefault(row_name, {k: np.zeros(len(v), dtype=np.int64)
+                                                     for k, v in h.items()})
+                for k, v in h.items():
+                    acc[k] += np.asarray(v)
+
+            # baselines that need no model
+            t1 = time.perf_counter()
+            Vu, _ = resolve_penetration(VA, F, queries[t], clearance=clearance,
+                                        neighbours=gt.neighbours)
+            tt["pushed_out"] = time.perf_counter() - t1
+            m, h = ref.metrics(Vu)
+            add("pushed_out", m, h)
+            meshes[key]["pushed_out"] = Vu.astype(np.float32)
+            res = gt.to_body(Vt, mode="body", clearance=clearance, body=queries[t])
+            tt["body_transform"] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
+            m, h = ref.metrics(res.V, sd=res.signed_distance)
+            add("body_transform", m, h)
+            meshes[key]["body_transform"] = res.V.astype(np.float32)
+            m, h = ref.metrics(VB)
+            add("redraped", m, h)
+            if VP is not None:
+                m, h = ref.metrics(VP, sd=std_query.signed_distance(VP), VR=VA,
+                                   ref_query=SurfaceQuery(VA, F, what="standard garment"),
+                                   rR=ref.rA)
+                add("noise_floor", m, h)
+            # variants: one LOO fold per (correspondence, mask), models by components
+            t2 = time.perf_counter()
+            fold = {}
+            for v in vlist:
+                ts = tsets[(t, v.correspondence, v.mask)]
+                fk = (v.correspondence, v.mask)
+                if fk not in fold:
+                    base_model = fit_model(ts, exclude=s, variance=1.0, min_count=min_count)
+                    fold[fk] = {"all": base_model}
+                if v.mode == "mean":
+                    model = fold[fk]["all"]
+                else:
+                    nz = fold[fk]["all"].n_components
+                    ck = ("x", min(v.components, nz)) if v.components is not None \
+                        else ("var", v.variance)
+                    if ck not in fold[fk]:
+                        if ck[0] == "x":
+                            fold[fk][ck] = fit_model(ts, exclude=s, components=ck[1],
+                                                     min_count=min_count)
+                        else:
+                            fold[fk][ck] = fit_model(ts, exclude=s, variance=ck[1],
+                                                     min_count=min_count)
+                    model = fold[fk][ck]
+                res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
+                                 body=queries[t])
+                tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
+                from .kernels.curvature import fold_curvature
+
+                r = fold_curvature(res.V, F)
+                m, h = ref.metrics(res.V, r=r, sd=res.signed_distance)
+                m["components"] = int(model.n_components) if v.mode == "predicted" else 0
+                m["pre_collision_inside_1mm"] = int(np.sum(
+                    queries[t].signed_distance(res.V_solved) < -0.001))
+                add(v.name, m, h)
+                variant_V[(t, s, v.name)] = res.V.astype(np.float32)
+                variant_r[(t, s, v.name)] = r.astype(np.float32)
+                if v == _MEAN_ONLY:
+                    m2 = dict(m)
+                    add("mean_only", m2, h)
+                    meshes[key]["mean_only"] = res.V.astype(np.float32)
+                    curv[key]["mean_only"] = r.astype(np.float32)
+            times["folds"][f"{t}/{s}"] = time.perf_counter() - t2
+            times["transfer"][f"{t}/{s}"] = tt
+            times["redrape"][f"{t}/{s}"] = _drape_seconds(entry, t)
+        log(f"[{si + 1}/{len(styles)}] {s}: evaluated on " +
+            ", ".join(t for t in targets if s in pairs_of[t]))
+
+    # ---- selection on the selection body ---------------------------------
+    def rows_of(t, name):
+        return [r for r in rows if r["target"] == t and r["method"] == name]
+
+    push = {r["style"]: r for r in rows_of(sel_body, "pushed_out")}
+    scores = {n: _r(selection_score(rows_of(sel_body, n), push)) for n in names}
+    chosen = min(names, key=lambda n: (scores[n], names.index(n)))
+    for t in targets:
+        for r in rows_of(t, chosen):
+            rows.append({**r, "method": "method"})
+        hists[t]["method"] = {k: v.copy() for k, v in hists[t][chosen].items()}
+        for s in pairs_of[t]:
+            meshes[(t, s)]["method"] = variant_V[(t, s, chosen)]
+            curv[(t, s)]["method"] = variant_r[(t, s, chosen)]
+    for t in targets:
+        for s in pairs_of[t]:
+            times["transfer"][f"{t}/{s}"]["method"] = times["transfer"][f"{t}/{s}"][chosen]
+
+    # ---- order rows, summaries, floors, table 1 ---------------------------
+    order = ["method", *[b for b in BASELINES], *names]
+    rank = {n: i for i, n in enumerate(order)}
+    rows.sort(key=lambda r: (targets.index(r["target"]), r["style"], rank[r["method"]]))
+    summary = {}
+    scalar = ["r_ab", "r_ab_redraped", "r_ab_vs_redraped", "inside_0mm", "inside_1mm", "inside_2mm",
+              "inside_5mm", "min_signed_distance", "vertex_mean", "vertex_p95", "surface_mean",
+              "surface_p95"]
+    for t in targets:
+        summary[t] = {}
+        push_t = {r["style"]: r for r in rows_of(t, "pushed_out")}
+        for n in order:
+            rs = rows_of(t, n)
+            if not rs:
+                continue
+            d = {"garments": len(rs)}
+            for c in scalar:
+                vals = [r[c] for r in rs]
+                d[c] = int(sum(vals)) if c.startswith("inside") else \
+                    (_r(min(vals), 4) if c == "min_signed_distance" else _r(np.mean(vals), 6))
+            if n not in ("pushed_out", "redraped", "noise_floor"):
+                d["score"] = _r(selection_score(rs, push_t))
+            summary[t][n] = d
+    floors = {t: _floors([r for r in rows if r["target"] == t]) for t in targets}
+    table1 = {t: _table1([r for r in rows if r["target"] == t], ds) for t in targets}
+    results = {
+        "format": "gst-evaluation", "version": 1,
+        "dataset": os.path.abspath(ds.root),
+        "standard_body": std,
+        "targets": targets,
+        "styles": {t: pairs_of[t] for t in targets},
+        "variants": [v.to_json() for v in vlist],
+        "selection": {"body": sel_body, "chosen": chosen, "scores": scores,
+                      "criterion": "mean over held-out garments of surface_mean / "
+                                   "surface_mean(pushed_out) + r_ab / r_ab_redraped"},
+        "rows": rows,
+        "summary": summary,
+        "floors": floors,
+        "table1": table1,
+        "distributions": {t: {n: {k: [int(x) for x in v] for k, v in h.items()}
+                              for n, h in sorted(hists[t].items(), key=lambda kv: rank[kv[0]])}
+                          for t in targets},
+        "bins": {"delta_r": list(DELTA_R_BINS), "signed_distance_mm": list(SIGNED_DISTANCE_BINS_MM)},
+        "paper": [dict(p) for p in PAPER_TABLE1],
+        "params": {"max_distance": float(max_distance), "min_count": int(min_count),
+                   "clearance": clearance, "anchor_length": anchor_length},
+    }
+    return Evaluation(results=results, times=times, meshes=meshes, fold_curvature=curv, dataset=ds)
+
+
+def _floors(rows: list[dict]) -> dict:
+    """The issue's floors for the ``method`` row of every garment of one target."""
+    push = {r["style"]: r for r in rows if r["method"] == "pushed_out"}
+    per = {}
+    for r in rows:
+        if r["method"] != "method":
+            continue
+        p = push[r["style"]]
+        style_ok = r["r_ab"] <= 0.5 * r["r_ab_redraped"]
+        pen_ok = r["inside_1mm"] == 0
+        dist_ok = r["surface_mean"] <= 10.0 and r["surface_mean"] <= 0.5 * p["surface_mean"]
+        per[r["style"]] = {
+            "style": bool(style_ok), "penetration": bool(pen_ok), "distance": bool(dist_ok),
+            "r_ab_ratio": _r(r["r_ab"] / r["r_ab_redraped"]) if r["r_ab_redraped"] > 0 else None,
+            "surface_ratio_to_pushed_out": _r(r["surface_mean"] / p["surface_mean"])
+            if p["surface_mean"] > 0 else None,
+        }
+    n = len(per)
+    return {"garments": per,
+            "passed": {k: int(sum(v[k] for v in per.values())) for k in ("style", "penetration", "distance")},
+            "of": n,
+            "rules": {"style": "r_ab <= 0.5 * r_ab_redraped",
+                      "penetration": "inside_1mm == 0",
+                      "distance": "surface_mean <= 10 mm and <= 0.5 * surface_mean(pushed_out)"}}
+
+
+def _table1(rows: list[dict], ds) -> list[dict]:
+    """Rows shaped like the paper's Table 1 (the ``method`` row per garment)."""
+    push = {r["style"]: r for r in rows if r["method"] == "pushed_out"}
+    out = []
+    for r in rows:
+        if r["method"] != "method":
+            continue
+        pg = paper_garment(r["type"])
+        out.append({
+            "garment": r["style"], "type": r["type"], "vertices": r["vertices"], "faces": r["faces"],
+            "body_faces": r["body_faces"], "r_ab": r["r_ab"], "r_ab_redraped": r["r_ab_redraped"],
+            "ratio": _r(r["r_ab"] / r["r_ab_redraped"]) if r["r_ab_redraped"] > 0 else None,
+            "inside_1mm": r["inside_1mm"], "surface_mean": r["surface_mean"],
+            "surface_p95": r["surface_p95"], "vertex_mean": r["vertex_mean"],
+            "pushed_out_surface_mean": push[r["style"]]["surface_mean"],
+            "paper": pg,
+        })
+    return out
+
+
+# --------------------------------------------------------------------------
+# output files
+# --------------------------------------------------------------------------
+#: files :func:`write_evaluation` writes into its folder
+OUTPUT_FILES = ("results.json", "results.csv", "table.md", "times.json", "times.md", "meshes",
+                "report.html", "report")
+
+CSV_COLUMNS = ("target", "style", "type", "method", "vertices", "faces", "body_faces", "r_ab",
+               "r_ab_redraped", "r_ab_vs_redraped", "inside_0mm", "inside_1mm", "inside_2mm",
+               "inside_5mm", "min_signed_distance", "vertex_mean", "vertex_p95", "surface_mean",
+               "surface_p95", "components", "pre_collision_inside_1mm")
+
+
+def _fmt(v, nd=4):
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return f"{v:,}"
+    return f"{v:.{nd}f}"
+
+
+def csv_text(results: dict) -> str:
+    """One line per (target, style, row), columns :data:`CSV_COLUMNS`; lengths in mm."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for r in results["rows"]:
+        w.writerow(["" if r.get(c) is None else r.get(c) for c in CSV_COLUMNS])
+    return buf.getvalue()
+
+
+def markdown_text(results: dict) -> str:
+    """The tables of ``table.md``: per target the paper-shaped Table 1 with
+    the fit columns and the floors, then the whole comparison (means over
+    the held-out garments), then the paper's own Table 1."""
+    sel = results["selection"]
+    L = ["# Leave-one-out evaluation", "",
+         f"Dataset `{results['dataset']}`, standard body `{results['standard_body']}`; "
+         f"each style held out in turn, the model learned from the others.", "",
+         f"`method` = variant **{sel['chosen']}**, chosen on the **{sel['body']}** body by "
+         f"the lowest {sel['criterion']} (lower is better; the floors ask for <= 0.5 each).",
+         "", "Lengths in mm. r_AB is Eq. (16) of the seed paper: `ours` = r_AB(transferred, "
+         "standard), `re-draped` = r_AB(re-draped, standard).", ""]
+    for t in results["targets"]:
+        L += [f"## {results['standard_body']} -> {t}" +
+              (" (selection body)" if t == sel["body"] else ""), "",
+              "### Table 1 (the paper's shape, plus fit)", "",
+              "| garment | vertices | faces | body faces | r_AB ours | r_AB re-draped | ratio | "
+              "inside > 1 mm | surface mean | surface p95 | pushed-out surface mean | "
+              "vertex mean | floors (style/pen./dist.) |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+        fl = results["floors"][t]["garments"]
+        for r in results["table1"][t]:
+            f = fl[r["garment"]]
+            ok = "/".join("pass" if f[k] else "FAIL" for k in ("style", "penetration", "distance"))
+            L.append(f"| {r['garment']} | {_fmt(r['vertices'])} | {_fmt(r['faces'])} | "
+                     f"{_fmt(r['body_faces'])} | {_fmt(r['r_ab'])} | {_fmt(r['r_ab_redraped'])} | "
+                     f"{_fmt(r['ratio'], 2)} | {_fmt(r['inside_1mm'])} | {_fmt(r['surface_mean'], 2)} | "
+                     f"{_fmt(r['surface_p95'], 2)} | {_fmt(r['pushed_out_surface_mean'], 2)} | "
+                     f"{_fmt(r['vertex_mean'], 2)} | {ok} |")
+            if r["paper"]:
+                p = r["paper"]
+                L.append(f"| *paper: {p['garment']}* | {_fmt(p['vertices'])} | {_fmt(p['faces'])} | "
+                         f"{_fmt(p['body_faces'])} | {_fmt(p['r_ab'])} | {_fmt(p['r_ab_redraped'])} | "
+                         f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} | | | | | | |")
+        fp = results["floors"][t]
+        L += ["", f"Floors passed by `method` on {fp['of']} held-out garments: style "
+              f"{fp['passed']['style']}, penetration {fp['passed']['penetration']}, distance "
+              f"{fp['passed']['distance']}.", "",
+              "### All rows (means over the held-out garments; inside: totals)", "",
+              "| row | r_AB ours | r_AB re-draped | r_AB vs re-draped | inside 0/1/2/5 mm | "
+              "vertex mean | vertex p95 | surface mean | surface p95 | score |",
+              "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
+        for n, d in results["summary"][t].items():
+            ins = "/".join(str(d[f"inside_{k}mm"]) for k in (0, 1, 2, 5))
+            L.append(f"| {n} | {_fmt(d['r_ab'])} | {_fmt(d['r_ab_redraped'])} | "
+                     f"{_fmt(d['r_ab_vs_redraped'])} | {ins} | {_fmt(d['vertex_mean'], 2)} | "
+                     f"{_fmt(d['vertex_p95'], 2)} | {_fmt(d['surface_mean'], 2)} | "
+                     f"{_fmt(d['surface_p95'], 2)} | {_fmt(d.get('score'), 3)} |")
+        L.append("")
+    L += ["## The seed paper's Table 1 (standard -> apple body)", "",
+          "| garment | vertices | faces | body faces | ours | re-draped | ratio |",
+          "|---|---:|---:|---:|---:|---:|---:|"]
+    for p in results["paper"]:
+        L.append(f"| {p['garment']} | {_fmt(p['vertices'])} | {_fmt(p['faces'])} | "
+                 f"{_fmt(p['body_faces'])} | {_fmt(p['r_ab'])} | {_fmt(p['r_ab_redraped'])} | "
+                 f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} |")
+    matched = {r["paper"]["key"] for t in results["targets"] for r in results["table1"][t] if r["paper"]}
+    if not matched:
+        L += ["", "No style of this dataset has the type of one of the paper's three garments "
+              "(tshirt, sleeved dress, gown), so no row is set beside them."]
+    return "\n".join(L) + "\n"
+
+
+def times_markdown(results: dict, times: dict) -> str:
+    """Transfer vs re-drape time per garment (the wall-clock part, not deterministic)."""
+    chosen = results["selection"]["chosen"]
+    L = ["# Times (seconds, wall clock)", "",
+         f"Transfer = correspondence + factorisation + solve + collision of one transfer by "
+         f"`method` ({chosen}); re-drape from the dataset manifest (`drape.<body>.seconds` or "
+         "`build_times`), n/a where the manifest has none.", "",
+         "| target | garment | transfer | re-drape | speed-up |", "|---|---|---:|---:|---:|"]
+    for t in results["targets"]:
+        for s in results["styles"][t]:
+            tr = times["transfer"][f"{t}/{s}"]["method"]
+            rd = times["redrape"][f"{t}/{s}"]
+            L.append(f"| {t} | {s} | {tr:.3f} | {_fmt(rd, 1)} | "
+                     f"{'n/a' if rd is None else f'{rd / tr:.0f}x'} |")
+    return "\n".join(L) + "\n"
+
+
+def write_evaluation(out, ev: Evaluation, *, force: bool = False, report: bool = True,
+                     renders: int = 3, log=None) -> list[str]:
+    """Write an evaluation into folder ``out`` (atomically: a temporary
+    folder beside it, moved into place at the end).
+
+    Files: ``results.json`` (deterministic), ``results.csv``, ``table.md``,
+    ``times.json`` and ``times.md`` (wall clock), ``meshes/<target>/<style>.ply``
+    (the ``method`` result with fold-curvature quality and attributes),
+    and with ``report`` ``report.html`` + ``report/*.png``
+    (:func:`gst_filters.report.write_report`; ``renders`` garments rendered
+    per target).
+
+    Raises
+    ------
+    BadFileError
+        ``out`` holds evaluation output and not ``force``; ``out`` is a
+        file; its parent folder does not exist.
+    """
+    import json
+    import shutil
+    import tempfile
+
+    from .colormap import quality_to_rgba
+    from .errors import BadFileError
+    from .meshio import write_mesh
+
+    out = os.path.abspath(os.fspath(out))
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise BadFileError(f"{out}: exists and is not a folder")
+    clash = [f for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]
+    if clash and not force:
+        raise BadFileError(f"{out}: already holds evaluation output ({', '.join(clash)}); "
+                           "use --force to replace it")
+    parent = os.path.dirname(out)
+    if not os.path.isdir(parent):
+        raise BadFileError(f"{out}: folder {parent} does not exist")
+    res = ev.results
+    tmp = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.", dir=parent)
+    try:
+        def text(name, s):
+            with open(os.path.join(tmp, name), "w", encoding="utf-8") as fh:
+                fh.write(s)
+
+        text("results.json", json.dumps(res, indent=2, sort_keys=True, allow_nan=False) + "\n")
+        text("results.csv", csv_text(res))
+        text("table.md", markdown_text(res))
+        text("times.json", json.dumps(ev.times, indent=2, sort_keys=True) + "\n")
+        text("times.md", times_markdown(res, ev.times))
+        for (t, s), m in sorted(ev.meshes.items()):
+            d = os.path.join(tmp, "meshes", t)
+            os.makedirs(d, exist_ok=True)
+            F = ev.dataset.garments[s][ev.dataset.standard_body][1]
+            r = ev.fold_curvature[(t, s)]["method"].astype(np.float64)
+            write_mesh(os.path.join(d, f"{s}.ply"), m["method"].astype(np.float64), F,
+                       quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
+                       attributes={"fold_curvature": r,
+                                   "fold_curvature_diff": np.abs(
+                                       r - ev.fold_curvature[(t, s)]["standard"])})
+        if report:
+            from .report import write_report
+
+            write_report(tmp, ev, renders=renders, log=log)
+        os.makedirs(out, exist_ok=True)
+        for name in sorted(os.listdir(tmp)):
+            dst = os.path.join(out, name)
+            if os.path.isdir(dst) and not os.path.islink(dst):
+                shutil.rmtree(dst)
+            elif os.path.lexists(dst):
+                os.unlink(dst)
+            os.replace(os.path.join(tmp, name), dst)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [os.path.join(out, f) for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]

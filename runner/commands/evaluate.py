@@ -1,0 +1,84 @@
+"""``gst evaluate DATASET -o OUT``: leave-one-out evaluation, tables and report."""
+
+from __future__ import annotations
+
+import os
+
+import click
+
+
+@click.command("evaluate")
+@click.argument("dataset", type=click.Path(file_okay=False))
+@click.option("-o", "--output", "output", required=True, type=click.Path(),
+              help="Output folder (created; must not hold evaluation output unless --force).")
+@click.option("--targets", default=None,
+              help="Comma-separated target bodies (default: pear,apple where present).")
+@click.option("--variant", "variants", multiple=True,
+              help="Variant to measure, MODE/CORRESPONDENCE/MASK[/x=N|/var=F] (repeatable; "
+                   "default: the whole grid of docs/evaluation.md).")
+@click.option("--quick", is_flag=True, help="A small grid of 4 variants instead of the whole grid.")
+@click.option("--selection-body", default="pear", show_default=True,
+              help="Body on which the default variant ('method') is chosen.")
+@click.option("--max-distance", type=float, default=0.08, show_default=True,
+              help="Coverage threshold (metres) of the masked variants.")
+@click.option("--renders", type=int, default=3, show_default=True,
+              help="Garments rendered per target body in the report.")
+@click.option("--no-report", is_flag=True, help="Tables only: no report.html, plots or renders.")
+@click.option("--force", is_flag=True, help="Replace evaluation output already in OUT.")
+def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, max_distance, renders,
+                 no_report, force):
+    """Leave-one-out evaluation of the dataset folder DATASET.
+
+    Every style is held out in turn, learned from the others and transferred
+    from the standard body to each target body; compared with its own drape
+    there (the "re-draped" garment) beside baselines.  Writes table.md
+    (the paper's Table 1 plus fit columns), results.csv, results.json (same
+    bytes on every run), times.json/times.md, meshes/ and report.html.
+    """
+    from gst_filters.errors import BadFileError, BadParameterError
+    from gst_filters.evaluation import (
+        OUTPUT_FILES,
+        QUICK_VARIANTS,
+        evaluate_dataset,
+        parse_variant,
+        write_evaluation,
+    )
+
+    if quick and variants:
+        raise BadParameterError("give --quick or --variant, not both")
+    if renders < 0:
+        raise BadParameterError(f"--renders must be >= 0, got {renders}")
+    out = os.path.abspath(output)
+    # refuse early, before the (long) evaluation
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise BadFileError(f"{out}: exists and is not a folder")
+    clash = [f for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]
+    if clash and not force:
+        raise BadFileError(f"{out}: already holds evaluation output ({', '.join(clash)}); "
+                           "use --force to replace it")
+    if not os.path.isdir(os.path.dirname(out)):
+        raise BadFileError(f"{out}: folder {os.path.dirname(out)} does not exist")
+    vlist = [parse_variant(v) for v in variants] if variants else (QUICK_VARIANTS if quick else None)
+    tlist = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
+    ev = evaluate_dataset(dataset, targets=tlist, variants=vlist, selection_body=selection_body,
+                          max_distance=max_distance, log=lambda m: click.echo(m, err=True))
+    write_evaluation(out, ev, force=force, report=not no_report, renders=renders,
+                     log=lambda m: click.echo(m, err=True))
+    res = ev.results
+    click.echo(f"method = {res['selection']['chosen']} (chosen on {res['selection']['body']})")
+    for t in res["targets"]:
+        m = res["summary"][t]["method"]
+        p = res["summary"][t]["pushed_out"]
+        fl = res["floors"][t]
+        click.echo(
+            f"{t}: {m['garments']} garments; r_AB {m['r_ab']:.4f} (re-draped "
+            f"{m['r_ab_redraped']:.4f}); surface distance to re-draped {m['surface_mean']:.2f} mm "
+            f"(pushed-out {p['surface_mean']:.2f} mm); {m['inside_1mm']} vertices > 1 mm inside; "
+            f"floors passed style {fl['passed']['style']}/{fl['of']}, penetration "
+            f"{fl['passed']['penetration']}/{fl['of']}, distance {fl['passed']['distance']}/{fl['of']}"
+        )
+    click.echo(f"wrote {os.path.join(out, 'table.md')}" +
+               ("" if no_report else f" and {os.path.join(out, 'report.html')}"))
+
+
+COMMANDS = [evaluate_cmd]
