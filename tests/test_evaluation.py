@@ -1,0 +1,300 @@
+"""``gst evaluate`` and :mod:`gst_filters.evaluation` on tiny generated datasets."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.spatial import cKDTree
+
+from gst_filters.dataset import write_dataset
+from gst_filters.errors import BadDatasetError, BadParameterError
+from gst_filters.evaluation import (
+    BASELINES,
+    QUICK_VARIANTS,
+    Variant,
+    evaluate_dataset,
+    markdown_text,
+    paper_garment,
+    parse_variant,
+    write_evaluation,
+)
+from gst_filters.kernels.correspondence import face_centroids
+from gst_filters.synthetic import make_sample
+from runner.cli import main
+
+
+def _tiny(root, n_styles=4, seed=5, perturbed=True):
+    smp = make_sample(seed, n_styles=n_styles, body_res=(24, 20), garment_res=(28, 12))
+    smp.write(root)
+    if perturbed:
+        # a perturbed standard drape of every style (the noise-floor row)
+        rng = np.random.default_rng(seed)
+        from gst_filters.meshio import write_mesh
+
+        with open(os.path.join(root, "manifest.json")) as fh:
+            man = json.load(fh)
+        for s, g in smp.styles.items():
+            V, F = g["banana"]
+            rel = f"garments/{s}/banana_perturbed.ply"
+            write_mesh(os.path.join(root, rel), V + rng.normal(0, 5e-4, V.shape), F)
+            man["styles"][s]["perturbed"] = {"banana": rel}
+            man["styles"][s]["drape"] = {"pear": {"seconds": 12.5}}
+        with open(os.path.join(root, "manifest.json"), "w") as fh:
+            json.dump(man, fh, indent=2, sort_keys=True)
+    return smp
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ds") / "tiny"
+    smp = _tiny(str(root))
+    ev = evaluate_dataset(str(root), variants=QUICK_VARIANTS)
+    return root, smp, ev
+
+
+def _row(ev, t, s, m):
+    (r,) = [r for r in ev.results["rows"] if (r["target"], r["style"], r["method"]) == (t, s, m)]
+    return r
+
+
+def test_rows_hang_together(tiny):
+    root, smp, ev = tiny
+    res = ev.results
+    assert res["targets"] == ["pear", "apple"]
+    styles = sorted(smp.styles)
+    names = [v.name for v in QUICK_VARIANTS]
+    expect = {"method", *BASELINES, *names}
+    for t in res["targets"]:
+        assert res["styles"][t] == styles
+        for s in styles:
+            got = {r["method"] for r in res["rows"] if r["target"] == t and r["style"] == s}
+            assert got == expect
+            red = _row(ev, t, s, "redraped")
+            # the re-draped garment against itself: r_AB 0, no distance
+            assert red["r_ab_vs_redraped"] == 0.0
+            assert red["vertex_mean"] == 0.0 and red["surface_mean"] == 0.0
+            # its r_AB against the standard is the paper's second column of every row
+            assert all(r["r_ab_redraped"] == red["r_ab"] for r in res["rows"]
+                       if r["target"] == t and r["style"] == s)
+            # method is the chosen variant, row for row
+            m = dict(_row(ev, t, s, "method"))
+            c = dict(_row(ev, t, s, res["selection"]["chosen"]))
+            m.pop("method"), c.pop("method")
+            assert m == c
+            assert _row(ev, t, s, "mean_only")["r_ab"] == _row(ev, t, s, "mean/pass1/mask")["r_ab"]
+            # every transfer ends outside the target body (collision step)
+            for r in res["rows"]:
+                if r["target"] == t and r["method"] not in ("redraped", "noise_floor"):
+                    assert r["inside_1mm"] == 0 and r["inside_0mm"] == 0, r
+            # the noise floor: the perturbed drape against the standard drape
+            nf = _row(ev, t, s, "noise_floor")
+            assert 0.0 < nf["vertex_mean"] < 1.0  # 0.5 mm noise, in mm
+    # the method beats the untouched garment on the fit
+    for t in res["targets"]:
+        sm = res["summary"][t]
+        assert sm["method"]["surface_mean"] < sm["pushed_out"]["surface_mean"]
+    assert res["selection"]["body"] == "pear"
+    sc = res["selection"]["scores"]
+    assert res["selection"]["chosen"] == min(sc, key=lambda n: (sc[n], names.index(n)))
+    assert set(res["floors"]["apple"]["garments"]) == set(styles)
+
+
+def test_metric_values_recomputed_independently(tiny):
+    """r_AB and distances of one row recomputed with the kernels directly."""
+    from gst_filters.kernels.curvature import fold_curvature_difference
+    from gst_filters.kernels.fit_metrics import SurfaceQuery
+
+    root, smp, ev = tiny
+    s = sorted(smp.styles)[1]
+    VA, F = smp.styles[s]["banana"]
+    VB = smp.styles[s]["apple"][0]
+    X = ev.meshes[("apple", s)]["method"].astype(np.float64)
+    r = _row(ev, "apple", s, "method")
+    _, rab = fold_curvature_difference(VA, F, X, F)
+    assert r["r_ab"] == pytest.approx(rab, abs=2e-5)  # X is stored as float32
+    vd = np.linalg.norm(X - VB, axis=1).mean() * 1000
+    assert r["vertex_mean"] == pytest.approx(vd, abs=1e-3)
+    sd = SurfaceQuery(VB, F).distance(X).mean() * 1000
+    assert r["surface_mean"] == pytest.approx(sd, abs=1e-3)
+
+
+def test_pure_scaling_is_recovered(tmp_path):
+    """Training pairs that differ by a global scaling s about the origin:
+    every transform is s I, so the gradient fit is S(A) up to the anchors'
+    offsets.  The anchor of v is v + (c'_j - c_j) = S(v) - (s - 1)(v - c_j)
+    (c_j the nearest standard-body centroid), and the solution deviates from
+    S(A) by a weighted average of those offsets (transfer module notes,
+    item 3): |x - S(v)| <= |s - 1| max_v |v - c_j(v)|, plus float32 file
+    rounding (1e-5 m here).  The garments have 2 cm ease, so S(A) clears
+    the scaled body by more than clearance + tolerance and the collision
+    step has nothing to move."""
+    import dataclasses
+
+    from gst_filters.kernels.fit_metrics import SurfaceQuery
+    from gst_filters.kernels.transfer import CLEARANCE
+    from gst_filters.synthetic import body_mesh, garment_mesh, random_style
+
+    s = 1.03
+    rng = np.random.default_rng(2)
+    Vb, Fb = body_mesh("banana", n_around=24, n_rings=20)
+    garments = {}
+    for i in range(4):
+        st = dataclasses.replace(random_style(rng, f"style_{i:02d}"), ease_min=0.02)
+        garments[st.name] = garment_mesh(st, "banana", n_around=28, n_rows=12)
+    styles = {n: {"banana": (V, F), "scaled": (s * V, F)} for n, (V, F) in garments.items()}
+    write_dataset(tmp_path / "ds", standard_body="banana",
+                  bodies={"banana": (Vb, Fb), "scaled": (s * Vb, Fb)}, styles=styles)
+    ev = evaluate_dataset(tmp_path / "ds", variants=QUICK_VARIANTS)
+    assert ev.results["targets"] == ["scaled"] and ev.results["selection"]["body"] == "scaled"
+    tree = cKDTree(face_centroids(Vb, Fb))
+    q = SurfaceQuery(s * Vb, Fb)
+    for n, (VA, F) in garments.items():
+        d, _ = tree.query(VA)
+        tol = abs(s - 1.0) * d.max() + 1e-5
+        assert q.signed_distance(s * VA).min() > CLEARANCE + tol  # the premise
+        for row in ("method", "mean_only", "body_transform"):
+            X = ev.meshes[("scaled", n)][row].astype(np.float64)
+            err = np.linalg.norm(X - s * VA, axis=1).max()
+            assert err <= tol, (n, row, err, tol)
+        # and the tolerance is not vacuous: the untouched garment is far off
+        assert np.linalg.norm(ev.meshes[("scaled", n)]["pushed_out"] - s * VA, axis=1).max() > 3 * tol
+
+
+def test_write_evaluation_files_and_determinism(tiny, tmp_path):
+    root, smp, ev = tiny
+    out = tmp_path / "out"
+    write_evaluation(out, ev, renders=1)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["meshes", "report", "report.html", "results.csv", "results.json", "table.md",
+                     "times.json", "times.md"]
+    first = (out / "results.json").read_bytes()
+    ev2 = evaluate_dataset(str(root), variants=QUICK_VARIANTS)
+    write_evaluation(out, ev2, force=True, report=False)
+    assert (out / "results.json").read_bytes() == first
+    md = (out / "table.md").read_text()
+    assert "| short-sleeve T-shirt | 11,413 | 22,866 | 37,744 | 0.0974 | 0.2619 | 0.37 |" in md
+    assert "No style of this dataset has the type" in md
+    times = (out / "times.md").read_text()
+    assert "| pear | style_00 |" in times and "| 12.5 |" in times and "| apple | style_00 |" in times
+    csv_lines = (out / "results.csv").read_text().splitlines()
+    assert csv_lines[0].startswith("target,style,type,method,")
+    assert len(csv_lines) == 1 + len(ev.results["rows"])
+    assert sorted(os.listdir(out / "meshes" / "apple")) == [f"{s}.ply" for s in sorted(smp.styles)]
+    html = (out / "report.html").read_text()
+    assert "<table>" in html and "report/render_pear_style_00.png" in html
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left
+
+
+def test_report_pngs_are_not_blank(tiny, tmp_path):
+    import matplotlib.image as mpimg
+
+    from gst_filters.report import write_report
+
+    _, _, ev = tiny
+    write_report(str(tmp_path), ev, renders=1)
+    pngs = sorted(os.listdir(tmp_path / "report"))
+    assert {"variants.png", "r_ab_pear.png", "delta_r_apple.png", "penetration_apple.png",
+            "render_apple_style_00.png"} <= set(pngs)
+    for n in pngs:
+        img = mpimg.imread(tmp_path / "report" / n)[..., :3]
+        ink = np.any(img < 0.95, axis=-1).mean()
+        assert ink > 0.02, n
+    # the render shows the grey body and the coloured (curvature) garment
+    img = mpimg.imread(tmp_path / "report" / "render_apple_style_00.png")[..., :3]
+    sat = img.max(axis=-1) - img.min(axis=-1)
+    grey = (sat < 0.05) & (img.mean(axis=-1) > 0.3) & (img.mean(axis=-1) < 0.9)
+    assert (sat > 0.5).mean() > 0.02 and grey.mean() > 0.02
+
+
+def test_render_panels_front_and_side(tmp_path):
+    import matplotlib.image as mpimg
+
+    from gst_filters.render import Scene, render_panels
+    from gst_filters.synthetic import body_mesh
+
+    V, F = body_mesh("pear", n_around=16, n_rings=12)
+    p = render_panels(str(tmp_path / "a.png"), [("front", Scene().add(V, F, (1, 0, 0, 1)))],
+                      azimuth=0.0)
+    img = mpimg.imread(p)[..., :3]
+    red = (img[..., 0] > 0.2) & (img[..., 1] < 0.1) & (img[..., 2] < 0.1)
+    assert red.mean() > 0.05
+    with pytest.raises(BadParameterError, match="no panels"):
+        render_panels(str(tmp_path / "b.png"), [])
+    with pytest.raises(BadParameterError, match="RGBA per face or vertex"):
+        Scene().add(V, F, np.ones((5, 4)))
+
+
+def test_parse_variant_round_trip_and_errors():
+    for v in (Variant("mean", "pass1", True), Variant("predicted", "averaged", False, components=3),
+              Variant("predicted", "pass1", True, variance=0.95)):
+        assert parse_variant(v.name) == v
+    for bad in ("mean", "mean/pass2/mask", "predicted/pass1/mask", "predicted/pass1/mask/x=0",
+                "mean/pass1/mask/x=2", "predicted/pass1/mask/var=1.5"):
+        with pytest.raises(BadParameterError, match="variant must be MODE/"):
+            parse_variant(bad)
+    assert paper_garment("tshirt")["r_ab"] == 0.0974
+    assert paper_garment("mid_sleeve_dress")["key"] == "dress"
+    assert paper_garment("gown_short_sleeve")["key"] == "gown"
+    assert paper_garment("skirt") is None
+
+
+def test_evaluate_errors(tmp_path):
+    root = tmp_path / "ds"
+    _tiny(str(root), n_styles=2, perturbed=False)
+    with pytest.raises(BadDatasetError, match="no body 'plum'"):
+        evaluate_dataset(root, targets=["plum"])
+    with pytest.raises(BadDatasetError, match="target 'banana' is the standard body"):
+        evaluate_dataset(root, targets=["banana"])
+    # a style with no garment on a target leaves too few for leave-one-out
+    man = json.loads((root / "manifest.json").read_text())
+    del man["styles"]["style_01"]["garments"]["apple"]
+    (root / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(BadDatasetError, match="body 'apple' has 1 style"):
+        evaluate_dataset(root, targets=["apple"])
+
+
+def test_features_cache_follows_threshold():
+    """GarmentTransfer.features depends on the model's coverage threshold."""
+    from gst_filters.kernels.deformation_model import build_training_set, fit_model
+    from gst_filters.kernels.transfer import GarmentTransfer
+
+    smp = make_sample(1, n_styles=3, body_res=(24, 20), garment_res=(28, 12))
+    Vs, Fb = smp.bodies["banana"]
+    pairs = [(n, g["banana"][0], g["pear"][0], g["banana"][1]) for n, g in sorted(smp.styles.items())]
+    gt = GarmentTransfer(Vs, Fb, *smp.styles["style_00"]["banana"])
+    f = [gt.features(fit_model(build_training_set(Vs, smp.bodies["pear"][0], Fb, pairs,
+                                                  max_distance=d)))
+         for d in (0.01, np.inf)]
+    assert not np.array_equal(f[0], f[1])
+    assert np.all(f[1][8:] == 1.0)  # no mask: every region fully covered
+
+
+def test_cli_evaluate(tmp_path):
+    root = tmp_path / "ds"
+    _tiny(str(root), n_styles=3, perturbed=False)
+    out = tmp_path / "ev"
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(out), "--quick", "--no-report"])
+    assert r.exit_code == 0, r.output
+    assert "method = " in r.output and "apple: 3 garments" in r.output
+    assert not (out / "report.html").exists() and (out / "table.md").exists()
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(out), "--quick"])
+    assert r.exit_code == 2
+    assert r.output.strip() == (
+        f"error: {out}: already holds evaluation output (results.json, results.csv, table.md, "
+        "times.json, times.md, meshes); use --force to replace it")
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e2"),
+                                  "--variant", "mean/pass3/mask"])
+    assert r.exit_code == 2 and r.output.startswith("error: variant must be MODE/")
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e3"),
+                                  "--targets", "plum"])
+    assert r.exit_code == 2 and "no body 'plum'" in r.output
+    assert not (tmp_path / "e2").exists() and not (tmp_path / "e3").exists()
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e4"),
+                                  "--variant", "mean/pass1/nomask", "--targets", "apple",
+                                  "--no-report"])
+    assert r.exit_code == 0, r.output
+    res = json.loads((tmp_path / "e4" / "results.json").read_text())
+    assert [v["name"] for v in res["variants"]] == ["mean/pass1/mask", "mean/pass1/nomask"]
+    assert res["selection"]["body"] == "apple"
