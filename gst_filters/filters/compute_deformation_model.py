@@ -52,7 +52,9 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         "validity mask (MaxDistance), the masked mean, PCA via the k x k Gram matrix, and a "
         "ridge regression from garment looseness to PCA coefficients (alpha by "
         "leave-one-out). Body triangles valid in fewer than MinCount styles take the body's "
-        "own transform. Returns the model summary."
+        "own transform. ExcludeStyles leaves the named dataset styles (or layer labels) out "
+        "of the learning, e.g. the garment being transferred in a leave-one-out sample "
+        "project. Returns the model summary."
     ),
     params=[
         SaveFileParam("model_file", "ModelFile", "", "Model file to write (.npz). Required.",
@@ -78,12 +80,15 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         EnumParam("variant", "Variant", "pass1",
                   "Per body triangle: the pass-1 garment triangle's transform (pass1) or the "
                   "mean of the garment triangles pass 2 maps to it (averaged).", values=VARIANTS),
+        StringParam("exclude_styles", "ExcludeStyles", "",
+                    "Comma-separated style names (dataset) or layer labels (layers) to leave "
+                    "out of the learning; empty: learn from all."),
         BoolParam("overwrite", "Overwrite", False, "Replace an existing model file."),
     ],
 )
 def compute_deformation_model(ms, *, model_file, dataset, target_body_name, standard_body,
                               target_body, garment_layers, components, variance, min_count,
-                              max_distance, variant, overwrite) -> dict:
+                              max_distance, variant, overwrite, exclude_styles="") -> dict:
     import os
 
     if not model_file:
@@ -117,10 +122,21 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
             )
         ts = build_training_set(Vs, Vt, Fs, pairs, **kw)
         source = {"layers": garment_layers}
-    model = fit_model(ts, components=components or None,
+    exclude = [x.strip() for x in exclude_styles.split(",") if x.strip()]
+    unknown = [x for x in exclude if x not in ts.styles]
+    if unknown:
+        raise BadParameterError(
+            f"filter '{NAME}': parameter 'exclude_styles' names unknown style(s) "
+            + ", ".join(unknown) + "; styles: " + ", ".join(ts.styles)
+        )
+    if len(exclude) >= len(ts.styles):
+        raise BadParameterError(
+            f"filter '{NAME}': parameter 'exclude_styles' leaves no style to learn from"
+        )
+    model = fit_model(ts, exclude=exclude or None, components=components or None,
                       variance=None if components else variance, min_count=min_count)
     model.save(model_file, overwrite=overwrite)
     out = model.summary()
-    out.update(source=source, model_file=model_file,
+    out.update(source=source, model_file=model_file, excluded=exclude,
                degenerate_faces={k: int(v) for k, v in ts.degenerate.items()})
     return out

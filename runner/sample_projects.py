@@ -1,0 +1,286 @@
+"""Sample projects: a MeshLab project and a filter script per (garment,
+target body), generated from a dataset folder, with their expected numbers.
+
+Each project folder ``<out>/<name>/`` holds
+
+* ``project.mlp`` with the layers of the project convention: 0 standard
+  body, 1 target body, 2 standard garment, 3 re-draped garment (the style's
+  own drape on the target body, for comparison), as binary PLY beside it;
+* ``transfer.mlx``: learn the deformation model from the dataset with the
+  project's garment left out (``ExcludeStyles``: the garment is new to the
+  model, as in the evaluation), transfer the garment (layer 4, quality =
+  fold curvature), the fold-curvature difference of the transferred and of
+  the re-draped garment against the standard (Eq. 16; layers 5, 6), the
+  signed distance of the re-draped garment to the target body (the
+  transferred garment's is stored by the transfer itself) and the distance
+  of the transferred to the re-draped garment;
+* ``expected.json`` and ``README.md``: the key numbers of replaying the
+  script (``gst run``), which the tests replay and compare.
+
+The script names the dataset by a path relative to the script's folder
+(``../dataset`` when the projects sit beside the dataset, as in
+``sample_projects/``) and writes the model there (``model_<target>.npz``,
+ignored by git).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+
+from gst_filters.errors import BadDatasetError, BadFileError, BadParameterError
+
+__all__ = ["ProjectSpec", "DEFAULT_PROJECTS", "parse_project_spec", "build_sample_projects",
+           "expected_numbers", "project_script"]
+
+
+@dataclass(frozen=True)
+class ProjectSpec:
+    """A sample project: folder ``name``, the garment ``style`` (a dataset
+    style name, or a paper garment key ``tshirt``/``dress``/``gown`` that is
+    resolved to the first style of that type), the ``target`` body."""
+
+    name: str
+    style: str
+    target: str
+
+
+#: the projects of issue 5
+DEFAULT_PROJECTS = (ProjectSpec("tshirt_apple", "tshirt", "apple"),
+                    ProjectSpec("dress_pear", "dress", "pear"),
+                    ProjectSpec("gown_apple", "gown", "apple"))
+
+
+def parse_project_spec(text: str) -> ProjectSpec:
+    """``NAME=STYLE:TARGET`` -> :class:`ProjectSpec`."""
+    import re
+
+    m = re.fullmatch(r"\s*([A-Za-z0-9_.-]+)\s*=\s*([^:\s]+)\s*:\s*([^:\s]+)\s*", str(text))
+    if not m:
+        raise BadParameterError(f"project must be NAME=STYLE:TARGET (e.g. tshirt_apple=tshirt_03:apple), "
+                                f"got '{text}'")
+    return ProjectSpec(*m.groups())
+
+
+def _resolve_style(ds, spec: ProjectSpec) -> str:
+    from gst_filters.evaluation import paper_garment
+
+    mpath = os.path.join(ds.root, "manifest.json")
+    if spec.target not in ds.bodies or spec.target == ds.standard_body:
+        raise BadDatasetError(f"{mpath}: project '{spec.name}': target body '{spec.target}' is not a "
+                              "non-standard body of the dataset (" +
+                              ", ".join(b for b in sorted(ds.bodies) if b != ds.standard_body) + ")")
+    if spec.style in ds.garments:
+        style = spec.style
+    else:
+        cands = [s for s in ds.styles
+                 if (paper_garment(ds.manifest["styles"][s].get("type")) or {}).get("key") == spec.style
+                 and spec.target in ds.garments[s]]
+        if not cands:
+            raise BadDatasetError(
+                f"{mpath}: project '{spec.name}': no style named '{spec.style}' and no style of "
+                f"that garment type draped on '{spec.target}'; give NAME=STYLE:TARGET with one of: "
+                + ", ".join(ds.styles))
+        style = cands[0]
+    if spec.target not in ds.garments[style]:
+        raise BadDatasetError(f"{mpath}: project '{spec.name}': style '{style}' has no drape on "
+                              f"'{spec.target}'")
+    if len(ds.pairs(spec.target)) < 2:
+        raise BadDatasetError(f"{mpath}: project '{spec.name}': learning without '{style}' needs "
+                              f"another style draped on '{spec.target}'")
+    return style
+
+
+def project_script(*, dataset_rel: str, target: str, style: str, mode: str = "mean",
+                   variant: str = "pass1", max_distance: float = 0.08, components: int = 0,
+                   variance: float = 0.95):
+    """The sample project's :class:`~runner.mlx.FilterScript`."""
+    from gst_filters.registry import get_filter
+
+    from .mlx import FilterScript, filter_to_mlx
+
+    model = f"model_{target}.npz"
+    steps = [
+        ("compute_deformation_model", dict(model_file=model, dataset=dataset_rel,
+                                           target_body_name=target, exclude_styles=style,
+                                           components=components, variance=variance,
+                                           max_distance=max_distance, variant=variant,
+                                           overwrite=True)),
+        ("apply_garment_style_transfer", dict(model_file=model, mode=mode)),
+        ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=4, mesh_b=2)),
+        ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=3, mesh_b=2)),
+        # the transferred garment's own signed distance is stored by the
+        # transfer (attribute body_signed_distance, inside counts in its
+        # result); this one is the re-draped garment's, for comparison
+        ("compute_scalar_by_body_signed_distance", dict(mesh=3, body=1)),
+        ("compute_scalar_by_garment_distance", dict(mesh=4, reference=3)),
+    ]
+    return FilterScript(path="transfer.mlx",
+                        filters=[filter_to_mlx(get_filter(n), v) for n, v in steps])
+
+
+def expected_numbers(doc: dict) -> dict:
+    """The key numbers of a replay's results document (``results.json``)."""
+    f = [x["result"] for x in doc["filters"]]
+    mm = lambda v: round(1000.0 * float(v), 3)  # noqa: E731
+    return {
+        "model_components": int(f[0]["components"]),
+        "training_styles": list(f[0]["styles"]),
+        "r_ab_transferred": round(float(f[2]["r_ab"]), 6),
+        "r_ab_redraped": round(float(f[3]["r_ab"]), 6),
+        "inside_0mm": int(f[1]["stats"]["inside_0mm"]),
+        "inside_1mm": int(f[1]["stats"]["inside_1mm"]),
+        "inside_2mm": int(f[1]["stats"]["inside_2mm"]),
+        "inside_5mm": int(f[1]["stats"]["inside_5mm"]),
+        "redraped_inside_1mm": int(f[4]["inside_1mm"]),
+        "surface_mean_mm": mm(f[5]["surface_mean"]),
+        "surface_p95_mm": mm(f[5]["surface_p95"]),
+        "vertex_mean_mm": mm(f[5]["vertex_mean"]),
+        "vertex_p95_mm": mm(f[5]["vertex_p95"]),
+        "layers": [x["label"] for x in doc["layers"]],
+    }
+
+
+def _readme(spec, style, std, entry, exp, n_styles, mode) -> str:
+    ratio = exp["r_ab_transferred"] / exp["r_ab_redraped"] if exp["r_ab_redraped"] > 0 else float("nan")
+    return f"""# Sample project `{spec.name}`: {style} from {std} to {spec.target}
+
+Garment style `{style}` (type `{entry.get('type', '')}`), designed and draped on the
+standard body `{std}`, transferred to the `{spec.target}` body with a deformation
+model learned from the other {n_styles - 1} styles of the dataset (the garment
+itself is left out of the learning, `ExcludeStyles`), mode `{mode}`.
+
+Run it (from this folder's parent, the dataset beside it in `dataset/`):
+
+    gst run {spec.name}/transfer.mlx --project {spec.name}/project.mlp -o out/{spec.name}
+
+Then open `out/{spec.name}/project.mlp` in MeshLab: layer 0 standard body, 1 target
+body, 2 standard garment, 3 re-draped garment (the style draped on the target
+body), 4 transferred garment (vertex quality = fold curvature r, Eq. 15; its
+attribute `vertex_distance` is the distance to layer 3), 5 and 6 the per-vertex
+|delta r| (Eq. 16) of the transferred and the re-draped garment against the
+standard. `out/{spec.name}/results.json` holds every filter's numbers.
+
+## Expected key numbers (`expected.json`)
+
+| quantity | value |
+|---|---:|
+| r_AB(transferred, standard) | {exp['r_ab_transferred']:.4f} |
+| r_AB(re-draped, standard) | {exp['r_ab_redraped']:.4f} |
+| ratio | {ratio:.2f} |
+| transferred vertices inside the target body (0 / 1 / 2 / 5 mm) | {exp['inside_0mm']} / {exp['inside_1mm']} / {exp['inside_2mm']} / {exp['inside_5mm']} |
+| re-draped vertices more than 1 mm inside the target body | {exp['redraped_inside_1mm']} |
+| point-to-surface distance to re-draped, mean / p95 (mm) | {exp['surface_mean_mm']:.2f} / {exp['surface_p95_mm']:.2f} |
+| per-vertex distance to re-draped, mean / p95 (mm) | {exp['vertex_mean_mm']:.2f} / {exp['vertex_p95_mm']:.2f} |
+| model components | {exp['model_components']} |
+"""
+
+
+def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool = False,
+                          mode: str | None = None, variant: str | None = None,
+                          max_distance: float = 0.08, log=None) -> dict:
+    """Write the sample projects into folder ``out`` and replay each once
+    to record its expected numbers.
+
+    Parameters
+    ----------
+    dataset : str
+        the dataset folder; the scripts name it relative to each project.
+    out : str
+        the folder of the projects (e.g. ``sample_projects``), which must exist.
+    specs : sequence of ProjectSpec
+    force : bool
+        replace existing project folders of the same names.
+    mode, variant : str, optional
+        transfer mode and correspondence variant (default: the filters'
+        defaults).
+
+    Returns
+    -------
+    dict name -> expected numbers (also in each ``expected.json``).
+    """
+    from gst_filters.dataset import read_dataset
+    from gst_filters.meshio import write_mesh
+    from gst_filters.registry import get_filter
+
+    from .engine import dump_json, fix_modes
+    from .mlp import ProjectLayer, project_text
+    from .mlx import write_script
+    from .commands.run import run_script_to_folder
+
+    log = log or (lambda m: None)
+    out = os.path.abspath(os.fspath(out))
+    if not os.path.isdir(out):
+        raise BadFileError(f"{out}: folder does not exist")
+    specs = list(specs)
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise BadParameterError("sample projects have duplicate names: " + ", ".join(names))
+    for s in specs:
+        p = os.path.join(out, s.name)
+        if os.path.exists(p) and not force:
+            raise BadFileError(f"{p}: exists; use --force to replace it")
+    ds = read_dataset(dataset)
+    styles = {s.name: _resolve_style(ds, s) for s in specs}
+    mode = mode or get_filter("apply_garment_style_transfer").param("mode").default
+    variant = variant or get_filter("compute_deformation_model").param("variant").default
+    std = ds.standard_body
+    expected = {}
+    for spec in specs:
+        style = styles[spec.name]
+        final = os.path.join(out, spec.name)
+        tmp = tempfile.mkdtemp(prefix=f".{spec.name}.", dir=out)
+        try:
+            files = [("0_standard_body", ds.bodies[std]), ("1_target_body", ds.bodies[spec.target]),
+                     (f"2_{style}_{std}", ds.garments[style][std]),
+                     (f"3_{style}_{spec.target}_redraped", ds.garments[style][spec.target])]
+            labels = [f"standard_body_{std}", f"target_body_{spec.target}", f"{style}_{std}",
+                      f"{style}_{spec.target}_redraped"]
+            layers = []
+            for (fn, (V, F)), label in zip(files, labels):
+                path = os.path.join(tmp, fn + ".ply")
+                write_mesh(path, V, F)
+                layers.append(ProjectLayer(label, os.path.join(final, fn + ".ply")))
+            with open(os.path.join(tmp, "project.mlp"), "w", encoding="utf-8") as fh:
+                fh.write(project_text(layers, final))
+            ds_rel = os.path.relpath(os.path.abspath(ds.root), final).replace(os.sep, "/")
+            script = project_script(dataset_rel=ds_rel, target=spec.target, style=style, mode=mode,
+                                    variant=variant, max_distance=max_distance)
+            write_script(script, os.path.join(tmp, "transfer.mlx"))
+            # replay from where the project will live (relative paths), then move
+            if os.path.exists(final):
+                shutil.rmtree(final)
+            os.replace(tmp, final)
+            replay = tempfile.mkdtemp(prefix=f".{spec.name}.run.", dir=out)
+            try:
+                doc = run_script_to_folder(os.path.join(final, "transfer.mlx"),
+                                           os.path.join(replay, "out"),
+                                           project_path=os.path.join(final, "project.mlp"))
+            finally:
+                shutil.rmtree(replay, ignore_errors=True)
+                mp = os.path.join(final, f"model_{spec.target}.npz")
+                if os.path.exists(mp):
+                    os.unlink(mp)  # model files are not shipped
+            exp = {"project": spec.name, "style": style, "target": spec.target,
+                   "standard_body": std, "mode": mode, "variant": variant,
+                   **expected_numbers(doc)}
+            with open(os.path.join(final, "expected.json"), "w", encoding="utf-8") as fh:
+                fh.write(dump_json(exp))
+            with open(os.path.join(final, "README.md"), "w", encoding="utf-8") as fh:
+                fh.write(_readme(spec, style, std, ds.manifest["styles"][style], exp,
+                                 len(ds.pairs(spec.target)), mode))
+            fix_modes(final)
+            expected[spec.name] = exp
+            log(f"{spec.name}: {style} -> {spec.target}: r_AB {exp['r_ab_transferred']:.4f} "
+                f"(re-draped {exp['r_ab_redraped']:.4f}), {exp['inside_1mm']} vertices > 1 mm "
+                f"inside, {exp['surface_mean_mm']:.2f} mm to re-draped")
+        except BaseException:
+            # a failed project leaves nothing half-written
+            shutil.rmtree(tmp, ignore_errors=True)
+            if os.path.exists(final) and spec.name not in expected:
+                shutil.rmtree(final, ignore_errors=True)
+            raise
+    return expected
