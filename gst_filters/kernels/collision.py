@@ -1,0 +1,448 @@
+"""Contact for the cloth drape: body signed distance and cloth-cloth proximity.
+
+Two pieces, both plain arrays in and out (numba-compiled, serial, so the
+results do not depend on thread scheduling):
+
+* :class:`BodySDF` - the body's signed distance sampled once on a regular
+  grid (open3d ``RaycastingScene``, exact distance to the triangles, sign by
+  ray parity: the body must be closed) and read back by trilinear
+  interpolation with its analytic gradient.  Positive outside.
+* :func:`project_body` - pushes cloth vertices out to ``clearance`` from the
+  skin along the distance gradient, with Coulomb friction on the motion of
+  the substep.
+* :func:`self_contact` - vertex-triangle proximity within a cloth
+  ``thickness``: triangles are hashed into a uniform grid (spatial hashing,
+  sorted keys), every vertex tests the triangles of its cell, topological
+  neighbours (the 2-ring in the welded numbering) are skipped, and each
+  violating pair is pushed apart to ``thickness`` on the side the vertex was
+  on at the start of the substep.  Corrections are averaged per vertex
+  (Jacobi), accumulated in a fixed order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..errors import BadMeshError
+
+__all__ = ["BodySDF", "project_body", "self_contact", "ring_csr"]
+
+
+class BodySDF:
+    """Signed distance to a closed body mesh on a regular grid.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+        closed triangle mesh (the body), metres.
+    spacing : float
+        grid spacing in metres (default 5 mm; trilinear error on a 5 cm
+        radius is about 0.06 mm).
+    margin : float
+        how far the grid extends beyond the body's bounding box.
+
+    Notes
+    -----
+    Outside the grid the distance is taken as +``margin`` with no gradient
+    (cloth that far from the body does not touch it).
+    """
+
+    def __init__(self, V, F, spacing: float = 0.005, margin: float = 0.06):
+        import open3d as o3d
+
+        V = np.asarray(V, dtype=np.float64)
+        F = np.asarray(F, dtype=np.int64)
+        if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+            raise BadMeshError(f"body mesh: expected (n,3) vertices and (m,3) faces, got {V.shape} and {F.shape}")
+        self.V, self.F = V, F
+        self.spacing = float(spacing)
+        self.margin = float(margin)
+        lo = V.min(axis=0) - margin
+        hi = V.max(axis=0) + margin
+        shape = np.ceil((hi - lo) / spacing).astype(np.int64) + 1
+        self.origin = lo
+        self.shape = shape
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(
+            o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32))
+        )
+        self._scene = scene
+        self.grid = self._banded_grid(scene, lo, shape)
+
+    def _banded_grid(self, scene, lo, shape):
+        """Exact signed distance at the fine nodes within a band around the
+        skin, coarse-grid interpolation (error well under the band) elsewhere."""
+        import open3d as o3d
+
+        h = self.spacing
+        hc = 4 * h
+        cshape = np.ceil((shape - 1) * h / hc).astype(np.int64) + 2
+        xs = [lo[k] + hc * np.arange(cshape[k]) for k in range(3)]
+        G = np.stack(np.meshgrid(*xs, indexing="ij"), axis=-1).reshape(-1, 3)
+        dc = scene.compute_signed_distance(o3d.core.Tensor(G.astype(np.float32))).numpy()
+        coarse = np.ascontiguousarray(dc.reshape(tuple(cshape)), dtype=np.float64)
+        xs = [lo[k] + h * np.arange(shape[k]) for k in range(3)]
+        P = np.ascontiguousarray(np.stack(np.meshgrid(*xs, indexing="ij"), axis=-1).reshape(-1, 3))
+        d, _ = _sdf_query(P, coarse, lo, hc, 1.0)
+        band = np.abs(d) < 2.0 * hc
+        d[band] = scene.compute_signed_distance(o3d.core.Tensor(P[band].astype(np.float32))).numpy()
+        return np.ascontiguousarray(d.reshape(tuple(shape)))
+
+    def query(self, X):
+        """Interpolated signed distance and its gradient.
+
+        Returns
+        -------
+        d : (k,) float64
+        g : (k, 3) float64  (not normalised)
+        """
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        return _sdf_query(X, self.grid, self.origin, self.spacing, self.margin)
+
+    def exact_signed_distance(self, X):
+        """Signed distance to the triangles themselves (open3d, float32 queries)."""
+        import open3d as o3d
+
+        X = np.asarray(X, dtype=np.float32)
+        return self._scene.compute_signed_distance(o3d.core.Tensor(X)).numpy().astype(np.float64)
+
+
+@njit(cache=True)
+def _sdf_one(p0, p1, p2, grid, origin, h, far):
+    nx, ny, nz = grid.shape
+    fx = (p0 - origin[0]) / h
+    fy = (p1 - origin[1]) / h
+    fz = (p2 - origin[2]) / h
+    ix = int(np.floor(fx))
+    iy = int(np.floor(fy))
+    iz = int(np.floor(fz))
+    if ix < 0 or iy < 0 or iz < 0 or ix >= nx - 1 or iy >= ny - 1 or iz >= nz - 1:
+        return far, 0.0, 0.0, 0.0
+    tx = fx - ix
+    ty = fy - iy
+    tz = fz - iz
+    c000 = grid[ix, iy, iz]
+    c100 = grid[ix + 1, iy, iz]
+    c010 = grid[ix, iy + 1, iz]
+    c110 = grid[ix + 1, iy + 1, iz]
+    c001 = grid[ix, iy, iz + 1]
+    c101 = grid[ix + 1, iy, iz + 1]
+    c011 = grid[ix, iy + 1, iz + 1]
+    c111 = grid[ix + 1, iy + 1, iz + 1]
+    c00 = c000 * (1 - tx) + c100 * tx
+    c10 = c010 * (1 - tx) + c110 * tx
+    c01 = c001 * (1 - tx) + c101 * tx
+    c11 = c011 * (1 - tx) + c111 * tx
+    c0 = c00 * (1 - ty) + c10 * ty
+    c1 = c01 * (1 - ty) + c11 * ty
+    d = c0 * (1 - tz) + c1 * tz
+    # analytic gradient of the trilinear interpolant
+    gx = (
+        ((c100 - c000) * (1 - ty) + (c110 - c010) * ty) * (1 - tz)
+        + ((c101 - c001) * (1 - ty) + (c111 - c011) * ty) * tz
+    ) / h
+    gy = ((c10 - c00) * (1 - tz) + (c11 - c01) * tz) / h
+    gz = (c1 - c0) / h
+    return d, gx, gy, gz
+
+
+@njit(cache=True)
+def _sdf_query(X, grid, origin, h, far):
+    n = X.shape[0]
+    d = np.empty(n)
+    g = np.empty((n, 3))
+    for i in range(n):
+        di, gx, gy, gz = _sdf_one(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far)
+        d[i] = di
+        g[i, 0] = gx
+        g[i, 1] = gy
+        g[i, 2] = gz
+    return d, g
+
+
+@njit(cache=True)
+def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_friction):
+    n = X.shape[0]
+    ncontact = 0
+    for i in range(n):
+        d, gx, gy, gz = _sdf_one(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far)
+        if d >= clearance:
+            continue
+        gl = np.sqrt(gx * gx + gy * gy + gz * gz)
+        if gl < 1e-12:
+            continue
+        nx = gx / gl
+        ny = gy / gl
+        nz = gz / gl
+        pen = clearance - d
+        X[i, 0] += pen * nx
+        X[i, 1] += pen * ny
+        X[i, 2] += pen * nz
+        ncontact += 1
+        if apply_friction:
+            # tangential motion of the substep, reduced by Coulomb friction
+            dx = X[i, 0] - Xprev[i, 0]
+            dy = X[i, 1] - Xprev[i, 1]
+            dz = X[i, 2] - Xprev[i, 2]
+            dn = dx * nx + dy * ny + dz * nz
+            tx = dx - dn * nx
+            ty = dy - dn * ny
+            tz = dz - dn * nz
+            tl = np.sqrt(tx * tx + ty * ty + tz * tz)
+            if tl > 0.0:
+                s = friction * pen / tl
+                if s > 1.0:
+                    s = 1.0
+                X[i, 0] -= s * tx
+                X[i, 1] -= s * ty
+                X[i, 2] -= s * tz
+    return ncontact
+
+
+def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0, apply_friction: bool = False) -> int:
+    """Push every vertex closer than ``clearance`` to the skin back out, in place.
+
+    With ``apply_friction`` the tangential motion since ``Xprev`` of each
+    pushed vertex shrinks by ``friction`` times the push (Coulomb: it stops
+    altogether when the push is large enough).  Returns the contact count.
+    """
+    return int(
+        _project_body(X, Xprev, sdf.grid, sdf.origin, sdf.spacing, sdf.margin,
+                      float(clearance), float(friction), bool(apply_friction))
+    )
+
+
+def ring_csr(n: int, F) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex 1-ring adjacency (including the vertex itself) as CSR arrays,
+    rows sorted: ``indptr (n+1,)``, ``indices``."""
+    from scipy.sparse import coo_matrix
+
+    F = np.asarray(F, dtype=np.int64)
+    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], np.arange(n)])
+    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], np.arange(n)])
+    A = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
+    A.sort_indices()
+    return A.indptr.astype(np.int64), A.indices.astype(np.int64)
+
+
+@njit(cache=True)
+def _in_sorted(arr, lo, hi, v):
+    # binary search v in arr[lo:hi]
+    end = hi
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if arr[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo < end and arr[lo] == v
+
+
+@njit(cache=True)
+def _closest_on_triangle(p, a, b, c):
+    # Ericson, Real-Time Collision Detection 5.1.5; returns barycentrics
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = ab @ ap
+    d2 = ac @ ap
+    if d1 <= 0 and d2 <= 0:
+        return 1.0, 0.0, 0.0
+    bp = p - b
+    d3 = ab @ bp
+    d4 = ac @ bp
+    if d3 >= 0 and d4 <= d3:
+        return 0.0, 1.0, 0.0
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0 and d1 >= 0 and d3 <= 0:
+        v = d1 / (d1 - d3)
+        return 1 - v, v, 0.0
+    cp = p - c
+    d5 = ab @ cp
+    d6 = ac @ cp
+    if d6 >= 0 and d5 <= d6:
+        return 0.0, 0.0, 1.0
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0 and d2 >= 0 and d6 <= 0:
+        w = d2 / (d2 - d6)
+        return 1 - w, 0.0, w
+    va = d3 * d6 - d5 * d4
+    if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return 0.0, 1 - w, w
+    denom = 1.0 / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    return 1 - v - w, v, w
+
+
+@njit(cache=True)
+def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell):
+    n = X.shape[0]
+    m = F.shape[0]
+    # --- hash triangles (AABB grown by thickness) into cells of size `cell`
+    lo = np.empty(3)
+    for k in range(3):
+        lo[k] = X[:, k].min() - 2 * thickness - cell
+    B = 1 << 20
+    cnt = 0
+    tmin = np.empty((m, 3), dtype=np.int64)
+    tmax = np.empty((m, 3), dtype=np.int64)
+    for t in range(m):
+        for k in range(3):
+            a = X[F[t, 0], k]
+            b = X[F[t, 1], k]
+            c = X[F[t, 2], k]
+            mn = min(a, min(b, c)) - thickness
+            mx = max(a, max(b, c)) + thickness
+            tmin[t, k] = int((mn - lo[k]) / cell)
+            tmax[t, k] = int((mx - lo[k]) / cell)
+        cnt += (tmax[t, 0] - tmin[t, 0] + 1) * (tmax[t, 1] - tmin[t, 1] + 1) * (tmax[t, 2] - tmin[t, 2] + 1)
+    keys = np.empty(cnt, dtype=np.int64)
+    tris = np.empty(cnt, dtype=np.int64)
+    q = 0
+    for t in range(m):
+        for ix in range(tmin[t, 0], tmax[t, 0] + 1):
+            for iy in range(tmin[t, 1], tmax[t, 1] + 1):
+                for iz in range(tmin[t, 2], tmax[t, 2] + 1):
+                    keys[q] = (ix * B + iy) * B + iz
+                    tris[q] = t
+                    q += 1
+    # stable sort by key: entries were made in triangle order, so equal keys
+    # stay in triangle order (a total order: the result is deterministic)
+    order = np.argsort(keys, kind="mergesort")
+    keys = keys[order]
+    tris = tris[order]
+    corr = np.zeros((n, 3))
+    ncorr = np.zeros(n, dtype=np.int64)
+    npairs = 0
+    p = np.empty(3)
+    for v in range(n):
+        ix = int((X[v, 0] - lo[0]) / cell)
+        iy = int((X[v, 1] - lo[1]) / cell)
+        iz = int((X[v, 2] - lo[2]) / cell)
+        key = (ix * B + iy) * B + iz
+        # first entry with this key
+        a0 = 0
+        a1 = keys.shape[0]
+        while a0 < a1:
+            mid = (a0 + a1) // 2
+            if keys[mid] < key:
+                a0 = mid + 1
+            else:
+                a1 = mid
+        wv = weld[v]
+        e = a0
+        while e < keys.shape[0] and keys[e] == key:
+            t = tris[e]
+            e += 1
+            i0 = F[t, 0]
+            i1 = F[t, 1]
+            i2 = F[t, 2]
+            # skip topological neighbours: v within one ring of a corner
+            skip = False
+            for c in (i0, i1, i2):
+                wc = weld[c]
+                if _in_sorted(ri, rp[wc], rp[wc + 1], wv):
+                    skip = True
+                    break
+            if skip:
+                continue
+            A = X[i0]
+            Bv = X[i1]
+            C = X[i2]
+            p[:] = X[v]
+            b0, b1, b2 = _closest_on_triangle(p, A, Bv, C)
+            if b0 < 0.0 or b1 < 0.0 or b2 < 0.0 or b0 == 0.0 or b1 == 0.0 or b2 == 0.0:
+                # closest point on an edge or corner: leave it to the
+                # neighbouring triangle whose interior is closest
+                continue
+            cx = b0 * A[0] + b1 * Bv[0] + b2 * C[0]
+            cy = b0 * A[1] + b1 * Bv[1] + b2 * C[1]
+            cz = b0 * A[2] + b1 * Bv[2] + b2 * C[2]
+            dx = p[0] - cx
+            dy = p[1] - cy
+            dz = p[2] - cz
+            if dx * dx + dy * dy + dz * dz >= thickness * thickness:
+                continue
+            # current unit normal
+            e1 = Bv - A
+            e2 = C - A
+            nx = e1[1] * e2[2] - e1[2] * e2[1]
+            ny = e1[2] * e2[0] - e1[0] * e2[2]
+            nz = e1[0] * e2[1] - e1[1] * e2[0]
+            nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if nl < 1e-20:
+                continue
+            nx /= nl
+            ny /= nl
+            nz /= nl
+            # side at the start of the substep
+            P0 = Xprev[i0]
+            P1 = Xprev[i1]
+            P2 = Xprev[i2]
+            f1 = P1 - P0
+            f2 = P2 - P0
+            mx_ = f1[1] * f2[2] - f1[2] * f2[1]
+            my_ = f1[2] * f2[0] - f1[0] * f2[2]
+            mz_ = f1[0] * f2[1] - f1[1] * f2[0]
+            sp = (
+                (Xprev[v, 0] - (b0 * P0[0] + b1 * P1[0] + b2 * P2[0])) * mx_
+                + (Xprev[v, 1] - (b0 * P0[1] + b1 * P1[1] + b2 * P2[1])) * my_
+                + (Xprev[v, 2] - (b0 * P0[2] + b1 * P1[2] + b2 * P2[2])) * mz_
+            )
+            s = 1.0 if sp >= 0.0 else -1.0
+            dist = s * (dx * nx + dy * ny + dz * nz)
+            delta = thickness - dist
+            if delta <= 0.0:
+                continue
+            npairs += 1
+            # equal masses: the vertex takes half, the triangle half,
+            # spread over its corners by barycentric weight
+            bw = b0 * b0 + b1 * b1 + b2 * b2
+            hv = 0.5 * delta
+            corr[v, 0] += s * nx * hv
+            corr[v, 1] += s * ny * hv
+            corr[v, 2] += s * nz * hv
+            ncorr[v] += 1
+            for c, bc in ((i0, b0), (i1, b1), (i2, b2)):
+                f = 0.5 * delta * bc / bw
+                corr[c, 0] -= s * nx * f
+                corr[c, 1] -= s * ny * f
+                corr[c, 2] -= s * nz * f
+                ncorr[c] += 1
+    for v in range(n):
+        if ncorr[v] > 0:
+            X[v, 0] += corr[v, 0] / ncorr[v]
+            X[v, 1] += corr[v, 1] / ncorr[v]
+            X[v, 2] += corr[v, 2] / ncorr[v]
+    return npairs
+
+
+def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float) -> int:
+    """One Jacobi pass of cloth-cloth proximity correction, in place.
+
+    Parameters
+    ----------
+    X : (n, 3) float64, modified in place
+    Xprev : (n, 3) float64
+        positions at the start of the substep (decide each pair's side).
+    F : (m, 3) int64
+    weld : (n,) int64
+        welded index of each vertex (identity after welding).
+    ring : (indptr, indices)
+        1-ring CSR of the welded mesh (:func:`ring_csr`); a vertex within one
+        ring of a triangle's corner is its topological neighbour and skipped.
+    thickness : float
+        minimum vertex-triangle distance.
+    cell : float
+        hash cell size (at least the longest edge).
+
+    Returns
+    -------
+    int : number of violating pairs corrected.
+    """
+    rp, ri = ring
+    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), float(cell)))

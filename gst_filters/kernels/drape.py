@@ -1,0 +1,512 @@
+"""Physically based drape of a placed sewing pattern on a body.
+
+Projective dynamics (Bouaziz et al. 2014) with implicit Euler: each substep
+solves ``(M/dt^2 + sum w A^T A) x = M/dt^2 y + sum w A^T p`` a few times,
+the projections ``p`` (strain, seams) recomputed between solves (local
+step), the system matrix constant and factorised once per phase
+(``scipy.sparse.linalg.splu``).  Contact is handled outside the matrix, as
+projections: the body by its signed distance (cloth kept ``clearance``
+from the skin, Coulomb friction), the cloth against itself by
+vertex-triangle proximity within ``thickness`` (spatial hashing,
+:mod:`.collision`).  No vertex moves more than half the thickness in one
+substep, so nothing tunnels.
+
+Phases
+------
+1. **Sew**: the panels start where the pattern placed them; every seam
+   pair ``(a, b)`` is a spring whose allowed gap shrinks at ``sew_speed``
+   until it is zero; gravity, stretch, bending and contact act throughout.
+   The phase ends when the largest seam gap is under ``seam_tolerance``
+   (1 mm); if ``max_sew_steps`` pass first the drape has failed.
+2. **Weld**: seam pairs become one vertex (the pattern's
+   :func:`~gst_filters.kernels.pattern_mesh.weld_map`, never proximity),
+   placed at the mean of its copies; hinges across the seams get bending.
+3. **Settle**: simulation continues until the stopping rule holds - the
+   largest vertex speed stays under ``settle_speed`` (1 mm/s) for
+   ``settle_steps`` (10) consecutive substeps - or ``max_settle_steps``
+   pass, which is a failure.
+
+Then the quality gates (:mod:`.drape_gates`) are computed; a drape that
+fails a gate or hits a step cap has ``status = "failed"`` and, unless
+asked otherwise, raises :class:`~gst_filters.errors.DrapeFailedError`.
+
+Everything runs serially in a fixed order: the same inputs and seed give
+the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from ..errors import BadMeshError, BadParameterError, DrapeFailedError
+from . import drape_gates
+from .collision import BodySDF, project_body, ring_csr, self_contact
+from .pattern_mesh import PlacedPattern, weld_map
+from .pd_terms import (
+    bending_matrix,
+    deformation_singular_values,
+    lumped_mass,
+    rest_frames,
+    strain_matrix,
+    strain_project,
+)
+
+__all__ = ["DrapeParams", "DrapeResult", "drape", "validate_pattern"]
+
+
+@dataclass(frozen=True)
+class DrapeParams:
+    """Parameters of :func:`drape` (SI units).
+
+    Attributes
+    ----------
+    thickness : float
+        cloth-cloth contact distance (m); also twice the largest move of a
+        vertex in one substep.
+    clearance : float
+        distance kept between the cloth and the skin (m).
+    density : float
+        areal density of the cloth (kg/m^2).
+    stretch_stiffness : float
+        weight of the in-plane strain (stretch and shear) term (N/m).
+    bend_stiffness : float
+        bending stiffness (N m).
+    seam_stiffness : float
+        seam spring weight (N/m per pair).
+    friction : float
+        Coulomb friction coefficient against the body.
+    contact_weight : float
+        weight of the proximal contact term relative to ``M/dt^2``.
+    gravity : float
+        m/s^2, along -z.
+    dt : float
+        substep (s).
+    iterations : int
+        local/global iterations per substep.
+    damping : float
+        velocity decay rate (1/s): ``v *= exp(-damping dt)`` each substep.
+    sew_speed : float
+        rate at which every seam's allowed gap shrinks (m/s).
+    seam_tolerance : float
+        seams count as closed below this gap (m).
+    settle_speed : float
+        stopping rule: speed limit (m/s) ...
+    settle_steps : int
+        ... held for this many consecutive substeps.
+    min_settle_steps : int
+        substeps simulated after welding before the rule is tested.
+    max_sew_steps, max_settle_steps : int
+        step caps of the two phases (hitting one is a failure).
+    self_collision : bool
+        cloth-cloth contact on (off only for experiments).
+    self_collision_passes : int
+        Jacobi passes of the cloth-cloth correction per substep.
+    sdf_spacing : float
+        grid spacing of the body's signed distance (m).
+    perturbation : float
+        standard deviation (m) of a random displacement of the start
+        positions, drawn from ``seed`` (0: none).
+    seed : int
+    """
+
+    thickness: float = 0.004
+    clearance: float = 0.003
+    density: float = 0.15
+    stretch_stiffness: float = 2000.0
+    bend_stiffness: float = 2e-6
+    seam_stiffness: float = 2e4
+    friction: float = 0.3
+    contact_weight: float = 1.0
+    gravity: float = 9.81
+    dt: float = 0.005
+    iterations: int = 6
+    damping: float = 4.0
+    sew_speed: float = 0.3
+    seam_tolerance: float = 1e-3
+    settle_speed: float = 1e-3
+    settle_steps: int = 10
+    min_settle_steps: int = 40
+    max_sew_steps: int = 2000
+    max_settle_steps: int = 3000
+    self_collision: bool = True
+    self_collision_passes: int = 2
+    sdf_spacing: float = 0.005
+    perturbation: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        positive = [
+            "thickness", "clearance", "density", "stretch_stiffness", "seam_stiffness",
+            "gravity", "dt", "sew_speed", "seam_tolerance", "settle_speed", "sdf_spacing",
+        ]
+        for name in positive:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise BadParameterError(f"drape parameter '{name}' must be > 0, got {v!r}")
+        for name in ["bend_stiffness", "friction", "contact_weight", "damping", "perturbation"]:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise BadParameterError(f"drape parameter '{name}' must be >= 0, got {v!r}")
+        for name in ["iterations", "settle_steps", "max_sew_steps", "max_settle_steps", "self_collision_passes"]:
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise BadParameterError(f"drape parameter '{name}' must be an integer >= 1, got {v!r}")
+        if int(self.min_settle_steps) != self.min_settle_steps or self.min_settle_steps < 0:
+            raise BadParameterError(f"drape parameter 'min_settle_steps' must be an integer >= 0, got {self.min_settle_steps!r}")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DrapeParams":
+        """Parameters from a dict; unknown keys are an error."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise BadParameterError(
+                f"unknown drape parameter(s) {', '.join(unknown)}; valid: {', '.join(sorted(names))}"
+            )
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class DrapeResult:
+    """The welded, draped garment and its statistics.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+        draped vertex positions (welded numbering of :func:`weld_map`).
+    F : (m, 3) int64
+        triangles (the pattern's faces in the welded numbering).
+    vertex_stretch : (n,) float64
+        largest stretch ratio of the triangles around each vertex.
+    face_stretch, face_compression : (m,) float64
+        singular values of each triangle's deformation (rest_uv -> 3D).
+    stats : dict
+        gate figures, step counts, stage times (JSON-able).
+    status : str
+        ``"ok"`` or ``"failed"``.
+    failures : list of str
+    energy : (k,) float64
+        total energy after each substep of the settle phase.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    vertex_stretch: np.ndarray
+    face_stretch: np.ndarray
+    face_compression: np.ndarray
+    stats: dict
+    status: str
+    failures: list = field(default_factory=list)
+    energy: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def validate_pattern(p: PlacedPattern) -> PlacedPattern:
+    """Coerce and check a PlacedPattern; raise BadMeshError on a defect."""
+    uv = np.asarray(p.rest_uv, dtype=np.float64)
+    X = np.asarray(p.placed, dtype=np.float64)
+    F = np.asarray(p.faces, dtype=np.int64)
+    panel = np.asarray(p.panel, dtype=np.int64)
+    seams = np.asarray(p.seam_pairs, dtype=np.int64).reshape(-1, 2)
+    n = len(X)
+    if uv.ndim != 2 or uv.shape[1] != 2 or len(uv) != n:
+        raise BadMeshError(f"pattern: rest_uv must be ({n}, 2), got {uv.shape}")
+    if X.ndim != 2 or X.shape[1] != 3 or n < 3:
+        raise BadMeshError(f"pattern: placed must be (n, 3) with n >= 3, got {X.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise BadMeshError(f"pattern: faces must be (m, 3), m >= 1, got {F.shape}")
+    if F.min() < 0 or F.max() >= n:
+        raise BadMeshError(f"pattern: face index out of range 0..{n - 1}")
+    if len(panel) != n:
+        raise BadMeshError(f"pattern: panel must have {n} entries, got {len(panel)}")
+    if not (np.isfinite(uv).all() and np.isfinite(X).all()):
+        raise BadMeshError("pattern: rest_uv or placed has NaN/inf")
+    if len(seams) and (seams.min() < 0 or seams.max() >= n):
+        raise BadMeshError(f"pattern: seam pair index out of range 0..{n - 1}")
+    if len(seams) and (seams[:, 0] == seams[:, 1]).any():
+        raise BadMeshError("pattern: a seam pair joins a vertex to itself")
+    if (panel[F] != panel[F[:, :1]]).any():
+        raise BadMeshError("pattern: a face spans two panels")
+    _, area = rest_frames(uv, F)
+    if (area <= 1e-14).any():
+        k = int(np.flatnonzero(area <= 1e-14)[0])
+        raise BadMeshError(f"pattern: face {k} has zero rest area")
+    return PlacedPattern(uv, X, F, panel, seams, list(p.panel_names), dict(p.meta))
+
+
+class _System:
+    """One phase's constant matrix and its factorisation."""
+
+    def __init__(self, n, F, Dinv, area, mass, prm: DrapeParams, K, seam_pairs=None):
+        self.n = n
+        self.F = np.ascontiguousarray(F, dtype=np.int64)
+        self.Dinv = np.ascontiguousarray(Dinv)
+        self.wa = np.ascontiguousarray(prm.stretch_stiffness * area)
+        self.mass = mass
+        self.mdt2 = mass / prm.dt**2
+        # proximal contact weight: every vertex is pulled towards its own
+        # contact projection (itself when free), so the body's reaction
+        # enters the global solve (see _step)
+        self.wc = prm.contact_weight * self.mdt2
+        S = sp.diags(self.mdt2 + self.wc) + strain_matrix(n, F, Dinv, area, prm.stretch_stiffness) + K
+        self.K = K.tocsr()
+        self.seams = None
+        if seam_pairs is not None and len(seam_pairs):
+            a, b = seam_pairs[:, 0], seam_pairs[:, 1]
+            w = prm.seam_stiffness
+            ones = np.full(len(a), w)
+            Wm = sp.csc_matrix(
+                (np.concatenate([ones, ones, -ones, -ones]),
+                 (np.concatenate([a, b, a, b]), np.concatenate([a, b, b, a]))),
+                shape=(n, n),
+            )
+            S = S + Wm
+            self.seams = (a, b, w)
+        self.lu = splu(sp.csc_matrix(S), permc_spec="MMD_AT_PLUS_A")
+
+
+def _cap(Z, Xprev, limit):
+    d = Z - Xprev
+    L = np.sqrt(np.einsum("ij,ij->i", d, d))
+    over = L > limit
+    if over.any():
+        Z[over] = Xprev[over] + d[over] * (limit / L[over])[:, None]
+
+
+def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cell, seam_target=None):
+    """One implicit-Euler substep; returns new X, Vel, strain energy."""
+    dt = prm.dt
+    Xprev = X
+    Y = X + dt * Vel
+    Y[:, 2] -= dt * dt * prm.gravity
+    MY = sysm.mdt2[:, None] * Y
+    Z = Y.copy()
+    limit = 0.5 * prm.thickness
+    e_strain = 0.0
+    for _ in range(prm.iterations):
+        # contact as a proximal term: P is the current iterate with every
+        # vertex closer than the clearance pushed out along the distance
+        # gradient; the solve is pulled towards P with weight wc, so the
+        # body's normal reaction is part of the global step (projecting only
+        # after the solve lets a stiff cloth slide down the body rigidly)
+        P = Z.copy()
+        project_body(P, Xprev, sdf, prm.clearance)
+        rhs = MY + sysm.wc[:, None] * P
+        e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs)
+        if sysm.seams is not None:
+            a, b, w = sysm.seams
+            d = Z[a] - Z[b]
+            L = np.sqrt(np.einsum("ij,ij->i", d, d))
+            s = np.where(L > seam_target, seam_target / np.maximum(L, 1e-300), 1.0)
+            p = d * s[:, None]
+            np.add.at(rhs, a, w * p)
+            np.add.at(rhs, b, -w * p)
+        Z = sysm.lu.solve(rhs)
+        _cap(Z, Xprev, limit)
+    if prm.self_collision:
+        for _ in range(prm.self_collision_passes):
+            if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell) == 0:
+                break
+    project_body(Z, Xprev, sdf, prm.clearance, prm.friction, apply_friction=True)
+    _cap(Z, Xprev, limit)
+    Vel = (Z - Xprev) * (np.exp(-prm.damping * dt) / dt)
+    return Z, Vel, e_strain
+
+
+def _energy(X, Vel, sysm: _System, e_strain, prm: DrapeParams):
+    kin = 0.5 * float(np.sum(sysm.mass * np.einsum("ij,ij->i", Vel, Vel)))
+    pot = float(np.sum(sysm.mass * X[:, 2])) * prm.gravity
+    bend = 0.5 * float(sum(X[:, k] @ (sysm.K @ X[:, k]) for k in range(3)))
+    return kin + pot + bend + e_strain
+
+
+def drape(
+    pattern: PlacedPattern,
+    body_V,
+    body_F,
+    params: DrapeParams | None = None,
+    *,
+    sdf: BodySDF | None = None,
+    self_intersections=None,
+    raise_on_failure: bool = True,
+    progress=None,
+) -> DrapeResult:
+    """Sew, weld and settle a placed pattern on a body.
+
+    Parameters
+    ----------
+    pattern : PlacedPattern
+    body_V : (nb, 3) float, body_F : (mb, 3) int
+        closed body mesh, metres, z up.
+    params : DrapeParams, optional
+    sdf : BodySDF, optional
+        a prebuilt signed distance of this body (reused across styles).
+    self_intersections : callable (V, F) -> int, optional
+        independent count of self-intersecting faces (the filter room passes
+        pymeshlab's); without it that gate is reported as not checked.
+    raise_on_failure : bool
+        raise DrapeFailedError when a step cap is hit or a gate fails
+        (otherwise return the result with ``status = "failed"``).
+    progress : callable (phase, step, info) -> None, optional
+
+    Returns
+    -------
+    DrapeResult
+
+    Raises
+    ------
+    BadMeshError, BadParameterError, DrapeFailedError
+    """
+    prm = params or DrapeParams()
+    t_all = time.perf_counter()
+    times = {}
+    p = validate_pattern(pattern)
+    n0 = len(p.placed)
+    F0 = p.faces
+    seams = p.seam_pairs
+
+    t0 = time.perf_counter()
+    if sdf is None:
+        sdf = BodySDF(body_V, body_F, spacing=prm.sdf_spacing)
+    times["body_sdf"] = time.perf_counter() - t0
+
+    # --- set-up: rest frames, welded numbering, contact neighbourhoods
+    t0 = time.perf_counter()
+    Dinv, area = rest_frames(p.rest_uv, F0)
+    weld = weld_map(n0, seams)
+    nw = int(weld.max()) + 1
+    Fw = weld[F0]
+    ring = ring_csr(nw, Fw)
+    rest_edges = np.concatenate([
+        np.linalg.norm(p.rest_uv[F0[:, i]] - p.rest_uv[F0[:, (i + 1) % 3]], axis=1) for i in range(3)
+    ])
+    cell = max(1.05 * float(rest_edges.max()), 2.0 * prm.thickness)
+    mass0 = lumped_mass(n0, F0, area, prm.density)
+    K0, _ = bending_matrix(n0, p.rest_uv, F0, np.arange(n0), prm.bend_stiffness)
+    sys0 = _System(n0, F0, Dinv, area, mass0, prm, K0, seam_pairs=seams)
+    times["factor_sew"] = time.perf_counter() - t0
+
+    X = p.placed.copy()
+    if prm.perturbation > 0:
+        rng = np.random.default_rng(prm.seed)
+        X += rng.normal(scale=prm.perturbation, size=X.shape)
+    project_body(X, X.copy(), sdf, prm.clearance)
+    Vel = np.zeros_like(X)
+    failures = []
+
+    # --- phase 1: sew
+    t0 = time.perf_counter()
+    if len(seams):
+        g0 = np.linalg.norm(X[seams[:, 0]] - X[seams[:, 1]], axis=1)
+    else:
+        g0 = np.zeros(0)
+    sew_steps = 0
+    gap = float(g0.max()) if len(g0) else 0.0
+    while len(seams):
+        target = np.maximum(g0 - prm.sew_speed * prm.dt * (sew_steps + 1), 0.0)
+        X, Vel, _ = _step(X, Vel, sys0, prm, sdf, weld, ring, cell, seam_target=target)
+        sew_steps += 1
+        gaps = np.linalg.norm(X[seams[:, 0]] - X[seams[:, 1]], axis=1)
+        gap = float(gaps.max())
+        if progress is not None and sew_steps % 50 == 0:
+            progress("sew", sew_steps, {"seam_gap_m": gap})
+        if not target.any() and gap < prm.seam_tolerance:
+            break
+        if sew_steps >= prm.max_sew_steps:
+            failures.append(
+                f"seams did not close within {prm.max_sew_steps} sew steps (largest gap {gap * 1000:.2f} mm)"
+            )
+            break
+    times["sew"] = time.perf_counter() - t0
+    gap_before_weld = gap
+
+    # --- phase 2: weld by the pattern's seam pairs
+    t0 = time.perf_counter()
+    cnt = np.bincount(weld, minlength=nw).astype(np.float64)
+    Xw = np.zeros((nw, 3))
+    Vw = np.zeros((nw, 3))
+    np.add.at(Xw, weld, X)
+    np.add.at(Vw, weld, Vel)
+    Xw /= cnt[:, None]
+    Vw /= cnt[:, None]
+    massw = lumped_mass(nw, Fw, area, prm.density)
+    Kw, hinges = bending_matrix(nw, p.rest_uv, F0, weld, prm.bend_stiffness)
+    sys1 = _System(nw, Fw, Dinv, area, massw, prm, Kw)
+    ident = np.arange(nw)
+    times["factor_settle"] = time.perf_counter() - t0
+
+    # --- phase 3: settle
+    t0 = time.perf_counter()
+    energy = []
+    calm = 0
+    settle_steps = 0
+    settled = False
+    speed = np.inf
+    X, Vel = Xw, Vw
+    if not failures:
+        while True:
+            X, Vel, es = _step(X, Vel, sys1, prm, sdf, ident, ring, cell)
+            settle_steps += 1
+            energy.append(_energy(X, Vel, sys1, es, prm))
+            speed = float(np.sqrt(np.einsum("ij,ij->i", Vel, Vel).max())) / np.exp(-prm.damping * prm.dt)
+            calm = calm + 1 if speed < prm.settle_speed else 0
+            if progress is not None and settle_steps % 50 == 0:
+                progress("settle", settle_steps, {"max_speed_m_s": speed})
+            if settle_steps >= prm.min_settle_steps and calm >= prm.settle_steps:
+                settled = True
+                break
+            if settle_steps >= prm.max_settle_steps:
+                failures.append(
+                    f"did not settle within {prm.max_settle_steps} steps (max speed {speed * 1000:.2f} mm/s)"
+                )
+                break
+    times["settle"] = time.perf_counter() - t0
+
+    # --- gates
+    t0 = time.perf_counter()
+    smax, smin = deformation_singular_values(X, Fw, Dinv)
+    vstretch = np.zeros(nw)
+    np.maximum.at(vstretch, Fw.ravel(), np.repeat(smax, 3))
+    gates = drape_gates.compute_gates(
+        X, Fw, smax, smin, sdf.exact_signed_distance, seam_gap_before_weld=gap_before_weld,
+        seam_pairs=seams, weld=weld, self_intersections=self_intersections,
+        seam_tolerance=prm.seam_tolerance,
+    )
+    failures += drape_gates.gate_failures(gates)
+    times["gates"] = time.perf_counter() - t0
+    times["total"] = time.perf_counter() - t_all
+
+    Xc = np.ascontiguousarray(X, dtype=np.float64)
+    stats = {
+        "status": "failed" if failures else "ok",
+        "failures": list(failures),
+        "vertices": int(nw),
+        "faces": int(len(Fw)),
+        "pattern_vertices": int(n0),
+        "seam_pairs": int(len(seams)),
+        "seam_hinges": int(hinges),
+        "sew_steps": int(sew_steps),
+        "settle_steps": int(settle_steps),
+        "settled": bool(settled),
+        "final_max_speed_m_s": float(speed) if np.isfinite(speed) else None,
+        "gates": gates,
+        "vertices_sha256": hashlib.sha256(Xc.tobytes()).hexdigest(),
+        "params": prm.to_dict(),
+        "seconds": {k: round(v, 3) for k, v in times.items()},
+    }
+    result = DrapeResult(
+        V=Xc, F=np.ascontiguousarray(Fw), vertex_stretch=vstretch, face_stretch=smax,
+        face_compression=smin, stats=stats, status=stats["status"], failures=list(failures),
+        energy=np.asarray(energy),
+    )
+    if failures and raise_on_failure:
+        raise DrapeFailedError("drape failed: " + "; ".join(failures))
+    return result

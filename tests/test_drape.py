@@ -1,0 +1,188 @@
+"""The cloth drape: a two-panel skirt on a body of revolution, its gates,
+its settling, its determinism, and the contact kernels on primitives."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from gst_filters.drape_check import count_self_intersecting_faces
+from gst_filters.errors import BadMeshError, BadParameterError, DrapeFailedError
+from gst_filters.kernels import drape_gates
+from gst_filters.kernels.collision import BodySDF, ring_csr, self_contact
+from gst_filters.kernels.drape import DrapeParams, drape, validate_pattern
+from gst_filters.kernels.drape_primitives import revolved_body, skirt_pattern
+from gst_filters.kernels.pattern_mesh import weld_map
+from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames
+
+PRM = DrapeParams(sdf_spacing=0.008)
+
+
+@pytest.fixture(scope="module")
+def body():
+    return revolved_body(60, 48)
+
+
+@pytest.fixture(scope="module")
+def sdf(body):
+    return BodySDF(*body, spacing=PRM.sdf_spacing)
+
+
+@pytest.fixture(scope="module")
+def pattern():
+    return skirt_pattern(13, 10)
+
+
+@pytest.fixture(scope="module")
+def result(body, sdf, pattern):
+    return drape(pattern, *body, PRM, sdf=sdf, self_intersections=count_self_intersecting_faces)
+
+
+def test_skirt_passes_every_gate(result, pattern):
+    g = result.stats["gates"]
+    assert result.status == "ok" and result.failures == []
+    assert g["seam_gap_before_weld_m"] < 1e-3
+    assert g["seam_gap_after_weld_m"] == 0.0
+    assert g["penetration_max_m"] <= 1e-3
+    assert g["self_intersecting_faces"] == 0
+    assert g["stretch_p99"] <= g["stretch_max"] <= 1.10
+    assert 0 < g["compression_min"] <= g["compression_p1"] <= 1.0
+    assert g["edge_manifold"] and g["oriented"]
+    assert g["outward_area_fraction"] > 0.9
+    # the garment hangs on the body: it touches the skin within a few mm
+    assert g["min_body_distance_m"] < 5e-3
+    # per-vertex stretch is the max over incident faces
+    assert result.vertex_stretch.max() == pytest.approx(g["stretch_max"])
+
+
+def test_topology_is_the_patterns_welded_faces(result, pattern):
+    w = weld_map(len(pattern.placed), pattern.seam_pairs)
+    np.testing.assert_array_equal(result.F, w[pattern.faces])
+    assert result.V.shape == (w.max() + 1, 3)
+    assert result.stats["vertices"] == len(pattern.placed) - len(pattern.seam_pairs)
+
+
+def test_settles_by_the_stopping_rule_and_energy_falls(result):
+    s = result.stats
+    assert s["settled"] and s["settle_steps"] >= PRM.min_settle_steps
+    assert s["final_max_speed_m_s"] < PRM.settle_speed
+    E = result.energy
+    assert len(E) == s["settle_steps"]
+    # total energy (kinetic + gravity + stretch + bending) falls overall;
+    # contact and friction are projections, not strictly dissipative, so it
+    # may wobble by a fraction of a per-mille while the cloth lands
+    assert E[-1] < E[0] - 1e-3
+    late = E[len(E) // 5:]
+    assert late.max() - late.min() < 1e-3 * abs(E[0])
+    # and at rest it is flat
+    assert np.ptp(E[-50:]) < 1e-5
+
+
+def test_rerun_gives_the_same_bytes(result, body, sdf, pattern):
+    again = drape(pattern, *body, PRM, sdf=sdf)
+    assert again.V.tobytes() == result.V.tobytes()
+    assert again.stats["vertices_sha256"] == result.stats["vertices_sha256"]
+
+
+def test_perturbed_start_changes_the_drape_a_little(result, body, sdf, pattern):
+    prm = dataclasses.replace(PRM, perturbation=0.002, seed=7)
+    other = drape(pattern, *body, prm, sdf=sdf)
+    d = np.linalg.norm(other.V - result.V, axis=1)
+    assert d.max() > 0 and np.median(d) < 0.02
+    same = drape(pattern, *body, prm, sdf=sdf)
+    assert same.V.tobytes() == other.V.tobytes()
+
+
+def test_step_cap_is_a_failure(body, sdf, pattern):
+    prm = dataclasses.replace(PRM, max_settle_steps=5, min_settle_steps=0)
+    with pytest.raises(DrapeFailedError, match="did not settle within 5 steps"):
+        drape(pattern, *body, prm, sdf=sdf)
+    res = drape(pattern, *body, prm, sdf=sdf, raise_on_failure=False)
+    assert res.status == "failed" and res.stats["status"] == "failed"
+
+
+def test_seams_that_cannot_close_fail(body, sdf, pattern):
+    prm = dataclasses.replace(PRM, max_sew_steps=3)
+    with pytest.raises(DrapeFailedError, match="seams did not close within 3 sew steps"):
+        drape(pattern, *body, prm, sdf=sdf)
+
+
+def test_gates_detect_each_defect(result, pattern, sdf):
+    V, F = result.V, result.F
+    Dinv, _ = rest_frames(pattern.rest_uv, pattern.faces)
+    weld = weld_map(len(pattern.placed), pattern.seam_pairs)
+
+    def gates(V_, F_=F, gap=0.0):
+        smax, smin = deformation_singular_values(V_, F_, Dinv)
+        return drape_gates.compute_gates(
+            V_, F_, smax, smin, sdf.exact_signed_distance, seam_gap_before_weld=gap,
+            seam_pairs=pattern.seam_pairs, weld=weld, self_intersections=count_self_intersecting_faces,
+        )
+
+    assert drape_gates.gate_failures(gates(V)) == []
+    # a vertex pushed 5 mm into the body
+    W = V.copy()
+    k = int(np.argmin(sdf.exact_signed_distance(V)))
+    d, g = sdf.query(W[k:k + 1])
+    W[k] -= (d[0] + 0.005) * g[0] / np.linalg.norm(g[0])
+    f = drape_gates.gate_failures(gates(W))
+    assert any("inside the body" in m for m in f)
+    # uniform 20 % growth: stretch gate
+    c = V.mean(axis=0)
+    f = drape_gates.gate_failures(gates(c + 1.2 * (V - c)))
+    assert any("max stretch 1.2" in m for m in f)
+    # open seams before welding
+    assert any("seam gap before welding" in m for m in drape_gates.gate_failures(gates(V, gap=0.002)))
+    # a flipped face: orientation gate
+    F2 = F.copy()
+    F2[0] = F2[0, ::-1]
+    assert "garment faces are not consistently oriented" in drape_gates.gate_failures(gates(V, F2))
+
+
+def test_pymeshlab_counts_crossing_triangles():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.2, -0.5], [0.3, 0.2, 0.5], [0.2, 0.3, 0.5]], dtype=float)
+    F = np.array([[0, 1, 2], [3, 4, 5]])
+    assert count_self_intersecting_faces(V, F) == 2
+    V[3:, 2] += 1.0  # lift the second triangle clear
+    assert count_self_intersecting_faces(V, F) == 0
+
+
+def test_self_contact_pushes_a_vertex_to_the_thickness():
+    # a triangle in z = 0 and a lone vertex 1 mm above its interior
+    X = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.02, 0.02, 0.001]], dtype=float)
+    F = np.array([[0, 1, 2]], dtype=np.int64)
+    ring = ring_csr(4, F)
+    Xprev = X.copy()
+    n = self_contact(X, Xprev, F, np.arange(4), ring, 0.004, 0.11)
+    assert n == 1
+    b = np.array([1 - 0.2 - 0.2, 0.2, 0.2])
+    gap = X[3, 2] - b @ X[:3, 2]
+    assert gap == pytest.approx(0.004)
+    # a vertex that started below stays below
+    X = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.02, 0.02, -0.001]], dtype=float)
+    self_contact(X, X.copy(), F, np.arange(4), ring, 0.004, 0.11)
+    assert X[3, 2] - b @ X[:3, 2] == pytest.approx(-0.004)
+    # topological neighbours (a corner of the triangle) are not contacts
+    X = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], dtype=float)
+    assert self_contact(X, X.copy(), F, np.arange(3), ring_csr(3, F), 0.004, 0.11) == 0
+
+
+def test_body_sdf_matches_exact_distance(body, sdf):
+    rng = np.random.default_rng(3)
+    V, _ = body
+    P = V[rng.choice(len(V), 300)] + rng.normal(scale=0.01, size=(300, 3))
+    d, _ = sdf.query(P)
+    np.testing.assert_allclose(d, sdf.exact_signed_distance(P), atol=1e-3)
+
+
+def test_bad_inputs(body, pattern):
+    with pytest.raises(BadParameterError, match="'thickness' must be > 0"):
+        DrapeParams(thickness=0)
+    with pytest.raises(BadParameterError, match="unknown drape parameter"):
+        DrapeParams.from_dict({"stiffness": 1.0})
+    bad = dataclasses.replace(pattern, faces=pattern.faces + 10**6)
+    with pytest.raises(BadMeshError, match="face index out of range"):
+        validate_pattern(bad)
+    bad = dataclasses.replace(pattern, seam_pairs=np.array([[0, 0]]))
+    with pytest.raises(BadMeshError, match="joins a vertex to itself"):
+        validate_pattern(bad)
