@@ -186,3 +186,84 @@ def test_bad_inputs(body, pattern):
     bad = dataclasses.replace(pattern, seam_pairs=np.array([[0, 0]]))
     with pytest.raises(BadMeshError, match="joins a vertex to itself"):
         validate_pattern(bad)
+
+
+# --------------------------------------------------------------------------
+# the filter and the command line
+# --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, body, pattern):
+    from gst_filters.meshio import write_mesh
+    from gst_filters.placed_io import save_placed_pattern
+
+    d = tmp_path_factory.mktemp("drape_inputs")
+    write_mesh(d / "body.ply", *body)
+    save_placed_pattern(d / "skirt.npz", pattern)
+    return d
+
+
+def test_placed_pattern_file_round_trip(files, pattern):
+    from gst_filters.placed_io import load_placed_pattern
+
+    q = load_placed_pattern(files / "skirt.npz")
+    for k in ("rest_uv", "placed", "faces", "panel", "seam_pairs"):
+        np.testing.assert_array_equal(getattr(q, k), getattr(pattern, k))
+    assert q.panel_names == ["front", "back"] and q.meta == pattern.meta
+
+
+def test_filter_generate_garment_by_cloth_drape(files, result):
+    import pymeshlab
+
+    import gst_filters
+
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(files / "body.ply"))
+    out = gst_filters.apply_filter(
+        ms, "generate_garment_by_cloth_drape", body=0, pattern_file=str(files / "skirt.npz")
+    )
+    assert ms.mesh_number() == 2 and ms.mesh(1).label() == "skirt"
+    assert out["status"] == "ok" and out["gates"]["self_intersecting_faces"] == 0
+    q = ms.mesh(1).vertex_scalar_array()
+    assert q.max() == pytest.approx(out["gates"]["stretch_max"])
+    # same topology as the kernel's drape (the SDF grid differs: 5 mm vs 8 mm)
+    np.testing.assert_array_equal(ms.mesh(1).face_matrix(), result.F)
+    with pytest.raises(BadParameterError, match="'pattern_file' \\(PatternFile\\) is required"):
+        gst_filters.apply_filter(ms, "generate_garment_by_cloth_drape", body=0)
+
+
+def test_cli_drape(files, tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from gst_filters.meshio import read_mesh, read_vertex_attributes
+    from runner.cli import main
+
+    out = tmp_path / "skirt.ply"
+    args = ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"), "-o", str(out), "-q"]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    V, F = read_mesh(out)
+    stats = json.loads((tmp_path / "skirt.json").read_text())
+    assert stats["status"] == "ok" and stats["vertices"] == len(V)
+    att = read_vertex_attributes(out)
+    assert att["stretch"].max() == pytest.approx(stats["gates"]["stretch_max"])
+    # no overwrite without --force; exit 2 with one line
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 2
+    assert r.output.strip().splitlines()[-1] == f"error: {out}: exists; refusing to overwrite (use --force)"
+    assert CliRunner().invoke(main, args + ["--force"]).exit_code == 0
+    # bad input: a file that is not a pattern, a bad parameter
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"nope")
+    r = CliRunner().invoke(main, ["drape", str(bad), "-b", str(files / "body.ply"), "-o", str(tmp_path / "x.ply")])
+    assert r.exit_code == 2 and r.output.startswith(f"error: {bad}: cannot read placed pattern")
+    r = CliRunner().invoke(main, args[:-1] + ["--thickness", "-1", "--force"])
+    assert r.exit_code == 2 and "error: drape parameter 'thickness' must be > 0" in r.output
+    # a failed drape writes its stats but no mesh
+    out2 = tmp_path / "capped.ply"
+    r = CliRunner().invoke(main, ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"),
+                                  "-o", str(out2), "--max-steps", "3", "-q"])
+    assert r.exit_code == 2 and "did not settle within 3 steps" in r.output
+    assert not out2.exists()
+    assert json.loads((tmp_path / "capped.json").read_text())["status"] == "failed"

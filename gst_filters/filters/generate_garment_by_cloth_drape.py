@@ -1,0 +1,90 @@
+"""Filter: drape a placed sewing pattern on a body layer (physical simulation)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..drape_check import count_self_intersecting_faces
+from ..errors import BadParameterError
+from ..kernels.drape import DrapeParams, drape
+from ..layers import add_layer, read_layer
+from ..placed_io import pattern_input
+from ..registry import FloatParam, IntParam, MeshParam, OpenFileParam, StringParam, register_filter
+
+_D = DrapeParams()
+
+
+@register_filter(
+    name="generate_garment_by_cloth_drape",
+    display_name="Cloth Drape",
+    description=(
+        "Step 1 of the seed paper's method: drapes a sewing pattern on the body "
+        "layer by physically based simulation (projective dynamics: in-plane "
+        "stretch and shear, bending, gravity, body contact with clearance and "
+        "friction, cloth-cloth contact). The panels start where the pattern "
+        "places them, seam springs close the seams to under 1 mm, the seams "
+        "are welded by the pattern's seam pairs and the cloth settles (largest "
+        "vertex speed under 1 mm/s for 10 substeps). Adds the garment as a new "
+        "layer with the per-vertex stretch (largest singular value of the "
+        "deformation from the flat pattern) as quality and custom attribute "
+        "'stretch'. Quality gates (seam gap, penetration, pymeshlab "
+        "self-intersections, stretch <= 1.10, orientation) are returned; a "
+        "drape that fails a gate or does not settle raises an error and adds "
+        "no layer."
+    ),
+    params=[
+        MeshParam("body", "Body", 0, "Body layer (default 0: the standard body); closed, metres, z up."),
+        OpenFileParam(
+            "pattern_file", "PatternFile", "",
+            "Placed pattern (.npz from the pattern step) or sewing pattern spec (.json, placed on the body).",
+            extensions=(".npz", ".json"),
+        ),
+        FloatParam("edge_length", "EdgeLength", 0.015,
+                   "Target edge length (m) when triangulating a .json pattern spec.", min=0.002, max=0.1),
+        FloatParam("thickness", "Thickness", _D.thickness,
+                   "Cloth-cloth contact distance (m); a vertex moves at most half of it per substep.",
+                   min=0.0005, max=0.05),
+        FloatParam("clearance", "Clearance", _D.clearance, "Distance kept from the skin (m).", min=0.0, max=0.05),
+        FloatParam("friction", "Friction", _D.friction, "Coulomb friction coefficient against the body.",
+                   min=0.0, max=2.0),
+        FloatParam("stretch_stiffness", "StretchStiffness", _D.stretch_stiffness,
+                   "In-plane stretch/shear stiffness (N/m).", min=1.0, max=1e6),
+        FloatParam("bend_stiffness", "BendStiffness", _D.bend_stiffness, "Bending stiffness (N m).",
+                   min=0.0, max=1.0),
+        FloatParam("density", "Density", _D.density, "Areal density of the cloth (kg/m^2).", min=0.01, max=5.0),
+        IntParam("max_steps", "MaxSteps", _D.max_settle_steps,
+                 "Step cap of the settle phase (reaching it is a failure).", min=1, max=100000),
+        FloatParam("perturbation", "Perturbation", 0.0,
+                   "Std. deviation (m) of a random start displacement (noise floor studies; 0: none).",
+                   min=0.0, max=0.05),
+        IntParam("seed", "Seed", 0, "Seed of the start perturbation.", min=0, max=2**31 - 1),
+        StringParam("label", "Label", "", "Layer name (default: the pattern file's name)."),
+    ],
+)
+def generate_garment_by_cloth_drape(
+    ms, *, body, pattern_file, edge_length, thickness, clearance, friction, stretch_stiffness,
+    bend_stiffness, density, max_steps, perturbation, seed, label,
+) -> dict:
+    name = "generate_garment_by_cloth_drape"
+    if not pattern_file:
+        raise BadParameterError(f"filter '{name}': parameter 'pattern_file' (PatternFile) is required")
+    BV, BF = read_layer(ms, body, name, "body")
+    pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length)
+    prm = DrapeParams(
+        thickness=thickness, clearance=clearance, friction=friction,
+        stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
+        max_settle_steps=max_steps, perturbation=perturbation, seed=seed,
+    )
+    res = drape(pattern, BV, BF, prm, self_intersections=count_self_intersecting_faces)
+    lab = label or os.path.splitext(os.path.basename(pattern_file))[0]
+    layer = add_layer(
+        ms, res.V, res.F, lab, quality=res.vertex_stretch,
+        attributes={"stretch": res.vertex_stretch}, color_range=(1.0, 1.1),
+    )
+    out = {k: v for k, v in res.stats.items() if k not in ("params",)}
+    out["layer"] = int(layer)
+    out["vertex_count"] = int(res.V.shape[0])
+    out["mean_stretch"] = float(np.mean(res.face_stretch))
+    return out

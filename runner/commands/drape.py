@@ -1,0 +1,66 @@
+"""``gst drape PATTERN -b BODY -o OUT.ply``: drape one sewing pattern on a body."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import click
+
+from gst_filters.kernels.drape import DrapeParams
+
+_D = DrapeParams()
+
+
+@click.command("drape")
+@click.argument("pattern", type=click.Path(dir_okay=False))
+@click.option("-b", "--body", default="banana", show_default=True,
+              help="Sample body name (banana, pear, apple) or a body mesh file.")
+@click.option("-o", "--out", "out_path", required=True, type=click.Path(dir_okay=False),
+              help="Draped garment (binary PLY, stretch as vertex quality).")
+@click.option("--stats", "stats_path", type=click.Path(dir_okay=False), default=None,
+              help="Statistics JSON (default: OUT with .json).")
+@click.option("--edge-length", type=float, default=0.015, show_default=True,
+              help="Triangulation edge length (m) for a .json pattern spec.")
+@click.option("--thickness", type=float, default=_D.thickness, show_default=True, help="Cloth thickness (m).")
+@click.option("--friction", type=float, default=_D.friction, show_default=True, help="Body friction coefficient.")
+@click.option("--max-steps", type=int, default=_D.max_settle_steps, show_default=True,
+              help="Settle step cap (reaching it is a failure).")
+@click.option("--perturbation", type=float, default=0.0, show_default=True,
+              help="Std. deviation (m) of a random start displacement.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
+@click.option("--force", is_flag=True, help="Replace existing output files.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, friction, max_steps,
+              perturbation, seed, force, quiet) -> None:
+    """Drape PATTERN (.npz placed pattern or .json pattern spec) on a body.
+
+    Writes the garment PLY and a statistics JSON (gates, steps, times). A
+    drape that does not settle or fails a quality gate writes no PLY, only
+    its statistics, and exits with status 2.
+    """
+    from gst_filters.drape_job import drape_files
+
+    if stats_path is None:
+        stats_path = os.path.splitext(out_path)[0] + ".json"
+    prm = DrapeParams(thickness=thickness, friction=friction, max_settle_steps=max_steps,
+                      perturbation=perturbation, seed=seed)
+
+    def progress(phase, step, info):
+        if not quiet:
+            click.echo(f"{phase} step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in info.items()), err=True)
+
+    stats = drape_files(pattern, body, out_path, stats_path=stats_path, params=prm,
+                        edge_length_m=edge_length, overwrite=force, progress=progress)
+    g = stats["gates"]
+    click.echo(json.dumps({
+        "out": out_path, "vertices": stats["vertices"], "status": stats["status"],
+        "seam_gap_before_weld_mm": round(g["seam_gap_before_weld_m"] * 1000, 4),
+        "penetration_max_mm": round(g["penetration_max_m"] * 1000, 4),
+        "self_intersecting_faces": g["self_intersecting_faces"],
+        "stretch_max": round(g["stretch_max"], 4), "stretch_p99": round(g["stretch_p99"], 4),
+        "seconds": stats["seconds"]["total"],
+    }, sort_keys=True))
+
+
+COMMANDS = [drape_cmd]
