@@ -484,7 +484,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
 
             # baselines that need no model
             t1 = time.perf_counter()
-            Vu, _ = resolve_penetration(VA, F, queries[t], clearance=clearance,
+            Vu, _, _ = resolve_penetration(VA, F, queries[t], clearance=clearance,
                                         neighbours=gt.neighbours)
             tt["pushed_out"] = time.perf_counter() - t1
             m, h = ref.metrics(Vu)
