@@ -12,8 +12,7 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
   correspondence and Eq. 4 per style, masked mean, PCA, ridge;
 * transfer, per garment size, broken into stages: correspondence
   (KD-tree queries of the garment's triangles and vertices), factorisation
-  (cotangent system, splu; it runs in a second thread beside the
-  correspondence, so these two overlap and the total is less than the sum),
+  (cotangent system, splu),
   solve (per-triangle targets, anchors, back-substitution), collision
   (open3d signed distance, push-out);
 * size run: one 18k garment to 20 target bodies, factorising once: the

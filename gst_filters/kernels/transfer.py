@@ -347,10 +347,13 @@ class GarmentTransfer:
     overlap : bool
         factorise in a second thread while the correspondence is computed
         (``timings`` then holds each stage's own duration; they overlap).
+        Off by default: it saves the correspondence time on an idle
+        multi-core machine but raises peak memory (a second malloc arena;
+        measured 525 -> 948 MiB over six 78k-vertex transfers).
     """
 
     def __init__(self, V_standard_body, F_body, V_garment, F_garment, *,
-                 anchor_length: float = ANCHOR_LENGTH, overlap: bool = True):
+                 anchor_length: float = ANCHOR_LENGTH, overlap: bool = False):
         self.Vb, self.Fb = validate_mesh(V_standard_body, F_body, "standard body")
         self.Vg, self.Fg = validate_mesh(V_garment, F_garment, "garment")
         if not (anchor_length > 0 and np.isfinite(anchor_length)):
