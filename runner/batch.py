@@ -40,7 +40,7 @@ import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Callable
 
-from gst_filters.errors import BadFileError, GSTError
+from gst_filters.errors import BadFileError, BadParameterError, GSTError
 
 from .manifest import Job, read_jobs
 
@@ -125,6 +125,21 @@ def _run_job(job: Job, script_path: str, out: str) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
+def _dask_client(address: str):
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise BadFileError(
+            "--dask needs dask.distributed: pip install 'garment-style-transfer[dask]'"
+        ) from None
+    try:
+        return Client(address, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise BadParameterError(
+            f"--dask {address}: cannot connect to the Dask scheduler ({type(exc).__name__}: {exc})"
+        ) from None
+
+
 def _run_pool(jobs, job_fn, script, out, n, ctx, finish) -> list:
     """Run ``jobs`` in a pool of ``n`` spawned workers; return the jobs lost
     to a dead worker (BrokenProcessPool)."""
@@ -192,7 +207,7 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
     Raises GSTError before any job runs when the dataset or script is bad,
     or ``out`` exists (without ``resume`` or ``force``).
     """
-    from .engine import bind_script, dump_json
+    from .engine import bind_script
 
     jobs = read_jobs(dataset)
     bind_script(script)  # a bad script fails here, before any job
@@ -200,10 +215,22 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
     out = os.path.abspath(out)
     if os.path.exists(out) and not (resume or force):
         raise BadFileError(f"{out}: exists; use --resume to complete it or --force to start again")
-    if os.path.exists(out) and force and not resume:
-        shutil.rmtree(out)
     if not os.path.isdir(os.path.dirname(out)):
         raise BadFileError(f"{out}: parent folder {os.path.dirname(out)} does not exist")
+    client = _dask_client(dask_address) if dask_address else None  # before OUT is touched
+    try:
+        return _run_all(jobs, script, out, dataset, resume=resume, force=force, workers=workers,
+                        client=client, progress=progress, job_fn=job_fn)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run_all(jobs, script, out, dataset, *, resume, force, workers, client, progress, job_fn) -> dict:
+    from .engine import dump_json
+
+    if os.path.exists(out) and force and not resume:
+        shutil.rmtree(out)
     os.makedirs(out, exist_ok=True)
     _clean_leftovers(out, jobs)
     entries: dict[str, dict] = {}
@@ -237,28 +264,20 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
         if progress:
             progress(done, len(todo), e)
 
-    if todo and dask_address:
-        try:
-            from dask.distributed import Client, as_completed as dask_completed
-        except ImportError:
-            raise BadFileError(
-                "--dask needs dask.distributed: pip install 'garment-style-transfer[dask]'"
-            ) from None
-        client = Client(dask_address)
-        try:
-            futs = [client.submit(job_fn, j, script, out, pure=False, key=f"gst-job-{j.id}")
-                    for j in todo]
-            jobs_by_key = {f.key: j for f, j in zip(futs, todo)}
-            for fut in dask_completed(futs):
-                try:
-                    e = fut.result()
-                except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
-                    j = jobs_by_key[fut.key]
-                    e = {"id": j.id, "style": j.style, "body": j.body, "status": "failed",
-                         "error": f"dask: {type(exc).__name__}: {exc}", "seconds": 0.0}
-                finish(e)
-        finally:
-            client.close()
+    if todo and client is not None:
+        from dask.distributed import as_completed as dask_completed
+
+        futs = [client.submit(job_fn, j, script, out, pure=False, key=f"gst-job-{j.id}")
+                for j in todo]
+        jobs_by_key = {f.key: j for f, j in zip(futs, todo)}
+        for fut in dask_completed(futs):
+            try:
+                e = fut.result()
+            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+                j = jobs_by_key[fut.key]
+                e = {"id": j.id, "style": j.style, "body": j.body, "status": "failed",
+                     "error": f"dask: {type(exc).__name__}: {exc}", "seconds": 0.0}
+            finish(e)
     elif todo:
         n = workers or os.cpu_count() or 1
         import multiprocessing
