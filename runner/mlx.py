@@ -33,8 +33,8 @@ RichOpenFile       value (path)                                   str
 RichSaveFile       value (path)                                   str
 =================  =============================================  =======================
 
-Lengths (RichAbsPerc) follow pymeshlab: the value is read as a percentage of
-``max - min`` (MeshLab writes ``min=0 max=<bbox diagonal>``), and that
+Lengths (RichAbsPerc) follow pymeshlab: the value is read as the percentage
+``(value - min) / (max - min)`` (MeshLab writes ``min=0 max=<bbox diagonal>``), and that
 percentage is applied to the bounding-box diagonal of the filter's reference
 layer, so a script saved on one mesh rescales on another exactly as
 pymeshlab's ``apply_filter_script`` does (and on the mesh it was saved on,
@@ -87,6 +87,7 @@ __all__ = [
     "FilterScript",
     "read_script",
     "parse_script",
+    "rich_value",
     "script_text",
     "write_script",
     "filter_to_mlx",
@@ -122,11 +123,11 @@ class AbsPerc:
 
     @property
     def percentage(self) -> float:
-        """The value as a percentage of ``max - min`` (pymeshlab's reading)."""
-        span = self.max - self.min
-        if span == 100.0:
+        """``(value - min) / (max - min)`` in percent: pymeshlab's reading
+        (measured: value 0.5 in [-1, 1] loads as 75%)."""
+        if self.min == 0.0 and self.max == 100.0:
             return self.value  # exact (100 * v / 100 is not always v in floating point)
-        return 100.0 * self.value / span
+        return 100.0 * (self.value - self.min) / (self.max - self.min)
 
 
 @dataclass(frozen=True)
@@ -298,6 +299,17 @@ _PARSERS = {
 
 #: every Rich type the reader and writer know
 RICH_TYPES = tuple(_PARSERS)
+
+
+def rich_value(rich_type: str, attributes: dict[str, str]):
+    """The typed value of a Rich parameter from its attributes (as in a
+    ``<Param>``, without name and type); raises ValueError."""
+    if rich_type not in _PARSERS:
+        raise ValueError(f"unknown type '{rich_type}'")
+    try:
+        return _PARSERS[rich_type](dict(attributes))
+    except _Fail as exc:
+        raise ValueError(str(exc)) from None
 
 
 def _fmt_float(v: float) -> str:

@@ -56,3 +56,21 @@ def test_generator_reproduces_committed_entries(name, tmp_path):
     assert got["display_name"] == want["display_name"]
     assert [(p["mlx_name"], p["python_name"], p["rich_type"], p["attributes"]) for p in got["params"]] == [
         (p["mlx_name"], p["python_name"], p["rich_type"], p["attributes"]) for p in want["params"]]
+
+
+def test_every_supported_builtin_exports_and_binds(tmp_path):
+    """`gst script export` of each supported built-in gives a script that gst
+    binds back to the same python name, with pymeshlab-typed values."""
+    from runner.commands.script import builtin_default_filter
+    from runner.engine import bind_script
+    from runner.mlx import FilterScript, write_script
+
+    sup = supported_builtins()
+    script = FilterScript([builtin_default_filter(b) for b in sup])
+    path = tmp_path / "all.mlx"
+    write_script(script, path)
+    steps = bind_script(str(path))
+    assert [s.python_name for s in steps] == [b.python_name for b in sup]
+    assert all(s.kind == "pymeshlab" for s in steps)
+    n_params = sum(len(s.params) for s in steps)
+    assert n_params > 500

@@ -282,6 +282,7 @@ def test_absperc_reads_as_percentage_of_range():
         return mlx_to_params(_Desc(p), ScriptFilter("X", [ScriptParam("L", "RichAbsPerc", v, line=7)]), "p.mlx")["l"]
 
     assert back(AbsPerc(0.5, 0.0, 2.0)) == Percentage(25.0)
+    assert back(AbsPerc(0.5, -1.0, 1.0)) == Percentage(75.0)  # as pymeshlab reads it
     assert back(AbsPerc(250.0, 0.0, 100.0)) == Percentage(250.0)  # beyond the slider: kept, not clamped
     # with the diagonal of the mesh the script is for, lengths are written as MeshLab writes them
     assert param_to_mlx(p, Absolute(0.2), diagonal=4.0).value == AbsPerc(0.2, 0.0, 4.0)
@@ -351,7 +352,7 @@ def _bind_text(tmp_path, body):
         return str(exc).replace(str(p), "bi.mlx")
 
 
-def test_builtin_binding_types(tmp_path):
+def test_builtin_binding_types(tmp_path, capfd):
     (s,) = _bind_text(tmp_path, CURV.format(f'<Param name="CurvatureType" type="RichEnum" value="2" {ENUM4}/>'))
     assert (s.kind, s.python_name, s.params) == (
         "pymeshlab", "compute_scalar_by_discrete_curvature_per_vertex", {"curvaturetype": "RMS Curvature"})
@@ -359,6 +360,16 @@ def test_builtin_binding_types(tmp_path):
                                 'type="RichAbsPerc" value="1" min="0" max="4"/></filter>')
     v = s.params["refineholeedgelen"]
     assert type(v).__name__ == "PercentageValue" and v.value() == pytest.approx(25.0)
+    # a range not starting at 0: the same percentage pymeshlab's own loader gives
+    body = ('<filter name="Remove Vertices wrt Quality"><Param name="MaxQualityThr" type="RichAbsPerc" '
+            'value="0.5" min="-1" max="1"/></filter>')
+    (s,) = _bind_text(tmp_path, body)
+    assert s.params["maxqualitythr"].value() == pytest.approx(75.0)
+    ms = pymeshlab.MeshSet()
+    capfd.readouterr()
+    ms.load_filter_script(str(tmp_path / "bi.mlx"))
+    ms.print_filter_script()
+    assert "maxqualitythr : PercentageValue = 75%" in capfd.readouterr().out
     (s,) = _bind_text(tmp_path, '<filter name="Matrix: Set/Copy Transformation"><Param name="TransformMatrix" '
                       'type="RichMatrix44f" ' + " ".join(f'val{i}="{i}"' for i in range(16)) + "/></filter>")
     assert np.array_equal(s.params["transformmatrix"], np.arange(16.0).reshape(4, 4))

@@ -8,7 +8,6 @@ import json
 import click
 
 import gst_filters
-from gst_filters.errors import UnknownFilterError
 from gst_filters.registry import all_filters, get_filter_by_display_name
 
 

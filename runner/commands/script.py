@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import click
 
 from gst_filters.errors import UnknownFilterError
@@ -74,12 +76,14 @@ def _python_default(p, value, diagonal=None):
         if p.rich_type in ("RichInt", "RichMesh"):
             return int(d)
         if p.rich_type == "RichFloat":
-            return float(d)
+            return float(d) if math.isfinite(float(d)) else value
         if p.rich_type == "RichEnum" and isinstance(value, EnumValue):
             name = d.strip("'")
             return EnumValue(value.values.index(name), value.values) if name in value.values else value
         if p.rich_type == "RichAbsPerc" and d.endswith("%"):
             pct = float(d[:-1])
+            if not math.isfinite(pct):
+                return value
             if diagonal:
                 return AbsPerc(pct / 100.0 * diagonal, 0.0, diagonal)
             return AbsPerc(pct, 0.0, 100.0)
@@ -92,15 +96,15 @@ def _python_default(p, value, diagonal=None):
 
 def builtin_default_filter(bf, diagonal: float | None = None):
     """A built-in's script form with its defaults (from the table)."""
-    from ..mlx import AbsPerc, ScriptFilter, ScriptParam, _Fail, _PARSERS
+    from ..mlx import RICH_TYPES, AbsPerc, ScriptFilter, ScriptParam, rich_value
 
     sf = ScriptFilter(bf.display_name)
     for p in bf.params:
-        if not p.mlx_name or not p.rich_type or p.rich_type not in _PARSERS or not p.default:
+        if not p.mlx_name or p.rich_type not in RICH_TYPES or not p.default:
             continue  # inferred entries without a known MeshLab form: left to pymeshlab's default
         try:
-            value = _PARSERS[p.rich_type](dict(p.default))
-        except _Fail:
+            value = rich_value(p.rich_type, p.default)
+        except ValueError:
             continue
         if isinstance(value, AbsPerc):
             pct = value.percentage
