@@ -15,6 +15,7 @@ from conftest import grid_mesh
 from gst_filters.meshio import write_mesh
 from runner.cli import main
 from runner.mlp import read_project
+from runner.mlx import read_script
 
 HAVE_MESHLAB = shutil.which("meshlabserver") is not None and shutil.which("xvfb-run") is not None
 needs_meshlab = pytest.mark.skipif(
@@ -124,7 +125,17 @@ def test_pymeshlab_saved_script_replays_like_apply_filter_script(tmp_path):
     rec.meshing_close_holes(maxholesize=40, refinehole=True,
                             refineholeedgelen=pymeshlab.PercentageValue(5.0))
     rec.compute_scalar_by_discrete_curvature_per_vertex(curvaturetype="ABS Curvature")
+    # RichColor, RichDynamicFloat, RichDirection/RichPosition, RichMatrix44f
+    rec.set_color_per_vertex(color1=pymeshlab.Color(200, 30, 40, 255))
+    rec.apply_color_brightness_contrast_gamma_per_vertex(brightness=20.0, contrast=10.0, gamma=1.2)
+    rec.compute_matrix_from_rotation(rotaxis="custom axis", customaxis=np.array([0.0, 1.0, 1.0]), angle=30.0,
+                                     rotcenter="custom point", customcenter=np.array([0.1, 0.2, 0.3]))
+    M = np.array([[1.0, 0.1, 0.0, 0.5], [0.0, 1.0, 0.2, -0.25], [0.0, 0.0, 2.0, 1.0], [0.0, 0.0, 0.0, 1.0]])
+    rec.set_matrix(transformmatrix=M)
     rec.save_filter_script(str(tmp_path / "pm.mlx"))
+    types = {p.rich_type for f in read_script(tmp_path / "pm.mlx").filters for p in f.params}
+    assert {"RichColor", "RichDynamicFloat", "RichDirection", "RichPosition", "RichMatrix44f",
+            "RichAbsPerc", "RichEnum", "RichInt", "RichBool"} <= types
 
     ref = pymeshlab.MeshSet()
     ref.load_new_mesh(str(tmp_path / "in.ply"))
@@ -143,6 +154,8 @@ def test_pymeshlab_saved_script_replays_like_apply_filter_script(tmp_path):
     assert np.allclose(g.vertex_matrix(), e.vertex_matrix(), atol=1e-12)
     assert np.array_equal(g.face_matrix(), e.face_matrix())
     assert np.allclose(g.vertex_scalar_array(), e.vertex_scalar_array(), rtol=1e-12, atol=1e-12)
+    assert np.array_equal(g.vertex_color_matrix(), e.vertex_color_matrix())
+    assert np.ptp(e.vertex_matrix()[:, 2]) > 0.5  # the matrices were applied
 
 
 @needs_meshlab
