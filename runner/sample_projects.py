@@ -19,8 +19,9 @@ Each project folder ``<out>/<name>/`` holds
 
 The script names the dataset by a path relative to the script's folder
 (``../dataset`` when the projects sit beside the dataset, as in
-``sample_projects/``) and writes the model there (``model_<target>.npz``,
-ignored by git).
+``sample_projects/``); the model it learns (``model_<target>.npz``, a
+relative RichSaveFile) is written into the run's output folder, beside the
+replayed layers (see docs/runner.md).
 """
 
 from __future__ import annotations

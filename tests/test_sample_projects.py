@@ -74,7 +74,9 @@ def test_projects_replay_to_their_expected_numbers(built, tmp_path):
         got = expected_numbers(doc)
         assert got == {k: exp[k] for k in got}
         assert doc["layers"][4]["label"].endswith("_transferred")
-        os.unlink(d / f"model_{exp['target']}.npz")  # written beside the script
+        # the learned model goes into the run's output folder, not beside the script
+        assert (tmp_path / name / f"model_{exp['target']}.npz").is_file()
+        assert not (d / f"model_{exp['target']}.npz").exists()
 
 
 def test_project_numbers_equal_the_evaluation(built):
