@@ -120,7 +120,8 @@ def plot_variants(path, results: dict) -> str:
     ax.set_yticks(y, names, fontsize=7)
     ax.invert_yaxis()
     ax.axvline(1.0, color="k", lw=0.8, ls=":")
-    ax.set_xlabel("score = surface_mean / pushed_out + r_AB / r_AB(re-draped)  (floors: <= 1)")
+    ax.set_xlabel("score = surface / surface(pushed_out) + r_AB / r_AB(re-draped); floors: <= 1",
+                  fontsize=8)
     ax.set_title(f"variants (chosen on {results['selection']['body']}: "
                  f"{results['selection']['chosen']})", fontsize=9)
     ax.legend(fontsize=7)

@@ -77,6 +77,12 @@ def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, max_
             f"floors passed style {fl['passed']['style']}/{fl['of']}, penetration "
             f"{fl['passed']['penetration']}/{fl['of']}, distance {fl['passed']['distance']}/{fl['of']}"
         )
+        for r in res["table1"][t]:
+            if r["paper"]:
+                p = r["paper"]
+                click.echo(f"  {r['garment']}: r_AB ours {r['r_ab']:.4f}, re-draped "
+                           f"{r['r_ab_redraped']:.4f} | paper ({p['garment']}, to apple): ours "
+                           f"{p['r_ab']:.4f}, re-draped {p['r_ab_redraped']:.4f}")
     click.echo(f"wrote {os.path.join(out, 'table.md')}" +
                ("" if no_report else f" and {os.path.join(out, 'report.html')}"))
 
