@@ -40,13 +40,20 @@ def face_colors_from_vertex(F, C) -> np.ndarray:
 
 
 class Scene:
-    """Meshes to be drawn together: ``add(V, F, color)`` with ``color`` an
-    RGBA tuple, (m, 4) face colours or (n, 4) vertex colours."""
+    """Meshes to be drawn together: ``add(V, F, color, depth_bias=0)`` with
+    ``color`` an RGBA tuple, (m, 4) face colours or (n, 4) vertex colours.
+
+    ``depth_bias`` (scene units) pushes a mesh back in the painter's order:
+    a coarse body under a garment a few mm away has large triangles whose
+    centroids can be nearer than the garment's small triangles in front of
+    them; a bias of a couple of body edge lengths (e.g. 0.02 m) keeps the
+    body behind the garment, and it changes nothing where the body does not
+    overlap the garment on screen."""
 
     def __init__(self):
         self.items = []
 
-    def add(self, V, F, color=(0.8, 0.8, 0.8, 1.0)) -> "Scene":
+    def add(self, V, F, color=(0.8, 0.8, 0.8, 1.0), depth_bias: float = 0.0) -> "Scene":
         V = np.asarray(V, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)
         if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
@@ -59,7 +66,7 @@ class Scene:
             C = face_colors_from_vertex(F, C)
         if C.shape != (F.shape[0], 4):
             raise BadParameterError(f"render: colours must be RGBA per face or vertex, got {C.shape}")
-        self.items.append((V, F, C))
+        self.items.append((V, F, C, float(depth_bias)))
         return self
 
     def draw(self, ax, *, azimuth: float = 0.0, ambient: float = 0.35, bounds=None) -> None:
@@ -69,7 +76,7 @@ class Scene:
         a = np.deg2rad(azimuth)
         R = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
         polys, cols, depth = [], [], []
-        for V, F, C in self.items:
+        for V, F, C, bias in self.items:
             P = V @ R.T
             T = P[F]  # (m, 3, 3)
             n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
@@ -79,7 +86,7 @@ class Scene:
             c[:, :3] *= shade[:, None]
             polys.append(T[:, :, [0, 2]])
             cols.append(c)
-            depth.append(T[:, :, 1].mean(axis=1))
+            depth.append(T[:, :, 1].mean(axis=1) + bias)
         if not polys:
             raise BadParameterError("render: the scene is empty")
         polys = np.concatenate(polys)
@@ -101,7 +108,7 @@ class Scene:
     def bounds(self, azimuth: float = 0.0):
         a = np.deg2rad(azimuth)
         R = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
-        P = np.concatenate([V for V, _, _ in self.items]) @ R.T
+        P = np.concatenate([item[0] for item in self.items]) @ R.T
         return P[:, [0, 2]].min(axis=0), P[:, [0, 2]].max(axis=0)
 
 
@@ -132,6 +139,7 @@ def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6),
         raise BadParameterError("render: no panels")
     n = len(panels)
     extra = 0.75 if colorbar else 0.0
+    top = 0.75 if title else 0.45  # room for two-line captions and the title
     fig = plt.figure(figsize=(panel_size[0] * n, panel_size[1] + extra), dpi=dpi)
     try:
         bounds = None
@@ -140,7 +148,7 @@ def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6),
             bounds = (np.min([b[0] for b in bs], axis=0), np.max([b[1] for b in bs], axis=0))
         for i, (cap, sc) in enumerate(panels):
             ax = fig.add_axes([i / n, extra / (panel_size[1] + extra), 1.0 / n,
-                               (panel_size[1] - 0.35) / (panel_size[1] + extra)])
+                               (panel_size[1] - top) / (panel_size[1] + extra)])
             sc.draw(ax, azimuth=azimuth, bounds=bounds)
             ax.set_title(cap, fontsize=9)
         if title:

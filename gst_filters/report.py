@@ -150,12 +150,12 @@ def render_comparison(path, ev, target: str, style: str) -> str:
     row = {r["method"]: r for r in ev.results["rows"]
            if r["target"] == target and r["style"] == style}
     panels = [
-        (f"standard on {std}", Scene().add(Vs, Fb, grey).add(VA, F, quality_to_rgba(rs[0], rng))),
+        (f"standard on {std}", Scene().add(Vs, Fb, grey, depth_bias=0.02).add(VA, F, quality_to_rgba(rs[0], rng))),
         (f"re-draped on {target}\nr_AB {row['redraped']['r_ab']:.4f}",
-         Scene().add(Vt, Fb, grey).add(VB, F, quality_to_rgba(rs[1], rng))),
+         Scene().add(Vt, Fb, grey, depth_bias=0.02).add(VB, F, quality_to_rgba(rs[1], rng))),
         (f"transferred on {target}\nr_AB {row['method']['r_ab']:.4f}, "
          f"{row['method']['surface_mean']:.1f} mm to re-draped",
-         Scene().add(Vt, Fb, grey).add(X, F, quality_to_rgba(rs[2], rng))),
+         Scene().add(Vt, Fb, grey, depth_bias=0.02).add(X, F, quality_to_rgba(rs[2], rng))),
     ]
     return render_panels(path, panels, title=f"{style}: {std} -> {target}",
                          colorbar=("fold curvature r (Eq. 15)", rng))

@@ -298,3 +298,25 @@ def test_cli_evaluate(tmp_path):
     res = json.loads((tmp_path / "e4" / "results.json").read_text())
     assert [v["name"] for v in res["variants"]] == ["mean/pass1/mask", "mean/pass1/nomask"]
     assert res["selection"]["body"] == "apple"
+
+
+def test_render_keeps_a_coarse_body_behind_its_garment(tmp_path):
+    """Painter's order with the body's depth bias: no body pixel shows
+    through the garment (isolated grey pixels inside the blue garment)."""
+    import matplotlib.image as mpimg
+
+    from gst_filters.render import Scene, render_panels
+
+    smp = make_sample(0, n_styles=1, targets=(), body_res=(32, 30), garment_res=(96, 40))
+    Vb, Fb = smp.bodies["banana"]
+    V, F = smp.styles["style_00"]["banana"]
+
+    def holes(bias):
+        sc = Scene().add(Vb, Fb, (0.8, 0.8, 0.8, 1), depth_bias=bias).add(V, F, (0, 0, 1, 1))
+        img = mpimg.imread(render_panels(str(tmp_path / f"h{bias}.png"), [("x", sc)]))[..., :3]
+        g = (img[..., 2] > 0.2) & (img[..., 0] < 0.1)
+        grey = (np.ptp(img, axis=-1) < 0.05) & (img.mean(axis=-1) < 0.9) & (img.mean(axis=-1) > 0.1)
+        return int((grey[1:-1, 1:-1] & g[:-2, 1:-1] & g[2:, 1:-1] & g[1:-1, :-2] & g[1:-1, 2:]).sum())
+
+    assert holes(0.02) == 0
+    assert holes(0.0) > 0  # the failure the bias is there for
