@@ -42,7 +42,7 @@ from typing import Callable
 
 from gst_filters.errors import BadFileError, GSTError
 
-from .manifest import Job, batch_jobs, read_manifest
+from .manifest import Job, read_jobs
 
 __all__ = ["MARKER", "REPORT", "TIMINGS", "run_batch", "run_job"]
 
@@ -103,8 +103,9 @@ def _run_job(job: Job, script_path: str, out: str) -> dict:
         steps = bind_script(script_path)
         ms = pymeshlab.MeshSet()
         load_meshes(ms, [p for _, p in job.layers], labels=[lab for lab, _ in job.layers])
-        results, times = run_steps(ms, steps, os.path.basename(script_path))
         tmp = temp_dir_beside(final)
+        results, times = run_steps(ms, steps, os.path.basename(script_path), save_dir=tmp,
+                                   script_dir=os.path.dirname(os.path.abspath(script_path)))
         write_outputs(tmp, ms, steps, results, times, script_name=os.path.basename(script_path),
                       inputs=[os.path.relpath(p, job.root).replace(os.sep, "/") for _, p in job.layers])
         publish_dir(tmp, final, force=True)
@@ -122,6 +123,24 @@ def _run_job(job: Job, script_path: str, out: str) -> dict:
             shutil.rmtree(tmp, ignore_errors=True)
     return {"id": job.id, "style": job.style, "body": job.body, "status": "failed", "error": err,
             "seconds": time.perf_counter() - t0}
+
+
+def _run_pool(jobs, job_fn, script, out, n, ctx, finish) -> list:
+    """Run ``jobs`` in a pool of ``n`` spawned workers; return the jobs lost
+    to a dead worker (BrokenProcessPool)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    lost = []
+    with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+        futs = {pool.submit(job_fn, j, script, out): j for j in jobs}
+        for fut in as_completed(futs):
+            try:
+                e = fut.result()
+            except BrokenProcessPool:
+                lost.append(futs[fut])
+                continue
+            finish(e)
+    return sorted(lost, key=lambda j: j.id)
 
 
 def _clean_leftovers(out: str, jobs: list[Job]) -> int:
@@ -161,16 +180,21 @@ def _report(jobs: list[Job], entries: dict[str, dict], dataset: str, script: str
 
 def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None,
               resume: bool = False, force: bool = False, dask_address: str | None = None,
-              progress: Callable[[int, int, dict], None] | None = None) -> dict:
+              progress: Callable[[int, int, dict | None], None] | None = None,
+              job_fn: Callable[[Job, str, str], dict] = run_job) -> dict:
     """Run every job; return {"report": dict, "failed": int, "skipped": int, "ran": int}.
+
+    ``progress(done, total, entry)`` is called once with ``done=0`` before
+    the first job, then after each job with its report entry.
+    ``job_fn`` is what runs a job (default :func:`run_job`; a module-level
+    function, since it is sent to worker processes).
 
     Raises GSTError before any job runs when the dataset or script is bad,
     or ``out`` exists (without ``resume`` or ``force``).
     """
     from .engine import bind_script, dump_json
 
-    man = read_manifest(dataset)
-    jobs = batch_jobs(man)
+    jobs = read_jobs(dataset)
     bind_script(script)  # a bad script fails here, before any job
     script = os.path.abspath(script)
     out = os.path.abspath(out)
@@ -201,6 +225,8 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
     report_path = os.path.join(out, REPORT)
     _write_atomic(report_path, _report(jobs, entries, dataset, script))
     done = 0
+    if progress and todo:
+        progress(0, len(todo), None)
 
     def finish(e):
         nonlocal done
@@ -220,10 +246,17 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
             ) from None
         client = Client(dask_address)
         try:
-            futs = [client.submit(run_job, j, script, out, pure=False, key=f"gst-job-{j.id}")
+            futs = [client.submit(job_fn, j, script, out, pure=False, key=f"gst-job-{j.id}")
                     for j in todo]
+            jobs_by_key = {f.key: j for f, j in zip(futs, todo)}
             for fut in dask_completed(futs):
-                finish(fut.result())
+                try:
+                    e = fut.result()
+                except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+                    j = jobs_by_key[fut.key]
+                    e = {"id": j.id, "style": j.style, "body": j.body, "status": "failed",
+                         "error": f"dask: {type(exc).__name__}: {exc}", "seconds": 0.0}
+                finish(e)
         finally:
             client.close()
     elif todo:
@@ -232,12 +265,18 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
 
         saved = {k: os.environ.get(k) for k in _PIN}
         os.environ.update({k: "1" for k in _PIN})  # spawned workers inherit this
+        ctx = multiprocessing.get_context("spawn")
         try:
-            with ProcessPoolExecutor(max_workers=min(n, len(todo)),
-                                     mp_context=multiprocessing.get_context("spawn")) as pool:
-                futs = [pool.submit(run_job, j, script, out) for j in todo]
-                for fut in as_completed(futs):
-                    finish(fut.result())
+            crashed = _run_pool(todo, job_fn, script, out, min(n, len(todo)), ctx, finish)
+            # a worker died (a pymeshlab filter can abort the interpreter): every job
+            # still pending in that pool failed with it; run those one per fresh
+            # worker, so the job that crashes is the only one recorded as failed
+            for j in crashed:
+                again = _run_pool([j], job_fn, script, out, 1, ctx, finish)
+                if again:
+                    finish({"id": j.id, "style": j.style, "body": j.body, "status": "failed",
+                            "error": "the worker process died while running this job "
+                                     "(a filter crashed the interpreter)", "seconds": 0.0})
         finally:
             for k, v in saved.items():
                 if v is None:

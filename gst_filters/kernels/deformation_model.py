@@ -48,7 +48,13 @@ from scipy.spatial import cKDTree
 
 from ..errors import BadDatasetError, BadModelError, BadParameterError
 from .affine import AffineTransforms, affine_transforms, body_transforms
-from .correspondence import VARIANTS, body_transform_field, face_centroids, garment_body_correspondence
+from .correspondence import (
+    TREE_OPTIONS,
+    VARIANTS,
+    body_transform_field,
+    face_centroids,
+    garment_body_correspondence,
+)
 from .mesh import face_areas, validate_mesh
 
 __all__ = [
@@ -133,7 +139,7 @@ class BodyPair:
         region_edges = np.asarray(region_edges, dtype=np.float64)
         nr = region_edges.shape[0] - 1
         reg = np.clip(np.searchsorted(region_edges, c[:, 2], side="right") - 1, 0, nr - 1)
-        return cls(Vs, Vt, F, tr, c, face_centroids(Vt, F), cKDTree(c), region_edges, reg)
+        return cls(Vs, Vt, F, tr, c, face_centroids(Vt, F), cKDTree(c, **TREE_OPTIONS), region_edges, reg)
 
     @property
     def n_regions(self) -> int:
@@ -247,7 +253,8 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
         VA = np.asarray(VA, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)
         corr = garment_body_correspondence(body.V_standard, body.F, VA, F,
-                                           max_distance=max_distance, body_tree=body.tree)
+                                           max_distance=max_distance, body_tree=body.tree,
+                                           bounded=True)
         Di, vi = body_transform_field(corr, tr.Q, tr.valid, variant=variant)
         D[i] = Di.reshape(t, 9)
         valid[i] = vi
@@ -602,7 +609,7 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
         raise BadParameterError(f"min_count must be >= 1, got {min_count!r}")
     k = len(idx)
     t = ts.D.shape[1]
-    D = ts.D[idx]
+    D = ts.D[np.asarray(idx)]
     M = ts.valid[idx]
     count = M.sum(axis=0)
     fallback = count < int(min_count)
@@ -612,7 +619,10 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
         np.einsum("kt,ktc->tc", M.astype(np.float64), D) / np.maximum(count, 1)[:, None],
     )
     use = M & ~fallback[None, :]
-    L = np.where(use[:, :, None], D - mean[None], 0.0).reshape(k, t * 9)
+    L = D  # a copy of the subset (fancy indexing): centred in place
+    L -= mean[None]
+    L[~use] = 0.0
+    L = L.reshape(k, t * 9)
     G = L @ L.T
     lam, W = np.linalg.eigh(G)
     order = np.argsort(lam)[::-1]
