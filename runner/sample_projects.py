@@ -19,8 +19,8 @@ Each project folder ``<out>/<name>/`` holds
 
 The script names the dataset by a path relative to the script's folder
 (``../dataset`` when the projects sit beside the dataset, as in
-``sample_projects/``) and writes the model there (``model_<target>.npz``,
-ignored by git).
+``sample_projects/``); the model it learns (``model_<target>.npz``, a
+relative save path) goes into the run's output folder.
 """
 
 from __future__ import annotations
@@ -162,7 +162,8 @@ body, 2 standard garment, 3 re-draped garment (the style draped on the target
 body), 4 transferred garment (vertex quality = fold curvature r, Eq. 15; its
 attribute `vertex_distance` is the distance to layer 3), 5 and 6 the per-vertex
 |delta r| (Eq. 16) of the transferred and the re-draped garment against the
-standard. `out/{spec.name}/results.json` holds every filter's numbers.
+standard. `out/{spec.name}/results.json` holds every filter's numbers, and
+`out/{spec.name}/model_{spec.target}.npz` the model the script learned.
 
 ## Expected key numbers (`expected.json`)
 
@@ -261,9 +262,6 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
                                            project_path=os.path.join(final, "project.mlp"))
             finally:
                 shutil.rmtree(replay, ignore_errors=True)
-                mp = os.path.join(final, f"model_{spec.target}.npz")
-                if os.path.exists(mp):
-                    os.unlink(mp)  # model files are not shipped
             exp = {"project": spec.name, "style": style, "target": spec.target,
                    "standard_body": std, "mode": mode, "variant": variant,
                    **expected_numbers(doc)}

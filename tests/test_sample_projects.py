@@ -74,7 +74,9 @@ def test_projects_replay_to_their_expected_numbers(built, tmp_path):
         got = expected_numbers(doc)
         assert got == {k: exp[k] for k in got}
         assert doc["layers"][4]["label"].endswith("_transferred")
-        os.unlink(d / f"model_{exp['target']}.npz")  # written beside the script
+        # the model is saved into the run's output folder, not beside the script
+        assert (tmp_path / name / f"model_{exp['target']}.npz").is_file()
+        assert not (d / f"model_{exp['target']}.npz").exists()
 
 
 def test_project_numbers_equal_the_evaluation(built):
@@ -120,8 +122,8 @@ def _committed_projects():
 @pytest.mark.parametrize("name", _committed_projects() or ["(none committed)"])
 def test_committed_sample_projects_replay(name, tmp_path):
     """Every sample project of the checkout replays to its expected numbers
-    (copied into tmp_path beside a link to the checkout's dataset, so the
-    model file is written there, not into the checkout)."""
+    (copied into tmp_path beside a link to the checkout's dataset; the run
+    writes only into its output folder)."""
     if name == "(none committed)":
         pytest.skip("no sample project committed yet (needs the real dataset)")
     base = os.path.join(CHECKOUT, "sample_projects")
