@@ -163,7 +163,8 @@ body, 2 standard garment, 3 re-draped garment (the style draped on the target
 body), 4 transferred garment (vertex quality = fold curvature r, Eq. 15; its
 attribute `vertex_distance` is the distance to layer 3), 5 and 6 the per-vertex
 |delta r| (Eq. 16) of the transferred and the re-draped garment against the
-standard. `out/{spec.name}/results.json` holds every filter's numbers.
+standard. `out/{spec.name}/results.json` holds every filter's numbers, and
+`out/{spec.name}/model_{spec.target}.npz` the model the script learned.
 
 ## Expected key numbers (`expected.json`)
 
@@ -262,9 +263,6 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
                                            project_path=os.path.join(final, "project.mlp"))
             finally:
                 shutil.rmtree(replay, ignore_errors=True)
-                mp = os.path.join(final, f"model_{spec.target}.npz")
-                if os.path.exists(mp):
-                    os.unlink(mp)  # model files are not shipped
             exp = {"project": spec.name, "style": style, "target": spec.target,
                    "standard_body": std, "mode": mode, "variant": variant,
                    **expected_numbers(doc)}

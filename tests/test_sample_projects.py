@@ -123,8 +123,8 @@ def _committed_projects():
 @pytest.mark.parametrize("name", _committed_projects() or ["(none committed)"])
 def test_committed_sample_projects_replay(name, tmp_path):
     """Every sample project of the checkout replays to its expected numbers
-    (copied into tmp_path beside a link to the checkout's dataset, so the
-    model file is written there, not into the checkout)."""
+    (copied into tmp_path beside a link to the checkout's dataset; the run
+    writes only into its output folder)."""
     if name == "(none committed)":
         pytest.skip("no sample project committed yet (needs the real dataset)")
     base = os.path.join(CHECKOUT, "sample_projects")
