@@ -338,6 +338,18 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell):
         while e < keys.shape[0] and keys[e] == key:
             t = tris[e]
             e += 1
+            # cheap reject: vertex outside the triangle's box grown by thickness
+            out = False
+            for k in range(3):
+                a = X[F[t, 0], k]
+                b = X[F[t, 1], k]
+                c = X[F[t, 2], k]
+                xv = X[v, k]
+                if xv < min(a, min(b, c)) - thickness or xv > max(a, max(b, c)) + thickness:
+                    out = True
+                    break
+            if out:
+                continue
             i0 = F[t, 0]
             i1 = F[t, 1]
             i2 = F[t, 2]

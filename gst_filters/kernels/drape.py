@@ -388,7 +388,9 @@ def drape(
     rest_edges = np.concatenate([
         np.linalg.norm(p.rest_uv[F0[:, i]] - p.rest_uv[F0[:, (i + 1) % 3]], axis=1) for i in range(3)
     ])
-    cell = max(1.05 * float(rest_edges.max()), 2.0 * prm.thickness)
+    # hash cells: large enough that building the hash stays cheap (a vertex
+    # only reads its own cell; the box test rejects most candidates)
+    cell = max(2.0 * float(rest_edges.max()), 8.0 * prm.thickness)
     mass0 = lumped_mass(n0, F0, area, prm.density)
     K0, _ = bending_matrix(n0, p.rest_uv, F0, np.arange(n0), prm.bend_stiffness)
     sys0 = _System(n0, F0, Dinv, area, mass0, prm, K0, seam_pairs=seams)
