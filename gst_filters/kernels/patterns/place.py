@@ -1,0 +1,457 @@
+"""Triangulate a pattern and place its panels around a body.
+
+:func:`mesh_pattern` triangulates every panel (seam edges resampled with a
+shared vertex count) and lists the seam vertex pairs; :func:`place_pattern`
+wraps each panel around the body and returns the
+:class:`~gst_filters.kernels.pattern_mesh.PlacedPattern` that the drape
+consumes.
+
+Placement (the ``placement`` object of each panel, see docs/patterns.md):
+
+- ``torso``: the panel is wrapped on a generalised cylinder around the
+  body's vertical axis: at each height, the torso's cross-section ellipse
+  (:func:`~gst_filters.kernels.patterns.frame.body_frame`) grown by the
+  clearance, or a circle of the given ``radius``.  The panel's u = 0 maps
+  onto the ``facing`` direction (front: -y, back: +y, left: +x, right: -x,
+  or an angle in degrees from +x) (or u = ``anchor_u``, when given), u runs counter-clockwise seen from
+  above (to the right seen from outside), v maps to height: the pattern
+  line ``v = anchor_v`` goes to the body's ``landmark`` height plus
+  ``offset``.  Where the panel is wider than half the ellipse (a flared
+  skirt), the ellipse at that height is scaled up to fit it, so front and
+  back panels never overlap.
+- ``arm``: the panel is wrapped on a tube around the arm's axis: u = 0 on
+  top of the arm, u running to the right seen from outside, v up the arm
+  (towards the shoulder), the tube's circumference the panel's width at
+  each v (never less than the arm plus clearance; constant above
+  ``anchor_v``, the sleeve cap).  The tube slides down the arm from the
+  armpit until the sleeve is 1.5 cm clear of the placed torso panels.
+
+Then every panel vertex closer to the body than a quarter of the
+clearance (or inside it) is pushed out to half the clearance, moving
+along the panel's own normal (a move within the panel's plane would fold
+it) towards the side away from the body (the vertices sandwiched between
+the arm and the torso are the usual case), the displacement being spread
+over its neighbours; the result is checked (no vertex inside the body).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...errors import BadMeshError, BadParameterError
+from ..pattern_mesh import PlacedPattern
+from .frame import arm_axis_fit, body_frame
+from .spec import FACINGS, Pattern
+from .triangulate import resample_polyline, triangle_quality, triangulate_polygon
+
+__all__ = ["PatternMesh", "mesh_pattern", "place_pattern", "edge_length_for_vertex_count"]
+
+
+class PatternMesh:
+    """A pattern triangulated in its rest (flat) state, in cm.
+
+    Attributes
+    ----------
+    uv : (n, 2) float64, cm
+    faces : (m, 3) int64, counter-clockwise in uv
+    panel : (n,) int64
+    seam_pairs : (k, 2) int64
+    edge_vertices : dict (panel name, edge name) -> (c,) int64
+        the vertices of each edge in outline order, both corners included.
+    quality : dict of dicts
+        :func:`triangle_quality` per panel (and ``all``).
+    """
+
+    def __init__(self, uv, faces, panel, seam_pairs, edge_vertices, panel_names, quality, h):
+        self.uv = uv
+        self.faces = faces
+        self.panel = panel
+        self.seam_pairs = seam_pairs
+        self.edge_vertices = edge_vertices
+        self.panel_names = panel_names
+        self.quality = quality
+        self.edge_length_cm = h
+
+
+def _edge_counts(pattern: Pattern, h: float) -> dict:
+    counts = {}
+    for p in pattern.panels:
+        for i, e in enumerate(p.edges):
+            counts[(p.name, e.name)] = max(1, int(math.ceil(p.edge_length(i) / h - 0.2)))
+    for s in pattern.seams:
+        n = max(counts[s.a], counts[s.b])
+        counts[s.a] = counts[s.b] = n
+    return counts
+
+
+def mesh_pattern(pattern: Pattern, edge_length_cm: float, *, smooth_iterations: int = 20) -> PatternMesh:
+    """Triangulate every panel; seam edges get equal vertex counts.
+
+    Parameters
+    ----------
+    pattern : Pattern
+    edge_length_cm : float
+        target edge length in cm (> 0).
+
+    Returns
+    -------
+    PatternMesh
+    """
+    h = float(edge_length_cm)
+    if not (h > 0 and math.isfinite(h)):
+        raise BadParameterError(f"pattern {pattern.name}: edge length must be > 0 cm, got {edge_length_cm!r}")
+    counts = _edge_counts(pattern, h)
+    UV, FF, PAN = [], [], []
+    edge_vertices = {}
+    quality = {}
+    base = 0
+    for pi, p in enumerate(pattern.panels):
+        B = []
+        starts = []
+        for i, e in enumerate(p.edges):
+            n = counts[(p.name, e.name)]
+            pts = resample_polyline(p.edge_polyline(i), n)[:-1]
+            starts.append(sum(len(b) for b in B))
+            B.append(pts)
+        B = np.vstack(B)
+        nb = len(B)
+        X, T = triangulate_polygon(B, h, smooth_iterations=smooth_iterations, what=f"panel {p.name}")
+        for i, e in enumerate(p.edges):
+            n = counts[(p.name, e.name)]
+            idx = (starts[i] + np.arange(n + 1)) % nb
+            edge_vertices[(p.name, e.name)] = base + idx
+        quality[p.name] = triangle_quality(X, T, h)
+        UV.append(X)
+        FF.append(T + base)
+        PAN.append(np.full(len(X), pi, dtype=np.int64))
+        base += len(X)
+    uv = np.vstack(UV)
+    faces = np.vstack(FF).astype(np.int64)
+    panel = np.concatenate(PAN)
+    pairs = []
+    for s in pattern.seams:
+        ia = edge_vertices[s.a]
+        ib = edge_vertices[s.b]
+        if len(ia) != len(ib):  # pragma: no cover - counts are shared
+            raise BadParameterError(f"seam {s.a} / {s.b}: vertex counts differ")
+        if s.orientation == "reversed":
+            ib = ib[::-1]
+        pairs.append(np.stack([ia, ib], axis=1))
+    seam_pairs = np.vstack(pairs) if pairs else np.zeros((0, 2), np.int64)
+    quality["all"] = triangle_quality(uv, faces, h)
+    return PatternMesh(uv, faces, panel, seam_pairs, edge_vertices,
+                       [p.name for p in pattern.panels], quality, h)
+
+
+def edge_length_for_vertex_count(pattern: Pattern, n_vertices: int) -> float:
+    """Target edge length (cm) that gives about ``n_vertices`` vertices.
+
+    A hexagonal mesh of edge h has 2 / (sqrt(3) h^2) vertices per unit area;
+    two triangulations refine the estimate (secant on log h).
+    """
+    if n_vertices < 50:
+        raise BadParameterError(f"vertex count must be >= 50, got {n_vertices}")
+    A = pattern.area()
+    h = math.sqrt(2.0 * A / (math.sqrt(3.0) * n_vertices))
+    for _ in range(2):
+        n = len(mesh_pattern(pattern, h, smooth_iterations=0).uv)
+        h *= math.sqrt(n / n_vertices)
+    return h
+
+
+# ---------------------------------------------------------------------------
+# placement
+# ---------------------------------------------------------------------------
+def _width_profile(uv, h, centred: bool):
+    """Per-vertex extent of its panel at its height: max |u| (centred) or
+    the full width (max u - min u), over a +-h band."""
+    v = uv[:, 1]
+    b = np.floor((v - v.min()) / h).astype(np.int64)
+    nb = b.max() + 3
+    if centred:
+        m = np.zeros(nb)
+        np.maximum.at(m, b + 1, np.abs(uv[:, 0]))
+        m = np.maximum(np.maximum(m[:-2], m[1:-1]), m[2:])
+        return m[b]
+    lo = np.full(nb, np.inf)
+    hi = np.full(nb, -np.inf)
+    np.minimum.at(lo, b + 1, uv[:, 0])
+    np.maximum.at(hi, b + 1, uv[:, 0])
+    lo = np.minimum(np.minimum(lo[:-2], lo[1:-1]), lo[2:])
+    hi = np.maximum(np.maximum(hi[:-2], hi[1:-1]), hi[2:])
+    return (hi - lo)[b]
+
+
+def _ellipse_arc_table(a, b, n=2048):
+    t = np.linspace(0.0, 2 * np.pi, n + 1)
+    ds = np.hypot(a * np.sin(t), b * np.cos(t))
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (ds[1:] + ds[:-1]) * (t[1] - t[0]))])
+    return t, s
+
+
+def _place_torso(uv, pl, frame, h):
+    """(n, 3) cm positions of a torso panel."""
+    T = frame["table"]
+    lm = pl["landmark"]
+    zl = 0.0 if lm == "floor" else frame[f"{lm}_z"]
+    z = zl + pl["offset"] + (uv[:, 1] - pl["anchor_v"]) + frame["z0"]
+    facing = pl["facing"]
+    th_c = math.radians(FACINGS[facing] if isinstance(facing, str) else float(facing))
+    c = pl["clearance"]
+    zt = T["z"] + frame["z0"]
+    if pl.get("radius"):
+        a = np.full(len(uv), pl["radius"])
+        b = a.copy()
+        yc = np.zeros(len(uv))
+        scale = np.ones(len(uv))
+    else:
+        # running max over +-3 cm of the ellipse, then interpolation
+        A = T["a"].copy()
+        Bb = T["b"].copy()
+        for arr in (A, Bb):
+            arr[:] = np.maximum.reduce([np.roll(arr, k) for k in range(-3, 4)])
+        a = np.interp(z, zt, A) + c
+        b = np.interp(z, zt, Bb) + c
+        yc = np.interp(z, zt, T["yc"])
+        w = _width_profile(uv - [pl.get("anchor_u", 0.0), 0.0], h, centred=True)
+        # quarter perimeter (Ramanujan) must hold the panel's half-extent
+        q = 0.25 * np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
+        scale = np.maximum(1.0, 1.02 * w / q)
+        a = a * scale
+        b = b * scale
+    # arc length -> eccentric angle, per height level (1 cm groups)
+    theta = np.empty(len(uv))
+    key = np.round(np.column_stack([a, b]), 1)
+    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    for k, (ak, bk) in enumerate(uniq):
+        sel = inv == k
+        t, s = _ellipse_arc_table(ak, bk)
+        # arc length measured from the facing angle
+        s0 = np.interp(th_c % (2 * np.pi), t, s)
+        L = s[-1]
+        target = (s0 + uv[sel, 0] - pl.get("anchor_u", 0.0)) % L
+        theta[sel] = np.interp(target, s, t)
+    x = a * np.cos(theta)
+    y = yc + b * np.sin(theta)
+    return np.column_stack([x, y, z])
+
+
+def _place_arm(uv, pl, frame, h, torso_inside):
+    ax = frame["arm_axis"][pl["side"]]
+    # refit the axis over the arm length the sleeve covers (45 deg down)
+    reach = 3.0 + 0.75 * float(pl["anchor_v"] - uv[:, 1].min())
+    ax = arm_axis_fit(ax["centroids"], frame["armpit_z"], reach)
+    d = np.asarray(ax["dir"], dtype=np.float64)
+    R = np.asarray(ax["root"], dtype=np.float64) + [0.0, 0.0, frame["z0"]]
+    ez = np.array([0.0, 0.0, 1.0])
+    n_top = ez - ez.dot(d) * d
+    n_top /= np.linalg.norm(n_top)
+    e_u = np.cross(-d, n_top)
+    c = pl["clearance"]
+    r_min = frame["arm_girth"] / (2 * np.pi) + c
+    if pl.get("radius"):
+        r = np.full(len(uv), pl["radius"])
+    else:
+        W = _width_profile(uv, h, centred=False)
+        # 3 % short of closing: the underarm edges start apart, not coincident
+        r = np.maximum(1.03 * W / (2 * np.pi), r_min)
+        cap = uv[:, 1] > pl["anchor_v"]
+        at = np.abs(uv[:, 1] - pl["anchor_v"]) <= h
+        r_cap = r[at].max() if at.any() else r_min
+        r[cap] = r_cap
+    theta = uv[:, 0] / r
+
+    def pos(t0):
+        t = t0 + (pl["anchor_v"] - uv[:, 1])
+        return (R[None] + t[:, None] * d[None]
+                + r[:, None] * (np.cos(theta)[:, None] * n_top + np.sin(theta)[:, None] * e_u))
+
+    t0 = 0.0
+    for _ in range(120):
+        P = pos(t0)
+        if not torso_inside(P, c).any():
+            return P
+        t0 += 0.5
+    raise BadMeshError(f"arm panel cannot be placed clear of the torso (side {pl['side']})")
+
+
+def _torso_inside_fn(frame, torso_points, clearance):
+    """Inside test against the placed torso panels: a point is inside when
+    its normalised radius in the torso ellipse of its height (grown by the
+    clearance) is under the largest one of the torso-panel vertices of that
+    height, plus 1.5 cm."""
+    T = frame["table"]
+    zt = T["z"] + frame["z0"]
+
+    def rho(P):
+        a = np.interp(P[:, 2], zt, T["a"]) + clearance
+        b = np.interp(P[:, 2], zt, T["b"]) + clearance
+        yc = np.interp(P[:, 2], zt, T["yc"])
+        return np.sqrt((P[:, 0] / a) ** 2 + ((P[:, 1] - yc) / b) ** 2), np.minimum(a, b)
+
+    if len(torso_points):
+        zb = np.floor(torso_points[:, 2]).astype(np.int64)
+        lo = zb.min()
+        r, _ = rho(torso_points)
+        rmax = np.zeros(zb.max() - lo + 3)
+        np.maximum.at(rmax, zb - lo + 1, r)
+        rmax = np.maximum(np.maximum(rmax[:-2], rmax[1:-1]), rmax[2:])
+    else:
+        lo, rmax = 0, np.zeros(1)
+
+    def inside(P, c):
+        r, m = rho(P)
+        k = np.clip(np.floor(P[:, 2]).astype(np.int64) - lo, 0, len(rmax) - 1)
+        inb = (P[:, 2] >= lo) & (P[:, 2] < lo + len(rmax))
+        lim = np.where(inb, np.maximum(rmax[k], 1.0), 1.0) + 1.5 / m
+        return (r < lim) & (P[:, 2] < zt[-1])
+
+    return inside
+
+
+def _vertex_normals(P, faces):
+    N = np.cross(P[faces[:, 1]] - P[faces[:, 0]], P[faces[:, 2]] - P[faces[:, 0]])
+    vn = np.zeros_like(P)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], N)
+    n = np.linalg.norm(vn, axis=1)
+    n[n == 0] = 1.0
+    return vn / n[:, None]
+
+
+def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
+    """Move vertices closer than half the clearance (or inside) out to the
+    clearance, smoothing the displacement over the mesh."""
+    import open3d as o3d
+    import scipy.sparse as sp
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(body_V.astype(np.float32)), o3d.core.Tensor(body_F.astype(np.uint32))
+    )
+    n = len(P)
+    E = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
+    A = ((A + A.T) > 0).astype(np.float64)
+    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1)
+    moved = 0
+    sd = None
+    for _ in range(iterations):
+        q = o3d.core.Tensor(P.astype(np.float32))
+        sd = scene.compute_signed_distance(q).numpy().astype(np.float64)
+        bad = sd < 0.25 * clearance_m
+        if not bad.any():
+            break
+        moved += int(bad.sum())
+        cp = scene.compute_closest_points(q)["points"].numpy().astype(np.float64)
+        dirn = (P - cp) * np.sign(sd)[:, None]
+        nrm = np.linalg.norm(dirn, axis=1)
+        nrm[nrm == 0] = 1.0
+        dirn /= nrm[:, None]
+        # move along the panel's own normal (towards the side away from the
+        # body): a move in the panel's plane would fold its triangles
+        vn = _vertex_normals(P, faces)
+        cosv = (vn * dirn).sum(axis=1)
+        sgn = np.where(cosv >= 0, 1.0, -1.0)
+        amount = (0.5 * clearance_m - sd) / np.maximum(np.abs(cosv), 0.3)
+        amount = np.minimum(amount, 2.0 * clearance_m)
+        D = np.zeros_like(P)
+        D[bad] = (amount * sgn)[bad, None] * vn[bad]
+        # spread the push to the neighbours (kept in full at pushed vertices)
+        for _k in range(8):
+            Ds = (A @ D) / deg[:, None]
+            D = np.where(bad[:, None], D, 0.5 * Ds)
+        P = P + D
+    q = o3d.core.Tensor(P.astype(np.float32))
+    sd = scene.compute_signed_distance(q).numpy().astype(np.float64)
+    return P, sd, moved
+
+
+def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015, *,
+                  frame: dict | None = None, mesh: PatternMesh | None = None,
+                  what: str = "body") -> PlacedPattern:
+    """Triangulate a pattern and place it around a body.
+
+    Parameters
+    ----------
+    pattern : Pattern
+    body_V : (nb, 3) float64, metres (z up, facing -y)
+    body_F : (mb, 3) int64, closed, outward-oriented
+    edge_length_m : float
+        target edge length of the triangulation, metres.
+    frame : dict, optional
+        a precomputed :func:`body_frame` of this body (cm).
+    mesh : PatternMesh, optional
+        a precomputed triangulation (``edge_length_m`` is then ignored).
+
+    Returns
+    -------
+    PlacedPattern
+        ``rest_uv`` (m), ``placed`` (m), ``faces`` (outward normals),
+        ``panel``, ``seam_pairs`` (in order along each seam),
+        ``panel_names``, ``meta`` (pattern name, type, parameters, edge
+        length, per-panel triangle quality, the minimum signed distance to
+        the body after placement in m, and ``seams``: for each seam its two
+        edges and the range of its rows in ``seam_pairs``).
+
+    Raises
+    ------
+    BadMeshError
+        a vertex still inside the body after the push-out.
+    """
+    from ..mesh import validate_mesh
+
+    body_V, body_F = validate_mesh(body_V, body_F, what)
+    if frame is None:
+        frame = body_frame(body_V, body_F, what=what)
+    if mesh is None:
+        mesh = mesh_pattern(pattern, 100.0 * float(edge_length_m))
+    h = mesh.edge_length_cm
+    P = np.zeros((len(mesh.uv), 3))
+    torso = np.zeros(len(mesh.uv), dtype=bool)
+    for pi, p in enumerate(pattern.panels):
+        if p.placement["kind"] == "torso":
+            sel = mesh.panel == pi
+            P[sel] = _place_torso(mesh.uv[sel], p.placement, frame, h)
+            torso |= sel
+    cmin = min(p.placement["clearance"] for p in pattern.panels)
+    inside = _torso_inside_fn(frame, P[torso], cmin)
+    for pi, p in enumerate(pattern.panels):
+        if p.placement["kind"] == "arm":
+            sel = mesh.panel == pi
+            P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside)
+    P = P / 100.0
+    clearance = min(p.placement["clearance"] for p in pattern.panels) / 100.0
+    P, sd, moved = _push_out(P, mesh.faces, body_V, body_F, clearance)
+    if (sd < 0).any():
+        raise BadMeshError(
+            f"pattern {pattern.name}: {int((sd < 0).sum())} vertices remain inside {what} after placement"
+        )
+    seams = []
+    row = 0
+    for s in pattern.seams:
+        k = len(mesh.edge_vertices[s.a])
+        seams.append({"a": list(s.a), "b": list(s.b), "rows": [row, row + k]})
+        row += k
+    meta = {
+        "pattern": pattern.name,
+        "garment_type": pattern.garment_type,
+        "parameters": pattern.parameters,
+        "edge_length_m": h / 100.0,
+        "quality": mesh.quality,
+        "placement_min_distance_m": float(sd.min()),
+        "placement_pushed_vertices": int(moved),
+        "seams": seams,
+    }
+    return PlacedPattern(
+        rest_uv=mesh.uv / 100.0,
+        placed=P,
+        faces=mesh.faces.copy(),
+        panel=mesh.panel.copy(),
+        seam_pairs=mesh.seam_pairs.copy(),
+        panel_names=list(mesh.panel_names),
+        meta=meta,
+    )
