@@ -192,7 +192,7 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
             tz = dz - dn * nz
             tl = np.sqrt(tx * tx + ty * ty + tz * tz)
             if tl > 0.0:
-                s = friction * pen / tl
+                s = friction[i] * pen / tl
                 if s > 1.0:
                     s = 1.0
                 X[i, 0] -= s * tx
@@ -205,12 +205,14 @@ def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0
     """Push every vertex closer than ``clearance`` to the skin back out, in place.
 
     With ``apply_friction`` the tangential motion since ``Xprev`` of each
-    pushed vertex shrinks by ``friction`` times the push (Coulomb: it stops
+    pushed vertex shrinks by ``friction`` (a scalar or one value per
+    vertex) times the push (Coulomb: it stops
     altogether when the push is large enough).  Returns the contact count.
     """
+    mu = np.broadcast_to(np.asarray(friction, dtype=np.float64), (X.shape[0],))
     return int(
         _project_body(X, Xprev, sdf.grid, sdf.origin, sdf.spacing, sdf.margin,
-                      float(clearance), float(friction), bool(apply_friction))
+                      float(clearance), np.ascontiguousarray(mu), bool(apply_friction))
     )
 
 

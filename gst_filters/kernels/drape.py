@@ -80,7 +80,12 @@ class DrapeParams:
     seam_stiffness : float
         seam spring weight (N/m per pair).
     friction : float
-        Coulomb friction coefficient against the body.
+        Coulomb friction coefficient against the body (settle phase).
+    sew_friction : float
+        friction of the seam vertices while the seams are pulled together
+        (default 0: friction against the skin would lock two seam edges that
+        both rest on the body; the rest of the cloth keeps ``friction`` so
+        that sleeves do not slide down the arms).
     contact_weight : float
         weight of the proximal contact term relative to ``M/dt^2``.
     gravity : float
@@ -122,6 +127,7 @@ class DrapeParams:
     bend_stiffness: float = 2e-6
     seam_stiffness: float = 2e4
     friction: float = 0.3
+    sew_friction: float = 0.0
     contact_weight: float = 1.0
     gravity: float = 9.81
     dt: float = 0.005
@@ -149,7 +155,7 @@ class DrapeParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise BadParameterError(f"drape parameter '{name}' must be > 0, got {v!r}")
-        for name in ["bend_stiffness", "friction", "contact_weight", "damping", "perturbation"]:
+        for name in ["bend_stiffness", "friction", "sew_friction", "contact_weight", "damping", "perturbation"]:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise BadParameterError(f"drape parameter '{name}' must be >= 0, got {v!r}")
@@ -259,6 +265,7 @@ class _System:
         S = sp.diags(self.mdt2 + self.wc) + strain_matrix(n, F, Dinv, area, prm.stretch_stiffness) + K
         self.K = K.tocsr()
         self.seams = None
+        self.pairs = None
         if seam_pairs is not None and len(seam_pairs):
             a, b = seam_pairs[:, 0], seam_pairs[:, 1]
             w = prm.seam_stiffness
@@ -270,18 +277,36 @@ class _System:
             )
             S = S + Wm
             self.seams = (a, b, w)
+            self.pairs = np.ascontiguousarray(seam_pairs, dtype=np.int64)
+            self.sew_mu = np.full(n, prm.friction)
+            self.sew_mu[a] = prm.sew_friction
+            self.sew_mu[b] = prm.sew_friction
         self.lu = splu(sp.csc_matrix(S), permc_spec="MMD_AT_PLUS_A")
 
 
-def _cap(Z, Xprev, limit):
+def _cap(Z, Xprev, limit, pairs=None):
+    """Limit every vertex's move in the substep to ``limit`` (contact safety).
+
+    The two vertices of a seam pair get the same (smaller) scale, so that the
+    cap never pulls an almost closed seam apart again."""
     d = Z - Xprev
     L = np.sqrt(np.einsum("ij,ij->i", d, d))
     over = L > limit
-    if over.any():
-        Z[over] = Xprev[over] + d[over] * (limit / L[over])[:, None]
+    if not over.any():
+        return
+    sc = np.ones(len(Z))
+    sc[over] = limit / L[over]
+    if pairs is not None:
+        for _ in range(2):  # a vertex on two seams (a corner): twice is enough
+            m = np.minimum(sc[pairs[:, 0]], sc[pairs[:, 1]])
+            np.minimum.at(sc, pairs[:, 0], m)
+            np.minimum.at(sc, pairs[:, 1], m)
+    sel = sc < 1.0
+    Z[sel] = Xprev[sel] + d[sel] * sc[sel, None]
 
 
-def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cell, seam_target=None):
+def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cell, seam_target=None,
+          self_collision=None):
     """One implicit-Euler substep; returns new X, Vel, strain energy."""
     dt = prm.dt
     Xprev = X
@@ -310,13 +335,14 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
             np.add.at(rhs, a, w * p)
             np.add.at(rhs, b, -w * p)
         Z = sysm.lu.solve(rhs)
-        _cap(Z, Xprev, limit)
-    if prm.self_collision:
+        _cap(Z, Xprev, limit, sysm.pairs)
+    if prm.self_collision if self_collision is None else self_collision:
         for _ in range(prm.self_collision_passes):
             if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell) == 0:
                 break
-    project_body(Z, Xprev, sdf, prm.clearance, prm.friction, apply_friction=True)
-    _cap(Z, Xprev, limit)
+    mu = prm.friction if seam_target is None else sysm.sew_mu
+    project_body(Z, Xprev, sdf, prm.clearance, mu, apply_friction=True)
+    _cap(Z, Xprev, limit, sysm.pairs)
     Vel = (Z - Xprev) * (np.exp(-prm.damping * dt) / dt)
     return Z, Vel, e_strain
 
@@ -414,7 +440,13 @@ def drape(
     gap = float(g0.max()) if len(g0) else 0.0
     while len(seams):
         target = np.maximum(g0 - prm.sew_speed * prm.dt * (sew_steps + 1), 0.0)
-        X, Vel, _ = _step(X, Vel, sys0, prm, sdf, weld, ring, cell, seam_target=target)
+        # once every target is 0, the last millimetres are closed without
+        # cloth-cloth contact: the two seam allowances are pressed together
+        # there, and contact with a neighbour of the partner vertex (not a
+        # topological neighbour until the weld) would hold the seam open
+        closing = not target.any()
+        X, Vel, _ = _step(X, Vel, sys0, prm, sdf, weld, ring, cell, seam_target=target,
+                          self_collision=prm.self_collision and not closing)
         sew_steps += 1
         gaps = np.linalg.norm(X[seams[:, 0]] - X[seams[:, 1]], axis=1)
         gap = float(gaps.max())
