@@ -82,10 +82,10 @@ class DrapeParams:
     friction : float
         Coulomb friction coefficient against the body (settle phase).
     sew_friction : float
-        friction of the seam vertices while the seams are pulled together
-        (default 0: friction against the skin would lock two seam edges that
-        both rest on the body; the rest of the cloth keeps ``friction`` so
-        that sleeves do not slide down the arms).
+        friction while the seams are pulled together (default 0: friction
+        against the skin locks two seam edges that both rest on the body,
+        and holds a sleeve on the arm while its cap is pulled to the
+        armhole, stretching it); the settle phase uses ``friction``.
     contact_weight : float
         weight of the proximal contact term relative to ``M/dt^2``.
     gravity : float
@@ -278,9 +278,7 @@ class _System:
             S = S + Wm
             self.seams = (a, b, w)
             self.pairs = np.ascontiguousarray(seam_pairs, dtype=np.int64)
-            self.sew_mu = np.full(n, prm.friction)
-            self.sew_mu[a] = prm.sew_friction
-            self.sew_mu[b] = prm.sew_friction
+            self.sew_mu = prm.sew_friction
         self.lu = splu(sp.csc_matrix(S), permc_spec="MMD_AT_PLUS_A")
 
 
