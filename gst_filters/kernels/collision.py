@@ -168,7 +168,7 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
     ncontact = 0
     for i in range(n):
         d, gx, gy, gz = _sdf_one(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far)
-        if d >= clearance:
+        if d >= clearance[i]:
             continue
         gl = np.sqrt(gx * gx + gy * gy + gz * gz)
         if gl < 1e-12:
@@ -176,7 +176,24 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
         nx = gx / gl
         ny = gy / gl
         nz = gz / gl
-        pen = clearance - d
+        pen = clearance[i] - d
+        # where the skin folds (the armpit) the distance has a ridge closer
+        # to the skin than the clearance: a full push would jump over it and
+        # the next one jump back, forever.  Accept the push only where it
+        # increases the distance, halving it up to 4 times; a vertex on the
+        # ridge stays there (at its largest distance, outside the body)
+        step = pen
+        moved = False
+        for _k in range(5):
+            d2, _a, _b, _c = _sdf_one(X[i, 0] + step * nx, X[i, 1] + step * ny, X[i, 2] + step * nz,
+                                      grid, origin, h, far)
+            if d2 > d:
+                moved = True
+                break
+            step *= 0.5
+        if not moved:
+            continue
+        pen = step
         X[i, 0] += pen * nx
         X[i, 1] += pen * ny
         X[i, 2] += pen * nz
@@ -202,7 +219,8 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
 
 
 def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0, apply_friction: bool = False) -> int:
-    """Push every vertex closer than ``clearance`` to the skin back out, in place.
+    """Push every vertex closer than ``clearance`` (a scalar or one value per
+    vertex) to the skin back out, in place.
 
     With ``apply_friction`` the tangential motion since ``Xprev`` of each
     pushed vertex shrinks by ``friction`` (a scalar or one value per
@@ -210,9 +228,10 @@ def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0
     altogether when the push is large enough).  Returns the contact count.
     """
     mu = np.broadcast_to(np.asarray(friction, dtype=np.float64), (X.shape[0],))
+    clr = np.broadcast_to(np.asarray(clearance, dtype=np.float64), (X.shape[0],))
     return int(
         _project_body(X, Xprev, sdf.grid, sdf.origin, sdf.spacing, sdf.margin,
-                      float(clearance), np.ascontiguousarray(mu), bool(apply_friction))
+                      np.ascontiguousarray(clr), np.ascontiguousarray(mu), bool(apply_friction))
     )
 
 

@@ -49,6 +49,14 @@ __all__ = [
 
 GARMENT_TYPES = ("tshirt", "dress", "gown", "jumpsuit")
 
+#: armhole bottom below the armpit (cm)
+ARMHOLE_DROP = 5.5
+#: how far (cm) the armhole's upper half scoops in from the shoulder point
+ARMHOLE_SCOOP = 0.0
+#: first control point of the armhole curve, as fractions of the armhole's
+#: width (inwards from the underarm point) and height (up from it)
+ARMHOLE_C1 = (0.15, 0.25)
+
 
 @dataclass(frozen=True)
 class Style:
@@ -238,7 +246,7 @@ def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: st
     # the armhole's bottom, 5.5 cm under the armpit (the arm and the torso
     # are 6 cm apart there: room for the clearance on both sides); loose
     # bodies (bust ease over 10 cm) get a deeper armhole
-    v_ap = S["armpit_z"] - 5.5 - 0.15 * max(0.0, st.ease_bust - 10.0)
+    v_ap = S["armpit_z"] - ARMHOLE_DROP - 0.15 * max(0.0, st.ease_bust - 10.0)
     u_sp = S["shoulder_half_width"] + 0.5
     u_np = S["neck_half_width"] + 2.0
     side = _side_points(S, st, v_ap, v_hem, skirt)[::-1]  # bottom -> top
@@ -248,8 +256,8 @@ def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: st
     # armhole's bottom, widen the underarm point until the bust keeps its width
     target = _quarter(S["bust_z"], S, st)
     for _ in range(3):
-        arm_c1 = [u_ap - 0.15 * (u_ap - u_sp), v_ap + 0.25 * (v_sp - v_ap)]
-        arm_c2 = [u_sp, v_ap + 0.45 * (v_sp - v_ap)]
+        arm_c1 = [u_ap - ARMHOLE_C1[0] * (u_ap - u_sp), v_ap + ARMHOLE_C1[1] * (v_sp - v_ap)]
+        arm_c2 = [u_sp - ARMHOLE_SCOOP, v_ap + 0.45 * (v_sp - v_ap)]
         if S["bust_z"] <= v_ap:
             break
         cur = Edge("a", "cubic", np.array([[u_ap, v_ap], arm_c1, arm_c2])).dense([u_sp, v_sp])
