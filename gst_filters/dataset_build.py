@@ -1,0 +1,556 @@
+"""Build a dataset folder by draping every style on every body
+(``gst dataset build``; layout in ``docs/dataset.md``).
+
+What is built
+-------------
+For each style the pattern is triangulated **once** (one
+:class:`~gst_filters.kernels.patterns.PatternMesh`), then placed around and
+draped on every body, so all garments of a style share one topology (the
+pattern's welded faces).  Optionally the style is draped once more on the
+standard body from a randomly perturbed start (the drape's noise floor,
+``styles.<s>.perturbed``).
+
+Determinism
+-----------
+``manifest.json`` and every mesh depend only on the inputs (styles, bodies,
+drape parameters, perturbation and seed), never on ``jobs`` or on the order
+in which jobs finish: the drape is serial and deterministic, each job
+writes only its own file and the manifest is assembled in sorted order.
+Wall-clock times are the one thing that differs between runs; they go to
+``times.json`` beside the manifest (read by ``gst evaluate``), not into it.
+
+Failures
+--------
+A style whose placement or drape fails on any body (a step cap, a quality
+gate) is either the end of the build (``keep_going=False``: a
+:class:`~gst_filters.errors.DrapeFailedError`, no output folder) or left
+out of ``styles`` and listed under ``failed`` with its reasons
+(``keep_going=True``).  The folder is written under a temporary name
+beside ``out`` and renamed when complete.
+
+Inputs are described by :class:`BodySource` and :class:`StyleSource`, so the
+same orchestration drapes the library styles on the sample bodies (the
+command) or the analytic skirt on revolved bodies (tests, demonstrations).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import BadFileError, BadParameterError, DrapeFailedError, GSTError
+
+__all__ = [
+    "BodySource",
+    "StyleSource",
+    "LibraryPlacer",
+    "SkirtPlacer",
+    "sample_body_sources",
+    "library_style_sources",
+    "primitive_body_sources",
+    "primitive_style_source",
+    "build_dataset",
+    "TIMES_FILE",
+]
+
+#: the file beside ``manifest.json`` that holds wall-clock times
+TIMES_FILE = "times.json"
+
+
+# ---------------------------------------------------------------------------
+# inputs
+@dataclass(frozen=True)
+class BodySource:
+    """One body of the dataset.
+
+    Attributes
+    ----------
+    name : str
+    V : (n, 3) float64, F : (m, 3) int64
+        the closed body mesh (metres, z up).
+    info : dict
+        extra manifest keys of the body (``type``, ``measurements_cm``, ...).
+    file : str or None
+        a PLY to copy byte for byte into ``bodies/<name>.ply`` (the baked
+        sample bodies); None writes ``V, F``.
+    """
+
+    name: str
+    V: np.ndarray
+    F: np.ndarray
+    info: dict = field(default_factory=dict)
+    file: str | None = None
+
+
+@dataclass(frozen=True)
+class StyleSource:
+    """One style of the dataset.
+
+    Attributes
+    ----------
+    name : str
+    garment_type : str
+    params : dict
+        pattern parameters (JSON-able), recorded in the manifest.
+    placer : callable (body_V, body_F, body_name) -> PlacedPattern
+        must be picklable (jobs run in other processes) and give the same
+        triangulation for every body.
+    drape_overrides : dict
+        :class:`~gst_filters.kernels.drape.DrapeParams` fields changed for
+        this style only.
+    info : dict
+        extra manifest keys of the style (edge length, pattern vertices).
+    """
+
+    name: str
+    garment_type: str
+    params: dict
+    placer: object
+    drape_overrides: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+
+class LibraryPlacer:
+    """Places one triangulation of a library pattern around any body."""
+
+    def __init__(self, pattern, mesh):
+        self.pattern = pattern
+        self.mesh = mesh
+
+    def __call__(self, body_V, body_F, body_name):
+        from .kernels.patterns import place_pattern
+
+        return place_pattern(self.pattern, body_V, body_F, mesh=self.mesh, what=f"body {body_name}")
+
+
+class SkirtPlacer:
+    """The analytic two-panel skirt of :mod:`~gst_filters.kernels.drape_primitives`
+    (independent of the body; for tests and demonstrations)."""
+
+    def __init__(self, nu: int = 9, nv: int = 7, **kw):
+        self.nu, self.nv, self.kw = int(nu), int(nv), dict(kw)
+
+    def __call__(self, body_V, body_F, body_name):
+        from .kernels.drape_primitives import skirt_pattern
+
+        return skirt_pattern(self.nu, self.nv, **self.kw)
+
+
+def sample_body_sources(names) -> list[BodySource]:
+    """The baked sample bodies (``banana``, ``pear``, ``apple``), measurements
+    from their facts JSON."""
+    from .bodies import SAMPLE_BODIES, load_body, load_body_info, sample_body_path
+
+    out = []
+    for n in names:
+        if n not in SAMPLE_BODIES:
+            raise BadParameterError(f"unknown body {n!r}; valid: {', '.join(SAMPLE_BODIES)}")
+        V, F = load_body(n)
+        facts = load_body_info(n)
+        meas = {k: v for k, v in facts.get("measurements_cm", {}).items()}
+        out.append(BodySource(n, V, F, info={"type": n, "measurements_cm": meas},
+                              file=str(sample_body_path(n))))
+    return out
+
+
+def library_style_sources(names, *, vertices: int | None = None, edge_length_m: float | None = None,
+                          vertices_for: dict | None = None) -> list[StyleSource]:
+    """Library styles, each triangulated once.
+
+    The edge length is, in order of precedence: ``vertices_for[style]``
+    (a vertex count), ``vertices``, ``edge_length_m``, 1.5 cm.
+    """
+    from .kernels.patterns import STYLES, edge_length_for_vertex_count, mesh_pattern, resolve_pattern
+
+    vertices_for = dict(vertices_for or {})
+    out = []
+    for n in names:
+        if n not in STYLES:
+            raise BadParameterError(f"unknown style {n!r}; valid: {', '.join(sorted(STYLES))}")
+        pattern = resolve_pattern(n)
+        nv = vertices_for.get(n, vertices)
+        if nv is not None:
+            h_cm = edge_length_for_vertex_count(pattern, int(nv))
+        else:
+            h_cm = 100.0 * (edge_length_m if edge_length_m is not None else 0.015)
+        mesh = mesh_pattern(pattern, h_cm)
+        info = {"edge_length_m": round(h_cm / 100.0, 9), "pattern_vertices": int(len(mesh.uv))}
+        if nv is not None:
+            info["target_vertices"] = int(nv)
+        out.append(StyleSource(n, STYLES[n].garment_type, dict(pattern.parameters),
+                               LibraryPlacer(pattern, mesh), info=info))
+    return out
+
+
+def primitive_body_sources(names=("standard", "slim"), scales=(1.0, 0.95),
+                           n_rings: int = 60, n_around: int = 48) -> list[BodySource]:
+    """Revolved bodies of one topology, radially scaled (tests)."""
+    from .kernels.drape_primitives import revolved_body
+
+    V0, F = revolved_body(n_rings, n_around)
+    out = []
+    for n, s in zip(names, scales):
+        V = V0.copy()
+        V[:, :2] *= s
+        out.append(BodySource(n, V, F, info={"type": "revolved", "radial_scale": float(s)}))
+    return out
+
+
+def primitive_style_source(name: str = "skirt", nu: int = 9, nv: int = 7, **drape_overrides) -> StyleSource:
+    """The analytic skirt as a style (tests)."""
+    return StyleSource(name, "skirt", {"nu": int(nu), "nv": int(nv)}, SkirtPlacer(nu, nv),
+                       drape_overrides=dict(drape_overrides))
+
+
+# ---------------------------------------------------------------------------
+# jobs (run in this process for jobs=1, in worker processes otherwise)
+_BODIES: dict = {}
+_SDFS: dict = {}
+_SDF_SPACING: float = 0.005
+
+
+def _init_worker(bodies: dict, spacing: float) -> None:
+    global _BODIES, _SDFS, _SDF_SPACING
+    _BODIES = bodies
+    _SDFS = {}
+    _SDF_SPACING = spacing
+
+
+def _sdf_of(body: str):
+    from .kernels.collision import BodySDF
+
+    if body not in _SDFS:
+        V, F = _BODIES[body]
+        t0 = time.perf_counter()
+        _SDFS[body] = (BodySDF(V, F, spacing=_SDF_SPACING), time.perf_counter() - t0)
+    return _SDFS[body]
+
+
+def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict:
+    """Place and drape one style on one body; the garment goes to ``out_path``
+    when the drape is ok.  Returns a picklable summary (never raises a
+    GSTError: it becomes a failure)."""
+    from .drape_check import count_self_intersecting_faces
+    from .drape_job import write_drape
+    from .kernels.drape import DrapeParams, drape
+
+    t0 = time.perf_counter()
+    V, F = _BODIES[body]
+    try:
+        prm = DrapeParams.from_dict(params)
+        placed = style.placer(V, F, body)
+        sdf, sdf_seconds = _sdf_of(body)
+        res = drape(placed, V, F, prm, sdf=sdf, self_intersections=count_self_intersecting_faces,
+                    raise_on_failure=False)
+    except GSTError as exc:
+        return {"status": "failed", "failures": [str(exc)], "stats": None,
+                "seconds": {"total": time.perf_counter() - t0}}
+    stats = dict(res.stats)
+    seconds = dict(stats.pop("seconds", {}))
+    seconds["body_sdf_shared"] = round(sdf_seconds, 3)
+    seconds["job"] = round(time.perf_counter() - t0, 3)
+    faces_sha = hashlib.sha256(np.ascontiguousarray(res.F, dtype=np.int64).tobytes()).hexdigest()
+    if res.status == "ok":
+        write_drape(out_path, res, overwrite=False)
+    return {"status": res.status, "failures": list(res.failures), "stats": stats,
+            "seconds": seconds, "faces_sha256": faces_sha}
+
+
+# ---------------------------------------------------------------------------
+# the build
+def _is_replaceable(out: str) -> bool:
+    """An empty folder or one holding a gst dataset manifest."""
+    if not os.listdir(out):
+        return True
+    try:
+        with open(os.path.join(out, "manifest.json"), encoding="utf-8") as fh:
+            return json.load(fh).get("format") == "gst-dataset"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _write_json(path: str, obj) -> None:
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(obj, fh, indent=2, sort_keys=True)
+        fh.write("\n")
+
+
+def _drape_entry(r: dict) -> dict:
+    s = dict(r["stats"])
+    s["steps"] = int(s.get("sew_steps", 0)) + int(s.get("settle_steps", 0))
+    s["max_stretch"] = s.get("gates", {}).get("stretch_max")
+    return s
+
+
+def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None = None,
+                  params=None, perturbed: bool = True, perturbation: float = 0.002, seed: int = 1,
+                  jobs: int = 1, force: bool = False, keep_going: bool = False, log=None) -> dict:
+    """Drape every style on every body and write the dataset folder ``out``.
+
+    Parameters
+    ----------
+    out : str or path
+        the dataset folder to create (its parent must exist).
+    styles : list of StyleSource
+    bodies : list of BodySource
+        all of one topology; ``standard_body`` (default the first) is the
+        standard body.
+    params : DrapeParams, optional
+        the drape parameters of every job (a style's ``drape_overrides`` on top).
+    perturbed : bool
+        also drape each style on the standard body from a start perturbed by
+        ``perturbation`` metres (std. dev.), seed ``seed``.
+    jobs : int
+        worker processes (1: everything in this process). Output bytes do
+        not depend on it.
+    force : bool
+        replace an existing ``out`` (only an empty folder or a dataset).
+    keep_going : bool
+        leave failing styles out (listed under ``failed``) instead of stopping.
+    log : callable (str) -> None, optional
+        progress lines.
+
+    Returns
+    -------
+    dict
+        ``manifest`` (what manifest.json holds) and ``times``.
+
+    Raises
+    ------
+    BadParameterError, BadFileError
+        bad arguments, ``out`` exists (without ``force``) or cannot be written;
+        nothing is written.
+    DrapeFailedError
+        a style failed and ``keep_going`` is False; nothing is written.
+    """
+    from . import __version__
+    from .dataset import FORMAT, VERSION
+    from .kernels.drape import DrapeParams
+    from .meshio import write_mesh
+
+    log = log or (lambda msg: None)
+    out = os.path.abspath(os.fspath(out))
+    prm = params or DrapeParams()
+    if not styles:
+        raise BadParameterError("no styles to build")
+    if not bodies:
+        raise BadParameterError("no bodies to build on")
+    names = [b.name for b in bodies]
+    if len(set(names)) != len(names):
+        raise BadParameterError("body names must be unique: " + ", ".join(names))
+    snames = [s.name for s in styles]
+    if len(set(snames)) != len(snames):
+        raise BadParameterError("style names must be unique: " + ", ".join(snames))
+    std = standard_body or names[0]
+    if std not in names:
+        raise BadParameterError(f"standard body {std!r} is not among the bodies ({', '.join(names)})")
+    b0 = next(b for b in bodies if b.name == std)
+    for b in bodies:
+        if b.V.shape != b0.V.shape or not np.array_equal(b.F, b0.F):
+            raise BadParameterError(
+                f"body {b.name!r} does not share the standard body {std!r}'s topology "
+                f"({b.V.shape[0]} vs {b0.V.shape[0]} vertices)")
+    jobs = int(jobs)
+    if jobs < 1:
+        raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
+    if perturbed and not perturbation > 0:
+        raise BadParameterError(f"perturbation must be > 0 m, got {perturbation!r}")
+    for s in styles:
+        try:
+            dataclasses.replace(prm, **s.drape_overrides)
+        except (TypeError, BadParameterError) as exc:
+            raise BadParameterError(f"style {s.name!r}: bad drape overrides ({exc})") from None
+
+    parent = os.path.dirname(out)
+    if not os.path.isdir(parent):
+        raise BadFileError(f"{out}: parent folder {parent} does not exist")
+    if os.path.lexists(out):
+        if not force:
+            raise BadFileError(f"{out}: exists; refusing to overwrite (use --force)")
+        if not os.path.isdir(out) or os.path.islink(out):
+            raise BadFileError(f"{out}: exists and is not a folder; refusing to replace it")
+        if not _is_replaceable(out):
+            raise BadFileError(f"{out}: not empty and not a dataset folder; refusing to replace it")
+
+    t_all = time.perf_counter()
+    base = os.path.basename(out)
+    try:
+        tmp = tempfile.mkdtemp(prefix=f".{base}.", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise BadFileError(f"{out}: cannot create a folder beside it ({exc})") from None
+    try:
+        os.makedirs(os.path.join(tmp, "bodies"))
+        for s in styles:
+            os.makedirs(os.path.join(tmp, "garments", s.name))
+
+        # the job list, in a fixed order
+        todo = []  # (style index, body, kind, params dict, relative path)
+        for si, s in enumerate(styles):
+            p_style = dataclasses.replace(prm, **s.drape_overrides)
+            for b in [std] + sorted(n for n in names if n != std):
+                todo.append((si, b, "drape", p_style.to_dict(), f"garments/{s.name}/{b}.ply"))
+            if perturbed:
+                pp = dataclasses.replace(p_style, perturbation=float(perturbation), seed=int(seed))
+                todo.append((si, std, "perturbed", pp.to_dict(), f"garments/{s.name}/{std}_perturbed.ply"))
+
+        body_arrays = {b.name: (b.V, b.F) for b in bodies}
+        results = {}
+        failed_styles = set()
+        n = len(todo)
+        done = 0
+
+        def record(i, r):
+            nonlocal done
+            done += 1
+            si, b, kind, _, rel = todo[i]
+            s = styles[si]
+            results[i] = r
+            what = f"{s.name} on {b}" + (" (perturbed)" if kind == "perturbed" else "")
+            if r["status"] == "ok":
+                log(f"[{done}/{n}] {what}: ok, {r['stats']['vertices']} vertices, "
+                    f"{r['seconds'].get('job', r['seconds'].get('total', 0.0)):.1f} s")
+            else:
+                failed_styles.add(si)
+                log(f"[{done}/{n}] {what}: FAILED: " + "; ".join(r["failures"]))
+            if r["status"] != "ok" and not keep_going:
+                raise DrapeFailedError(
+                    f"style {s.name!r} failed on body {b!r}"
+                    + (" (perturbed drape)" if kind == "perturbed" else "") + ": "
+                    + "; ".join(r["failures"]) + "; no dataset written (--keep-going leaves failing styles out)"
+                )
+
+        log(f"building {out}: {len(styles)} styles x {len(bodies)} bodies"
+            + (" + perturbed" if perturbed else "") + f", {n} drapes, {jobs} job(s)")
+        if jobs == 1:
+            g = globals()
+            saved = {k: g[k] for k in ("_BODIES", "_SDFS", "_SDF_SPACING")}
+            _init_worker(body_arrays, prm.sdf_spacing)
+            try:
+                for i, (si, b, kind, pd, rel) in enumerate(todo):
+                    record(i, _run_job(styles[si], b, pd, os.path.join(tmp, rel)))
+            finally:
+                g.update(saved)
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                                     initargs=(body_arrays, prm.sdf_spacing)) as ex:
+                futs = {}
+                try:
+                    for i, (si, b, kind, pd, rel) in enumerate(todo):
+                        futs[ex.submit(_run_job, styles[si], b, pd, os.path.join(tmp, rel))] = i
+                    pending = set(futs)
+                    while pending:
+                        fin, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for f in sorted(fin, key=lambda f: futs[f]):
+                            record(futs[f], f.result())
+                except BaseException:
+                    for f in futs:
+                        f.cancel()
+                    raise
+
+        # ---- the manifest (deterministic) and the times
+        man = {"format": FORMAT, "version": VERSION, "standard_body": std, "bodies": {},
+               "styles": {}}
+        times = {"format": "gst-dataset-times", "version": 1,
+                 "note": "wall-clock seconds; differ from run to run (manifest.json does not)",
+                 "styles": {}}
+        for b in bodies:
+            rel = f"bodies/{b.name}.ply"
+            dst = os.path.join(tmp, rel)
+            if b.file is not None:
+                shutil.copyfile(b.file, dst)
+            else:
+                write_mesh(dst, b.V, b.F)
+            man["bodies"][b.name] = {"file": rel, "vertices": int(b.V.shape[0]),
+                                     "faces": int(b.F.shape[0]), **b.info}
+        failed = {}
+        for si, s in enumerate(styles):
+            mine = [(i, todo[i]) for i in range(n) if todo[i][0] == si]
+            entry = {"type": s.garment_type, "params": s.params, **s.info}
+            tentry = {"drape": {}}
+            reasons = []
+            drape_stats = {}
+            garments = {}
+            pert = {}
+            shas = set()
+            for i, (_, b, kind, _, rel) in mine:
+                r = results.get(i)
+                if r is None:
+                    continue
+                if r["status"] != "ok":
+                    reasons += [f"{b}{' (perturbed)' if kind == 'perturbed' else ''}: {m}"
+                                for m in r["failures"]]
+                if r["stats"] is not None:
+                    shas.add(r["faces_sha256"])
+                    st = _drape_entry(r)
+                    if kind == "perturbed":
+                        entry["perturbed_drape"] = {b: st}
+                    else:
+                        drape_stats[b] = st
+                if kind == "perturbed":
+                    tentry["perturbed"] = {b: r["seconds"]}
+                else:
+                    tentry["drape"][b] = r["seconds"]
+                if r["status"] == "ok":
+                    (pert if kind == "perturbed" else garments)[b] = rel
+            if not reasons and len(shas) > 1:
+                reasons.append("the drapes on different bodies do not share one topology")
+            entry["drape"] = drape_stats
+            times["styles"][s.name] = tentry
+            if reasons:
+                entry["reasons"] = reasons
+                failed[s.name] = entry
+                shutil.rmtree(os.path.join(tmp, "garments", s.name))
+                continue
+            st0 = drape_stats[std]
+            entry.update(garments=garments, vertices=int(st0["vertices"]), faces=int(st0["faces"]))
+            if pert:
+                entry["perturbed"] = pert
+            man["styles"][s.name] = entry
+        if failed:
+            man["failed"] = failed
+        man["build"] = {
+            "generator": f"gst dataset build (gst_filters {__version__})",
+            "drape_params": prm.to_dict(),
+            "perturbed": bool(perturbed),
+            "perturbation_m": float(perturbation) if perturbed else None,
+            "seed": int(seed) if perturbed else None,
+            "styles": snames,
+            "bodies": names,
+            "times_file": TIMES_FILE,
+        }
+        times["total_seconds"] = round(time.perf_counter() - t_all, 3)
+        times["jobs"] = jobs
+        _write_json(os.path.join(tmp, "manifest.json"), man)
+        _write_json(os.path.join(tmp, TIMES_FILE), times)
+
+        # check what we wrote with the reader, then move it into place
+        from .dataset import read_dataset
+
+        read_dataset(tmp)
+        if os.path.lexists(out):
+            old = tempfile.mkdtemp(prefix=f".{base}.", suffix=".old", dir=parent)
+            os.rmdir(old)
+            os.rename(out, old)
+            os.rename(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, out)
+        tmp = None
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    log(f"wrote {out}: {len(man['styles'])} styles" + (f", {len(failed)} failed" if failed else "")
+        + f", {times['total_seconds']:.1f} s")
+    return {"manifest": man, "times": times}

@@ -1,0 +1,102 @@
+"""``gst dataset build OUT``: drape library styles on the sample bodies into a
+dataset folder (layout: docs/dataset.md)."""
+
+from __future__ import annotations
+
+import click
+
+from gst_filters.errors import BadParameterError
+
+
+def _csv(value: str | None) -> list[str]:
+    return [v.strip() for v in (value or "").split(",") if v.strip()]
+
+
+@click.group("dataset")
+def dataset_group() -> None:
+    """Dataset folders (docs/dataset.md)."""
+
+
+@dataset_group.command("build")
+@click.argument("out", type=click.Path(file_okay=False))
+@click.option("--styles", default="all", show_default=True,
+              help="Comma-separated library styles, or 'all'.")
+@click.option("--bodies", default="banana,pear,apple", show_default=True,
+              help="Comma-separated sample bodies; the first is the standard body.")
+@click.option("--vertices", type=int, default=None,
+              help="Target vertex count of every pattern (sets the edge length per style).")
+@click.option("--edge-length", type=float, default=None,
+              help="Triangulation edge length (m) of every pattern [default: 0.015].")
+@click.option("--vertices-for", "vertices_for", multiple=True, metavar="STYLE=N",
+              help="Target vertex count of one style (repeatable; overrides --vertices/--edge-length).")
+@click.option("--perturbed/--no-perturbed", default=True, show_default=True,
+              help="Also drape each style on the standard body from a perturbed start (noise floor).")
+@click.option("--perturbation", type=float, default=0.002, show_default=True,
+              help="Std. deviation (m) of the perturbed start.")
+@click.option("--seed", type=int, default=1, show_default=True, help="Seed of the perturbation.")
+@click.option("-j", "--jobs", type=int, default=1, show_default=True,
+              help="Worker processes (the output does not depend on it).")
+@click.option("--force", is_flag=True, help="Replace an existing dataset folder OUT.")
+@click.option("--keep-going", is_flag=True,
+              help="Leave styles whose drape fails out (listed under 'failed') instead of stopping.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, perturbed, perturbation, seed,
+              jobs, force, keep_going, quiet) -> None:
+    """Drape every style on every body and write the dataset folder OUT.
+
+    One triangulation per style (same topology on every body). OUT is
+    written under a temporary name and renamed when complete; a failing
+    style stops the build (exit 2, nothing written) unless --keep-going.
+    manifest.json and the meshes are the same bytes for the same options,
+    whatever --jobs; wall-clock times go to OUT/times.json.
+    """
+    from gst_filters.dataset_build import build_dataset, library_style_sources, sample_body_sources
+    from gst_filters.kernels.patterns import STYLES
+
+    names = sorted(STYLES) if styles.strip() == "all" else _csv(styles)
+    if not names:
+        raise BadParameterError("--styles: no style given")
+    bad = [s for s in names if s not in STYLES]
+    if bad:
+        raise BadParameterError(
+            f"--styles: unknown style(s) {', '.join(bad)}; valid: {', '.join(sorted(STYLES))} or 'all'")
+    if len(set(names)) != len(names):
+        raise BadParameterError("--styles: a style is named twice")
+    body_names = _csv(bodies)
+    if not body_names:
+        raise BadParameterError("--bodies: no body given")
+    if vertices is not None and edge_length is not None:
+        raise BadParameterError("--vertices and --edge-length exclude each other")
+    if vertices is not None and vertices < 50:
+        raise BadParameterError(f"--vertices must be >= 50, got {vertices}")
+    if edge_length is not None and not (0.001 <= edge_length <= 0.2):
+        raise BadParameterError(f"--edge-length must be in [0.001, 0.2] m, got {edge_length}")
+    per = {}
+    for item in vertices_for:
+        s, sep, nv = item.partition("=")
+        s = s.strip()
+        try:
+            nv = int(nv)
+        except ValueError:
+            nv = None
+        if not sep or nv is None:
+            raise BadParameterError(f"--vertices-for {item!r}: expected STYLE=N (N an integer)")
+        if s not in names:
+            raise BadParameterError(f"--vertices-for {item!r}: style {s!r} is not among the styles built")
+        if nv < 50:
+            raise BadParameterError(f"--vertices-for {item!r}: vertex count must be >= 50")
+        per[s] = nv
+
+    log = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
+    body_src = sample_body_sources(body_names)
+    log(f"triangulating {len(names)} patterns")
+    style_src = library_style_sources(names, vertices=vertices, edge_length_m=edge_length, vertices_for=per)
+    res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
+                        perturbation=perturbation, seed=seed, jobs=jobs, force=force,
+                        keep_going=keep_going, log=log)
+    man = res["manifest"]
+    click.echo(f"{out}: {len(man['styles'])} styles on {len(man['bodies'])} bodies"
+               + (f"; failed: {', '.join(sorted(man['failed']))}" if man.get("failed") else ""))
+
+
+COMMANDS = [dataset_group]
