@@ -1,0 +1,170 @@
+"""The dataset builder (``gst dataset build``) on a tiny analytic case: the
+two-panel skirt on two radially scaled revolved bodies, so a build takes
+seconds; one style that always fails (a one-step sew cap) exercises the
+failure handling."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from gst_filters.dataset import read_dataset
+from gst_filters.dataset_build import (
+    TIMES_FILE,
+    build_dataset,
+    primitive_body_sources,
+    primitive_style_source,
+)
+from gst_filters.errors import BadFileError, DrapeFailedError
+from gst_filters.kernels.drape import DrapeParams
+from gst_filters.meshio import read_vertex_attributes
+from runner.cli import main
+
+PRM = DrapeParams(sdf_spacing=0.008)
+
+
+def _styles(bad=True):
+    s = [primitive_style_source("skirt", 9, 7)]
+    if bad:
+        s.append(primitive_style_source("skirt_bad", 9, 7, max_sew_steps=1))
+    return s
+
+
+@pytest.fixture(scope="module")
+def bodies():
+    return primitive_body_sources()
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory, bodies):
+    out = tmp_path_factory.mktemp("ds") / "data"
+    lines = []
+    res = build_dataset(out, _styles(), bodies, params=PRM, keep_going=True, log=lines.append)
+    return out, res, lines
+
+
+def _files(root):
+    out = {}
+    for d, _, fs in os.walk(root):
+        for f in fs:
+            p = os.path.join(d, f)
+            out[os.path.relpath(p, root)] = open(p, "rb").read()
+    return out
+
+
+def test_layout_is_readable_and_complete(built, bodies):
+    out, res, lines = built
+    ds = read_dataset(out)
+    assert ds.standard_body == "standard"
+    assert sorted(ds.bodies) == ["slim", "standard"]
+    assert ds.styles == ["skirt"]
+    man = json.load(open(out / "manifest.json"))
+    e = man["styles"]["skirt"]
+    assert e["type"] == "skirt" and e["params"] == {"nu": 9, "nv": 7}
+    assert set(e["garments"]) == {"standard", "slim"}
+    assert e["perturbed"] == {"standard": "garments/skirt/standard_perturbed.ply"}
+    assert e["vertices"] == ds.garments["skirt"]["standard"][0].shape[0]
+    for b in ("standard", "slim"):
+        d = e["drape"][b]
+        assert d["status"] == "ok" and "seconds" not in d and "gates" in d
+        assert d["steps"] == d["sew_steps"] + d["settle_steps"]
+    assert e["perturbed_drape"]["standard"]["params"]["perturbation"] == 0.002
+    # one topology per style
+    F0 = ds.garments["skirt"]["standard"][1]
+    assert np.array_equal(ds.garments["skirt"]["slim"][1], F0)
+    # the drapes differ by body
+    assert not np.allclose(ds.garments["skirt"]["slim"][0], ds.garments["skirt"]["standard"][0])
+    # stretch as vertex quality
+    q = read_vertex_attributes(out / "garments/skirt/standard.ply")["quality"]
+    assert q.max() == pytest.approx(e["drape"]["standard"]["gates"]["stretch_max"])
+    # the failing style is listed with its reasons, its folder is gone
+    f = man["failed"]["skirt_bad"]
+    assert any("standard: seams did not close" in r for r in f["reasons"])
+    assert not (out / "garments/skirt_bad").exists()
+    assert man["bodies"]["slim"]["radial_scale"] == 0.95
+    # times are beside the manifest, not in it
+    t = json.load(open(out / TIMES_FILE))
+    assert t["styles"]["skirt"]["drape"]["slim"]["total"] > 0
+    assert "perturbed" in t["styles"]["skirt"]
+    assert any("FAILED" in ln for ln in lines) and lines[-1].startswith("wrote ")
+    # no temporary folder left beside it
+    assert os.listdir(out.parent) == ["data"]
+
+
+def test_rebuild_is_byte_identical_with_two_jobs(built, bodies, tmp_path):
+    out, _, _ = built
+    out2 = tmp_path / "again"
+    build_dataset(out2, _styles(), bodies, params=PRM, keep_going=True, jobs=2)
+    a, b = _files(out), _files(out2)
+    assert sorted(a) == sorted(b)
+    for k in a:
+        if k != TIMES_FILE:
+            assert a[k] == b[k], k
+
+
+def test_failure_without_keep_going_writes_nothing(bodies, tmp_path):
+    out = tmp_path / "data"
+    styles = _styles()[::-1]  # the failing style first: the build stops at once
+    with pytest.raises(DrapeFailedError, match="style 'skirt_bad' failed on body 'standard'"):
+        build_dataset(out, styles, bodies, params=PRM)
+    assert os.listdir(tmp_path) == []
+
+
+def test_existing_out_refused_without_force(built, bodies, tmp_path):
+    out, _, _ = built
+    before = _files(out)
+    with pytest.raises(BadFileError, match="exists; refusing to overwrite"):
+        build_dataset(out, _styles(), bodies, params=PRM)
+    assert _files(out) == before
+    # --force replaces a dataset (here by one whose only style fails) ...
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for k, v in before.items():
+        (copy / k).parent.mkdir(parents=True, exist_ok=True)
+        (copy / k).write_bytes(v)
+    build_dataset(copy, [primitive_style_source("skirt_bad", 9, 7, max_sew_steps=1)], bodies,
+                  params=PRM, perturbed=False, force=True, keep_going=True)
+    man = json.load(open(copy / "manifest.json"))
+    assert man["styles"] == {} and list(man["failed"]) == ["skirt_bad"]
+    assert not (copy / "garments/skirt").exists()
+    assert sorted(os.listdir(tmp_path)) == ["copy"]
+    # ... but never a folder that is not a dataset
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(BadFileError, match="not a dataset folder"):
+        build_dataset(other, _styles(), bodies, params=PRM, force=True)
+    assert os.listdir(other) == ["notes.txt"]
+
+
+def _invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--styles", "tshirt_classic,nope"], "unknown style(s) nope"),
+    (["--bodies", "banana,giraffe"], "unknown body 'giraffe'"),
+    (["--styles", "tshirt_classic", "--vertices-for", "tshirt_classic:300"], "expected STYLE=N"),
+    (["--styles", "tshirt_classic", "--vertices-for", "dress_midi=300"], "not among the styles"),
+    (["--vertices", "500", "--edge-length", "0.02"], "exclude each other"),
+])
+def test_cli_bad_arguments_one_line_exit_2(tmp_path, args, msg):
+    out = tmp_path / "data"
+    r = _invoke("dataset", "build", out, *args)
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and msg in lines[0]
+    assert os.listdir(tmp_path) == []
+
+
+def test_cli_existing_out_refused(tmp_path):
+    out = tmp_path / "data"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    r = _invoke("dataset", "build", out, "--styles", "tshirt_classic", "--bodies", "banana",
+                "--vertices", "300", "--quiet")
+    assert r.exit_code == 2
+    assert r.stderr.strip().splitlines() == [f"error: {out}: exists; refusing to overwrite (use --force)"]
+    assert os.listdir(out) == ["keep.txt"]
