@@ -21,10 +21,12 @@ import numpy as np
 
 from .errors import BadDatasetError, BadFileError, BadMeshError
 
-__all__ = ["Dataset", "read_dataset", "FORMAT", "VERSION"]
+__all__ = ["Dataset", "read_dataset", "read_times", "FORMAT", "VERSION", "TIMES_FILE"]
 
 FORMAT = "gst-dataset"
 VERSION = 1
+#: optional file of wall-clock build times beside the manifest (``gst dataset build``)
+TIMES_FILE = "times.json"
 
 
 @dataclass
@@ -192,6 +194,35 @@ def read_dataset(root) -> Dataset:
             meshes[b] = (V, F)
         ds.garments[s] = meshes
     return ds
+
+
+def read_times(root) -> dict:
+    """The optional ``times.json`` of a dataset folder (``gst dataset build``
+    writes it: wall-clock seconds, kept out of the deterministic manifest).
+
+    Returns ``{}`` when the file is absent.  Layout::
+
+        {"format": "gst-dataset-times", "version": 1,
+         "styles": {"<style>": {"drape": {"<body>": {"total": 41.2, "sew": ..., ...}},
+                                "perturbed": {"<standard body>": {...}}}},
+         "total_seconds": ..., "jobs": ...}
+
+    Raises
+    ------
+    BadDatasetError
+        the file exists but is not a JSON object of that form.
+    """
+    path = os.path.join(os.fspath(root), TIMES_FILE)
+    if not os.path.isfile(path):
+        return {}
+    try:
+        with open(path, encoding="utf-8") as fh:
+            t = json.load(fh)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise _fail(path, f"cannot read build times ({exc})") from None
+    if not isinstance(t, dict) or not isinstance(t.get("styles", {}), dict):
+        raise _fail(path, "build times must be a JSON object with a 'styles' object")
+    return t
 
 
 def write_dataset(root, *, standard_body: str, bodies: dict, styles: dict,

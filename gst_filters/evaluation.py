@@ -255,9 +255,16 @@ def _hist(x, bins) -> list[int]:
     return [int(c) for c in np.histogram(np.clip(x, bins[0], bins[-1]), bins=bins)[0]]
 
 
-def _drape_seconds(entry: dict, body: str):
-    """Re-drape time of a style on a body from the manifest (``drape`` or
-    ``build_times``), or None."""
+def _drape_seconds(entry: dict, body: str, timed: dict | None = None):
+    """Re-drape time of a style on a body: from the dataset's ``times.json``
+    (``timed``: its entry of this style), else from the manifest (``drape``
+    or ``build_times``), or None."""
+    if isinstance(timed, dict) and isinstance(timed.get("drape"), dict):
+        s = timed["drape"].get(body)
+        if isinstance(s, dict):
+            s = s.get("seconds", s.get("total"))
+        if isinstance(s, (int, float)) and math.isfinite(s):
+            return float(s)
     d = entry.get("drape")
     if isinstance(d, dict) and isinstance(d.get(body), dict):
         s = d[body].get("seconds")
@@ -454,6 +461,9 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     variant_V: dict = {}  # (target, style, name) -> float32 result, kept until selection
     variant_r: dict = {}
     styles = sorted({s for t in targets for s in pairs_of[t]})
+    from .dataset import read_times
+
+    build_times = read_times(ds.root).get("styles", {})
     for si, s in enumerate(styles):
         VA, F = ds.garments[s][std]
         t0 = time.perf_counter()
@@ -545,7 +555,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                     curv[key]["mean_only"] = r.astype(np.float32)
             times["folds"][f"{t}/{s}"] = time.perf_counter() - t2
             times["transfer"][f"{t}/{s}"] = tt
-            times["redrape"][f"{t}/{s}"] = _drape_seconds(entry, t)
+            times["redrape"][f"{t}/{s}"] = _drape_seconds(entry, t, build_times.get(s))
         log(f"[{si + 1}/{len(styles)}] {s}: evaluated on " +
             ", ".join(t for t in targets if s in pairs_of[t]))
 
@@ -767,8 +777,8 @@ def times_markdown(results: dict, times: dict) -> str:
     chosen = results["selection"]["chosen"]
     L = ["# Times (seconds, wall clock)", "",
          f"Transfer = correspondence + factorisation + solve + collision of one transfer by "
-         f"`method` ({chosen}); re-drape from the dataset manifest (`drape.<body>.seconds` or "
-         "`build_times`), n/a where the manifest has none.", "",
+         f"`method` ({chosen}); re-drape from the dataset's `times.json` (`gst dataset build`) or its manifest "
+         "(`drape.<body>.seconds` or `build_times`), n/a where neither has it.", "",
          "| target | garment | transfer | re-drape | speed-up |", "|---|---|---:|---:|---:|"]
     for t in results["targets"]:
         for s in results["styles"][t]:

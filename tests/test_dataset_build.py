@@ -168,3 +168,15 @@ def test_cli_existing_out_refused(tmp_path):
     assert r.exit_code == 2
     assert r.stderr.strip().splitlines() == [f"error: {out}: exists; refusing to overwrite (use --force)"]
     assert os.listdir(out) == ["keep.txt"]
+
+
+def test_evaluate_reads_drape_times_from_times_json(built):
+    from gst_filters.dataset import read_times
+    from gst_filters.evaluation import _drape_seconds
+
+    out, res, _ = built
+    t = read_times(out)["styles"]["skirt"]
+    entry = json.load(open(out / "manifest.json"))["styles"]["skirt"]
+    assert _drape_seconds(entry, "slim", t) == t["drape"]["slim"]["total"] > 0
+    assert _drape_seconds(entry, "slim") is None  # the manifest itself has no times
+    assert read_times(out.parent) == {}
