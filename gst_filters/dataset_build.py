@@ -388,6 +388,10 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
     except OSError as exc:
         raise BadFileError(f"{out}: cannot create a folder beside it ({exc})") from None
     try:
+        # mkdtemp makes the folder private (0700); give it an ordinary folder's mode
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)
         os.makedirs(os.path.join(tmp, "bodies"))
         for s in styles:
             os.makedirs(os.path.join(tmp, "garments", s.name))

@@ -91,6 +91,7 @@ def test_layout_is_readable_and_complete(built, bodies):
     assert any("FAILED" in ln for ln in lines) and lines[-1].startswith("wrote ")
     # no temporary folder left beside it
     assert os.listdir(out.parent) == ["data"]
+    assert os.stat(out).st_mode & 0o777 == 0o777 & ~_umask()
 
 
 def test_rebuild_is_byte_identical_with_two_jobs(built, bodies, tmp_path):
@@ -180,3 +181,9 @@ def test_evaluate_reads_drape_times_from_times_json(built):
     assert _drape_seconds(entry, "slim", t) == t["drape"]["slim"]["total"] > 0
     assert _drape_seconds(entry, "slim") is None  # the manifest itself has no times
     assert read_times(out.parent) == {}
+
+
+def _umask():
+    m = os.umask(0)
+    os.umask(m)
+    return m
