@@ -50,10 +50,31 @@ STAGES = ("body_sdf", "factor", "sew", "settle", "gates", "total")
 
 
 def placed_garment(style, n_vertices, BV, BF):
+    """The style triangulated to about ``n_vertices`` and placed on the body.
+
+    Where the placement of that triangulation fails (a vertex left inside
+    the body), nearby vertex counts (+-2 %, +-4 %, ...) are tried and the
+    table says so."""
+    from gst_filters.errors import BadMeshError
+
     pattern = resolve_pattern(style)
-    h = edge_length_for_vertex_count(pattern, n_vertices)
-    mesh = mesh_pattern(pattern, h)
-    return place_pattern(pattern, BV, BF, mesh=mesh)
+    errors = []
+    for k in (0, 1, -1, 2, -2, 3, -3):
+        n = int(round(n_vertices * (1 + 0.02 * k)))
+        h = edge_length_for_vertex_count(pattern, n)
+        mesh = mesh_pattern(pattern, h)
+        try:
+            placed = place_pattern(pattern, BV, BF, mesh=mesh)
+        except BadMeshError as exc:
+            errors.append(f"{n}: {exc}")
+            print(f"placement failed at {n} target vertices ({exc}); trying another count",
+                  file=sys.stderr, flush=True)
+            continue
+        if errors:
+            print(f"note: placement of {style} failed at " + "; ".join(errors)
+                  + f"; benchmarked at {n} target vertices instead")
+        return placed
+    raise SystemExit(f"error: placement of {style} failed at every count tried: " + "; ".join(errors))
 
 
 def measures(X, F, placed, sdf, X_pattern=None):
