@@ -93,8 +93,13 @@ def measures(X, F, placed, sdf, X_pattern=None):
 
 def ours(placed, BV, BF, prm, sdf=None):
     t0 = time.perf_counter()
+    def progress(phase, step, info):
+        if step % 500 == 0:
+            print(f"    {phase} step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in info.items())
+                  + f" ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+
     res = drape(placed, BV, BF, prm, sdf=sdf, self_intersections=count_self_intersecting_faces,
-                raise_on_failure=False)
+                raise_on_failure=False, progress=progress)
     wall = time.perf_counter() - t0
     s = res.stats["seconds"]
     st = {"body_sdf": s.get("body_sdf", 0.0), "factor": s.get("factor_sew", 0.0) + s.get("factor_settle", 0.0),
