@@ -128,9 +128,12 @@ def run_ours_repeats(style, n, repeats, BV, BF, prm):
     print("|---|---:|" + "---:|" * repeats)
     for k in STAGES:
         print(f"| {k} | {med[k]:.2f} | " + " | ".join(f"{st[k]:.2f}" for _, st in runs) + " |")
-    print(f"| sew / settle steps | | " + " | ".join(
+    print("| sew / settle steps | | " + " | ".join(
         f"{r.stats['sew_steps']} / {r.stats['settle_steps']}" for r, _ in runs) + " |")
-    print(f"| status | | " + " | ".join(r.status for r, _ in runs) + " |")
+    print("| ms per step (sew + settle) | | " + " | ".join(
+        f"{1000 * (st['sew'] + st['settle']) / max(1, r.stats['sew_steps'] + r.stats['settle_steps']):.1f}"
+        for r, st in runs) + " |")
+    print("| status | | " + " | ".join(r.status for r, _ in runs) + " |")
     if res.failures:
         print()
         print("failures (run 1): " + "; ".join(res.failures))
@@ -273,6 +276,8 @@ def compare(style, n, BV, BF, prm, args):
          lambda c: f"{c['setup']:.1f}"),
         ("simulated time s", f"{sim_ours:.2f}", lambda c: f"{c['sim']:.2f}"),
         ("substeps", f"{steps} x {prm.dt * 1000:.1f} ms, {prm.iterations} it", lambda c: f"{c['steps']} x 1.667 ms, 10 it"),
+        ("ms per substep", f"{1000 * (st['sew'] + st['settle']) / max(1, steps):.1f}",
+         lambda c: f"{1000 * c['time'] / max(1, c['steps']):.1f}"),
         ("self-contact", "yes" if prm.self_collision else "no",
          lambda c: "yes" if args.vbd_self_contact else "no"),
         ("seam gap mm", f"{m_ours['seam_gap_mm']:.2f}", lambda c: f"{c['seam_gap_mm']:.2f}"),
@@ -303,16 +308,24 @@ def main():
     ap.add_argument("--vbd-self-contact", action="store_true", help="enable VBD's cloth self-contact")
     ap.add_argument("--max-settle-steps", type=int, default=None,
                     help="our settle step cap (default: DrapeParams'); lower it to bound a failing drape")
+    ap.add_argument("--max-sew-steps", type=int, default=None,
+                    help="our sew step cap (default: DrapeParams'); lower it to bound a failing drape")
     ap.add_argument("--no-newton", action="store_true")
     ap.add_argument("--skip-timing", action="store_true", help="only the comparison")
     ap.add_argument("--skip-compare", action="store_true", help="only the timed drape")
     args = ap.parse_args()
     if args.repeats < 1:
         ap.error("--repeats must be >= 1")
-    prm = DrapeParams() if args.max_settle_steps is None else DrapeParams(max_settle_steps=args.max_settle_steps)
+    caps = {}
+    if args.max_settle_steps is not None:
+        caps["max_settle_steps"] = args.max_settle_steps
+    if args.max_sew_steps is not None:
+        caps["max_sew_steps"] = args.max_sew_steps
+    prm = DrapeParams(**caps)
     BV, BF = load_body("banana")
     print(f"# drape benchmark ({os.cpu_count()} CPU cores; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; "
-          f"max settle steps {prm.max_settle_steps})")
+          f"step caps: sew {prm.max_sew_steps}, settle {prm.max_settle_steps}"
+          + (" (lowered: the times below are of capped drapes)" if caps else "") + ")")
     if not args.skip_timing:
         run_ours_repeats(args.style, args.vertices, args.repeats, BV, BF, prm)
     if not args.skip_compare:
