@@ -248,8 +248,10 @@ def compare(style, n, BV, BF, prm, args):
         why = "Newton VBD: skipped (--no-newton)"
     else:
         try:
+            import warp
+
+            warp.config.quiet = True  # before newton initialises warp
             import newton  # noqa: F401
-            import warp  # noqa: F401
         except Exception as exc:  # noqa: BLE001
             why = f"Newton VBD: not available ({type(exc).__name__}: {exc}); pip install newton (the 'bench' extra)"
         if why is None:

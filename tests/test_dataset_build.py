@@ -150,6 +150,8 @@ def _invoke(*args):
     (["--styles", "tshirt_classic", "--vertices-for", "tshirt_classic:300"], "expected STYLE=N"),
     (["--styles", "tshirt_classic", "--vertices-for", "dress_midi=300"], "not among the styles"),
     (["--vertices", "500", "--edge-length", "0.02"], "exclude each other"),
+    (["--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300", "--jobs", "0"],
+     "--jobs must be >= 1"),
 ])
 def test_cli_bad_arguments_one_line_exit_2(tmp_path, args, msg):
     out = tmp_path / "data"
