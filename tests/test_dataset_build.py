@@ -167,7 +167,7 @@ def test_cli_existing_out_refused(tmp_path):
     out.mkdir()
     (out / "keep.txt").write_text("x")
     r = _invoke("dataset", "build", out, "--styles", "tshirt_classic", "--bodies", "banana",
-                "--vertices", "300", "--quiet")
+                "--vertices", "300")
     assert r.exit_code == 2
     assert r.stderr.strip().splitlines() == [f"error: {out}: exists; refusing to overwrite (use --force)"]
     assert os.listdir(out) == ["keep.txt"]

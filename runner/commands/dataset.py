@@ -3,9 +3,11 @@ dataset folder (layout: docs/dataset.md)."""
 
 from __future__ import annotations
 
+import os
+
 import click
 
-from gst_filters.errors import BadParameterError
+from gst_filters.errors import BadFileError, BadParameterError
 
 
 def _csv(value: str | None) -> list[str]:
@@ -86,6 +88,11 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, perturbe
         if nv < 50:
             raise BadParameterError(f"--vertices-for {item!r}: vertex count must be >= 50")
         per[s] = nv
+
+    if jobs < 1:
+        raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
+    if os.path.lexists(out) and not force:  # before the (slow) triangulation
+        raise BadFileError(f"{os.path.abspath(out)}: exists; refusing to overwrite (use --force)")
 
     log = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
     body_src = sample_body_sources(body_names)
