@@ -246,9 +246,11 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
     k, t = len(pairs), body.F.shape[0]
     D = np.empty((k, t, 9))
     valid = np.empty((k, t), dtype=bool)
-    feats = []
-    degenerate = {}
-    for i, (name, VA, VB, F) in enumerate(pairs):
+    feats = [None] * k
+    degen = [0] * k
+
+    def one(i):
+        name, VA, VB, F = pairs[i]
         tr = affine_transforms(VA, F, VB, F, what=f"garment pair '{name}'")
         VA = np.asarray(VA, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)
@@ -258,8 +260,22 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
         Di, vi = body_transform_field(corr, tr.Q, tr.valid, variant=variant)
         D[i] = Di.reshape(t, 9)
         valid[i] = vi
-        feats.append(garment_features(body, corr, VA, F))
-        degenerate[name] = tr.degenerate_count
+        feats[i] = garment_features(body, corr, VA, F)
+        degen[i] = tr.degenerate_count
+
+    # styles are independent and each writes only its own rows, so threads
+    # (numpy and the KD-tree release the GIL) give the same arrays as a loop
+    workers = min(k, os.cpu_count() or 1)
+    if workers > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for _ in pool.map(one, range(k)):
+                pass
+    else:
+        for i in range(k):
+            one(i)
+    degenerate = {names[i]: degen[i] for i in range(k)}
     return TrainingSet(body=body, styles=names, D=D, valid=valid, features=np.array(feats),
                        degenerate=degenerate, max_distance=float(max_distance), variant=variant)
 
