@@ -66,10 +66,21 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015) -> Plac
 
     ``.npz``: a saved PlacedPattern (used as is).  ``.json``: a sewing
     pattern spec (:mod:`gst_filters.kernels.patterns`), triangulated at
-    ``edge_length_m`` and placed around the body.
+    ``edge_length_m`` and placed around the body.  A library style name
+    (``tshirt_classic``, see ``gst pattern list``) is treated like its spec.
     """
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
+    if ext not in (".npz", ".json") and not os.path.exists(path):
+        from .kernels.patterns import STYLES, library_pattern, style_names
+        from .kernels.patterns.place import place_pattern
+
+        if path in STYLES:
+            return place_pattern(library_pattern(path), body_V, body_F, edge_length_m)
+        raise BadFileError(
+            f"{path}: not a placed pattern (.npz), a pattern spec (.json) nor a library style "
+            f"({', '.join(style_names())})"
+        )
     if ext == ".npz":
         return load_placed_pattern(path)
     if ext == ".json":

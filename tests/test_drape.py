@@ -267,3 +267,17 @@ def test_cli_drape(files, tmp_path):
     assert r.exit_code == 2 and "did not settle within 3 steps" in r.output
     assert not out2.exists()
     assert json.loads((tmp_path / "capped.json").read_text())["status"] == "failed"
+
+
+def test_drape_input_accepts_library_style_names():
+    from gst_filters.bodies import load_body
+    from gst_filters.errors import BadFileError
+    from gst_filters.kernels.patterns import library_pattern
+    from gst_filters.placed_io import pattern_input
+
+    V, F = load_body("banana")
+    pp = pattern_input("tshirt_fitted", V, F, edge_length_m=0.06)
+    assert pp.meta["pattern"] == "tshirt_fitted"
+    assert pp.panel_names == [p.name for p in library_pattern("tshirt_fitted").panels]
+    with pytest.raises(BadFileError, match="nor a library style"):
+        pattern_input("tshirt_nosuch", V, F)

@@ -21,7 +21,7 @@ _D = DrapeParams()
 @click.option("--stats", "stats_path", type=click.Path(dir_okay=False), default=None,
               help="Statistics JSON (default: OUT with .json).")
 @click.option("--edge-length", type=float, default=0.015, show_default=True,
-              help="Triangulation edge length (m) for a .json pattern spec.")
+              help="Triangulation edge length (m) for a .json pattern spec or library style.")
 @click.option("--thickness", type=float, default=_D.thickness, show_default=True, help="Cloth thickness (m).")
 @click.option("--friction", type=float, default=_D.friction, show_default=True, help="Body friction coefficient.")
 @click.option("--max-steps", type=int, default=_D.max_settle_steps, show_default=True,
@@ -33,7 +33,8 @@ _D = DrapeParams()
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, friction, max_steps,
               perturbation, seed, force, quiet) -> None:
-    """Drape PATTERN (.npz placed pattern or .json pattern spec) on a body.
+    """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
+    style name from `gst pattern list`) on a body.
 
     Writes the garment PLY and a statistics JSON (gates, steps, times). A
     drape that does not settle or fails a quality gate writes no PLY, only
