@@ -268,6 +268,27 @@ def test_placed_pattern_outside_body(name, body):
     assert gap.max() < 0.45
 
 
+@pytest.mark.parametrize("body", ["banana", "apple", "pear"])
+def test_torso_panels_clear_the_arms(body):
+    # the torso panels pass in front of / behind the arm roots: none of
+    # their vertices starts inside the body (the push-out has nothing to
+    # do), no edge runs through it, and the placement stretch stays small
+    # (it was about 4 at the armholes when the panels went through the arms)
+    from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames
+
+    V, F = load_body(body)
+    pp = place_pattern(library_pattern("tshirt_classic"), V, F, edge_length_m=H_TEST / 100)
+    for name in ("front", "back"):
+        assert pp.meta["placement_inside_before_push"][name] == 0
+        assert pp.meta["placement_crossing_edges"][name] == 0
+    assert sum(pp.meta["placement_crossing_edges"].values()) == 0
+    Dinv, _ = rest_frames(pp.rest_uv, pp.faces)
+    s, _ = deformation_singular_values(pp.placed, pp.faces, Dinv)
+    torso = np.isin(pp.panel[pp.faces[:, 0]], [pp.panel_names.index("front"), pp.panel_names.index("back")])
+    assert s[torso].max() < 2.5
+    assert np.percentile(s[torso], 99) < 1.7
+
+
 def test_placement_is_deterministic(banana):
     p = library_pattern("tshirt_fitted")
     a = place_pattern(p, *banana, edge_length_m=0.025)

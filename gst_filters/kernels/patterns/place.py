@@ -18,7 +18,14 @@ Placement (the ``placement`` object of each panel, see docs/patterns.md):
   line ``v = anchor_v`` goes to the body's ``landmark`` height plus
   ``offset``.  Where the panel is wider than half the ellipse (a flared
   skirt), the ellipse at that height is scaled up to fit it, so front and
-  back panels never overlap.
+  back panels never overlap.  Around the armpit (the ellipse contains the
+  torso, so it is wider than the torso there and would run through the
+  arm root) the front (back) panel keeps the ellipse only up to the plane
+  one clearance in front of (behind) the arm (:func:`_arm_band`, from the
+  body's slices) and goes on straight along x on that plane, the arc length
+  kept; this is blended in as the arm's inner edge comes near the ellipse
+  (``ARM_RAMP``).  The sleeves are slid clear of the ellipse placement
+  and ``FLAP_GAP`` clear of those straight parts.
 - ``arm``: the panel is wrapped on a tube around the arm's axis: u = 0 on
   top of the arm, u running to the right seen from outside, v up the arm
   (towards the shoulder), the tube's circumference the panel's width at
@@ -191,7 +198,69 @@ def _ellipse_arc_table(a, b, n=2048):
     return t, s
 
 
-def _place_torso(uv, pl, frame, h):
+# the flap in front of / behind the arm is blended in from where the arm's
+# inner edge comes within ARM_RAMP[0] clearances of the ellipse, over
+# ARM_RAMP[1] clearances
+ARM_RAMP = (2.0, 2.0)
+# the sleeves start at least this far (cm) from the flaps
+FLAP_GAP = 1.0
+
+
+def _arm_band(body_V, body_F, frame, clearance):
+    """Where the arms (and, above the armpit, the arm roots) lie next to the
+    torso, per cm of height (cm): ``z``, ``x_in`` (|x| of the arm's inner
+    edge, per side) and its depth range ``y0``/``y1`` (per side), from the
+    body's horizontal slices between 15 cm under the armpit and the top of
+    the torso table.  Below the armpit the arm is every slice loop but the
+    torso; above it, the part of the slice wider than the torso just under
+    the armpit (where there is none, over the shoulder: the torso's half-width
+    and its centre depth).  NaN where a side has no arm below the armpit."""
+    from ..body import slice_loops
+
+    T = frame["table"]
+    z0 = frame["z0"]
+    ap = frame["armpit_z"]
+    zs = np.arange(np.floor(ap - 15.0), T["z"][-1] + 0.5, 1.0)
+    x_t = float(np.interp(ap - 1.0, T["z"], T["a"]))  # fallback: the ellipse
+    out = {"z": zs}
+    for key in ("x_in", "y0", "y1"):
+        out[key] = np.full((len(zs), 2), np.nan)
+    xt_ref = None
+    for i, z in enumerate(zs):
+        P0, P1, loop, area = slice_loops(body_V, body_F, (z + z0) / 100.0)
+        if len(area) == 0:
+            continue
+        # densify the segments (2 mm) so that thin x windows are sampled
+        L = np.linalg.norm(P1 - P0, axis=1)
+        k = np.maximum(1, np.ceil(L / 0.002).astype(np.int64))
+        rep = np.repeat(np.arange(len(P0)), k)
+        f = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+        Q = 100.0 * (P0[rep] + f[:, None] * (P1 - P0)[rep])
+        lq = loop[rep]
+        big = int(np.argmax(area))
+        lim = (xt_ref if xt_ref is not None else x_t) + 0.3
+        if z < ap:
+            tor = Q[lq == big]
+            xt_ref = float(np.abs(tor[:, 0]).max())
+            arm = Q[(lq != big) & (area[lq] > 2.0e-4)]
+        else:
+            arm = Q[np.abs(Q[:, 0]) > lim]
+        for j, sgn in enumerate((1.0, -1.0)):
+            q = arm[arm[:, 0] * sgn > 0]
+            if len(q) == 0:
+                if z >= ap:  # over the shoulder: nothing beside the torso
+                    out["x_in"][i, j] = lim
+                    out["y0"][i, j] = out["y1"][i, j] = np.interp(z, T["z"], T["yc"])
+                continue
+            xi = np.abs(q[:, 0])
+            near = xi < xi.min() + 6.0 + 2.0 * clearance
+            out["x_in"][i, j] = xi.min()
+            out["y0"][i, j] = q[near, 1].min()
+            out["y1"][i, j] = q[near, 1].max()
+    return out
+
+
+def _place_torso(uv, pl, frame, h, band=None):
     """(n, 3) cm positions of a torso panel."""
     T = frame["table"]
     lm = pl["landmark"]
@@ -236,7 +305,59 @@ def _place_torso(uv, pl, frame, h):
         theta[sel] = np.interp(target, s, t)
     x = a * np.cos(theta)
     y = yc + b * np.sin(theta)
+    if band is not None and facing in ("front", "back"):
+        x, y = _clear_arms(uv[:, 0] - pl.get("anchor_u", 0.0), z - frame["z0"], x, y, a, b, yc,
+                           th_c, c, band, front=facing == "front")
     return np.column_stack([x, y, z])
+
+
+def _clear_arms(r, z, x, y, a, b, yc, th_c, c, band, *, front):
+    """Keep a front (back) panel in front of (behind) the arms: where an arm
+    comes near the panel's ellipse (``ARM_RAMP``), the part of the ellipse
+    behind the plane ``y = arm front - c`` (in front of ``arm back + c``) is
+    replaced by a straight continuation along x on that plane (the arc
+    length from the facing direction is kept: no stretch), blended in over
+    the heights where the arm approaches."""
+    zb = band["z"]
+    x_out, y_out = x.copy(), y.copy()
+    for j, sgn in enumerate((1.0, -1.0)):
+        yl = band["y0"][:, j] - c if front else band["y1"][:, j] + c
+        yl = np.clip(np.nan_to_num(yl, nan=50.0 if front else -50.0), -50.0, 50.0)
+        xi = np.nan_to_num(band["x_in"][:, j], nan=1e3)
+        # smooth over height: the most demanding plane within +-2 cm, then
+        # a +-2 cm running mean
+        red = np.minimum if front else np.maximum
+        yl = red.reduce([np.roll(yl, k) for k in range(-2, 3)])
+        yl = np.mean([np.roll(yl, k) for k in range(-2, 3)], axis=0)
+        # on this side of the panel only (the sign of the arc from facing)
+        side = (r > 0) == ((sgn > 0) == front)
+        sel = side & (z >= zb[0] + 3) & (z <= zb[-1] - 3)
+        if not sel.any():
+            continue
+        yv = np.interp(z[sel], zb, yl)
+        xiv = np.interp(z[sel], zb, xi)
+        av, bv, ycv = a[sel], b[sel], yc[sel]
+        w = np.clip((av + ARM_RAMP[0] * c - xiv) / (ARM_RAMP[1] * c), 0.0, 1.0)
+        q = np.clip((yv - ycv) / bv, -0.95, 0.95)
+        th = np.arcsin(q)  # on the +x side
+        if sgn < 0:
+            th = np.pi - th
+        # arc from the facing angle to the cut angle (numerically, per vertex)
+        tt = np.linspace(0.0, 1.0, 65)[None, :]
+        d_th = th - th_c
+        d_th = (d_th + np.pi) % (2 * np.pi) - np.pi
+        T = th_c + tt * d_th[:, None]
+        ds = np.hypot(av[:, None] * np.sin(T), bv[:, None] * np.cos(T))
+        s_cut = np.abs(d_th) * np.trapezoid(ds, dx=1.0 / 64, axis=1)
+        ra = np.abs(r[sel])
+        flap = ra > s_cut
+        xc = av * np.cos(th)
+        yc_ = ycv + bv * np.sin(th)
+        xf = np.where(flap, xc + sgn * (ra - s_cut), x[sel])
+        yf = np.where(flap, yc_, y[sel])
+        x_out[sel] = (1.0 - w) * x[sel] + w * xf
+        y_out[sel] = (1.0 - w) * y[sel] + w * yf
+    return x_out, y_out
 
 
 def _place_arm(uv, pl, frame, h, torso_inside):
@@ -323,8 +444,13 @@ def _vertex_normals(P, faces):
 
 
 def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
-    """Move vertices closer than half the clearance (or inside) out to the
-    clearance, smoothing the displacement over the mesh."""
+    """Move vertices closer than a quarter of the clearance (or inside) out
+    to half the clearance, smoothing the displacement over the mesh.
+
+    Returns the moved positions, their signed distances, the number of
+    pushes, which vertices were inside the body before the push (bool) and
+    the edges (k, 2) that still pass through it after (a point at 1/4, 1/2
+    or 3/4 of the edge inside)."""
     import open3d as o3d
     import scipy.sparse as sp
 
@@ -339,9 +465,12 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
     deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1)
     moved = 0
     sd = None
+    inside0 = None
     for _ in range(iterations):
         q = o3d.core.Tensor(P.astype(np.float32))
         sd = scene.compute_signed_distance(q).numpy().astype(np.float64)
+        if inside0 is None:
+            inside0 = sd < 0
         bad = sd < 0.25 * clearance_m
         if not bad.any():
             break
@@ -367,7 +496,14 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
         P = P + D
     q = o3d.core.Tensor(P.astype(np.float32))
     sd = scene.compute_signed_distance(q).numpy().astype(np.float64)
-    return P, sd, moved
+    # edges through the body: a point at 1/4, 1/2 or 3/4 of an edge inside
+    Eu = np.unique(np.sort(E, axis=1), axis=0)
+    Q = np.concatenate([P[Eu[:, 0]] * (1 - t) + P[Eu[:, 1]] * t for t in (0.25, 0.5, 0.75)])
+    de = scene.compute_signed_distance(o3d.core.Tensor(Q.astype(np.float32))).numpy()
+    crossing = Eu[de.reshape(3, -1).min(axis=0) < 0]
+    if inside0 is None:
+        inside0 = sd < 0
+    return P, sd, moved, inside0, crossing
 
 
 def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015, *,
@@ -394,7 +530,10 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
         ``panel``, ``seam_pairs`` (in order along each seam),
         ``panel_names``, ``meta`` (pattern name, type, parameters, edge
         length, per-panel triangle quality, the minimum signed distance to
-        the body after placement in m, and ``seams``: for each seam its two
+        the body after placement in m, ``placement_inside_before_push`` and
+        ``placement_crossing_edges``: per panel, its vertices inside the body
+        before the push-out and its edges through the body after it, and
+        ``seams``: for each seam its two
         edges and the range of its rows in ``seam_pairs``).
 
     Raises
@@ -412,20 +551,37 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     h = mesh.edge_length_cm
     P = np.zeros((len(mesh.uv), 3))
     torso = np.zeros(len(mesh.uv), dtype=bool)
+    P_ell = np.zeros_like(P)  # the torso panels on their ellipses only
+    band = None
     for pi, p in enumerate(pattern.panels):
         if p.placement["kind"] == "torso":
             sel = mesh.panel == pi
-            P[sel] = _place_torso(mesh.uv[sel], p.placement, frame, h)
+            if band is None and not p.placement.get("radius"):
+                band = _arm_band(body_V, body_F, frame, p.placement["clearance"])
+            P_ell[sel] = _place_torso(mesh.uv[sel], p.placement, frame, h)
+            P[sel] = P_ell[sel] if band is None else _place_torso(mesh.uv[sel], p.placement, frame, h, band)
             torso |= sel
     cmin = min(p.placement["clearance"] for p in pattern.panels)
-    inside = _torso_inside_fn(frame, P[torso], cmin)
+    inside = _torso_inside_fn(frame, P_ell[torso], cmin)
+    flap = torso & (np.linalg.norm(P - P_ell, axis=1) > 0.1)
+    if flap.any():
+        # and FLAP_GAP clear of the panel parts moved off their ellipse (in
+        # front of and behind the arms)
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(P[flap])
+        ell_inside = inside
+
+        def inside(Q, c):
+            return ell_inside(Q, c) | (tree.query(Q)[0] < FLAP_GAP)
+
     for pi, p in enumerate(pattern.panels):
         if p.placement["kind"] == "arm":
             sel = mesh.panel == pi
             P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside)
     P = P / 100.0
     clearance = min(p.placement["clearance"] for p in pattern.panels) / 100.0
-    P, sd, moved = _push_out(P, mesh.faces, body_V, body_F, clearance)
+    P, sd, moved, inside0, crossing = _push_out(P, mesh.faces, body_V, body_F, clearance)
     if (sd < 0).any():
         raise BadMeshError(
             f"pattern {pattern.name}: {int((sd < 0).sum())} vertices remain inside {what} after placement"
@@ -444,6 +600,10 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
         "quality": mesh.quality,
         "placement_min_distance_m": float(sd.min()),
         "placement_pushed_vertices": int(moved),
+        "placement_inside_before_push": {
+            n: int(inside0[mesh.panel == i].sum()) for i, n in enumerate(mesh.panel_names)},
+        "placement_crossing_edges": {
+            n: int((mesh.panel[crossing[:, 0]] == i).sum()) for i, n in enumerate(mesh.panel_names)},
         "seams": seams,
     }
     return PlacedPattern(
