@@ -168,7 +168,7 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
     ncontact = 0
     for i in range(n):
         d, gx, gy, gz = _sdf_one(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far)
-        if d >= clearance[i]:
+        if d >= clearance:
             continue
         gl = np.sqrt(gx * gx + gy * gy + gz * gz)
         if gl < 1e-12:
@@ -176,7 +176,7 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
         nx = gx / gl
         ny = gy / gl
         nz = gz / gl
-        pen = clearance[i] - d
+        pen = clearance - d
         # where the skin folds (the armpit) the distance has a ridge closer
         # to the skin than the clearance: a full push would jump over it and
         # the next one jump back, forever.  Accept the push only where it
@@ -209,7 +209,7 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
             tz = dz - dn * nz
             tl = np.sqrt(tx * tx + ty * ty + tz * tz)
             if tl > 0.0:
-                s = friction[i] * pen / tl
+                s = friction * pen / tl
                 if s > 1.0:
                     s = 1.0
                 X[i, 0] -= s * tx
@@ -219,19 +219,15 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
 
 
 def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0, apply_friction: bool = False) -> int:
-    """Push every vertex closer than ``clearance`` (a scalar or one value per
-    vertex) to the skin back out, in place.
+    """Push every vertex closer than ``clearance`` to the skin back out, in place.
 
     With ``apply_friction`` the tangential motion since ``Xprev`` of each
-    pushed vertex shrinks by ``friction`` (a scalar or one value per
-    vertex) times the push (Coulomb: it stops
+    pushed vertex shrinks by ``friction`` times the push (Coulomb: it stops
     altogether when the push is large enough).  Returns the contact count.
     """
-    mu = np.broadcast_to(np.asarray(friction, dtype=np.float64), (X.shape[0],))
-    clr = np.broadcast_to(np.asarray(clearance, dtype=np.float64), (X.shape[0],))
     return int(
         _project_body(X, Xprev, sdf.grid, sdf.origin, sdf.spacing, sdf.margin,
-                      np.ascontiguousarray(clr), np.ascontiguousarray(mu), bool(apply_friction))
+                      float(clearance), float(friction), bool(apply_friction))
     )
 
 

@@ -108,18 +108,6 @@ class DrapeParams:
         substeps simulated after welding before the rule is tested.
     max_sew_steps, max_settle_steps : int
         step caps of the two phases (hitting one is a failure).
-    settle_hold : bool
-        experimental, off by default: in the settle phase a vertex closer to the skin than ``clearance``
-        is only kept from coming closer (never pushed outwards); where the
-        skin folds (the armpit) the clearance cannot be kept from both
-        sides, and pushing out against the cloth's pull was a cycle that
-        never settled (on tshirt_classic it lowers the armpit vertices'
-        speed from ~0.3 to ~0.1 m/s but does not settle them, and it slows
-        the settling of the test skirt).  Sewing always pushes out to the
-        clearance.
-    settle_floor : float
-        ... but every vertex is still pushed out to at least this distance
-        (m) while settling (0 <= settle_floor <= clearance).
     self_collision : bool
         cloth-cloth contact on (off only for experiments).
     self_collision_passes : int
@@ -152,8 +140,6 @@ class DrapeParams:
     min_settle_steps: int = 40
     max_sew_steps: int = 2000
     max_settle_steps: int = 3000
-    settle_hold: bool = False
-    settle_floor: float = 0.001
     self_collision: bool = True
     self_collision_passes: int = 2
     sdf_spacing: float = 0.005
@@ -169,7 +155,7 @@ class DrapeParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise BadParameterError(f"drape parameter '{name}' must be > 0, got {v!r}")
-        for name in ["settle_floor", "bend_stiffness", "friction", "sew_friction", "contact_weight", "damping", "perturbation"]:
+        for name in ["bend_stiffness", "friction", "sew_friction", "contact_weight", "damping", "perturbation"]:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise BadParameterError(f"drape parameter '{name}' must be >= 0, got {v!r}")
@@ -292,7 +278,6 @@ class _System:
             S = S + Wm
             self.seams = (a, b, w)
             self.pairs = np.ascontiguousarray(seam_pairs, dtype=np.int64)
-            self.sew_mu = prm.sew_friction
         self.lu = splu(sp.csc_matrix(S), permc_spec="MMD_AT_PLUS_A")
 
 
@@ -328,14 +313,6 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     Z = Y.copy()
     limit = 0.5 * prm.thickness
     e_strain = 0.0
-    clearance = prm.clearance
-    if seam_target is None and prm.settle_hold:
-        # settle: a vertex already closer to the skin than the clearance is
-        # kept from coming closer, not pushed out (in a fold of the skin the
-        # clearance cannot be reached from both sides: pushing out and being
-        # pulled back in by the cloth is a cycle that never settles)
-        d_prev, _ = sdf.query(Xprev)
-        clearance = np.minimum(prm.clearance, np.maximum(d_prev, prm.settle_floor))
     for _ in range(prm.iterations):
         # contact as a proximal term: P is the current iterate with every
         # vertex closer than the clearance pushed out along the distance
@@ -343,7 +320,7 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # body's normal reaction is part of the global step (projecting only
         # after the solve lets a stiff cloth slide down the body rigidly)
         P = Z.copy()
-        project_body(P, Xprev, sdf, clearance)
+        project_body(P, Xprev, sdf, prm.clearance)
         rhs = MY + sysm.wc[:, None] * P
         e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs)
         if sysm.seams is not None:
@@ -360,8 +337,8 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         for _ in range(prm.self_collision_passes):
             if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell) == 0:
                 break
-    mu = prm.friction if seam_target is None else sysm.sew_mu
-    project_body(Z, Xprev, sdf, clearance, mu, apply_friction=True)
+    mu = prm.friction if seam_target is None else prm.sew_friction
+    project_body(Z, Xprev, sdf, prm.clearance, mu, apply_friction=mu > 0)
     _cap(Z, Xprev, limit, sysm.pairs)
     Vel = (Z - Xprev) * (np.exp(-prm.damping * dt) / dt)
     return Z, Vel, e_strain
