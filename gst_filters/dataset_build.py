@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import BadFileError, BadParameterError, DrapeFailedError, GSTError
+from .drape_job import write_json_atomic
 
 __all__ = [
     "BodySource",
@@ -276,12 +277,6 @@ def _is_replaceable(out: str) -> bool:
             return json.load(fh).get("format") == "gst-dataset"
     except (OSError, ValueError, AttributeError):
         return False
-
-
-def _write_json(path: str, obj) -> None:
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=2, sort_keys=True)
-        fh.write("\n")
 
 
 def _drape_entry(r: dict) -> dict:
@@ -536,8 +531,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         }
         times["total_seconds"] = round(time.perf_counter() - t_all, 3)
         times["jobs"] = jobs
-        _write_json(os.path.join(tmp, "manifest.json"), man)
-        _write_json(os.path.join(tmp, TIMES_FILE), times)
+        write_json_atomic(os.path.join(tmp, "manifest.json"), man)
+        write_json_atomic(os.path.join(tmp, TIMES_FILE), times)
 
         # check what we wrote with the reader, then move it into place
         from .dataset import read_dataset
