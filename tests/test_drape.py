@@ -9,7 +9,7 @@ import pytest
 from gst_filters.drape_check import count_self_intersecting_faces
 from gst_filters.errors import BadMeshError, BadParameterError, DrapeFailedError
 from gst_filters.kernels import drape_gates
-from gst_filters.kernels.collision import BodySDF, ring_csr, self_contact
+from gst_filters.kernels.collision import BodySDF, project_edges, ring_csr, self_contact
 from gst_filters.kernels.drape import DrapeParams, drape, validate_pattern
 from gst_filters.kernels.drape_primitives import revolved_body, skirt_pattern
 from gst_filters.kernels.pattern_mesh import weld_map
@@ -165,6 +165,31 @@ def test_self_contact_pushes_a_vertex_to_the_thickness():
     # topological neighbours (a corner of the triangle) are not contacts
     X = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], dtype=float)
     assert self_contact(X, X.copy(), F, np.arange(3), ring_csr(3, F), 0.004, 0.11) == 0
+
+
+def test_edge_contact_pushes_an_edge_straddling_an_arm_out():
+    # an "arm" (closed cylinder, radius 3 cm, axis z) and a cloth edge across
+    # it with both ends outside: vertex contact cannot see it, edge contact can
+    import open3d as o3d
+
+    cyl = o3d.geometry.TriangleMesh.create_cylinder(radius=0.03, height=0.4, resolution=64, split=8)
+    arm = BodySDF(np.asarray(cyl.vertices), np.asarray(cyl.triangles), spacing=0.004)
+    X = np.array([[-0.04, 0.005, 0.0], [0.04, 0.005, 0.0], [0.06, 0.005, 0.0], [0.1, 0.005, 0.0]])
+    E = np.array([[0, 1], [2, 3]])
+    assert (arm.exact_signed_distance(X) > 0.005).all()
+    assert arm.exact_signed_distance(X[:2].mean(0)[None])[0] < -0.02
+    pairs = np.array([[1, 2]])  # vertices 1 and 2 are a seam pair
+    before = X[2] - X[1]
+    n = project_edges(X, E, arm, 0.0015, passes=3, pairs=pairs)
+    assert n >= 1
+    assert arm.exact_signed_distance(X[:2].mean(0)[None])[0] > 0.001
+    # the pair moved alike, the untouched edge's far end did not move
+    np.testing.assert_allclose(X[2] - X[1], before, atol=1e-12)
+    np.testing.assert_array_equal(X[3], [0.1, 0.005, 0.0])
+    # an edge resting outside the clearance is left alone
+    Y = np.array([[-0.04, 0.05, 0.0], [0.04, 0.05, 0.0]])
+    assert project_edges(Y, E[:1], arm, 0.0015) == 0
+    np.testing.assert_array_equal(Y, [[-0.04, 0.05, 0.0], [0.04, 0.05, 0.0]])
 
 
 def test_body_sdf_matches_exact_distance(body, sdf):

@@ -26,7 +26,7 @@ from numba import njit
 
 from ..errors import BadMeshError
 
-__all__ = ["BodySDF", "project_body", "self_contact", "ring_csr"]
+__all__ = ["BodySDF", "project_body", "project_edges", "self_contact", "ring_csr"]
 
 
 class BodySDF:
@@ -216,6 +216,89 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
                 X[i, 1] -= s * ty
                 X[i, 2] -= s * tz
     return ncontact
+
+
+@njit(cache=True)
+def _project_edges(X, E, pairs, grid, origin, h, far, clearance, passes):
+    n = X.shape[0]
+    acc = np.zeros((n, 3))
+    cnt = np.zeros(n)
+    total = 0
+    for _p in range(passes):
+        acc[:] = 0.0
+        cnt[:] = 0.0
+        hit = 0
+        for e in range(E.shape[0]):
+            a = E[e, 0]
+            b = E[e, 1]
+            mx = 0.5 * (X[a, 0] + X[b, 0])
+            my = 0.5 * (X[a, 1] + X[b, 1])
+            mz = 0.5 * (X[a, 2] + X[b, 2])
+            d, gx, gy, gz = _sdf_one(mx, my, mz, grid, origin, h, far)
+            if d >= clearance:
+                continue
+            gl = np.sqrt(gx * gx + gy * gy + gz * gz)
+            if gl < 1e-12:
+                continue
+            nx = gx / gl
+            ny = gy / gl
+            nz = gz / gl
+            # the same ridge-safe push as for vertices (see _project_body)
+            step = clearance - d
+            moved = False
+            for _k in range(5):
+                d2, _a, _b, _c = _sdf_one(mx + step * nx, my + step * ny, mz + step * nz,
+                                          grid, origin, h, far)
+                if d2 > d:
+                    moved = True
+                    break
+                step *= 0.5
+            if not moved:
+                continue
+            hit += 1
+            # translate the edge: both ends move with its midpoint
+            for v in (a, b):
+                acc[v, 0] += step * nx
+                acc[v, 1] += step * ny
+                acc[v, 2] += step * nz
+                cnt[v] += 1.0
+        # the two vertices of a seam pair move alike (so the push never
+        # holds a closing seam open)
+        for k in range(pairs.shape[0]):
+            a = pairs[k, 0]
+            b = pairs[k, 1]
+            if cnt[a] + cnt[b] > 0.0:
+                for c in range(3):
+                    sa = acc[a, c] + acc[b, c]
+                    acc[a, c] = sa
+                    acc[b, c] = sa
+                sc = cnt[a] + cnt[b]
+                cnt[a] = sc
+                cnt[b] = sc
+        for i in range(n):
+            if cnt[i] > 0.0:
+                X[i, 0] += acc[i, 0] / cnt[i]
+                X[i, 1] += acc[i, 1] / cnt[i]
+                X[i, 2] += acc[i, 2] / cnt[i]
+        total += hit
+        if hit == 0:
+            break
+    return total
+
+
+def project_edges(X, E, sdf: BodySDF, clearance: float, passes: int = 2, pairs=None) -> int:
+    """Push every cloth edge whose midpoint is closer than ``clearance`` to
+    the skin back out, in place (both ends move with the midpoint; a vertex
+    on several such edges takes their mean).  Vertex contact alone lets an
+    edge straddle a thin part of the body (an arm, the armpit wedge) with
+    both ends outside; this keeps the cloth's edges out too.  The two
+    vertices of each of ``pairs`` (seam pairs, before the weld) get the same
+    correction.  Returns the number of edge contacts."""
+    pairs = np.zeros((0, 2), np.int64) if pairs is None else np.ascontiguousarray(pairs, dtype=np.int64)
+    return int(
+        _project_edges(X, np.ascontiguousarray(E, dtype=np.int64), pairs, sdf.grid, sdf.origin, sdf.spacing,
+                       sdf.margin, float(clearance), int(passes))
+    )
 
 
 def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0, apply_friction: bool = False) -> int:

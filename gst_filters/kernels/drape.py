@@ -46,7 +46,7 @@ from scipy.sparse.linalg import splu
 
 from ..errors import BadMeshError, BadParameterError, DrapeFailedError
 from . import drape_gates
-from .collision import BodySDF, project_body, ring_csr, self_contact
+from .collision import BodySDF, project_body, project_edges, ring_csr, self_contact
 from .pattern_mesh import PlacedPattern, weld_map
 from .pd_terms import (
     bending_matrix,
@@ -112,6 +112,11 @@ class DrapeParams:
         cloth-cloth contact on (off only for experiments).
     self_collision_passes : int
         Jacobi passes of the cloth-cloth correction per substep.
+    edge_contact : bool
+        body contact also at the midpoint of every cloth edge, kept half
+        the clearance from the skin (so that an edge cannot straddle an arm
+        with both ends outside; half, because on a convex body a resting
+        edge's midpoint is closer to the skin than its ends by the sagitta).
     sdf_spacing : float
         grid spacing of the body's signed distance (m).
     perturbation : float
@@ -142,6 +147,7 @@ class DrapeParams:
     max_settle_steps: int = 3000
     self_collision: bool = True
     self_collision_passes: int = 2
+    edge_contact: bool = True
     sdf_spacing: float = 0.005
     perturbation: float = 0.0
     seed: int = 0
@@ -264,6 +270,8 @@ class _System:
         self.wc = prm.contact_weight * self.mdt2
         S = sp.diags(self.mdt2 + self.wc) + strain_matrix(n, F, Dinv, area, prm.stretch_stiffness) + K
         self.K = K.tocsr()
+        E = np.sort(np.concatenate([self.F[:, [0, 1]], self.F[:, [1, 2]], self.F[:, [2, 0]]]), axis=1)
+        self.edges = np.unique(E, axis=0)
         self.seams = None
         self.pairs = None
         if seam_pairs is not None and len(seam_pairs):
@@ -320,6 +328,8 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # body's normal reaction is part of the global step (projecting only
         # after the solve lets a stiff cloth slide down the body rigidly)
         P = Z.copy()
+        if prm.edge_contact:
+            project_edges(P, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs)
         project_body(P, Xprev, sdf, prm.clearance)
         rhs = MY + sysm.wc[:, None] * P
         e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs)
@@ -338,6 +348,12 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
             if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell) == 0:
                 break
     mu = prm.friction if seam_target is None else prm.sew_friction
+    if prm.edge_contact and seam_target is not None:
+        # hard edge contact while the seams drag the panels over the body
+        # (where edges would otherwise be pulled through an arm); once
+        # welded the proximal term above is enough, and a hard push of
+        # resting edges every substep would keep the cloth from settling
+        project_edges(Z, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs)
     project_body(Z, Xprev, sdf, prm.clearance, mu, apply_friction=mu > 0)
     _cap(Z, Xprev, limit, sysm.pairs)
     Vel = (Z - Xprev) * (np.exp(-prm.damping * dt) / dt)
