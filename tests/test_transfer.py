@@ -196,3 +196,59 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     model = load_model(tmp_path / "m.npz")
     ref = transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="mean")
     np.testing.assert_allclose(m.vertex_matrix(), ref.V, atol=1e-12)
+
+
+def test_candidate_grid_is_conservative():
+    # every point within delta of the surface, or inside it, is a candidate
+    Vb, Fb = sphere()
+    q = SurfaceQuery(Vb, Fb)
+    rng = np.random.default_rng(3)
+    P = rng.uniform(-0.3, 0.3, (20000, 3))
+    delta = 0.0041
+    cand = q.candidates(P, delta)
+    sd = q.signed_distance(P)
+    need = sd <= delta
+    assert need.sum() > 1000 and (~cand).sum() > 1000
+    assert cand[need].all()
+    # a shell of points just outside and the deep inside are candidates too
+    u = rng.standard_normal((2000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    assert q.candidates(u * (0.2 + 0.9 * delta), delta).all()
+    assert q.candidates(u * 0.05, delta).all()
+
+
+def test_penetration_far_vertices_left_out_exactly(sample):
+    # exact_far=False: the same vertices, NaN only where the grid bound says
+    # "outside, farther than the contact distance"; the lazy fill of
+    # to_body's result equals a full query
+    Vb, Fb = sphere()
+    q = SurfaceQuery(Vb, Fb)
+    n_a, n_z = 64, 30
+    ph = 2 * np.pi * np.arange(n_a) / n_a
+    z = np.linspace(-0.06, 0.3, n_z)
+    Z, P = np.meshgrid(z, ph, indexing="ij")
+    rho = 0.19 + 0.03 * np.sin(6 * P)
+    Vg = np.stack([rho * np.cos(P), rho * np.sin(P), Z], -1).reshape(-1, 3)
+    idx = np.arange(n_z * n_a).reshape(n_z, n_a)
+    nxt = np.roll(idx, -1, axis=1)
+    Fg = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
+                         np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    Va, sda, ia = resolve_penetration(Vg, Fg, q, clearance=0.003)
+    Vb_, sdb, ib = resolve_penetration(Vg, Fg, q, clearance=0.003, exact_far=False)
+    assert np.array_equal(Va, Vb_) and ia == ib
+    far = np.isnan(sdb)
+    assert far.sum() > 100 and not np.isnan(sda).any()
+    np.testing.assert_array_equal(sda[~far], sdb[~far])
+    assert (sda[far] > 0.003).all()
+
+    Vs, F = sample.bodies["banana"]
+    Vt, _ = sample.bodies["pear"]
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    body = SurfaceQuery(Vt, F)
+    r = gt.to_body(Vt, mode="body", body=body)
+    full = body.signed_distance(r.V)
+    stats = r.stats
+    np.testing.assert_array_equal(r.signed_distance, full)
+    assert stats["min_signed_distance"] == float(full.min())
+    assert stats["inside_0mm"] == int((full < 0).sum())

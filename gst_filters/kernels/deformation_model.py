@@ -388,10 +388,15 @@ class DeformationModel:
         return int(self.components.shape[0])
 
     # -- checks -------------------------------------------------------------
-    def check_bodies(self, V_standard, F_standard, V_target, F_target=None) -> None:
+    def check_bodies(self, V_standard, F_standard, V_target, F_target=None, *,
+                     standard_hashes=None) -> None:
         """Raise :class:`BadModelError` unless these are the bodies the model
         was learned on (same vertex and face counts, same faces, same
-        vertices to float32 precision)."""
+        vertices to float32 precision).  ``standard_hashes``: the
+        :func:`mesh_hashes` of the standard body, when the caller has them
+        (a transfer to many bodies hashes its standard body once); they are
+        also the target's faces hash when ``F_target is F_standard``."""
+        same_faces = F_target is None or F_target is F_standard
         if F_target is None:
             F_target = F_standard
         for role, V, F in (("standard", V_standard, F_standard), ("target", V_target, F_target)):
@@ -404,7 +409,13 @@ class DeformationModel:
                     f"{nf} faces; the given {role} body has {V.shape[0]} vertices and "
                     f"{F.shape[0]} faces (a transfer needs the bodies the model was learned on)"
                 )
-            vh, fh = mesh_hashes(V, F)
+            if standard_hashes is not None and role == "standard":
+                vh, fh = standard_hashes
+            elif standard_hashes is not None and same_faces:
+                vh = hashlib.sha256(np.ascontiguousarray(V, dtype="<f4").tobytes()).hexdigest()
+                fh = standard_hashes[1]
+            else:
+                vh, fh = mesh_hashes(V, F)
             if fh != self.bodies[f"{role}_faces_hash"]:
                 raise BadModelError(
                     f"model {self.source}: the given {role} body has the model's vertex and face "

@@ -72,6 +72,7 @@ class SurfaceQuery:
         # enclosed volume (divergence theorem)
         vol = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum()
         self.orientation = 1.0 if vol >= 0 else -1.0
+        self._grids = {}
 
     def _tensor(self, P):
         o3d = _o3d()
@@ -98,6 +99,67 @@ class SurfaceQuery:
         d = np.linalg.norm(P - pts, axis=1)
         sd = np.where(self.inside(P), -d, d)
         return (sd, pts, nrm) if with_closest else sd
+
+    def _grid(self, delta: float):
+        """Candidate grid of :meth:`candidates` (cached per ``delta``):
+        ``(origin, h, cand)``."""
+        key = float(delta)
+        g = self._grids.get(key)
+        if g is None:
+            from scipy import ndimage
+
+            V, F = self.V, self.F
+            lo0, hi0 = V.min(axis=0), V.max(axis=0)
+            # cell size: 3 delta (fewer cells, a looser bound), at most
+            # ~(200 per axis)^3 cells
+            h = max(3.0 * key, float(np.max(hi0 - lo0)) / 200.0, 1e-9)
+            lo = lo0 - 2 * h - key
+            dims = np.floor((hi0 + key - lo) / h).astype(np.int64) + 3
+            # every triangle's bounding box grown by delta, in whole cells,
+            # marked by a 3-D difference array (+-1 at the 8 corners, then
+            # prefix sums): a cell is near when some grown box covers it
+            p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+            a = np.floor((np.minimum(np.minimum(p0, p1), p2) - (key + lo)) / h).astype(np.int64)
+            b = np.floor((np.maximum(np.maximum(p0, p1), p2) + (key - lo)) / h).astype(np.int64) + 1
+            d1 = dims + 1
+            flats, signs = [], []
+            for cx in (0, 1):  # the 8 corners, not elements
+                for cy in (0, 1):
+                    for cz in (0, 1):
+                        c = np.where(np.array([cx, cy, cz], bool), b, a)
+                        flats.append((c[:, 0] * d1[1] + c[:, 1]) * d1[2] + c[:, 2])
+                        signs.append(np.full(F.shape[0], -1.0 if (cx + cy + cz) % 2 else 1.0))
+            acc = np.bincount(np.concatenate(flats), weights=np.concatenate(signs),
+                              minlength=int(np.prod(d1)))
+            cnt = acc.astype(np.int32).reshape(tuple(d1))
+            np.cumsum(cnt, axis=0, out=cnt)
+            np.cumsum(cnt, axis=1, out=cnt)
+            np.cumsum(cnt, axis=2, out=cnt)
+            near = cnt[:-1, :-1, :-1] > 0
+            # the far cells 6-connected to the margin are outside; any other
+            # (enclosed) cell may be inside and stays a candidate
+            lab, _ = ndimage.label(~near)
+            g = self._grids[key] = (lo, h, lab != lab[0, 0, 0])
+        return g
+
+    def candidates(self, P, delta: float) -> np.ndarray:
+        """(k,) bool: the points that may be within ``delta`` of the surface
+        or inside it; every other point is outside, farther than ``delta``.
+
+        A conservative bound from a uniform grid of cell ``h = 3 delta``:
+        the cells that meet some triangle's bounding box grown by ``delta``,
+        and every cell not 6-connected to the grid's margin through the other
+        cells (for a closed surface that holds its inside).  No exact query
+        is made; the grid is built once per ``delta`` (about 20-40 ms for a
+        35k-triangle body here)."""
+        lo, h, cand = self._grid(delta)
+        P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
+        c = np.floor((P - lo) / h)
+        ok = np.all((c >= 0) & (c < np.asarray(cand.shape)), axis=1)
+        out = np.zeros(P.shape[0], dtype=bool)
+        ci = c[ok].astype(np.int64)
+        out[ok] = cand[ci[:, 0], ci[:, 1], ci[:, 2]]
+        return out
 
     def distance(self, P) -> np.ndarray:
         """Unsigned distance to the surface, float64 (k,)."""
