@@ -47,6 +47,28 @@ def _o3d():
     return o3d
 
 
+_MARK_BOXES = None
+
+
+def _mark_boxes():
+    """The JIT kernel that sets ``occ[a_t : b_t]`` (a box per row) to True,
+    compiled (and cached on disk) on first use."""
+    global _MARK_BOXES
+    if _MARK_BOXES is None:
+        from numba import njit
+
+        @njit(cache=True)
+        def mark(a, b, occ):  # pragma: no cover - compiled
+            for t in range(a.shape[0]):
+                for x in range(a[t, 0], b[t, 0]):
+                    for y in range(a[t, 1], b[t, 1]):
+                        for z in range(a[t, 2], b[t, 2]):
+                            occ[x, y, z] = True
+
+        _MARK_BOXES = mark
+    return _MARK_BOXES
+
+
 class SurfaceQuery:
     """Closest-point and signed-distance queries against one triangle mesh.
 
@@ -115,27 +137,14 @@ class SurfaceQuery:
             h = max(3.0 * key, float(np.max(hi0 - lo0)) / 200.0, 1e-9)
             lo = lo0 - 2 * h - key
             dims = np.floor((hi0 + key - lo) / h).astype(np.int64) + 3
-            # every triangle's bounding box grown by delta, in whole cells,
-            # marked by a 3-D difference array (+-1 at the 8 corners, then
-            # prefix sums): a cell is near when some grown box covers it
+            # every triangle's bounding box grown by delta, in whole cells:
+            # a cell is near when some grown box covers it (a numba kernel:
+            # the boxes are 1-3 cells a side)
             p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
             a = np.floor((np.minimum(np.minimum(p0, p1), p2) - (key + lo)) / h).astype(np.int64)
             b = np.floor((np.maximum(np.maximum(p0, p1), p2) + (key - lo)) / h).astype(np.int64) + 1
-            d1 = dims + 1
-            flats, signs = [], []
-            for cx in (0, 1):  # the 8 corners, not elements
-                for cy in (0, 1):
-                    for cz in (0, 1):
-                        c = np.where(np.array([cx, cy, cz], bool), b, a)
-                        flats.append((c[:, 0] * d1[1] + c[:, 1]) * d1[2] + c[:, 2])
-                        signs.append(np.full(F.shape[0], -1.0 if (cx + cy + cz) % 2 else 1.0))
-            acc = np.bincount(np.concatenate(flats), weights=np.concatenate(signs),
-                              minlength=int(np.prod(d1)))
-            cnt = acc.astype(np.int32).reshape(tuple(d1))
-            np.cumsum(cnt, axis=0, out=cnt)
-            np.cumsum(cnt, axis=1, out=cnt)
-            np.cumsum(cnt, axis=2, out=cnt)
-            near = cnt[:-1, :-1, :-1] > 0
+            near = np.zeros(tuple(dims), dtype=bool)
+            _mark_boxes()(a, b, near)
             # the far cells 6-connected to the margin are outside; any other
             # (enclosed) cell may be inside and stays a candidate
             lab, _ = ndimage.label(~near)
@@ -150,8 +159,8 @@ class SurfaceQuery:
         the cells that meet some triangle's bounding box grown by ``delta``,
         and every cell not 6-connected to the grid's margin through the other
         cells (for a closed surface that holds its inside).  No exact query
-        is made; the grid is built once per ``delta`` (about 20-40 ms for a
-        35k-triangle body here)."""
+        is made; the grid is built once per ``delta`` (about 15 ms for a
+        35k-triangle body on the 2-core benchmark machine)."""
         lo, h, cand = self._grid(delta)
         P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
         c = np.floor((P - lo) / h)
