@@ -54,7 +54,19 @@
    region lifts as a whole and folds keep their shape.  A few rounds, then a
    last projection of any vertex still inside onto ``closest point +
    clearance * normal``: no vertex ends inside the body deeper than the
-   float32 precision of the query.
+   float32 precision of the query.  Only the vertices that a conservative
+   grid bound (:meth:`.SurfaceQuery.candidates`) cannot place outside the
+   body and farther than the contact distance (``clearance + 1.1 mm``) are
+   queried exactly: the others need no push.
+
+Sparse solver: ``splu`` stays.  Measured on the 2-core benchmark machine
+(78k-vertex garment, 3 right-hand sides, to a relative residual of 1e-10):
+splu (MMD_AT_PLUS_A) 1.1-1.4 s to factorise, 0.06 s to solve; PCG warm-started
+from the anchors (the solution is within 2.3 mm of them) with a two-level
+smoothed-aggregation preconditioner 0.3 s setup + 1.8 s (32 iterations,
+~6 ms a matrix product here); pyamg Ruge-Stuben 0.2 s + 1.25 s; ILU-PCG did
+not converge in 300 iterations; a geometric nested-dissection ordering gave
+more fill (8.3M vs 7.3M) and no speed-up.
 """
 
 from __future__ import annotations
