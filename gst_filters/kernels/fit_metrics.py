@@ -47,6 +47,28 @@ def _o3d():
     return o3d
 
 
+_MARK_BOXES = None
+
+
+def _mark_boxes():
+    """The JIT kernel that sets ``occ[a_t : b_t]`` (a box per row) to True,
+    compiled (and cached on disk) on first use."""
+    global _MARK_BOXES
+    if _MARK_BOXES is None:
+        from numba import njit
+
+        @njit(cache=True)
+        def mark(a, b, occ):  # pragma: no cover - compiled
+            for t in range(a.shape[0]):
+                for x in range(a[t, 0], b[t, 0]):
+                    for y in range(a[t, 1], b[t, 1]):
+                        for z in range(a[t, 2], b[t, 2]):
+                            occ[x, y, z] = True
+
+        _MARK_BOXES = mark
+    return _MARK_BOXES
+
+
 class SurfaceQuery:
     """Closest-point and signed-distance queries against one triangle mesh.
 
@@ -72,6 +94,7 @@ class SurfaceQuery:
         # enclosed volume (divergence theorem)
         vol = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum()
         self.orientation = 1.0 if vol >= 0 else -1.0
+        self._grids = {}
 
     def _tensor(self, P):
         o3d = _o3d()
@@ -98,6 +121,54 @@ class SurfaceQuery:
         d = np.linalg.norm(P - pts, axis=1)
         sd = np.where(self.inside(P), -d, d)
         return (sd, pts, nrm) if with_closest else sd
+
+    def _grid(self, delta: float):
+        """Candidate grid of :meth:`candidates` (cached per ``delta``):
+        ``(origin, h, cand)``."""
+        key = float(delta)
+        g = self._grids.get(key)
+        if g is None:
+            from scipy import ndimage
+
+            V, F = self.V, self.F
+            lo0, hi0 = V.min(axis=0), V.max(axis=0)
+            # cell size: 3 delta (fewer cells, a looser bound), at most
+            # ~(200 per axis)^3 cells
+            h = max(3.0 * key, float(np.max(hi0 - lo0)) / 200.0, 1e-9)
+            lo = lo0 - 2 * h - key
+            dims = np.floor((hi0 + key - lo) / h).astype(np.int64) + 3
+            # every triangle's bounding box grown by delta, in whole cells:
+            # a cell is near when some grown box covers it (a numba kernel:
+            # the boxes are 1-3 cells a side)
+            p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+            a = np.floor((np.minimum(np.minimum(p0, p1), p2) - (key + lo)) / h).astype(np.int64)
+            b = np.floor((np.maximum(np.maximum(p0, p1), p2) + (key - lo)) / h).astype(np.int64) + 1
+            near = np.zeros(tuple(dims), dtype=bool)
+            _mark_boxes()(a, b, near)
+            # the far cells 6-connected to the margin are outside; any other
+            # (enclosed) cell may be inside and stays a candidate
+            lab, _ = ndimage.label(~near)
+            g = self._grids[key] = (lo, h, lab != lab[0, 0, 0])
+        return g
+
+    def candidates(self, P, delta: float) -> np.ndarray:
+        """(k,) bool: the points that may be within ``delta`` of the surface
+        or inside it; every other point is outside, farther than ``delta``.
+
+        A conservative bound from a uniform grid of cell ``h = 3 delta``:
+        the cells that meet some triangle's bounding box grown by ``delta``,
+        and every cell not 6-connected to the grid's margin through the other
+        cells (for a closed surface that holds its inside).  No exact query
+        is made; the grid is built once per ``delta`` (about 15 ms for a
+        35k-triangle body on the 2-core benchmark machine)."""
+        lo, h, cand = self._grid(delta)
+        P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
+        c = np.floor((P - lo) / h)
+        ok = np.all((c >= 0) & (c < np.asarray(cand.shape)), axis=1)
+        out = np.zeros(P.shape[0], dtype=bool)
+        ci = c[ok].astype(np.int64)
+        out[ok] = cand[ci[:, 0], ci[:, 1], ci[:, 2]]
+        return out
 
     def distance(self, P) -> np.ndarray:
         """Unsigned distance to the surface, float64 (k,)."""
