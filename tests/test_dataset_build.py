@@ -22,7 +22,11 @@ from gst_filters.kernels.drape import DrapeParams
 from gst_filters.meshio import read_vertex_attributes
 from runner.cli import main
 
-PRM = DrapeParams(sdf_spacing=0.008)
+# the analytic skirt on a body of revolution lands in a few hundred steps
+# with a weak contact term; at the default (100, which the library garments
+# on the sample bodies need, docs/drape.md) it is still sliding at 17 mm/s
+# after 3000 steps
+PRM = DrapeParams(sdf_spacing=0.008, contact_weight=1.0)
 
 
 def _styles(bad=True):

@@ -15,7 +15,11 @@ from gst_filters.kernels.drape_primitives import revolved_body, skirt_pattern
 from gst_filters.kernels.pattern_mesh import weld_map
 from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames
 
-PRM = DrapeParams(sdf_spacing=0.008)
+# the analytic skirt on a body of revolution lands in a few hundred steps
+# with a weak contact term; at the default (100, which the library garments
+# on the sample bodies need, docs/drape.md) it is still sliding at 17 mm/s
+# after 3000 steps
+PRM = DrapeParams(sdf_spacing=0.008, contact_weight=1.0)
 
 
 @pytest.fixture(scope="module")
@@ -244,7 +248,8 @@ def test_filter_generate_garment_by_cloth_drape(files, result):
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(str(files / "body.ply"))
     out = gst_filters.apply_filter(
-        ms, "generate_garment_by_cloth_drape", body=0, pattern_file=str(files / "skirt.npz")
+        ms, "generate_garment_by_cloth_drape", body=0, pattern_file=str(files / "skirt.npz"),
+        contact_weight=PRM.contact_weight,
     )
     assert ms.mesh_number() == 2 and ms.mesh(1).label() == "skirt"
     assert out["status"] == "ok" and out["gates"]["self_intersecting_faces"] == 0
@@ -265,7 +270,8 @@ def test_cli_drape(files, tmp_path):
     from runner.cli import main
 
     out = tmp_path / "skirt.ply"
-    args = ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"), "-o", str(out), "-q"]
+    args = ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"), "-o", str(out),
+            "--contact-weight", str(PRM.contact_weight), "-q"]
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
     V, F = read_mesh(out)

@@ -49,6 +49,9 @@ _D = DrapeParams()
         FloatParam("clearance", "Clearance", _D.clearance, "Distance kept from the skin (m).", min=0.0, max=0.05),
         FloatParam("friction", "Friction", _D.friction, "Coulomb friction coefficient against the body.",
                    min=0.0, max=2.0),
+        FloatParam("contact_weight", "ContactWeight", _D.contact_weight,
+                   "Weight of the body-contact term in the solve, relative to mass/dt^2 (docs/drape.md).",
+                   min=0.0, max=1e4),
         FloatParam("stretch_stiffness", "StretchStiffness", _D.stretch_stiffness,
                    "In-plane stretch/shear stiffness (N/m).", min=1.0, max=1e6),
         FloatParam("bend_stiffness", "BendStiffness", _D.bend_stiffness, "Bending stiffness (N m).",
@@ -64,7 +67,7 @@ _D = DrapeParams()
     ],
 )
 def generate_garment_by_cloth_drape(
-    ms, *, body, pattern_file, edge_length, thickness, clearance, friction, stretch_stiffness,
+    ms, *, body, pattern_file, edge_length, thickness, clearance, friction, contact_weight, stretch_stiffness,
     bend_stiffness, density, max_steps, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
@@ -73,7 +76,7 @@ def generate_garment_by_cloth_drape(
     BV, BF = read_layer(ms, body, name, "body")
     pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length)
     prm = DrapeParams(
-        thickness=thickness, clearance=clearance, friction=friction,
+        thickness=thickness, clearance=clearance, friction=friction, contact_weight=contact_weight,
         stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, perturbation=perturbation, seed=seed,
     )

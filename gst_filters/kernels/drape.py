@@ -87,7 +87,10 @@ class DrapeParams:
         and holds a sleeve on the arm while its cap is pulled to the
         armhole, stretching it); the settle phase uses ``friction``.
     contact_weight : float
-        weight of the proximal contact term relative to ``M/dt^2``.
+        weight of the proximal contact term relative to ``M/dt^2`` (100: a
+        weak term, 1, leaves the body's push to the projection after the
+        solve, which ratchets the cloth outwards - armholes ended 26 %
+        stretched - and keeps it from settling).
     gravity : float
         m/s^2, along -z.
     dt : float
@@ -133,7 +136,7 @@ class DrapeParams:
     seam_stiffness: float = 2e4
     friction: float = 0.3
     sew_friction: float = 0.0
-    contact_weight: float = 1.0
+    contact_weight: float = 100.0
     gravity: float = 9.81
     dt: float = 0.005
     iterations: int = 6

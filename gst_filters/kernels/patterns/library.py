@@ -54,8 +54,20 @@ ARMHOLE_DROP = 5.5
 #: how far (cm) the armhole's upper half scoops in from the shoulder point
 ARMHOLE_SCOOP = 0.0
 #: first control point of the armhole curve, as fractions of the armhole's
-#: width (inwards from the underarm point) and height (up from it)
-ARMHOLE_C1 = (0.15, 0.25)
+#: width (inwards from the underarm point) and height (up from it); (0.5, 0)
+#: leaves the side seam square, so that front, back and the sleeve's two
+#: underarm corners add up to about 360 degrees where they meet (the old
+#: (0.15, 0.25) gave 524 degrees there: a junction the sewn cloth can only
+#: take by stretching)
+ARMHOLE_C1 = (0.5, 0.0)
+#: if > 0, the armhole leaves the shoulder point square to the shoulder
+#: line (its second control point this fraction of the armhole's height
+#: away, square to the shoulder line) instead of straight down
+ARMHOLE_SQUARE = 0.3
+#: rise of the sleeve cap's first control point over the underarm corner,
+#: as a fraction of the cap height (0: the cap leaves the underarm seam
+#: square)
+CAP_RISE = 0.0
 
 
 @dataclass(frozen=True)
@@ -255,9 +267,14 @@ def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: st
     # leaves the side seam steeply; where the bust line is above the
     # armhole's bottom, widen the underarm point until the bust keeps its width
     target = _quarter(S["bust_z"], S, st)
-    for _ in range(3):
+    for _ in range(12):
         arm_c1 = [u_ap - ARMHOLE_C1[0] * (u_ap - u_sp), v_ap + ARMHOLE_C1[1] * (v_sp - v_ap)]
         arm_c2 = [u_sp - ARMHOLE_SCOOP, v_ap + 0.45 * (v_sp - v_ap)]
+        if ARMHOLE_SQUARE > 0:
+            sx, sy = u_np - u_sp, v_np - v_sp
+            sl = math.hypot(sx, sy)
+            hnd = ARMHOLE_SQUARE * (v_sp - v_ap)
+            arm_c2 = [u_sp - hnd * sy / sl - ARMHOLE_SCOOP, v_sp + hnd * sx / sl]
         if S["bust_z"] <= v_ap:
             break
         cur = Edge("a", "cubic", np.array([[u_ap, v_ap], arm_c1, arm_c2])).dense([u_sp, v_sp])
@@ -305,7 +322,7 @@ def _sleeve(S, st, side: str, armhole_front: float, armhole_back: float, name: s
     target = 0.5 * (armhole_front + armhole_back)
 
     def cap_len(ch):
-        return _cubic_len(np.array([x0, L]), np.array([0.6 * x0, L + 0.2 * ch]),
+        return _cubic_len(np.array([x0, L]), np.array([0.6 * x0, L + CAP_RISE * ch]),
                           np.array([0.35 * x0, L + ch]), np.array([0.0, L + ch]))
 
     lo, hi = 0.5, 40.0
@@ -321,8 +338,8 @@ def _sleeve(S, st, side: str, armhole_front: float, armhole_back: float, name: s
     edges = [
         Edge("hem", "line", np.array([[-x0, 0.0]])),
         Edge("underarm_a", "line", np.array([[x0, 0.0]])),
-        Edge(a_name, "cubic", np.array([[x0, L], [0.6 * x0, L + 0.2 * ch], [0.35 * x0, L + ch]])),
-        Edge(b_name, "cubic", np.array([[0.0, L + ch], [-0.35 * x0, L + ch], [-0.6 * x0, L + 0.2 * ch]])),
+        Edge(a_name, "cubic", np.array([[x0, L], [0.6 * x0, L + CAP_RISE * ch], [0.35 * x0, L + ch]])),
+        Edge(b_name, "cubic", np.array([[0.0, L + ch], [-0.35 * x0, L + ch], [-0.6 * x0, L + CAP_RISE * ch]])),
         Edge("underarm_b", "line", np.array([[-x0, L]])),
     ]
     placement = {"kind": "arm", "side": side, "anchor_v": L, "clearance": 2.0}
