@@ -379,7 +379,7 @@ def _closest_on_triangle(p, a, b, c):
 
 
 @njit(cache=True)
-def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell):
+def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
     n = X.shape[0]
     m = F.shape[0]
     # --- hash triangles (AABB grown by thickness) into cells of size `cell`
@@ -457,7 +457,7 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell):
             skip = False
             for c in (i0, i1, i2):
                 wc = weld[c]
-                if _in_sorted(ri, rp[wc], rp[wc + 1], wv):
+                if (wc == wv) if ring1 else _in_sorted(ri, rp[wc], rp[wc + 1], wv):
                     skip = True
                     break
             if skip:
@@ -533,7 +533,7 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell):
     return npairs
 
 
-def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float) -> int:
+def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: bool = False) -> int:
     """One Jacobi pass of cloth-cloth proximity correction, in place.
 
     Parameters
@@ -547,6 +547,10 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float) -> int:
     ring : (indptr, indices)
         1-ring CSR of the welded mesh (:func:`ring_csr`); a vertex within one
         ring of a triangle's corner is its topological neighbour and skipped.
+    ring1 : bool
+        skip only the triangles the vertex is a corner of (for meshes whose
+        edges are much longer than the thickness: a closest point on a
+        neighbouring triangle's edge or corner is left alone anyway).
     thickness : float
         minimum vertex-triangle distance.
     cell : float
@@ -557,4 +561,4 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float) -> int:
     int : number of violating pairs corrected.
     """
     rp, ri = ring
-    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), float(cell)))
+    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), float(cell), bool(ring1)))

@@ -115,6 +115,12 @@ class DrapeParams:
         cloth-cloth contact on (off only for experiments).
     self_collision_passes : int
         Jacobi passes of the cloth-cloth correction per substep.
+    self_contact_ring1 : bool
+        cloth-cloth contact skips only the triangles a vertex is a corner of
+        (True, the default) instead of every triangle within one ring of it:
+        around the underarm junction, where four panels meet, the wider skip
+        left folded faces untested (5-14 self-intersecting faces there on
+        the T-shirts at 1.5k vertices; 0 with this).
     edge_contact : bool
         body contact also at the midpoint of every cloth edge, kept half
         the clearance from the skin (so that an edge cannot straddle an arm
@@ -151,6 +157,7 @@ class DrapeParams:
     self_collision: bool = True
     self_collision_passes: int = 2
     edge_contact: bool = True
+    self_contact_ring1: bool = True
     sdf_spacing: float = 0.005
     perturbation: float = 0.0
     seed: int = 0
@@ -348,7 +355,7 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         _cap(Z, Xprev, limit, sysm.pairs)
     if prm.self_collision if self_collision is None else self_collision:
         for _ in range(prm.self_collision_passes):
-            if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell) == 0:
+            if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell, prm.self_contact_ring1) == 0:
                 break
     mu = prm.friction if seam_target is None else prm.sew_friction
     if prm.edge_contact and seam_target is not None:
