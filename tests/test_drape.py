@@ -171,6 +171,21 @@ def test_self_contact_pushes_a_vertex_to_the_thickness():
     assert self_contact(X, X.copy(), F, np.arange(3), ring_csr(3, F), 0.004, 0.11) == 0
 
 
+def test_self_contact_sees_a_fold_onto_the_neighbouring_triangle():
+    # triangles (0,1,2) and (1,3,2) share an edge; vertex 3 is folded back
+    # 1 mm over the first one's interior: not a corner of it, so a contact
+    # (the wider 1-ring skip, ring1=False, does not see it)
+    X0 = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.02, 0.03, 0.001]], dtype=float)
+    F = np.array([[0, 1, 2], [1, 3, 2]], dtype=np.int64)
+    ring = ring_csr(4, F)
+    X = X0.copy()
+    assert self_contact(X, X0.copy(), F, np.arange(4), ring, 0.004, 0.11, ring1=True) >= 1
+    assert X[3, 2] > 0.001
+    X = X0.copy()
+    assert self_contact(X, X0.copy(), F, np.arange(4), ring, 0.004, 0.11, ring1=False) == 0
+    np.testing.assert_array_equal(X, X0)
+
+
 def test_edge_contact_pushes_an_edge_straddling_an_arm_out():
     # an "arm" (closed cylinder, radius 3 cm, axis z) and a cloth edge across
     # it with both ends outside: vertex contact cannot see it, edge contact can
