@@ -6,7 +6,7 @@ the projections ``p`` (strain, seams) recomputed between solves (local
 step), the system matrix constant and factorised once per phase
 (``scipy.sparse.linalg.splu``).  Contact is handled outside the matrix, as
 projections: the body by its signed distance (cloth kept ``clearance``
-from the skin, Coulomb friction), the cloth against itself by
+from the skin, Coulomb friction; edge midpoints kept half of it), the cloth against itself by
 vertex-triangle proximity within ``thickness`` (spatial hashing,
 :mod:`.collision`).  No vertex moves more than half the thickness in one
 substep, so nothing tunnels.
@@ -87,10 +87,10 @@ class DrapeParams:
         and holds a sleeve on the arm while its cap is pulled to the
         armhole, stretching it); the settle phase uses ``friction``.
     contact_weight : float
-        weight of the proximal contact term relative to ``M/dt^2`` (100: a
-        weak term, 1, leaves the body's push to the projection after the
-        solve, which ratchets the cloth outwards - armholes ended 26 %
-        stretched - and keeps it from settling).
+        weight of the proximal contact term relative to ``M/dt^2`` (default
+        100; a weak term, e.g. 1, leaves the body's push to the projection
+        after the solve, which ratchets the cloth outwards - the T-shirt's
+        armholes ended 26 % stretched - and keeps it from settling).
     gravity : float
         m/s^2, along -z.
     dt : float
