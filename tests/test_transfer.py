@@ -114,12 +114,15 @@ def sphere(radius=0.2, n=40):
     return V, F
 
 
-def test_penetration_resolution_leaves_nothing_inside_a_sphere():
-    Vb, Fb = sphere()
-    # a wavy tube around the sphere's equator, half of every fold inside
-    n_a, n_z = 64, 30
+TUBE_NA, TUBE_NZ, TUBE_Z = 64, 30, (-0.06, 0.3)
+TUBE_DZ = (TUBE_Z[1] - TUBE_Z[0]) / (TUBE_NZ - 1)  # row spacing
+
+
+def wavy_tube():
+    """A wavy tube around the sphere's equator, half of every fold inside."""
+    n_a, n_z = TUBE_NA, TUBE_NZ
     ph = 2 * np.pi * np.arange(n_a) / n_a
-    z = np.linspace(-0.06, 0.3, n_z)
+    z = np.linspace(*TUBE_Z, n_z)
     Z, P = np.meshgrid(z, ph, indexing="ij")
     rho = 0.19 + 0.03 * np.sin(6 * P)
     Vg = np.stack([rho * np.cos(P), rho * np.sin(P), Z], -1).reshape(-1, 3)
@@ -127,6 +130,12 @@ def test_penetration_resolution_leaves_nothing_inside_a_sphere():
     nxt = np.roll(idx, -1, axis=1)
     Fg = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
                          np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    return Vg, Fg
+
+
+def test_penetration_resolution_leaves_nothing_inside_a_sphere():
+    Vb, Fb = sphere()
+    Vg, Fg = wavy_tube()
     q = SurfaceQuery(Vb, Fb)
     before = q.signed_distance(Vg)
     assert (before < -0.005).sum() > 100
@@ -139,8 +148,8 @@ def test_penetration_resolution_leaves_nothing_inside_a_sphere():
     # rows beyond the reach of the push (spread = 4 rings) above the contact
     # stay where they were
     contact_top = Vg[before < 0.003, 2].max()
-    far = Vg[:, 2] > contact_top + 5 * (z[1] - z[0])
-    assert far.sum() >= 5 * n_a
+    far = Vg[:, 2] > contact_top + 5 * TUBE_DZ
+    assert far.sum() >= 5 * TUBE_NA
     np.testing.assert_allclose(V[far], Vg[far], atol=1e-12)
 
 
@@ -223,16 +232,7 @@ def test_penetration_far_vertices_left_out_exactly(sample):
     # to_body's result equals a full query
     Vb, Fb = sphere()
     q = SurfaceQuery(Vb, Fb)
-    n_a, n_z = 64, 30
-    ph = 2 * np.pi * np.arange(n_a) / n_a
-    z = np.linspace(-0.06, 0.3, n_z)
-    Z, P = np.meshgrid(z, ph, indexing="ij")
-    rho = 0.19 + 0.03 * np.sin(6 * P)
-    Vg = np.stack([rho * np.cos(P), rho * np.sin(P), Z], -1).reshape(-1, 3)
-    idx = np.arange(n_z * n_a).reshape(n_z, n_a)
-    nxt = np.roll(idx, -1, axis=1)
-    Fg = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
-                         np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    Vg, Fg = wavy_tube()
     Va, sda, ia = resolve_penetration(Vg, Fg, q, clearance=0.003)
     Vb_, sdb, ib = resolve_penetration(Vg, Fg, q, clearance=0.003, exact_far=False)
     assert np.array_equal(Va, Vb_) and ia == ib

@@ -163,37 +163,41 @@ def _sdf_query(X, grid, origin, h, far):
 
 
 @njit(cache=True)
+def _ridge_push(px, py, pz, grid, origin, h, far, clearance):
+    """Push of a point closer than ``clearance`` to the skin: returns
+    (step, nx, ny, nz), step 0 for no push.
+
+    Where the skin folds (the armpit) the distance has a ridge closer to the
+    skin than the clearance: a full push would jump over it and the next one
+    jump back, forever.  The push is accepted only where it increases the
+    distance, halved up to 4 times; a point on the ridge stays there (at its
+    largest distance, outside the body)."""
+    d, gx, gy, gz = _sdf_one(px, py, pz, grid, origin, h, far)
+    if d >= clearance:
+        return 0.0, 0.0, 0.0, 0.0
+    gl = np.sqrt(gx * gx + gy * gy + gz * gz)
+    if gl < 1e-12:
+        return 0.0, 0.0, 0.0, 0.0
+    nx = gx / gl
+    ny = gy / gl
+    nz = gz / gl
+    step = clearance - d
+    for _k in range(5):
+        d2, _a, _b, _c = _sdf_one(px + step * nx, py + step * ny, pz + step * nz, grid, origin, h, far)
+        if d2 > d:
+            return step, nx, ny, nz
+        step *= 0.5
+    return 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True)
 def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_friction):
     n = X.shape[0]
     ncontact = 0
     for i in range(n):
-        d, gx, gy, gz = _sdf_one(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far)
-        if d >= clearance:
+        pen, nx, ny, nz = _ridge_push(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far, clearance)
+        if pen == 0.0:
             continue
-        gl = np.sqrt(gx * gx + gy * gy + gz * gz)
-        if gl < 1e-12:
-            continue
-        nx = gx / gl
-        ny = gy / gl
-        nz = gz / gl
-        pen = clearance - d
-        # where the skin folds (the armpit) the distance has a ridge closer
-        # to the skin than the clearance: a full push would jump over it and
-        # the next one jump back, forever.  Accept the push only where it
-        # increases the distance, halving it up to 4 times; a vertex on the
-        # ridge stays there (at its largest distance, outside the body)
-        step = pen
-        moved = False
-        for _k in range(5):
-            d2, _a, _b, _c = _sdf_one(X[i, 0] + step * nx, X[i, 1] + step * ny, X[i, 2] + step * nz,
-                                      grid, origin, h, far)
-            if d2 > d:
-                moved = True
-                break
-            step *= 0.5
-        if not moved:
-            continue
-        pen = step
         X[i, 0] += pen * nx
         X[i, 1] += pen * ny
         X[i, 2] += pen * nz
@@ -234,26 +238,8 @@ def _project_edges(X, E, pairs, grid, origin, h, far, clearance, passes):
             mx = 0.5 * (X[a, 0] + X[b, 0])
             my = 0.5 * (X[a, 1] + X[b, 1])
             mz = 0.5 * (X[a, 2] + X[b, 2])
-            d, gx, gy, gz = _sdf_one(mx, my, mz, grid, origin, h, far)
-            if d >= clearance:
-                continue
-            gl = np.sqrt(gx * gx + gy * gy + gz * gz)
-            if gl < 1e-12:
-                continue
-            nx = gx / gl
-            ny = gy / gl
-            nz = gz / gl
-            # the same ridge-safe push as for vertices (see _project_body)
-            step = clearance - d
-            moved = False
-            for _k in range(5):
-                d2, _a, _b, _c = _sdf_one(mx + step * nx, my + step * ny, mz + step * nz,
-                                          grid, origin, h, far)
-                if d2 > d:
-                    moved = True
-                    break
-                step *= 0.5
-            if not moved:
+            step, nx, ny, nz = _ridge_push(mx, my, mz, grid, origin, h, far, clearance)
+            if step == 0.0:
                 continue
             hit += 1
             # translate the edge: both ends move with its midpoint

@@ -264,8 +264,9 @@ def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: st
     side = _side_points(S, st, v_ap, v_hem, skirt)[::-1]  # bottom -> top
     u_ap = side[-1, 0]
     depth = st.neckline_depth if front else 2.5
-    # leaves the side seam steeply; where the bust line is above the
-    # armhole's bottom, widen the underarm point until the bust keeps its width
+    # the armhole leaves the side seam square (ARMHOLE_C1); where the bust
+    # line is above the armhole's bottom, widen the underarm point until the
+    # bust keeps its width
     target = _quarter(S["bust_z"], S, st)
     for _ in range(12):
         arm_c1 = [u_ap - ARMHOLE_C1[0] * (u_ap - u_sp), v_ap + ARMHOLE_C1[1] * (v_sp - v_ap)]
