@@ -25,7 +25,9 @@ A style whose placement or drape fails on any body (a step cap, a quality
 gate) is either the end of the build (``keep_going=False``: a
 :class:`~gst_filters.errors.DrapeFailedError`, no output folder) or left
 out of ``styles`` and listed under ``failed`` with its reasons
-(``keep_going=True``).  The folder is written under a temporary name
+(``keep_going=True``; there a style whose only failure is its perturbed
+drape stays, without ``perturbed``, the reasons under
+``perturbed_failed``).  The folder is written under a temporary name
 beside ``out`` and renamed when complete.
 
 Inputs are described by :class:`BodySource` and :class:`StyleSource`, so the
@@ -479,6 +481,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
             entry = {"type": s.garment_type, "params": s.params, **s.info}
             tentry = {"drape": {}}
             reasons = []
+            pert_reasons = []
             drape_stats = {}
             garments = {}
             pert = {}
@@ -487,9 +490,13 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                 r = results.get(i)
                 if r is None:
                     continue
-                if r["status"] != "ok":
-                    reasons += [f"{b}{' (perturbed)' if kind == 'perturbed' else ''}: {m}"
-                                for m in r["failures"]]
+                if r["status"] != "ok" and kind == "perturbed":
+                    # only the noise-floor drape failed: the style stays,
+                    # without its perturbed drape (the evaluation then has no
+                    # noise-floor row for it); the reasons are kept
+                    pert_reasons += [f"{b} (perturbed): {m}" for m in r["failures"]]
+                elif r["status"] != "ok":
+                    reasons += [f"{b}: {m}" for m in r["failures"]]
                 if r["stats"] is not None:
                     shas.add(r["faces_sha256"])
                     st = _drape_entry(r)
@@ -508,7 +515,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
             entry["drape"] = drape_stats
             times["styles"][s.name] = tentry
             if reasons:
-                entry["reasons"] = reasons
+                entry["reasons"] = reasons + pert_reasons
                 failed[s.name] = entry
                 shutil.rmtree(os.path.join(tmp, "garments", s.name))
                 continue
@@ -516,6 +523,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
             entry.update(garments=garments, vertices=int(st0["vertices"]), faces=int(st0["faces"]))
             if pert:
                 entry["perturbed"] = pert
+            if pert_reasons:
+                entry["perturbed_failed"] = pert_reasons
             man["styles"][s.name] = entry
         if failed:
             man["failed"] = failed

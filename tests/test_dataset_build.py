@@ -193,3 +193,17 @@ def _umask():
     m = os.umask(0)
     os.umask(m)
     return m
+
+
+def test_a_failing_perturbed_drape_leaves_the_style_without_its_noise_floor(bodies, tmp_path):
+    # a start perturbed by 5 cm per vertex cannot drape cleanly; the style's
+    # own drapes are fine, so it stays, without the perturbed garment
+    out = tmp_path / "d"
+    build_dataset(out, _styles(bad=False), bodies, params=PRM, perturbation=0.05, keep_going=True)
+    man = json.load(open(out / "manifest.json"))
+    assert "failed" not in man
+    e = man["styles"]["skirt"]
+    assert "perturbed" not in e
+    assert e["perturbed_failed"] and all(r.startswith("standard (perturbed): ") for r in e["perturbed_failed"])
+    assert not (out / "garments/skirt/standard_perturbed.ply").exists()
+    assert set(read_dataset(str(out)).garments["skirt"]) == set(e["garments"])

@@ -13,7 +13,7 @@ from gst_filters.kernels.collision import BodySDF, project_edges, ring_csr, self
 from gst_filters.kernels.drape import DrapeParams, drape, validate_pattern
 from gst_filters.kernels.drape_primitives import revolved_body, skirt_pattern
 from gst_filters.kernels.pattern_mesh import weld_map
-from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames
+from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames, rest_offsets, strain_limit
 
 # the analytic skirt on a body of revolution lands in a few hundred steps
 # with a weak contact term; at the default (100, which the library garments
@@ -209,6 +209,51 @@ def test_edge_contact_pushes_an_edge_straddling_an_arm_out():
     Y = np.array([[-0.04, 0.05, 0.0], [0.04, 0.05, 0.0]])
     assert project_edges(Y, E[:1], arm, 0.0015) == 0
     np.testing.assert_array_equal(Y, [[-0.04, 0.05, 0.0], [0.04, 0.05, 0.0]])
+
+
+def _grid_sheet(n=10):
+    u, v = np.meshgrid(np.linspace(0.0, 0.2, n), np.linspace(0.0, 0.2, n))
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    F = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a = i * n + j
+            F += [[a, a + 1, a + n + 1], [a, a + n + 1, a + n]]
+    return uv, np.array(F, dtype=np.int64)
+
+
+def test_strain_limit_pulls_a_stretched_patch_back_and_leaves_the_rest():
+    uv, F = _grid_sheet()
+    Dinv, _ = rest_frames(uv, F)
+    R = rest_offsets(Dinv)
+    # corners relative to the centroid reproduce the rest edges
+    D = np.stack([uv[F[:, 1]] - uv[F[:, 0]], uv[F[:, 2]] - uv[F[:, 0]]], axis=2)
+    np.testing.assert_allclose(R[:, 1] - R[:, 0], D[:, :, 0], atol=1e-12)
+    np.testing.assert_allclose(R[:, 2] - R[:, 0], D[:, :, 1], atol=1e-12)
+    X0 = np.column_stack([uv, np.zeros(len(uv))])
+    # a bump stretches the middle of the sheet; one corner is compressed
+    r2 = ((uv - 0.1) ** 2).sum(1)
+    X0[:, 2] = 0.03 * np.exp(-r2 / 0.0015)
+    X0[0, :2] += [0.01, 0.01]
+    s0, c0 = deformation_singular_values(X0, F, Dinv)
+    assert s0.max() > 1.2 and c0.min() < 0.8
+    X = X0.copy()
+    strain_limit(X, F, Dinv, R, 1.05, 200)
+    s1, c1 = deformation_singular_values(X, F, Dinv)
+    assert s1.max() < 1.06
+    # triangles that were within the limit and away from the bump keep
+    # their shape; compression is not limited
+    far = np.flatnonzero(r2 > 0.012)
+    assert np.abs(X[far] - X0[far]).max() < 1e-3
+    assert c1.min() < 0.85
+    # deterministic, and a sheet within the limit is not touched
+    X2 = X0.copy()
+    strain_limit(X2, F, Dinv, R, 1.05, 200)
+    np.testing.assert_array_equal(X, X2)
+    flat = np.column_stack([uv * 1.04, np.zeros(len(uv))])
+    before = flat.copy()
+    assert strain_limit(flat, F, Dinv, R, 1.05, 5) == 0
+    np.testing.assert_array_equal(flat, before)
 
 
 def test_body_sdf_matches_exact_distance(body, sdf):

@@ -52,6 +52,9 @@ _D = DrapeParams()
         FloatParam("contact_weight", "ContactWeight", _D.contact_weight,
                    "Weight of the body-contact term in the solve, relative to mass/dt^2 (docs/drape.md).",
                    min=0.0, max=1e4),
+        FloatParam("strain_limit", "StrainLimit", _D.strain_limit,
+                   "Largest stretch a triangle keeps after each settle substep (0: off, else >= 1; "
+                   "docs/drape.md).", min=0.0, max=2.0),
         FloatParam("stretch_stiffness", "StretchStiffness", _D.stretch_stiffness,
                    "In-plane stretch/shear stiffness (N/m).", min=1.0, max=1e6),
         FloatParam("bend_stiffness", "BendStiffness", _D.bend_stiffness, "Bending stiffness (N m).",
@@ -67,8 +70,8 @@ _D = DrapeParams()
     ],
 )
 def generate_garment_by_cloth_drape(
-    ms, *, body, pattern_file, edge_length, thickness, clearance, friction, contact_weight, stretch_stiffness,
-    bend_stiffness, density, max_steps, perturbation, seed, label,
+    ms, *, body, pattern_file, edge_length, thickness, clearance, friction, contact_weight, strain_limit,
+    stretch_stiffness, bend_stiffness, density, max_steps, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
@@ -77,7 +80,7 @@ def generate_garment_by_cloth_drape(
     pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length)
     prm = DrapeParams(
         thickness=thickness, clearance=clearance, friction=friction, contact_weight=contact_weight,
-        stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
+        strain_limit=strain_limit, stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, perturbation=perturbation, seed=seed,
     )
     res = drape(pattern, BV, BF, prm, self_intersections=count_self_intersecting_faces)

@@ -53,6 +53,8 @@ from .pd_terms import (
     deformation_singular_values,
     lumped_mass,
     rest_frames,
+    rest_offsets,
+    strain_limit,
     strain_matrix,
     strain_project,
 )
@@ -97,6 +99,18 @@ class DrapeParams:
         substep (s).
     iterations : int
         local/global iterations per substep.
+    strain_limit : float
+        largest stretch a triangle may keep after a substep (0: no limit):
+        triangles stretched further are pulled back to it by a position
+        correction after the local/global iterations
+        (:func:`~.pd_terms.strain_limit`), the stiff branch of cloth's
+        biphasic stretch response.
+    strain_limit_passes : int
+        Gauss-Seidel passes of that correction each time it is applied.
+    strain_limit_rounds : int
+        after the body contact projection, the limit and the projection
+        are alternated this many times (the push out of the body stretches
+        cloth lying on a convex part, e.g. the shoulders).
     damping : float
         velocity decay rate (1/s): ``v *= exp(-damping dt)`` each substep.
     sew_speed : float
@@ -125,7 +139,9 @@ class DrapeParams:
         body contact also at the midpoint of every cloth edge, kept half
         the clearance from the skin (so that an edge cannot straddle an arm
         with both ends outside; half, because on a convex body a resting
-        edge's midpoint is closer to the skin than its ends by the sagitta).
+        edge's midpoint is closer to the skin than its ends by the sagitta),
+        while sewing only: after the weld it kept vertices next to the skin
+        jittering.
     sdf_spacing : float
         grid spacing of the body's signed distance (m).
     perturbation : float
@@ -146,6 +162,9 @@ class DrapeParams:
     gravity: float = 9.81
     dt: float = 0.005
     iterations: int = 6
+    strain_limit: float = 1.05
+    strain_limit_passes: int = 10
+    strain_limit_rounds: int = 3
     damping: float = 4.0
     sew_speed: float = 0.3
     seam_tolerance: float = 1e-3
@@ -171,14 +190,18 @@ class DrapeParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise BadParameterError(f"drape parameter '{name}' must be > 0, got {v!r}")
-        for name in ["bend_stiffness", "friction", "sew_friction", "contact_weight", "damping", "perturbation"]:
+        for name in ["bend_stiffness", "friction", "sew_friction", "contact_weight", "damping", "perturbation",
+                     "strain_limit"]:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise BadParameterError(f"drape parameter '{name}' must be >= 0, got {v!r}")
-        for name in ["iterations", "settle_steps", "max_sew_steps", "max_settle_steps", "self_collision_passes"]:
+        for name in ["iterations", "settle_steps", "max_sew_steps", "max_settle_steps", "self_collision_passes",
+                     "strain_limit_passes", "strain_limit_rounds"]:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise BadParameterError(f"drape parameter '{name}' must be an integer >= 1, got {v!r}")
+        if 0 < self.strain_limit < 1.0:
+            raise BadParameterError(f"drape parameter 'strain_limit' must be 0 (off) or >= 1, got {self.strain_limit!r}")
         if int(self.min_settle_steps) != self.min_settle_steps or self.min_settle_steps < 0:
             raise BadParameterError(f"drape parameter 'min_settle_steps' must be an integer >= 0, got {self.min_settle_steps!r}")
 
@@ -271,6 +294,7 @@ class _System:
         self.n = n
         self.F = np.ascontiguousarray(F, dtype=np.int64)
         self.Dinv = np.ascontiguousarray(Dinv)
+        self.R = rest_offsets(self.Dinv)
         self.wa = np.ascontiguousarray(prm.stretch_stiffness * area)
         self.mass = mass
         self.mdt2 = mass / prm.dt**2
@@ -338,7 +362,10 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # body's normal reaction is part of the global step (projecting only
         # after the solve lets a stiff cloth slide down the body rigidly)
         P = Z.copy()
-        if prm.edge_contact:
+        if prm.edge_contact and seam_target is not None:
+            # edge midpoints only while sewing: after the weld the edge term
+            # kept a few vertices next to the skin jittering (dress_shift:
+            # 15 mm/s after 1500 steps with it, settled after 700 without)
             project_edges(P, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs)
         project_body(P, Xprev, sdf, prm.clearance)
         rhs = MY + sysm.wc[:, None] * P
@@ -353,6 +380,12 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
             np.add.at(rhs, b, -w * p)
         Z = sysm.lu.solve(rhs)
         _cap(Z, Xprev, limit, sysm.pairs)
+    # strain limiting after the weld only: while sewing, the seam springs
+    # must be able to stretch the cloth next to a seam (with the limit on,
+    # seams stayed 1.5-4 mm open)
+    limiting = prm.strain_limit > 0 and seam_target is None
+    if limiting:
+        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes)
     if prm.self_collision if self_collision is None else self_collision:
         for _ in range(prm.self_collision_passes):
             if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell, prm.self_contact_ring1) == 0:
@@ -360,11 +393,21 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     mu = prm.friction if seam_target is None else prm.sew_friction
     if prm.edge_contact and seam_target is not None:
         # hard edge contact while the seams drag the panels over the body
-        # (where edges would otherwise be pulled through an arm); once
-        # welded the proximal term above is enough, and a hard push of
-        # resting edges every substep would keep the cloth from settling
+        # (where edges would otherwise be pulled through an arm); a push of
+        # resting edges after the weld keeps the cloth from settling
         project_edges(Z, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs)
     project_body(Z, Xprev, sdf, prm.clearance, mu, apply_friction=mu > 0)
+    if limiting:
+        # the body's push stretches cloth that lies on a convex part (the
+        # shoulders): alternate the limit and the push so that the substep
+        # ends both out of the body and within the limit
+        for _ in range(prm.strain_limit_rounds):
+            strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes)
+            project_body(Z, Xprev, sdf, prm.clearance)
+        # and the limit last: what it moves is a fraction of a millimetre,
+        # well within the clearance (ending on the push left the heavy
+        # gowns' shoulders at 1.100-1.108)
+        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes)
     _cap(Z, Xprev, limit, sysm.pairs)
     Vel = (Z - Xprev) * (np.exp(-prm.damping * dt) / dt)
     return Z, Vel, e_strain

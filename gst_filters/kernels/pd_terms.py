@@ -26,6 +26,8 @@ __all__ = [
     "bending_matrix",
     "lumped_mass",
     "strain_project",
+    "strain_limit",
+    "rest_offsets",
     "deformation_singular_values",
 ]
 
@@ -242,6 +244,103 @@ def strain_project(X, F, Dinv, wa, rhs):
         rhs[i2, 1] += w * (R10 * d10 + R11 * d11)
         rhs[i2, 2] += w * (R20 * d10 + R21 * d11)
     return energy
+
+
+def rest_offsets(Dinv):
+    """Rest positions of each triangle's corners relative to its centroid,
+    in the triangle's rest frame: (m, 3, 2)."""
+    Dinv = np.asarray(Dinv, dtype=np.float64)
+    det = Dinv[:, 0, 0] * Dinv[:, 1, 1] - Dinv[:, 0, 1] * Dinv[:, 1, 0]
+    d1 = np.stack([Dinv[:, 1, 1], -Dinv[:, 1, 0]], axis=1) / det[:, None]
+    d2 = np.stack([-Dinv[:, 0, 1], Dinv[:, 0, 0]], axis=1) / det[:, None]
+    c = (d1 + d2) / 3.0
+    return np.ascontiguousarray(np.stack([-c, d1 - c, d2 - c], axis=1))
+
+
+@njit(cache=True)
+def strain_limit(X, F, Dinv, R, limit, passes):
+    """Strain limiting (in place): every triangle stretched beyond ``limit``
+    (largest singular value of its deformation) is pulled back to it about
+    its centroid, its directions kept, one triangle after the other
+    (Gauss-Seidel, in triangle order), repeated up to ``passes`` times or until no triangle is over the limit.  Cloth is
+    far stiffer beyond a few per cent of stretch than below (a biphasic
+    response); this is that stiff branch (Provot 1995; Thomaszewski et al.
+    2009, "Continuum-based strain limiting").  Compression is left alone.
+
+    ``R``: :func:`rest_offsets`.  Returns the number of triangles over the
+    limit at the start of the last pass.
+    """
+    m = F.shape[0]
+    over = 0
+    for _ in range(passes):
+        over = 0
+        for t in range(m):
+            i0 = F[t, 0]
+            i1 = F[t, 1]
+            i2 = F[t, 2]
+            e10 = X[i1, 0] - X[i0, 0]
+            e11 = X[i1, 1] - X[i0, 1]
+            e12 = X[i1, 2] - X[i0, 2]
+            e20 = X[i2, 0] - X[i0, 0]
+            e21 = X[i2, 1] - X[i0, 1]
+            e22 = X[i2, 2] - X[i0, 2]
+            d00 = Dinv[t, 0, 0]
+            d01 = Dinv[t, 0, 1]
+            d10 = Dinv[t, 1, 0]
+            d11 = Dinv[t, 1, 1]
+            F00 = e10 * d00 + e20 * d10
+            F10 = e11 * d00 + e21 * d10
+            F20 = e12 * d00 + e22 * d10
+            F01 = e10 * d01 + e20 * d11
+            F11 = e11 * d01 + e21 * d11
+            F21 = e12 * d01 + e22 * d11
+            a = F00 * F00 + F10 * F10 + F20 * F20
+            b = F00 * F01 + F10 * F11 + F20 * F21
+            c = F01 * F01 + F11 * F11 + F21 * F21
+            h = 0.5 * (a + c)
+            disc = np.sqrt(max(0.25 * (a - c) * (a - c) + b * b, 0.0))
+            l1 = h + disc
+            if l1 <= limit * limit:
+                continue
+            over += 1
+            l2 = max(h - disc, 0.0)
+            # unit eigenvector of C = F^T F for l1
+            if a >= c:
+                v0 = b
+                v1 = l1 - a
+                if abs(v0) + abs(v1) < 1e-300:
+                    v0, v1 = 1.0, 0.0
+            else:
+                v0 = l1 - c
+                v1 = b
+                if abs(v0) + abs(v1) < 1e-300:
+                    v0, v1 = 0.0, 1.0
+            vl = np.sqrt(v0 * v0 + v1 * v1)
+            v0 /= vl
+            v1 /= vl
+            # M - I = sum_i (min(s_i, limit) / s_i - 1) v_i v_i^T
+            k1 = limit / np.sqrt(l1) - 1.0
+            k2 = 0.0
+            if l2 > limit * limit:
+                k2 = limit / np.sqrt(l2) - 1.0
+            # second eigenvector (-v1, v0)
+            M00 = k1 * v0 * v0 + k2 * v1 * v1
+            M01 = k1 * v0 * v1 - k2 * v0 * v1
+            M11 = k1 * v1 * v1 + k2 * v0 * v0
+            # Gauss-Seidel: the correction is applied at once, so the next
+            # triangle sees it (serial, fixed order: deterministic)
+            for k in range(3):
+                r0 = R[t, k, 0]
+                r1 = R[t, k, 1]
+                q0 = M00 * r0 + M01 * r1
+                q1 = M01 * r0 + M11 * r1
+                vi = F[t, k]
+                X[vi, 0] += F00 * q0 + F01 * q1
+                X[vi, 1] += F10 * q0 + F11 * q1
+                X[vi, 2] += F20 * q0 + F21 * q1
+        if over == 0:
+            break
+    return over
 
 
 def deformation_singular_values(X, F, Dinv):

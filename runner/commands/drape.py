@@ -26,6 +26,8 @@ _D = DrapeParams()
 @click.option("--friction", type=float, default=_D.friction, show_default=True, help="Body friction coefficient.")
 @click.option("--contact-weight", type=float, default=_D.contact_weight, show_default=True,
               help="Weight of the body-contact term in the solve, relative to mass/dt^2 (docs/drape.md).")
+@click.option("--strain-limit", type=float, default=_D.strain_limit, show_default=True,
+              help="Largest stretch a triangle keeps after each settle substep (0: off; docs/drape.md).")
 @click.option("--max-steps", type=int, default=_D.max_settle_steps, show_default=True,
               help="Settle step cap (reaching it is a failure).")
 @click.option("--perturbation", type=float, default=0.0, show_default=True,
@@ -33,8 +35,8 @@ _D = DrapeParams()
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, friction, contact_weight, max_steps,
-              perturbation, seed, force, quiet) -> None:
+def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, friction, contact_weight, strain_limit,
+              max_steps, perturbation, seed, force, quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
     style name from `gst pattern list`) on a body.
 
@@ -47,7 +49,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, frict
     if stats_path is None:
         stats_path = os.path.splitext(out_path)[0] + ".json"
     prm = DrapeParams(thickness=thickness, friction=friction, contact_weight=contact_weight,
-                      max_settle_steps=max_steps,
+                      strain_limit=strain_limit, max_settle_steps=max_steps,
                       perturbation=perturbation, seed=seed)
 
     def progress(phase, step, info):

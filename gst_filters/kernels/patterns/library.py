@@ -68,6 +68,17 @@ ARMHOLE_SQUARE = 0.3
 #: as a fraction of the cap height (0: the cap leaves the underarm seam
 #: square)
 CAP_RISE = 0.0
+#: crotch extension of each trouser quarter (cm): the centre seam curves
+#: out by this much at the crotch and arrives there level, and the inseam
+#: leaves the crotch point straight down, reaching the leg's own inner line
+#: ``CROTCH_THIGH`` cm lower.  Each quarter's crotch corner is then about
+#: 90 degrees, so the four that meet there add up to about 360 (without the
+#: extension they added up to 654 and the crotch seams could not close)
+CROTCH_EXT = 2.5
+CROTCH_THIGH = 15.0
+#: the trousers' crotch point this far below the lowest body's crotch (cm):
+#: with the extension, the cloth that passes between the legs
+CROTCH_DROP = 6.0
 
 
 @dataclass(frozen=True)
@@ -92,6 +103,12 @@ STYLES = {
     "tshirt_long": Style("tshirt", 32, 10, 14, 10, 20, 0.0, 8),
     "tshirt_cropped": Style("tshirt", 4, 8, 12, 8, 10, 0.0, 10),
     "tshirt_vneck": Style("tshirt", 22, 10, 14, 8, 16, 0.0, 17),
+    "tshirt_fitted_long": Style("tshirt", 28, 4, 6, 4, 12, 0.0, 7, 5),
+    "tshirt_fitted_vneck": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 15, 5),
+    "tshirt_semi": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 8, 6),
+    "tshirt_long_vneck": Style("tshirt", 32, 10, 14, 10, 20, 0.0, 16),
+    "tshirt_semi_long": Style("tshirt", 28, 6, 8, 6, 14, 0.0, 8, 6),
+    "tshirt_semi_vneck": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 15, 6),
     # dresses: length = hem below the hip
     "dress_shift": Style("dress", 35, 8, 12, 8, 30, 0.1, 9),
     "dress_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 10),
@@ -99,10 +116,21 @@ STYLES = {
     "dress_mini": Style("dress", 22, 8, 12, 8, 26, 0.2, 9),
     "dress_scoop": Style("dress", 40, 8, 12, 8, 30, 0.25, 16),
     "dress_loose": Style("dress", 45, 16, 24, 16, 30, 0.2, 9, 12),
+    "dress_shift_long": Style("dress", 48, 8, 12, 8, 30, 0.1, 9),
+    "dress_shift_vneck": Style("dress", 35, 8, 12, 8, 30, 0.1, 15),
+    "dress_aline_short": Style("dress", 30, 8, 10, 10, 28, 0.45, 10),
+    "dress_sheath": Style("dress", 38, 6, 8, 6, 30, 0.1, 9, 6),
+    "dress_scoop_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 16),
+    "dress_sheath_scoop": Style("dress", 38, 6, 8, 6, 30, 0.1, 15, 6),
+    "dress_sheath_short": Style("dress", 30, 6, 8, 6, 30, 0.1, 9, 6),
     # gowns: length = hem height above the floor
     "gown_ball": Style("gown", 3, 6, 4, 20, 10, 1.4, 9),
     "gown_aline": Style("gown", 5, 6, 4, 14, 12, 0.8, 9),
     "gown_column": Style("gown", 4, 6, 6, 10, 12, 0.3, 9),
+    "gown_column_vneck": Style("gown", 4, 6, 6, 10, 12, 0.3, 16),
+    "gown_sheath": Style("gown", 4, 6, 6, 10, 12, 0.15, 9),
+    "gown_column_short": Style("gown", 12, 6, 6, 10, 12, 0.3, 9),
+    "gown_sheath_vneck": Style("gown", 4, 6, 6, 10, 12, 0.15, 16),
     "gown_vneck": Style("gown", 4, 6, 4, 16, 12, 1.0, 18),
     "gown_ankle": Style("gown", 10, 8, 6, 16, 14, 1.2, 10),
     # jumpsuits: length = trouser hem height above the floor
@@ -349,7 +377,7 @@ def _sleeve(S, st, side: str, armhole_front: float, armhole_back: float, name: s
 
 def _trouser_front_left(S, st, v_top, v_hem):
     """Front-left trouser quarter: u from the centre front (0) to the side."""
-    v_cr = S["crotch_v"] - 3.0
+    v_cr = S["crotch_v"] - CROTCH_DROP
     vs_up = np.unique(np.concatenate([np.arange(v_top, v_cr, -3.0), [v_cr]]))[::-1]
     u_up = np.array([_quarter(x, S, st) for x in vs_up])
     e_leg = max(6.0, 0.6 * st.ease_hip)
@@ -361,21 +389,30 @@ def _trouser_front_left(S, st, v_top, v_hem):
     # the leg's half-panel: from the inseam to the side
     u_in = np.maximum(1.0, lx - w / 2.0)
     u_out = np.maximum(u_in + w, 0.0)
-    # the side never narrows from crotch to the widest leg width above
-    u_out = np.maximum(u_out, np.minimum(u_up[-1], u_out.max()) * 0 + u_out)
     side = np.vstack([np.column_stack([u_out[::-1], vs_leg[::-1]]),
                       np.column_stack([np.maximum(u_up[::-1], 0.0), vs_up[::-1]])])
     side[len(vs_leg):, 0] = np.maximum(side[len(vs_leg):, 0], 0.0)
     # make the crotch-level side at least as wide as the leg top
     side[len(vs_leg), 0] = max(side[len(vs_leg), 0], side[len(vs_leg) - 1, 0])
     u_w = side[-1, 0]
+    # crotch extension: the inseam starts at u = -ext, straight down, and
+    # joins the leg's inner line CROTCH_THIGH lower (a smoothstep blend,
+    # level at both ends)
+    ext = CROTCH_EXT
+    thigh = min(CROTCH_THIGH, 0.8 * span)
+    s_dn = np.clip((v_cr - vs_leg) / thigh, 0.0, 1.0)
+    u_in = u_in + (-ext - u_in) * (1.0 - s_dn * s_dn * (3.0 - 2.0 * s_dn))
     inseam = np.column_stack([u_in, vs_leg])  # top -> bottom
+    # the centre seam: straight down, then a quarter circle of radius ext
+    # that arrives at the crotch point level
+    th = np.linspace(0.0, 0.5 * np.pi, 7)[:-1]
+    arc = np.column_stack([-ext + ext * np.cos(th), v_cr + ext - ext * np.sin(th)])
     edges = [
         Edge("hem", "line", np.array([[u_in[-1], v_hem]])),
         Edge("side", "polyline", side[:-1]),
         Edge("waist", "line", np.array([[u_w, v_top]])),
-        Edge("centre", "line", np.array([[0.0, v_top]])),
-        Edge("inseam", "polyline", np.vstack([[0.0, v_cr], inseam[:-1]])),
+        Edge("centre", "polyline", np.vstack([[0.0, v_top], arc])),
+        Edge("inseam", "polyline", np.vstack([[-ext, v_cr], inseam[:-1]])),
     ]
     return edges
 
@@ -466,8 +503,9 @@ def make_pattern(name: str, style: Style, S: dict | None = None) -> Pattern:
         quarters = {"trousers_front_left": (fl, "front"), "trousers_front_right": (fr, "front"),
                     "trousers_back_left": (fr, "back"), "trousers_back_right": (fl, "back")}
         for nm, (edges, facing) in quarters.items():
-            # left and right quarters start 1 cm either side of the centre line
-            au = -1.0 if nm.endswith("front_left") or nm.endswith("back_right") else 1.0
+            # left and right quarters' crotch points start 1 cm either side
+            # of the centre line (their waists CROTCH_EXT further out)
+            au = -(1.0 + CROTCH_EXT) if nm.endswith("front_left") or nm.endswith("back_right") else 1.0 + CROTCH_EXT
             panels.append(Panel(nm, [Edge(e.name, e.kind, e.points.copy()) for e in edges], {
                 "kind": "torso", "facing": facing, "anchor_u": au, "anchor_v": S["bust_z"],
                 "landmark": "bust", "offset": 0.0, "clearance": 2.0}))
