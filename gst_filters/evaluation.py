@@ -184,13 +184,14 @@ _MEAN_ONLY = Variant("mean", "pass1", True)
 
 def paper_garment(style_type) -> dict | None:
     """The row of :data:`PAPER_TABLE1` a dataset style type stands for
-    (``tshirt`` / ``t_shirt``..., ``dress`` with ``sleeve``, ``gown``), or None."""
+    (``tshirt`` / ``t_shirt``..., ``dress``, ``gown``), or None.  The pattern
+    library's ``dress`` type is the paper's mid-sleeve dress."""
     t = str(style_type or "").lower().replace("-", "_")
     if "gown" in t:
         key = "gown"
     elif "tshirt" in t or "t_shirt" in t:
         key = "tshirt"
-    elif "dress" in t and "sleeve" in t:
+    elif "dress" in t:
         key = "dress"
     else:
         return None

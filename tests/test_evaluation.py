@@ -236,6 +236,7 @@ def test_parse_variant_round_trip_and_errors():
             parse_variant(bad)
     assert paper_garment("tshirt")["r_ab"] == 0.0974
     assert paper_garment("mid_sleeve_dress")["key"] == "dress"
+    assert paper_garment("dress")["key"] == "dress"  # the pattern library's type
     assert paper_garment("gown_short_sleeve")["key"] == "gown"
     assert paper_garment("skirt") is None
 
