@@ -1,6 +1,7 @@
 """The demo job (``gst demo``): synthetic sample -> model -> transfer -> layers.
 
-Until the real sample project exists this is the package's main job:
+A self-contained job on generated data (the README's main job replays the
+real sample project ``sample_projects/tshirt_apple`` instead):
 
 1. a synthetic sample (:mod:`gst_filters.synthetic`): the banana standard
    body, a pear and an apple body, and ``n_styles`` garment styles draped on
