@@ -195,6 +195,26 @@ def _polar32(F00, F10, F20, F01, F11, F21):
     return w0, w1, w2, u0, u1, u2
 
 
+@njit(cache=True, inline="always")
+def _deformation(X, F, Dinv, t):
+    # the 3x2 deformation gradient F = [x1 - x0, x2 - x0] Dinv of triangle t
+    i0 = F[t, 0]
+    i1 = F[t, 1]
+    i2 = F[t, 2]
+    e10 = X[i1, 0] - X[i0, 0]
+    e11 = X[i1, 1] - X[i0, 1]
+    e12 = X[i1, 2] - X[i0, 2]
+    e20 = X[i2, 0] - X[i0, 0]
+    e21 = X[i2, 1] - X[i0, 1]
+    e22 = X[i2, 2] - X[i0, 2]
+    d00 = Dinv[t, 0, 0]
+    d01 = Dinv[t, 0, 1]
+    d10 = Dinv[t, 1, 0]
+    d11 = Dinv[t, 1, 1]
+    return (e10 * d00 + e20 * d10, e11 * d00 + e21 * d10, e12 * d00 + e22 * d10,
+            e10 * d01 + e20 * d11, e11 * d01 + e21 * d11, e12 * d01 + e22 * d11)
+
+
 @njit(cache=True)
 def strain_project(X, F, Dinv, wa, rhs):
     """Local step of the strain constraint: adds ``w A R_t g_k`` of every
@@ -208,23 +228,11 @@ def strain_project(X, F, Dinv, wa, rhs):
         i0 = F[t, 0]
         i1 = F[t, 1]
         i2 = F[t, 2]
-        e10 = X[i1, 0] - X[i0, 0]
-        e11 = X[i1, 1] - X[i0, 1]
-        e12 = X[i1, 2] - X[i0, 2]
-        e20 = X[i2, 0] - X[i0, 0]
-        e21 = X[i2, 1] - X[i0, 1]
-        e22 = X[i2, 2] - X[i0, 2]
+        F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
         d00 = Dinv[t, 0, 0]
         d01 = Dinv[t, 0, 1]
         d10 = Dinv[t, 1, 0]
         d11 = Dinv[t, 1, 1]
-        # F = [e1 e2] Dinv
-        F00 = e10 * d00 + e20 * d10
-        F10 = e11 * d00 + e21 * d10
-        F20 = e12 * d00 + e22 * d10
-        F01 = e10 * d01 + e20 * d11
-        F11 = e11 * d01 + e21 * d11
-        F21 = e12 * d01 + e22 * d11
         R00, R10, R20, R01, R11, R21 = _polar32(F00, F10, F20, F01, F11, F21)
         w = wa[t]
         energy += 0.5 * w * (
@@ -275,25 +283,7 @@ def strain_limit(X, F, Dinv, R, limit, passes):
     for _ in range(passes):
         over = 0
         for t in range(m):
-            i0 = F[t, 0]
-            i1 = F[t, 1]
-            i2 = F[t, 2]
-            e10 = X[i1, 0] - X[i0, 0]
-            e11 = X[i1, 1] - X[i0, 1]
-            e12 = X[i1, 2] - X[i0, 2]
-            e20 = X[i2, 0] - X[i0, 0]
-            e21 = X[i2, 1] - X[i0, 1]
-            e22 = X[i2, 2] - X[i0, 2]
-            d00 = Dinv[t, 0, 0]
-            d01 = Dinv[t, 0, 1]
-            d10 = Dinv[t, 1, 0]
-            d11 = Dinv[t, 1, 1]
-            F00 = e10 * d00 + e20 * d10
-            F10 = e11 * d00 + e21 * d10
-            F20 = e12 * d00 + e22 * d10
-            F01 = e10 * d01 + e20 * d11
-            F11 = e11 * d01 + e21 * d11
-            F21 = e12 * d01 + e22 * d11
+            F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
             a = F00 * F00 + F10 * F10 + F20 * F20
             b = F00 * F01 + F10 * F11 + F20 * F21
             c = F01 * F01 + F11 * F11 + F21 * F21
