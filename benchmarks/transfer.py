@@ -1,26 +1,36 @@
 """Benchmark of learning and transfer (issue 2, section 5).
 
-Synthetic (until the sample dataset exists): a body of about 35k faces
-(:func:`gst_filters.synthetic.body_mesh`, 160 x 110 grid), garments of about
-11k, 18k and 78k vertices, a standard (banana) and target (pear) body.
+Data, by default from the sample dataset (``--dataset``, default
+``sample_projects/dataset``): its standard body (banana, 26.7k faces) and a
+target body (``--target``, default apple); learning from every style's
+standard/target drape pair; the transferred garments are three of its
+standard drapes (a T-shirt, a dress, a gown) remeshed with pymeshlab's
+isotropic explicit remeshing to about the paper's sizes, 11k, 18k and 78k
+vertices (the drapes themselves are 1.4k vertices; remeshing keeps their
+shape and folds).  ``--synthetic`` uses generated bodies (35k faces) and
+garments instead (:mod:`gst_filters.synthetic`), with 20 training pairs.
 
 What is timed: from arrays in memory to transferred vertices, the
-factorisation included; imports, mesh generation and file I/O excluded.
+factorisation included; imports, data preparation and file I/O excluded.
 Each figure is the median of ``--runs`` runs after one warm-up run.
 
-* learn: a model from 20 garment pairs (18k-vertex garments):
-  correspondence and Eq. 4 per style, masked mean, PCA, ridge;
+* learn: a model from the training pairs: correspondence and Eq. 4 per
+  style, masked mean, PCA, ridge;
 * transfer, per garment size, broken into stages: correspondence
   (KD-tree queries of the garment's triangles and vertices), factorisation
-  (cotangent system, splu),
-  solve (per-triangle targets, anchors, back-substitution), collision
-  (open3d signed distance, push-out);
-* size run: one 18k garment to 20 target bodies, factorising once: the
+  (assembly of the cotangent system and its sparse Cholesky / LU, see
+  ``gst_filters.kernels.sparse_solve``), solve (per-triangle targets,
+  anchors, back-substitution), collision (open3d signed distance,
+  push-out);
+* size run: the 18k garment to 20 target bodies, factorising once: the
   first body (with factorisation) and the median of each further body.
+  From the dataset, the 20 bodies are blends of its three bodies (same
+  topology), each with a model learned from 5 blended garment pairs (not
+  timed).
 
 Peak RSS is the process's maximum resident set size.
 
-    python benchmarks/transfer.py [--runs 5]
+    python benchmarks/transfer.py [--runs 5] [--synthetic] [--overlap]
 """
 
 from __future__ import annotations
@@ -31,12 +41,13 @@ import resource
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
 from gst_filters.kernels.deformation_model import build_training_set, fit_model  # noqa: E402
-from gst_filters.kernels.fit_metrics import SurfaceQuery  # noqa: E402
+from gst_filters.kernels.sparse_solve import resolve_backend  # noqa: E402
 from gst_filters.kernels.transfer import GarmentTransfer  # noqa: E402
 from gst_filters.synthetic import (  # noqa: E402
     body_mesh,
@@ -47,20 +58,39 @@ from gst_filters.synthetic import (  # noqa: E402
 
 BODY_RES = (160, 110)
 SIZES = {"11k": (128, 89), "18k": (160, 115), "78k": (320, 245)}
+#: the dataset styles remeshed to each size (the first one present is used)
+DATASET_GARMENTS = {
+    "11k": ("tshirt_fitted", "tshirt_semi", "tshirt_long"),
+    "18k": ("dress_shift", "dress_sheath", "dress_scoop"),
+    "78k": ("gown_column", "gown_sheath", "gown_column_vneck"),
+}
+TARGET_VERTICES = {"11k": 11000, "18k": 18000, "78k": 78000}
 
 
 def median(xs):
     return float(np.median(np.asarray(xs)))
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--bodies", type=int, default=20, help="target bodies of the size run")
-    ap.add_argument("--pairs", type=int, default=20, help="garment pairs to learn from")
-    args = ap.parse_args(argv)
-    rng = np.random.default_rng(0)
+def remesh(V, F, n_target):
+    """pymeshlab isotropic explicit remeshing of (V, F) to about n_target
+    vertices (edge length from the area, corrected once)."""
+    import pymeshlab
 
+    area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum()
+    length = np.sqrt(2.0 * area / (np.sqrt(3.0) * n_target))
+    for _ in range(2):
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(V, F))
+        ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(length), iterations=6)
+        m = ms.current_mesh()
+        n = m.vertex_number()
+        if abs(n - n_target) < 0.05 * n_target:
+            break
+        length *= np.sqrt(n / n_target)
+    return np.asarray(m.vertex_matrix(), dtype=np.float64), np.asarray(m.face_matrix(), dtype=np.int64)
+
+
+def synthetic_data(args, rng):
     Vs, F = body_mesh("banana", n_around=BODY_RES[0], n_rings=BODY_RES[1])
     Vt, _ = body_mesh("pear", n_around=BODY_RES[0], n_rings=BODY_RES[1])
     styles = [random_style(rng, f"style_{i:02d}") for i in range(args.pairs + 1)]
@@ -70,9 +100,77 @@ def main(argv=None):
               garment_mesh(st, "banana", n_around=res18[0], n_rows=res18[1])[1])
              for st in styles[:-1]]
     new = styles[-1]
-    print(f"body: {Vs.shape[0]} vertices, {F.shape[0]} faces; {args.pairs} training pairs of "
-          f"{pairs[0][1].shape[0]} vertices; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, "
-          f"{os.cpu_count()} CPUs")
+    garments = {label: ("synthetic",) + garment_mesh(new, "banana", n_around=na, n_rows=nr)
+                for label, (na, nr) in SIZES.items()}
+    bparams = [random_body_params(rng) for _ in range(args.bodies)]
+    bodies = [body_mesh(bp, n_around=BODY_RES[0], n_rings=BODY_RES[1])[0] for bp in bparams]
+    models = []
+    for Vb, bp in zip(bodies, bparams):
+        p = []
+        for st in styles[:5]:
+            A, FA = garment_mesh(st, "banana", n_around=40, n_rows=24)
+            B, _ = garment_mesh(st, bp, n_around=40, n_rows=24)
+            p.append((st.name, A, B, FA))
+        models.append(fit_model(build_training_set(Vs, Vb, F, p), components=2))
+    desc = (f"synthetic: body {Vs.shape[0]} vertices, {F.shape[0]} faces; {len(pairs)} training pairs of "
+            f"{pairs[0][1].shape[0]} vertices")
+    return Vs, F, Vt, pairs, garments, bodies, models, desc
+
+
+def dataset_data(args, rng):
+    from gst_filters.dataset import read_dataset
+
+    ds = read_dataset(args.dataset)
+    Vs, F = ds.bodies[ds.standard_body]
+    Vt, _ = ds.bodies[args.target]
+    pairs = ds.pairs(args.target)
+    garments = {}
+    for label, names in DATASET_GARMENTS.items():
+        name = next((n for n in names if n in ds.garments), None)
+        if name is None:
+            raise SystemExit(f"{args.dataset}: none of {', '.join(names)} in the dataset")
+        garments[label] = (name,) + remesh(*ds.garments[name][ds.standard_body], TARGET_VERTICES[label])
+    # the size run: blends of the dataset's bodies, each with a model from
+    # 5 blended pairs (the same blend of each style's drapes)
+    others = [b for b in sorted(ds.bodies) if b != ds.standard_body]
+    bodies, models = [], []
+    for _ in range(args.bodies):
+        w = rng.dirichlet(np.ones(len(others)))
+        Vb = Vs + sum(wi * (ds.bodies[b][0] - Vs) for wi, b in zip(w, others))
+        p = []
+        for style in ds.styles[:5]:
+            g = ds.garments[style]
+            A, FA = g[ds.standard_body]
+            B = A + sum(wi * (g[b][0] - A) for wi, b in zip(w, others))
+            p.append((style, A, B, FA))
+        bodies.append(Vb)
+        models.append(fit_model(build_training_set(Vs, Vb, F, p), components=2))
+    desc = (f"{args.dataset}: {ds.standard_body} -> {args.target}, body {Vs.shape[0]} vertices, "
+            f"{F.shape[0]} faces; {len(pairs)} training pairs of {pairs[0][1].shape[0]}-"
+            f"{max(p[1].shape[0] for p in pairs)} vertices; garments "
+            + ", ".join(f"{g[0]} remeshed to {g[1].shape[0]}" for g in garments.values()))
+    return Vs, F, Vt, pairs, garments, bodies, models, desc
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--bodies", type=int, default=20, help="target bodies of the size run")
+    ap.add_argument("--pairs", type=int, default=20, help="training pairs (--synthetic)")
+    ap.add_argument("--dataset", default=os.path.join(ROOT, "sample_projects", "dataset"))
+    ap.add_argument("--target", default="apple", help="target body (dataset)")
+    ap.add_argument("--synthetic", action="store_true", help="generated bodies and garments")
+    ap.add_argument("--overlap", action="store_true",
+                    help="factorise in a second thread beside the correspondence")
+    ap.add_argument("--backend", default=None, help="sparse backend: auto, cholmod, splu")
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(0)
+    Vs, F, Vt, pairs, garments, bodies, models, desc = (
+        synthetic_data if args.synthetic else dataset_data)(args, rng)
+    backend = resolve_backend(args.backend)
+    print(f"{desc}; sparse backend {backend}; overlap {args.overlap}; "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, {os.cpu_count()} CPUs")
+    kw = dict(overlap=args.overlap, backend=backend)
 
     # -- learning --------------------------------------------------------------
     t_learn = []
@@ -86,17 +184,16 @@ def main(argv=None):
         if i:
             t_learn.append((t1 - t0, t2 - t1, t2 - t0))
     lt = np.array(t_learn)
-    rows = [("learn 20 pairs", "", f"{median(lt[:, 0]):.3f} (per-style data)",
+    rows = [(f"learn {len(pairs)} pairs", "", f"{median(lt[:, 0]):.3f} (per-style data)",
              f"{median(lt[:, 1]):.3f} (PCA + ridge)", "", "", f"{median(lt[:, 2]):.3f}")]
 
     # -- transfer per size -----------------------------------------------------
-    body_q = SurfaceQuery(Vt, F)
-    for label, (na, nr) in SIZES.items():
-        Vg, Fg = garment_mesh(new, "banana", n_around=na, n_rows=nr)
+    inside = {}
+    for label, (name, Vg, Fg) in garments.items():
         st = []
         for i in range(args.runs + 1):
             t0 = time.perf_counter()
-            gt = GarmentTransfer(Vs, F, Vg, Fg)
+            gt = GarmentTransfer(Vs, F, Vg, Fg, **kw)
             r = gt.to_body(Vt, model=model, mode="mean")
             total = time.perf_counter() - t0
             if i:
@@ -104,26 +201,15 @@ def main(argv=None):
                            r.timings["solve"], r.timings["collision"], total])
         st = np.array(st)
         rows.append((f"transfer {label}", f"{Vg.shape[0]}", *(f"{median(st[:, j]):.3f}" for j in range(5))))
-        inside = r.stats["inside_1mm"]
+        inside[label] = r.stats["inside_1mm"]
 
     # -- size run: one garment, many target bodies -------------------------------
-    Vg, Fg = garment_mesh(new, "banana", n_around=res18[0], n_rows=res18[1])
-    bparams = [random_body_params(rng) for _ in range(args.bodies)]
-    bodies = [body_mesh(bp, n_around=BODY_RES[0], n_rings=BODY_RES[1])[0] for bp in bparams]
-    # one model per target body, learned from 5 coarse pairs (not timed)
-    models = []
-    for Vb, bp in zip(bodies, bparams):
-        p = []
-        for st in styles[:5]:
-            A, FA = garment_mesh(st, "banana", n_around=40, n_rows=24)
-            B, _ = garment_mesh(st, bp, n_around=40, n_rows=24)
-            p.append((st.name, A, B, FA))
-        models.append(fit_model(build_training_set(Vs, Vb, F, p), components=2))
+    _, Vg, Fg = garments["18k"]
     size_runs = []
     firsts = []
     for i in range(args.runs + 1):
         t0 = time.perf_counter()
-        gt = GarmentTransfer(Vs, F, Vg, Fg)
+        gt = GarmentTransfer(Vs, F, Vg, Fg, **kw)
         per = []
         for Vb, m in zip(bodies, models):
             t1 = time.perf_counter()
@@ -133,7 +219,7 @@ def main(argv=None):
         if i:
             firsts.append(first)
             size_runs.append(median(per[1:]))
-    rows.append((f"size run 18k x {args.bodies}", f"{Vg.shape[0]}", "", "", "", "",
+    rows.append((f"size run 18k x {len(bodies)}", f"{Vg.shape[0]}", "", "", "", "",
                  f"first {median(firsts):.3f}, each further {median(size_runs):.4f}"))
 
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -144,7 +230,8 @@ def main(argv=None):
     print("-+-".join("-" * w for w in widths))
     for r in rows:
         print(fmt.format(*r))
-    print(f"peak RSS: {rss:.0f} MiB; vertices > 1 mm inside after the 78k transfer: {inside}")
+    print(f"peak RSS: {rss:.0f} MiB; vertices > 1 mm inside the target body after each transfer: "
+          + ", ".join(f"{k} {v}" for k, v in inside.items()))
     print(f"floors: 78k transfer <= 1 s; each further body (18k) <= 0.1 s; learn 20 pairs <= 5 s; "
           f"peak <= 1.5 GB")
 

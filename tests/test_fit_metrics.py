@@ -33,6 +33,22 @@ def test_signed_distance_to_sphere(rng):
     np.testing.assert_array_equal(sd[far] < 0, r[far] < R)
 
 
+def test_signed_distance_sign_matches_ray_parity_on_the_sample_body(rng):
+    """The sign of the fast rule (offset along the closest triangle's normal)
+    agrees with the ray-parity test everywhere, the body's creases included
+    (a 60-degree rule got 15 of these points wrong at the gluteal cleft)."""
+    from gst_filters.bodies import load_body
+
+    V, F = load_body("banana")
+    q = SurfaceQuery(V, F)
+    P = np.concatenate([V + rng.normal(0, 0.005, V.shape), V + rng.normal(0, 0.0005, V.shape),
+                        rng.uniform(V.min(0), V.max(0), (100000, 3))])
+    sd = q.signed_distance(P)
+    pts, _, _ = q.closest(P)
+    ref = np.where(q.inside(P), -1.0, 1.0) * np.linalg.norm(P - pts, axis=1)
+    np.testing.assert_array_equal(sd, ref)
+
+
 def test_inside_counts_thresholds():
     sd = np.array([0.01, 0.0, -0.0005, -0.0015, -0.003, -0.006, -0.02])
     assert inside_counts(sd) == {"inside_0mm": 5, "inside_1mm": 4, "inside_2mm": 3, "inside_5mm": 2}

@@ -115,11 +115,31 @@ class SurfaceQuery:
 
     def signed_distance(self, P, *, with_closest: bool = False):
         """Signed distance (positive outside), float64 (k,); with
-        ``with_closest`` also the closest points and outward normals."""
+        ``with_closest`` also the closest points and outward normals.
+
+        The sign: where the offset from the closest point is within 8
+        degrees of that triangle's outward normal (or of its opposite) and
+        longer than 1 um, the side of the normal it lies on; elsewhere the
+        ray-parity test :meth:`inside` (about 30 % of points near a body).
+        Where the closest point lies inside a triangle the offset is along
+        its normal, so the rule is exact there.  Where it lies on an edge or
+        a vertex, the offset is in the cone of the normals of the triangles
+        around it (inward normals for a point inside); it can be within 8
+        degrees of the wrong side of one of them only if two of them are
+        more than 172 degrees apart, a fold no closed body surface has.  (A
+        60-degree rule got the sign wrong at the sample body's gluteal
+        cleft, whose triangles' normals are up to 144 degrees apart.)"""
         P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
         pts, nrm, _ = self.closest(P)
-        d = np.linalg.norm(P - pts, axis=1)
-        sd = np.where(self.inside(P), -d, d)
+        off = P - pts
+        d = np.linalg.norm(off, axis=1)
+        along = np.einsum("ij,ij->i", off, nrm)
+        sure = (np.abs(along) >= 0.99 * d) & (d > 1e-6)
+        inside = along < 0
+        rest = np.flatnonzero(~sure)
+        if rest.size:
+            inside[rest] = self.inside(P[rest])
+        sd = np.where(inside, -d, d)
         return (sd, pts, nrm) if with_closest else sd
 
     def _grid(self, delta: float):

@@ -59,14 +59,17 @@
    body and farther than the contact distance (``clearance + 1.1 mm``) are
    queried exactly: the others need no push.
 
-Sparse solver: ``splu`` stays.  Measured on the 2-core benchmark machine
-(78k-vertex garment, 3 right-hand sides, to a relative residual of 1e-10):
-splu (MMD_AT_PLUS_A) 1.1-1.4 s to factorise, 0.06 s to solve; PCG warm-started
-from the anchors (the solution is within 2.3 mm of them) with a two-level
-smoothed-aggregation preconditioner 0.3 s setup + 1.8 s (32 iterations,
-~6 ms a matrix product here); pyamg Ruge-Stuben 0.2 s + 1.25 s; ILU-PCG did
-not converge in 300 iterations; a geometric nested-dissection ordering gave
-more fill (8.3M vs 7.3M) and no speed-up.
+Sparse solver (:mod:`.sparse_solve`): CHOLMOD's supernodal Cholesky when
+the ``cholmod`` extra is installed, SciPy's SuperLU otherwise.  Measured on
+the 2-core benchmark machine (78k-vertex garment, 3 right-hand sides, to a
+relative residual of 1e-10): SuperLU (MMD_AT_PLUS_A) 1.1-1.4 s to
+factorise, 0.06 s to solve; CHOLMOD with OpenBLAS about half that; PCG
+warm-started from the anchors (the solution is within 2.3 mm of them) with
+a two-level smoothed-aggregation preconditioner 0.3 s setup + 1.8 s (32
+iterations, ~6 ms a matrix product here); pyamg Ruge-Stuben 0.2 s + 1.25 s
+(0.22 s + 0.88 s to 1e-6, 8 iterations); ILU-PCG did not converge in 300
+iterations; a geometric nested-dissection ordering gave more fill (8.3M vs
+7.3M) and no speed-up.
 """
 
 from __future__ import annotations
@@ -76,15 +79,15 @@ import time
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from ..errors import BadMeshError, BadParameterError
-from .affine import FrameInverse, degenerate_faces
+from .affine import REL_AREA, FrameInverse
 from .correspondence import face_centroids, garment_body_correspondence
 from .deformation_model import MODES, BodyPair, DeformationModel, garment_features, mesh_hashes
 from .fit_metrics import SurfaceQuery, inside_counts
 from .mesh import validate_mesh
+from .sparse_solve import factorize
 
 __all__ = [
     "MODES",
@@ -102,20 +105,84 @@ ANCHOR_LENGTH = 0.3
 CLEARANCE = 0.003
 
 
-def _gradient_basis(V, F, ok):
-    """Gradients of the barycentric hat functions, (m, 3 vertices, 3 comps):
-    ``grad B_i = (n x e_i) / (2 area)``, e_i the edge opposite vertex i
-    (zero rows where ``ok`` is False); and the triangle areas (0 there)."""
-    p0, p1, p2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    N = np.cross(p1 - p0, p2 - p0)
-    dbl = np.linalg.norm(N, axis=1)
-    ok = ok & (dbl > 0)
-    inv = np.zeros(F.shape[0])
-    inv[ok] = 1.0 / dbl[ok]
-    Nu = N * inv[:, None]
-    E = np.stack([p2 - p1, p0 - p2, p1 - p0], axis=1)
-    gB = np.cross(Nu[:, None, :], E) * inv[:, None, None]
-    return gB, np.where(ok, 0.5 * dbl, 0.0)
+_OPS_KERNEL = None
+
+
+def _ops_kernel():
+    """The JIT kernel of :func:`_triangle_operators` (compiled, and cached on
+    disk, on first use; numba is imported only then)."""
+    global _OPS_KERNEL
+    if _OPS_KERNEL is None:
+        from numba import njit
+
+        @njit(cache=True)
+        def ops(V, F, rel_area, tiny2, agB, W, area, bad):  # pragma: no cover - compiled
+            E = np.empty((3, 3))
+            for k in range(F.shape[0]):
+                a, b, c = F[k, 0], F[k, 1], F[k, 2]
+                for r in range(3):
+                    e1 = V[b, r] - V[a, r]
+                    e2 = V[c, r] - V[a, r]
+                    E[0, r] = e2 - e1  # opposite corner 0: p2 - p1
+                    E[1, r] = -e2      # opposite corner 1: p0 - p2
+                    E[2, r] = e1       # opposite corner 2: p1 - p0
+                # N = e1 x e2 = E2 x (-E1)
+                n0 = E[2, 1] * -E[1, 2] - E[2, 2] * -E[1, 1]
+                n1 = E[2, 2] * -E[1, 0] - E[2, 0] * -E[1, 2]
+                n2 = E[2, 0] * -E[1, 1] - E[2, 1] * -E[1, 0]
+                dbl = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+                l1 = E[2, 0] ** 2 + E[2, 1] ** 2 + E[2, 2] ** 2
+                l2 = E[1, 0] ** 2 + E[1, 1] ** 2 + E[1, 2] ** 2
+                l3 = E[0, 0] ** 2 + E[0, 1] ** 2 + E[0, 2] ** 2
+                lmax2 = max(max(l1, l2), l3)
+                if dbl <= rel_area * lmax2 or lmax2 <= tiny2 or not dbl > 0:
+                    bad[k] = True
+                    area[k] = 0.0
+                    for i in range(3):
+                        for r in range(3):
+                            agB[k, i, r] = 0.0
+                            W[k, i, r] = 0.0
+                    continue
+                bad[k] = False
+                area[k] = 0.5 * dbl
+                inv = 0.5 / dbl
+                for i in range(3):
+                    agB[k, i, 0] = (n1 * E[i, 2] - n2 * E[i, 1]) * inv
+                    agB[k, i, 1] = (n2 * E[i, 0] - n0 * E[i, 2]) * inv
+                    agB[k, i, 2] = (n0 * E[i, 1] - n1 * E[i, 0]) * inv
+                    for j in range(3):
+                        W[k, i, j] = (E[i, 0] * E[j, 0] + E[i, 1] * E[j, 1]
+                                      + E[i, 2] * E[j, 2]) * inv
+
+        _OPS_KERNEL = ops
+    return _OPS_KERNEL
+
+
+def _triangle_operators(V, F):
+    """Per-triangle pieces of the reconstruction system, in one pass.
+
+    With ``E_i`` the edge opposite corner i (``p2 - p1, p0 - p2, p1 - p0``),
+    ``N = E_2 x -E_1`` (twice the area times the unit normal) and
+    ``d = |N|``, the hat-function gradient is ``grad B_i = (N x E_i) / d^2``,
+    so that
+
+    * ``a_k grad B_i = (N x E_i) / (2 d)`` (the divergence operator), and
+    * ``a_k grad B_i . grad B_j = (E_i . E_j) / (2 d)`` (the cotangent
+      weights: ``N . E_i = 0``).
+
+    Returns ``agB`` (m, 3 corners, 3), ``W`` (m, 3, 3), the areas (m,) and
+    the degenerate mask (m,), the last :func:`.affine.degenerate_faces`'s
+    test (zeros in the other three there).  A numba kernel: one pass over
+    the triangles (~5x the numpy version on a 78k-vertex garment)."""
+    m = F.shape[0]
+    agB = np.empty((m, 3, 3))
+    W = np.empty((m, 3, 3))
+    area = np.empty(m)
+    bad = np.empty(m, dtype=np.bool_)
+    scale = max(float(np.abs(V).max()), 1e-300)
+    _ops_kernel()(np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64),
+                  REL_AREA, (1e-12 * scale) ** 2, agB, W, area, bad)
+    return agB, W, area, bad
 
 
 class GarmentSolver:
@@ -135,37 +202,39 @@ class GarmentSolver:
         the standard garment.
     anchor_length : float
         ``lam = 1 / anchor_length**2`` (see the module notes, item 3).
+    backend : str, optional
+        sparse factorisation, ``auto`` / ``cholmod`` / ``splu``
+        (:mod:`.sparse_solve`; None: ``GST_SPARSE_BACKEND`` or ``auto``).
 
     Attributes
     ----------
     factor_seconds : float
         time spent assembling and factorising.
+    backend : str
+        the backend used.
     degenerate : (d,) int
         garment triangles left out of the energy (zero weight).
     mass : (n,) float
         lumped vertex areas (the anchor weights are ``lam * mass``).
     """
 
-    def __init__(self, V, F, *, anchor_length: float = ANCHOR_LENGTH):
+    def __init__(self, V, F, *, anchor_length: float = ANCHOR_LENGTH, backend: str | None = None):
         t0 = time.perf_counter()
         V, F = validate_mesh(V, F, "garment")
         if not (anchor_length > 0 and np.isfinite(anchor_length)):
             raise BadParameterError(f"anchor_length must be > 0, got {anchor_length!r}")
         self.V, self.F = V, F
         self.n, self.m = n, m = V.shape[0], F.shape[0]
-        good = ~degenerate_faces(V, F)
-        if not good.any():
+        agB, Wl, area, bad = _triangle_operators(V, F)
+        if bad.all():
             raise BadMeshError(f"garment: all {m} triangles are degenerate")
-        self.degenerate = np.flatnonzero(~good)
-        gB, area = _gradient_basis(V, F, good)
+        self.degenerate = np.flatnonzero(bad)
         self.area = area
-        self._agB = gB * area[:, None, None]  # a_k grad B_i
+        self._agB = agB  # a_k grad B_i
         mass = np.bincount(F.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
         floor = 1e-6 * float(mass[mass > 0].mean())
         self.mass = np.maximum(mass, floor)
         self.lam = 1.0 / float(anchor_length) ** 2
-        # a_k gB_i . gB_j (batched matmul: ~1.7x faster than the einsum here)
-        Wl = np.matmul(self._agB, np.transpose(gB, (0, 2, 1)))
         rows = np.repeat(F, 3, axis=1).ravel()
         cols = np.tile(F, (1, 3)).ravel()
         diag = np.arange(n)
@@ -180,12 +249,13 @@ class GarmentSolver:
         # corners (k, i) at v of sum_s T_k[r, s] a_k gB_ki[s], i.e.
         # B[v, s m + k] = sum_i [F_ki = v] a_k gB_ki[s], applied to
         # T[k, r, s] laid out as (s m + k, r)
-        self._div = sp.csr_matrix(
-            (self._agB.transpose(2, 0, 1).ravel(),
-             (np.tile(F.ravel(), 3), np.repeat(np.arange(3 * m), 3))), shape=(n, 3 * m))
-        self._div.sum_duplicates()
-        self._lu = splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                        options={"SymmetricMode": True})
+        # (built as CSC directly: column s m + k holds triangle k's three
+        # corners, no sorting)
+        self._div = sp.csc_matrix(
+            (self._agB.transpose(2, 0, 1).ravel(), np.tile(F.ravel(), 3),
+             np.arange(0, 9 * m + 1, 3)), shape=(n, 3 * m))
+        self._lu = factorize(K, backend)
+        self.backend = self._lu.backend
         self.factor_seconds = time.perf_counter() - t0
 
     def solve(self, T, anchors) -> np.ndarray:
@@ -210,7 +280,7 @@ class GarmentSolver:
             raise BadParameterError(f"expected ({self.n}, 3) anchors, got {anchors.shape}")
         Ts = np.ascontiguousarray(np.transpose(T, (2, 0, 1))).reshape(3 * self.m, 3)
         rhs = self._div @ Ts + (self.lam * self.mass)[:, None] * anchors
-        return self._lu.solve(np.asfortranarray(rhs))
+        return self._lu.solve(rhs)
 
     def neighbours(self) -> sp.csr_matrix:
         """Row-normalised vertex adjacency (n x n), from the matrix's pattern."""
@@ -265,7 +335,9 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
         signed distance of the returned vertices to the body.
     info : dict
         ``moved`` (vertices displaced), ``projected`` (vertices that needed
-        the final projection), ``max_push``.
+        the final projection), ``max_push``, ``unqueried_bound`` (every
+        vertex whose distance was not queried, NaN in ``sd`` without
+        ``exact_far``, is at least this far outside; inf when none).
     """
     if clearance < 0 or not np.isfinite(clearance):
         raise BadParameterError(f"clearance must be >= 0, got {clearance!r}")
@@ -281,12 +353,23 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
     # clearance, and need no push.  Later rounds query those that moved.
     contact = _contact_distance(clearance)
     sd_all = np.full(n, np.nan)
+    # lb: a lower bound of each vertex's signed distance (exact where
+    # queried; the contact distance where the grid bound rules the vertex
+    # out).  A vertex moved by p is at least lb - p from the body (the
+    # distance is 1-Lipschitz), so a later round queries only the moved
+    # vertices whose bound lets them need a push: the same pushes as
+    # querying every moved vertex, with fewer queries.
+    lb = np.full(n, contact)
+    # (plus 1 um: the queries are float32, whose rounding of coordinates of
+    # a few metres is a few 1e-7 m)
+    skip = max(clearance - tol, 0.0) + 1e-6
     active = np.flatnonzero(body.candidates(V, contact))
     for _ in range(int(rounds)):
         if active.size == 0:
             break
         sd, _, nrm = body.signed_distance(V[active], with_closest=True)
         sd_all[active] = sd
+        lb[active] = sd
         need = clearance - sd
         hit = need > tol
         if not hit.any():
@@ -307,9 +390,11 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
         V[sel] += p[sel, None] * d[sel]
         moved[sel] = True
         max_push = max(max_push, float(p.max()))
-        active = sel
+        sd_all[sel] = np.nan
+        lb[sel] -= p[sel]
+        active = sel[lb[sel] < skip]
     else:
-        if moved.any():
+        if active.size:
             sd_all[active] = body.signed_distance(V[active])
     # last: project whatever is still inside onto closest point + clearance
     projected = np.zeros(n, dtype=bool)
@@ -322,6 +407,9 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
         projected[bad] = moved[bad] = True
         sd_all[bad] = body.signed_distance(V[bad])
     info = {"moved": int(moved.sum()), "projected": int(projected.sum()), "max_push": max_push}
+    unknown = np.isnan(sd_all)
+    # every vertex left unqueried is at least this far outside
+    info["unqueried_bound"] = float(lb[unknown].min()) if unknown.any() else float("inf")
     if exact_far:
         far = np.flatnonzero(np.isnan(sd_all))
         if far.size:
@@ -416,10 +504,13 @@ class GarmentTransfer:
         Off by default: it saves the correspondence time on an idle
         multi-core machine but raises peak memory (a second malloc arena;
         measured 525 -> 948 MiB over six 78k-vertex transfers).
+    backend : str, optional
+        sparse factorisation (see :class:`GarmentSolver`).
     """
 
     def __init__(self, V_standard_body, F_body, V_garment, F_garment, *,
-                 anchor_length: float = ANCHOR_LENGTH, overlap: bool = False):
+                 anchor_length: float = ANCHOR_LENGTH, overlap: bool = False,
+                 backend: str | None = None):
         self.Vb, self.Fb = validate_mesh(V_standard_body, F_body, "standard body")
         self.Vg, self.Fg = validate_mesh(V_garment, F_garment, "garment")
         if not (anchor_length > 0 and np.isfinite(anchor_length)):
@@ -433,12 +524,14 @@ class GarmentTransfer:
             from concurrent.futures import ThreadPoolExecutor
 
             with ThreadPoolExecutor(max_workers=1) as pool:
-                fut = pool.submit(GarmentSolver, self.Vg, self.Fg, anchor_length=anchor_length)
+                fut = pool.submit(GarmentSolver, self.Vg, self.Fg, anchor_length=anchor_length,
+                                  backend=backend)
                 t_corr = self._correspond()
                 self.solver = fut.result()
         else:
             t_corr = self._correspond()
-            self.solver = GarmentSolver(self.Vg, self.Fg, anchor_length=anchor_length)
+            self.solver = GarmentSolver(self.Vg, self.Fg, anchor_length=anchor_length,
+                                        backend=backend)
         self.timings = {"correspondence": t_corr, "factorisation": self.solver.factor_seconds}
         self.neighbours = self.solver.neighbours()
 
@@ -551,6 +644,7 @@ class GarmentTransfer:
                                               neighbours=self.neighbours, exact_far=False)
             far = np.flatnonzero(np.isnan(sd))
             known = sd[np.isfinite(sd)]
+            bound = info.pop("unqueried_bound")
             fill = None
             if far.size:
                 def fill(sd_, V_=V, far_=far, q_=q):
@@ -559,10 +653,9 @@ class GarmentTransfer:
                     return sd_
             stats.update(info)
             stats.update(inside_counts(sd))  # far vertices (NaN) are outside
-            # exact when some vertex is within the contact distance (the far
-            # ones are farther); else left to the first read of ``stats``
-            lazy_min = bool(far.size) and not (
-                known.size and known.min() <= _contact_distance(float(clearance)))
+            # exact when some queried vertex is nearer than every unqueried
+            # one can be; else left to the first read of ``stats``
+            lazy_min = bool(far.size) and not (known.size and known.min() <= bound)
             if not lazy_min:
                 stats["min_signed_distance"] = float(np.nanmin(sd))
             timings["collision"] = time.perf_counter() - t1

@@ -1,0 +1,85 @@
+"""The sparse SPD factorisation backends (gst_filters.kernels.sparse_solve)."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from gst_filters.errors import BadParameterError
+from gst_filters.kernels import sparse_solve
+from gst_filters.kernels.sparse_solve import available_backends, default_backend, factorize
+from gst_filters.kernels.transfer import GarmentSolver
+from gst_filters.synthetic import garment_mesh, random_style
+
+
+def _grid_laplacian(k=30, shift=1e-3):
+    """A k x k grid graph Laplacian plus a small diagonal shift (SPD)."""
+    i = np.arange(k * k).reshape(k, k)
+    e = np.concatenate([np.stack([i[:, :-1].ravel(), i[:, 1:].ravel()], 1),
+                        np.stack([i[:-1].ravel(), i[1:].ravel()], 1)])
+    A = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(k * k, k * k))
+    A = (A + A.T).tocsc()
+    return (sp.diags(np.asarray(A.sum(1)).ravel() + shift) - A).tocsc()
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_backend_solves_to_round_off(backend):
+    K = _grid_laplacian()
+    B = np.random.default_rng(0).standard_normal((K.shape[0], 3))
+    f = factorize(K, backend)
+    assert f.backend == backend
+    X = f.solve(B)
+    assert X.shape == B.shape
+    assert np.abs(K @ X - B).max() < 1e-9 * np.abs(B).max() * 1e3
+    # one right-hand side as a vector
+    x = f.solve(B[:, 0])
+    assert np.allclose(x.ravel(), X[:, 0], rtol=0, atol=1e-10)
+    # deterministic: the same bytes on a second factorisation
+    assert factorize(K, backend).solve(B).tobytes() == X.tobytes()
+
+
+def test_backends_agree():
+    if "cholmod" not in available_backends():
+        pytest.skip("the cholmod extra is not installed")
+    K = _grid_laplacian()
+    B = np.random.default_rng(1).standard_normal((K.shape[0], 3))
+    a, b = factorize(K, "cholmod").solve(B), factorize(K, "splu").solve(B)
+    assert np.abs(a - b).max() < 1e-9 * np.abs(a).max()
+
+
+def test_transfer_solver_backends_agree():
+    if "cholmod" not in available_backends():
+        pytest.skip("the cholmod extra is not installed")
+    V, F = garment_mesh(random_style(np.random.default_rng(2), "s"), "banana", n_around=40, n_rows=24)
+    T = np.tile(np.diag([1.05, 0.97, 1.0]), (F.shape[0], 1, 1))
+    anchors = V + [0.0, 0.01, 0.0]
+    xs = [GarmentSolver(V, F, backend=b).solve(T, anchors) for b in ("cholmod", "splu")]
+    assert np.abs(xs[0] - xs[1]).max() < 1e-10
+
+
+def test_auto_and_env(monkeypatch):
+    monkeypatch.delenv(sparse_solve.ENV, raising=False)
+    assert default_backend() == "auto"
+    assert factorize(_grid_laplacian(5)).backend == available_backends()[0]
+    monkeypatch.setenv(sparse_solve.ENV, "splu")
+    assert factorize(_grid_laplacian(5)).backend == "splu"
+    monkeypatch.setenv(sparse_solve.ENV, "umfpack")
+    with pytest.raises(BadParameterError, match="GST_SPARSE_BACKEND='umfpack'"):
+        factorize(_grid_laplacian(5))
+
+
+def test_bad_backend_and_missing_cholmod(monkeypatch):
+    with pytest.raises(BadParameterError, match="expected one of auto, cholmod, splu"):
+        factorize(_grid_laplacian(5), "pardiso")
+    monkeypatch.setattr(sparse_solve, "_cholmod", False)
+    assert available_backends() == ["splu"]
+    assert factorize(_grid_laplacian(5), "auto").backend == "splu"
+    with pytest.raises(BadParameterError, match="'cholmod' is not installed"):
+        factorize(_grid_laplacian(5), "cholmod")
+
+
+def test_shape_errors():
+    f = factorize(_grid_laplacian(5), "splu")
+    with pytest.raises(BadParameterError, match="right-hand side has 3 rows, expected 25"):
+        f.solve(np.zeros((3, 2)))
+    with pytest.raises(BadParameterError, match="must be square"):
+        factorize(sp.eye(4, 5, format="csc"), "splu")
