@@ -174,7 +174,8 @@ def test_triangulate_square_area_and_quality():
     np.testing.assert_array_equal(X[: len(B)], B)  # boundary kept, in order
     q = triangle_quality(X, T, 2.0)
     assert q["min_angle_deg"] > 30
-    area = 0.5 * np.abs(np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]])).sum()
+    a, b = X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]]
+    area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()
     assert area == pytest.approx(600.0, rel=1e-9)
 
 

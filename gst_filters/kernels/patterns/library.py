@@ -109,6 +109,10 @@ STYLES = {
     "tshirt_long_vneck": Style("tshirt", 32, 10, 14, 10, 20, 0.0, 16),
     "tshirt_semi_long": Style("tshirt", 28, 6, 8, 6, 14, 0.0, 8, 6),
     "tshirt_semi_vneck": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 15, 6),
+    "tshirt_fitted_scoop": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 11, 5),
+    "tshirt_semi_scoop": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 11, 6),
+    "tshirt_fitted_mid": Style("tshirt", 23, 4, 6, 4, 12, 0.0, 7, 5),
+    "tshirt_fitted_sleeve": Style("tshirt", 18, 4, 6, 4, 18, 0.0, 7, 5),
     # dresses: length = hem below the hip
     "dress_shift": Style("dress", 35, 8, 12, 8, 30, 0.1, 9),
     "dress_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 10),
@@ -123,6 +127,9 @@ STYLES = {
     "dress_scoop_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 16),
     "dress_sheath_scoop": Style("dress", 38, 6, 8, 6, 30, 0.1, 15, 6),
     "dress_sheath_short": Style("dress", 30, 6, 8, 6, 30, 0.1, 9, 6),
+    "dress_sheath_flare": Style("dress", 38, 6, 8, 6, 30, 0.2, 9, 6),
+    "dress_shift_scoop": Style("dress", 35, 8, 12, 8, 30, 0.1, 12),
+    "dress_sheath_sleeve": Style("dress", 38, 6, 8, 6, 34, 0.1, 9, 6),
     # gowns: length = hem height above the floor
     "gown_ball": Style("gown", 3, 6, 4, 20, 10, 1.4, 9),
     "gown_aline": Style("gown", 5, 6, 4, 14, 12, 0.8, 9),
@@ -131,6 +138,10 @@ STYLES = {
     "gown_sheath": Style("gown", 4, 6, 6, 10, 12, 0.15, 9),
     "gown_column_short": Style("gown", 12, 6, 6, 10, 12, 0.3, 9),
     "gown_sheath_vneck": Style("gown", 4, 6, 6, 10, 12, 0.15, 16),
+    "gown_column_scoop": Style("gown", 4, 6, 6, 10, 12, 0.3, 12),
+    "gown_sheath_scoop": Style("gown", 4, 6, 6, 10, 12, 0.15, 12),
+    "gown_sheath_flare": Style("gown", 4, 6, 6, 10, 12, 0.22, 9),
+    "gown_column_flare": Style("gown", 4, 6, 6, 10, 12, 0.45, 9),
     "gown_vneck": Style("gown", 4, 6, 4, 16, 12, 1.0, 18),
     "gown_ankle": Style("gown", 10, 8, 6, 16, 14, 1.2, 10),
     # jumpsuits: length = trouser hem height above the floor
