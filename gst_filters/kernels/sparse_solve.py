@@ -10,8 +10,9 @@ Two backends, one interface (:func:`factorize` -> :class:`SPDFactor`):
   the factorisation here); BLAS on one thread (:func:`_single_thread_blas`).  Note the licence: CHOLMOD's supernodal module
   is GPL-2.0+, so a program that ships with this extra installed carries
   that licence; the package itself needs only SciPy.
-* ``splu``: SciPy's SuperLU, ``MMD_AT_PLUS_A`` ordering, symmetric mode
-  (no pivoting off the diagonal).  Always available.
+* ``splu``: SciPy's SuperLU, ``MMD_AT_PLUS_A`` ordering after a reverse
+  Cuthill-McKee permutation, symmetric mode (no pivoting off the
+  diagonal).  Always available.
 
 ``auto`` (the default) takes CHOLMOD when it imports, else SuperLU.  The
 environment variable ``GST_SPARSE_BACKEND`` (``auto``, ``cholmod``,
@@ -20,7 +21,9 @@ is deterministic (the same matrix gives the same bytes on a rerun), but the
 bytes of a result can differ between backends in the last bits.
 
 Measured on the 2-core benchmark machine (78k-vertex garment, cotangent
-Laplacian + anchors, 7.3M fill): SuperLU 1.2-1.4 s; CHOLMOD supernodal with
+Laplacian + anchors, 7.3M fill): SuperLU 1.2-1.4 s (1.5 s after RCM;
+on an 83k-vertex remeshed gown 29 s without RCM, 2.2 s with it, CHOLMOD
+0.7-1.0 s); CHOLMOD supernodal with
 OpenBLAS 0.55-0.6 s (0.07 s of it the AMD ordering; one BLAS thread), with
 Debian's reference BLAS 1.5 s; CHOLMOD simplicial 1.1 s; MKL PARDISO (pypardiso)
 0.45 s but 0.3 s a solve; QDLDL 1.7 s; SuperLU in float32 0.8-0.95 s.
@@ -33,6 +36,7 @@ import time
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 from scipy.sparse.linalg import splu
 
 from ..errors import BadParameterError
@@ -124,7 +128,13 @@ class SPDFactor:
         if self.backend == "cholmod":
             self._f = _cholmod_module().cholesky(K, mode="supernodal", ordering_method="amd")
         else:
-            self._f = splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            # reverse Cuthill-McKee first: MMD's result depends on the
+            # incoming order, and on a pymeshlab-remeshed 83k-vertex garment
+            # it filled in so much that the factorisation took 29 s (2.2 s
+            # after RCM; on a row-by-row grid mesh 1.2 s either way)
+            self._perm = reverse_cuthill_mckee(sp.csr_matrix(K), symmetric_mode=True)
+            Kp = K[self._perm][:, self._perm].tocsc()
+            self._f = splu(Kp, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options={"SymmetricMode": True})
         self.seconds = time.perf_counter() - t0
 
@@ -135,7 +145,9 @@ class SPDFactor:
             raise BadParameterError(f"solve: right-hand side has {B.shape[0]} rows, expected {self.n}")
         if self.backend == "cholmod":
             return np.asarray(self._f(B))
-        return self._f.solve(np.asfortranarray(B))
+        X = np.empty_like(B)
+        X[self._perm] = self._f.solve(np.asfortranarray(B[self._perm]))
+        return X
 
 
 def factorize(K, backend: str | None = None) -> SPDFactor:

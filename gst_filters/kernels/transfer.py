@@ -378,14 +378,7 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
         p[active[hit]] = need[hit]
         d = np.zeros((n, 3))
         d[active[hit]] = nrm[hit]
-        for _ in range(int(spread)):
-            p_n = falloff * (A @ p)
-            d_n = A @ (d * p[:, None])
-            take = p_n > p
-            nd = np.linalg.norm(d_n, axis=1)
-            upd = take & (nd > 0)
-            p = np.where(upd, p_n, p)
-            d[upd] = d_n[upd] / nd[upd, None]
+        _spread(A, p, d, int(spread), float(falloff))
         sel = np.flatnonzero(p > 0)
         V[sel] += p[sel, None] * d[sel]
         moved[sel] = True
@@ -415,6 +408,83 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float = CLEARANC
         if far.size:
             sd_all[far] = body.signed_distance(V[far])
     return V, sd_all, info
+
+
+_SPREAD_KERNEL = None
+
+
+def _spread(A, p, d, rings: int, falloff: float):
+    """The push's spread (:func:`resolve_penetration`), in place on ``p``
+    (n,) and ``d`` (n, 3): ``rings`` times, every vertex takes
+    ``p' = falloff * (A p)`` and the direction of ``A (d p)`` where ``p'``
+    exceeds its own push.  A numba kernel that visits only the vertices
+    within reach of a pushed one (the others stay 0), in the same order of
+    operations as the sparse products over all vertices, so the same bits.
+    ``A`` is the row-normalised adjacency (CSR, symmetric pattern)."""
+    global _SPREAD_KERNEL
+    if _SPREAD_KERNEL is None:
+        from numba import njit
+
+        @njit(cache=True)
+        def kernel(indptr, indices, data, p, d, seeds, rings, falloff):  # pragma: no cover
+            n = p.shape[0]
+            mark = np.zeros(n, dtype=np.bool_)
+            S = seeds.copy()
+            rows = np.empty(n, dtype=np.int64)
+            pn = np.empty(n)
+            dn = np.empty((n, 3))
+            for _ in range(rings):
+                cnt = 0
+                for v in S:
+                    if not mark[v]:
+                        mark[v] = True
+                        rows[cnt] = v
+                        cnt += 1
+                    for jj in range(indptr[v], indptr[v + 1]):
+                        u = indices[jj]
+                        if not mark[u]:
+                            mark[u] = True
+                            rows[cnt] = u
+                            cnt += 1
+                for r in range(cnt):
+                    i = rows[r]
+                    acc = 0.0
+                    x0 = 0.0
+                    x1 = 0.0
+                    x2 = 0.0
+                    for jj in range(indptr[i], indptr[i + 1]):
+                        j = indices[jj]
+                        a = data[jj]
+                        pj = p[j]
+                        acc += a * pj
+                        x0 += a * (d[j, 0] * pj)
+                        x1 += a * (d[j, 1] * pj)
+                        x2 += a * (d[j, 2] * pj)
+                    pn[r] = falloff * acc
+                    dn[r, 0] = x0
+                    dn[r, 1] = x1
+                    dn[r, 2] = x2
+                k = 0
+                for r in range(cnt):
+                    i = rows[r]
+                    mark[i] = False
+                    if pn[r] > p[i]:
+                        nd = np.sqrt(dn[r, 0] * dn[r, 0] + dn[r, 1] * dn[r, 1] + dn[r, 2] * dn[r, 2])
+                        if nd > 0:
+                            p[i] = pn[r]
+                            d[i, 0] = dn[r, 0] / nd
+                            d[i, 1] = dn[r, 1] / nd
+                            d[i, 2] = dn[r, 2] / nd
+                    if p[i] > 0:
+                        rows[k] = i
+                        k += 1
+                S = rows[:k].copy()
+
+        _SPREAD_KERNEL = kernel
+    A = A.tocsr() if not sp.isspmatrix_csr(A) else A
+    _SPREAD_KERNEL(A.indptr.astype(np.int64), A.indices.astype(np.int64),
+                   np.asarray(A.data, dtype=np.float64), p, d,
+                   np.flatnonzero(p > 0), int(rings), float(falloff))
 
 
 def _contact_distance(clearance: float) -> float:
