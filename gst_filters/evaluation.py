@@ -17,7 +17,10 @@ Rows ("methods")
   ``averaged``), with or without the coverage mask (``mask``:
   ``max_distance``; ``nomask``: every body triangle valid, as the paper
   does), and for ``predicted`` the number of components (a count ``x=N``
-  or an explained-variance fraction ``var=F``);
+  or an explained-variance fraction ``var=F``); and ``field/pass1/nomask``,
+  the variant beside the paper's (mode ``field``: the garment's own shape
+  moved by the training garments' displacement field, low-passed; it uses
+  neither correspondence nor mask);
 * ``method``: the variant chosen on the selection body (pear) by
   :func:`selection_score`, reported under this name on every body, so that
   the default is not picked on the numbers it is judged by (apple);
@@ -135,14 +138,14 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F] with MODE mean or "
-             "predicted, CORRESPONDENCE pass1 or averaged, MASK mask or nomask "
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F] with MODE mean, "
+             "predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask "
              f"(e.g. mean/pass1/mask, predicted/averaged/nomask/x=3); got '{text}'")
-    if len(parts) < 3 or parts[0] not in ("mean", "predicted") or \
+    if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
         raise BadParameterError(usage)
     mode, corr, mask = parts[0], parts[1], parts[2] == "mask"
-    if mode == "mean":
+    if mode in ("mean", "field"):
         if len(parts) != 3:
             raise BadParameterError(usage)
         return Variant(mode, corr, mask)
@@ -172,12 +175,16 @@ def _grid(comp_options):
     return tuple(out)
 
 
+#: the variant beside the paper's: the learned displacement field (mode
+#: "field" of :mod:`.kernels.transfer`; it uses neither the correspondence
+#: nor the mask, the name keeps the grid's shape)
+FIELD_VARIANT = Variant("field", "pass1", False)
 #: the measured grid (issue 5, section 2)
-DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95))
+DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,)
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
-                  Variant("mean", "averaged", True))
+                  Variant("mean", "averaged", True), FIELD_VARIANT)
 
 _MEAN_ONLY = Variant("mean", "pass1", True)
 
@@ -522,7 +529,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                 if fk not in fold:
                     base_model = fit_model(ts, exclude=s, variance=1.0, min_count=min_count)
                     fold[fk] = {"all": base_model}
-                if v.mode == "mean":
+                if v.mode in ("mean", "field"):
                     model = fold[fk]["all"]
                 else:
                     nz = fold[fk]["all"].n_components
@@ -539,6 +546,8 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
                                  body=queries[t])
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
+                if v.mode == "field":  # its own factorisation instead of the default one
+                    tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]
                 from .kernels.curvature import fold_curvature
 
                 r = fold_curvature(res.V, F)

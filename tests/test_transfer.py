@@ -75,6 +75,52 @@ def test_global_similarity_is_reproduced(sample):
     assert moved > 5 * bound  # the check is not vacuous
 
 
+def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
+    """Mode field: training pairs that differ by one translation t give the
+    displacement t everywhere, so the garment moves by exactly t (identity
+    transforms, anchors v + t: the solve returns V + t to round-off)."""
+    t = np.array([0.02, -0.01, 0.015])
+    Vs, F = sample.bodies["banana"]
+    pairs = [(n, A, A + t, FA) for n, A, _, FA in pairs_of(sample)]
+    model = learn_deformation_model(Vs, Vs + t, F, pairs)
+    assert model.field_points.shape == model.field_displacements.shape
+    assert model.field_points.shape[0] == sum(p[1].shape[0] for p in pairs)
+    Vg, Fg = new_garment()
+    r = transfer_garment(Vs, Vs + t, F, Vg, Fg, model=model, mode="field", clearance=None)
+    np.testing.assert_allclose(r.V, Vg + t, atol=1e-6)  # float32 samples
+    # a field that varies: the real sample pairs; the result is finite, moved,
+    # and no vertex is inside the target body after the collision step
+    Vt = sample.bodies["pear"][0]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    r = gt.to_body(Vt, model=model, mode="field")
+    assert np.isfinite(r.V).all() and r.stats["inside_1mm"] == 0
+    assert r.timings["factorisation"] == gt.field_solver.factor_seconds
+    with pytest.raises(BadParameterError, match="needs a deformation model"):
+        gt.to_body(Vt, mode="field")
+
+
+def test_displacement_field_weights_and_fallback(sample):
+    from gst_filters.kernels.transfer import displacement_field
+
+    Vs, F = sample.bodies["banana"]
+    pairs = pairs_of(sample)
+    model = learn_deformation_model(Vs, sample.bodies["pear"][0], F, pairs)
+    P, D = model.field_points.astype(np.float64), model.field_displacements.astype(np.float64)
+    x = P[:3] + 1e-4
+    phi = displacement_field(model, x, sigma=0.03, neighbours=16)
+    # the same weighted mean by brute force over all samples, 16 nearest
+    d = np.linalg.norm(P[None] - x[:, None], axis=2)
+    nn = np.argsort(d, axis=1)[:, :16]
+    w = np.exp(-0.5 * (np.take_along_axis(d, nn, 1) / 0.03) ** 2)
+    ref = np.einsum("ik,ikc->ic", w, D[nn]) / w.sum(1)[:, None]
+    np.testing.assert_allclose(phi, ref, atol=1e-12)
+    # far from every sample the fallback takes over
+    far = np.array([[10.0, 10.0, 10.0]])
+    np.testing.assert_allclose(displacement_field(model, far, fallback=[[1.0, 2.0, 3.0]]),
+                               [[1.0, 2.0, 3.0]])
+
+
 def test_translation_pinned_per_component(sample):
     """Each component's area-weighted centroid moves by the area-weighted
     mean body displacement under it, exactly (summed normal equations)."""

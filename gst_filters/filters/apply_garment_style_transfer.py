@@ -33,7 +33,9 @@ NAME = "apply_garment_style_transfer"
         "body to Clearance, keeping folds. Mode says what is applied: 'mean' (the model's "
         "mean deformation), 'predicted' (mean + components with coefficients predicted from "
         "the garment's looseness), 'body' (the body's own per-triangle transform; no model "
-        "needed), 'identity' (a solver check). Adds the layer '<garment>_transferred' with "
+        "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
+        "the garment's own shape, moved by the learned displacement field of the training "
+        "garments low-passed over 3 cm; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
         "The bodies must be those the model was learned on."
@@ -41,7 +43,7 @@ NAME = "apply_garment_style_transfer"
     params=[
         OpenFileParam("model_file", "ModelFile", "",
                       "Deformation model (.npz) from 'Learn Deformation Model'; required for "
-                      "modes mean and predicted.", extensions=(".npz",)),
+                      "modes mean, predicted and field.", extensions=(".npz",)),
         MeshParam("standard_body", "StandardBody", 0, "The standard body (layer 0)."),
         MeshParam("target_body", "TargetBody", 1, "The target body (layer 1)."),
         MeshParam("garment", "Garment", 2, "The garment on the standard body (layer 2)."),
@@ -67,7 +69,7 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
             f"target body ({Vt.shape[0]} vertices, {Ft.shape[0]} faces) must share one topology"
         )
     model = None
-    if mode in ("mean", "predicted"):
+    if mode in ("mean", "predicted", "field"):
         if not model_file:
             raise BadParameterError(
                 f"filter '{NAME}': mode '{mode}' needs parameter 'model_file' (ModelFile)"

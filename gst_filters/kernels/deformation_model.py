@@ -75,9 +75,9 @@ __all__ = [
 ]
 
 #: what a transfer applies to a new garment
-MODES = ("mean", "predicted", "body", "identity")
+MODES = ("mean", "predicted", "body", "identity", "field")
 MODEL_FORMAT = "gst-deformation-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2  # 2: the displacement-field samples (mode field)
 
 
 # --------------------------------------------------------------------------
@@ -203,6 +203,11 @@ class TrainingSet:
     degenerate: dict = field(default_factory=dict)
     max_distance: float = 0.08
     variant: str = "pass1"
+    #: per style: its standard-drape vertices (n_i, 3) and their displacement
+    #: to the target drape (n_i, 3), the samples of the displacement field
+    #: (mode ``field``, :func:`displacement_field`)
+    field_points: list = field(default_factory=list)
+    field_displacements: list = field(default_factory=list)
 
 
 def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
@@ -276,8 +281,11 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
         for i in range(k):
             one(i)
     degenerate = {names[i]: degen[i] for i in range(k)}
+    fp = [np.asarray(p[1], dtype=np.float64) for p in pairs]
+    fd = [np.asarray(p[2], dtype=np.float64) - a for p, a in zip(pairs, fp)]
     return TrainingSet(body=body, styles=names, D=D, valid=valid, features=np.array(feats),
-                       degenerate=degenerate, max_distance=float(max_distance), variant=variant)
+                       degenerate=degenerate, max_distance=float(max_distance), variant=variant,
+                       field_points=fp, field_displacements=fd)
 
 
 def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
@@ -318,7 +326,8 @@ def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
 # --------------------------------------------------------------------------
 _F32 = ("mean", "components", "singular_values", "explained_variance_ratio",
         "train_coefficients", "train_features", "feature_mean", "feature_scale",
-        "ridge_weights", "ridge_intercept", "body_transform", "region_edges")
+        "ridge_weights", "ridge_intercept", "body_transform", "region_edges",
+        "field_points", "field_displacements")
 
 
 @dataclass
@@ -350,6 +359,10 @@ class DeformationModel:
     body_transform : (t_m, 9)
     region_edges : (R + 1,)
         height bands of the looseness features.
+    field_points, field_displacements : (N, 3)
+        every training style's standard-drape vertices and their
+        displacement to its target drape: the samples of the displacement
+        field of mode ``field`` (:func:`displacement_field`).
     bodies : dict
         ``standard_vertices``, ``standard_faces_hash``, ``standard_vertices_hash``,
         ``standard_faces``, and the same for ``target``
@@ -374,6 +387,8 @@ class DeformationModel:
     fallback: np.ndarray
     body_transform: np.ndarray
     region_edges: np.ndarray
+    field_points: np.ndarray
+    field_displacements: np.ndarray
     bodies: dict
     params: dict
     source: str = "<memory>"
@@ -677,6 +692,11 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
     beta = W[:, :x] * s[None, :]
     feats = ts.features[idx]
     Wr, b, alpha, fmu, fsd = _ridge_loo(feats, beta)
+    if ts.field_points:
+        fpts = np.concatenate([ts.field_points[i] for i in idx])
+        fdis = np.concatenate([ts.field_displacements[i] for i in idx])
+    else:
+        fpts = fdis = np.zeros((0, 3))
     body = ts.body
     vs, fs = mesh_hashes(body.V_standard, body.F)
     vt, ft = mesh_hashes(body.V_target, body.F)
@@ -698,6 +718,8 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
         fallback=fallback,
         body_transform=f32(Bq),
         region_edges=f32(body.region_edges),
+        field_points=f32(fpts),
+        field_displacements=f32(fdis),
         bodies={
             "standard_vertices": int(body.V_standard.shape[0]), "standard_faces": int(t),
             "standard_vertices_hash": vs, "standard_faces_hash": fs,

@@ -12,7 +12,14 @@
                     the model);
    ``"body"``       the body's own transform (Eq. 4 on standard -> target body);
    ``"identity"``   ``I`` (a check of the solver: the garment only moves with
-                    the translation anchors).
+                    the translation anchors);
+   ``"field"``      a documented variant beside the paper's (not in it):
+                    ``I`` per triangle, and the anchors moved by the learned
+                    displacement field instead of the body displacement
+                    (:func:`displacement_field`), with the shorter anchor
+                    length ``FIELD_ANCHOR_LENGTH``: the garment moves as the
+                    training garments' cloth moved at the same place, low-
+                    passed below that length, and keeps its own folds.
 
 2. **Vertex reconstruction** (vertex-only formulation, Botsch et al. 2006's
    gradient form of Sumner & Popovic 2004's deformation transfer).  With
@@ -81,7 +88,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from ..errors import BadMeshError, BadParameterError
+from ..errors import BadMeshError, BadModelError, BadParameterError
 from .affine import REL_AREA, FrameInverse
 from .correspondence import face_centroids, garment_body_correspondence
 from .deformation_model import MODES, BodyPair, DeformationModel, garment_features, mesh_hashes
@@ -95,12 +102,19 @@ __all__ = [
     "GarmentTransfer",
     "TransferResult",
     "resolve_penetration",
+    "displacement_field",
     "transfer_garment",
     "result_fields",
 ]
 
 #: default anchor length (metres): drift above this scale follows the body
 ANCHOR_LENGTH = 0.3
+#: mode "field": anchor length of the reconstruction (m) and the Gaussian
+#: width and neighbour count of :func:`displacement_field`, chosen on the
+#: pear body of the sample dataset (docs/evaluation.md)
+FIELD_ANCHOR_LENGTH = 0.03
+FIELD_SIGMA = 0.03
+FIELD_NEIGHBOURS = 64
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 
@@ -588,6 +602,7 @@ class GarmentTransfer:
         self._body_frames = None
         self._body_hashes = None
         self._features = {}
+        self._field_solver = None
         if overlap:
             # the factorisation (SuperLU releases the GIL) runs beside the
             # correspondence's KD-tree queries; the results do not depend on it
@@ -646,24 +661,38 @@ class GarmentTransfer:
             self._features[key] = garment_features(body, corr, self.Vg, self.Fg)
         return self._features[key]
 
+    def _check_model(self, model, V_target_body):
+        if model is None:
+            raise BadParameterError("this mode needs a deformation model")
+        if self._body_hashes is None:
+            self._body_hashes = mesh_hashes(self.Vb, self.Fb)
+        model.check_bodies(self.Vb, self.Fb, V_target_body, self.Fb,
+                           standard_hashes=self._body_hashes)
+
+    @property
+    def field_solver(self) -> GarmentSolver:
+        """The reconstruction system of mode ``field`` (anchor length
+        ``FIELD_ANCHOR_LENGTH``), factorised on first use and kept."""
+        if self._field_solver is None:
+            self._field_solver = GarmentSolver(self.Vg, self.Fg, anchor_length=FIELD_ANCHOR_LENGTH,
+                                               backend=self.solver.backend)
+        return self._field_solver
+
     def body_field(self, V_target_body, *, model: DeformationModel | None = None,
                    mode: str = "mean", body_Q=None):
         """One 3x3 per body triangle for ``mode``; returns ``(D, beta)``."""
         if mode not in MODES:
             raise BadParameterError(f"mode '{mode}' is not one of " + ", ".join(MODES))
         t = self.Fb.shape[0]
-        if mode == "identity":
+        if mode in ("identity", "field"):
+            if mode == "field":
+                self._check_model(model, V_target_body)
             return np.broadcast_to(np.eye(3), (t, 3, 3)), None
         if mode == "body":
             if body_Q is None:
                 body_Q = self.body_frames.transforms(V_target_body).Q
             return body_Q, None
-        if model is None:
-            raise BadParameterError(f"mode '{mode}' needs a deformation model")
-        if self._body_hashes is None:
-            self._body_hashes = mesh_hashes(self.Vb, self.Fb)
-        model.check_bodies(self.Vb, self.Fb, V_target_body, self.Fb,
-                           standard_hashes=self._body_hashes)
+        self._check_model(model, V_target_body)
         if mode == "mean":
             return model.reconstruct(None), None
         beta = model.predict_coefficients(self.features(model))
@@ -681,7 +710,7 @@ class GarmentTransfer:
         model : DeformationModel, optional
             required for ``"mean"`` and ``"predicted"``; it must have been
             learned on these two bodies (else :class:`BadModelError`).
-        mode : {"mean", "predicted", "body", "identity"}
+        mode : {"mean", "predicted", "body", "identity", "field"}
         clearance : float or None
             penetration resolution with this clearance; None skips it.
         body : SurfaceQuery, optional
@@ -701,8 +730,17 @@ class GarmentTransfer:
         j = self.vertex_to_body
         Fj = self.Fb[j]
         anchors = self.Vg + ((V_t[Fj[:, 0]] + V_t[Fj[:, 1]] + V_t[Fj[:, 2]]) / 3.0 - self.cb[j])
-        Vs = self.solver.solve(T, anchors)
+        if mode == "field":
+            t_f = time.perf_counter()
+            solver = self.field_solver
+            t0 += time.perf_counter() - t_f  # its factorisation is not the solve
+            anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg)
+        else:
+            solver = self.solver
+        Vs = solver.solve(T, anchors)
         timings = dict(self.timings)
+        if mode == "field":  # the factorisation this result used
+            timings["factorisation"] = solver.factor_seconds
         timings["solve"] = time.perf_counter() - t0
         stats = {"degenerate_garment_faces": int(self.solver.degenerate.shape[0])}
         sd = None
@@ -744,13 +782,47 @@ def transfer_garment(V_standard_body, V_target_body, F_body, V_garment, F_garmen
     :class:`GarmentTransfer` used once).  See :meth:`GarmentTransfer.to_body`."""
     if mode not in MODES:
         raise BadParameterError(f"mode '{mode}' is not one of " + ", ".join(MODES))
-    if mode in ("mean", "predicted") and model is None:
+    if mode in ("mean", "predicted", "field") and model is None:
         raise BadParameterError(f"mode '{mode}' needs a deformation model")
     if model is not None:
         Vb = np.asarray(V_standard_body)
         model.check_bodies(Vb, F_body, V_target_body, F_body)
     gt = GarmentTransfer(V_standard_body, F_body, V_garment, F_garment, anchor_length=anchor_length)
     return gt.to_body(V_target_body, model=model, mode=mode, clearance=clearance)
+
+
+def displacement_field(model: DeformationModel, P, *, fallback=None,
+                       sigma: float = FIELD_SIGMA, neighbours: int = FIELD_NEIGHBOURS) -> np.ndarray:
+    """The learned displacement at points ``P`` on the standard body's side
+    (mode ``field``), (k, 3) float64.
+
+    ``phi(x) = sum_i w_i d_i / sum_i w_i`` over the ``neighbours`` nearest
+    samples (``model.field_points``: every training style's standard-drape
+    vertices; ``d_i`` their displacement to the target drape), with
+    Gaussian weights ``w_i = exp(-|x - a_i|^2 / (2 sigma^2))``: how the
+    training garments' cloth at that place moved from the standard to the
+    target body, averaged over styles.  ``fallback`` (k, 3) enters with
+    weight 1e-3 (where no sample is within ~3.7 sigma it takes over; the
+    transfer passes the body displacement there)."""
+    pts = np.asarray(model.field_points, dtype=np.float64)
+    if pts.shape[0] == 0:
+        raise BadModelError(f"model {model.source}: has no displacement-field samples")
+    P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
+    tree = getattr(model, "_field_tree", None)
+    if tree is None:
+        tree = cKDTree(pts)
+        model._field_tree = tree
+    k = int(min(neighbours, pts.shape[0]))
+    dist, idx = tree.query(P, k=k, workers=-1)
+    dist, idx = dist.reshape(P.shape[0], k), idx.reshape(P.shape[0], k)
+    w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
+    disp = np.asarray(model.field_displacements, dtype=np.float64)
+    num = np.einsum("ik,ikc->ic", w, disp[idx])
+    den = w.sum(axis=1)
+    if fallback is not None:
+        num += 1e-3 * np.asarray(fallback, dtype=np.float64)
+        den = den + 1e-3
+    return num / np.maximum(den, 1e-300)[:, None]
 
 
 def result_fields(V_garment, F_garment, result: TransferResult) -> dict:

@@ -20,7 +20,7 @@ from gst_filters.errors import BadFileError
               help="The new garment on the standard body.")
 @click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
               help="Transferred garment (.ply).")
-@click.option("--mode", type=click.Choice(["mean", "predicted", "body", "identity"]),
+@click.option("--mode", type=click.Choice(["mean", "predicted", "body", "identity", "field"]),
               default="mean", show_default=True, help="What is applied to the garment.")
 @click.option("--clearance", type=float, default=0.003, show_default=True,
               help="Gap kept between garment and target body (metres).")
