@@ -561,7 +561,9 @@ def _value_for(p: Param, prm: ScriptParam) -> Any:
     """Python value for our parameter ``p`` from script parameter ``prm`` (or _Fail)."""
     v = prm.value
     if isinstance(p, EnumParam):
-        if v.values != tuple(p.values):
+        # a script written before values were appended to the enum (its list
+        # a prefix of ours: every index means the same) is accepted
+        if tuple(p.values[: len(v.values)]) != v.values:
             raise _Fail(
                 "enum values " + ", ".join(repr(x) for x in v.values)
                 + " differ from the filter's " + ", ".join(repr(x) for x in p.values)

@@ -328,6 +328,13 @@ def test_enum_values_must_match(tmp_path):
     assert str(ei.value) == (
         "e.mlx:5: filter 'X': parameter 'E': enum values 'a', 'c' differ from the filter's 'a', 'b'"
     )
+    # a script from before a value was appended (its list a prefix of ours) binds
+    p3 = EnumParam("e", "E", "a", "d", values=("a", "b", "c"))
+    old = ScriptParam("E", "RichEnum", EnumValue(1, ("a", "b")), line=5)
+    assert mlx_to_params(_Desc(p3), ScriptFilter("X", [old], 4), "e.mlx") == {"e": "b"}
+    longer = ScriptParam("E", "RichEnum", EnumValue(0, ("a", "b", "c", "d")), line=5)
+    with pytest.raises(BadScriptError, match="differ from the filter's"):
+        mlx_to_params(_Desc(p3), ScriptFilter("X", [longer], 4), "e.mlx")
     ip = IntParam("i", "I", 0, "d", min=0, max=3)
     with pytest.raises(BadScriptError) as ei:
         mlx_to_params(_Desc(ip), ScriptFilter("X", [ScriptParam("I", "RichInt", 9, line=6)], 4), "e.mlx")

@@ -18,7 +18,7 @@ def sample_projects_group() -> None:
               help="NAME=STYLE:TARGET (repeatable; STYLE a dataset style or a garment type "
                    "tshirt/dress/gown). Default: tshirt_apple=tshirt:apple, "
                    "dress_pear=dress:pear, gown_apple=gown:apple.")
-@click.option("--mode", type=click.Choice(["mean", "predicted", "body"]), default=None,
+@click.option("--mode", type=click.Choice(["mean", "predicted", "body", "field"]), default=None,
               help="Transfer mode (default: the transfer filter's default).")
 @click.option("--variant", type=click.Choice(["pass1", "averaged"]), default=None,
               help="Correspondence variant (default: the learning filter's default).")
