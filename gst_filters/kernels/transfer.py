@@ -661,9 +661,9 @@ class GarmentTransfer:
             self._features[key] = garment_features(body, corr, self.Vg, self.Fg)
         return self._features[key]
 
-    def _check_model(self, model, V_target_body):
+    def _check_model(self, model, V_target_body, mode):
         if model is None:
-            raise BadParameterError("this mode needs a deformation model")
+            raise BadParameterError(f"mode '{mode}' needs a deformation model")
         if self._body_hashes is None:
             self._body_hashes = mesh_hashes(self.Vb, self.Fb)
         model.check_bodies(self.Vb, self.Fb, V_target_body, self.Fb,
@@ -686,13 +686,13 @@ class GarmentTransfer:
         t = self.Fb.shape[0]
         if mode in ("identity", "field"):
             if mode == "field":
-                self._check_model(model, V_target_body)
+                self._check_model(model, V_target_body, mode)
             return np.broadcast_to(np.eye(3), (t, 3, 3)), None
         if mode == "body":
             if body_Q is None:
                 body_Q = self.body_frames.transforms(V_target_body).Q
             return body_Q, None
-        self._check_model(model, V_target_body)
+        self._check_model(model, V_target_body, mode)
         if mode == "mean":
             return model.reconstruct(None), None
         beta = model.predict_coefficients(self.features(model))
