@@ -83,3 +83,30 @@ def test_shape_errors():
         f.solve(np.zeros((3, 2)))
     with pytest.raises(BadParameterError, match="must be square"):
         factorize(sp.eye(4, 5, format="csc"), "splu")
+
+
+def test_assembly_matches_degenerate_faces_and_cotangent_weights():
+    """The solver's one-pass kernel repeats affine.degenerate_faces's test and
+    the cotangent formula: both checked against them directly."""
+    from gst_filters.kernels.affine import degenerate_faces
+
+    V, F = garment_mesh(random_style(np.random.default_rng(3), "s"), "banana", n_around=24, n_rows=12)
+    V = V + np.random.default_rng(4).normal(0, 1e-3, V.shape)
+    F = F.copy()
+    F[3] = [F[3, 0], F[3, 0], F[3, 1]]      # a repeated vertex
+    F[7] = [F[7, 0], F[7, 1], F[7, 1]]
+    gs = GarmentSolver(V, F, backend="splu")
+    np.testing.assert_array_equal(gs.degenerate, np.flatnonzero(degenerate_faces(V, F)))
+    # K off-diagonal = -(cot a + cot b) / 2 over the two angles opposite each edge
+    good = np.setdiff1d(np.arange(len(F)), gs.degenerate)
+    W = {}
+    for t in good:
+        for k in range(3):
+            i, j, o = F[t, k], F[t, (k + 1) % 3], F[t, (k + 2) % 3]
+            u, v = V[i] - V[o], V[j] - V[o]
+            cot = u @ v / np.linalg.norm(np.cross(u, v))
+            key = (min(i, j), max(i, j))
+            W[key] = W.get(key, 0.0) - 0.5 * cot
+    K = gs.K.tocsr()
+    for (i, j), w in list(W.items())[:200]:
+        assert K[i, j] == pytest.approx(w, rel=1e-9, abs=1e-12)

@@ -27,6 +27,13 @@ on an 83k-vertex remeshed gown 29 s without RCM, 2.2 s with it, CHOLMOD
 OpenBLAS 0.55-0.6 s (0.07 s of it the AMD ordering; one BLAS thread), with
 Debian's reference BLAS 1.5 s; CHOLMOD simplicial 1.1 s; MKL PARDISO (pypardiso)
 0.45 s but 0.3 s a solve; QDLDL 1.7 s; SuperLU in float32 0.8-0.95 s.
+Iterative, 3 right-hand sides warm-started from the anchors (the solution
+is within 2.3 mm of them): PCG with a two-level smoothed-aggregation
+preconditioner 0.3 s setup + 1.8 s (to a relative residual of 1e-10, 32
+iterations); pyamg Ruge-Stuben 0.2 s + 1.25 s (0.22 s + 0.88 s to 1e-6, 8
+iterations); ILU-PCG did not converge in 300 iterations.  A geometric
+nested-dissection ordering for SuperLU gave more fill (8.3M vs 7.3M) and
+no speed-up.
 """
 
 from __future__ import annotations

@@ -66,17 +66,9 @@
    body and farther than the contact distance (``clearance + 1.1 mm``) are
    queried exactly: the others need no push.
 
-Sparse solver (:mod:`.sparse_solve`): CHOLMOD's supernodal Cholesky when
-the ``cholmod`` extra is installed, SciPy's SuperLU otherwise.  Measured on
-the 2-core benchmark machine (78k-vertex garment, 3 right-hand sides, to a
-relative residual of 1e-10): SuperLU (MMD_AT_PLUS_A) 1.1-1.4 s to
-factorise, 0.06 s to solve; CHOLMOD with OpenBLAS about half that; PCG
-warm-started from the anchors (the solution is within 2.3 mm of them) with
-a two-level smoothed-aggregation preconditioner 0.3 s setup + 1.8 s (32
-iterations, ~6 ms a matrix product here); pyamg Ruge-Stuben 0.2 s + 1.25 s
-(0.22 s + 0.88 s to 1e-6, 8 iterations); ILU-PCG did not converge in 300
-iterations; a geometric nested-dissection ordering gave more fill (8.3M vs
-7.3M) and no speed-up.
+Sparse solver: :mod:`.sparse_solve` (CHOLMOD's supernodal Cholesky when the
+``cholmod`` extra is installed, SciPy's SuperLU otherwise; the direct and
+iterative solvers measured against them are listed there).
 """
 
 from __future__ import annotations
@@ -604,8 +596,9 @@ class GarmentTransfer:
         self._features = {}
         self._field_solver = None
         if overlap:
-            # the factorisation (SuperLU releases the GIL) runs beside the
-            # correspondence's KD-tree queries; the results do not depend on it
+            # the factorisation runs beside the correspondence's KD-tree
+            # queries; the results do not depend on it (SuperLU releases the
+            # GIL; with CHOLMOD the benchmark measured no gain)
             from concurrent.futures import ThreadPoolExecutor
 
             with ThreadPoolExecutor(max_workers=1) as pool:
