@@ -14,7 +14,8 @@ Determinism
 -----------
 ``manifest.json`` and every mesh depend only on the inputs (styles, bodies,
 drape parameters, perturbation and seed), never on ``jobs`` or on the order
-in which jobs finish: the drape is serial and deterministic, each job
+in which jobs finish: the drape is deterministic (its parallel loops write
+disjoint rows, the sums are made serially), each job
 writes only its own file and the manifest is assembled in sorted order.
 Wall-clock times are the one thing that differs between runs; they go to
 ``times.json`` beside the manifest (read by ``gst evaluate``), not into it.
@@ -221,8 +222,14 @@ _SDFS: dict = {}
 _SDF_SPACING: float = 0.005
 
 
-def _init_worker(bodies: dict, spacing: float) -> None:
+def _init_worker(bodies: dict, spacing: float, threads: int | None = None) -> None:
     global _BODIES, _SDFS, _SDF_SPACING
+    if threads is not None:
+        # the drape's parallel loops share the cores with the other workers
+        # (threads never change a drape's bytes)
+        import numba
+
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
     _BODIES = bodies
     _SDFS = {}
     _SDF_SPACING = spacing
@@ -445,7 +452,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
 
             ctx = mp.get_context("spawn")
             with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                                     initargs=(body_arrays, prm.sdf_spacing)) as ex:
+                                     initargs=(body_arrays, prm.sdf_spacing,
+                                               max(1, (os.cpu_count() or 1) // jobs))) as ex:
                 futs = {}
                 try:
                     for i, (si, b, kind, pd, rel) in enumerate(todo):

@@ -69,7 +69,8 @@ def test_topology_is_the_patterns_welded_faces(result, pattern):
 def test_settles_by_the_stopping_rule_and_energy_falls(result):
     s = result.stats
     assert s["settled"] and s["settle_steps"] >= PRM.min_settle_steps
-    assert s["final_max_speed_m_s"] < PRM.settle_speed
+    assert s["final_window_speed_m_s"] < PRM.settle_speed
+    assert s["final_max_speed_m_s"] is not None
     E = result.energy
     assert len(E) == s["settle_steps"]
     # total energy (kinetic + gravity + stretch + bending) falls overall;
@@ -95,6 +96,14 @@ def test_perturbed_start_changes_the_drape_a_little(result, body, sdf, pattern):
     assert d.max() > 0 and np.median(d) < 0.02
     same = drape(pattern, *body, prm, sdf=sdf)
     assert same.V.tobytes() == other.V.tobytes()
+
+
+def test_stopping_rule_window_of_one_is_the_instantaneous_speed(body, sdf, pattern):
+    r = drape(pattern, *body, dataclasses.replace(PRM, settle_window=1), sdf=sdf, raise_on_failure=False)
+    s = r.stats
+    assert s["settled"]
+    assert s["final_max_speed_m_s"] < PRM.settle_speed
+    assert s["final_window_speed_m_s"] == pytest.approx(s["final_max_speed_m_s"], rel=1e-9)
 
 
 def test_step_cap_is_a_failure(body, sdf, pattern):
@@ -184,6 +193,63 @@ def test_self_contact_sees_a_fold_onto_the_neighbouring_triangle():
     X = X0.copy()
     assert self_contact(X, X0.copy(), F, np.arange(4), ring, 0.004, 0.11, ring1=False) == 0
     np.testing.assert_array_equal(X, X0)
+
+
+def _layered_cloth(layers=3, k=14, gap=0.002, seed=0):
+    # `layers` jittered grid sheets 2 mm apart (every vertex within the
+    # thickness of the sheets above and below it)
+    rng = np.random.default_rng(seed)
+    xs, ys = np.meshgrid(np.linspace(0, 0.1, k), np.linspace(0, 0.1, k))
+    V, F = [], []
+    for li in range(layers):
+        # each sheet shifted in-plane, so that vertices lie over the
+        # interiors of the other sheets' triangles
+        off = (0.37 * li) % 1.0 * 0.1 / (k - 1)
+        P = np.column_stack([xs.ravel() + off, ys.ravel() + 0.5 * off, np.full(k * k, li * gap)])
+        P += rng.normal(scale=3e-4, size=P.shape)
+        base = li * k * k
+        for i in range(k - 1):
+            for j in range(k - 1):
+                a = base + i * k + j
+                F += [[a, a + 1, a + k], [a + 1, a + k + 1, a + k]]
+        V.append(P)
+    return np.concatenate(V), np.array(F, dtype=np.int64)
+
+
+def test_self_contact_bytes_do_not_depend_on_threads_or_cells():
+    import numba
+
+    X0, F = _layered_cloth()
+    n = len(X0)
+    ring = ring_csr(n, F)
+    Xprev = X0.copy()
+    Xprev[:, 2] *= 1.0001  # sides taken from a nearby earlier state
+    results = []
+    saved = numba.get_num_threads()
+    try:
+        for threads in sorted({1, saved}):
+            numba.set_num_threads(threads)
+            for cell in (0.004, 0.011, 0.05, 1.0):
+                X = X0.copy()
+                pairs = self_contact(X, Xprev, F, np.arange(n), ring, 0.004, cell, ring1=True)
+                results.append((pairs, X))
+    finally:
+        numba.set_num_threads(saved)
+    assert results[0][0] > 0
+    for pairs, X in results[1:]:
+        assert pairs == results[0][0]
+        np.testing.assert_array_equal(X, results[0][1])
+
+
+def test_self_contact_handles_a_vertex_with_many_contacts():
+    # 30 sheets 0.1 mm apart: the middle vertices are within the thickness
+    # of dozens of triangles (more than the first pass has room for)
+    X0, F = _layered_cloth(layers=30, k=5, gap=1e-4)
+    n = len(X0)
+    X = X0.copy()
+    pairs = self_contact(X, X0.copy(), F, np.arange(n), ring_csr(n, F), 0.004, 0.02, ring1=True)
+    assert pairs > 16 * 25
+    assert np.isfinite(X).all() and not np.array_equal(X, X0)
 
 
 def test_edge_contact_pushes_an_edge_straddling_an_arm_out():

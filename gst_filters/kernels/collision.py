@@ -1,7 +1,8 @@
 """Contact for the cloth drape: body signed distance and cloth-cloth proximity.
 
-Two pieces, both plain arrays in and out (numba-compiled, serial, so the
-results do not depend on thread scheduling):
+Two pieces, both plain arrays in and out (numba-compiled; the loops that
+run in parallel write disjoint rows and every sum is made serially in a
+fixed order, so the results do not depend on the threads):
 
 * :class:`BodySDF` - the body's signed distance sampled once on a regular
   grid (open3d ``RaycastingScene``, exact distance to the triangles, sign by
@@ -11,8 +12,8 @@ results do not depend on thread scheduling):
   skin along the distance gradient, with Coulomb friction on the motion of
   the substep.
 * :func:`self_contact` - vertex-triangle proximity within a cloth
-  ``thickness``: triangles are hashed into a uniform grid (spatial hashing,
-  sorted keys), every vertex tests the triangles of its cell, topological
+  ``thickness``: triangles are hashed into a uniform grid (a dense grid over
+  the cloth's box, filled by counting sort), every vertex tests the triangles of its cell, topological
   neighbours (the 2-ring in the welded numbering) are skipped, and each
   violating pair is pushed apart to ``thickness`` on the side the vertex was
   on at the start of the substep.  Corrections are averaged per vertex
@@ -22,7 +23,7 @@ results do not depend on thread scheduling):
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..errors import BadMeshError
 
@@ -190,11 +191,12 @@ def _ridge_push(px, py, pz, grid, origin, h, far, clearance):
     return 0.0, 0.0, 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_friction):
+    # every vertex on its own (in parallel: no vertex reads another)
     n = X.shape[0]
     ncontact = 0
-    for i in range(n):
+    for i in prange(n):
         pen, nx, ny, nz = _ridge_push(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far, clearance)
         if pen == 0.0:
             continue
@@ -222,25 +224,44 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
     return ncontact
 
 
+@njit(cache=True, parallel=True)
+def _edge_pushes(X, E, grid, origin, h, far, clearance, push):
+    # each edge's push (in parallel: each writes only its own row)
+    for e in prange(E.shape[0]):
+        a = E[e, 0]
+        b = E[e, 1]
+        mx = 0.5 * (X[a, 0] + X[b, 0])
+        my = 0.5 * (X[a, 1] + X[b, 1])
+        mz = 0.5 * (X[a, 2] + X[b, 2])
+        step, nx, ny, nz = _ridge_push(mx, my, mz, grid, origin, h, far, clearance)
+        push[e, 0] = step
+        push[e, 1] = nx
+        push[e, 2] = ny
+        push[e, 3] = nz
+
+
 @njit(cache=True)
 def _project_edges(X, E, pairs, grid, origin, h, far, clearance, passes):
     n = X.shape[0]
     acc = np.zeros((n, 3))
     cnt = np.zeros(n)
+    push = np.empty((E.shape[0], 4))
     total = 0
     for _p in range(passes):
         acc[:] = 0.0
         cnt[:] = 0.0
         hit = 0
+        _edge_pushes(X, E, grid, origin, h, far, clearance, push)
+        # accumulated serially in edge order (bytes independent of threads)
         for e in range(E.shape[0]):
-            a = E[e, 0]
-            b = E[e, 1]
-            mx = 0.5 * (X[a, 0] + X[b, 0])
-            my = 0.5 * (X[a, 1] + X[b, 1])
-            mz = 0.5 * (X[a, 2] + X[b, 2])
-            step, nx, ny, nz = _ridge_push(mx, my, mz, grid, origin, h, far, clearance)
+            step = push[e, 0]
             if step == 0.0:
                 continue
+            nx = push[e, 1]
+            ny = push[e, 2]
+            nz = push[e, 3]
+            a = E[e, 0]
+            b = E[e, 1]
             hit += 1
             # translate the edge: both ends move with its midpoint
             for v in (a, b):
@@ -326,28 +347,39 @@ def _in_sorted(arr, lo, hi, v):
     return lo < end and arr[lo] == v
 
 
-@njit(cache=True)
-def _closest_on_triangle(p, a, b, c):
-    # Ericson, Real-Time Collision Detection 5.1.5; returns barycentrics
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1 = ab @ ap
-    d2 = ac @ ap
+@njit(cache=True, inline="always")
+def _closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    # Ericson, Real-Time Collision Detection 5.1.5; returns barycentrics.
+    # Scalars throughout: no temporary arrays in the innermost loop.
+    abx = bx - ax
+    aby = by - ay
+    abz = bz - az
+    acx = cx - ax
+    acy = cy - ay
+    acz = cz - az
+    apx = px - ax
+    apy = py - ay
+    apz = pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0 and d2 <= 0:
         return 1.0, 0.0, 0.0
-    bp = p - b
-    d3 = ab @ bp
-    d4 = ac @ bp
+    bpx = px - bx
+    bpy = py - by
+    bpz = pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
     if d3 >= 0 and d4 <= d3:
         return 0.0, 1.0, 0.0
     vc = d1 * d4 - d3 * d2
     if vc <= 0 and d1 >= 0 and d3 <= 0:
         v = d1 / (d1 - d3)
         return 1 - v, v, 0.0
-    cp = p - c
-    d5 = ab @ cp
-    d6 = ac @ cp
+    cpx = px - cx
+    cpy = py - cy
+    cpz = pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
     if d6 >= 0 and d5 <= d6:
         return 0.0, 0.0, 1.0
     vb = d5 * d2 - d1 * d6
@@ -364,18 +396,28 @@ def _closest_on_triangle(p, a, b, c):
     return 1 - v - w, v, w
 
 
+_MAX_CELLS = 4_000_000
+
+
 @njit(cache=True)
-def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
-    n = X.shape[0]
+def _hash_triangles(X, F, thickness, cell):
+    """Every triangle's box grown by ``thickness`` in the cells of a dense
+    grid it meets (counting sort, triangles in index order within a cell).
+
+    Returns ``lo``, the grid dimensions, the first entry of each cell
+    (``start``, one past the last cell too), the triangles, and the grown
+    boxes (``(m, 6)``: min xyz, max xyz)."""
     m = F.shape[0]
-    # --- hash triangles (AABB grown by thickness) into cells of size `cell`
     lo = np.empty(3)
+    dims = np.empty(3, dtype=np.int64)
     for k in range(3):
         lo[k] = X[:, k].min() - 2 * thickness - cell
-    B = 1 << 20
-    cnt = 0
+        dims[k] = int((X[:, k].max() + 2 * thickness + cell - lo[k]) / cell) + 1
+    box = np.empty((m, 6))
     tmin = np.empty((m, 3), dtype=np.int64)
     tmax = np.empty((m, 3), dtype=np.int64)
+    ncell = dims[0] * dims[1] * dims[2]
+    start = np.zeros(ncell + 1, dtype=np.int64)
     for t in range(m):
         for k in range(3):
             a = X[F[t, 0], k]
@@ -383,58 +425,49 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
             c = X[F[t, 2], k]
             mn = min(a, min(b, c)) - thickness
             mx = max(a, max(b, c)) + thickness
+            box[t, k] = mn
+            box[t, 3 + k] = mx
             tmin[t, k] = int((mn - lo[k]) / cell)
             tmax[t, k] = int((mx - lo[k]) / cell)
-        cnt += (tmax[t, 0] - tmin[t, 0] + 1) * (tmax[t, 1] - tmin[t, 1] + 1) * (tmax[t, 2] - tmin[t, 2] + 1)
-    keys = np.empty(cnt, dtype=np.int64)
-    tris = np.empty(cnt, dtype=np.int64)
-    q = 0
+        for ix in range(tmin[t, 0], tmax[t, 0] + 1):
+            for iy in range(tmin[t, 1], tmax[t, 1] + 1):
+                for iz in range(tmin[t, 2], tmax[t, 2] + 1):
+                    start[(ix * dims[1] + iy) * dims[2] + iz + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    tris = np.empty(start[ncell], dtype=np.int64)
     for t in range(m):
         for ix in range(tmin[t, 0], tmax[t, 0] + 1):
             for iy in range(tmin[t, 1], tmax[t, 1] + 1):
                 for iz in range(tmin[t, 2], tmax[t, 2] + 1):
-                    keys[q] = (ix * B + iy) * B + iz
-                    tris[q] = t
-                    q += 1
-    # stable sort by key: entries were made in triangle order, so equal keys
-    # stay in triangle order (a total order: the result is deterministic)
-    order = np.argsort(keys, kind="mergesort")
-    keys = keys[order]
-    tris = tris[order]
-    corr = np.zeros((n, 3))
-    ncorr = np.zeros(n, dtype=np.int64)
-    npairs = 0
-    p = np.empty(3)
-    for v in range(n):
+                    key = (ix * dims[1] + iy) * dims[2] + iz
+                    tris[fill[key]] = t
+                    fill[key] += 1
+    return lo, dims, start, tris, box
+
+
+@njit(cache=True, parallel=True)
+def _contact_pairs(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, lo, dims, start, tris, box, K):
+    """The violating vertex-triangle pairs of every vertex, in the order the
+    vertex meets them (at most ``K``; ``count[v] > K`` says there were
+    more).  Vertices in parallel: each writes only its own rows."""
+    n = X.shape[0]
+    count = np.zeros(n, dtype=np.int64)
+    tri = np.empty((n, K), dtype=np.int64)
+    rec = np.empty((n, K, 8))
+    for v in prange(n):
+        k = 0
         ix = int((X[v, 0] - lo[0]) / cell)
         iy = int((X[v, 1] - lo[1]) / cell)
         iz = int((X[v, 2] - lo[2]) / cell)
-        key = (ix * B + iy) * B + iz
-        # first entry with this key
-        a0 = 0
-        a1 = keys.shape[0]
-        while a0 < a1:
-            mid = (a0 + a1) // 2
-            if keys[mid] < key:
-                a0 = mid + 1
-            else:
-                a1 = mid
+        key = (ix * dims[1] + iy) * dims[2] + iz
         wv = weld[v]
-        e = a0
-        while e < keys.shape[0] and keys[e] == key:
+        for e in range(start[key], start[key + 1]):
             t = tris[e]
-            e += 1
             # cheap reject: vertex outside the triangle's box grown by thickness
-            out = False
-            for k in range(3):
-                a = X[F[t, 0], k]
-                b = X[F[t, 1], k]
-                c = X[F[t, 2], k]
-                xv = X[v, k]
-                if xv < min(a, min(b, c)) - thickness or xv > max(a, max(b, c)) + thickness:
-                    out = True
-                    break
-            if out:
+            if (X[v, 0] < box[t, 0] or X[v, 0] > box[t, 3] or X[v, 1] < box[t, 1] or X[v, 1] > box[t, 4]
+                    or X[v, 2] < box[t, 2] or X[v, 2] > box[t, 5]):
                 continue
             i0 = F[t, 0]
             i1 = F[t, 1]
@@ -448,29 +481,27 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
                     break
             if skip:
                 continue
-            A = X[i0]
-            Bv = X[i1]
-            C = X[i2]
-            p[:] = X[v]
-            b0, b1, b2 = _closest_on_triangle(p, A, Bv, C)
+            b0, b1, b2 = _closest_on_triangle(X[v, 0], X[v, 1], X[v, 2], X[i0, 0], X[i0, 1], X[i0, 2],
+                                              X[i1, 0], X[i1, 1], X[i1, 2], X[i2, 0], X[i2, 1], X[i2, 2])
             if b0 < 0.0 or b1 < 0.0 or b2 < 0.0 or b0 == 0.0 or b1 == 0.0 or b2 == 0.0:
                 # closest point on an edge or corner: leave it to the
                 # neighbouring triangle whose interior is closest
                 continue
-            cx = b0 * A[0] + b1 * Bv[0] + b2 * C[0]
-            cy = b0 * A[1] + b1 * Bv[1] + b2 * C[1]
-            cz = b0 * A[2] + b1 * Bv[2] + b2 * C[2]
-            dx = p[0] - cx
-            dy = p[1] - cy
-            dz = p[2] - cz
+            dx = X[v, 0] - (b0 * X[i0, 0] + b1 * X[i1, 0] + b2 * X[i2, 0])
+            dy = X[v, 1] - (b0 * X[i0, 1] + b1 * X[i1, 1] + b2 * X[i2, 1])
+            dz = X[v, 2] - (b0 * X[i0, 2] + b1 * X[i1, 2] + b2 * X[i2, 2])
             if dx * dx + dy * dy + dz * dz >= thickness * thickness:
                 continue
             # current unit normal
-            e1 = Bv - A
-            e2 = C - A
-            nx = e1[1] * e2[2] - e1[2] * e2[1]
-            ny = e1[2] * e2[0] - e1[0] * e2[2]
-            nz = e1[0] * e2[1] - e1[1] * e2[0]
+            e1x = X[i1, 0] - X[i0, 0]
+            e1y = X[i1, 1] - X[i0, 1]
+            e1z = X[i1, 2] - X[i0, 2]
+            e2x = X[i2, 0] - X[i0, 0]
+            e2y = X[i2, 1] - X[i0, 1]
+            e2z = X[i2, 2] - X[i0, 2]
+            nx = e1y * e2z - e1z * e2y
+            ny = e1z * e2x - e1x * e2z
+            nz = e1x * e2y - e1y * e2x
             nl = np.sqrt(nx * nx + ny * ny + nz * nz)
             if nl < 1e-20:
                 continue
@@ -478,24 +509,59 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
             ny /= nl
             nz /= nl
             # side at the start of the substep
-            P0 = Xprev[i0]
-            P1 = Xprev[i1]
-            P2 = Xprev[i2]
-            f1 = P1 - P0
-            f2 = P2 - P0
-            mx_ = f1[1] * f2[2] - f1[2] * f2[1]
-            my_ = f1[2] * f2[0] - f1[0] * f2[2]
-            mz_ = f1[0] * f2[1] - f1[1] * f2[0]
+            f1x = Xprev[i1, 0] - Xprev[i0, 0]
+            f1y = Xprev[i1, 1] - Xprev[i0, 1]
+            f1z = Xprev[i1, 2] - Xprev[i0, 2]
+            f2x = Xprev[i2, 0] - Xprev[i0, 0]
+            f2y = Xprev[i2, 1] - Xprev[i0, 1]
+            f2z = Xprev[i2, 2] - Xprev[i0, 2]
+            mx_ = f1y * f2z - f1z * f2y
+            my_ = f1z * f2x - f1x * f2z
+            mz_ = f1x * f2y - f1y * f2x
             sp = (
-                (Xprev[v, 0] - (b0 * P0[0] + b1 * P1[0] + b2 * P2[0])) * mx_
-                + (Xprev[v, 1] - (b0 * P0[1] + b1 * P1[1] + b2 * P2[1])) * my_
-                + (Xprev[v, 2] - (b0 * P0[2] + b1 * P1[2] + b2 * P2[2])) * mz_
+                (Xprev[v, 0] - (b0 * Xprev[i0, 0] + b1 * Xprev[i1, 0] + b2 * Xprev[i2, 0])) * mx_
+                + (Xprev[v, 1] - (b0 * Xprev[i0, 1] + b1 * Xprev[i1, 1] + b2 * Xprev[i2, 1])) * my_
+                + (Xprev[v, 2] - (b0 * Xprev[i0, 2] + b1 * Xprev[i1, 2] + b2 * Xprev[i2, 2])) * mz_
             )
             s = 1.0 if sp >= 0.0 else -1.0
             dist = s * (dx * nx + dy * ny + dz * nz)
             delta = thickness - dist
             if delta <= 0.0:
                 continue
+            if k < K:
+                tri[v, k] = t
+                rec[v, k, 0] = s
+                rec[v, k, 1] = nx
+                rec[v, k, 2] = ny
+                rec[v, k, 3] = nz
+                rec[v, k, 4] = delta
+                rec[v, k, 5] = b0
+                rec[v, k, 6] = b1
+                rec[v, k, 7] = b2
+            k += 1
+        count[v] = k
+    return count, tri, rec
+
+
+@njit(cache=True)
+def _apply_pairs(X, F, count, tri, rec):
+    """The Jacobi correction of the pairs, accumulated serially in vertex
+    order (so the bytes do not depend on the threads)."""
+    n = X.shape[0]
+    corr = np.zeros((n, 3))
+    ncorr = np.zeros(n, dtype=np.int64)
+    npairs = 0
+    for v in range(n):
+        for k in range(count[v]):
+            t = tri[v, k]
+            s = rec[v, k, 0]
+            nx = rec[v, k, 1]
+            ny = rec[v, k, 2]
+            nz = rec[v, k, 3]
+            delta = rec[v, k, 4]
+            b0 = rec[v, k, 5]
+            b1 = rec[v, k, 6]
+            b2 = rec[v, k, 7]
             npairs += 1
             # equal masses: the vertex takes half, the triangle half,
             # spread over its corners by barycentric weight
@@ -505,7 +571,7 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
             corr[v, 1] += s * ny * hv
             corr[v, 2] += s * nz * hv
             ncorr[v] += 1
-            for c, bc in ((i0, b0), (i1, b1), (i2, b2)):
+            for c, bc in ((F[t, 0], b0), (F[t, 1], b1), (F[t, 2], b2)):
                 f = 0.5 * delta * bc / bw
                 corr[c, 0] -= s * nx * f
                 corr[c, 1] -= s * ny * f
@@ -517,6 +583,17 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
             X[v, 1] += corr[v, 1] / ncorr[v]
             X[v, 2] += corr[v, 2] / ncorr[v]
     return npairs
+
+
+def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
+    lo, dims, start, tris, box = _hash_triangles(X, F, thickness, cell)
+    K = 16  # pairs a vertex may have before the pass is rerun with room for more
+    while True:
+        count, tri, rec = _contact_pairs(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, lo, dims, start,
+                                         tris, box, K)
+        if count.max(initial=0) <= K:
+            return _apply_pairs(X, F, count, tri, rec)
+        K = int(count.max())
 
 
 def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: bool = False) -> int:
@@ -540,11 +617,16 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: 
     thickness : float
         minimum vertex-triangle distance.
     cell : float
-        hash cell size (at least the longest edge).
+        hash cell size: any size gives the same result; about the size of a
+        triangle's box grown by the thickness is fastest.
 
     Returns
     -------
     int : number of violating pairs corrected.
     """
     rp, ri = ring
-    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), float(cell), bool(ring1)))
+    # the hash is a dense grid over the cloth's box: a cloth spread far (a
+    # panel falling away) gets larger cells rather than a huge grid
+    ext = X.max(axis=0) - X.min(axis=0) + 4.0 * thickness + 2.0 * cell
+    cell = max(float(cell), float(np.prod(ext) / _MAX_CELLS) ** (1.0 / 3.0))
+    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), cell, bool(ring1)))

@@ -4,7 +4,7 @@ Projective dynamics (Bouaziz et al. 2014) with implicit Euler: each substep
 solves ``(M/dt^2 + sum w A^T A) x = M/dt^2 y + sum w A^T p`` a few times,
 the projections ``p`` (strain, seams) recomputed between solves (local
 step), the system matrix constant and factorised once per phase
-(``scipy.sparse.linalg.splu``).  Contact is handled outside the matrix, as
+(SciPy's SuperLU after a reverse Cuthill-McKee permutation).  Contact is handled outside the matrix, as
 projections: the body by its signed distance (cloth kept ``clearance``
 from the skin, Coulomb friction; edge midpoints kept half of it), the cloth against itself by
 vertex-triangle proximity within ``thickness`` (spatial hashing,
@@ -22,16 +22,22 @@ Phases
    :func:`~gst_filters.kernels.pattern_mesh.weld_map`, never proximity),
    placed at the mean of its copies; hinges across the seams get bending.
 3. **Settle**: simulation continues until the stopping rule holds - the
-   largest vertex speed stays under ``settle_speed`` (1 mm/s) for
-   ``settle_steps`` (10) consecutive substeps - or ``max_settle_steps``
-   pass, which is a failure.
+   largest vertex speed, averaged over the last ``settle_window`` (20)
+   substeps (net displacement / 0.1 s), stays under ``settle_speed``
+   (1 mm/s) for ``settle_steps`` (10) consecutive substeps - or
+   ``max_settle_steps`` pass, which is a failure.  The average, because
+   cloth resting on cloth chatters: on the 20k-vertex T-shirt two dozen
+   sleeve vertices kept an instantaneous speed of 2-4 mm/s for thousands
+   of substeps (a three-substep cycle of the contact push, 10-20 um a
+   substep) while none of them moved more than 0.08 mm in 0.1 s.
 
 Then the quality gates (:mod:`.drape_gates`) are computed; a drape that
 fails a gate or hits a step cap has ``status = "failed"`` and, unless
 asked otherwise, raises :class:`~gst_filters.errors.DrapeFailedError`.
 
-Everything runs serially in a fixed order: the same inputs and seed give
-the same bytes.
+Every sum is made serially in a fixed order (the loops that run in
+parallel, over vertices, edges or triangles, only write their own rows):
+the same inputs and seed give the same bytes, whatever the thread count.
 """
 
 from __future__ import annotations
@@ -42,12 +48,12 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from ..errors import BadMeshError, BadParameterError, DrapeFailedError
 from . import drape_gates
 from .collision import BodySDF, project_body, project_edges, ring_csr, self_contact
 from .pattern_mesh import PlacedPattern, weld_map
+from .sparse_solve import factorize
 from .pd_terms import (
     bending_matrix,
     deformation_singular_values,
@@ -119,6 +125,9 @@ class DrapeParams:
         seams count as closed below this gap (m).
     settle_speed : float
         stopping rule: speed limit (m/s) ...
+    settle_window : int
+        ... on the speed averaged over this many substeps (1: the
+        instantaneous speed) ...
     settle_steps : int
         ... held for this many consecutive substeps.
     min_settle_steps : int
@@ -169,6 +178,7 @@ class DrapeParams:
     sew_speed: float = 0.3
     seam_tolerance: float = 1e-3
     settle_speed: float = 1e-3
+    settle_window: int = 20
     settle_steps: int = 10
     min_settle_steps: int = 40
     max_sew_steps: int = 2000
@@ -195,7 +205,7 @@ class DrapeParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise BadParameterError(f"drape parameter '{name}' must be >= 0, got {v!r}")
-        for name in ["iterations", "settle_steps", "max_sew_steps", "max_settle_steps", "self_collision_passes",
+        for name in ["iterations", "settle_steps", "settle_window", "max_sew_steps", "max_settle_steps", "self_collision_passes",
                      "strain_limit_passes", "strain_limit_rounds"]:
             v = getattr(self, name)
             if int(v) != v or v < 1:
@@ -320,7 +330,13 @@ class _System:
             S = S + Wm
             self.seams = (a, b, w)
             self.pairs = np.ascontiguousarray(seam_pairs, dtype=np.int64)
-        self.lu = splu(sp.csc_matrix(S), permc_spec="MMD_AT_PLUS_A")
+        # SuperLU after a reverse Cuthill-McKee permutation, symmetric mode
+        # (sparse_solve's "splu" backend; S is SPD): 10 ms a solve of the
+        # 20k-vertex T-shirt against 29 ms with MMD alone, which filled the
+        # factor to 3.6M entries in this mesher's vertex order.  Never the
+        # optional CHOLMOD here: a drape's bytes must not depend on which
+        # extras are installed.
+        self.lu = factorize(sp.csc_matrix(S), "splu")
 
 
 def _cap(Z, Xprev, limit, pairs=None):
@@ -480,9 +496,12 @@ def drape(
     rest_edges = np.concatenate([
         np.linalg.norm(p.rest_uv[F0[:, i]] - p.rest_uv[F0[:, (i + 1) % 3]], axis=1) for i in range(3)
     ])
-    # hash cells: large enough that building the hash stays cheap (a vertex
-    # only reads its own cell; the box test rejects most candidates)
-    cell = max(2.0 * float(rest_edges.max()), 8.0 * prm.thickness)
+    # hash cells about the size of a triangle's grown box: a vertex reads
+    # only its own cell, so larger cells mean more candidates to reject
+    # (32 mm cells: 92 ms a pass on the 20k T-shirt; 13 mm: 27 ms), smaller
+    # ones more cells per triangle.  The cell size never changes a result:
+    # a vertex meets the same triangles in the same order.
+    cell = float(rest_edges.max()) + prm.thickness
     mass0 = lumped_mass(n0, F0, area, prm.density)
     K0, _ = bending_matrix(n0, p.rest_uv, F0, np.arange(n0), prm.bend_stiffness)
     sys0 = _System(n0, F0, Dinv, area, mass0, prm, K0, seam_pairs=seams)
@@ -550,22 +569,33 @@ def drape(
     settle_steps = 0
     settled = False
     speed = np.inf
+    wspeed = np.inf
     X, Vel = Xw, Vw
+    W = int(prm.settle_window)
+    # ring buffer: slot k % W holds the positions after substep k (0: the weld)
+    ring_x = np.empty((W, nw, 3))
+    ring_x[0] = X
     if not failures:
         while True:
             X, Vel, es = _step(X, Vel, sys1, prm, sdf, ident, ring, cell)
             settle_steps += 1
             energy.append(_energy(X, Vel, sys1, es, prm))
             speed = float(np.sqrt(np.einsum("ij,ij->i", Vel, Vel).max())) / np.exp(-prm.damping * prm.dt)
-            calm = calm + 1 if speed < prm.settle_speed else 0
+            slot = settle_steps % W
+            if settle_steps >= W:
+                d = X - ring_x[slot]
+                wspeed = float(np.sqrt(np.einsum("ij,ij->i", d, d).max())) / (W * prm.dt)
+            ring_x[slot] = X
+            calm = calm + 1 if wspeed < prm.settle_speed else 0
             if progress is not None and settle_steps % 50 == 0:
-                progress("settle", settle_steps, {"max_speed_m_s": speed})
+                progress("settle", settle_steps, {"max_speed_m_s": speed, "window_speed_m_s": wspeed})
             if settle_steps >= prm.min_settle_steps and calm >= prm.settle_steps:
                 settled = True
                 break
             if settle_steps >= prm.max_settle_steps:
                 failures.append(
-                    f"did not settle within {prm.max_settle_steps} steps (max speed {speed * 1000:.2f} mm/s)"
+                    f"did not settle within {prm.max_settle_steps} steps (max speed over the last "
+                    f"{W} substeps {wspeed * 1000:.2f} mm/s)"
                 )
                 break
     times["settle"] = time.perf_counter() - t0
@@ -597,6 +627,7 @@ def drape(
         "settle_steps": int(settle_steps),
         "settled": bool(settled),
         "final_max_speed_m_s": float(speed) if np.isfinite(speed) else None,
+        "final_window_speed_m_s": float(wspeed) if np.isfinite(wspeed) else None,
         "gates": gates,
         "vertices_sha256": hashlib.sha256(Xc.tobytes()).hexdigest(),
         "params": prm.to_dict(),

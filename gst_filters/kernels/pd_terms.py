@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
+from numba import njit, prange
 
 __all__ = [
     "rest_frames",
@@ -215,19 +215,12 @@ def _deformation(X, F, Dinv, t):
             e10 * d01 + e20 * d11, e11 * d01 + e21 * d11, e12 * d01 + e22 * d11)
 
 
-@njit(cache=True)
-def strain_project(X, F, Dinv, wa, rhs):
-    """Local step of the strain constraint: adds ``w A R_t g_k`` of every
-    triangle to ``rhs`` (n x 3, in place), in triangle order.
-
-    Returns the strain energy ``sum w A ||F - R||^2 / 2``.
-    """
+@njit(cache=True, parallel=True)
+def _strain_targets(X, F, Dinv, wa, G, e):
+    # per triangle (in parallel; each writes only its own rows): the nine
+    # right-hand-side terms w A R_t g_k and the energy
     m = F.shape[0]
-    energy = 0.0
-    for t in range(m):
-        i0 = F[t, 0]
-        i1 = F[t, 1]
-        i2 = F[t, 2]
+    for t in prange(m):
         F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
         d00 = Dinv[t, 0, 0]
         d01 = Dinv[t, 0, 1]
@@ -235,23 +228,51 @@ def strain_project(X, F, Dinv, wa, rhs):
         d11 = Dinv[t, 1, 1]
         R00, R10, R20, R01, R11, R21 = _polar32(F00, F10, F20, F01, F11, F21)
         w = wa[t]
-        energy += 0.5 * w * (
+        e[t] = 0.5 * w * (
             (F00 - R00) ** 2 + (F10 - R10) ** 2 + (F20 - R20) ** 2
             + (F01 - R01) ** 2 + (F11 - R11) ** 2 + (F21 - R21) ** 2
         )
         # g1 = (d00, d01), g2 = (d10, d11), g0 = -(g1 + g2)
         g0x = -(d00 + d10)
         g0y = -(d01 + d11)
-        rhs[i0, 0] += w * (R00 * g0x + R01 * g0y)
-        rhs[i0, 1] += w * (R10 * g0x + R11 * g0y)
-        rhs[i0, 2] += w * (R20 * g0x + R21 * g0y)
-        rhs[i1, 0] += w * (R00 * d00 + R01 * d01)
-        rhs[i1, 1] += w * (R10 * d00 + R11 * d01)
-        rhs[i1, 2] += w * (R20 * d00 + R21 * d01)
-        rhs[i2, 0] += w * (R00 * d10 + R01 * d11)
-        rhs[i2, 1] += w * (R10 * d10 + R11 * d11)
-        rhs[i2, 2] += w * (R20 * d10 + R21 * d11)
+        G[t, 0, 0] = w * (R00 * g0x + R01 * g0y)
+        G[t, 0, 1] = w * (R10 * g0x + R11 * g0y)
+        G[t, 0, 2] = w * (R20 * g0x + R21 * g0y)
+        G[t, 1, 0] = w * (R00 * d00 + R01 * d01)
+        G[t, 1, 1] = w * (R10 * d00 + R11 * d01)
+        G[t, 1, 2] = w * (R20 * d00 + R21 * d01)
+        G[t, 2, 0] = w * (R00 * d10 + R01 * d11)
+        G[t, 2, 1] = w * (R10 * d10 + R11 * d11)
+        G[t, 2, 2] = w * (R20 * d10 + R21 * d11)
+
+
+@njit(cache=True)
+def _scatter_targets(F, G, e, rhs):
+    m = F.shape[0]
+    energy = 0.0
+    for t in range(m):
+        energy += e[t]
+        for k in range(3):
+            i = F[t, k]
+            rhs[i, 0] += G[t, k, 0]
+            rhs[i, 1] += G[t, k, 1]
+            rhs[i, 2] += G[t, k, 2]
     return energy
+
+
+def strain_project(X, F, Dinv, wa, rhs):
+    """Local step of the strain constraint: adds ``w A R_t g_k`` of every
+    triangle to ``rhs`` (n x 3, in place), in triangle order.
+
+    The projections are computed in parallel, then added serially in
+    triangle order, so the bytes do not depend on the threads.  Returns the
+    strain energy ``sum w A ||F - R||^2 / 2``.
+    """
+    m = F.shape[0]
+    G = np.empty((m, 3, 3))
+    e = np.empty(m)
+    _strain_targets(X, F, Dinv, wa, G, e)
+    return _scatter_targets(F, G, e, rhs)
 
 
 def rest_offsets(Dinv):
