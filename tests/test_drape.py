@@ -417,6 +417,8 @@ def test_cli_drape(files, tmp_path):
     assert r.exit_code == 2 and r.output.startswith(f"error: {bad}: cannot read placed pattern")
     r = CliRunner().invoke(main, args[:-1] + ["--thickness", "-1", "--force"])
     assert r.exit_code == 2 and "error: drape parameter 'thickness' must be > 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--settle-window", "0", "--force"])
+    assert r.exit_code == 2 and "error: drape parameter 'settle_window' must be an integer >= 1" in r.output
     # a failed drape writes its stats but no mesh
     out2 = tmp_path / "capped.ply"
     r = CliRunner().invoke(main, ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"),

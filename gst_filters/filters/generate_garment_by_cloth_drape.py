@@ -26,7 +26,8 @@ _D = DrapeParams()
         "friction, cloth-cloth contact). The panels start where the pattern "
         "places them, seam springs close the seams to under 1 mm, the seams "
         "are welded by the pattern's seam pairs and the cloth settles (largest "
-        "vertex speed under 1 mm/s for 10 substeps). Adds the garment as a new "
+        "vertex speed, averaged over SettleWindow substeps, under 1 mm/s for "
+        "10 substeps). Adds the garment as a new "
         "layer with the per-vertex stretch (largest singular value of the "
         "deformation from the flat pattern) as quality and custom attribute "
         "'stretch'. Quality gates (seam gap, penetration, pymeshlab "
@@ -62,6 +63,9 @@ _D = DrapeParams()
         FloatParam("density", "Density", _D.density, "Areal density of the cloth (kg/m^2).", min=0.01, max=5.0),
         IntParam("max_steps", "MaxSteps", _D.max_settle_steps,
                  "Step cap of the settle phase (reaching it is a failure).", min=1, max=100000),
+        IntParam("settle_window", "SettleWindow", _D.settle_window,
+                 "Stopping rule: the largest vertex speed, averaged over this many substeps, stays under "
+                 "1 mm/s for 10 substeps (1: the instantaneous speed; docs/drape.md).", min=1, max=1000),
         FloatParam("perturbation", "Perturbation", 0.0,
                    "Std. deviation (m) of a random start displacement (noise floor studies; 0: none).",
                    min=0.0, max=0.05),
@@ -71,7 +75,7 @@ _D = DrapeParams()
 )
 def generate_garment_by_cloth_drape(
     ms, *, body, pattern_file, edge_length, thickness, clearance, friction, contact_weight, strain_limit,
-    stretch_stiffness, bend_stiffness, density, max_steps, perturbation, seed, label,
+    stretch_stiffness, bend_stiffness, density, max_steps, settle_window, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
@@ -81,7 +85,7 @@ def generate_garment_by_cloth_drape(
     prm = DrapeParams(
         thickness=thickness, clearance=clearance, friction=friction, contact_weight=contact_weight,
         strain_limit=strain_limit, stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
-        max_settle_steps=max_steps, perturbation=perturbation, seed=seed,
+        max_settle_steps=max_steps, settle_window=settle_window, perturbation=perturbation, seed=seed,
     )
     res = drape(pattern, BV, BF, prm, self_intersections=count_self_intersecting_faces)
     lab = label or os.path.splitext(os.path.basename(pattern_file))[0]

@@ -30,13 +30,16 @@ _D = DrapeParams()
               help="Largest stretch a triangle keeps after each settle substep (0: off; docs/drape.md).")
 @click.option("--max-steps", type=int, default=_D.max_settle_steps, show_default=True,
               help="Settle step cap (reaching it is a failure).")
+@click.option("--settle-window", type=int, default=_D.settle_window, show_default=True,
+              help="Stopping rule: the largest vertex speed, averaged over this many substeps, stays under "
+                   "1 mm/s for 10 substeps (1: the instantaneous speed; docs/drape.md).")
 @click.option("--perturbation", type=float, default=0.0, show_default=True,
               help="Std. deviation (m) of a random start displacement.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, friction, contact_weight, strain_limit,
-              max_steps, perturbation, seed, force, quiet) -> None:
+              max_steps, settle_window, perturbation, seed, force, quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
     style name from `gst pattern list`) on a body.
 
@@ -50,7 +53,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, frict
         stats_path = os.path.splitext(out_path)[0] + ".json"
     prm = DrapeParams(thickness=thickness, friction=friction, contact_weight=contact_weight,
                       strain_limit=strain_limit, max_settle_steps=max_steps,
-                      perturbation=perturbation, seed=seed)
+                      settle_window=settle_window, perturbation=perturbation, seed=seed)
 
     def progress(phase, step, info):
         if not quiet:
