@@ -396,6 +396,18 @@ def _closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     return 1 - v - w, v, w
 
 
+@njit(cache=True, inline="always")
+def _cross_edges(X, i0, i1, i2):
+    # (x1 - x0) x (x2 - x0): the triangle's unnormalised normal
+    e1x = X[i1, 0] - X[i0, 0]
+    e1y = X[i1, 1] - X[i0, 1]
+    e1z = X[i1, 2] - X[i0, 2]
+    e2x = X[i2, 0] - X[i0, 0]
+    e2y = X[i2, 1] - X[i0, 1]
+    e2z = X[i2, 2] - X[i0, 2]
+    return e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+
+
 _MAX_CELLS = 4_000_000
 
 
@@ -493,15 +505,7 @@ def _contact_pairs(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, lo, dims, 
             if dx * dx + dy * dy + dz * dz >= thickness * thickness:
                 continue
             # current unit normal
-            e1x = X[i1, 0] - X[i0, 0]
-            e1y = X[i1, 1] - X[i0, 1]
-            e1z = X[i1, 2] - X[i0, 2]
-            e2x = X[i2, 0] - X[i0, 0]
-            e2y = X[i2, 1] - X[i0, 1]
-            e2z = X[i2, 2] - X[i0, 2]
-            nx = e1y * e2z - e1z * e2y
-            ny = e1z * e2x - e1x * e2z
-            nz = e1x * e2y - e1y * e2x
+            nx, ny, nz = _cross_edges(X, i0, i1, i2)
             nl = np.sqrt(nx * nx + ny * ny + nz * nz)
             if nl < 1e-20:
                 continue
@@ -509,15 +513,7 @@ def _contact_pairs(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, lo, dims, 
             ny /= nl
             nz /= nl
             # side at the start of the substep
-            f1x = Xprev[i1, 0] - Xprev[i0, 0]
-            f1y = Xprev[i1, 1] - Xprev[i0, 1]
-            f1z = Xprev[i1, 2] - Xprev[i0, 2]
-            f2x = Xprev[i2, 0] - Xprev[i0, 0]
-            f2y = Xprev[i2, 1] - Xprev[i0, 1]
-            f2z = Xprev[i2, 2] - Xprev[i0, 2]
-            mx_ = f1y * f2z - f1z * f2y
-            my_ = f1z * f2x - f1x * f2z
-            mz_ = f1x * f2y - f1y * f2x
+            mx_, my_, mz_ = _cross_edges(Xprev, i0, i1, i2)
             sp = (
                 (Xprev[v, 0] - (b0 * Xprev[i0, 0] + b1 * Xprev[i1, 0] + b2 * Xprev[i2, 0])) * mx_
                 + (Xprev[v, 1] - (b0 * Xprev[i0, 1] + b1 * Xprev[i1, 1] + b2 * Xprev[i2, 1])) * my_
