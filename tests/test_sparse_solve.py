@@ -110,3 +110,37 @@ def test_assembly_matches_degenerate_faces_and_cotangent_weights():
     K = gs.K.tocsr()
     for (i, j), w in list(W.items())[:200]:
         assert K[i, j] == pytest.approx(w, rel=1e-9, abs=1e-12)
+
+
+def test_two_way_dissection_splits_the_graph():
+    K = _grid_laplacian(40)
+    perm, (na, nb) = sparse_solve.two_way_dissection(K)
+    n = K.shape[0]
+    assert sorted(perm.tolist()) == list(range(n))
+    assert na > n // 3 and nb > n // 3 and n - na - nb < 80  # two halves, a separator of about one row
+    Kp = sp.csr_matrix(K[perm][:, perm])
+    assert Kp[:na, na:na + nb].nnz == 0  # no edge between the halves
+    assert sparse_solve.two_way_dissection(K)[0].tobytes() == perm.tobytes()  # deterministic
+    # too small to cut: one half, no separator
+    small = _grid_laplacian(5)
+    p2, (a2, b2) = sparse_solve.two_way_dissection(small)
+    assert (a2, b2) == (25, 0) and sorted(p2.tolist()) == list(range(25))
+
+
+def test_splu_block_solve_same_bytes_on_one_or_two_threads():
+    import numba
+
+    K = _grid_laplacian(40)
+    f = factorize(K, "splu")
+    assert type(f._f).__name__ == "_BlockTriangular"  # the parallel triangular solves
+    B = np.random.default_rng(2).standard_normal((K.shape[0], 5))  # 3 + 2 columns
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        X1 = f.solve(B)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        X2 = f.solve(B)
+    finally:
+        numba.set_num_threads(before)
+    assert X1.tobytes() == X2.tobytes()
+    assert np.abs(K @ X1 - B).max() < 1e-9

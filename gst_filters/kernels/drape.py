@@ -4,7 +4,7 @@ Projective dynamics (Bouaziz et al. 2014) with implicit Euler: each substep
 solves ``(M/dt^2 + sum w A^T A) x = M/dt^2 y + sum w A^T p`` a few times,
 the projections ``p`` (strain, seams) recomputed between solves (local
 step), the system matrix constant and factorised once per phase
-(SciPy's SuperLU after a reverse Cuthill-McKee permutation).  Contact is handled outside the matrix, as
+(SciPy's SuperLU after METIS's nested-dissection ordering).  Contact is handled outside the matrix, as
 projections: the body by its signed distance (cloth kept ``clearance``
 from the skin, Coulomb friction; edge midpoints kept half of it), the cloth against itself by
 vertex-triangle proximity within ``thickness`` (spatial hashing,
@@ -330,10 +330,11 @@ class _System:
             S = S + Wm
             self.seams = (a, b, w)
             self.pairs = np.ascontiguousarray(seam_pairs, dtype=np.int64)
-        # SuperLU after a reverse Cuthill-McKee permutation, symmetric mode
-        # (sparse_solve's "splu" backend; S is SPD): 10 ms a solve of the
-        # 20k-vertex T-shirt against 29 ms with MMD alone, which filled the
-        # factor to 3.6M entries in this mesher's vertex order.  Never the
+        # SuperLU after METIS's nested dissection, symmetric mode
+        # (sparse_solve's "splu" backend; S is SPD): 8.4 ms a solve of the
+        # 20k-vertex T-shirt, against 12.3 ms with RCM + MMD and 29 ms with
+        # MMD alone, which filled the factor to 3.6M entries in this
+        # mesher's vertex order.  Never the
         # optional CHOLMOD here: a drape's bytes must not depend on which
         # extras are installed.
         self.lu = factorize(sp.csc_matrix(S), "splu")
@@ -418,7 +419,8 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # shoulders): alternate the limit and the push so that the substep
         # ends both out of the body and within the limit
         for _ in range(prm.strain_limit_rounds):
-            strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes)
+            if strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes) == 0:
+                break  # nothing was over the limit after the last push: done
             project_body(Z, Xprev, sdf, prm.clearance)
         # and the limit last: what it moves is a fraction of a millimetre,
         # well within the clearance (ending on the push left the heavy
@@ -432,7 +434,7 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
 def _energy(X, Vel, sysm: _System, e_strain, prm: DrapeParams):
     kin = 0.5 * float(np.sum(sysm.mass * np.einsum("ij,ij->i", Vel, Vel)))
     pot = float(np.sum(sysm.mass * X[:, 2])) * prm.gravity
-    bend = 0.5 * float(sum(X[:, k] @ (sysm.K @ X[:, k]) for k in range(3)))
+    bend = 0.5 * float(np.einsum("ij,ij->", X, sysm.K @ X))
     return kin + pot + bend + e_strain
 
 
