@@ -11,8 +11,11 @@ Two backends, one interface (:func:`factorize` -> :class:`SPDFactor`):
   is GPL-2.0+, so a program that ships with this extra installed carries
   that licence; the package itself needs only SciPy.
 * ``splu``: SciPy's SuperLU in symmetric mode (no pivoting off the
-  diagonal) after METIS's nested-dissection ordering (pymetis; SuperLU's own
-  ordering then ``NATURAL``).  Always available.
+  diagonal) after a METIS ordering (pymetis; SuperLU's own ordering then
+  ``NATURAL``): the graph cut in two halves and a separator
+  (:func:`two_way_dissection`), each nested-dissected, so that the two
+  triangular solves run the halves in parallel (:class:`_BlockTriangular`,
+  numba; the same bytes on 1 or 2 threads).  Always available.
 
 ``auto`` (the default) takes CHOLMOD when it imports, else SuperLU.  The
 environment variable ``GST_SPARSE_BACKEND`` (``auto``, ``cholmod``,
