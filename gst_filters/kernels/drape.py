@@ -4,7 +4,8 @@ Projective dynamics (Bouaziz et al. 2014) with implicit Euler: each substep
 solves ``(M/dt^2 + sum w A^T A) x = M/dt^2 y + sum w A^T p`` a few times,
 the projections ``p`` (strain, seams) recomputed between solves (local
 step), the system matrix constant and factorised once per phase
-(SciPy's SuperLU after METIS's nested-dissection ordering).  Contact is handled outside the matrix, as
+(SciPy's SuperLU after a METIS nested-dissection ordering, its triangular
+solves two halves in parallel).  Contact is handled outside the matrix, as
 projections: the body by its signed distance (cloth kept ``clearance``
 from the skin, Coulomb friction; edge midpoints kept half of it), the cloth against itself by
 vertex-triangle proximity within ``thickness`` (spatial hashing,
@@ -330,11 +331,12 @@ class _System:
             S = S + Wm
             self.seams = (a, b, w)
             self.pairs = np.ascontiguousarray(seam_pairs, dtype=np.int64)
-        # SuperLU after METIS's nested dissection, symmetric mode
-        # (sparse_solve's "splu" backend; S is SPD): 8.4 ms a solve of the
-        # 20k-vertex T-shirt, against 12.3 ms with RCM + MMD and 29 ms with
-        # MMD alone, which filled the factor to 3.6M entries in this
-        # mesher's vertex order.  Never the
+        # SuperLU after METIS's two-way nested dissection, symmetric mode,
+        # the triangular solves of the two halves in parallel (sparse_solve's
+        # "splu" backend; S is SPD): 5.8-7 ms a solve of the 20k-vertex
+        # T-shirt, against 12.3 ms with RCM + MMD and 29 ms with MMD alone,
+        # which filled the factor to 3.6M entries in this mesher's vertex
+        # order.  Never the
         # optional CHOLMOD here: a drape's bytes must not depend on which
         # extras are installed.
         self.lu = factorize(sp.csc_matrix(S), "splu")
