@@ -144,3 +144,19 @@ def test_splu_block_solve_same_bytes_on_one_or_two_threads():
         numba.set_num_threads(before)
     assert X1.tobytes() == X2.tobytes()
     assert np.abs(K @ X1 - B).max() < 1e-9
+
+
+def test_splu_falls_back_to_superlus_solve_when_it_reorders(monkeypatch):
+    # if SuperLU permuted rows or columns after all, the block solve would be
+    # wrong: the factor keeps SuperLU's own solve then
+    real = sparse_solve.splu
+
+    def reordering(A, permc_spec=None, **kw):
+        return real(A, permc_spec="COLAMD", **kw)
+
+    monkeypatch.setattr(sparse_solve, "splu", reordering)
+    K = _grid_laplacian(20)
+    f = factorize(K, "splu")
+    assert type(f._f).__name__ != "_BlockTriangular"
+    B = np.random.default_rng(3).standard_normal((K.shape[0], 3))
+    assert np.abs(K @ f.solve(B) - B).max() < 1e-9
