@@ -131,7 +131,8 @@ def test_splu_block_solve_same_bytes_on_one_or_two_threads():
     import numba
 
     K = _grid_laplacian(40)
-    f = factorize(K, "splu")
+    assert type(factorize(K, "splu")._f).__name__ != "_BlockTriangular"  # one or two solves: SuperLU's
+    f = factorize(K, "splu", repeated=True)
     assert type(f._f).__name__ == "_BlockTriangular"  # the parallel triangular solves
     B = np.random.default_rng(2).standard_normal((K.shape[0], 5))  # 3 + 2 columns
     before = numba.get_num_threads()
@@ -156,7 +157,7 @@ def test_splu_falls_back_to_superlus_solve_when_it_reorders(monkeypatch):
 
     monkeypatch.setattr(sparse_solve, "splu", reordering)
     K = _grid_laplacian(20)
-    f = factorize(K, "splu")
+    f = factorize(K, "splu", repeated=True)
     assert type(f._f).__name__ != "_BlockTriangular"
     B = np.random.default_rng(3).standard_normal((K.shape[0], 3))
     assert np.abs(K @ f.solve(B) - B).max() < 1e-9

@@ -339,7 +339,7 @@ class _System:
         # order.  Never the
         # optional CHOLMOD here: a drape's bytes must not depend on which
         # extras are installed.
-        self.lu = factorize(sp.csc_matrix(S), "splu")
+        self.lu = factorize(sp.csc_matrix(S), "splu", repeated=True)
 
 
 def _cap(Z, Xprev, limit, pairs=None):

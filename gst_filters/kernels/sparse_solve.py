@@ -15,7 +15,9 @@ Two backends, one interface (:func:`factorize` -> :class:`SPDFactor`):
   ``NATURAL``): the graph cut in two halves and a separator
   (:func:`two_way_dissection`), each nested-dissected, so that the two
   triangular solves run the halves in parallel (:class:`_BlockTriangular`,
-  numba; the same bytes on 1 or 2 threads).  Always available.
+  numba; the same bytes on 1 or 2 threads) when many solves follow
+  (``repeated``, the drape); else one nested dissection and SuperLU's own
+  solve.  Always available.
 
 ``auto`` (the default) takes CHOLMOD when it imports, else SuperLU.  The
 environment variable ``GST_SPARSE_BACKEND`` (``auto``, ``cholmod``,
@@ -132,7 +134,7 @@ class SPDFactor:
         time of the ordering and factorisation.
     """
 
-    def __init__(self, K: sp.spmatrix, backend: str | None = None):
+    def __init__(self, K: sp.spmatrix, backend: str | None = None, repeated: bool = False):
         self.backend = resolve_backend(backend)
         K = sp.csc_matrix(K)
         if K.shape[0] != K.shape[1]:
@@ -142,24 +144,31 @@ class SPDFactor:
         if self.backend == "cholmod":
             self._f = _cholmod_module().cholesky(K, mode="supernodal", ordering_method="amd")
         else:
-            # METIS: the graph cut in two halves and a separator, each half
-            # ordered by nested dissection, the separator last; SuperLU's own
-            # column ordering off.  L and U then have no entries between
-            # the halves, so the two triangular solves run the halves in
-            # parallel (_BlockTriangular).  The 20k-vertex drape's system:
-            # 2.9M entries in L + U, 0.2 s to order and factorise, 6.5 ms a
-            # 3-column solve on 2 cores (SuperLU's own solve: 9.8 ms).
-            # SuperLU's MMD_AT_PLUS_A after a reverse Cuthill-McKee
-            # permutation (the ordering before): 3.8M, 12.3 ms, 0.26 s (and
-            # MMD alone, without RCM, filled a pymeshlab-remeshed 83k gown so
-            # much that it took 29 s)
-            self._perm, halves = two_way_dissection(K)
+            # METIS's nested dissection, SuperLU's own column ordering off.
+            # With ``repeated`` (the drape: thousands of solves with one
+            # factor) the graph is first cut in two halves and a separator,
+            # each nested-dissected, the separator last: L and U then have
+            # no entries between the halves, and the two triangular solves
+            # run the halves in parallel (_BlockTriangular).  The 20k-vertex
+            # drape's system: 2.9M entries in L + U, 0.2 s to order and
+            # factorise, 6.5 ms a 3-column solve on 2 cores (SuperLU's own
+            # solve: 9.8 ms).  Splitting L and U out of SuperLU costs a
+            # copy of the factor, which a transfer's one or two solves do
+            # not earn back (83k gown: 1.26 s and 1.4 GB peak against 0.81 s
+            # and 0.86 GB).  SuperLU's MMD_AT_PLUS_A after a reverse
+            # Cuthill-McKee permutation (the ordering before): 3.8M, 12.3 ms,
+            # 0.26 s (and MMD alone, without RCM, filled a pymeshlab-remeshed
+            # 83k gown so much that it took 29 s)
+            if repeated:
+                self._perm, halves = two_way_dissection(K)
+            else:
+                self._perm, halves = nested_dissection(K), None
             Kp = K[self._perm][:, self._perm].tocsc()
             lu = splu(Kp, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
             ident = np.arange(self.n)
-            if np.array_equal(lu.perm_r, ident) and np.array_equal(lu.perm_c, ident):
+            if halves is not None and np.array_equal(lu.perm_r, ident) and np.array_equal(lu.perm_c, ident):
                 self._f = _BlockTriangular(lu, halves)
-            else:  # SuperLU reordered after all: its own solve
+            else:  # SuperLU's own solve (a transfer, or SuperLU reordered after all)
                 self._f = lu
         self.seconds = time.perf_counter() - t0
 
@@ -333,7 +342,9 @@ def two_way_dissection(K) -> tuple[np.ndarray, tuple[int, int]]:
     return perm.astype(np.int64), (len(blocks[0]), len(blocks[1]))
 
 
-def factorize(K, backend: str | None = None) -> SPDFactor:
+def factorize(K, backend: str | None = None, repeated: bool = False) -> SPDFactor:
     """Factorise a sparse SPD matrix with ``backend`` (``auto`` / ``cholmod``
-    / ``splu``; None: :func:`default_backend`)."""
-    return SPDFactor(K, backend)
+    / ``splu``; None: :func:`default_backend`).  ``repeated``: many solves
+    will follow (``splu``: the parallel block solves, whose set-up copies
+    the factor)."""
+    return SPDFactor(K, backend, repeated)
