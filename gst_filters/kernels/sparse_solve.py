@@ -185,18 +185,21 @@ class SPDFactor:
 
 
 @njit(cache=True, inline="always")
+def _column_update(Ap, Ai, Ax, X, j, off, x0, x1, x2):
+    # X[off + i] -= A[i, j] (x0, x1, x2) over column j's entries (CSC)
+    for p in range(Ap[j], Ap[j + 1]):
+        i = off + Ai[p]
+        v = Ax[p]
+        X[i, 0] -= v * x0
+        X[i, 1] -= v * x1
+        X[i, 2] -= v * x2
+
+
+@njit(cache=True, inline="always")
 def _forward(Lp, Li, Lx, X, lo, hi, off):
     # unit lower triangular, CSC, strictly lower entries; three columns
     for j in range(lo, hi):
-        x0 = X[off + j, 0]
-        x1 = X[off + j, 1]
-        x2 = X[off + j, 2]
-        for p in range(Lp[j], Lp[j + 1]):
-            i = off + Li[p]
-            v = Lx[p]
-            X[i, 0] -= v * x0
-            X[i, 1] -= v * x1
-            X[i, 2] -= v * x2
+        _column_update(Lp, Li, Lx, X, j, off, X[off + j, 0], X[off + j, 1], X[off + j, 2])
 
 
 @njit(cache=True, inline="always")
@@ -210,12 +213,7 @@ def _backward(Up, Ui, Ux, dinv, X, lo, hi, off):
         X[off + j, 0] = x0
         X[off + j, 1] = x1
         X[off + j, 2] = x2
-        for p in range(Up[j], Up[j + 1]):
-            i = off + Ui[p]
-            v = Ux[p]
-            X[i, 0] -= v * x0
-            X[i, 1] -= v * x1
-            X[i, 2] -= v * x2
+        _column_update(Up, Ui, Ux, X, j, off, x0, x1, x2)
 
 
 @njit(cache=True, inline="always")
