@@ -27,7 +27,7 @@ from numba import njit, prange
 
 from ..errors import BadMeshError
 
-__all__ = ["BodySDF", "project_body", "project_edges", "self_contact", "ring_csr"]
+__all__ = ["BodySDF", "ContactCandidates", "project_body", "project_edges", "self_contact", "ring_csr"]
 
 
 class BodySDF:
@@ -411,36 +411,43 @@ def _cross_edges(X, i0, i1, i2):
 _MAX_CELLS = 4_000_000
 
 
+@njit(cache=True, parallel=True)
+def _grown_boxes(X, F, grow):
+    """Every triangle's bounding box grown by ``grow``: (m, 6), min xyz then
+    max xyz (in parallel; each triangle writes its own row)."""
+    m = F.shape[0]
+    box = np.empty((m, 6))
+    for t in prange(m):
+        for k in range(3):
+            a = X[F[t, 0], k]
+            b = X[F[t, 1], k]
+            c = X[F[t, 2], k]
+            box[t, k] = min(a, min(b, c)) - grow
+            box[t, 3 + k] = max(a, max(b, c)) + grow
+    return box
+
+
 @njit(cache=True)
-def _hash_triangles(X, F, thickness, cell):
-    """Every triangle's box grown by ``thickness`` in the cells of a dense
-    grid it meets (counting sort, triangles in index order within a cell).
+def _hash_boxes(X, box, cell):
+    """The boxes in the cells of a dense grid (over the vertices' box) that
+    they meet, by counting sort: triangles in index order within a cell.
 
     Returns ``lo``, the grid dimensions, the first entry of each cell
-    (``start``, one past the last cell too), the triangles, and the grown
-    boxes (``(m, 6)``: min xyz, max xyz)."""
-    m = F.shape[0]
+    (``start``, one past the last cell too) and the triangles."""
+    m = box.shape[0]
     lo = np.empty(3)
     dims = np.empty(3, dtype=np.int64)
     for k in range(3):
-        lo[k] = X[:, k].min() - 2 * thickness - cell
-        dims[k] = int((X[:, k].max() + 2 * thickness + cell - lo[k]) / cell) + 1
-    box = np.empty((m, 6))
+        lo[k] = min(X[:, k].min(), box[:, k].min()) - cell
+        dims[k] = int((max(X[:, k].max(), box[:, 3 + k].max()) + cell - lo[k]) / cell) + 1
     tmin = np.empty((m, 3), dtype=np.int64)
     tmax = np.empty((m, 3), dtype=np.int64)
     ncell = dims[0] * dims[1] * dims[2]
     start = np.zeros(ncell + 1, dtype=np.int64)
     for t in range(m):
         for k in range(3):
-            a = X[F[t, 0], k]
-            b = X[F[t, 1], k]
-            c = X[F[t, 2], k]
-            mn = min(a, min(b, c)) - thickness
-            mx = max(a, max(b, c)) + thickness
-            box[t, k] = mn
-            box[t, 3 + k] = mx
-            tmin[t, k] = int((mn - lo[k]) / cell)
-            tmax[t, k] = int((mx - lo[k]) / cell)
+            tmin[t, k] = int((box[t, k] - lo[k]) / cell)
+            tmax[t, k] = int((box[t, 3 + k] - lo[k]) / cell)
         for ix in range(tmin[t, 0], tmax[t, 0] + 1):
             for iy in range(tmin[t, 1], tmax[t, 1] + 1):
                 for iz in range(tmin[t, 2], tmax[t, 2] + 1):
@@ -456,85 +463,181 @@ def _hash_triangles(X, F, thickness, cell):
                     key = (ix * dims[1] + iy) * dims[2] + iz
                     tris[fill[key]] = t
                     fill[key] += 1
-    return lo, dims, start, tris, box
+    return lo, dims, start, tris
+
+
+@njit(cache=True, inline="always")
+def _in_box(X, v, box, t):
+    return not (X[v, 0] < box[t, 0] or X[v, 0] > box[t, 3] or X[v, 1] < box[t, 1] or X[v, 1] > box[t, 4]
+                or X[v, 2] < box[t, 2] or X[v, 2] > box[t, 5])
+
+
+@njit(cache=True, inline="always")
+def _neighbour(F, weld, rp, ri, ring1, v, t):
+    # v within one ring of a corner of t (in the welded numbering)
+    wv = weld[v]
+    for k in range(3):
+        wc = weld[F[t, k]]
+        if (wc == wv) if ring1 else _in_sorted(ri, rp[wc], rp[wc + 1], wv):
+            return True
+    return False
 
 
 @njit(cache=True, parallel=True)
-def _contact_pairs(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, lo, dims, start, tris, box, K):
-    """The violating vertex-triangle pairs of every vertex, in the order the
-    vertex meets them (at most ``K``; ``count[v] > K`` says there were
-    more).  Vertices in parallel: each writes only its own rows."""
+def _candidates(X, F, weld, rp, ri, ring1, box, cell, lo, dims, start, tris, K):
+    """Per vertex, the triangles whose box contains it and that are not its
+    topological neighbours, in index order, at most ``K`` of them (``count``
+    says how many there were).  Vertices in parallel, each writes its own
+    row."""
+    n = X.shape[0]
+    count = np.zeros(n, dtype=np.int64)
+    out = np.empty((n, K), dtype=np.int64)
+    for v in prange(n):
+        ix = int((X[v, 0] - lo[0]) / cell)
+        iy = int((X[v, 1] - lo[1]) / cell)
+        iz = int((X[v, 2] - lo[2]) / cell)
+        key = (ix * dims[1] + iy) * dims[2] + iz
+        k = 0
+        for e in range(start[key], start[key + 1]):
+            t = tris[e]
+            if _in_box(X, v, box, t) and not _neighbour(F, weld, rp, ri, ring1, v, t):
+                if k < K:
+                    out[v, k] = t
+                k += 1
+        count[v] = k
+    return count, out
+
+
+@njit(cache=True)
+def _compact(count, out):
+    # the rows of out, count[v] entries each, as CSR
+    n = count.shape[0]
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for v in range(n):
+        ptr[v + 1] = ptr[v] + count[v]
+    cand = np.empty(ptr[n], dtype=np.int64)
+    for v in range(n):
+        for k in range(count[v]):
+            cand[ptr[v] + k] = out[v, k]
+    return ptr, cand
+
+
+def _candidate_lists(X, F, weld, rp, ri, ring1, box, cell):
+    lo, dims, start, tris = _hash_boxes(X, box, cell)
+    K = 48
+    while True:
+        count, out = _candidates(X, F, weld, rp, ri, ring1, box, cell, lo, dims, start, tris, K)
+        if count.max(initial=0) <= K:
+            return _compact(count, out)
+        K = int(count.max())
+
+
+@njit(cache=True, inline="always")
+def _pair(X, Xprev, F, thickness, v, t, k, tri, rec):
+    """Vertex v against triangle t: 1 if v is within ``thickness`` of t's
+    interior on its side, the pair recorded in row v, slot k of ``tri`` and
+    ``rec`` (when there is room); else 0."""
+    i0 = F[t, 0]
+    i1 = F[t, 1]
+    i2 = F[t, 2]
+    b0, b1, b2 = _closest_on_triangle(X[v, 0], X[v, 1], X[v, 2], X[i0, 0], X[i0, 1], X[i0, 2],
+                                      X[i1, 0], X[i1, 1], X[i1, 2], X[i2, 0], X[i2, 1], X[i2, 2])
+    if b0 < 0.0 or b1 < 0.0 or b2 < 0.0 or b0 == 0.0 or b1 == 0.0 or b2 == 0.0:
+        # closest point on an edge or corner: leave it to the
+        # neighbouring triangle whose interior is closest
+        return 0
+    dx = X[v, 0] - (b0 * X[i0, 0] + b1 * X[i1, 0] + b2 * X[i2, 0])
+    dy = X[v, 1] - (b0 * X[i0, 1] + b1 * X[i1, 1] + b2 * X[i2, 1])
+    dz = X[v, 2] - (b0 * X[i0, 2] + b1 * X[i1, 2] + b2 * X[i2, 2])
+    if dx * dx + dy * dy + dz * dz >= thickness * thickness:
+        return 0
+    # current unit normal
+    nx, ny, nz = _cross_edges(X, i0, i1, i2)
+    nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+    if nl < 1e-20:
+        return 0
+    nx /= nl
+    ny /= nl
+    nz /= nl
+    # side at the start of the substep
+    mx_, my_, mz_ = _cross_edges(Xprev, i0, i1, i2)
+    sp = (
+        (Xprev[v, 0] - (b0 * Xprev[i0, 0] + b1 * Xprev[i1, 0] + b2 * Xprev[i2, 0])) * mx_
+        + (Xprev[v, 1] - (b0 * Xprev[i0, 1] + b1 * Xprev[i1, 1] + b2 * Xprev[i2, 1])) * my_
+        + (Xprev[v, 2] - (b0 * Xprev[i0, 2] + b1 * Xprev[i1, 2] + b2 * Xprev[i2, 2])) * mz_
+    )
+    s = 1.0 if sp >= 0.0 else -1.0
+    dist = s * (dx * nx + dy * ny + dz * nz)
+    delta = thickness - dist
+    if delta <= 0.0:
+        return 0
+    if k < tri.shape[1]:
+        tri[v, k] = t
+        rec[v, k, 0] = s
+        rec[v, k, 1] = nx
+        rec[v, k, 2] = ny
+        rec[v, k, 3] = nz
+        rec[v, k, 4] = delta
+        rec[v, k, 5] = b0
+        rec[v, k, 6] = b1
+        rec[v, k, 7] = b2
+    return 1
+
+
+@njit(cache=True, parallel=True)
+def _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, thickness, box, cell, lo, dims, start, tris, K):
+    """The violating vertex-triangle pairs of every vertex (at most ``K``;
+    ``count[v] > K`` says there were more), in triangle order: the triangles
+    of the vertex's hash cell whose box (grown by ``thickness``) holds it,
+    less its topological neighbours.  Vertices in parallel: each writes
+    only its own rows."""
+    n = X.shape[0]
+    count = np.zeros(n, dtype=np.int64)
+    tri = np.empty((n, K), dtype=np.int64)
+    rec = np.empty((n, K, 8))
+    for v in prange(n):
+        ix = int((X[v, 0] - lo[0]) / cell)
+        iy = int((X[v, 1] - lo[1]) / cell)
+        iz = int((X[v, 2] - lo[2]) / cell)
+        key = (ix * dims[1] + iy) * dims[2] + iz
+        k = 0
+        for e in range(start[key], start[key + 1]):
+            t = tris[e]
+            if _in_box(X, v, box, t) and not _neighbour(F, weld, rp, ri, ring1, v, t):
+                k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec)
+        count[v] = k
+    return count, tri, rec
+
+
+@njit(cache=True, parallel=True)
+def _contact_pairs_list(X, Xprev, F, thickness, box, ptr, cand, xptr, xcand, own, K):
+    """The same pairs from candidate lists: those of v are its list ``cand``
+    merged with its patch ``xcand`` (both sorted), or the patch alone where
+    ``own[v]``; a candidate counts when the vertex is inside the triangle's
+    box grown by ``thickness`` now (``box``)."""
     n = X.shape[0]
     count = np.zeros(n, dtype=np.int64)
     tri = np.empty((n, K), dtype=np.int64)
     rec = np.empty((n, K, 8))
     for v in prange(n):
         k = 0
-        ix = int((X[v, 0] - lo[0]) / cell)
-        iy = int((X[v, 1] - lo[1]) / cell)
-        iz = int((X[v, 2] - lo[2]) / cell)
-        key = (ix * dims[1] + iy) * dims[2] + iz
-        wv = weld[v]
-        for e in range(start[key], start[key + 1]):
-            t = tris[e]
-            # cheap reject: vertex outside the triangle's box grown by thickness
-            if (X[v, 0] < box[t, 0] or X[v, 0] > box[t, 3] or X[v, 1] < box[t, 1] or X[v, 1] > box[t, 4]
-                    or X[v, 2] < box[t, 2] or X[v, 2] > box[t, 5]):
-                continue
-            i0 = F[t, 0]
-            i1 = F[t, 1]
-            i2 = F[t, 2]
-            # skip topological neighbours: v within one ring of a corner
-            skip = False
-            for c in (i0, i1, i2):
-                wc = weld[c]
-                if (wc == wv) if ring1 else _in_sorted(ri, rp[wc], rp[wc + 1], wv):
-                    skip = True
-                    break
-            if skip:
-                continue
-            b0, b1, b2 = _closest_on_triangle(X[v, 0], X[v, 1], X[v, 2], X[i0, 0], X[i0, 1], X[i0, 2],
-                                              X[i1, 0], X[i1, 1], X[i1, 2], X[i2, 0], X[i2, 1], X[i2, 2])
-            if b0 < 0.0 or b1 < 0.0 or b2 < 0.0 or b0 == 0.0 or b1 == 0.0 or b2 == 0.0:
-                # closest point on an edge or corner: leave it to the
-                # neighbouring triangle whose interior is closest
-                continue
-            dx = X[v, 0] - (b0 * X[i0, 0] + b1 * X[i1, 0] + b2 * X[i2, 0])
-            dy = X[v, 1] - (b0 * X[i0, 1] + b1 * X[i1, 1] + b2 * X[i2, 1])
-            dz = X[v, 2] - (b0 * X[i0, 2] + b1 * X[i1, 2] + b2 * X[i2, 2])
-            if dx * dx + dy * dy + dz * dz >= thickness * thickness:
-                continue
-            # current unit normal
-            nx, ny, nz = _cross_edges(X, i0, i1, i2)
-            nl = np.sqrt(nx * nx + ny * ny + nz * nz)
-            if nl < 1e-20:
-                continue
-            nx /= nl
-            ny /= nl
-            nz /= nl
-            # side at the start of the substep
-            mx_, my_, mz_ = _cross_edges(Xprev, i0, i1, i2)
-            sp = (
-                (Xprev[v, 0] - (b0 * Xprev[i0, 0] + b1 * Xprev[i1, 0] + b2 * Xprev[i2, 0])) * mx_
-                + (Xprev[v, 1] - (b0 * Xprev[i0, 1] + b1 * Xprev[i1, 1] + b2 * Xprev[i2, 1])) * my_
-                + (Xprev[v, 2] - (b0 * Xprev[i0, 2] + b1 * Xprev[i1, 2] + b2 * Xprev[i2, 2])) * mz_
-            )
-            s = 1.0 if sp >= 0.0 else -1.0
-            dist = s * (dx * nx + dy * ny + dz * nz)
-            delta = thickness - dist
-            if delta <= 0.0:
-                continue
-            if k < K:
-                tri[v, k] = t
-                rec[v, k, 0] = s
-                rec[v, k, 1] = nx
-                rec[v, k, 2] = ny
-                rec[v, k, 3] = nz
-                rec[v, k, 4] = delta
-                rec[v, k, 5] = b0
-                rec[v, k, 6] = b1
-                rec[v, k, 7] = b2
-            k += 1
+        i = ptr[v + 1] if own[v] else ptr[v]
+        iend = ptr[v + 1]
+        j = xptr[v]
+        jend = xptr[v + 1]
+        while i < iend or j < jend:
+            if j >= jend or (i < iend and cand[i] < xcand[j]):
+                t = cand[i]
+                i += 1
+            elif i >= iend or xcand[j] < cand[i]:
+                t = xcand[j]
+                j += 1
+            else:  # in both
+                t = cand[i]
+                i += 1
+                j += 1
+            if _in_box(X, v, box, t):
+                k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec)
         count[v] = k
     return count, tri, rec
 
@@ -581,18 +684,163 @@ def _apply_pairs(X, F, count, tri, rec):
     return npairs
 
 
-def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1):
-    lo, dims, start, tris, box = _hash_triangles(X, F, thickness, cell)
+class ContactCandidates:
+    """Cloth-cloth candidate pairs kept from one pass to the next (a Verlet
+    list): built with the triangles' boxes grown by ``thickness + 2 skin``,
+    they hold every pair a pass can find for as long as no vertex has moved
+    ``skin`` (in any coordinate) since the build, so a pass then tests only
+    these instead of hashing every triangle again.  A pass finds the same
+    pairs in the same order as with a fresh hash: the same bytes.
+
+    A few vertices that moved farther (a vertex caught between two layers
+    jitters by a millimetre a pass while the rest of the cloth has settled)
+    do not force a rebuild: up to ``max_patched`` of them get their
+    candidates by brute force, and so do the triangles at them.
+
+    Pass one to :func:`self_contact` for a mesh whose topology and welding
+    stay the same (one per drape phase).
+    """
+
+    def __init__(self, skin: float = 0.001, max_patched: int = 8, backoff: int = 4):
+        if not (np.isfinite(skin) and skin > 0):
+            raise ValueError(f"skin must be > 0, got {skin!r}")
+        self.skin = float(skin)
+        self.max_patched = int(max_patched)
+        self.backoff = int(backoff)
+        self.Xref = None
+        self.thickness = None
+        self.ptr = None
+        self.cand = None
+        self._unused = False
+        self._cold = 0
+        self.builds = 0
+        self.uses = 0
+        self.patched = 0
+        self.cold = 0
+
+    def matches(self, X, thickness: float) -> bool:
+        return self.Xref is not None and self.Xref.shape == X.shape and self.thickness == thickness
+
+    def used(self, patched: bool):
+        self._unused = False
+        if patched:
+            self.patched += 1
+        else:
+            self.uses += 1
+
+    def build_now(self) -> bool:
+        """Whether a stale list is to be rebuilt now.  A list that went
+        stale before its first use (the cloth moving fast: the sew) is not
+        worth its build: the next ``backoff`` passes hash afresh instead."""
+        if self._unused:
+            self._unused = False
+            self.Xref = None
+            self._cold = self.backoff
+        if self._cold > 0:
+            self._cold -= 1
+            self.cold += 1
+            return False
+        return True
+
+    def store(self, X, thickness, ptr, cand):
+        self.Xref = X.copy()
+        self.thickness = thickness
+        self.ptr, self.cand = ptr, cand
+        self._unused = True
+        self.builds += 1
+
+
+@njit(cache=True)
+def _patch(X, F, weld, rp, ri, ring1, box, fast):
+    """Candidates that a stale list may lack, found by brute force: every
+    triangle for the ``fast`` vertices (their lists are replaced: ``own``),
+    and every other vertex for the triangles with a fast corner (merged into
+    those vertices' lists).  Returns ``xptr``, ``xcand`` (sorted per vertex)
+    and ``own``."""
+    n = X.shape[0]
+    m = F.shape[0]
+    hot = np.zeros(m, dtype=np.bool_)
+    for t in range(m):
+        hot[t] = fast[F[t, 0]] or fast[F[t, 1]] or fast[F[t, 2]]
+    cnt = np.zeros(n + 1, dtype=np.int64)
+    for v in range(n):
+        if fast[v]:
+            for t in range(m):
+                if _in_box(X, v, box, t) and not _neighbour(F, weld, rp, ri, ring1, v, t):
+                    cnt[v + 1] += 1
+    for t in range(m):
+        if hot[t]:
+            for u in range(n):
+                if not fast[u] and _in_box(X, u, box, t) and not _neighbour(F, weld, rp, ri, ring1, u, t):
+                    cnt[u + 1] += 1
+    xptr = np.cumsum(cnt)
+    xcand = np.empty(xptr[n], dtype=np.int64)
+    fill = xptr[:-1].copy()
+    for v in range(n):
+        if fast[v]:
+            for t in range(m):
+                if _in_box(X, v, box, t) and not _neighbour(F, weld, rp, ri, ring1, v, t):
+                    xcand[fill[v]] = t
+                    fill[v] += 1
+    for t in range(m):  # in triangle order: each vertex's patch comes out sorted
+        if hot[t]:
+            for u in range(n):
+                if not fast[u] and _in_box(X, u, box, t) and not _neighbour(F, weld, rp, ri, ring1, u, t):
+                    xcand[fill[u]] = t
+                    fill[u] += 1
+    return xptr, xcand, fast.copy()
+
+
+@njit(cache=True)
+def _moved(X, Xref, limit):
+    # which vertices moved ``limit`` or more in some coordinate, and how many
+    n = X.shape[0]
+    fast = np.zeros(n, dtype=np.bool_)
+    k = 0
+    for i in range(n):
+        for c in range(3):
+            if abs(X[i, c] - Xref[i, c]) >= limit:
+                fast[i] = True
+        if fast[i]:
+            k += 1
+    return fast, k
+
+
+def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, cache=None):
+    box = _grown_boxes(X, F, thickness)
+    n = X.shape[0]
+    lists = None
+    if cache is not None:
+        if cache.matches(X, thickness):
+            # 0.9: room for the rounding of the grown boxes
+            fast, k = _moved(X, cache.Xref, 0.9 * cache.skin)
+            if k <= cache.max_patched:
+                xptr, xcand, own = np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), fast
+                if k:
+                    xptr, xcand, own = _patch(X, F, weld, rp, ri, ring1, box, fast)
+                cache.used(patched=k > 0)
+                lists = (cache.ptr, cache.cand, xptr, xcand, own)
+        if lists is None and cache.build_now():
+            grow = thickness + 2.0 * cache.skin
+            ptr, cand = _candidate_lists(X, F, weld, rp, ri, ring1, _grown_boxes(X, F, grow),
+                                         cell + grow - thickness)
+            cache.store(X, thickness, ptr, cand)
+            lists = (ptr, cand, np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                     np.zeros(n, dtype=np.bool_))
+    grid = None if lists is not None else _hash_boxes(X, box, cell)
     K = 16  # pairs a vertex may have before the pass is rerun with room for more
     while True:
-        count, tri, rec = _contact_pairs(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, lo, dims, start,
-                                         tris, box, K)
+        if lists is not None:
+            count, tri, rec = _contact_pairs_list(X, Xprev, F, thickness, box, *lists, K)
+        else:
+            count, tri, rec = _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, thickness, box, cell, *grid, K)
         if count.max(initial=0) <= K:
             return _apply_pairs(X, F, count, tri, rec)
         K = int(count.max())
 
 
-def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: bool = False) -> int:
+def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: bool = False,
+                 candidates: ContactCandidates | None = None) -> int:
     """One Jacobi pass of cloth-cloth proximity correction, in place.
 
     Parameters
@@ -615,6 +863,9 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: 
     cell : float
         hash cell size: any size gives the same result; about the size of a
         triangle's box grown by the thickness is fastest.
+    candidates : ContactCandidates, optional
+        candidate pairs kept between passes (rebuilt here when stale): the
+        same result, without hashing every triangle in every pass.
 
     Returns
     -------
@@ -625,4 +876,4 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: 
     # panel falling away) gets larger cells rather than a huge grid
     ext = X.max(axis=0) - X.min(axis=0) + 4.0 * thickness + 2.0 * cell
     cell = max(float(cell), float(np.prod(ext) / _MAX_CELLS) ** (1.0 / 3.0))
-    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), cell, bool(ring1)))
+    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), cell, bool(ring1), candidates))

@@ -52,7 +52,7 @@ import scipy.sparse as sp
 
 from ..errors import BadMeshError, BadParameterError, DrapeFailedError
 from . import drape_gates
-from .collision import BodySDF, project_body, project_edges, ring_csr, self_contact
+from .collision import BodySDF, ContactCandidates, project_body, project_edges, ring_csr, self_contact
 from .pattern_mesh import PlacedPattern, weld_map
 from .sparse_solve import factorize
 from .pd_terms import (
@@ -62,6 +62,7 @@ from .pd_terms import (
     rest_frames,
     rest_offsets,
     strain_limit,
+    vertex_triangles,
     strain_matrix,
     strain_project,
 )
@@ -306,6 +307,8 @@ class _System:
         self.F = np.ascontiguousarray(F, dtype=np.int64)
         self.Dinv = np.ascontiguousarray(Dinv)
         self.R = rest_offsets(self.Dinv)
+        self.adjacency = vertex_triangles(n, self.F)
+        self.contact = ContactCandidates(1e-3)
         self.wa = np.ascontiguousarray(prm.stretch_stiffness * area)
         self.mass = mass
         self.mdt2 = mass / prm.dt**2
@@ -404,10 +407,11 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     # seams stayed 1.5-4 mm open)
     limiting = prm.strain_limit > 0 and seam_target is None
     if limiting:
-        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes)
+        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency)
     if prm.self_collision if self_collision is None else self_collision:
         for _ in range(prm.self_collision_passes):
-            if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell, prm.self_contact_ring1) == 0:
+            if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell, prm.self_contact_ring1,
+                            candidates=sysm.contact) == 0:
                 break
     mu = prm.friction if seam_target is None else prm.sew_friction
     if prm.edge_contact and seam_target is not None:
@@ -421,13 +425,13 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # shoulders): alternate the limit and the push so that the substep
         # ends both out of the body and within the limit
         for _ in range(prm.strain_limit_rounds):
-            if strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes) == 0:
+            if strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency) == 0:
                 break  # nothing was over the limit after the last push: done
             project_body(Z, Xprev, sdf, prm.clearance)
         # and the limit last: what it moves is a fraction of a millimetre,
         # well within the clearance (ending on the push left the heavy
         # gowns' shoulders at 1.100-1.108)
-        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes)
+        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency)
     _cap(Z, Xprev, limit, sysm.pairs)
     Vel = (Z - Xprev) * (np.exp(-prm.damping * dt) / dt)
     return Z, Vel, e_strain

@@ -27,6 +27,7 @@ __all__ = [
     "lumped_mass",
     "strain_project",
     "strain_limit",
+    "vertex_triangles",
     "rest_offsets",
     "deformation_singular_values",
 ]
@@ -286,31 +287,40 @@ def rest_offsets(Dinv):
     return np.ascontiguousarray(np.stack([-c, d1 - c, d2 - c], axis=1))
 
 
-@njit(cache=True)
-def strain_limit(X, F, Dinv, R, limit, passes):
-    """Strain limiting (in place): every triangle stretched beyond ``limit``
-    (largest singular value of its deformation) is pulled back to it about
-    its centroid, its directions kept, one triangle after the other
-    (Gauss-Seidel, in triangle order), repeated up to ``passes`` times or until no triangle is over the limit.  Cloth is
-    far stiffer beyond a few per cent of stretch than below (a biphasic
-    response); this is that stiff branch (Provot 1995; Thomaszewski et al.
-    2009, "Continuum-based strain limiting").  Compression is left alone.
+@njit(cache=True, inline="always")
+def _stretch2(F00, F10, F20, F01, F11, F21):
+    # eigenvalues of C = F^T F (squared singular values of F) and its terms
+    a = F00 * F00 + F10 * F10 + F20 * F20
+    b = F00 * F01 + F10 * F11 + F20 * F21
+    c = F01 * F01 + F11 * F11 + F21 * F21
+    h = 0.5 * (a + c)
+    disc = np.sqrt(max(0.25 * (a - c) * (a - c) + b * b, 0.0))
+    return a, b, c, h, disc, h + disc
 
-    ``R``: :func:`rest_offsets`.  Returns the number of triangles over the
-    limit at the start of the last pass.
-    """
+
+@njit(cache=True, parallel=True)
+def _over_limit(X, F, Dinv, limit, visit):
+    # which triangles are stretched beyond the limit now (in parallel; the
+    # same arithmetic as _limit_sweeps, so the same verdicts bit for bit)
+    for t in prange(F.shape[0]):
+        F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
+        l1 = _stretch2(F00, F10, F20, F01, F11, F21)[5]
+        visit[t] = l1 > limit * limit
+
+
+@njit(cache=True)
+def _limit_sweeps(X, F, Dinv, R, limit, passes, visit, vt_ptr, vt_idx):
     m = F.shape[0]
+    later = np.zeros(m, dtype=np.bool_)
     over = 0
     for _ in range(passes):
         over = 0
         for t in range(m):
+            if not visit[t]:
+                continue
+            visit[t] = False
             F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
-            a = F00 * F00 + F10 * F10 + F20 * F20
-            b = F00 * F01 + F10 * F11 + F20 * F21
-            c = F01 * F01 + F11 * F11 + F21 * F21
-            h = 0.5 * (a + c)
-            disc = np.sqrt(max(0.25 * (a - c) * (a - c) + b * b, 0.0))
-            l1 = h + disc
+            a, b, c, h, disc, l1 = _stretch2(F00, F10, F20, F01, F11, F21)
             if l1 <= limit * limit:
                 continue
             over += 1
@@ -349,9 +359,57 @@ def strain_limit(X, F, Dinv, R, limit, passes):
                 X[vi, 0] += F00 * q0 + F01 * q1
                 X[vi, 1] += F10 * q0 + F11 * q1
                 X[vi, 2] += F20 * q0 + F21 * q1
+                # the triangles at a moved vertex: those after t are looked
+                # at again in this pass, t and those before it in the next
+                for e in range(vt_ptr[vi], vt_ptr[vi + 1]):
+                    u = vt_idx[e]
+                    if u > t:
+                        visit[u] = True
+                    else:
+                        later[u] = True
         if over == 0:
             break
+        visit, later = later, visit  # visit is all False after a pass
     return over
+
+
+def vertex_triangles(n, F):
+    """Vertex -> triangle adjacency as CSR (``indptr``, ``indices``), the
+    triangles of a vertex in increasing order."""
+    F = np.asarray(F, dtype=np.int64)
+    tri = np.repeat(np.arange(len(F), dtype=np.int64), 3)
+    order = np.argsort(F.ravel(), kind="stable")
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(ptr, F.ravel() + 1, 1)
+    return np.cumsum(ptr), np.ascontiguousarray(tri[order])
+
+
+def strain_limit(X, F, Dinv, R, limit, passes, adjacency=None):
+    """Strain limiting (in place): every triangle stretched beyond ``limit``
+    (largest singular value of its deformation) is pulled back to it about
+    its centroid, its directions kept, one triangle after the other
+    (Gauss-Seidel, in triangle order), repeated up to ``passes`` times or
+    until no triangle is over the limit.  Cloth is far stiffer beyond a few
+    per cent of stretch than below (a biphasic response); this is that stiff
+    branch (Provot 1995; Thomaszewski et al. 2009, "Continuum-based strain
+    limiting").  Compression is left alone.
+
+    The result is that of sweeping every triangle in every pass, but only the
+    triangles that can be over the limit are looked at: those over it at the
+    start (found in parallel), and in each pass those at a vertex that moved
+    since they were last looked at; any other triangle's verdict cannot have
+    changed.  Same bytes, a fraction of the work (the 20k T-shirt: 4.8 ms a
+    call of 10 passes before, most of it on triangles within the limit).
+
+    ``R``: :func:`rest_offsets`.  ``adjacency``: :func:`vertex_triangles`
+    of ``F`` (made here when not given).  Returns the number of triangles
+    over the limit at the start of the last pass.
+    """
+    if adjacency is None:
+        adjacency = vertex_triangles(X.shape[0], F)
+    visit = np.empty(F.shape[0], dtype=np.bool_)
+    _over_limit(X, F, Dinv, limit, visit)
+    return int(_limit_sweeps(X, F, Dinv, R, limit, passes, visit, adjacency[0], adjacency[1]))
 
 
 def deformation_singular_values(X, F, Dinv):

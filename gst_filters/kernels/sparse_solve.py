@@ -179,6 +179,8 @@ class SPDFactor:
             raise BadParameterError(f"solve: right-hand side has {B.shape[0]} rows, expected {self.n}")
         if self.backend == "cholmod":
             return np.asarray(self._f(B))
+        if isinstance(self._f, _BlockTriangular):
+            return self._f.solve(B, self._perm)
         X = np.empty_like(B)
         X[self._perm] = self._f.solve(np.asfortranarray(B[self._perm]))
         return X
@@ -270,7 +272,7 @@ class _BlockTriangular:
         def arrays(M, fmt):
             M = M.asformat(fmt)
             M.sort_indices()
-            return M.indptr.astype(np.int64), M.indices.astype(np.int64), np.ascontiguousarray(M.data)
+            return M.indptr.astype(np.int64), M.indices.astype(np.int32), np.ascontiguousarray(M.data)
 
         self.bounds = np.array([0, nA, m], dtype=np.int64)
         self.parts = (
@@ -279,19 +281,39 @@ class _BlockTriangular:
         )
         self.n = n
 
-    def solve(self, B):
+    def solve(self, B, perm):
+        """``(LU)^-1`` of ``B`` in the original numbering: row ``perm[i]`` of
+        ``B`` is row i of the ordered system (gathered and scattered back in
+        the kernel, no copies of B)."""
         B = np.asarray(B, dtype=np.float64)
         one = B.ndim == 1
-        B2 = B.reshape(self.n, -1)
-        k = B2.shape[1]
-        out = np.empty((self.n, k))
-        for c in range(0, k, 3):
-            X = np.zeros((self.n, 3))
-            w = min(3, k - c)
-            X[:, :w] = B2[:, c:c + w]
+        B2 = np.ascontiguousarray(B.reshape(self.n, -1))
+        out = np.empty_like(B2)
+        X = np.empty((self.n, 3))
+        for c in range(0, B2.shape[1], 3):
+            _gather3(B2, perm, c, X)
             _block_solve(self.bounds, *self.parts, self.dinv, X)
-            out[:, c:c + w] = X[:, :w]
+            _scatter3(X, perm, c, out)
         return out[:, 0] if one else out
+
+
+@njit(cache=True)
+def _gather3(B, perm, c, X):
+    # X[i, :] = B[perm[i], c:c + 3], zero where B has fewer columns
+    w = min(3, B.shape[1] - c)
+    for i in range(X.shape[0]):
+        r = perm[i]
+        for j in range(3):
+            X[i, j] = B[r, c + j] if j < w else 0.0
+
+
+@njit(cache=True)
+def _scatter3(X, perm, c, out):
+    w = min(3, out.shape[1] - c)
+    for i in range(X.shape[0]):
+        r = perm[i]
+        for j in range(w):
+            out[r, c + j] = X[i, j]
 
 
 def _graph(K):

@@ -1,0 +1,146 @@
+"""The drape's shortcuts give the bytes of the plain computations they replace.
+
+* the strain limit looks only at the triangles that can be over the limit;
+  a plain Gauss-Seidel sweep over every triangle in every pass (written
+  here in Python) must give the same positions and the same count;
+* cloth-cloth contact from kept candidate lists (rebuilt, reused, patched
+  for a few fast vertices, or skipped after a wasted build) must give the
+  same positions and pair counts as hashing every triangle afresh.
+"""
+
+import math
+
+import numpy as np
+
+from gst_filters.kernels.collision import ContactCandidates, ring_csr, self_contact
+from gst_filters.kernels.pd_terms import rest_frames, rest_offsets, strain_limit, vertex_triangles
+
+
+def _sheet(k=18, seed=0):
+    # a k x k grid sheet, 5 mm spacing, its triangles in a shuffled order
+    rng = np.random.default_rng(seed)
+    u, v = np.meshgrid(np.arange(k) * 0.005, np.arange(k) * 0.005, indexing="ij")
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    idx = np.arange(k * k).reshape(k, k)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    F = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    return uv, np.ascontiguousarray(F[rng.permutation(len(F))], dtype=np.int64)
+
+
+def _reference_strain_limit(X, F, Dinv, R, limit, passes):
+    # every triangle in every pass, in triangle order (the plain sweep)
+    over = 0
+    for _ in range(passes):
+        over = 0
+        for t in range(len(F)):
+            i0, i1, i2 = (int(i) for i in F[t])
+            e1 = [X[i1, c] - X[i0, c] for c in range(3)]
+            e2 = [X[i2, c] - X[i0, c] for c in range(3)]
+            d00, d01, d10, d11 = Dinv[t, 0, 0], Dinv[t, 0, 1], Dinv[t, 1, 0], Dinv[t, 1, 1]
+            f0 = [e1[c] * d00 + e2[c] * d10 for c in range(3)]
+            f1 = [e1[c] * d01 + e2[c] * d11 for c in range(3)]
+            a = f0[0] * f0[0] + f0[1] * f0[1] + f0[2] * f0[2]
+            b = f0[0] * f1[0] + f0[1] * f1[1] + f0[2] * f1[2]
+            c_ = f1[0] * f1[0] + f1[1] * f1[1] + f1[2] * f1[2]
+            h = 0.5 * (a + c_)
+            disc = math.sqrt(max(0.25 * (a - c_) * (a - c_) + b * b, 0.0))
+            l1 = h + disc
+            if l1 <= limit * limit:
+                continue
+            over += 1
+            l2 = max(h - disc, 0.0)
+            if a >= c_:
+                v0, v1 = b, l1 - a
+                if abs(v0) + abs(v1) < 1e-300:
+                    v0, v1 = 1.0, 0.0
+            else:
+                v0, v1 = l1 - c_, b
+                if abs(v0) + abs(v1) < 1e-300:
+                    v0, v1 = 0.0, 1.0
+            vl = math.sqrt(v0 * v0 + v1 * v1)
+            v0 /= vl
+            v1 /= vl
+            k1 = limit / math.sqrt(l1) - 1.0
+            k2 = limit / math.sqrt(l2) - 1.0 if l2 > limit * limit else 0.0
+            M00 = k1 * v0 * v0 + k2 * v1 * v1
+            M01 = k1 * v0 * v1 - k2 * v0 * v1
+            M11 = k1 * v1 * v1 + k2 * v0 * v0
+            for k in range(3):
+                r0, r1 = R[t, k, 0], R[t, k, 1]
+                q0 = M00 * r0 + M01 * r1
+                q1 = M01 * r0 + M11 * r1
+                vi = int(F[t, k])
+                for c in range(3):
+                    X[vi, c] += f0[c] * q0 + f1[c] * q1
+        if over == 0:
+            break
+    return over
+
+
+def test_strain_limit_gives_the_plain_sweeps_bytes():
+    uv, F = _sheet()
+    Dinv, _ = rest_frames(uv, F)
+    R = rest_offsets(Dinv)
+    adj = vertex_triangles(len(uv), F)
+    rng = np.random.default_rng(3)
+    base = np.column_stack([uv * 1.02, np.zeros(len(uv))])
+    seen_partial = False
+    for noise, passes in [(0.0, 10), (2e-4, 1), (2e-4, 10), (6e-4, 3), (6e-4, 40), (2e-3, 10)]:
+        X0 = base + rng.normal(scale=noise, size=base.shape)
+        # a local bump: most triangles within the limit, a patch over it
+        X0[:, 2] += 0.004 * np.exp(-((uv - 0.04) ** 2).sum(1) / 1e-4)
+        A, B = X0.copy(), X0.copy()
+        ra = _reference_strain_limit(A, F, Dinv, R, 1.05, passes)
+        rb = strain_limit(B, F, Dinv, R, 1.05, passes, adj)
+        assert ra == rb
+        assert A.tobytes() == B.tobytes()
+        C = X0.copy()  # the adjacency made on the spot
+        assert strain_limit(C, F, Dinv, R, 1.05, passes) == ra and C.tobytes() == A.tobytes()
+        seen_partial |= 0 < ra < len(F) // 2
+    assert seen_partial  # the cases include a limit that leaves most triangles alone
+
+
+def _folded_sheet(k=24, r=0.0019):
+    # one sheet folded over itself (a hairpin, 2 r = 3.8 mm between the
+    # layers), so that vertices lie within the thickness of far-away
+    # triangles
+    u, v = np.meshgrid(np.linspace(0, 0.2, 2 * k), np.linspace(0, 0.06, k), indexing="ij")
+    theta = np.clip((u.ravel() - 0.09) / 0.02, 0, 1) * np.pi
+    x = np.where(u.ravel() < 0.09, u.ravel(), np.where(u.ravel() > 0.11, 0.18 - u.ravel(), 0.09 + r * np.sin(theta)))
+    z = np.where(u.ravel() < 0.09, 0.0, np.where(u.ravel() > 0.11, 2 * r, r - r * np.cos(theta)))
+    X = np.column_stack([x, v.ravel(), z])
+    idx = np.arange(2 * k * k).reshape(2 * k, k)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    F = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])]).astype(np.int64)
+    return X, F
+
+
+def test_self_contact_candidates_give_the_fresh_hashs_bytes():
+    X0, F = _folded_sheet()
+    n = len(X0)
+    ring = ring_csr(n, F)
+    weld = np.arange(n)
+    rng = np.random.default_rng(5)
+    for ring1 in (True, False):
+        cache = ContactCandidates(skin=0.001, max_patched=4, backoff=2)
+        X = X0 + rng.normal(scale=2e-4, size=X0.shape)
+        total = 0
+        # slow drift (lists reused), a few fast vertices (patched), all fast
+        # (rebuilt), fast again at once (a wasted build: hashed afresh)
+        moves = [0.0001] * 6 + ["few"] * 3 + [0.003, 0.003, 0.003, 0.003] + [0.0001] * 4
+        for m in moves:
+            if m == "few":
+                Y = X.copy()
+                Y[rng.choice(n, 3, replace=False)] += rng.normal(scale=0.003, size=(3, 3))
+            else:
+                Y = X + rng.normal(scale=m, size=X.shape)
+            Xprev = X
+            A, B = Y.copy(), Y.copy()
+            pa = self_contact(A, Xprev, F, weld, ring, 0.004, 0.011, ring1=ring1)
+            pb = self_contact(B, Xprev, F, weld, ring, 0.004, 0.011, ring1=ring1, candidates=cache)
+            assert pa == pb
+            assert A.tobytes() == B.tobytes()
+            total += pa
+            X = A
+        assert total > 0
+        assert cache.uses > 0 and cache.patched > 0 and cache.builds > 1 and cache.cold > 0
