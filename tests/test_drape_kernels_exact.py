@@ -144,3 +144,60 @@ def test_self_contact_candidates_give_the_fresh_hashs_bytes():
             X = A
         assert total > 0
         assert cache.uses > 0 and cache.patched > 0 and cache.builds > 1 and cache.cold > 0
+
+
+def _sphere_sdf(radius=0.1):
+    import open3d as o3d
+
+    from gst_filters.kernels.collision import BodySDF
+
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=radius, resolution=40)
+    return BodySDF(np.asarray(m.vertices), np.asarray(m.triangles), spacing=0.005, margin=0.04)
+
+
+def test_kept_body_distances_give_the_same_pushes():
+    from gst_filters.kernels.collision import BodyDistances, project_body, project_edges
+
+    sdf = _sphere_sdf()
+    rng = np.random.default_rng(2)
+    n = 3000
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    X = u * rng.uniform(0.098, 0.13, size=(n, 1))  # some inside, most well outside
+    E = np.column_stack([np.arange(n - 1), np.arange(1, n)]).astype(np.int64)
+    known, kedge = BodyDistances(n), BodyDistances(len(E))
+    for step in range(12):
+        Xprev = X.copy()
+        Y = X + rng.normal(scale=4e-4 if step % 4 else 4e-3, size=X.shape)
+        A, B = Y.copy(), Y.copy()
+        friction = 0.3 if step % 2 else 0.0
+        ca = project_body(A, Xprev, sdf, 0.003, friction, apply_friction=friction > 0)
+        cb = project_body(B, Xprev, sdf, 0.003, friction, apply_friction=friction > 0, known=known)
+        assert ca == cb and A.tobytes() == B.tobytes()
+        ea = project_edges(A, E, sdf, 0.0015)
+        eb = project_edges(B, E, sdf, 0.0015, known=kedge)
+        assert ea == eb and A.tobytes() == B.tobytes()
+        X = A
+    assert known.skipped > n  # most vertices were far enough to skip, and skipped
+
+
+def test_body_sdf_mends_a_wrong_sign():
+    import open3d as o3d
+
+    from gst_filters.kernels.collision import _resample_sign_flips
+
+    sdf = _sphere_sdf()
+    assert np.isfinite(sdf.lipschitz) and 0.9 < sdf.lipschitz < 2.0
+    shape = tuple(sdf.grid.shape)
+    xs = [sdf.origin[k] + sdf.spacing * np.arange(shape[k]) for k in range(3)]
+    P = np.stack(np.meshgrid(*xs, indexing="ij"), axis=-1).reshape(-1, 3)
+    d = sdf.grid.ravel().copy()
+    k = int(np.argmin(np.linalg.norm(P - [0.0, 0.0, -0.05], axis=1)))  # 5 cm inside
+    assert d[k] < -0.04
+    good = d[k]
+    d[k] = -d[k]  # what a ray through an edge of the body can report
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(sdf.V.astype(np.float32)), o3d.core.Tensor(sdf.F.astype(np.uint32)))
+    assert _resample_sign_flips(scene, P, d, shape, sdf.spacing) >= 1
+    assert abs(d[k] - good) < 1e-6
+    assert _resample_sign_flips(scene, P, d, shape, sdf.spacing) == 0

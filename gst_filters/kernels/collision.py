@@ -27,7 +27,7 @@ from numba import njit, prange
 
 from ..errors import BadMeshError
 
-__all__ = ["BodySDF", "ContactCandidates", "project_body", "project_edges", "self_contact", "ring_csr"]
+__all__ = ["BodySDF", "BodyDistances", "ContactCandidates", "project_body", "project_edges", "self_contact", "ring_csr"]
 
 
 class BodySDF:
@@ -71,6 +71,7 @@ class BodySDF:
         )
         self._scene = scene
         self.grid = self._banded_grid(scene, lo, shape)
+        self.lipschitz = _outside_lipschitz(self.grid, self.spacing)
 
     def _banded_grid(self, scene, lo, shape):
         """Exact signed distance at the fine nodes within a band around the
@@ -82,13 +83,15 @@ class BodySDF:
         cshape = np.ceil((shape - 1) * h / hc).astype(np.int64) + 2
         xs = [lo[k] + hc * np.arange(cshape[k]) for k in range(3)]
         G = np.stack(np.meshgrid(*xs, indexing="ij"), axis=-1).reshape(-1, 3)
-        dc = scene.compute_signed_distance(o3d.core.Tensor(G.astype(np.float32))).numpy()
-        coarse = np.ascontiguousarray(dc.reshape(tuple(cshape)), dtype=np.float64)
+        dc = scene.compute_signed_distance(o3d.core.Tensor(G.astype(np.float32))).numpy().astype(np.float64)
+        _resample_sign_flips(scene, G, dc, tuple(cshape), hc)
+        coarse = np.ascontiguousarray(dc.reshape(tuple(cshape)))
         xs = [lo[k] + h * np.arange(shape[k]) for k in range(3)]
         P = np.ascontiguousarray(np.stack(np.meshgrid(*xs, indexing="ij"), axis=-1).reshape(-1, 3))
         d, _ = _sdf_query(P, coarse, lo, hc, 1.0)
         band = np.abs(d) < 2.0 * hc
         d[band] = scene.compute_signed_distance(o3d.core.Tensor(P[band].astype(np.float32))).numpy()
+        _resample_sign_flips(scene, P, d, tuple(shape), h, only=band)
         return np.ascontiguousarray(d.reshape(tuple(shape)))
 
     def query(self, X):
@@ -108,6 +111,96 @@ class BodySDF:
 
         X = np.asarray(X, dtype=np.float32)
         return self._scene.compute_signed_distance(o3d.core.Tensor(X)).numpy().astype(np.float64)
+
+
+def _resample_sign_flips(scene, P, d, shape, h, only=None):
+    """Mend the signs that one ray's parity got wrong (a ray through an edge
+    or vertex of the body), in place.
+
+    Two neighbouring samples of a signed distance with opposite signs have
+    the skin between them, so ``|d_a| + |d_b| <= h``; both samples of a pair
+    that breaks this are queried again with a majority of 5 rays (banana
+    body: no such pair; apple: one sample 2 cm inside the body read +21 mm).
+    ``only``: the samples that are exact distances (the rest interpolate)."""
+    import open3d as o3d
+
+    exact = np.ones(len(d), dtype=np.bool_) if only is None else np.ascontiguousarray(only, dtype=np.bool_)
+    bad = _sign_flips(np.ascontiguousarray(d, dtype=np.float64).reshape(shape), exact.reshape(shape), float(h))
+    idx = np.flatnonzero(bad.ravel())
+    if len(idx):
+        q = o3d.core.Tensor(np.ascontiguousarray(P[idx], dtype=np.float32))
+        d[idx] = scene.compute_signed_distance(q, nsamples=5).numpy()
+    return len(idx)
+
+
+@njit(cache=True)
+def _sign_flips(D, exact, h):
+    # samples in a neighbouring pair of opposite signs farther apart in
+    # distance than the spacing allows (both exact)
+    nx, ny, nz = D.shape
+    bad = np.zeros(D.shape, dtype=np.bool_)
+    lim = 1.001 * h + 1e-6
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if not exact[i, j, k]:
+                    continue
+                a = D[i, j, k]
+                for ax in range(3):
+                    i2, j2, k2 = i + (ax == 0), j + (ax == 1), k + (ax == 2)
+                    if i2 >= nx or j2 >= ny or k2 >= nz or not exact[i2, j2, k2]:
+                        continue
+                    b = D[i2, j2, k2]
+                    if (a < 0.0) != (b < 0.0) and abs(a) + abs(b) > lim:
+                        bad[i, j, k] = True
+                        bad[i2, j2, k2] = True
+    return bad
+
+
+def _outside_lipschitz(grid, h):
+    """A bound on the gradient of the interpolated distance outside the body.
+
+    In a cell, each partial derivative of the trilinear interpolant is a
+    mean of the cell's four grid differences along that axis (over h); the
+    bound is taken over the cells with a corner outside the body, the only
+    ones a path from a point outside the body to the clearance crosses (the
+    coarse interpolation deep inside is steeper).  Used to skip lookups
+    exactly (:class:`BodyDistances`)."""
+    g = np.ascontiguousarray(grid, dtype=np.float64)
+    if min(g.shape) < 2:
+        return float("inf")
+    steep = _cell_steepness(g)
+    return float(np.sqrt((steep * steep).sum())) / h
+
+
+@njit(cache=True)
+def _cell_steepness(g):
+    # the largest grid difference along each axis over the cells with a
+    # corner > 0
+    nx, ny, nz = g.shape
+    out = np.zeros(3)
+    for i in range(nx - 1):
+        for j in range(ny - 1):
+            for k in range(nz - 1):
+                c = np.empty(8)
+                q = 0
+                top = -np.inf
+                for di in range(2):
+                    for dj in range(2):
+                        for dk in range(2):
+                            c[q] = g[i + di, j + dj, k + dk]
+                            top = max(top, c[q])
+                            q += 1
+                if top <= 0.0:
+                    continue
+                # corner q = 4 di + 2 dj + dk
+                for u in range(4):
+                    out[0] = max(out[0], abs(c[u + 4] - c[u]))
+                for u in (0, 1, 4, 5):
+                    out[1] = max(out[1], abs(c[u + 2] - c[u]))
+                for u in (0, 2, 4, 6):
+                    out[2] = max(out[2], abs(c[u + 1] - c[u]))
+    return out
 
 
 @njit(cache=True)
@@ -174,6 +267,12 @@ def _ridge_push(px, py, pz, grid, origin, h, far, clearance):
     distance, halved up to 4 times; a point on the ridge stays there (at its
     largest distance, outside the body)."""
     d, gx, gy, gz = _sdf_one(px, py, pz, grid, origin, h, far)
+    return _ridge_step(px, py, pz, d, gx, gy, gz, grid, origin, h, far, clearance)
+
+
+@njit(cache=True, inline="always")
+def _ridge_step(px, py, pz, d, gx, gy, gz, grid, origin, h, far, clearance):
+    # _ridge_push with the distance and gradient at the point already known
     if d >= clearance:
         return 0.0, 0.0, 0.0, 0.0
     gl = np.sqrt(gx * gx + gy * gy + gz * gz)
@@ -192,12 +291,34 @@ def _ridge_push(px, py, pz, grid, origin, h, far, clearance):
 
 
 @njit(cache=True, parallel=True)
-def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_friction):
-    # every vertex on its own (in parallel: no vertex reads another)
+def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_friction, Xlast, dlast, lip):
+    # every vertex on its own (in parallel: no vertex reads another).  A
+    # vertex whose distance was known at Xlast (dlast; NaN: not known) is
+    # skipped when that distance, less lip times how far it has moved since,
+    # still exceeds the clearance: then it needs no push, exactly
     n = X.shape[0]
     ncontact = 0
+    skipped = 0
     for i in prange(n):
-        pen, nx, ny, nz = _ridge_push(X[i, 0], X[i, 1], X[i, 2], grid, origin, h, far, clearance)
+        px = X[i, 0]
+        py = X[i, 1]
+        pz = X[i, 2]
+        if dlast[i] > clearance and clearance >= 0.0:
+            mx = px - Xlast[i, 0]
+            my = py - Xlast[i, 1]
+            mz = pz - Xlast[i, 2]
+            if dlast[i] - lip * np.sqrt(mx * mx + my * my + mz * mz) - 1e-12 >= clearance:
+                skipped += 1
+                continue
+        d, gx, gy, gz = _sdf_one(px, py, pz, grid, origin, h, far)
+        if d < far:  # inside the grid: the bound holds from here
+            Xlast[i, 0] = px
+            Xlast[i, 1] = py
+            Xlast[i, 2] = pz
+            dlast[i] = d
+        else:
+            dlast[i] = np.nan
+        pen, nx, ny, nz = _ridge_step(px, py, pz, d, gx, gy, gz, grid, origin, h, far, clearance)
         if pen == 0.0:
             continue
         X[i, 0] += pen * nx
@@ -221,19 +342,38 @@ def _project_body(X, Xprev, grid, origin, h, far, clearance, friction, apply_fri
                 X[i, 0] -= s * tx
                 X[i, 1] -= s * ty
                 X[i, 2] -= s * tz
-    return ncontact
+    return ncontact, skipped
 
 
 @njit(cache=True, parallel=True)
-def _edge_pushes(X, E, grid, origin, h, far, clearance, push):
-    # each edge's push (in parallel: each writes only its own row)
+def _edge_pushes(X, E, grid, origin, h, far, clearance, push, Mlast, dlast, lip):
+    # each edge's push (in parallel: each writes only its own row); the
+    # midpoint's distance kept as in _project_body
     for e in prange(E.shape[0]):
         a = E[e, 0]
         b = E[e, 1]
         mx = 0.5 * (X[a, 0] + X[b, 0])
         my = 0.5 * (X[a, 1] + X[b, 1])
         mz = 0.5 * (X[a, 2] + X[b, 2])
-        step, nx, ny, nz = _ridge_push(mx, my, mz, grid, origin, h, far, clearance)
+        if dlast[e] > clearance and clearance >= 0.0:
+            ux = mx - Mlast[e, 0]
+            uy = my - Mlast[e, 1]
+            uz = mz - Mlast[e, 2]
+            if dlast[e] - lip * np.sqrt(ux * ux + uy * uy + uz * uz) - 1e-12 >= clearance:
+                push[e, 0] = 0.0
+                push[e, 1] = 0.0
+                push[e, 2] = 0.0
+                push[e, 3] = 0.0
+                continue
+        d, gx, gy, gz = _sdf_one(mx, my, mz, grid, origin, h, far)
+        if d < far:
+            Mlast[e, 0] = mx
+            Mlast[e, 1] = my
+            Mlast[e, 2] = mz
+            dlast[e] = d
+        else:
+            dlast[e] = np.nan
+        step, nx, ny, nz = _ridge_step(mx, my, mz, d, gx, gy, gz, grid, origin, h, far, clearance)
         push[e, 0] = step
         push[e, 1] = nx
         push[e, 2] = ny
@@ -241,7 +381,7 @@ def _edge_pushes(X, E, grid, origin, h, far, clearance, push):
 
 
 @njit(cache=True)
-def _project_edges(X, E, pairs, grid, origin, h, far, clearance, passes):
+def _project_edges(X, E, pairs, grid, origin, h, far, clearance, passes, Mlast, dlast, lip):
     n = X.shape[0]
     acc = np.zeros((n, 3))
     cnt = np.zeros(n)
@@ -251,7 +391,7 @@ def _project_edges(X, E, pairs, grid, origin, h, far, clearance, passes):
         acc[:] = 0.0
         cnt[:] = 0.0
         hit = 0
-        _edge_pushes(X, E, grid, origin, h, far, clearance, push)
+        _edge_pushes(X, E, grid, origin, h, far, clearance, push, Mlast, dlast, lip)
         # accumulated serially in edge order (bytes independent of threads)
         for e in range(E.shape[0]):
             step = push[e, 0]
@@ -293,32 +433,56 @@ def _project_edges(X, E, pairs, grid, origin, h, far, clearance, passes):
     return total
 
 
-def project_edges(X, E, sdf: BodySDF, clearance: float, passes: int = 2, pairs=None) -> int:
+def project_edges(X, E, sdf: BodySDF, clearance: float, passes: int = 2, pairs=None,
+                  known: BodyDistances | None = None) -> int:
     """Push every cloth edge whose midpoint is closer than ``clearance`` to
     the skin back out, in place (both ends move with the midpoint; a vertex
     on several such edges takes their mean).  Vertex contact alone lets an
     edge straddle a thin part of the body (an arm, the armpit wedge) with
     both ends outside; this keeps the cloth's edges out too.  The two
     vertices of each of ``pairs`` (seam pairs, before the weld) get the same
-    correction.  Returns the number of edge contacts."""
+    correction.  ``known``: the midpoints' distances kept from earlier
+    calls on the same edges (:class:`BodyDistances` of ``len(E)``).  Returns
+    the number of edge contacts."""
     pairs = np.zeros((0, 2), np.int64) if pairs is None else np.ascontiguousarray(pairs, dtype=np.int64)
+    if known is None:
+        known = BodyDistances(len(E))
     return int(
         _project_edges(X, np.ascontiguousarray(E, dtype=np.int64), pairs, sdf.grid, sdf.origin, sdf.spacing,
-                       sdf.margin, float(clearance), int(passes))
+                       sdf.margin, float(clearance), int(passes), known.X, known.d, float(sdf.lipschitz))
     )
 
 
-def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0, apply_friction: bool = False) -> int:
+class BodyDistances:
+    """The body distance last found at each cloth vertex, kept between
+    :func:`project_body` calls: a vertex that was farther from the skin than
+    the clearance and has not moved enough since to come within it (the
+    distance changes by at most ``sdf.lipschitz`` per metre) needs no new
+    lookup.  The same pushes as without it, bit for bit."""
+
+    def __init__(self, n: int):
+        self.X = np.zeros((int(n), 3))
+        self.d = np.full(int(n), np.nan)
+        self.skipped = 0  # lookups saved (project_body)
+
+
+def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0, apply_friction: bool = False,
+                 known: BodyDistances | None = None) -> int:
     """Push every vertex closer than ``clearance`` to the skin back out, in place.
 
     With ``apply_friction`` the tangential motion since ``Xprev`` of each
     pushed vertex shrinks by ``friction`` times the push (Coulomb: it stops
-    altogether when the push is large enough).  Returns the contact count.
+    altogether when the push is large enough).  ``known``: distances kept
+    from earlier calls on the same vertices (:class:`BodyDistances`).
+    Returns the contact count.
     """
-    return int(
-        _project_body(X, Xprev, sdf.grid, sdf.origin, sdf.spacing, sdf.margin,
-                      float(clearance), float(friction), bool(apply_friction))
-    )
+    if known is None:
+        known = BodyDistances(len(X))
+    ncontact, skipped = _project_body(X, Xprev, sdf.grid, sdf.origin, sdf.spacing, sdf.margin,
+                                      float(clearance), float(friction), bool(apply_friction), known.X, known.d,
+                                      float(sdf.lipschitz))
+    known.skipped += int(skipped)
+    return int(ncontact)
 
 
 def ring_csr(n: int, F) -> tuple[np.ndarray, np.ndarray]:

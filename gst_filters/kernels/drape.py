@@ -52,7 +52,7 @@ import scipy.sparse as sp
 
 from ..errors import BadMeshError, BadParameterError, DrapeFailedError
 from . import drape_gates
-from .collision import BodySDF, ContactCandidates, project_body, project_edges, ring_csr, self_contact
+from .collision import BodyDistances, BodySDF, ContactCandidates, project_body, project_edges, ring_csr, self_contact
 from .pattern_mesh import PlacedPattern, weld_map
 from .sparse_solve import factorize
 from .pd_terms import (
@@ -308,7 +308,8 @@ class _System:
         self.Dinv = np.ascontiguousarray(Dinv)
         self.R = rest_offsets(self.Dinv)
         self.adjacency = vertex_triangles(n, self.F)
-        self.contact = ContactCandidates(1e-3)
+        self.contact = ContactCandidates(1e-3)  # cloth-cloth candidates kept between passes
+        self.body_known = BodyDistances(n)  # body distances kept between pushes
         self.wa = np.ascontiguousarray(prm.stretch_stiffness * area)
         self.mass = mass
         self.mdt2 = mass / prm.dt**2
@@ -320,6 +321,7 @@ class _System:
         self.K = K.tocsr()
         E = np.sort(np.concatenate([self.F[:, [0, 1]], self.F[:, [1, 2]], self.F[:, [2, 0]]]), axis=1)
         self.edges = np.unique(E, axis=0)
+        self.edge_known = BodyDistances(len(self.edges))  # the same for the edges' midpoints
         self.seams = None
         self.pairs = None
         if seam_pairs is not None and len(seam_pairs):
@@ -388,8 +390,8 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
             # edge midpoints only while sewing: after the weld the edge term
             # kept a few vertices next to the skin jittering (dress_shift:
             # 15 mm/s after 1500 steps with it, settled after 700 without)
-            project_edges(P, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs)
-        project_body(P, Xprev, sdf, prm.clearance)
+            project_edges(P, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs, known=sysm.edge_known)
+        project_body(P, Xprev, sdf, prm.clearance, known=sysm.body_known)
         rhs = MY + sysm.wc[:, None] * P
         e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs)
         if sysm.seams is not None:
@@ -418,8 +420,8 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # hard edge contact while the seams drag the panels over the body
         # (where edges would otherwise be pulled through an arm); a push of
         # resting edges after the weld keeps the cloth from settling
-        project_edges(Z, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs)
-    project_body(Z, Xprev, sdf, prm.clearance, mu, apply_friction=mu > 0)
+        project_edges(Z, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs, known=sysm.edge_known)
+    project_body(Z, Xprev, sdf, prm.clearance, mu, apply_friction=mu > 0, known=sysm.body_known)
     if limiting:
         # the body's push stretches cloth that lies on a convex part (the
         # shoulders): alternate the limit and the push so that the substep
@@ -427,7 +429,7 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         for _ in range(prm.strain_limit_rounds):
             if strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency) == 0:
                 break  # nothing was over the limit after the last push: done
-            project_body(Z, Xprev, sdf, prm.clearance)
+            project_body(Z, Xprev, sdf, prm.clearance, known=sysm.body_known)
         # and the limit last: what it moves is a fraction of a millimetre,
         # well within the clearance (ending on the push left the heavy
         # gowns' shoulders at 1.100-1.108)

@@ -305,71 +305,77 @@ def _over_limit(X, F, Dinv, limit, visit):
     for t in prange(F.shape[0]):
         F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
         l1 = _stretch2(F00, F10, F20, F01, F11, F21)[5]
-        visit[t] = l1 > limit * limit
+        visit[t] = 1 if l1 > limit * limit else 0
 
 
 @njit(cache=True)
 def _limit_sweeps(X, F, Dinv, R, limit, passes, visit, vt_ptr, vt_idx):
+    # visit / later: one byte a triangle, padded to whole 8-byte words, so
+    # that a pass skips eight unmarked triangles at a time
     m = F.shape[0]
-    later = np.zeros(m, dtype=np.bool_)
+    later = np.zeros(visit.shape[0], dtype=np.uint8)
     over = 0
     for _ in range(passes):
         over = 0
-        for t in range(m):
-            if not visit[t]:
+        words = visit.view(np.uint64)
+        for w in range(words.shape[0]):
+            if words[w] == 0:
                 continue
-            visit[t] = False
-            F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
-            a, b, c, h, disc, l1 = _stretch2(F00, F10, F20, F01, F11, F21)
-            if l1 <= limit * limit:
-                continue
-            over += 1
-            l2 = max(h - disc, 0.0)
-            # unit eigenvector of C = F^T F for l1
-            if a >= c:
-                v0 = b
-                v1 = l1 - a
-                if abs(v0) + abs(v1) < 1e-300:
-                    v0, v1 = 1.0, 0.0
-            else:
-                v0 = l1 - c
-                v1 = b
-                if abs(v0) + abs(v1) < 1e-300:
-                    v0, v1 = 0.0, 1.0
-            vl = np.sqrt(v0 * v0 + v1 * v1)
-            v0 /= vl
-            v1 /= vl
-            # M - I = sum_i (min(s_i, limit) / s_i - 1) v_i v_i^T
-            k1 = limit / np.sqrt(l1) - 1.0
-            k2 = 0.0
-            if l2 > limit * limit:
-                k2 = limit / np.sqrt(l2) - 1.0
-            # second eigenvector (-v1, v0)
-            M00 = k1 * v0 * v0 + k2 * v1 * v1
-            M01 = k1 * v0 * v1 - k2 * v0 * v1
-            M11 = k1 * v1 * v1 + k2 * v0 * v0
-            # Gauss-Seidel: the correction is applied at once, so the next
-            # triangle sees it (serial, fixed order: deterministic)
-            for k in range(3):
-                r0 = R[t, k, 0]
-                r1 = R[t, k, 1]
-                q0 = M00 * r0 + M01 * r1
-                q1 = M01 * r0 + M11 * r1
-                vi = F[t, k]
-                X[vi, 0] += F00 * q0 + F01 * q1
-                X[vi, 1] += F10 * q0 + F11 * q1
-                X[vi, 2] += F20 * q0 + F21 * q1
-                # the triangles at a moved vertex: those after t are looked
-                # at again in this pass, t and those before it in the next
-                for e in range(vt_ptr[vi], vt_ptr[vi + 1]):
-                    u = vt_idx[e]
-                    if u > t:
-                        visit[u] = True
-                    else:
-                        later[u] = True
+            for t in range(8 * w, min(8 * w + 8, m)):
+                if visit[t] == 0:
+                    continue
+                visit[t] = 0
+                F00, F10, F20, F01, F11, F21 = _deformation(X, F, Dinv, t)
+                a, b, c, h, disc, l1 = _stretch2(F00, F10, F20, F01, F11, F21)
+                if l1 <= limit * limit:
+                    continue
+                over += 1
+                l2 = max(h - disc, 0.0)
+                # unit eigenvector of C = F^T F for l1
+                if a >= c:
+                    v0 = b
+                    v1 = l1 - a
+                    if abs(v0) + abs(v1) < 1e-300:
+                        v0, v1 = 1.0, 0.0
+                else:
+                    v0 = l1 - c
+                    v1 = b
+                    if abs(v0) + abs(v1) < 1e-300:
+                        v0, v1 = 0.0, 1.0
+                vl = np.sqrt(v0 * v0 + v1 * v1)
+                v0 /= vl
+                v1 /= vl
+                # M - I = sum_i (min(s_i, limit) / s_i - 1) v_i v_i^T
+                k1 = limit / np.sqrt(l1) - 1.0
+                k2 = 0.0
+                if l2 > limit * limit:
+                    k2 = limit / np.sqrt(l2) - 1.0
+                # second eigenvector (-v1, v0)
+                M00 = k1 * v0 * v0 + k2 * v1 * v1
+                M01 = k1 * v0 * v1 - k2 * v0 * v1
+                M11 = k1 * v1 * v1 + k2 * v0 * v0
+                # Gauss-Seidel: the correction is applied at once, so the next
+                # triangle sees it (serial, fixed order: deterministic)
+                for k in range(3):
+                    r0 = R[t, k, 0]
+                    r1 = R[t, k, 1]
+                    q0 = M00 * r0 + M01 * r1
+                    q1 = M01 * r0 + M11 * r1
+                    vi = F[t, k]
+                    X[vi, 0] += F00 * q0 + F01 * q1
+                    X[vi, 1] += F10 * q0 + F11 * q1
+                    X[vi, 2] += F20 * q0 + F21 * q1
+                    # the triangles at a moved vertex: those after t are looked
+                    # at again in this pass, t and those before it in the next
+                    for e in range(vt_ptr[vi], vt_ptr[vi + 1]):
+                        u = vt_idx[e]
+                        if u > t:
+                            visit[u] = 1
+                        else:
+                            later[u] = 1
         if over == 0:
             break
-        visit, later = later, visit  # visit is all False after a pass
+        visit, later = later, visit  # visit is all zero after a pass
     return over
 
 
@@ -407,7 +413,7 @@ def strain_limit(X, F, Dinv, R, limit, passes, adjacency=None):
     """
     if adjacency is None:
         adjacency = vertex_triangles(X.shape[0], F)
-    visit = np.empty(F.shape[0], dtype=np.bool_)
+    visit = np.zeros(-(-F.shape[0] // 8) * 8, dtype=np.uint8)
     _over_limit(X, F, Dinv, limit, visit)
     return int(_limit_sweeps(X, F, Dinv, R, limit, passes, visit, adjacency[0], adjacency[1]))
 
