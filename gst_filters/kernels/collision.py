@@ -13,11 +13,16 @@ fixed order, so the results do not depend on the threads):
   the substep.
 * :func:`self_contact` - vertex-triangle proximity within a cloth
   ``thickness``: triangles are hashed into a uniform grid (a dense grid over
-  the cloth's box, filled by counting sort), every vertex tests the triangles of its cell, topological
-  neighbours (the 2-ring in the welded numbering) are skipped, and each
+  the cloth's box, filled by counting sort), every vertex tests the
+  triangles of its cell, topological neighbours are skipped, and each
   violating pair is pushed apart to ``thickness`` on the side the vertex was
   on at the start of the substep.  Corrections are averaged per vertex
-  (Jacobi), accumulated in a fixed order.
+  (Jacobi), accumulated in a fixed order.  :class:`ContactCandidates` keeps
+  the candidate pairs between passes (a Verlet list, patched for a few fast
+  vertices) with the same result.
+* :class:`BodyDistances` keeps each vertex's body distance between pushes:
+  one that cannot have come within the clearance (by the distance's
+  gradient bound) is not looked up again, with the same result.
 """
 
 from __future__ import annotations
@@ -447,9 +452,10 @@ def project_edges(X, E, sdf: BodySDF, clearance: float, passes: int = 2, pairs=N
     pairs = np.zeros((0, 2), np.int64) if pairs is None else np.ascontiguousarray(pairs, dtype=np.int64)
     if known is None:
         known = BodyDistances(len(E))
+    kx, kd = known.arrays_for(sdf, len(E))
     return int(
         _project_edges(X, np.ascontiguousarray(E, dtype=np.int64), pairs, sdf.grid, sdf.origin, sdf.spacing,
-                       sdf.margin, float(clearance), int(passes), known.X, known.d, float(sdf.lipschitz))
+                       sdf.margin, float(clearance), int(passes), kx, kd, float(sdf.lipschitz))
     )
 
 
@@ -464,6 +470,15 @@ class BodyDistances:
         self.X = np.zeros((int(n), 3))
         self.d = np.full(int(n), np.nan)
         self.skipped = 0  # lookups saved (project_body)
+        self._sdf = None
+
+    def arrays_for(self, sdf: BodySDF, n: int):
+        """The kept positions and distances, forgotten when they were found
+        on another body's distance (or for another number of points)."""
+        if self._sdf is not sdf or len(self.d) != n:
+            self.__init__(n)
+            self._sdf = sdf
+        return self.X, self.d
 
 
 def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0, apply_friction: bool = False,
@@ -478,8 +493,9 @@ def project_body(X, Xprev, sdf: BodySDF, clearance: float, friction: float = 0.0
     """
     if known is None:
         known = BodyDistances(len(X))
+    kx, kd = known.arrays_for(sdf, len(X))
     ncontact, skipped = _project_body(X, Xprev, sdf.grid, sdf.origin, sdf.spacing, sdf.margin,
-                                      float(clearance), float(friction), bool(apply_friction), known.X, known.d,
+                                      float(clearance), float(friction), bool(apply_friction), kx, kd,
                                       float(sdf.lipschitz))
     known.skipped += int(skipped)
     return int(ncontact)
