@@ -201,3 +201,19 @@ def test_body_sdf_mends_a_wrong_sign():
     assert _resample_sign_flips(scene, P, d, shape, sdf.spacing) >= 1
     assert abs(d[k] - good) < 1e-6
     assert _resample_sign_flips(scene, P, d, shape, sdf.spacing) == 0
+
+
+def test_strain_projection_gathered_by_vertex_gives_the_scattered_bytes():
+    from gst_filters.kernels.pd_terms import strain_project, vertex_corners
+
+    uv, F = _sheet(k=30, seed=4)
+    Dinv, area = rest_frames(uv, F)
+    rng = np.random.default_rng(8)
+    X = np.column_stack([uv * 1.03, np.zeros(len(uv))]) + rng.normal(scale=1e-3, size=(len(uv), 3))
+    wa = 2000.0 * area
+    base = rng.normal(size=(len(uv), 3))
+    A, B = base.copy(), base.copy()
+    ea = strain_project(X, F, Dinv, wa, A)
+    eb = strain_project(X, F, Dinv, wa, B, vertex_corners(len(uv), F))
+    assert ea == eb and A.tobytes() == B.tobytes()
+    assert not np.array_equal(A, base)

@@ -62,7 +62,7 @@ from .pd_terms import (
     rest_frames,
     rest_offsets,
     strain_limit,
-    vertex_triangles,
+    vertex_corners,
     strain_matrix,
     strain_project,
 )
@@ -307,7 +307,8 @@ class _System:
         self.F = np.ascontiguousarray(F, dtype=np.int64)
         self.Dinv = np.ascontiguousarray(Dinv)
         self.R = rest_offsets(self.Dinv)
-        self.adjacency = vertex_triangles(n, self.F)
+        self.corners = vertex_corners(n, self.F)
+        self.adjacency = (self.corners[0], self.corners[1] // 3)  # vertex -> triangles
         self.contact = ContactCandidates(1e-3)  # cloth-cloth candidates kept between passes
         self.body_known = BodyDistances(n)  # body distances kept between pushes
         self.wa = np.ascontiguousarray(prm.stretch_stiffness * area)
@@ -393,7 +394,7 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
             project_edges(P, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs, known=sysm.edge_known)
         project_body(P, Xprev, sdf, prm.clearance, known=sysm.body_known)
         rhs = MY + sysm.wc[:, None] * P
-        e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs)
+        e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs, sysm.corners)
         if sysm.seams is not None:
             a, b, w = sysm.seams
             d = Z[a] - Z[b]

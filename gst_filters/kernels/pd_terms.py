@@ -28,6 +28,7 @@ __all__ = [
     "strain_project",
     "strain_limit",
     "vertex_triangles",
+    "vertex_corners",
     "rest_offsets",
     "deformation_singular_values",
 ]
@@ -261,18 +262,46 @@ def _scatter_targets(F, G, e, rhs):
     return energy
 
 
-def strain_project(X, F, Dinv, wa, rhs):
+@njit(cache=True, parallel=True)
+def _gather_targets(ptr, corners, G, e, rhs):
+    # the same sums as _scatter_targets, each vertex adding its corners'
+    # terms in triangle order (in parallel: each vertex writes its own row)
+    n = rhs.shape[0]
+    for i in prange(n):
+        s0 = rhs[i, 0]
+        s1 = rhs[i, 1]
+        s2 = rhs[i, 2]
+        for q in range(ptr[i], ptr[i + 1]):
+            c = corners[q]
+            t = c // 3
+            k = c - 3 * t
+            s0 += G[t, k, 0]
+            s1 += G[t, k, 1]
+            s2 += G[t, k, 2]
+        rhs[i, 0] = s0
+        rhs[i, 1] = s1
+        rhs[i, 2] = s2
+    energy = 0.0
+    for t in range(e.shape[0]):
+        energy += e[t]
+    return energy
+
+
+def strain_project(X, F, Dinv, wa, rhs, corners=None):
     """Local step of the strain constraint: adds ``w A R_t g_k`` of every
     triangle to ``rhs`` (n x 3, in place), in triangle order.
 
-    The projections are computed in parallel, then added serially in
-    triangle order, so the bytes do not depend on the threads.  Returns the
-    strain energy ``sum w A ||F - R||^2 / 2``.
+    The projections are computed in parallel, then added in triangle order
+    (serially, or with ``corners`` = :func:`vertex_corners` of ``F`` by
+    each vertex in parallel, the same sums), so the bytes do not depend on
+    the threads.  Returns the strain energy ``sum w A ||F - R||^2 / 2``.
     """
     m = F.shape[0]
     G = np.empty((m, 3, 3))
     e = np.empty(m)
     _strain_targets(X, F, Dinv, wa, G, e)
+    if corners is not None:
+        return _gather_targets(corners[0], corners[1], G, e, rhs)
     return _scatter_targets(F, G, e, rhs)
 
 
@@ -379,15 +408,22 @@ def _limit_sweeps(X, F, Dinv, R, limit, passes, visit, vt_ptr, vt_idx):
     return over
 
 
-def vertex_triangles(n, F):
-    """Vertex -> triangle adjacency as CSR (``indptr``, ``indices``), the
-    triangles of a vertex in increasing order."""
+def vertex_corners(n, F):
+    """Vertex -> triangle corners as CSR (``indptr``, ``corners``): corner
+    ``3 t + k`` is vertex ``F[t, k]``; a vertex's corners in triangle
+    order."""
     F = np.asarray(F, dtype=np.int64)
-    tri = np.repeat(np.arange(len(F), dtype=np.int64), 3)
     order = np.argsort(F.ravel(), kind="stable")
     ptr = np.zeros(n + 1, dtype=np.int64)
     np.add.at(ptr, F.ravel() + 1, 1)
-    return np.cumsum(ptr), np.ascontiguousarray(tri[order])
+    return np.cumsum(ptr), np.ascontiguousarray(order, dtype=np.int64)
+
+
+def vertex_triangles(n, F):
+    """Vertex -> triangle adjacency as CSR (``indptr``, ``indices``), the
+    triangles of a vertex in increasing order."""
+    ptr, corners = vertex_corners(n, F)
+    return ptr, corners // 3
 
 
 def strain_limit(X, F, Dinv, R, limit, passes, adjacency=None):
