@@ -261,23 +261,17 @@ def _sdf_query(X, grid, origin, h, far):
     return d, g
 
 
-@njit(cache=True)
-def _ridge_push(px, py, pz, grid, origin, h, far, clearance):
-    """Push of a point closer than ``clearance`` to the skin: returns
-    (step, nx, ny, nz), step 0 for no push.
+@njit(cache=True, inline="always")
+def _ridge_step(px, py, pz, d, gx, gy, gz, grid, origin, h, far, clearance):
+    """Push of a point closer than ``clearance`` to the skin, given its
+    distance ``d`` and gradient: returns (step, nx, ny, nz), step 0 for no
+    push.
 
     Where the skin folds (the armpit) the distance has a ridge closer to the
     skin than the clearance: a full push would jump over it and the next one
     jump back, forever.  The push is accepted only where it increases the
     distance, halved up to 4 times; a point on the ridge stays there (at its
     largest distance, outside the body)."""
-    d, gx, gy, gz = _sdf_one(px, py, pz, grid, origin, h, far)
-    return _ridge_step(px, py, pz, d, gx, gy, gz, grid, origin, h, far, clearance)
-
-
-@njit(cache=True, inline="always")
-def _ridge_step(px, py, pz, d, gx, gy, gz, grid, origin, h, far, clearance):
-    # _ridge_push with the distance and gradient at the point already known
     if d >= clearance:
         return 0.0, 0.0, 0.0, 0.0
     gl = np.sqrt(gx * gx + gy * gy + gz * gz)
