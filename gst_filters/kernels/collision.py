@@ -641,6 +641,15 @@ def _hash_boxes(X, box, cell):
 
 
 @njit(cache=True, inline="always")
+def _cell_of(X, v, lo, dims, cell):
+    # the hash cell (flat index) that vertex v lies in
+    ix = int((X[v, 0] - lo[0]) / cell)
+    iy = int((X[v, 1] - lo[1]) / cell)
+    iz = int((X[v, 2] - lo[2]) / cell)
+    return (ix * dims[1] + iy) * dims[2] + iz
+
+
+@njit(cache=True, inline="always")
 def _in_box(X, v, box, t):
     return not (X[v, 0] < box[t, 0] or X[v, 0] > box[t, 3] or X[v, 1] < box[t, 1] or X[v, 1] > box[t, 4]
                 or X[v, 2] < box[t, 2] or X[v, 2] > box[t, 5])
@@ -667,10 +676,7 @@ def _candidates(X, F, weld, rp, ri, ring1, box, cell, lo, dims, start, tris, K):
     count = np.zeros(n, dtype=np.int64)
     out = np.empty((n, K), dtype=np.int64)
     for v in prange(n):
-        ix = int((X[v, 0] - lo[0]) / cell)
-        iy = int((X[v, 1] - lo[1]) / cell)
-        iz = int((X[v, 2] - lo[2]) / cell)
-        key = (ix * dims[1] + iy) * dims[2] + iz
+        key = _cell_of(X, v, lo, dims, cell)
         k = 0
         for e in range(start[key], start[key + 1]):
             t = tris[e]
@@ -770,10 +776,7 @@ def _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, thickness, box, cell, 
     tri = np.empty((n, K), dtype=np.int64)
     rec = np.empty((n, K, 8))
     for v in prange(n):
-        ix = int((X[v, 0] - lo[0]) / cell)
-        iy = int((X[v, 1] - lo[1]) / cell)
-        iz = int((X[v, 2] - lo[2]) / cell)
-        key = (ix * dims[1] + iy) * dims[2] + iz
+        key = _cell_of(X, v, lo, dims, cell)
         k = 0
         for e in range(start[key], start[key + 1]):
             t = tris[e]
