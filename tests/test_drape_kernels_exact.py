@@ -217,3 +217,95 @@ def test_strain_projection_gathered_by_vertex_gives_the_scattered_bytes():
     eb = strain_project(X, F, Dinv, wa, B, vertex_corners(len(uv), F))
     assert ea == eb and A.tobytes() == B.tobytes()
     assert not np.array_equal(A, base)
+
+
+def _edges(F):
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    return np.ascontiguousarray(np.unique(E, axis=0), dtype=np.int64)
+
+
+def test_edge_candidate_lists_hold_every_box_pair_once():
+    from gst_filters.kernels.collision import _edge_boxes, _edge_lists
+
+    X0, F = _folded_sheet(k=10)
+    E = _edges(F)
+    weld = np.arange(len(X0))
+    X = X0 + np.random.default_rng(2).normal(scale=5e-4, size=X0.shape)
+    box = _edge_boxes(X, E, 0.002)
+    ptr, cand = _edge_lists(X, E, weld, box, 0.011)
+    got = {(e, int(f)) for e in range(len(E)) for f in cand[ptr[e]:ptr[e + 1]]}
+    assert int(ptr[-1]) == len(got)  # no pair twice
+    for e in range(len(E)):
+        assert list(cand[ptr[e]:ptr[e + 1]]) == sorted(cand[ptr[e]:ptr[e + 1]])
+    # brute force: boxes meet, lower index first, no shared vertex
+    meet = ~((box[None, :, 0] > box[:, None, 3]) | (box[None, :, 3] < box[:, None, 0])
+             | (box[None, :, 1] > box[:, None, 4]) | (box[None, :, 4] < box[:, None, 1])
+             | (box[None, :, 2] > box[:, None, 5]) | (box[None, :, 5] < box[:, None, 2]))
+    share = ((E[:, None, 0] == E[None, :, 0]) | (E[:, None, 0] == E[None, :, 1])
+             | (E[:, None, 1] == E[None, :, 0]) | (E[:, None, 1] == E[None, :, 1]))
+    e, f = np.nonzero(meet & ~share & (np.arange(len(E))[:, None] < np.arange(len(E))[None, :]))
+    assert got == set(zip(e.tolist(), f.tolist()))
+    assert len(got) > 0
+
+
+def test_edge_contact_separates_two_edges_of_a_fold():
+    # two triangles with no shared vertex: edge 0-1 along x, edge 3-4 along
+    # y, 2 mm above it now and 10 mm above at the start of the substep
+    X = np.array([[-0.01, 0, 0], [0.01, 0, 0], [0, -0.02, -0.03],
+                  [0, -0.01, 0.002], [0, 0.01, 0.002], [0.02, 0, 0.04]])
+    Xprev = X.copy()
+    Xprev[3:, 2] += 0.008
+    F = np.array([[0, 1, 2], [3, 4, 5]], dtype=np.int64)
+    E = np.array([[0, 1], [3, 4]], dtype=np.int64)  # only the two crossing edges
+    ring = ring_csr(6, F)
+    weld = np.arange(6)
+    for Z, gap in ((X.copy(), 0.002), (X.copy(), -0.001)):
+        Z[3:5, 2] = gap  # above it, or already through it (the side kept is the start's)
+        n_vt = self_contact(Z.copy(), Xprev, F, weld, ring, 0.004, 0.011)
+        assert n_vt == 0  # every vertex is outside the other triangle: the vertex test misses it
+        Y = Z.copy()
+        assert self_contact(Y, Xprev, F, weld, ring, 0.004, 0.011, edges=E) == 1
+        # each side moves half the way to 4 mm (midpoints: both ends alike)
+        half = 0.5 * (0.004 - gap)
+        assert np.allclose(Y[0:2, 2], -half) and np.allclose(Y[3:5, 2], gap + half)
+        assert np.array_equal(Y[[2, 5]], Z[[2, 5]])
+    # edges that share a vertex, and closest points at an end, are no pair
+    E2 = np.array([[0, 1], [1, 2]], dtype=np.int64)
+    assert self_contact(X.copy(), Xprev, F, weld, ring, 0.004, 0.011, edges=E2) == 0
+    T = X.copy()
+    T[3:5] = [[0.012, 0, 0.001], [0.03, 0, 0.001]]  # collinear beyond the end of 0-1
+    assert self_contact(T, Xprev, F, weld, ring, 0.004, 0.011, edges=E) == 0
+
+
+def test_edge_contact_candidates_give_the_fresh_lists_bytes():
+    # a coarse sheet (edges mostly 7.5-12.5 mm, the layers 3.8 mm apart), as
+    # the drape passes the edges of coarse cloth only
+    X0, F = _folded_sheet(k=8)
+    n = len(X0)
+    E = _edges(F)
+    ring = ring_csr(n, F)
+    weld = np.arange(n)
+    rng = np.random.default_rng(7)
+    cache = ContactCandidates(skin=0.001, max_patched=4, backoff=2)
+    ecache = ContactCandidates(skin=0.001, max_patched=4, backoff=2)
+    X = X0 + rng.normal(scale=2e-4, size=X0.shape)
+    for _ in range(20):  # let the contact take the noise out first
+        self_contact(X, X.copy(), F, weld, ring, 0.004, 0.011, edges=E)
+    total = 0
+    moves = [0.0001] * 6 + ["few"] * 3 + [0.003, 0.003, 0.003, 0.003] + [0.0001] * 4
+    for m in moves:
+        if m == "few":
+            Y = X.copy()
+            Y[rng.choice(n, 3, replace=False)] += rng.normal(scale=0.003, size=(3, 3))
+        else:
+            Y = X + rng.normal(scale=m, size=X.shape)
+        Xprev = X
+        A, B = Y.copy(), Y.copy()
+        pa = self_contact(A, Xprev, F, weld, ring, 0.004, 0.011, edges=E)
+        pb = self_contact(B, Xprev, F, weld, ring, 0.004, 0.011, candidates=cache, edges=E, edge_candidates=ecache)
+        assert pa == pb
+        assert A.tobytes() == B.tobytes()
+        total += pa - self_contact(Y.copy(), Xprev, F, weld, ring, 0.004, 0.011)
+        X = A
+    assert total > 0  # edge pairs were found
+    assert ecache.uses > 0 and ecache.patched > 0 and ecache.builds > 1 and ecache.cold > 0

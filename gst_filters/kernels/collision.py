@@ -19,7 +19,9 @@ fixed order, so the results do not depend on the threads):
   on at the start of the substep.  Corrections are averaged per vertex
   (Jacobi), accumulated in a fixed order.  :class:`ContactCandidates` keeps
   the candidate pairs between passes (a Verlet list, patched for a few fast
-  vertices) with the same result.
+  vertices) with the same result.  Pairs of edges whose closest points are
+  interior to both (a fold at the mesh scale, which the vertex-triangle
+  test misses) are kept apart the same way, in a second pass.
 * :class:`BodyDistances` keeps each vertex's body distance between pushes:
   one that cannot have come within the clearance (by the distance's
   gradient bound) is not looked up again, with the same result.
@@ -983,6 +985,311 @@ def _moved(X, Xref, limit):
     return fast, k
 
 
+# --- edge-edge proximity -------------------------------------------------
+#
+# The vertex-triangle test misses two edges crossing with every vertex
+# outside the other's triangles, which on a coarse mesh (edges several times
+# the thickness) is how a fold goes through itself: a vertex's closest
+# point on a nearby triangle lies on that triangle's edge and is left to
+# the neighbouring triangle, which is then one of the vertex's own.  Pairs
+# of edges whose closest points are interior to both (on a smooth, unfolded
+# surface two edges that share no vertex have their closest points at an end
+# of one of them) are kept ``thickness`` apart as the vertex-triangle pairs
+# are: along the direction between the same two points at the start of the
+# substep.
+
+
+@njit(cache=True, parallel=True)
+def _edge_boxes(X, E, grow):
+    """Every edge's bounding box grown by ``grow``: (k, 6)."""
+    m = E.shape[0]
+    box = np.empty((m, 6))
+    for e in prange(m):
+        for k in range(3):
+            a = X[E[e, 0], k]
+            b = X[E[e, 1], k]
+            box[e, k] = min(a, b) - grow
+            box[e, 3 + k] = max(a, b) + grow
+    return box
+
+
+@njit(cache=True, inline="always")
+def _boxes_meet(box, e, f):
+    return not (box[f, 0] > box[e, 3] or box[f, 3] < box[e, 0] or box[f, 1] > box[e, 4] or box[f, 4] < box[e, 1]
+                or box[f, 2] > box[e, 5] or box[f, 5] < box[e, 2])
+
+
+@njit(cache=True, inline="always")
+def _share_vertex(E, weld, e, f):
+    # edges e and f share a (welded) vertex
+    a = weld[E[e, 0]]
+    b = weld[E[e, 1]]
+    c = weld[E[f, 0]]
+    d = weld[E[f, 1]]
+    return a == c or a == d or b == c or b == d
+
+
+@njit(cache=True, parallel=True)
+def _edge_candidates(E, weld, box, cell, lo, dims, start, ents, K):
+    """Per edge ``e``, the edges ``f > e`` whose box meets its own and that
+    share no (welded) vertex with it, each pair found once (in the first
+    hash cell both boxes meet), at most ``K`` a row (``count`` says how
+    many there were).  Edges in parallel, each writes its own row."""
+    m = E.shape[0]
+    count = np.zeros(m, dtype=np.int64)
+    out = np.empty((m, K), dtype=np.int64)
+    for e in prange(m):
+        i0 = int((box[e, 0] - lo[0]) / cell)
+        j0 = int((box[e, 1] - lo[1]) / cell)
+        k0 = int((box[e, 2] - lo[2]) / cell)
+        i1 = int((box[e, 3] - lo[0]) / cell)
+        j1 = int((box[e, 4] - lo[1]) / cell)
+        k1 = int((box[e, 5] - lo[2]) / cell)
+        k = 0
+        for ix in range(i0, i1 + 1):
+            for iy in range(j0, j1 + 1):
+                for iz in range(k0, k1 + 1):
+                    key = (ix * dims[1] + iy) * dims[2] + iz
+                    for q in range(start[key], start[key + 1]):
+                        f = ents[q]
+                        if f <= e or not _boxes_meet(box, e, f):
+                            continue
+                        if (ix != max(i0, int((box[f, 0] - lo[0]) / cell))
+                                or iy != max(j0, int((box[f, 1] - lo[1]) / cell))
+                                or iz != max(k0, int((box[f, 2] - lo[2]) / cell))):
+                            continue  # found in an earlier cell
+                        if _share_vertex(E, weld, e, f):
+                            continue
+                        if k < K:
+                            out[e, k] = f
+                        k += 1
+        count[e] = k
+    return count, out
+
+
+@njit(cache=True, parallel=True)
+def _sort_rows(ptr, cand):
+    for e in prange(ptr.shape[0] - 1):
+        cand[ptr[e]:ptr[e + 1]] = np.sort(cand[ptr[e]:ptr[e + 1]])
+
+
+def _edge_lists(X, E, weld, box, cell):
+    """The candidate partners of every edge as CSR, sorted per row."""
+    ext = X.max(axis=0) - X.min(axis=0) + 2.0 * (box[:, 3:] - box[:, :3]).max(initial=0.0) + 2.0 * cell
+    cell = max(float(cell), float(np.prod(ext) / _MAX_CELLS) ** (1.0 / 3.0))
+    lo, dims, start, ents = _hash_boxes(X, box, cell)
+    K = 32
+    while True:
+        count, out = _edge_candidates(E, weld, box, cell, lo, dims, start, ents, K)
+        if count.max(initial=0) <= K:
+            break
+        K = int(count.max())
+    ptr, cand = _compact(count, out)
+    _sort_rows(ptr, cand)
+    return ptr, cand
+
+
+@njit(cache=True)
+def _edge_patch(E, weld, box, fast):
+    """The pairs a stale list may lack, by brute force: every edge with a
+    ``fast`` end against every other edge.  CSR over the lower edge of each
+    pair, sorted and without repeats."""
+    m = E.shape[0]
+    hot = np.zeros(m, dtype=np.bool_)
+    for e in range(m):
+        hot[e] = fast[E[e, 0]] or fast[E[e, 1]]
+    cnt = np.zeros(m + 1, dtype=np.int64)
+    for h in range(m):
+        if hot[h]:
+            for f in range(m):
+                if f != h and not (hot[f] and f < h) and _boxes_meet(box, h, f) and not _share_vertex(E, weld, h, f):
+                    cnt[min(h, f) + 1] += 1
+    ptr = np.cumsum(cnt)
+    cand = np.empty(ptr[m], dtype=np.int64)
+    fill = ptr[:-1].copy()
+    for h in range(m):
+        if hot[h]:
+            for f in range(m):
+                if f != h and not (hot[f] and f < h) and _boxes_meet(box, h, f) and not _share_vertex(E, weld, h, f):
+                    lo_ = min(h, f)
+                    cand[fill[lo_]] = max(h, f)
+                    fill[lo_] += 1
+    for e in range(m):
+        cand[ptr[e]:ptr[e + 1]] = np.sort(cand[ptr[e]:ptr[e + 1]])
+    return ptr, cand
+
+
+@njit(cache=True, inline="always")
+def _segment_params(X, a, b, c, d):
+    """Parameters (s, t) of the closest points of segments ab and cd when
+    both are interior (0 < s, t < 1; Ericson 5.1.9 before clamping), else
+    (-1, -1); parallel segments (-1, -1) too."""
+    d1x = X[b, 0] - X[a, 0]
+    d1y = X[b, 1] - X[a, 1]
+    d1z = X[b, 2] - X[a, 2]
+    d2x = X[d, 0] - X[c, 0]
+    d2y = X[d, 1] - X[c, 1]
+    d2z = X[d, 2] - X[c, 2]
+    rx = X[a, 0] - X[c, 0]
+    ry = X[a, 1] - X[c, 1]
+    rz = X[a, 2] - X[c, 2]
+    aa = d1x * d1x + d1y * d1y + d1z * d1z
+    ee = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c1 = d1x * rx + d1y * ry + d1z * rz
+    bb = d1x * d2x + d1y * d2y + d1z * d2z
+    den = aa * ee - bb * bb
+    if den <= 1e-12 * aa * ee:
+        return -1.0, -1.0
+    s = (bb * f - c1 * ee) / den
+    if s <= 0.0 or s >= 1.0:
+        return -1.0, -1.0
+    t = (bb * s + f) / ee
+    if t <= 0.0 or t >= 1.0:
+        return -1.0, -1.0
+    return s, t
+
+
+@njit(cache=True, inline="always")
+def _edge_pair(X, Xprev, E, thickness, e, f, k, oth, rec):
+    """Edge e against edge f: 1 if their interior closest points are within
+    ``thickness`` on the side they were on at the start of the substep, the
+    pair recorded in row e, slot k (when there is room); else 0."""
+    a = E[e, 0]
+    b = E[e, 1]
+    c = E[f, 0]
+    d = E[f, 1]
+    s, t = _segment_params(X, a, b, c, d)
+    if s < 0.0:
+        return 0
+    dx = (1 - s) * X[a, 0] + s * X[b, 0] - (1 - t) * X[c, 0] - t * X[d, 0]
+    dy = (1 - s) * X[a, 1] + s * X[b, 1] - (1 - t) * X[c, 1] - t * X[d, 1]
+    dz = (1 - s) * X[a, 2] + s * X[b, 2] - (1 - t) * X[c, 2] - t * X[d, 2]
+    if dx * dx + dy * dy + dz * dz >= thickness * thickness:
+        return 0
+    ox = (1 - s) * Xprev[a, 0] + s * Xprev[b, 0] - (1 - t) * Xprev[c, 0] - t * Xprev[d, 0]
+    oy = (1 - s) * Xprev[a, 1] + s * Xprev[b, 1] - (1 - t) * Xprev[c, 1] - t * Xprev[d, 1]
+    oz = (1 - s) * Xprev[a, 2] + s * Xprev[b, 2] - (1 - t) * Xprev[c, 2] - t * Xprev[d, 2]
+    ol = np.sqrt(ox * ox + oy * oy + oz * oz)
+    if ol < 1e-9:
+        return 0  # no side to keep
+    nx = ox / ol
+    ny = oy / ol
+    nz = oz / ol
+    delta = thickness - (dx * nx + dy * ny + dz * nz)
+    if delta <= 0.0:
+        return 0
+    if k < oth.shape[1]:
+        oth[e, k] = f
+        rec[e, k, 0] = s
+        rec[e, k, 1] = t
+        rec[e, k, 2] = nx
+        rec[e, k, 3] = ny
+        rec[e, k, 4] = nz
+        rec[e, k, 5] = delta
+    return 1
+
+
+@njit(cache=True, parallel=True)
+def _edge_pairs_list(X, Xprev, E, thickness, box, ptr, cand, xptr, xcand, K):
+    """The violating edge pairs of every edge, in partner order: its list
+    ``cand`` merged with its patch ``xcand`` (both sorted), a candidate
+    counting when the boxes grown by half the thickness meet now."""
+    m = E.shape[0]
+    count = np.zeros(m, dtype=np.int64)
+    oth = np.empty((m, K), dtype=np.int64)
+    rec = np.empty((m, K, 6))
+    for e in prange(m):
+        k = 0
+        i = ptr[e]
+        iend = ptr[e + 1]
+        j = xptr[e]
+        jend = xptr[e + 1]
+        while i < iend or j < jend:
+            if j >= jend or (i < iend and cand[i] < xcand[j]):
+                f = cand[i]
+                i += 1
+            elif i >= iend or xcand[j] < cand[i]:
+                f = xcand[j]
+                j += 1
+            else:  # in both
+                f = cand[i]
+                i += 1
+                j += 1
+            if _boxes_meet(box, e, f):
+                k += _edge_pair(X, Xprev, E, thickness, e, f, k, oth, rec)
+        count[e] = k
+    return count, oth, rec
+
+
+@njit(cache=True)
+def _apply_edge_pairs(X, E, count, oth, rec):
+    """The Jacobi correction of the edge pairs, accumulated serially in edge
+    order: each side moves half the gap, spread over its two ends by their
+    weights (equal masses)."""
+    n = X.shape[0]
+    corr = np.zeros((n, 3))
+    ncorr = np.zeros(n, dtype=np.int64)
+    npairs = 0
+    for e in range(E.shape[0]):
+        for k in range(count[e]):
+            f = oth[e, k]
+            s = rec[e, k, 0]
+            t = rec[e, k, 1]
+            nx = rec[e, k, 2]
+            ny = rec[e, k, 3]
+            nz = rec[e, k, 4]
+            half = 0.5 * rec[e, k, 5]
+            npairs += 1
+            ws = (1 - s) * (1 - s) + s * s
+            wt = (1 - t) * (1 - t) + t * t
+            for v, g in ((E[e, 0], half * (1 - s) / ws), (E[e, 1], half * s / ws),
+                         (E[f, 0], -half * (1 - t) / wt), (E[f, 1], -half * t / wt)):
+                corr[v, 0] += nx * g
+                corr[v, 1] += ny * g
+                corr[v, 2] += nz * g
+                ncorr[v] += 1
+    for v in range(n):
+        if ncorr[v] > 0:
+            X[v, 0] += corr[v, 0] / ncorr[v]
+            X[v, 1] += corr[v, 1] / ncorr[v]
+            X[v, 2] += corr[v, 2] / ncorr[v]
+    return npairs
+
+
+def _edge_contact(X, Xprev, E, weld, thickness, cell, cache=None):
+    """One Jacobi pass of the edge-edge correction, in place; the number of
+    pairs corrected.  ``cache`` (a :class:`ContactCandidates`) keeps the
+    candidate lists between passes: the same pairs, in the same order."""
+    half = 0.5 * thickness
+    box = _edge_boxes(X, E, half)
+    m = E.shape[0]
+    lists = None
+    if cache is not None:
+        if cache.matches(X, thickness):
+            fast, k = _moved(X, cache.Xref, 0.9 * cache.skin)
+            if k <= cache.max_patched:
+                xptr, xcand = np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+                if k:
+                    xptr, xcand = _edge_patch(E, weld, box, fast)
+                cache.used(patched=k > 0)
+                lists = (cache.ptr, cache.cand, xptr, xcand)
+        if lists is None and cache.build_now():
+            grow = half + cache.skin
+            ptr, cand = _edge_lists(X, E, weld, _edge_boxes(X, E, grow), cell + 2.0 * cache.skin)
+            cache.store(X, thickness, ptr, cand)
+            lists = (ptr, cand, np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    if lists is None:
+        ptr, cand = _edge_lists(X, E, weld, box, cell)
+        lists = (ptr, cand, np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    K = 8
+    while True:
+        count, oth, rec = _edge_pairs_list(X, Xprev, E, thickness, box, *lists, K)
+        if count.max(initial=0) <= K:
+            return _apply_edge_pairs(X, E, count, oth, rec)
+        K = int(count.max())
+
+
 def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, cache=None):
     box = _grown_boxes(X, F, thickness)
     n = X.shape[0]
@@ -1017,8 +1324,10 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, cache=None)
 
 
 def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: bool = False,
-                 candidates: ContactCandidates | None = None) -> int:
-    """One Jacobi pass of cloth-cloth proximity correction, in place.
+                 candidates: ContactCandidates | None = None, edges=None,
+                 edge_candidates: ContactCandidates | None = None) -> int:
+    """One Jacobi pass of cloth-cloth proximity correction, in place: the
+    vertex-triangle pairs, then (with ``edges``) the edge-edge pairs.
 
     Parameters
     ----------
@@ -1043,14 +1352,31 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: 
     candidates : ContactCandidates, optional
         candidate pairs kept between passes (rebuilt here when stale): the
         same result, without hashing every triangle in every pass.
+    edges : (k, 2) int64, optional
+        edges to keep ``thickness`` apart pairwise too, in a second Jacobi
+        pass after the vertex-triangle one: pairs that share no (welded)
+        vertex and whose closest points are interior to both (two edges can
+        cross with every vertex outside the other's triangles).  Pass the
+        edges where the cloth is coarse against the thickness (the drape
+        takes those whose ends' rest edges are all at least twice the
+        thickness): where edges are about the thickness, two of them a
+        ring apart are within it at rest, and pushing them apart fights the
+        cloth's stiffness (a 2.6-4.2 mm sheet at a 4 mm thickness never came
+        to rest under repeated passes).
+    edge_candidates : ContactCandidates, optional
+        the same for the edge pairs (a separate instance).
 
     Returns
     -------
-    int : number of violating pairs corrected.
+    int : number of violating pairs corrected (both kinds).
     """
     rp, ri = ring
     # the hash is a dense grid over the cloth's box: a cloth spread far (a
     # panel falling away) gets larger cells rather than a huge grid
     ext = X.max(axis=0) - X.min(axis=0) + 4.0 * thickness + 2.0 * cell
     cell = max(float(cell), float(np.prod(ext) / _MAX_CELLS) ** (1.0 / 3.0))
-    return int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), cell, bool(ring1), candidates))
+    n = int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), cell, bool(ring1), candidates))
+    if edges is not None and len(edges):
+        n += int(_edge_contact(X, Xprev, np.ascontiguousarray(edges, dtype=np.int64), weld, float(thickness), cell,
+                               edge_candidates))
+    return n

@@ -146,6 +146,13 @@ class DrapeParams:
         around the underarm junction, where four panels meet, the wider skip
         left folded faces untested (5-14 self-intersecting faces there on
         the T-shirts at 1.5k vertices; 0 with this).
+    self_contact_edges : bool
+        cloth-cloth contact also between pairs of edges (that share no
+        vertex) whose closest points are interior to both, kept
+        ``thickness`` apart after the vertex-triangle pairs: two edges of a
+        fold can cross with every vertex outside the other's triangles.
+        On the 1.5k-vertex library styles it took the self-intersecting
+        faces at the underarm and in folds (3-12 a drape) to 0.
     edge_contact : bool
         body contact also at the midpoint of every cloth edge, kept half
         the clearance from the skin (so that an edge cannot straddle an arm
@@ -189,6 +196,7 @@ class DrapeParams:
     self_collision_passes: int = 2
     edge_contact: bool = True
     self_contact_ring1: bool = True
+    self_contact_edges: bool = True
     sdf_spacing: float = 0.005
     perturbation: float = 0.0
     seed: int = 0
@@ -321,7 +329,9 @@ class _System:
         S = sp.diags(self.mdt2 + self.wc) + strain_matrix(n, F, Dinv, area, prm.stretch_stiffness) + K
         self.K = K.tocsr()
         E = np.sort(np.concatenate([self.F[:, [0, 1]], self.F[:, [1, 2]], self.F[:, [2, 0]]]), axis=1)
-        self.edges = np.unique(E, axis=0)
+        self.edges = np.ascontiguousarray(np.unique(E, axis=0), dtype=np.int64)
+        self.edge_contact = ContactCandidates(1e-3)  # cloth-cloth edge pairs kept between passes
+        self.contact_edges = None  # the edges of the edge-edge contact (set by drape)
         self.edge_known = BodyDistances(len(self.edges))  # the same for the edges' midpoints
         self.seams = None
         self.pairs = None
@@ -414,7 +424,8 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     if prm.self_collision if self_collision is None else self_collision:
         for _ in range(prm.self_collision_passes):
             if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell, prm.self_contact_ring1,
-                            candidates=sysm.contact) == 0:
+                            candidates=sysm.contact, edges=sysm.contact_edges if prm.self_contact_edges else None,
+                            edge_candidates=sysm.edge_contact) == 0:
                 break
     mu = prm.friction if seam_target is None else prm.sew_friction
     if prm.edge_contact and seam_target is not None:
@@ -513,9 +524,21 @@ def drape(
     # ones more cells per triangle.  The cell size never changes a result:
     # a vertex meets the same triangles in the same order.
     cell = float(rest_edges.max()) + prm.thickness
+    # edge-edge contact where the cloth is coarse against the thickness:
+    # the edges whose ends' rest edges are all at least twice the thickness
+    # (collision.self_contact; on the 20k T-shirt, 6 mm edges against 4 mm,
+    # pairs two rings apart kept the drape from settling: 23 mm/s after 800
+    # steps)
+    edge_scale = np.full(nw, np.inf)  # shortest rest edge at each welded vertex
+    m0 = len(F0)
+    for i in range(3):
+        np.minimum.at(edge_scale, Fw[:, i], rest_edges[i * m0:(i + 1) * m0])
+        np.minimum.at(edge_scale, Fw[:, (i + 1) % 3], rest_edges[i * m0:(i + 1) * m0])
+    coarse = edge_scale >= 2.0 * prm.thickness
     mass0 = lumped_mass(n0, F0, area, prm.density)
     K0, _ = bending_matrix(n0, p.rest_uv, F0, np.arange(n0), prm.bend_stiffness)
     sys0 = _System(n0, F0, Dinv, area, mass0, prm, K0, seam_pairs=seams)
+    sys0.contact_edges = sys0.edges[coarse[weld[sys0.edges]].all(axis=1)]
     times["factor_sew"] = time.perf_counter() - t0
 
     X = p.placed.copy()
@@ -570,6 +593,7 @@ def drape(
     massw = lumped_mass(nw, Fw, area, prm.density)
     Kw, hinges = bending_matrix(nw, p.rest_uv, F0, weld, prm.bend_stiffness)
     sys1 = _System(nw, Fw, Dinv, area, massw, prm, Kw)
+    sys1.contact_edges = sys1.edges[coarse[sys1.edges].all(axis=1)]
     ident = np.arange(nw)
     times["factor_settle"] = time.perf_counter() - t0
 
