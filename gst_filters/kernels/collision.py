@@ -788,6 +788,27 @@ def _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, thickness, box, cell, 
     return count, tri, rec
 
 
+@njit(cache=True, inline="always")
+def _merged_next(cand, i, iend, xcand, j, jend):
+    """The next entry of two sorted lists merged (one entry where both hold
+    it), and the advanced positions in each."""
+    if j >= jend or (i < iend and cand[i] < xcand[j]):
+        return cand[i], i + 1, j
+    if i >= iend or xcand[j] < cand[i]:
+        return xcand[j], i, j + 1
+    return cand[i], i + 1, j + 1
+
+
+@njit(cache=True, inline="always")
+def _add_averaged(X, corr, ncorr):
+    # each vertex moves by the mean of the corrections it received
+    for v in range(X.shape[0]):
+        if ncorr[v] > 0:
+            X[v, 0] += corr[v, 0] / ncorr[v]
+            X[v, 1] += corr[v, 1] / ncorr[v]
+            X[v, 2] += corr[v, 2] / ncorr[v]
+
+
 @njit(cache=True, parallel=True)
 def _contact_pairs_list(X, Xprev, F, thickness, box, ptr, cand, xptr, xcand, own, K):
     """The same pairs from candidate lists: those of v are its list ``cand``
@@ -805,16 +826,7 @@ def _contact_pairs_list(X, Xprev, F, thickness, box, ptr, cand, xptr, xcand, own
         j = xptr[v]
         jend = xptr[v + 1]
         while i < iend or j < jend:
-            if j >= jend or (i < iend and cand[i] < xcand[j]):
-                t = cand[i]
-                i += 1
-            elif i >= iend or xcand[j] < cand[i]:
-                t = xcand[j]
-                j += 1
-            else:  # in both
-                t = cand[i]
-                i += 1
-                j += 1
+            t, i, j = _merged_next(cand, i, iend, xcand, j, jend)
             if _in_box(X, v, box, t):
                 k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec)
         count[v] = k
@@ -855,11 +867,7 @@ def _apply_pairs(X, F, count, tri, rec):
                 corr[c, 1] -= s * ny * f
                 corr[c, 2] -= s * nz * f
                 ncorr[c] += 1
-    for v in range(n):
-        if ncorr[v] > 0:
-            X[v, 0] += corr[v, 0] / ncorr[v]
-            X[v, 1] += corr[v, 1] / ncorr[v]
-            X[v, 2] += corr[v, 2] / ncorr[v]
+    _add_averaged(X, corr, ncorr)
     return npairs
 
 
@@ -1069,8 +1077,15 @@ def _edge_candidates(E, weld, box, cell, lo, dims, start, ents, K):
 
 @njit(cache=True, parallel=True)
 def _sort_rows(ptr, cand):
+    # each CSR row sorted in place (insertion sort: rows are short)
     for e in prange(ptr.shape[0] - 1):
-        cand[ptr[e]:ptr[e + 1]] = np.sort(cand[ptr[e]:ptr[e + 1]])
+        for i in range(ptr[e] + 1, ptr[e + 1]):
+            c = cand[i]
+            j = i - 1
+            while j >= ptr[e] and cand[j] > c:
+                cand[j + 1] = cand[j]
+                j -= 1
+            cand[j + 1] = c
 
 
 def _edge_lists(X, E, weld, box, cell):
@@ -1089,33 +1104,50 @@ def _edge_lists(X, E, weld, box, cell):
     return ptr, cand
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _edge_patch(E, weld, box, fast):
     """The pairs a stale list may lack, by brute force: every edge with a
-    ``fast`` end against every other edge.  CSR over the lower edge of each
-    pair, sorted and without repeats."""
+    ``fast`` end against every other edge (the hot edges in parallel).
+    CSR over the lower edge of each pair, sorted and without repeats."""
     m = E.shape[0]
     hot = np.zeros(m, dtype=np.bool_)
     for e in range(m):
         hot[e] = fast[E[e, 0]] or fast[E[e, 1]]
-    cnt = np.zeros(m + 1, dtype=np.int64)
-    for h in range(m):
-        if hot[h]:
-            for f in range(m):
-                if f != h and not (hot[f] and f < h) and _boxes_meet(box, h, f) and not _share_vertex(E, weld, h, f):
-                    cnt[min(h, f) + 1] += 1
-    ptr = np.cumsum(cnt)
+    hots = np.nonzero(hot)[0]
+    nh = hots.shape[0]
+    cnt = np.zeros(nh, dtype=np.int64)
+    for q in prange(nh):  # how many partners each hot edge has ...
+        h = hots[q]
+        for f in range(m):
+            if f != h and not (hot[f] and f < h) and _boxes_meet(box, h, f) and not _share_vertex(E, weld, h, f):
+                cnt[q] += 1
+    start = np.zeros(nh + 1, dtype=np.int64)
+    for q in range(nh):
+        start[q + 1] = start[q] + cnt[q]
+    part = np.empty(start[nh], dtype=np.int64)
+    for q in prange(nh):  # ... and which
+        h = hots[q]
+        k = start[q]
+        for f in range(m):
+            if f != h and not (hot[f] and f < h) and _boxes_meet(box, h, f) and not _share_vertex(E, weld, h, f):
+                part[k] = f
+                k += 1
+    rows = np.zeros(m + 1, dtype=np.int64)
+    for q in range(nh):
+        h = hots[q]
+        for k in range(start[q], start[q + 1]):
+            rows[min(h, part[k]) + 1] += 1
+    ptr = np.cumsum(rows)
     cand = np.empty(ptr[m], dtype=np.int64)
     fill = ptr[:-1].copy()
-    for h in range(m):
-        if hot[h]:
-            for f in range(m):
-                if f != h and not (hot[f] and f < h) and _boxes_meet(box, h, f) and not _share_vertex(E, weld, h, f):
-                    lo_ = min(h, f)
-                    cand[fill[lo_]] = max(h, f)
-                    fill[lo_] += 1
-    for e in range(m):
-        cand[ptr[e]:ptr[e + 1]] = np.sort(cand[ptr[e]:ptr[e + 1]])
+    for q in range(nh):
+        h = hots[q]
+        for k in range(start[q], start[q + 1]):
+            f = part[k]
+            lo_ = min(h, f)
+            cand[fill[lo_]] = max(h, f)
+            fill[lo_] += 1
+    _sort_rows(ptr, cand)
     return ptr, cand
 
 
@@ -1206,16 +1238,7 @@ def _edge_pairs_list(X, Xprev, E, thickness, box, ptr, cand, xptr, xcand, K):
         j = xptr[e]
         jend = xptr[e + 1]
         while i < iend or j < jend:
-            if j >= jend or (i < iend and cand[i] < xcand[j]):
-                f = cand[i]
-                i += 1
-            elif i >= iend or xcand[j] < cand[i]:
-                f = xcand[j]
-                j += 1
-            else:  # in both
-                f = cand[i]
-                i += 1
-                j += 1
+            f, i, j = _merged_next(cand, i, iend, xcand, j, jend)
             if _boxes_meet(box, e, f):
                 k += _edge_pair(X, Xprev, E, thickness, e, f, k, oth, rec)
         count[e] = k
@@ -1249,11 +1272,7 @@ def _apply_edge_pairs(X, E, count, oth, rec):
                 corr[v, 1] += ny * g
                 corr[v, 2] += nz * g
                 ncorr[v] += 1
-    for v in range(n):
-        if ncorr[v] > 0:
-            X[v, 0] += corr[v, 0] / ncorr[v]
-            X[v, 1] += corr[v, 1] / ncorr[v]
-            X[v, 2] += corr[v, 2] / ncorr[v]
+    _add_averaged(X, corr, ncorr)
     return npairs
 
 
@@ -1264,24 +1283,13 @@ def _edge_contact(X, Xprev, E, weld, thickness, cell, cache=None):
     half = 0.5 * thickness
     box = _edge_boxes(X, E, half)
     m = E.shape[0]
-    lists = None
-    if cache is not None:
-        if cache.matches(X, thickness):
-            fast, k = _moved(X, cache.Xref, 0.9 * cache.skin)
-            if k <= cache.max_patched:
-                xptr, xcand = np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
-                if k:
-                    xptr, xcand = _edge_patch(E, weld, box, fast)
-                cache.used(patched=k > 0)
-                lists = (cache.ptr, cache.cand, xptr, xcand)
-        if lists is None and cache.build_now():
-            grow = half + cache.skin
-            ptr, cand = _edge_lists(X, E, weld, _edge_boxes(X, E, grow), cell + 2.0 * cache.skin)
-            cache.store(X, thickness, ptr, cand)
-            lists = (ptr, cand, np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    if lists is None:
-        ptr, cand = _edge_lists(X, E, weld, box, cell)
-        lists = (ptr, cand, np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    kept = _kept_lists(cache, X, thickness, lambda fast: _edge_patch(E, weld, box, fast),
+                       lambda: _edge_lists(X, E, weld, _edge_boxes(X, E, half + cache.skin), cell + 2.0 * cache.skin))
+    # without kept lists, lists of the pairs whose boxes meet now
+    ptr, cand, extra = kept if kept is not None else (*_edge_lists(X, E, weld, box, cell), None)
+    if extra is None:
+        extra = (np.zeros(m + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    lists = (ptr, cand, *extra)
     K = 8
     while True:
         count, oth, rec = _edge_pairs_list(X, Xprev, E, thickness, box, *lists, K)
@@ -1290,27 +1298,42 @@ def _edge_contact(X, Xprev, E, weld, thickness, cell, cache=None):
         K = int(count.max())
 
 
+def _kept_lists(cache, X, thickness, patch, build):
+    """A pass's candidate lists from ``cache`` (a :class:`ContactCandidates`
+    or None): the kept ones, ``(ptr, cand, patch(fast))`` where a few
+    vertices moved too far since they were built (``None`` for the patch
+    where none did); or ones built now, ``(*build(), None)``, kept for the
+    next passes; or None (no cache, or a cold pass: hash afresh)."""
+    if cache is None:
+        return None
+    if cache.matches(X, thickness):
+        # 0.9: room for the rounding of the grown boxes
+        fast, k = _moved(X, cache.Xref, 0.9 * cache.skin)
+        if k <= cache.max_patched:
+            cache.used(patched=k > 0)
+            return cache.ptr, cache.cand, (patch(fast) if k else None)
+    if cache.build_now():
+        ptr, cand = build()
+        cache.store(X, thickness, ptr, cand)
+        return ptr, cand, None
+    return None
+
+
 def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, cache=None):
     box = _grown_boxes(X, F, thickness)
     n = X.shape[0]
+
+    def build():
+        grow = thickness + 2.0 * cache.skin
+        return _candidate_lists(X, F, weld, rp, ri, ring1, _grown_boxes(X, F, grow), cell + grow - thickness)
+
+    kept = _kept_lists(cache, X, thickness, lambda fast: _patch(X, F, weld, rp, ri, ring1, box, fast), build)
     lists = None
-    if cache is not None:
-        if cache.matches(X, thickness):
-            # 0.9: room for the rounding of the grown boxes
-            fast, k = _moved(X, cache.Xref, 0.9 * cache.skin)
-            if k <= cache.max_patched:
-                xptr, xcand, own = np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), fast
-                if k:
-                    xptr, xcand, own = _patch(X, F, weld, rp, ri, ring1, box, fast)
-                cache.used(patched=k > 0)
-                lists = (cache.ptr, cache.cand, xptr, xcand, own)
-        if lists is None and cache.build_now():
-            grow = thickness + 2.0 * cache.skin
-            ptr, cand = _candidate_lists(X, F, weld, rp, ri, ring1, _grown_boxes(X, F, grow),
-                                         cell + grow - thickness)
-            cache.store(X, thickness, ptr, cand)
-            lists = (ptr, cand, np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                     np.zeros(n, dtype=np.bool_))
+    if kept is not None:
+        ptr, cand, extra = kept
+        if extra is None:
+            extra = (np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(n, dtype=np.bool_))
+        lists = (ptr, cand, *extra)
     grid = None if lists is not None else _hash_boxes(X, box, cell)
     K = 16  # pairs a vertex may have before the pass is rerun with room for more
     while True:
