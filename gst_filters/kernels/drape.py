@@ -151,8 +151,12 @@ class DrapeParams:
         vertex) whose closest points are interior to both, kept
         ``thickness`` apart after the vertex-triangle pairs: two edges of a
         fold can cross with every vertex outside the other's triangles.
-        On the 1.5k-vertex library styles it took the self-intersecting
-        faces at the underarm and in folds (3-12 a drape) to 0.
+        Only the edges whose ends' rest edges are all at least twice the
+        thickness take part (every edge at 1.5k vertices, none on the 20k
+        T-shirt: where edges are about the thickness, near pairs are
+        within it at rest).  With it 26 of the 37 library styles tried
+        drape through every gate on all three sample bodies, against 22
+        of 33 without (docs/drape.md).
     edge_contact : bool
         body contact also at the midpoint of every cloth edge, kept half
         the clearance from the skin (so that an edge cannot straddle an arm
