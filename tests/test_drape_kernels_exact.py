@@ -115,6 +115,21 @@ def _folded_sheet(k=24, r=0.0019):
     return X, F
 
 
+# the moves of the candidate-list tests: slow drift (lists reused), a few
+# fast vertices (patched), all fast (rebuilt), fast again at once (a wasted
+# build: hashed afresh)
+_MOVES = [0.0001] * 6 + ["few"] * 3 + [0.003, 0.003, 0.003, 0.003] + [0.0001] * 4
+
+
+def _moved(X, m, rng):
+    # X moved by one of _MOVES
+    if m == "few":
+        Y = X.copy()
+        Y[rng.choice(len(X), 3, replace=False)] += rng.normal(scale=0.003, size=(3, 3))
+        return Y
+    return X + rng.normal(scale=m, size=X.shape)
+
+
 def test_self_contact_candidates_give_the_fresh_hashs_bytes():
     X0, F = _folded_sheet()
     n = len(X0)
@@ -125,15 +140,8 @@ def test_self_contact_candidates_give_the_fresh_hashs_bytes():
         cache = ContactCandidates(skin=0.001, max_patched=4, backoff=2)
         X = X0 + rng.normal(scale=2e-4, size=X0.shape)
         total = 0
-        # slow drift (lists reused), a few fast vertices (patched), all fast
-        # (rebuilt), fast again at once (a wasted build: hashed afresh)
-        moves = [0.0001] * 6 + ["few"] * 3 + [0.003, 0.003, 0.003, 0.003] + [0.0001] * 4
-        for m in moves:
-            if m == "few":
-                Y = X.copy()
-                Y[rng.choice(n, 3, replace=False)] += rng.normal(scale=0.003, size=(3, 3))
-            else:
-                Y = X + rng.normal(scale=m, size=X.shape)
+        for m in _MOVES:
+            Y = _moved(X, m, rng)
             Xprev = X
             A, B = Y.copy(), Y.copy()
             pa = self_contact(A, Xprev, F, weld, ring, 0.004, 0.011, ring1=ring1)
@@ -292,13 +300,8 @@ def test_edge_contact_candidates_give_the_fresh_lists_bytes():
     for _ in range(20):  # let the contact take the noise out first
         self_contact(X, X.copy(), F, weld, ring, 0.004, 0.011, edges=E)
     total = 0
-    moves = [0.0001] * 6 + ["few"] * 3 + [0.003, 0.003, 0.003, 0.003] + [0.0001] * 4
-    for m in moves:
-        if m == "few":
-            Y = X.copy()
-            Y[rng.choice(n, 3, replace=False)] += rng.normal(scale=0.003, size=(3, 3))
-        else:
-            Y = X + rng.normal(scale=m, size=X.shape)
+    for m in _MOVES:
+        Y = _moved(X, m, rng)
         Xprev = X
         A, B = Y.copy(), Y.copy()
         pa = self_contact(A, Xprev, F, weld, ring, 0.004, 0.011, edges=E)

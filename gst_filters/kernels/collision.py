@@ -1183,6 +1183,14 @@ def _segment_params(X, a, b, c, d):
 
 
 @njit(cache=True, inline="always")
+def _segment_gap(X, a, b, c, d, s, t):
+    # the point at s on segment ab less the point at t on segment cd
+    return ((1 - s) * X[a, 0] + s * X[b, 0] - (1 - t) * X[c, 0] - t * X[d, 0],
+            (1 - s) * X[a, 1] + s * X[b, 1] - (1 - t) * X[c, 1] - t * X[d, 1],
+            (1 - s) * X[a, 2] + s * X[b, 2] - (1 - t) * X[c, 2] - t * X[d, 2])
+
+
+@njit(cache=True, inline="always")
 def _edge_pair(X, Xprev, E, thickness, e, f, k, oth, rec):
     """Edge e against edge f: 1 if their interior closest points are within
     ``thickness`` on the side they were on at the start of the substep, the
@@ -1194,14 +1202,10 @@ def _edge_pair(X, Xprev, E, thickness, e, f, k, oth, rec):
     s, t = _segment_params(X, a, b, c, d)
     if s < 0.0:
         return 0
-    dx = (1 - s) * X[a, 0] + s * X[b, 0] - (1 - t) * X[c, 0] - t * X[d, 0]
-    dy = (1 - s) * X[a, 1] + s * X[b, 1] - (1 - t) * X[c, 1] - t * X[d, 1]
-    dz = (1 - s) * X[a, 2] + s * X[b, 2] - (1 - t) * X[c, 2] - t * X[d, 2]
+    dx, dy, dz = _segment_gap(X, a, b, c, d, s, t)
     if dx * dx + dy * dy + dz * dz >= thickness * thickness:
         return 0
-    ox = (1 - s) * Xprev[a, 0] + s * Xprev[b, 0] - (1 - t) * Xprev[c, 0] - t * Xprev[d, 0]
-    oy = (1 - s) * Xprev[a, 1] + s * Xprev[b, 1] - (1 - t) * Xprev[c, 1] - t * Xprev[d, 1]
-    oz = (1 - s) * Xprev[a, 2] + s * Xprev[b, 2] - (1 - t) * Xprev[c, 2] - t * Xprev[d, 2]
+    ox, oy, oz = _segment_gap(Xprev, a, b, c, d, s, t)  # at the start of the substep
     ol = np.sqrt(ox * ox + oy * oy + oz * oz)
     if ol < 1e-9:
         return 0  # no side to keep
