@@ -34,7 +34,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 
 from gst_filters.bodies import load_body  # noqa: E402
-from gst_filters.drape_check import count_self_intersecting_faces  # noqa: E402
+from gst_filters.drape_check import self_intersecting_faces  # noqa: E402
 from gst_filters.kernels.collision import BodySDF  # noqa: E402
 from gst_filters.kernels.drape import DrapeParams, drape  # noqa: E402
 from gst_filters.kernels.pattern_mesh import weld_map  # noqa: E402
@@ -98,7 +98,7 @@ def ours(placed, BV, BF, prm, sdf=None):
             print(f"    {phase} step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in info.items())
                   + f" ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
 
-    res = drape(placed, BV, BF, prm, sdf=sdf, self_intersections=count_self_intersecting_faces,
+    res = drape(placed, BV, BF, prm, sdf=sdf, self_intersections=self_intersecting_faces,
                 raise_on_failure=False, progress=progress)
     wall = time.perf_counter() - t0
     s = res.stats["seconds"]

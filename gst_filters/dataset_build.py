@@ -249,7 +249,7 @@ def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict
     """Place and drape one style on one body; the garment goes to ``out_path``
     when the drape is ok.  Returns a picklable summary (never raises a
     GSTError: it becomes a failure)."""
-    from .drape_check import count_self_intersecting_faces
+    from .drape_check import self_intersecting_faces
     from .drape_job import write_drape
     from .kernels.drape import DrapeParams, drape
 
@@ -259,7 +259,7 @@ def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict
         prm = DrapeParams.from_dict(params)
         placed = style.placer(V, F, body)
         sdf, sdf_seconds = _sdf_of(body)
-        res = drape(placed, V, F, prm, sdf=sdf, self_intersections=count_self_intersecting_faces,
+        res = drape(placed, V, F, prm, sdf=sdf, self_intersections=self_intersecting_faces,
                     raise_on_failure=False)
     except GSTError as exc:
         return {"status": "failed", "failures": [str(exc)], "stats": None,

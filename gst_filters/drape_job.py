@@ -15,7 +15,7 @@ import json
 import os
 
 from .bodies import load_body
-from .drape_check import count_self_intersecting_faces
+from .drape_check import self_intersecting_faces
 from .errors import BadFileError, DrapeFailedError
 from .kernels.drape import DrapeParams, drape
 from .meshio import atomic_path, write_mesh
@@ -66,7 +66,7 @@ def drape_files(pattern_path, body, out_path, *, stats_path=None, params: DrapeP
             raise BadFileError(f"{p}: folder {os.path.dirname(os.path.abspath(p))} does not exist")
     BV, BF = load_body(body)
     pattern = pattern_input(pattern_path, BV, BF, edge_length_m=edge_length_m)
-    res = drape(pattern, BV, BF, params, self_intersections=count_self_intersecting_faces,
+    res = drape(pattern, BV, BF, params, self_intersections=self_intersecting_faces,
                 raise_on_failure=False, progress=progress)
     stats = dict(res.stats)
     stats["pattern"] = os.path.basename(os.fspath(pattern_path))

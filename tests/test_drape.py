@@ -6,11 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gst_filters.drape_check import count_self_intersecting_faces
+from gst_filters.drape_check import count_self_intersecting_faces, self_intersecting_faces
 from gst_filters.errors import BadMeshError, BadParameterError, DrapeFailedError
 from gst_filters.kernels import drape_gates
 from gst_filters.kernels.collision import BodySDF, project_edges, ring_csr, self_contact
-from gst_filters.kernels.drape import DrapeParams, drape, validate_pattern
+from gst_filters.kernels.drape import DrapeParams, _untangle, drape, validate_pattern
 from gst_filters.kernels.drape_primitives import revolved_body, skirt_pattern
 from gst_filters.kernels.pattern_mesh import weld_map
 from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames, rest_offsets, strain_limit
@@ -39,7 +39,7 @@ def pattern():
 
 @pytest.fixture(scope="module")
 def result(body, sdf, pattern):
-    return drape(pattern, *body, PRM, sdf=sdf, self_intersections=count_self_intersecting_faces)
+    return drape(pattern, *body, PRM, sdf=sdf, self_intersections=self_intersecting_faces)
 
 
 def test_skirt_passes_every_gate(result, pattern):
@@ -114,6 +114,65 @@ def test_step_cap_is_a_failure(body, sdf, pattern):
     assert res.status == "failed" and res.stats["status"] == "failed"
 
 
+def _folded_sheet():
+    """A 16 x 8 cm strip folded back over itself, the top layer 2 mm above
+    the bottom one, far from the test body; then one vertex of the top layer
+    pushed 3 mm below the bottom layer, so that its triangles cross it."""
+    k, nv = 8, 9
+    V = np.array([[1.0 + 0.01 * (i if i <= k else 2 * k - i), 0.01 * j, 0.0 if i <= k else 0.002]
+                  for i in range(2 * k + 1) for j in range(nv)])
+    F = np.array([f for i in range(2 * k) for j in range(nv - 1)
+                  for f in ([i * nv + j, (i + 1) * nv + j, i * nv + j + 1],
+                            [i * nv + j + 1, (i + 1) * nv + j, (i + 1) * nv + j + 1])])
+    assert count_self_intersecting_faces(V, F) == 0
+    c = (2 * k - 3) * nv + 4
+    V[c, 2] = -0.003
+    return V, F, c
+
+
+def test_untangle_smooths_crossed_layers_apart(sdf):
+    V, F, c = _folded_sheet()
+    mask = self_intersecting_faces(V, F)
+    assert mask.sum() > 0
+    X, Vel = V.copy(), np.ones_like(V)
+    rounds, left, moved, dmax = _untangle(X, Vel, F, mask, ring_csr(len(X), F), self_intersecting_faces, sdf,
+                                          DrapeParams())
+    assert rounds == 1 and left == 0 and count_self_intersecting_faces(X, F) == 0
+    # the pushed vertex is back between the layers' heights, above the bottom one
+    assert 0.0 < X[c, 2] < 0.002
+    d = np.linalg.norm(X - V, axis=1)
+    assert moved == int((d > 0).sum()) and dmax == pytest.approx(d.max())
+    # only the crossed faces' vertices and their rings move, and their velocity is zeroed
+    near = np.linalg.norm(V[:, :2] - V[c, :2], axis=1) < 0.035
+    assert (d[~near] == 0).all() and (Vel[d > 0] == 0).all() and (Vel[~near] == 1).all()
+
+
+def test_settled_drape_with_crossed_faces_is_untangled_and_settles_again(result, body, sdf, pattern):
+    # a test that reports three crossed faces the first time it is asked:
+    # the drape untangles them, settles again by the rule and then passes
+    calls = []
+
+    def found(V, F):
+        m = self_intersecting_faces(V, F)
+        calls.append(int(m.sum()))
+        if len(calls) == 1:
+            m[:3] = True
+        return m
+
+    r = drape(pattern, *body, PRM, sdf=sdf, self_intersections=found)
+    (u,) = r.stats["untangles"]
+    assert u["faces"] == 3 and u["faces_left"] == 0 and u["rounds"] == 1
+    assert u["step"] == result.stats["settle_steps"]  # where the untouched drape stopped
+    assert r.status == "ok" and r.stats["settled"] and r.stats["settle_steps"] > u["step"] + PRM.settle_window
+    assert r.stats["gates"]["self_intersecting_faces"] == 0
+    assert result.stats["untangles"] == []
+    # with untangle off the same report fails the gate
+    calls.clear()
+    off = drape(pattern, *body, dataclasses.replace(PRM, untangle=0), sdf=sdf, self_intersections=found,
+                raise_on_failure=False)
+    assert off.V.tobytes() == result.V.tobytes() and off.failures == ["3 self-intersecting faces"]
+
+
 def test_seams_that_cannot_close_fail(body, sdf, pattern):
     prm = dataclasses.replace(PRM, max_sew_steps=3)
     with pytest.raises(DrapeFailedError, match="seams did not close within 3 sew steps"):
@@ -129,7 +188,7 @@ def test_gates_detect_each_defect(result, pattern, sdf):
         smax, smin = deformation_singular_values(V_, F_, Dinv)
         return drape_gates.compute_gates(
             V_, F_, smax, smin, sdf.exact_signed_distance, seam_gap_before_weld=gap,
-            seam_pairs=pattern.seam_pairs, weld=weld, self_intersections=count_self_intersecting_faces,
+            seam_pairs=pattern.seam_pairs, weld=weld, self_intersections=self_intersecting_faces,
         )
 
     assert drape_gates.gate_failures(gates(V)) == []

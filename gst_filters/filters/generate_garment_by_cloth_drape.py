@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from ..drape_check import count_self_intersecting_faces
+from ..drape_check import self_intersecting_faces
 from ..errors import BadParameterError
 from ..kernels.drape import DrapeParams, drape
 from ..layers import add_layer, read_layer
@@ -87,7 +87,7 @@ def generate_garment_by_cloth_drape(
         strain_limit=strain_limit, stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, settle_window=settle_window, perturbation=perturbation, seed=seed,
     )
-    res = drape(pattern, BV, BF, prm, self_intersections=count_self_intersecting_faces)
+    res = drape(pattern, BV, BF, prm, self_intersections=self_intersecting_faces)
     lab = label or os.path.splitext(os.path.basename(pattern_file))[0]
     layer = add_layer(
         ms, res.V, res.F, lab, quality=res.vertex_stretch,

@@ -164,6 +164,22 @@ class DrapeParams:
         edge's midpoint is closer to the skin than its ends by the sagitta),
         while sewing only: after the weld it kept vertices next to the skin
         jittering.
+    untangle : int
+        the most untangle events of the settle phase (0: none).  When the
+        stopping rule is met and the self-intersection test (the
+        ``self_intersections`` callback of :func:`drape`) finds intersecting
+        faces, their vertices and one ring more are smoothed (umbrella
+        operator, ``untangle_iterations`` times by half, one ring wider each
+        round, up to ``untangle_rounds`` rounds until no face intersects),
+        pushed out of the body, their velocity zeroed, and the settle goes
+        on until the rule holds again.  Once two layers have crossed, the
+        cloth-cloth contact keeps them crossed (it pushes along the side
+        they were on at the start of the substep); after the untangle it
+        keeps them apart.  After the last event the gate counts what is
+        left.  A drape that settles with no intersecting face is not
+        touched.
+    untangle_rounds, untangle_iterations : int
+        see ``untangle``.
     sdf_spacing : float
         grid spacing of the body's signed distance (m).
     perturbation : float
@@ -201,6 +217,9 @@ class DrapeParams:
     edge_contact: bool = True
     self_contact_ring1: bool = True
     self_contact_edges: bool = True
+    untangle: int = 3
+    untangle_rounds: int = 4
+    untangle_iterations: int = 4
     sdf_spacing: float = 0.005
     perturbation: float = 0.0
     seed: int = 0
@@ -220,14 +239,16 @@ class DrapeParams:
             if not (np.isfinite(v) and v >= 0):
                 raise BadParameterError(f"drape parameter '{name}' must be >= 0, got {v!r}")
         for name in ["iterations", "settle_steps", "settle_window", "max_sew_steps", "max_settle_steps", "self_collision_passes",
-                     "strain_limit_passes", "strain_limit_rounds"]:
+                     "strain_limit_passes", "strain_limit_rounds", "untangle_rounds", "untangle_iterations"]:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise BadParameterError(f"drape parameter '{name}' must be an integer >= 1, got {v!r}")
         if 0 < self.strain_limit < 1.0:
             raise BadParameterError(f"drape parameter 'strain_limit' must be 0 (off) or >= 1, got {self.strain_limit!r}")
-        if int(self.min_settle_steps) != self.min_settle_steps or self.min_settle_steps < 0:
-            raise BadParameterError(f"drape parameter 'min_settle_steps' must be an integer >= 0, got {self.min_settle_steps!r}")
+        for name in ["min_settle_steps", "untangle"]:
+            v = getattr(self, name)
+            if int(v) != v or v < 0:
+                raise BadParameterError(f"drape parameter '{name}' must be an integer >= 0, got {v!r}")
 
     @classmethod
     def from_dict(cls, d: dict) -> "DrapeParams":
@@ -455,6 +476,39 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     return Z, Vel, e_strain
 
 
+def _untangle(X, Vel, F, mask, ring, find, sdf, prm: DrapeParams):
+    """Smooth the crossed faces of a settled drape apart (in place).
+
+    ``mask``: the faces that intersect another face; ``find (X, F) -> mask``
+    tests again after each round.  Returns (rounds, faces left, vertices
+    moved, largest move in m)."""
+    rp, ri = ring
+    deg = np.diff(rp).astype(np.float64) - 1.0  # the ring holds the vertex itself
+    rows = np.repeat(np.arange(len(X)), np.diff(rp))
+    X0 = X.copy()
+    touched = np.zeros(len(X), dtype=bool)
+    rounds = 0
+    while mask.any() and rounds < prm.untangle_rounds:
+        rounds += 1
+        sel = np.zeros(len(X), dtype=bool)
+        sel[F[mask].ravel()] = True
+        for _ in range(rounds):  # one ring more each round
+            sel = np.bincount(rows, weights=sel[ri].astype(np.float64), minlength=len(X)) > 0
+        idx = np.flatnonzero(sel)
+        for _ in range(prm.untangle_iterations):
+            S = np.zeros_like(X)
+            for k in range(3):
+                S[:, k] = np.bincount(rows, weights=X[ri, k], minlength=len(X))
+            avg = (S[idx] - X[idx]) / deg[idx, None]
+            X[idx] = 0.5 * X[idx] + 0.5 * avg
+        project_body(X, X.copy(), sdf, prm.clearance)
+        touched |= sel
+        mask = np.asarray(find(X, F), dtype=bool)
+    Vel[touched] = 0.0
+    moved = np.sqrt(np.einsum("ij,ij->i", X - X0, X - X0))
+    return rounds, int(mask.sum()), int(np.count_nonzero(moved)), float(moved.max())
+
+
 def _energy(X, Vel, sysm: _System, e_strain, prm: DrapeParams):
     kin = 0.5 * float(np.sum(sysm.mass * np.einsum("ij,ij->i", Vel, Vel)))
     pot = float(np.sum(sysm.mass * X[:, 2])) * prm.gravity
@@ -483,9 +537,11 @@ def drape(
     params : DrapeParams, optional
     sdf : BodySDF, optional
         a prebuilt signed distance of this body (reused across styles).
-    self_intersections : callable (V, F) -> int, optional
-        independent count of self-intersecting faces (the filter room passes
-        pymeshlab's); without it that gate is reported as not checked.
+    self_intersections : callable (V, F) -> (m,) bool, optional
+        independent test of the faces that intersect another face (the
+        filter room passes pymeshlab's); without it that gate is reported as
+        not checked and nothing is untangled.  A callable that returns a
+        count instead of a mask is taken for the gate only.
     raise_on_failure : bool
         raise DrapeFailedError when a step cap is hit or a gate fails
         (otherwise return the result with ``status = "failed"``).
@@ -614,6 +670,7 @@ def drape(
     # ring buffer: slot k % W holds the positions after substep k (0: the weld)
     ring_x = np.empty((W, nw, 3))
     ring_x[0] = X
+    untangles = []
     if not failures:
         while True:
             X, Vel, es = _step(X, Vel, sys1, prm, sdf, ident, ring, cell)
@@ -629,6 +686,19 @@ def drape(
             if progress is not None and settle_steps % 50 == 0:
                 progress("settle", settle_steps, {"max_speed_m_s": speed, "window_speed_m_s": wspeed})
             if settle_steps >= prm.min_settle_steps and calm >= prm.settle_steps:
+                if self_intersections is not None and len(untangles) < prm.untangle:
+                    mask = self_intersections(X, Fw)
+                    if np.ndim(mask) == 1 and np.any(mask):
+                        faces = int(np.count_nonzero(mask))
+                        rounds, left, moved, dmax = _untangle(X, Vel, Fw, np.asarray(mask, dtype=bool), ring,
+                                                              self_intersections, sdf, prm)
+                        untangles.append({"step": settle_steps, "faces": faces, "rounds": rounds,
+                                          "faces_left": left, "vertices_moved": moved, "max_move_m": dmax})
+                        if progress is not None:
+                            progress("untangle", settle_steps, {"faces": faces, "faces_left": left,
+                                                                "max_move_m": dmax})
+                        calm = 0
+                        continue
                 settled = True
                 break
             if settle_steps >= prm.max_settle_steps:
@@ -665,6 +735,7 @@ def drape(
         "sew_steps": int(sew_steps),
         "settle_steps": int(settle_steps),
         "settled": bool(settled),
+        "untangles": untangles,
         "final_max_speed_m_s": float(speed) if np.isfinite(speed) else None,
         "final_window_speed_m_s": float(wspeed) if np.isfinite(wspeed) else None,
         "gates": gates,
