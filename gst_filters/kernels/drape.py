@@ -220,6 +220,7 @@ class DrapeParams:
     untangle: int = 3
     untangle_rounds: int = 4
     untangle_iterations: int = 4
+    untangle_after: int = 1500
     sdf_spacing: float = 0.005
     perturbation: float = 0.0
     seed: int = 0
@@ -245,7 +246,7 @@ class DrapeParams:
                 raise BadParameterError(f"drape parameter '{name}' must be an integer >= 1, got {v!r}")
         if 0 < self.strain_limit < 1.0:
             raise BadParameterError(f"drape parameter 'strain_limit' must be 0 (off) or >= 1, got {self.strain_limit!r}")
-        for name in ["min_settle_steps", "untangle"]:
+        for name in ["min_settle_steps", "untangle", "untangle_after"]:
             v = getattr(self, name)
             if int(v) != v or v < 0:
                 raise BadParameterError(f"drape parameter '{name}' must be an integer >= 0, got {v!r}")
@@ -685,7 +686,10 @@ def drape(
             calm = calm + 1 if wspeed < prm.settle_speed else 0
             if progress is not None and settle_steps % 50 == 0:
                 progress("settle", settle_steps, {"max_speed_m_s": speed, "window_speed_m_s": wspeed})
-            if settle_steps >= prm.min_settle_steps and calm >= prm.settle_steps:
+            rule = settle_steps >= prm.min_settle_steps and calm >= prm.settle_steps
+            stalled = (prm.untangle_after > 0 and settle_steps % prm.untangle_after == 0
+                       and settle_steps < prm.max_settle_steps)
+            if rule or stalled:
                 if self_intersections is not None and len(untangles) < prm.untangle:
                     mask = self_intersections(X, Fw)
                     if np.ndim(mask) == 1 and np.any(mask):
@@ -699,6 +703,7 @@ def drape(
                                                                 "max_move_m": dmax})
                         calm = 0
                         continue
+            if rule:
                 settled = True
                 break
             if settle_steps >= prm.max_settle_steps:

@@ -10,7 +10,8 @@ above the floor), ``ease_bust``, ``ease_waist``, ``ease_hip`` (girth ease,
 garment minus body), ``sleeve_length`` (from the underarm to the sleeve
 hem), ``flare`` (skirt or trouser-leg hem width over its width at the hip,
 minus 1), ``neckline_depth`` (front, below the neck side point),
-``sleeve_ease`` (sleeve girth over the upper arm).
+``sleeve_ease`` (sleeve girth over the upper arm), ``crotch_drop``
+(jumpsuits: the trousers' crotch point below the lowest body's crotch).
 
 Sizing (:func:`sizing`): the panels are drafted in the coordinates of the
 standard (banana) body, v being the height in cm on it; every body is
@@ -76,8 +77,9 @@ CAP_RISE = 0.0
 #: extension they added up to 654 and the crotch seams could not close)
 CROTCH_EXT = 2.5
 CROTCH_THIGH = 15.0
-#: the trousers' crotch point this far below the lowest body's crotch (cm):
-#: with the extension, the cloth that passes between the legs
+#: the trousers' crotch point this far below the lowest body's crotch (cm),
+#: the default of ``Style.crotch_drop``: with the extension, the cloth that
+#: passes between the legs
 CROTCH_DROP = 6.0
 
 
@@ -92,6 +94,7 @@ class Style:
     flare: float = 0.0
     neckline_depth: float = 8.0
     sleeve_ease: float = 8.0
+    crotch_drop: float = CROTCH_DROP
 
 
 #: the named styles (at least 5 per garment type)
@@ -147,8 +150,11 @@ STYLES = {
     # jumpsuits: length = trouser hem height above the floor
     "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
     "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
-    "jumpsuit_capri": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 10),
-    "jumpsuit_romper": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 10),
+    # the capri and the romper with a dropped crotch: the pattern's heights
+    # are the banana's, and the cloth over the apple body's belly and
+    # between the legs needs the length (docs/patterns.md, "The crotch")
+    "jumpsuit_capri": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 10, crotch_drop=16.0),
+    "jumpsuit_romper": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
     "jumpsuit_relaxed": Style("jumpsuit", 6, 16, 22, 18, 16, 0.2, 9, 12),
 }
 
@@ -388,7 +394,7 @@ def _sleeve(S, st, side: str, armhole_front: float, armhole_back: float, name: s
 
 def _trouser_front_left(S, st, v_top, v_hem):
     """Front-left trouser quarter: u from the centre front (0) to the side."""
-    v_cr = S["crotch_v"] - CROTCH_DROP
+    v_cr = S["crotch_v"] - st.crotch_drop
     vs_up = np.unique(np.concatenate([np.arange(v_top, v_cr, -3.0), [v_cr]]))[::-1]
     u_up = np.array([_quarter(x, S, st) for x in vs_up])
     e_leg = max(6.0, 0.6 * st.ease_hip)
