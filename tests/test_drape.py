@@ -10,6 +10,7 @@ from gst_filters.drape_check import count_self_intersecting_faces, self_intersec
 from gst_filters.errors import BadMeshError, BadParameterError, DrapeFailedError
 from gst_filters.kernels import drape_gates
 from gst_filters.kernels.collision import BodySDF, project_edges, ring_csr, self_contact
+from gst_filters.kernels import drape as drape_module
 from gst_filters.kernels.drape import DrapeParams, _untangle, drape, validate_pattern
 from gst_filters.kernels.drape_primitives import revolved_body, skirt_pattern
 from gst_filters.kernels.pattern_mesh import weld_map
@@ -171,6 +172,14 @@ def test_settled_drape_with_crossed_faces_is_untangled_and_settles_again(result,
     off = drape(pattern, *body, dataclasses.replace(PRM, untangle=0), sdf=sdf, self_intersections=found,
                 raise_on_failure=False)
     assert off.V.tobytes() == result.V.tobytes() and off.failures == ["3 self-intersecting faces"]
+    # and so it does on a mesh fine against the thickness (the untangle
+    # runs where the median rest edge is >= 1.75 x the thickness)
+    calls.clear()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(drape_module, "_UNTANGLE_EDGES", 1e6)
+        fine = drape(pattern, *body, PRM, sdf=sdf, self_intersections=found, raise_on_failure=False)
+    assert fine.stats["untangles"] == [] and fine.V.tobytes() == result.V.tobytes()
+    assert fine.failures == ["3 self-intersecting faces"]
 
 
 def test_seams_that_cannot_close_fail(body, sdf, pattern):

@@ -177,7 +177,11 @@ class DrapeParams:
         they were on at the start of the substep); after the untangle it
         keeps them apart.  After the last event the gate counts what is
         left.  A drape that settles with no intersecting face is not
-        touched.
+        touched.  Only a garment coarse against the thickness is untangled
+        (median rest edge at least 1.75 times the thickness): the 11k
+        T-shirt (8.1 mm edges against 4 mm) settled again and passed every
+        gate, the 20k one (6.0 mm) did not settle again (6.6 mm/s after
+        3000 steps; docs/drape.md).
     untangle_rounds, untangle_iterations : int
         see ``untangle``.
     sdf_spacing : float
@@ -477,6 +481,13 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     return Z, Vel, e_strain
 
 
+#: the untangle runs when the garment's median rest edge is at least this
+#: many times the thickness (DrapeParams.untangle): the 11k T-shirt (8.1 mm
+#: edges, 2.0 x 4 mm) settles again after it, the 20k one (6.0 mm, 1.5 x)
+#: does not
+_UNTANGLE_EDGES = 1.75
+
+
 def _untangle(X, Vel, F, mask, ring, find, sdf, prm: DrapeParams):
     """Smooth the crossed faces of a settled drape apart (in place).
 
@@ -672,6 +683,13 @@ def drape(
     ring_x = np.empty((W, nw, 3))
     ring_x[0] = X
     untangles = []
+    coarse_mesh = float(np.median(rest_edges)) >= _UNTANGLE_EDGES * prm.thickness
+
+    def crossed(V, F):
+        # the faces to untangle (None: none, the mesh is fine against the thickness)
+        m = self_intersections(V, F) if coarse_mesh else None
+        return np.asarray(m, dtype=bool) if np.ndim(m) == 1 else None
+
     if not failures:
         while True:
             X, Vel, es = _step(X, Vel, sys1, prm, sdf, ident, ring, cell)
@@ -691,11 +709,10 @@ def drape(
                        and settle_steps < prm.max_settle_steps)
             if rule or stalled:
                 if self_intersections is not None and len(untangles) < prm.untangle:
-                    mask = self_intersections(X, Fw)
-                    if np.ndim(mask) == 1 and np.any(mask):
+                    mask = crossed(X, Fw)
+                    if mask is not None and mask.any():
                         faces = int(np.count_nonzero(mask))
-                        rounds, left, moved, dmax = _untangle(X, Vel, Fw, np.asarray(mask, dtype=bool), ring,
-                                                              self_intersections, sdf, prm)
+                        rounds, left, moved, dmax = _untangle(X, Vel, Fw, mask, ring, crossed, sdf, prm)
                         untangles.append({"step": settle_steps, "faces": faces, "rounds": rounds,
                                           "faces_left": left, "vertices_moved": moved, "max_move_m": dmax})
                         if progress is not None:
