@@ -184,6 +184,12 @@ class DrapeParams:
         3000 steps; docs/drape.md).
     untangle_rounds, untangle_iterations : int
         see ``untangle``.
+    untangle_after : int
+        also untangle a drape that is still moving at every multiple of
+        this many settle steps (with the default cap of 3000: once, at step
+        1500; 0: only when the rule is met): crossed layers can keep
+        a drape from settling (8 of the 1.5k-vertex drapes still moving at
+        step 1500 had crossed faces; untangled there, 4 settled).
     sdf_spacing : float
         grid spacing of the body's signed distance (m).
     perturbation : float
