@@ -446,7 +446,7 @@ def test_filter_generate_garment_by_cloth_drape(files, result):
         contact_weight=PRM.contact_weight,
     )
     assert ms.mesh_number() == 2 and ms.mesh(1).label() == "skirt"
-    assert out["status"] == "ok" and out["gates"]["self_intersecting_faces"] == 0
+    assert out["status"] == "ok" and out["gates"]["self_intersecting_faces"] == 0 and out["untangles"] == []
     q = ms.mesh(1).vertex_scalar_array()
     assert q.max() == pytest.approx(out["gates"]["stretch_max"])
     # same topology as the kernel's drape (the SDF grid differs: 5 mm vs 8 mm)
@@ -487,6 +487,11 @@ def test_cli_drape(files, tmp_path):
     assert r.exit_code == 2 and "error: drape parameter 'thickness' must be > 0" in r.output
     r = CliRunner().invoke(main, args[:-1] + ["--settle-window", "0", "--force"])
     assert r.exit_code == 2 and "error: drape parameter 'settle_window' must be an integer >= 1" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--untangle", "-1", "--force"])
+    assert r.exit_code == 2 and "error: drape parameter 'untangle' must be an integer >= 0" in r.output
+    r = CliRunner().invoke(main, args + ["--untangle", "0", "--force"])
+    assert r.exit_code == 0 and json.loads(r.output.strip().splitlines()[-1])["untangles"] == 0
+    assert json.loads((tmp_path / "skirt.json").read_text())["params"]["untangle"] == 0
     # a failed drape writes its stats but no mesh
     out2 = tmp_path / "capped.ply"
     r = CliRunner().invoke(main, ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"),

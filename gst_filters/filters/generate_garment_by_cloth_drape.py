@@ -66,6 +66,9 @@ _D = DrapeParams()
         IntParam("settle_window", "SettleWindow", _D.settle_window,
                  "Stopping rule: the largest vertex speed, averaged over this many substeps, stays under "
                  "1 mm/s for 10 substeps (1: the instantaneous speed; docs/drape.md).", min=1, max=1000),
+        IntParam("untangle", "Untangle", _D.untangle,
+                 "Most untangle events of the settle phase: faces that cross another face are smoothed apart "
+                 "and the drape settles again (0: off; docs/drape.md).", min=0, max=100),
         FloatParam("perturbation", "Perturbation", 0.0,
                    "Std. deviation (m) of a random start displacement (noise floor studies; 0: none).",
                    min=0.0, max=0.05),
@@ -75,7 +78,7 @@ _D = DrapeParams()
 )
 def generate_garment_by_cloth_drape(
     ms, *, body, pattern_file, edge_length, thickness, clearance, friction, contact_weight, strain_limit,
-    stretch_stiffness, bend_stiffness, density, max_steps, settle_window, perturbation, seed, label,
+    stretch_stiffness, bend_stiffness, density, max_steps, settle_window, untangle, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
@@ -85,7 +88,8 @@ def generate_garment_by_cloth_drape(
     prm = DrapeParams(
         thickness=thickness, clearance=clearance, friction=friction, contact_weight=contact_weight,
         strain_limit=strain_limit, stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
-        max_settle_steps=max_steps, settle_window=settle_window, perturbation=perturbation, seed=seed,
+        max_settle_steps=max_steps, settle_window=settle_window, untangle=untangle, perturbation=perturbation,
+        seed=seed,
     )
     res = drape(pattern, BV, BF, prm, self_intersections=self_intersecting_faces)
     lab = label or os.path.splitext(os.path.basename(pattern_file))[0]

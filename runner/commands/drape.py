@@ -33,13 +33,16 @@ _D = DrapeParams()
 @click.option("--settle-window", type=int, default=_D.settle_window, show_default=True,
               help="Stopping rule: the largest vertex speed, averaged over this many substeps, stays under "
                    "1 mm/s for 10 substeps (1: the instantaneous speed; docs/drape.md).")
+@click.option("--untangle", type=int, default=_D.untangle, show_default=True,
+              help="Most untangle events of the settle phase: faces that cross another face are smoothed "
+                   "apart and the drape settles again (0: off; docs/drape.md).")
 @click.option("--perturbation", type=float, default=0.0, show_default=True,
               help="Std. deviation (m) of a random start displacement.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, friction, contact_weight, strain_limit,
-              max_steps, settle_window, perturbation, seed, force, quiet) -> None:
+              max_steps, settle_window, untangle, perturbation, seed, force, quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
     style name from `gst pattern list`) on a body.
 
@@ -53,7 +56,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, frict
         stats_path = os.path.splitext(out_path)[0] + ".json"
     prm = DrapeParams(thickness=thickness, friction=friction, contact_weight=contact_weight,
                       strain_limit=strain_limit, max_settle_steps=max_steps,
-                      settle_window=settle_window, perturbation=perturbation, seed=seed)
+                      settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed)
 
     def progress(phase, step, info):
         if not quiet:
@@ -66,7 +69,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, frict
         "out": out_path, "vertices": stats["vertices"], "status": stats["status"],
         "seam_gap_before_weld_mm": round(g["seam_gap_before_weld_m"] * 1000, 4),
         "penetration_max_mm": round(g["penetration_max_m"] * 1000, 4),
-        "self_intersecting_faces": g["self_intersecting_faces"],
+        "self_intersecting_faces": g["self_intersecting_faces"], "untangles": len(stats["untangles"]),
         "stretch_max": round(g["stretch_max"], 4), "stretch_p99": round(g["stretch_p99"], 4),
         "seconds": stats["seconds"]["total"],
     }, sort_keys=True))
