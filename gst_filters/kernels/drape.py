@@ -558,8 +558,7 @@ def drape(
     self_intersections : callable (V, F) -> (m,) bool, optional
         independent test of the faces that intersect another face (the
         filter room passes pymeshlab's); without it that gate is reported as
-        not checked and nothing is untangled.  A callable that returns a
-        count instead of a mask is taken for the gate only.
+        not checked and nothing is untangled.
     raise_on_failure : bool
         raise DrapeFailedError when a step cap is hit or a gate fails
         (otherwise return the result with ``status = "failed"``).
@@ -689,13 +688,9 @@ def drape(
     ring_x = np.empty((W, nw, 3))
     ring_x[0] = X
     untangles = []
-    coarse_mesh = float(np.median(rest_edges)) >= _UNTANGLE_EDGES * prm.thickness
-
-    def crossed(V, F):
-        # the faces to untangle (None: none, the mesh is fine against the thickness)
-        m = self_intersections(V, F) if coarse_mesh else None
-        return np.asarray(m, dtype=bool) if np.ndim(m) == 1 else None
-
+    # untangle only a mesh coarse against the thickness (_UNTANGLE_EDGES)
+    can_untangle = (self_intersections is not None
+                    and float(np.median(rest_edges)) >= _UNTANGLE_EDGES * prm.thickness)
     if not failures:
         while True:
             X, Vel, es = _step(X, Vel, sys1, prm, sdf, ident, ring, cell)
@@ -714,11 +709,11 @@ def drape(
             stalled = (prm.untangle_after > 0 and settle_steps % prm.untangle_after == 0
                        and settle_steps < prm.max_settle_steps)
             if rule or stalled:
-                if self_intersections is not None and len(untangles) < prm.untangle:
-                    mask = crossed(X, Fw)
-                    if mask is not None and mask.any():
+                if can_untangle and len(untangles) < prm.untangle:
+                    mask = np.asarray(self_intersections(X, Fw), dtype=bool)
+                    if mask.any():
                         faces = int(np.count_nonzero(mask))
-                        rounds, left, moved, dmax = _untangle(X, Vel, Fw, mask, ring, crossed, sdf, prm)
+                        rounds, left, moved, dmax = _untangle(X, Vel, Fw, mask, ring, self_intersections, sdf, prm)
                         untangles.append({"step": settle_steps, "faces": faces, "rounds": rounds,
                                           "faces_left": left, "vertices_moved": moved, "max_move_m": dmax})
                         if progress is not None:

@@ -89,7 +89,7 @@ def compute_gates(
         largest seam gap when the seams were welded (m).
     seam_pairs : (k, 2) int, weld : (n0,) int
         the pattern's seam pairs (unwelded ids) and the welded numbering.
-    self_intersections : callable (V, F) -> (m,) bool mask or int count, optional
+    self_intersections : callable (V, F) -> (m,) bool mask of the faces that intersect another, optional
     seam_tolerance : float
         the "closed before welding" limit.
     """
@@ -133,14 +133,9 @@ def compute_gates(
         "outward_area_fraction": float(area2[outward].sum() / max(area2.sum(), 1e-300)),
         "degenerate_faces": int((area2 <= 1e-14).sum()),
         **surf,
-        "self_intersecting_faces": None if self_intersections is None else _count(self_intersections(V, F)),
+        "self_intersecting_faces": None if self_intersections is None else int(np.count_nonzero(self_intersections(V, F))),
     }
     return g
-
-
-def _count(found) -> int:
-    """Faces found by a self-intersection callback (a mask or a count)."""
-    return int(np.count_nonzero(found)) if np.ndim(found) else int(found)
 
 
 def gate_failures(g: dict) -> list[str]:
