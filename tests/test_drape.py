@@ -182,6 +182,24 @@ def test_settled_drape_with_crossed_faces_is_untangled_and_settles_again(result,
     assert fine.failures == ["3 self-intersecting faces"]
 
 
+def test_contact_thickness_follows_a_fine_mesh(result, body, sdf, pattern):
+    # the skirt's edges are long against 4 mm: the thickness as given; where
+    # thickness_per_edge x the median rest edge is smaller, that is used
+    # (and recorded beside the parameters as given)
+    assert result.stats["thickness_m"] == PRM.thickness
+    uv, F = pattern.rest_uv, pattern.faces
+    median = np.median(np.concatenate([np.linalg.norm(uv[F[:, i]] - uv[F[:, (i + 1) % 3]], axis=1)
+                                       for i in range(3)]))
+    assert 0.42 * median > PRM.thickness
+    ratio = 0.5 * PRM.thickness / median
+    prm = dataclasses.replace(PRM, thickness_per_edge=ratio, max_sew_steps=3)
+    r = drape(pattern, *body, prm, sdf=sdf, raise_on_failure=False)
+    assert r.stats["thickness_m"] == pytest.approx(0.5 * PRM.thickness)
+    assert r.stats["params"]["thickness"] == PRM.thickness and r.stats["params"]["thickness_per_edge"] == ratio
+    off = drape(pattern, *body, dataclasses.replace(prm, thickness_per_edge=0), sdf=sdf, raise_on_failure=False)
+    assert off.stats["thickness_m"] == PRM.thickness and off.V.tobytes() != r.V.tobytes()
+
+
 def test_seams_that_cannot_close_fail(body, sdf, pattern):
     prm = dataclasses.replace(PRM, max_sew_steps=3)
     with pytest.raises(DrapeFailedError, match="seams did not close within 3 sew steps"):
@@ -263,6 +281,39 @@ def test_self_contact_sees_a_fold_onto_the_neighbouring_triangle():
     np.testing.assert_array_equal(X, X0)
 
 
+def test_self_contact_near_distance_for_the_neighbouring_triangle():
+    # the same fold: with near = 0.5 mm for vertex 3 the fold 1 mm over the
+    # neighbouring triangle is left alone, at 0.3 mm it is pushed to 0.5 mm,
+    # and one that went through (started above, now below) is pushed back
+    # to its side; near = the thickness is the default
+    F = np.array([[0, 1, 2], [1, 3, 2]], dtype=np.int64)
+    ring = ring_csr(4, F)
+    b = np.array([0.95, 0.02, 0.03])  # vertex 3's barycentrics over triangle 0
+    near = np.array([0.004, 0.004, 0.004, 0.0005])
+    X0 = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.002, 0.003, 0.001]], dtype=float)
+    for z, expect in ((0.001, None), (0.0003, 0.0005)):
+        X0[3, 2] = z
+        X = X0.copy()
+        n = self_contact(X, X0.copy(), F, np.arange(4), ring, 0.004, 0.11, ring1=True, near=near)
+        if expect is None:
+            assert n == 0
+            np.testing.assert_array_equal(X, X0)
+        else:
+            assert n == 1
+            assert X[3, 2] - b @ X[:3, 2] == pytest.approx(expect)
+    Xprev = X0.copy()
+    Xprev[3, 2] = 0.001
+    X0[3, 2] = -0.0002
+    X = X0.copy()
+    assert self_contact(X, Xprev, F, np.arange(4), ring, 0.004, 0.11, ring1=True, near=near) == 1
+    assert X[3, 2] - b @ X[:3, 2] == pytest.approx(0.0005)
+    X = X0.copy()
+    self_contact(X, Xprev, F, np.arange(4), ring, 0.004, 0.11, ring1=True)
+    assert X[3, 2] - b @ X[:3, 2] == pytest.approx(0.004)
+    with pytest.raises(ValueError, match="near"):
+        self_contact(X, Xprev, F, np.arange(4), ring, 0.004, 0.11, ring1=True, near=near[:3])
+
+
 def _layered_cloth(layers=3, k=14, gap=0.002, seed=0):
     # `layers` jittered grid sheets 2 mm apart (every vertex within the
     # thickness of the sheets above and below it)
@@ -282,6 +333,25 @@ def _layered_cloth(layers=3, k=14, gap=0.002, seed=0):
                 F += [[a, a + 1, a + k], [a + 1, a + k + 1, a + k]]
         V.append(P)
     return np.concatenate(V), np.array(F, dtype=np.int64)
+
+
+def test_inelastic_contact_stops_a_pushed_vertex_without_throwing_it():
+    from gst_filters.kernels.drape import _inelastic
+
+    dt = 0.005
+    Xprev = np.zeros((4, 3))
+    # before the push: vertex 0 approaching (-z) at 0.2 m/s, vertex 1 moving
+    # away at 0.1 m/s, vertex 2 approaching, vertex 3 not pushed
+    Zsc = np.array([[0, 0, -0.001], [0, 0, 0.0005], [0.001, 0, -0.0002], [0, 0.001, 0]])
+    push = np.array([[0, 0, 0.003], [0, 0, 0.002], [0, 0, 0.0001], [0, 0, 0]])
+    Vel = (Zsc + push - Xprev) / dt
+    V0 = Vel.copy()
+    _inelastic(Vel, Zsc, push, Xprev, dt)
+    assert Vel[0] == pytest.approx([0, 0, 0])  # stopped, not thrown up at 0.4 m/s
+    assert Vel[1] == pytest.approx([0, 0, 0.1])  # keeps only its own 0.1 m/s
+    # the small push leaves it approaching: untouched; the tangent part stays
+    np.testing.assert_array_equal(Vel[2], V0[2])
+    np.testing.assert_array_equal(Vel[3], V0[3])
 
 
 def test_self_contact_bytes_do_not_depend_on_threads_or_cells():
@@ -403,6 +473,12 @@ def test_bad_inputs(body, pattern):
         DrapeParams(thickness=0)
     with pytest.raises(BadParameterError, match="unknown drape parameter"):
         DrapeParams.from_dict({"stiffness": 1.0})
+    with pytest.raises(BadParameterError, match="'self_contact_near' must be in"):
+        DrapeParams(self_contact_near=1.5)
+    with pytest.raises(BadParameterError, match="'self_contact_near' must be >= 0"):
+        DrapeParams(self_contact_near=-0.1)
+    with pytest.raises(BadParameterError, match="'thickness_per_edge' must be >= 0"):
+        DrapeParams(thickness_per_edge=-1)
     bad = dataclasses.replace(pattern, faces=pattern.faces + 10**6)
     with pytest.raises(BadMeshError, match="face index out of range"):
         validate_pattern(bad)

@@ -47,6 +47,9 @@ _D = DrapeParams()
         FloatParam("thickness", "Thickness", _D.thickness,
                    "Cloth-cloth contact distance (m); a vertex moves at most half of it per substep.",
                    min=0.0005, max=0.05),
+        FloatParam("thickness_per_edge", "ThicknessPerEdge", _D.thickness_per_edge,
+                   "The contact distance used is at most this fraction of the garment's median rest edge "
+                   "(0: Thickness on any mesh; docs/drape.md).", min=0.0, max=10.0),
         FloatParam("clearance", "Clearance", _D.clearance, "Distance kept from the skin (m).", min=0.0, max=0.05),
         FloatParam("friction", "Friction", _D.friction, "Coulomb friction coefficient against the body.",
                    min=0.0, max=2.0),
@@ -77,7 +80,7 @@ _D = DrapeParams()
     ],
 )
 def generate_garment_by_cloth_drape(
-    ms, *, body, pattern_file, edge_length, thickness, clearance, friction, contact_weight, strain_limit,
+    ms, *, body, pattern_file, edge_length, thickness, thickness_per_edge, clearance, friction, contact_weight, strain_limit,
     stretch_stiffness, bend_stiffness, density, max_steps, settle_window, untangle, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
@@ -86,7 +89,7 @@ def generate_garment_by_cloth_drape(
     BV, BF = read_layer(ms, body, name, "body")
     pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length)
     prm = DrapeParams(
-        thickness=thickness, clearance=clearance, friction=friction, contact_weight=contact_weight,
+        thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction, contact_weight=contact_weight,
         strain_limit=strain_limit, stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, settle_window=settle_window, untangle=untangle, perturbation=perturbation,
         seed=seed,

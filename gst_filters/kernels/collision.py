@@ -668,6 +668,17 @@ def _neighbour(F, weld, rp, ri, ring1, v, t):
     return False
 
 
+@njit(cache=True, inline="always")
+def _near_ring(F, weld, rp, ri, v, t):
+    # t has a corner in v's 1-ring (t is not at v: those are never tested)
+    wv = weld[v]
+    for k in range(3):
+        wc = weld[F[t, k]]
+        if _in_sorted(ri, rp[wc], rp[wc + 1], wv):
+            return True
+    return False
+
+
 @njit(cache=True, parallel=True)
 def _candidates(X, F, weld, rp, ri, ring1, box, cell, lo, dims, start, tris, K):
     """Per vertex, the triangles whose box contains it and that are not its
@@ -715,10 +726,11 @@ def _candidate_lists(X, F, weld, rp, ri, ring1, box, cell):
 
 
 @njit(cache=True, inline="always")
-def _pair(X, Xprev, F, thickness, v, t, k, tri, rec):
+def _pair(X, Xprev, F, thickness, v, t, k, tri, rec, weld, rp, ri, near):
     """Vertex v against triangle t: 1 if v is within ``thickness`` of t's
-    interior on its side, the pair recorded in row v, slot k of ``tri`` and
-    ``rec`` (when there is room); else 0."""
+    interior on its side (``near[v]`` where t is within one ring of v), the
+    pair recorded in row v, slot k of ``tri`` and ``rec`` (when there is
+    room); else 0."""
     i0 = F[t, 0]
     i1 = F[t, 1]
     i2 = F[t, 2]
@@ -733,6 +745,10 @@ def _pair(X, Xprev, F, thickness, v, t, k, tri, rec):
     dz = X[v, 2] - (b0 * X[i0, 2] + b1 * X[i1, 2] + b2 * X[i2, 2])
     if dx * dx + dy * dy + dz * dz >= thickness * thickness:
         return 0
+    if near[v] < thickness and _near_ring(F, weld, rp, ri, v, t):
+        thickness = near[v]
+        if dx * dx + dy * dy + dz * dz >= thickness * thickness:
+            return 0
     # current unit normal
     nx, ny, nz = _cross_edges(X, i0, i1, i2)
     nl = np.sqrt(nx * nx + ny * ny + nz * nz)
@@ -767,7 +783,7 @@ def _pair(X, Xprev, F, thickness, v, t, k, tri, rec):
 
 
 @njit(cache=True, parallel=True)
-def _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, thickness, box, cell, lo, dims, start, tris, K):
+def _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, near, thickness, box, cell, lo, dims, start, tris, K):
     """The violating vertex-triangle pairs of every vertex (at most ``K``;
     ``count[v] > K`` says there were more), in triangle order: the triangles
     of the vertex's hash cell whose box (grown by ``thickness``) holds it,
@@ -783,7 +799,7 @@ def _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, thickness, box, cell, 
         for e in range(start[key], start[key + 1]):
             t = tris[e]
             if _in_box(X, v, box, t) and not _neighbour(F, weld, rp, ri, ring1, v, t):
-                k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec)
+                k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec, weld, rp, ri, near)
         count[v] = k
     return count, tri, rec
 
@@ -810,7 +826,7 @@ def _add_averaged(X, corr, ncorr):
 
 
 @njit(cache=True, parallel=True)
-def _contact_pairs_list(X, Xprev, F, thickness, box, ptr, cand, xptr, xcand, own, K):
+def _contact_pairs_list(X, Xprev, F, weld, rp, ri, near, thickness, box, ptr, cand, xptr, xcand, own, K):
     """The same pairs from candidate lists: those of v are its list ``cand``
     merged with its patch ``xcand`` (both sorted), or the patch alone where
     ``own[v]``; a candidate counts when the vertex is inside the triangle's
@@ -828,7 +844,7 @@ def _contact_pairs_list(X, Xprev, F, thickness, box, ptr, cand, xptr, xcand, own
         while i < iend or j < jend:
             t, i, j = _merged_next(cand, i, iend, xcand, j, jend)
             if _in_box(X, v, box, t):
-                k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec)
+                k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec, weld, rp, ri, near)
         count[v] = k
     return count, tri, rec
 
@@ -1323,7 +1339,7 @@ def _kept_lists(cache, X, thickness, patch, build):
     return None
 
 
-def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, cache=None):
+def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, near, cache=None):
     box = _grown_boxes(X, F, thickness)
     n = X.shape[0]
 
@@ -1342,9 +1358,9 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, cache=None)
     K = 16  # pairs a vertex may have before the pass is rerun with room for more
     while True:
         if lists is not None:
-            count, tri, rec = _contact_pairs_list(X, Xprev, F, thickness, box, *lists, K)
+            count, tri, rec = _contact_pairs_list(X, Xprev, F, weld, rp, ri, near, thickness, box, *lists, K)
         else:
-            count, tri, rec = _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, thickness, box, cell, *grid, K)
+            count, tri, rec = _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, near, thickness, box, cell, *grid, K)
         if count.max(initial=0) <= K:
             return _apply_pairs(X, F, count, tri, rec)
         K = int(count.max())
@@ -1352,7 +1368,7 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, cache=None)
 
 def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: bool = False,
                  candidates: ContactCandidates | None = None, edges=None,
-                 edge_candidates: ContactCandidates | None = None) -> int:
+                 edge_candidates: ContactCandidates | None = None, near=None) -> int:
     """One Jacobi pass of cloth-cloth proximity correction, in place: the
     vertex-triangle pairs, then (with ``edges``) the edge-edge pairs.
 
@@ -1392,6 +1408,15 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: 
         to rest under repeated passes).
     edge_candidates : ContactCandidates, optional
         the same for the edge pairs (a separate instance).
+    near : (n,) float64, optional
+        with ``ring1``, the distance each vertex keeps from the triangles
+        within one ring of it (default ``thickness``; 0: not tested, as
+        without ``ring1``).  Where edges are about the thickness, a sharp
+        fold brings a vertex within the thickness of a neighbouring triangle
+        at rest, and holding it at the thickness fights the cloth's
+        stiffness (the 20k T-shirt's underarm at 2.5 mm: a 60-substep
+        cycle, 10 mm/s); a smaller distance still keeps the vertex on its
+        side.
 
     Returns
     -------
@@ -1402,7 +1427,13 @@ def self_contact(X, Xprev, F, weld, ring, thickness: float, cell: float, ring1: 
     # panel falling away) gets larger cells rather than a huge grid
     ext = X.max(axis=0) - X.min(axis=0) + 4.0 * thickness + 2.0 * cell
     cell = max(float(cell), float(np.prod(ext) / _MAX_CELLS) ** (1.0 / 3.0))
-    n = int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), cell, bool(ring1), candidates))
+    if near is None:
+        near = np.full(len(X), float(thickness))
+    else:
+        near = np.ascontiguousarray(near, dtype=np.float64)
+        if near.shape != (len(X),):
+            raise ValueError(f"near must be ({len(X)},), got {near.shape}")
+    n = int(_self_contact(X, Xprev, F, weld, rp, ri, float(thickness), cell, bool(ring1), near, candidates))
     if edges is not None and len(edges):
         n += int(_edge_contact(X, Xprev, np.ascontiguousarray(edges, dtype=np.int64), weld, float(thickness), cell,
                                edge_candidates))

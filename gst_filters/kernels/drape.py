@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -79,6 +79,16 @@ class DrapeParams:
     thickness : float
         cloth-cloth contact distance (m); also twice the largest move of a
         vertex in one substep.
+    thickness_per_edge : float
+        the cloth-cloth contact distance used is at most this fraction of
+        the garment's median rest edge (0: ``thickness`` whatever the mesh).
+        Where the edges are not much longer than the thickness, pairs a
+        ring or two apart are within it at rest and the cloth-cloth contact
+        fights the cloth's own stiffness: the 20k T-shirt (6.0 mm edges)
+        at 4 mm settled with 144 crossed faces and did not settle again
+        when untangled; at 0.42 x 6.0 = 2.5 mm it untangles and settles.
+        The default leaves every garment with edges of 9.5 mm or more
+        (the 1.5k-vertex dataset, the 5k T-shirt) at ``thickness``.
     clearance : float
         distance kept between the cloth and the skin (m).
     density : float
@@ -146,6 +156,25 @@ class DrapeParams:
         around the underarm junction, where four panels meet, the wider skip
         left folded faces untested (5-14 self-intersecting faces there on
         the T-shirts at 1.5k vertices; 0 with this).
+    self_contact_near : float
+        the distance, as a fraction of the thickness, that a vertex keeps
+        from the triangles within one ring of it where the cloth is fine
+        against the thickness (a vertex whose rest edges are not all at
+        least twice the thickness; elsewhere it keeps the thickness; 0:
+        those pairs are not tested there).  A sharp fold (the underarm,
+        where four panels meet) brings such a vertex within the thickness
+        of a neighbouring triangle at rest; held at the full thickness it
+        fought the cloth's stiffness (the 20k T-shirt at 2.5 mm: a
+        60-substep cycle at 10 mm/s, never settled), left out the fold went
+        through itself.
+    contact_inelastic : bool
+        the cloth-cloth push of a substep may stop a vertex, not throw it:
+        along the push, a pushed vertex keeps at most the velocity it had
+        away from the contact before the push, none if it was approaching
+        (without it the push displacement became velocity, and a pushed
+        layer bounced: the 20k T-shirt's sleeve hem, resting on its other
+        layer, kept moving at 3-5 mm/s for thousands of substeps; from that
+        state it settled in 65 substeps with this).
     self_contact_edges : bool
         cloth-cloth contact also between pairs of edges (that share no
         vertex) whose closest points are interior to both, kept
@@ -199,6 +228,7 @@ class DrapeParams:
     """
 
     thickness: float = 0.004
+    thickness_per_edge: float = 0.42
     clearance: float = 0.003
     density: float = 0.15
     stretch_stiffness: float = 2000.0
@@ -226,6 +256,8 @@ class DrapeParams:
     self_collision_passes: int = 2
     edge_contact: bool = True
     self_contact_ring1: bool = True
+    self_contact_near: float = 0.25
+    contact_inelastic: bool = True
     self_contact_edges: bool = True
     untangle: int = 3
     untangle_rounds: int = 4
@@ -245,7 +277,7 @@ class DrapeParams:
             if not (np.isfinite(v) and v > 0):
                 raise BadParameterError(f"drape parameter '{name}' must be > 0, got {v!r}")
         for name in ["bend_stiffness", "friction", "sew_friction", "contact_weight", "damping", "perturbation",
-                     "strain_limit"]:
+                     "strain_limit", "self_contact_near", "thickness_per_edge"]:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise BadParameterError(f"drape parameter '{name}' must be >= 0, got {v!r}")
@@ -254,6 +286,9 @@ class DrapeParams:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise BadParameterError(f"drape parameter '{name}' must be an integer >= 1, got {v!r}")
+        if self.self_contact_near > 1.0:
+            raise BadParameterError(
+                f"drape parameter 'self_contact_near' must be in [0, 1], got {self.self_contact_near!r}")
         if 0 < self.strain_limit < 1.0:
             raise BadParameterError(f"drape parameter 'strain_limit' must be 0 (off) or >= 1, got {self.strain_limit!r}")
         for name in ["min_settle_steps", "untangle", "untangle_after"]:
@@ -368,6 +403,7 @@ class _System:
         self.edges = np.ascontiguousarray(np.unique(E, axis=0), dtype=np.int64)
         self.edge_contact = ContactCandidates(1e-3)  # cloth-cloth edge pairs kept between passes
         self.contact_edges = None  # the edges of the edge-edge contact (set by drape)
+        self.near = None  # each vertex's distance from the triangles one ring away (set by drape)
         self.edge_known = BodyDistances(len(self.edges))  # the same for the edges' midpoints
         self.seams = None
         self.pairs = None
@@ -457,12 +493,17 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     limiting = prm.strain_limit > 0 and seam_target is None
     if limiting:
         strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency)
+    Zsc = None
     if prm.self_collision if self_collision is None else self_collision:
+        if prm.contact_inelastic:
+            Zsc = Z.copy()
         for _ in range(prm.self_collision_passes):
             if self_contact(Z, Xprev, sysm.F, weld, ring, prm.thickness, cell, prm.self_contact_ring1,
                             candidates=sysm.contact, edges=sysm.contact_edges if prm.self_contact_edges else None,
-                            edge_candidates=sysm.edge_contact) == 0:
+                            edge_candidates=sysm.edge_contact, near=sysm.near) == 0:
                 break
+        if Zsc is not None:
+            push = Z - Zsc
     mu = prm.friction if seam_target is None else prm.sew_friction
     if prm.edge_contact and seam_target is not None:
         # hard edge contact while the seams drag the panels over the body
@@ -483,8 +524,28 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # gowns' shoulders at 1.100-1.108)
         strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency)
     _cap(Z, Xprev, limit, sysm.pairs)
-    Vel = (Z - Xprev) * (np.exp(-prm.damping * dt) / dt)
+    Vel = (Z - Xprev) / dt
+    if Zsc is not None:
+        _inelastic(Vel, Zsc, push, Xprev, dt)
+    Vel *= np.exp(-prm.damping * dt)
     return Z, Vel, e_strain
+
+
+def _inelastic(Vel, Zsc, push, Xprev, dt):
+    """The cloth-cloth push of a substep may stop a vertex, not throw it (in
+    place): along each pushed vertex's push direction its velocity is at
+    most what it had before the push (``Zsc - Xprev`` over dt), or 0 where
+    that was towards the contact."""
+    L = np.sqrt(np.einsum("ij,ij->i", push, push))
+    idx = np.flatnonzero(L > 0)
+    if len(idx) == 0:
+        return
+    nrm = push[idx] / L[idx, None]
+    free = np.einsum("ij,ij->i", Zsc[idx] - Xprev[idx], nrm) / dt
+    vn = np.einsum("ij,ij->i", Vel[idx], nrm)
+    over = vn - np.maximum(free, 0.0)
+    sel = over > 0
+    Vel[idx[sel]] -= over[sel, None] * nrm[sel]
 
 
 #: the untangle runs when the garment's median rest edge is at least this
@@ -595,6 +656,12 @@ def drape(
     rest_edges = np.concatenate([
         np.linalg.norm(p.rest_uv[F0[:, i]] - p.rest_uv[F0[:, (i + 1) % 3]], axis=1) for i in range(3)
     ])
+    # the contact thickness of this mesh (DrapeParams.thickness_per_edge);
+    # prm is the parameters as run, ``params`` in the statistics as given
+    given = prm
+    median_edge = float(np.median(rest_edges))
+    if prm.thickness_per_edge > 0 and prm.thickness_per_edge * median_edge < prm.thickness:
+        prm = replace(prm, thickness=prm.thickness_per_edge * median_edge)
     # hash cells about the size of a triangle's grown box: a vertex reads
     # only its own cell, so larger cells mean more candidates to reject
     # (32 mm cells: 92 ms a pass on the 20k T-shirt; 13 mm: 27 ms), smaller
@@ -616,6 +683,8 @@ def drape(
     K0, _ = bending_matrix(n0, p.rest_uv, F0, np.arange(n0), prm.bend_stiffness)
     sys0 = _System(n0, F0, Dinv, area, mass0, prm, K0, seam_pairs=seams)
     sys0.contact_edges = sys0.edges[coarse[weld[sys0.edges]].all(axis=1)]
+    near = np.where(coarse, prm.thickness, prm.self_contact_near * prm.thickness)
+    sys0.near = near[weld]
     times["factor_sew"] = time.perf_counter() - t0
 
     X = p.placed.copy()
@@ -671,6 +740,7 @@ def drape(
     Kw, hinges = bending_matrix(nw, p.rest_uv, F0, weld, prm.bend_stiffness)
     sys1 = _System(nw, Fw, Dinv, area, massw, prm, Kw)
     sys1.contact_edges = sys1.edges[coarse[sys1.edges].all(axis=1)]
+    sys1.near = near
     ident = np.arange(nw)
     times["factor_settle"] = time.perf_counter() - t0
 
@@ -690,7 +760,7 @@ def drape(
     untangles = []
     # untangle only a mesh coarse against the thickness (_UNTANGLE_EDGES)
     can_untangle = (self_intersections is not None
-                    and float(np.median(rest_edges)) >= _UNTANGLE_EDGES * prm.thickness)
+                    and median_edge >= _UNTANGLE_EDGES * prm.thickness)
     if not failures:
         while True:
             X, Vel, es = _step(X, Vel, sys1, prm, sdf, ident, ring, cell)
@@ -763,7 +833,8 @@ def drape(
         "final_window_speed_m_s": float(wspeed) if np.isfinite(wspeed) else None,
         "gates": gates,
         "vertices_sha256": hashlib.sha256(Xc.tobytes()).hexdigest(),
-        "params": prm.to_dict(),
+        "params": given.to_dict(),
+        "thickness_m": float(prm.thickness),
         "seconds": {k: round(v, 3) for k, v in times.items()},
     }
     result = DrapeResult(

@@ -22,7 +22,11 @@ _D = DrapeParams()
               help="Statistics JSON (default: OUT with .json).")
 @click.option("--edge-length", type=float, default=0.015, show_default=True,
               help="Triangulation edge length (m) for a .json pattern spec or library style.")
-@click.option("--thickness", type=float, default=_D.thickness, show_default=True, help="Cloth thickness (m).")
+@click.option("--thickness", type=float, default=_D.thickness, show_default=True,
+              help="Cloth-cloth contact distance (m); a vertex moves at most half of it per substep.")
+@click.option("--thickness-per-edge", type=float, default=_D.thickness_per_edge, show_default=True,
+              help="The contact distance used is at most this fraction of the garment's median rest edge "
+                   "(0: --thickness on any mesh; docs/drape.md).")
 @click.option("--friction", type=float, default=_D.friction, show_default=True, help="Body friction coefficient.")
 @click.option("--contact-weight", type=float, default=_D.contact_weight, show_default=True,
               help="Weight of the body-contact term in the solve, relative to mass/dt^2 (docs/drape.md).")
@@ -41,8 +45,8 @@ _D = DrapeParams()
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, friction, contact_weight, strain_limit,
-              max_steps, settle_window, untangle, perturbation, seed, force, quiet) -> None:
+def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thickness_per_edge, friction, contact_weight,
+              strain_limit, max_steps, settle_window, untangle, perturbation, seed, force, quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
     style name from `gst pattern list`) on a body.
 
@@ -54,7 +58,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, frict
 
     if stats_path is None:
         stats_path = os.path.splitext(out_path)[0] + ".json"
-    prm = DrapeParams(thickness=thickness, friction=friction, contact_weight=contact_weight,
+    prm = DrapeParams(thickness=thickness, thickness_per_edge=thickness_per_edge, friction=friction, contact_weight=contact_weight,
                       strain_limit=strain_limit, max_settle_steps=max_steps,
                       settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed)
 
@@ -70,6 +74,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, frict
         "seam_gap_before_weld_mm": round(g["seam_gap_before_weld_m"] * 1000, 4),
         "penetration_max_mm": round(g["penetration_max_m"] * 1000, 4),
         "self_intersecting_faces": g["self_intersecting_faces"], "untangles": len(stats["untangles"]),
+        "thickness_mm": round(stats["thickness_m"] * 1000, 4),
         "stretch_max": round(g["stretch_max"], 4), "stretch_p99": round(g["stretch_p99"], 4),
         "seconds": stats["seconds"]["total"],
     }, sort_keys=True))
