@@ -206,11 +206,13 @@ class DrapeParams:
         they were on at the start of the substep); after the untangle it
         keeps them apart.  After the last event the gate counts what is
         left.  A drape that settles with no intersecting face is not
-        touched.  Only a garment coarse against the thickness is untangled
-        (median rest edge at least 1.75 times the thickness): the 11k
-        T-shirt (8.1 mm edges against 4 mm) settled again and passed every
-        gate, the 20k one (6.0 mm) did not settle again (6.6 mm/s after
-        3000 steps; docs/drape.md).
+        touched.  Only a garment coarse against the thickness it is draped
+        with is untangled (median rest edge at least 1.75 times it): at a
+        4 mm thickness the 11k T-shirt (8.1 mm edges) settled again and
+        passed every gate, the 20k one (6.0 mm) did not settle again (6.6
+        mm/s after 3000 steps); with ``thickness_per_edge`` (at most 1/2.4
+        of the median edge) every garment qualifies, and the 20k T-shirt
+        settles again (docs/drape.md).
     untangle_rounds, untangle_iterations : int
         see ``untangle``.
     untangle_after : int
@@ -549,9 +551,10 @@ def _inelastic(Vel, Zsc, push, Xprev, dt):
 
 
 #: the untangle runs when the garment's median rest edge is at least this
-#: many times the thickness (DrapeParams.untangle): the 11k T-shirt (8.1 mm
-#: edges, 2.0 x 4 mm) settles again after it, the 20k one (6.0 mm, 1.5 x)
-#: does not
+#: many times the thickness used (DrapeParams.untangle): at 4 mm the 11k
+#: T-shirt (8.1 mm edges, 2.0 x) settled again after it, the 20k one (6.0
+#: mm, 1.5 x) did not; the thickness from the mesh (thickness_per_edge)
+#: keeps every garment at 2.4 x or more
 _UNTANGLE_EDGES = 1.75
 
 
