@@ -80,8 +80,8 @@ _D = DrapeParams()
     ],
 )
 def generate_garment_by_cloth_drape(
-    ms, *, body, pattern_file, edge_length, thickness, thickness_per_edge, clearance, friction, contact_weight, strain_limit,
-    stretch_stiffness, bend_stiffness, density, max_steps, settle_window, untangle, perturbation, seed, label,
+    ms, *, body, pattern_file, edge_length, thickness, thickness_per_edge, clearance, friction, contact_weight,
+    strain_limit, stretch_stiffness, bend_stiffness, density, max_steps, settle_window, untangle, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
@@ -89,7 +89,8 @@ def generate_garment_by_cloth_drape(
     BV, BF = read_layer(ms, body, name, "body")
     pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length)
     prm = DrapeParams(
-        thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction, contact_weight=contact_weight,
+        thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction,
+        contact_weight=contact_weight,
         strain_limit=strain_limit, stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, settle_window=settle_window, untangle=untangle, perturbation=perturbation,
         seed=seed,

@@ -668,17 +668,6 @@ def _neighbour(F, weld, rp, ri, ring1, v, t):
     return False
 
 
-@njit(cache=True, inline="always")
-def _near_ring(F, weld, rp, ri, v, t):
-    # t has a corner in v's 1-ring (t is not at v: those are never tested)
-    wv = weld[v]
-    for k in range(3):
-        wc = weld[F[t, k]]
-        if _in_sorted(ri, rp[wc], rp[wc + 1], wv):
-            return True
-    return False
-
-
 @njit(cache=True, parallel=True)
 def _candidates(X, F, weld, rp, ri, ring1, box, cell, lo, dims, start, tris, K):
     """Per vertex, the triangles whose box contains it and that are not its
@@ -745,7 +734,8 @@ def _pair(X, Xprev, F, thickness, v, t, k, tri, rec, weld, rp, ri, near):
     dz = X[v, 2] - (b0 * X[i0, 2] + b1 * X[i1, 2] + b2 * X[i2, 2])
     if dx * dx + dy * dy + dz * dz >= thickness * thickness:
         return 0
-    if near[v] < thickness and _near_ring(F, weld, rp, ri, v, t):
+    # t within one ring of v (t is never at v: those pairs are not tested)
+    if near[v] < thickness and _neighbour(F, weld, rp, ri, False, v, t):
         thickness = near[v]
         if dx * dx + dy * dy + dz * dz >= thickness * thickness:
             return 0
@@ -1360,7 +1350,8 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, near, cache
         if lists is not None:
             count, tri, rec = _contact_pairs_list(X, Xprev, F, weld, rp, ri, near, thickness, box, *lists, K)
         else:
-            count, tri, rec = _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, near, thickness, box, cell, *grid, K)
+            count, tri, rec = _contact_pairs_grid(X, Xprev, F, weld, rp, ri, ring1, near, thickness, box, cell,
+                                                  *grid, K)
         if count.max(initial=0) <= K:
             return _apply_pairs(X, F, count, tri, rec)
         K = int(count.max())

@@ -133,7 +133,8 @@ def compute_gates(
         "outward_area_fraction": float(area2[outward].sum() / max(area2.sum(), 1e-300)),
         "degenerate_faces": int((area2 <= 1e-14).sum()),
         **surf,
-        "self_intersecting_faces": None if self_intersections is None else int(np.count_nonzero(self_intersections(V, F))),
+        "self_intersecting_faces": (None if self_intersections is None
+                                    else int(np.count_nonzero(self_intersections(V, F)))),
     }
     return g
 

@@ -58,7 +58,8 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thick
 
     if stats_path is None:
         stats_path = os.path.splitext(out_path)[0] + ".json"
-    prm = DrapeParams(thickness=thickness, thickness_per_edge=thickness_per_edge, friction=friction, contact_weight=contact_weight,
+    prm = DrapeParams(thickness=thickness, thickness_per_edge=thickness_per_edge, friction=friction,
+                      contact_weight=contact_weight,
                       strain_limit=strain_limit, max_settle_steps=max_steps,
                       settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed)
 
