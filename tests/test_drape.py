@@ -200,6 +200,29 @@ def test_contact_thickness_follows_a_fine_mesh(result, body, sdf, pattern):
     assert off.stats["thickness_m"] == PRM.thickness and off.V.tobytes() != r.V.tobytes()
 
 
+def test_strain_limit_passes_follow_the_vertex_count(result, body, sdf, pattern):
+    # a mesh of strain_limit_vertices or fewer gets strain_limit_passes; a
+    # finer one ceil(passes x sqrt(n / strain_limit_vertices)), recorded in
+    # the statistics beside the parameters as given
+    n = result.stats["vertices"]
+    assert n <= PRM.strain_limit_vertices and result.stats["strain_limit_passes"] == PRM.strain_limit_passes
+    # one pass against three, with every stretch over the limit (at 1.05
+    # nothing on this small skirt is over it in the first steps)
+    short = dataclasses.replace(PRM, max_settle_steps=5, strain_limit_passes=1, strain_limit=1.0)
+    scaled = dataclasses.replace(short, strain_limit_vertices=n // 5)
+    r = drape(pattern, *body, scaled, sdf=sdf, raise_on_failure=False)
+    assert r.stats["strain_limit_passes"] == int(np.ceil(np.sqrt(n / (n // 5)))) == 3
+    assert r.stats["params"]["strain_limit_passes"] == 1
+    # and they are used: after 5 settle steps the three passes have held
+    # the stretch closer to the limit (1.068 against 1.090)
+    few = drape(pattern, *body, short, sdf=sdf, raise_on_failure=False)
+    assert few.stats["strain_limit_passes"] == 1
+    assert r.stats["gates"]["stretch_max"] < few.stats["gates"]["stretch_max"] - 0.01
+    off = drape(pattern, *body, dataclasses.replace(scaled, strain_limit_vertices=0), sdf=sdf,
+                raise_on_failure=False)
+    assert off.V.tobytes() == few.V.tobytes()
+
+
 def test_seams_that_cannot_close_fail(body, sdf, pattern):
     prm = dataclasses.replace(PRM, max_sew_steps=3)
     with pytest.raises(DrapeFailedError, match="seams did not close within 3 sew steps"):
@@ -479,6 +502,8 @@ def test_bad_inputs(body, pattern):
         DrapeParams(self_contact_near=-0.1)
     with pytest.raises(BadParameterError, match="'thickness_per_edge' must be >= 0"):
         DrapeParams(thickness_per_edge=-1)
+    with pytest.raises(BadParameterError, match="'strain_limit_vertices' must be an integer >= 0"):
+        DrapeParams(strain_limit_vertices=-1)
     bad = dataclasses.replace(pattern, faces=pattern.faces + 10**6)
     with pytest.raises(BadMeshError, match="face index out of range"):
         validate_pattern(bad)

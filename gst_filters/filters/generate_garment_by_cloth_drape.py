@@ -59,6 +59,10 @@ _D = DrapeParams()
         FloatParam("strain_limit", "StrainLimit", _D.strain_limit,
                    "Largest stretch a triangle keeps after each settle substep (0: off, else >= 1; "
                    "docs/drape.md).", min=0.0, max=2.0),
+        IntParam("strain_limit_vertices", "StrainLimitVertices", _D.strain_limit_vertices,
+                 "A garment with more vertices than this gets more passes of the strain limit, growing with "
+                 "the square root of its vertex count (0: the same passes on any mesh; docs/drape.md).",
+                 min=0, max=10**8),
         FloatParam("stretch_stiffness", "StretchStiffness", _D.stretch_stiffness,
                    "In-plane stretch/shear stiffness (N/m).", min=1.0, max=1e6),
         FloatParam("bend_stiffness", "BendStiffness", _D.bend_stiffness, "Bending stiffness (N m).",
@@ -81,7 +85,8 @@ _D = DrapeParams()
 )
 def generate_garment_by_cloth_drape(
     ms, *, body, pattern_file, edge_length, thickness, thickness_per_edge, clearance, friction, contact_weight,
-    strain_limit, stretch_stiffness, bend_stiffness, density, max_steps, settle_window, untangle, perturbation, seed, label,
+    strain_limit, strain_limit_vertices, stretch_stiffness, bend_stiffness, density, max_steps, settle_window,
+    untangle, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
@@ -91,7 +96,8 @@ def generate_garment_by_cloth_drape(
     prm = DrapeParams(
         thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction,
         contact_weight=contact_weight,
-        strain_limit=strain_limit, stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
+        strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
+        stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, settle_window=settle_window, untangle=untangle, perturbation=perturbation,
         seed=seed,
     )

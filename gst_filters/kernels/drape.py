@@ -124,7 +124,18 @@ class DrapeParams:
         (:func:`~.pd_terms.strain_limit`), the stiff branch of cloth's
         biphasic stretch response.
     strain_limit_passes : int
-        Gauss-Seidel passes of that correction each time it is applied.
+        Gauss-Seidel passes of that correction each time it is applied, on
+        a garment of ``strain_limit_vertices`` vertices or fewer.
+    strain_limit_vertices : int
+        a garment of n > this many (welded) vertices gets
+        ``ceil(strain_limit_passes * sqrt(n / strain_limit_vertices))``
+        passes (0: ``strain_limit_passes`` on any mesh).  A pass carries a
+        correction about one triangle across the sweep order, and the
+        rows of triangles between a long skirt's hem and the shoulders
+        that carry it grow with sqrt(n): 10 passes hold the 1.4k gowns'
+        shoulders to 1.057 but left the 78k gown at 1.224 and the 11k
+        T-shirt on banana at 1.103 (30 passes: 1.080).  The default keeps
+        10 on the 1.4k dataset.
     strain_limit_rounds : int
         after the body contact projection, the limit and the projection
         are alternated this many times (the push out of the body stretches
@@ -244,6 +255,7 @@ class DrapeParams:
     iterations: int = 6
     strain_limit: float = 1.05
     strain_limit_passes: int = 10
+    strain_limit_vertices: int = 1500
     strain_limit_rounds: int = 3
     damping: float = 4.0
     sew_speed: float = 0.3
@@ -293,7 +305,7 @@ class DrapeParams:
                 f"drape parameter 'self_contact_near' must be in [0, 1], got {self.self_contact_near!r}")
         if 0 < self.strain_limit < 1.0:
             raise BadParameterError(f"drape parameter 'strain_limit' must be 0 (off) or >= 1, got {self.strain_limit!r}")
-        for name in ["min_settle_steps", "untangle", "untangle_after"]:
+        for name in ["min_settle_steps", "untangle", "untangle_after", "strain_limit_vertices"]:
             v = getattr(self, name)
             if int(v) != v or v < 0:
                 raise BadParameterError(f"drape parameter '{name}' must be an integer >= 0, got {v!r}")
@@ -682,6 +694,10 @@ def drape(
         np.minimum.at(edge_scale, Fw[:, i], rest_edges[i * m0:(i + 1) * m0])
         np.minimum.at(edge_scale, Fw[:, (i + 1) % 3], rest_edges[i * m0:(i + 1) * m0])
     coarse = edge_scale >= 2.0 * prm.thickness
+    # the strain limit's passes for this mesh (DrapeParams.strain_limit_vertices)
+    if 0 < prm.strain_limit_vertices < nw:
+        prm = replace(prm, strain_limit_passes=int(np.ceil(
+            prm.strain_limit_passes * np.sqrt(nw / prm.strain_limit_vertices))))
     mass0 = lumped_mass(n0, F0, area, prm.density)
     K0, _ = bending_matrix(n0, p.rest_uv, F0, np.arange(n0), prm.bend_stiffness)
     sys0 = _System(n0, F0, Dinv, area, mass0, prm, K0, seam_pairs=seams)
@@ -838,6 +854,7 @@ def drape(
         "vertices_sha256": hashlib.sha256(Xc.tobytes()).hexdigest(),
         "params": given.to_dict(),
         "thickness_m": float(prm.thickness),
+        "strain_limit_passes": int(prm.strain_limit_passes),
         "seconds": {k: round(v, 3) for k, v in times.items()},
     }
     result = DrapeResult(

@@ -32,6 +32,9 @@ _D = DrapeParams()
               help="Weight of the body-contact term in the solve, relative to mass/dt^2 (docs/drape.md).")
 @click.option("--strain-limit", type=float, default=_D.strain_limit, show_default=True,
               help="Largest stretch a triangle keeps after each settle substep (0: off; docs/drape.md).")
+@click.option("--strain-limit-vertices", type=int, default=_D.strain_limit_vertices, show_default=True,
+              help="A garment with more vertices gets more strain-limit passes, growing with the square root "
+                   "of its vertex count (0: the same on any mesh; docs/drape.md).")
 @click.option("--max-steps", type=int, default=_D.max_settle_steps, show_default=True,
               help="Settle step cap (reaching it is a failure).")
 @click.option("--settle-window", type=int, default=_D.settle_window, show_default=True,
@@ -46,7 +49,8 @@ _D = DrapeParams()
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thickness_per_edge, friction, contact_weight,
-              strain_limit, max_steps, settle_window, untangle, perturbation, seed, force, quiet) -> None:
+              strain_limit, strain_limit_vertices, max_steps, settle_window, untangle, perturbation, seed, force,
+              quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
     style name from `gst pattern list`) on a body.
 
@@ -60,7 +64,8 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thick
         stats_path = os.path.splitext(out_path)[0] + ".json"
     prm = DrapeParams(thickness=thickness, thickness_per_edge=thickness_per_edge, friction=friction,
                       contact_weight=contact_weight,
-                      strain_limit=strain_limit, max_settle_steps=max_steps,
+                      strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
+                      max_settle_steps=max_steps,
                       settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed)
 
     def progress(phase, step, info):
@@ -76,6 +81,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thick
         "penetration_max_mm": round(g["penetration_max_m"] * 1000, 4),
         "self_intersecting_faces": g["self_intersecting_faces"], "untangles": len(stats["untangles"]),
         "thickness_mm": round(stats["thickness_m"] * 1000, 4),
+        "strain_limit_passes": stats["strain_limit_passes"],
         "stretch_max": round(g["stretch_max"], 4), "stretch_p99": round(g["stretch_p99"], 4),
         "seconds": stats["seconds"]["total"],
     }, sort_keys=True))
