@@ -211,8 +211,11 @@ def primitive_body_sources(names=("standard", "slim"), scales=(1.0, 0.95),
 
 def primitive_style_source(name: str = "skirt", nu: int = 9, nv: int = 7, **drape_overrides) -> StyleSource:
     """The analytic skirt as a style (tests)."""
+    from .kernels.drape_primitives import skirt_pattern
+
     return StyleSource(name, "skirt", {"nu": int(nu), "nv": int(nv)}, SkirtPlacer(nu, nv),
-                       drape_overrides=dict(drape_overrides))
+                       drape_overrides=dict(drape_overrides),
+                       info={"pattern_vertices": int(len(skirt_pattern(nu, nv).placed))})
 
 
 # ---------------------------------------------------------------------------
@@ -455,8 +458,14 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                                      initargs=(body_arrays, prm.sdf_spacing,
                                                max(1, (os.cpu_count() or 1) // jobs))) as ex:
                 futs = {}
+                # the largest garments first, so that no long drape starts
+                # last and runs alone (each result is kept at its place in
+                # the job list whatever the order it comes back in)
+                size = [int((styles[si].info or {}).get("pattern_vertices", 0)) for si, *_ in todo]
+                order = sorted(range(n), key=lambda i: -size[i])
                 try:
-                    for i, (si, b, kind, pd, rel) in enumerate(todo):
+                    for i in order:
+                        si, b, kind, pd, rel = todo[i]
                         futs[ex.submit(_run_job, styles[si], b, pd, os.path.join(tmp, rel))] = i
                     pending = set(futs)
                     while pending:

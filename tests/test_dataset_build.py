@@ -32,7 +32,8 @@ PRM = DrapeParams(sdf_spacing=0.008, contact_weight=1.0)
 def _styles(bad=True):
     s = [primitive_style_source("skirt", 9, 7)]
     if bad:
-        s.append(primitive_style_source("skirt_bad", 9, 7, max_sew_steps=1))
+        # a larger pattern: with jobs its drapes are submitted first
+        s.append(primitive_style_source("skirt_bad", 9, 8, max_sew_steps=1))
     return s
 
 
