@@ -483,6 +483,35 @@ def test_strain_limit_pulls_a_stretched_patch_back_and_leaves_the_rest():
     np.testing.assert_array_equal(flat, before)
 
 
+def test_strain_limit_height_order():
+    # the limit's sweep from the highest triangle down: the same triangles,
+    # sorted by centroid height (ties in mesh order), adjacency to match;
+    # converged, every triangle within the limit either way
+    from types import SimpleNamespace
+
+    uv, F = _grid_sheet()
+    Dinv, _ = rest_frames(uv, F)
+    X0 = np.column_stack([uv[:, 0], np.zeros(len(uv)), uv[:, 1]])  # a hanging sheet, z up
+    X0[:, 2] *= 1.0 + 2.0 * uv[:, 1]  # stretched more towards the top (up to 1.8)
+    sysm = SimpleNamespace(F=F, Dinv=Dinv, R=rest_offsets(Dinv))
+    drape_module._set_limit_order(sysm, X0, "mesh")
+    assert not hasattr(sysm, "limit_terms")
+    drape_module._set_limit_order(sysm, X0, "height")
+    Fs, Ds, Rs = sysm.limit_terms
+    z = X0[Fs, 2].sum(axis=1)
+    assert sorted(map(tuple, Fs)) == sorted(map(tuple, F)) and np.all(np.diff(z) <= 0)
+    np.testing.assert_array_equal(Rs, rest_offsets(Ds))
+    t = int(np.flatnonzero((F == Fs[0]).all(axis=1))[0])
+    np.testing.assert_array_equal(Ds[0], Dinv[t])
+    for order in [(F, Dinv, sysm.R, None), (Fs, Ds, Rs, sysm.limit_adjacency)]:
+        X = X0.copy()
+        assert deformation_singular_values(X, F, Dinv)[0].max() > 1.2
+        strain_limit(X, *order[:3], 1.05, 500, order[3])
+        assert deformation_singular_values(X, F, Dinv)[0].max() <= 1.05 + 1e-9
+    with pytest.raises(BadParameterError, match="'strain_limit_order' must be 'mesh' or 'height'"):
+        DrapeParams(strain_limit_order="random")
+
+
 def test_body_sdf_matches_exact_distance(body, sdf):
     rng = np.random.default_rng(3)
     V, _ = body

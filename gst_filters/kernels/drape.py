@@ -63,6 +63,7 @@ from .pd_terms import (
     rest_offsets,
     strain_limit,
     vertex_corners,
+    vertex_triangles,
     strain_matrix,
     strain_project,
 )
@@ -136,6 +137,14 @@ class DrapeParams:
         shoulders to 1.057 but left the 78k gown at 1.224 and the 11k
         T-shirt on banana at 1.103 (30 passes: 1.080).  The default keeps
         10 on the 1.4k dataset.
+    strain_limit_order : str
+        the order of the limit's Gauss-Seidel sweep: ``"height"`` from the
+        highest triangle at the weld down, ``"mesh"`` the triangle order.
+        A hanging garment's load comes down from the shoulders, so a sweep
+        from the top carries a correction the whole way down in one pass:
+        continued from the same 78k gown state for 400 steps with 73
+        passes, the shoulders ended at 1.093 from the top down against
+        1.133 in mesh order.
     strain_limit_rounds : int
         after the body contact projection, the limit and the projection
         are alternated this many times (the push out of the body stretches
@@ -256,6 +265,7 @@ class DrapeParams:
     strain_limit: float = 1.05
     strain_limit_passes: int = 10
     strain_limit_vertices: int = 1500
+    strain_limit_order: str = "height"
     strain_limit_rounds: int = 3
     damping: float = 4.0
     sew_speed: float = 0.3
@@ -303,6 +313,9 @@ class DrapeParams:
         if self.self_contact_near > 1.0:
             raise BadParameterError(
                 f"drape parameter 'self_contact_near' must be in [0, 1], got {self.self_contact_near!r}")
+        if self.strain_limit_order not in ("mesh", "height"):
+            raise BadParameterError(
+                f"drape parameter 'strain_limit_order' must be 'mesh' or 'height', got {self.strain_limit_order!r}")
         if 0 < self.strain_limit < 1.0:
             raise BadParameterError(f"drape parameter 'strain_limit' must be 0 (off) or >= 1, got {self.strain_limit!r}")
         for name in ["min_settle_steps", "untangle", "untangle_after", "strain_limit_vertices"]:
@@ -402,6 +415,9 @@ class _System:
         self.R = rest_offsets(self.Dinv)
         self.corners = vertex_corners(n, self.F)
         self.adjacency = (self.corners[0], self.corners[1] // 3)  # vertex -> triangles
+        # the strain limit's triangles, in its sweep order (set_limit_order)
+        self.limit_terms = (self.F, self.Dinv, self.R)
+        self.limit_adjacency = self.adjacency
         self.contact = ContactCandidates(1e-3)  # cloth-cloth candidates kept between passes
         self.body_known = BodyDistances(n)  # body distances kept between pushes
         self.wa = np.ascontiguousarray(prm.stretch_stiffness * area)
@@ -442,6 +458,19 @@ class _System:
         # optional CHOLMOD here: a drape's bytes must not depend on which
         # extras are installed.
         self.lu = factorize(sp.csc_matrix(S), "splu", repeated=True)
+
+
+def _set_limit_order(sysm, X, order):
+    """The strain limit's Gauss-Seidel sweep order (DrapeParams.strain_limit_order):
+    ``"mesh"`` the triangle order, ``"height"`` the triangles from the
+    highest centroid in ``X`` down (ties in triangle order)."""
+    if order == "mesh":
+        return
+    z = X[sysm.F, 2].sum(axis=1)
+    perm = np.argsort(-z, kind="stable")
+    F = np.ascontiguousarray(sysm.F[perm])
+    sysm.limit_terms = (F, np.ascontiguousarray(sysm.Dinv[perm]), np.ascontiguousarray(sysm.R[perm]))
+    sysm.limit_adjacency = vertex_triangles(X.shape[0], F)
 
 
 def _cap(Z, Xprev, limit, pairs=None):
@@ -506,7 +535,7 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     # seams stayed 1.5-4 mm open)
     limiting = prm.strain_limit > 0 and seam_target is None
     if limiting:
-        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency)
+        strain_limit(Z, *sysm.limit_terms, prm.strain_limit, prm.strain_limit_passes, sysm.limit_adjacency)
     Zsc = None
     if prm.self_collision if self_collision is None else self_collision:
         if prm.contact_inelastic:
@@ -530,13 +559,13 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
         # shoulders): alternate the limit and the push so that the substep
         # ends both out of the body and within the limit
         for _ in range(prm.strain_limit_rounds):
-            if strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency) == 0:
+            if strain_limit(Z, *sysm.limit_terms, prm.strain_limit, prm.strain_limit_passes, sysm.limit_adjacency) == 0:
                 break  # nothing was over the limit after the last push: done
             project_body(Z, Xprev, sdf, prm.clearance, known=sysm.body_known)
         # and the limit last: what it moves is a fraction of a millimetre,
         # well within the clearance (ending on the push left the heavy
         # gowns' shoulders at 1.100-1.108)
-        strain_limit(Z, sysm.F, sysm.Dinv, sysm.R, prm.strain_limit, prm.strain_limit_passes, sysm.adjacency)
+        strain_limit(Z, *sysm.limit_terms, prm.strain_limit, prm.strain_limit_passes, sysm.limit_adjacency)
     _cap(Z, Xprev, limit, sysm.pairs)
     Vel = (Z - Xprev) / dt
     if Zsc is not None:
@@ -760,6 +789,7 @@ def drape(
     sys1 = _System(nw, Fw, Dinv, area, massw, prm, Kw)
     sys1.contact_edges = sys1.edges[coarse[sys1.edges].all(axis=1)]
     sys1.near = near
+    _set_limit_order(sys1, Xw, prm.strain_limit_order)
     ident = np.arange(nw)
     times["factor_settle"] = time.perf_counter() - t0
 
