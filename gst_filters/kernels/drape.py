@@ -415,7 +415,7 @@ class _System:
         self.R = rest_offsets(self.Dinv)
         self.corners = vertex_corners(n, self.F)
         self.adjacency = (self.corners[0], self.corners[1] // 3)  # vertex -> triangles
-        # the strain limit's triangles, in its sweep order (set_limit_order)
+        # the strain limit's triangles, in its sweep order (_set_limit_order)
         self.limit_terms = (self.F, self.Dinv, self.R)
         self.limit_adjacency = self.adjacency
         self.contact = ContactCandidates(1e-3)  # cloth-cloth candidates kept between passes
