@@ -520,6 +520,20 @@ def test_body_sdf_matches_exact_distance(body, sdf):
     np.testing.assert_allclose(d, sdf.exact_signed_distance(P), atol=1e-3)
 
 
+def test_exact_distance_sign_is_a_majority_of_rays():
+    # a skirt hem vertex 109 mm from the pear body, between the legs: one
+    # ray's parity read it 109 mm inside (a ray through an edge of the body),
+    # failing a drape that had passed; the sign is now a majority of rays
+    from gst_filters.bodies import load_body
+
+    V, F = load_body("pear")
+    P = np.array([[0.03792577519788004, -0.1244232676713106, 0.39254491834738525]])
+    sdf = BodySDF(V, F)
+    d = sdf.exact_signed_distance(P)[0]
+    assert d > 0.1
+    assert abs(d - sdf.query(P)[0][0]) < 1e-3  # the grid, its signs mended, agrees
+
+
 def test_bad_inputs(body, pattern):
     with pytest.raises(BadParameterError, match="'thickness' must be > 0"):
         DrapeParams(thickness=0)

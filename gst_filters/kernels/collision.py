@@ -34,7 +34,25 @@ from numba import njit, prange
 
 from ..errors import BadMeshError
 
-__all__ = ["BodySDF", "BodyDistances", "ContactCandidates", "project_body", "project_edges", "self_contact", "ring_csr"]
+__all__ = ["BodySDF", "BodyDistances", "ContactCandidates", "project_body", "project_edges", "self_contact", "ring_csr",
+           "scene_signed_distance"]
+
+#: rays whose majority gives the sign of an exact signed distance: one ray's
+#: parity is wrong where it passes through an edge or vertex of the body
+#: (pear body: a skirt hem vertex 109 mm outside read -109 mm, failing a drape
+#: that had passed); 5 rays cost 25 % more than one on 80k points
+SIGN_RAYS = 5
+
+
+def scene_signed_distance(scene, X) -> np.ndarray:
+    """Signed distance (positive outside, float64) of points ``X`` to the
+    closed mesh of an open3d ``RaycastingScene``: exact distance, sign by the
+    majority of :data:`SIGN_RAYS` rays' parity."""
+    import open3d as o3d
+
+    q = o3d.core.Tensor(np.ascontiguousarray(np.asarray(X, dtype=np.float32).reshape(-1, 3)))
+    return scene.compute_signed_distance(q, nsamples=SIGN_RAYS).numpy().astype(np.float64)
+
 
 
 class BodySDF:
@@ -113,11 +131,9 @@ class BodySDF:
         return _sdf_query(X, self.grid, self.origin, self.spacing, self.margin)
 
     def exact_signed_distance(self, X):
-        """Signed distance to the triangles themselves (open3d, float32 queries)."""
-        import open3d as o3d
-
-        X = np.asarray(X, dtype=np.float32)
-        return self._scene.compute_signed_distance(o3d.core.Tensor(X)).numpy().astype(np.float64)
+        """Signed distance to the triangles themselves (open3d, float32
+        queries; the sign by a majority of rays, :func:`scene_signed_distance`)."""
+        return scene_signed_distance(self._scene, X)
 
 
 def _resample_sign_flips(scene, P, d, shape, h, only=None):

@@ -48,6 +48,7 @@ import math
 import numpy as np
 
 from ...errors import BadMeshError, BadParameterError
+from ..collision import scene_signed_distance
 from ..pattern_mesh import PlacedPattern
 from .frame import arm_axis_fit, body_frame
 from .spec import FACINGS, Pattern
@@ -468,7 +469,7 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
     inside0 = None
     for _ in range(iterations):
         q = o3d.core.Tensor(P.astype(np.float32))
-        sd = scene.compute_signed_distance(q).numpy().astype(np.float64)
+        sd = scene_signed_distance(scene, P)
         if inside0 is None:
             inside0 = sd < 0
         bad = sd < 0.25 * clearance_m
@@ -494,12 +495,11 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
             Ds = (A @ D) / deg[:, None]
             D = np.where(bad[:, None], D, 0.5 * Ds)
         P = P + D
-    q = o3d.core.Tensor(P.astype(np.float32))
-    sd = scene.compute_signed_distance(q).numpy().astype(np.float64)
+    sd = scene_signed_distance(scene, P)
     # edges through the body: a point at 1/4, 1/2 or 3/4 of an edge inside
     Eu = np.unique(np.sort(E, axis=1), axis=0)
     Q = np.concatenate([P[Eu[:, 0]] * (1 - t) + P[Eu[:, 1]] * t for t in (0.25, 0.5, 0.75)])
-    de = scene.compute_signed_distance(o3d.core.Tensor(Q.astype(np.float32))).numpy()
+    de = scene_signed_distance(scene, Q)
     crossing = Eu[de.reshape(3, -1).min(axis=0) < 0]
     if inside0 is None:
         inside0 = sd < 0
