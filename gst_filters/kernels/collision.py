@@ -54,7 +54,6 @@ def scene_signed_distance(scene, X) -> np.ndarray:
     return scene.compute_signed_distance(q, nsamples=SIGN_RAYS).numpy().astype(np.float64)
 
 
-
 class BodySDF:
     """Signed distance to a closed body mesh on a regular grid.
 
@@ -142,17 +141,14 @@ def _resample_sign_flips(scene, P, d, shape, h, only=None):
 
     Two neighbouring samples of a signed distance with opposite signs have
     the skin between them, so ``|d_a| + |d_b| <= h``; both samples of a pair
-    that breaks this are queried again with a majority of 5 rays (banana
+    that breaks this are queried again by :func:`scene_signed_distance` (banana
     body: no such pair; apple: one sample 2 cm inside the body read +21 mm).
     ``only``: the samples that are exact distances (the rest interpolate)."""
-    import open3d as o3d
-
     exact = np.ones(len(d), dtype=np.bool_) if only is None else np.ascontiguousarray(only, dtype=np.bool_)
     bad = _sign_flips(np.ascontiguousarray(d, dtype=np.float64).reshape(shape), exact.reshape(shape), float(h))
     idx = np.flatnonzero(bad.ravel())
     if len(idx):
-        q = o3d.core.Tensor(np.ascontiguousarray(P[idx], dtype=np.float32))
-        d[idx] = scene.compute_signed_distance(q, nsamples=5).numpy()
+        d[idx] = scene_signed_distance(scene, P[idx])
     return len(idx)
 
 
