@@ -6,6 +6,11 @@ both by ours and by NVIDIA Newton's VBD cloth solver on the CPU, side by side.
                                [--repeats 3] [--vbd-vertices 5000] [--no-newton]
 
 Floor to report: the ~20k-vertex drape in <= 90 s (median) on a 2-core machine.
+The timed drape uses the drape's defaults, the coarse start included (the
+garment draped first at 1/8 of its vertices and started from that;
+``--coarse-vertices 0`` times the drape from the placement); its table has
+the coarse level's time as a stage.  The comparison with Newton starts both
+solvers from the same placement (no coarse start).
 
 Newton (``pip install newton``, the optional ``bench`` extra; benchmark-only,
 never needed by the package) runs the same placed pattern: the flat pattern as
@@ -24,6 +29,7 @@ pattern's rest shape). Nothing is hard-coded: every number is measured.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -39,18 +45,21 @@ from gst_filters.kernels.collision import BodySDF  # noqa: E402
 from gst_filters.kernels.drape import DrapeParams, drape  # noqa: E402
 from gst_filters.kernels.pattern_mesh import weld_map  # noqa: E402
 from gst_filters.kernels.patterns import (  # noqa: E402
+    add_coarse_levels,
     edge_length_for_vertex_count,
     mesh_pattern,
     place_pattern,
     resolve_pattern,
 )
+from gst_filters.kernels.patterns.place import COARSE_VERTICES  # noqa: E402
 from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames  # noqa: E402
 
-STAGES = ("body_sdf", "factor", "sew", "settle", "gates", "total")
+STAGES = ("body_sdf", "coarse", "factor", "sew", "settle", "gates", "total")
 
 
-def placed_garment(style, n_vertices, BV, BF):
-    """The style triangulated to about ``n_vertices`` and placed on the body.
+def placed_garment(style, n_vertices, BV, BF, coarse_vertices=0):
+    """The style triangulated to about ``n_vertices`` and placed on the body
+    (with the coarse start's levels down to ``coarse_vertices``; 0: none).
 
     Where the placement of that triangulation fails (a vertex left inside
     the body), nearby vertex counts (+-2 %, +-4 %, ...) are tried and the
@@ -62,7 +71,7 @@ def placed_garment(style, n_vertices, BV, BF):
     for k in (0, 1, -1, 2, -2, 3, -3):
         n = int(round(n_vertices * (1 + 0.02 * k)))
         h = edge_length_for_vertex_count(pattern, n)
-        mesh = mesh_pattern(pattern, h)
+        mesh = add_coarse_levels(pattern, mesh_pattern(pattern, h), coarse_vertices)
         try:
             placed = place_pattern(pattern, BV, BF, mesh=mesh)
         except BadMeshError as exc:
@@ -102,15 +111,17 @@ def ours(placed, BV, BF, prm, sdf=None):
                 raise_on_failure=False, progress=progress)
     wall = time.perf_counter() - t0
     s = res.stats["seconds"]
-    st = {"body_sdf": s.get("body_sdf", 0.0), "factor": s.get("factor_sew", 0.0) + s.get("factor_settle", 0.0),
+    st = {"body_sdf": s.get("body_sdf", 0.0), "coarse": s.get("coarse", 0.0), "factor": s.get("factor_sew", 0.0) + s.get("factor_settle", 0.0),
           "sew": s.get("sew", 0.0), "settle": s.get("settle", 0.0), "gates": s.get("gates", 0.0),
           "total": wall}
     return res, st
 
 
-def run_ours_repeats(style, n, repeats, BV, BF, prm):
-    placed = placed_garment(style, n, BV, BF)
+def run_ours_repeats(style, n, repeats, BV, BF, prm, coarse_vertices):
+    placed = placed_garment(style, n, BV, BF, coarse_vertices if prm.coarse_start else 0)
+    chain = [len(q.placed) for q in placed.levels()[1:]]
     print(f"ours: {style} at {len(placed.placed)} pattern vertices, {len(placed.faces)} faces, "
+          f"coarse start from {chain or 'none'}, "
           f"{repeats} runs (the body SDF is rebuilt in each run)", file=sys.stderr, flush=True)
     runs = []
     for i in range(repeats):
@@ -122,7 +133,8 @@ def run_ours_repeats(style, n, repeats, BV, BF, prm):
     res = runs[0][0]
     print()
     print(f"## our drape: {style}, {res.stats['vertices']} vertices (welded), {res.stats['faces']} faces, "
-          f"body banana, median of {repeats}")
+          f"body banana, median of {repeats}; coarse start from "
+          + (" -> ".join(f"{c} pattern vertices" for c in chain) if chain else "none"))
     print()
     print("| stage | median s | " + " | ".join(f"run {i + 1}" for i in range(repeats)) + " |")
     print("|---|---:|" + "---:|" * repeats)
@@ -130,6 +142,10 @@ def run_ours_repeats(style, n, repeats, BV, BF, prm):
         print(f"| {k} | {med[k]:.2f} | " + " | ".join(f"{st[k]:.2f}" for _, st in runs) + " |")
     print("| sew / settle steps | | " + " | ".join(
         f"{r.stats['sew_steps']} / {r.stats['settle_steps']}" for r, _ in runs) + " |")
+    if chain:
+        print("| coarse levels' sew / settle steps | | " + " | ".join(
+            ", ".join(f"{c['sew_steps']} / {c['settle_steps']}" for c in _coarse_levels(r.stats)) for r, _ in runs)
+            + " |")
     print("| ms per step (sew + settle) | | " + " | ".join(
         f"{1000 * (st['sew'] + st['settle']) / max(1, r.stats['sew_steps'] + r.stats['settle_steps']):.1f}"
         for r, st in runs) + " |")
@@ -142,6 +158,14 @@ def run_ours_repeats(style, n, repeats, BV, BF, prm):
     print(f"floor: median total {med['total']:.1f} s {'<=' if med['total'] <= floor else '>'} {floor:.0f} s "
           f"({'met' if med['total'] <= floor else 'NOT met'}) on {os.cpu_count()} CPU cores")
     return med
+
+
+def _coarse_levels(stats):
+    out, c = [], stats.get("coarse")
+    while c:
+        out.append(c)
+        c = c.get("coarse")
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -229,7 +253,9 @@ def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print
 
 
 def compare(style, n, BV, BF, prm, args):
-    placed = placed_garment(style, n, BV, BF)
+    # both solvers start from the same placement: no coarse start here
+    prm = dataclasses.replace(prm, coarse_start=False)
+    placed = placed_garment(style, n, BV, BF, 0)
     t0 = time.perf_counter()
     sdf = BodySDF(BV, BF, spacing=prm.sdf_spacing)
     sdf_s = time.perf_counter() - t0
@@ -312,6 +338,9 @@ def main():
                     help="our settle step cap (default: DrapeParams'); lower it to bound a failing drape")
     ap.add_argument("--max-sew-steps", type=int, default=None,
                     help="our sew step cap (default: DrapeParams'); lower it to bound a failing drape")
+    ap.add_argument("--coarse-vertices", type=int, default=COARSE_VERTICES,
+                    help="the timed drape's coarse start (docs/drape.md; 0: off, the garment sews from its "
+                         "placement); the comparison with Newton always starts from the placement")
     ap.add_argument("--no-newton", action="store_true")
     ap.add_argument("--skip-timing", action="store_true", help="only the comparison")
     ap.add_argument("--skip-compare", action="store_true", help="only the timed drape")
@@ -323,13 +352,15 @@ def main():
         caps["max_settle_steps"] = args.max_settle_steps
     if args.max_sew_steps is not None:
         caps["max_sew_steps"] = args.max_sew_steps
-    prm = DrapeParams(**caps)
+    if args.coarse_vertices < 0:
+        ap.error("--coarse-vertices must be >= 0")
+    prm = DrapeParams(**caps, coarse_start=args.coarse_vertices > 0)
     BV, BF = load_body("banana")
     print(f"# drape benchmark ({os.cpu_count()} CPU cores; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; "
           f"step caps: sew {prm.max_sew_steps}, settle {prm.max_settle_steps}"
           + (" (lowered: the times below are of capped drapes)" if caps else "") + ")")
     if not args.skip_timing:
-        run_ours_repeats(args.style, args.vertices, args.repeats, BV, BF, prm)
+        run_ours_repeats(args.style, args.vertices, args.repeats, BV, BF, prm, args.coarse_vertices)
     if not args.skip_compare:
         compare(args.style, args.vbd_vertices, BV, BF, prm, args)
 

@@ -167,13 +167,20 @@ def sample_body_sources(names) -> list[BodySource]:
 
 
 def library_style_sources(names, *, vertices: int | None = None, edge_length_m: float | None = None,
-                          vertices_for: dict | None = None) -> list[StyleSource]:
-    """Library styles, each triangulated once.
+                          vertices_for: dict | None = None, coarse_vertices: int | None = None) -> list[StyleSource]:
+    """Library styles, each triangulated once (with its coarse levels).
 
     The edge length is, in order of precedence: ``vertices_for[style]``
     (a vertex count), ``vertices``, ``edge_length_m``, 1.5 cm.
+    ``coarse_vertices``: the coarse start's smallest level
+    (:func:`~gst_filters.kernels.patterns.add_coarse_levels`; default
+    ``COARSE_VERTICES``, 0: none).
     """
-    from .kernels.patterns import STYLES, edge_length_for_vertex_count, mesh_pattern, resolve_pattern
+    from .kernels.patterns import STYLES, add_coarse_levels, edge_length_for_vertex_count, mesh_pattern, resolve_pattern
+    from .kernels.patterns.place import COARSE_VERTICES
+
+    if coarse_vertices is None:
+        coarse_vertices = COARSE_VERTICES
 
     vertices_for = dict(vertices_for or {})
     out = []
@@ -186,8 +193,10 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
             h_cm = edge_length_for_vertex_count(pattern, int(nv))
         else:
             h_cm = 100.0 * (edge_length_m if edge_length_m is not None else 0.015)
-        mesh = mesh_pattern(pattern, h_cm)
+        mesh = add_coarse_levels(pattern, mesh_pattern(pattern, h_cm), coarse_vertices)
         info = {"edge_length_m": round(h_cm / 100.0, 9), "pattern_vertices": int(len(mesh.uv))}
+        if mesh.coarse is not None:
+            info["coarse_pattern_vertices"] = [int(len(m.uv)) for m in mesh.levels()[1:]]
         if nv is not None:
             info["target_vertices"] = int(nv)
         out.append(StyleSource(n, STYLES[n].garment_type, dict(pattern.parameters),

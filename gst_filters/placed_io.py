@@ -2,7 +2,9 @@
 
 A placed pattern is saved as an uncompressed ``.npz`` with the arrays
 ``rest_uv, placed, faces, panel, seam_pairs`` and two JSON strings,
-``panel_names`` and ``meta``.  :func:`pattern_input` turns what a user
+``panel_names`` and ``meta``; its coarse levels (``PlacedPattern.coarse``,
+the drape's coarse start), if any, as the same arrays prefixed ``coarse1_``,
+``coarse2_``, ... (coarsest last).  :func:`pattern_input` turns what a user
 gives the drape (a saved PlacedPattern, or a JSON pattern spec placed on
 the given body) into a :class:`PlacedPattern`.
 """
@@ -30,13 +32,14 @@ def save_placed_pattern(path, p: PlacedPattern, *, overwrite: bool = False) -> N
         raise BadFileError(f"{path}: exists; refusing to overwrite")
     tmp = atomic_path(path)
     try:
+        arrays = {}
+        for level, q in enumerate(p.levels()):
+            pre = f"coarse{level}_" if level else ""
+            arrays.update({pre + k: np.asarray(getattr(q, k)) for k in _ARRAYS})
+            arrays[pre + "panel_names"] = np.array(json.dumps(list(q.panel_names)))
+            arrays[pre + "meta"] = np.array(json.dumps(q.meta, sort_keys=True))
         with open(tmp, "wb") as fh:
-            np.savez(
-                fh,
-                **{k: np.asarray(getattr(p, k)) for k in _ARRAYS},
-                panel_names=np.array(json.dumps(list(p.panel_names))),
-                meta=np.array(json.dumps(p.meta, sort_keys=True)),
-            )
+            np.savez(fh, **arrays)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -53,22 +56,42 @@ def load_placed_pattern(path) -> PlacedPattern:
             missing = [k for k in _ARRAYS if k not in z.files]
             if missing:
                 raise BadFileError(f"{path}: not a placed pattern (missing {', '.join(missing)})")
-            arrs = {k: z[k] for k in _ARRAYS}
-            names = json.loads(str(z["panel_names"])) if "panel_names" in z.files else []
-            meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+            levels = []
+            level = 0
+            while True:
+                pre = f"coarse{level}_" if level else ""
+                if level and pre + "rest_uv" not in z.files:
+                    break
+                missing = [pre + k for k in _ARRAYS if pre + k not in z.files]
+                if missing:
+                    raise BadFileError(f"{path}: coarse level {level} incomplete (missing {', '.join(missing)})")
+                arrs = {k: z[pre + k] for k in _ARRAYS}
+                names = json.loads(str(z[pre + "panel_names"])) if pre + "panel_names" in z.files else []
+                meta = json.loads(str(z[pre + "meta"])) if pre + "meta" in z.files else {}
+                levels.append(PlacedPattern(**arrs, panel_names=names, meta=meta))
+                level += 1
     except (OSError, ValueError) as exc:
         raise BadFileError(f"{path}: cannot read placed pattern ({exc})") from None
-    return PlacedPattern(**arrs, panel_names=names, meta=meta)
+    for fine, coarse in zip(levels, levels[1:]):
+        fine.coarse = coarse
+    return levels[0]
 
 
-def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015) -> PlacedPattern:
+def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
+                  coarse_vertices: int | None = None) -> PlacedPattern:
     """The PlacedPattern for a drape input file.
 
-    ``.npz``: a saved PlacedPattern (used as is).  ``.json``: a sewing
-    pattern spec (:mod:`gst_filters.kernels.patterns`), triangulated at
-    ``edge_length_m`` and placed around the body.  A library style name
-    (``tshirt_classic``, see ``gst pattern list``) is treated like its spec.
+    ``.npz``: a saved PlacedPattern (used as is, with the coarse levels it
+    was saved with).  ``.json``: a sewing pattern spec
+    (:mod:`gst_filters.kernels.patterns`), triangulated at ``edge_length_m``
+    (with the coarse levels of ``coarse_vertices``, default
+    ``COARSE_VERTICES``; 0: none) and placed around the body.  A library
+    style name (``tshirt_classic``, see ``gst pattern list``) is treated
+    like its spec.
     """
+    from .kernels.patterns.place import COARSE_VERTICES
+
+    cv = COARSE_VERTICES if coarse_vertices is None else coarse_vertices
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".npz", ".json") and not os.path.exists(path):
@@ -76,7 +99,7 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015) -> Plac
         from .kernels.patterns.place import place_pattern
 
         if path in STYLES:
-            return place_pattern(library_pattern(path), body_V, body_F, edge_length_m)
+            return place_pattern(library_pattern(path), body_V, body_F, edge_length_m, coarse_vertices=cv)
         raise BadFileError(
             f"{path}: not a placed pattern (.npz), a pattern spec (.json) nor a library style "
             f"({', '.join(style_names())})"
@@ -91,5 +114,5 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015) -> Plac
             from .kernels.patterns.spec import load_pattern
         except ImportError as exc:  # pragma: no cover - until the pattern library lands
             raise BadFileError(f"{path}: JSON pattern specs need the pattern library ({exc})") from None
-        return place_pattern(load_pattern(path), body_V, body_F, edge_length_m)
+        return place_pattern(load_pattern(path), body_V, body_F, edge_length_m, coarse_vertices=cv)
     raise BadFileError(f"{path}: a pattern must be a placed pattern (.npz) or a pattern spec (.json)")

@@ -657,3 +657,178 @@ def test_drape_input_accepts_library_style_names():
     assert pp.panel_names == [p.name for p in library_pattern("tshirt_fitted").panels]
     with pytest.raises(BadFileError, match="nor a library style"):
         pattern_input("tshirt_nosuch", V, F)
+
+
+# ---------------------------------------------------------------------------
+# the coarse start
+def _with_coarse(fine, coarse):
+    return dataclasses.replace(fine, coarse=coarse)
+
+
+def test_prolong_reproduces_an_affine_coarse_drape_exactly():
+    from gst_filters.kernels.pattern_mesh import PlacedPattern, prolong
+    from gst_filters.kernels.patterns.triangulate import resample_polyline, triangulate_polygon
+
+    corners = np.array([[0.0, 0.0], [50.0, 0.0], [50.0, 30.0], [0.0, 30.0], [0.0, 0.0]])  # cm
+
+    def sheet(h):  # h in cm
+        X, T = triangulate_polygon(resample_polyline(corners, int(round(160 / h)))[:-1], h)
+        n = len(X)
+        return PlacedPattern(rest_uv=X / 100.0, placed=np.zeros((n, 3)), faces=T.astype(np.int64),
+                             panel=np.zeros(n, np.int64), seam_pairs=np.zeros((0, 2), np.int64),
+                             panel_names=["sheet"])
+
+    fine, coarse = sheet(2.0), sheet(10.0)  # both outlines keep the corners
+    assert len(fine.rest_uv) > 4 * len(coarse.rest_uv)
+    A = np.array([[0.9, 0.1, 0.3], [-0.2, 0.7, 0.5]])
+    b = np.array([0.1, -0.2, 1.0])
+    got = prolong(fine, coarse, coarse.rest_uv @ A + b)
+    np.testing.assert_allclose(got, fine.rest_uv @ A + b, atol=1e-12)
+    bad = dataclasses.replace(coarse, panel_names=["other"])
+    with pytest.raises(BadMeshError, match="coarse start: the coarse pattern's panels"):
+        prolong(fine, bad, coarse.rest_uv @ A + b)
+    with pytest.raises(BadMeshError, match="coarse positions for"):
+        prolong(fine, coarse, np.zeros((3, 3)))
+
+
+def test_prolong_puts_a_curved_library_pattern_on_its_coarse_surface():
+    # per-panel affine "drape" of a T-shirt (seams left out so that the
+    # panels need not meet): interior vertices exact, outline vertices
+    # (curved edges cut by the coarse polygon) within a coarse edge
+    from gst_filters.kernels.pattern_mesh import PlacedPattern, prolong
+    from gst_filters.kernels.patterns import mesh_pattern, resolve_pattern
+
+    pat = resolve_pattern("tshirt_fitted")
+
+    def level(h_cm):
+        m = mesh_pattern(pat, h_cm)
+        n = len(m.uv)
+        return PlacedPattern(rest_uv=m.uv / 100.0, placed=np.zeros((n, 3)), faces=m.faces, panel=m.panel,
+                             seam_pairs=np.zeros((0, 2), np.int64), panel_names=m.panel_names), m
+
+    (fine, mf), (coarse, mc) = level(2.0), level(6.0)
+
+    def f(p):
+        k = p.panel[:, None].astype(float)
+        return np.concatenate([p.rest_uv * (1.0 + 0.1 * k), 0.05 * k + 0.2 * p.rest_uv[:, :1]], axis=1)
+
+    err = np.linalg.norm(prolong(fine, coarse, f(coarse)) - f(fine), axis=1)
+    boundary = np.zeros(len(fine.rest_uv), bool)
+    for idx in mf.edge_vertices.values():
+        boundary[idx] = True
+    assert err[~boundary].max() < 1e-9
+    assert err.max() < 0.06 * 1.3
+
+
+@pytest.fixture(scope="module")
+def coarse_skirt():
+    return skirt_pattern(7, 5)
+
+
+@pytest.fixture(scope="module")
+def coarse_result(body, sdf, pattern, coarse_skirt):
+    return drape(_with_coarse(pattern, coarse_skirt), *body, PRM, sdf=sdf, self_intersections=self_intersecting_faces)
+
+
+def test_coarse_start_drapes_the_coarse_level_first(result, coarse_result, body, sdf, pattern, coarse_skirt):
+    r = coarse_result
+    c = r.stats["coarse"]
+    assert r.status == "ok" and c["used"] and c["status"] == "ok"
+    assert c["vertices"] == int(weld_map(len(coarse_skirt.placed), coarse_skirt.seam_pairs).max()) + 1
+    # the same garment: same topology, and close to the drape from the placement
+    np.testing.assert_array_equal(r.F, result.F)
+    assert r.stats["gates"]["self_intersecting_faces"] == 0
+    d = np.linalg.norm(r.V - result.V, axis=1)
+    assert np.median(d) < 0.01
+    # the fine garment closes the interpolation's seam gaps in a few substeps
+    assert r.stats["sew_steps"] < result.stats["sew_steps"]
+    assert r.stats["seconds"]["coarse"] > 0
+    # deterministic, and off means the drape from the placement, byte for byte
+    again = drape(_with_coarse(pattern, coarse_skirt), *body, PRM, sdf=sdf,
+                  self_intersections=self_intersecting_faces)
+    assert again.stats["vertices_sha256"] == r.stats["vertices_sha256"]
+    off = drape(_with_coarse(pattern, coarse_skirt), *body, dataclasses.replace(PRM, coarse_start=False),
+                sdf=sdf, self_intersections=self_intersecting_faces)
+    assert off.stats["coarse"] is None
+    assert off.stats["vertices_sha256"] == result.stats["vertices_sha256"]
+    with pytest.raises(BadParameterError, match="'coarse_start' must be true or false"):
+        drape(pattern, *body, dataclasses.replace(PRM, coarse_start="yes"), sdf=sdf)
+
+
+def test_coarse_level_that_cannot_sew_is_dropped(result, body, sdf, pattern, coarse_skirt):
+    # the coarse back panel a metre away: its seams cannot close in 300
+    # sew steps (0.45 m at the sew speed); the fine garment then sews from
+    # its own placement and gives the plain drape's bytes
+    far = dataclasses.replace(coarse_skirt, placed=coarse_skirt.placed + (coarse_skirt.panel[:, None] == 1) * [0, 1.0, 0])
+    prm = dataclasses.replace(PRM, max_sew_steps=300)
+    assert result.stats["sew_steps"] < 300
+    r = drape(_with_coarse(pattern, far), *body, prm, sdf=sdf, self_intersections=self_intersecting_faces)
+    assert r.stats["coarse"]["used"] is False and r.stats["coarse"]["status"] == "failed"
+    assert r.status == "ok" and r.stats["vertices_sha256"] == result.stats["vertices_sha256"]
+
+
+def test_perturbation_goes_to_the_coarse_start(coarse_result, body, sdf, pattern, coarse_skirt):
+    prm = dataclasses.replace(PRM, perturbation=0.002, seed=3)
+    r = drape(_with_coarse(pattern, coarse_skirt), *body, prm, sdf=sdf, self_intersections=self_intersecting_faces)
+    assert r.status == "ok"
+    assert r.stats["coarse"]["vertices_sha256"] != coarse_result.stats["coarse"]["vertices_sha256"]
+    d = np.linalg.norm(r.V - coarse_result.V, axis=1)
+    assert 0 < np.median(d) < 0.01
+
+
+def test_placed_pattern_file_keeps_the_coarse_levels(tmp_path, pattern, coarse_skirt):
+    from gst_filters.placed_io import load_placed_pattern, save_placed_pattern
+
+    coarser = skirt_pattern(4, 3)
+    p = _with_coarse(pattern, _with_coarse(coarse_skirt, coarser))
+    save_placed_pattern(tmp_path / "s.npz", p)
+    q = load_placed_pattern(tmp_path / "s.npz")
+    assert [len(x.placed) for x in q.levels()] == [len(x.placed) for x in p.levels()]
+    for a, b in zip(q.levels(), p.levels()):
+        for k in ("rest_uv", "placed", "faces", "panel", "seam_pairs"):
+            np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+        assert a.panel_names == b.panel_names and a.meta == b.meta
+    # a truncated coarse level is an error naming the file
+    with np.load(tmp_path / "s.npz") as z:
+        arrs = {k: z[k] for k in z.files if k != "coarse1_faces"}
+    np.savez(tmp_path / "t.npz", **arrs)
+    with pytest.raises(Exception, match="t.npz: coarse level 1 incomplete"):
+        load_placed_pattern(tmp_path / "t.npz")
+
+
+def test_placement_makes_the_coarse_levels():
+    from gst_filters.bodies import load_body
+    from gst_filters.kernels.patterns import add_coarse_levels, mesh_pattern, place_pattern, resolve_pattern
+
+    V, F = load_body("banana")
+    pat = resolve_pattern("tshirt_fitted")
+    m = add_coarse_levels(pat, mesh_pattern(pat, 3.0), coarse_vertices=200, ratio=4.0)
+    sizes = [len(x.uv) for x in m.levels()]
+    assert len(sizes) >= 2 and sizes[-1] >= 200 and all(a > b for a, b in zip(sizes, sizes[1:]))
+    assert sizes[-2] > 3 * 200  # a level gets a coarser one only when it is large against the floor
+    pp = place_pattern(pat, V, F, mesh=m)
+    assert [len(x.placed) for x in pp.levels()] == sizes
+    assert all(x.panel_names == pp.panel_names for x in pp.levels())
+    assert add_coarse_levels(pat, mesh_pattern(pat, 3.0), coarse_vertices=0).coarse is None
+    for bad in (-1, 20, 1.5):
+        with pytest.raises(BadParameterError, match="coarse vertex count must be 0 \\(off\\) or an integer >= 50"):
+            add_coarse_levels(pat, m, coarse_vertices=bad)
+
+
+def test_cli_coarse_vertices_is_checked(files, tmp_path):
+    from click.testing import CliRunner
+
+    from runner.cli import main
+
+    out = tmp_path / "g.ply"
+    r = CliRunner().invoke(main, ["drape", "tshirt_fitted", "-b", str(files / "body.ply"), "-o", str(out),
+                                  "--coarse-vertices", "-3", "-q"])
+    assert r.exit_code == 2 and "error: --coarse-vertices must be >= 0, got -3" in r.output
+    r = CliRunner().invoke(main, ["drape", "tshirt_fitted", "-b", "banana", "-o", str(out), "--edge-length", "0.05",
+                                  "--coarse-vertices", "20", "-q"])
+    assert r.exit_code == 2 and "coarse vertex count must be 0 (off) or an integer >= 50, got 20" in r.output
+    assert not out.exists()
+    r = CliRunner().invoke(main, ["dataset", "build", str(tmp_path / "ds"), "--styles", "tshirt_fitted",
+                                  "--coarse-vertices", "-1"])
+    assert r.exit_code == 2 and "error: --coarse-vertices must be >= 0, got -1" in r.output
+    assert not (tmp_path / "ds").exists()

@@ -10,6 +10,7 @@ from ..drape_check import self_intersecting_faces
 from ..errors import BadParameterError
 from ..kernels.drape import DrapeParams, drape
 from ..layers import add_layer, read_layer
+from ..kernels.patterns.place import COARSE_VERTICES
 from ..placed_io import pattern_input
 from ..registry import FloatParam, IntParam, MeshParam, OpenFileParam, StringParam, register_filter
 
@@ -44,6 +45,10 @@ _D = DrapeParams()
         ),
         FloatParam("edge_length", "EdgeLength", 0.015,
                    "Target edge length (m) when triangulating a .json pattern spec.", min=0.002, max=0.1),
+        IntParam("coarse_vertices", "CoarseVertices", COARSE_VERTICES,
+                 "Coarse start: a .json spec meshed with more than 3x this many vertices is draped first at about "
+                 "1/8 of its vertices (never fewer than this) and the garment starts from it; a saved placed "
+                 "pattern uses the coarse levels it was saved with (0: off; docs/drape.md).", min=0, max=10**7),
         FloatParam("thickness", "Thickness", _D.thickness,
                    "Cloth-cloth contact distance (m); a vertex moves at most half of it per substep.",
                    min=0.0005, max=0.05),
@@ -84,7 +89,7 @@ _D = DrapeParams()
     ],
 )
 def generate_garment_by_cloth_drape(
-    ms, *, body, pattern_file, edge_length, thickness, thickness_per_edge, clearance, friction, contact_weight,
+    ms, *, body, pattern_file, edge_length, coarse_vertices, thickness, thickness_per_edge, clearance, friction, contact_weight,
     strain_limit, strain_limit_vertices, stretch_stiffness, bend_stiffness, density, max_steps, settle_window,
     untangle, perturbation, seed, label,
 ) -> dict:
@@ -92,14 +97,14 @@ def generate_garment_by_cloth_drape(
     if not pattern_file:
         raise BadParameterError(f"filter '{name}': parameter 'pattern_file' (PatternFile) is required")
     BV, BF = read_layer(ms, body, name, "body")
-    pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length)
+    pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length, coarse_vertices=coarse_vertices)
     prm = DrapeParams(
         thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction,
         contact_weight=contact_weight,
         strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
         stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, settle_window=settle_window, untangle=untangle, perturbation=perturbation,
-        seed=seed,
+        seed=seed, coarse_start=coarse_vertices > 0,
     )
     res = drape(pattern, BV, BF, prm, self_intersections=self_intersecting_faces)
     lab = label or os.path.splitext(os.path.basename(pattern_file))[0]

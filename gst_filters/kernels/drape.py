@@ -14,6 +14,9 @@ substep, so nothing tunnels.
 
 Phases
 ------
+0. **Coarse start** (``coarse_start``, when the pattern carries a coarser
+   triangulation of itself): that is draped first, and the garment starts
+   on it (:func:`~.pattern_mesh.prolong`) instead of at its placement.
 1. **Sew**: the panels start where the pattern placed them; every seam
    pair ``(a, b)`` is a spring whose allowed gap shrinks at ``sew_speed``
    until it is zero; gravity, stretch, bending and contact act throughout.
@@ -53,7 +56,7 @@ import scipy.sparse as sp
 from ..errors import BadMeshError, BadParameterError, DrapeFailedError
 from . import drape_gates
 from .collision import BodyDistances, BodySDF, ContactCandidates, project_body, project_edges, ring_csr, self_contact
-from .pattern_mesh import PlacedPattern, weld_map
+from .pattern_mesh import PlacedPattern, prolong, weld_map
 from .sparse_solve import factorize
 from .pd_terms import (
     bending_matrix,
@@ -241,11 +244,28 @@ class DrapeParams:
         1500; 0: only when the rule is met): crossed layers can keep
         a drape from settling (8 of the 1.5k-vertex drapes still moving at
         step 1500 had crossed faces; untangled there, 4 settled).
+    coarse_start : bool
+        a pattern that carries a coarser triangulation of itself
+        (``PlacedPattern.coarse``, made by the placement for a garment of
+        more than 4,500 vertices) is draped at the coarse level first, with
+        these parameters (and its own coarse level, if any); the fine
+        garment starts on the draped coarse one
+        (:func:`~.pattern_mesh.prolong`), closes the seams that the
+        interpolation leaves open (a few substeps), is welded and settles
+        under the same stopping rule and gates.  The coarse level's own
+        verdict does not decide (a coarse state that is still moving is a
+        start, not a result); only a coarse level whose seams did not close
+        is dropped and the fine garment sews from its placement.  The fine
+        garment simulates only its last settling: the 20k T-shirt (from a
+        2.5k level) drapes in 90 s instead of 303 s, 833 settle steps
+        instead of 2568 (docs/drape.md, "Coarse start").  False: every
+        garment sews from its placement.
     sdf_spacing : float
         grid spacing of the body's signed distance (m).
     perturbation : float
         standard deviation (m) of a random displacement of the start
-        positions, drawn from ``seed`` (0: none).
+        positions, drawn from ``seed`` (0: none); with a coarse start, of
+        the coarsest level's start.
     seed : int
     """
 
@@ -287,6 +307,7 @@ class DrapeParams:
     untangle_rounds: int = 4
     untangle_iterations: int = 4
     untangle_after: int = 1500
+    coarse_start: bool = True
     sdf_spacing: float = 0.005
     perturbation: float = 0.0
     seed: int = 0
@@ -402,7 +423,8 @@ def validate_pattern(p: PlacedPattern) -> PlacedPattern:
     if (area <= 1e-14).any():
         k = int(np.flatnonzero(area <= 1e-14)[0])
         raise BadMeshError(f"pattern: face {k} has zero rest area")
-    return PlacedPattern(uv, X, F, panel, seams, list(p.panel_names), dict(p.meta))
+    return PlacedPattern(uv, X, F, panel, seams, list(p.panel_names), dict(p.meta),
+                         coarse=getattr(p, "coarse", None))
 
 
 class _System:
@@ -681,6 +703,8 @@ def drape(
     t_all = time.perf_counter()
     times = {}
     p = validate_pattern(pattern)
+    if not isinstance(prm.coarse_start, (bool, np.bool_)):
+        raise BadParameterError(f"drape parameter 'coarse_start' must be true or false, got {prm.coarse_start!r}")
     n0 = len(p.placed)
     F0 = p.faces
     seams = p.seam_pairs
@@ -735,10 +759,31 @@ def drape(
     sys0.near = near[weld]
     times["factor_sew"] = time.perf_counter() - t0
 
-    X = p.placed.copy()
-    if prm.perturbation > 0:
-        rng = np.random.default_rng(prm.seed)
-        X += rng.normal(scale=prm.perturbation, size=X.shape)
+    # --- the coarse start: the coarse level drapes first, the fine garment
+    # starts on it (DrapeParams.coarse_start)
+    coarse_stats = None
+    X = None
+    if prm.coarse_start and p.coarse is not None:
+        t0 = time.perf_counter()
+        cprog = None if progress is None else (lambda ph, st, info: progress("coarse " + ph, st, info))
+        rc = drape(p.coarse, body_V, body_F, given, sdf=sdf, self_intersections=self_intersections,
+                   raise_on_failure=False, progress=cprog)
+        used = bool(rc.stats["sewn"])
+        if used:
+            X = prolong(p, p.coarse, rc.V)
+        coarse_stats = {
+            "used": used, "vertices": rc.stats["vertices"], "status": rc.status,
+            "failures": list(rc.failures), "sew_steps": rc.stats["sew_steps"],
+            "settle_steps": rc.stats["settle_steps"], "stretch_max": rc.stats["gates"]["stretch_max"],
+            "vertices_sha256": rc.stats["vertices_sha256"], "seconds": rc.stats["seconds"]["total"],
+            "coarse": rc.stats.get("coarse"),
+        }
+        times["coarse"] = time.perf_counter() - t0
+    if X is None:
+        X = p.placed.copy()
+        if prm.perturbation > 0:
+            rng = np.random.default_rng(prm.seed)
+            X += rng.normal(scale=prm.perturbation, size=X.shape)
     project_body(X, X.copy(), sdf, prm.clearance)
     Vel = np.zeros_like(X)
     failures = []
@@ -750,6 +795,7 @@ def drape(
     else:
         g0 = np.zeros(0)
     sew_steps = 0
+    sewn = True
     gap = float(g0.max()) if len(g0) else 0.0
     while len(seams):
         target = np.maximum(g0 - prm.sew_speed * prm.dt * (sew_steps + 1), 0.0)
@@ -768,6 +814,7 @@ def drape(
         if not target.any() and gap < prm.seam_tolerance:
             break
         if sew_steps >= prm.max_sew_steps:
+            sewn = False
             failures.append(
                 f"seams did not close within {prm.max_sew_steps} sew steps (largest gap {gap * 1000:.2f} mm)"
             )
@@ -801,6 +848,7 @@ def drape(
     settled = False
     speed = np.inf
     wspeed = np.inf
+    wfast = None  # the vertex of that largest averaged speed
     X, Vel = Xw, Vw
     W = int(prm.settle_window)
     # ring buffer: slot k % W holds the positions after substep k (0: the weld)
@@ -819,7 +867,9 @@ def drape(
             slot = settle_steps % W
             if settle_steps >= W:
                 d = X - ring_x[slot]
-                wspeed = float(np.sqrt(np.einsum("ij,ij->i", d, d).max())) / (W * prm.dt)
+                dd = np.einsum("ij,ij->i", d, d)
+                wfast = int(dd.argmax())
+                wspeed = float(np.sqrt(dd[wfast])) / (W * prm.dt)
             ring_x[slot] = X
             calm = calm + 1 if wspeed < prm.settle_speed else 0
             if progress is not None and settle_steps % 50 == 0:
@@ -844,9 +894,11 @@ def drape(
                 settled = True
                 break
             if settle_steps >= prm.max_settle_steps:
+                where = "" if wfast is None else (
+                    f", at vertex {wfast}, {X[wfast, 2]:.3f} m high")
                 failures.append(
                     f"did not settle within {prm.max_settle_steps} steps (max speed over the last "
-                    f"{W} substeps {wspeed * 1000:.2f} mm/s)"
+                    f"{W} substeps {wspeed * 1000:.2f} mm/s{where})"
                 )
                 break
     times["settle"] = time.perf_counter() - t0
@@ -875,11 +927,14 @@ def drape(
         "seam_pairs": int(len(seams)),
         "seam_hinges": int(hinges),
         "sew_steps": int(sew_steps),
+        "sewn": bool(sewn),
         "settle_steps": int(settle_steps),
+        "coarse": coarse_stats,
         "settled": bool(settled),
         "untangles": untangles,
         "final_max_speed_m_s": float(speed) if np.isfinite(speed) else None,
         "final_window_speed_m_s": float(wspeed) if np.isfinite(wspeed) else None,
+        "final_window_fastest_vertex": wfast,
         "gates": gates,
         "vertices_sha256": hashlib.sha256(Xc.tobytes()).hexdigest(),
         "params": given.to_dict(),

@@ -31,6 +31,9 @@ def dataset_group() -> None:
               help="Triangulation edge length (m) of every pattern [default: 0.015].")
 @click.option("--vertices-for", "vertices_for", multiple=True, metavar="STYLE=N",
               help="Target vertex count of one style (repeatable; overrides --vertices/--edge-length).")
+@click.option("--coarse-vertices", type=int, default=None,
+              help="Coarse start: a style meshed with more than 3x this many vertices is draped first at about "
+                   "1/8 of its vertices, never fewer than this (0: off; docs/drape.md) [default: 1500].")
 @click.option("--perturbed/--no-perturbed", default=True, show_default=True,
               help="Also drape each style on the standard body from a perturbed start (noise floor).")
 @click.option("--perturbation", type=float, default=0.002, show_default=True,
@@ -42,7 +45,7 @@ def dataset_group() -> None:
 @click.option("--keep-going", is_flag=True,
               help="Leave styles whose drape fails out (listed under 'failed') instead of stopping.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, perturbed, perturbation, seed,
+def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, perturbed, perturbation, seed,
               jobs, force, keep_going, quiet) -> None:
     """Drape every style on every body and write the dataset folder OUT.
 
@@ -91,13 +94,16 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, perturbe
 
     if jobs < 1:
         raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
+    if coarse_vertices is not None and coarse_vertices < 0:
+        raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if os.path.lexists(out) and not force:  # before the (slow) triangulation
         raise BadFileError(f"{os.path.abspath(out)}: exists; refusing to overwrite (use --force)")
 
     log = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
     body_src = sample_body_sources(body_names)
     log(f"triangulating {len(names)} patterns")
-    style_src = library_style_sources(names, vertices=vertices, edge_length_m=edge_length, vertices_for=per)
+    style_src = library_style_sources(names, vertices=vertices, edge_length_m=edge_length, vertices_for=per,
+                                      coarse_vertices=coarse_vertices)
     res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
                         perturbation=perturbation, seed=seed, jobs=jobs, force=force,
                         keep_going=keep_going, log=log)

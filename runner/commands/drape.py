@@ -8,6 +8,7 @@ import os
 import click
 
 from gst_filters.kernels.drape import DrapeParams
+from gst_filters.kernels.patterns.place import COARSE_VERTICES
 
 _D = DrapeParams()
 
@@ -22,6 +23,10 @@ _D = DrapeParams()
               help="Statistics JSON (default: OUT with .json).")
 @click.option("--edge-length", type=float, default=0.015, show_default=True,
               help="Triangulation edge length (m) for a .json pattern spec or library style.")
+@click.option("--coarse-vertices", type=int, default=COARSE_VERTICES, show_default=True,
+              help="Coarse start: a .json spec or library style meshed with more than 3x this many vertices "
+                   "is draped first at about 1/8 of its vertices (never fewer than this; a level may get one in "
+                   "turn) and the garment starts from it (0: off; docs/drape.md).")
 @click.option("--thickness", type=float, default=_D.thickness, show_default=True,
               help="Cloth-cloth contact distance (m); a vertex moves at most half of it per substep.")
 @click.option("--thickness-per-edge", type=float, default=_D.thickness_per_edge, show_default=True,
@@ -48,7 +53,7 @@ _D = DrapeParams()
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thickness_per_edge, friction, contact_weight,
+def drape_cmd(pattern, body, out_path, stats_path, edge_length, coarse_vertices, thickness, thickness_per_edge, friction, contact_weight,
               strain_limit, strain_limit_vertices, max_steps, settle_window, untangle, perturbation, seed, force,
               quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
@@ -59,21 +64,26 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thick
     its statistics, and exits with status 2.
     """
     from gst_filters.drape_job import drape_files
+    from gst_filters.errors import BadParameterError
 
+    if coarse_vertices < 0:
+        raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if stats_path is None:
         stats_path = os.path.splitext(out_path)[0] + ".json"
     prm = DrapeParams(thickness=thickness, thickness_per_edge=thickness_per_edge, friction=friction,
                       contact_weight=contact_weight,
                       strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
                       max_settle_steps=max_steps,
-                      settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed)
+                      settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed,
+                      coarse_start=coarse_vertices > 0)
 
     def progress(phase, step, info):
         if not quiet:
             click.echo(f"{phase} step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in info.items()), err=True)
 
     stats = drape_files(pattern, body, out_path, stats_path=stats_path, params=prm,
-                        edge_length_m=edge_length, overwrite=force, progress=progress)
+                        edge_length_m=edge_length, coarse_vertices=coarse_vertices, overwrite=force,
+                        progress=progress)
     g = stats["gates"]
     click.echo(json.dumps({
         "out": out_path, "vertices": stats["vertices"], "status": stats["status"],
@@ -83,8 +93,17 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, thickness, thick
         "thickness_mm": round(stats["thickness_m"] * 1000, 4),
         "strain_limit_passes": stats["strain_limit_passes"],
         "stretch_max": round(g["stretch_max"], 4), "stretch_p99": round(g["stretch_p99"], 4),
+        "coarse_vertices": [] if not stats.get("coarse") else _coarse_chain(stats["coarse"]),
         "seconds": stats["seconds"]["total"],
     }, sort_keys=True))
+
+
+def _coarse_chain(c):
+    out = []
+    while c:
+        out.append(c["vertices"])
+        c = c.get("coarse")
+    return out
 
 
 COMMANDS = [drape_cmd]

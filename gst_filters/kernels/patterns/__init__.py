@@ -14,7 +14,7 @@ import os
 
 from ...errors import BadParameterError
 from .library import STYLES, garment_ease, library_pattern, make_pattern, sample_sizing, style_names
-from .place import PatternMesh, edge_length_for_vertex_count, mesh_pattern, place_pattern
+from .place import PatternMesh, add_coarse_levels, edge_length_for_vertex_count, mesh_pattern, place_pattern
 from .spec import Pattern, load_pattern, pattern_from_dict, pattern_to_dict, save_pattern
 
 __all__ = [
@@ -30,6 +30,7 @@ __all__ = [
     "mesh_pattern",
     "place_pattern",
     "edge_length_for_vertex_count",
+    "add_coarse_levels",
     "load_pattern",
     "save_pattern",
     "pattern_from_dict",

@@ -54,7 +54,17 @@ from .frame import arm_axis_fit, body_frame
 from .spec import FACINGS, Pattern
 from .triangulate import resample_polyline, triangle_quality, triangulate_polygon
 
-__all__ = ["PatternMesh", "mesh_pattern", "place_pattern", "edge_length_for_vertex_count"]
+__all__ = ["PatternMesh", "mesh_pattern", "place_pattern", "edge_length_for_vertex_count", "add_coarse_levels",
+           "COARSE_VERTICES", "COARSE_RATIO"]
+
+# the coarse start (pattern_mesh.prolong, docs/drape.md): a pattern meshed with
+# more than COARSE_MIN_FACTOR x COARSE_VERTICES vertices gets a coarser
+# triangulation of about 1 / COARSE_RATIO of its vertices (never fewer than
+# COARSE_VERTICES), which may get one in turn: 78k -> 9.7k -> 1.5k, 20k -> 2.5k,
+# 11k -> 1.5k
+COARSE_VERTICES = 1500
+COARSE_RATIO = 8.0
+COARSE_MIN_FACTOR = 3.0
 
 
 class PatternMesh:
@@ -81,6 +91,15 @@ class PatternMesh:
         self.panel_names = panel_names
         self.quality = quality
         self.edge_length_cm = h
+        self.coarse = None  # a coarser PatternMesh of the same pattern (add_coarse_levels)
+
+    def levels(self) -> list:
+        """This triangulation and its coarse ones, finest first."""
+        out, m = [], self
+        while m is not None:
+            out.append(m)
+            m = m.coarse
+        return out
 
 
 def _edge_counts(pattern: Pattern, h: float) -> dict:
@@ -167,6 +186,29 @@ def edge_length_for_vertex_count(pattern: Pattern, n_vertices: int) -> float:
         n = len(mesh_pattern(pattern, h, smooth_iterations=0).uv)
         h *= math.sqrt(n / n_vertices)
     return h
+
+
+def add_coarse_levels(pattern: Pattern, mesh: PatternMesh, coarse_vertices: int = COARSE_VERTICES,
+                      ratio: float = COARSE_RATIO) -> PatternMesh:
+    """Give ``mesh`` its chain of coarser triangulations for the coarse start.
+
+    While a level has more than ``COARSE_MIN_FACTOR x coarse_vertices``
+    vertices it gets a coarser one of about ``1 / ratio`` of them, never
+    fewer than ``coarse_vertices`` (0: none).  Deterministic; returns
+    ``mesh`` (its ``coarse`` attribute set, replacing any chain it had).
+    """
+    cv = int(coarse_vertices)
+    if cv != coarse_vertices or cv < 0 or 0 < cv < 50:
+        raise BadParameterError(f"coarse vertex count must be 0 (off) or an integer >= 50, got {coarse_vertices!r}")
+    if not (ratio > 1 and math.isfinite(ratio)):
+        raise BadParameterError(f"coarse ratio must be > 1, got {ratio!r}")
+    mesh.coarse = None
+    m = mesh
+    while cv > 0 and len(m.uv) > COARSE_MIN_FACTOR * cv:
+        n = max(cv, int(round(len(m.uv) / ratio)))
+        m.coarse = mesh_pattern(pattern, edge_length_for_vertex_count(pattern, n))
+        m = m.coarse
+    return mesh
 
 
 # ---------------------------------------------------------------------------
@@ -508,7 +550,7 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
 
 def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015, *,
                   frame: dict | None = None, mesh: PatternMesh | None = None,
-                  what: str = "body") -> PlacedPattern:
+                  what: str = "body", coarse_vertices: int = COARSE_VERTICES) -> PlacedPattern:
     """Triangulate a pattern and place it around a body.
 
     Parameters
@@ -521,7 +563,15 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     frame : dict, optional
         a precomputed :func:`body_frame` of this body (cm).
     mesh : PatternMesh, optional
-        a precomputed triangulation (``edge_length_m`` is then ignored).
+        a precomputed triangulation (``edge_length_m`` and
+        ``coarse_vertices`` are then ignored: its own ``coarse`` chain, if
+        any, is placed).
+    coarse_vertices : int
+        the coarse start's smallest level (:func:`add_coarse_levels`; 0:
+        no coarse levels).  Each level is placed on the body too, as
+        ``coarse`` of the result; a level whose placement fails is dropped
+        (``meta["coarse_placement_failed"]``) and the drape starts from the
+        finer one.
 
     Returns
     -------
@@ -547,7 +597,7 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     if frame is None:
         frame = body_frame(body_V, body_F, what=what)
     if mesh is None:
-        mesh = mesh_pattern(pattern, 100.0 * float(edge_length_m))
+        mesh = add_coarse_levels(pattern, mesh_pattern(pattern, 100.0 * float(edge_length_m)), coarse_vertices)
     h = mesh.edge_length_cm
     P = np.zeros((len(mesh.uv), 3))
     torso = np.zeros(len(mesh.uv), dtype=bool)
@@ -606,6 +656,12 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
             n: int((mesh.panel[crossing[:, 0]] == i).sum()) for i, n in enumerate(mesh.panel_names)},
         "seams": seams,
     }
+    coarse = None
+    if mesh.coarse is not None:
+        try:
+            coarse = place_pattern(pattern, body_V, body_F, frame=frame, mesh=mesh.coarse, what=what)
+        except BadMeshError as exc:
+            meta["coarse_placement_failed"] = f"{len(mesh.coarse.uv)} vertices: {exc}"
     return PlacedPattern(
         rest_uv=mesh.uv / 100.0,
         placed=P,
@@ -614,4 +670,5 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
         seam_pairs=mesh.seam_pairs.copy(),
         panel_names=list(mesh.panel_names),
         meta=meta,
+        coarse=coarse,
     )
