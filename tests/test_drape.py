@@ -747,6 +747,10 @@ def test_coarse_start_drapes_the_coarse_level_first(result, coarse_result, body,
     again = drape(_with_coarse(pattern, coarse_skirt), *body, PRM, sdf=sdf,
                   self_intersections=self_intersecting_faces)
     assert again.stats["vertices_sha256"] == r.stats["vertices_sha256"]
+    # every statistic but the times is the same on a rerun (a dataset
+    # manifest holds them)
+    strip = lambda st: {k: v for k, v in st.items() if k != "seconds"}  # noqa: E731
+    assert strip(again.stats) == strip(r.stats)
     off = drape(_with_coarse(pattern, coarse_skirt), *body, dataclasses.replace(PRM, coarse_start=False),
                 sdf=sdf, self_intersections=self_intersecting_faces)
     assert off.stats["coarse"] is None

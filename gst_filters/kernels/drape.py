@@ -775,8 +775,7 @@ def drape(
             "used": used, "vertices": rc.stats["vertices"], "status": rc.status,
             "failures": list(rc.failures), "sew_steps": rc.stats["sew_steps"],
             "settle_steps": rc.stats["settle_steps"], "stretch_max": rc.stats["gates"]["stretch_max"],
-            "vertices_sha256": rc.stats["vertices_sha256"], "seconds": rc.stats["seconds"]["total"],
-            "coarse": rc.stats.get("coarse"),
+            "vertices_sha256": rc.stats["vertices_sha256"], "coarse": rc.stats.get("coarse"),
         }
         times["coarse"] = time.perf_counter() - t0
     if X is None:
