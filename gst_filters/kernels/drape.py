@@ -257,7 +257,7 @@ class DrapeParams:
         start, not a result); only a coarse level whose seams did not close
         is dropped and the fine garment sews from its placement.  The fine
         garment simulates only its last settling: the 20k T-shirt (from a
-        2.5k level) drapes in 90 s instead of 303 s, 833 settle steps
+        2.5k level) drapes in 82 s instead of 303 s, 833 settle steps
         instead of 2568 (docs/drape.md, "Coarse start").  False: every
         garment sews from its placement.
     sdf_spacing : float
