@@ -31,6 +31,15 @@ drape stays, without ``perturbed``, the reasons under
 ``perturbed_failed``).  The folder is written under a temporary name
 beside ``out`` and renamed when complete.
 
+Reuse
+-----
+``reuse`` (``gst dataset build --reuse DIR``) copies every drape whose
+inputs match one of an earlier build's successful drapes (body bytes, the
+style's pattern parameters and triangulation, the drape parameters, the
+same gst_filters version) instead of simulating it again: the same bytes,
+so adding or re-meshing one style of a large dataset costs only that
+style's drapes.
+
 Inputs are described by :class:`BodySource` and :class:`StyleSource`, so the
 same orchestration drapes the library styles on the sample bodies (the
 command) or the analytic skirt on revolved bodies (tests, demonstrations).
@@ -288,6 +297,101 @@ def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict
 
 
 # ---------------------------------------------------------------------------
+# reuse of an earlier build's drapes
+#: the keys of a manifest style entry that the build writes itself; every
+#: other key came from the style's ``info``
+_ENTRY_KEYS = {"type", "params", "drape", "garments", "vertices", "faces", "perturbed",
+               "perturbed_drape", "perturbed_failed", "reasons"}
+
+
+def _jsonable(x):
+    """``x`` as the manifest holds it (tuples become lists, and so on)."""
+    return json.loads(json.dumps(x))
+
+
+def _previous_build(root, generator: str, bodies: list) -> dict:
+    """The earlier dataset of ``build_dataset(reuse=...)``: its manifest,
+    times and the bodies that are the same bytes as this build's."""
+    from .dataset import read_dataset, read_times
+    from .meshio import write_mesh
+
+    root = os.path.abspath(os.fspath(root))
+    ds = read_dataset(root)
+    man = ds.manifest
+    mpath = os.path.join(root, "manifest.json")
+    old = (man.get("build") or {}).get("generator")
+    if old != generator:
+        raise BadParameterError(
+            f"{mpath}: --reuse needs a dataset built by the same version ({generator}); "
+            f"this one was built by {old or 'an unknown generator'}")
+    same = set()
+    for b in bodies:
+        entry = man["bodies"].get(b.name)
+        if not isinstance(entry, dict):
+            continue
+        with open(os.path.join(root, entry["file"]), "rb") as fh:
+            have = fh.read()
+        if b.file is not None:
+            with open(b.file, "rb") as fh:
+                want = fh.read()
+        else:
+            with tempfile.TemporaryDirectory() as d:
+                write_mesh(os.path.join(d, "b.ply"), b.V, b.F)
+                with open(os.path.join(d, "b.ply"), "rb") as fh:
+                    want = fh.read()
+        if have == want:
+            same.add(b.name)
+    try:
+        times = read_times(root).get("styles", {})
+    except GSTError:
+        times = {}
+    return {"root": root, "manifest": man, "times": times if isinstance(times, dict) else {},
+            "bodies": same}
+
+
+def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: dict):
+    """The earlier build's result of this job (what :func:`_run_job` returns,
+    plus ``src``, the garment file to copy), or None where any input
+    differs: the body's bytes, the style's type, pattern parameters and
+    triangulation facts (``info``: edge length, vertex counts), the drape
+    parameters; only successful drapes are reused."""
+    from .dataset import _load
+
+    if body not in previous["bodies"]:
+        return None
+    entry = previous["manifest"]["styles"].get(style.name)
+    if not isinstance(entry, dict):
+        return None
+    if entry.get("type") != style.garment_type or entry.get("params") != _jsonable(style.params):
+        return None
+    if {k: v for k, v in entry.items() if k not in _ENTRY_KEYS} != _jsonable(style.info):
+        return None
+    if kind == "perturbed":
+        st, rel = (entry.get("perturbed_drape") or {}).get(body), (entry.get("perturbed") or {}).get(body)
+    else:
+        st, rel = (entry.get("drape") or {}).get(body), (entry.get("garments") or {}).get(body)
+    if not isinstance(st, dict) or not isinstance(rel, str) or st.get("status") != "ok":
+        return None
+    if st.get("params") != _jsonable(params):
+        return None
+    src = os.path.join(previous["root"], rel)
+    try:
+        V, F = _load(src)
+    except GSTError:
+        return None
+    if V.shape[0] != st.get("vertices") or F.shape[0] != st.get("faces"):
+        return None
+    stats = {k: v for k, v in st.items() if k not in ("steps", "max_stretch")}
+    t = (previous["times"].get(style.name) or {})
+    t = (t.get("perturbed") if kind == "perturbed" else t.get("drape")) or {}
+    seconds = dict(t.get(body) or {}) if isinstance(t.get(body), dict) else {}
+    seconds["reused"] = True
+    faces_sha = hashlib.sha256(np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
+    return {"status": "ok", "failures": [], "stats": stats, "seconds": seconds, "faces_sha256": faces_sha,
+            "src": src}
+
+
+# ---------------------------------------------------------------------------
 # the build
 def _is_replaceable(out: str) -> bool:
     """An empty folder or one holding a gst dataset manifest."""
@@ -309,7 +413,8 @@ def _drape_entry(r: dict) -> dict:
 
 def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None = None,
                   params=None, perturbed: bool = True, perturbation: float = 0.002, seed: int = 1,
-                  jobs: int = 1, force: bool = False, keep_going: bool = False, log=None) -> dict:
+                  jobs: int = 1, force: bool = False, keep_going: bool = False, reuse=None,
+                  log=None) -> dict:
     """Drape every style on every body and write the dataset folder ``out``.
 
     Parameters
@@ -332,6 +437,12 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         replace an existing ``out`` (only an empty folder or a dataset).
     keep_going : bool
         leave failing styles out (listed under ``failed``) instead of stopping.
+    reuse : str or path, optional
+        an earlier dataset folder (``out`` itself is allowed): a drape whose
+        inputs match one of its successful drapes is copied from it instead
+        of simulated (:func:`_reusable`; the same bytes, as the drape is
+        deterministic).  It trusts that the drape code is the same as the
+        one that built that folder (the generator's version must match).
     log : callable (str) -> None, optional
         progress lines.
 
@@ -343,8 +454,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
     Raises
     ------
     BadParameterError, BadFileError
-        bad arguments, ``out`` exists (without ``force``) or cannot be written;
-        nothing is written.
+        bad arguments, ``out`` exists (without ``force``) or cannot be written,
+        ``reuse`` is not a readable dataset; nothing is written.
     DrapeFailedError
         a style failed and ``keep_going`` is False; nothing is written.
     """
@@ -397,6 +508,9 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         if not _is_replaceable(out):
             raise BadFileError(f"{out}: not empty and not a dataset folder; refusing to replace it")
 
+    generator = f"gst dataset build (gst_filters {__version__})"
+    previous = None if reuse is None else _previous_build(reuse, generator, bodies)
+
     t_all = time.perf_counter()
     base = os.path.basename(out)
     try:
@@ -428,14 +542,16 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         n = len(todo)
         done = 0
 
-        def record(i, r):
+        def record(i, r, reused=False):
             nonlocal done
             done += 1
             si, b, kind, _, rel = todo[i]
             s = styles[si]
             results[i] = r
             what = f"{s.name} on {b}" + (" (perturbed)" if kind == "perturbed" else "")
-            if r["status"] == "ok":
+            if reused:
+                log(f"[{done}/{n}] {what}: reused, {r['stats']['vertices']} vertices")
+            elif r["status"] == "ok":
                 log(f"[{done}/{n}] {what}: ok, {r['stats']['vertices']} vertices, "
                     f"{r['seconds'].get('job', r['seconds'].get('total', 0.0)):.1f} s")
             else:
@@ -450,12 +566,26 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
 
         log(f"building {out}: {len(styles)} styles x {len(bodies)} bodies"
             + (" + perturbed" if perturbed else "") + f", {n} drapes, {jobs} job(s)")
-        if jobs == 1:
+        run = list(range(n))
+        if previous is not None:
+            run = []
+            for i, (si, b, kind, pd, rel) in enumerate(todo):
+                r = _reusable(previous, styles[si], b, kind, pd)
+                if r is None:
+                    run.append(i)
+                    continue
+                shutil.copyfile(r.pop("src"), os.path.join(tmp, rel))
+                record(i, r, reused=True)
+            log(f"reused {n - len(run)} of {n} drapes from {previous['root']}")
+        if not run:
+            pass
+        elif jobs == 1:
             g = globals()
             saved = {k: g[k] for k in ("_BODIES", "_SDFS", "_SDF_SPACING")}
             _init_worker(body_arrays, prm.sdf_spacing)
             try:
-                for i, (si, b, kind, pd, rel) in enumerate(todo):
+                for i in run:
+                    si, b, kind, pd, rel = todo[i]
                     record(i, _run_job(styles[si], b, pd, os.path.join(tmp, rel)))
             finally:
                 g.update(saved)
@@ -471,7 +601,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                 # last and runs alone (each result is kept at its place in
                 # the job list whatever the order it comes back in)
                 size = [int((styles[si].info or {}).get("pattern_vertices", 0)) for si, *_ in todo]
-                order = sorted(range(n), key=lambda i: -size[i])
+                order = sorted(run, key=lambda i: -size[i])
                 try:
                     for i in order:
                         si, b, kind, pd, rel = todo[i]
@@ -555,7 +685,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         if failed:
             man["failed"] = failed
         man["build"] = {
-            "generator": f"gst dataset build (gst_filters {__version__})",
+            "generator": generator,
             "drape_params": prm.to_dict(),
             "perturbed": bool(perturbed),
             "perturbation_m": float(perturbation) if perturbed else None,

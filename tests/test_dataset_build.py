@@ -5,6 +5,8 @@ failure handling."""
 
 import json
 import os
+import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,7 +19,7 @@ from gst_filters.dataset_build import (
     primitive_body_sources,
     primitive_style_source,
 )
-from gst_filters.errors import BadFileError, DrapeFailedError
+from gst_filters.errors import BadFileError, BadParameterError, DrapeFailedError
 from gst_filters.kernels.drape import DrapeParams
 from gst_filters.meshio import read_vertex_attributes
 from runner.cli import main
@@ -208,3 +210,57 @@ def test_a_failing_perturbed_drape_leaves_the_style_without_its_noise_floor(bodi
     assert e["perturbed_failed"] and all(r.startswith("standard (perturbed): ") for r in e["perturbed_failed"])
     assert not (out / "garments/skirt/standard_perturbed.ply").exists()
     assert set(read_dataset(str(out)).garments["skirt"]) == set(e["garments"])
+
+
+def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tmp_path):
+    out, _, _ = built
+    lines = []
+    out2 = tmp_path / "reused"
+    build_dataset(out2, _styles(), bodies, params=PRM, keep_going=True, reuse=out, log=lines.append)
+    a, b = _files(out), _files(out2)
+    assert sorted(a) == sorted(b)
+    for k in a:
+        if k != TIMES_FILE:
+            assert a[k] == b[k], k
+    # the skirt's three drapes are copied; the failed style is draped again
+    assert "reused 3 of 6 drapes from " + str(out) in lines
+    assert sum(": reused, " in ln for ln in lines) == 3
+    t = json.load(open(out2 / TIMES_FILE))["styles"]
+    assert t["skirt"]["drape"]["slim"]["reused"] is True
+    assert t["skirt"]["drape"]["slim"]["total"] == json.load(open(out / TIMES_FILE))["styles"]["skirt"]["drape"]["slim"]["total"]
+    assert "reused" not in t["skirt_bad"]["drape"]["standard"]
+    # a changed input is draped again: another pattern size, other drape parameters
+    lines.clear()
+    out3 = tmp_path / "changed"
+    build_dataset(out3, [primitive_style_source("skirt", 9, 6)], bodies, params=PRM, reuse=out,
+                  log=lines.append)
+    assert "reused 0 of 3 drapes from " + str(out) in lines
+    lines.clear()
+    out4 = tmp_path / "changed_params"
+    build_dataset(out4, _styles(bad=False), bodies, params=replace(PRM, damping=5.0), perturbed=False,
+                  reuse=out, log=lines.append)
+    assert "reused 0 of 2 drapes from " + str(out) in lines
+    # the folder itself may be the one reused (rebuilt in place with --force)
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    build_dataset(copy, _styles(), bodies, params=PRM, keep_going=True, reuse=copy, force=True)
+    assert {k: v for k, v in _files(copy).items() if k != TIMES_FILE} == \
+        {k: v for k, v in a.items() if k != TIMES_FILE}
+
+
+def test_reuse_refuses_another_version_or_a_non_dataset(built, bodies, tmp_path):
+    out, _, _ = built
+    copy = tmp_path / "old"
+    shutil.copytree(out, copy)
+    man = json.load(open(copy / "manifest.json"))
+    man["build"]["generator"] = "gst dataset build (gst_filters 0.0.1)"
+    (copy / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(BadParameterError, match="--reuse needs a dataset built by the same version"):
+        build_dataset(tmp_path / "new", _styles(), bodies, params=PRM, reuse=copy)
+    assert sorted(os.listdir(tmp_path)) == ["old"]
+    r = _invoke("dataset", "build", tmp_path / "new", "--styles", "tshirt_classic", "--bodies", "banana",
+                "--vertices", "300", "--reuse", tmp_path / "nowhere")
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "dataset folder does not exist" in lines[0] and "nowhere" in lines[0]
+    assert sorted(os.listdir(tmp_path)) == ["old"]

@@ -44,9 +44,13 @@ def dataset_group() -> None:
 @click.option("--force", is_flag=True, help="Replace an existing dataset folder OUT.")
 @click.option("--keep-going", is_flag=True,
               help="Leave styles whose drape fails out (listed under 'failed') instead of stopping.")
+@click.option("--reuse", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="Copy each drape whose inputs (body, pattern, triangulation, drape parameters) match a "
+                   "successful drape of the dataset folder DIR (OUT itself allowed; built by this version) "
+                   "instead of draping it again: the same bytes.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, perturbed, perturbation, seed,
-              jobs, force, keep_going, quiet) -> None:
+              jobs, force, keep_going, reuse, quiet) -> None:
     """Drape every style on every body and write the dataset folder OUT.
 
     One triangulation per style (same topology on every body). OUT is
@@ -98,6 +102,10 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
         raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if os.path.lexists(out) and not force:  # before the (slow) triangulation
         raise BadFileError(f"{os.path.abspath(out)}: exists; refusing to overwrite (use --force)")
+    if reuse is not None:
+        from gst_filters.dataset import read_dataset
+
+        read_dataset(reuse)  # a bad folder is reported before the triangulation
 
     log = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
     body_src = sample_body_sources(body_names)
@@ -106,7 +114,7 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
                                       coarse_vertices=coarse_vertices)
     res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
                         perturbation=perturbation, seed=seed, jobs=jobs, force=force,
-                        keep_going=keep_going, log=log)
+                        keep_going=keep_going, reuse=reuse, log=log)
     man = res["manifest"]
     click.echo(f"{out}: {len(man['styles'])} styles on {len(man['bodies'])} bodies"
                + (f"; failed: {', '.join(sorted(man['failed']))}" if man.get("failed") else ""))
