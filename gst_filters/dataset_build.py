@@ -34,11 +34,11 @@ beside ``out`` and renamed when complete.
 Reuse
 -----
 ``reuse`` (``gst dataset build --reuse DIR``) copies every drape whose
-inputs match one of an earlier build's successful drapes (body bytes, the
-style's pattern parameters and triangulation, the drape parameters, the
-same gst_filters version) instead of simulating it again: the same bytes,
-so adding or re-meshing one style of a large dataset costs only that
-style's drapes.
+inputs match one of an earlier build's drapes (body bytes, the style's
+pattern parameters and triangulation, the drape parameters, the same
+gst_filters version) instead of simulating it again: the same bytes (a
+recorded failure is the same failure), so adding or re-meshing one style
+of a large dataset costs only that style's drapes.
 
 Inputs are described by :class:`BodySource` and :class:`StyleSource`, so the
 same orchestration drapes the library styles on the sample bodies (the
@@ -350,16 +350,21 @@ def _previous_build(root, generator: str, bodies: list) -> dict:
 
 
 def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: dict):
-    """The earlier build's result of this job (what :func:`_run_job` returns,
-    plus ``src``, the garment file to copy), or None where any input
-    differs: the body's bytes, the style's type, pattern parameters and
-    triangulation facts (``info``: edge length, vertex counts), the drape
-    parameters; only successful drapes are reused."""
+    """The earlier build's result of this job (what :func:`_run_job` returns;
+    for a successful drape with ``src``, the garment file to copy), or None
+    where any input differs: the body's bytes, the style's type, pattern
+    parameters and triangulation facts (``info``: edge length, vertex
+    counts), the drape parameters.  A failed drape is reused as a failure
+    where its statistics were recorded (a step cap, a gate; not a placement
+    error, which has none)."""
     from .dataset import _load
 
     if body not in previous["bodies"]:
         return None
-    entry = previous["manifest"]["styles"].get(style.name)
+    man = previous["manifest"]
+    entry = man["styles"].get(style.name)
+    if not isinstance(entry, dict):
+        entry = (man.get("failed") or {}).get(style.name)
     if not isinstance(entry, dict):
         return None
     if entry.get("type") != style.garment_type or entry.get("params") != _jsonable(style.params):
@@ -370,9 +375,17 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
         st, rel = (entry.get("perturbed_drape") or {}).get(body), (entry.get("perturbed") or {}).get(body)
     else:
         st, rel = (entry.get("drape") or {}).get(body), (entry.get("garments") or {}).get(body)
-    if not isinstance(st, dict) or not isinstance(rel, str) or st.get("status") != "ok":
+    if not isinstance(st, dict) or st.get("params") != _jsonable(params):
         return None
-    if st.get("params") != _jsonable(params):
+    stats = {k: v for k, v in st.items() if k not in ("steps", "max_stretch")}
+    t = (previous["times"].get(style.name) or {})
+    t = (t.get("perturbed") if kind == "perturbed" else t.get("drape")) or {}
+    seconds = dict(t.get(body) or {}) if isinstance(t.get(body), dict) else {}
+    seconds["reused"] = True
+    if st.get("status") == "failed" and isinstance(st.get("failures"), list) and st["failures"]:
+        return {"status": "failed", "failures": list(st["failures"]), "stats": stats, "seconds": seconds,
+                "faces_sha256": None}
+    if st.get("status") != "ok" or not isinstance(rel, str):
         return None
     src = os.path.join(previous["root"], rel)
     try:
@@ -381,11 +394,6 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
         return None
     if V.shape[0] != st.get("vertices") or F.shape[0] != st.get("faces"):
         return None
-    stats = {k: v for k, v in st.items() if k not in ("steps", "max_stretch")}
-    t = (previous["times"].get(style.name) or {})
-    t = (t.get("perturbed") if kind == "perturbed" else t.get("drape")) or {}
-    seconds = dict(t.get(body) or {}) if isinstance(t.get(body), dict) else {}
-    seconds["reused"] = True
     faces_sha = hashlib.sha256(np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
     return {"status": "ok", "failures": [], "stats": stats, "seconds": seconds, "faces_sha256": faces_sha,
             "src": src}
@@ -550,13 +558,15 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
             results[i] = r
             what = f"{s.name} on {b}" + (" (perturbed)" if kind == "perturbed" else "")
             if reused:
-                log(f"[{done}/{n}] {what}: reused, {r['stats']['vertices']} vertices")
+                log(f"[{done}/{n}] {what}: reused, {r['stats']['vertices']} vertices"
+                    + ("" if r["status"] == "ok" else ", FAILED: " + "; ".join(r["failures"])))
             elif r["status"] == "ok":
                 log(f"[{done}/{n}] {what}: ok, {r['stats']['vertices']} vertices, "
                     f"{r['seconds'].get('job', r['seconds'].get('total', 0.0)):.1f} s")
             else:
-                failed_styles.add(si)
                 log(f"[{done}/{n}] {what}: FAILED: " + "; ".join(r["failures"]))
+            if r["status"] != "ok":
+                failed_styles.add(si)
             if r["status"] != "ok" and not keep_going:
                 raise DrapeFailedError(
                     f"style {s.name!r} failed on body {b!r}"
@@ -574,7 +584,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                 if r is None:
                     run.append(i)
                     continue
-                shutil.copyfile(r.pop("src"), os.path.join(tmp, rel))
+                if r["status"] == "ok":
+                    shutil.copyfile(r.pop("src"), os.path.join(tmp, rel))
                 record(i, r, reused=True)
             log(f"reused {n - len(run)} of {n} drapes from {previous['root']}")
         if not run:
@@ -654,7 +665,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                 elif r["status"] != "ok":
                     reasons += [f"{b}: {m}" for m in r["failures"]]
                 if r["stats"] is not None:
-                    shas.add(r["faces_sha256"])
+                    if r.get("faces_sha256"):  # None: a failure reused (no mesh kept)
+                        shas.add(r["faces_sha256"])
                     st = _drape_entry(r)
                     if kind == "perturbed":
                         entry["perturbed_drape"] = {b: st}

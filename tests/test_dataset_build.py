@@ -222,13 +222,20 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     for k in a:
         if k != TIMES_FILE:
             assert a[k] == b[k], k
-    # the skirt's three drapes are copied; the failed style is draped again
-    assert "reused 3 of 6 drapes from " + str(out) in lines
-    assert sum(": reused, " in ln for ln in lines) == 3
+    # the skirt's three drapes are copied; the failed style's three drapes
+    # are reused as the same failures (nothing is draped)
+    assert "reused 6 of 6 drapes from " + str(out) in lines
+    assert sum(": reused, " in ln for ln in lines) == 6
+    assert sum(": reused, " in ln and "FAILED: seams did not close" in ln for ln in lines) == 3
     t = json.load(open(out2 / TIMES_FILE))["styles"]
+    t0 = json.load(open(out / TIMES_FILE))["styles"]
     assert t["skirt"]["drape"]["slim"]["reused"] is True
-    assert t["skirt"]["drape"]["slim"]["total"] == json.load(open(out / TIMES_FILE))["styles"]["skirt"]["drape"]["slim"]["total"]
-    assert "reused" not in t["skirt_bad"]["drape"]["standard"]
+    assert t["skirt"]["drape"]["slim"]["total"] == t0["skirt"]["drape"]["slim"]["total"]
+    assert t["skirt_bad"]["drape"]["standard"]["reused"] is True
+    # without --keep-going a reused failure stops the build as a drape would
+    with pytest.raises(DrapeFailedError, match="style 'skirt_bad' failed on body 'standard'"):
+        build_dataset(tmp_path / "stops", _styles()[::-1], bodies, params=PRM, reuse=out)
+    assert not (tmp_path / "stops").exists()
     # a changed input is draped again: another pattern size, other drape parameters
     lines.clear()
     out3 = tmp_path / "changed"

@@ -46,8 +46,8 @@ def dataset_group() -> None:
               help="Leave styles whose drape fails out (listed under 'failed') instead of stopping.")
 @click.option("--reuse", type=click.Path(file_okay=False), default=None, metavar="DIR",
               help="Copy each drape whose inputs (body, pattern, triangulation, drape parameters) match a "
-                   "successful drape of the dataset folder DIR (OUT itself allowed; built by this version) "
-                   "instead of draping it again: the same bytes.")
+                   "drape of the dataset folder DIR (OUT itself allowed; built by this version) instead of "
+                   "draping it again: the same bytes (a recorded failure stays the same failure).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, perturbed, perturbation, seed,
               jobs, force, keep_going, reuse, quiet) -> None:
