@@ -346,7 +346,7 @@ def _previous_build(root, generator: str, bodies: list) -> dict:
     except GSTError:
         times = {}
     return {"root": root, "manifest": man, "times": times if isinstance(times, dict) else {},
-            "bodies": same}
+            "bodies": same, "garments": ds.garments}
 
 
 def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: dict):
@@ -388,10 +388,13 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
     if st.get("status") != "ok" or not isinstance(rel, str):
         return None
     src = os.path.join(previous["root"], rel)
-    try:
-        V, F = _load(src)
-    except GSTError:
-        return None
+    if kind == "perturbed":  # not among the meshes the dataset reader loaded
+        try:
+            V, F = _load(src)
+        except GSTError:
+            return None
+    else:
+        V, F = previous["garments"][style.name][body]
     if V.shape[0] != st.get("vertices") or F.shape[0] != st.get("faces"):
         return None
     faces_sha = hashlib.sha256(np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
@@ -447,9 +450,9 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         leave failing styles out (listed under ``failed``) instead of stopping.
     reuse : str or path, optional
         an earlier dataset folder (``out`` itself is allowed): a drape whose
-        inputs match one of its successful drapes is copied from it instead
-        of simulated (:func:`_reusable`; the same bytes, as the drape is
-        deterministic).  It trusts that the drape code is the same as the
+        inputs match one of its drapes is copied from it instead of
+        simulated (:func:`_reusable`; the same bytes, as the drape is
+        deterministic; a recorded failure is reused as that failure).  It trusts that the drape code is the same as the
         one that built that folder (the generator's version must match).
     log : callable (str) -> None, optional
         progress lines.
@@ -588,9 +591,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                     shutil.copyfile(r.pop("src"), os.path.join(tmp, rel))
                 record(i, r, reused=True)
             log(f"reused {n - len(run)} of {n} drapes from {previous['root']}")
-        if not run:
-            pass
-        elif jobs == 1:
+        if run and jobs == 1:
             g = globals()
             saved = {k: g[k] for k in ("_BODIES", "_SDFS", "_SDF_SPACING")}
             _init_worker(body_arrays, prm.sdf_spacing)
@@ -600,7 +601,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                     record(i, _run_job(styles[si], b, pd, os.path.join(tmp, rel)))
             finally:
                 g.update(saved)
-        else:
+        elif run:
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")
