@@ -20,7 +20,9 @@ Rows ("methods")
   or an explained-variance fraction ``var=F``); and ``field/pass1/nomask``,
   the variant beside the paper's (mode ``field``: the garment's own shape
   moved by the training garments' displacement field, low-passed; it uses
-  neither correspondence nor mask);
+  neither correspondence nor mask), at its default anchor length and at
+  others (``field/pass1/nomask/anchor=F``, metres: the length above which
+  the garment follows the field);
 * ``method``: the variant chosen on the selection body (pear) by
   :func:`selection_score`, reported under this name on every body, so that
   the default is not picked on the numbers it is judged by (apple);
@@ -114,6 +116,9 @@ class Variant:
     mask: bool = True
     components: int | None = None
     variance: float | None = None
+    #: mode field: the anchor length (m) of its reconstruction; None: the
+    #: transfer's default (FIELD_ANCHOR_LENGTH)
+    anchor: float | None = None
 
     @property
     def name(self) -> str:
@@ -121,11 +126,14 @@ class Variant:
         if self.mode == "predicted":
             parts.append(f"x={self.components}" if self.components is not None
                          else f"var={self.variance:g}")
+        if self.mode == "field" and self.anchor is not None:
+            parts.append(f"anchor={self.anchor:g}")
         return "/".join(parts)
 
     def to_json(self) -> dict:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
-                "mask": self.mask, "components": self.components, "variance": self.variance}
+                "mask": self.mask, "components": self.components, "variance": self.variance,
+                "anchor": self.anchor}
 
 
 def parse_variant(text: str) -> Variant:
@@ -138,20 +146,27 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F] with MODE mean, "
-             "predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask "
-             f"(e.g. mean/pass1/mask, predicted/averaged/nomask/x=3); got '{text}'")
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F] with MODE mean, "
+             "predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
+             "x= or var= for predicted, anchor= (metres) for field "
+             f"(e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             f"field/pass1/nomask/anchor=0.02); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
         raise BadParameterError(usage)
     mode, corr, mask = parts[0], parts[1], parts[2] == "mask"
-    if mode in ("mean", "field"):
-        if len(parts) != 3:
-            raise BadParameterError(usage)
+    if len(parts) == 3 and mode in ("mean", "field"):
         return Variant(mode, corr, mask)
-    if len(parts) != 4:
+    if len(parts) != 4 or mode == "mean":
         raise BadParameterError(usage)
     key, _, val = parts[3].partition("=")
+    if mode == "field":
+        try:
+            if key == "anchor" and 0.0 < float(val) < float("inf"):
+                return Variant(mode, corr, mask, anchor=float(val))
+        except ValueError:
+            pass
+        raise BadParameterError(usage)
     try:
         if key == "x" and int(val) >= 1:
             return Variant(mode, corr, mask, components=int(val))
@@ -179,8 +194,11 @@ def _grid(comp_options):
 #: "field" of :mod:`.kernels.transfer`; it uses neither the correspondence
 #: nor the mask, the name keeps the grid's shape)
 FIELD_VARIANT = Variant("field", "pass1", False)
+#: its anchor lengths measured beside the default (m)
+FIELD_ANCHORS = (0.03, 0.02, 0.015)
 #: the measured grid (issue 5, section 2)
-DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,)
+DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
+    Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS)
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -544,7 +562,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                                      min_count=min_count)
                     model = fold[fk][ck]
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
-                                 body=queries[t])
+                                 body=queries[t], field_anchor_length=v.anchor)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
                 if v.mode == "field":  # its own factorisation instead of the default one
                     tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]

@@ -89,6 +89,15 @@ def test_transfer_errors(dataset, tmp_path):
     r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "o.ply", "--force")
     assert r.exit_code == 0, r.output
+    # a field anchor length that is not > 0: one line, exit 2, nothing written
+    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
+            "-o", tmp_path / "f.ply", "--mode", "field", "--field-anchor-length", 0)
+    assert r.exit_code == 2
+    assert r.output.strip() == "error: field anchor length must be a number > 0 (metres), got 0.0"
+    assert not (tmp_path / "f.ply").exists()
+    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
+            "-o", tmp_path / "f.ply", "--mode", "field", "--field-anchor-length", 0.02)
+    assert r.exit_code == 0, r.output
     # not a model file
     r = run("transfer", tmp_path / "o.ply", *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "p.ply")

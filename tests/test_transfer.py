@@ -95,9 +95,27 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     gt = GarmentTransfer(Vs, F, Vg, Fg)
     r = gt.to_body(Vt, model=model, mode="field")
     assert np.isfinite(r.V).all() and r.stats["inside_1mm"] == 0
-    assert r.timings["factorisation"] == gt.field_solver.factor_seconds
+    assert r.timings["factorisation"] == gt.field_solver().factor_seconds
     with pytest.raises(BadParameterError, match="needs a deformation model"):
         gt.to_body(Vt, mode="field")
+    # the anchor length: the default is FIELD_ANCHOR_LENGTH (the same
+    # factorisation, the same bytes); a shorter one follows the field more
+    # closely (a smaller residual to the anchors v + phi(v)); one system per length
+    from gst_filters.kernels.transfer import FIELD_ANCHOR_LENGTH, displacement_field
+
+    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None)
+    r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=FIELD_ANCHOR_LENGTH)
+    assert r0.V.tobytes() == r1.V.tobytes()
+    assert gt.field_solver(FIELD_ANCHOR_LENGTH) is gt.field_solver()
+    j = gt.vertex_to_body
+    target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j])
+    res = [np.abs(gt.to_body(Vt, model=model, mode="field", clearance=None,
+                             field_anchor_length=a).V - target).mean() for a in (0.01, 0.03, 0.1)]
+    assert res[0] < res[1] < res[2]
+    assert gt.field_solver(0.01) is not gt.field_solver(0.03)
+    for bad in (0, -0.02, float("nan"), "x"):
+        with pytest.raises(BadParameterError, match="field anchor length must be a number > 0"):
+            gt.to_body(Vt, model=model, mode="field", field_anchor_length=bad)
 
 
 def test_displacement_field_weights_and_fallback(sample):
@@ -251,6 +269,16 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     model = load_model(tmp_path / "m.npz")
     ref = transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="mean")
     np.testing.assert_allclose(m.vertex_matrix(), ref.V, atol=1e-12)
+    # mode field with its anchor length (FieldAnchorLength)
+    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
+                                   mode="field", field_anchor_length=0.015, garment=2)
+    ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", field_anchor_length=0.015)
+    np.testing.assert_allclose(ms.mesh(out["layer"]).vertex_matrix(), ref.V, atol=1e-12)
+    n = ms.mesh_number()
+    with pytest.raises(BadParameterError, match="FieldAnchorLength"):
+        gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
+                                 mode="field", field_anchor_length=0.0, garment=2)
+    assert ms.mesh_number() == n
 
 
 def test_candidate_grid_is_conservative():

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..errors import BadParameterError
 from ..kernels.deformation_model import MODES, load_model
-from ..kernels.transfer import ANCHOR_LENGTH, CLEARANCE, GarmentTransfer, result_fields
+from ..kernels.transfer import ANCHOR_LENGTH, CLEARANCE, FIELD_ANCHOR_LENGTH, GarmentTransfer, result_fields
 from ..layers import add_layer, layer_label, read_layer
 from ..registry import (
     BoolParam,
@@ -35,7 +35,7 @@ NAME = "apply_garment_style_transfer"
         "the garment's looseness), 'body' (the body's own per-triangle transform; no model "
         "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
         "the garment's own shape, moved by the learned displacement field of the training "
-        "garments low-passed over 3 cm; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
+        "garments, low-passed over FieldAnchorLength; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
         "The bodies must be those the model was learned on."
@@ -56,10 +56,15 @@ NAME = "apply_garment_style_transfer"
         FloatParam("anchor_length", "AnchorLength", ANCHOR_LENGTH,
                    "Length (metres) above which the body displacement corrects drift.",
                    min=1e-3, max=1e3),
+        FloatParam("field_anchor_length", "FieldAnchorLength", FIELD_ANCHOR_LENGTH,
+                   "Mode field: length (metres) above which the garment follows the learned "
+                   "displacement field; shorter detail (its own folds) is kept.",
+                   min=1e-3, max=1.0),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
-                                 resolve_collisions, clearance, anchor_length) -> dict:
+                                 resolve_collisions, clearance, anchor_length,
+                                 field_anchor_length=FIELD_ANCHOR_LENGTH) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -80,7 +85,8 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
         model.check_bodies(Vs, Fs, Vt, Ft)
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=model, mode=mode,
-                     clearance=clearance if resolve_collisions else None)
+                     clearance=clearance if resolve_collisions else None,
+                     field_anchor_length=field_anchor_length)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,

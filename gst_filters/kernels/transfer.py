@@ -103,10 +103,24 @@ __all__ = [
 ANCHOR_LENGTH = 0.3
 #: mode "field": anchor length of the reconstruction (m) and the Gaussian
 #: width and neighbour count of :func:`displacement_field`, chosen on the
-#: pear body of the sample dataset (docs/evaluation.md)
-FIELD_ANCHOR_LENGTH = 0.03
+#: pear body of the sample dataset (docs/evaluation.md; the anchor length
+#: 3 cm until the eleventh session's dataset, where 2.5 cm scored best on
+#: pear among 1.5-3 cm)
+FIELD_ANCHOR_LENGTH = 0.025
 FIELD_SIGMA = 0.03
 FIELD_NEIGHBOURS = 64
+
+
+def check_field_anchor(anchor_length) -> float:
+    """The anchor length (m) of mode ``field`` as a float, or
+    :class:`BadParameterError` where it is not a finite number > 0."""
+    try:
+        a = float(anchor_length)
+    except (TypeError, ValueError):
+        a = float("nan")
+    if not (a > 0 and np.isfinite(a)):
+        raise BadParameterError(f"field anchor length must be a number > 0 (metres), got {anchor_length!r}")
+    return a
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 
@@ -594,7 +608,7 @@ class GarmentTransfer:
         self._body_frames = None
         self._body_hashes = None
         self._features = {}
-        self._field_solver = None
+        self._field_solvers = {}
         if overlap:
             # the factorisation runs beside the correspondence's KD-tree
             # queries; the results do not depend on it (SuperLU releases the
@@ -662,14 +676,15 @@ class GarmentTransfer:
         model.check_bodies(self.Vb, self.Fb, V_target_body, self.Fb,
                            standard_hashes=self._body_hashes)
 
-    @property
-    def field_solver(self) -> GarmentSolver:
-        """The reconstruction system of mode ``field`` (anchor length
-        ``FIELD_ANCHOR_LENGTH``), factorised on first use and kept."""
-        if self._field_solver is None:
-            self._field_solver = GarmentSolver(self.Vg, self.Fg, anchor_length=FIELD_ANCHOR_LENGTH,
-                                               backend=self.solver.backend)
-        return self._field_solver
+    def field_solver(self, anchor_length: float | None = None) -> GarmentSolver:
+        """The reconstruction system of mode ``field`` with this anchor length
+        (default ``FIELD_ANCHOR_LENGTH``), factorised on first use and kept
+        (one per anchor length)."""
+        a = FIELD_ANCHOR_LENGTH if anchor_length is None else check_field_anchor(anchor_length)
+        if a not in self._field_solvers:
+            self._field_solvers[a] = GarmentSolver(self.Vg, self.Fg, anchor_length=a,
+                                                   backend=self.solver.backend)
+        return self._field_solvers[a]
 
     def body_field(self, V_target_body, *, model: DeformationModel | None = None,
                    mode: str = "mean", body_Q=None):
@@ -693,7 +708,8 @@ class GarmentTransfer:
 
     def to_body(self, V_target_body, *, model: DeformationModel | None = None,
                 mode: str = "mean", clearance: float | None = CLEARANCE,
-                body: SurfaceQuery | None = None) -> TransferResult:
+                body: SurfaceQuery | None = None,
+                field_anchor_length: float | None = None) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -708,6 +724,9 @@ class GarmentTransfer:
             penetration resolution with this clearance; None skips it.
         body : SurfaceQuery, optional
             a prepared query structure of the target body.
+        field_anchor_length : float, optional
+            mode ``"field"``: the anchor length (m) of its reconstruction
+            (default ``FIELD_ANCHOR_LENGTH``); ignored by the other modes.
         """
         V_t, _ = validate_mesh(V_target_body, self.Fb, "target body")
         if V_t.shape != self.Vb.shape:
@@ -725,7 +744,7 @@ class GarmentTransfer:
         anchors = self.Vg + ((V_t[Fj[:, 0]] + V_t[Fj[:, 1]] + V_t[Fj[:, 2]]) / 3.0 - self.cb[j])
         if mode == "field":
             t_f = time.perf_counter()
-            solver = self.field_solver
+            solver = self.field_solver(field_anchor_length)
             t0 += time.perf_counter() - t_f  # its factorisation is not the solve
             anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg)
         else:

@@ -27,9 +27,13 @@ from gst_filters.errors import BadFileError
 @click.option("--no-collisions", is_flag=True, help="Skip penetration resolution.")
 @click.option("--anchor-length", type=float, default=0.3, show_default=True,
               help="Length (metres) above which the body displacement corrects drift.")
+@click.option("--field-anchor-length", type=float, default=None,
+              help="Mode field: length (metres) above which the garment follows the learned "
+                   "displacement field; shorter detail, its own folds, is kept (default: the "
+                   "evaluation's choice, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
-                 no_collisions, anchor_length, force):
+                 no_collisions, anchor_length, field_anchor_length, force):
     """Transfer GARMENT from the standard body to the target body with MODEL.
 
     Writes a binary PLY whose vertex quality is the fold curvature r (Eq. 15)
@@ -38,20 +42,23 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     """
     from gst_filters.colormap import quality_to_rgba
     from gst_filters.kernels.deformation_model import load_model
-    from gst_filters.kernels.transfer import GarmentTransfer, result_fields
+    from gst_filters.kernels.transfer import GarmentTransfer, check_field_anchor, result_fields
     from gst_filters.meshio import read_mesh, write_mesh
 
     if not output.lower().endswith(".ply"):
         raise BadFileError(f"{output}: the output must be a .ply file")
     if os.path.exists(output) and not force:
         raise BadFileError(f"{output}: exists; use --force to overwrite")
+    if field_anchor_length is not None:
+        check_field_anchor(field_anchor_length)
     m = load_model(model)
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
     m.check_bodies(Vs, Fs, Vt, Ft)
     Vg, Fg = read_mesh(garment)
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
-    res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance)
+    res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance,
+                     field_anchor_length=field_anchor_length)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
