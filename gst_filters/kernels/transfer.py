@@ -95,6 +95,7 @@ __all__ = [
     "TransferResult",
     "resolve_penetration",
     "displacement_field",
+    "check_field_anchor",
     "transfer_garment",
     "result_fields",
 ]
@@ -109,6 +110,8 @@ ANCHOR_LENGTH = 0.3
 FIELD_ANCHOR_LENGTH = 0.025
 FIELD_SIGMA = 0.03
 FIELD_NEIGHBOURS = 64
+#: default clearance (metres) between garment and body after resolution
+CLEARANCE = 0.003
 
 
 def check_field_anchor(anchor_length) -> float:
@@ -121,8 +124,6 @@ def check_field_anchor(anchor_length) -> float:
     if not (a > 0 and np.isfinite(a)):
         raise BadParameterError(f"field anchor length must be a number > 0 (metres), got {anchor_length!r}")
     return a
-#: default clearance (metres) between garment and body after resolution
-CLEARANCE = 0.003
 
 
 _OPS_KERNEL = None
