@@ -452,8 +452,9 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         an earlier dataset folder (``out`` itself is allowed): a drape whose
         inputs match one of its drapes is copied from it instead of
         simulated (:func:`_reusable`; the same bytes, as the drape is
-        deterministic; a recorded failure is reused as that failure).  It trusts that the drape code is the same as the
-        one that built that folder (the generator's version must match).
+        deterministic; a recorded failure is reused as that failure).  It
+        trusts that the drape code is the same as the one that built that
+        folder (the generator's version must match).
     log : callable (str) -> None, optional
         progress lines.
 

@@ -63,8 +63,7 @@ NAME = "apply_garment_style_transfer"
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
-                                 resolve_collisions, clearance, anchor_length,
-                                 field_anchor_length=FIELD_ANCHOR_LENGTH) -> dict:
+                                 resolve_collisions, clearance, anchor_length, field_anchor_length) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
