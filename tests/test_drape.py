@@ -16,10 +16,10 @@ from gst_filters.kernels.drape_primitives import revolved_body, skirt_pattern
 from gst_filters.kernels.pattern_mesh import weld_map
 from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames, rest_offsets, strain_limit
 
-# the analytic skirt on a body of revolution lands in a few hundred steps
-# with a weak contact term; at the default (100, which the library garments
-# on the sample bodies need, docs/drape.md) it is still sliding at 17 mm/s
-# after 3000 steps
+# the analytic skirt on a body of revolution, with a coarser body SDF and
+# a weak contact term (1), on which these tests' figures were set: it
+# settles in 1029 steps there (572 at the default 30, 737 at 100; the
+# default is drape-tested below as well)
 PRM = DrapeParams(sdf_spacing=0.008, contact_weight=1.0)
 
 
@@ -59,6 +59,19 @@ def test_skirt_passes_every_gate(result, pattern):
     # per-vertex stretch is the max over incident faces
     assert result.vertex_stretch.max() == pytest.approx(g["stretch_max"])
 
+
+def test_skirt_at_the_default_parameters_passes_every_gate(body, pattern):
+    # the figures of these tests were set with the weak contact term; the
+    # default one (30) drapes the skirt through every gate as well
+    prm = DrapeParams(sdf_spacing=PRM.sdf_spacing)
+    assert prm.contact_weight == 30.0
+    r = drape(pattern, *body, prm, sdf=BodySDF(*body, spacing=prm.sdf_spacing),
+              self_intersections=self_intersecting_faces)
+    g = r.stats["gates"]
+    assert r.status == "ok" and r.stats["settled"] and r.stats["settle_steps"] < prm.max_settle_steps
+    assert g["seam_gap_after_weld_m"] == 0.0 and g["penetration_max_m"] <= 1e-3
+    assert g["self_intersecting_faces"] == 0 and g["stretch_max"] <= 1.10
+    assert g["min_body_distance_m"] < 5e-3
 
 def test_topology_is_the_patterns_welded_faces(result, pattern):
     w = weld_map(len(pattern.placed), pattern.seam_pairs)
