@@ -55,8 +55,8 @@ def write_drape(path, result, *, overwrite: bool = False, stretch_attribute: boo
 
 
 def drape_files(pattern_path, body, out_path, *, stats_path=None, params: DrapeParams | None = None,
-                edge_length_m: float = 0.015, coarse_vertices: int | None = None, overwrite: bool = False,
-                progress=None) -> dict:
+                edge_length_m: float = 0.015, coarse_vertices: int | None = None, vertices: int | None = None,
+                overwrite: bool = False, progress=None) -> dict:
     """Drape ``pattern_path`` on ``body`` and write ``out_path`` (+ stats).
 
     Returns the drape statistics.  Raises BadFileError (existing outputs
@@ -69,7 +69,8 @@ def drape_files(pattern_path, body, out_path, *, stats_path=None, params: DrapeP
         if p is not None and not os.path.isdir(os.path.dirname(os.path.abspath(p))):
             raise BadFileError(f"{p}: folder {os.path.dirname(os.path.abspath(p))} does not exist")
     BV, BF = load_body(body)
-    pattern = pattern_input(pattern_path, BV, BF, edge_length_m=edge_length_m, coarse_vertices=coarse_vertices)
+    pattern = pattern_input(pattern_path, BV, BF, edge_length_m=edge_length_m, coarse_vertices=coarse_vertices,
+                            vertices=vertices)
     res = drape(pattern, BV, BF, params, self_intersections=self_intersecting_faces,
                 raise_on_failure=False, progress=progress)
     stats = dict(res.stats)

@@ -78,7 +78,7 @@ def load_placed_pattern(path) -> PlacedPattern:
 
 
 def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
-                  coarse_vertices: int | None = None) -> PlacedPattern:
+                  coarse_vertices: int | None = None, vertices: int | None = None) -> PlacedPattern:
     """The PlacedPattern for a drape input file.
 
     ``.npz``: a saved PlacedPattern (used as is, with the coarse levels it
@@ -87,7 +87,12 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
     (with the coarse levels of ``coarse_vertices``, default
     ``COARSE_VERTICES``; 0: none) and placed around the body.  A library
     style name (``tshirt_classic``, see ``gst pattern list``) is treated
-    like its spec.
+    like its spec.  ``vertices`` (a spec or library style): a target vertex
+    count instead of ``edge_length_m``, the edge length chosen as
+    ``gst dataset build --vertices-for`` chooses it, so that one drape of
+    a dataset can be made again, the same bytes (the edge length the
+    manifest records is rounded, and a placement 1e-7 m off drapes
+    differently).
     """
     from .kernels.patterns.place import COARSE_VERTICES
 
@@ -96,23 +101,35 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".npz", ".json") and not os.path.exists(path):
         from .kernels.patterns import STYLES, library_pattern, style_names
-        from .kernels.patterns.place import place_pattern
 
         if path in STYLES:
-            return place_pattern(library_pattern(path), body_V, body_F, edge_length_m, coarse_vertices=cv)
+            return _place(library_pattern(path), body_V, body_F, edge_length_m, cv, vertices)
         raise BadFileError(
             f"{path}: not a placed pattern (.npz), a pattern spec (.json) nor a library style "
             f"({', '.join(style_names())})"
         )
     if ext == ".npz":
+        if vertices is not None:
+            raise BadFileError(f"{path}: a placed pattern is triangulated already; a vertex count applies to "
+                               "a pattern spec (.json) or a library style")
         return load_placed_pattern(path)
     if ext == ".json":
         if not os.path.isfile(path):
             raise BadFileError(f"{path}: no such file")
         try:
-            from .kernels.patterns.place import place_pattern
             from .kernels.patterns.spec import load_pattern
         except ImportError as exc:  # pragma: no cover - until the pattern library lands
             raise BadFileError(f"{path}: JSON pattern specs need the pattern library ({exc})") from None
-        return place_pattern(load_pattern(path), body_V, body_F, edge_length_m, coarse_vertices=cv)
+        return _place(load_pattern(path), body_V, body_F, edge_length_m, cv, vertices)
     raise BadFileError(f"{path}: a pattern must be a placed pattern (.npz) or a pattern spec (.json)")
+
+
+def _place(pattern, body_V, body_F, edge_length_m, coarse_vertices, vertices):
+    from .kernels.patterns.place import add_coarse_levels, edge_length_for_vertex_count, mesh_pattern, place_pattern
+
+    if vertices is None:
+        return place_pattern(pattern, body_V, body_F, edge_length_m, coarse_vertices=coarse_vertices)
+    # as dataset_build.library_style_sources meshes a style given a count
+    h_cm = edge_length_for_vertex_count(pattern, int(vertices))
+    mesh = add_coarse_levels(pattern, mesh_pattern(pattern, h_cm), coarse_vertices)
+    return place_pattern(pattern, body_V, body_F, mesh=mesh)

@@ -610,6 +610,16 @@ def test_filter_generate_garment_by_cloth_drape(files, result):
     np.testing.assert_array_equal(ms.mesh(1).face_matrix(), result.F)
     with pytest.raises(BadParameterError, match="'pattern_file' \\(PatternFile\\) is required"):
         gst_filters.apply_filter(ms, "generate_garment_by_cloth_drape", body=0)
+    # a vertex count: a placed pattern has one already; a count under 50 is refused; no layer added
+    from gst_filters.errors import BadFileError
+
+    with pytest.raises(BadFileError, match="triangulated already"):
+        gst_filters.apply_filter(ms, "generate_garment_by_cloth_drape", body=0,
+                                 pattern_file=str(files / "skirt.npz"), vertices=2000)
+    with pytest.raises(BadParameterError, match="'vertices' \\(Vertices\\) must be 0 or >= 50, got 10"):
+        gst_filters.apply_filter(ms, "generate_garment_by_cloth_drape", body=0,
+                                 pattern_file=str(files / "skirt.npz"), vertices=10)
+    assert ms.mesh_number() == 2
 
 
 def test_cli_drape(files, tmp_path):
@@ -646,6 +656,14 @@ def test_cli_drape(files, tmp_path):
     assert r.exit_code == 2 and "error: drape parameter 'settle_window' must be an integer >= 1" in r.output
     r = CliRunner().invoke(main, args[:-1] + ["--untangle", "-1", "--force"])
     assert r.exit_code == 2 and "error: drape parameter 'untangle' must be an integer >= 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--vertices", "2000", "--force"])
+    assert r.exit_code == 2 and r.output.strip() == (
+        f"error: {files / 'skirt.npz'}: a placed pattern is triangulated already; a vertex count applies to a "
+        "pattern spec (.json) or a library style")
+    r = CliRunner().invoke(main, args[:-1] + ["--vertices", "2000", "--edge-length", "0.01", "--force"])
+    assert r.exit_code == 2 and r.output.strip() == "error: --vertices and --edge-length exclude each other"
+    r = CliRunner().invoke(main, args[:-1] + ["--vertices", "10", "--force"])
+    assert r.exit_code == 2 and r.output.strip() == "error: --vertices must be >= 50, got 10"
     r = CliRunner().invoke(main, args + ["--untangle", "0", "--force"])
     assert r.exit_code == 0 and json.loads(r.output.strip().splitlines()[-1])["untangles"] == 0
     assert json.loads((tmp_path / "skirt.json").read_text())["params"]["untangle"] == 0
@@ -670,6 +688,31 @@ def test_drape_input_accepts_library_style_names():
     assert pp.panel_names == [p.name for p in library_pattern("tshirt_fitted").panels]
     with pytest.raises(BadFileError, match="nor a library style"):
         pattern_input("tshirt_nosuch", V, F)
+
+
+def test_a_vertex_count_places_a_style_as_the_dataset_build_does(files):
+    # the same placement, bit for bit, as the build's for --vertices-for
+    # (the manifest's edge length is rounded; placed from it, the pattern
+    # is 1e-7 m off and drapes differently)
+    from gst_filters.bodies import load_body
+    from gst_filters.dataset_build import library_style_sources
+    from gst_filters.errors import BadFileError
+    from gst_filters.placed_io import pattern_input
+
+    V, F = load_body("pear")
+    src = library_style_sources(["tshirt_vneck"], vertices_for={"tshirt_vneck": 2000}, coarse_vertices=300)[0]
+    built = src.placer(V, F, "pear")
+    mine = pattern_input("tshirt_vneck", V, F, vertices=2000, coarse_vertices=300)
+    for a, b in ((built, mine), (built.coarse, mine.coarse)):
+        np.testing.assert_array_equal(a.placed, b.placed)
+        np.testing.assert_array_equal(a.faces, b.faces)
+        np.testing.assert_array_equal(a.seam_pairs, b.seam_pairs)
+    assert mine.coarse is not None and mine.coarse.coarse is None
+    rounded = pattern_input("tshirt_vneck", V, F, edge_length_m=src.info["edge_length_m"], coarse_vertices=300)
+    assert rounded.placed.shape == built.placed.shape
+    assert 0 < np.abs(rounded.placed - built.placed).max() < 1e-6
+    with pytest.raises(BadFileError, match="triangulated already"):
+        pattern_input(str(files / "skirt.npz"), V, F, vertices=2000)
 
 
 # ---------------------------------------------------------------------------

@@ -45,6 +45,10 @@ _D = DrapeParams()
         ),
         FloatParam("edge_length", "EdgeLength", 0.015,
                    "Target edge length (m) when triangulating a .json pattern spec.", min=0.002, max=0.1),
+        IntParam("vertices", "Vertices", 0,
+                 "Target vertex count when triangulating a .json pattern spec, instead of EdgeLength (0: "
+                 "EdgeLength decides); the edge length is chosen as `gst dataset build --vertices-for` chooses "
+                 "it, so the drape is the dataset's.", min=0, max=10**7),
         IntParam("coarse_vertices", "CoarseVertices", COARSE_VERTICES,
                  "Coarse start: a .json spec meshed with more than 3x this many vertices is draped first at about "
                  "1/8 of its vertices (never fewer than this) and the garment starts from it; a saved placed "
@@ -89,15 +93,18 @@ _D = DrapeParams()
     ],
 )
 def generate_garment_by_cloth_drape(
-    ms, *, body, pattern_file, edge_length, coarse_vertices, thickness, thickness_per_edge, clearance, friction, contact_weight,
+    ms, *, body, pattern_file, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, clearance, friction, contact_weight,
     strain_limit, strain_limit_vertices, stretch_stiffness, bend_stiffness, density, max_steps, settle_window,
     untangle, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
         raise BadParameterError(f"filter '{name}': parameter 'pattern_file' (PatternFile) is required")
+    if 0 < vertices < 50:
+        raise BadParameterError(f"filter '{name}': parameter 'vertices' (Vertices) must be 0 or >= 50, got {vertices}")
     BV, BF = read_layer(ms, body, name, "body")
-    pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length, coarse_vertices=coarse_vertices)
+    pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length, coarse_vertices=coarse_vertices,
+                            vertices=vertices or None)
     prm = DrapeParams(
         thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction,
         contact_weight=contact_weight,

@@ -23,6 +23,10 @@ _D = DrapeParams()
               help="Statistics JSON (default: OUT with .json).")
 @click.option("--edge-length", type=float, default=0.015, show_default=True,
               help="Triangulation edge length (m) for a .json pattern spec or library style.")
+@click.option("--vertices", type=int, default=None,
+              help="Target vertex count for a .json pattern spec or library style, instead of --edge-length; "
+                   "the edge length is chosen as `gst dataset build --vertices-for` chooses it, so the drape is "
+                   "the dataset's, byte for byte.")
 @click.option("--coarse-vertices", type=int, default=COARSE_VERTICES, show_default=True,
               help="Coarse start: a .json spec or library style meshed with more than 3x this many vertices "
                    "is draped first at about 1/8 of its vertices (never fewer than this; a level may get one in "
@@ -53,7 +57,7 @@ _D = DrapeParams()
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def drape_cmd(pattern, body, out_path, stats_path, edge_length, coarse_vertices, thickness, thickness_per_edge, friction, contact_weight,
+def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, friction, contact_weight,
               strain_limit, strain_limit_vertices, max_steps, settle_window, untangle, perturbation, seed, force,
               quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
@@ -66,6 +70,11 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, coarse_vertices,
     from gst_filters.drape_job import drape_files
     from gst_filters.errors import BadParameterError
 
+    if vertices is not None:
+        if click.get_current_context().get_parameter_source("edge_length") is not click.core.ParameterSource.DEFAULT:
+            raise BadParameterError("--vertices and --edge-length exclude each other")
+        if vertices < 50:
+            raise BadParameterError(f"--vertices must be >= 50, got {vertices}")
     if coarse_vertices < 0:
         raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if stats_path is None:
@@ -82,7 +91,8 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, coarse_vertices,
             click.echo(f"{phase} step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in info.items()), err=True)
 
     stats = drape_files(pattern, body, out_path, stats_path=stats_path, params=prm,
-                        edge_length_m=edge_length, coarse_vertices=coarse_vertices, overwrite=force,
+                        edge_length_m=edge_length, coarse_vertices=coarse_vertices, vertices=vertices,
+                        overwrite=force,
                         progress=progress)
     g = stats["gates"]
     click.echo(json.dumps({
