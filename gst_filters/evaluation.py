@@ -22,7 +22,9 @@ Rows ("methods")
   moved by the training garments' displacement field, low-passed; it uses
   neither correspondence nor mask), at its default anchor length and at
   others (``field/pass1/nomask/anchor=F``, metres: the length above which
-  the garment follows the field);
+  the garment follows the field) and at other widths of its kernel in the
+  cloth's offset from the skin (``field/pass1/nomask/offset=F``, metres;
+  0: nearness in space alone);
 * ``method``: the variant chosen on the selection body (pear) by
   :func:`selection_score`, reported under this name on every body, so that
   the default is not picked on the numbers it is judged by (apple);
@@ -119,6 +121,9 @@ class Variant:
     #: mode field: the anchor length (m) of its reconstruction; None: the
     #: transfer's default (FIELD_ANCHOR_LENGTH)
     anchor: float | None = None
+    #: mode field: the width (m) of its kernel in the offset from the skin;
+    #: None: the transfer's default (FIELD_OFFSET_SCALE); 0: space alone
+    offset: float | None = None
 
     @property
     def name(self) -> str:
@@ -128,12 +133,14 @@ class Variant:
                          else f"var={self.variance:g}")
         if self.mode == "field" and self.anchor is not None:
             parts.append(f"anchor={self.anchor:g}")
+        if self.mode == "field" and self.offset is not None:
+            parts.append(f"offset={self.offset:g}")
         return "/".join(parts)
 
     def to_json(self) -> dict:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
-                "anchor": self.anchor}
+                "anchor": self.anchor, "offset": self.offset}
 
 
 def parse_variant(text: str) -> Variant:
@@ -146,27 +153,36 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F] with MODE mean, "
-             "predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
-             "x= or var= for predicted, anchor= (metres) for field "
-             f"(e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
-             f"field/pass1/nomask/anchor=0.02); got '{text}'")
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/offset=F] with MODE "
+             "mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
+             "x= or var= for predicted, anchor= (metres, > 0) and offset= (metres, >= 0), in that "
+             "order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
         raise BadParameterError(usage)
     mode, corr, mask = parts[0], parts[1], parts[2] == "mask"
     if len(parts) == 3 and mode in ("mean", "field"):
         return Variant(mode, corr, mask)
+    if mode == "field":
+        # anchor= and offset=, each at most once, in that order
+        order, got, last = ("anchor", "offset"), {}, -1
+        for part in parts[3:]:
+            k, _, val = part.partition("=")
+            if k not in order or order.index(k) <= last:
+                raise BadParameterError(usage)
+            last = order.index(k)
+            try:
+                x = float(val)
+            except ValueError:
+                raise BadParameterError(usage) from None
+            if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)):
+                raise BadParameterError(usage)
+            got[k] = x
+        return Variant(mode, corr, mask, anchor=got.get("anchor"), offset=got.get("offset"))
     if len(parts) != 4 or mode == "mean":
         raise BadParameterError(usage)
     key, _, val = parts[3].partition("=")
-    if mode == "field":
-        try:
-            if key == "anchor" and 0.0 < float(val) < float("inf"):
-                return Variant(mode, corr, mask, anchor=float(val))
-        except ValueError:
-            pass
-        raise BadParameterError(usage)
     try:
         if key == "x" and int(val) >= 1:
             return Variant(mode, corr, mask, components=int(val))
@@ -196,9 +212,12 @@ def _grid(comp_options):
 FIELD_VARIANT = Variant("field", "pass1", False)
 #: its anchor lengths measured beside the default (m)
 FIELD_ANCHORS = (0.03, 0.02, 0.015)
+#: its offset scales measured beside the default (m; 0: nearness in space alone)
+FIELD_OFFSETS = (0.0, 0.005, 0.02)
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
-    Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS)
+    Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS) + tuple(
+    Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS)
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -562,7 +581,8 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                                      min_count=min_count)
                     model = fold[fk][ck]
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
-                                 body=queries[t], field_anchor_length=v.anchor)
+                                 body=queries[t], field_anchor_length=v.anchor,
+                                 field_offset_scale=v.offset)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
                 if v.mode == "field":  # its own factorisation instead of the default one
                     tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]

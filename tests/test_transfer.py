@@ -101,14 +101,15 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     # the anchor length: the default is FIELD_ANCHOR_LENGTH (the same
     # factorisation, the same bytes); a shorter one follows the field more
     # closely (a smaller residual to the anchors v + phi(v)); one system per length
-    from gst_filters.kernels.transfer import FIELD_ANCHOR_LENGTH, displacement_field
+    from gst_filters.kernels.transfer import FIELD_ANCHOR_LENGTH, FIELD_OFFSET_SCALE, displacement_field
 
     r0 = gt.to_body(Vt, model=model, mode="field", clearance=None)
     r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=FIELD_ANCHOR_LENGTH)
     assert r0.V.tobytes() == r1.V.tobytes()
     assert gt.field_solver(FIELD_ANCHOR_LENGTH) is gt.field_solver()
     j = gt.vertex_to_body
-    target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j])
+    target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+                                     offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE)
     res = [np.abs(gt.to_body(Vt, model=model, mode="field", clearance=None,
                              field_anchor_length=a).V - target).mean() for a in (0.01, 0.03, 0.1)]
     assert res[0] < res[1] < res[2]
@@ -137,6 +138,82 @@ def test_displacement_field_weights_and_fallback(sample):
     far = np.array([[10.0, 10.0, 10.0]])
     np.testing.assert_allclose(displacement_field(model, far, fallback=[[1.0, 2.0, 3.0]]),
                                [[1.0, 2.0, 3.0]])
+
+
+def test_displacement_field_offset_kernel(sample):
+    # the samples' offsets are their distances to the standard body; with an
+    # offset scale tau the kernel is Gaussian in (space, offset), its
+    # neighbours the nearest in that metric (brute force over all samples)
+    from gst_filters.kernels.transfer import displacement_field
+
+    Vs, F = sample.bodies["banana"]
+    model = learn_deformation_model(Vs, sample.bodies["pear"][0], F, pairs_of(sample))
+    P, D = model.field_points.astype(np.float64), model.field_displacements.astype(np.float64)
+    O = model.field_offsets.astype(np.float64)
+    assert O.shape == (len(P),)
+    np.testing.assert_allclose(O, SurfaceQuery(Vs, F).distance(P), atol=1e-6)
+    assert O.min() >= 0 and O.max() > 0.01  # cloth on and off the skin
+    x, ox = P[:3] + 1e-4, np.array([0.0, 0.01, 0.05])
+    sigma, tau = 0.03, 0.01
+    phi = displacement_field(model, x, sigma=sigma, neighbours=16, offsets=ox, offset_scale=tau)
+    d2 = ((P[None] - x[:, None]) ** 2).sum(2) + (sigma / tau) ** 2 * (O[None] - ox[:, None]) ** 2
+    nn = np.argsort(d2, axis=1)[:, :16]
+    w = np.exp(-0.5 * np.take_along_axis(d2, nn, 1) / sigma**2)
+    ref = np.einsum("ik,ikc->ic", w, D[nn]) / w.sum(1)[:, None]
+    np.testing.assert_allclose(phi, ref, atol=1e-12)
+    # the offset changes the answer; scale 0 is space alone
+    assert np.abs(phi - displacement_field(model, x, sigma=sigma, neighbours=16)).max() > 1e-4
+    np.testing.assert_array_equal(displacement_field(model, x, offsets=ox, offset_scale=0.0),
+                                  displacement_field(model, x))
+    with pytest.raises(BadParameterError, match="offset scale needs the offsets"):
+        displacement_field(model, x, offset_scale=tau)
+    with pytest.raises(BadParameterError, match="2 offsets for 3 points"):
+        displacement_field(model, x, offsets=ox[:2], offset_scale=tau)
+    with pytest.raises(BadParameterError, match="field offset scale must be a number >= 0"):
+        displacement_field(model, x, offsets=ox, offset_scale=-0.01)
+
+
+def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path):
+    from gst_filters.kernels.transfer import FIELD_OFFSET_SCALE, displacement_field
+
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    np.testing.assert_allclose(gt.offsets(), SurfaceQuery(Vs, F).distance(Vg))
+    assert gt.offsets() is gt.offsets()  # measured once
+    # the default is FIELD_OFFSET_SCALE; 0 is the field of space alone
+    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None)
+    r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=FIELD_OFFSET_SCALE)
+    assert FIELD_OFFSET_SCALE > 0 and r0.V.tobytes() == r1.V.tobytes()
+    plain = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=0)
+    j = gt.vertex_to_body
+    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j])
+    np.testing.assert_allclose(plain.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
+                                                                 Vg + phi), atol=1e-12)
+    assert np.abs(plain.V - r0.V).max() > 1e-5
+    for bad in (-0.01, float("nan"), float("inf"), "x"):
+        with pytest.raises(BadParameterError, match="field offset scale must be a number >= 0"):
+            gt.to_body(Vt, model=model, mode="field", field_offset_scale=bad)
+    # a model file keeps the offsets; one of format version 2 has none, and
+    # the transfer measures them on the standard body: the same field
+    model.save(tmp_path / "m.npz")
+    back = load_model(tmp_path / "m.npz")
+    np.testing.assert_array_equal(back.field_offsets, model.field_offsets)
+    with np.load(tmp_path / "m.npz") as z:
+        old = {k: z[k] for k in z.files if k != "field_offsets"}
+    old["format_version"] = np.array(2, dtype=np.int32)
+    np.savez_compressed(tmp_path / "v2.npz", **old)
+    v2 = load_model(tmp_path / "v2.npz")
+    assert v2.field_offsets.shape == (0,)
+    r2 = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=v2, mode="field", clearance=None)
+    assert v2.field_offsets.shape == model.field_offsets.shape
+    np.testing.assert_allclose(r2.V, r0.V, atol=1e-6)
+    old["format_version"] = np.array(1, dtype=np.int32)
+    np.savez_compressed(tmp_path / "v1.npz", **old)
+    with pytest.raises(BadModelError, match="model format version 1, this program reads 2, 3"):
+        load_model(tmp_path / "v1.npz")
 
 
 def test_translation_pinned_per_component(sample):
@@ -278,6 +355,16 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     with pytest.raises(BadParameterError, match="FieldAnchorLength"):
         gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                  mode="field", field_anchor_length=0.0, garment=2)
+    assert ms.mesh_number() == n
+    # and its offset scale (FieldOffsetScale; 0: space alone)
+    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
+                                   mode="field", field_offset_scale=0.0, garment=2)
+    ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", field_offset_scale=0.0)
+    np.testing.assert_allclose(ms.mesh(out["layer"]).vertex_matrix(), ref.V, atol=1e-12)
+    n = ms.mesh_number()
+    with pytest.raises(BadParameterError, match="FieldOffsetScale"):
+        gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
+                                 mode="field", field_offset_scale=-0.01, garment=2)
     assert ms.mesh_number() == n
 
 

@@ -6,7 +6,14 @@ import numpy as np
 
 from ..errors import BadParameterError
 from ..kernels.deformation_model import MODES, load_model
-from ..kernels.transfer import ANCHOR_LENGTH, CLEARANCE, FIELD_ANCHOR_LENGTH, GarmentTransfer, result_fields
+from ..kernels.transfer import (
+    ANCHOR_LENGTH,
+    CLEARANCE,
+    FIELD_ANCHOR_LENGTH,
+    FIELD_OFFSET_SCALE,
+    GarmentTransfer,
+    result_fields,
+)
 from ..layers import add_layer, layer_label, read_layer
 from ..registry import (
     BoolParam,
@@ -35,7 +42,8 @@ NAME = "apply_garment_style_transfer"
         "the garment's looseness), 'body' (the body's own per-triangle transform; no model "
         "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
         "the garment's own shape, moved by the learned displacement field of the training "
-        "garments, low-passed over FieldAnchorLength; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
+        "garments, low-passed over FieldAnchorLength, the training cloth weighted by how alike its offset from "
+        "the skin is over FieldOffsetScale; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
         "The bodies must be those the model was learned on."
@@ -60,10 +68,15 @@ NAME = "apply_garment_style_transfer"
                    "Mode field: length (metres) above which the garment follows the learned "
                    "displacement field; shorter detail (its own folds) is kept.",
                    min=1e-3, max=1.0),
+        FloatParam("field_offset_scale", "FieldOffsetScale", FIELD_OFFSET_SCALE,
+                   "Mode field: width (metres) of the field's kernel in the cloth's offset from the skin: "
+                   "training cloth that hangs as far off the standard body as the garment's counts as near "
+                   "(0: nearness in space alone).", min=0.0, max=1.0),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
-                                 resolve_collisions, clearance, anchor_length, field_anchor_length) -> dict:
+                                 resolve_collisions, clearance, anchor_length, field_anchor_length,
+                                 field_offset_scale) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -85,7 +98,7 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=model, mode=mode,
                      clearance=clearance if resolve_collisions else None,
-                     field_anchor_length=field_anchor_length)
+                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,

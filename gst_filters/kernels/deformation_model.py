@@ -55,6 +55,7 @@ from .correspondence import (
     face_centroids,
     garment_body_correspondence,
 )
+from .fit_metrics import SurfaceQuery
 from .mesh import face_areas, validate_mesh
 
 __all__ = [
@@ -77,7 +78,9 @@ __all__ = [
 #: what a transfer applies to a new garment
 MODES = ("mean", "predicted", "body", "identity", "field")
 MODEL_FORMAT = "gst-deformation-model"
-MODEL_VERSION = 2  # 2: the displacement-field samples (mode field)
+MODEL_VERSION = 3  # 2: the displacement-field samples (mode field); 3: their offsets from the skin
+#: older versions this program still reads (2: the offsets are measured at transfer)
+MODEL_VERSIONS_READ = (2, 3)
 
 
 # --------------------------------------------------------------------------
@@ -208,6 +211,9 @@ class TrainingSet:
     #: (mode ``field``, :func:`displacement_field`)
     field_points: list = field(default_factory=list)
     field_displacements: list = field(default_factory=list)
+    #: per style: the distance of each of those vertices to the standard
+    #: body (n_i,): how far its cloth hangs off the skin
+    field_offsets: list = field(default_factory=list)
 
 
 def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
@@ -283,9 +289,12 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
     degenerate = {names[i]: degen[i] for i in range(k)}
     fp = [np.asarray(p[1], dtype=np.float64) for p in pairs]
     fd = [np.asarray(p[2], dtype=np.float64) - a for p, a in zip(pairs, fp)]
+    # one query structure, the styles in turn (in order: the same arrays)
+    q = SurfaceQuery(body.V_standard, body.F, what="standard body")
+    fo = [q.distance(a) for a in fp]
     return TrainingSet(body=body, styles=names, D=D, valid=valid, features=np.array(feats),
                        degenerate=degenerate, max_distance=float(max_distance), variant=variant,
-                       field_points=fp, field_displacements=fd)
+                       field_points=fp, field_displacements=fd, field_offsets=fo)
 
 
 def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
@@ -327,7 +336,7 @@ def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
 _F32 = ("mean", "components", "singular_values", "explained_variance_ratio",
         "train_coefficients", "train_features", "feature_mean", "feature_scale",
         "ridge_weights", "ridge_intercept", "body_transform", "region_edges",
-        "field_points", "field_displacements")
+        "field_points", "field_displacements", "field_offsets")
 
 
 @dataclass
@@ -363,6 +372,9 @@ class DeformationModel:
         every training style's standard-drape vertices and their
         displacement to its target drape: the samples of the displacement
         field of mode ``field`` (:func:`displacement_field`).
+    field_offsets : (N,)
+        each sample's distance to the standard body (empty in a model file
+        of format version 2: a transfer measures them then).
     bodies : dict
         ``standard_vertices``, ``standard_faces_hash``, ``standard_vertices_hash``,
         ``standard_faces``, and the same for ``target``
@@ -389,6 +401,7 @@ class DeformationModel:
     region_edges: np.ndarray
     field_points: np.ndarray
     field_displacements: np.ndarray
+    field_offsets: np.ndarray
     bodies: dict
     params: dict
     source: str = "<memory>"
@@ -546,8 +559,11 @@ def load_model(path) -> DeformationModel:
     if "format" not in data or str(data["format"]) != MODEL_FORMAT:
         raise BadModelError(f"{path}: not a {MODEL_FORMAT} file")
     ver = int(data.get("format_version", -1))
-    if ver != MODEL_VERSION:
-        raise BadModelError(f"{path}: model format version {ver}, this program reads {MODEL_VERSION}")
+    if ver not in MODEL_VERSIONS_READ:
+        raise BadModelError(f"{path}: model format version {ver}, this program reads "
+                            + ", ".join(str(v) for v in MODEL_VERSIONS_READ))
+    if ver == 2:
+        data.setdefault("field_offsets", np.zeros(0, dtype=np.float32))
     need = set(_F32) | {"style_names", "ridge_alpha", "valid_count", "fallback"}
     need |= {f"body_{k}" for k in _BODY_KEYS} | {f"param_{k}" for k in _PARAM_KEYS}
     missing = sorted(need - set(data))
@@ -695,8 +711,11 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
     if ts.field_points:
         fpts = np.concatenate([ts.field_points[i] for i in idx])
         fdis = np.concatenate([ts.field_displacements[i] for i in idx])
+        foff = (np.concatenate([ts.field_offsets[i] for i in idx]) if ts.field_offsets
+                else np.zeros(0))
     else:
         fpts = fdis = np.zeros((0, 3))
+        foff = np.zeros(0)
     body = ts.body
     vs, fs = mesh_hashes(body.V_standard, body.F)
     vt, ft = mesh_hashes(body.V_target, body.F)
@@ -720,6 +739,7 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
         region_edges=f32(body.region_edges),
         field_points=f32(fpts),
         field_displacements=f32(fdis),
+        field_offsets=f32(foff),
         bodies={
             "standard_vertices": int(body.V_standard.shape[0]), "standard_faces": int(t),
             "standard_vertices_hash": vs, "standard_faces_hash": fs,

@@ -96,6 +96,7 @@ __all__ = [
     "resolve_penetration",
     "displacement_field",
     "check_field_anchor",
+    "check_field_offset",
     "transfer_garment",
     "result_fields",
 ]
@@ -110,6 +111,11 @@ ANCHOR_LENGTH = 0.3
 FIELD_ANCHOR_LENGTH = 0.025
 FIELD_SIGMA = 0.03
 FIELD_NEIGHBOURS = 64
+#: mode "field": the Gaussian width (m) of its kernel in the cloth's offset
+#: from the skin (the distance to the standard body), beside sigma in
+#: space: a sample counts as near where its cloth hangs as far off the
+#: skin as the new garment's does (0: space alone)
+FIELD_OFFSET_SCALE = 0.01
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 
@@ -123,6 +129,18 @@ def check_field_anchor(anchor_length) -> float:
         a = float("nan")
     if not (a > 0 and np.isfinite(a)):
         raise BadParameterError(f"field anchor length must be a number > 0 (metres), got {anchor_length!r}")
+    return a
+
+
+def check_field_offset(offset_scale) -> float:
+    """The offset scale (m) of mode ``field`` as a float, or
+    :class:`BadParameterError` where it is not a finite number >= 0."""
+    try:
+        a = float(offset_scale)
+    except (TypeError, ValueError):
+        a = float("nan")
+    if not (a >= 0 and np.isfinite(a)):
+        raise BadParameterError(f"field offset scale must be a number >= 0 (metres; 0: off), got {offset_scale!r}")
     return a
 
 
@@ -610,6 +628,7 @@ class GarmentTransfer:
         self._body_hashes = None
         self._features = {}
         self._field_solvers = {}
+        self._offsets = None
         if overlap:
             # the factorisation runs beside the correspondence's KD-tree
             # queries; the results do not depend on it (SuperLU releases the
@@ -687,6 +706,24 @@ class GarmentTransfer:
                                                    backend=self.solver.backend)
         return self._field_solvers[a]
 
+    def offsets(self) -> np.ndarray:
+        """Each garment vertex's distance to the standard body (n,), measured
+        once (mode ``field`` with an offset scale)."""
+        if self._offsets is None:
+            self._offsets = SurfaceQuery(self.Vb, self.Fb, what="standard body").distance(self.Vg)
+        return self._offsets
+
+    def _model_offsets(self, model: DeformationModel) -> np.ndarray:
+        """The model's field-sample offsets; a model file of format version 2
+        has none, and they are measured here on the standard body (which
+        the model was checked to be learned on) and kept on the model."""
+        off = np.asarray(model.field_offsets)
+        if off.shape[0] != np.asarray(model.field_points).shape[0]:
+            q = SurfaceQuery(self.Vb, self.Fb, what="standard body")
+            model.field_offsets = q.distance(np.asarray(model.field_points, dtype=np.float64)).astype(np.float32)
+            off = model.field_offsets
+        return off
+
     def body_field(self, V_target_body, *, model: DeformationModel | None = None,
                    mode: str = "mean", body_Q=None):
         """One 3x3 per body triangle for ``mode``; returns ``(D, beta)``."""
@@ -710,7 +747,8 @@ class GarmentTransfer:
     def to_body(self, V_target_body, *, model: DeformationModel | None = None,
                 mode: str = "mean", clearance: float | None = CLEARANCE,
                 body: SurfaceQuery | None = None,
-                field_anchor_length: float | None = None) -> TransferResult:
+                field_anchor_length: float | None = None,
+                field_offset_scale: float | None = None) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -728,6 +766,10 @@ class GarmentTransfer:
         field_anchor_length : float, optional
             mode ``"field"``: the anchor length (m) of its reconstruction
             (default ``FIELD_ANCHOR_LENGTH``); ignored by the other modes.
+        field_offset_scale : float, optional
+            mode ``"field"``: the width (m) of its kernel in the offset from
+            the skin (default ``FIELD_OFFSET_SCALE``; 0: space alone);
+            ignored by the other modes.
         """
         V_t, _ = validate_mesh(V_target_body, self.Fb, "target body")
         if V_t.shape != self.Vb.shape:
@@ -735,6 +777,8 @@ class GarmentTransfer:
                 f"target body has {V_t.shape[0]} vertices, the standard body {self.Vb.shape[0]}: "
                 "the two bodies must share one topology"
             )
+        if mode == "field":
+            tau = FIELD_OFFSET_SCALE if field_offset_scale is None else check_field_offset(field_offset_scale)
         t0 = time.perf_counter()
         D, beta = self.body_field(V_t, model=model, mode=mode)
         T = D[self.garment_to_body]
@@ -747,7 +791,11 @@ class GarmentTransfer:
             t_f = time.perf_counter()
             solver = self.field_solver(field_anchor_length)
             t0 += time.perf_counter() - t_f  # its factorisation is not the solve
-            anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg)
+            if tau > 0:
+                off = dict(offsets=self.offsets(), sample_offsets=self._model_offsets(model), offset_scale=tau)
+            else:
+                off = {}
+            anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg, **off)
         else:
             solver = self.solver
         Vs = solver.solve(T, anchors)
@@ -805,7 +853,8 @@ def transfer_garment(V_standard_body, V_target_body, F_body, V_garment, F_garmen
 
 
 def displacement_field(model: DeformationModel, P, *, fallback=None,
-                       sigma: float = FIELD_SIGMA, neighbours: int = FIELD_NEIGHBOURS) -> np.ndarray:
+                       sigma: float = FIELD_SIGMA, neighbours: int = FIELD_NEIGHBOURS,
+                       offsets=None, sample_offsets=None, offset_scale: float = 0.0) -> np.ndarray:
     """The learned displacement at points ``P`` on the standard body's side
     (mode ``field``), (k, 3) float64.
 
@@ -814,19 +863,46 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
     vertices; ``d_i`` their displacement to the target drape), with
     Gaussian weights ``w_i = exp(-|x - a_i|^2 / (2 sigma^2))``: how the
     training garments' cloth at that place moved from the standard to the
-    target body, averaged over styles.  ``fallback`` (k, 3) enters with
-    weight 1e-3 (where no sample is within ~3.7 sigma it takes over; the
-    transfer passes the body displacement there)."""
+    target body, averaged over styles.  With ``offset_scale`` tau > 0 the
+    weights are ``exp(-|x - a_i|^2 / (2 sigma^2) - (o(x) - o_i)^2 / (2
+    tau^2))``, ``offsets`` o(x) of ``P`` and ``sample_offsets`` o_i (default
+    ``model.field_offsets``) the distances to the standard body: cloth
+    that hangs as far off the skin as the new garment's counts as near (a
+    tight hem moves with the hip, a loose one less), and the neighbours are
+    the nearest in that metric.  ``fallback`` (k, 3) enters with weight
+    1e-3 (where no sample is within ~3.7 sigma it takes over; the transfer
+    passes the body displacement there)."""
     pts = np.asarray(model.field_points, dtype=np.float64)
     if pts.shape[0] == 0:
         raise BadModelError(f"model {model.source}: has no displacement-field samples")
     P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
-    tree = getattr(model, "_field_tree", None)
-    if tree is None:
-        tree = cKDTree(pts)
-        model._field_tree = tree
+    tau = check_field_offset(offset_scale)
+    if tau > 0:
+        so = np.asarray(model.field_offsets if sample_offsets is None else sample_offsets, dtype=np.float64)
+        if offsets is None or so.shape != (pts.shape[0],):
+            raise BadParameterError("displacement_field: an offset scale needs the offsets of the points and of "
+                                    f"the model's {pts.shape[0]} samples")
+        o = np.asarray(offsets, dtype=np.float64).reshape(-1)
+        if o.shape[0] != P.shape[0]:
+            raise BadParameterError(f"displacement_field: {o.shape[0]} offsets for {P.shape[0]} points")
+        kap = float(sigma) / tau
+        # one tree per scale, kept on the model (a transfer to many bodies
+        # or of many garments with one model builds it once)
+        trees = getattr(model, "_field_trees", None)
+        if trees is None:
+            trees = model._field_trees = {}
+        key = (kap, so.shape[0])
+        if key not in trees:
+            trees[key] = cKDTree(np.c_[pts, kap * so])
+        tree, Q = trees[key], np.c_[P, kap * o]
+    else:
+        tree = getattr(model, "_field_tree", None)
+        if tree is None:
+            tree = cKDTree(pts)
+            model._field_tree = tree
+        Q = P
     k = int(min(neighbours, pts.shape[0]))
-    dist, idx = tree.query(P, k=k, workers=-1)
+    dist, idx = tree.query(Q, k=k, workers=-1)
     dist, idx = dist.reshape(P.shape[0], k), idx.reshape(P.shape[0], k)
     w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
     disp = np.asarray(model.field_displacements, dtype=np.float64)

@@ -31,9 +31,12 @@ from gst_filters.errors import BadFileError
               help="Mode field: length (metres) above which the garment follows the learned "
                    "displacement field; shorter detail, its own folds, is kept (default: the "
                    "evaluation's choice, docs/method.md).")
+@click.option("--field-offset-scale", type=float, default=None,
+              help="Mode field: width (metres) of the field's kernel in the cloth's offset from the skin; "
+                   "0: nearness in space alone (default: the evaluation's choice, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
-                 no_collisions, anchor_length, field_anchor_length, force):
+                 no_collisions, anchor_length, field_anchor_length, field_offset_scale, force):
     """Transfer GARMENT from the standard body to the target body with MODEL.
 
     Writes a binary PLY whose vertex quality is the fold curvature r (Eq. 15)
@@ -42,7 +45,7 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     """
     from gst_filters.colormap import quality_to_rgba
     from gst_filters.kernels.deformation_model import load_model
-    from gst_filters.kernels.transfer import GarmentTransfer, check_field_anchor, result_fields
+    from gst_filters.kernels.transfer import GarmentTransfer, check_field_anchor, check_field_offset, result_fields
     from gst_filters.meshio import read_mesh, write_mesh
 
     if not output.lower().endswith(".ply"):
@@ -51,6 +54,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
         raise BadFileError(f"{output}: exists; use --force to overwrite")
     if field_anchor_length is not None:
         check_field_anchor(field_anchor_length)
+    if field_offset_scale is not None:
+        check_field_offset(field_offset_scale)
     m = load_model(model)
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
@@ -58,7 +63,7 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     Vg, Fg = read_mesh(garment)
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance,
-                     field_anchor_length=field_anchor_length)
+                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
