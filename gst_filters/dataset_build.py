@@ -291,7 +291,7 @@ def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict
     seconds["job"] = round(time.perf_counter() - t0, 3)
     faces_sha = hashlib.sha256(np.ascontiguousarray(res.F, dtype=np.int64).tobytes()).hexdigest()
     if res.status == "ok":
-        write_drape(out_path, res, overwrite=False, stretch_attribute=False)
+        write_drape(out_path, res, overwrite=False)
     return {"status": res.status, "failures": list(res.failures), "stats": stats,
             "seconds": seconds, "faces_sha256": faces_sha}
 

@@ -43,14 +43,11 @@ def write_json_atomic(path, obj, *, overwrite: bool = False) -> None:
             os.unlink(tmp)
 
 
-def write_drape(path, result, *, overwrite: bool = False, stretch_attribute: bool = True) -> None:
-    """The draped garment as binary PLY: the per-vertex stretch as quality
-    and (``stretch_attribute``) as the custom attribute ``stretch`` too, which
-    a later filter that sets the quality leaves alone.  A dataset's garments
-    keep it as quality only (8 bytes a vertex fewer; docs/dataset.md)."""
+def write_drape(path, result, *, overwrite: bool = False) -> None:
+    """The draped garment as binary PLY (stretch as quality and attribute)."""
     write_mesh(
         path, result.V, result.F, quality=result.vertex_stretch,
-        attributes={"stretch": result.vertex_stretch} if stretch_attribute else None, overwrite=overwrite,
+        attributes={"stretch": result.vertex_stretch}, overwrite=overwrite,
     )
 
 

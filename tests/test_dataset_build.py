@@ -26,8 +26,9 @@ from runner.cli import main
 
 # the analytic skirt on a body of revolution, with a coarser body SDF and
 # a weak contact term (1), on which these tests' figures were set: it
-# settles in 1029 steps there (572 at the default 30, 737 at 100;
-# test_drape drapes it at the default too)
+# settles in 1029 steps there (737 at the default 100, which the library
+# garments on the sample bodies need, docs/drape.md; test_drape drapes it
+# at the default too)
 PRM = DrapeParams(sdf_spacing=0.008, contact_weight=1.0)
 
 
@@ -84,10 +85,8 @@ def test_layout_is_readable_and_complete(built, bodies):
     # the drapes differ by body
     assert not np.allclose(ds.garments["skirt"]["slim"][0], ds.garments["skirt"]["standard"][0])
     # stretch as vertex quality
-    att = read_vertex_attributes(out / "garments/skirt/standard.ply")
-    assert att["quality"].max() == pytest.approx(e["drape"]["standard"]["gates"]["stretch_max"])
-    # as quality only: a dataset's garments have no second copy of it
-    assert set(att) == {"quality"}
+    q = read_vertex_attributes(out / "garments/skirt/standard.ply")["quality"]
+    assert q.max() == pytest.approx(e["drape"]["standard"]["gates"]["stretch_max"])
     # the failing style is listed with its reasons, its folder is gone
     f = man["failed"]["skirt_bad"]
     assert any("standard: seams did not close" in r for r in f["reasons"])

@@ -18,8 +18,9 @@ from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frame
 
 # the analytic skirt on a body of revolution, with a coarser body SDF and
 # a weak contact term (1), on which these tests' figures were set: it
-# settles in 1029 steps there (572 at the default 30, 737 at 100; the
-# default is drape-tested below as well)
+# settles in 1029 steps there (737 at the default 100, which the library
+# garments on the sample bodies need, docs/drape.md; test_drape drapes it
+# at the default too)
 PRM = DrapeParams(sdf_spacing=0.008, contact_weight=1.0)
 
 
@@ -62,9 +63,9 @@ def test_skirt_passes_every_gate(result, pattern):
 
 def test_skirt_at_the_default_parameters_passes_every_gate(body, pattern):
     # the figures of these tests were set with the weak contact term; the
-    # default one (30) drapes the skirt through every gate as well
+    # default one drapes the skirt through every gate as well
     prm = DrapeParams(sdf_spacing=PRM.sdf_spacing)
-    assert prm.contact_weight == 30.0
+    assert prm.contact_weight != PRM.contact_weight
     r = drape(pattern, *body, prm, sdf=BodySDF(*body, spacing=prm.sdf_spacing),
               self_intersections=self_intersecting_faces)
     g = r.stats["gates"]

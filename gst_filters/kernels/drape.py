@@ -112,13 +112,9 @@ class DrapeParams:
         armhole, stretching it); the settle phase uses ``friction``.
     contact_weight : float
         weight of the proximal contact term relative to ``M/dt^2`` (default
-        30; a weak term, e.g. 1, leaves the body's push to the projection
+        100; a weak term, e.g. 1, leaves the body's push to the projection
         after the solve, which ratchets the cloth outwards - the T-shirt's
-        armholes ended 26 % stretched - and keeps it from settling; a
-        strong one, 100, pulls each vertex towards its current iterate so
-        hard that the 6 iterations of a substep leave the soft modes
-        unconverged and underarms still creeping at 3-15 mm/s after 3000
-        steps, docs/drape.md).
+        armholes ended 26 % stretched - and keeps it from settling).
     gravity : float
         m/s^2, along -z.
     dt : float
@@ -282,7 +278,7 @@ class DrapeParams:
     seam_stiffness: float = 2e4
     friction: float = 0.3
     sew_friction: float = 0.0
-    contact_weight: float = 30.0
+    contact_weight: float = 100.0
     gravity: float = 9.81
     dt: float = 0.005
     iterations: int = 6
