@@ -349,6 +349,21 @@ def _previous_build(root, generator: str, bodies: list) -> dict:
             "bodies": same, "garments": ds.garments}
 
 
+def _same_params(recorded, params: dict) -> bool:
+    """Whether a recorded drape's parameters are ``params``, compared as
+    :class:`DrapeParams` (a parameter added since that build is absent from
+    its record and compares at its default)."""
+    from .kernels.drape import DrapeParams
+
+    if not isinstance(recorded, dict):
+        return False
+    try:
+        rec = DrapeParams.from_dict(recorded).to_dict()
+    except (GSTError, TypeError, ValueError):
+        return False
+    return _jsonable(rec) == _jsonable(params)
+
+
 def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: dict):
     """The earlier build's result of this job (what :func:`_run_job` returns;
     for a successful drape with ``src``, the garment file to copy), or None
@@ -375,7 +390,7 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
         st, rel = (entry.get("perturbed_drape") or {}).get(body), (entry.get("perturbed") or {}).get(body)
     else:
         st, rel = (entry.get("drape") or {}).get(body), (entry.get("garments") or {}).get(body)
-    if not isinstance(st, dict) or st.get("params") != _jsonable(params):
+    if not isinstance(st, dict) or not _same_params(st.get("params"), params):
         return None
     stats = {k: v for k, v in st.items() if k not in ("steps", "max_stretch")}
     t = (previous["times"].get(style.name) or {})

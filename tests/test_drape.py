@@ -391,6 +391,34 @@ def test_inelastic_contact_stops_a_pushed_vertex_without_throwing_it():
     np.testing.assert_array_equal(Vel[3], V0[3])
 
 
+def test_cloth_friction_slows_a_pushed_vertex_across_its_push():
+    from gst_filters.kernels.drape import _inelastic
+
+    dt = 0.005
+    Xprev = np.zeros((3, 3))
+    # each pushed up by 1 mm (normal impulse 0.2 m/s); sliding in x at 0.1,
+    # 0.5 m/s, the third not pushed
+    Zsc = np.array([[0.0005, 0, 0], [0.0025, 0, 0], [0.001, 0, 0]])
+    push = np.array([[0, 0, 0.001], [0, 0, 0.001], [0, 0, 0]])
+    base = (Zsc + push - Xprev) / dt
+    free = base.copy()
+    _inelastic(free, Zsc, push, Xprev, dt)
+    for mu, slow in ((0.3, 0.5 - 0.3 * 0.2), (1.0, 0.5 - 0.2)):
+        Vel = base.copy()
+        _inelastic(Vel, Zsc, push, Xprev, dt, mu)
+        # the normal part as without friction; across: Coulomb, mu x 0.2 m/s
+        # off, never past a stop
+        assert Vel[0, 2] == pytest.approx(free[0, 2]) and Vel[1, 2] == pytest.approx(free[1, 2])
+        assert Vel[0, 0] == pytest.approx(max(0.1 - mu * 0.2, 0.0))
+        assert Vel[1, 0] == pytest.approx(slow)
+        np.testing.assert_array_equal(Vel[2], base[2])
+    Vel = base.copy()
+    _inelastic(Vel, Zsc, push, Xprev, dt, 0.0)
+    np.testing.assert_array_equal(Vel, free)
+    with pytest.raises(BadParameterError, match="'cloth_friction' must be >= 0"):
+        DrapeParams(cloth_friction=-0.1)
+
+
 def test_self_contact_bytes_do_not_depend_on_threads_or_cells():
     import numba
 

@@ -62,6 +62,8 @@ _D = DrapeParams()
         FloatParam("clearance", "Clearance", _D.clearance, "Distance kept from the skin (m).", min=0.0, max=0.05),
         FloatParam("friction", "Friction", _D.friction, "Coulomb friction coefficient against the body.",
                    min=0.0, max=2.0),
+        FloatParam("cloth_friction", "ClothFriction", _D.cloth_friction,
+                   "Coulomb friction coefficient of cloth on cloth (self-contact).", min=0.0, max=2.0),
         FloatParam("contact_weight", "ContactWeight", _D.contact_weight,
                    "Weight of the body-contact term in the solve, relative to mass/dt^2 (docs/drape.md).",
                    min=0.0, max=1e4),
@@ -93,7 +95,7 @@ _D = DrapeParams()
     ],
 )
 def generate_garment_by_cloth_drape(
-    ms, *, body, pattern_file, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, clearance, friction, contact_weight,
+    ms, *, body, pattern_file, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, clearance, friction, cloth_friction, contact_weight,
     strain_limit, strain_limit_vertices, stretch_stiffness, bend_stiffness, density, max_steps, settle_window,
     untangle, perturbation, seed, label,
 ) -> dict:
@@ -107,7 +109,7 @@ def generate_garment_by_cloth_drape(
                             vertices=vertices or None)
     prm = DrapeParams(
         thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction,
-        contact_weight=contact_weight,
+        cloth_friction=cloth_friction, contact_weight=contact_weight,
         strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
         stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
         max_settle_steps=max_steps, settle_window=settle_window, untangle=untangle, perturbation=perturbation,

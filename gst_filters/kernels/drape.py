@@ -198,6 +198,11 @@ class DrapeParams:
         layer bounced: the 20k T-shirt's sleeve hem, resting on its other
         layer, kept moving at 3-5 mm/s for thousands of substeps; from that
         state it settled in 65 substeps with this).
+    cloth_friction : float
+        Coulomb friction of cloth on cloth: a vertex the cloth-cloth
+        contact pushed by ``p`` in a substep loses up to ``cloth_friction
+        * p / dt`` of its velocity across the push (0: layers slide on each
+        other freely, damped only by ``damping``; docs/drape.md).
     self_contact_edges : bool
         cloth-cloth contact also between pairs of edges (that share no
         vertex) whose closest points are interior to both, kept
@@ -302,6 +307,7 @@ class DrapeParams:
     self_contact_ring1: bool = True
     self_contact_near: float = 0.25
     contact_inelastic: bool = True
+    cloth_friction: float = 0.0
     self_contact_edges: bool = True
     untangle: int = 3
     untangle_rounds: int = 4
@@ -321,7 +327,8 @@ class DrapeParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise BadParameterError(f"drape parameter '{name}' must be > 0, got {v!r}")
-        for name in ["bend_stiffness", "friction", "sew_friction", "contact_weight", "damping", "perturbation",
+        for name in ["bend_stiffness", "friction", "sew_friction", "cloth_friction", "contact_weight", "damping",
+                     "perturbation",
                      "strain_limit", "self_contact_near", "thickness_per_edge"]:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -591,16 +598,18 @@ def _step(X, Vel, sysm: _System, prm: DrapeParams, sdf: BodySDF, weld, ring, cel
     _cap(Z, Xprev, limit, sysm.pairs)
     Vel = (Z - Xprev) / dt
     if Zsc is not None:
-        _inelastic(Vel, Zsc, push, Xprev, dt)
+        _inelastic(Vel, Zsc, push, Xprev, dt, prm.cloth_friction)
     Vel *= np.exp(-prm.damping * dt)
     return Z, Vel, e_strain
 
 
-def _inelastic(Vel, Zsc, push, Xprev, dt):
+def _inelastic(Vel, Zsc, push, Xprev, dt, friction: float = 0.0):
     """The cloth-cloth push of a substep may stop a vertex, not throw it (in
     place): along each pushed vertex's push direction its velocity is at
     most what it had before the push (``Zsc - Xprev`` over dt), or 0 where
-    that was towards the contact."""
+    that was towards the contact.  With ``friction`` mu the velocity across
+    the push then loses up to ``mu |push| / dt`` (Coulomb: the push is the
+    normal impulse per mass)."""
     L = np.sqrt(np.einsum("ij,ij->i", push, push))
     idx = np.flatnonzero(L > 0)
     if len(idx) == 0:
@@ -611,6 +620,12 @@ def _inelastic(Vel, Zsc, push, Xprev, dt):
     over = vn - np.maximum(free, 0.0)
     sel = over > 0
     Vel[idx[sel]] -= over[sel, None] * nrm[sel]
+    if friction > 0:
+        v = Vel[idx]
+        tang = v - np.einsum("ij,ij->i", v, nrm)[:, None] * nrm
+        tl = np.sqrt(np.einsum("ij,ij->i", tang, tang))
+        cut = np.minimum(1.0, friction * L[idx] / dt / np.maximum(tl, 1e-300))
+        Vel[idx] -= cut[:, None] * tang
 
 
 #: the untangle runs when the garment's median rest edge is at least this

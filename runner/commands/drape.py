@@ -37,6 +37,8 @@ _D = DrapeParams()
               help="The contact distance used is at most this fraction of the garment's median rest edge "
                    "(0: --thickness on any mesh; docs/drape.md).")
 @click.option("--friction", type=float, default=_D.friction, show_default=True, help="Body friction coefficient.")
+@click.option("--cloth-friction", type=float, default=_D.cloth_friction, show_default=True,
+              help="Cloth-on-cloth Coulomb friction of the self-contact (docs/drape.md).")
 @click.option("--contact-weight", type=float, default=_D.contact_weight, show_default=True,
               help="Weight of the body-contact term in the solve, relative to mass/dt^2 (docs/drape.md).")
 @click.option("--strain-limit", type=float, default=_D.strain_limit, show_default=True,
@@ -57,8 +59,8 @@ _D = DrapeParams()
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, friction, contact_weight,
-              strain_limit, strain_limit_vertices, max_steps, settle_window, untangle, perturbation, seed, force,
+def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, friction, cloth_friction,
+              contact_weight, strain_limit, strain_limit_vertices, max_steps, settle_window, untangle, perturbation, seed, force,
               quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
     style name from `gst pattern list`) on a body.
@@ -80,7 +82,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse
     if stats_path is None:
         stats_path = os.path.splitext(out_path)[0] + ".json"
     prm = DrapeParams(thickness=thickness, thickness_per_edge=thickness_per_edge, friction=friction,
-                      contact_weight=contact_weight,
+                      cloth_friction=cloth_friction, contact_weight=contact_weight,
                       strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
                       max_settle_steps=max_steps,
                       settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed,
