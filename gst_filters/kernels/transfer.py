@@ -73,6 +73,7 @@ iterative solvers measured against them are listed there).
 
 from __future__ import annotations
 
+import hashlib
 import time
 
 
@@ -891,7 +892,7 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
         trees = getattr(model, "_field_trees", None)
         if trees is None:
             trees = model._field_trees = {}
-        key = (kap, so.shape[0])
+        key = (kap, hashlib.sha1(so.tobytes()).hexdigest())
         if key not in trees:
             trees[key] = cKDTree(np.c_[pts, kap * so])
         tree, Q = trees[key], np.c_[P, kap * o]
