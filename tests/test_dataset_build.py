@@ -248,6 +248,24 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     build_dataset(out4, _styles(bad=False), bodies, params=replace(PRM, damping=5.0), perturbed=False,
                   reuse=out, log=lines.append)
     assert "reused 0 of 2 drapes from " + str(out) in lines
+    # a dataset built before a drape parameter existed: its records lack it,
+    # and it compares at its default (cloth_friction 0 matches; 0.5 does not)
+    older = tmp_path / "older"
+    shutil.copytree(out, older)
+    man = json.load(open(older / "manifest.json"))
+    for e in list(man["styles"].values()) + list(man.get("failed", {}).values()):
+        for k in ("drape", "perturbed_drape"):
+            for st in (e.get(k) or {}).values():
+                st["params"].pop("cloth_friction")
+    (older / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True) + "\n")
+    lines.clear()
+    build_dataset(tmp_path / "from_older", _styles(), bodies, params=PRM, keep_going=True, reuse=older,
+                  log=lines.append)
+    assert "reused 6 of 6 drapes from " + str(older) in lines
+    lines.clear()
+    build_dataset(tmp_path / "friction", _styles(bad=False), bodies, params=replace(PRM, cloth_friction=0.5),
+                  perturbed=False, reuse=older, log=lines.append)
+    assert "reused 0 of 2 drapes from " + str(older) in lines
     # the folder itself may be the one reused (rebuilt in place with --force)
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
