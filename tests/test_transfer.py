@@ -346,27 +346,20 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     model = load_model(tmp_path / "m.npz")
     ref = transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="mean")
     np.testing.assert_allclose(m.vertex_matrix(), ref.V, atol=1e-12)
-    # mode field with its anchor length (FieldAnchorLength)
-    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
-                                   mode="field", field_anchor_length=0.015, garment=2)
-    ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", field_anchor_length=0.015)
-    np.testing.assert_allclose(ms.mesh(out["layer"]).vertex_matrix(), ref.V, atol=1e-12)
-    n = ms.mesh_number()
-    with pytest.raises(BadParameterError, match="FieldAnchorLength"):
-        gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
-                                 mode="field", field_anchor_length=0.0, garment=2)
-    assert ms.mesh_number() == n
-    # and its offset scale (FieldOffsetScale; 0: space alone)
-    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
-                                   mode="field", field_offset_scale=0.0, garment=2)
-    ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", field_offset_scale=0.0)
-    np.testing.assert_allclose(ms.mesh(out["layer"]).vertex_matrix(), ref.V, atol=1e-12)
-    n = ms.mesh_number()
-    with pytest.raises(BadParameterError, match="FieldOffsetScale"):
-        gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
-                                 mode="field", field_offset_scale=-0.01, garment=2)
-    assert ms.mesh_number() == n
-
+    # mode field with its anchor length (FieldAnchorLength) and its offset
+    # scale (FieldOffsetScale; 0: space alone): the kernel's result; a bad
+    # value is refused by name and adds no layer
+    for key, label, good, bad in (("field_anchor_length", "FieldAnchorLength", 0.015, 0.0),
+                                  ("field_offset_scale", "FieldOffsetScale", 0.0, -0.01)):
+        out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
+                                       mode="field", garment=2, **{key: good})
+        ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", **{key: good})
+        np.testing.assert_allclose(ms.mesh(out["layer"]).vertex_matrix(), ref.V, atol=1e-12)
+        n = ms.mesh_number()
+        with pytest.raises(BadParameterError, match=label):
+            gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
+                                     mode="field", garment=2, **{key: bad})
+        assert ms.mesh_number() == n
 
 def test_candidate_grid_is_conservative():
     # every point within delta of the surface, or inside it, is a candidate
