@@ -98,6 +98,15 @@ def test_transfer_errors(dataset, tmp_path):
     r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "f.ply", "--mode", "field", "--field-anchor-length", 0.02)
     assert r.exit_code == 0, r.output
+    # and a negative offset scale
+    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
+            "-o", tmp_path / "g.ply", "--mode", "field", "--field-offset-scale", -0.01)
+    assert r.exit_code == 2
+    assert r.output.strip() == "error: field offset scale must be a number >= 0 (metres; 0: off), got -0.01"
+    assert not (tmp_path / "g.ply").exists()
+    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
+            "-o", tmp_path / "g.ply", "--mode", "field", "--field-offset-scale", 0)
+    assert r.exit_code == 0, r.output
     # not a model file
     r = run("transfer", tmp_path / "o.ply", *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "p.ply")

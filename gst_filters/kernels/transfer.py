@@ -121,28 +121,26 @@ FIELD_OFFSET_SCALE = 0.01
 CLEARANCE = 0.003
 
 
+def _metres(x, *, zero_ok: bool, what: str) -> float:
+    try:
+        a = float(x)
+    except (TypeError, ValueError):
+        a = float("nan")
+    if not (np.isfinite(a) and (a >= 0 if zero_ok else a > 0)):
+        raise BadParameterError(f"{what}, got {x!r}")
+    return a
+
+
 def check_field_anchor(anchor_length) -> float:
     """The anchor length (m) of mode ``field`` as a float, or
     :class:`BadParameterError` where it is not a finite number > 0."""
-    try:
-        a = float(anchor_length)
-    except (TypeError, ValueError):
-        a = float("nan")
-    if not (a > 0 and np.isfinite(a)):
-        raise BadParameterError(f"field anchor length must be a number > 0 (metres), got {anchor_length!r}")
-    return a
+    return _metres(anchor_length, zero_ok=False, what="field anchor length must be a number > 0 (metres)")
 
 
 def check_field_offset(offset_scale) -> float:
     """The offset scale (m) of mode ``field`` as a float, or
     :class:`BadParameterError` where it is not a finite number >= 0."""
-    try:
-        a = float(offset_scale)
-    except (TypeError, ValueError):
-        a = float("nan")
-    if not (a >= 0 and np.isfinite(a)):
-        raise BadParameterError(f"field offset scale must be a number >= 0 (metres; 0: off), got {offset_scale!r}")
-    return a
+    return _metres(offset_scale, zero_ok=True, what="field offset scale must be a number >= 0 (metres; 0: off)")
 
 
 _OPS_KERNEL = None
