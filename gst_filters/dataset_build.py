@@ -291,7 +291,7 @@ def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict
     seconds["job"] = round(time.perf_counter() - t0, 3)
     faces_sha = hashlib.sha256(np.ascontiguousarray(res.F, dtype=np.int64).tobytes()).hexdigest()
     if res.status == "ok":
-        write_drape(out_path, res, overwrite=False)
+        write_drape(out_path, res, overwrite=False, stretch_attribute=False)
     return {"status": res.status, "failures": list(res.failures), "stats": stats,
             "seconds": seconds, "faces_sha256": faces_sha}
 
@@ -390,9 +390,13 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
         st, rel = (entry.get("perturbed_drape") or {}).get(body), (entry.get("perturbed") or {}).get(body)
     else:
         st, rel = (entry.get("drape") or {}).get(body), (entry.get("garments") or {}).get(body)
-    if not isinstance(st, dict) or not _same_params(st.get("params"), params):
+    if not isinstance(st, dict) or not _same_params(_recorded_params(st, params), params):
         return None
     stats = {k: v for k, v in st.items() if k not in ("steps", "max_stretch")}
+    # what a drape records now (the parameters in full; how it settled)
+    stats["params"] = dict(params)
+    stats.setdefault("settled_by", "speed" if stats.get("settled") else None)
+    stats.setdefault("long_window", None)
     t = (previous["times"].get(style.name) or {})
     t = (t.get("perturbed") if kind == "perturbed" else t.get("drape")) or {}
     seconds = dict(t.get(body) or {}) if isinstance(t.get(body), dict) else {}
@@ -415,6 +419,47 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
     faces_sha = hashlib.sha256(np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
     return {"status": "ok", "failures": [], "stats": stats, "seconds": seconds, "faces_sha256": faces_sha,
             "src": src}
+
+
+def _recorded_params(st: dict, params: dict):
+    """A recorded drape's parameters to compare with ``params``.  One made
+    before the test at the settle cap existed (no ``settle_long_window`` in
+    its record) was made without it, which gives the same drape whatever
+    the test's settings, except where the drape hit the cap: there the
+    record is one without the test (window 0), which it may pass now."""
+    rec = st.get("params")
+    if not isinstance(rec, dict) or "settle_long_window" in rec:
+        return rec
+    rec = dict(rec)
+    for name in ("settle_long_window", "settle_excursion"):
+        if name in params:
+            rec[name] = params[name]
+    if _capped(st):
+        rec["settle_long_window"] = 0
+    return rec
+
+
+def _capped(st) -> bool:
+    """Whether a recorded drape, or a coarse level it started from, hit the
+    settle phase's step cap."""
+    while isinstance(st, dict):
+        if any(str(f).startswith("did not settle within") for f in st.get("failures") or []):
+            return True
+        st = st.get("coarse")
+    return False
+
+
+def _copy_garment(src: str, dst: str) -> None:
+    """A reused garment written as a build writes it now (an earlier build
+    may have kept more vertex attributes): positions, faces and the stretch
+    quality read back exactly, so the bytes are those of a fresh drape."""
+    from .meshio import read_mesh, read_vertex_attributes, write_mesh
+
+    V, F = read_mesh(src)
+    q = read_vertex_attributes(src).get("quality")
+    if q is None:
+        raise BadFileError(f"{src}: a dataset garment without its stretch quality")
+    write_mesh(dst, V, F, quality=q)
 
 
 # ---------------------------------------------------------------------------
@@ -604,7 +649,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                     run.append(i)
                     continue
                 if r["status"] == "ok":
-                    shutil.copyfile(r.pop("src"), os.path.join(tmp, rel))
+                    _copy_garment(r.pop("src"), os.path.join(tmp, rel))
                 record(i, r, reused=True)
             log(f"reused {n - len(run)} of {n} drapes from {previous['root']}")
         if run and jobs == 1:

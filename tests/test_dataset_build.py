@@ -21,7 +21,7 @@ from gst_filters.dataset_build import (
 )
 from gst_filters.errors import BadFileError, BadParameterError, DrapeFailedError
 from gst_filters.kernels.drape import DrapeParams
-from gst_filters.meshio import read_vertex_attributes
+from gst_filters.meshio import read_mesh, read_vertex_attributes, write_mesh
 from runner.cli import main
 
 # the analytic skirt on a body of revolution, with a coarser body SDF and
@@ -84,8 +84,10 @@ def test_layout_is_readable_and_complete(built, bodies):
     assert np.array_equal(ds.garments["skirt"]["slim"][1], F0)
     # the drapes differ by body
     assert not np.allclose(ds.garments["skirt"]["slim"][0], ds.garments["skirt"]["standard"][0])
-    # stretch as vertex quality
-    q = read_vertex_attributes(out / "garments/skirt/standard.ply")["quality"]
+    # stretch as vertex quality, and no second copy of it
+    att = read_vertex_attributes(out / "garments/skirt/standard.ply")
+    assert set(att) == {"quality"}
+    q = att["quality"]
     assert q.max() == pytest.approx(e["drape"]["standard"]["gates"]["stretch_max"])
     # the failing style is listed with its reasons, its folder is gone
     f = man["failed"]["skirt_bad"]
@@ -249,19 +251,49 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
                   reuse=out, log=lines.append)
     assert "reused 0 of 2 drapes from " + str(out) in lines
     # a dataset built before a drape parameter existed: its records lack it,
-    # and it compares at its default (cloth_friction 0 matches; 0.5 does not)
+    # and it compares at its default (cloth_friction 0 matches; 0.5 does not);
+    # it recorded less of each drape (how it settled) and kept the stretch
+    # a second time as a named attribute in each garment: reused, the
+    # garments and the manifest are what a fresh build writes
     older = tmp_path / "older"
     shutil.copytree(out, older)
     man = json.load(open(older / "manifest.json"))
     for e in list(man["styles"].values()) + list(man.get("failed", {}).values()):
         for k in ("drape", "perturbed_drape"):
             for st in (e.get(k) or {}).values():
-                st["params"].pop("cloth_friction")
+                for name in ("cloth_friction", "settle_long_window", "settle_excursion"):
+                    st["params"].pop(name)
+                st.pop("settled_by")
+                st.pop("long_window")
     (older / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True) + "\n")
+    for rel in ("garments/skirt/standard.ply", "garments/skirt/slim.ply"):
+        V, F = read_mesh(older / rel)
+        q = read_vertex_attributes(older / rel)["quality"]
+        write_mesh(older / rel, V, F, quality=q, attributes={"stretch": q}, overwrite=True)
+        assert set(read_vertex_attributes(older / rel)) == {"quality", "stretch"}
     lines.clear()
     build_dataset(tmp_path / "from_older", _styles(), bodies, params=PRM, keep_going=True, reuse=older,
                   log=lines.append)
     assert "reused 6 of 6 drapes from " + str(older) in lines
+    assert {k: v for k, v in _files(tmp_path / "from_older").items() if k != TIMES_FILE} == \
+        {k: v for k, v in a.items() if k != TIMES_FILE}
+    # a drape of such a build that hit the settle cap is draped again: the
+    # test at the cap (settle_long_window) came later and may pass it now
+    st = man["styles"]["skirt"]["drape"]["slim"]
+    st.update(status="failed", settled=False, failures=["did not settle within 3000 steps (...)"])
+    (older / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True) + "\n")
+    lines.clear()
+    build_dataset(tmp_path / "from_capped", _styles(), bodies, params=PRM, keep_going=True, reuse=older,
+                  log=lines.append)
+    assert "reused 5 of 6 drapes from " + str(older) in lines
+    assert {k: v for k, v in _files(tmp_path / "from_capped").items() if k != TIMES_FILE} == \
+        {k: v for k, v in a.items() if k != TIMES_FILE}
+    # without that test in the parameters the recorded failure stands
+    lines.clear()
+    build_dataset(tmp_path / "no_long", _styles(bad=False), bodies, params=replace(PRM, settle_long_window=0),
+                  perturbed=False, reuse=older, keep_going=True, log=lines.append)
+    assert "reused 2 of 2 drapes from " + str(older) in lines
+    assert any("skirt on slim: reused" in ln and "did not settle within 3000 steps" in ln for ln in lines)
     lines.clear()
     build_dataset(tmp_path / "friction", _styles(bad=False), bodies, params=replace(PRM, cloth_friction=0.5),
                   perturbed=False, reuse=older, log=lines.append)

@@ -129,6 +129,42 @@ def test_step_cap_is_a_failure(body, sdf, pattern):
     assert res.status == "failed" and res.stats["status"] == "failed"
 
 
+def test_the_test_at_the_cap_judges_the_last_window_and_moves_nothing(result, body, sdf, pattern):
+    # the short rule can never hold (a run of 10**6 calm substeps), so every
+    # drape reaches the cap, 250 substeps after the skirt settled by it
+    cap = result.stats["settle_steps"] + 250
+    prm = dataclasses.replace(PRM, settle_steps=10**6, max_settle_steps=cap)
+    ok = drape(pattern, *body, prm, sdf=sdf, raise_on_failure=False)
+    s = ok.stats
+    assert ok.status == "ok" and s["settled"] and s["settled_by"] == "long_window"
+    assert s["settle_steps"] == cap and result.stats["settled_by"] == "speed"
+    lw = s["long_window"]
+    assert lw["substeps"] == PRM.settle_long_window
+    assert lw["speed_m_s"] < PRM.settle_speed and lw["excursion_m"] <= PRM.settle_excursion
+    # the widest swing includes where the window ends
+    assert lw["excursion_m"] >= lw["speed_m_s"] * lw["substeps"] * PRM.dt * (1 - 1e-12)
+    assert 0 < lw["excursion_m"]
+    # a tighter swing bound fails the same state, with both figures named
+    tight = drape(pattern, *body, dataclasses.replace(prm, settle_excursion=lw["excursion_m"] / 2), sdf=sdf,
+                  raise_on_failure=False)
+    assert tight.status == "failed" and not tight.stats["settled"] and tight.stats["settled_by"] is None
+    msg = tight.failures[0]
+    assert msg.startswith(f"did not settle within {cap} steps")
+    assert f"over the last {PRM.settle_long_window}: " in msg and "mm the widest swing" in msg
+    assert tight.V.tobytes() == ok.V.tobytes()
+    assert tight.stats["long_window"] == lw
+    # no test with a window of 0, nor where the cap is shorter than the window
+    for kw in ({"settle_long_window": 0}, {"settle_long_window": cap + 1}):
+        r = drape(pattern, *body, dataclasses.replace(prm, **kw), sdf=sdf, raise_on_failure=False)
+        assert r.status == "failed" and r.stats["long_window"] is None
+        assert "widest swing" not in r.failures[0]
+        assert r.V.tobytes() == ok.V.tobytes()
+    # a window as long as the cap starts at the weld
+    r = drape(pattern, *body, dataclasses.replace(prm, settle_long_window=cap), sdf=sdf, raise_on_failure=False)
+    assert r.stats["long_window"]["substeps"] == cap and r.status == "failed"
+    assert r.stats["long_window"]["excursion_m"] > 0.01
+
+
 def _folded_sheet():
     """A 16 x 8 cm strip folded back over itself, the top layer 2 mm above
     the bottom one, far from the test body; then one vertex of the top layer
@@ -589,6 +625,10 @@ def test_bad_inputs(body, pattern):
         DrapeParams(thickness_per_edge=-1)
     with pytest.raises(BadParameterError, match="'strain_limit_vertices' must be an integer >= 0"):
         DrapeParams(strain_limit_vertices=-1)
+    with pytest.raises(BadParameterError, match="'settle_long_window' must be an integer >= 0"):
+        DrapeParams(settle_long_window=-1)
+    with pytest.raises(BadParameterError, match="'settle_excursion' must be > 0"):
+        DrapeParams(settle_excursion=0.0)
     bad = dataclasses.replace(pattern, faces=pattern.faces + 10**6)
     with pytest.raises(BadMeshError, match="face index out of range"):
         validate_pattern(bad)
@@ -685,6 +725,10 @@ def test_cli_drape(files, tmp_path):
     assert r.exit_code == 2 and "error: drape parameter 'settle_window' must be an integer >= 1" in r.output
     r = CliRunner().invoke(main, args[:-1] + ["--untangle", "-1", "--force"])
     assert r.exit_code == 2 and "error: drape parameter 'untangle' must be an integer >= 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--settle-long-window", "-5", "--force"])
+    assert r.exit_code == 2 and "error: drape parameter 'settle_long_window' must be an integer >= 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--settle-excursion", "nan", "--force"])
+    assert r.exit_code == 2 and "error: drape parameter 'settle_excursion' must be > 0" in r.output
     r = CliRunner().invoke(main, args[:-1] + ["--vertices", "2000", "--force"])
     assert r.exit_code == 2 and r.output.strip() == (
         f"error: {files / 'skirt.npz'}: a placed pattern is triangulated already; a vertex count applies to a "

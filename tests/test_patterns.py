@@ -227,6 +227,34 @@ def _signed_distance(V, F, P):
     return sd, cp
 
 
+def test_push_out_gets_out_a_vertex_whose_normal_runs_along_the_skin():
+    # a strip in the x-z plane (normal along y) reaching 5 cm into a body of
+    # revolution at its waist (r 13 cm): pushed along its own normal, a
+    # vertex moves along the skin, and 12 pushes of at most 6 mm leave 8 of
+    # them inside; the pushes along the skin's normal that follow get every
+    # one out
+    from gst_filters.kernels.drape_primitives import revolved_body
+    from gst_filters.kernels.patterns.place import _push_out
+
+    V, F = revolved_body(60, 48)
+    nu, nv = 21, 5
+    X, Z = np.meshgrid(np.linspace(0.08, 0.30, nu), np.linspace(0.94, 0.96, nv), indexing="ij")
+    P = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], axis=1)
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    assert (_signed_distance(V, F, P)[0] < 0).sum() == 25
+    P2, sd, moved, inside0, _ = _push_out(P, faces, V, F, 0.003)
+    assert inside0.sum() == 25 and moved > 0
+    np.testing.assert_allclose(sd, _signed_distance(V, F, P2)[0], atol=1e-6)
+    assert sd.min() > 0.0
+    # a strip the normal push gets out is left as that push leaves it
+    Q = P + [0.04, 0.0, 0.0]
+    Q2, sdq, _, _, _ = _push_out(Q, faces, V, F, 0.003)
+    Q3, _, _, _, _ = _push_out(Q, faces, V, F, 0.003, iterations=40)
+    assert sdq.min() > 0.0 and Q2.tobytes() == Q3.tobytes()
+
+
 @pytest.mark.parametrize("name, body", [("tshirt_classic", "apple"), ("gown_ball", "pear"),
                                          ("jumpsuit_classic", "banana"), ("dress_loose", "pear")])
 def test_placed_pattern_outside_body(name, body):

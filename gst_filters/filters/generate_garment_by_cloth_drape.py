@@ -80,10 +80,17 @@ _D = DrapeParams()
                    min=0.0, max=1.0),
         FloatParam("density", "Density", _D.density, "Areal density of the cloth (kg/m^2).", min=0.01, max=5.0),
         IntParam("max_steps", "MaxSteps", _D.max_settle_steps,
-                 "Step cap of the settle phase (reaching it is a failure).", min=1, max=100000),
+                 "Step cap of the settle phase (reaching it is a failure unless the long-window test holds "
+                 "there).", min=1, max=100000),
         IntParam("settle_window", "SettleWindow", _D.settle_window,
                  "Stopping rule: the largest vertex speed, averaged over this many substeps, stays under "
                  "1 mm/s for 10 substeps (1: the instantaneous speed; docs/drape.md).", min=1, max=1000),
+        IntParam("settle_long_window", "SettleLongWindow", _D.settle_long_window,
+                 "At the step cap the drape has still settled if, over this many last substeps, every vertex "
+                 "netted under 1 mm/s and none swung farther than SettleExcursion (0: no such test; "
+                 "docs/drape.md).", min=0, max=100000),
+        FloatParam("settle_excursion", "SettleExcursion", _D.settle_excursion,
+                   "The widest swing (m) that test allows.", min=1e-6, max=0.1),
         IntParam("untangle", "Untangle", _D.untangle,
                  "Most untangle events of the settle phase: faces that cross another face are smoothed apart "
                  "and the drape settles again (0: off; docs/drape.md).", min=0, max=100),
@@ -97,7 +104,7 @@ _D = DrapeParams()
 def generate_garment_by_cloth_drape(
     ms, *, body, pattern_file, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, clearance, friction, cloth_friction, contact_weight,
     strain_limit, strain_limit_vertices, stretch_stiffness, bend_stiffness, density, max_steps, settle_window,
-    untangle, perturbation, seed, label,
+    settle_long_window, settle_excursion, untangle, perturbation, seed, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
@@ -112,7 +119,8 @@ def generate_garment_by_cloth_drape(
         cloth_friction=cloth_friction, contact_weight=contact_weight,
         strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
         stretch_stiffness=stretch_stiffness, bend_stiffness=bend_stiffness, density=density,
-        max_settle_steps=max_steps, settle_window=settle_window, untangle=untangle, perturbation=perturbation,
+        max_settle_steps=max_steps, settle_window=settle_window, settle_long_window=settle_long_window,
+        settle_excursion=settle_excursion, untangle=untangle, perturbation=perturbation,
         seed=seed, coarse_start=coarse_vertices > 0,
     )
     res = drape(pattern, BV, BF, prm, self_intersections=self_intersecting_faces)

@@ -29,11 +29,20 @@ Phases
    largest vertex speed, averaged over the last ``settle_window`` (20)
    substeps (net displacement / 0.1 s), stays under ``settle_speed``
    (1 mm/s) for ``settle_steps`` (10) consecutive substeps - or
-   ``max_settle_steps`` pass, which is a failure.  The average, because
-   cloth resting on cloth chatters: on the 20k-vertex T-shirt two dozen
-   sleeve vertices kept an instantaneous speed of 2-4 mm/s for thousands
-   of substeps (a three-substep cycle of the contact push, 10-20 um a
-   substep) while none of them moved more than 0.08 mm in 0.1 s.
+   ``max_settle_steps`` pass.  The average, because cloth resting on cloth
+   chatters: on the 20k-vertex T-shirt two dozen sleeve vertices kept an
+   instantaneous speed of 2-4 mm/s for thousands of substeps (a
+   three-substep cycle of the contact push, 10-20 um a substep) while none
+   of them moved more than 0.08 mm in 0.1 s.  At the cap one more test:
+   over the last ``settle_long_window`` (300) substeps (1.5 s) the net
+   displacement of every vertex is under ``settle_speed`` times that time
+   (1.5 mm) and no vertex went farther than ``settle_excursion`` (2 mm)
+   from where it was at the window's start - a bounded swing of cloth on
+   cloth, longer than the short window (a 0.2 s swing under the arms of a
+   5k T-shirt reads 5-21 mm/s over 0.1 s while it nets 0.02-0.16 mm in
+   1.5 s).  That drape has settled (``settled_by`` records which rule);
+   otherwise hitting the cap is a failure.  The test only judges the state
+   the cap reached, so it never changes a drape's vertices.
 
 Then the quality gates (:mod:`.drape_gates`) are computed; a drape that
 fails a gate or hits a step cap has ``status = "failed"`` and, unless
@@ -168,7 +177,20 @@ class DrapeParams:
     min_settle_steps : int
         substeps simulated after welding before the rule is tested.
     max_sew_steps, max_settle_steps : int
-        step caps of the two phases (hitting one is a failure).
+        step caps of the two phases (hitting one is a failure, unless the
+        long-window test below holds at the settle cap).
+    settle_long_window : int
+        the window (substeps) of the test made at the settle cap: the
+        largest net displacement over it, divided by its time, under
+        ``settle_speed`` ... (0: no such test; also none when the cap is
+        shorter than the window)
+    settle_excursion : float
+        ... and no vertex farther than this (m) from its position at the
+        window's start at any substep of it: half the contact thickness
+        (4 mm), and under the mean distance of a re-drape from a perturbed
+        start (2.3-2.8 mm at 5k vertices, docs/evaluation.md).  Measured on
+        five 5k drapes that hit the cap (docs/drape.md): 0.07-0.35 mm/s net
+        and widest swings of 0.63, 1.07, 1.10, 1.43 and 2.11 mm.
     self_collision : bool
         cloth-cloth contact on (off only for experiments).
     self_collision_passes : int
@@ -301,6 +323,8 @@ class DrapeParams:
     min_settle_steps: int = 40
     max_sew_steps: int = 2000
     max_settle_steps: int = 3000
+    settle_long_window: int = 300
+    settle_excursion: float = 2e-3
     self_collision: bool = True
     self_collision_passes: int = 2
     edge_contact: bool = True
@@ -321,7 +345,7 @@ class DrapeParams:
     def __post_init__(self):
         positive = [
             "thickness", "clearance", "density", "stretch_stiffness", "seam_stiffness",
-            "gravity", "dt", "sew_speed", "seam_tolerance", "settle_speed", "sdf_spacing",
+            "gravity", "dt", "sew_speed", "seam_tolerance", "settle_speed", "sdf_spacing", "settle_excursion",
         ]
         for name in positive:
             v = getattr(self, name)
@@ -346,7 +370,7 @@ class DrapeParams:
                 f"drape parameter 'strain_limit_order' must be 'mesh' or 'height', got {self.strain_limit_order!r}")
         if 0 < self.strain_limit < 1.0:
             raise BadParameterError(f"drape parameter 'strain_limit' must be 0 (off) or >= 1, got {self.strain_limit!r}")
-        for name in ["min_settle_steps", "untangle", "untangle_after", "strain_limit_vertices"]:
+        for name in ["min_settle_steps", "untangle", "untangle_after", "strain_limit_vertices", "settle_long_window"]:
             v = getattr(self, name)
             if int(v) != v or v < 0:
                 raise BadParameterError(f"drape parameter '{name}' must be an integer >= 0, got {v!r}")
@@ -868,6 +892,14 @@ def drape(
     # ring buffer: slot k % W holds the positions after substep k (0: the weld)
     ring_x = np.empty((W, nw, 3))
     ring_x[0] = X
+    # the long window of the test at the cap: positions at its start and
+    # each vertex's largest squared distance from them since
+    L = int(prm.settle_long_window)
+    long_start = prm.max_settle_steps - L if 0 < L <= prm.max_settle_steps else -1
+    x_long = X.copy() if long_start == 0 else None
+    exc2 = np.zeros(nw) if long_start == 0 else None
+    long_window = None
+    settled_by = None
     untangles = []
     # untangle only a mesh coarse against the thickness (_UNTANGLE_EDGES)
     can_untangle = (self_intersections is not None
@@ -885,6 +917,12 @@ def drape(
                 wfast = int(dd.argmax())
                 wspeed = float(np.sqrt(dd[wfast])) / (W * prm.dt)
             ring_x[slot] = X
+            if x_long is not None:
+                d = X - x_long
+                np.maximum(exc2, np.einsum("ij,ij->i", d, d), out=exc2)
+            elif settle_steps == long_start:
+                x_long = X.copy()
+                exc2 = np.zeros(nw)
             calm = calm + 1 if wspeed < prm.settle_speed else 0
             if progress is not None and settle_steps % 50 == 0:
                 progress("settle", settle_steps, {"max_speed_m_s": speed, "window_speed_m_s": wspeed})
@@ -905,14 +943,30 @@ def drape(
                         calm = 0
                         continue
             if rule:
-                settled = True
+                settled, settled_by = True, "speed"
                 break
             if settle_steps >= prm.max_settle_steps:
+                longs = ""
+                if x_long is not None:
+                    d = X - x_long
+                    d2 = np.einsum("ij,ij->i", d, d)
+                    lfast = int(d2.argmax())
+                    long_window = {
+                        "substeps": L, "speed_m_s": float(np.sqrt(d2[lfast])) / (L * prm.dt),
+                        "fastest_vertex": lfast, "excursion_m": float(np.sqrt(exc2.max())),
+                        "widest_vertex": int(exc2.argmax()),
+                    }
+                    if (long_window["speed_m_s"] < prm.settle_speed
+                            and long_window["excursion_m"] <= prm.settle_excursion):
+                        settled, settled_by = True, "long_window"
+                        break
+                    longs = (f"; over the last {L}: {long_window['speed_m_s'] * 1000:.2f} mm/s net, "
+                             f"{long_window['excursion_m'] * 1000:.2f} mm the widest swing")
                 where = "" if wfast is None else (
                     f", at vertex {wfast}, {X[wfast, 2]:.3f} m high")
                 failures.append(
                     f"did not settle within {prm.max_settle_steps} steps (max speed over the last "
-                    f"{W} substeps {wspeed * 1000:.2f} mm/s{where})"
+                    f"{W} substeps {wspeed * 1000:.2f} mm/s{where}{longs})"
                 )
                 break
     times["settle"] = time.perf_counter() - t0
@@ -945,6 +999,8 @@ def drape(
         "settle_steps": int(settle_steps),
         "coarse": coarse_stats,
         "settled": bool(settled),
+        "settled_by": settled_by,
+        "long_window": long_window,
         "untangles": untangles,
         "final_max_speed_m_s": float(speed) if np.isfinite(speed) else None,
         "final_window_speed_m_s": float(wspeed) if np.isfinite(wspeed) else None,

@@ -47,10 +47,16 @@ _D = DrapeParams()
               help="A garment with more vertices gets more strain-limit passes, growing with the square root "
                    "of its vertex count (0: the same on any mesh; docs/drape.md).")
 @click.option("--max-steps", type=int, default=_D.max_settle_steps, show_default=True,
-              help="Settle step cap (reaching it is a failure).")
+              help="Settle step cap (reaching it is a failure unless the long-window test holds there).")
 @click.option("--settle-window", type=int, default=_D.settle_window, show_default=True,
               help="Stopping rule: the largest vertex speed, averaged over this many substeps, stays under "
                    "1 mm/s for 10 substeps (1: the instantaneous speed; docs/drape.md).")
+@click.option("--settle-long-window", type=int, default=_D.settle_long_window, show_default=True,
+              help="At the step cap the drape has still settled if, over this many last substeps, every "
+                   "vertex netted under 1 mm/s and none swung farther than --settle-excursion "
+                   "(0: no such test; docs/drape.md).")
+@click.option("--settle-excursion", type=float, default=_D.settle_excursion, show_default=True,
+              help="The widest swing (m) that test allows.")
 @click.option("--untangle", type=int, default=_D.untangle, show_default=True,
               help="Most untangle events of the settle phase: faces that cross another face are smoothed "
                    "apart and the drape settles again (0: off; docs/drape.md).")
@@ -60,8 +66,8 @@ _D = DrapeParams()
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, friction, cloth_friction,
-              contact_weight, strain_limit, strain_limit_vertices, max_steps, settle_window, untangle, perturbation, seed, force,
-              quiet) -> None:
+              contact_weight, strain_limit, strain_limit_vertices, max_steps, settle_window, settle_long_window,
+              settle_excursion, untangle, perturbation, seed, force, quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
     style name from `gst pattern list`) on a body.
 
@@ -85,7 +91,8 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse
                       cloth_friction=cloth_friction, contact_weight=contact_weight,
                       strain_limit=strain_limit, strain_limit_vertices=strain_limit_vertices,
                       max_settle_steps=max_steps,
-                      settle_window=settle_window, untangle=untangle, perturbation=perturbation, seed=seed,
+                      settle_window=settle_window, settle_long_window=settle_long_window,
+                      settle_excursion=settle_excursion, untangle=untangle, perturbation=perturbation, seed=seed,
                       coarse_start=coarse_vertices > 0)
 
     def progress(phase, step, info):

@@ -538,6 +538,26 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
             D = np.where(bad[:, None], D, 0.5 * Ds)
         P = P + D
     sd = scene_signed_distance(scene, P)
+    # a vertex still inside after them (its normal along the skin, so the
+    # push along it stalls; the underarm of a loose dress on two bodies)
+    # goes out along the skin's own normal, the neighbours after it
+    for _ in range(iterations if (sd < 0).any() else 0):
+        bad = sd < 0.25 * clearance_m
+        cp = scene.compute_closest_points(o3d.core.Tensor(P.astype(np.float32)))["points"].numpy().astype(np.float64)
+        dirn = (P - cp) * np.sign(sd)[:, None]
+        nrm = np.linalg.norm(dirn, axis=1)
+        nrm[nrm == 0] = 1.0
+        dirn /= nrm[:, None]
+        D = np.zeros_like(P)
+        D[bad] = np.minimum(0.5 * clearance_m - sd, 2.0 * clearance_m)[bad, None] * dirn[bad]
+        for _k in range(8):
+            Ds = (A @ D) / deg[:, None]
+            D = np.where(bad[:, None], D, 0.5 * Ds)
+        P = P + D
+        moved += int(bad.sum())
+        sd = scene_signed_distance(scene, P)
+        if not (sd < 0).any():
+            break
     # edges through the body: a point at 1/4, 1/2 or 3/4 of an edge inside
     Eu = np.unique(np.sort(E, axis=1), axis=0)
     Q = np.concatenate([P[Eu[:, 0]] * (1 - t) + P[Eu[:, 1]] * t for t in (0.25, 0.5, 0.75)])
