@@ -738,7 +738,9 @@ def test_cli_drape(files, tmp_path):
     r = CliRunner().invoke(main, args[:-1] + ["--vertices", "10", "--force"])
     assert r.exit_code == 2 and r.output.strip() == "error: --vertices must be >= 50, got 10"
     r = CliRunner().invoke(main, args + ["--untangle", "0", "--force"])
-    assert r.exit_code == 0 and json.loads(r.output.strip().splitlines()[-1])["untangles"] == 0
+    summary = json.loads(r.output.strip().splitlines()[-1])
+    assert r.exit_code == 0 and summary["untangles"] == 0
+    assert summary["settled_by"] == "speed" and summary["settle_steps"] < 3000
     assert json.loads((tmp_path / "skirt.json").read_text())["params"]["untangle"] == 0
     # a failed drape writes its stats but no mesh
     out2 = tmp_path / "capped.ply"

@@ -109,6 +109,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse
         "seam_gap_before_weld_mm": round(g["seam_gap_before_weld_m"] * 1000, 4),
         "penetration_max_mm": round(g["penetration_max_m"] * 1000, 4),
         "self_intersecting_faces": g["self_intersecting_faces"], "untangles": len(stats["untangles"]),
+        "settle_steps": stats["settle_steps"], "settled_by": stats["settled_by"],
         "thickness_mm": round(stats["thickness_m"] * 1000, 4),
         "strain_limit_passes": stats["strain_limit_passes"],
         "stretch_max": round(g["stretch_max"], 4), "stretch_p99": round(g["stretch_p99"], 4),
