@@ -135,14 +135,16 @@ class StyleSource:
 class LibraryPlacer:
     """Places one triangulation of a library pattern around any body."""
 
-    def __init__(self, pattern, mesh):
+    def __init__(self, pattern, mesh, arm_placement: str = "axis"):
         self.pattern = pattern
         self.mesh = mesh
+        self.arm_placement = arm_placement
 
     def __call__(self, body_V, body_F, body_name):
         from .kernels.patterns import place_pattern
 
-        return place_pattern(self.pattern, body_V, body_F, mesh=self.mesh, what=f"body {body_name}")
+        return place_pattern(self.pattern, body_V, body_F, mesh=self.mesh, what=f"body {body_name}",
+                             arm_placement=self.arm_placement)
 
 
 class SkirtPlacer:
@@ -176,8 +178,13 @@ def sample_body_sources(names) -> list[BodySource]:
 
 
 def library_style_sources(names, *, vertices: int | None = None, edge_length_m: float | None = None,
-                          vertices_for: dict | None = None, coarse_vertices: int | None = None) -> list[StyleSource]:
+                          vertices_for: dict | None = None, coarse_vertices: int | None = None,
+                          arm_placement: str = "axis") -> list[StyleSource]:
     """Library styles, each triangulated once (with its coarse levels).
+
+    ``arm_placement``: how the sleeves are placed (:func:`place_pattern`);
+    other than ``axis`` it is recorded in the style's manifest entry, so
+    that ``--reuse`` tells the two apart.
 
     The edge length is, in order of precedence: ``vertices_for[style]``
     (a vertex count), ``vertices``, ``edge_length_m``, 1.5 cm.
@@ -191,6 +198,11 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
     if coarse_vertices is None:
         coarse_vertices = COARSE_VERTICES
 
+    from .kernels.patterns.place import ARM_PLACEMENTS
+
+    if arm_placement not in ARM_PLACEMENTS:
+        raise BadParameterError(
+            f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {arm_placement!r}")
     vertices_for = dict(vertices_for or {})
     out = []
     for n in names:
@@ -208,8 +220,10 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
             info["coarse_pattern_vertices"] = [int(len(m.uv)) for m in mesh.levels()[1:]]
         if nv is not None:
             info["target_vertices"] = int(nv)
+        if arm_placement != "axis":
+            info["arm_placement"] = arm_placement
         out.append(StyleSource(n, STYLES[n].garment_type, dict(pattern.parameters),
-                               LibraryPlacer(pattern, mesh), info=info))
+                               LibraryPlacer(pattern, mesh, arm_placement), info=info))
     return out
 
 

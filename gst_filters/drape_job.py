@@ -55,7 +55,7 @@ def write_drape(path, result, *, overwrite: bool = False, stretch_attribute: boo
 
 def drape_files(pattern_path, body, out_path, *, stats_path=None, params: DrapeParams | None = None,
                 edge_length_m: float = 0.015, coarse_vertices: int | None = None, vertices: int | None = None,
-                overwrite: bool = False, progress=None) -> dict:
+                arm_placement: str = "axis", overwrite: bool = False, progress=None) -> dict:
     """Drape ``pattern_path`` on ``body`` and write ``out_path`` (+ stats).
 
     Returns the drape statistics.  Raises BadFileError (existing outputs
@@ -69,7 +69,7 @@ def drape_files(pattern_path, body, out_path, *, stats_path=None, params: DrapeP
             raise BadFileError(f"{p}: folder {os.path.dirname(os.path.abspath(p))} does not exist")
     BV, BF = load_body(body)
     pattern = pattern_input(pattern_path, BV, BF, edge_length_m=edge_length_m, coarse_vertices=coarse_vertices,
-                            vertices=vertices)
+                            vertices=vertices, arm_placement=arm_placement)
     res = drape(pattern, BV, BF, params, self_intersections=self_intersecting_faces,
                 raise_on_failure=False, progress=progress)
     stats = dict(res.stats)

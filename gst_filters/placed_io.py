@@ -78,7 +78,8 @@ def load_placed_pattern(path) -> PlacedPattern:
 
 
 def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
-                  coarse_vertices: int | None = None, vertices: int | None = None) -> PlacedPattern:
+                  coarse_vertices: int | None = None, vertices: int | None = None,
+                  arm_placement: str = "axis") -> PlacedPattern:
     """The PlacedPattern for a drape input file.
 
     ``.npz``: a saved PlacedPattern (used as is, with the coarse levels it
@@ -92,7 +93,9 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
     ``gst dataset build --vertices-for`` chooses it, so that one drape of
     a dataset can be made again, the same bytes (the edge length the
     manifest records is rounded, and a placement 1e-7 m off drapes
-    differently).
+    differently).  ``arm_placement``: how sleeves are placed
+    (:func:`~gst_filters.kernels.patterns.place_pattern`; a spec or library
+    style only).
     """
     from .kernels.patterns.place import COARSE_VERTICES
 
@@ -103,7 +106,7 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
         from .kernels.patterns import STYLES, library_pattern, style_names
 
         if path in STYLES:
-            return _place(library_pattern(path), body_V, body_F, edge_length_m, cv, vertices)
+            return _place(library_pattern(path), body_V, body_F, edge_length_m, cv, vertices, arm_placement)
         raise BadFileError(
             f"{path}: not a placed pattern (.npz), a pattern spec (.json) nor a library style "
             f"({', '.join(style_names())})"
@@ -111,6 +114,9 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
     if ext == ".npz":
         if vertices is not None:
             raise BadFileError(f"{path}: a placed pattern is triangulated already; a vertex count applies to "
+                               "a pattern spec (.json) or a library style")
+        if arm_placement != "axis":
+            raise BadFileError(f"{path}: a placed pattern is placed already; an arm placement applies to "
                                "a pattern spec (.json) or a library style")
         return load_placed_pattern(path)
     if ext == ".json":
@@ -120,16 +126,17 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
             from .kernels.patterns.spec import load_pattern
         except ImportError as exc:  # pragma: no cover - until the pattern library lands
             raise BadFileError(f"{path}: JSON pattern specs need the pattern library ({exc})") from None
-        return _place(load_pattern(path), body_V, body_F, edge_length_m, cv, vertices)
+        return _place(load_pattern(path), body_V, body_F, edge_length_m, cv, vertices, arm_placement)
     raise BadFileError(f"{path}: a pattern must be a placed pattern (.npz) or a pattern spec (.json)")
 
 
-def _place(pattern, body_V, body_F, edge_length_m, coarse_vertices, vertices):
+def _place(pattern, body_V, body_F, edge_length_m, coarse_vertices, vertices, arm_placement="axis"):
     from .kernels.patterns.place import add_coarse_levels, edge_length_for_vertex_count, mesh_pattern, place_pattern
 
     if vertices is None:
-        return place_pattern(pattern, body_V, body_F, edge_length_m, coarse_vertices=coarse_vertices)
+        return place_pattern(pattern, body_V, body_F, edge_length_m, coarse_vertices=coarse_vertices,
+                             arm_placement=arm_placement)
     # as dataset_build.library_style_sources meshes a style given a count
     h_cm = edge_length_for_vertex_count(pattern, int(vertices))
     mesh = add_coarse_levels(pattern, mesh_pattern(pattern, h_cm), coarse_vertices)
-    return place_pattern(pattern, body_V, body_F, mesh=mesh)
+    return place_pattern(pattern, body_V, body_F, mesh=mesh, arm_placement=arm_placement)

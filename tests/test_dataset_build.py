@@ -162,6 +162,8 @@ def _invoke(*args):
     (["--vertices", "500", "--edge-length", "0.02"], "exclude each other"),
     (["--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300", "--jobs", "0"],
      "--jobs must be >= 1"),
+    (["--styles", "tshirt_classic", "--arm-placement", "bent"],
+     "arm placement must be one of axis, centreline, got 'bent'"),
 ])
 def test_cli_bad_arguments_one_line_exit_2(tmp_path, args, msg):
     out = tmp_path / "data"

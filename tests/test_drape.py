@@ -729,6 +729,10 @@ def test_cli_drape(files, tmp_path):
     assert r.exit_code == 2 and "error: drape parameter 'settle_long_window' must be an integer >= 0" in r.output
     r = CliRunner().invoke(main, args[:-1] + ["--settle-excursion", "nan", "--force"])
     assert r.exit_code == 2 and "error: drape parameter 'settle_excursion' must be > 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--arm-placement", "centreline", "--force"])
+    assert r.exit_code == 2 and r.output.strip() == (
+        f"error: {files / 'skirt.npz'}: a placed pattern is placed already; an arm placement applies to a "
+        "pattern spec (.json) or a library style")
     r = CliRunner().invoke(main, args[:-1] + ["--vertices", "2000", "--force"])
     assert r.exit_code == 2 and r.output.strip() == (
         f"error: {files / 'skirt.npz'}: a placed pattern is triangulated already; a vertex count applies to a "
@@ -788,6 +792,22 @@ def test_a_vertex_count_places_a_style_as_the_dataset_build_does(files):
     assert 0 < np.abs(rounded.placed - built.placed).max() < 1e-6
     with pytest.raises(BadFileError, match="triangulated already"):
         pattern_input(str(files / "skirt.npz"), V, F, vertices=2000)
+    # the sleeves round the arm's centreline: the build's and the drape's
+    # placements agree too, the build records it (so --reuse tells them
+    # apart) and the coarse levels are placed the same way
+    src_cl = library_style_sources(["tshirt_vneck"], vertices_for={"tshirt_vneck": 2000}, coarse_vertices=300,
+                                   arm_placement="centreline")[0]
+    assert src_cl.info == {**src.info, "arm_placement": "centreline"} and "arm_placement" not in src.info
+    built_cl = src_cl.placer(V, F, "pear")
+    mine_cl = pattern_input("tshirt_vneck", V, F, vertices=2000, coarse_vertices=300, arm_placement="centreline")
+    for a, b in ((built_cl, mine_cl), (built_cl.coarse, mine_cl.coarse)):
+        np.testing.assert_array_equal(a.placed, b.placed)
+        assert b.meta["arm_placement"] == "centreline"
+    assert not np.array_equal(built_cl.placed, built.placed)
+    with pytest.raises(BadFileError, match="placed already; an arm placement applies"):
+        pattern_input(str(files / "skirt.npz"), V, F, arm_placement="centreline")
+    with pytest.raises(BadParameterError, match="arm placement must be one of"):
+        library_style_sources(["tshirt_vneck"], arm_placement="bent")
 
 
 # ---------------------------------------------------------------------------

@@ -341,6 +341,33 @@ def test_spec_with_radius_wrap(banana):
     assert r.min() > 0.29  # on (or pushed out of) the 30 cm cylinder
 
 
+@pytest.mark.parametrize("name, body", [("dress_scoop", "banana"), ("tshirt_fitted", "pear")])
+def test_sleeves_round_the_arm_centreline_start_outside_the_arm(name, body):
+    # a straight tube along the fitted arm line starts with vertices inside
+    # the arm near the hem (the A-pose arm bends); rings centred on the
+    # arm's own slice centres start (almost) clear of it
+    V, F = load_body(body)
+    p = library_pattern(name)
+    ax = place_pattern(p, V, F, edge_length_m=H_TEST / 100)
+    cl = place_pattern(p, V, F, edge_length_m=H_TEST / 100, arm_placement="centreline")
+    assert ax.meta["arm_placement"] == "axis" and cl.meta["arm_placement"] == "centreline"
+
+    def inside(pp):
+        return sum(v for k, v in pp.meta["placement_inside_before_push"].items() if k.startswith("sleeve"))
+
+    assert inside(ax) > 0 and inside(cl) < inside(ax) / 2
+    assert _signed_distance(V, F, cl.placed)[0].min() > 0.0
+    # the torso panels and the triangulation are the same; only sleeves move
+    np.testing.assert_array_equal(cl.faces, ax.faces)
+    sleeve = np.isin(cl.panel, [i for i, n in enumerate(cl.panel_names) if n.startswith("sleeve")])
+    assert np.abs(cl.placed[sleeve] - ax.placed[sleeve]).max() > 0.005
+    # the default is "axis", the same bytes
+    assert place_pattern(p, V, F, edge_length_m=H_TEST / 100, arm_placement="axis").placed.tobytes() == \
+        ax.placed.tobytes()
+    with pytest.raises(BadParameterError, match="arm placement must be one of axis, centreline, got 'bent'"):
+        place_pattern(p, V, F, edge_length_m=H_TEST / 100, arm_placement="bent")
+
+
 # ---------------------------------------------------------------- filter + CLI
 def test_filter_generate_placed_pattern():
     ms = pymeshlab.MeshSet()
@@ -350,6 +377,15 @@ def test_filter_generate_placed_pattern():
     assert ms.mesh_number() == 2 and r["layer"] == 1
     assert r["panel_count"] == 4 and r["min_body_distance_m"] > 0
     assert ms.current_mesh().vertex_number() == r["vertex_count"]
+    a = ms.current_mesh().vertex_matrix().copy()
+    r = gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="tshirt_cropped",
+                                 body=0, edge_length=0.03, arm_placement="centreline")
+    assert r["layer"] == 2 and ms.current_mesh().vertex_number() == len(a)
+    assert not np.array_equal(ms.current_mesh().vertex_matrix(), a)
+    with pytest.raises(BadParameterError, match="ArmPlacement"):
+        gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="tshirt_cropped", body=0,
+                                 edge_length=0.03, arm_placement="bent")
+    assert ms.mesh_number() == 3
     with pytest.raises(BadParameterError, match="unknown style 'toga'"):
         gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="toga", body=0, edge_length=0.03)
 
@@ -374,6 +410,15 @@ def test_cli_pattern_list_export_mesh(tmp_path):
 
     V, F = read_mesh(out)
     assert len(V) > 500 and read_vertex_attributes(out)["panel"].max() == 3
+    out2 = tmp_path / "placed_cl.ply"
+    res = runner.invoke(main, ["pattern", "mesh", str(spec), "--body", "pear", "--edge-length", "0.03",
+                               "--arm-placement", "centreline", "-o", str(out2)])
+    assert res.exit_code == 0, res.output
+    V2, F2 = read_mesh(out2)
+    assert np.array_equal(F2, F) and not np.array_equal(V2, V)
+    res = runner.invoke(main, ["pattern", "mesh", str(spec), "--arm-placement", "bent", "-o", str(tmp_path / "z.ply")])
+    assert res.exit_code == 2 and not (tmp_path / "z.ply").exists()
+    assert res.stderr.strip() == "error: arm placement must be one of axis, centreline, got 'bent'"
     res = runner.invoke(main, ["pattern", "mesh", "toga", "-o", str(tmp_path / "x.ply")])
     assert res.exit_code == 2 and res.stderr.startswith("error: unknown style 'toga'")
     assert not (tmp_path / "x.ply").exists()

@@ -12,7 +12,7 @@ from ..kernels.drape import DrapeParams, drape
 from ..layers import add_layer, read_layer
 from ..kernels.patterns.place import COARSE_VERTICES
 from ..placed_io import pattern_input
-from ..registry import FloatParam, IntParam, MeshParam, OpenFileParam, StringParam, register_filter
+from ..registry import EnumParam, FloatParam, IntParam, MeshParam, OpenFileParam, StringParam, register_filter
 
 _D = DrapeParams()
 
@@ -98,13 +98,17 @@ _D = DrapeParams()
                    "Std. deviation (m) of a random start displacement (noise floor studies; 0: none).",
                    min=0.0, max=0.05),
         IntParam("seed", "Seed", 0, "Seed of the start perturbation.", min=0, max=2**31 - 1),
+        EnumParam("arm_placement", "ArmPlacement", "axis",
+                  "Sleeves placed as a tube round a line fitted to the arm (axis), or each ring round the "
+                  "arm's own centre at its height (centreline; a spec or library style).",
+                  values=("axis", "centreline")),
         StringParam("label", "Label", "", "Layer name (default: the pattern file's name)."),
     ],
 )
 def generate_garment_by_cloth_drape(
     ms, *, body, pattern_file, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, clearance, friction, cloth_friction, contact_weight,
     strain_limit, strain_limit_vertices, stretch_stiffness, bend_stiffness, density, max_steps, settle_window,
-    settle_long_window, settle_excursion, untangle, perturbation, seed, label,
+    settle_long_window, settle_excursion, untangle, perturbation, seed, arm_placement, label,
 ) -> dict:
     name = "generate_garment_by_cloth_drape"
     if not pattern_file:
@@ -113,7 +117,7 @@ def generate_garment_by_cloth_drape(
         raise BadParameterError(f"filter '{name}': parameter 'vertices' (Vertices) must be 0 or >= 50, got {vertices}")
     BV, BF = read_layer(ms, body, name, "body")
     pattern = pattern_input(pattern_file, BV, BF, edge_length_m=edge_length, coarse_vertices=coarse_vertices,
-                            vertices=vertices or None)
+                            vertices=vertices or None, arm_placement=arm_placement)
     prm = DrapeParams(
         thickness=thickness, thickness_per_edge=thickness_per_edge, clearance=clearance, friction=friction,
         cloth_friction=cloth_friction, contact_weight=contact_weight,

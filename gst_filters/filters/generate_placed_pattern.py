@@ -6,7 +6,7 @@ import numpy as np
 
 from ..kernels.patterns import place_pattern, resolve_pattern
 from ..layers import add_layer, layer_label, read_layer
-from ..registry import FloatParam, MeshParam, StringParam, register_filter
+from ..registry import EnumParam, FloatParam, MeshParam, StringParam, register_filter
 
 
 @register_filter(
@@ -26,13 +26,18 @@ from ..registry import FloatParam, MeshParam, StringParam, register_filter
         MeshParam("body", "Body", 0, "Body layer to place the panels around (default 0)."),
         FloatParam("edge_length", "EdgeLength", 0.015,
                    "Target triangle edge length in metres.", min=0.002, max=0.1),
+        EnumParam("arm_placement", "ArmPlacement", "axis",
+                  "Sleeves placed as a tube round a line fitted to the arm (axis), or each ring round the "
+                  "arm's own centre at its height (centreline).", values=("axis", "centreline")),
         StringParam("label", "Label", "", "Layer name (default: the pattern name)."),
     ],
 )
-def generate_placed_pattern(ms, *, pattern: str, body: int, edge_length: float, label: str) -> dict:
+def generate_placed_pattern(ms, *, pattern: str, body: int, edge_length: float, arm_placement: str,
+                            label: str) -> dict:
     V, F = read_layer(ms, body, "generate_placed_pattern", "body")
     pat = resolve_pattern(pattern)
-    pp = place_pattern(pat, V, F, edge_length_m=edge_length, what=layer_label(ms, body))
+    pp = place_pattern(pat, V, F, edge_length_m=edge_length, what=layer_label(ms, body),
+                       arm_placement=arm_placement)
     q = pp.panel.astype(np.float64)
     layer = add_layer(ms, pp.placed, pp.faces, label or pat.name, quality=q, attributes={"panel": q})
     qa = pp.meta["quality"]["all"]

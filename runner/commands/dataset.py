@@ -34,6 +34,9 @@ def dataset_group() -> None:
 @click.option("--coarse-vertices", type=int, default=None,
               help="Coarse start: a style meshed with more than 3x this many vertices is draped first at about "
                    "1/8 of its vertices, never fewer than this (0: off; docs/drape.md) [default: 1500].")
+@click.option("--arm-placement", default="axis", show_default=True, metavar="axis|centreline",
+              help="Sleeves placed as a tube round a line fitted to the arm, or each ring round the arm's own "
+                   "centre at its height (recorded per style when not 'axis'; docs/patterns.md).")
 @click.option("--perturbed/--no-perturbed", default=True, show_default=True,
               help="Also drape each style on the standard body from a perturbed start (noise floor).")
 @click.option("--perturbation", type=float, default=0.002, show_default=True,
@@ -49,7 +52,8 @@ def dataset_group() -> None:
                    "drape of the dataset folder DIR (OUT itself allowed; built by this version) instead of "
                    "draping it again: the same bytes (a recorded failure stays the same failure).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, perturbed, perturbation, seed,
+def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, arm_placement, perturbed,
+              perturbation, seed,
               jobs, force, keep_going, reuse, quiet) -> None:
     """Drape every style on every body and write the dataset folder OUT.
 
@@ -98,6 +102,11 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
 
     if jobs < 1:
         raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
+    from gst_filters.kernels.patterns.place import ARM_PLACEMENTS
+
+    if arm_placement not in ARM_PLACEMENTS:
+        raise BadParameterError(
+            f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {arm_placement!r}")
     if coarse_vertices is not None and coarse_vertices < 0:
         raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if os.path.lexists(out) and not force:  # before the (slow) triangulation
@@ -111,7 +120,7 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
     body_src = sample_body_sources(body_names)
     log(f"triangulating {len(names)} patterns")
     style_src = library_style_sources(names, vertices=vertices, edge_length_m=edge_length, vertices_for=per,
-                                      coarse_vertices=coarse_vertices)
+                                      coarse_vertices=coarse_vertices, arm_placement=arm_placement)
     res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
                         perturbation=perturbation, seed=seed, jobs=jobs, force=force,
                         keep_going=keep_going, reuse=reuse, log=log)

@@ -33,6 +33,9 @@ _D = DrapeParams()
                    "turn) and the garment starts from it (0: off; docs/drape.md).")
 @click.option("--thickness", type=float, default=_D.thickness, show_default=True,
               help="Cloth-cloth contact distance (m); a vertex moves at most half of it per substep.")
+@click.option("--arm-placement", default="axis", show_default=True, metavar="axis|centreline",
+              help="Sleeves placed as a tube round a line fitted to the arm, or each ring round the arm's own "
+                   "centre at its height (a spec or library style; docs/patterns.md).")
 @click.option("--thickness-per-edge", type=float, default=_D.thickness_per_edge, show_default=True,
               help="The contact distance used is at most this fraction of the garment's median rest edge "
                    "(0: --thickness on any mesh; docs/drape.md).")
@@ -65,7 +68,8 @@ _D = DrapeParams()
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbation.")
 @click.option("--force", is_flag=True, help="Replace existing output files.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse_vertices, thickness, thickness_per_edge, friction, cloth_friction,
+def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse_vertices, thickness, arm_placement,
+              thickness_per_edge, friction, cloth_friction,
               contact_weight, strain_limit, strain_limit_vertices, max_steps, settle_window, settle_long_window,
               settle_excursion, untangle, perturbation, seed, force, quiet) -> None:
     """Drape PATTERN (.npz placed pattern, .json pattern spec or a library
@@ -101,7 +105,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse
 
     stats = drape_files(pattern, body, out_path, stats_path=stats_path, params=prm,
                         edge_length_m=edge_length, coarse_vertices=coarse_vertices, vertices=vertices,
-                        overwrite=force,
+                        arm_placement=arm_placement, overwrite=force,
                         progress=progress)
     g = stats["gates"]
     click.echo(json.dumps({

@@ -43,10 +43,13 @@ def export_cmd(style, out, force) -> None:
               help="Sample body name or a body mesh file.")
 @click.option("--edge-length", "edge_length", type=float, default=0.015, show_default=True,
               help="Target edge length in metres.")
+@click.option("--arm-placement", default="axis", show_default=True, metavar="axis|centreline",
+              help="Sleeves placed as a tube round a line fitted to the arm, or each ring round the arm's own "
+                   "centre at its height (docs/patterns.md).")
 @click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Output PLY of the placed, unsewn panels.")
 @click.option("--force", is_flag=True, help="Replace an existing file.")
-def mesh_cmd(style, body, edge_length, out, force) -> None:
+def mesh_cmd(style, body, edge_length, arm_placement, out, force) -> None:
     """Triangulate STYLE (a library style or a spec .json) and place it around
     BODY; writes a PLY (vertex quality and attribute 'panel' = panel index)."""
     import os
@@ -62,7 +65,7 @@ def mesh_cmd(style, body, edge_length, out, force) -> None:
         raise BadParameterError(f"--edge-length must be > 0, got {edge_length}")
     pattern = resolve_pattern(style)
     V, F = load_body(body)
-    pp = place_pattern(pattern, V, F, edge_length_m=edge_length, what=body)
+    pp = place_pattern(pattern, V, F, edge_length_m=edge_length, what=body, arm_placement=arm_placement)
     q = pp.panel.astype(float)
     write_mesh(out, pp.placed, pp.faces, quality=q, attributes={"panel": q}, overwrite=force)
     qa = pp.meta["quality"]["all"]

@@ -403,11 +403,16 @@ def _clear_arms(r, z, x, y, a, b, yc, th_c, c, band, *, front):
     return x_out, y_out
 
 
-def _place_arm(uv, pl, frame, h, torso_inside):
+#: how a sleeve is placed round its arm (:func:`place_pattern`)
+ARM_PLACEMENTS = ("axis", "centreline")
+
+
+def _place_arm(uv, pl, frame, h, torso_inside, arm_placement="axis"):
     ax = frame["arm_axis"][pl["side"]]
+    cents = np.asarray(ax["centroids"], dtype=np.float64)
     # refit the axis over the arm length the sleeve covers (45 deg down)
     reach = 3.0 + 0.75 * float(pl["anchor_v"] - uv[:, 1].min())
-    ax = arm_axis_fit(ax["centroids"], frame["armpit_z"], reach)
+    ax = arm_axis_fit(cents, frame["armpit_z"], reach)
     d = np.asarray(ax["dir"], dtype=np.float64)
     R = np.asarray(ax["root"], dtype=np.float64) + [0.0, 0.0, frame["z0"]]
     ez = np.array([0.0, 0.0, 1.0])
@@ -427,10 +432,25 @@ def _place_arm(uv, pl, frame, h, torso_inside):
         r_cap = r[at].max() if at.any() else r_min
         r[cap] = r_cap
     theta = uv[:, 0] / r
+    C = cents[np.argsort(cents[:, 2])] + [0.0, 0.0, frame["z0"]]
+
+    def centre(t):
+        c = R[None] + t[:, None] * d[None]
+        if arm_placement == "axis":
+            return c
+        # "centreline": each ring about the arm's own slice centre at its
+        # height (moved across the fitted line only, so that the rings keep
+        # their spacing along it), where the slices reach
+        z = c[:, 2]
+        off = np.stack([np.interp(z, C[:, 2], C[:, 0]) - c[:, 0],
+                        np.interp(z, C[:, 2], C[:, 1]) - c[:, 1], np.zeros_like(z)], axis=1)
+        off -= (off @ d)[:, None] * d[None]
+        within = (z >= C[0, 2]) & (z <= C[-1, 2])
+        return c + np.where(within[:, None], off, 0.0)
 
     def pos(t0):
         t = t0 + (pl["anchor_v"] - uv[:, 1])
-        return (R[None] + t[:, None] * d[None]
+        return (centre(t)
                 + r[:, None] * (np.cos(theta)[:, None] * n_top + np.sin(theta)[:, None] * e_u))
 
     t0 = 0.0
@@ -570,7 +590,8 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
 
 def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015, *,
                   frame: dict | None = None, mesh: PatternMesh | None = None,
-                  what: str = "body", coarse_vertices: int = COARSE_VERTICES) -> PlacedPattern:
+                  what: str = "body", coarse_vertices: int = COARSE_VERTICES,
+                  arm_placement: str = "axis") -> PlacedPattern:
     """Triangulate a pattern and place it around a body.
 
     Parameters
@@ -592,6 +613,12 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
         ``coarse`` of the result; a level whose placement fails is dropped
         (``meta["coarse_placement_failed"]``) and the drape starts from the
         finer one.
+    arm_placement : {"axis", "centreline"}
+        a sleeve is a tube round a straight line fitted to its arm's slice
+        centres (``axis``), or each of its rings is centred on the arm's own
+        slice centre at its height (``centreline``: an A-pose arm bends at
+        the elbow, and a straight 30 cm sleeve starts with vertices inside
+        the forearm; docs/patterns.md).
 
     Returns
     -------
@@ -613,6 +640,9 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     """
     from ..mesh import validate_mesh
 
+    if arm_placement not in ARM_PLACEMENTS:
+        raise BadParameterError(
+            f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {arm_placement!r}")
     body_V, body_F = validate_mesh(body_V, body_F, what)
     if frame is None:
         frame = body_frame(body_V, body_F, what=what)
@@ -648,7 +678,7 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     for pi, p in enumerate(pattern.panels):
         if p.placement["kind"] == "arm":
             sel = mesh.panel == pi
-            P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside)
+            P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside, arm_placement)
     P = P / 100.0
     clearance = min(p.placement["clearance"] for p in pattern.panels) / 100.0
     P, sd, moved, inside0, crossing = _push_out(P, mesh.faces, body_V, body_F, clearance)
@@ -675,11 +705,13 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
         "placement_crossing_edges": {
             n: int((mesh.panel[crossing[:, 0]] == i).sum()) for i, n in enumerate(mesh.panel_names)},
         "seams": seams,
+        "arm_placement": arm_placement,
     }
     coarse = None
     if mesh.coarse is not None:
         try:
-            coarse = place_pattern(pattern, body_V, body_F, frame=frame, mesh=mesh.coarse, what=what)
+            coarse = place_pattern(pattern, body_V, body_F, frame=frame, mesh=mesh.coarse, what=what,
+                                   arm_placement=arm_placement)
         except BadMeshError as exc:
             meta["coarse_placement_failed"] = f"{len(mesh.coarse.uv)} vertices: {exc}"
     return PlacedPattern(
