@@ -559,8 +559,8 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
         P = P + D
     sd = scene_signed_distance(scene, P)
     # a vertex still inside after them (its normal along the skin, so the
-    # push along it stalls; the underarm of a loose dress on two bodies)
-    # goes out along the skin's own normal, the neighbours after it
+    # push along it stalls: dress_loose at 5k on banana and pear) goes out
+    # along the skin's own normal, the neighbours after it
     for _ in range(iterations if (sd < 0).any() else 0):
         bad = sd < 0.25 * clearance_m
         cp = scene.compute_closest_points(o3d.core.Tensor(P.astype(np.float32)))["points"].numpy().astype(np.float64)
@@ -616,9 +616,9 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     arm_placement : {"axis", "centreline"}
         a sleeve is a tube round a straight line fitted to its arm's slice
         centres (``axis``), or each of its rings is centred on the arm's own
-        slice centre at its height (``centreline``: an A-pose arm bends at
-        the elbow, and a straight 30 cm sleeve starts with vertices inside
-        the forearm; docs/patterns.md).
+        slice centre at its height (``centreline``: the arm is not
+        straight, and a straight tube starts with vertices inside it near
+        its hem; docs/patterns.md).
 
     Returns
     -------
