@@ -179,12 +179,13 @@ def sample_body_sources(names) -> list[BodySource]:
 
 def library_style_sources(names, *, vertices: int | None = None, edge_length_m: float | None = None,
                           vertices_for: dict | None = None, coarse_vertices: int | None = None,
-                          arm_placement: str = "axis") -> list[StyleSource]:
+                          arm_placement: str = "axis", arm_placement_for: dict | None = None) -> list[StyleSource]:
     """Library styles, each triangulated once (with its coarse levels).
 
-    ``arm_placement``: how the sleeves are placed (:func:`place_pattern`);
-    other than ``axis`` it is recorded in the style's manifest entry, so
-    that ``--reuse`` tells the two apart.
+    ``arm_placement``: how the sleeves are placed (:func:`place_pattern`),
+    ``arm_placement_for[style]`` for one style; other than ``axis`` it is
+    recorded in the style's manifest entry, so that ``--reuse`` tells the
+    two apart.
 
     The edge length is, in order of precedence: ``vertices_for[style]``
     (a vertex count), ``vertices``, ``edge_length_m``, 1.5 cm.
@@ -200,9 +201,10 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
 
     from .kernels.patterns.place import ARM_PLACEMENTS
 
-    if arm_placement not in ARM_PLACEMENTS:
-        raise BadParameterError(
-            f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {arm_placement!r}")
+    arm_placement_for = dict(arm_placement_for or {})
+    for a in [arm_placement, *arm_placement_for.values()]:
+        if a not in ARM_PLACEMENTS:
+            raise BadParameterError(f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {a!r}")
     vertices_for = dict(vertices_for or {})
     out = []
     for n in names:
@@ -220,10 +222,11 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
             info["coarse_pattern_vertices"] = [int(len(m.uv)) for m in mesh.levels()[1:]]
         if nv is not None:
             info["target_vertices"] = int(nv)
-        if arm_placement != "axis":
-            info["arm_placement"] = arm_placement
+        ap = arm_placement_for.get(n, arm_placement)
+        if ap != "axis":
+            info["arm_placement"] = ap
         out.append(StyleSource(n, STYLES[n].garment_type, dict(pattern.parameters),
-                               LibraryPlacer(pattern, mesh, arm_placement), info=info))
+                               LibraryPlacer(pattern, mesh, ap), info=info))
     return out
 
 
@@ -522,11 +525,12 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         replace an existing ``out`` (only an empty folder or a dataset).
     keep_going : bool
         leave failing styles out (listed under ``failed``) instead of stopping.
-    reuse : str or path, optional
-        an earlier dataset folder (``out`` itself is allowed): a drape whose
-        inputs match one of its drapes is copied from it instead of
-        simulated (:func:`_reusable`; the same bytes, as the drape is
-        deterministic; a recorded failure is reused as that failure).  It
+    reuse : str or path, or a list of them, optional
+        earlier dataset folders (``out`` itself is allowed): a drape whose
+        inputs match one of their drapes is copied from the first folder
+        that has it instead of simulated (:func:`_reusable`; the same
+        bytes, as the drape is deterministic; a recorded failure is reused
+        as that failure).  It
         trusts that the drape code is the same as the one that built that
         folder (the generator's version must match).
     log : callable (str) -> None, optional
@@ -595,7 +599,11 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
             raise BadFileError(f"{out}: not empty and not a dataset folder; refusing to replace it")
 
     generator = f"gst dataset build (gst_filters {__version__})"
-    previous = None if reuse is None else _previous_build(reuse, generator, bodies)
+    if reuse is None:
+        previous = None
+    else:
+        many = reuse if isinstance(reuse, (list, tuple)) else [reuse]
+        previous = [_previous_build(r, generator, bodies) for r in many] or None
 
     t_all = time.perf_counter()
     base = os.path.basename(out)
@@ -658,14 +666,18 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         if previous is not None:
             run = []
             for i, (si, b, kind, pd, rel) in enumerate(todo):
-                r = _reusable(previous, styles[si], b, kind, pd)
+                r = None
+                for prev in previous:  # the first folder that has it
+                    r = _reusable(prev, styles[si], b, kind, pd)
+                    if r is not None:
+                        break
                 if r is None:
                     run.append(i)
                     continue
                 if r["status"] == "ok":
                     _copy_garment(r.pop("src"), os.path.join(tmp, rel))
                 record(i, r, reused=True)
-            log(f"reused {n - len(run)} of {n} drapes from {previous['root']}")
+            log(f"reused {n - len(run)} of {n} drapes from " + ", ".join(p["root"] for p in previous))
         if run and jobs == 1:
             g = globals()
             saved = {k: g[k] for k in ("_BODIES", "_SDFS", "_SDF_SPACING")}

@@ -164,6 +164,9 @@ def _invoke(*args):
      "--jobs must be >= 1"),
     (["--styles", "tshirt_classic", "--arm-placement", "bent"],
      "arm placement must be one of axis, centreline, got 'bent'"),
+    (["--styles", "tshirt_classic", "--arm-placement-for", "tshirt_classic=bent"],
+     "expected STYLE=axis|centreline"),
+    (["--styles", "tshirt_classic", "--arm-placement-for", "dress_midi=centreline"], "not among the styles"),
 ])
 def test_cli_bad_arguments_one_line_exit_2(tmp_path, args, msg):
     out = tmp_path / "data"
@@ -247,6 +250,16 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     build_dataset(out3, [primitive_style_source("skirt", 9, 6)], bodies, params=PRM, reuse=out,
                   log=lines.append)
     assert "reused 0 of 3 drapes from " + str(out) in lines
+    # two folders: each drape from the first one that has it (out3's skirt
+    # is another triangulation, so out's drapes are taken)
+    lines.clear()
+    out5 = tmp_path / "two"
+    build_dataset(out5, [primitive_style_source("skirt", 9, 7)], bodies, params=PRM, reuse=[out3, out],
+                  log=lines.append)
+    assert f"reused 3 of 3 drapes from {out3}, {out}" in lines
+    for k, v in _files(out5).items():
+        if k.startswith("garments"):
+            assert v == a[k], k
     lines.clear()
     out4 = tmp_path / "changed_params"
     build_dataset(out4, _styles(bad=False), bodies, params=replace(PRM, damping=5.0), perturbed=False,

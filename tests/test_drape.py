@@ -808,6 +808,11 @@ def test_a_vertex_count_places_a_style_as_the_dataset_build_does(files):
         pattern_input(str(files / "skirt.npz"), V, F, arm_placement="centreline")
     with pytest.raises(BadParameterError, match="arm placement must be one of"):
         library_style_sources(["tshirt_vneck"], arm_placement="bent")
+    # one style's own placement
+    two = library_style_sources(["tshirt_vneck", "tshirt_fitted"], vertices=600, coarse_vertices=0,
+                                arm_placement_for={"tshirt_fitted": "centreline"})
+    assert "arm_placement" not in two[0].info and two[1].info["arm_placement"] == "centreline"
+    assert two[0].placer.arm_placement == "axis" and two[1].placer.arm_placement == "centreline"
 
 
 # ---------------------------------------------------------------------------

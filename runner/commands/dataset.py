@@ -37,6 +37,8 @@ def dataset_group() -> None:
 @click.option("--arm-placement", default="axis", show_default=True, metavar="axis|centreline",
               help="Sleeves placed as a tube round a line fitted to the arm, or each ring round the arm's own "
                    "centre at its height (recorded per style when not 'axis'; docs/patterns.md).")
+@click.option("--arm-placement-for", "arm_placement_for", multiple=True, metavar="STYLE=axis|centreline",
+              help="The arm placement of one style (repeatable; overrides --arm-placement).")
 @click.option("--perturbed/--no-perturbed", default=True, show_default=True,
               help="Also drape each style on the standard body from a perturbed start (noise floor).")
 @click.option("--perturbation", type=float, default=0.002, show_default=True,
@@ -47,13 +49,14 @@ def dataset_group() -> None:
 @click.option("--force", is_flag=True, help="Replace an existing dataset folder OUT.")
 @click.option("--keep-going", is_flag=True,
               help="Leave styles whose drape fails out (listed under 'failed') instead of stopping.")
-@click.option("--reuse", type=click.Path(file_okay=False), default=None, metavar="DIR",
+@click.option("--reuse", type=click.Path(file_okay=False), multiple=True, metavar="DIR",
               help="Copy each drape whose inputs (body, pattern, triangulation, drape parameters) match a "
                    "drape of the dataset folder DIR (OUT itself allowed; built by this version) instead of "
-                   "draping it again: the same bytes (a recorded failure stays the same failure).")
+                   "draping it again: the same bytes (a recorded failure stays the same failure). "
+                   "Repeatable: the first folder that has a drape gives it.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, arm_placement, perturbed,
-              perturbation, seed,
+def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, arm_placement,
+              arm_placement_for, perturbed, perturbation, seed,
               jobs, force, keep_going, reuse, quiet) -> None:
     """Drape every style on every body and write the dataset folder OUT.
 
@@ -107,20 +110,32 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
     if arm_placement not in ARM_PLACEMENTS:
         raise BadParameterError(
             f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {arm_placement!r}")
+    arms = {}
+    for item in arm_placement_for:
+        s, sep, a = item.partition("=")
+        s, a = s.strip(), a.strip()
+        if not sep or a not in ARM_PLACEMENTS:
+            raise BadParameterError(f"--arm-placement-for {item!r}: expected STYLE={'|'.join(ARM_PLACEMENTS)}")
+        if s not in names:
+            raise BadParameterError(f"--arm-placement-for {item!r}: style {s!r} is not among the styles built")
+        arms[s] = a
     if coarse_vertices is not None and coarse_vertices < 0:
         raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if os.path.lexists(out) and not force:  # before the (slow) triangulation
         raise BadFileError(f"{os.path.abspath(out)}: exists; refusing to overwrite (use --force)")
+    reuse = list(reuse) or None
     if reuse is not None:
         from gst_filters.dataset import read_dataset
 
-        read_dataset(reuse)  # a bad folder is reported before the triangulation
+        for r in reuse:
+            read_dataset(r)  # a bad folder is reported before the triangulation
 
     log = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
     body_src = sample_body_sources(body_names)
     log(f"triangulating {len(names)} patterns")
     style_src = library_style_sources(names, vertices=vertices, edge_length_m=edge_length, vertices_for=per,
-                                      coarse_vertices=coarse_vertices, arm_placement=arm_placement)
+                                      coarse_vertices=coarse_vertices, arm_placement=arm_placement,
+                                      arm_placement_for=arms)
     res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
                         perturbation=perturbation, seed=seed, jobs=jobs, force=force,
                         keep_going=keep_going, reuse=reuse, log=log)
