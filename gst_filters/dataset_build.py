@@ -199,12 +199,11 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
     if coarse_vertices is None:
         coarse_vertices = COARSE_VERTICES
 
-    from .kernels.patterns.place import ARM_PLACEMENTS
+    from .kernels.patterns.place import check_arm_placement
 
     arm_placement_for = dict(arm_placement_for or {})
     for a in [arm_placement, *arm_placement_for.values()]:
-        if a not in ARM_PLACEMENTS:
-            raise BadParameterError(f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {a!r}")
+        check_arm_placement(a)
     vertices_for = dict(vertices_for or {})
     out = []
     for n in names:

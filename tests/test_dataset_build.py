@@ -286,23 +286,22 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
         q = read_vertex_attributes(older / rel)["quality"]
         write_mesh(older / rel, V, F, quality=q, attributes={"stretch": q}, overwrite=True)
         assert set(read_vertex_attributes(older / rel)) == {"quality", "stretch"}
-    lines.clear()
-    build_dataset(tmp_path / "from_older", _styles(), bodies, params=PRM, keep_going=True, reuse=older,
-                  log=lines.append)
-    assert "reused 6 of 6 drapes from " + str(older) in lines
-    assert {k: v for k, v in _files(tmp_path / "from_older").items() if k != TIMES_FILE} == \
-        {k: v for k, v in a.items() if k != TIMES_FILE}
+    fresh = {k: v for k, v in a.items() if k != TIMES_FILE}
+
+    def from_older(name, reused):
+        lines.clear()
+        build_dataset(tmp_path / name, _styles(), bodies, params=PRM, keep_going=True, reuse=older,
+                      log=lines.append)
+        assert f"reused {reused} of 6 drapes from {older}" in lines
+        assert {k: v for k, v in _files(tmp_path / name).items() if k != TIMES_FILE} == fresh
+
+    from_older("from_older", 6)
     # a drape of such a build that hit the settle cap is draped again: the
     # test at the cap (settle_long_window) came later and may pass it now
     st = man["styles"]["skirt"]["drape"]["slim"]
     st.update(status="failed", settled=False, failures=["did not settle within 3000 steps (...)"])
     (older / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True) + "\n")
-    lines.clear()
-    build_dataset(tmp_path / "from_capped", _styles(), bodies, params=PRM, keep_going=True, reuse=older,
-                  log=lines.append)
-    assert "reused 5 of 6 drapes from " + str(older) in lines
-    assert {k: v for k, v in _files(tmp_path / "from_capped").items() if k != TIMES_FILE} == \
-        {k: v for k, v in a.items() if k != TIMES_FILE}
+    from_older("from_capped", 5)
     # without that test in the parameters the recorded failure stands
     lines.clear()
     build_dataset(tmp_path / "no_long", _styles(bad=False), bodies, params=replace(PRM, settle_long_window=0),

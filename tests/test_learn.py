@@ -89,24 +89,20 @@ def test_transfer_errors(dataset, tmp_path):
     r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "o.ply", "--force")
     assert r.exit_code == 0, r.output
-    # a field anchor length that is not > 0: one line, exit 2, nothing written
-    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
-            "-o", tmp_path / "f.ply", "--mode", "field", "--field-anchor-length", 0)
-    assert r.exit_code == 2
-    assert r.output.strip() == "error: field anchor length must be a number > 0 (metres), got 0.0"
-    assert not (tmp_path / "f.ply").exists()
-    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
-            "-o", tmp_path / "f.ply", "--mode", "field", "--field-anchor-length", 0.02)
-    assert r.exit_code == 0, r.output
-    # and a negative offset scale
-    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
-            "-o", tmp_path / "g.ply", "--mode", "field", "--field-offset-scale", -0.01)
-    assert r.exit_code == 2
-    assert r.output.strip() == "error: field offset scale must be a number >= 0 (metres; 0: off), got -0.01"
-    assert not (tmp_path / "g.ply").exists()
-    r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
-            "-o", tmp_path / "g.ply", "--mode", "field", "--field-offset-scale", 0)
-    assert r.exit_code == 0, r.output
+    # a field anchor length that is not > 0, a negative offset scale: one
+    # line, exit 2, nothing written; a good value transfers
+    for out, opt, bad, msg, good in [
+        ("f.ply", "--field-anchor-length", 0, "field anchor length must be a number > 0 (metres), got 0.0", 0.02),
+        ("g.ply", "--field-offset-scale", -0.01,
+         "field offset scale must be a number >= 0 (metres; 0: off), got -0.01", 0),
+    ]:
+        field = (*args, "--target-body", dataset / "bodies/pear.ply", "-o", tmp_path / out, "--mode", "field", opt)
+        r = run("transfer", model, *field, bad)
+        assert r.exit_code == 2
+        assert r.output.strip() == "error: " + msg
+        assert not (tmp_path / out).exists()
+        r = run("transfer", model, *field, good)
+        assert r.exit_code == 0, r.output
     # not a model file
     r = run("transfer", tmp_path / "o.ply", *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "p.ply")

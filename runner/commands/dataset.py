@@ -105,11 +105,9 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
 
     if jobs < 1:
         raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
-    from gst_filters.kernels.patterns.place import ARM_PLACEMENTS
+    from gst_filters.kernels.patterns.place import ARM_PLACEMENTS, check_arm_placement
 
-    if arm_placement not in ARM_PLACEMENTS:
-        raise BadParameterError(
-            f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {arm_placement!r}")
+    check_arm_placement(arm_placement)  # before the (slow) triangulation
     arms = {}
     for item in arm_placement_for:
         s, sep, a = item.partition("=")

@@ -407,6 +407,13 @@ def _clear_arms(r, z, x, y, a, b, yc, th_c, c, band, *, front):
 ARM_PLACEMENTS = ("axis", "centreline")
 
 
+def check_arm_placement(value) -> str:
+    """``value`` if it is one of :data:`ARM_PLACEMENTS`, else one error line."""
+    if value not in ARM_PLACEMENTS:
+        raise BadParameterError(f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {value!r}")
+    return value
+
+
 def _place_arm(uv, pl, frame, h, torso_inside, arm_placement="axis"):
     ax = frame["arm_axis"][pl["side"]]
     cents = np.asarray(ax["centroids"], dtype=np.float64)
@@ -529,6 +536,13 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
     moved = 0
     sd = None
     inside0 = None
+
+    def spread(D, bad):
+        # the push spread to the neighbours (kept in full at pushed vertices)
+        for _k in range(8):
+            Ds = (A @ D) / deg[:, None]
+            D = np.where(bad[:, None], D, 0.5 * Ds)
+        return D
     for _ in range(iterations):
         q = o3d.core.Tensor(P.astype(np.float32))
         sd = scene_signed_distance(scene, P)
@@ -552,11 +566,7 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
         amount = np.minimum(amount, 2.0 * clearance_m)
         D = np.zeros_like(P)
         D[bad] = (amount * sgn)[bad, None] * vn[bad]
-        # spread the push to the neighbours (kept in full at pushed vertices)
-        for _k in range(8):
-            Ds = (A @ D) / deg[:, None]
-            D = np.where(bad[:, None], D, 0.5 * Ds)
-        P = P + D
+        P = P + spread(D, bad)
     sd = scene_signed_distance(scene, P)
     # a vertex still inside after them (its normal along the skin, so the
     # push along it stalls: dress_loose at 5k on banana and pear) goes out
@@ -570,10 +580,7 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
         dirn /= nrm[:, None]
         D = np.zeros_like(P)
         D[bad] = np.minimum(0.5 * clearance_m - sd, 2.0 * clearance_m)[bad, None] * dirn[bad]
-        for _k in range(8):
-            Ds = (A @ D) / deg[:, None]
-            D = np.where(bad[:, None], D, 0.5 * Ds)
-        P = P + D
+        P = P + spread(D, bad)
         moved += int(bad.sum())
         sd = scene_signed_distance(scene, P)
         if not (sd < 0).any():
@@ -640,9 +647,7 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     """
     from ..mesh import validate_mesh
 
-    if arm_placement not in ARM_PLACEMENTS:
-        raise BadParameterError(
-            f"arm placement must be one of {', '.join(ARM_PLACEMENTS)}, got {arm_placement!r}")
+    check_arm_placement(arm_placement)
     body_V, body_F = validate_mesh(body_V, body_F, what)
     if frame is None:
         frame = body_frame(body_V, body_F, what=what)
