@@ -179,8 +179,13 @@ def sample_body_sources(names) -> list[BodySource]:
 
 def library_style_sources(names, *, vertices: int | None = None, edge_length_m: float | None = None,
                           vertices_for: dict | None = None, coarse_vertices: int | None = None,
-                          arm_placement: str = "axis", arm_placement_for: dict | None = None) -> list[StyleSource]:
+                          arm_placement: str = "axis", arm_placement_for: dict | None = None,
+                          drape_for: dict | None = None) -> list[StyleSource]:
     """Library styles, each triangulated once (with its coarse levels).
+
+    ``drape_for[style]``: :class:`~gst_filters.kernels.drape.DrapeParams`
+    fields changed for that style only (its ``drape_overrides``), recorded
+    in the style's manifest entry as ``drape_overrides``.
 
     ``arm_placement``: how the sleeves are placed (:func:`place_pattern`),
     ``arm_placement_for[style]`` for one style; other than ``axis`` it is
@@ -205,6 +210,15 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
     for a in [arm_placement, *arm_placement_for.values()]:
         check_arm_placement(a)
     vertices_for = dict(vertices_for or {})
+    drape_for = {k: dict(v) for k, v in (drape_for or {}).items()}
+    if drape_for:
+        from .kernels.drape import DrapeParams
+
+        for n, over in drape_for.items():  # before the (slow) triangulation
+            try:
+                DrapeParams.from_dict({**DrapeParams().to_dict(), **over})
+            except BadParameterError as exc:
+                raise BadParameterError(f"style {n!r}: bad drape overrides ({exc})") from None
     out = []
     for n in names:
         if n not in STYLES:
@@ -224,8 +238,11 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
         ap = arm_placement_for.get(n, arm_placement)
         if ap != "axis":
             info["arm_placement"] = ap
+        over = drape_for.get(n, {})
+        if over:
+            info["drape_overrides"] = {k: over[k] for k in sorted(over)}
         out.append(StyleSource(n, STYLES[n].garment_type, dict(pattern.parameters),
-                               LibraryPlacer(pattern, mesh, ap), info=info))
+                               LibraryPlacer(pattern, mesh, ap), drape_overrides=over, info=info))
     return out
 
 

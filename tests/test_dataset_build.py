@@ -167,6 +167,19 @@ def _invoke(*args):
     (["--styles", "tshirt_classic", "--arm-placement-for", "tshirt_classic=bent"],
      "expected STYLE=axis|centreline"),
     (["--styles", "tshirt_classic", "--arm-placement-for", "dress_midi=centreline"], "not among the styles"),
+    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic=cloth_friction"], "expected STYLE:NAME=VALUE"),
+    (["--styles", "tshirt_classic", "--drape-for", "dress_midi:cloth_friction=1"], "not among the styles"),
+    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:stiffness=1"],
+     "unknown drape parameter 'stiffness'"),
+    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:iterations=2.5"],
+     "iterations must be an integer"),
+    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:self_collision=maybe"],
+     "self_collision must be true or false"),
+    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:cloth_friction=-1"],
+     "'cloth_friction' must be >= 0"),
+    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:seed=3"], "is the build's"),
+    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:cloth_friction=1",
+      "--drape-for", "tshirt_classic:cloth_friction=0.5"], "given twice"),
 ])
 def test_cli_bad_arguments_one_line_exit_2(tmp_path, args, msg):
     out = tmp_path / "data"
@@ -250,6 +263,14 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     build_dataset(out3, [primitive_style_source("skirt", 9, 6)], bodies, params=PRM, reuse=out,
                   log=lines.append)
     assert "reused 0 of 3 drapes from " + str(out) in lines
+    # one style's own drape parameters: draped again, and recorded in each drape
+    lines.clear()
+    out4 = tmp_path / "override"
+    build_dataset(out4, [primitive_style_source("skirt", 9, 7, cloth_friction=0.5)], bodies, params=PRM,
+                  reuse=out, log=lines.append)
+    assert "reused 0 of 3 drapes from " + str(out) in lines
+    d4 = json.load(open(out4 / "manifest.json"))["styles"]["skirt"]["drape"]
+    assert {b: st["params"]["cloth_friction"] for b, st in d4.items()} == {b: 0.5 for b in d4}
     # two folders: each drape from the first one that has it (out3's skirt
     # is another triangulation, so out's drapes are taken)
     lines.clear()

@@ -813,6 +813,14 @@ def test_a_vertex_count_places_a_style_as_the_dataset_build_does(files):
                                 arm_placement_for={"tshirt_fitted": "centreline"})
     assert "arm_placement" not in two[0].info and two[1].info["arm_placement"] == "centreline"
     assert two[0].placer.arm_placement == "axis" and two[1].placer.arm_placement == "centreline"
+    # one style's own drape parameters, recorded in its manifest entry
+    two = library_style_sources(["tshirt_vneck", "tshirt_fitted"], vertices=600, coarse_vertices=0,
+                                drape_for={"tshirt_fitted": {"contact_weight": 30.0, "cloth_friction": 1.0}})
+    assert two[0].drape_overrides == {} and "drape_overrides" not in two[0].info
+    assert two[1].drape_overrides == {"contact_weight": 30.0, "cloth_friction": 1.0}
+    assert list(two[1].info["drape_overrides"]) == ["cloth_friction", "contact_weight"]
+    with pytest.raises(BadParameterError, match="style 'tshirt_fitted': bad drape overrides .*unknown"):
+        library_style_sources(["tshirt_fitted"], vertices=600, drape_for={"tshirt_fitted": {"stiff": 1.0}})
 
 
 # ---------------------------------------------------------------------------

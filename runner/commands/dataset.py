@@ -14,6 +14,53 @@ def _csv(value: str | None) -> list[str]:
     return [v.strip() for v in (value or "").split(",") if v.strip()]
 
 
+def _drape_for(items, names) -> dict:
+    """``--drape-for STYLE:NAME=VALUE`` items as {style: {name: value}}, each
+    value of its DrapeParams field's type."""
+    import dataclasses
+
+    from gst_filters.kernels.drape import DrapeParams
+
+    kinds = {f.name: type(getattr(DrapeParams(), f.name)) for f in dataclasses.fields(DrapeParams)}
+    out: dict = {}
+    for item in items:
+        s, sep, rest = item.partition(":")
+        name, sep2, value = rest.partition("=")
+        s, name, value = s.strip(), name.strip(), value.strip()
+        if not sep or not sep2 or not s or not name or not value:
+            raise BadParameterError(f"--drape-for {item!r}: expected STYLE:NAME=VALUE")
+        if s not in names:
+            raise BadParameterError(f"--drape-for {item!r}: style {s!r} is not among the styles built")
+        if name in ("perturbation", "seed"):
+            raise BadParameterError(f"--drape-for {item!r}: the perturbed drape's {name} is the build's "
+                                    f"(--perturbation, --seed), not a style's")
+        if name not in kinds:
+            raise BadParameterError(f"--drape-for {item!r}: unknown drape parameter {name!r}; "
+                                    f"valid: {', '.join(sorted(kinds))}")
+        kind = kinds[name]
+        try:
+            if kind is bool:
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(value)
+                v = value.lower() in ("true", "1")
+            else:
+                v = kind(value)
+        except ValueError:
+            raise BadParameterError(
+                f"--drape-for {item!r}: {name} must be "
+                + {bool: "true or false", int: "an integer", float: "a number"}.get(kind, "a " + kind.__name__)
+            ) from None
+        if name in out.get(s, {}):
+            raise BadParameterError(f"--drape-for {item!r}: {s}:{name} is given twice")
+        out.setdefault(s, {})[name] = v
+    for s, over in out.items():  # a bad value before the (slow) triangulation
+        try:
+            DrapeParams.from_dict({**DrapeParams().to_dict(), **over})
+        except BadParameterError as exc:
+            raise BadParameterError(f"--drape-for: style {s!r}: {exc}") from None
+    return out
+
+
 @click.group("dataset")
 def dataset_group() -> None:
     """Dataset folders (docs/dataset.md)."""
@@ -39,6 +86,9 @@ def dataset_group() -> None:
                    "centre at its height (recorded per style when not 'axis'; docs/patterns.md).")
 @click.option("--arm-placement-for", "arm_placement_for", multiple=True, metavar="STYLE=axis|centreline",
               help="The arm placement of one style (repeatable; overrides --arm-placement).")
+@click.option("--drape-for", "drape_for", multiple=True, metavar="STYLE:NAME=VALUE",
+              help="A drape parameter of one style (repeatable; NAME as in DrapeParams, e.g. "
+                   "gown_column:cloth_friction=1; recorded per style; docs/dataset.md).")
 @click.option("--perturbed/--no-perturbed", default=True, show_default=True,
               help="Also drape each style on the standard body from a perturbed start (noise floor).")
 @click.option("--perturbation", type=float, default=0.002, show_default=True,
@@ -56,7 +106,7 @@ def dataset_group() -> None:
                    "Repeatable: the first folder that has a drape gives it.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, arm_placement,
-              arm_placement_for, perturbed, perturbation, seed,
+              arm_placement_for, drape_for, perturbed, perturbation, seed,
               jobs, force, keep_going, reuse, quiet) -> None:
     """Drape every style on every body and write the dataset folder OUT.
 
@@ -117,6 +167,7 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
         if s not in names:
             raise BadParameterError(f"--arm-placement-for {item!r}: style {s!r} is not among the styles built")
         arms[s] = a
+    overrides = _drape_for(drape_for, names)
     if coarse_vertices is not None and coarse_vertices < 0:
         raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if os.path.lexists(out) and not force:  # before the (slow) triangulation
@@ -133,7 +184,7 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
     log(f"triangulating {len(names)} patterns")
     style_src = library_style_sources(names, vertices=vertices, edge_length_m=edge_length, vertices_for=per,
                                       coarse_vertices=coarse_vertices, arm_placement=arm_placement,
-                                      arm_placement_for=arms)
+                                      arm_placement_for=arms, drape_for=overrides)
     res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
                         perturbation=perturbation, seed=seed, jobs=jobs, force=force,
                         keep_going=keep_going, reuse=reuse, log=log)
