@@ -324,7 +324,7 @@ def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict
     seconds["job"] = round(time.perf_counter() - t0, 3)
     faces_sha = hashlib.sha256(np.ascontiguousarray(res.F, dtype=np.int64).tobytes()).hexdigest()
     if res.status == "ok":
-        write_drape(out_path, res, overwrite=False, stretch_attribute=False)
+        write_drape(out_path, res, overwrite=False, stretch_attribute=False, single_precision=True)
     return {"status": res.status, "failures": list(res.failures), "stats": stats,
             "seconds": seconds, "faces_sha256": faces_sha}
 
@@ -484,15 +484,16 @@ def _capped(st) -> bool:
 
 def _copy_garment(src: str, dst: str) -> None:
     """A reused garment written as a build writes it now (an earlier build
-    may have kept more vertex attributes): positions, faces and the stretch
-    quality read back exactly, so the bytes are those of a fresh drape."""
+    may have kept more vertex attributes, or doubles): positions, faces and
+    the stretch quality read back and rounded to floats as a fresh drape's
+    are, so the bytes are those of a fresh drape."""
     from .meshio import read_mesh, read_vertex_attributes, write_mesh
 
     V, F = read_mesh(src)
     q = read_vertex_attributes(src).get("quality")
     if q is None:
         raise BadFileError(f"{src}: a dataset garment without its stretch quality")
-    write_mesh(dst, V, F, quality=q)
+    write_mesh(dst, V, F, quality=q, single_precision=True)
 
 
 # ---------------------------------------------------------------------------

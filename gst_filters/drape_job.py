@@ -43,13 +43,16 @@ def write_json_atomic(path, obj, *, overwrite: bool = False) -> None:
             os.unlink(tmp)
 
 
-def write_drape(path, result, *, overwrite: bool = False, stretch_attribute: bool = True) -> None:
+def write_drape(path, result, *, overwrite: bool = False, stretch_attribute: bool = True,
+                single_precision: bool = False) -> None:
     """The draped garment as binary PLY: stretch as vertex quality and, with
     ``stretch_attribute``, a second copy as the named attribute ``stretch``
-    (the dataset leaves it out: 8 bytes a vertex)."""
+    (the dataset leaves it out: 8 bytes a vertex, and writes
+    ``single_precision``: 16 more)."""
     write_mesh(
         path, result.V, result.F, quality=result.vertex_stretch,
         attributes={"stretch": result.vertex_stretch} if stretch_attribute else None, overwrite=overwrite,
+        single_precision=single_precision,
     )
 
 

@@ -2,7 +2,10 @@
 
 PLY I/O goes through pymeshlab (OBJ, PLY, STL, OFF, ... are all readable).
 Our PLY files carry, per vertex, ``quality`` (double), RGBA colour and any
-named custom scalar attributes; pymeshlab does not read custom attributes
+named custom scalar attributes (``single_precision``: positions, quality
+and attributes as float, written with ``plyfile``, which the dataset's
+garments use: 16 bytes a vertex fewer, and MeshLab 2020.09 itself writes
+float); pymeshlab does not read custom attributes
 back, so :func:`read_vertex_attributes` reads them with ``plyfile``.
 
 Writes go to a temporary file in the destination folder and are renamed
@@ -98,6 +101,7 @@ def write_mesh(
     colors=None,
     attributes: dict | None = None,
     overwrite: bool = False,
+    single_precision: bool = False,
 ) -> None:
     """Write a binary PLY (or any format pymeshlab writes, by extension).
 
@@ -111,6 +115,10 @@ def write_mesh(
         named custom per-vertex scalars (PLY only).
     overwrite : bool
         replace an existing file (otherwise an existing file is an error).
+    single_precision : bool
+        a binary PLY with positions, quality and attributes as 32-bit
+        floats (rounded to nearest; about 1e-7 m at 1.7 m) instead of
+        doubles; PLY only, no colours.
     """
     import pymeshlab
 
@@ -124,6 +132,11 @@ def write_mesh(
     F = np.ascontiguousarray(F, dtype=np.int32).reshape(-1, 3)
     if V.ndim != 2 or V.shape[1] != 3 or not np.isfinite(V).all():
         raise BadMeshError(f"{path}: refusing to write non-finite or malformed vertices")
+    if single_precision:
+        if not path.lower().endswith(".ply") or colors is not None:
+            raise BadMeshError(f"{path}: single precision is written as PLY without colours")
+        _write_ply_single(path, V, F, quality, attributes or {})
+        return
     kw = {"vertex_matrix": V, "face_matrix": F}
     if quality is not None:
         kw["v_scalar_array"] = np.ascontiguousarray(quality, dtype=np.float64).reshape(-1)
@@ -145,6 +158,35 @@ def write_mesh(
     tmp = atomic_path(path)
     try:
         ms.save_current_mesh(tmp, **save_kw)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _write_ply_single(path, V, F, quality, attributes: dict) -> None:
+    """A binary little-endian PLY of 32-bit floats (plyfile), atomically."""
+    import plyfile
+
+    cols = [("x", V[:, 0]), ("y", V[:, 1]), ("z", V[:, 2])]
+    if quality is not None:
+        cols.append(("quality", np.asarray(quality, dtype=np.float64).reshape(-1)))
+    cols += [(name, np.asarray(a, dtype=np.float64).reshape(-1)) for name, a in attributes.items()]
+    vert = np.empty(len(V), dtype=[(n, "<f4") for n, _ in cols])
+    for n, a in cols:
+        if a.shape != (len(V),):
+            raise BadMeshError(f"{path}: vertex property {n!r} has {a.size} values for {len(V)} vertices")
+        vert[n] = a
+    face = np.empty(len(F), dtype=[("vertex_indices", "<i4", (3,))])
+    face["vertex_indices"] = F
+    ply = plyfile.PlyData(
+        [plyfile.PlyElement.describe(vert, "vertex"),
+         plyfile.PlyElement.describe(face, "face", len_types={"vertex_indices": "u1"},
+                                     val_types={"vertex_indices": "i4"})],
+        text=False, byte_order="<")
+    tmp = atomic_path(path)
+    try:
+        ply.write(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -84,9 +84,11 @@ def test_layout_is_readable_and_complete(built, bodies):
     assert np.array_equal(ds.garments["skirt"]["slim"][1], F0)
     # the drapes differ by body
     assert not np.allclose(ds.garments["skirt"]["slim"][0], ds.garments["skirt"]["standard"][0])
-    # stretch as vertex quality, and no second copy of it
+    # stretch as vertex quality, and no second copy of it; floats, not doubles
     att = read_vertex_attributes(out / "garments/skirt/standard.ply")
     assert set(att) == {"quality"}
+    head = (out / "garments/skirt/standard.ply").read_bytes().split(b"end_header")[0].decode()
+    assert "property float x" in head and "property float quality" in head and "double" not in head
     q = att["quality"]
     assert q.max() == pytest.approx(e["drape"]["standard"]["gates"]["stretch_max"])
     # the failing style is listed with its reasons, its folder is gone
@@ -289,8 +291,9 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     # a dataset built before a drape parameter existed: its records lack it,
     # and it compares at its default (cloth_friction 0 matches; 0.5 does not);
     # it recorded less of each drape (how it settled) and kept the stretch
-    # a second time as a named attribute in each garment: reused, the
-    # garments and the manifest are what a fresh build writes
+    # a second time as a named attribute in each garment, with positions as
+    # doubles: reused, the garments and the manifest are what a fresh build
+    # writes
     older = tmp_path / "older"
     shutil.copytree(out, older)
     man = json.load(open(older / "manifest.json"))
@@ -305,6 +308,10 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     for rel in ("garments/skirt/standard.ply", "garments/skirt/slim.ply"):
         V, F = read_mesh(older / rel)
         q = read_vertex_attributes(older / rel)["quality"]
+        # doubles that a float does not hold (a quarter of a float's spacing
+        # off), as an older build wrote a drape's positions
+        V = V + 0.25 * np.spacing(np.abs(V).astype(np.float32)).astype(np.float64)
+        assert not np.array_equal(V.astype(np.float32).astype(np.float64), V)
         write_mesh(older / rel, V, F, quality=q, attributes={"stretch": q}, overwrite=True)
         assert set(read_vertex_attributes(older / rel)) == {"quality", "stretch"}
     fresh = {k: v for k, v in a.items() if k != TIMES_FILE}

@@ -109,6 +109,22 @@ def test_meshlab_keeps_our_vertex_quality(run_output, tmp_path):
                        np.column_stack([a["x"], a["y"], a["z"]]), rtol=2 ** -23, atol=1e-7)
 
 
+@needs_meshlab
+def test_meshlab_reads_a_dataset_garment_in_single_precision_exactly(tmp_path):
+    # the dataset's garments are floats (positions and the stretch quality):
+    # MeshLab 2020.09 keeps them bit for bit and the faces as they are
+    V, F = _wavy()
+    V = V + 1.0 / 3.0
+    src, dst = tmp_path / "g.ply", tmp_path / "g_ml.ply"
+    write_mesh(src, V, F, quality=1.0 + V[:, 2] / 3.0, single_precision=True)
+    meshlabserver("-i", src, "-o", dst, "-m", "vq", cwd=tmp_path)
+    a, b = plyfile.PlyData.read(str(src)), plyfile.PlyData.read(str(dst))
+    for n in ("x", "y", "z", "quality"):
+        assert a["vertex"][n].dtype == np.float32
+        np.testing.assert_array_equal(b["vertex"][n], a["vertex"][n])
+    np.testing.assert_array_equal(np.vstack(b["face"]["vertex_indices"]), np.vstack(a["face"]["vertex_indices"]))
+
+
 def test_pymeshlab_saved_script_replays_like_apply_filter_script(tmp_path):
     """A script written by pymeshlab's save_filter_script, replayed by gst run,
     gives the mesh pymeshlab's own apply_filter_script gives."""
