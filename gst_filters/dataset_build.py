@@ -122,6 +122,9 @@ class StyleSource:
         this style only.
     info : dict
         extra manifest keys of the style (edge length, pattern vertices).
+    perturbed : bool
+        False: no perturbed drape of this style even where the build makes
+        them (recorded as ``no_perturbed`` in its manifest entry).
     """
 
     name: str
@@ -130,6 +133,7 @@ class StyleSource:
     placer: object
     drape_overrides: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    perturbed: bool = True
 
 
 class LibraryPlacer:
@@ -180,12 +184,13 @@ def sample_body_sources(names) -> list[BodySource]:
 def library_style_sources(names, *, vertices: int | None = None, edge_length_m: float | None = None,
                           vertices_for: dict | None = None, coarse_vertices: int | None = None,
                           arm_placement: str = "axis", arm_placement_for: dict | None = None,
-                          drape_for: dict | None = None) -> list[StyleSource]:
+                          drape_for: dict | None = None, no_perturbed=()) -> list[StyleSource]:
     """Library styles, each triangulated once (with its coarse levels).
 
     ``drape_for[style]``: :class:`~gst_filters.kernels.drape.DrapeParams`
     fields changed for that style only (its ``drape_overrides``), recorded
-    in the style's manifest entry as ``drape_overrides``.
+    in the style's manifest entry as ``drape_overrides``.  The styles in
+    ``no_perturbed`` get no perturbed drape (:class:`StyleSource`).
 
     ``arm_placement``: how the sleeves are placed (:func:`place_pattern`),
     ``arm_placement_for[style]`` for one style; other than ``axis`` it is
@@ -242,7 +247,8 @@ def library_style_sources(names, *, vertices: int | None = None, edge_length_m: 
         if over:
             info["drape_overrides"] = {k: over[k] for k in sorted(over)}
         out.append(StyleSource(n, STYLES[n].garment_type, dict(pattern.parameters),
-                               LibraryPlacer(pattern, mesh, ap), drape_overrides=over, info=info))
+                               LibraryPlacer(pattern, mesh, ap), drape_overrides=over, info=info,
+                               perturbed=n not in set(no_perturbed)))
     return out
 
 
@@ -334,7 +340,7 @@ def _run_job(style: StyleSource, body: str, params: dict, out_path: str) -> dict
 #: the keys of a manifest style entry that the build writes itself; every
 #: other key came from the style's ``info``
 _ENTRY_KEYS = {"type", "params", "drape", "garments", "vertices", "faces", "perturbed",
-               "perturbed_drape", "perturbed_failed", "reasons"}
+               "perturbed_drape", "perturbed_failed", "reasons", "no_perturbed"}
 
 
 def _jsonable(x):
@@ -643,7 +649,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
             p_style = dataclasses.replace(prm, **s.drape_overrides)
             for b in [std] + sorted(n for n in names if n != std):
                 todo.append((si, b, "drape", p_style.to_dict(), f"garments/{s.name}/{b}.ply"))
-            if perturbed:
+            if perturbed and s.perturbed:
                 pp = dataclasses.replace(p_style, perturbation=float(perturbation), seed=int(seed))
                 todo.append((si, std, "perturbed", pp.to_dict(), f"garments/{s.name}/{std}_perturbed.ply"))
 
@@ -751,6 +757,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         for si, s in enumerate(styles):
             mine = [(i, todo[i]) for i in range(n) if todo[i][0] == si]
             entry = {"type": s.garment_type, "params": s.params, **s.info}
+            if perturbed and not s.perturbed:
+                entry["no_perturbed"] = True
             tentry = {"drape": {}}
             reasons = []
             pert_reasons = []

@@ -169,6 +169,7 @@ def _invoke(*args):
     (["--styles", "tshirt_classic", "--arm-placement-for", "tshirt_classic=bent"],
      "expected STYLE=axis|centreline"),
     (["--styles", "tshirt_classic", "--arm-placement-for", "dress_midi=centreline"], "not among the styles"),
+    (["--styles", "tshirt_classic", "--no-perturbed-for", "dress_midi"], "not among the styles"),
     (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic=cloth_friction"], "expected STYLE:NAME=VALUE"),
     (["--styles", "tshirt_classic", "--drape-for", "dress_midi:cloth_friction=1"], "not among the styles"),
     (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:stiffness=1"],
@@ -273,6 +274,20 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     assert "reused 0 of 3 drapes from " + str(out) in lines
     d4 = json.load(open(out4 / "manifest.json"))["styles"]["skirt"]["drape"]
     assert {b: st["params"]["cloth_friction"] for b, st in d4.items()} == {b: 0.5 for b in d4}
+    # a style without its perturbed drape: recorded so, and its two drapes
+    # reused from a build that had one
+    lines.clear()
+    out6 = tmp_path / "no_perturbed"
+    build_dataset(out6, [replace(primitive_style_source("skirt", 9, 7), perturbed=False)], bodies,
+                  params=PRM, reuse=out, log=lines.append)
+    assert "reused 2 of 2 drapes from " + str(out) in lines
+    e6 = json.load(open(out6 / "manifest.json"))["styles"]["skirt"]
+    assert e6["no_perturbed"] is True and "perturbed" not in e6 and "perturbed_drape" not in e6
+    assert sorted(os.listdir(out6 / "garments/skirt")) == ["slim.ply", "standard.ply"]
+    assert json.load(open(out6 / "manifest.json"))["build"]["perturbed"] is True
+    for k, v in _files(out6).items():
+        if k.startswith("garments"):
+            assert v == a[k], k
     # two folders: each drape from the first one that has it (out3's skirt
     # is another triangulation, so out's drapes are taken)
     lines.clear()

@@ -91,6 +91,8 @@ def dataset_group() -> None:
                    "gown_column:cloth_friction=1; recorded per style; docs/dataset.md).")
 @click.option("--perturbed/--no-perturbed", default=True, show_default=True,
               help="Also drape each style on the standard body from a perturbed start (noise floor).")
+@click.option("--no-perturbed-for", "no_perturbed_for", multiple=True, metavar="STYLE",
+              help="No perturbed drape of this style (repeatable; recorded as no_perturbed).")
 @click.option("--perturbation", type=float, default=0.002, show_default=True,
               help="Std. deviation (m) of the perturbed start.")
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the perturbation.")
@@ -106,7 +108,7 @@ def dataset_group() -> None:
                    "Repeatable: the first folder that has a drape gives it.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, arm_placement,
-              arm_placement_for, drape_for, perturbed, perturbation, seed,
+              arm_placement_for, drape_for, perturbed, no_perturbed_for, perturbation, seed,
               jobs, force, keep_going, reuse, quiet) -> None:
     """Drape every style on every body and write the dataset folder OUT.
 
@@ -168,6 +170,9 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
             raise BadParameterError(f"--arm-placement-for {item!r}: style {s!r} is not among the styles built")
         arms[s] = a
     overrides = _drape_for(drape_for, names)
+    for s in no_perturbed_for:
+        if s not in names:
+            raise BadParameterError(f"--no-perturbed-for {s!r}: not among the styles built")
     if coarse_vertices is not None and coarse_vertices < 0:
         raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     if os.path.lexists(out) and not force:  # before the (slow) triangulation
@@ -184,7 +189,8 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
     log(f"triangulating {len(names)} patterns")
     style_src = library_style_sources(names, vertices=vertices, edge_length_m=edge_length, vertices_for=per,
                                       coarse_vertices=coarse_vertices, arm_placement=arm_placement,
-                                      arm_placement_for=arms, drape_for=overrides)
+                                      arm_placement_for=arms, drape_for=overrides,
+                                      no_perturbed=no_perturbed_for)
     res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
                         perturbation=perturbation, seed=seed, jobs=jobs, force=force,
                         keep_going=keep_going, reuse=reuse, log=log)
