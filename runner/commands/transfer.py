@@ -29,11 +29,11 @@ from gst_filters.errors import BadFileError
               help="Length (metres) above which the body displacement corrects drift.")
 @click.option("--field-anchor-length", type=float, default=None,
               help="Mode field: length (metres) above which the garment follows the learned "
-                   "displacement field; shorter detail, its own folds, is kept (default: the "
-                   "evaluation's choice, docs/method.md).")
+                   "displacement field; shorter detail, its own folds, is kept (default: 0.025, "
+                   "chosen by the evaluation, docs/method.md).")
 @click.option("--field-offset-scale", type=float, default=None,
               help="Mode field: width (metres) of the field's kernel in the cloth's offset from the skin; "
-                   "0: nearness in space alone (default: the evaluation's choice, docs/method.md).")
+                   "0: nearness in space alone (default: 0.01, chosen by the evaluation, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
                  no_collisions, anchor_length, field_anchor_length, field_offset_scale, force):
