@@ -406,3 +406,47 @@ def test_penetration_far_vertices_left_out_exactly(sample):
     np.testing.assert_array_equal(r.signed_distance, full)
     assert stats["min_signed_distance"] == float(full.min())
     assert stats["inside_0mm"] == int((full < 0).sum())
+
+
+def test_field_samples_of_a_fine_garment_are_thinned(sample):
+    """A garment with edges under FIELD_SAMPLE_CELL gives one field sample
+    per cube of that side (the vertex nearest the cube's centre), so its
+    density alone does not fill the field's nearest samples; coarser ones
+    keep every vertex."""
+    from gst_filters.kernels import deformation_model as dm
+
+    Vs, F = sample.bodies["banana"]
+    coarse = pairs_of(sample)
+    for _, A, _, FA in coarse:  # the synthetic garments are coarse: untouched
+        np.testing.assert_array_equal(dm.field_sample_indices(A, FA), np.arange(len(A)))
+    st = random_style(np.random.default_rng(7), "fine")
+    A, FA = garment_mesh(st, "banana", n_around=400, n_rows=160)
+    E = np.r_[FA[:, [0, 1]], FA[:, [1, 2]], FA[:, [2, 0]]]
+    assert np.median(np.linalg.norm(A[E[:, 0]] - A[E[:, 1]], axis=1)) < dm.FIELD_SAMPLE_CELL
+    j = dm.field_sample_indices(A, FA)
+    assert np.all(np.diff(j) > 0)
+    np.testing.assert_array_equal(j, dm.field_sample_indices(A.copy(), FA))
+    c = dm.FIELD_SAMPLE_CELL
+    key = np.floor(A / c).astype(np.int64)
+    cells = {tuple(k) for k in key}
+    assert len(j) == len(cells) < len(A) / 2
+    assert len({tuple(k) for k in key[j]}) == len(j)  # one per cube
+    d = np.linalg.norm(A - (key + 0.5) * c, axis=1)
+    best = {}
+    for i in range(len(A)):
+        kk = tuple(key[i])
+        if kk not in best or d[i] < d[best[kk]]:
+            best[kk] = i
+    np.testing.assert_array_equal(j, np.sort(list(best.values())))
+    # in a learned model: the fine style's samples are those vertices,
+    # their displacement its own (a translation here)
+    t = np.array([0.0, 0.01, -0.02])
+    model = learn_deformation_model(Vs, sample.bodies["pear"][0], F, coarse + [("fine", A, A + t, FA)])
+    n_coarse = sum(len(p[1]) for p in coarse)
+    P, D = model.field_points.astype(np.float64), model.field_displacements.astype(np.float64)
+    assert len(P) == n_coarse + len(j)
+    np.testing.assert_allclose(P[n_coarse:], A[j], atol=1e-6)
+    np.testing.assert_allclose(D[n_coarse:], np.broadcast_to(t, (len(j), 3)), atol=1e-6)
+    # the cube side is a parameter; 0 keeps every vertex
+    assert len(dm.field_sample_indices(A, FA, cell=2 * c)) < len(j)
+    np.testing.assert_array_equal(dm.field_sample_indices(A, FA, cell=0), np.arange(len(A)))

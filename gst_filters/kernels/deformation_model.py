@@ -81,6 +81,13 @@ MODEL_FORMAT = "gst-deformation-model"
 MODEL_VERSION = 3  # 2: the displacement-field samples (mode field); 3: their offsets from the skin
 #: older versions this program still reads (2: the offsets are measured at transfer)
 MODEL_VERSIONS_READ = (2, 3)
+#: mode field's samples: a style whose median edge is shorter than
+#: FIELD_SAMPLE_CELL (metres) gives one sample per cube of that side (the
+#: vertex nearest the cube's centre), so that a fine garment (the 78k gown,
+#: 5 mm edges) does not fill the field's nearest samples by its density
+#: alone; every style of the sample dataset but that one has edges of 8.5
+#: mm or more and keeps all its vertices
+FIELD_SAMPLE_CELL = 0.008
 
 
 # --------------------------------------------------------------------------
@@ -216,6 +223,32 @@ class TrainingSet:
     field_offsets: list = field(default_factory=list)
 
 
+def field_sample_indices(V, F, *, cell: float | None = None) -> np.ndarray:
+    """Which vertices of a garment (on the standard body) become samples of
+    the displacement field: all of them, or, where the garment's median
+    edge is shorter than ``cell`` (default FIELD_SAMPLE_CELL), one per cube
+    of that side (the vertex nearest the cube's centre, the lower index on
+    a tie), ascending: about 0.93 (h / cell)^2 of them for edges h, so the
+    count does not jump at the threshold.  The same indices for the same
+    mesh, whatever the other styles."""
+    cell = FIELD_SAMPLE_CELL if cell is None else float(cell)
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = V.shape[0]
+    if n == 0 or F.shape[0] == 0 or cell <= 0:
+        return np.arange(n)
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    if float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1))) >= cell:
+        return np.arange(n)
+    key = np.floor(V / cell).astype(np.int64)
+    d = np.linalg.norm(V - (key + 0.5) * cell, axis=1)
+    order = np.lexsort((np.arange(n), d, key[:, 2], key[:, 1], key[:, 0]))
+    ks = key[order]
+    first = np.ones(n, dtype=bool)
+    first[1:] = np.any(ks[1:] != ks[:-1], axis=1)
+    return np.sort(order[first])
+
+
 def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
                        max_distance: float = 0.08, variant: str = "pass1",
                        n_regions: int = 8, body: BodyPair | None = None) -> TrainingSet:
@@ -287,8 +320,9 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
         for i in range(k):
             one(i)
     degenerate = {names[i]: degen[i] for i in range(k)}
-    fp = [np.asarray(p[1], dtype=np.float64) for p in pairs]
-    fd = [np.asarray(p[2], dtype=np.float64) - a for p, a in zip(pairs, fp)]
+    keep = [field_sample_indices(p[1], p[3]) for p in pairs]
+    fp = [np.asarray(p[1], dtype=np.float64)[j] for p, j in zip(pairs, keep)]
+    fd = [np.asarray(p[2], dtype=np.float64)[j] - a for p, a, j in zip(pairs, fp, keep)]
     # one query structure, the styles in turn (in order: the same arrays)
     q = SurfaceQuery(body.V_standard, body.F, what="standard body")
     fo = [q.distance(a) for a in fp]
