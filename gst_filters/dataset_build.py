@@ -8,7 +8,9 @@ For each style the pattern is triangulated **once** (one
 draped on every body, so all garments of a style share one topology (the
 pattern's welded faces).  Optionally the style is draped once more on the
 standard body from a randomly perturbed start (the drape's noise floor,
-``styles.<s>.perturbed``).
+``styles.<s>.perturbed``), and, with ``perturbed_on``, on other bodies too
+(the noise of the re-drape on a target body: how near to it any garment
+can be expected to come).
 
 Determinism
 -----------
@@ -524,7 +526,7 @@ def _drape_entry(r: dict) -> dict:
 
 def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None = None,
                   params=None, perturbed: bool = True, perturbation: float = 0.002, seed: int = 1,
-                  jobs: int = 1, force: bool = False, keep_going: bool = False, reuse=None,
+                  perturbed_on=None, jobs: int = 1, force: bool = False, keep_going: bool = False, reuse=None,
                   log=None) -> dict:
     """Drape every style on every body and write the dataset folder ``out``.
 
@@ -541,6 +543,10 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
     perturbed : bool
         also drape each style on the standard body from a start perturbed by
         ``perturbation`` metres (std. dev.), seed ``seed``.
+    perturbed_on : list of str, optional
+        the bodies that get the perturbed drape (default: the standard body
+        alone); each must be among ``bodies``.  Every drape from a perturbed
+        start uses the same perturbation and seed.
     jobs : int
         worker processes (1: everything in this process). Output bytes do
         not depend on it.
@@ -604,6 +610,18 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
     if perturbed and not perturbation > 0:
         raise BadParameterError(f"perturbation must be > 0 m, got {perturbation!r}")
+    if perturbed_on is None:
+        pert_bodies = [std]
+    else:
+        pert_bodies = list(dict.fromkeys(perturbed_on))
+        bad = [b for b in pert_bodies if b not in names]
+        if bad:
+            raise BadParameterError("perturbed drapes on body/bodies not built: " + ", ".join(bad)
+                                    + f" (bodies: {', '.join(names)})")
+        if not pert_bodies:
+            raise BadParameterError("perturbed_on names no body (use perturbed=False for none)")
+        # the standard body first, the others sorted (a fixed job order)
+        pert_bodies = [b for b in [std] + sorted(n for n in names if n != std) if b in pert_bodies]
     for s in styles:
         try:
             dataclasses.replace(prm, **s.drape_overrides)
@@ -651,7 +669,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                 todo.append((si, b, "drape", p_style.to_dict(), f"garments/{s.name}/{b}.ply"))
             if perturbed and s.perturbed:
                 pp = dataclasses.replace(p_style, perturbation=float(perturbation), seed=int(seed))
-                todo.append((si, std, "perturbed", pp.to_dict(), f"garments/{s.name}/{std}_perturbed.ply"))
+                for b in pert_bodies:
+                    todo.append((si, b, "perturbed", pp.to_dict(), f"garments/{s.name}/{b}_perturbed.ply"))
 
         body_arrays = {b.name: (b.V, b.F) for b in bodies}
         results = {}
@@ -782,11 +801,11 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
                         shas.add(r["faces_sha256"])
                     st = _drape_entry(r)
                     if kind == "perturbed":
-                        entry["perturbed_drape"] = {b: st}
+                        entry.setdefault("perturbed_drape", {})[b] = st
                     else:
                         drape_stats[b] = st
                 if kind == "perturbed":
-                    tentry["perturbed"] = {b: r["seconds"]}
+                    tentry.setdefault("perturbed", {})[b] = r["seconds"]
                 else:
                     tentry["drape"][b] = r["seconds"]
                 if r["status"] == "ok":
@@ -815,6 +834,7 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
             "perturbed": bool(perturbed),
             "perturbation_m": float(perturbation) if perturbed else None,
             "seed": int(seed) if perturbed else None,
+            **({"perturbed_bodies": pert_bodies} if perturbed and pert_bodies != [std] else {}),
             "styles": snames,
             "bodies": names,
             "times_file": TIMES_FILE,

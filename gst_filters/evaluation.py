@@ -33,11 +33,21 @@ Rows ("methods")
   paper's correspondence and the mask: the variant ``mean/pass1/mask``),
   ``body_transform`` (the body's own per-triangle transform, Eq. 4 on the
   standard -> target body pair, carried to the garment through the
-  correspondence), ``noise_floor`` (only where the dataset has a perturbed
+  correspondence), ``oracle_field`` (a bound, not a method: the solve of
+  mode ``field`` at its default anchor length fed the re-drape's own
+  displacement, so the result is ``B`` at lengths above the anchor length
+  and the standard garment's own detail below it: no displacement field,
+  however well learned, comes nearer to ``B`` through that solve),
+  ``noise_floor`` (only where the dataset has a perturbed
   drape: the same style re-draped on the standard body from a perturbed
   start, compared with the standard drape ``A``; ``docs/dataset.md``,
-  ``perturbed``), and ``redraped`` (``B`` itself: its r_AB against ``A`` is
-  the paper's second column).
+  ``perturbed``), ``noise_floor_target`` (only where the dataset has a
+  perturbed drape on the target body, ``gst dataset build --perturbed-on``:
+  the same style re-draped on the target body from a perturbed start,
+  compared with the re-drape ``B``; how near to ``B`` a garment can come
+  that is as good as a re-drape: the distance floor is within reach of no
+  method where this row misses it), and ``redraped`` (``B`` itself: its
+  r_AB against ``A`` is the paper's second column).
 
 Metrics per (target, style, row)
 --------------------------------
@@ -101,7 +111,10 @@ PAPER_TABLE1 = (
 )
 
 #: rows that are not variants of the method
-BASELINES = ("pushed_out", "mean_only", "body_transform", "noise_floor", "redraped")
+BASELINES = ("pushed_out", "mean_only", "body_transform", "oracle_field", "noise_floor",
+             "noise_floor_target", "redraped")
+#: rows that are not transfers (no selection score)
+_REFERENCE_ROWS = ("pushed_out", "redraped", "noise_floor", "noise_floor_target", "oracle_field")
 
 #: histogram bins of the per-vertex |delta r| (Eq. 16 before the mean)
 DELTA_R_BINS = tuple(float(x) for x in np.round(np.linspace(0.0, 1.0, 41), 6)) + (2.0,)
@@ -325,28 +338,33 @@ def _drape_seconds(entry: dict, body: str, timed: dict | None = None):
     return None
 
 
-def _perturbed(ds, style: str):
-    """The perturbed standard drape of ``style`` (``docs/dataset.md``), or None."""
+def _perturbed(ds, style: str, body: str | None = None):
+    """The drape of ``style`` on ``body`` (default the standard body) from a
+    perturbed start (``docs/dataset.md``, ``perturbed``), or None where the
+    dataset has none."""
     from .dataset import _load, _rel_file
 
+    body = ds.standard_body if body is None else body
     entry = ds.manifest["styles"][style]
     p = entry.get("perturbed")
     if p is None:
         return None
     mpath = os.path.join(ds.root, "manifest.json")
-    if not isinstance(p, dict) or ds.standard_body not in p:
+    if not isinstance(p, dict) or not p or not all(isinstance(k, str) and k in ds.bodies for k in p):
         raise BadDatasetError(
-            f"{mpath}: style '{style}': 'perturbed' must be an object naming a file for the "
-            f"standard body '{ds.standard_body}'"
+            f"{mpath}: style '{style}': 'perturbed' must be an object naming a file per body "
+            "(bodies of the dataset)"
         )
-    path = _rel_file(ds.root, mpath, p[ds.standard_body], f"style '{style}' perturbed drape")
+    if body not in p:
+        return None
+    path = _rel_file(ds.root, mpath, p[body], f"style '{style}' perturbed drape on '{body}'")
     V, F = _load(path)
-    F0 = ds.garments[style][ds.standard_body][1]
-    if V.shape[0] != ds.garments[style][ds.standard_body][0].shape[0] or not np.array_equal(F, F0):
+    V0, F0 = ds.garments[style][ds.standard_body]
+    if V.shape[0] != V0.shape[0] or not np.array_equal(F, F0):
         raise BadDatasetError(
-            f"{path}: the perturbed drape of style '{style}' must have the style's topology "
-            f"({ds.garments[style][ds.standard_body][0].shape[0]} vertices, {F0.shape[0]} faces), "
-            f"it has {V.shape[0]} vertices and {F.shape[0]} faces"
+            f"{path}: the perturbed drape of style '{style}' on '{body}' must have the style's "
+            f"topology ({V0.shape[0]} vertices, {F0.shape[0]} faces), it has {V.shape[0]} vertices "
+            f"and {F.shape[0]} faces"
         )
     return V
 
@@ -557,6 +575,10 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                    ref_query=SurfaceQuery(VA, F, what="standard garment"),
                                    rR=ref.rA)
                 add("noise_floor", m, h)
+            VPt = _perturbed(ds, s, t)
+            if VPt is not None:  # the re-drape's own noise on the target body
+                m, h = ref.metrics(VPt, sd=queries[t].signed_distance(VPt))
+                add("noise_floor_target", m, h)
             # variants: one LOO fold per (correspondence, mask), models by components
             t2 = time.perf_counter()
             fold = {}
@@ -602,6 +624,15 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                     meshes[key]["mean_only"] = res.V.astype(np.float32)
                     curv[key]["mean_only"] = r.astype(np.float32)
             times["folds"][f"{t}/{s}"] = time.perf_counter() - t2
+            # the bound of every displacement field: the field solve fed the
+            # re-drape's own displacement (anchors = B), so the result is B
+            # above the anchor length and the standard garment's detail below
+            # it, then the collision step
+            Vo = gt.field_solver().solve(np.broadcast_to(np.eye(3), (F.shape[0], 3, 3)), VB)
+            Vo, sdo, _ = resolve_penetration(Vo, F, queries[t], clearance=clearance,
+                                             neighbours=gt.neighbours)
+            m, h = ref.metrics(Vo, sd=sdo)
+            add("oracle_field", m, h)
             times["transfer"][f"{t}/{s}"] = tt
             times["redrape"][f"{t}/{s}"] = _drape_seconds(entry, t, build_times.get(s))
         log(f"[{si + 1}/{len(styles)}] {s}: evaluated on " +
@@ -645,7 +676,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                 vals = [r[c] for r in rs]
                 d[c] = int(sum(vals)) if c.startswith("inside") else \
                     (_r(min(vals), 4) if c == "min_signed_distance" else _r(np.mean(vals), 6))
-            if n not in ("pushed_out", "redraped", "noise_floor"):
+            if n not in _REFERENCE_ROWS:
                 d["score"] = _r(selection_score(rs, push_t))
             summary[t][n] = d
     floors = {t: _floors([r for r in rows if r["target"] == t]) for t in targets}
@@ -676,8 +707,18 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
 
 
 def _floors(rows: list[dict]) -> dict:
-    """The issue's floors for the ``method`` row of every garment of one target."""
+    """The issue's floors for the ``method`` row of every garment of one target.
+
+    Where the garment has a ``noise_floor_target`` row, ``distance_reachable``
+    says whether that row (a re-drape from a perturbed start, as good a
+    garment as the re-drape) meets the distance floor itself; where it does
+    not, no method can be expected to."""
     push = {r["style"]: r for r in rows if r["method"] == "pushed_out"}
+    noise = {r["style"]: r for r in rows if r["method"] == "noise_floor_target"}
+
+    def dist_ok(r, p):
+        return bool(r["surface_mean"] <= 10.0 and r["surface_mean"] <= 0.5 * p["surface_mean"])
+
     per = {}
     for r in rows:
         if r["method"] != "method":
@@ -685,30 +726,43 @@ def _floors(rows: list[dict]) -> dict:
         p = push[r["style"]]
         style_ok = r["r_ab"] <= 0.5 * r["r_ab_redraped"]
         pen_ok = r["inside_1mm"] == 0
-        dist_ok = r["surface_mean"] <= 10.0 and r["surface_mean"] <= 0.5 * p["surface_mean"]
+        nz = noise.get(r["style"])
         per[r["style"]] = {
-            "style": bool(style_ok), "penetration": bool(pen_ok), "distance": bool(dist_ok),
+            "style": bool(style_ok), "penetration": bool(pen_ok), "distance": dist_ok(r, p),
             "r_ab_ratio": _r(r["r_ab"] / r["r_ab_redraped"]) if r["r_ab_redraped"] > 0 else None,
             "surface_ratio_to_pushed_out": _r(r["surface_mean"] / p["surface_mean"])
             if p["surface_mean"] > 0 else None,
+            "distance_reachable": None if nz is None else dist_ok(nz, p),
+            "noise_surface_ratio_to_pushed_out": None if nz is None or not p["surface_mean"] > 0
+            else _r(nz["surface_mean"] / p["surface_mean"]),
         }
     n = len(per)
+    known = [v for v in per.values() if v["distance_reachable"] is not None]
     return {"garments": per,
             "passed": {k: int(sum(v[k] for v in per.values())) for k in ("style", "penetration", "distance")},
             "of": n,
+            "distance_reachable": {"garments": len(known),
+                                   "reachable": int(sum(v["distance_reachable"] for v in known)),
+                                   "passed_where_reachable": int(sum(v["distance"] for v in known
+                                                                     if v["distance_reachable"])),
+                                   "passed_where_not": int(sum(v["distance"] for v in known
+                                                               if not v["distance_reachable"]))},
             "rules": {"style": "r_ab <= 0.5 * r_ab_redraped",
                       "penetration": "inside_1mm == 0",
-                      "distance": "surface_mean <= 10 mm and <= 0.5 * surface_mean(pushed_out)"}}
+                      "distance": "surface_mean <= 10 mm and <= 0.5 * surface_mean(pushed_out)",
+                      "distance_reachable": "noise_floor_target meets the distance rule"}}
 
 
 def _table1(rows: list[dict], ds) -> list[dict]:
     """Rows shaped like the paper's Table 1 (the ``method`` row per garment)."""
     push = {r["style"]: r for r in rows if r["method"] == "pushed_out"}
+    noise = {r["style"]: r for r in rows if r["method"] == "noise_floor_target"}
     out = []
     for r in rows:
         if r["method"] != "method":
             continue
         pg = paper_garment(r["type"])
+        nz = noise.get(r["style"])
         out.append({
             "garment": r["style"], "type": r["type"], "vertices": r["vertices"], "faces": r["faces"],
             "body_faces": r["body_faces"], "r_ab": r["r_ab"], "r_ab_redraped": r["r_ab_redraped"],
@@ -716,6 +770,7 @@ def _table1(rows: list[dict], ds) -> list[dict]:
             "inside_1mm": r["inside_1mm"], "surface_mean": r["surface_mean"],
             "surface_p95": r["surface_p95"], "vertex_mean": r["vertex_mean"],
             "pushed_out_surface_mean": push[r["style"]]["surface_mean"],
+            "noise_target_surface_mean": None if nz is None else nz["surface_mean"],
             "paper": pg,
         })
     return out
@@ -775,26 +830,37 @@ def markdown_text(results: dict) -> str:
               "### Table 1 (the paper's shape, plus fit)", "",
               "| garment | vertices | faces | body faces | r_AB ours | r_AB re-draped | ratio | "
               "inside > 1 mm | surface mean | surface p95 | pushed-out surface mean | "
-              "vertex mean | floors (style/pen./dist.) |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+              "re-drape noise surface mean | vertex mean | floors (style/pen./dist.) |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         fl = results["floors"][t]["garments"]
         for r in results["table1"][t]:
             f = fl[r["garment"]]
             ok = "/".join("pass" if f[k] else "FAIL" for k in ("style", "penetration", "distance"))
+            if f.get("distance_reachable") is False:
+                ok += " (out of reach)"
             L.append(f"| {r['garment']} | {_fmt(r['vertices'])} | {_fmt(r['faces'])} | "
                      f"{_fmt(r['body_faces'])} | {_fmt(r['r_ab'])} | {_fmt(r['r_ab_redraped'])} | "
                      f"{_fmt(r['ratio'], 2)} | {_fmt(r['inside_1mm'])} | {_fmt(r['surface_mean'], 2)} | "
                      f"{_fmt(r['surface_p95'], 2)} | {_fmt(r['pushed_out_surface_mean'], 2)} | "
-                     f"{_fmt(r['vertex_mean'], 2)} | {ok} |")
+                     f"{_fmt(r.get('noise_target_surface_mean'), 2)} | {_fmt(r['vertex_mean'], 2)} | {ok} |")
             if r["paper"]:
                 p = r["paper"]
                 L.append(f"| *paper: {p['garment']}* | {_fmt(p['vertices'])} | {_fmt(p['faces'])} | "
                          f"{_fmt(p['body_faces'])} | {_fmt(p['r_ab'])} | {_fmt(p['r_ab_redraped'])} | "
-                         f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} | | | | | | |")
+                         f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} | | | | | | | |")
         fp = results["floors"][t]
         L += ["", f"Floors passed by `method` on {fp['of']} held-out garments: style "
               f"{fp['passed']['style']}, penetration {fp['passed']['penetration']}, distance "
-              f"{fp['passed']['distance']}.", "",
+              f"{fp['passed']['distance']}.", ""]
+        dr = fp.get("distance_reachable") or {}
+        if dr.get("garments"):
+            miss = sorted(g for g, v in fl.items() if v["distance_reachable"] is False)
+            L += [f"The re-drape's own noise on this body (`noise_floor_target`, {dr['garments']} "
+                  f"garments): the distance floor is within its reach on {dr['reachable']}, and `method` "
+                  f"meets it on {dr['passed_where_reachable']} of those; on {len(miss)} a re-drape from "
+                  "a perturbed start is itself farther from the re-drape than the floor allows"
+                  + (f" ({', '.join(miss)})" if miss else "") + ".", ""]
+        L += [
               "### All rows (means over the held-out garments; inside: totals)", "",
               "| row | r_AB ours | r_AB re-draped | r_AB vs re-draped | inside 0/1/2/5 mm | "
               "vertex mean | vertex p95 | surface mean | surface p95 | score |",

@@ -30,7 +30,8 @@ __all__ = ["write_report", "render_comparison", "markdown_to_html"]
 
 _ROWS = ("method", "mean_only", "body_transform", "pushed_out", "noise_floor", "redraped")
 _COLOURS = {"method": "#1f77b4", "mean_only": "#9467bd", "body_transform": "#ff7f0e",
-            "pushed_out": "#7f7f7f", "noise_floor": "#bcbd22", "redraped": "#2ca02c"}
+            "pushed_out": "#7f7f7f", "noise_floor": "#bcbd22", "noise_floor_target": "#17becf",
+            "redraped": "#2ca02c"}
 
 
 def _plt():
@@ -68,6 +69,35 @@ def plot_r_ab(path, results: dict, target: str) -> str:
     ax.set_title(f"{results['standard_body']} -> {target}: style change per held-out garment "
                  "(lower = closer to the standard's style)", fontsize=9)
     ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_distance(path, results: dict, target: str) -> str:
+    """Per garment the mean point-to-surface distance to the re-drape of
+    ``method``, of the pushed-out garment and (where the dataset has it) of
+    the re-drape from a perturbed start on the target body, with the
+    distance floor (half the pushed-out distance, at most 10 mm) marked."""
+    plt = _plt()
+    rows = [r for r in results["rows"] if r["target"] == target]
+    styles = results["styles"][target]
+    present = [n for n in ("method", "pushed_out", "noise_floor_target")
+               if any(r["method"] == n for r in rows)]
+    val = {(r["style"], r["method"]): r["surface_mean"] for r in rows}
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(styles) * len(present) / 3 + 3), 3.6))
+    w = 0.8 / len(present)
+    x = np.arange(len(styles))
+    for i, n in enumerate(present):
+        ax.bar(x + (i - (len(present) - 1) / 2) * w, [val.get((s, n), np.nan) for s in styles], w,
+               label=n, color=_COLOURS[n])
+    floor = [min(10.0, 0.5 * val.get((s, "pushed_out"), np.nan)) for s in styles]
+    ax.scatter(x, floor, marker="_", s=220, color="k", linewidths=1.6, zorder=3,
+               label="distance floor")
+    ax.set_xticks(x, styles, rotation=60, ha="right", fontsize=7)
+    ax.set_ylabel("mean distance to the re-drape (mm)")
+    ax.set_title(f"{results['standard_body']} -> {target}: fit per held-out garment "
+                 "(the floor: at most half the pushed-out garment's)", fontsize=9)
+    ax.legend(fontsize=7, ncol=4)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -238,6 +268,8 @@ def write_report(folder, ev, *, renders: int = 3, log=None) -> str:
         names = []
         plot_r_ab(os.path.join(d, f"r_ab_{t}.png"), res, t)
         names.append(f"r_ab_{t}.png")
+        plot_distance(os.path.join(d, f"distance_{t}.png"), res, t)
+        names.append(f"distance_{t}.png")
         _hist_plot(os.path.join(d, f"delta_r_{t}.png"), res, t, "delta_r", DELTA_R_BINS,
                    "|delta r| per vertex (vs standard garment)",
                    f"{t}: distribution of the per-vertex style change", xlim=(0, 1.05))

@@ -170,6 +170,9 @@ def _invoke(*args):
      "expected STYLE=axis|centreline"),
     (["--styles", "tshirt_classic", "--arm-placement-for", "dress_midi=centreline"], "not among the styles"),
     (["--styles", "tshirt_classic", "--no-perturbed-for", "dress_midi"], "not among the styles"),
+    (["--styles", "tshirt_classic", "--perturbed-on", "banana,giraffe"], "not among --bodies"),
+    (["--styles", "tshirt_classic", "--perturbed-on", " , "], "--perturbed-on: no body given"),
+    (["--styles", "tshirt_classic", "--no-perturbed", "--perturbed-on", "pear"], "needs --perturbed"),
     (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic=cloth_friction"], "expected STYLE:NAME=VALUE"),
     (["--styles", "tshirt_classic", "--drape-for", "dress_midi:cloth_friction=1"], "not among the styles"),
     (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:stiffness=1"],
@@ -379,3 +382,57 @@ def test_reuse_refuses_another_version_or_a_non_dataset(built, bodies, tmp_path)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "dataset folder does not exist" in lines[0] and "nowhere" in lines[0]
     assert sorted(os.listdir(tmp_path)) == ["old"]
+
+
+def test_perturbed_drapes_on_a_target_body(built, bodies, tmp_path):
+    """``perturbed_on``: the perturbed drape on the target body too (the
+    standard body's and the three drapes reused from a build that had only
+    the standard one), recorded per body, read by the evaluation as the
+    ``noise_floor_target`` row."""
+    from gst_filters.evaluation import QUICK_VARIANTS, evaluate_dataset
+
+    out, _, _ = built
+    lines = []
+    out2 = tmp_path / "both"
+    build_dataset(out2, _styles(bad=False), bodies, params=PRM, perturbed_on=["slim", "standard"],
+                  reuse=out, log=lines.append)
+    assert "reused 3 of 4 drapes from " + str(out) in lines
+    assert sum("skirt on slim (perturbed): ok" in ln for ln in lines) == 1
+    man = json.load(open(out2 / "manifest.json"))
+    e = man["styles"]["skirt"]
+    assert e["perturbed"] == {"standard": "garments/skirt/standard_perturbed.ply",
+                              "slim": "garments/skirt/slim_perturbed.ply"}
+    assert set(e["perturbed_drape"]) == {"standard", "slim"}
+    assert e["perturbed_drape"]["slim"]["params"]["perturbation"] == 0.002
+    assert man["build"]["perturbed_bodies"] == ["standard", "slim"]
+    t = json.load(open(out2 / TIMES_FILE))["styles"]["skirt"]["perturbed"]
+    assert set(t) == {"standard", "slim"} and t["standard"]["reused"] is True
+    assert "reused" not in t["slim"]
+    a, b = _files(out), _files(out2)
+    for k in ("garments/skirt/standard.ply", "garments/skirt/slim.ply",
+              "garments/skirt/standard_perturbed.ply"):
+        assert a[k] == b[k], k
+    VP = read_mesh(str(out2 / "garments/skirt/slim_perturbed.ply"))[0]
+    VB = read_mesh(str(out2 / "garments/skirt/slim.ply"))[0]
+    d = np.linalg.norm(VP - VB, axis=1)
+    assert 0 < d.mean() < 0.01  # another drape of the same garment, near the re-drape
+    # reusing that build gives the perturbed target drape back, byte for byte
+    lines.clear()
+    out3 = tmp_path / "again"
+    build_dataset(out3, _styles(bad=False), bodies, params=PRM, perturbed_on=["slim"],
+                  reuse=out2, log=lines.append)
+    assert "reused 3 of 3 drapes from " + str(out2) in lines
+    c = _files(out3)
+    assert c["garments/skirt/slim_perturbed.ply"] == b["garments/skirt/slim_perturbed.ply"]
+    assert "garments/skirt/standard_perturbed.ply" not in c
+    # a second style, so that leave-one-out has something to learn from
+    shutil.copytree(out2 / "garments/skirt", out2 / "garments/skirt2")
+    man["styles"]["skirt2"] = json.loads(json.dumps(e).replace("garments/skirt/", "garments/skirt2/"))
+    with open(out2 / "manifest.json", "w") as fh:
+        json.dump(man, fh)
+    ev = evaluate_dataset(str(out2), variants=QUICK_VARIANTS[:1])
+    (nt,) = [r for r in ev.results["rows"] if r["style"] == "skirt" and r["method"] == "noise_floor_target"]
+    assert nt["target"] == "slim" and nt["vertex_mean"] == pytest.approx(d.mean() * 1000, abs=1e-3)
+    assert ev.results["floors"]["slim"]["garments"]["skirt"]["distance_reachable"] in (True, False)
+    with pytest.raises(BadParameterError, match="not built: giraffe"):
+        build_dataset(tmp_path / "bad", _styles(bad=False), bodies, params=PRM, perturbed_on=["giraffe"])

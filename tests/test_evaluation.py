@@ -29,7 +29,8 @@ def _tiny(root, n_styles=4, seed=5, perturbed=True):
     smp = make_sample(seed, n_styles=n_styles, body_res=(24, 20), garment_res=(28, 12))
     smp.write(root)
     if perturbed:
-        # a perturbed standard drape of every style (the noise-floor row)
+        # a perturbed standard drape of every style (the noise-floor row),
+        # and one on pear (the noise_floor_target row; none on apple)
         rng = np.random.default_rng(seed)
         from gst_filters.meshio import write_mesh
 
@@ -39,7 +40,9 @@ def _tiny(root, n_styles=4, seed=5, perturbed=True):
             V, F = g["banana"]
             rel = f"garments/{s}/banana_perturbed.ply"
             write_mesh(os.path.join(root, rel), V + rng.normal(0, 5e-4, V.shape), F)
-            man["styles"][s]["perturbed"] = {"banana": rel}
+            rel_p = f"garments/{s}/pear_perturbed.ply"
+            write_mesh(os.path.join(root, rel_p), g["pear"][0] + rng.normal(0, 5e-4, V.shape), F)
+            man["styles"][s]["perturbed"] = {"banana": rel, "pear": rel_p}
             man["styles"][s]["drape"] = {"pear": {"seconds": 12.5}}
         with open(os.path.join(root, "manifest.json"), "w") as fh:
             json.dump(man, fh, indent=2, sort_keys=True)
@@ -65,9 +68,10 @@ def test_rows_hang_together(tiny):
     assert res["targets"] == ["pear", "apple"]
     styles = sorted(smp.styles)
     names = [v.name for v in QUICK_VARIANTS]
-    expect = {"method", *BASELINES, *names}
     for t in res["targets"]:
         assert res["styles"][t] == styles
+        # the re-drape's noise where the dataset has a perturbed drape on the target
+        expect = {"method", *BASELINES, *names} - ({"noise_floor_target"} if t == "apple" else set())
         for s in styles:
             got = {r["method"] for r in res["rows"] if r["target"] == t and r["style"] == s}
             assert got == expect
@@ -86,11 +90,36 @@ def test_rows_hang_together(tiny):
             assert _row(ev, t, s, "mean_only")["r_ab"] == _row(ev, t, s, "mean/pass1/mask")["r_ab"]
             # every transfer ends outside the target body (collision step)
             for r in res["rows"]:
-                if r["target"] == t and r["method"] not in ("redraped", "noise_floor"):
+                if r["target"] == t and r["method"] not in ("redraped", "noise_floor", "noise_floor_target"):
                     assert r["inside_1mm"] == 0 and r["inside_0mm"] == 0, r
             # the noise floor: the perturbed drape against the standard drape
             nf = _row(ev, t, s, "noise_floor")
             assert 0.0 < nf["vertex_mean"] < 1.0  # 0.5 mm noise, in mm
+            # the field solve fed the re-drape's own displacement: nearer to
+            # the re-drape than any learned field here, and far nearer than
+            # the untouched garment
+            orc, po = _row(ev, t, s, "oracle_field"), _row(ev, t, s, "pushed_out")
+            assert orc["surface_mean"] < _row(ev, t, s, "method")["surface_mean"]
+            assert orc["surface_mean"] < 0.25 * po["surface_mean"]
+            if t == "pear":  # the perturbed pear drape against the re-drape on pear
+                nt = _row(ev, t, s, "noise_floor_target")
+                assert 0.0 < nt["vertex_mean"] < 1.0 and nt["surface_mean"] <= nt["vertex_mean"]
+                assert nt["r_ab_redraped"] == red["r_ab"]
+    # where a garment has the target noise row the floors say whether the
+    # distance floor is within its reach: the noise row's distance against
+    # half the pushed-out garment's
+    fp, fa = res["floors"]["pear"], res["floors"]["apple"]
+    for s in styles:
+        nt, po = _row(ev, "pear", s, "noise_floor_target"), _row(ev, "pear", s, "pushed_out")
+        want = nt["surface_mean"] <= min(10.0, 0.5 * po["surface_mean"])
+        assert fp["garments"][s]["distance_reachable"] is want
+        assert fa["garments"][s]["distance_reachable"] is None
+    reach = [s for s in styles if fp["garments"][s]["distance_reachable"]]
+    assert fp["distance_reachable"] == {
+        "garments": len(styles), "reachable": len(reach),
+        "passed_where_reachable": sum(fp["garments"][s]["distance"] for s in reach),
+        "passed_where_not": sum(fp["garments"][s]["distance"] for s in styles if s not in reach)}
+    assert fa["distance_reachable"]["garments"] == 0
     # the method beats the untouched garment on the fit
     for t in res["targets"]:
         sm = res["summary"][t]
@@ -175,6 +204,12 @@ def test_write_evaluation_files_and_determinism(tiny, tmp_path):
     assert (out / "results.json").read_bytes() == first
     md = (out / "table.md").read_text()
     assert "| short-sleeve T-shirt | 11,413 | 22,866 | 37,744 | 0.0974 | 0.2619 | 0.37 |" in md
+    # the target-noise sentence on pear (which has the perturbed drapes), not on apple
+    pear_md, apple_md = md.split("## banana -> apple")
+    dr = ev.results["floors"]["pear"]["distance_reachable"]
+    assert (f"(`noise_floor_target`, {dr['garments']} garments): the distance floor is within its "
+            f"reach on {dr['reachable']}") in pear_md
+    assert "noise_floor_target" not in apple_md.split("### All rows")[0]
     assert "No style of this dataset has the type" in md
     times = (out / "times.md").read_text()
     assert "| pear | style_00 |" in times and "| 12.5 |" in times and "| apple | style_00 |" in times
@@ -196,7 +231,7 @@ def test_report_pngs_are_not_blank(tiny, tmp_path):
     write_report(str(tmp_path), ev, renders=1)
     pngs = sorted(os.listdir(tmp_path / "report"))
     assert {"variants.png", "r_ab_pear.png", "delta_r_apple.png", "penetration_apple.png",
-            "render_apple_style_00.png"} <= set(pngs)
+            "distance_pear.png", "distance_apple.png", "render_apple_style_00.png"} <= set(pngs)
     for n in pngs:
         img = mpimg.imread(tmp_path / "report" / n)[..., :3]
         ink = np.any(img < 0.95, axis=-1).mean()

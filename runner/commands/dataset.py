@@ -93,6 +93,10 @@ def dataset_group() -> None:
               help="Also drape each style on the standard body from a perturbed start (noise floor).")
 @click.option("--no-perturbed-for", "no_perturbed_for", multiple=True, metavar="STYLE",
               help="No perturbed drape of this style (repeatable; recorded as no_perturbed).")
+@click.option("--perturbed-on", "perturbed_on", default=None, metavar="BODIES",
+              help="Comma-separated bodies that get the perturbed drape, or 'all' [default: the standard "
+                   "body]; on a target body it measures how far the re-drape itself moves from a perturbed "
+                   "start (gst evaluate's noise_floor_target row).")
 @click.option("--perturbation", type=float, default=0.002, show_default=True,
               help="Std. deviation (m) of the perturbed start.")
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the perturbation.")
@@ -108,8 +112,8 @@ def dataset_group() -> None:
                    "Repeatable: the first folder that has a drape gives it.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_vertices, arm_placement,
-              arm_placement_for, drape_for, perturbed, no_perturbed_for, perturbation, seed,
-              jobs, force, keep_going, reuse, quiet) -> None:
+              arm_placement_for, drape_for, perturbed, no_perturbed_for, perturbed_on, perturbation,
+              seed, jobs, force, keep_going, reuse, quiet) -> None:
     """Drape every style on every body and write the dataset folder OUT.
 
     One triangulation per style (same topology on every body). OUT is
@@ -170,6 +174,17 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
             raise BadParameterError(f"--arm-placement-for {item!r}: style {s!r} is not among the styles built")
         arms[s] = a
     overrides = _drape_for(drape_for, names)
+    pert_on = None
+    if perturbed_on is not None:
+        if not perturbed:
+            raise BadParameterError("--perturbed-on needs --perturbed")
+        pert_on = list(body_names) if perturbed_on.strip() == "all" else _csv(perturbed_on)
+        if not pert_on:
+            raise BadParameterError("--perturbed-on: no body given")
+        bad = [b for b in pert_on if b not in body_names]
+        if bad:
+            raise BadParameterError(f"--perturbed-on: body/bodies {', '.join(bad)} not among --bodies "
+                                    f"({', '.join(body_names)})")
     for s in no_perturbed_for:
         if s not in names:
             raise BadParameterError(f"--no-perturbed-for {s!r}: not among the styles built")
@@ -192,7 +207,7 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
                                       arm_placement_for=arms, drape_for=overrides,
                                       no_perturbed=no_perturbed_for)
     res = build_dataset(out, style_src, body_src, standard_body=body_names[0], perturbed=perturbed,
-                        perturbation=perturbation, seed=seed, jobs=jobs, force=force,
+                        perturbation=perturbation, seed=seed, perturbed_on=pert_on, jobs=jobs, force=force,
                         keep_going=keep_going, reuse=reuse, log=log)
     man = res["manifest"]
     click.echo(f"{out}: {len(man['styles'])} styles on {len(man['bodies'])} bodies"
