@@ -490,6 +490,9 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     vlist = list(dict.fromkeys(vlist))
     names = [v.name for v in vlist]
 
+    # every perturbed drape read (and checked) before any work, so that a bad
+    # one is reported at once
+    perturbed = {(s, b): _perturbed(ds, s, b) for s in ds.styles for b in [std, *targets]}
     Vs, Fb = ds.bodies[std]
     times = {"training_sets": {}, "transfer": {}, "redrape": {}, "folds": {}}
     # ---- training sets: once per (target, correspondence, mask) ------------
@@ -532,7 +535,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
         t0 = time.perf_counter()
         gt = GarmentTransfer(Vs, Fb, VA, F, anchor_length=anchor_length)
         prep = time.perf_counter() - t0
-        VP = _perturbed(ds, s)
+        VP = perturbed[(s, std)]
         entry = ds.manifest["styles"][s]
         for t in targets:
             if s not in pairs_of[t]:
@@ -575,7 +578,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                    ref_query=SurfaceQuery(VA, F, what="standard garment"),
                                    rR=ref.rA)
                 add("noise_floor", m, h)
-            VPt = _perturbed(ds, s, t)
+            VPt = perturbed[(s, t)]
             if VPt is not None:  # the re-drape's own noise on the target body
                 m, h = ref.metrics(VPt, sd=queries[t].signed_distance(VPt))
                 add("noise_floor_target", m, h)

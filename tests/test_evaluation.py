@@ -300,6 +300,35 @@ def test_evaluate_errors(tmp_path):
         evaluate_dataset(root, targets=["apple"])
 
 
+
+def test_bad_perturbed_drapes_are_named(tmp_path):
+    """A perturbed drape naming a body the dataset lacks, or of another
+    topology, is one clear error naming the manifest or the file."""
+    from gst_filters.meshio import write_mesh
+
+    root = tmp_path / "ds"
+    smp = _tiny(str(root), n_styles=2, perturbed=False)
+    man = json.loads((root / "manifest.json").read_text())
+    V, F = smp.styles["style_00"]["pear"]
+    write_mesh(str(root / "garments/style_00/pear_perturbed.ply"), V, F)
+    man["styles"]["style_00"]["perturbed"] = {"plum": "garments/style_00/pear_perturbed.ply"}
+    (root / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(BadDatasetError, match=r"manifest.json: style 'style_00': 'perturbed' must be an "
+                                              r"object naming a file per body"):
+        evaluate_dataset(root, variants=QUICK_VARIANTS[:1])
+    write_mesh(str(root / "garments/style_00/pear_perturbed2.ply"), V, F[:-1])
+    man["styles"]["style_00"]["perturbed"] = {"pear": "garments/style_00/pear_perturbed2.ply"}
+    (root / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(BadDatasetError, match=r"pear_perturbed2.ply: the perturbed drape of style 'style_00' "
+                                              r"on 'pear' must have the style's topology"):
+        evaluate_dataset(root, variants=QUICK_VARIANTS[:1])
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "ev"), "--quick"])
+    # reported before any work (the training sets are built after the check)
+    assert r.exit_code == 2 and r.output.strip().splitlines() == [r.output.strip()]
+    assert r.output.startswith("error: ") and "the perturbed drape of style 'style_00' on 'pear'" in r.output
+    assert not (tmp_path / "ev").exists()
+
+
 def test_features_cache_follows_threshold():
     """GarmentTransfer.features depends on the model's coverage threshold."""
     from gst_filters.kernels.deformation_model import build_training_set, fit_model
