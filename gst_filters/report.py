@@ -51,13 +51,15 @@ def _save(fig, path):
     return path
 
 
-def plot_r_ab(path, results: dict, target: str) -> str:
-    """Grouped bars of r_AB per garment and row."""
+def _garment_bars(results: dict, target: str, rows, key: str):
+    """A figure of grouped bars of ``key`` per held-out garment, one bar per
+    row of ``rows`` present for ``target``; returns ``(fig, ax, x, val)``
+    (``val`` maps (style, row) -> value)."""
     plt = _plt()
-    rows = [r for r in results["rows"] if r["target"] == target]
+    rs = [r for r in results["rows"] if r["target"] == target]
     styles = results["styles"][target]
-    present = [n for n in _ROWS if any(r["method"] == n for r in rows)]
-    val = {(r["style"], r["method"]): r["r_ab"] for r in rows}
+    present = [n for n in rows if any(r["method"] == n for r in rs)]
+    val = {(r["style"], r["method"]): r[key] for r in rs}
     fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(styles) * len(present) / 3 + 3), 3.6))
     w = 0.8 / len(present)
     x = np.arange(len(styles))
@@ -65,6 +67,12 @@ def plot_r_ab(path, results: dict, target: str) -> str:
         ax.bar(x + (i - (len(present) - 1) / 2) * w, [val.get((s, n), np.nan) for s in styles], w,
                label=n, color=_COLOURS[n])
     ax.set_xticks(x, styles, rotation=60, ha="right", fontsize=7)
+    return fig, ax, x, val
+
+
+def plot_r_ab(path, results: dict, target: str) -> str:
+    """Grouped bars of r_AB per garment and row."""
+    fig, ax, _, _ = _garment_bars(results, target, _ROWS, "r_ab")
     ax.set_ylabel("r_AB vs standard garment")
     ax.set_title(f"{results['standard_body']} -> {target}: style change per held-out garment "
                  "(lower = closer to the standard's style)", fontsize=9)
@@ -78,22 +86,11 @@ def plot_distance(path, results: dict, target: str) -> str:
     ``method``, of the pushed-out garment and (where the dataset has it) of
     the re-drape from a perturbed start on the target body, with the
     distance floor (half the pushed-out distance, at most 10 mm) marked."""
-    plt = _plt()
-    rows = [r for r in results["rows"] if r["target"] == target]
-    styles = results["styles"][target]
-    present = [n for n in ("method", "pushed_out", "noise_floor_target")
-               if any(r["method"] == n for r in rows)]
-    val = {(r["style"], r["method"]): r["surface_mean"] for r in rows}
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(styles) * len(present) / 3 + 3), 3.6))
-    w = 0.8 / len(present)
-    x = np.arange(len(styles))
-    for i, n in enumerate(present):
-        ax.bar(x + (i - (len(present) - 1) / 2) * w, [val.get((s, n), np.nan) for s in styles], w,
-               label=n, color=_COLOURS[n])
-    floor = [min(10.0, 0.5 * val.get((s, "pushed_out"), np.nan)) for s in styles]
+    fig, ax, x, val = _garment_bars(results, target, ("method", "pushed_out", "noise_floor_target"),
+                                    "surface_mean")
+    floor = [min(10.0, 0.5 * val.get((s, "pushed_out"), np.nan)) for s in results["styles"][target]]
     ax.scatter(x, floor, marker="_", s=220, color="k", linewidths=1.6, zorder=3,
                label="distance floor")
-    ax.set_xticks(x, styles, rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("mean distance to the re-drape (mm)")
     ax.set_title(f"{results['standard_body']} -> {target}: fit per held-out garment "
                  "(the floor: at most half the pushed-out garment's)", fontsize=9)
