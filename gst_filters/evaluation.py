@@ -137,6 +137,9 @@ class Variant:
     #: mode field: the width (m) of its kernel in the offset from the skin;
     #: None: the transfer's default (FIELD_OFFSET_SCALE); 0: space alone
     offset: float | None = None
+    #: mode field: the ridge on the slopes of its local-linear fit; None: the
+    #: transfer's default (FIELD_SLOPE_RIDGE); 0: the kernel mean
+    slope: float | None = None
 
     @property
     def name(self) -> str:
@@ -148,12 +151,14 @@ class Variant:
             parts.append(f"anchor={self.anchor:g}")
         if self.mode == "field" and self.offset is not None:
             parts.append(f"offset={self.offset:g}")
+        if self.mode == "field" and self.slope is not None:
+            parts.append(f"slope={self.slope:g}")
         return "/".join(parts)
 
     def to_json(self) -> dict:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
-                "anchor": self.anchor, "offset": self.offset}
+                "anchor": self.anchor, "offset": self.offset, "slope": self.slope}
 
 
 def parse_variant(text: str) -> Variant:
@@ -166,11 +171,11 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/offset=F] with MODE "
-             "mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
-             "x= or var= for predicted, anchor= (metres, > 0) and offset= (metres, >= 0), in that "
-             "order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
-             f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0); got '{text}'")
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/offset=F][/slope=F] with "
+             "MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
+             "x= or var= for predicted, anchor= (metres, > 0), offset= (metres, >= 0) and slope= "
+             "(>= 0), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
         raise BadParameterError(usage)
@@ -178,8 +183,8 @@ def parse_variant(text: str) -> Variant:
     if len(parts) == 3 and mode in ("mean", "field"):
         return Variant(mode, corr, mask)
     if mode == "field":
-        # anchor= and offset=, each at most once, in that order
-        order, got, last = ("anchor", "offset"), {}, -1
+        # anchor=, offset= and slope=, each at most once, in that order
+        order, got, last = ("anchor", "offset", "slope"), {}, -1
         for part in parts[3:]:
             k, _, val = part.partition("=")
             if k not in order or order.index(k) <= last:
@@ -192,7 +197,8 @@ def parse_variant(text: str) -> Variant:
             if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)):
                 raise BadParameterError(usage)
             got[k] = x
-        return Variant(mode, corr, mask, anchor=got.get("anchor"), offset=got.get("offset"))
+        return Variant(mode, corr, mask, anchor=got.get("anchor"), offset=got.get("offset"),
+                       slope=got.get("slope"))
     if len(parts) != 4 or mode == "mean":
         raise BadParameterError(usage)
     key, _, val = parts[3].partition("=")
@@ -227,10 +233,16 @@ FIELD_VARIANT = Variant("field", "pass1", False)
 FIELD_ANCHORS = (0.03, 0.02, 0.015)
 #: its offset scales measured beside the default (m; 0: nearness in space alone)
 FIELD_OFFSETS = (0.0, 0.005, 0.02)
+#: its local-linear fits measured beside the default: slope ridges, and
+#: anchor lengths with the middle ridge
+FIELD_SLOPES = (1.0, 0.1, 0.03)
+FIELD_SLOPE_ANCHORS = (0.03, 0.02)
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
     Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS) + tuple(
-    Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS)
+    Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS) + tuple(
+    Variant("field", "pass1", False, slope=r) for r in FIELD_SLOPES) + tuple(
+    Variant("field", "pass1", False, anchor=a, slope=FIELD_SLOPES[1]) for a in FIELD_SLOPE_ANCHORS)
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -607,7 +619,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                     model = fold[fk][ck]
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
                                  body=queries[t], field_anchor_length=v.anchor,
-                                 field_offset_scale=v.offset)
+                                 field_offset_scale=v.offset, field_slope_ridge=v.slope)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
                 if v.mode == "field":  # its own factorisation instead of the default one
                     tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]

@@ -95,6 +95,8 @@ def test_transfer_errors(dataset, tmp_path):
         ("f.ply", "--field-anchor-length", 0, "field anchor length must be a number > 0 (metres), got 0.0", 0.02),
         ("g.ply", "--field-offset-scale", -0.01,
          "field offset scale must be a number >= 0 (metres; 0: off), got -0.01", 0),
+        ("h.ply", "--field-slope-ridge", -1,
+         "field slope ridge must be a number >= 0 (0: no slope term, the kernel mean), got -1.0", 0.1),
     ]:
         field = (*args, "--target-body", dataset / "bodies/pear.ply", "-o", tmp_path / out, "--mode", "field", opt)
         r = run("transfer", model, *field, bad)

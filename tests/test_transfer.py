@@ -173,6 +173,82 @@ def test_displacement_field_offset_kernel(sample):
         displacement_field(model, x, offsets=ox, offset_scale=-0.01)
 
 
+def _affine_field_model(offsets=False):
+    # samples on one side of x = 0 (random in a box in x <= 0), displacements an
+    # affine function of the place (and of the offset)
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(5)
+    P = rng.uniform([-0.1, -0.05, -0.05], [0.0, 0.05, 0.05], (1500, 3))
+    O = rng.uniform(0.0, 0.02, len(P))
+    A = np.array([[0.3, -0.1, 0.05], [0.2, 0.1, 0.0], [-0.15, 0.05, 0.2]])
+    t = np.array([0.01, -0.02, 0.005])
+    c = np.array([0.5, -1.0, 0.25]) if offsets else np.zeros(3)
+    D = P @ A.T + t + O[:, None] * c
+    model = SimpleNamespace(field_points=P.astype(np.float32), field_displacements=D.astype(np.float32),
+                            field_offsets=O.astype(np.float32), source="affine")
+    truth = lambda x, o=0.0: x @ A.T + t + np.asarray(o).reshape(-1, 1) * c  # noqa: E731
+    return model, truth
+
+
+def test_displacement_field_local_linear_follows_an_affine_trend():
+    from gst_filters.kernels.transfer import check_field_slope, displacement_field
+
+    model, truth = _affine_field_model()
+    P, D = model.field_points.astype(np.float64), model.field_displacements.astype(np.float64)
+    # at the edge of the samples and beyond it the kernel mean is biased
+    # towards the samples' side; the local-linear fit follows the trend
+    x = np.array([[0.0, 0.0, 0.0], [0.02, -0.01, 0.03], [-0.05, 0.02, 0.04]])
+    mean = displacement_field(model, x)
+    ll = displacement_field(model, x, slope_ridge=1e-9)
+    err_mean = np.abs(mean - truth(x)).max(axis=1)
+    err_ll = np.abs(ll - truth(x)).max(axis=1)
+    assert err_mean[:2].min() > 2e-3 and err_ll.max() < 1e-5  # float32 samples
+    # the fit by brute force: weighted least squares over the 64 nearest,
+    # ridge R * sum(w) on the slopes in units of sigma
+    sigma, R = 0.03, 0.1
+    got = displacement_field(model, x, slope_ridge=R)
+    for i in range(len(x)):
+        d = np.linalg.norm(P - x[i], axis=1)
+        nn = np.argsort(d)[:64]
+        w = np.exp(-0.5 * (d[nn] / sigma) ** 2)
+        X = np.c_[np.ones(64), (P[nn] - x[i]) / sigma]
+        M = X.T @ (w[:, None] * X) + np.diag([0.0, 1.0, 1.0, 1.0]) * R * w.sum()
+        ref = np.linalg.solve(M, X.T @ (w[:, None] * D[nn]))[0]
+        np.testing.assert_allclose(got[i], ref, atol=1e-12)
+    # a heavy ridge is the kernel mean; 0 is the kernel mean itself (the same bytes)
+    np.testing.assert_allclose(displacement_field(model, x, slope_ridge=1e9), mean, atol=1e-9)
+    assert displacement_field(model, x, slope_ridge=0.0).tobytes() == mean.tobytes()
+    # samples all in one plane (a garment's surface) and far points: finite,
+    # and the fallback takes over where no sample is near
+    flat = type(model)(**{**vars(model), "field_points": np.c_[P[:, :2], np.zeros(len(P))].astype(np.float32)})
+    assert np.isfinite(displacement_field(flat, x, slope_ridge=1e-3)).all()
+    far = np.array([[10.0, 10.0, 10.0]])
+    np.testing.assert_allclose(displacement_field(model, far, fallback=[[1.0, 2.0, 3.0]], slope_ridge=0.1),
+                               [[1.0, 2.0, 3.0]])
+    assert displacement_field(model, far, slope_ridge=0.1).tolist() == [[0.0, 0.0, 0.0]]
+    for bad in (-0.1, float("nan"), "x"):
+        with pytest.raises(BadParameterError, match="field slope ridge must be a number >= 0"):
+            check_field_slope(bad)
+        with pytest.raises(BadParameterError, match="field slope ridge must be a number >= 0"):
+            displacement_field(model, x, slope_ridge=bad)
+
+
+def test_displacement_field_local_linear_in_the_offset():
+    # with an offset scale the fit is affine in (place, offset) too: a new
+    # garment hanging farther off the skin than every sample gets the
+    # trend's value, the kernel mean that of the samples' offsets
+    from gst_filters.kernels.transfer import displacement_field
+
+    model, truth = _affine_field_model(offsets=True)
+    x = np.array([[-0.05, 0.0, 0.0], [-0.02, 0.04, 0.01]])
+    o = np.array([0.04, 0.03])
+    kw = dict(offsets=o, offset_scale=0.01)
+    err_mean = np.abs(displacement_field(model, x, **kw) - truth(x, o)).max()
+    err_ll = np.abs(displacement_field(model, x, slope_ridge=1e-9, **kw) - truth(x, o)).max()
+    assert err_mean > 5e-3 and err_ll < 1e-5
+
+
 def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path):
     from gst_filters.kernels.transfer import FIELD_OFFSET_SCALE, displacement_field
 
@@ -196,6 +272,15 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     for bad in (-0.01, float("nan"), float("inf"), "x"):
         with pytest.raises(BadParameterError, match="field offset scale must be a number >= 0"):
             gt.to_body(Vt, model=model, mode="field", field_offset_scale=bad)
+    # the slope ridge: the local-linear field, fed to the same solve
+    ll = gt.to_body(Vt, model=model, mode="field", clearance=None, field_slope_ridge=0.1)
+    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE, slope_ridge=0.1)
+    np.testing.assert_allclose(ll.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
+                                                              Vg + phi), atol=1e-12)
+    assert np.abs(ll.V - r0.V).max() > 1e-5
+    with pytest.raises(BadParameterError, match="field slope ridge must be a number >= 0"):
+        gt.to_body(Vt, model=model, mode="field", field_slope_ridge=-1)
     # a model file keeps the offsets; one of format version 2 has none, and
     # the transfer measures them on the standard body: the same field
     model.save(tmp_path / "m.npz")
@@ -350,7 +435,8 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     # scale (FieldOffsetScale; 0: space alone): the kernel's result; a bad
     # value is refused by name and adds no layer
     for key, label, good, bad in (("field_anchor_length", "FieldAnchorLength", 0.015, 0.0),
-                                  ("field_offset_scale", "FieldOffsetScale", 0.0, -0.01)):
+                                  ("field_offset_scale", "FieldOffsetScale", 0.0, -0.01),
+                                  ("field_slope_ridge", "FieldSlopeRidge", 0.1, -1.0)):
         out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                        mode="field", garment=2, **{key: good})
         ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", **{key: good})

@@ -11,6 +11,7 @@ from ..kernels.transfer import (
     CLEARANCE,
     FIELD_ANCHOR_LENGTH,
     FIELD_OFFSET_SCALE,
+    FIELD_SLOPE_RIDGE,
     GarmentTransfer,
     result_fields,
 )
@@ -43,7 +44,7 @@ NAME = "apply_garment_style_transfer"
         "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
         "the garment's own shape, moved by the learned displacement field of the training "
         "garments, low-passed over FieldAnchorLength, the training cloth weighted by how alike its offset from "
-        "the skin is over FieldOffsetScale; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
+        "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
         "The bodies must be those the model was learned on."
@@ -72,11 +73,16 @@ NAME = "apply_garment_style_transfer"
                    "Mode field: width (metres) of the field's kernel in the cloth's offset from the skin: "
                    "training cloth that hangs as far off the standard body as the garment's counts as near "
                    "(0: nearness in space alone).", min=0.0, max=1.0),
+        FloatParam("field_slope_ridge", "FieldSlopeRidge", FIELD_SLOPE_RIDGE,
+                   "Mode field: ridge on the slopes of the field's local-linear fit, in units of its kernel "
+                   "width: the training cloth's displacement is fitted as an affine function of place (and "
+                   "offset) around each vertex, which follows the trend where the samples lie to one side "
+                   "(0: no slope term, the kernel mean; large: the kernel mean too).", min=0.0, max=1e6),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
                                  resolve_collisions, clearance, anchor_length, field_anchor_length,
-                                 field_offset_scale) -> dict:
+                                 field_offset_scale, field_slope_ridge) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -98,7 +104,8 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=model, mode=mode,
                      clearance=clearance if resolve_collisions else None,
-                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale)
+                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale,
+                     field_slope_ridge=field_slope_ridge)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,

@@ -98,6 +98,7 @@ __all__ = [
     "displacement_field",
     "check_field_anchor",
     "check_field_offset",
+    "check_field_slope",
     "transfer_garment",
     "result_fields",
 ]
@@ -117,6 +118,11 @@ FIELD_NEIGHBOURS = 64
 #: space: a sample counts as near where its cloth hangs as far off the
 #: skin as the new garment's does (0: space alone)
 FIELD_OFFSET_SCALE = 0.01
+#: mode "field": the ridge on the slopes of its local-linear fit (0: no
+#: slope term, the kernel mean of the styles' displacements; > 0: a
+#: kernel-weighted affine fit whose value at the point is the field, the
+#: slopes penalised by this times the weight sum, in units of sigma)
+FIELD_SLOPE_RIDGE = 0.0
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 
@@ -141,6 +147,13 @@ def check_field_offset(offset_scale) -> float:
     """The offset scale (m) of mode ``field`` as a float, or
     :class:`BadParameterError` where it is not a finite number >= 0."""
     return _metres(offset_scale, zero_ok=True, what="field offset scale must be a number >= 0 (metres; 0: off)")
+
+
+def check_field_slope(slope_ridge) -> float:
+    """The slope ridge of mode ``field`` as a float, or
+    :class:`BadParameterError` where it is not a finite number >= 0."""
+    return _metres(slope_ridge, zero_ok=True,
+                   what="field slope ridge must be a number >= 0 (0: no slope term, the kernel mean)")
 
 
 _OPS_KERNEL = None
@@ -747,7 +760,8 @@ class GarmentTransfer:
                 mode: str = "mean", clearance: float | None = CLEARANCE,
                 body: SurfaceQuery | None = None,
                 field_anchor_length: float | None = None,
-                field_offset_scale: float | None = None) -> TransferResult:
+                field_offset_scale: float | None = None,
+                field_slope_ridge: float | None = None) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -769,6 +783,10 @@ class GarmentTransfer:
             mode ``"field"``: the width (m) of its kernel in the offset from
             the skin (default ``FIELD_OFFSET_SCALE``; 0: space alone);
             ignored by the other modes.
+        field_slope_ridge : float, optional
+            mode ``"field"``: the ridge on the slopes of its local-linear
+            fit (default ``FIELD_SLOPE_RIDGE``; 0: the kernel mean);
+            ignored by the other modes.
         """
         V_t, _ = validate_mesh(V_target_body, self.Fb, "target body")
         if V_t.shape != self.Vb.shape:
@@ -778,6 +796,7 @@ class GarmentTransfer:
             )
         if mode == "field":
             tau = FIELD_OFFSET_SCALE if field_offset_scale is None else check_field_offset(field_offset_scale)
+            ridge = FIELD_SLOPE_RIDGE if field_slope_ridge is None else check_field_slope(field_slope_ridge)
         t0 = time.perf_counter()
         D, beta = self.body_field(V_t, model=model, mode=mode)
         T = D[self.garment_to_body]
@@ -794,7 +813,8 @@ class GarmentTransfer:
                 off = dict(offsets=self.offsets(), sample_offsets=self._model_offsets(model), offset_scale=tau)
             else:
                 off = {}
-            anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg, **off)
+            anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg,
+                                                   slope_ridge=ridge, **off)
         else:
             solver = self.solver
         Vs = solver.solve(T, anchors)
@@ -853,7 +873,8 @@ def transfer_garment(V_standard_body, V_target_body, F_body, V_garment, F_garmen
 
 def displacement_field(model: DeformationModel, P, *, fallback=None,
                        sigma: float = FIELD_SIGMA, neighbours: int = FIELD_NEIGHBOURS,
-                       offsets=None, sample_offsets=None, offset_scale: float = 0.0) -> np.ndarray:
+                       offsets=None, sample_offsets=None, offset_scale: float = 0.0,
+                       slope_ridge: float = 0.0) -> np.ndarray:
     """The learned displacement at points ``P`` on the standard body's side
     (mode ``field``), (k, 3) float64.
 
@@ -870,12 +891,22 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
     tight hem moves with the hip, a loose one less), and the neighbours are
     the nearest in that metric.  ``fallback`` (k, 3) enters with weight
     1e-3 (where no sample is within ~3.7 sigma it takes over; the transfer
-    passes the body displacement there)."""
+    passes the body displacement there).
+
+    ``slope_ridge`` R > 0 makes it a local-linear fit: with ``z_i`` the
+    sample's place relative to x in that metric, divided by sigma (3-d, or
+    4-d with the offset ``(sigma / tau) (o_i - o(x))``), ``d_i ~ c + B z_i``
+    is fitted by weighted least squares with ``R * sum_i w_i * |B|_F^2``
+    added, and ``phi(x) = c``.  Where the samples lie to one side of x (at
+    a garment's edge, or where the new garment hangs farther off the skin
+    than the others) the kernel mean is biased towards them; the affine fit
+    follows the trend instead.  R -> infinity is the kernel mean."""
     pts = np.asarray(model.field_points, dtype=np.float64)
     if pts.shape[0] == 0:
         raise BadModelError(f"model {model.source}: has no displacement-field samples")
     P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
     tau = check_field_offset(offset_scale)
+    ridge = check_field_slope(slope_ridge)
     if tau > 0:
         so = np.asarray(model.field_offsets if sample_offsets is None else sample_offsets, dtype=np.float64)
         if offsets is None or so.shape != (pts.shape[0],):
@@ -905,12 +936,52 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
     dist, idx = dist.reshape(P.shape[0], k), idx.reshape(P.shape[0], k)
     w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
     disp = np.asarray(model.field_displacements, dtype=np.float64)
+    fb_w = 1e-3 if fallback is not None else 0.0
+    if ridge > 0:
+        fb = None if fallback is None else np.asarray(fallback, dtype=np.float64).reshape(-1, 3)
+        return _local_linear(tree.data, Q, idx, w, disp, float(sigma), ridge, fb, fb_w)
     num = np.einsum("ik,ikc->ic", w, disp[idx])
     den = w.sum(axis=1)
     if fallback is not None:
-        num += 1e-3 * np.asarray(fallback, dtype=np.float64)
-        den = den + 1e-3
+        num += fb_w * np.asarray(fallback, dtype=np.float64)
+        den = den + fb_w
     return num / np.maximum(den, 1e-300)[:, None]
+
+
+#: points per block of the local-linear fit (bounds its memory: a block
+#: holds (points, neighbours, 5) float64 twice)
+_LL_BLOCK = 8192
+
+
+def _local_linear(S, Q, idx, w, disp, sigma, ridge, fallback, fb_w):
+    """The value at each query point ``Q`` (n, m) of the weighted affine fit
+    to the displacements ``disp[idx]`` of its neighbours ``S[idx]`` (see
+    :func:`displacement_field`); ``fallback`` a sample at the point itself
+    with weight ``fb_w`` (or None)."""
+    n, m = Q.shape
+    out = np.empty((n, 3))
+    p = m + 1
+    diag = np.arange(1, p)
+    for a in range(0, n, _LL_BLOCK):
+        b = min(n, a + _LL_BLOCK)
+        wb = w[a:b]
+        X = np.empty(wb.shape + (p,))
+        X[..., 0] = 1.0
+        X[..., 1:] = (S[idx[a:b]] - Q[a:b, None, :]) / sigma
+        Xw = X * wb[..., None]
+        Xt = Xw.transpose(0, 2, 1)
+        M = Xt @ X
+        rhs = Xt @ disp[idx[a:b]]
+        W = wb.sum(axis=1) + fb_w
+        if fallback is not None:
+            M[:, 0, 0] += fb_w
+            rhs[:, 0, :] += fb_w * fallback[a:b]
+        M[:, diag, diag] += ridge * W[:, None]
+        # where every weight underflowed (no fallback): the value 0, as the
+        # kernel mean gives there
+        M[:, np.arange(p), np.arange(p)] += 1e-300
+        out[a:b] = np.linalg.solve(M, rhs)[:, 0, :]
+    return out
 
 
 def result_fields(V_garment, F_garment, result: TransferResult) -> dict:

@@ -34,9 +34,14 @@ from gst_filters.errors import BadFileError
 @click.option("--field-offset-scale", type=float, default=None,
               help="Mode field: width (metres) of the field's kernel in the cloth's offset from the skin; "
                    "0: nearness in space alone (default: 0.01, chosen by the evaluation, docs/method.md).")
+@click.option("--field-slope-ridge", type=float, default=None,
+              help="Mode field: ridge on the slopes of the field's local-linear fit (in units of its "
+                   "kernel width); 0: no slope term, the kernel mean (default: FIELD_SLOPE_RIDGE, "
+                   "chosen by the evaluation, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
-                 no_collisions, anchor_length, field_anchor_length, field_offset_scale, force):
+                 no_collisions, anchor_length, field_anchor_length, field_offset_scale,
+                 field_slope_ridge, force):
     """Transfer GARMENT from the standard body to the target body with MODEL.
 
     Writes a binary PLY whose vertex quality is the fold curvature r (Eq. 15)
@@ -45,7 +50,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     """
     from gst_filters.colormap import quality_to_rgba
     from gst_filters.kernels.deformation_model import load_model
-    from gst_filters.kernels.transfer import GarmentTransfer, check_field_anchor, check_field_offset, result_fields
+    from gst_filters.kernels.transfer import (GarmentTransfer, check_field_anchor, check_field_offset,
+                                             check_field_slope, result_fields)
     from gst_filters.meshio import read_mesh, write_mesh
 
     if not output.lower().endswith(".ply"):
@@ -56,6 +62,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
         check_field_anchor(field_anchor_length)
     if field_offset_scale is not None:
         check_field_offset(field_offset_scale)
+    if field_slope_ridge is not None:
+        check_field_slope(field_slope_ridge)
     m = load_model(model)
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
@@ -63,7 +71,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     Vg, Fg = read_mesh(garment)
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance,
-                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale)
+                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale,
+                     field_slope_ridge=field_slope_ridge)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
