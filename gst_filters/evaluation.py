@@ -24,10 +24,13 @@ Rows ("methods")
   others (``field/pass1/nomask/anchor=F``, metres: the length above which
   the garment follows the field) and at other widths of its kernel in the
   cloth's offset from the skin (``field/pass1/nomask/offset=F``, metres;
-  0: nearness in space alone);
+  0: nearness in space alone) and ridges on the slopes of its local-linear
+  fit (``field/pass1/nomask/slope=F``; 0: the kernel mean);
 * ``method``: the variant chosen on the selection body (pear) by
-  :func:`selection_score`, reported under this name on every body, so that
-  the default is not picked on the numbers it is judged by (apple);
+  :func:`floor_shortfall` (how far it is from the issue's floors on the
+  garments where they are within reach; ties by :func:`selection_score`),
+  reported under this name on every body, so that the default is not
+  picked on the numbers it is judged by (apple);
 * baselines: ``pushed_out`` (the untouched standard garment pushed out of
   the target body), ``mean_only`` (the mean deformation alone with the
   paper's correspondence and the mask: the variant ``mean/pass1/mask``),
@@ -97,6 +100,8 @@ __all__ = [
     "parse_variant",
     "paper_garment",
     "selection_score",
+    "floor_shortfall",
+    "within_reach",
     "evaluate_dataset",
 ]
 
@@ -230,19 +235,20 @@ def _grid(comp_options):
 #: nor the mask, the name keeps the grid's shape)
 FIELD_VARIANT = Variant("field", "pass1", False)
 #: its anchor lengths measured beside the default (m)
-FIELD_ANCHORS = (0.03, 0.02, 0.015)
+FIELD_ANCHORS = (0.03, 0.025, 0.015)
 #: its offset scales measured beside the default (m; 0: nearness in space alone)
 FIELD_OFFSETS = (0.0, 0.005, 0.02)
-#: its local-linear fits measured beside the default: slope ridges, and
-#: anchor lengths with the middle ridge
-FIELD_SLOPES = (1.0, 0.1, 0.03)
-FIELD_SLOPE_ANCHORS = (0.03, 0.02)
+#: its slope ridges measured beside the default (0: the kernel mean, the
+#: field until the eighteenth session)
+FIELD_SLOPES = (1.0, 0.03, 0.0)
+#: the kernel mean (slope 0) at these anchor lengths too
+FIELD_MEAN_ANCHORS = (0.03, 0.025, 0.015)
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
     Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS) + tuple(
     Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS) + tuple(
     Variant("field", "pass1", False, slope=r) for r in FIELD_SLOPES) + tuple(
-    Variant("field", "pass1", False, anchor=a, slope=FIELD_SLOPES[1]) for a in FIELD_SLOPE_ANCHORS)
+    Variant("field", "pass1", False, anchor=a, slope=0.0) for a in FIELD_MEAN_ANCHORS)
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -287,6 +293,51 @@ def selection_score(rows: list[dict], baseline_rows: dict) -> float:
             t += r["surface_mean"] / b["surface_mean"]
         if r["r_ab_redraped"] > 0:
             t += r["r_ab"] / r["r_ab_redraped"]
+        terms.append(t)
+    return float(np.mean(terms)) if terms else float("inf")
+
+
+def _distance_ok(r: dict, pushed: dict) -> bool:
+    """The issue's distance floor: within 10 mm of the re-drape and at most
+    half the pushed-out garment's distance."""
+    return bool(r["surface_mean"] <= 10.0 and r["surface_mean"] <= 0.5 * pushed["surface_mean"])
+
+
+def within_reach(baseline_rows: dict, noise_rows: dict) -> set:
+    """Styles on which the distance floor is within reach: those whose
+    ``noise_floor_target`` row (``noise_rows``, style -> row) meets it, and
+    those with no such row (not known to be out of reach)."""
+    return {s for s, b in baseline_rows.items()
+            if s not in noise_rows or _distance_ok(noise_rows[s], b)}
+
+
+def floor_shortfall(rows: list[dict], baseline_rows: dict, noise_rows: dict | None = None) -> float:
+    """How far one row is from the issue's floors over the held-out garments
+    of the selection body (lower is better, 0: every floor met): the mean
+    over garments of
+
+        max(0, surface_mean(X) / d_floor - 1) + max(0, r_AB(X, A) / (0.5 r_AB(B, A)) - 1)
+        + (1 where a vertex is more than 1 mm inside the body)
+
+    with ``d_floor = min(10 mm, 0.5 surface_mean(pushed_out))``: each floor's
+    miss relative to it, nothing for doing better than a floor.  The mean
+    runs over the garments on which the distance floor is within reach
+    (:func:`within_reach`, from ``noise_rows``, style -> its
+    ``noise_floor_target`` row): where a re-drape from a perturbed start
+    misses it itself, no method can be told apart by it; where no garment
+    is within reach, over all.  A zero denominator adds nothing."""
+    reach = within_reach(baseline_rows, noise_rows or {})
+    use = [r for r in rows if r["style"] in reach] or list(rows)
+    terms = []
+    for r in use:
+        b = baseline_rows[r["style"]]
+        d_floor = min(10.0, 0.5 * b["surface_mean"])
+        t = 0.0
+        if d_floor > 0:
+            t += max(0.0, r["surface_mean"] / d_floor - 1.0)
+        if r["r_ab_redraped"] > 0:
+            t += max(0.0, r["r_ab"] / (0.5 * r["r_ab_redraped"]) - 1.0)
+        t += 1.0 if r.get("inside_1mm", 0) > 0 else 0.0
         terms.append(t)
     return float(np.mean(terms)) if terms else float("inf")
 
@@ -658,8 +709,10 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
         return [r for r in rows if r["target"] == t and r["method"] == name]
 
     push = {r["style"]: r for r in rows_of(sel_body, "pushed_out")}
+    noise_sel = {r["style"]: r for r in rows_of(sel_body, "noise_floor_target")}
     scores = {n: _r(selection_score(rows_of(sel_body, n), push)) for n in names}
-    chosen = min(names, key=lambda n: (scores[n], names.index(n)))
+    shortfalls = {n: _r(floor_shortfall(rows_of(sel_body, n), push, noise_sel)) for n in names}
+    chosen = min(names, key=lambda n: (shortfalls[n], scores[n], names.index(n)))
     for t in targets:
         for r in rows_of(t, chosen):
             rows.append({**r, "method": "method"})
@@ -682,6 +735,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     for t in targets:
         summary[t] = {}
         push_t = {r["style"]: r for r in rows_of(t, "pushed_out")}
+        noise_t = {r["style"]: r for r in rows_of(t, "noise_floor_target")}
         for n in order:
             rs = rows_of(t, n)
             if not rs:
@@ -692,6 +746,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                 d[c] = int(sum(vals)) if c.startswith("inside") else \
                     (_r(min(vals), 4) if c == "min_signed_distance" else _r(np.mean(vals), 6))
             if n not in _REFERENCE_ROWS:
+                d["shortfall"] = _r(floor_shortfall(rs, push_t, noise_t))
                 d["score"] = _r(selection_score(rs, push_t))
             summary[t][n] = d
     floors = {t: _floors([r for r in rows if r["target"] == t]) for t in targets}
@@ -703,9 +758,13 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
         "targets": targets,
         "styles": {t: pairs_of[t] for t in targets},
         "variants": [v.to_json() for v in vlist],
-        "selection": {"body": sel_body, "chosen": chosen, "scores": scores,
-                      "criterion": "mean over held-out garments of surface_mean / "
-                                   "surface_mean(pushed_out) + r_ab / r_ab_redraped"},
+        "selection": {"body": sel_body, "chosen": chosen, "shortfalls": shortfalls, "scores": scores,
+                      "within_reach": sorted(within_reach(push, noise_sel)),
+                      "criterion": "floor shortfall: mean over the held-out garments within reach of "
+                                   "max(0, surface_mean / min(10 mm, 0.5 surface_mean(pushed_out)) - 1) + "
+                                   "max(0, r_ab / (0.5 r_ab_redraped) - 1) (+1 where inside_1mm > 0); "
+                                   "ties by the score, the mean of surface_mean / surface_mean(pushed_out) "
+                                   "+ r_ab / r_ab_redraped"},
         "rows": rows,
         "summary": summary,
         "floors": floors,
@@ -731,9 +790,6 @@ def _floors(rows: list[dict]) -> dict:
     push = {r["style"]: r for r in rows if r["method"] == "pushed_out"}
     noise = {r["style"]: r for r in rows if r["method"] == "noise_floor_target"}
 
-    def dist_ok(r, p):
-        return bool(r["surface_mean"] <= 10.0 and r["surface_mean"] <= 0.5 * p["surface_mean"])
-
     per = {}
     for r in rows:
         if r["method"] != "method":
@@ -743,11 +799,11 @@ def _floors(rows: list[dict]) -> dict:
         pen_ok = r["inside_1mm"] == 0
         nz = noise.get(r["style"])
         per[r["style"]] = {
-            "style": bool(style_ok), "penetration": bool(pen_ok), "distance": dist_ok(r, p),
+            "style": bool(style_ok), "penetration": bool(pen_ok), "distance": _distance_ok(r, p),
             "r_ab_ratio": _r(r["r_ab"] / r["r_ab_redraped"]) if r["r_ab_redraped"] > 0 else None,
             "surface_ratio_to_pushed_out": _r(r["surface_mean"] / p["surface_mean"])
             if p["surface_mean"] > 0 else None,
-            "distance_reachable": None if nz is None else dist_ok(nz, p),
+            "distance_reachable": None if nz is None else _distance_ok(nz, p),
             "noise_surface_ratio_to_pushed_out": None if nz is None or not p["surface_mean"] > 0
             else _r(nz["surface_mean"] / p["surface_mean"]),
         }
@@ -836,7 +892,7 @@ def markdown_text(results: dict) -> str:
          f"Dataset `{results['dataset']}`, standard body `{results['standard_body']}`; "
          f"each style held out in turn, the model learned from the others.", "",
          f"`method` = variant **{sel['chosen']}**, chosen on the **{sel['body']}** body by "
-         f"the lowest {sel['criterion']} (lower is better; the floors ask for <= 0.5 each).",
+         f"the lowest {sel['criterion']} (lower is better; 0: every floor met).",
          "", "Lengths in mm. r_AB is Eq. (16) of the seed paper: `ours` = r_AB(transferred, "
          "standard), `re-draped` = r_AB(re-draped, standard).", ""]
     for t in results["targets"]:
@@ -878,14 +934,15 @@ def markdown_text(results: dict) -> str:
         L += [
               "### All rows (means over the held-out garments; inside: totals)", "",
               "| row | r_AB ours | r_AB re-draped | r_AB vs re-draped | inside 0/1/2/5 mm | "
-              "vertex mean | vertex p95 | surface mean | surface p95 | score |",
-              "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
+              "vertex mean | vertex p95 | surface mean | surface p95 | shortfall | score |",
+              "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
         for n, d in results["summary"][t].items():
             ins = "/".join(str(d[f"inside_{k}mm"]) for k in (0, 1, 2, 5))
             L.append(f"| {n} | {_fmt(d['r_ab'])} | {_fmt(d['r_ab_redraped'])} | "
                      f"{_fmt(d['r_ab_vs_redraped'])} | {ins} | {_fmt(d['vertex_mean'], 2)} | "
                      f"{_fmt(d['vertex_p95'], 2)} | {_fmt(d['surface_mean'], 2)} | "
-                     f"{_fmt(d['surface_p95'], 2)} | {_fmt(d.get('score'), 3)} |")
+                     f"{_fmt(d['surface_p95'], 2)} | {_fmt(d.get('shortfall'), 4)} | "
+                     f"{_fmt(d.get('score'), 3)} |")
         L.append("")
     L += ["## The seed paper's Table 1 (standard -> apple body)", "",
           "| garment | vertices | faces | body faces | ours | re-draped | ratio |",

@@ -11,7 +11,7 @@ Plots (per target body):
   (Eq. 16 before the mean), all held-out garments together;
 * ``penetration_<target>.png``: distribution of the signed distance of the
   result's vertices to the target body (negative = inside);
-* ``variants.png``: the selection score of every variant on every target
+* ``variants.png``: the floor shortfall and the selection score of every variant on every target
   (the whole comparison of issue 5, section 2);
 * ``render_<target>_<style>.png``: the standard garment on the standard
   body, the re-draped and the transferred garment on the target body,
@@ -134,24 +134,29 @@ def _hist_plot(path, results, target, key, bins, xlabel, title, rows=_ROWS, xlim
 
 
 def plot_variants(path, results: dict) -> str:
-    """Selection score of every variant on every target."""
+    """The selection criteria of every variant on every target: the floor
+    shortfall (the choice) and the score (its tie-break)."""
     plt = _plt()
     names = [v["name"] for v in results["variants"]]
     targets = results["targets"]
-    fig, ax = plt.subplots(figsize=(7.0, 0.28 * len(names) + 1.4))
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 0.28 * len(names) + 1.6), sharey=True)
     y = np.arange(len(names))
     h = 0.8 / len(targets)
-    for i, t in enumerate(targets):
-        s = [results["summary"][t][n]["score"] for n in names]
-        ax.barh(y + (i - (len(targets) - 1) / 2) * h, s, h, label=t)
-    ax.set_yticks(y, names, fontsize=7)
-    ax.invert_yaxis()
-    ax.axvline(1.0, color="k", lw=0.8, ls=":")
-    ax.set_xlabel("score = surface / surface(pushed_out) + r_AB / r_AB(re-draped); floors: <= 1",
-                  fontsize=8)
-    ax.set_title(f"variants (chosen on {results['selection']['body']}: "
+    for ax, key, label, line in (
+            (axes[0], "shortfall", "floor shortfall (0: every floor met; garments within reach)", None),
+            (axes[1], "score", "score = surface / surface(pushed_out) + r_AB / r_AB(re-draped); floors: <= 1",
+             1.0)):
+        for i, t in enumerate(targets):
+            v = [results["summary"][t][n].get(key, np.nan) for n in names]
+            ax.barh(y + (i - (len(targets) - 1) / 2) * h, v, h, label=t)
+        if line is not None:
+            ax.axvline(line, color="k", lw=0.8, ls=":")
+        ax.set_xlabel(label, fontsize=7)
+    axes[0].set_yticks(y, names, fontsize=7)
+    axes[0].invert_yaxis()
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"variants (chosen on {results['selection']['body']}: "
                  f"{results['selection']['chosen']})", fontsize=9)
-    ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, path)
 

@@ -125,8 +125,22 @@ def test_rows_hang_together(tiny):
         sm = res["summary"][t]
         assert sm["method"]["surface_mean"] < sm["pushed_out"]["surface_mean"]
     assert res["selection"]["body"] == "pear"
-    sc = res["selection"]["scores"]
-    assert res["selection"]["chosen"] == min(sc, key=lambda n: (sc[n], names.index(n)))
+    sc, sh = res["selection"]["scores"], res["selection"]["shortfalls"]
+    assert set(sh) == set(sc) == set(names)
+    assert res["selection"]["chosen"] == min(sc, key=lambda n: (sh[n], sc[n], names.index(n)))
+    # the shortfall recomputed: over the pear garments within reach, each
+    # floor's miss relative to it
+    reach = [s for s in styles if fp["garments"][s]["distance_reachable"]] or styles
+    assert res["selection"]["within_reach"] == sorted(reach)
+    for n in names:
+        terms = []
+        for s in reach:
+            r, po = _row(ev, "pear", s, n), _row(ev, "pear", s, "pushed_out")
+            terms.append(max(0.0, r["surface_mean"] / min(10.0, 0.5 * po["surface_mean"]) - 1.0)
+                         + max(0.0, r["r_ab"] / (0.5 * r["r_ab_redraped"]) - 1.0)
+                         + (r["inside_1mm"] > 0))
+        assert sh[n] == pytest.approx(np.mean(terms), abs=2e-6)
+        assert res["summary"]["pear"][n]["shortfall"] == sh[n]
     assert set(res["floors"]["apple"]["garments"]) == set(styles)
 
 

@@ -108,9 +108,10 @@ ANCHOR_LENGTH = 0.3
 #: mode "field": anchor length of the reconstruction (m) and the Gaussian
 #: width and neighbour count of :func:`displacement_field`, chosen on the
 #: pear body of the sample dataset (docs/evaluation.md; the anchor length
-#: 3 cm until the eleventh session's dataset, where 2.5 cm scored best on
-#: pear among 1.5-3 cm)
-FIELD_ANCHOR_LENGTH = 0.025
+#: 3 cm until the eleventh session's dataset, 2.5 cm then, 2 cm with the
+#: local-linear fit and the floor-shortfall criterion of the eighteenth
+#: session)
+FIELD_ANCHOR_LENGTH = 0.02
 FIELD_SIGMA = 0.03
 FIELD_NEIGHBOURS = 64
 #: mode "field": the Gaussian width (m) of its kernel in the cloth's offset
@@ -121,8 +122,9 @@ FIELD_OFFSET_SCALE = 0.01
 #: mode "field": the ridge on the slopes of its local-linear fit (0: no
 #: slope term, the kernel mean of the styles' displacements; > 0: a
 #: kernel-weighted affine fit whose value at the point is the field, the
-#: slopes penalised by this times the weight sum, in units of sigma)
-FIELD_SLOPE_RIDGE = 0.0
+#: slopes penalised by this times the weight sum, in units of sigma);
+#: chosen on the pear body with the anchor length (docs/evaluation.md)
+FIELD_SLOPE_RIDGE = 0.1
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 

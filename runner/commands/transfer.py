@@ -29,15 +29,15 @@ from gst_filters.errors import BadFileError
               help="Length (metres) above which the body displacement corrects drift.")
 @click.option("--field-anchor-length", type=float, default=None,
               help="Mode field: length (metres) above which the garment follows the learned "
-                   "displacement field; shorter detail, its own folds, is kept (default: 0.025, "
+                   "displacement field; shorter detail, its own folds, is kept (default: 0.02, "
                    "chosen by the evaluation, docs/method.md).")
 @click.option("--field-offset-scale", type=float, default=None,
               help="Mode field: width (metres) of the field's kernel in the cloth's offset from the skin; "
                    "0: nearness in space alone (default: 0.01, chosen by the evaluation, docs/method.md).")
 @click.option("--field-slope-ridge", type=float, default=None,
               help="Mode field: ridge on the slopes of the field's local-linear fit (in units of its "
-                   "kernel width); 0: no slope term, the kernel mean (default: FIELD_SLOPE_RIDGE, "
-                   "chosen by the evaluation, docs/method.md).")
+                   "kernel width); 0: no slope term, the kernel mean (default: 0.1, chosen by "
+                   "the evaluation, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
                  no_collisions, anchor_length, field_anchor_length, field_offset_scale,
