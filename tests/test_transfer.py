@@ -101,7 +101,8 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     # the anchor length: the default is FIELD_ANCHOR_LENGTH (the same
     # factorisation, the same bytes); a shorter one follows the field more
     # closely (a smaller residual to the anchors v + phi(v)); one system per length
-    from gst_filters.kernels.transfer import FIELD_ANCHOR_LENGTH, FIELD_OFFSET_SCALE, displacement_field
+    from gst_filters.kernels.transfer import (FIELD_ANCHOR_LENGTH, FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE,
+                                              displacement_field)
 
     r0 = gt.to_body(Vt, model=model, mode="field", clearance=None)
     r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=FIELD_ANCHOR_LENGTH)
@@ -109,7 +110,8 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     assert gt.field_solver(FIELD_ANCHOR_LENGTH) is gt.field_solver()
     j = gt.vertex_to_body
     target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                                     offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE)
+                                     offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE,
+                                     slope_ridge=FIELD_SLOPE_RIDGE)
     res = [np.abs(gt.to_body(Vt, model=model, mode="field", clearance=None,
                              field_anchor_length=a).V - target).mean() for a in (0.01, 0.03, 0.1)]
     assert res[0] < res[1] < res[2]
@@ -250,7 +252,7 @@ def test_displacement_field_local_linear_in_the_offset():
 
 
 def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path):
-    from gst_filters.kernels.transfer import FIELD_OFFSET_SCALE, displacement_field
+    from gst_filters.kernels.transfer import FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE, displacement_field
 
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
@@ -265,20 +267,25 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     assert FIELD_OFFSET_SCALE > 0 and r0.V.tobytes() == r1.V.tobytes()
     plain = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=0)
     j = gt.vertex_to_body
-    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j])
+    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+                             slope_ridge=FIELD_SLOPE_RIDGE)
     np.testing.assert_allclose(plain.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                                  Vg + phi), atol=1e-12)
     assert np.abs(plain.V - r0.V).max() > 1e-5
     for bad in (-0.01, float("nan"), float("inf"), "x"):
         with pytest.raises(BadParameterError, match="field offset scale must be a number >= 0"):
             gt.to_body(Vt, model=model, mode="field", field_offset_scale=bad)
-    # the slope ridge: the local-linear field, fed to the same solve
-    ll = gt.to_body(Vt, model=model, mode="field", clearance=None, field_slope_ridge=0.1)
+    # the slope ridge (default FIELD_SLOPE_RIDGE > 0, the local-linear
+    # field): 0 is the kernel mean, fed to the same solve
+    assert FIELD_SLOPE_RIDGE > 0
+    assert gt.to_body(Vt, model=model, mode="field", clearance=None,
+                      field_slope_ridge=FIELD_SLOPE_RIDGE).V.tobytes() == r0.V.tobytes()
+    km = gt.to_body(Vt, model=model, mode="field", clearance=None, field_slope_ridge=0)
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE, slope_ridge=0.1)
-    np.testing.assert_allclose(ll.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
+                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE)
+    np.testing.assert_allclose(km.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                               Vg + phi), atol=1e-12)
-    assert np.abs(ll.V - r0.V).max() > 1e-5
+    assert np.abs(km.V - r0.V).max() > 1e-5
     with pytest.raises(BadParameterError, match="field slope ridge must be a number >= 0"):
         gt.to_body(Vt, model=model, mode="field", field_slope_ridge=-1)
     # a model file keeps the offsets; one of format version 2 has none, and
