@@ -145,6 +145,9 @@ class Variant:
     #: mode field: the ridge on the slopes of its local-linear fit; None: the
     #: transfer's default (FIELD_SLOPE_RIDGE); 0: the kernel mean
     slope: float | None = None
+    #: mode field: the width of its kernel in the styles' likeness to the
+    #: garment; None: the transfer's default (FIELD_STYLE_SCALE); 0: every style alike
+    style: float | None = None
 
     @property
     def name(self) -> str:
@@ -158,12 +161,15 @@ class Variant:
             parts.append(f"offset={self.offset:g}")
         if self.mode == "field" and self.slope is not None:
             parts.append(f"slope={self.slope:g}")
+        if self.mode == "field" and self.style is not None:
+            parts.append(f"style={self.style:g}")
         return "/".join(parts)
 
     def to_json(self) -> dict:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
-                "anchor": self.anchor, "offset": self.offset, "slope": self.slope}
+                "anchor": self.anchor, "offset": self.offset, "slope": self.slope,
+                "style": self.style}
 
 
 def parse_variant(text: str) -> Variant:
@@ -176,9 +182,9 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/offset=F][/slope=F] with "
-             "MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
-             "x= or var= for predicted, anchor= (metres, > 0), offset= (metres, >= 0) and slope= "
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/offset=F][/slope=F][/style=F] "
+             "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
+             "x= or var= for predicted, anchor= (metres, > 0), offset= (metres, >= 0), slope= and style= "
              "(>= 0), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
              f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
@@ -188,8 +194,8 @@ def parse_variant(text: str) -> Variant:
     if len(parts) == 3 and mode in ("mean", "field"):
         return Variant(mode, corr, mask)
     if mode == "field":
-        # anchor=, offset= and slope=, each at most once, in that order
-        order, got, last = ("anchor", "offset", "slope"), {}, -1
+        # anchor=, offset=, slope= and style=, each at most once, in that order
+        order, got, last = ("anchor", "offset", "slope", "style"), {}, -1
         for part in parts[3:]:
             k, _, val = part.partition("=")
             if k not in order or order.index(k) <= last:
@@ -203,7 +209,7 @@ def parse_variant(text: str) -> Variant:
                 raise BadParameterError(usage)
             got[k] = x
         return Variant(mode, corr, mask, anchor=got.get("anchor"), offset=got.get("offset"),
-                       slope=got.get("slope"))
+                       slope=got.get("slope"), style=got.get("style"))
     if len(parts) != 4 or mode == "mean":
         raise BadParameterError(usage)
     key, _, val = parts[3].partition("=")
@@ -241,14 +247,22 @@ FIELD_OFFSETS = (0.0, 0.005, 0.02)
 #: its slope ridges measured beside the default (0: the kernel mean, the
 #: field until the eighteenth session)
 FIELD_SLOPES = (1.0, 0.03, 0.0)
-#: the kernel mean (slope 0) at these anchor lengths too
-FIELD_MEAN_ANCHORS = (0.03, 0.025, 0.015)
+#: its style scales measured beside the default (0: every training style
+#: alike, the field until the eighteenth session)
+FIELD_STYLES = (1.0, 0.3, 0.0)
+#: and these: the field as it was before (the kernel mean, every style
+#: alike: at 3 cm `method` of the seventeenth session, at 2.5 cm the sample
+#: projects'), and the 2.5 cm anchor with other style scales
+FIELD_MORE = (Variant("field", "pass1", False, anchor=0.03, slope=0.0, style=0.0),
+              Variant("field", "pass1", False, anchor=0.025, slope=0.0, style=0.0),
+              Variant("field", "pass1", False, anchor=0.025, style=0.3),
+              Variant("field", "pass1", False, anchor=0.025, style=0.0))
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
     Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS) + tuple(
     Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS) + tuple(
     Variant("field", "pass1", False, slope=r) for r in FIELD_SLOPES) + tuple(
-    Variant("field", "pass1", False, anchor=a, slope=0.0) for a in FIELD_MEAN_ANCHORS)
+    Variant("field", "pass1", False, style=h) for h in FIELD_STYLES) + FIELD_MORE
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -670,7 +684,8 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                     model = fold[fk][ck]
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
                                  body=queries[t], field_anchor_length=v.anchor,
-                                 field_offset_scale=v.offset, field_slope_ridge=v.slope)
+                                 field_offset_scale=v.offset, field_slope_ridge=v.slope,
+                                 field_style_scale=v.style)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
                 if v.mode == "field":  # its own factorisation instead of the default one
                     tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]

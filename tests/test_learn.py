@@ -97,6 +97,8 @@ def test_transfer_errors(dataset, tmp_path):
          "field offset scale must be a number >= 0 (metres; 0: off), got -0.01", 0),
         ("h.ply", "--field-slope-ridge", -1,
          "field slope ridge must be a number >= 0 (0: no slope term, the kernel mean), got -1.0", 0.1),
+        ("i.ply", "--field-style-scale", -1,
+         "field style scale must be a number >= 0 (0: every training style alike), got -1.0", 0),
     ]:
         field = (*args, "--target-body", dataset / "bodies/pear.ply", "-o", tmp_path / out, "--mode", "field", opt)
         r = run("transfer", model, *field, bad)

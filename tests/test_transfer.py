@@ -261,11 +261,14 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     gt = GarmentTransfer(Vs, F, Vg, Fg)
     np.testing.assert_allclose(gt.offsets(), SurfaceQuery(Vs, F).distance(Vg))
     assert gt.offsets() is gt.offsets()  # measured once
+    # (every style alike here: the style weights have their own test)
     # the default is FIELD_OFFSET_SCALE; 0 is the field of space alone
-    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None)
-    r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=FIELD_OFFSET_SCALE)
+    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
+    r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=FIELD_OFFSET_SCALE,
+                    field_style_scale=0)
     assert FIELD_OFFSET_SCALE > 0 and r0.V.tobytes() == r1.V.tobytes()
-    plain = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=0)
+    plain = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=0,
+                       field_style_scale=0)
     j = gt.vertex_to_body
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
                              slope_ridge=FIELD_SLOPE_RIDGE)
@@ -279,8 +282,9 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     # field): 0 is the kernel mean, fed to the same solve
     assert FIELD_SLOPE_RIDGE > 0
     assert gt.to_body(Vt, model=model, mode="field", clearance=None,
-                      field_slope_ridge=FIELD_SLOPE_RIDGE).V.tobytes() == r0.V.tobytes()
-    km = gt.to_body(Vt, model=model, mode="field", clearance=None, field_slope_ridge=0)
+                      field_slope_ridge=FIELD_SLOPE_RIDGE, field_style_scale=0).V.tobytes() == r0.V.tobytes()
+    km = gt.to_body(Vt, model=model, mode="field", clearance=None, field_slope_ridge=0,
+                    field_style_scale=0)
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
                              offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE)
     np.testing.assert_allclose(km.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
@@ -301,11 +305,95 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     assert v2.field_offsets.shape == (0,)
     r2 = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=v2, mode="field", clearance=None)
     assert v2.field_offsets.shape == model.field_offsets.shape
-    np.testing.assert_allclose(r2.V, r0.V, atol=1e-6)
+    # (nor counts per style: its field weighs every style alike)
+    assert v2.field_counts is None
+    alike = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
+    np.testing.assert_allclose(r2.V, alike.V, atol=1e-6)
     old["format_version"] = np.array(1, dtype=np.int32)
     np.savez_compressed(tmp_path / "v1.npz", **old)
-    with pytest.raises(BadModelError, match="model format version 1, this program reads 2, 3"):
+    with pytest.raises(BadModelError, match="model format version 1, this program reads 2, 3, 4"):
         load_model(tmp_path / "v1.npz")
+
+
+def test_field_style_weights(sample, tmp_path):
+    # each training style's likeness to the new garment: exp(-(d^2 - min
+    # d^2) / (2 h^2)), d the RMS standardised difference of the looseness
+    # features; the field's samples take their style's weight
+    from gst_filters.kernels.transfer import FIELD_STYLE_SCALE, displacement_field
+
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
+    k = len(model.style_names)
+    assert model.field_counts.shape == (k,) and int(model.field_counts.sum()) == len(model.field_points)
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    f = gt.features(model)
+    z = (model.train_features.astype(np.float64) - f) / model.feature_scale.astype(np.float64)
+    d2 = (z ** 2).mean(axis=1)
+    for h in (FIELD_STYLE_SCALE, 1.0, 0.25):
+        w = gt.style_weights(model, h)
+        np.testing.assert_allclose(w, np.exp(-0.5 * (d2 - d2.min()) / h ** 2), rtol=1e-12)
+        assert w.max() == 1.0 and w.argmax() == d2.argmin()
+    assert gt.style_weights(model) .tolist() == gt.style_weights(model, FIELD_STYLE_SCALE).tolist()
+    assert gt.style_weights(model, 0) is None
+    # the transfer: the field with those per-sample weights, fed to the solve
+    r = gt.to_body(Vt, model=model, mode="field", clearance=None)
+    j = gt.vertex_to_body
+    from gst_filters.kernels.transfer import FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE
+
+    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE, slope_ridge=FIELD_SLOPE_RIDGE,
+                             sample_weights=np.repeat(gt.style_weights(model), model.field_counts))
+    np.testing.assert_allclose(r.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
+                                                             Vg + phi), atol=1e-12)
+    alike = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
+    assert np.abs(alike.V - r.V).max() > 1e-6
+    for bad in (-0.5, float("nan"), "x"):
+        with pytest.raises(BadParameterError, match="field style scale must be a number >= 0"):
+            gt.to_body(Vt, model=model, mode="field", field_style_scale=bad)
+    # the counts survive the file; wrong counts are refused by name
+    model.save(tmp_path / "m.npz")
+    back = load_model(tmp_path / "m.npz")
+    assert back.field_counts.tolist() == model.field_counts.tolist()
+    assert GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=back, mode="field", clearance=None).V.tobytes() \
+        == r.V.tobytes()
+    with np.load(tmp_path / "m.npz") as zf:
+        data = {key: zf[key] for key in zf.files}
+    for bad in (model.field_counts[:-1], model.field_counts + 1):
+        np.savez_compressed(tmp_path / "bad.npz", **{**data, "field_counts": bad})
+        with pytest.raises(BadModelError, match="field_counts do not give the"):
+            load_model(tmp_path / "bad.npz")
+    np.savez_compressed(tmp_path / "none.npz", **{key: v for key, v in data.items() if key != "field_counts"})
+    with pytest.raises(BadModelError, match="lacks field_counts"):
+        load_model(tmp_path / "none.npz")
+
+
+def test_displacement_field_sample_weights():
+    # two styles at the same places with different displacements: weights
+    # that keep one style give its field; bad weights are refused
+    from types import SimpleNamespace
+
+    from gst_filters.kernels.transfer import displacement_field
+
+    rng = np.random.default_rng(2)
+    P = rng.uniform(-0.05, 0.05, (400, 3))
+    pts = np.r_[P, P]
+    D = np.r_[np.tile([0.01, 0.0, 0.0], (400, 1)), np.tile([0.0, 0.02, 0.0], (400, 1))]
+    model = SimpleNamespace(field_points=pts.astype(np.float32), field_displacements=D.astype(np.float32),
+                            field_offsets=np.zeros(800, np.float32), source="two")
+    x = np.zeros((2, 3))
+    sw = np.r_[np.zeros(400), np.ones(400)]
+    for ridge in (0.0, 0.1):
+        np.testing.assert_allclose(displacement_field(model, x, sample_weights=sw, slope_ridge=ridge,
+                                                      neighbours=200),
+                                   [[0.0, 0.02, 0.0]] * 2, atol=1e-7)
+    both = displacement_field(model, x, neighbours=200)
+    np.testing.assert_allclose(both, [[0.005, 0.01, 0.0]] * 2, atol=1e-7)
+    np.testing.assert_array_equal(displacement_field(model, x, sample_weights=np.ones(800), neighbours=200), both)
+    for bad in (np.ones(3), -np.ones(800), np.full(800, np.nan)):
+        with pytest.raises(BadParameterError, match="sample weights must be 800 numbers >= 0"):
+            displacement_field(model, x, sample_weights=bad)
 
 
 def test_translation_pinned_per_component(sample):
@@ -443,7 +531,8 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     # value is refused by name and adds no layer
     for key, label, good, bad in (("field_anchor_length", "FieldAnchorLength", 0.015, 0.0),
                                   ("field_offset_scale", "FieldOffsetScale", 0.0, -0.01),
-                                  ("field_slope_ridge", "FieldSlopeRidge", 0.1, -1.0)):
+                                  ("field_slope_ridge", "FieldSlopeRidge", 0.0, -1.0),
+                                  ("field_style_scale", "FieldStyleScale", 0.0, -1.0)):
         out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                        mode="field", garment=2, **{key: good})
         ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", **{key: good})

@@ -12,6 +12,7 @@ from ..kernels.transfer import (
     FIELD_ANCHOR_LENGTH,
     FIELD_OFFSET_SCALE,
     FIELD_SLOPE_RIDGE,
+    FIELD_STYLE_SCALE,
     GarmentTransfer,
     result_fields,
 )
@@ -44,7 +45,7 @@ NAME = "apply_garment_style_transfer"
         "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
         "the garment's own shape, moved by the learned displacement field of the training "
         "garments, low-passed over FieldAnchorLength, the training cloth weighted by how alike its offset from "
-        "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
+        "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0, styles like the garment weighted up over FieldStyleScale; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
         "The bodies must be those the model was learned on."
@@ -78,11 +79,16 @@ NAME = "apply_garment_style_transfer"
                    "width: the training cloth's displacement is fitted as an affine function of place (and "
                    "offset) around each vertex, which follows the trend where the samples lie to one side "
                    "(0: no slope term, the kernel mean; large: the kernel mean too).", min=0.0, max=1e6),
+        FloatParam("field_style_scale", "FieldStyleScale", FIELD_STYLE_SCALE,
+                   "Mode field: width of the field's kernel in the training styles' likeness to the garment "
+                   "(the RMS difference of their looseness per height band, in units of its spread over the "
+                   "styles): cloth of styles like this garment counts for more (0: every style alike).",
+                   min=0.0, max=1e6),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
                                  resolve_collisions, clearance, anchor_length, field_anchor_length,
-                                 field_offset_scale, field_slope_ridge) -> dict:
+                                 field_offset_scale, field_slope_ridge, field_style_scale) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -105,7 +111,7 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
     res = gt.to_body(Vt, model=model, mode=mode,
                      clearance=clearance if resolve_collisions else None,
                      field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale,
-                     field_slope_ridge=field_slope_ridge)
+                     field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,

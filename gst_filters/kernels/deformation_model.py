@@ -78,9 +78,11 @@ __all__ = [
 #: what a transfer applies to a new garment
 MODES = ("mean", "predicted", "body", "identity", "field")
 MODEL_FORMAT = "gst-deformation-model"
-MODEL_VERSION = 3  # 2: the displacement-field samples (mode field); 3: their offsets from the skin
-#: older versions this program still reads (2: the offsets are measured at transfer)
-MODEL_VERSIONS_READ = (2, 3)
+MODEL_VERSION = 4  # 2: the displacement-field samples (mode field); 3: their offsets from the skin;
+#                    4: the samples' count per training style
+#: older versions this program still reads (2: the offsets are measured at
+#: transfer; 2 and 3: no counts per style, the field weighs every style alike)
+MODEL_VERSIONS_READ = (2, 3, 4)
 #: mode field's samples: a style whose median edge is shorter than
 #: FIELD_SAMPLE_CELL (metres) gives one sample per cube of that side (the
 #: vertex nearest the cube's centre), so that a fine garment (the 78k gown,
@@ -409,6 +411,11 @@ class DeformationModel:
     field_offsets : (N,)
         each sample's distance to the standard body (empty in a model file
         of format version 2: a transfer measures them then).
+    field_counts : (k,) int32 or None
+        how many of the samples each training style gave, in the order of
+        ``style_names`` (the samples are concatenated in that order); None
+        in a model file of format version 2 or 3 (the field cannot weigh
+        the styles by their likeness to the new garment then).
     bodies : dict
         ``standard_vertices``, ``standard_faces_hash``, ``standard_vertices_hash``,
         ``standard_faces``, and the same for ``target``
@@ -439,6 +446,7 @@ class DeformationModel:
     bodies: dict
     params: dict
     source: str = "<memory>"
+    field_counts: np.ndarray | None = None
 
     # -- sizes --------------------------------------------------------------
     @property
@@ -539,6 +547,10 @@ class DeformationModel:
             valid_count=np.asarray(self.valid_count, dtype=np.int32),
             fallback=np.asarray(self.fallback, dtype=bool),
         )
+        if self.field_counts is not None:
+            arrays["field_counts"] = np.asarray(self.field_counts, dtype=np.int32)
+        else:  # a model read from a version 2/3 file is written as it was
+            arrays["format_version"] = np.array(3, dtype=np.int32)
         for k, v in self.bodies.items():
             arrays[f"body_{k}"] = np.array(v)
         for k, v in self.params.items():
@@ -617,7 +629,20 @@ def load_model(path) -> DeformationModel:
         bodies={k: scalar(data[f"body_{k}"]) for k in _BODY_KEYS},
         params={k: scalar(data[f"param_{k}"]) for k in _PARAM_KEYS},
         source=path,
+        field_counts=_field_counts(data, path) if ver >= 4 else None,
     )
+
+
+def _field_counts(data: dict, path) -> np.ndarray:
+    """The per-style sample counts of a version-4 file, checked against the
+    styles and the samples."""
+    if "field_counts" not in data:
+        raise BadModelError(f"{path}: model file lacks field_counts")
+    c = np.asarray(data["field_counts"])
+    k, n = len(data["style_names"]), len(data["field_points"])
+    if c.shape != (k,) or c.dtype.kind not in "iu" or (c < 0).any() or int(c.sum()) != n:
+        raise BadModelError(f"{path}: field_counts do not give the {n} field samples of the {k} styles")
+    return c.astype(np.int32)
 
 
 # --------------------------------------------------------------------------
@@ -774,6 +799,8 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
         field_points=f32(fpts),
         field_displacements=f32(fdis),
         field_offsets=f32(foff),
+        field_counts=np.array([len(ts.field_points[i]) for i in idx] if ts.field_points else [0] * len(idx),
+                              dtype=np.int32),
         bodies={
             "standard_vertices": int(body.V_standard.shape[0]), "standard_faces": int(t),
             "standard_vertices_hash": vs, "standard_faces_hash": fs,

@@ -99,6 +99,7 @@ __all__ = [
     "check_field_anchor",
     "check_field_offset",
     "check_field_slope",
+    "check_field_style",
     "transfer_garment",
     "result_fields",
 ]
@@ -125,6 +126,12 @@ FIELD_OFFSET_SCALE = 0.01
 #: slopes penalised by this times the weight sum, in units of sigma);
 #: chosen on the pear body with the anchor length (docs/evaluation.md)
 FIELD_SLOPE_RIDGE = 0.1
+#: mode "field": the width of its kernel in the training styles' likeness
+#: to the new garment (the RMS over the looseness features of
+#: :func:`garment_features` of their difference, each in units of its spread
+#: over the training styles; 0: every style alike): cloth of styles like
+#: the new garment counts for more at the same place
+FIELD_STYLE_SCALE = 0.5
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 
@@ -149,6 +156,13 @@ def check_field_offset(offset_scale) -> float:
     """The offset scale (m) of mode ``field`` as a float, or
     :class:`BadParameterError` where it is not a finite number >= 0."""
     return _metres(offset_scale, zero_ok=True, what="field offset scale must be a number >= 0 (metres; 0: off)")
+
+
+def check_field_style(style_scale) -> float:
+    """The style scale of mode ``field`` as a float, or
+    :class:`BadParameterError` where it is not a finite number >= 0."""
+    return _metres(style_scale, zero_ok=True,
+                   what="field style scale must be a number >= 0 (0: every training style alike)")
 
 
 def check_field_slope(slope_ridge) -> float:
@@ -738,6 +752,27 @@ class GarmentTransfer:
             off = model.field_offsets
         return off
 
+    def style_weights(self, model: DeformationModel, style_scale: float | None = None) -> np.ndarray | None:
+        """The likeness of each training style to this garment, (k,) in the
+        order of ``model.style_names``, or None where the field weighs every
+        style alike (scale 0, or a model file without per-style counts).
+
+        ``exp(-(d_i^2 - min_j d_j^2) / (2 h^2))`` with ``d_i`` the RMS over the
+        looseness features (:func:`garment_features`) of the difference
+        between style i's and this garment's, each feature in units of its
+        spread over the training styles (``model.feature_scale``), and h the
+        style scale (default ``FIELD_STYLE_SCALE``): the likest style has
+        weight 1, so a garment unlike every style still takes its field
+        from the likest ones."""
+        h = FIELD_STYLE_SCALE if style_scale is None else check_field_style(style_scale)
+        if h == 0 or model.field_counts is None:
+            return None
+        F = np.asarray(model.train_features, dtype=np.float64)
+        sc = np.asarray(model.feature_scale, dtype=np.float64)
+        f = self.features(model)
+        d2 = np.mean(((F - f[None, :]) / np.where(sc > 0, sc, 1.0)[None, :]) ** 2, axis=1) / h ** 2
+        return np.exp(-0.5 * (d2 - d2.min()))
+
     def body_field(self, V_target_body, *, model: DeformationModel | None = None,
                    mode: str = "mean", body_Q=None):
         """One 3x3 per body triangle for ``mode``; returns ``(D, beta)``."""
@@ -763,7 +798,8 @@ class GarmentTransfer:
                 body: SurfaceQuery | None = None,
                 field_anchor_length: float | None = None,
                 field_offset_scale: float | None = None,
-                field_slope_ridge: float | None = None) -> TransferResult:
+                field_slope_ridge: float | None = None,
+                field_style_scale: float | None = None) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -789,6 +825,10 @@ class GarmentTransfer:
             mode ``"field"``: the ridge on the slopes of its local-linear
             fit (default ``FIELD_SLOPE_RIDGE``; 0: the kernel mean);
             ignored by the other modes.
+        field_style_scale : float, optional
+            mode ``"field"``: the width of its kernel in the training styles'
+            likeness to the garment (default ``FIELD_STYLE_SCALE``; 0: every
+            style alike; :meth:`style_weights`); ignored by the other modes.
         """
         V_t, _ = validate_mesh(V_target_body, self.Fb, "target body")
         if V_t.shape != self.Vb.shape:
@@ -799,6 +839,7 @@ class GarmentTransfer:
         if mode == "field":
             tau = FIELD_OFFSET_SCALE if field_offset_scale is None else check_field_offset(field_offset_scale)
             ridge = FIELD_SLOPE_RIDGE if field_slope_ridge is None else check_field_slope(field_slope_ridge)
+            h_style = FIELD_STYLE_SCALE if field_style_scale is None else check_field_style(field_style_scale)
         t0 = time.perf_counter()
         D, beta = self.body_field(V_t, model=model, mode=mode)
         T = D[self.garment_to_body]
@@ -815,6 +856,9 @@ class GarmentTransfer:
                 off = dict(offsets=self.offsets(), sample_offsets=self._model_offsets(model), offset_scale=tau)
             else:
                 off = {}
+            sw = self.style_weights(model, h_style)
+            if sw is not None:
+                off["sample_weights"] = np.repeat(sw, np.asarray(model.field_counts, dtype=np.int64))
             anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg,
                                                    slope_ridge=ridge, **off)
         else:
@@ -876,7 +920,7 @@ def transfer_garment(V_standard_body, V_target_body, F_body, V_garment, F_garmen
 def displacement_field(model: DeformationModel, P, *, fallback=None,
                        sigma: float = FIELD_SIGMA, neighbours: int = FIELD_NEIGHBOURS,
                        offsets=None, sample_offsets=None, offset_scale: float = 0.0,
-                       slope_ridge: float = 0.0) -> np.ndarray:
+                       slope_ridge: float = 0.0, sample_weights=None) -> np.ndarray:
     """The learned displacement at points ``P`` on the standard body's side
     (mode ``field``), (k, 3) float64.
 
@@ -902,7 +946,12 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
     added, and ``phi(x) = c``.  Where the samples lie to one side of x (at
     a garment's edge, or where the new garment hangs farther off the skin
     than the others) the kernel mean is biased towards them; the affine fit
-    follows the trend instead.  R -> infinity is the kernel mean."""
+    follows the trend instead.  R -> infinity is the kernel mean.
+
+    ``sample_weights`` (N,) >= 0 multiply each sample's weight (the
+    transfer passes its style's likeness to the new garment,
+    :meth:`GarmentTransfer.style_weights`); the neighbours stay the nearest
+    in place (and offset)."""
     pts = np.asarray(model.field_points, dtype=np.float64)
     if pts.shape[0] == 0:
         raise BadModelError(f"model {model.source}: has no displacement-field samples")
@@ -937,6 +986,11 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
     dist, idx = tree.query(Q, k=k, workers=-1)
     dist, idx = dist.reshape(P.shape[0], k), idx.reshape(P.shape[0], k)
     w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
+    if sample_weights is not None:
+        sw = np.asarray(sample_weights, dtype=np.float64).reshape(-1)
+        if sw.shape[0] != pts.shape[0] or not (np.isfinite(sw).all() and (sw >= 0).all()):
+            raise BadParameterError(f"displacement_field: sample weights must be {pts.shape[0]} numbers >= 0")
+        w = w * sw[idx]
     disp = np.asarray(model.field_displacements, dtype=np.float64)
     fb_w = 1e-3 if fallback is not None else 0.0
     if ridge > 0:

@@ -38,10 +38,14 @@ from gst_filters.errors import BadFileError
               help="Mode field: ridge on the slopes of the field's local-linear fit (in units of its "
                    "kernel width); 0: no slope term, the kernel mean (default: 0.1, chosen by "
                    "the evaluation, docs/method.md).")
+@click.option("--field-style-scale", type=float, default=None,
+              help="Mode field: width of the field's kernel in the training styles' likeness to the garment "
+                   "(RMS difference of their looseness per height band, in units of its spread); 0: every "
+                   "style alike (default: 0.5, chosen by the evaluation, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
                  no_collisions, anchor_length, field_anchor_length, field_offset_scale,
-                 field_slope_ridge, force):
+                 field_slope_ridge, field_style_scale, force):
     """Transfer GARMENT from the standard body to the target body with MODEL.
 
     Writes a binary PLY whose vertex quality is the fold curvature r (Eq. 15)
@@ -51,7 +55,7 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     from gst_filters.colormap import quality_to_rgba
     from gst_filters.kernels.deformation_model import load_model
     from gst_filters.kernels.transfer import (GarmentTransfer, check_field_anchor, check_field_offset,
-                                             check_field_slope, result_fields)
+                                             check_field_slope, check_field_style, result_fields)
     from gst_filters.meshio import read_mesh, write_mesh
 
     if not output.lower().endswith(".ply"):
@@ -64,6 +68,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
         check_field_offset(field_offset_scale)
     if field_slope_ridge is not None:
         check_field_slope(field_slope_ridge)
+    if field_style_scale is not None:
+        check_field_style(field_style_scale)
     m = load_model(model)
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
@@ -72,7 +78,7 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance,
                      field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale,
-                     field_slope_ridge=field_slope_ridge)
+                     field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
