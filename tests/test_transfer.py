@@ -367,6 +367,18 @@ def test_field_style_weights(sample, tmp_path):
     np.savez_compressed(tmp_path / "none.npz", **{key: v for key, v in data.items() if key != "field_counts"})
     with pytest.raises(BadModelError, match="lacks field_counts"):
         load_model(tmp_path / "none.npz")
+    # a version 3 file (no counts) is read, weighs every style alike, and is
+    # written back as version 3
+    v3_data = {key: v for key, v in data.items() if key != "field_counts"}
+    v3_data["format_version"] = np.array(3, dtype=np.int32)
+    np.savez_compressed(tmp_path / "v3.npz", **v3_data)
+    v3 = load_model(tmp_path / "v3.npz")
+    assert v3.field_counts is None
+    assert GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=v3, mode="field", clearance=None).V.tobytes() \
+        == alike.V.tobytes()
+    v3.save(tmp_path / "v3b.npz")
+    with np.load(tmp_path / "v3b.npz") as zf:
+        assert int(zf["format_version"]) == 3 and "field_counts" not in zf.files
 
 
 def test_displacement_field_sample_weights():
