@@ -249,13 +249,13 @@ FIELD_OFFSETS = (0.0, 0.005, 0.02)
 FIELD_SLOPES = (1.0, 0.03, 0.0)
 #: its style scales measured beside the default (0: every training style
 #: alike, the field until the eighteenth session)
-FIELD_STYLES = (1.0, 0.3, 0.0)
+FIELD_STYLES = (1.0, 0.5, 0.2, 0.0)
 #: and these: the field as it was before (the kernel mean, every style
 #: alike: at 3 cm `method` of the seventeenth session, at 2.5 cm the sample
 #: projects'), and the 2.5 cm anchor with other style scales
 FIELD_MORE = (Variant("field", "pass1", False, anchor=0.03, slope=0.0, style=0.0),
               Variant("field", "pass1", False, anchor=0.025, slope=0.0, style=0.0),
-              Variant("field", "pass1", False, anchor=0.025, style=0.3),
+              Variant("field", "pass1", False, anchor=0.025, style=0.5),
               Variant("field", "pass1", False, anchor=0.025, style=0.0))
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(

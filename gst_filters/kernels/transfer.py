@@ -130,8 +130,9 @@ FIELD_SLOPE_RIDGE = 0.1
 #: to the new garment (the RMS over the looseness features of
 #: :func:`garment_features` of their difference, each in units of its spread
 #: over the training styles; 0: every style alike): cloth of styles like
-#: the new garment counts for more at the same place
-FIELD_STYLE_SCALE = 0.5
+#: the new garment counts for more at the same place; chosen on the pear
+#: body (docs/evaluation.md)
+FIELD_STYLE_SCALE = 0.3
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 

@@ -41,7 +41,7 @@ from gst_filters.errors import BadFileError
 @click.option("--field-style-scale", type=float, default=None,
               help="Mode field: width of the field's kernel in the training styles' likeness to the garment "
                    "(RMS difference of their looseness per height band, in units of its spread); 0: every "
-                   "style alike (default: 0.5, chosen by the evaluation, docs/method.md).")
+                   "style alike (default: 0.3, chosen by the evaluation, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
                  no_collisions, anchor_length, field_anchor_length, field_offset_scale,
