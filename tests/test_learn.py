@@ -112,3 +112,18 @@ def test_transfer_errors(dataset, tmp_path):
             "-o", tmp_path / "p.ply")
     assert r.exit_code == 2
     assert r.output.strip().startswith(f"error: {tmp_path / 'o.ply'}: not a readable model file")
+
+
+def test_transfer_help_names_the_field_defaults():
+    # the help of gst transfer states mode field's defaults; they are the
+    # kernel's constants (the help is written without importing the kernel)
+    from gst_filters.kernels.transfer import (FIELD_ANCHOR_LENGTH, FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE,
+                                              FIELD_STYLE_SCALE)
+
+    r = run("transfer", "--help")
+    assert r.exit_code == 0
+    text = " ".join(r.output.split())
+    for opt, value in (("--field-anchor-length", FIELD_ANCHOR_LENGTH), ("--field-offset-scale", FIELD_OFFSET_SCALE),
+                       ("--field-slope-ridge", FIELD_SLOPE_RIDGE), ("--field-style-scale", FIELD_STYLE_SCALE)):
+        after = text[text.index(opt):]
+        assert f"(default: {value:g}," in after[:400], opt
