@@ -139,6 +139,9 @@ class Variant:
     #: mode field: the anchor length (m) of its reconstruction; None: the
     #: transfer's default (FIELD_ANCHOR_LENGTH)
     anchor: float | None = None
+    #: mode field: the anchor length (m) of a loose garment; None: the
+    #: transfer's default (FIELD_ANCHOR_LOOSE); 0: ``anchor`` for every garment
+    loose: float | None = None
     #: mode field: the width (m) of its kernel in the offset from the skin;
     #: None: the transfer's default (FIELD_OFFSET_SCALE); 0: space alone
     offset: float | None = None
@@ -157,6 +160,8 @@ class Variant:
                          else f"var={self.variance:g}")
         if self.mode == "field" and self.anchor is not None:
             parts.append(f"anchor={self.anchor:g}")
+        if self.mode == "field" and self.loose is not None:
+            parts.append(f"loose={self.loose:g}")
         if self.mode == "field" and self.offset is not None:
             parts.append(f"offset={self.offset:g}")
         if self.mode == "field" and self.slope is not None:
@@ -168,7 +173,7 @@ class Variant:
     def to_json(self) -> dict:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
-                "anchor": self.anchor, "offset": self.offset, "slope": self.slope,
+                "anchor": self.anchor, "loose": self.loose, "offset": self.offset, "slope": self.slope,
                 "style": self.style}
 
 
@@ -182,9 +187,9 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/offset=F][/slope=F][/style=F] "
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F] "
              "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
-             "x= or var= for predicted, anchor= (metres, > 0), offset= (metres, >= 0), slope= and style= "
+             "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
              "(>= 0), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
              f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
@@ -194,8 +199,8 @@ def parse_variant(text: str) -> Variant:
     if len(parts) == 3 and mode in ("mean", "field"):
         return Variant(mode, corr, mask)
     if mode == "field":
-        # anchor=, offset=, slope= and style=, each at most once, in that order
-        order, got, last = ("anchor", "offset", "slope", "style"), {}, -1
+        # anchor=, loose=, offset=, slope= and style=, each at most once, in that order
+        order, got, last = ("anchor", "loose", "offset", "slope", "style"), {}, -1
         for part in parts[3:]:
             k, _, val = part.partition("=")
             if k not in order or order.index(k) <= last:
@@ -208,7 +213,7 @@ def parse_variant(text: str) -> Variant:
             if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)):
                 raise BadParameterError(usage)
             got[k] = x
-        return Variant(mode, corr, mask, anchor=got.get("anchor"), offset=got.get("offset"),
+        return Variant(mode, corr, mask, anchor=got.get("anchor"), loose=got.get("loose"), offset=got.get("offset"),
                        slope=got.get("slope"), style=got.get("style"))
     if len(parts) != 4 or mode == "mean":
         raise BadParameterError(usage)
@@ -240,26 +245,31 @@ def _grid(comp_options):
 #: "field" of :mod:`.kernels.transfer`; it uses neither the correspondence
 #: nor the mask, the name keeps the grid's shape)
 FIELD_VARIANT = Variant("field", "pass1", False)
-#: its anchor lengths measured beside the default (m)
-FIELD_ANCHORS = (0.03, 0.025, 0.015)
+#: its anchor lengths (of a tight garment) measured beside the default (m)
+FIELD_ANCHORS = (0.02, 0.01)
+#: its loose garments' anchor lengths measured beside the default (m; 0:
+#: the tight garments' for every garment)
+FIELD_LOOSE = (0.03, 0.02, 0.0)
 #: its offset scales measured beside the default (m; 0: nearness in space alone)
-FIELD_OFFSETS = (0.0, 0.005, 0.02)
+FIELD_OFFSETS = (0.0, 0.02)
 #: its slope ridges measured beside the default (0: the kernel mean, the
 #: field until the eighteenth session)
-FIELD_SLOPES = (1.0, 0.03, 0.0)
+FIELD_SLOPES = (0.03, 0.0)
 #: its style scales measured beside the default (0: every training style
 #: alike, the field until the eighteenth session)
-FIELD_STYLES = (1.0, 0.5, 0.2, 0.0)
-#: and these: the field as it was before (the kernel mean, every style
-#: alike: at 3 cm `method` of the seventeenth session, at 2.5 cm the sample
-#: projects'), and the 2.5 cm anchor with other style scales
-FIELD_MORE = (Variant("field", "pass1", False, anchor=0.03, slope=0.0, style=0.0),
-              Variant("field", "pass1", False, anchor=0.025, slope=0.0, style=0.0),
-              Variant("field", "pass1", False, anchor=0.025, style=0.5),
-              Variant("field", "pass1", False, anchor=0.025, style=0.0))
+FIELD_STYLES = (0.5, 0.2, 0.0)
+#: and these: the field as it was before (one anchor length for every
+#: garment, the kernel mean, every style alike: at 3 cm `method` of the
+#: seventeenth session, at 2.5 cm the sample projects'), and one anchor
+#: length of 2 cm with the fit (with and without the style weights)
+FIELD_MORE = (Variant("field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0),
+              Variant("field", "pass1", False, anchor=0.025, loose=0.0, slope=0.0, style=0.0),
+              Variant("field", "pass1", False, anchor=0.02, loose=0.0),
+              Variant("field", "pass1", False, anchor=0.02, loose=0.0, style=0.0))
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
     Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS) + tuple(
+    Variant("field", "pass1", False, loose=b) for b in FIELD_LOOSE) + tuple(
     Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS) + tuple(
     Variant("field", "pass1", False, slope=r) for r in FIELD_SLOPES) + tuple(
     Variant("field", "pass1", False, style=h) for h in FIELD_STYLES) + FIELD_MORE
@@ -683,7 +693,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                                      min_count=min_count)
                     model = fold[fk][ck]
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
-                                 body=queries[t], field_anchor_length=v.anchor,
+                                 body=queries[t], field_anchor_length=v.anchor, field_anchor_loose=v.loose,
                                  field_offset_scale=v.offset, field_slope_ridge=v.slope,
                                  field_style_scale=v.style)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)

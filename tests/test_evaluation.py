@@ -282,7 +282,9 @@ def test_parse_variant_round_trip_and_errors():
               Variant("field", "pass1", False, anchor=0.02, offset=0.005),
               Variant("field", "pass1", False, slope=0.1), Variant("field", "pass1", False, slope=0.0),
               Variant("field", "pass1", False, anchor=0.03, offset=0.0, slope=1.0),
-              Variant("field", "pass1", False, style=0.0), Variant("field", "pass1", False, slope=0.0, style=1.0)):
+              Variant("field", "pass1", False, style=0.0), Variant("field", "pass1", False, slope=0.0, style=1.0),
+              Variant("field", "pass1", False, loose=0.0), Variant("field", "pass1", False, anchor=0.02, loose=0.03,
+                                                                   offset=0.0, slope=0.1, style=0.5)):
         assert parse_variant(v.name) == v
     assert Variant("field", "pass1", False, anchor=0.015).name == "field/pass1/nomask/anchor=0.015"
     assert Variant("field", "pass1", False, anchor=0.02, offset=0).name == "field/pass1/nomask/anchor=0.02/offset=0"
@@ -295,7 +297,8 @@ def test_parse_variant_round_trip_and_errors():
                 "mean/pass1/mask/offset=0", "field/pass1/nomask/anchor=0.02/offset=0/x=1",
                 "field/pass1/nomask/slope=-0.1", "field/pass1/nomask/slope=0.1/offset=0",
                 "predicted/pass1/mask/slope=0.1", "field/pass1/nomask/slope=nan",
-                "field/pass1/nomask/style=-1", "field/pass1/nomask/style=1/slope=0"):
+                "field/pass1/nomask/style=-1", "field/pass1/nomask/style=1/slope=0",
+                "field/pass1/nomask/loose=-0.01", "field/pass1/nomask/loose=0.02/anchor=0.01"):
         with pytest.raises(BadParameterError, match="variant must be MODE/"):
             parse_variant(bad)
     assert paper_garment("tshirt")["r_ab"] == 0.0974

@@ -97,6 +97,8 @@ def test_transfer_errors(dataset, tmp_path):
          "field offset scale must be a number >= 0 (metres; 0: off), got -0.01", 0),
         ("h.ply", "--field-slope-ridge", -1,
          "field slope ridge must be a number >= 0 (0: no slope term, the kernel mean), got -1.0", 0.1),
+        ("j.ply", "--field-anchor-loose", -1,
+         "field loose anchor length must be a number >= 0 (metres; 0: the anchor length for all), got -1.0", 0),
         ("i.ply", "--field-style-scale", -1,
          "field style scale must be a number >= 0 (0: every training style alike), got -1.0", 0),
     ]:
@@ -117,13 +119,14 @@ def test_transfer_errors(dataset, tmp_path):
 def test_transfer_help_names_the_field_defaults():
     # the help of gst transfer states mode field's defaults; they are the
     # kernel's constants (the help is written without importing the kernel)
-    from gst_filters.kernels.transfer import (FIELD_ANCHOR_LENGTH, FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE,
-                                              FIELD_STYLE_SCALE)
+    from gst_filters.kernels.transfer import (FIELD_ANCHOR_LENGTH, FIELD_ANCHOR_LOOSE, FIELD_OFFSET_SCALE,
+                                              FIELD_SLOPE_RIDGE, FIELD_STYLE_SCALE)
 
     r = run("transfer", "--help")
     assert r.exit_code == 0
     text = " ".join(r.output.split())
-    for opt, value in (("--field-anchor-length", FIELD_ANCHOR_LENGTH), ("--field-offset-scale", FIELD_OFFSET_SCALE),
+    for opt, value in (("--field-anchor-length", FIELD_ANCHOR_LENGTH), ("--field-anchor-loose", FIELD_ANCHOR_LOOSE),
+                       ("--field-offset-scale", FIELD_OFFSET_SCALE),
                        ("--field-slope-ridge", FIELD_SLOPE_RIDGE), ("--field-style-scale", FIELD_STYLE_SCALE)):
         after = text[text.index(opt):]
         assert f"(default: {value:g}," in after[:400], opt

@@ -107,18 +107,51 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     r0 = gt.to_body(Vt, model=model, mode="field", clearance=None)
     r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=FIELD_ANCHOR_LENGTH)
     assert r0.V.tobytes() == r1.V.tobytes()
-    assert gt.field_solver(FIELD_ANCHOR_LENGTH) is gt.field_solver()
+    assert gt.field_solver(gt.field_anchor()) is gt.field_solver()
     j = gt.vertex_to_body
     target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
                                      offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE,
-                                     slope_ridge=FIELD_SLOPE_RIDGE)
-    res = [np.abs(gt.to_body(Vt, model=model, mode="field", clearance=None,
-                             field_anchor_length=a).V - target).mean() for a in (0.01, 0.03, 0.1)]
+                                     slope_ridge=FIELD_SLOPE_RIDGE,
+                                     sample_weights=np.repeat(gt.style_weights(model), model.field_counts))
+    # (loose 0: the one anchor length for this garment whatever its offset)
+    res = [np.abs(gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=a,
+                             field_anchor_loose=0).V - target).mean() for a in (0.01, 0.03, 0.1)]
     assert res[0] < res[1] < res[2]
     assert gt.field_solver(0.01) is not gt.field_solver(0.03)
     for bad in (0, -0.02, float("nan"), "x"):
         with pytest.raises(BadParameterError, match="field anchor length must be a number > 0"):
             gt.to_body(Vt, model=model, mode="field", field_anchor_length=bad)
+
+
+def test_field_anchor_follows_the_garments_offset(sample):
+    # the anchor length goes from FIELD_ANCHOR_LENGTH (median offset from the
+    # skin <= 1 cm) to FIELD_ANCHOR_LOOSE (>= 3 cm), linear between; loose 0:
+    # the one length; the transfer solves with that length's system
+    from gst_filters.kernels.transfer import FIELD_ANCHOR_LENGTH, FIELD_ANCHOR_LOOSE, FIELD_ANCHOR_OFFSETS
+
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    o0, o1 = FIELD_ANCHOR_OFFSETS
+    for med, want in ((0.5 * o0, FIELD_ANCHOR_LENGTH), (o0, FIELD_ANCHOR_LENGTH), (2 * o1, FIELD_ANCHOR_LOOSE),
+                      (0.5 * (o0 + o1), 0.5 * (FIELD_ANCHOR_LENGTH + FIELD_ANCHOR_LOOSE))):
+        gt._offsets = np.full(len(Vg), med)
+        assert gt.field_anchor() == pytest.approx(want, abs=1e-15)
+        assert gt.field_anchor(0.01, 0) == 0.01
+        assert gt.field_anchor(0.01, 0.01) == 0.01
+    gt._offsets = None
+    med = float(np.median(gt.offsets()))
+    t = min(1.0, max(0.0, (med - o0) / (o1 - o0)))
+    assert gt.field_anchor(0.01, 0.04) == pytest.approx(0.01 + 0.03 * t)
+    r = gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=0.01, field_anchor_loose=0.04)
+    same = gt.to_body(Vt, model=model, mode="field", clearance=None,
+                      field_anchor_length=gt.field_anchor(0.01, 0.04), field_anchor_loose=0)
+    assert r.V.tobytes() == same.V.tobytes()
+    for bad in (-0.01, float("nan"), "x"):
+        with pytest.raises(BadParameterError, match="field loose anchor length must be a number >= 0"):
+            gt.to_body(Vt, model=model, mode="field", field_anchor_loose=bad)
 
 
 def test_displacement_field_weights_and_fallback(sample):
@@ -542,6 +575,7 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     # scale (FieldOffsetScale; 0: space alone): the kernel's result; a bad
     # value is refused by name and adds no layer
     for key, label, good, bad in (("field_anchor_length", "FieldAnchorLength", 0.015, 0.0),
+                                  ("field_anchor_loose", "FieldAnchorLengthLoose", 0.0, -0.01),
                                   ("field_offset_scale", "FieldOffsetScale", 0.0, -0.01),
                                   ("field_slope_ridge", "FieldSlopeRidge", 0.0, -1.0),
                                   ("field_style_scale", "FieldStyleScale", 0.0, -1.0)):

@@ -10,6 +10,7 @@ from ..kernels.transfer import (
     ANCHOR_LENGTH,
     CLEARANCE,
     FIELD_ANCHOR_LENGTH,
+    FIELD_ANCHOR_LOOSE,
     FIELD_OFFSET_SCALE,
     FIELD_SLOPE_RIDGE,
     FIELD_STYLE_SCALE,
@@ -44,7 +45,7 @@ NAME = "apply_garment_style_transfer"
         "the garment's looseness), 'body' (the body's own per-triangle transform; no model "
         "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
         "the garment's own shape, moved by the learned displacement field of the training "
-        "garments, low-passed over FieldAnchorLength, the training cloth weighted by how alike its offset from "
+        "garments, low-passed over FieldAnchorLength (FieldAnchorLengthLoose for a loose garment), the training cloth weighted by how alike its offset from "
         "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0, styles like the garment weighted up over FieldStyleScale; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
@@ -68,8 +69,13 @@ NAME = "apply_garment_style_transfer"
                    min=1e-3, max=1e3),
         FloatParam("field_anchor_length", "FieldAnchorLength", FIELD_ANCHOR_LENGTH,
                    "Mode field: length (metres) above which the garment follows the learned "
-                   "displacement field; shorter detail (its own folds) is kept.",
+                   "displacement field; shorter detail (its own folds) is kept. For a tight garment "
+                   "(median offset from the skin 1 cm or less).",
                    min=1e-3, max=1.0),
+        FloatParam("field_anchor_loose", "FieldAnchorLengthLoose", FIELD_ANCHOR_LOOSE,
+                   "Mode field: the same length for a loose garment (median offset from the skin 3 cm or "
+                   "more; linear between), so a skirt keeps its folds (0: FieldAnchorLength for every "
+                   "garment).", min=0.0, max=1.0),
         FloatParam("field_offset_scale", "FieldOffsetScale", FIELD_OFFSET_SCALE,
                    "Mode field: width (metres) of the field's kernel in the cloth's offset from the skin: "
                    "training cloth that hangs as far off the standard body as the garment's counts as near "
@@ -87,7 +93,7 @@ NAME = "apply_garment_style_transfer"
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
-                                 resolve_collisions, clearance, anchor_length, field_anchor_length,
+                                 resolve_collisions, clearance, anchor_length, field_anchor_length, field_anchor_loose,
                                  field_offset_scale, field_slope_ridge, field_style_scale) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
@@ -110,7 +116,8 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=model, mode=mode,
                      clearance=clearance if resolve_collisions else None,
-                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale,
+                     field_anchor_length=field_anchor_length, field_anchor_loose=field_anchor_loose,
+                     field_offset_scale=field_offset_scale,
                      field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"

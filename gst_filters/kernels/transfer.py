@@ -100,6 +100,7 @@ __all__ = [
     "check_field_offset",
     "check_field_slope",
     "check_field_style",
+    "check_field_loose",
     "transfer_garment",
     "result_fields",
 ]
@@ -112,7 +113,14 @@ ANCHOR_LENGTH = 0.3
 #: 3 cm until the eleventh session's dataset, 2.5 cm then, 2 cm with the
 #: local-linear fit and the floor-shortfall criterion of the eighteenth
 #: session)
-FIELD_ANCHOR_LENGTH = 0.02
+FIELD_ANCHOR_LENGTH = 0.015
+#: mode "field": the anchor length (m) of a loose garment; the garment's
+#: anchor length goes linearly from FIELD_ANCHOR_LENGTH at a median offset
+#: from the skin of FIELD_ANCHOR_OFFSETS[0] or less (a T-shirt) to this at
+#: FIELD_ANCHOR_OFFSETS[1] or more (a gown's skirt keeps its folds);
+#: 0: FIELD_ANCHOR_LENGTH for every garment (docs/method.md)
+FIELD_ANCHOR_LOOSE = 0.025
+FIELD_ANCHOR_OFFSETS = (0.01, 0.03)
 FIELD_SIGMA = 0.03
 FIELD_NEIGHBOURS = 64
 #: mode "field": the Gaussian width (m) of its kernel in the cloth's offset
@@ -157,6 +165,13 @@ def check_field_offset(offset_scale) -> float:
     """The offset scale (m) of mode ``field`` as a float, or
     :class:`BadParameterError` where it is not a finite number >= 0."""
     return _metres(offset_scale, zero_ok=True, what="field offset scale must be a number >= 0 (metres; 0: off)")
+
+
+def check_field_loose(anchor_loose) -> float:
+    """The loose garments' anchor length (m) of mode ``field`` as a float,
+    or :class:`BadParameterError` where it is not a finite number >= 0."""
+    return _metres(anchor_loose, zero_ok=True,
+                   what="field loose anchor length must be a number >= 0 (metres; 0: the anchor length for all)")
 
 
 def check_field_style(style_scale) -> float:
@@ -725,11 +740,26 @@ class GarmentTransfer:
         model.check_bodies(self.Vb, self.Fb, V_target_body, self.Fb,
                            standard_hashes=self._body_hashes)
 
+    def field_anchor(self, anchor_length: float | None = None, anchor_loose: float | None = None) -> float:
+        """This garment's anchor length (m) in mode ``field``: ``anchor_length``
+        (default ``FIELD_ANCHOR_LENGTH``) where the median of its vertices'
+        distances to the standard body is ``FIELD_ANCHOR_OFFSETS[0]`` or less,
+        ``anchor_loose`` (default ``FIELD_ANCHOR_LOOSE``) where it is
+        ``FIELD_ANCHOR_OFFSETS[1]`` or more, linear between; ``anchor_loose``
+        0: ``anchor_length`` whatever the garment."""
+        a = FIELD_ANCHOR_LENGTH if anchor_length is None else check_field_anchor(anchor_length)
+        b = FIELD_ANCHOR_LOOSE if anchor_loose is None else check_field_loose(anchor_loose)
+        if b == 0 or b == a:
+            return a
+        o0, o1 = FIELD_ANCHOR_OFFSETS
+        t = min(1.0, max(0.0, (float(np.median(self.offsets())) - o0) / (o1 - o0)))
+        return float(a + (b - a) * t)
+
     def field_solver(self, anchor_length: float | None = None) -> GarmentSolver:
         """The reconstruction system of mode ``field`` with this anchor length
-        (default ``FIELD_ANCHOR_LENGTH``), factorised on first use and kept
-        (one per anchor length)."""
-        a = FIELD_ANCHOR_LENGTH if anchor_length is None else check_field_anchor(anchor_length)
+        (default: :meth:`field_anchor`, this garment's at the defaults),
+        factorised on first use and kept (one per anchor length)."""
+        a = self.field_anchor() if anchor_length is None else check_field_anchor(anchor_length)
         if a not in self._field_solvers:
             self._field_solvers[a] = GarmentSolver(self.Vg, self.Fg, anchor_length=a,
                                                    backend=self.solver.backend)
@@ -798,6 +828,7 @@ class GarmentTransfer:
                 mode: str = "mean", clearance: float | None = CLEARANCE,
                 body: SurfaceQuery | None = None,
                 field_anchor_length: float | None = None,
+                field_anchor_loose: float | None = None,
                 field_offset_scale: float | None = None,
                 field_slope_ridge: float | None = None,
                 field_style_scale: float | None = None) -> TransferResult:
@@ -817,7 +848,12 @@ class GarmentTransfer:
             a prepared query structure of the target body.
         field_anchor_length : float, optional
             mode ``"field"``: the anchor length (m) of its reconstruction
-            (default ``FIELD_ANCHOR_LENGTH``); ignored by the other modes.
+            of a tight garment (default ``FIELD_ANCHOR_LENGTH``; see
+            :meth:`field_anchor`); ignored by the other modes.
+        field_anchor_loose : float, optional
+            mode ``"field"``: the anchor length (m) of a loose garment
+            (default ``FIELD_ANCHOR_LOOSE``; 0: ``field_anchor_length`` for
+            every garment); ignored by the other modes.
         field_offset_scale : float, optional
             mode ``"field"``: the width (m) of its kernel in the offset from
             the skin (default ``FIELD_OFFSET_SCALE``; 0: space alone);
@@ -851,7 +887,7 @@ class GarmentTransfer:
         anchors = self.Vg + ((V_t[Fj[:, 0]] + V_t[Fj[:, 1]] + V_t[Fj[:, 2]]) / 3.0 - self.cb[j])
         if mode == "field":
             t_f = time.perf_counter()
-            solver = self.field_solver(field_anchor_length)
+            solver = self.field_solver(self.field_anchor(field_anchor_length, field_anchor_loose))
             t0 += time.perf_counter() - t_f  # its factorisation is not the solve
             if tau > 0:
                 off = dict(offsets=self.offsets(), sample_offsets=self._model_offsets(model), offset_scale=tau)

@@ -29,8 +29,12 @@ from gst_filters.errors import BadFileError
               help="Length (metres) above which the body displacement corrects drift.")
 @click.option("--field-anchor-length", type=float, default=None,
               help="Mode field: length (metres) above which the garment follows the learned "
-                   "displacement field; shorter detail, its own folds, is kept (default: 0.02, "
+                   "displacement field; shorter detail, its own folds, is kept, for a tight garment (default: 0.015, "
                    "chosen by the evaluation, docs/method.md).")
+@click.option("--field-anchor-loose", type=float, default=None,
+              help="Mode field: the anchor length (metres) of a loose garment (median offset from the skin 3 cm "
+                   "or more; linear from --field-anchor-length at 1 cm); 0: --field-anchor-length for every "
+                   "garment (default: 0.025, chosen by the evaluation, docs/method.md).")
 @click.option("--field-offset-scale", type=float, default=None,
               help="Mode field: width (metres) of the field's kernel in the cloth's offset from the skin; "
                    "0: nearness in space alone (default: 0.01, chosen by the evaluation, docs/method.md).")
@@ -44,7 +48,7 @@ from gst_filters.errors import BadFileError
                    "style alike (default: 0.3, chosen by the evaluation, docs/method.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
-                 no_collisions, anchor_length, field_anchor_length, field_offset_scale,
+                 no_collisions, anchor_length, field_anchor_length, field_anchor_loose, field_offset_scale,
                  field_slope_ridge, field_style_scale, force):
     """Transfer GARMENT from the standard body to the target body with MODEL.
 
@@ -54,7 +58,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     """
     from gst_filters.colormap import quality_to_rgba
     from gst_filters.kernels.deformation_model import load_model
-    from gst_filters.kernels.transfer import (GarmentTransfer, check_field_anchor, check_field_offset,
+    from gst_filters.kernels.transfer import (GarmentTransfer, check_field_anchor, check_field_loose,
+                                              check_field_offset,
                                              check_field_slope, check_field_style, result_fields)
     from gst_filters.meshio import read_mesh, write_mesh
 
@@ -64,6 +69,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
         raise BadFileError(f"{output}: exists; use --force to overwrite")
     if field_anchor_length is not None:
         check_field_anchor(field_anchor_length)
+    if field_anchor_loose is not None:
+        check_field_loose(field_anchor_loose)
     if field_offset_scale is not None:
         check_field_offset(field_offset_scale)
     if field_slope_ridge is not None:
@@ -77,7 +84,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     Vg, Fg = read_mesh(garment)
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance,
-                     field_anchor_length=field_anchor_length, field_offset_scale=field_offset_scale,
+                     field_anchor_length=field_anchor_length, field_anchor_loose=field_anchor_loose,
+                     field_offset_scale=field_offset_scale,
                      field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
