@@ -127,6 +127,10 @@ DELTA_R_BINS = tuple(float(x) for x in np.round(np.linspace(0.0, 1.0, 41), 6)) +
 SIGNED_DISTANCE_BINS_MM = (-1e9,) + tuple(float(x) for x in np.arange(-10.0, 30.5, 1.0)) + (1e9,)
 
 
+#: mode field's settings of a variant, in the order of its name
+_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style")
+
+
 @dataclass(frozen=True)
 class Variant:
     """One variant of the method (module notes)."""
@@ -158,16 +162,8 @@ class Variant:
         if self.mode == "predicted":
             parts.append(f"x={self.components}" if self.components is not None
                          else f"var={self.variance:g}")
-        if self.mode == "field" and self.anchor is not None:
-            parts.append(f"anchor={self.anchor:g}")
-        if self.mode == "field" and self.loose is not None:
-            parts.append(f"loose={self.loose:g}")
-        if self.mode == "field" and self.offset is not None:
-            parts.append(f"offset={self.offset:g}")
-        if self.mode == "field" and self.slope is not None:
-            parts.append(f"slope={self.slope:g}")
-        if self.mode == "field" and self.style is not None:
-            parts.append(f"style={self.style:g}")
+        if self.mode == "field":
+            parts += [f"{k}={getattr(self, k):g}" for k in _FIELD_KEYS if getattr(self, k) is not None]
         return "/".join(parts)
 
     def to_json(self) -> dict:
@@ -200,7 +196,7 @@ def parse_variant(text: str) -> Variant:
         return Variant(mode, corr, mask)
     if mode == "field":
         # anchor=, loose=, offset=, slope= and style=, each at most once, in that order
-        order, got, last = ("anchor", "loose", "offset", "slope", "style"), {}, -1
+        order, got, last = _FIELD_KEYS, {}, -1
         for part in parts[3:]:
             k, _, val = part.partition("=")
             if k not in order or order.index(k) <= last:
@@ -213,8 +209,7 @@ def parse_variant(text: str) -> Variant:
             if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)):
                 raise BadParameterError(usage)
             got[k] = x
-        return Variant(mode, corr, mask, anchor=got.get("anchor"), loose=got.get("loose"), offset=got.get("offset"),
-                       slope=got.get("slope"), style=got.get("style"))
+        return Variant(mode, corr, mask, **got)
     if len(parts) != 4 or mode == "mean":
         raise BadParameterError(usage)
     key, _, val = parts[3].partition("=")

@@ -10,6 +10,37 @@ import click
 from gst_filters.errors import BadFileError
 
 
+#: mode field's options: (option, the kernel's check of its value, help);
+#: each is passed to ``GarmentTransfer.to_body`` under its own name, None
+#: leaving the kernel's default
+_FIELD_OPTIONS = (
+    ("--field-anchor-length", "check_field_anchor",
+     "Mode field: length (metres) above which the garment follows the learned displacement field; shorter "
+     "detail, its own folds, is kept, for a tight garment (default: 0.015, chosen by the evaluation, "
+     "docs/method.md)."),
+    ("--field-anchor-loose", "check_field_loose",
+     "Mode field: the anchor length (metres) of a loose garment (median offset from the skin 3 cm or more; "
+     "linear from --field-anchor-length at 1 cm); 0: --field-anchor-length for every garment (default: 0.025, "
+     "chosen by the evaluation, docs/method.md)."),
+    ("--field-offset-scale", "check_field_offset",
+     "Mode field: width (metres) of the field's kernel in the cloth's offset from the skin; 0: nearness in "
+     "space alone (default: 0.01, chosen by the evaluation, docs/method.md)."),
+    ("--field-slope-ridge", "check_field_slope",
+     "Mode field: ridge on the slopes of the field's local-linear fit (in units of its kernel width); 0: no "
+     "slope term, the kernel mean (default: 0.1, chosen by the evaluation, docs/method.md)."),
+    ("--field-style-scale", "check_field_style",
+     "Mode field: width of the field's kernel in the training styles' likeness to the garment (RMS difference "
+     "of their looseness per height band, in units of its spread); 0: every style alike (default: 0.3, chosen "
+     "by the evaluation, docs/method.md)."),
+)
+
+
+def _field_options(f):
+    for opt, _, text in reversed(_FIELD_OPTIONS):
+        f = click.option(opt, type=float, default=None, help=text)(f)
+    return f
+
+
 @click.command("transfer")
 @click.argument("model", type=click.Path(dir_okay=False))
 @click.option("--standard-body", required=True, type=click.Path(dir_okay=False),
@@ -27,29 +58,10 @@ from gst_filters.errors import BadFileError
 @click.option("--no-collisions", is_flag=True, help="Skip penetration resolution.")
 @click.option("--anchor-length", type=float, default=0.3, show_default=True,
               help="Length (metres) above which the body displacement corrects drift.")
-@click.option("--field-anchor-length", type=float, default=None,
-              help="Mode field: length (metres) above which the garment follows the learned "
-                   "displacement field; shorter detail, its own folds, is kept, for a tight garment (default: 0.015, "
-                   "chosen by the evaluation, docs/method.md).")
-@click.option("--field-anchor-loose", type=float, default=None,
-              help="Mode field: the anchor length (metres) of a loose garment (median offset from the skin 3 cm "
-                   "or more; linear from --field-anchor-length at 1 cm); 0: --field-anchor-length for every "
-                   "garment (default: 0.025, chosen by the evaluation, docs/method.md).")
-@click.option("--field-offset-scale", type=float, default=None,
-              help="Mode field: width (metres) of the field's kernel in the cloth's offset from the skin; "
-                   "0: nearness in space alone (default: 0.01, chosen by the evaluation, docs/method.md).")
-@click.option("--field-slope-ridge", type=float, default=None,
-              help="Mode field: ridge on the slopes of the field's local-linear fit (in units of its "
-                   "kernel width); 0: no slope term, the kernel mean (default: 0.1, chosen by "
-                   "the evaluation, docs/method.md).")
-@click.option("--field-style-scale", type=float, default=None,
-              help="Mode field: width of the field's kernel in the training styles' likeness to the garment "
-                   "(RMS difference of their looseness per height band, in units of its spread); 0: every "
-                   "style alike (default: 0.3, chosen by the evaluation, docs/method.md).")
+@_field_options
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def transfer_cmd(model, standard_body, target_body, garment, output, mode, clearance,
-                 no_collisions, anchor_length, field_anchor_length, field_anchor_loose, field_offset_scale,
-                 field_slope_ridge, field_style_scale, force):
+                 no_collisions, anchor_length, force, **field):
     """Transfer GARMENT from the standard body to the target body with MODEL.
 
     Writes a binary PLY whose vertex quality is the fold curvature r (Eq. 15)
@@ -58,25 +70,18 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     """
     from gst_filters.colormap import quality_to_rgba
     from gst_filters.kernels.deformation_model import load_model
-    from gst_filters.kernels.transfer import (GarmentTransfer, check_field_anchor, check_field_loose,
-                                              check_field_offset,
-                                             check_field_slope, check_field_style, result_fields)
+    from gst_filters.kernels import transfer as kernel
+    from gst_filters.kernels.transfer import GarmentTransfer, result_fields
     from gst_filters.meshio import read_mesh, write_mesh
 
     if not output.lower().endswith(".ply"):
         raise BadFileError(f"{output}: the output must be a .ply file")
     if os.path.exists(output) and not force:
         raise BadFileError(f"{output}: exists; use --force to overwrite")
-    if field_anchor_length is not None:
-        check_field_anchor(field_anchor_length)
-    if field_anchor_loose is not None:
-        check_field_loose(field_anchor_loose)
-    if field_offset_scale is not None:
-        check_field_offset(field_offset_scale)
-    if field_slope_ridge is not None:
-        check_field_slope(field_slope_ridge)
-    if field_style_scale is not None:
-        check_field_style(field_style_scale)
+    for opt, check, _ in _FIELD_OPTIONS:
+        value = field[opt[2:].replace("-", "_")]
+        if value is not None:
+            getattr(kernel, check)(value)
     m = load_model(model)
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
@@ -84,9 +89,7 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     Vg, Fg = read_mesh(garment)
     gt = GarmentTransfer(Vs, Fs, Vg, Fg, anchor_length=anchor_length)
     res = gt.to_body(Vt, model=m, mode=mode, clearance=None if no_collisions else clearance,
-                     field_anchor_length=field_anchor_length, field_anchor_loose=field_anchor_loose,
-                     field_offset_scale=field_offset_scale,
-                     field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale)
+                     **field)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
