@@ -128,7 +128,7 @@ SIGNED_DISTANCE_BINS_MM = (-1e9,) + tuple(float(x) for x in np.arange(-10.0, 30.
 
 
 #: mode field's settings of a variant, in the order of its name
-_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style")
+_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "mirror")
 
 
 @dataclass(frozen=True)
@@ -155,6 +155,12 @@ class Variant:
     #: mode field: the width of its kernel in the styles' likeness to the
     #: garment; None: the transfer's default (FIELD_STYLE_SCALE); 0: every style alike
     style: float | None = None
+    #: mode field: the radius (m) over the garment of that likeness; None: the
+    #: transfer's default (FIELD_STYLE_RADIUS); 0: one likeness per style
+    radius: float | None = None
+    #: mode field: 1 or 0, the training cloth's mirror images in the field or
+    #: not; None: the transfer's default (FIELD_MIRROR)
+    mirror: float | None = None
 
     @property
     def name(self) -> str:
@@ -170,7 +176,7 @@ class Variant:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
                 "anchor": self.anchor, "loose": self.loose, "offset": self.offset, "slope": self.slope,
-                "style": self.style}
+                "style": self.style, "radius": self.radius, "mirror": self.mirror}
 
 
 def parse_variant(text: str) -> Variant:
@@ -183,10 +189,11 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F] "
+    usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F]"
+             "[/radius=F][/mirror=0|1] "
              "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
              "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
-             "(>= 0), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             "(>= 0), radius= (metres, >= 0), mirror= (0 or 1), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
              f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
@@ -195,7 +202,8 @@ def parse_variant(text: str) -> Variant:
     if len(parts) == 3 and mode in ("mean", "field"):
         return Variant(mode, corr, mask)
     if mode == "field":
-        # anchor=, loose=, offset=, slope= and style=, each at most once, in that order
+        # anchor=, loose=, offset=, slope=, style=, radius= and mirror=, each at
+        # most once, in that order
         order, got, last = _FIELD_KEYS, {}, -1
         for part in parts[3:]:
             k, _, val = part.partition("=")
@@ -206,7 +214,8 @@ def parse_variant(text: str) -> Variant:
                 x = float(val)
             except ValueError:
                 raise BadParameterError(usage) from None
-            if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)):
+            if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)) or \
+                    (k == "mirror" and x not in (0.0, 1.0)):
                 raise BadParameterError(usage)
             got[k] = x
         return Variant(mode, corr, mask, **got)
@@ -251,23 +260,28 @@ FIELD_OFFSETS = (0.0, 0.02)
 #: field until the eighteenth session)
 FIELD_SLOPES = (0.03, 0.0)
 #: its style scales measured beside the default (0: every training style
-#: alike, the field until the eighteenth session)
-FIELD_STYLES = (0.5, 0.2, 0.0)
-#: and these: the field as it was before (one anchor length for every
-#: garment, the kernel mean, every style alike: at 3 cm `method` of the
-#: seventeenth session, at 2.5 cm the sample projects'), and one anchor
-#: length of 2 cm with the fit (with and without the style weights)
-FIELD_MORE = (Variant("field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0),
-              Variant("field", "pass1", False, anchor=0.025, loose=0.0, slope=0.0, style=0.0),
-              Variant("field", "pass1", False, anchor=0.02, loose=0.0),
-              Variant("field", "pass1", False, anchor=0.02, loose=0.0, style=0.0))
+#: alike; the likeness of the nineteenth session, docs/method.md)
+FIELD_STYLES = (0.04, 0.01, 0.0)
+#: its likeness radii measured beside the default (m; 0: one likeness per
+#: style for the whole garment)
+FIELD_RADII = (0.5, 0.15, 0.0)
+#: and these: without the mirrored samples; the field as it was in the
+#: seventeenth session's `method` (3 cm, the kernel mean, every style alike,
+#: no mirror); the anchor by looseness and the local-linear fit with every
+#: style alike and no mirror; one likeness per style and no mirror (the
+#: nineteenth session's steps, one at a time)
+FIELD_MORE = (Variant("field", "pass1", False, mirror=0.0),
+              Variant("field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0),
+              Variant("field", "pass1", False, style=0.0, mirror=0.0),
+              Variant("field", "pass1", False, radius=0.0, mirror=0.0))
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
     Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS) + tuple(
     Variant("field", "pass1", False, loose=b) for b in FIELD_LOOSE) + tuple(
     Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS) + tuple(
     Variant("field", "pass1", False, slope=r) for r in FIELD_SLOPES) + tuple(
-    Variant("field", "pass1", False, style=h) for h in FIELD_STYLES) + FIELD_MORE
+    Variant("field", "pass1", False, style=h) for h in FIELD_STYLES) + tuple(
+    Variant("field", "pass1", False, radius=r) for r in FIELD_RADII) + FIELD_MORE
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -690,7 +704,8 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
                                  body=queries[t], field_anchor_length=v.anchor, field_anchor_loose=v.loose,
                                  field_offset_scale=v.offset, field_slope_ridge=v.slope,
-                                 field_style_scale=v.style)
+                                 field_style_scale=v.style, field_style_radius=v.radius,
+                                 field_mirror=None if v.mirror is None else bool(v.mirror))
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
                 if v.mode == "field":  # its own factorisation instead of the default one
                     tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]

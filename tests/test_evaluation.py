@@ -284,9 +284,12 @@ def test_parse_variant_round_trip_and_errors():
               Variant("field", "pass1", False, anchor=0.03, offset=0.0, slope=1.0),
               Variant("field", "pass1", False, style=0.0), Variant("field", "pass1", False, slope=0.0, style=1.0),
               Variant("field", "pass1", False, loose=0.0), Variant("field", "pass1", False, anchor=0.02, loose=0.03,
-                                                                   offset=0.0, slope=0.1, style=0.5)):
+                                                                   offset=0.0, slope=0.1, style=0.5),
+              Variant("field", "pass1", False, radius=0.0), Variant("field", "pass1", False, mirror=0.0),
+              Variant("field", "pass1", False, style=0.02, radius=0.3, mirror=1.0)):
         assert parse_variant(v.name) == v
     assert Variant("field", "pass1", False, anchor=0.015).name == "field/pass1/nomask/anchor=0.015"
+    assert Variant("field", "pass1", False, radius=0.0, mirror=0.0).name == "field/pass1/nomask/radius=0/mirror=0"
     assert Variant("field", "pass1", False, anchor=0.02, offset=0).name == "field/pass1/nomask/anchor=0.02/offset=0"
     for bad in ("mean", "mean/pass2/mask", "predicted/pass1/mask", "predicted/pass1/mask/x=0",
                 "mean/pass1/mask/x=2", "predicted/pass1/mask/var=1.5", "field/pass1/nomask/anchor=0",
@@ -298,7 +301,9 @@ def test_parse_variant_round_trip_and_errors():
                 "field/pass1/nomask/slope=-0.1", "field/pass1/nomask/slope=0.1/offset=0",
                 "predicted/pass1/mask/slope=0.1", "field/pass1/nomask/slope=nan",
                 "field/pass1/nomask/style=-1", "field/pass1/nomask/style=1/slope=0",
-                "field/pass1/nomask/loose=-0.01", "field/pass1/nomask/loose=0.02/anchor=0.01"):
+                "field/pass1/nomask/loose=-0.01", "field/pass1/nomask/loose=0.02/anchor=0.01",
+                "field/pass1/nomask/radius=-0.1", "field/pass1/nomask/radius=0.1/style=0.02",
+                "field/pass1/nomask/mirror=0.5", "field/pass1/nomask/mirror=2", "field/pass1/nomask/mirror=0/radius=0"):
         with pytest.raises(BadParameterError, match="variant must be MODE/"):
             parse_variant(bad)
     assert paper_garment("tshirt")["r_ab"] == 0.0974

@@ -101,6 +101,8 @@ def test_transfer_errors(dataset, tmp_path):
          "field loose anchor length must be a number >= 0 (metres; 0: the anchor length for all), got -1.0", 0),
         ("i.ply", "--field-style-scale", -1,
          "field style scale must be a number >= 0 (0: every training style alike), got -1.0", 0),
+        ("k.ply", "--field-style-radius", -1,
+         "field style radius must be a number >= 0 (metres; 0: one likeness per style), got -1.0", 0),
     ]:
         field = (*args, "--target-body", dataset / "bodies/pear.ply", "-o", tmp_path / out, "--mode", "field", opt)
         r = run("transfer", model, *field, bad)
@@ -109,6 +111,15 @@ def test_transfer_errors(dataset, tmp_path):
         assert not (tmp_path / out).exists()
         r = run("transfer", model, *field, good)
         assert r.exit_code == 0, r.output
+    # the mirror: on by default where both bodies are mirror-symmetric (the
+    # sample bodies are), off on request; the output says which
+    field = (*args, "--target-body", dataset / "bodies/pear.ply", "--mode", "field", "--force")
+    on = run("transfer", model, *field, "-o", tmp_path / "m1.ply")
+    off = run("transfer", model, *field, "-o", tmp_path / "m0.ply", "--no-field-mirror")
+    assert on.exit_code == 0 and off.exit_code == 0, on.output + off.output
+    assert json.loads(on.output.splitlines()[-1])["field_mirrored"] is True
+    assert json.loads(off.output.splitlines()[-1])["field_mirrored"] is False
+    assert (tmp_path / "m1.ply").read_bytes() != (tmp_path / "m0.ply").read_bytes()
     # not a model file
     r = run("transfer", tmp_path / "o.ply", *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "p.ply")
@@ -119,14 +130,18 @@ def test_transfer_errors(dataset, tmp_path):
 def test_transfer_help_names_the_field_defaults():
     # the help of gst transfer states mode field's defaults; they are the
     # kernel's constants (the help is written without importing the kernel)
-    from gst_filters.kernels.transfer import (FIELD_ANCHOR_LENGTH, FIELD_ANCHOR_LOOSE, FIELD_OFFSET_SCALE,
-                                              FIELD_SLOPE_RIDGE, FIELD_STYLE_SCALE)
+    from gst_filters.kernels.transfer import (FIELD_ANCHOR_LENGTH, FIELD_ANCHOR_LOOSE, FIELD_MIRROR,
+                                              FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE, FIELD_STYLE_RADIUS,
+                                              FIELD_STYLE_SCALE)
 
     r = run("transfer", "--help")
     assert r.exit_code == 0
     text = " ".join(r.output.split())
     for opt, value in (("--field-anchor-length", FIELD_ANCHOR_LENGTH), ("--field-anchor-loose", FIELD_ANCHOR_LOOSE),
                        ("--field-offset-scale", FIELD_OFFSET_SCALE),
-                       ("--field-slope-ridge", FIELD_SLOPE_RIDGE), ("--field-style-scale", FIELD_STYLE_SCALE)):
+                       ("--field-slope-ridge", FIELD_SLOPE_RIDGE), ("--field-style-scale", FIELD_STYLE_SCALE),
+                       ("--field-style-radius", FIELD_STYLE_RADIUS)):
         after = text[text.index(opt):]
         assert f"(default: {value:g}," in after[:400], opt
+    after = text[text.index("--field-mirror / --no-field-mirror"):]
+    assert "(default: " + ("on" if FIELD_MIRROR else "off") + "," in after[:400]

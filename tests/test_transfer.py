@@ -111,8 +111,8 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     j = gt.vertex_to_body
     target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
                                      offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE,
-                                     slope_ridge=FIELD_SLOPE_RIDGE,
-                                     sample_weights=np.repeat(gt.style_weights(model), model.field_counts))
+                                     slope_ridge=FIELD_SLOPE_RIDGE, style_weights=gt.style_weights(model),
+                                     mirror=gt.mirror_ok(Vt))
     # (loose 0: the one anchor length for this garment whatever its offset)
     res = [np.abs(gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=a,
                              field_anchor_loose=0).V - target).mean() for a in (0.01, 0.03, 0.1)]
@@ -303,8 +303,9 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     plain = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=0,
                        field_style_scale=0)
     j = gt.vertex_to_body
+    assert gt.mirror_ok(Vt)  # the synthetic bodies are mirror-symmetric: the mirror is on
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             slope_ridge=FIELD_SLOPE_RIDGE)
+                             slope_ridge=FIELD_SLOPE_RIDGE, mirror=True)
     np.testing.assert_allclose(plain.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                                  Vg + phi), atol=1e-12)
     assert np.abs(plain.V - r0.V).max() > 1e-5
@@ -319,7 +320,7 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     km = gt.to_body(Vt, model=model, mode="field", clearance=None, field_slope_ridge=0,
                     field_style_scale=0)
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE)
+                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE, mirror=True)
     np.testing.assert_allclose(km.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                               Vg + phi), atol=1e-12)
     assert np.abs(km.V - r0.V).max() > 1e-5
@@ -349,10 +350,15 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
 
 
 def test_field_style_weights(sample, tmp_path):
-    # each training style's likeness to the new garment: exp(-(d^2 - min
-    # d^2) / (2 h^2)), d the RMS standardised difference of the looseness
-    # features; the field's samples take their style's weight
-    from gst_filters.kernels.transfer import FIELD_STYLE_SCALE, displacement_field
+    # each training style's likeness to the new garment around each vertex:
+    # the capped miss c_i(p) = min(1, d^2 / sigma^2) to the style's nearest
+    # sample (place and scaled offset) at the garment's likeness points,
+    # averaged over those within the radius (Gaussian, sd R / 2), then
+    # exp(-(D_i - min D) / h); recomputed here by brute force
+    from gst_filters.kernels.deformation_model import field_sample_indices
+    from gst_filters.kernels.transfer import (FIELD_LIKENESS_CELL, FIELD_OFFSET_SCALE, FIELD_SIGMA,
+                                              FIELD_SLOPE_RIDGE, FIELD_STYLE_RADIUS, FIELD_STYLE_SCALE,
+                                              displacement_field)
 
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
@@ -361,25 +367,46 @@ def test_field_style_weights(sample, tmp_path):
     assert model.field_counts.shape == (k,) and int(model.field_counts.sum()) == len(model.field_points)
     Vg, Fg = new_garment()
     gt = GarmentTransfer(Vs, F, Vg, Fg)
-    f = gt.features(model)
-    z = (model.train_features.astype(np.float64) - f) / model.feature_scale.astype(np.float64)
-    d2 = (z ** 2).mean(axis=1)
-    for h in (FIELD_STYLE_SCALE, 1.0, 0.25):
-        w = gt.style_weights(model, h)
-        np.testing.assert_allclose(w, np.exp(-0.5 * (d2 - d2.min()) / h ** 2), rtol=1e-12)
-        assert w.max() == 1.0 and w.argmax() == d2.argmin()
-    assert gt.style_weights(model) .tolist() == gt.style_weights(model, FIELD_STYLE_SCALE).tolist()
+    kap = FIELD_SIGMA / FIELD_OFFSET_SCALE
+    sub = field_sample_indices(Vg, Fg, cell=FIELD_LIKENESS_CELL)
+    Pq = np.c_[Vg[sub], kap * gt.offsets()[sub]]
+    S = np.c_[model.field_points.astype(np.float64), kap * model.field_offsets.astype(np.float64)]
+    style = np.repeat(np.arange(k), model.field_counts)
+    d2 = ((Pq[:, None, :] - S[None, :, :]) ** 2).sum(axis=2)
+    C = np.stack([np.minimum(1.0, d2[:, style == i].min(axis=1) / FIELD_SIGMA ** 2) for i in range(k)], axis=1)
+    nearest = ((Vg[:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2).argmin(axis=1)
+    for h, R in ((FIELD_STYLE_SCALE, FIELD_STYLE_RADIUS), (0.1, 0.05), (0.05, 0.0)):
+        w = gt.style_weights(model, h, R)
+        assert w.shape == (len(Vg), k)
+        if R > 0:
+            dd = np.sqrt(((Vg[sub][:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2))
+            G = np.where(dd <= R, np.exp(-0.5 * (dd / (0.5 * R)) ** 2), 0.0)
+            D = (G @ C) / G.sum(axis=1, keepdims=True)
+            want = np.exp(-(D - D.min(axis=1, keepdims=True)) / h)[nearest]
+        else:
+            D = C.mean(axis=0)
+            want = np.broadcast_to(np.exp(-(D - D.min()) / h), (len(Vg), k))
+        np.testing.assert_allclose(w, want, rtol=1e-9, atol=1e-12)
+        assert np.allclose(w.max(axis=1), 1.0)
+    # one likeness per style at radius 0; around each vertex otherwise
+    assert np.ptp(gt.style_weights(model, 0.05, 0.0), axis=0).max() == 0.0
+    assert np.ptp(gt.style_weights(model, 0.05, 0.05), axis=0).max() > 1e-3
+    assert gt.style_weights(model).tobytes() == gt.style_weights(model, FIELD_STYLE_SCALE, FIELD_STYLE_RADIUS).tobytes()
     assert gt.style_weights(model, 0) is None
-    # the transfer: the field with those per-sample weights, fed to the solve
+    for bad in (-0.1, float("nan"), "x"):
+        with pytest.raises(BadParameterError, match="field style radius must be a number >= 0"):
+            gt.to_body(Vt, model=model, mode="field", field_style_radius=bad)
+    # the transfer: the field with those weights (and the mirror), fed to the solve
     r = gt.to_body(Vt, model=model, mode="field", clearance=None)
+    assert r.stats["field_mirrored"] is True
     j = gt.vertex_to_body
-    from gst_filters.kernels.transfer import FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE
-
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
                              offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE, slope_ridge=FIELD_SLOPE_RIDGE,
-                             sample_weights=np.repeat(gt.style_weights(model), model.field_counts))
+                             style_weights=gt.style_weights(model), mirror=True)
     np.testing.assert_allclose(r.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                              Vg + phi), atol=1e-12)
+    one = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_radius=0)
+    assert np.abs(one.V - r.V).max() > 1e-7
     alike = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
     assert np.abs(alike.V - r.V).max() > 1e-6
     for bad in (-0.5, float("nan"), "x"):
@@ -439,6 +466,63 @@ def test_displacement_field_sample_weights():
     for bad in (np.ones(3), -np.ones(800), np.full(800, np.nan)):
         with pytest.raises(BadParameterError, match="sample weights must be 800 numbers >= 0"):
             displacement_field(model, x, sample_weights=bad)
+    # per point and style: each point takes the style its row keeps
+    with pytest.raises(BadParameterError, match="style weights need a model with the samples' count per style"):
+        displacement_field(model, x, style_weights=np.ones((2, 2)))
+    model.field_counts = np.array([400, 400])
+    got = displacement_field(model, x, style_weights=np.array([[1.0, 0.0], [0.0, 1.0]]), neighbours=200)
+    np.testing.assert_allclose(got, [[0.01, 0.0, 0.0], [0.0, 0.02, 0.0]], atol=1e-7)
+    np.testing.assert_array_equal(displacement_field(model, x, style_weights=np.ones((2, 2)), neighbours=200), both)
+    for bad in (np.ones((2, 3)), np.ones((3, 2)), -np.ones((2, 2)), np.full((2, 2), np.inf)):
+        with pytest.raises(BadParameterError, match=r"style weights must be \(2, 2\) numbers >= 0"):
+            displacement_field(model, x, style_weights=bad)
+
+
+def test_displacement_field_mirror():
+    # the mirror adds every sample's image about x = 0 (x of the point and of
+    # the displacement negated): the same as a model that holds both
+    from types import SimpleNamespace
+
+    from gst_filters.kernels.transfer import check_field_mirror, displacement_field
+
+    rng = np.random.default_rng(5)
+    P = rng.uniform(-0.1, 0.1, (300, 3)) + [0.05, 0.0, 0.0]
+    D = rng.normal(scale=0.01, size=(300, 3))
+    O = rng.uniform(0.0, 0.03, 300)
+    model = SimpleNamespace(field_points=P, field_displacements=D, field_offsets=O, source="m",
+                            field_counts=np.array([100, 200]))
+    f = np.array([-1.0, 1.0, 1.0])
+    both = SimpleNamespace(field_points=np.r_[P, P * f], field_displacements=np.r_[D, D * f],
+                           field_offsets=np.r_[O, O], source="b", field_counts=np.array([100, 200, 100, 200]))
+    x = rng.uniform(-0.1, 0.1, (50, 3))
+    ox = rng.uniform(0.0, 0.03, 50)
+    sw = rng.uniform(0.1, 1.0, (50, 2))
+    for kw in ({}, {"offsets": ox, "offset_scale": 0.01}, {"slope_ridge": 0.1, "offsets": ox, "offset_scale": 0.01}):
+        np.testing.assert_allclose(displacement_field(model, x, mirror=True, **kw),
+                                   displacement_field(both, x, **kw), atol=1e-12)
+        np.testing.assert_allclose(displacement_field(model, x, mirror=True, style_weights=sw, **kw),
+                                   displacement_field(both, x, style_weights=np.c_[sw, sw], **kw), atol=1e-12)
+    # a field of mirrored points is the mirror of the field
+    np.testing.assert_allclose(displacement_field(model, x * f, mirror=True),
+                               displacement_field(model, x, mirror=True) * f, atol=1e-12)
+    assert np.abs(displacement_field(model, x, mirror=True) - displacement_field(model, x)).max() > 1e-4
+    assert check_field_mirror("0") is False and check_field_mirror(1) is True and check_field_mirror(True) is True
+    for bad in ("maybe", 2, None):
+        with pytest.raises(BadParameterError, match="field mirror must be true or false"):
+            check_field_mirror(bad)
+
+
+def test_mirror_symmetric_bodies(sample):
+    from gst_filters.kernels.transfer import mirror_symmetric
+
+    Vb, Fb = sphere()
+    assert mirror_symmetric(Vb, Fb)
+    assert not mirror_symmetric(Vb + [0.01, 0.0, 0.0], Fb)  # 1 cm off the plane x = 0
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    gt = GarmentTransfer(Vs, F, *new_garment())
+    assert gt.mirror_ok(Vt) and gt.mirror_ok(Vt)  # (the second from the kept answer)
+    assert not gt.mirror_ok(Vt + [0.004, 0.0, 0.0])
 
 
 def test_translation_pinned_per_component(sample):
@@ -578,7 +662,9 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
                                   ("field_anchor_loose", "FieldAnchorLengthLoose", 0.0, -0.01),
                                   ("field_offset_scale", "FieldOffsetScale", 0.0, -0.01),
                                   ("field_slope_ridge", "FieldSlopeRidge", 0.0, -1.0),
-                                  ("field_style_scale", "FieldStyleScale", 0.0, -1.0)):
+                                  ("field_style_scale", "FieldStyleScale", 0.0, -1.0),
+                                  ("field_style_radius", "FieldStyleRadius", 0.0, -1.0),
+                                  ("field_mirror", "FieldMirror", False, "maybe")):
         out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                        mode="field", garment=2, **{key: good})
         ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", **{key: good})

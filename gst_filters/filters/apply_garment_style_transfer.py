@@ -13,6 +13,8 @@ from ..kernels.transfer import (
     FIELD_ANCHOR_LOOSE,
     FIELD_OFFSET_SCALE,
     FIELD_SLOPE_RIDGE,
+    FIELD_MIRROR,
+    FIELD_STYLE_RADIUS,
     FIELD_STYLE_SCALE,
     GarmentTransfer,
     result_fields,
@@ -46,7 +48,7 @@ NAME = "apply_garment_style_transfer"
         "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
         "the garment's own shape, moved by the learned displacement field of the training "
         "garments, low-passed over FieldAnchorLength (FieldAnchorLengthLoose for a loose garment), the training cloth weighted by how alike its offset from "
-        "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0, styles like the garment weighted up over FieldStyleScale; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
+        "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0, styles like the garment around each vertex (over FieldStyleRadius) weighted up by FieldStyleScale, the training cloth's mirror images added with FieldMirror where both bodies are mirror-symmetric; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
         "The bodies must be those the model was learned on."
@@ -86,15 +88,24 @@ NAME = "apply_garment_style_transfer"
                    "offset) around each vertex, which follows the trend where the samples lie to one side "
                    "(0: no slope term, the kernel mean; large: the kernel mean too).", min=0.0, max=1e6),
         FloatParam("field_style_scale", "FieldStyleScale", FIELD_STYLE_SCALE,
-                   "Mode field: width of the field's kernel in the training styles' likeness to the garment "
-                   "(the RMS difference of their looseness per height band, in units of its spread over the "
-                   "styles): cloth of styles like this garment counts for more (0: every style alike).",
+                   "Mode field: scale of the training styles' likeness to the garment: a style whose cloth "
+                   "misses the garment's by D (the mean capped squared distance, in units of the field's kernel "
+                   "width, from the garment to the style's nearest cloth in place and offset, 0 to 1) weighs "
+                   "exp(-(D - D_min) / FieldStyleScale) (0: every style alike).",
                    min=0.0, max=1e6),
+        FloatParam("field_style_radius", "FieldStyleRadius", FIELD_STYLE_RADIUS,
+                   "Mode field: radius (metres) over the garment of that likeness, measured around each vertex "
+                   "(a romper's legs like the other jumpsuit, its top like the T-shirts; 0: one likeness per "
+                   "style for the whole garment).", min=0.0, max=1e3),
+        BoolParam("field_mirror", "FieldMirror", FIELD_MIRROR,
+                  "Mode field: add the training cloth's mirror images (x -> -x) to the field where both bodies "
+                  "are mirror-symmetric about x = 0 (mean mirrored distance 1 mm or less)."),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
                                  resolve_collisions, clearance, anchor_length, field_anchor_length, field_anchor_loose,
-                                 field_offset_scale, field_slope_ridge, field_style_scale) -> dict:
+                                 field_offset_scale, field_slope_ridge, field_style_scale, field_style_radius,
+                                 field_mirror) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -118,7 +129,8 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
                      clearance=clearance if resolve_collisions else None,
                      field_anchor_length=field_anchor_length, field_anchor_loose=field_anchor_loose,
                      field_offset_scale=field_offset_scale,
-                     field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale)
+                     field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale,
+                     field_style_radius=field_style_radius, field_mirror=field_mirror)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,

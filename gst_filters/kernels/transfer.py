@@ -19,7 +19,11 @@
                     (:func:`displacement_field`), with the shorter anchor
                     length ``FIELD_ANCHOR_LENGTH``: the garment moves as the
                     training garments' cloth moved at the same place, low-
-                    passed below that length, and keeps its own folds.
+                    passed below that length, and keeps its own folds
+                    (the training cloth weighted by its offset from the
+                    skin and by its style's likeness to the garment around
+                    each vertex, and mirrored where the bodies are
+                    mirror-symmetric).
 
 2. **Vertex reconstruction** (vertex-only formulation, Botsch et al. 2006's
    gradient form of Sumner & Popovic 2004's deformation transfer).  With
@@ -101,6 +105,9 @@ __all__ = [
     "check_field_slope",
     "check_field_style",
     "check_field_loose",
+    "check_field_mirror",
+    "check_field_radius",
+    "mirror_symmetric",
     "transfer_garment",
     "result_fields",
 ]
@@ -134,13 +141,32 @@ FIELD_OFFSET_SCALE = 0.01
 #: slopes penalised by this times the weight sum, in units of sigma);
 #: chosen on the pear body with the anchor length (docs/evaluation.md)
 FIELD_SLOPE_RIDGE = 0.1
-#: mode "field": the width of its kernel in the training styles' likeness
-#: to the new garment (the RMS over the looseness features of
-#: :func:`garment_features` of their difference, each in units of its spread
-#: over the training styles; 0: every style alike): cloth of styles like
-#: the new garment counts for more at the same place; chosen on the pear
-#: body (docs/evaluation.md)
-FIELD_STYLE_SCALE = 0.3
+#: mode "field": the scale of the training styles' likeness to the new
+#: garment (:meth:`GarmentTransfer.style_weights`): a style whose cloth
+#: misses the garment's by D (the mean over the garment of the capped
+#: squared distance, in units of sigma, from each point to the style's
+#: nearest sample in place and offset) weighs exp(-(D - D_min) / h); 0:
+#: every style alike; chosen on the pear body (docs/evaluation.md; until
+#: the nineteenth session it scaled an RMS difference of looseness features)
+FIELD_STYLE_SCALE = 0.02
+#: mode "field": the radius (m) over the garment of that likeness: D is
+#: averaged around each point (Gaussian, standard deviation half the
+#: radius, cut at it), so the legs of a romper take their field from the
+#: other jumpsuit and its top from the T-shirts; 0: one likeness per style
+FIELD_STYLE_RADIUS = 0.3
+#: the cell (m) of the garment points at which the likeness is measured
+#: (:func:`field_sample_indices`); each vertex takes its nearest point's
+FIELD_LIKENESS_CELL = 0.03
+#: mode "field": the training cloth's mirror images (x -> -x: the left side
+#: of the body is at +x, docs/bodies.md) join the field's samples where both
+#: bodies are mirror-symmetric about x = 0 (a mirrored training pair is then
+#: a drape of the mirrored pattern: twice the samples, the drapes' own
+#: left-right noise averaged)
+FIELD_MIRROR = True
+#: a body counts as mirror-symmetric where its vertices mirrored about
+#: x = 0 lie on average within this (m) of its surface (the sample bodies:
+#: 0.03-0.05 mm)
+FIELD_MIRROR_TOLERANCE = 0.001
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 
@@ -179,6 +205,35 @@ def check_field_style(style_scale) -> float:
     :class:`BadParameterError` where it is not a finite number >= 0."""
     return _metres(style_scale, zero_ok=True,
                    what="field style scale must be a number >= 0 (0: every training style alike)")
+
+
+def check_field_radius(style_radius) -> float:
+    """The likeness radius (m) of mode ``field`` as a float, or
+    :class:`BadParameterError` where it is not a finite number >= 0."""
+    return _metres(style_radius, zero_ok=True,
+                   what="field style radius must be a number >= 0 (metres; 0: one likeness per style)")
+
+
+def check_field_mirror(mirror) -> bool:
+    """Mode ``field``'s mirror switch as a bool (True, False, 1, 0 or
+    their text), or :class:`BadParameterError`."""
+    if isinstance(mirror, (bool, np.bool_)):
+        return bool(mirror)
+    text = str(mirror).strip().lower()
+    if text in ("1", "1.0", "true", "yes", "on"):
+        return True
+    if text in ("0", "0.0", "false", "no", "off"):
+        return False
+    raise BadParameterError(f"field mirror must be true or false (1 or 0), got {mirror!r}")
+
+
+def mirror_symmetric(V, F, *, tolerance: float = FIELD_MIRROR_TOLERANCE, query=None) -> bool:
+    """Whether the closed surface (V, F) is mirror-symmetric about x = 0:
+    the mean distance from its vertices mirrored (x -> -x) to it is at most
+    ``tolerance`` (m)."""
+    V = np.asarray(V, dtype=np.float64)
+    q = query if query is not None else SurfaceQuery(V, F, what="body")
+    return bool(q.distance(V * np.array([-1.0, 1.0, 1.0])).mean() <= tolerance)
 
 
 def check_field_slope(slope_ridge) -> float:
@@ -673,6 +728,7 @@ class GarmentTransfer:
         self._features = {}
         self._field_solvers = {}
         self._offsets = None
+        self._symmetric = {}
         if overlap:
             # the factorisation runs beside the correspondence's KD-tree
             # queries; the results do not depend on it (SuperLU releases the
@@ -783,26 +839,68 @@ class GarmentTransfer:
             off = model.field_offsets
         return off
 
-    def style_weights(self, model: DeformationModel, style_scale: float | None = None) -> np.ndarray | None:
-        """The likeness of each training style to this garment, (k,) in the
-        order of ``model.style_names``, or None where the field weighs every
-        style alike (scale 0, or a model file without per-style counts).
+    def style_weights(self, model: DeformationModel, style_scale: float | None = None,
+                      style_radius: float | None = None, offset_scale: float | None = None,
+                      ) -> np.ndarray | None:
+        """The likeness of each training style to this garment around each of
+        its vertices, (n, k) in the order of ``model.style_names``, or None
+        where the field weighs every style alike (scale 0, or a model file
+        without per-style counts).
 
-        ``exp(-(d_i^2 - min_j d_j^2) / (2 h^2))`` with ``d_i`` the RMS over the
-        looseness features (:func:`garment_features`) of the difference
-        between style i's and this garment's, each feature in units of its
-        spread over the training styles (``model.feature_scale``), and h the
-        style scale (default ``FIELD_STYLE_SCALE``): the likest style has
-        weight 1, so a garment unlike every style still takes its field
-        from the likest ones."""
+        At the garment points of :func:`field_sample_indices` (one per
+        ``FIELD_LIKENESS_CELL`` cube), style i's miss is ``c_i(p) = min(1,
+        d^2 / sigma^2)``, d the distance from p to the style's nearest
+        sample in the field's metric (place, and the offset from the skin
+        scaled by sigma / tau where ``offset_scale`` tau > 0, default
+        ``FIELD_OFFSET_SCALE``): 0 where the style has cloth there, as far
+        off the skin, 1 where it has none within sigma.  ``D_i(p)`` is its
+        Gaussian average over the points within ``style_radius`` R
+        (default ``FIELD_STYLE_RADIUS``; standard deviation R / 2; R = 0:
+        the mean over the whole garment), and the weight ``exp(-(D_i(p) -
+        min_j D_j(p)) / h)``, h the style scale (default
+        ``FIELD_STYLE_SCALE``): around every point the likest style weighs
+        1, so a garment unlike every style still takes its field from the
+        likest ones.  Each vertex takes its nearest point's weights."""
         h = FIELD_STYLE_SCALE if style_scale is None else check_field_style(style_scale)
+        R = FIELD_STYLE_RADIUS if style_radius is None else check_field_radius(style_radius)
+        tau = FIELD_OFFSET_SCALE if offset_scale is None else check_field_offset(offset_scale)
         if h == 0 or model.field_counts is None:
             return None
-        F = np.asarray(model.train_features, dtype=np.float64)
-        sc = np.asarray(model.feature_scale, dtype=np.float64)
-        f = self.features(model)
-        d2 = np.mean(((F - f[None, :]) / np.where(sc > 0, sc, 1.0)[None, :]) ** 2, axis=1) / h ** 2
-        return np.exp(-0.5 * (d2 - d2.min()))
+        from .deformation_model import field_sample_indices
+
+        kap = FIELD_SIGMA / tau if tau > 0 else 0.0
+        trees = _style_trees(model, kap, self._model_offsets(model))
+        sub = field_sample_indices(self.Vg, self.Fg, cell=FIELD_LIKENESS_CELL)
+        Pq = np.c_[self.Vg[sub], kap * self.offsets()[sub]] if kap > 0 else self.Vg[sub]
+        C = np.ones((sub.shape[0], len(trees)))
+        for i, tr in enumerate(trees):
+            if tr is not None:
+                d, _ = tr.query(Pq, k=1)  # (one thread: a few thousand points)
+                C[:, i] = np.minimum(1.0, (d / FIELD_SIGMA) ** 2)
+        if R > 0:
+            pts = self.Vg[sub]
+            ptree = cKDTree(pts)
+            pairs = ptree.sparse_distance_matrix(ptree, R, output_type="ndarray")
+            g = np.exp(-0.5 * (pairs["v"] / (0.5 * R)) ** 2)  # every point pairs with itself
+            G = sp.coo_matrix((g, (pairs["i"], pairs["j"])), shape=(sub.shape[0],) * 2)
+            D = (G @ C) / np.bincount(pairs["i"], weights=g, minlength=sub.shape[0])[:, None]
+            W = np.exp(-(D - D.min(axis=1, keepdims=True)) / h)
+            _, nn = ptree.query(self.Vg, k=1, workers=-1)
+            return W[nn]
+        D = C.mean(axis=0)
+        return np.broadcast_to(np.exp(-(D - D.min()) / h), (self.Vg.shape[0], len(trees)))
+
+    def mirror_ok(self, V_target_body, query: SurfaceQuery | None = None) -> bool:
+        """Whether both bodies are mirror-symmetric about x = 0
+        (:func:`mirror_symmetric`; each body's answer kept, ``query`` a
+        prepared query structure of the target body)."""
+        V = np.ascontiguousarray(V_target_body, dtype=np.float64)
+        if "standard" not in self._symmetric:
+            self._symmetric["standard"] = mirror_symmetric(self.Vb, self.Fb)
+        key = hashlib.sha1(V.tobytes()).hexdigest()
+        if key not in self._symmetric:
+            self._symmetric[key] = mirror_symmetric(V, self.Fb, query=query)
+        return self._symmetric["standard"] and self._symmetric[key]
 
     def body_field(self, V_target_body, *, model: DeformationModel | None = None,
                    mode: str = "mean", body_Q=None):
@@ -831,7 +929,9 @@ class GarmentTransfer:
                 field_anchor_loose: float | None = None,
                 field_offset_scale: float | None = None,
                 field_slope_ridge: float | None = None,
-                field_style_scale: float | None = None) -> TransferResult:
+                field_style_scale: float | None = None,
+                field_style_radius: float | None = None,
+                field_mirror: bool | None = None) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -866,6 +966,16 @@ class GarmentTransfer:
             mode ``"field"``: the width of its kernel in the training styles'
             likeness to the garment (default ``FIELD_STYLE_SCALE``; 0: every
             style alike; :meth:`style_weights`); ignored by the other modes.
+        field_style_radius : float, optional
+            mode ``"field"``: the radius (m) over the garment of that
+            likeness (default ``FIELD_STYLE_RADIUS``; 0: one likeness per
+            style for the whole garment); ignored by the other modes.
+        field_mirror : bool, optional
+            mode ``"field"``: add the training cloth's mirror images to the
+            field where both bodies are mirror-symmetric about x = 0
+            (default ``FIELD_MIRROR``; :meth:`mirror_ok`; ``stats``
+            ``field_mirrored`` says whether it did); ignored by the other
+            modes.
         """
         V_t, _ = validate_mesh(V_target_body, self.Fb, "target body")
         if V_t.shape != self.Vb.shape:
@@ -877,6 +987,8 @@ class GarmentTransfer:
             tau = FIELD_OFFSET_SCALE if field_offset_scale is None else check_field_offset(field_offset_scale)
             ridge = FIELD_SLOPE_RIDGE if field_slope_ridge is None else check_field_slope(field_slope_ridge)
             h_style = FIELD_STYLE_SCALE if field_style_scale is None else check_field_style(field_style_scale)
+            r_style = FIELD_STYLE_RADIUS if field_style_radius is None else check_field_radius(field_style_radius)
+            mirror = FIELD_MIRROR if field_mirror is None else check_field_mirror(field_mirror)
         t0 = time.perf_counter()
         D, beta = self.body_field(V_t, model=model, mode=mode)
         T = D[self.garment_to_body]
@@ -893,11 +1005,10 @@ class GarmentTransfer:
                 off = dict(offsets=self.offsets(), sample_offsets=self._model_offsets(model), offset_scale=tau)
             else:
                 off = {}
-            sw = self.style_weights(model, h_style)
-            if sw is not None:
-                off["sample_weights"] = np.repeat(sw, np.asarray(model.field_counts, dtype=np.int64))
-            anchors = self.Vg + displacement_field(model, self.Vg, fallback=anchors - self.Vg,
-                                                   slope_ridge=ridge, **off)
+            mirrored = mirror and self.mirror_ok(V_t, body)
+            anchors = self.Vg + displacement_field(
+                model, self.Vg, fallback=anchors - self.Vg, slope_ridge=ridge, mirror=mirrored,
+                style_weights=self.style_weights(model, h_style, r_style, tau), **off)
         else:
             solver = self.solver
         Vs = solver.solve(T, anchors)
@@ -906,6 +1017,8 @@ class GarmentTransfer:
             timings["factorisation"] = solver.factor_seconds
         timings["solve"] = time.perf_counter() - t0
         stats = {"degenerate_garment_faces": int(self.solver.degenerate.shape[0])}
+        if mode == "field":
+            stats["field_mirrored"] = bool(mirrored)
         sd = None
         V = Vs
         if clearance is not None:
@@ -957,7 +1070,8 @@ def transfer_garment(V_standard_body, V_target_body, F_body, V_garment, F_garmen
 def displacement_field(model: DeformationModel, P, *, fallback=None,
                        sigma: float = FIELD_SIGMA, neighbours: int = FIELD_NEIGHBOURS,
                        offsets=None, sample_offsets=None, offset_scale: float = 0.0,
-                       slope_ridge: float = 0.0, sample_weights=None) -> np.ndarray:
+                       slope_ridge: float = 0.0, sample_weights=None, style_weights=None,
+                       mirror: bool = False) -> np.ndarray:
     """The learned displacement at points ``P`` on the standard body's side
     (mode ``field``), (k, 3) float64.
 
@@ -985,50 +1099,80 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
     than the others) the kernel mean is biased towards them; the affine fit
     follows the trend instead.  R -> infinity is the kernel mean.
 
-    ``sample_weights`` (N,) >= 0 multiply each sample's weight (the
-    transfer passes its style's likeness to the new garment,
+    ``sample_weights`` (N,) >= 0 multiply each sample's weight, and
+    ``style_weights`` (len(P), k: per point and training style) >= 0 the
+    weight of each sample of style i at point p by ``style_weights[p, i]``
+    (needs ``model.field_counts``; the transfer passes the styles' likeness
+    to the new garment around each vertex,
     :meth:`GarmentTransfer.style_weights`); the neighbours stay the nearest
-    in place (and offset)."""
+    in place (and offset).
+
+    ``mirror``: every sample's mirror image about x = 0 (the point and its
+    displacement with x negated, the same offset, style and weight) is a
+    sample too; for bodies that are both mirror-symmetric (the transfer
+    checks, :meth:`GarmentTransfer.mirror_ok`)."""
     pts = np.asarray(model.field_points, dtype=np.float64)
-    if pts.shape[0] == 0:
+    n_s = pts.shape[0]
+    if n_s == 0:
         raise BadModelError(f"model {model.source}: has no displacement-field samples")
     P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
     tau = check_field_offset(offset_scale)
     ridge = check_field_slope(slope_ridge)
+    mirror = check_field_mirror(mirror)
+    flip = np.array([-1.0, 1.0, 1.0])
+    if mirror:
+        pts = np.r_[pts, pts * flip]
+    # one tree per metric, kept on the model (a transfer to many bodies or
+    # of many garments with one model builds it once)
+    trees = getattr(model, "_field_trees", None)
+    if trees is None:
+        trees = model._field_trees = {}
     if tau > 0:
         so = np.asarray(model.field_offsets if sample_offsets is None else sample_offsets, dtype=np.float64)
-        if offsets is None or so.shape != (pts.shape[0],):
+        if offsets is None or so.shape != (n_s,):
             raise BadParameterError("displacement_field: an offset scale needs the offsets of the points and of "
-                                    f"the model's {pts.shape[0]} samples")
+                                    f"the model's {n_s} samples")
         o = np.asarray(offsets, dtype=np.float64).reshape(-1)
         if o.shape[0] != P.shape[0]:
             raise BadParameterError(f"displacement_field: {o.shape[0]} offsets for {P.shape[0]} points")
         kap = float(sigma) / tau
-        # one tree per scale, kept on the model (a transfer to many bodies
-        # or of many garments with one model builds it once)
-        trees = getattr(model, "_field_trees", None)
-        if trees is None:
-            trees = model._field_trees = {}
-        key = (kap, hashlib.sha1(so.tobytes()).hexdigest())
+        if mirror:
+            so = np.r_[so, so]
+        key = (kap, mirror, hashlib.sha1(so.tobytes()).hexdigest())
         if key not in trees:
             trees[key] = cKDTree(np.c_[pts, kap * so])
         tree, Q = trees[key], np.c_[P, kap * o]
     else:
-        tree = getattr(model, "_field_tree", None)
-        if tree is None:
-            tree = cKDTree(pts)
-            model._field_tree = tree
-        Q = P
+        key = (0.0, mirror)
+        if key not in trees:
+            trees[key] = cKDTree(pts)
+        tree, Q = trees[key], P
     k = int(min(neighbours, pts.shape[0]))
     dist, idx = tree.query(Q, k=k, workers=-1)
     dist, idx = dist.reshape(P.shape[0], k), idx.reshape(P.shape[0], k)
     w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
     if sample_weights is not None:
         sw = np.asarray(sample_weights, dtype=np.float64).reshape(-1)
-        if sw.shape[0] != pts.shape[0] or not (np.isfinite(sw).all() and (sw >= 0).all()):
-            raise BadParameterError(f"displacement_field: sample weights must be {pts.shape[0]} numbers >= 0")
-        w = w * sw[idx]
+        if sw.shape[0] != n_s or not (np.isfinite(sw).all() and (sw >= 0).all()):
+            raise BadParameterError(f"displacement_field: sample weights must be {n_s} numbers >= 0")
+        w = w * (np.r_[sw, sw] if mirror else sw)[idx]
+    if style_weights is not None:
+        counts = getattr(model, "field_counts", None)
+        if counts is None:
+            raise BadParameterError("displacement_field: style weights need a model with the samples' count per "
+                                    "style (model format 4)")
+        counts = np.asarray(counts, dtype=np.int64)
+        W = np.asarray(style_weights, dtype=np.float64)
+        if W.shape != (P.shape[0], counts.shape[0]) or not (np.isfinite(W).all() and (W >= 0).all()):
+            raise BadParameterError(f"displacement_field: style weights must be ({P.shape[0]}, {counts.shape[0]}) "
+                                    "numbers >= 0 (one per point and style)")
+        style = np.repeat(np.arange(counts.shape[0]), counts)
+        if mirror:
+            style = np.r_[style, style]
+        w = w * np.take_along_axis(W, style[idx], axis=1)
     disp = np.asarray(model.field_displacements, dtype=np.float64)
+    if mirror:
+        disp = np.r_[disp, disp * flip]
     fb_w = 1e-3 if fallback is not None else 0.0
     if ridge > 0:
         fb = None if fallback is None else np.asarray(fallback, dtype=np.float64).reshape(-1, 3)
@@ -1039,6 +1183,27 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
         num += fb_w * np.asarray(fallback, dtype=np.float64)
         den = den + fb_w
     return num / np.maximum(den, 1e-300)[:, None]
+
+
+def _style_trees(model: DeformationModel, kap: float, sample_offsets) -> list:
+    """One KD-tree per training style over its field samples in the field's
+    metric (place, and ``kap`` times the offset), kept on the model; None
+    for a style without samples."""
+    cache = getattr(model, "_style_trees", None)
+    if cache is None:
+        cache = model._style_trees = {}
+    so = np.asarray(sample_offsets, dtype=np.float64)
+    key = (kap, hashlib.sha1(so.tobytes()).hexdigest())
+    if key not in cache:
+        pts = np.asarray(model.field_points, dtype=np.float64)
+        ends = np.cumsum(np.asarray(model.field_counts, dtype=np.int64))
+        out, a = [], 0
+        for b in ends:
+            X = np.c_[pts[a:b], kap * so[a:b]] if kap > 0 else pts[a:b]
+            out.append(cKDTree(X) if b > a else None)
+            a = b
+        cache[key] = out
+    return cache[key]
 
 
 #: points per block of the local-linear fit (bounds its memory: a block

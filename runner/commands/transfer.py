@@ -29,13 +29,19 @@ _FIELD_OPTIONS = (
      "Mode field: ridge on the slopes of the field's local-linear fit (in units of its kernel width); 0: no "
      "slope term, the kernel mean (default: 0.1, chosen by the evaluation, docs/method.md)."),
     ("--field-style-scale", "check_field_style",
-     "Mode field: width of the field's kernel in the training styles' likeness to the garment (RMS difference "
-     "of their looseness per height band, in units of its spread); 0: every style alike (default: 0.3, chosen "
-     "by the evaluation, docs/method.md)."),
+     "Mode field: scale of the training styles' likeness to the garment: a style whose cloth misses the "
+     "garment's by D (0 to 1, docs/method.md) weighs exp(-(D - D_min) / scale); 0: every style alike (default: "
+     "0.02, chosen by the evaluation, docs/method.md)."),
+    ("--field-style-radius", "check_field_radius",
+     "Mode field: radius (metres) over the garment of that likeness, measured around each vertex; 0: one "
+     "likeness per style for the whole garment (default: 0.3, chosen by the evaluation, docs/method.md)."),
 )
 
 
 def _field_options(f):
+    f = click.option("--field-mirror/--no-field-mirror", "field_mirror", default=None,
+                     help="Mode field: add the training cloth's mirror images (x -> -x) to the field where both "
+                          "bodies are mirror-symmetric about x = 0 (default: on, docs/method.md).")(f)
     for opt, _, text in reversed(_FIELD_OPTIONS):
         f = click.option(opt, type=float, default=None, help=text)(f)
     return f
