@@ -152,7 +152,7 @@ class Variant:
     #: mode field: the ridge on the slopes of its local-linear fit; None: the
     #: transfer's default (FIELD_SLOPE_RIDGE); 0: the kernel mean
     slope: float | None = None
-    #: mode field: the width of its kernel in the styles' likeness to the
+    #: mode field: the scale of the styles' likeness to the
     #: garment; None: the transfer's default (FIELD_STYLE_SCALE); 0: every style alike
     style: float | None = None
     #: mode field: the radius (m) over the garment of that likeness; None: the

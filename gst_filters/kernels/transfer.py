@@ -963,9 +963,9 @@ class GarmentTransfer:
             fit (default ``FIELD_SLOPE_RIDGE``; 0: the kernel mean);
             ignored by the other modes.
         field_style_scale : float, optional
-            mode ``"field"``: the width of its kernel in the training styles'
-            likeness to the garment (default ``FIELD_STYLE_SCALE``; 0: every
-            style alike; :meth:`style_weights`); ignored by the other modes.
+            mode ``"field"``: the scale of the training styles' likeness to
+            the garment (default ``FIELD_STYLE_SCALE``; 0: every style alike;
+            :meth:`style_weights`); ignored by the other modes.
         field_style_radius : float, optional
             mode ``"field"``: the radius (m) over the garment of that
             likeness (default ``FIELD_STYLE_RADIUS``; 0: one likeness per
