@@ -133,6 +133,10 @@ STYLES = {
     "dress_sheath_flare": Style("dress", 38, 6, 8, 6, 30, 0.2, 9, 6),
     "dress_shift_scoop": Style("dress", 35, 8, 12, 8, 30, 0.1, 12),
     "dress_sheath_sleeve": Style("dress", 38, 6, 8, 6, 34, 0.1, 9, 6),
+    # siblings of the loosest dress and the midi (twentieth session)
+    "dress_loose_short": Style("dress", 35, 16, 24, 16, 30, 0.2, 9, 12),
+    "dress_loose_scoop": Style("dress", 45, 16, 24, 16, 30, 0.2, 15, 12),
+    "dress_midi_scoop": Style("dress", 55, 8, 10, 10, 32, 0.3, 15),
     # gowns: length = hem height above the floor
     "gown_ball": Style("gown", 3, 6, 4, 20, 10, 1.4, 9),
     "gown_aline": Style("gown", 5, 6, 4, 14, 12, 0.8, 9),
@@ -147,6 +151,10 @@ STYLES = {
     "gown_column_flare": Style("gown", 4, 6, 6, 10, 12, 0.45, 9),
     "gown_vneck": Style("gown", 4, 6, 4, 16, 12, 1.0, 18),
     "gown_ankle": Style("gown", 10, 8, 6, 16, 14, 1.2, 10),
+    # siblings of the A-line and the flared column (twentieth session)
+    "gown_aline_scoop": Style("gown", 5, 6, 4, 14, 12, 0.8, 13),
+    "gown_aline_short": Style("gown", 12, 6, 4, 14, 12, 0.8, 9),
+    "gown_column_flare_vneck": Style("gown", 4, 6, 6, 10, 12, 0.45, 16),
     # jumpsuits: length = trouser hem height above the floor
     "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
     "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
@@ -156,6 +164,9 @@ STYLES = {
     "jumpsuit_capri": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 10, crotch_drop=16.0),
     "jumpsuit_romper": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
     "jumpsuit_relaxed": Style("jumpsuit", 6, 16, 22, 18, 16, 0.2, 9, 12),
+    # siblings of the romper (twentieth session)
+    "jumpsuit_romper_scoop": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 15, crotch_drop=16.0),
+    "jumpsuit_knee": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 10, crotch_drop=16.0),
 }
 
 
