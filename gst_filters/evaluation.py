@@ -250,7 +250,7 @@ def _grid(comp_options):
 #: nor the mask, the name keeps the grid's shape)
 FIELD_VARIANT = Variant("field", "pass1", False)
 #: its anchor lengths (of a tight garment) measured beside the default (m)
-FIELD_ANCHORS = (0.02, 0.01)
+FIELD_ANCHORS = (0.02, 0.015)
 #: its loose garments' anchor lengths measured beside the default (m; 0:
 #: the tight garments' for every garment)
 FIELD_LOOSE = (0.03, 0.02, 0.0)
@@ -258,7 +258,7 @@ FIELD_LOOSE = (0.03, 0.02, 0.0)
 FIELD_OFFSETS = (0.0, 0.02)
 #: its slope ridges measured beside the default (0: the kernel mean, the
 #: field until the eighteenth session)
-FIELD_SLOPES = (0.03, 0.0)
+FIELD_SLOPES = (0.1, 0.0)
 #: its style scales measured beside the default (0: every training style
 #: alike; the likeness of the nineteenth session, docs/method.md)
 FIELD_STYLES = (0.04, 0.01, 0.0)
@@ -269,8 +269,10 @@ FIELD_RADII = (0.5, 0.15, 0.0)
 #: seventeenth session's `method` (3 cm, the kernel mean, every style alike,
 #: no mirror); the anchor by looseness and the local-linear fit with every
 #: style alike and no mirror; one likeness per style and no mirror (the
-#: nineteenth session's steps, one at a time)
+#: nineteenth session's steps, one at a time); and the nineteenth
+#: session's default (anchor 1.5 cm, slope ridge 0.1)
 FIELD_MORE = (Variant("field", "pass1", False, mirror=0.0),
+              Variant("field", "pass1", False, anchor=0.015, slope=0.1),
               Variant("field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0),
               Variant("field", "pass1", False, style=0.0, mirror=0.0),
               Variant("field", "pass1", False, radius=0.0, mirror=0.0))

@@ -119,8 +119,9 @@ ANCHOR_LENGTH = 0.3
 #: pear body of the sample dataset (docs/evaluation.md; the anchor length
 #: 3 cm until the eleventh session's dataset, 2.5 cm then, 2 cm with the
 #: local-linear fit and the floor-shortfall criterion of the eighteenth
-#: session)
-FIELD_ANCHOR_LENGTH = 0.015
+#: session, 1.5 cm with the anchor by looseness of the eighteenth, 1 cm with
+#: the 49-style dataset of the twentieth)
+FIELD_ANCHOR_LENGTH = 0.01
 #: mode "field": the anchor length (m) of a loose garment; the garment's
 #: anchor length goes linearly from FIELD_ANCHOR_LENGTH at a median offset
 #: from the skin of FIELD_ANCHOR_OFFSETS[0] or less (a T-shirt) to this at
@@ -139,8 +140,9 @@ FIELD_OFFSET_SCALE = 0.01
 #: slope term, the kernel mean of the styles' displacements; > 0: a
 #: kernel-weighted affine fit whose value at the point is the field, the
 #: slopes penalised by this times the weight sum, in units of sigma);
-#: chosen on the pear body with the anchor length (docs/evaluation.md)
-FIELD_SLOPE_RIDGE = 0.1
+#: chosen on the pear body with the anchor length (docs/evaluation.md; 0.1
+#: until the twentieth session)
+FIELD_SLOPE_RIDGE = 0.03
 #: mode "field": the scale of the training styles' likeness to the new
 #: garment (:meth:`GarmentTransfer.style_weights`): a style whose cloth
 #: misses the garment's by D (the mean over the garment of the capped

@@ -16,7 +16,7 @@ from gst_filters.errors import BadFileError
 _FIELD_OPTIONS = (
     ("--field-anchor-length", "check_field_anchor",
      "Mode field: length (metres) above which the garment follows the learned displacement field; shorter "
-     "detail, its own folds, is kept, for a tight garment (default: 0.015, chosen by the evaluation, "
+     "detail, its own folds, is kept, for a tight garment (default: 0.01, chosen by the evaluation, "
      "docs/method.md)."),
     ("--field-anchor-loose", "check_field_loose",
      "Mode field: the anchor length (metres) of a loose garment (median offset from the skin 3 cm or more; "
@@ -27,7 +27,7 @@ _FIELD_OPTIONS = (
      "space alone (default: 0.01, chosen by the evaluation, docs/method.md)."),
     ("--field-slope-ridge", "check_field_slope",
      "Mode field: ridge on the slopes of the field's local-linear fit (in units of its kernel width); 0: no "
-     "slope term, the kernel mean (default: 0.1, chosen by the evaluation, docs/method.md)."),
+     "slope term, the kernel mean (default: 0.03, chosen by the evaluation, docs/method.md)."),
     ("--field-style-scale", "check_field_style",
      "Mode field: scale of the training styles' likeness to the garment: a style whose cloth misses the "
      "garment's by D (0 to 1, docs/method.md) weighs exp(-(D - D_min) / scale); 0: every style alike (default: "
