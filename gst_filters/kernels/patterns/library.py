@@ -116,6 +116,8 @@ STYLES = {
     "tshirt_semi_scoop": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 11, 6),
     "tshirt_fitted_mid": Style("tshirt", 23, 4, 6, 4, 12, 0.0, 7, 5),
     "tshirt_fitted_sleeve": Style("tshirt", 18, 4, 6, 4, 18, 0.0, 7, 5),
+    # a sibling of the long fitted T-shirt (twenty-second session)
+    "tshirt_fitted_long_vneck": Style("tshirt", 28, 4, 6, 4, 12, 0.0, 15, 5),
     # dresses: length = hem below the hip
     "dress_shift": Style("dress", 35, 8, 12, 8, 30, 0.1, 9),
     "dress_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 10),
@@ -155,6 +157,8 @@ STYLES = {
     "gown_aline_scoop": Style("gown", 5, 6, 4, 14, 12, 0.8, 13),
     "gown_aline_short": Style("gown", 12, 6, 4, 14, 12, 0.8, 9),
     "gown_column_flare_vneck": Style("gown", 4, 6, 6, 10, 12, 0.45, 16),
+    # a third flared column (twenty-second session)
+    "gown_column_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.45, 12),
     # jumpsuits: length = trouser hem height above the floor
     "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
     "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
@@ -167,6 +171,11 @@ STYLES = {
     # siblings of the romper (twentieth session)
     "jumpsuit_romper_scoop": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 15, crotch_drop=16.0),
     "jumpsuit_knee": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 10, crotch_drop=16.0),
+    # siblings of the capri, the knee-length and the romper (twenty-second
+    # session): the type with the fewest styles
+    "jumpsuit_capri_scoop": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 15, crotch_drop=16.0),
+    "jumpsuit_knee_scoop": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 15, crotch_drop=16.0),
+    "jumpsuit_romper_long": Style("jumpsuit", 48, 10, 12, 12, 11, 0.08, 10, crotch_drop=16.0),
 }
 
 
