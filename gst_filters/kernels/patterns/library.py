@@ -139,6 +139,9 @@ STYLES = {
     "dress_loose_short": Style("dress", 35, 16, 24, 16, 30, 0.2, 9, 12),
     "dress_loose_scoop": Style("dress", 45, 16, 24, 16, 30, 0.2, 15, 12),
     "dress_midi_scoop": Style("dress", 55, 8, 10, 10, 32, 0.3, 15),
+    # an A-line dress between the A-line's 40 cm and the midi's 55
+    # (twenty-second session)
+    "dress_aline_long": Style("dress", 48, 8, 10, 10, 28, 0.45, 10),
     # gowns: length = hem height above the floor
     "gown_ball": Style("gown", 3, 6, 4, 20, 10, 1.4, 9),
     "gown_aline": Style("gown", 5, 6, 4, 14, 12, 0.8, 9),
@@ -159,6 +162,11 @@ STYLES = {
     "gown_column_flare_vneck": Style("gown", 4, 6, 6, 10, 12, 0.45, 16),
     # a third flared column (twenty-second session)
     "gown_column_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.45, 12),
+    # and a second batch that session: a fourth A-line and flared column,
+    # a sibling of the flared sheath
+    "gown_aline_vneck": Style("gown", 5, 6, 4, 14, 12, 0.8, 16),
+    "gown_column_flare_short": Style("gown", 12, 6, 6, 10, 12, 0.45, 9),
+    "gown_sheath_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.22, 12),
     # jumpsuits: length = trouser hem height above the floor
     "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
     "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
