@@ -99,6 +99,8 @@ __all__ = [
     "Evaluation",
     "parse_variant",
     "paper_garment",
+    "TIE_MARGIN",
+    "choose_variant",
     "selection_score",
     "floor_shortfall",
     "within_reach",
@@ -308,6 +310,40 @@ def paper_garment(style_type) -> dict | None:
     return next(dict(p) for p in PAPER_TABLE1 if p["key"] == key)
 
 
+#: the margin of :func:`choose_variant`: a variant displaces the library's
+#: default as the ``method`` row only where its floor shortfall is lower by
+#: more than this fraction of the default's (docs/evaluation.md: on 57
+#: garments a difference of a few per cent is within what one garment more
+#: or less moves)
+TIE_MARGIN = 0.03
+
+
+def choose_variant(names, shortfalls: dict, scores: dict, tie_margin: float = TIE_MARGIN,
+                   default: str | None = None):
+    """The ``method`` row: ``default`` (the library's default variant,
+    :data:`FIELD_VARIANT`, where measured) unless another variant's floor
+    shortfall is below ``(1 - tie_margin)`` times the default's; else the
+    variant of the lowest shortfall, ties by the score, then by order.
+
+    Returns ``(chosen, ties)``: ``ties`` lists the variants, other than the
+    chosen one, whose shortfall is within the margin of the chosen one's
+    (sorted by shortfall), so that a report shows what the pick stood
+    beside."""
+    if not (np.isfinite(tie_margin) and 0.0 <= tie_margin < 1.0):
+        raise BadParameterError(f"tie_margin must be in [0, 1), got {tie_margin!r}")
+    names = list(names)
+    default = FIELD_VARIANT.name if default is None else default
+    best = min(names, key=lambda n: (shortfalls[n], scores[n], names.index(n)))
+    chosen = best
+    if default in shortfalls and default in names and \
+            not shortfalls[best] < (1.0 - tie_margin) * shortfalls[default]:
+        chosen = default
+    lim = shortfalls[chosen] / (1.0 - tie_margin)
+    ties = sorted((n for n in names if n != chosen and shortfalls[n] <= lim),
+                  key=lambda n: (shortfalls[n], scores[n], names.index(n)))
+    return chosen, ties
+
+
 def selection_score(rows: list[dict], baseline_rows: dict) -> float:
     """Score of one row over the held-out garments of the selection body
     (lower is better): the mean over garments of
@@ -515,7 +551,8 @@ class _Reference:
 
 def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: str = "pear",
                      max_distance: float = 0.08, min_count: int = 1, clearance: float | None = None,
-                     anchor_length: float | None = None, log=None) -> Evaluation:
+                     anchor_length: float | None = None, tie_margin: float = TIE_MARGIN,
+                     log=None) -> Evaluation:
     """Leave-one-out evaluation of a dataset folder (module notes).
 
     Parameters
@@ -567,6 +604,8 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     anchor_length = ANCHOR_LENGTH if anchor_length is None else float(anchor_length)
     if not (max_distance > 0):
         raise BadParameterError(f"max_distance must be > 0, got {max_distance!r}")
+    if not (np.isfinite(tie_margin) and 0.0 <= tie_margin < 1.0):
+        raise BadParameterError(f"tie_margin must be in [0, 1), got {tie_margin!r}")
     ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
     mpath = os.path.join(ds.root, "manifest.json")
     std = ds.standard_body
@@ -749,7 +788,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     noise_sel = {r["style"]: r for r in rows_of(sel_body, "noise_floor_target")}
     scores = {n: _r(selection_score(rows_of(sel_body, n), push)) for n in names}
     shortfalls = {n: _r(floor_shortfall(rows_of(sel_body, n), push, noise_sel)) for n in names}
-    chosen = min(names, key=lambda n: (shortfalls[n], scores[n], names.index(n)))
+    chosen, ties = choose_variant(names, shortfalls, scores, tie_margin)
     for t in targets:
         for r in rows_of(t, chosen):
             rows.append({**r, "method": "method"})
@@ -796,10 +835,13 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
         "styles": {t: pairs_of[t] for t in targets},
         "variants": [v.to_json() for v in vlist],
         "selection": {"body": sel_body, "chosen": chosen, "shortfalls": shortfalls, "scores": scores,
+                      "default": FIELD_VARIANT.name, "tie_margin": _r(tie_margin), "ties": ties,
                       "within_reach": sorted(within_reach(push, noise_sel)),
                       "criterion": "floor shortfall: mean over the held-out garments within reach of "
                                    "max(0, surface_mean / min(10 mm, 0.5 surface_mean(pushed_out)) - 1) + "
                                    "max(0, r_ab / (0.5 r_ab_redraped) - 1) (+1 where inside_1mm > 0); "
+                                   "the library's default variant unless another one's is lower by more "
+                                   "than the tie margin (a fraction of the default's); else the lowest, "
                                    "ties by the score, the mean of surface_mean / surface_mean(pushed_out) "
                                    "+ r_ab / r_ab_redraped"},
         "rows": rows,
@@ -929,7 +971,10 @@ def markdown_text(results: dict) -> str:
          f"Dataset `{results['dataset']}`, standard body `{results['standard_body']}`; "
          f"each style held out in turn, the model learned from the others.", "",
          f"`method` = variant **{sel['chosen']}**, chosen on the **{sel['body']}** body by "
-         f"the lowest {sel['criterion']} (lower is better; 0: every floor met).",
+         f"the {sel['criterion']} (lower is better; 0: every floor met).",
+         *([f"Within the tie margin ({sel['tie_margin']:.0%}) of its shortfall: "
+            + ", ".join(f"{n} ({sel['shortfalls'][n]:.4f})" for n in sel["ties"]) + "."]
+           if sel.get("ties") else []),
          "", "Lengths in mm. r_AB is Eq. (16) of the seed paper: `ours` = r_AB(transferred, "
          "standard), `re-draped` = r_AB(re-draped, standard).", ""]
     for t in results["targets"]:

@@ -12,8 +12,11 @@ from gst_filters.dataset import write_dataset
 from gst_filters.errors import BadDatasetError, BadParameterError
 from gst_filters.evaluation import (
     BASELINES,
+    FIELD_VARIANT,
     QUICK_VARIANTS,
+    TIE_MARGIN,
     Variant,
+    choose_variant,
     evaluate_dataset,
     markdown_text,
     paper_garment,
@@ -127,7 +130,14 @@ def test_rows_hang_together(tiny):
     assert res["selection"]["body"] == "pear"
     sc, sh = res["selection"]["scores"], res["selection"]["shortfalls"]
     assert set(sh) == set(sc) == set(names)
-    assert res["selection"]["chosen"] == min(sc, key=lambda n: (sh[n], sc[n], names.index(n)))
+    best = min(sc, key=lambda n: (sh[n], sc[n], names.index(n)))
+    dflt = FIELD_VARIANT.name
+    assert res["selection"]["default"] == dflt and res["selection"]["tie_margin"] == TIE_MARGIN
+    want = dflt if dflt in names and not sh[best] < (1 - TIE_MARGIN) * sh[dflt] else best
+    assert res["selection"]["chosen"] == want
+    assert res["selection"]["ties"] == sorted(
+        (n for n in names if n != want and sh[n] <= sh[want] / (1 - TIE_MARGIN)),
+        key=lambda n: (sh[n], sc[n], names.index(n)))
     # the shortfall recomputed: over the pear garments within reach, each
     # floor's miss relative to it
     reach = [s for s in styles if fp["garments"][s]["distance_reachable"]] or styles
@@ -189,7 +199,12 @@ def test_pure_scaling_is_recovered(tmp_path):
     styles = {n: {"banana": (V, F), "scaled": (s * V, F)} for n, (V, F) in garments.items()}
     write_dataset(tmp_path / "ds", standard_body="banana",
                   bodies={"banana": (Vb, Fb), "scaled": (s * Vb, Fb)}, styles=styles)
-    ev = evaluate_dataset(tmp_path / "ds", variants=QUICK_VARIANTS)
+    # the paper's variants: the bound above is of their per-triangle solve
+    # (the displacement field, the library's default, interpolates the
+    # training displacements and is not bound by it)
+    paper = [v for v in QUICK_VARIANTS if v.mode != "field"]
+    ev = evaluate_dataset(tmp_path / "ds", variants=paper)
+    assert ev.results["selection"]["chosen"] in {v.name for v in paper}
     assert ev.results["targets"] == ["scaled"] and ev.results["selection"]["body"] == "scaled"
     tree = cKDTree(face_centroids(Vb, Fb))
     q = SurfaceQuery(s * Vb, Fb)
@@ -329,6 +344,34 @@ def test_evaluate_errors(tmp_path):
 
 
 
+def test_choose_variant_keeps_the_default_within_the_margin():
+    """The library's default stays the method row unless another variant's
+    shortfall is lower by more than the margin (a fraction of the
+    default's); with margin 0 the lowest shortfall wins, ties by the score."""
+    d = FIELD_VARIANT.name
+    names = ["mean/pass1/mask", "a", d, "b"]
+    sc = {"mean/pass1/mask": 2.0, "a": 1.0, d: 1.5, "b": 1.2}
+    # a is 2 % better than the default: a tie, the default kept
+    sh = {"mean/pass1/mask": 1.0, "a": 0.098, d: 0.1, "b": 0.1025}
+    assert choose_variant(names, sh, sc, 0.03) == (d, ["a", "b"])
+    # with no margin the strict minimum
+    assert choose_variant(names, sh, sc, 0.0) == ("a", [])
+    # 4 % better: displaced (the ties are counted from the chosen one's)
+    sh["a"] = 0.096
+    assert choose_variant(names, sh, sc, 0.03) == ("a", [])
+    sh["b"] = 0.0985
+    assert choose_variant(names, sh, sc, 0.03) == ("a", ["b"])
+    # equal shortfalls: the score, then the order
+    sh = {"mean/pass1/mask": 0.0, "a": 0.0, d: 0.1, "b": 0.0}
+    assert choose_variant(names, sh, sc, 0.03) == ("a", ["b", "mean/pass1/mask"])
+    # the default not measured: the lowest
+    assert choose_variant(["x", "y"], {"x": 0.2, "y": 0.199}, {"x": 1, "y": 1}, 0.03) == ("y", ["x"])
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(BadParameterError, match="tie_margin must be in"):
+            choose_variant(names, sh, sc, bad)
+    assert TIE_MARGIN == 0.03
+
+
 def test_bad_perturbed_drapes_are_named(tmp_path):
     """A perturbed drape naming a body the dataset lacks, or of another
     topology, is one clear error naming the manifest or the file."""
@@ -392,6 +435,10 @@ def test_cli_evaluate(tmp_path):
     r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e3"),
                                   "--targets", "plum"])
     assert r.exit_code == 2 and "no body 'plum'" in r.output
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e5"),
+                                  "--tie-margin", "1.5"])
+    assert r.exit_code == 2 and r.output.strip() == "error: --tie-margin must be in [0, 1), got 1.5"
+    assert not (tmp_path / "e5").exists()
     assert not (tmp_path / "e2").exists() and not (tmp_path / "e3").exists()
     r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e4"),
                                   "--variant", "mean/pass1/nomask", "--targets", "apple",

@@ -19,14 +19,18 @@ import click
 @click.option("--quick", is_flag=True, help="A small grid of 5 variants instead of the whole grid.")
 @click.option("--selection-body", default="pear", show_default=True,
               help="Body on which the default variant ('method') is chosen.")
+@click.option("--tie-margin", type=float, default=0.03, show_default=True,
+              help="The library's default variant stays 'method' unless another variant's floor shortfall "
+                   "on the selection body is lower by more than this fraction of the default's (0: the "
+                   "lowest shortfall wins).")
 @click.option("--max-distance", type=float, default=0.08, show_default=True,
               help="Coverage threshold (metres) of the masked variants.")
 @click.option("--renders", type=int, default=3, show_default=True,
               help="Garments rendered per target body in the report.")
 @click.option("--no-report", is_flag=True, help="Tables only: no report.html, plots or renders.")
 @click.option("--force", is_flag=True, help="Replace evaluation output already in OUT.")
-def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, max_distance, renders,
-                 no_report, force):
+def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, tie_margin, max_distance,
+                 renders, no_report, force):
     """Leave-one-out evaluation of the dataset folder DATASET.
 
     Every style is held out in turn, learned from the others and transferred
@@ -48,6 +52,8 @@ def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, max_
         raise BadParameterError("give --quick or --variant, not both")
     if renders < 0:
         raise BadParameterError(f"--renders must be >= 0, got {renders}")
+    if not (0.0 <= tie_margin < 1.0):
+        raise BadParameterError(f"--tie-margin must be in [0, 1), got {tie_margin}")
     out = os.path.abspath(output)
     # refuse early, before the (long) evaluation
     if os.path.exists(out) and not os.path.isdir(out):
@@ -61,11 +67,14 @@ def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, max_
     vlist = [parse_variant(v) for v in variants] if variants else (QUICK_VARIANTS if quick else None)
     tlist = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
     ev = evaluate_dataset(dataset, targets=tlist, variants=vlist, selection_body=selection_body,
-                          max_distance=max_distance, log=lambda m: click.echo(m, err=True))
+                          tie_margin=tie_margin, max_distance=max_distance, log=lambda m: click.echo(m, err=True))
     write_evaluation(out, ev, force=force, report=not no_report, renders=renders,
                      log=lambda m: click.echo(m, err=True))
     res = ev.results
-    click.echo(f"method = {res['selection']['chosen']} (chosen on {res['selection']['body']})")
+    sel = res["selection"]
+    ties = f"; within {sel['tie_margin']:.0%}: " + ", ".join(sel["ties"]) if sel["ties"] else ""
+    click.echo(f"method = {sel['chosen']} (chosen on {sel['body']}, floor shortfall "
+               f"{sel['shortfalls'][sel['chosen']]:.4f}{ties})")
     for t in res["targets"]:
         m = res["summary"][t]["method"]
         p = res["summary"][t]["pushed_out"]
