@@ -167,6 +167,11 @@ STYLES = {
     "gown_aline_vneck": Style("gown", 5, 6, 4, 14, 12, 0.8, 16),
     "gown_column_flare_short": Style("gown", 12, 6, 6, 10, 12, 0.45, 9),
     "gown_sheath_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.22, 12),
+    # between the A-line (flare 0.8, hip ease 14) and the flared column
+    # (0.45, 10), the two families that miss the style floor on apple
+    # (twenty-third session)
+    "gown_aline_mid": Style("gown", 5, 6, 5, 12, 12, 0.6, 9),
+    "gown_aline_mid_scoop": Style("gown", 5, 6, 5, 12, 12, 0.6, 12),
     # jumpsuits: length = trouser hem height above the floor
     "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
     "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
