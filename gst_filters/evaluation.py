@@ -318,6 +318,12 @@ def paper_garment(style_type) -> dict | None:
 TIE_MARGIN = 0.03
 
 
+def _check_tie_margin(tie_margin) -> float:
+    if not (np.isfinite(tie_margin) and 0.0 <= tie_margin < 1.0):
+        raise BadParameterError(f"tie_margin must be in [0, 1), got {tie_margin!r}")
+    return float(tie_margin)
+
+
 def choose_variant(names, shortfalls: dict, scores: dict, tie_margin: float = TIE_MARGIN,
                    default: str | None = None):
     """The ``method`` row: ``default`` (the library's default variant,
@@ -329,14 +335,12 @@ def choose_variant(names, shortfalls: dict, scores: dict, tie_margin: float = TI
     chosen one, whose shortfall is within the margin of the chosen one's
     (sorted by shortfall), so that a report shows what the pick stood
     beside."""
-    if not (np.isfinite(tie_margin) and 0.0 <= tie_margin < 1.0):
-        raise BadParameterError(f"tie_margin must be in [0, 1), got {tie_margin!r}")
+    tie_margin = _check_tie_margin(tie_margin)
     names = list(names)
     default = FIELD_VARIANT.name if default is None else default
     best = min(names, key=lambda n: (shortfalls[n], scores[n], names.index(n)))
     chosen = best
-    if default in shortfalls and default in names and \
-            not shortfalls[best] < (1.0 - tie_margin) * shortfalls[default]:
+    if default in names and not shortfalls[best] < (1.0 - tie_margin) * shortfalls[default]:
         chosen = default
     lim = shortfalls[chosen] / (1.0 - tie_margin)
     ties = sorted((n for n in names if n != chosen and shortfalls[n] <= lim),
@@ -604,8 +608,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     anchor_length = ANCHOR_LENGTH if anchor_length is None else float(anchor_length)
     if not (max_distance > 0):
         raise BadParameterError(f"max_distance must be > 0, got {max_distance!r}")
-    if not (np.isfinite(tie_margin) and 0.0 <= tie_margin < 1.0):
-        raise BadParameterError(f"tie_margin must be in [0, 1), got {tie_margin!r}")
+    tie_margin = _check_tie_margin(tie_margin)
     ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
     mpath = os.path.join(ds.root, "manifest.json")
     std = ds.standard_body
