@@ -130,7 +130,7 @@ SIGNED_DISTANCE_BINS_MM = (-1e9,) + tuple(float(x) for x in np.arange(-10.0, 30.
 
 
 #: mode field's settings of a variant, in the order of its name
-_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "mirror")
+_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "mirror", "tune")
 
 
 @dataclass(frozen=True)
@@ -163,6 +163,9 @@ class Variant:
     #: mode field: 1 or 0, the training cloth's mirror images in the field or
     #: not; None: the transfer's default (FIELD_MIRROR)
     mirror: float | None = None
+    #: mode field: 1 or 0, the loose anchor tuned on the garment's likest
+    #: styles or not; None: the transfer's default (FIELD_TUNE)
+    tune: float | None = None
 
     @property
     def name(self) -> str:
@@ -178,7 +181,8 @@ class Variant:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
                 "anchor": self.anchor, "loose": self.loose, "offset": self.offset, "slope": self.slope,
-                "style": self.style, "radius": self.radius, "mirror": self.mirror}
+                "style": self.style, "radius": self.radius, "mirror": self.mirror,
+                "tune": self.tune}
 
 
 def parse_variant(text: str) -> Variant:
@@ -217,7 +221,7 @@ def parse_variant(text: str) -> Variant:
             except ValueError:
                 raise BadParameterError(usage) from None
             if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)) or \
-                    (k == "mirror" and x not in (0.0, 1.0)):
+                    (k in ("mirror", "tune") and x not in (0.0, 1.0)):
                 raise BadParameterError(usage)
             got[k] = x
         return Variant(mode, corr, mask, **got)
@@ -451,6 +455,50 @@ def _hist(x, bins) -> list[int]:
     return [int(c) for c in np.histogram(np.clip(x, bins[0], bins[-1]), bins=bins)[0]]
 
 
+def _tunes(v: Variant) -> bool:
+    """Whether mode field's variant ``v`` tunes the loose anchor."""
+    from .kernels.transfer import FIELD_TUNE
+
+    return FIELD_TUNE if v.tune is None else bool(v.tune)
+
+
+def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
+    """``model`` (learned without the held-out style) with the tuning rows
+    of the held-out garment's likest styles (:mod:`.kernels.tuning`), each
+    measured with the model learned without it *and* the held-out style:
+    what a model learned from the other styles would hold (and the only
+    rows the transfer reads).  ``sib`` caches the styles' transfers."""
+    from .kernels.curvature import fold_curvature
+    from .kernels.fit_metrics import SurfaceQuery
+    from .kernels.transfer import GarmentTransfer, resolve_penetration
+    from .kernels.tuning import FIELD_TUNE_LOOSE, likest_styles, style_terms, with_tuning, without_styles
+
+    ds, std, q_t = sib["ds"], sib["std"], sib["queries"][t]
+    Vs, Fb = ds.bodies[std]
+    Vt = ds.bodies[t][0]
+    kw = dict(field_anchor_length=v.anchor, field_offset_scale=v.offset, field_slope_ridge=v.slope,
+              field_style_scale=v.style, field_style_radius=v.radius,
+              field_mirror=None if v.mirror is None else bool(v.mirror))
+    names = [str(x) for x in model.style_names]
+    T = np.full((len(names), len(FIELD_TUNE_LOOSE)), np.nan)
+    for i in likest_styles(gt, model, offset_scale=v.offset):
+        if i not in sib["gt"]:
+            VA, F = ds.garments[i][std]
+            sib["gt"][i] = GarmentTransfer(Vs, Fb, VA, F)
+        gi = sib["gt"][i]
+        if (t, i) not in sib["ref"]:
+            VB = ds.garments[i][t][0]
+            ref = (fold_curvature(gi.Vg, gi.Fg), fold_curvature(VB, gi.Fg),
+                   SurfaceQuery(VB, gi.Fg, what="re-draped garment"))
+            Vu, _, _ = resolve_penetration(gi.Vg, gi.Fg, q_t, clearance=sib["clearance"], neighbours=gi.neighbours)
+            sib["ref"][(t, i)] = (VB, ref, float(ref[2].distance(Vu).mean()) * 1000.0)
+        VB, ref, pushed = sib["ref"][(t, i)]
+        T[names.index(i)] = style_terms(gi, without_styles(model, i), Vt, VB, q_t, FIELD_TUNE_LOOSE,
+                                        pushed_surface_mean=pushed, reference=ref, field_kw=kw,
+                                        clearance=sib["clearance"])
+    return with_tuning(model, FIELD_TUNE_LOOSE, T)
+
+
 def _drape_seconds(entry: dict, body: str, timed: dict | None = None):
     """Re-drape time of a style on a body: from the dataset's ``times.json``
     (``timed``: its entry of this style), else from the manifest (``drape``
@@ -667,6 +715,10 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     variant_V: dict = {}  # (target, style, name) -> float32 result, kept until selection
     variant_r: dict = {}
     styles = sorted({s for t in targets for s in pairs_of[t]})
+    # the training styles' own transfers that tune a garment's anchor
+    # (_nested_tuning): their GarmentTransfer, reference and pushed-out
+    # distance, made once
+    sib = {"ds": ds, "std": std, "queries": queries, "clearance": clearance, "gt": {}, "ref": {}}
     from .dataset import read_times
 
     build_times = read_times(ds.root).get("styles", {})
@@ -745,11 +797,17 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                             fold[fk][ck] = fit_model(ts, exclude=s, variance=ck[1],
                                                      min_count=min_count)
                     model = fold[fk][ck]
+                if v.mode == "field" and _tunes(v):
+                    tk = ("tuned",) + tuple(getattr(v, k) for k in _FIELD_KEYS if k not in ("loose", "tune"))
+                    if tk not in fold[fk]:
+                        fold[fk][tk] = _nested_tuning(model, gt, v, t, s, sib)
+                    model = fold[fk][tk]
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
                                  body=queries[t], field_anchor_length=v.anchor, field_anchor_loose=v.loose,
                                  field_offset_scale=v.offset, field_slope_ridge=v.slope,
                                  field_style_scale=v.style, field_style_radius=v.radius,
-                                 field_mirror=None if v.mirror is None else bool(v.mirror))
+                                 field_mirror=None if v.mirror is None else bool(v.mirror),
+                                 field_tune=None if v.tune is None else bool(v.tune))
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
                 if v.mode == "field":  # its own factorisation instead of the default one
                     tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]

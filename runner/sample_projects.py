@@ -109,7 +109,8 @@ def project_script(*, dataset_rel: str, target: str, style: str, mode: str = "me
                                            target_body_name=target, exclude_styles=style,
                                            components=components, variance=variance,
                                            max_distance=max_distance, variant=variant,
-                                           overwrite=True)),
+                                           overwrite=True, tune_field_anchor=True,
+                                           tune_for_garment=2)),
         ("apply_garment_style_transfer", dict(model_file=model, mode=mode)),
         ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=4, mesh_b=2)),
         ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=3, mesh_b=2)),
@@ -152,7 +153,10 @@ def _readme(spec, style, std, entry, exp, n_styles, mode) -> str:
 Garment style `{style}` (type `{entry.get('type', '')}`), designed and draped on the
 standard body `{std}`, transferred to the `{spec.target}` body with a deformation
 model learned from the other {n_styles - 1} styles of the dataset (the garment
-itself is left out of the learning, `ExcludeStyles`), mode `{mode}`.
+itself is left out of the learning, `ExcludeStyles`), mode `{mode}`; the
+learning also tunes mode field's loose anchor length on the garment's three
+likest training styles (`TuneFieldAnchor`, `TuneForGarment` = layer 2;
+docs/method.md).
 
 Run it (from this folder's parent, the dataset beside it in `dataset/`):
 

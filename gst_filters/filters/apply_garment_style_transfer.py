@@ -15,6 +15,7 @@ from ..kernels.transfer import (
     FIELD_SLOPE_RIDGE,
     FIELD_MIRROR,
     FIELD_STYLE_RADIUS,
+    FIELD_TUNE,
     FIELD_STYLE_SCALE,
     GarmentTransfer,
     result_fields,
@@ -100,12 +101,16 @@ NAME = "apply_garment_style_transfer"
         BoolParam("field_mirror", "FieldMirror", FIELD_MIRROR,
                   "Mode field: add the training cloth's mirror images (x -> -x) to the field where both bodies "
                   "are mirror-symmetric about x = 0 (mean mirrored distance 1 mm or less)."),
+        BoolParam("field_tune", "FieldTuneAnchor", FIELD_TUNE,
+                  "Mode field: where the model holds a tuning table (Learn Deformation Model with "
+                  "TuneFieldAnchor), the loose anchor length is the one under which the garment's 3 likest "
+                  "training styles came closest to the floors (2.5, 2 or 3 cm) instead of FieldAnchorLengthLoose."),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
                                  resolve_collisions, clearance, anchor_length, field_anchor_length, field_anchor_loose,
                                  field_offset_scale, field_slope_ridge, field_style_scale, field_style_radius,
-                                 field_mirror) -> dict:
+                                 field_mirror, field_tune=FIELD_TUNE) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -130,7 +135,8 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
                      field_anchor_length=field_anchor_length, field_anchor_loose=field_anchor_loose,
                      field_offset_scale=field_offset_scale,
                      field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale,
-                     field_style_radius=field_style_radius, field_mirror=field_mirror)
+                     field_style_radius=field_style_radius, field_mirror=field_mirror,
+                     field_tune=field_tune)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
+
 from ..errors import BadParameterError
 from ..kernels.correspondence import VARIANTS
 from ..kernels.deformation_model import build_training_set, fit_model, training_set_from_dataset
@@ -84,11 +86,22 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
                     "Comma-separated style names (dataset) or layer labels (layers) to leave "
                     "out of the learning; empty: learn from all."),
         BoolParam("overwrite", "Overwrite", False, "Replace an existing model file."),
+        BoolParam("tune_field_anchor", "TuneFieldAnchor", True,
+                  "Mode field's loose anchor length tuned on the training styles: each style is transferred by "
+                  "the model of the other styles with 2.5, 2 and 3 cm and scored against its own target drape "
+                  "(the issue's floors), and a transfer takes the length best for the garment's 3 likest styles "
+                  "(docs/method.md). With TuneForGarment only those styles are measured (seconds); with -1 every "
+                  "style (about 2 s a style)."),
+        IntParam("tune_for_garment", "TuneForGarment", -1,
+                 "With TuneFieldAnchor: the layer of the garment to be transferred (on the standard body): "
+                 "only its 3 likest styles are measured; -1: every style (the model then tunes any garment).",
+                 min=-1),
     ],
 )
 def compute_deformation_model(ms, *, model_file, dataset, target_body_name, standard_body,
                               target_body, garment_layers, components, variance, min_count,
-                              max_distance, variant, overwrite, exclude_styles="") -> dict:
+                              max_distance, variant, overwrite, exclude_styles="",
+                              tune_field_anchor=True, tune_for_garment=-1) -> dict:
     import os
 
     if not model_file:
@@ -103,8 +116,14 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
             raise BadParameterError(
                 f"filter '{NAME}': with 'dataset', parameter 'target_body_name' is required"
             )
-        ts = training_set_from_dataset(dataset, target_body_name, **kw)
+        from ..dataset import read_dataset
+
+        ds = read_dataset(dataset)
+        ts = training_set_from_dataset(ds, target_body_name, **kw)
         source = {"dataset": dataset, "target_body": target_body_name}
+        Vs, Fs = ds.bodies[ds.standard_body]
+        Vt = ds.bodies[target_body_name][0]
+        pairs = ds.pairs(target_body_name)
     else:
         Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
         Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
@@ -135,8 +154,20 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
         )
     model = fit_model(ts, exclude=exclude or None, components=components or None,
                       variance=None if components else variance, min_count=min_count)
+    tuned_styles = []
+    if tune_field_anchor and len(model.style_names) >= 2:  # (a style is tuned by the others)
+        from ..kernels import tuning
+
+        if tune_for_garment >= 0:
+            Vg, Fg = read_layer(ms, tune_for_garment, NAME, "tune_for_garment")
+            model = tuning.tune_for_garment(model, pairs, Vs, Vt, Fs, Vg, Fg)
+        else:
+            model = tuning.tune_model(model, pairs, Vs, Vt, Fs)
+        names = [str(x) for x in model.style_names]
+        tuned_styles = [names[i] for i in range(len(names)) if np.isfinite(model.tuning_terms[i]).all()]
     model.save(model_file, overwrite=overwrite)
     out = model.summary()
+    out["tuned_styles"] = tuned_styles
     out.update(source=source, model_file=model_file, excluded=exclude,
                degenerate_faces={k: int(v) for k, v in ts.degenerate.items()})
     return out

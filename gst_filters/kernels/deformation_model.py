@@ -78,11 +78,12 @@ __all__ = [
 #: what a transfer applies to a new garment
 MODES = ("mean", "predicted", "body", "identity", "field")
 MODEL_FORMAT = "gst-deformation-model"
-MODEL_VERSION = 4  # 2: the displacement-field samples (mode field); 3: their offsets from the skin;
-#                    4: the samples' count per training style
+MODEL_VERSION = 5  # 2: the displacement-field samples (mode field); 3: their offsets from the skin;
+#                    4: the samples' count per training style; 5: the anchor's tuning table
+#                    (a model without one is written as version 4)
 #: older versions this program still reads (2: the offsets are measured at
 #: transfer; 2 and 3: no counts per style, the field weighs every style alike)
-MODEL_VERSIONS_READ = (2, 3, 4)
+MODEL_VERSIONS_READ = (2, 3, 4, 5)
 #: mode field's samples: a style whose median edge is shorter than
 #: FIELD_SAMPLE_CELL (metres) gives one sample per cube of that side (the
 #: vertex nearest the cube's centre), so that a fine garment (the 78k gown,
@@ -416,6 +417,14 @@ class DeformationModel:
         ``style_names`` (the samples are concatenated in that order); None
         in a model file of format version 2 or 3 (the field cannot weigh
         the styles by their likeness to the new garment then).
+    tuning_loose : (c,) float64 or None
+        the candidates of the loose anchor length of mode ``field`` (m)
+        whose floor terms the tuning table holds (:mod:`.tuning`).
+    tuning_terms : (k, c) float64 or None
+        per training style and candidate, the floor term of the style
+        transferred by the model learned from the other styles (NaN: not
+        measured); None: no table (format version 4 and before, or learned
+        without tuning), the transfer uses the loose anchor it is given.
     bodies : dict
         ``standard_vertices``, ``standard_faces_hash``, ``standard_vertices_hash``,
         ``standard_faces``, and the same for ``target``
@@ -447,6 +456,8 @@ class DeformationModel:
     params: dict
     source: str = "<memory>"
     field_counts: np.ndarray | None = None
+    tuning_loose: np.ndarray | None = None
+    tuning_terms: np.ndarray | None = None
 
     # -- sizes --------------------------------------------------------------
     @property
@@ -549,6 +560,11 @@ class DeformationModel:
         )
         if self.field_counts is not None:
             arrays["field_counts"] = np.asarray(self.field_counts, dtype=np.int32)
+            if self.tuning_terms is not None:
+                arrays["tuning_loose"] = np.asarray(self.tuning_loose, dtype=np.float64)
+                arrays["tuning_terms"] = np.asarray(self.tuning_terms, dtype=np.float64)
+            else:
+                arrays["format_version"] = np.array(4, dtype=np.int32)
         else:  # a model read from a version 2/3 file is written as it was
             arrays["format_version"] = np.array(3, dtype=np.int32)
         for k, v in self.bodies.items():
@@ -630,7 +646,22 @@ def load_model(path) -> DeformationModel:
         params={k: scalar(data[f"param_{k}"]) for k in _PARAM_KEYS},
         source=path,
         field_counts=_field_counts(data, path) if ver >= 4 else None,
+        **(_tuning(data, path) if ver >= 5 else {}),
     )
+
+
+def _tuning(data: dict, path) -> dict:
+    """The tuning table of a version-5 file, checked."""
+    for k in ("tuning_loose", "tuning_terms"):
+        if k not in data:
+            raise BadModelError(f"{path}: model file lacks {k}")
+    c = np.asarray(data["tuning_loose"], dtype=np.float64)
+    T = np.asarray(data["tuning_terms"], dtype=np.float64)
+    k = len(data["style_names"])
+    if c.ndim != 1 or c.size == 0 or not (np.isfinite(c).all() and (c > 0).all()) or T.shape != (k, c.size) \
+            or (T[np.isfinite(T)] < 0).any() or np.isinf(T).any():
+        raise BadModelError(f"{path}: its tuning table is not {k} styles by {c.size} candidates of terms >= 0")
+    return {"tuning_loose": c, "tuning_terms": T}
 
 
 def _field_counts(data: dict, path) -> np.ndarray:

@@ -169,6 +169,9 @@ FIELD_MIRROR = True
 #: x = 0 lie on average within this (m) of its surface (the sample bodies:
 #: 0.03-0.05 mm)
 FIELD_MIRROR_TOLERANCE = 0.001
+#: mode "field": a model's tuning table (if it has one) chooses the loose
+#: anchor length per garment (:mod:`.tuning`)
+FIELD_TUNE = False
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 
@@ -236,6 +239,14 @@ def mirror_symmetric(V, F, *, tolerance: float = FIELD_MIRROR_TOLERANCE, query=N
     V = np.asarray(V, dtype=np.float64)
     q = query if query is not None else SurfaceQuery(V, F, what="body")
     return bool(q.distance(V * np.array([-1.0, 1.0, 1.0])).mean() <= tolerance)
+
+
+def check_field_tune(tune) -> bool:
+    """Mode ``field``'s tuning switch as a bool (as :func:`check_field_mirror`)."""
+    try:
+        return check_field_mirror(tune)
+    except BadParameterError:
+        raise BadParameterError(f"field tuning must be on or off (true/false, 1/0), got {tune!r}") from None
 
 
 def check_field_slope(slope_ridge) -> float:
@@ -731,6 +742,9 @@ class GarmentTransfer:
         self._field_solvers = {}
         self._offsets = None
         self._symmetric = {}
+        #: (model, settings, displacement) of the last field evaluated
+        #: (the model held, so that `is` identifies it)
+        self._field_cache = None
         if overlap:
             # the factorisation runs beside the correspondence's KD-tree
             # queries; the results do not depend on it (SuperLU releases the
@@ -933,7 +947,8 @@ class GarmentTransfer:
                 field_slope_ridge: float | None = None,
                 field_style_scale: float | None = None,
                 field_style_radius: float | None = None,
-                field_mirror: bool | None = None) -> TransferResult:
+                field_mirror: bool | None = None,
+                field_tune: bool | None = None) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -978,6 +993,13 @@ class GarmentTransfer:
             (default ``FIELD_MIRROR``; :meth:`mirror_ok`; ``stats``
             ``field_mirrored`` says whether it did); ignored by the other
             modes.
+        field_tune : bool, optional
+            mode ``"field"``: where the model has a tuning table
+            (:mod:`.tuning`), the loose anchor length is the table's choice
+            for this garment instead of ``field_anchor_loose`` (default
+            ``FIELD_TUNE``; ``stats`` ``field_anchor_loose`` and
+            ``field_tuned_on`` say what it chose and from which styles);
+            ignored by the other modes.
         """
         V_t, _ = validate_mesh(V_target_body, self.Fb, "target body")
         if V_t.shape != self.Vb.shape:
@@ -991,6 +1013,7 @@ class GarmentTransfer:
             h_style = FIELD_STYLE_SCALE if field_style_scale is None else check_field_style(field_style_scale)
             r_style = FIELD_STYLE_RADIUS if field_style_radius is None else check_field_radius(field_style_radius)
             mirror = FIELD_MIRROR if field_mirror is None else check_field_mirror(field_mirror)
+            tune = FIELD_TUNE if field_tune is None else check_field_tune(field_tune)
         t0 = time.perf_counter()
         D, beta = self.body_field(V_t, model=model, mode=mode)
         T = D[self.garment_to_body]
@@ -1000,17 +1023,36 @@ class GarmentTransfer:
         Fj = self.Fb[j]
         anchors = self.Vg + ((V_t[Fj[:, 0]] + V_t[Fj[:, 1]] + V_t[Fj[:, 2]]) / 3.0 - self.cb[j])
         if mode == "field":
+            tuned = untuned = None
+            if tune and model is not None and model.tuning_terms is not None:
+                from .tuning import choose_loose
+
+                tuned = choose_loose(self, model, offset_scale=tau)
+                if tuned is not None:
+                    field_anchor_loose = tuned[0]
+                else:
+                    untuned = "the model's tuning table lacks this garment's likest styles"
             t_f = time.perf_counter()
-            solver = self.field_solver(self.field_anchor(field_anchor_length, field_anchor_loose))
+            a_len = self.field_anchor(field_anchor_length, field_anchor_loose)
+            solver = self.field_solver(a_len)
             t0 += time.perf_counter() - t_f  # its factorisation is not the solve
             if tau > 0:
                 off = dict(offsets=self.offsets(), sample_offsets=self._model_offsets(model), offset_scale=tau)
             else:
                 off = {}
             mirrored = mirror and self.mirror_ok(V_t, body)
-            anchors = self.Vg + displacement_field(
-                model, self.Vg, fallback=anchors - self.Vg, slope_ridge=ridge, mirror=mirrored,
-                style_weights=self.style_weights(model, h_style, r_style, tau), **off)
+            # the field does not depend on the anchor length: transfers that
+            # differ only in it (the tuning's candidates) evaluate it once
+            key = (tau, ridge, h_style, r_style, mirrored, hashlib.sha1(V_t.tobytes()).hexdigest())
+            cached = self._field_cache
+            if cached is not None and cached[0] is model and cached[1] == key:
+                disp = cached[2]
+            else:
+                disp = displacement_field(
+                    model, self.Vg, fallback=anchors - self.Vg, slope_ridge=ridge, mirror=mirrored,
+                    style_weights=self.style_weights(model, h_style, r_style, tau), **off)
+                self._field_cache = (model, key, disp)
+            anchors = self.Vg + disp
         else:
             solver = self.solver
         Vs = solver.solve(T, anchors)
@@ -1021,6 +1063,12 @@ class GarmentTransfer:
         stats = {"degenerate_garment_faces": int(self.solver.degenerate.shape[0])}
         if mode == "field":
             stats["field_mirrored"] = bool(mirrored)
+            stats["field_anchor_length"] = a_len
+            if tuned is not None:
+                stats["field_anchor_loose"] = tuned[0]
+                stats["field_tuned_on"] = list(tuned[1])
+            elif untuned:
+                stats["field_untuned"] = untuned
         sd = None
         V = Vs
         if clearance is not None:

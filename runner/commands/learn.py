@@ -26,9 +26,16 @@ from gst_filters.errors import BadFileError, BadParameterError
               help="Coverage threshold of the garment-body correspondence (metres).")
 @click.option("--variant", type=click.Choice(["pass1", "averaged"]), default="pass1",
               show_default=True, help="How a body triangle takes its garment transform.")
+@click.option("--tune/--no-tune", "tune", default=True, show_default=True,
+              help="Tune mode field's loose anchor length on the training styles (each transferred by the model "
+                   "of the others with 2.5, 2 and 3 cm; a transfer takes the best for the garment's 3 likest "
+                   "styles; docs/method.md). About 2 s a style; see --tune-for.")
+@click.option("--tune-for", "tune_for", type=click.Path(dir_okay=False), default=None,
+              help="With --tune: measure only the styles this garment (a mesh on the standard body) reads: "
+                   "its 3 likest (seconds); a transfer of another garment is then not tuned.")
 @click.option("--force", is_flag=True, help="Overwrite an existing model file.")
 def learn_cmd(dataset, target, output, components, variance, min_count, max_distance, variant,
-              force):
+              tune, tune_for, force):
     """Learn the deformation model for TARGET from the dataset folder DATASET."""
     from gst_filters.kernels.deformation_model import fit_model, training_set_from_dataset
 
@@ -38,8 +45,23 @@ def learn_cmd(dataset, target, output, components, variance, min_count, max_dist
         raise BadFileError(f"{output}: a model file must end in .npz")
     if os.path.exists(output) and not force:
         raise BadFileError(f"{output}: exists; use --force to overwrite")
-    ts = training_set_from_dataset(dataset, target, max_distance=max_distance, variant=variant)
+    from gst_filters.dataset import read_dataset
+
+    garment = None
+    if tune and tune_for is not None:
+        from gst_filters.meshio import read_mesh
+
+        garment = read_mesh(tune_for)
+    ds = read_dataset(dataset)
+    ts = training_set_from_dataset(ds, target, max_distance=max_distance, variant=variant)
     model = fit_model(ts, components=components, variance=variance, min_count=min_count)
+    if tune and len(model.style_names) >= 2:
+        from gst_filters.kernels import tuning
+
+        Vs, Fs = ds.bodies[ds.standard_body]
+        args = (model, ds.pairs(target), Vs, ds.bodies[target][0], Fs)
+        model = (tuning.tune_for_garment(*args, *garment) if garment is not None
+                 else tuning.tune_model(*args, log=lambda m: click.echo(m, err=True)))
     model.save(output, overwrite=force)
     s = model.summary()
     click.echo(

@@ -1,0 +1,224 @@
+"""The loose garments' anchor length of mode ``field``, chosen per garment
+from how its likest training styles transfer (docs/method.md, "The anchor
+tuned on the likest styles").
+
+The reconstruction of mode ``field`` follows the learned displacement
+field at scales longer than its anchor length and keeps the garment's own
+shape (its folds) below it, so the anchor length trades the issue's style
+floor against its distance floor; which way a garment leans depends on
+the garment (a flared skirt keeps its folds only with a longer anchor, a
+loose dress needs a shorter one to follow the field).  A model can carry,
+for every training style i and every candidate ``b`` of the loose anchor
+length (``FIELD_TUNE_LOOSE``), the floor term of that style transferred
+with ``b`` by the model learned from the *other* styles, against the
+style's own target drape (:func:`floor_term`, the term of the evaluation's
+floor shortfall): :func:`tune_model`, at learn time.  A new garment takes
+the candidate of the lowest mean term over its ``FIELD_TUNE_STYLES`` likest
+training styles (:func:`choose_loose`; the likeness is the field's own,
+over the whole garment), the first candidate (the default) on a tie.
+
+Nothing here looks at the new garment's own target drape: the terms are
+those of the training styles, measured on their drapes, which a model has
+anyway.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..errors import BadModelError, BadParameterError
+
+__all__ = ["FIELD_TUNE_LOOSE", "FIELD_TUNE_STYLES", "floor_term", "without_styles", "style_terms",
+           "tune_model", "tune_for_garment", "with_tuning", "likest_styles", "choose_loose"]
+
+#: the candidates of the loose anchor length (m); the first is the
+#: library's default (FIELD_ANCHOR_LOOSE) and wins ties
+FIELD_TUNE_LOOSE = (0.025, 0.02, 0.03)
+#: the number of likest training styles whose terms choose the candidate
+FIELD_TUNE_STYLES = 3
+
+
+def floor_term(r_ab: float, r_ab_redraped: float, surface_mean: float, pushed_surface_mean: float,
+               inside_1mm: int) -> float:
+    """How far one transfer is from the issue's floors (0: all met): the
+    style ratio's miss ``max(0, r_ab / (0.5 r_ab_redraped) - 1)``, the
+    distance's ``max(0, surface_mean / d_floor - 1)`` with ``d_floor =
+    min(10 mm, 0.5 pushed_surface_mean)`` (distances in mm), and 1 where a
+    vertex is more than 1 mm inside the body."""
+    t = 0.0
+    d_floor = min(10.0, 0.5 * float(pushed_surface_mean))
+    if d_floor > 0:
+        t += max(0.0, float(surface_mean) / d_floor - 1.0)
+    if r_ab_redraped > 0:
+        t += max(0.0, float(r_ab) / (0.5 * float(r_ab_redraped)) - 1.0)
+    return t + (1.0 if inside_1mm > 0 else 0.0)
+
+
+def without_styles(model, drop):
+    """A copy of ``model`` for mode ``field`` without the displacement-field
+    samples of the styles ``drop`` (names): the field, the likeness and the
+    tuning table of the other styles.  Its PCA part (mean, components) is
+    the model's own and is not for the other modes."""
+    names = [str(s) for s in model.style_names]
+    drop = {str(s) for s in ([drop] if isinstance(drop, str) else drop)}
+    if model.field_counts is None:
+        raise BadModelError(f"model {model.source}: has no per-style field samples (format 2/3)")
+    keep = np.array([s not in drop for s in names])
+    counts = np.asarray(model.field_counts, dtype=np.int64)
+    per_sample = np.repeat(keep, counts)
+    kw = dict(
+        style_names=np.asarray(model.style_names)[keep],
+        train_coefficients=np.asarray(model.train_coefficients)[keep],
+        train_features=np.asarray(model.train_features)[keep],
+        field_points=np.asarray(model.field_points)[per_sample],
+        field_displacements=np.asarray(model.field_displacements)[per_sample],
+        field_offsets=(np.asarray(model.field_offsets)[per_sample]
+                       if len(model.field_offsets) == per_sample.shape[0] else model.field_offsets),
+        field_counts=counts[keep].astype(np.int32),
+    )
+    if model.tuning_terms is not None:
+        kw["tuning_terms"] = np.asarray(model.tuning_terms)[keep]
+    out = dataclasses.replace(model, **kw)
+    for cache in ("_field_trees", "_style_trees"):
+        out.__dict__.pop(cache, None)
+    return out
+
+
+def style_terms(gt, model_without, V_target_body, VB, body_query, candidates, *,
+                pushed_surface_mean=None, reference=None, field_kw=None, clearance=None) -> np.ndarray:
+    """The floor term (:func:`floor_term`) of one training style transferred
+    with each loose anchor length of ``candidates`` by ``model_without``
+    (a model without that style), against its target drape ``VB``.
+
+    ``gt``: the style's :class:`~.transfer.GarmentTransfer`;
+    ``body_query``: a :class:`~.fit_metrics.SurfaceQuery` of the target
+    body; ``pushed_surface_mean`` (mm): the untouched garment pushed out of
+    the body, its mean distance to ``VB`` (computed when None);
+    ``reference``: a ``(rA, rB, VB query)`` triple, computed when None;
+    ``field_kw``: the other settings of mode field."""
+    from .curvature import fold_curvature
+    from .fit_metrics import SurfaceQuery
+    from .transfer import CLEARANCE, resolve_penetration
+
+    F = gt.Fg
+    if reference is None:
+        reference = (fold_curvature(gt.Vg, F), fold_curvature(VB, F), SurfaceQuery(VB, F, what="target drape"))
+    rA, rB, q = reference
+    clearance = CLEARANCE if clearance is None else float(clearance)
+    r_red = float(np.abs(rB - rA).mean())
+    if pushed_surface_mean is None:
+        Vu, _, _ = resolve_penetration(gt.Vg, F, body_query, clearance=clearance, neighbours=gt.neighbours)
+        pushed_surface_mean = float(q.distance(Vu).mean()) * 1000.0
+    out = []
+    for b in candidates:
+        res = gt.to_body(V_target_body, model=model_without, mode="field", body=body_query, clearance=clearance,
+                         field_anchor_loose=float(b), field_tune=False, **(field_kw or {}))
+        r = fold_curvature(res.V, F)
+        out.append(floor_term(float(np.abs(r - rA).mean()), r_red, float(q.distance(res.V).mean()) * 1000.0,
+                              pushed_surface_mean, int(res.stats.get("inside_1mm", 0))))
+    gt._field_cache = None  # (it holds the model)
+    return np.asarray(out, dtype=np.float64)
+
+
+def check_candidates(candidates) -> np.ndarray:
+    c = np.asarray(candidates, dtype=np.float64).reshape(-1)
+    if c.size == 0 or not (np.isfinite(c).all() and (c > 0).all()):
+        raise BadParameterError(f"tuning candidates must be loose anchor lengths > 0 (metres), got {candidates!r}")
+    return c
+
+
+def tune_model(model, pairs, V_standard_body, V_target_body, F_body, *, candidates=FIELD_TUNE_LOOSE,
+               styles=None, log=None, field_kw=None):
+    """``model`` with its tuning table: for each style of ``styles`` (default
+    all of the model's) the terms of :func:`style_terms` with the model
+    learned from the others (:func:`without_styles`); the rows of the other
+    styles NaN (a table of a few rows serves the garments whose likest
+    styles they are; the evaluation fills only those).
+
+    ``pairs``: ``(name, V_standard_garment, V_target_garment, F)`` of the
+    training styles (those of the model; others are ignored)."""
+    from .fit_metrics import SurfaceQuery
+    from .transfer import GarmentTransfer
+
+    c = check_candidates(candidates)
+    names = [str(s) for s in model.style_names]
+    want = names if styles is None else [str(s) for s in styles]
+    by_name = {str(p[0]): p for p in pairs}
+    missing = [s for s in want if s not in by_name]
+    if missing:
+        raise BadParameterError("tuning: no drapes of the style(s) " + ", ".join(missing))
+    unknown = [s for s in want if s not in names]
+    if unknown:
+        raise BadParameterError("tuning: style(s) not in the model: " + ", ".join(unknown))
+    T = np.full((len(names), c.size), np.nan)
+    if model.tuning_terms is not None and model.tuning_loose is not None and \
+            np.array_equal(np.asarray(model.tuning_loose), c):
+        T[:] = np.asarray(model.tuning_terms)
+    q = SurfaceQuery(V_target_body, F_body, what="target body")
+    for j, s in enumerate(want):
+        _, VA, VB, F = by_name[s]
+        gt = GarmentTransfer(V_standard_body, F_body, VA, F)
+        T[names.index(s)] = style_terms(gt, without_styles(model, s), V_target_body, VB, q, c,
+                                        field_kw=field_kw)
+        if log:
+            log(f"tuning: {s} ({j + 1}/{len(want)})")
+    return with_tuning(model, c, T)
+
+
+def with_tuning(model, candidates, terms):
+    """``model`` with the tuning table (candidates (c,), terms (k, c))."""
+    c = check_candidates(candidates)
+    T = np.asarray(terms, dtype=np.float64)
+    if T.shape != (len(model.style_names), c.size):
+        raise BadParameterError(f"tuning terms must be ({len(model.style_names)}, {c.size}), got {T.shape}")
+    return dataclasses.replace(model, tuning_loose=c, tuning_terms=T)
+
+
+def likest_styles(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, among=None) -> list[str]:
+    """The ``k`` training styles of ``model`` likest to the garment of
+    ``gt`` over the whole garment (the field's likeness,
+    :meth:`~.transfer.GarmentTransfer.style_weights` with radius 0 and
+    scale 1: the lowest mean miss), ties by the model's order; ``among``:
+    only those names."""
+    W = gt.style_weights(model, 1.0, 0.0, offset_scale)
+    if W is None:
+        raise BadModelError(f"model {model.source}: has no per-style field samples (format 2/3)")
+    names = [str(s) for s in model.style_names]
+    w = np.asarray(W[0], dtype=np.float64)
+    order = sorted(range(len(names)), key=lambda i: (-w[i], i))
+    pick = [names[i] for i in order if among is None or names[i] in among]
+    return pick[:int(k)]
+
+
+def choose_loose(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None):
+    """``(loose anchor length, styles)``: the candidate of the model's
+    tuning table with the lowest mean term over the garment's ``k`` likest
+    training styles (:func:`likest_styles`), the first candidate on a tie;
+    None where the model has no table or the table lacks a row of one of
+    those styles (a model tuned for another garment)."""
+    if model.tuning_terms is None or model.tuning_loose is None:
+        return None
+    T = np.asarray(model.tuning_terms, dtype=np.float64)
+    names = [str(s) for s in model.style_names]
+    sib = likest_styles(gt, model, k, offset_scale=offset_scale)
+    rows = T[[names.index(s) for s in sib]]
+    if not np.isfinite(rows).all():
+        return None
+    mean = rows.mean(axis=0)
+    j = int(np.flatnonzero(mean == mean.min())[0])
+    return float(np.asarray(model.tuning_loose)[j]), sib
+
+
+def tune_for_garment(model, pairs, V_standard_body, V_target_body, F_body, V_garment, F_garment, *,
+                     k: int = FIELD_TUNE_STYLES, candidates=FIELD_TUNE_LOOSE, log=None, field_kw=None):
+    """:func:`tune_model` for the rows one garment reads: those of its
+    ``k`` likest styles (seconds instead of minutes; a transfer of another
+    garment whose likest styles differ is not tuned)."""
+    from .transfer import GarmentTransfer
+
+    gt = GarmentTransfer(V_standard_body, F_body, V_garment, F_garment)
+    tau = None if not field_kw else field_kw.get("field_offset_scale")
+    return tune_model(model, pairs, V_standard_body, V_target_body, F_body, candidates=candidates,
+                      styles=likest_styles(gt, model, k, offset_scale=tau), log=log, field_kw=field_kw)
