@@ -164,7 +164,8 @@ class Variant:
     #: not; None: the transfer's default (FIELD_MIRROR)
     mirror: float | None = None
     #: mode field: 1 or 0, the loose anchor tuned on the garment's likest
-    #: styles or not; None: the transfer's default (FIELD_TUNE)
+    #: styles or not; None: the transfer's default (FIELD_TUNE), off where
+    #: ``loose`` is given
     tune: float | None = None
 
     @property
@@ -196,10 +197,10 @@ def parse_variant(text: str) -> Variant:
     """
     parts = [p.strip() for p in str(text).split("/")]
     usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F]"
-             "[/radius=F][/mirror=0|1] "
+             "[/radius=F][/mirror=0|1][/tune=0|1] "
              "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
              "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
-             "(>= 0), radius= (metres, >= 0), mirror= (0 or 1), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             "(>= 0), radius= (metres, >= 0), mirror= and tune= (0 or 1), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
              f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
@@ -253,8 +254,18 @@ def _grid(comp_options):
 
 #: the variant beside the paper's: the learned displacement field (mode
 #: "field" of :mod:`.kernels.transfer`; it uses neither the correspondence
-#: nor the mask, the name keeps the grid's shape)
+#: nor the mask, the name keeps the grid's shape), its loose anchor tuned on
+#: the garment's likest styles (FIELD_TUNE)
 FIELD_VARIANT = Variant("field", "pass1", False)
+
+
+def _untuned(**kw) -> Variant:
+    """A field variant with the loose anchor as given (tune=0): the grid's
+    settings are measured beside the untuned default, each tuned variant
+    costing its own tuning rows (about 10 s a garment and body)."""
+    return Variant("field", "pass1", False, tune=0.0, **kw)
+
+
 #: its anchor lengths (of a tight garment) measured beside the default (m)
 FIELD_ANCHORS = (0.02, 0.015)
 #: its loose garments' anchor lengths measured beside the default (m; 0:
@@ -271,25 +282,26 @@ FIELD_STYLES = (0.04, 0.01, 0.0)
 #: its likeness radii measured beside the default (m; 0: one likeness per
 #: style for the whole garment)
 FIELD_RADII = (0.5, 0.15, 0.0)
-#: and these: without the mirrored samples; the field as it was in the
-#: seventeenth session's `method` (3 cm, the kernel mean, every style alike,
-#: no mirror); the anchor by looseness and the local-linear fit with every
-#: style alike and no mirror; one likeness per style and no mirror (the
-#: nineteenth session's steps, one at a time); and the nineteenth
-#: session's default (anchor 1.5 cm, slope ridge 0.1)
-FIELD_MORE = (Variant("field", "pass1", False, mirror=0.0),
-              Variant("field", "pass1", False, anchor=0.015, slope=0.1),
-              Variant("field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0),
-              Variant("field", "pass1", False, style=0.0, mirror=0.0),
-              Variant("field", "pass1", False, radius=0.0, mirror=0.0))
+#: and these: the default untuned (the twenty-third session's); without the
+#: mirrored samples; the field as it was in the seventeenth session's
+#: `method` (3 cm, the kernel mean, every style alike, no mirror); the
+#: anchor by looseness and the local-linear fit with every style alike and
+#: no mirror; one likeness per style and no mirror (the nineteenth
+#: session's steps, one at a time); and the nineteenth session's default
+#: (anchor 1.5 cm, slope ridge 0.1)
+FIELD_MORE = (_untuned(), _untuned(mirror=0.0),
+              _untuned(anchor=0.015, slope=0.1),
+              _untuned(anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0),
+              _untuned(style=0.0, mirror=0.0),
+              _untuned(radius=0.0, mirror=0.0))
 #: the measured grid (issue 5, section 2)
 DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
-    Variant("field", "pass1", False, anchor=a) for a in FIELD_ANCHORS) + tuple(
-    Variant("field", "pass1", False, loose=b) for b in FIELD_LOOSE) + tuple(
-    Variant("field", "pass1", False, offset=o) for o in FIELD_OFFSETS) + tuple(
-    Variant("field", "pass1", False, slope=r) for r in FIELD_SLOPES) + tuple(
-    Variant("field", "pass1", False, style=h) for h in FIELD_STYLES) + tuple(
-    Variant("field", "pass1", False, radius=r) for r in FIELD_RADII) + FIELD_MORE
+    _untuned(anchor=a) for a in FIELD_ANCHORS) + tuple(
+    _untuned(loose=b) for b in FIELD_LOOSE) + tuple(
+    _untuned(offset=o) for o in FIELD_OFFSETS) + tuple(
+    _untuned(slope=r) for r in FIELD_SLOPES) + tuple(
+    _untuned(style=h) for h in FIELD_STYLES) + tuple(
+    _untuned(radius=r) for r in FIELD_RADII) + FIELD_MORE
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -456,10 +468,14 @@ def _hist(x, bins) -> list[int]:
 
 
 def _tunes(v: Variant) -> bool:
-    """Whether mode field's variant ``v`` tunes the loose anchor."""
+    """Whether mode field's variant ``v`` tunes the loose anchor: ``tune=``
+    where given, else the transfer's default (FIELD_TUNE) unless the
+    variant sets the loose anchor itself (``loose=``, measured as given)."""
     from .kernels.transfer import FIELD_TUNE
 
-    return FIELD_TUNE if v.tune is None else bool(v.tune)
+    if v.tune is not None:
+        return bool(v.tune)
+    return FIELD_TUNE and v.loose is None
 
 
 def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
@@ -807,7 +823,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                  field_offset_scale=v.offset, field_slope_ridge=v.slope,
                                  field_style_scale=v.style, field_style_radius=v.radius,
                                  field_mirror=None if v.mirror is None else bool(v.mirror),
-                                 field_tune=None if v.tune is None else bool(v.tune))
+                                 field_tune=_tunes(v) if v.mode == "field" else None)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)
                 if v.mode == "field":  # its own factorisation instead of the default one
                     tt[v.name] += res.timings["factorisation"] - gt.timings["factorisation"]

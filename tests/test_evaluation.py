@@ -301,8 +301,10 @@ def test_parse_variant_round_trip_and_errors():
               Variant("field", "pass1", False, loose=0.0), Variant("field", "pass1", False, anchor=0.02, loose=0.03,
                                                                    offset=0.0, slope=0.1, style=0.5),
               Variant("field", "pass1", False, radius=0.0), Variant("field", "pass1", False, mirror=0.0),
-              Variant("field", "pass1", False, style=0.02, radius=0.3, mirror=1.0)):
+              Variant("field", "pass1", False, style=0.02, radius=0.3, mirror=1.0),
+              Variant("field", "pass1", False, tune=0.0), Variant("field", "pass1", False, loose=0.03, tune=1.0)):
         assert parse_variant(v.name) == v
+    assert Variant("field", "pass1", False, loose=0.03, tune=0.0).name == "field/pass1/nomask/loose=0.03/tune=0"
     assert Variant("field", "pass1", False, anchor=0.015).name == "field/pass1/nomask/anchor=0.015"
     assert Variant("field", "pass1", False, radius=0.0, mirror=0.0).name == "field/pass1/nomask/radius=0/mirror=0"
     assert Variant("field", "pass1", False, anchor=0.02, offset=0).name == "field/pass1/nomask/anchor=0.02/offset=0"
@@ -318,7 +320,8 @@ def test_parse_variant_round_trip_and_errors():
                 "field/pass1/nomask/style=-1", "field/pass1/nomask/style=1/slope=0",
                 "field/pass1/nomask/loose=-0.01", "field/pass1/nomask/loose=0.02/anchor=0.01",
                 "field/pass1/nomask/radius=-0.1", "field/pass1/nomask/radius=0.1/style=0.02",
-                "field/pass1/nomask/mirror=0.5", "field/pass1/nomask/mirror=2", "field/pass1/nomask/mirror=0/radius=0"):
+                "field/pass1/nomask/mirror=0.5", "field/pass1/nomask/mirror=2", "field/pass1/nomask/mirror=0/radius=0",
+                "field/pass1/nomask/tune=0.5", "field/pass1/nomask/tune=1/mirror=0", "mean/pass1/mask/tune=1"):
         with pytest.raises(BadParameterError, match="variant must be MODE/"):
             parse_variant(bad)
     assert paper_garment("tshirt")["r_ab"] == 0.0974
@@ -469,3 +472,15 @@ def test_render_keeps_a_coarse_body_behind_its_garment(tmp_path):
 
     assert holes(0.02) == 0
     assert holes(0.0) > 0  # the failure the bias is there for
+
+
+def test_field_variants_tune_unless_the_loose_anchor_is_given():
+    from gst_filters.evaluation import DEFAULT_VARIANTS, FIELD_VARIANT, _tunes
+
+    assert _tunes(FIELD_VARIANT)
+    assert not _tunes(Variant("field", "pass1", False, loose=0.03))
+    assert _tunes(Variant("field", "pass1", False, loose=0.03, tune=1.0))
+    assert not _tunes(Variant("field", "pass1", False, tune=0.0))
+    # the grid tunes the default only (each tuned variant costs its own rows)
+    assert [v for v in DEFAULT_VARIANTS if v.mode == "field" and _tunes(v)] == [FIELD_VARIANT]
+    assert Variant("field", "pass1", False, tune=0.0) in DEFAULT_VARIANTS

@@ -170,8 +170,9 @@ FIELD_MIRROR = True
 #: 0.03-0.05 mm)
 FIELD_MIRROR_TOLERANCE = 0.001
 #: mode "field": a model's tuning table (if it has one) chooses the loose
-#: anchor length per garment (:mod:`.tuning`)
-FIELD_TUNE = False
+#: anchor length per garment (:mod:`.tuning`; chosen on the pear body by the
+#: evaluation, twenty-fourth session: floor shortfall 0.0270 -> 0.0236)
+FIELD_TUNE = True
 #: default clearance (metres) between garment and body after resolution
 CLEARANCE = 0.003
 

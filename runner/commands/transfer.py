@@ -42,7 +42,7 @@ def _field_options(f):
     f = click.option("--field-tune/--no-field-tune", "field_tune", default=None,
                      help="Mode field: where the model holds a tuning table (gst learn --tune), the loose anchor "
                           "length is the table's choice for the garment instead of --field-anchor-loose (default: "
-                          "on, docs/method.md).")(f)
+                          "on, off where --field-anchor-loose is given; docs/method.md).")(f)
     f = click.option("--field-mirror/--no-field-mirror", "field_mirror", default=None,
                      help="Mode field: add the training cloth's mirror images (x -> -x) to the field where both "
                           "bodies are mirror-symmetric about x = 0 (default: on, docs/method.md).")(f)
@@ -92,6 +92,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
         value = field[opt[2:].replace("-", "_")]
         if value is not None:
             getattr(kernel, check)(value)
+    if field["field_anchor_loose"] is not None and field["field_tune"] is None:
+        field["field_tune"] = False  # the loose anchor given is the one used
     m = load_model(model)
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
