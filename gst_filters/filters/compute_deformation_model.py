@@ -56,7 +56,11 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         "leave-one-out). Body triangles valid in fewer than MinCount styles take the body's "
         "own transform. ExcludeStyles leaves the named dataset styles (or layer labels) out "
         "of the learning, e.g. the garment being transferred in a leave-one-out sample "
-        "project. Returns the model summary."
+        "project. TuneFieldAnchor (on) also measures, for each training style, how close to the "
+        "issue's floors it comes transferred in mode field by the model of the other styles with each "
+        "loose anchor length (2.5, 2, 3 cm), so that a transfer can take the best for the garment's 3 "
+        "likest styles; TuneForGarment limits that to the styles one garment layer reads. Returns the "
+        "model summary (and tuned_styles)."
     ),
     params=[
         SaveFileParam("model_file", "ModelFile", "", "Model file to write (.npz). Required.",
