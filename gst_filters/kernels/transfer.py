@@ -746,6 +746,8 @@ class GarmentTransfer:
         #: (model, settings, displacement) of the last field evaluated
         #: (the model held, so that `is` identifies it)
         self._field_cache = None
+        #: (model, kappa, likeness points, misses) of the last likeness measured
+        self._likeness_cache = None
         if overlap:
             # the factorisation runs beside the correspondence's KD-tree
             # queries; the results do not depend on it (SuperLU releases the
@@ -886,14 +888,21 @@ class GarmentTransfer:
         from .deformation_model import field_sample_indices
 
         kap = FIELD_SIGMA / tau if tau > 0 else 0.0
-        trees = _style_trees(model, kap, self._model_offsets(model))
-        sub = field_sample_indices(self.Vg, self.Fg, cell=FIELD_LIKENESS_CELL)
-        Pq = np.c_[self.Vg[sub], kap * self.offsets()[sub]] if kap > 0 else self.Vg[sub]
-        C = np.ones((sub.shape[0], len(trees)))
-        for i, tr in enumerate(trees):
-            if tr is not None:
-                d, _ = tr.query(Pq, k=1)  # (one thread: a few thousand points)
-                C[:, i] = np.minimum(1.0, (d / FIELD_SIGMA) ** 2)
+        # the misses depend on the model and the offset scale only: the
+        # tuning's whole-garment likeness and the field's local one share them
+        cached = self._likeness_cache
+        if cached is not None and cached[0] is model and cached[1] == kap:
+            sub, C = cached[2], cached[3]
+        else:
+            trees = _style_trees(model, kap, self._model_offsets(model))
+            sub = field_sample_indices(self.Vg, self.Fg, cell=FIELD_LIKENESS_CELL)
+            Pq = np.c_[self.Vg[sub], kap * self.offsets()[sub]] if kap > 0 else self.Vg[sub]
+            C = np.ones((sub.shape[0], len(trees)))
+            for i, tr in enumerate(trees):
+                if tr is not None:
+                    d, _ = tr.query(Pq, k=1)  # (one thread: a few thousand points)
+                    C[:, i] = np.minimum(1.0, (d / FIELD_SIGMA) ** 2)
+            self._likeness_cache = (model, kap, sub, C)
         if R > 0:
             pts = self.Vg[sub]
             ptree = cKDTree(pts)
@@ -905,7 +914,7 @@ class GarmentTransfer:
             _, nn = ptree.query(self.Vg, k=1, workers=-1)
             return W[nn]
         D = C.mean(axis=0)
-        return np.broadcast_to(np.exp(-(D - D.min()) / h), (self.Vg.shape[0], len(trees)))
+        return np.broadcast_to(np.exp(-(D - D.min()) / h), (self.Vg.shape[0], C.shape[1]))
 
     def mirror_ok(self, V_target_body, query: SurfaceQuery | None = None) -> bool:
         """Whether both bodies are mirror-symmetric about x = 0

@@ -118,7 +118,7 @@ def style_terms(gt, model_without, V_target_body, VB, body_query, candidates, *,
         r = fold_curvature(res.V, F)
         out.append(floor_term(float(np.abs(r - rA).mean()), r_red, float(q.distance(res.V).mean()) * 1000.0,
                               pushed_surface_mean, int(res.stats.get("inside_1mm", 0))))
-    gt._field_cache = None  # (it holds the model)
+    gt._field_cache = gt._likeness_cache = None  # (they hold the model)
     return np.asarray(out, dtype=np.float64)
 
 
