@@ -484,10 +484,9 @@ def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
     measured with the model learned without it *and* the held-out style:
     what a model learned from the other styles would hold (and the only
     rows the transfer reads).  ``sib`` caches the styles' transfers."""
-    from .kernels.curvature import fold_curvature
-    from .kernels.fit_metrics import SurfaceQuery
-    from .kernels.transfer import GarmentTransfer, resolve_penetration
-    from .kernels.tuning import FIELD_TUNE_LOOSE, likest_styles, style_terms, with_tuning, without_styles
+    from .kernels.transfer import GarmentTransfer
+    from .kernels.tuning import (FIELD_TUNE_LOOSE, likest_styles, style_reference, style_terms, with_tuning,
+                                 without_styles)
 
     ds, std, q_t = sib["ds"], sib["std"], sib["queries"][t]
     Vs, Fb = ds.bodies[std]
@@ -502,16 +501,11 @@ def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
             VA, F = ds.garments[i][std]
             sib["gt"][i] = GarmentTransfer(Vs, Fb, VA, F)
         gi = sib["gt"][i]
+        VB = ds.garments[i][t][0]
         if (t, i) not in sib["ref"]:
-            VB = ds.garments[i][t][0]
-            ref = (fold_curvature(gi.Vg, gi.Fg), fold_curvature(VB, gi.Fg),
-                   SurfaceQuery(VB, gi.Fg, what="re-draped garment"))
-            Vu, _, _ = resolve_penetration(gi.Vg, gi.Fg, q_t, clearance=sib["clearance"], neighbours=gi.neighbours)
-            sib["ref"][(t, i)] = (VB, ref, float(ref[2].distance(Vu).mean()) * 1000.0)
-        VB, ref, pushed = sib["ref"][(t, i)]
+            sib["ref"][(t, i)] = style_reference(gi, VB, q_t, clearance=sib["clearance"])
         T[names.index(i)] = style_terms(gi, without_styles(model, i), Vt, VB, q_t, FIELD_TUNE_LOOSE,
-                                        pushed_surface_mean=pushed, reference=ref, field_kw=kw,
-                                        clearance=sib["clearance"])
+                                        reference=sib["ref"][(t, i)], field_kw=kw, clearance=sib["clearance"])
     return with_tuning(model, FIELD_TUNE_LOOSE, T)
 
 

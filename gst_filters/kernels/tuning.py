@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import BadModelError, BadParameterError
 
 __all__ = ["FIELD_TUNE_LOOSE", "FIELD_TUNE_STYLES", "floor_term", "without_styles", "style_terms",
-           "tune_model", "tune_for_garment", "with_tuning", "likest_styles", "choose_loose"]
+           "style_reference", "tune_model", "tune_for_garment", "with_tuning", "likest_styles", "choose_loose"]
 
 #: the candidates of the loose anchor length (m); the first is the
 #: library's default (FIELD_ANCHOR_LOOSE) and wins ties
@@ -86,31 +86,42 @@ def without_styles(model, drop):
     return out
 
 
+def style_reference(gt, VB, body_query, *, clearance=None) -> tuple:
+    """What a training style's transfers are scored against (:func:`style_terms`):
+    ``(rA, rB, VB query, pushed_surface_mean)``, the fold curvature of its
+    standard and target drapes, a :class:`~.fit_metrics.SurfaceQuery` of the
+    target drape, and the mean distance (mm) to it of the untouched garment
+    pushed out of the target body (``body_query``)."""
+    from .curvature import fold_curvature
+    from .fit_metrics import SurfaceQuery
+    from .transfer import CLEARANCE, resolve_penetration
+
+    clearance = CLEARANCE if clearance is None else float(clearance)
+    F = gt.Fg
+    q = SurfaceQuery(VB, F, what="target drape")
+    Vu, _, _ = resolve_penetration(gt.Vg, F, body_query, clearance=clearance, neighbours=gt.neighbours)
+    return fold_curvature(gt.Vg, F), fold_curvature(VB, F), q, float(q.distance(Vu).mean()) * 1000.0
+
+
 def style_terms(gt, model_without, V_target_body, VB, body_query, candidates, *,
-                pushed_surface_mean=None, reference=None, field_kw=None, clearance=None) -> np.ndarray:
+                reference=None, field_kw=None, clearance=None) -> np.ndarray:
     """The floor term (:func:`floor_term`) of one training style transferred
     with each loose anchor length of ``candidates`` by ``model_without``
     (a model without that style), against its target drape ``VB``.
 
     ``gt``: the style's :class:`~.transfer.GarmentTransfer`;
     ``body_query``: a :class:`~.fit_metrics.SurfaceQuery` of the target
-    body; ``pushed_surface_mean`` (mm): the untouched garment pushed out of
-    the body, its mean distance to ``VB`` (computed when None);
-    ``reference``: a ``(rA, rB, VB query)`` triple, computed when None;
+    body; ``reference``: :func:`style_reference` (computed when None);
     ``field_kw``: the other settings of mode field."""
     from .curvature import fold_curvature
-    from .fit_metrics import SurfaceQuery
-    from .transfer import CLEARANCE, resolve_penetration
+    from .transfer import CLEARANCE
 
     F = gt.Fg
-    if reference is None:
-        reference = (fold_curvature(gt.Vg, F), fold_curvature(VB, F), SurfaceQuery(VB, F, what="target drape"))
-    rA, rB, q = reference
     clearance = CLEARANCE if clearance is None else float(clearance)
+    if reference is None:
+        reference = style_reference(gt, VB, body_query, clearance=clearance)
+    rA, rB, q, pushed_surface_mean = reference
     r_red = float(np.abs(rB - rA).mean())
-    if pushed_surface_mean is None:
-        Vu, _, _ = resolve_penetration(gt.Vg, F, body_query, clearance=clearance, neighbours=gt.neighbours)
-        pushed_surface_mean = float(q.distance(Vu).mean()) * 1000.0
     out = []
     for b in candidates:
         res = gt.to_body(V_target_body, model=model_without, mode="field", body=body_query, clearance=clearance,
