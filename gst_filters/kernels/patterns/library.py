@@ -142,6 +142,15 @@ STYLES = {
     # an A-line dress between the A-line's 40 cm and the midi's 55
     # (twenty-second session)
     "dress_aline_long": Style("dress", 48, 8, 10, 10, 28, 0.45, 10),
+    # siblings of the garments whose transfers still missed a floor within
+    # reach (twenty-fifth session): the loose dress between its 35 and 45
+    # cm and beyond them (neither drapes on all three bodies: their sleeve
+    # hems, docs/drape.md), the A-line at the midi's length and the long
+    # A-line's scoop neck
+    "dress_loose_mid": Style("dress", 40, 16, 24, 16, 30, 0.2, 9, 12),
+    "dress_loose_long": Style("dress", 52, 16, 24, 16, 30, 0.2, 9, 12),
+    "dress_aline_midi": Style("dress", 55, 8, 10, 10, 28, 0.45, 10),
+    "dress_aline_long_scoop": Style("dress", 48, 8, 10, 10, 28, 0.45, 16),
     # gowns: length = hem height above the floor
     "gown_ball": Style("gown", 3, 6, 4, 20, 10, 1.4, 9),
     "gown_aline": Style("gown", 5, 6, 4, 14, 12, 0.8, 9),
@@ -172,6 +181,9 @@ STYLES = {
     # (twenty-third session)
     "gown_aline_mid": Style("gown", 5, 6, 5, 12, 12, 0.6, 9),
     "gown_aline_mid_scoop": Style("gown", 5, 6, 5, 12, 12, 0.6, 12),
+    # the short A-line and the short flared column's middle (twenty-fifth
+    # session)
+    "gown_aline_mid_short": Style("gown", 12, 6, 5, 12, 12, 0.6, 9),
     # jumpsuits: length = trouser hem height above the floor
     "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
     "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
@@ -189,6 +201,8 @@ STYLES = {
     "jumpsuit_capri_scoop": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 15, crotch_drop=16.0),
     "jumpsuit_knee_scoop": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 15, crotch_drop=16.0),
     "jumpsuit_romper_long": Style("jumpsuit", 48, 10, 12, 12, 11, 0.08, 10, crotch_drop=16.0),
+    # a shorter romper (twenty-fifth session)
+    "jumpsuit_romper_short": Style("jumpsuit", 60, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
 }
 
 
