@@ -144,9 +144,9 @@ STYLES = {
     "dress_aline_long": Style("dress", 48, 8, 10, 10, 28, 0.45, 10),
     # siblings of the garments whose transfers still missed a floor within
     # reach (twenty-fifth session): the loose dress between its 35 and 45
-    # cm and beyond them (neither drapes on all three bodies: their sleeve
-    # hems, docs/drape.md), the A-line at the midi's length and the long
-    # A-line's scoop neck
+    # cm (it drapes at 5600 vertices) and beyond them (it does not drape
+    # on all three bodies at 5000 or 5600, docs/drape.md), the A-line at
+    # the midi's length and the long A-line's scoop neck
     "dress_loose_mid": Style("dress", 40, 16, 24, 16, 30, 0.2, 9, 12),
     "dress_loose_long": Style("dress", 52, 16, 24, 16, 30, 0.2, 9, 12),
     "dress_aline_midi": Style("dress", 55, 8, 10, 10, 28, 0.45, 10),
