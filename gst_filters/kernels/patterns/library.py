@@ -149,6 +149,8 @@ STYLES = {
     # the midi's length and the long A-line's scoop neck
     "dress_loose_mid": Style("dress", 40, 16, 24, 16, 30, 0.2, 9, 12),
     "dress_loose_long": Style("dress", 52, 16, 24, 16, 30, 0.2, 9, 12),
+    # the 40 cm loose dress's scoop-neck sibling (twenty-sixth session)
+    "dress_loose_mid_scoop": Style("dress", 40, 16, 24, 16, 30, 0.2, 15, 12),
     "dress_aline_midi": Style("dress", 55, 8, 10, 10, 28, 0.45, 10),
     "dress_aline_long_scoop": Style("dress", 48, 8, 10, 10, 28, 0.45, 16),
     # gowns: length = hem height above the floor
@@ -203,6 +205,10 @@ STYLES = {
     "jumpsuit_romper_long": Style("jumpsuit", 48, 10, 12, 12, 11, 0.08, 10, crotch_drop=16.0),
     # a shorter romper (twenty-fifth session)
     "jumpsuit_romper_short": Style("jumpsuit", 60, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
+    # the short romper's scoop-neck sibling and a romper between the two
+    # lengths (twenty-sixth session)
+    "jumpsuit_romper_short_scoop": Style("jumpsuit", 60, 10, 12, 12, 10, 0.1, 15, crotch_drop=16.0),
+    "jumpsuit_romper_mid": Style("jumpsuit", 57.5, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
 }
 
 
