@@ -149,8 +149,10 @@ STYLES = {
     # the midi's length and the long A-line's scoop neck
     "dress_loose_mid": Style("dress", 40, 16, 24, 16, 30, 0.2, 9, 12),
     "dress_loose_long": Style("dress", 52, 16, 24, 16, 30, 0.2, 9, 12),
-    # the 40 cm loose dress's scoop-neck sibling (twenty-sixth session)
+    # the 40 and 52 cm loose dresses' scoop-neck siblings (twenty-sixth
+    # session)
     "dress_loose_mid_scoop": Style("dress", 40, 16, 24, 16, 30, 0.2, 15, 12),
+    "dress_loose_long_scoop": Style("dress", 52, 16, 24, 16, 30, 0.2, 15, 12),
     "dress_aline_midi": Style("dress", 55, 8, 10, 10, 28, 0.45, 10),
     "dress_aline_long_scoop": Style("dress", 48, 8, 10, 10, 28, 0.45, 16),
     # gowns: length = hem height above the floor
