@@ -145,8 +145,9 @@ STYLES = {
     # siblings of the garments whose transfers still missed a floor within
     # reach (twenty-fifth session): the loose dress between its 35 and 45
     # cm (it drapes at 5600 vertices) and beyond them (it does not drape
-    # on all three bodies at 5000 or 5600, docs/drape.md), the A-line at
-    # the midi's length and the long A-line's scoop neck
+    # on all three bodies at 5000 or 5600; at 6200 with a 4500-step cap it
+    # does, twenty-sixth session, docs/drape.md), the A-line at the midi's
+    # length and the long A-line's scoop neck
     "dress_loose_mid": Style("dress", 40, 16, 24, 16, 30, 0.2, 9, 12),
     "dress_loose_long": Style("dress", 52, 16, 24, 16, 30, 0.2, 9, 12),
     # the 40 and 52 cm loose dresses' scoop-neck siblings (twenty-sixth
