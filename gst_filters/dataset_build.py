@@ -40,7 +40,9 @@ inputs match one of an earlier build's drapes (body bytes, the style's
 pattern parameters and triangulation, the drape parameters, the same
 gst_filters version) instead of simulating it again: the same bytes (a
 recorded failure is the same failure), so adding or re-meshing one style
-of a large dataset costs only that style's drapes.
+of a large dataset costs only that style's drapes.  The good drapes of a
+style left out for a failure (their meshes are not kept) are reused as
+records where that failure is reused, and draped again where it is not.
 
 Inputs are described by :class:`BodySource` and :class:`StyleSource`, so the
 same orchestration drapes the library styles on the sample bodies (the
@@ -412,7 +414,10 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
     parameters and triangulation facts (``info``: edge length, vertex
     counts), the drape parameters.  A failed drape is reused as a failure
     where its statistics were recorded (a step cap, a gate; not a placement
-    error, which has none)."""
+    error, which has none).  A good drape of a style left out for a failure
+    on another body comes back with ``src`` None (its mesh was not kept):
+    :func:`build_dataset` takes it only beside a reused failure of a drape
+    of the same style on some body."""
     from .dataset import _load
 
     if body not in previous["bodies"]:
@@ -445,6 +450,12 @@ def _reusable(previous: dict, style: StyleSource, body: str, kind: str, params: 
     if st.get("status") == "failed" and isinstance(st.get("failures"), list) and st["failures"]:
         return {"status": "failed", "failures": list(st["failures"]), "stats": stats, "seconds": seconds,
                 "faces_sha256": None}
+    if st.get("status") == "ok" and rel is None and style.name in (man.get("failed") or {}):
+        # a good drape of a style that failed on another body: its mesh was
+        # not kept; the build takes it only where that failure is reused too
+        # (the style is left out again, so no mesh is needed)
+        return {"status": "ok", "failures": [], "stats": stats, "seconds": seconds,
+                "faces_sha256": None, "src": None}
     if st.get("status") != "ok" or not isinstance(rel, str):
         return None
     src = os.path.join(previous["root"], rel)
@@ -559,7 +570,8 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         inputs match one of their drapes is copied from the first folder
         that has it instead of simulated (:func:`_reusable`; the same
         bytes, as the drape is deterministic; a recorded failure is reused
-        as that failure).  It
+        as that failure, and beside it the records of the failed style's
+        good drapes).  It
         trusts that the drape code is the same as the one that built that
         folder (the generator's version must match).
     log : callable (str) -> None, optional
@@ -707,17 +719,29 @@ def build_dataset(out, styles: list, bodies: list, *, standard_body: str | None 
         run = list(range(n))
         if previous is not None:
             run = []
+            found = {}
             for i, (si, b, kind, pd, rel) in enumerate(todo):
                 r = None
                 for prev in previous:  # the first folder that has it
                     r = _reusable(prev, styles[si], b, kind, pd)
                     if r is not None:
                         break
+                if r is not None:
+                    found[i] = r
+            # the styles left out again whatever is draped: a drape (not the
+            # perturbed one, whose failure leaves the style in) reused as a
+            # failure, as the drape is deterministic
+            out_again = {todo[i][0] for i, r in found.items() if r["status"] != "ok" and todo[i][2] == "drape"}
+            for i, (si, b, kind, pd, rel) in enumerate(todo):
+                r = found.get(i)
+                if r is not None and r["status"] == "ok" and r["src"] is None and si not in out_again:
+                    r = None  # its mesh is needed now and was not kept
                 if r is None:
                     run.append(i)
                     continue
-                if r["status"] == "ok":
-                    _copy_garment(r.pop("src"), os.path.join(tmp, rel))
+                src = r.pop("src", None)
+                if src is not None:
+                    _copy_garment(src, os.path.join(tmp, rel))
                 record(i, r, reused=True)
             log(f"reused {n - len(run)} of {n} drapes from " + ", ".join(p["root"] for p in previous))
         if run and jobs == 1:

@@ -366,6 +366,54 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
         {k: v for k, v in a.items() if k != TIMES_FILE}
 
 
+def test_reuse_takes_a_failed_styles_good_drapes_only_beside_its_reused_failure(built, bodies, tmp_path):
+    """A style left out for a failure on one body keeps no meshes: its good
+    drapes are reused as records where the failure is reused (nothing is
+    draped, the style is left out again), and draped again where it is not
+    (the style may pass now; its meshes are needed)."""
+    out, _, _ = built
+    fresh = {k: v for k, v in _files(out).items() if k != TIMES_FILE}
+    # an earlier build in which the skirt failed a gate on slim (its good
+    # standard and perturbed drapes recorded, no mesh kept)
+    older = tmp_path / "older"
+    shutil.copytree(out, older)
+    man = json.load(open(older / "manifest.json"))
+    e = man["styles"].pop("skirt")
+    msg = "3 vertices inside the body, deepest 1.20 mm > 1 mm"
+    e["drape"]["slim"].update(status="failed", failures=[msg])
+    for k in ("garments", "vertices", "faces", "perturbed"):
+        e.pop(k)
+    e["reasons"] = [f"slim: {msg}"]
+    man["failed"]["skirt"] = e
+    (older / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True) + "\n")
+    shutil.rmtree(older / "garments/skirt")
+    lines = []
+    again = tmp_path / "again"
+    build_dataset(again, _styles(), bodies, params=PRM, keep_going=True, reuse=older, log=lines.append)
+    assert "reused 6 of 6 drapes from " + str(older) in lines
+    assert any(ln.endswith("skirt on standard: reused, " + str(e["drape"]["standard"]["vertices"]) + " vertices")
+               for ln in lines)
+    m2 = json.load(open(again / "manifest.json"))
+    assert m2["styles"] == {} and m2["failed"] == man["failed"]
+    assert not (again / "garments/skirt").exists()
+    assert {k: v for k, v in _files(again).items() if k != TIMES_FILE} == \
+        {k: v for k, v in _files(older).items() if k != TIMES_FILE}
+    # the failure on slim not reusable (another drape parameter in its
+    # record): slim is draped again and passes, and so are the standard and
+    # perturbed drapes, whose meshes were not kept; the result is the fresh
+    # build's bytes
+    e["drape"]["slim"]["params"]["damping"] = 5.0
+    (older / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True) + "\n")
+    lines.clear()
+    redraped = tmp_path / "redraped"
+    build_dataset(redraped, _styles(), bodies, params=PRM, keep_going=True, reuse=older, log=lines.append)
+    assert "reused 3 of 6 drapes from " + str(older) in lines
+    assert {k: v for k, v in _files(redraped).items() if k != TIMES_FILE} == fresh
+    # without --keep-going a reused failure stops the build before anything is draped
+    with pytest.raises(DrapeFailedError, match="style 'skirt_bad' failed on body 'standard'"):
+        build_dataset(tmp_path / "stops", _styles(), bodies, params=PRM, reuse=older)
+
+
 def test_reuse_refuses_another_version_or_a_non_dataset(built, bodies, tmp_path):
     out, _, _ = built
     copy = tmp_path / "old"
