@@ -130,7 +130,7 @@ SIGNED_DISTANCE_BINS_MM = (-1e9,) + tuple(float(x) for x in np.arange(-10.0, 30.
 
 
 #: mode field's settings of a variant, in the order of its name
-_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "mirror", "tune")
+_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "looseness", "mirror", "tune")
 
 
 @dataclass(frozen=True)
@@ -160,6 +160,10 @@ class Variant:
     #: mode field: the radius (m) over the garment of that likeness; None: the
     #: transfer's default (FIELD_STYLE_RADIUS); 0: one likeness per style
     radius: float | None = None
+    #: mode field: the scale of the styles' likeness to the garment in
+    #: looseness (on top of that likeness); None: the transfer's default
+    #: (FIELD_LOOSENESS_SCALE); 0: off
+    looseness: float | None = None
     #: mode field: 1 or 0, the training cloth's mirror images in the field or
     #: not; None: the transfer's default (FIELD_MIRROR)
     mirror: float | None = None
@@ -182,7 +186,7 @@ class Variant:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
                 "anchor": self.anchor, "loose": self.loose, "offset": self.offset, "slope": self.slope,
-                "style": self.style, "radius": self.radius, "mirror": self.mirror,
+                "style": self.style, "radius": self.radius, "looseness": self.looseness, "mirror": self.mirror,
                 "tune": self.tune}
 
 
@@ -197,10 +201,10 @@ def parse_variant(text: str) -> Variant:
     """
     parts = [p.strip() for p in str(text).split("/")]
     usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F]"
-             "[/radius=F][/mirror=0|1][/tune=0|1] "
+             "[/radius=F][/looseness=F][/mirror=0|1][/tune=0|1] "
              "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
              "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
-             "(>= 0), radius= (metres, >= 0), mirror= and tune= (0 or 1), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             "(>= 0), radius= (metres, >= 0), looseness= (>= 0), mirror= and tune= (0 or 1), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
              f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
@@ -282,6 +286,9 @@ FIELD_STYLES = (0.04, 0.01, 0.0)
 #: its likeness radii measured beside the default (m; 0: one likeness per
 #: style for the whole garment)
 FIELD_RADII = (0.5, 0.15, 0.0)
+#: its looseness-likeness scales measured beside the default (0: off, the
+#: field until the twenty-seventh session)
+FIELD_LOOSENESS = (0.0, 1.0)
 #: and these: the default untuned (the twenty-third session's); without the
 #: mirrored samples; the field as it was in the seventeenth session's
 #: `method` (3 cm, the kernel mean, every style alike, no mirror); the
@@ -301,7 +308,8 @@ DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
     _untuned(offset=o) for o in FIELD_OFFSETS) + tuple(
     _untuned(slope=r) for r in FIELD_SLOPES) + tuple(
     _untuned(style=h) for h in FIELD_STYLES) + tuple(
-    _untuned(radius=r) for r in FIELD_RADII) + FIELD_MORE
+    _untuned(radius=r) for r in FIELD_RADII) + tuple(
+    _untuned(looseness=x) for x in FIELD_LOOSENESS) + FIELD_MORE
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -492,11 +500,11 @@ def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
     Vs, Fb = ds.bodies[std]
     Vt = ds.bodies[t][0]
     kw = dict(field_anchor_length=v.anchor, field_offset_scale=v.offset, field_slope_ridge=v.slope,
-              field_style_scale=v.style, field_style_radius=v.radius,
+              field_style_scale=v.style, field_style_radius=v.radius, field_looseness_scale=v.looseness,
               field_mirror=None if v.mirror is None else bool(v.mirror))
     names = [str(x) for x in model.style_names]
     T = np.full((len(names), len(FIELD_TUNE_LOOSE)), np.nan)
-    for i in likest_styles(gt, model, offset_scale=v.offset):
+    for i in likest_styles(gt, model, offset_scale=v.offset, looseness_scale=v.looseness):
         if i not in sib["gt"]:
             VA, F = ds.garments[i][std]
             sib["gt"][i] = GarmentTransfer(Vs, Fb, VA, F)
@@ -816,6 +824,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                  body=queries[t], field_anchor_length=v.anchor, field_anchor_loose=v.loose,
                                  field_offset_scale=v.offset, field_slope_ridge=v.slope,
                                  field_style_scale=v.style, field_style_radius=v.radius,
+                                 field_looseness_scale=v.looseness,
                                  field_mirror=None if v.mirror is None else bool(v.mirror),
                                  field_tune=_tunes(v) if v.mode == "field" else None)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pymeshlab
 import pytest
@@ -376,7 +378,7 @@ def test_field_style_weights(sample, tmp_path):
     C = np.stack([np.minimum(1.0, d2[:, style == i].min(axis=1) / FIELD_SIGMA ** 2) for i in range(k)], axis=1)
     nearest = ((Vg[:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2).argmin(axis=1)
     for h, R in ((FIELD_STYLE_SCALE, FIELD_STYLE_RADIUS), (0.1, 0.05), (0.05, 0.0)):
-        w = gt.style_weights(model, h, R)
+        w = gt.style_weights(model, h, R, None, 0.0)  # (the likeness in looseness off: its own test)
         assert w.shape == (len(Vg), k)
         if R > 0:
             dd = np.sqrt(((Vg[sub][:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2))
@@ -389,8 +391,9 @@ def test_field_style_weights(sample, tmp_path):
         np.testing.assert_allclose(w, want, rtol=1e-9, atol=1e-12)
         assert np.allclose(w.max(axis=1), 1.0)
     # one likeness per style at radius 0; around each vertex otherwise
+    assert np.ptp(gt.style_weights(model, 0.05, 0.0, None, 0.0), axis=0).max() == 0.0
+    assert np.ptp(gt.style_weights(model, 0.05, 0.05, None, 0.0), axis=0).max() > 1e-3
     assert np.ptp(gt.style_weights(model, 0.05, 0.0), axis=0).max() == 0.0
-    assert np.ptp(gt.style_weights(model, 0.05, 0.05), axis=0).max() > 1e-3
     assert gt.style_weights(model).tobytes() == gt.style_weights(model, FIELD_STYLE_SCALE, FIELD_STYLE_RADIUS).tobytes()
     assert gt.style_weights(model, 0) is None
     for bad in (-0.1, float("nan"), "x"):
@@ -405,8 +408,11 @@ def test_field_style_weights(sample, tmp_path):
                              style_weights=gt.style_weights(model), mirror=True)
     np.testing.assert_allclose(r.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                              Vg + phi), atol=1e-12)
-    one = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_radius=0)
-    assert np.abs(one.V - r.V).max() > 1e-7
+    # (on these synthetic styles the likeness in looseness leaves the likest
+    # style nearly alone, so the radius is measured without it)
+    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_looseness_scale=0)
+    one = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_radius=0, field_looseness_scale=0)
+    assert np.abs(one.V - r0.V).max() > 1e-7
     alike = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
     assert np.abs(alike.V - r.V).max() > 1e-6
     for bad in (-0.5, float("nan"), "x"):
@@ -632,6 +638,66 @@ def test_transfer_errors(sample):
     assert r.stats["inside_1mm"] == 0
 
 
+def test_field_looseness_likeness(sample):
+    # each style's likeness in looseness: exp(-d^2 / (2 s^2)), d^2 the mean
+    # over the height bands where both have cloth of the squared difference
+    # of the cloth's mean distance off the body, in units of the styles'
+    # spread there (the looseness features of mode predicted); recomputed
+    # here band by band, and the field's weights are times it
+    from gst_filters.kernels.transfer import FIELD_LOOSENESS_SCALE
+
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
+    k = len(model.style_names)
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    L = np.asarray(model.train_features, dtype=np.float64)[:, :model.train_features.shape[1] // 2]
+    g = gt.features(model)[:L.shape[1]]
+    want = np.ones(k)
+    for i in range(k):
+        terms = []
+        for j in range(L.shape[1]):
+            there = L[:, j] > 0
+            if L[i, j] > 0 and g[j] > 0 and there.sum() > 1 and L[there, j].std() > 0:
+                terms.append(((L[i, j] - g[j]) / L[there, j].std()) ** 2)
+        if terms:
+            want[i] = np.exp(-0.5 * np.mean(terms) / 0.7 ** 2)
+    got = gt.looseness_likeness(model, 0.7)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert got.min() < 0.99 and got.max() <= 1.0  # the styles differ in looseness
+    np.testing.assert_array_equal(gt.looseness_likeness(model, 0), np.ones(k))
+    # a style of the garment's own looseness is like it
+    feats = np.array(model.train_features, dtype=np.float64)
+    feats[0] = gt.features(model)
+    twin = dataclasses.replace(model, train_features=feats.astype(np.float32))
+    assert gt.looseness_likeness(twin, 0.7)[0] == pytest.approx(1.0, abs=1e-6)
+    # the field's weights: the place likeness times it, each row's largest 1
+    for R in (0.0, 0.05):
+        w0 = gt.style_weights(model, 0.05, R, None, 0.0)
+        w = gt.style_weights(model, 0.05, R, None, 0.7)
+        u = w0 * got[None, :]
+        np.testing.assert_allclose(w, u / u.max(axis=1, keepdims=True), rtol=1e-12)
+        assert np.allclose(w.max(axis=1), 1.0)
+    assert gt.style_weights(model).tobytes() == \
+        gt.style_weights(model, None, None, None, FIELD_LOOSENESS_SCALE).tobytes()
+    # a scale so small that every product underflows: the weights are taken
+    # in the exponent, the likest style in looseness weighs 1 everywhere
+    tiny = gt.looseness_likeness(model, 1e-4)
+    assert tiny.max() == 0.0
+    for R in (0.0, 0.05):
+        w = gt.style_weights(model, 0.05, R, None, 1e-4)
+        assert np.isfinite(w).all() and np.allclose(w.max(axis=1), 1.0)
+        assert (w[:, np.argmax(gt._looseness_log(model, 1e-4))] == 1.0).all()
+    # the transfer with it differs from the one without, and takes its value
+    a = gt.to_body(Vt, model=model, mode="field", clearance=None, field_looseness_scale=0.0, field_tune=False)
+    b = gt.to_body(Vt, model=model, mode="field", clearance=None, field_looseness_scale=0.3, field_tune=False)
+    assert np.abs(a.V - b.V).max() > 1e-5
+    for bad in (-0.1, float("nan"), "x"):
+        with pytest.raises(BadParameterError, match="field looseness scale must be a number >= 0"):
+            gt.to_body(Vt, model=model, mode="field", field_looseness_scale=bad)
+
+
 def test_filter_apply_garment_style_transfer(sample, tmp_path):
     Vs, F = sample.bodies["banana"]
     Vt, _ = sample.bodies["pear"]
@@ -664,6 +730,7 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
                                   ("field_slope_ridge", "FieldSlopeRidge", 0.0, -1.0),
                                   ("field_style_scale", "FieldStyleScale", 0.0, -1.0),
                                   ("field_style_radius", "FieldStyleRadius", 0.0, -1.0),
+                                  ("field_looseness_scale", "FieldLoosenessScale", 0.3, -1.0),
                                   ("field_mirror", "FieldMirror", False, "maybe")):
         out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                        mode="field", garment=2, **{key: good})

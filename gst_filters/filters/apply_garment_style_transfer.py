@@ -15,6 +15,7 @@ from ..kernels.transfer import (
     FIELD_SLOPE_RIDGE,
     FIELD_MIRROR,
     FIELD_STYLE_RADIUS,
+    FIELD_LOOSENESS_SCALE,
     FIELD_TUNE,
     FIELD_STYLE_SCALE,
     GarmentTransfer,
@@ -49,7 +50,7 @@ NAME = "apply_garment_style_transfer"
         "needed), 'identity' (a solver check), 'field' (a documented variant beside the paper's: "
         "the garment's own shape, moved by the learned displacement field of the training "
         "garments, low-passed over FieldAnchorLength (FieldAnchorLengthLoose for a loose garment, or with FieldTuneAnchor the length the model's tuning table gives for the garment's likest styles), the training cloth weighted by how alike its offset from "
-        "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0, styles like the garment around each vertex (over FieldStyleRadius) weighted up by FieldStyleScale, the training cloth's mirror images added with FieldMirror where both bodies are mirror-symmetric; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
+        "the skin is over FieldOffsetScale, fitted locally linear with FieldSlopeRidge > 0, styles like the garment around each vertex (over FieldStyleRadius) weighted up by FieldStyleScale and by their likeness in looseness with FieldLoosenessScale, the training cloth's mirror images added with FieldMirror where both bodies are mirror-symmetric; closer to a re-drape on the sample dataset). Adds the layer '<garment>_transferred' with "
         "vertex quality = fold curvature r (Eq. 15, red -1 to blue 1) and attributes "
         "'fold_curvature', 'fold_curvature_diff', 'displacement', 'body_signed_distance'. "
         "The bodies must be those the model was learned on."
@@ -98,6 +99,12 @@ NAME = "apply_garment_style_transfer"
                    "Mode field: radius (metres) over the garment of that likeness, measured around each vertex "
                    "(a romper's legs like the other jumpsuit, its top like the T-shirts; 0: one likeness per "
                    "style for the whole garment).", min=0.0, max=1e3),
+        FloatParam("field_looseness_scale", "FieldLoosenessScale", FIELD_LOOSENESS_SCALE,
+                   "Mode field: scale of a second likeness of the training styles to the garment, by looseness "
+                   "(the cloth's mean distance off the body per height band, in units of the styles' spread there): "
+                   "a style that differs by d has its weights times exp(-d^2 / (2 FieldLoosenessScale^2)), which "
+                   "tells a loose dress from a fitted one whose cloth lies in the same place (0: off).",
+                   min=0.0, max=1e6),
         BoolParam("field_mirror", "FieldMirror", FIELD_MIRROR,
                   "Mode field: add the training cloth's mirror images (x -> -x) to the field where both bodies "
                   "are mirror-symmetric about x = 0 (mean mirrored distance 1 mm or less)."),
@@ -110,7 +117,8 @@ NAME = "apply_garment_style_transfer"
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
                                  resolve_collisions, clearance, anchor_length, field_anchor_length, field_anchor_loose,
                                  field_offset_scale, field_slope_ridge, field_style_scale, field_style_radius,
-                                 field_mirror, field_tune=FIELD_TUNE) -> dict:
+                                 field_mirror, field_tune=FIELD_TUNE,
+                                 field_looseness_scale=FIELD_LOOSENESS_SCALE) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -135,7 +143,8 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
                      field_anchor_length=field_anchor_length, field_anchor_loose=field_anchor_loose,
                      field_offset_scale=field_offset_scale,
                      field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale,
-                     field_style_radius=field_style_radius, field_mirror=field_mirror,
+                     field_style_radius=field_style_radius, field_looseness_scale=field_looseness_scale,
+                     field_mirror=field_mirror,
                      field_tune=field_tune)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"

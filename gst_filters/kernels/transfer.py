@@ -107,6 +107,7 @@ __all__ = [
     "check_field_loose",
     "check_field_mirror",
     "check_field_radius",
+    "check_field_looseness",
     "mirror_symmetric",
     "transfer_garment",
     "result_fields",
@@ -156,6 +157,16 @@ FIELD_STYLE_SCALE = 0.02
 #: radius, cut at it), so the legs of a romper take their field from the
 #: other jumpsuit and its top from the T-shirts; 0: one likeness per style
 FIELD_STYLE_RADIUS = 0.3
+#: mode "field": the scale of a second likeness of the training styles to
+#: the new garment, by their looseness (:meth:`GarmentTransfer.looseness_likeness`:
+#: the mean distance of the cloth off the body per height band, the
+#: regressors of mode predicted, each band in units of the styles' spread
+#: there): a style whose looseness differs by d (RMS over the bands both
+#: have cloth in) has its weights times exp(-d^2 / (2 s^2)); it tells a
+#: loose dress, whose skirt hangs off the hip, from a fitted one whose cloth
+#: lies on the same place; 0.5 chosen on the pear body (docs/evaluation.md,
+#: twenty-seventh session); 0: off
+FIELD_LOOSENESS_SCALE = 0.5
 #: the cell (m) of the garment points at which the likeness is measured
 #: (:func:`field_sample_indices`); each vertex takes its nearest point's
 FIELD_LIKENESS_CELL = 0.03
@@ -218,6 +229,27 @@ def check_field_radius(style_radius) -> float:
     :class:`BadParameterError` where it is not a finite number >= 0."""
     return _metres(style_radius, zero_ok=True,
                    what="field style radius must be a number >= 0 (metres; 0: one likeness per style)")
+
+
+def _times_likeness(W, D, h, log_like):
+    """Style weights ``W = exp(-(D - min D) / h)`` (rows) times the
+    likeness ``exp(log_like)``, each row divided by its largest; a row
+    whose products all underflow to 0 is computed in the exponent."""
+    W = W * np.exp(log_like)[None, :]
+    m = W.max(axis=1, keepdims=True)
+    bad = ~(m[:, 0] > 0)
+    if bad.any():
+        E = -(D[bad] - D[bad].min(axis=1, keepdims=True)) / h + log_like[None, :]
+        W[bad] = np.exp(E - E.max(axis=1, keepdims=True))
+        m[bad] = 1.0
+    return W / m
+
+
+def check_field_looseness(scale) -> float:
+    """The looseness-likeness scale of mode ``field`` as a float, or
+    :class:`BadParameterError` where it is not a finite number >= 0."""
+    return _metres(scale, zero_ok=True,
+                   what="field looseness scale must be a number >= 0 (0: off)")
 
 
 def check_field_mirror(mirror) -> bool:
@@ -858,9 +890,39 @@ class GarmentTransfer:
             off = model.field_offsets
         return off
 
+    def looseness_likeness(self, model: DeformationModel, scale: float) -> np.ndarray:
+        """Each training style's likeness to this garment in looseness, (k,)
+        in the order of ``model.style_names``: ``exp(-d_i^2 / (2 s^2))``,
+        ``d_i^2`` the mean over the height bands where both the garment and
+        style i have cloth of ``((l_g - l_i) / spread)^2``, ``l`` the mean
+        distance of the cloth off the body in the band (the looseness
+        features of mode predicted, :func:`garment_features`) and
+        ``spread`` its standard deviation over the styles with cloth there;
+        1 where they share no band (or a band's spread is 0).  ``scale`` s
+        0: all 1."""
+        return np.exp(self._looseness_log(model, scale))
+
+    def _looseness_log(self, model: DeformationModel, scale: float) -> np.ndarray:
+        """The log of :meth:`looseness_likeness`, ``-d_i^2 / (2 s^2)``."""
+        s = check_field_looseness(scale)
+        FI = np.asarray(model.train_features, dtype=np.float64)
+        k = FI.shape[0]
+        if s == 0 or k == 0:
+            return np.zeros(k)
+        nr = FI.shape[1] // 2
+        L = FI[:, :nr]
+        g = np.asarray(self.features(model), dtype=np.float64)[:nr]
+        has = L > 0
+        spread = np.array([L[has[:, j], j].std() if has[:, j].sum() > 1 else 0.0 for j in range(nr)])
+        use = has & (g > 0)[None, :] & (spread > 0)[None, :]
+        z2 = np.where(use, ((L - g[None, :]) / np.where(spread > 0, spread, 1.0)[None, :]) ** 2, 0.0)
+        n = use.sum(axis=1)
+        d2 = np.where(n > 0, z2.sum(axis=1) / np.maximum(n, 1), 0.0)
+        return -0.5 * d2 / s ** 2
+
     def style_weights(self, model: DeformationModel, style_scale: float | None = None,
                       style_radius: float | None = None, offset_scale: float | None = None,
-                      ) -> np.ndarray | None:
+                      looseness_scale: float | None = None) -> np.ndarray | None:
         """The likeness of each training style to this garment around each of
         its vertices, (n, k) in the order of ``model.style_names``, or None
         where the field weighs every style alike (scale 0, or a model file
@@ -879,8 +941,12 @@ class GarmentTransfer:
         min_j D_j(p)) / h)``, h the style scale (default
         ``FIELD_STYLE_SCALE``): around every point the likest style weighs
         1, so a garment unlike every style still takes its field from the
-        likest ones.  Each vertex takes its nearest point's weights."""
+        likest ones.  Each vertex takes its nearest point's weights.  With
+        ``looseness_scale`` > 0 (default ``FIELD_LOOSENESS_SCALE``) each
+        style's weights are also times its :meth:`looseness_likeness`, and
+        each vertex's row divided by its largest again."""
         h = FIELD_STYLE_SCALE if style_scale is None else check_field_style(style_scale)
+        sl = FIELD_LOOSENESS_SCALE if looseness_scale is None else check_field_looseness(looseness_scale)
         R = FIELD_STYLE_RADIUS if style_radius is None else check_field_radius(style_radius)
         tau = FIELD_OFFSET_SCALE if offset_scale is None else check_field_offset(offset_scale)
         if h == 0 or model.field_counts is None:
@@ -911,10 +977,15 @@ class GarmentTransfer:
             G = sp.coo_matrix((g, (pairs["i"], pairs["j"])), shape=(sub.shape[0],) * 2)
             D = (G @ C) / np.bincount(pairs["i"], weights=g, minlength=sub.shape[0])[:, None]
             W = np.exp(-(D - D.min(axis=1, keepdims=True)) / h)
+            if sl > 0:
+                W = _times_likeness(W, D, h, self._looseness_log(model, sl))
             _, nn = ptree.query(self.Vg, k=1, workers=-1)
             return W[nn]
         D = C.mean(axis=0)
-        return np.broadcast_to(np.exp(-(D - D.min()) / h), (self.Vg.shape[0], C.shape[1]))
+        w = np.exp(-(D - D.min()) / h)
+        if sl > 0:
+            w = _times_likeness(w[None, :], D[None, :], h, self._looseness_log(model, sl))[0]
+        return np.broadcast_to(w, (self.Vg.shape[0], C.shape[1]))
 
     def mirror_ok(self, V_target_body, query: SurfaceQuery | None = None) -> bool:
         """Whether both bodies are mirror-symmetric about x = 0
@@ -957,6 +1028,7 @@ class GarmentTransfer:
                 field_slope_ridge: float | None = None,
                 field_style_scale: float | None = None,
                 field_style_radius: float | None = None,
+                field_looseness_scale: float | None = None,
                 field_mirror: bool | None = None,
                 field_tune: bool | None = None) -> TransferResult:
         """Transfer the garment to one target body.
@@ -997,6 +1069,11 @@ class GarmentTransfer:
             mode ``"field"``: the radius (m) over the garment of that
             likeness (default ``FIELD_STYLE_RADIUS``; 0: one likeness per
             style for the whole garment); ignored by the other modes.
+        field_looseness_scale : float, optional
+            mode ``"field"``: the scale of the styles' likeness to the
+            garment in looseness, on top of that likeness (default
+            ``FIELD_LOOSENESS_SCALE``; 0: off;
+            :meth:`looseness_likeness`); ignored by the other modes.
         field_mirror : bool, optional
             mode ``"field"``: add the training cloth's mirror images to the
             field where both bodies are mirror-symmetric about x = 0
@@ -1022,6 +1099,8 @@ class GarmentTransfer:
             ridge = FIELD_SLOPE_RIDGE if field_slope_ridge is None else check_field_slope(field_slope_ridge)
             h_style = FIELD_STYLE_SCALE if field_style_scale is None else check_field_style(field_style_scale)
             r_style = FIELD_STYLE_RADIUS if field_style_radius is None else check_field_radius(field_style_radius)
+            s_loose = (FIELD_LOOSENESS_SCALE if field_looseness_scale is None
+                       else check_field_looseness(field_looseness_scale))
             mirror = FIELD_MIRROR if field_mirror is None else check_field_mirror(field_mirror)
             tune = FIELD_TUNE if field_tune is None else check_field_tune(field_tune)
         t0 = time.perf_counter()
@@ -1037,7 +1116,7 @@ class GarmentTransfer:
             if tune and model is not None and model.tuning_terms is not None:
                 from .tuning import choose_loose
 
-                tuned = choose_loose(self, model, offset_scale=tau)
+                tuned = choose_loose(self, model, offset_scale=tau, looseness_scale=s_loose)
                 if tuned is not None:
                     field_anchor_loose = tuned[0]
                 else:
@@ -1053,14 +1132,14 @@ class GarmentTransfer:
             mirrored = mirror and self.mirror_ok(V_t, body)
             # the field does not depend on the anchor length: transfers that
             # differ only in it (the tuning's candidates) evaluate it once
-            key = (tau, ridge, h_style, r_style, mirrored, hashlib.sha1(V_t.tobytes()).hexdigest())
+            key = (tau, ridge, h_style, r_style, s_loose, mirrored, hashlib.sha1(V_t.tobytes()).hexdigest())
             cached = self._field_cache
             if cached is not None and cached[0] is model and cached[1] == key:
                 disp = cached[2]
             else:
                 disp = displacement_field(
                     model, self.Vg, fallback=anchors - self.Vg, slope_ridge=ridge, mirror=mirrored,
-                    style_weights=self.style_weights(model, h_style, r_style, tau), **off)
+                    style_weights=self.style_weights(model, h_style, r_style, tau, s_loose), **off)
                 self._field_cache = (model, key, disp)
             anchors = self.Vg + disp
         else:

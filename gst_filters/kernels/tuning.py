@@ -187,13 +187,15 @@ def with_tuning(model, candidates, terms):
     return dataclasses.replace(model, tuning_loose=c, tuning_terms=T)
 
 
-def likest_styles(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, among=None) -> list[str]:
+def likest_styles(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, looseness_scale=None,
+                  among=None) -> list[str]:
     """The ``k`` training styles of ``model`` likest to the garment of
     ``gt`` over the whole garment (the field's likeness,
     :meth:`~.transfer.GarmentTransfer.style_weights` with radius 0 and
-    scale 1: the lowest mean miss), ties by the model's order; ``among``:
-    only those names."""
-    W = gt.style_weights(model, 1.0, 0.0, offset_scale)
+    scale 1: the lowest mean miss, times the likeness in looseness where
+    ``looseness_scale`` > 0, default the field's), ties by the model's
+    order; ``among``: only those names."""
+    W = gt.style_weights(model, 1.0, 0.0, offset_scale, looseness_scale)
     if W is None:
         raise BadModelError(f"model {model.source}: has no per-style field samples (format 2/3)")
     names = [str(s) for s in model.style_names]
@@ -203,7 +205,7 @@ def likest_styles(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, a
     return pick[:int(k)]
 
 
-def choose_loose(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None):
+def choose_loose(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, looseness_scale=None):
     """``(loose anchor length, styles)``: the candidate of the model's
     tuning table with the lowest mean term over the garment's ``k`` likest
     training styles (:func:`likest_styles`), the first candidate on a tie;
@@ -213,7 +215,7 @@ def choose_loose(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None):
         return None
     T = np.asarray(model.tuning_terms, dtype=np.float64)
     names = [str(s) for s in model.style_names]
-    sib = likest_styles(gt, model, k, offset_scale=offset_scale)
+    sib = likest_styles(gt, model, k, offset_scale=offset_scale, looseness_scale=looseness_scale)
     rows = T[[names.index(s) for s in sib]]
     if not np.isfinite(rows).all():
         return None
@@ -231,5 +233,7 @@ def tune_for_garment(model, pairs, V_standard_body, V_target_body, F_body, V_gar
 
     gt = GarmentTransfer(V_standard_body, F_body, V_garment, F_garment)
     tau = None if not field_kw else field_kw.get("field_offset_scale")
+    s_loose = None if not field_kw else field_kw.get("field_looseness_scale")
     return tune_model(model, pairs, V_standard_body, V_target_body, F_body, candidates=candidates,
-                      styles=likest_styles(gt, model, k, offset_scale=tau), log=log, field_kw=field_kw)
+                      styles=likest_styles(gt, model, k, offset_scale=tau, looseness_scale=s_loose), log=log,
+                      field_kw=field_kw)

@@ -35,6 +35,11 @@ _FIELD_OPTIONS = (
     ("--field-style-radius", "check_field_radius",
      "Mode field: radius (metres) over the garment of that likeness, measured around each vertex; 0: one "
      "likeness per style for the whole garment (default: 0.3, chosen by the evaluation, docs/method.md)."),
+    ("--field-looseness-scale", "check_field_looseness",
+     "Mode field: scale of a second likeness of the training styles to the garment, by their looseness (the "
+     "cloth's mean distance off the body per height band, in units of the styles' spread): a style that differs "
+     "by d has its weights times exp(-d^2 / (2 scale^2)); 0: off (default: 0.5, chosen by the evaluation, "
+     "docs/method.md)."),
 )
 
 
