@@ -282,7 +282,7 @@ FIELD_OFFSETS = (0.0, 0.02)
 FIELD_SLOPES = (0.1, 0.0)
 #: its style scales measured beside the default (0: every training style
 #: alike; the likeness of the nineteenth session, docs/method.md)
-FIELD_STYLES = (0.04, 0.01, 0.0)
+FIELD_STYLES = (0.08, 0.02, 0.0)
 #: its likeness radii measured beside the default (m; 0: one likeness per
 #: style for the whole garment)
 FIELD_RADII = (0.5, 0.15, 0.0)

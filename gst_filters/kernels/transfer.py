@@ -150,8 +150,9 @@ FIELD_SLOPE_RIDGE = 0.03
 #: squared distance, in units of sigma, from each point to the style's
 #: nearest sample in place and offset) weighs exp(-(D - D_min) / h); 0:
 #: every style alike; chosen on the pear body (docs/evaluation.md; until
-#: the nineteenth session it scaled an RMS difference of looseness features)
-FIELD_STYLE_SCALE = 0.02
+#: the nineteenth session it scaled an RMS difference of looseness features;
+#: 0.02 until the twenty-seventh, 0.04 with the likeness in looseness)
+FIELD_STYLE_SCALE = 0.04
 #: mode "field": the radius (m) over the garment of that likeness: D is
 #: averaged around each point (Gaussian, standard deviation half the
 #: radius, cut at it), so the legs of a romper take their field from the

@@ -31,7 +31,7 @@ _FIELD_OPTIONS = (
     ("--field-style-scale", "check_field_style",
      "Mode field: scale of the training styles' likeness to the garment: a style whose cloth misses the "
      "garment's by D (0 to 1, docs/method.md) weighs exp(-(D - D_min) / scale); 0: every style alike (default: "
-     "0.02, chosen by the evaluation, docs/method.md)."),
+     "0.04, chosen by the evaluation, docs/method.md)."),
     ("--field-style-radius", "check_field_radius",
      "Mode field: radius (metres) over the garment of that likeness, measured around each vertex; 0: one "
      "likeness per style for the whole garment (default: 0.3, chosen by the evaluation, docs/method.md)."),
