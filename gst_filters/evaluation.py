@@ -168,8 +168,9 @@ class Variant:
     #: not; None: the transfer's default (FIELD_MIRROR)
     mirror: float | None = None
     #: mode field: 1 or 0, the loose anchor tuned on the garment's likest
-    #: styles or not; None: the transfer's default (FIELD_TUNE), off where
-    #: ``loose`` is given
+    #: styles or not; 2: the tight anchor tuned too (a table of
+    #: :func:`.kernels.tuning.tight_candidates`); None: the transfer's
+    #: default (FIELD_TUNE), off where ``loose`` is given
     tune: float | None = None
 
     @property
@@ -201,10 +202,10 @@ def parse_variant(text: str) -> Variant:
     """
     parts = [p.strip() for p in str(text).split("/")]
     usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F]"
-             "[/radius=F][/looseness=F][/mirror=0|1][/tune=0|1] "
+             "[/radius=F][/looseness=F][/mirror=0|1][/tune=0|1|2] "
              "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
              "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
-             "(>= 0), radius= (metres, >= 0), looseness= (>= 0), mirror= and tune= (0 or 1), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             "(>= 0), radius= (metres, >= 0), looseness= (>= 0), mirror= (0 or 1) and tune= (0, 1, or 2: the tight anchor too), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
              f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
@@ -226,7 +227,7 @@ def parse_variant(text: str) -> Variant:
             except ValueError:
                 raise BadParameterError(usage) from None
             if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)) or \
-                    (k in ("mirror", "tune") and x not in (0.0, 1.0)):
+                    (k == "mirror" and x not in (0.0, 1.0)) or (k == "tune" and x not in (0.0, 1.0, 2.0)):
                 raise BadParameterError(usage)
             got[k] = x
         return Variant(mode, corr, mask, **got)
@@ -261,6 +262,8 @@ def _grid(comp_options):
 #: nor the mask, the name keeps the grid's shape), its loose anchor tuned on
 #: the garment's likest styles (FIELD_TUNE)
 FIELD_VARIANT = Variant("field", "pass1", False)
+#: and with the tight anchor length tuned too (tune=2; twenty-eighth session)
+FIELD_TIGHT_VARIANT = Variant("field", "pass1", False, tune=2.0)
 
 
 def _untuned(**kw) -> Variant:
@@ -302,7 +305,7 @@ FIELD_MORE = (_untuned(), _untuned(mirror=0.0),
               _untuned(style=0.0, mirror=0.0),
               _untuned(radius=0.0, mirror=0.0))
 #: the measured grid (issue 5, section 2)
-DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT,) + tuple(
+DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT, FIELD_TIGHT_VARIANT) + tuple(
     _untuned(anchor=a) for a in FIELD_ANCHORS) + tuple(
     _untuned(loose=b) for b in FIELD_LOOSE) + tuple(
     _untuned(offset=o) for o in FIELD_OFFSETS) + tuple(
@@ -486,15 +489,26 @@ def _tunes(v: Variant) -> bool:
     return FIELD_TUNE and v.loose is None
 
 
-def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
+def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict, base=None):
     """``model`` (learned without the held-out style) with the tuning rows
     of the held-out garment's likest styles (:mod:`.kernels.tuning`), each
     measured with the model learned without it *and* the held-out style:
     what a model learned from the other styles would hold (and the only
-    rows the transfer reads).  ``sib`` caches the styles' transfers."""
+    rows the transfer reads).  ``sib`` caches the styles' transfers.
+    ``tune=2``: the table of :func:`.kernels.tuning.tight_candidates`, its
+    loose columns taken from ``base`` (the same variant's tune=1 table)
+    where given."""
     from .kernels.transfer import GarmentTransfer
-    from .kernels.tuning import (FIELD_TUNE_LOOSE, likest_styles, style_reference, style_terms, with_tuning,
-                                 without_styles)
+    from .kernels.tuning import (FIELD_TUNE_LOOSE, likest_styles, style_reference, style_terms, tight_candidates,
+                                 with_tuning, without_styles)
+
+    if v.tune == 2.0:
+        cand, anchors = tight_candidates()
+    else:
+        cand, anchors = np.asarray(FIELD_TUNE_LOOSE, dtype=np.float64), np.zeros(len(FIELD_TUNE_LOOSE))
+    n0 = len(FIELD_TUNE_LOOSE)
+    reuse = base is not None and v.tune == 2.0 and base.tuning_terms is not None and \
+        np.array_equal(np.asarray(base.tuning_loose), cand[:n0]) and base.tuning_anchor is None
 
     ds, std, q_t = sib["ds"], sib["std"], sib["queries"][t]
     Vs, Fb = ds.bodies[std]
@@ -503,7 +517,7 @@ def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
               field_style_scale=v.style, field_style_radius=v.radius, field_looseness_scale=v.looseness,
               field_mirror=None if v.mirror is None else bool(v.mirror))
     names = [str(x) for x in model.style_names]
-    T = np.full((len(names), len(FIELD_TUNE_LOOSE)), np.nan)
+    T = np.full((len(names), cand.size), np.nan)
     for i in likest_styles(gt, model, offset_scale=v.offset, looseness_scale=v.looseness):
         if i not in sib["gt"]:
             VA, F = ds.garments[i][std]
@@ -512,9 +526,17 @@ def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict):
         VB = ds.garments[i][t][0]
         if (t, i) not in sib["ref"]:
             sib["ref"][(t, i)] = style_reference(gi, VB, q_t, clearance=sib["clearance"])
-        T[names.index(i)] = style_terms(gi, without_styles(model, i), Vt, VB, q_t, FIELD_TUNE_LOOSE,
-                                        reference=sib["ref"][(t, i)], field_kw=kw, clearance=sib["clearance"])
-    return with_tuning(model, FIELD_TUNE_LOOSE, T)
+        row = np.asarray(base.tuning_terms)[names.index(i)] if reuse else None
+        if row is not None and np.isfinite(row).all():  # (the same transfers as the base table's)
+            T[names.index(i), :n0] = row
+            T[names.index(i), n0:] = style_terms(gi, without_styles(model, i), Vt, VB, q_t, cand[n0:],
+                                                 reference=sib["ref"][(t, i)], field_kw=kw,
+                                                 clearance=sib["clearance"], anchors=anchors[n0:])
+        else:
+            T[names.index(i)] = style_terms(gi, without_styles(model, i), Vt, VB, q_t, cand,
+                                            reference=sib["ref"][(t, i)], field_kw=kw, clearance=sib["clearance"],
+                                            anchors=anchors)
+    return with_tuning(model, cand, T, anchors=anchors)
 
 
 def _drape_seconds(entry: dict, body: str, timed: dict | None = None):
@@ -816,9 +838,11 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                                      min_count=min_count)
                     model = fold[fk][ck]
                 if v.mode == "field" and _tunes(v):
-                    tk = ("tuned",) + tuple(getattr(v, k) for k in _FIELD_KEYS if k not in ("loose", "tune"))
+                    rest = tuple(getattr(v, k) for k in _FIELD_KEYS if k not in ("loose", "tune"))
+                    tk = ("tuned", v.tune == 2.0) + rest
                     if tk not in fold[fk]:
-                        fold[fk][tk] = _nested_tuning(model, gt, v, t, s, sib)
+                        fold[fk][tk] = _nested_tuning(model, gt, v, t, s, sib,
+                                                      base=fold[fk].get(("tuned", False) + rest))
                     model = fold[fk][tk]
                 res = gt.to_body(Vt, model=model, mode=v.mode, clearance=clearance,
                                  body=queries[t], field_anchor_length=v.anchor, field_anchor_loose=v.loose,

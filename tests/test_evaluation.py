@@ -302,9 +302,11 @@ def test_parse_variant_round_trip_and_errors():
                                                                    offset=0.0, slope=0.1, style=0.5),
               Variant("field", "pass1", False, radius=0.0), Variant("field", "pass1", False, mirror=0.0),
               Variant("field", "pass1", False, style=0.02, radius=0.3, mirror=1.0),
-              Variant("field", "pass1", False, tune=0.0), Variant("field", "pass1", False, loose=0.03, tune=1.0)):
+              Variant("field", "pass1", False, tune=0.0), Variant("field", "pass1", False, loose=0.03, tune=1.0),
+              Variant("field", "pass1", False, tune=2.0), Variant("field", "pass1", False, style=0.02, tune=2.0)):
         assert parse_variant(v.name) == v
     assert Variant("field", "pass1", False, loose=0.03, tune=0.0).name == "field/pass1/nomask/loose=0.03/tune=0"
+    assert Variant("field", "pass1", False, tune=2.0).name == "field/pass1/nomask/tune=2"
     assert Variant("field", "pass1", False, anchor=0.015).name == "field/pass1/nomask/anchor=0.015"
     assert Variant("field", "pass1", False, radius=0.0, mirror=0.0).name == "field/pass1/nomask/radius=0/mirror=0"
     assert Variant("field", "pass1", False, anchor=0.02, offset=0).name == "field/pass1/nomask/anchor=0.02/offset=0"
@@ -321,7 +323,8 @@ def test_parse_variant_round_trip_and_errors():
                 "field/pass1/nomask/loose=-0.01", "field/pass1/nomask/loose=0.02/anchor=0.01",
                 "field/pass1/nomask/radius=-0.1", "field/pass1/nomask/radius=0.1/style=0.02",
                 "field/pass1/nomask/mirror=0.5", "field/pass1/nomask/mirror=2", "field/pass1/nomask/mirror=0/radius=0",
-                "field/pass1/nomask/tune=0.5", "field/pass1/nomask/tune=1/mirror=0", "mean/pass1/mask/tune=1"):
+                "field/pass1/nomask/tune=0.5", "field/pass1/nomask/tune=1/mirror=0", "mean/pass1/mask/tune=1",
+                "field/pass1/nomask/tune=3", "field/pass1/nomask/tune=-1"):
         with pytest.raises(BadParameterError, match="variant must be MODE/"):
             parse_variant(bad)
     assert paper_garment("tshirt")["r_ab"] == 0.0974
@@ -475,12 +478,58 @@ def test_render_keeps_a_coarse_body_behind_its_garment(tmp_path):
 
 
 def test_field_variants_tune_unless_the_loose_anchor_is_given():
-    from gst_filters.evaluation import DEFAULT_VARIANTS, FIELD_VARIANT, _tunes
+    from gst_filters.evaluation import DEFAULT_VARIANTS, FIELD_TIGHT_VARIANT, FIELD_VARIANT, _tunes
 
     assert _tunes(FIELD_VARIANT)
     assert not _tunes(Variant("field", "pass1", False, loose=0.03))
     assert _tunes(Variant("field", "pass1", False, loose=0.03, tune=1.0))
     assert not _tunes(Variant("field", "pass1", False, tune=0.0))
-    # the grid tunes the default only (each tuned variant costs its own rows)
-    assert [v for v in DEFAULT_VARIANTS if v.mode == "field" and _tunes(v)] == [FIELD_VARIANT]
+    assert _tunes(FIELD_TIGHT_VARIANT)
+    # the grid tunes the default only, and with the tight anchor (each tuned
+    # variant costs its own rows)
+    assert [v for v in DEFAULT_VARIANTS if v.mode == "field" and _tunes(v)] == [FIELD_VARIANT, FIELD_TIGHT_VARIANT]
     assert Variant("field", "pass1", False, tune=0.0) in DEFAULT_VARIANTS
+
+
+def test_tight_tuning_reuses_the_default_tables_columns(tiny):
+    """The nested table of tune=2 takes its loose columns from the tune=1
+    table (the same transfers) and measures the tight ones; the same table
+    as measured whole, and its transfer as the kernel's."""
+    from gst_filters.dataset import read_dataset
+    from gst_filters.evaluation import FIELD_TIGHT_VARIANT, FIELD_VARIANT, _nested_tuning
+    from gst_filters.kernels.deformation_model import build_training_set, fit_model
+    from gst_filters.kernels.fit_metrics import SurfaceQuery
+    from gst_filters.kernels.transfer import CLEARANCE, GarmentTransfer
+    from gst_filters.kernels import tuning
+
+    root, smp, ev = tiny
+    ds = read_dataset(str(root))
+    std = ds.standard_body
+    Vs, Fb = ds.bodies[std]
+    Vt = ds.bodies["pear"][0]
+    ts = build_training_set(Vs, Vt, Fb, ds.pairs("pear"), max_distance=np.inf, variant="pass1")
+    s = sorted(smp.styles)[0]
+    model = fit_model(ts, exclude=s, variance=1.0, min_count=1)
+    VA, F = ds.garments[s][std]
+    gt = GarmentTransfer(Vs, Fb, VA, F)
+    sib = {"ds": ds, "std": std, "queries": {"pear": SurfaceQuery(Vt, Fb)}, "clearance": CLEARANCE,
+           "gt": {}, "ref": {}}
+    base = _nested_tuning(model, gt, FIELD_VARIANT, "pear", s, sib)
+    reused = _nested_tuning(model, gt, FIELD_TIGHT_VARIANT, "pear", s, sib, base=base)
+    whole = _nested_tuning(model, gt, FIELD_TIGHT_VARIANT, "pear", s, sib)
+    c, a = tuning.tight_candidates()
+    n = len(tuning.FIELD_TUNE_LOOSE)
+    np.testing.assert_array_equal(whole.tuning_loose, c)
+    np.testing.assert_array_equal(whole.tuning_anchor, a)
+    np.testing.assert_array_equal(reused.tuning_terms, whole.tuning_terms)
+    rows = np.isfinite(whole.tuning_terms).all(axis=1)
+    assert rows.sum() == tuning.FIELD_TUNE_STYLES
+    np.testing.assert_array_equal(whole.tuning_terms[rows, :n], base.tuning_terms[rows])
+    # the evaluation's row is the transfer with that table
+    r = gt.to_body(Vt, model=whole, mode="field", body=sib["queries"]["pear"], clearance=CLEARANCE)
+    ev2 = evaluate_dataset(str(root), variants=(FIELD_VARIANT, FIELD_TIGHT_VARIANT))
+    row = _row(ev2, "pear", s, FIELD_TIGHT_VARIANT.name)
+    from gst_filters.kernels.fit_metrics import SurfaceQuery as Q
+
+    VB = ds.garments[s]["pear"][0]
+    assert row["surface_mean"] == pytest.approx(Q(VB, F).distance(r.V).mean() * 1000, abs=1e-3)

@@ -238,3 +238,154 @@ def test_learn_filter_and_cli_tune(sample, tmp_path):
     assert info["field_anchor_loose"] in tuning.FIELD_TUNE_LOOSE and len(info["field_tuned_on"]) == 3
     r = run("transfer", tmp_path / "c.npz", *args, "-o", tmp_path / "t0.ply", "--no-field-tune")
     assert r.exit_code == 0 and "field_tuned_on" not in json.loads(r.output.strip().splitlines()[-1])
+
+
+def test_tight_candidates():
+    c, a = tuning.tight_candidates()
+    n = len(tuning.FIELD_TUNE_LOOSE)
+    np.testing.assert_array_equal(c, list(tuning.FIELD_TUNE_LOOSE) * (1 + len(tuning.FIELD_TUNE_TIGHT)))
+    np.testing.assert_array_equal(a[:n], 0.0)  # the transfer's own first: it wins ties
+    np.testing.assert_array_equal(a[n:], np.repeat(tuning.FIELD_TUNE_TIGHT, n))
+    c2, a2 = tuning.tight_candidates((0.02,), (0.015, 0.02))
+    np.testing.assert_array_equal(c2, [0.02] * 3)
+    np.testing.assert_array_equal(a2, [0.0, 0.015, 0.02])
+    for bad in ((0.0,), (-0.01,), (np.nan,)):
+        with pytest.raises(BadParameterError, match="tight anchor lengths"):
+            tuning.tight_candidates(tight=bad)
+    with pytest.raises(BadParameterError, match="tight anchor lengths must be 3"):
+        tuning.check_anchors([0.0, 0.01], 3)
+
+
+@pytest.fixture(scope="module")
+def tight(sample, tuned):
+    model, tm = tuned
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    c, a = tuning.tight_candidates()
+    return tuning.tune_model(model, pairs_of(sample), Vs, Vt, F, candidates=c, anchors=a)
+
+
+def test_tight_table_holds_the_styles_transfers_with_each_tight_length(sample, tuned, tight):
+    model, tm = tuned
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    n = len(tuning.FIELD_TUNE_LOOSE)
+    names = [str(s) for s in tight.style_names]
+    assert tight.tuning_terms.shape == (len(names), n * (1 + len(tuning.FIELD_TUNE_TIGHT)))
+    # the transfer's own tight length: the columns of the loose-only table
+    np.testing.assert_array_equal(tight.tuning_terms[:, :n], tm.tuning_terms)
+    # the tight columns, by hand: style_terms with that anchor length given
+    s = names[1]
+    VA, VB, FA = sample.styles[s]["banana"][0], sample.styles[s]["pear"][0], sample.styles[s]["banana"][1]
+    gt = GarmentTransfer(Vs, F, VA, FA)
+    q = SurfaceQuery(Vt, F)
+    want = tuning.style_terms(gt, tuning.without_styles(model, s), Vt, VB, q, tuning.FIELD_TUNE_LOOSE,
+                              field_kw={"field_anchor_length": tuning.FIELD_TUNE_TIGHT[0]})
+    np.testing.assert_allclose(tight.tuning_terms[1, n:], want, rtol=1e-9, atol=1e-12)
+    assert np.abs(tight.tuning_terms[:, n:] - tight.tuning_terms[:, :n]).max() > 1e-4  # not vacuous
+
+
+def test_the_transfer_takes_a_tight_choice(sample, tuned, tight):
+    model, tm = tuned
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    n = len(tuning.FIELD_TUNE_LOOSE)
+    c, a = tuning.tight_candidates()
+    # a table whose best candidate is the second loose length with 1.5 cm
+    T = np.ones((len(tm.style_names), c.size))
+    T[:, n + 1] = 0.0
+    forced = tuning.with_tuning(tm, c, T, anchors=a)
+    b, sib, al = tuning.choose_loose(gt, forced)
+    assert (b, al) == (tuning.FIELD_TUNE_LOOSE[1], tuning.FIELD_TUNE_TIGHT[0])
+    r = gt.to_body(Vt, model=forced, mode="field", field_tune=True)
+    same = gt.to_body(Vt, model=tm, mode="field", field_tune=False, field_anchor_loose=b, field_anchor_length=al)
+    assert r.V.tobytes() == same.V.tobytes()
+    assert r.stats["field_anchor_tight"] == al and r.stats["field_anchor_loose"] == b
+    # a best candidate with the transfer's own tight length keeps it (and the
+    # length the caller gives)
+    T[:, n + 1] = 1.0
+    T[:, 2] = 0.0
+    own = tuning.with_tuning(tm, c, T, anchors=a)
+    assert tuning.choose_loose(gt, own)[2] is None
+    r = gt.to_body(Vt, model=own, mode="field", field_tune=True, field_anchor_length=0.012)
+    same = gt.to_body(Vt, model=tm, mode="field", field_tune=False, field_anchor_loose=tuning.FIELD_TUNE_LOOSE[2],
+                      field_anchor_length=0.012)
+    assert r.V.tobytes() == same.V.tobytes() and "field_anchor_tight" not in r.stats
+    # ties: the first candidate, the transfer's own tight length
+    tie = tuning.with_tuning(tm, c, np.ones_like(T), anchors=a)
+    assert tuning.choose_loose(gt, tie)[::2] == (tuning.FIELD_TUNE_LOOSE[0], None)
+    # the real table's choice is one of its candidates
+    b, sib, al = tuning.choose_loose(gt, tight)
+    assert b in tuning.FIELD_TUNE_LOOSE and al in (None,) + tuning.FIELD_TUNE_TIGHT
+
+
+def test_model_file_keeps_the_tight_table(sample, tuned, tight, tmp_path):
+    tight.save(tmp_path / "t.npz")
+    back = load_model(tmp_path / "t.npz")
+    for k in ("tuning_terms", "tuning_loose", "tuning_anchor"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(tight, k))
+    with np.load(tmp_path / "t.npz") as z:
+        assert int(z["format_version"]) == 6
+        data = {k: z[k] for k in z.files}
+    # a table of loose lengths only is written as version 5, as before
+    _, tm = tuned
+    tm.save(tmp_path / "l.npz")
+    with np.load(tmp_path / "l.npz") as z:
+        assert int(z["format_version"]) == 5 and "tuning_anchor" not in z.files
+    assert load_model(tmp_path / "l.npz").tuning_anchor is None
+    for bad in (data["tuning_anchor"][:-1], -data["tuning_anchor"] - 0.01, np.full_like(data["tuning_anchor"], np.nan)):
+        np.savez_compressed(tmp_path / "bad.npz", **{**data, "tuning_anchor": bad})
+        with pytest.raises(BadModelError, match="tight anchor lengths are not"):
+            load_model(tmp_path / "bad.npz")
+    np.savez_compressed(tmp_path / "lack.npz", **{k: v for k, v in data.items() if k != "tuning_anchor"})
+    with pytest.raises(BadModelError, match="lacks tuning_anchor"):
+        load_model(tmp_path / "lack.npz")
+    # a transfer reads the same choice from the file as from memory
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    Vg, Fg = new_garment()
+    a = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=back, mode="field", field_tune=True)
+    b = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=tight, mode="field", field_tune=True)
+    assert a.V.tobytes() == b.V.tobytes()
+
+
+def test_learn_filter_and_cli_tune_tight(sample, tmp_path):
+    import pymeshlab
+    from click.testing import CliRunner
+
+    import gst_filters
+    from runner.cli import main
+
+    ms = pymeshlab.MeshSet()
+    for name in ("banana", "pear"):
+        V, F = sample.bodies[name]
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), name)
+    spec = []
+    for s in sorted(sample.styles):
+        for b in ("banana", "pear"):
+            V, F = sample.styles[s][b]
+            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), s)
+        spec.append(f"{ms.mesh_number() - 2}:{ms.mesh_number() - 1}")
+    Vg, Fg = new_garment()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "new")
+    g = ms.mesh_number() - 1
+    gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"),
+                             garment_layers=", ".join(spec), tune_for_garment=g, tune_tight_anchor=True)
+    m = load_model(tmp_path / "g.npz")
+    c, a = tuning.tight_candidates()
+    np.testing.assert_array_equal(m.tuning_loose, c)
+    np.testing.assert_array_equal(m.tuning_anchor, a)
+    assert np.isfinite(m.tuning_terms).all(axis=1).sum() == tuning.FIELD_TUNE_STYLES
+    root = tmp_path / "ds"
+    sample.write(root)
+    garment = root / "garments" / sorted(sample.styles)[0] / "banana.ply"
+    r = CliRunner().invoke(main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "c.npz"),
+                                  "--tune-for", str(garment), "--tune-tight"])
+    assert r.exit_code == 0, r.output
+    m = load_model(tmp_path / "c.npz")
+    np.testing.assert_array_equal(m.tuning_anchor, a)
+    r = CliRunner().invoke(main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "d.npz"),
+                                  "--tune-for", str(garment)])
+    assert r.exit_code == 0 and load_model(tmp_path / "d.npz").tuning_anchor is None

@@ -111,7 +111,9 @@ NAME = "apply_garment_style_transfer"
         BoolParam("field_tune", "FieldTuneAnchor", FIELD_TUNE,
                   "Mode field: where the model holds a tuning table (Learn Deformation Model with "
                   "TuneFieldAnchor), the loose anchor length is the one under which the garment's 3 likest "
-                  "training styles came closest to the floors (2.5, 2 or 3 cm) instead of FieldAnchorLengthLoose."),
+                  "training styles came closest to the floors (2.5, 2 or 3 cm) instead of FieldAnchorLengthLoose "
+                  "(and, in a table learned with TuneTightAnchor, the tight one too: 1 or 1.5 cm instead of "
+                  "FieldAnchorLength)."),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,

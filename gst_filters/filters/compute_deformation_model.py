@@ -59,7 +59,8 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         "project. TuneFieldAnchor (on) also measures, for each training style, how close to the "
         "issue's floors it comes transferred in mode field by the model of the other styles with each "
         "loose anchor length (2.5, 2, 3 cm), so that a transfer can take the best for the garment's 3 "
-        "likest styles; TuneForGarment limits that to the styles one garment layer reads. Returns the "
+        "likest styles; TuneForGarment limits that to the styles one garment layer reads; TuneTightAnchor "
+        "tries the tight anchor length 1.5 cm beside 1 cm too. Returns the "
         "model summary (and tuned_styles)."
     ),
     params=[
@@ -100,12 +101,16 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
                  "With TuneFieldAnchor: the layer of the garment to be transferred (on the standard body): "
                  "only its 3 likest styles are measured; -1: every style (the model then tunes any garment).",
                  min=-1),
+        BoolParam("tune_tight_anchor", "TuneTightAnchor", False,
+                  "With TuneFieldAnchor: tune the tight anchor length too (each loose length also with 1.5 cm "
+                  "instead of 1 cm; twice the time): fitted jumpsuits on the apple body keep more of their "
+                  "folds; off by default, as it ties on the pear body (docs/evaluation.md)."),
     ],
 )
 def compute_deformation_model(ms, *, model_file, dataset, target_body_name, standard_body,
                               target_body, garment_layers, components, variance, min_count,
                               max_distance, variant, overwrite, exclude_styles="",
-                              tune_field_anchor=True, tune_for_garment=-1) -> dict:
+                              tune_field_anchor=True, tune_for_garment=-1, tune_tight_anchor=False) -> dict:
     import os
 
     if not model_file:
@@ -162,11 +167,12 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
     if tune_field_anchor and len(model.style_names) >= 2:  # (a style is tuned by the others)
         from ..kernels import tuning
 
+        cand = dict(zip(("candidates", "anchors"), tuning.tight_candidates())) if tune_tight_anchor else {}
         if tune_for_garment >= 0:
             Vg, Fg = read_layer(ms, tune_for_garment, NAME, "tune_for_garment")
-            model = tuning.tune_for_garment(model, pairs, Vs, Vt, Fs, Vg, Fg)
+            model = tuning.tune_for_garment(model, pairs, Vs, Vt, Fs, Vg, Fg, **cand)
         else:
-            model = tuning.tune_model(model, pairs, Vs, Vt, Fs)
+            model = tuning.tune_model(model, pairs, Vs, Vt, Fs, **cand)
         names = [str(x) for x in model.style_names]
         tuned_styles = [names[i] for i in range(len(names)) if np.isfinite(model.tuning_terms[i]).all()]
     model.save(model_file, overwrite=overwrite)

@@ -78,12 +78,13 @@ __all__ = [
 #: what a transfer applies to a new garment
 MODES = ("mean", "predicted", "body", "identity", "field")
 MODEL_FORMAT = "gst-deformation-model"
-MODEL_VERSION = 5  # 2: the displacement-field samples (mode field); 3: their offsets from the skin;
+MODEL_VERSION = 6  # 2: the displacement-field samples (mode field); 3: their offsets from the skin;
 #                    4: the samples' count per training style; 5: the anchor's tuning table
-#                    (a model without one is written as version 4)
+#                    (a model without one is written as version 4); 6: the table's candidates
+#                    of the tight anchor length too (a table without them is written as version 5)
 #: older versions this program still reads (2: the offsets are measured at
 #: transfer; 2 and 3: no counts per style, the field weighs every style alike)
-MODEL_VERSIONS_READ = (2, 3, 4, 5)
+MODEL_VERSIONS_READ = (2, 3, 4, 5, 6)
 #: mode field's samples: a style whose median edge is shorter than
 #: FIELD_SAMPLE_CELL (metres) gives one sample per cube of that side (the
 #: vertex nearest the cube's centre), so that a fine garment (the 78k gown,
@@ -425,6 +426,10 @@ class DeformationModel:
         transferred by the model learned from the other styles (NaN: not
         measured); None: no table (format version 4 and before, or learned
         without tuning), the transfer uses the loose anchor it is given.
+    tuning_anchor : (c,) float64 or None
+        with the table, each candidate's tight anchor length (m; 0: the
+        transfer's own, ``field_anchor_length``); None: 0 for every
+        candidate (format version 5, a table of loose anchor lengths only).
     bodies : dict
         ``standard_vertices``, ``standard_faces_hash``, ``standard_vertices_hash``,
         ``standard_faces``, and the same for ``target``
@@ -458,6 +463,7 @@ class DeformationModel:
     field_counts: np.ndarray | None = None
     tuning_loose: np.ndarray | None = None
     tuning_terms: np.ndarray | None = None
+    tuning_anchor: np.ndarray | None = None
 
     # -- sizes --------------------------------------------------------------
     @property
@@ -563,6 +569,10 @@ class DeformationModel:
             if self.tuning_terms is not None:
                 arrays["tuning_loose"] = np.asarray(self.tuning_loose, dtype=np.float64)
                 arrays["tuning_terms"] = np.asarray(self.tuning_terms, dtype=np.float64)
+                if self.tuning_anchor is not None and np.any(np.asarray(self.tuning_anchor) > 0):
+                    arrays["tuning_anchor"] = np.asarray(self.tuning_anchor, dtype=np.float64)
+                else:  # loose candidates only: version 5, as before
+                    arrays["format_version"] = np.array(5, dtype=np.int32)
             else:
                 arrays["format_version"] = np.array(4, dtype=np.int32)
         else:  # a model read from a version 2/3 file is written as it was
@@ -646,12 +656,12 @@ def load_model(path) -> DeformationModel:
         params={k: scalar(data[f"param_{k}"]) for k in _PARAM_KEYS},
         source=path,
         field_counts=_field_counts(data, path) if ver >= 4 else None,
-        **(_tuning(data, path) if ver >= 5 else {}),
+        **(_tuning(data, path, ver) if ver >= 5 else {}),
     )
 
 
-def _tuning(data: dict, path) -> dict:
-    """The tuning table of a version-5 file, checked."""
+def _tuning(data: dict, path, ver: int = 5) -> dict:
+    """The tuning table of a version-5 file (and its tight anchors, version 6), checked."""
     for k in ("tuning_loose", "tuning_terms"):
         if k not in data:
             raise BadModelError(f"{path}: model file lacks {k}")
@@ -661,7 +671,15 @@ def _tuning(data: dict, path) -> dict:
     if c.ndim != 1 or c.size == 0 or not (np.isfinite(c).all() and (c > 0).all()) or T.shape != (k, c.size) \
             or (T[np.isfinite(T)] < 0).any() or np.isinf(T).any():
         raise BadModelError(f"{path}: its tuning table is not {k} styles by {c.size} candidates of terms >= 0")
-    return {"tuning_loose": c, "tuning_terms": T}
+    out = {"tuning_loose": c, "tuning_terms": T}
+    if ver >= 6:
+        if "tuning_anchor" not in data:
+            raise BadModelError(f"{path}: model file lacks tuning_anchor")
+        a = np.asarray(data["tuning_anchor"], dtype=np.float64)
+        if a.shape != c.shape or not (np.isfinite(a).all() and (a >= 0).all()):
+            raise BadModelError(f"{path}: its tuning table's tight anchor lengths are not {c.size} lengths >= 0")
+        out["tuning_anchor"] = a
+    return out
 
 
 def _field_counts(data: dict, path) -> np.ndarray:

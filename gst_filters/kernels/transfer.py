@@ -1084,8 +1084,11 @@ class GarmentTransfer:
         field_tune : bool, optional
             mode ``"field"``: where the model has a tuning table
             (:mod:`.tuning`), the loose anchor length is the table's choice
-            for this garment instead of ``field_anchor_loose`` (default
-            ``FIELD_TUNE``; ``stats`` ``field_anchor_loose`` and
+            for this garment instead of ``field_anchor_loose`` (and, where
+            the table's candidates carry tight anchor lengths, its choice's
+            instead of ``field_anchor_length`` unless that is the
+            transfer's own; default ``FIELD_TUNE``; ``stats``
+            ``field_anchor_loose``, ``field_anchor_tight`` and
             ``field_tuned_on`` say what it chose and from which styles);
             ignored by the other modes.
         """
@@ -1120,6 +1123,8 @@ class GarmentTransfer:
                 tuned = choose_loose(self, model, offset_scale=tau, looseness_scale=s_loose)
                 if tuned is not None:
                     field_anchor_loose = tuned[0]
+                    if tuned[2] is not None:  # a table that tunes the tight length too
+                        field_anchor_length = tuned[2]
                 else:
                     untuned = "the model's tuning table lacks this garment's likest styles"
             t_f = time.perf_counter()
@@ -1156,6 +1161,8 @@ class GarmentTransfer:
             stats["field_anchor_length"] = a_len
             if tuned is not None:
                 stats["field_anchor_loose"] = tuned[0]
+                if tuned[2] is not None:  # the tuned tight length (a_len: the garment's own from it)
+                    stats["field_anchor_tight"] = tuned[2]
                 stats["field_tuned_on"] = list(tuned[1])
             elif untuned:
                 stats["field_untuned"] = untuned

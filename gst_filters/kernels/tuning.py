@@ -20,6 +20,15 @@ over the whole garment), the first candidate (the default) on a tie.
 Nothing here looks at the new garment's own target drape: the terms are
 those of the training styles, measured on their drapes, which a model has
 anyway.
+
+The table can also hold candidates of the tight anchor length (the anchor
+of a garment that lies on the skin, ``FIELD_ANCHOR_LENGTH``): with
+``anchors`` each candidate is a pair (tight, loose), tight 0 meaning the
+transfer's own; :func:`tight_candidates` gives the loose candidates with
+the transfer's own tight length and then again with each of
+``FIELD_TUNE_TIGHT`` (a jumpsuit on the apple body keeps more of its folds
+with 1.5 cm; docs/evaluation.md, twenty-eighth session).  Off by default
+(it ties on the pear body, on which the defaults are chosen).
 """
 
 from __future__ import annotations
@@ -30,12 +39,15 @@ import numpy as np
 
 from ..errors import BadModelError, BadParameterError
 
-__all__ = ["FIELD_TUNE_LOOSE", "FIELD_TUNE_STYLES", "floor_term", "without_styles", "style_terms",
+__all__ = ["FIELD_TUNE_LOOSE", "FIELD_TUNE_TIGHT", "FIELD_TUNE_STYLES", "floor_term", "tight_candidates", "without_styles", "style_terms",
            "style_reference", "tune_model", "tune_for_garment", "with_tuning", "likest_styles", "choose_loose"]
 
 #: the candidates of the loose anchor length (m); the first is the
 #: library's default (FIELD_ANCHOR_LOOSE) and wins ties
 FIELD_TUNE_LOOSE = (0.025, 0.02, 0.03)
+#: the tight anchor lengths (m) a table of :func:`tight_candidates` tries
+#: beside the transfer's own (FIELD_ANCHOR_LENGTH, 1 cm)
+FIELD_TUNE_TIGHT = (0.015,)
 #: the number of likest training styles whose terms choose the candidate
 FIELD_TUNE_STYLES = 3
 
@@ -104,10 +116,12 @@ def style_reference(gt, VB, body_query, *, clearance=None) -> tuple:
 
 
 def style_terms(gt, model_without, V_target_body, VB, body_query, candidates, *,
-                reference=None, field_kw=None, clearance=None) -> np.ndarray:
+                reference=None, field_kw=None, clearance=None, anchors=None) -> np.ndarray:
     """The floor term (:func:`floor_term`) of one training style transferred
     with each loose anchor length of ``candidates`` by ``model_without``
-    (a model without that style), against its target drape ``VB``.
+    (a model without that style), against its target drape ``VB``;
+    ``anchors``: each candidate's tight anchor length (0 or None: that of
+    ``field_kw``, the transfer's own).
 
     ``gt``: the style's :class:`~.transfer.GarmentTransfer`;
     ``body_query``: a :class:`~.fit_metrics.SurfaceQuery` of the target
@@ -122,10 +136,15 @@ def style_terms(gt, model_without, V_target_body, VB, body_query, candidates, *,
         reference = style_reference(gt, VB, body_query, clearance=clearance)
     rA, rB, q, pushed_surface_mean = reference
     r_red = float(np.abs(rB - rA).mean())
+    c = check_candidates(candidates)
+    a_c = check_anchors(anchors, c.size)
     out = []
-    for b in candidates:
+    for b, a in zip(c, a_c):
+        kw = dict(field_kw or {})
+        if a > 0:
+            kw["field_anchor_length"] = float(a)
         res = gt.to_body(V_target_body, model=model_without, mode="field", body=body_query, clearance=clearance,
-                         field_anchor_loose=float(b), field_tune=False, **(field_kw or {}))
+                         field_anchor_loose=float(b), field_tune=False, **kw)
         r = fold_curvature(res.V, F)
         out.append(floor_term(float(np.abs(r - rA).mean()), r_red, float(q.distance(res.V).mean()) * 1000.0,
                               pushed_surface_mean, int(res.stats.get("inside_1mm", 0))))
@@ -140,8 +159,30 @@ def check_candidates(candidates) -> np.ndarray:
     return c
 
 
+def check_anchors(anchors, n: int) -> np.ndarray:
+    """The candidates' tight anchor lengths (n,) (None: 0, the transfer's own)."""
+    if anchors is None:
+        return np.zeros(n)
+    a = np.asarray(anchors, dtype=np.float64).reshape(-1)
+    if a.size != n or not (np.isfinite(a).all() and (a >= 0).all()):
+        raise BadParameterError(f"tuning: the tight anchor lengths must be {n} lengths >= 0 (metres; 0: the "
+                                f"transfer's own), got {anchors!r}")
+    return a
+
+
+def tight_candidates(loose=FIELD_TUNE_LOOSE, tight=FIELD_TUNE_TIGHT) -> tuple:
+    """``(candidates, anchors)`` of a table that tunes the tight anchor
+    length too: the loose candidates with the transfer's own tight length
+    (anchor 0; the first wins ties, as without), then with each of ``tight``."""
+    c = check_candidates(loose)
+    t = check_anchors(tight, len(tight))
+    if not (t > 0).all():
+        raise BadParameterError(f"tuning: tight anchor lengths must be > 0 (metres), got {tight!r}")
+    return np.tile(c, 1 + t.size), np.concatenate([np.zeros(c.size)] + [np.full(c.size, x) for x in t])
+
+
 def tune_model(model, pairs, V_standard_body, V_target_body, F_body, *, candidates=FIELD_TUNE_LOOSE,
-               styles=None, log=None, field_kw=None):
+               styles=None, log=None, field_kw=None, anchors=None):
     """``model`` with its tuning table: for each style of ``styles`` (default
     all of the model's) the terms of :func:`style_terms` with the model
     learned from the others (:func:`without_styles`); the rows of the other
@@ -149,11 +190,14 @@ def tune_model(model, pairs, V_standard_body, V_target_body, F_body, *, candidat
     styles they are; the evaluation fills only those).
 
     ``pairs``: ``(name, V_standard_garment, V_target_garment, F)`` of the
-    training styles (those of the model; others are ignored)."""
+    training styles (those of the model; others are ignored); ``anchors``:
+    each candidate's tight anchor length (:func:`tight_candidates`; None:
+    the transfer's own for every candidate)."""
     from .fit_metrics import SurfaceQuery
     from .transfer import GarmentTransfer
 
     c = check_candidates(candidates)
+    a_c = check_anchors(anchors, c.size)
     names = [str(s) for s in model.style_names]
     want = names if styles is None else [str(s) for s in styles]
     by_name = {str(p[0]): p for p in pairs}
@@ -165,26 +209,30 @@ def tune_model(model, pairs, V_standard_body, V_target_body, F_body, *, candidat
         raise BadParameterError("tuning: style(s) not in the model: " + ", ".join(unknown))
     T = np.full((len(names), c.size), np.nan)
     if model.tuning_terms is not None and model.tuning_loose is not None and \
-            np.array_equal(np.asarray(model.tuning_loose), c):
+            np.array_equal(np.asarray(model.tuning_loose), c) and \
+            np.array_equal(check_anchors(model.tuning_anchor, c.size), a_c):
         T[:] = np.asarray(model.tuning_terms)
     q = SurfaceQuery(V_target_body, F_body, what="target body")
     for j, s in enumerate(want):
         _, VA, VB, F = by_name[s]
         gt = GarmentTransfer(V_standard_body, F_body, VA, F)
         T[names.index(s)] = style_terms(gt, without_styles(model, s), V_target_body, VB, q, c,
-                                        field_kw=field_kw)
+                                        field_kw=field_kw, anchors=a_c)
         if log:
             log(f"tuning: {s} ({j + 1}/{len(want)})")
-    return with_tuning(model, c, T)
+    return with_tuning(model, c, T, anchors=a_c)
 
 
-def with_tuning(model, candidates, terms):
-    """``model`` with the tuning table (candidates (c,), terms (k, c))."""
+def with_tuning(model, candidates, terms, anchors=None):
+    """``model`` with the tuning table (candidates (c,), terms (k, c), the
+    candidates' tight anchor lengths (c,), None or 0: the transfer's own)."""
     c = check_candidates(candidates)
+    a_c = check_anchors(anchors, c.size)
     T = np.asarray(terms, dtype=np.float64)
     if T.shape != (len(model.style_names), c.size):
         raise BadParameterError(f"tuning terms must be ({len(model.style_names)}, {c.size}), got {T.shape}")
-    return dataclasses.replace(model, tuning_loose=c, tuning_terms=T)
+    return dataclasses.replace(model, tuning_loose=c, tuning_terms=T,
+                               tuning_anchor=a_c if (a_c > 0).any() else None)
 
 
 def likest_styles(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, looseness_scale=None,
@@ -206,11 +254,13 @@ def likest_styles(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, l
 
 
 def choose_loose(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, looseness_scale=None):
-    """``(loose anchor length, styles)``: the candidate of the model's
-    tuning table with the lowest mean term over the garment's ``k`` likest
-    training styles (:func:`likest_styles`), the first candidate on a tie;
-    None where the model has no table or the table lacks a row of one of
-    those styles (a model tuned for another garment)."""
+    """``(loose anchor length, styles, tight anchor length)``: the candidate
+    of the model's tuning table with the lowest mean term over the
+    garment's ``k`` likest training styles (:func:`likest_styles`), the
+    first candidate on a tie (the tight length None where the candidate
+    keeps the transfer's own); None where the model has no table or the
+    table lacks a row of one of those styles (a model tuned for another
+    garment)."""
     if model.tuning_terms is None or model.tuning_loose is None:
         return None
     T = np.asarray(model.tuning_terms, dtype=np.float64)
@@ -221,11 +271,13 @@ def choose_loose(gt, model, k: int = FIELD_TUNE_STYLES, *, offset_scale=None, lo
         return None
     mean = rows.mean(axis=0)
     j = int(np.flatnonzero(mean == mean.min())[0])
-    return float(np.asarray(model.tuning_loose)[j]), sib
+    a = float(check_anchors(model.tuning_anchor, mean.size)[j])
+    return float(np.asarray(model.tuning_loose)[j]), sib, (a if a > 0 else None)
 
 
 def tune_for_garment(model, pairs, V_standard_body, V_target_body, F_body, V_garment, F_garment, *,
-                     k: int = FIELD_TUNE_STYLES, candidates=FIELD_TUNE_LOOSE, log=None, field_kw=None):
+                     k: int = FIELD_TUNE_STYLES, candidates=FIELD_TUNE_LOOSE, log=None, field_kw=None,
+                     anchors=None):
     """:func:`tune_model` for the rows one garment reads: those of its
     ``k`` likest styles (seconds instead of minutes; a transfer of another
     garment whose likest styles differ is not tuned)."""
@@ -236,4 +288,4 @@ def tune_for_garment(model, pairs, V_standard_body, V_target_body, F_body, V_gar
     s_loose = None if not field_kw else field_kw.get("field_looseness_scale")
     return tune_model(model, pairs, V_standard_body, V_target_body, F_body, candidates=candidates,
                       styles=likest_styles(gt, model, k, offset_scale=tau, looseness_scale=s_loose), log=log,
-                      field_kw=field_kw)
+                      field_kw=field_kw, anchors=anchors)

@@ -14,7 +14,7 @@ import click
 @click.option("--targets", default=None,
               help="Comma-separated target bodies (default: pear,apple where present).")
 @click.option("--variant", "variants", multiple=True,
-              help="Variant to measure, MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F][/radius=F][/mirror=0|1][/tune=0|1] (repeatable; "
+              help="Variant to measure, MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F][/radius=F][/looseness=F][/mirror=0|1][/tune=0|1|2] (repeatable; "
                    "default: the whole grid of docs/evaluation.md).")
 @click.option("--quick", is_flag=True, help="A small grid of 5 variants instead of the whole grid.")
 @click.option("--selection-body", default="pear", show_default=True,

@@ -33,9 +33,13 @@ from gst_filters.errors import BadFileError, BadParameterError
 @click.option("--tune-for", "tune_for", type=click.Path(dir_okay=False), default=None,
               help="With --tune: measure only the styles this garment (a mesh on the standard body) reads: "
                    "its 3 likest (seconds); a transfer of another garment is then not tuned.")
+@click.option("--tune-tight/--no-tune-tight", "tune_tight", default=False, show_default=True,
+              help="With --tune: tune the tight anchor length too (each loose candidate also with 1.5 cm "
+                   "instead of 1 cm; twice the time): fitted jumpsuits on the apple body keep more of their "
+                   "folds; off by default, as it ties on the pear body (docs/evaluation.md).")
 @click.option("--force", is_flag=True, help="Overwrite an existing model file.")
 def learn_cmd(dataset, target, output, components, variance, min_count, max_distance, variant,
-              tune, tune_for, force):
+              tune, tune_for, tune_tight, force):
     """Learn the deformation model for TARGET from the dataset folder DATASET."""
     from gst_filters.kernels.deformation_model import fit_model, training_set_from_dataset
 
@@ -60,8 +64,9 @@ def learn_cmd(dataset, target, output, components, variance, min_count, max_dist
 
         Vs, Fs = ds.bodies[ds.standard_body]
         args = (model, ds.pairs(target), Vs, ds.bodies[target][0], Fs)
-        model = (tuning.tune_for_garment(*args, *garment) if garment is not None
-                 else tuning.tune_model(*args, log=lambda m: click.echo(m, err=True)))
+        cand = dict(zip(("candidates", "anchors"), tuning.tight_candidates())) if tune_tight else {}
+        model = (tuning.tune_for_garment(*args, *garment, **cand) if garment is not None
+                 else tuning.tune_model(*args, log=lambda m: click.echo(m, err=True), **cand))
     model.save(output, overwrite=force)
     s = model.summary()
     click.echo(

@@ -46,7 +46,8 @@ _FIELD_OPTIONS = (
 def _field_options(f):
     f = click.option("--field-tune/--no-field-tune", "field_tune", default=None,
                      help="Mode field: where the model holds a tuning table (gst learn --tune), the loose anchor "
-                          "length is the table's choice for the garment instead of --field-anchor-loose (default: "
+                          "length is the table's choice for the garment instead of --field-anchor-loose (and, in a "
+                          "table of gst learn --tune-tight, the tight one instead of --field-anchor-length; default: "
                           "on, off where --field-anchor-loose is given; docs/method.md).")(f)
     f = click.option("--field-mirror/--no-field-mirror", "field_mirror", default=None,
                      help="Mode field: add the training cloth's mirror images (x -> -x) to the field where both "
