@@ -39,8 +39,8 @@ import numpy as np
 
 from ..errors import BadModelError, BadParameterError
 
-__all__ = ["FIELD_TUNE_LOOSE", "FIELD_TUNE_TIGHT", "FIELD_TUNE_STYLES", "floor_term", "tight_candidates", "without_styles", "style_terms",
-           "style_reference", "tune_model", "tune_for_garment", "with_tuning", "likest_styles", "choose_loose"]
+__all__ = ["FIELD_TUNE_LOOSE", "FIELD_TUNE_TIGHT", "FIELD_TUNE_STYLES", "floor_term", "tight_candidates",
+           "check_anchors", "without_styles", "style_terms", "style_reference", "tune_model", "tune_for_garment", "with_tuning", "likest_styles", "choose_loose"]
 
 #: the candidates of the loose anchor length (m); the first is the
 #: library's default (FIELD_ANCHOR_LOOSE) and wins ties
