@@ -130,7 +130,8 @@ SIGNED_DISTANCE_BINS_MM = (-1e9,) + tuple(float(x) for x in np.arange(-10.0, 30.
 
 
 #: mode field's settings of a variant, in the order of its name
-_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "looseness", "mirror", "tune")
+_FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "looseness", "neighbours", "mirror",
+               "tune")
 
 
 @dataclass(frozen=True)
@@ -164,6 +165,9 @@ class Variant:
     #: looseness (on top of that likeness); None: the transfer's default
     #: (FIELD_LOOSENESS_SCALE); 0: off
     looseness: float | None = None
+    #: mode field: the kernel's neighbour count; None: the transfer's
+    #: default (FIELD_NEIGHBOURS)
+    neighbours: float | None = None
     #: mode field: 1 or 0, the training cloth's mirror images in the field or
     #: not; None: the transfer's default (FIELD_MIRROR)
     mirror: float | None = None
@@ -187,7 +191,7 @@ class Variant:
         return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
                 "mask": self.mask, "components": self.components, "variance": self.variance,
                 "anchor": self.anchor, "loose": self.loose, "offset": self.offset, "slope": self.slope,
-                "style": self.style, "radius": self.radius, "looseness": self.looseness, "mirror": self.mirror,
+                "style": self.style, "radius": self.radius, "looseness": self.looseness, "neighbours": self.neighbours, "mirror": self.mirror,
                 "tune": self.tune}
 
 
@@ -202,10 +206,10 @@ def parse_variant(text: str) -> Variant:
     """
     parts = [p.strip() for p in str(text).split("/")]
     usage = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F]"
-             "[/radius=F][/looseness=F][/mirror=0|1][/tune=0|1|2] "
+             "[/radius=F][/looseness=F][/neighbours=N][/mirror=0|1][/tune=0|1|2] "
              "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
              "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
-             "(>= 0), radius= (metres, >= 0), looseness= (>= 0), mirror= (0 or 1) and tune= (0, 1, or 2: the tight anchor too), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
+             "(>= 0), radius= (metres, >= 0), looseness= (>= 0), neighbours= (a whole number >= 1), mirror= (0 or 1) and tune= (0, 1, or 2: the tight anchor too), in that order, for field (e.g. mean/pass1/mask, predicted/averaged/nomask/x=3, "
              f"field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); got '{text}'")
     if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
             parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
@@ -227,7 +231,8 @@ def parse_variant(text: str) -> Variant:
             except ValueError:
                 raise BadParameterError(usage) from None
             if not (np.isfinite(x) and (x > 0.0 if k == "anchor" else x >= 0.0)) or \
-                    (k == "mirror" and x not in (0.0, 1.0)) or (k == "tune" and x not in (0.0, 1.0, 2.0)):
+                    (k == "mirror" and x not in (0.0, 1.0)) or (k == "tune" and x not in (0.0, 1.0, 2.0)) or \
+                    (k == "neighbours" and not (x >= 1.0 and x == int(x))):
                 raise BadParameterError(usage)
             got[k] = x
         return Variant(mode, corr, mask, **got)
@@ -292,6 +297,9 @@ FIELD_RADII = (0.5, 0.15, 0.0)
 #: its looseness-likeness scales measured beside the default (0: off, the
 #: field until the twenty-seventh session)
 FIELD_LOOSENESS = (0.0, 1.0)
+#: its kernel's neighbour counts measured beside the default (the
+#: twenty-eighth session's probe: 128 tied on pear)
+FIELD_NEIGHBOUR_COUNTS = (128,)
 #: and these: the default untuned (the twenty-third session's); without the
 #: mirrored samples; the field as it was in the seventeenth session's
 #: `method` (3 cm, the kernel mean, every style alike, no mirror); the
@@ -312,7 +320,8 @@ DEFAULT_VARIANTS = _grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT, FIELD_TIGHT_VARIAN
     _untuned(slope=r) for r in FIELD_SLOPES) + tuple(
     _untuned(style=h) for h in FIELD_STYLES) + tuple(
     _untuned(radius=r) for r in FIELD_RADII) + tuple(
-    _untuned(looseness=x) for x in FIELD_LOOSENESS) + FIELD_MORE
+    _untuned(looseness=x) for x in FIELD_LOOSENESS) + tuple(
+    _untuned(neighbours=float(n)) for n in FIELD_NEIGHBOUR_COUNTS) + FIELD_MORE
 #: a smaller grid (tests, quick looks)
 QUICK_VARIANTS = (Variant("mean", "pass1", True), Variant("mean", "pass1", False),
                   Variant("predicted", "pass1", True, variance=0.95),
@@ -515,6 +524,7 @@ def _nested_tuning(model, gt, v: Variant, t: str, held_out: str, sib: dict, base
     Vt = ds.bodies[t][0]
     kw = dict(field_anchor_length=v.anchor, field_offset_scale=v.offset, field_slope_ridge=v.slope,
               field_style_scale=v.style, field_style_radius=v.radius, field_looseness_scale=v.looseness,
+              field_neighbours=None if v.neighbours is None else int(v.neighbours),
               field_mirror=None if v.mirror is None else bool(v.mirror))
     names = [str(x) for x in model.style_names]
     T = np.full((len(names), cand.size), np.nan)
@@ -849,6 +859,7 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
                                  field_offset_scale=v.offset, field_slope_ridge=v.slope,
                                  field_style_scale=v.style, field_style_radius=v.radius,
                                  field_looseness_scale=v.looseness,
+                                 field_neighbours=None if v.neighbours is None else int(v.neighbours),
                                  field_mirror=None if v.mirror is None else bool(v.mirror),
                                  field_tune=_tunes(v) if v.mode == "field" else None)
                 tt[v.name] = prep + res.timings["solve"] + res.timings.get("collision", 0.0)

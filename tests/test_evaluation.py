@@ -303,10 +303,14 @@ def test_parse_variant_round_trip_and_errors():
               Variant("field", "pass1", False, radius=0.0), Variant("field", "pass1", False, mirror=0.0),
               Variant("field", "pass1", False, style=0.02, radius=0.3, mirror=1.0),
               Variant("field", "pass1", False, tune=0.0), Variant("field", "pass1", False, loose=0.03, tune=1.0),
-              Variant("field", "pass1", False, tune=2.0), Variant("field", "pass1", False, style=0.02, tune=2.0)):
+              Variant("field", "pass1", False, tune=2.0), Variant("field", "pass1", False, style=0.02, tune=2.0),
+              Variant("field", "pass1", False, neighbours=128.0),
+              Variant("field", "pass1", False, looseness=1.0, neighbours=32.0, mirror=0.0, tune=0.0)):
         assert parse_variant(v.name) == v
     assert Variant("field", "pass1", False, loose=0.03, tune=0.0).name == "field/pass1/nomask/loose=0.03/tune=0"
     assert Variant("field", "pass1", False, tune=2.0).name == "field/pass1/nomask/tune=2"
+    assert Variant("field", "pass1", False, neighbours=128.0, tune=0.0).name == \
+        "field/pass1/nomask/neighbours=128/tune=0"
     assert Variant("field", "pass1", False, anchor=0.015).name == "field/pass1/nomask/anchor=0.015"
     assert Variant("field", "pass1", False, radius=0.0, mirror=0.0).name == "field/pass1/nomask/radius=0/mirror=0"
     assert Variant("field", "pass1", False, anchor=0.02, offset=0).name == "field/pass1/nomask/anchor=0.02/offset=0"
@@ -324,7 +328,8 @@ def test_parse_variant_round_trip_and_errors():
                 "field/pass1/nomask/radius=-0.1", "field/pass1/nomask/radius=0.1/style=0.02",
                 "field/pass1/nomask/mirror=0.5", "field/pass1/nomask/mirror=2", "field/pass1/nomask/mirror=0/radius=0",
                 "field/pass1/nomask/tune=0.5", "field/pass1/nomask/tune=1/mirror=0", "mean/pass1/mask/tune=1",
-                "field/pass1/nomask/tune=3", "field/pass1/nomask/tune=-1"):
+                "field/pass1/nomask/tune=3", "field/pass1/nomask/tune=-1", "field/pass1/nomask/neighbours=0",
+                "field/pass1/nomask/neighbours=1.5", "field/pass1/nomask/mirror=0/neighbours=64"):
         with pytest.raises(BadParameterError, match="variant must be MODE/"):
             parse_variant(bad)
     assert paper_garment("tshirt")["r_ab"] == 0.0974
@@ -489,6 +494,7 @@ def test_field_variants_tune_unless_the_loose_anchor_is_given():
     # variant costs its own rows)
     assert [v for v in DEFAULT_VARIANTS if v.mode == "field" and _tunes(v)] == [FIELD_VARIANT, FIELD_TIGHT_VARIANT]
     assert Variant("field", "pass1", False, tune=0.0) in DEFAULT_VARIANTS
+    assert Variant("field", "pass1", False, neighbours=128.0, tune=0.0) in DEFAULT_VARIANTS
 
 
 def test_tight_tuning_reuses_the_default_tables_columns(tiny):

@@ -103,6 +103,7 @@ def test_transfer_errors(dataset, tmp_path):
          "field style scale must be a number >= 0 (0: every training style alike), got -1.0", 0),
         ("k.ply", "--field-style-radius", -1,
          "field style radius must be a number >= 0 (metres; 0: one likeness per style), got -1.0", 0),
+        ("l.ply", "--field-neighbours", 0, "field neighbours must be a whole number >= 1, got 0", 32),
     ]:
         field = (*args, "--target-body", dataset / "bodies/pear.ply", "-o", tmp_path / out, "--mode", "field", opt)
         r = run("transfer", model, *field, bad)
@@ -132,7 +133,7 @@ def test_transfer_help_names_the_field_defaults():
     # kernel's constants (the help is written without importing the kernel)
     from gst_filters.kernels.transfer import (FIELD_ANCHOR_LENGTH, FIELD_ANCHOR_LOOSE, FIELD_MIRROR,
                                               FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE, FIELD_STYLE_RADIUS,
-                                              FIELD_STYLE_SCALE)
+                                              FIELD_STYLE_SCALE, FIELD_NEIGHBOURS)
 
     r = run("transfer", "--help")
     assert r.exit_code == 0
@@ -140,7 +141,7 @@ def test_transfer_help_names_the_field_defaults():
     for opt, value in (("--field-anchor-length", FIELD_ANCHOR_LENGTH), ("--field-anchor-loose", FIELD_ANCHOR_LOOSE),
                        ("--field-offset-scale", FIELD_OFFSET_SCALE),
                        ("--field-slope-ridge", FIELD_SLOPE_RIDGE), ("--field-style-scale", FIELD_STYLE_SCALE),
-                       ("--field-style-radius", FIELD_STYLE_RADIUS)):
+                       ("--field-style-radius", FIELD_STYLE_RADIUS), ("--field-neighbours", FIELD_NEIGHBOURS)):
         after = text[text.index(opt):]
         assert f"(default: {value:g}," in after[:400], opt
     after = text[text.index("--field-mirror / --no-field-mirror"):]

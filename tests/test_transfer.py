@@ -698,6 +698,33 @@ def test_field_looseness_likeness(sample):
             gt.to_body(Vt, model=model, mode="field", field_looseness_scale=bad)
 
 
+def test_field_neighbours(sample):
+    # the kernel's neighbour count: the default's bytes at FIELD_NEIGHBOURS,
+    # another field at another count (not a cached one), bad values refused
+    from gst_filters.kernels.transfer import FIELD_NEIGHBOURS, displacement_field
+
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
+    Vg, Fg = new_garment()
+    gt = GarmentTransfer(Vs, F, Vg, Fg)
+    kw = dict(model=model, mode="field", clearance=None, field_tune=False)
+    a = gt.to_body(Vt, **kw)
+    b = gt.to_body(Vt, field_neighbours=FIELD_NEIGHBOURS, **kw)
+    c = gt.to_body(Vt, field_neighbours=4, **kw)  # after the default's, on the same object
+    d = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, field_neighbours=4, **kw)
+    assert a.V.tobytes() == b.V.tobytes()
+    assert c.V.tobytes() == d.V.tobytes() and np.abs(c.V - a.V).max() > 1e-5
+    # the field itself: the kernel fitted from 4 samples differs from 64
+    f4 = displacement_field(model, Vg, neighbours=4)
+    f64 = displacement_field(model, Vg, neighbours=FIELD_NEIGHBOURS)
+    assert np.abs(f4 - f64).max() > 1e-5
+    for bad in (0, -3, 2.5, "x", True, float("nan")):
+        with pytest.raises(BadParameterError, match="field neighbours must be a whole number >= 1"):
+            gt.to_body(Vt, field_neighbours=bad, **kw)
+    assert gt.to_body(Vt, field_neighbours=4.0, **kw).V.tobytes() == c.V.tobytes()
+
+
 def test_filter_apply_garment_style_transfer(sample, tmp_path):
     Vs, F = sample.bodies["banana"]
     Vt, _ = sample.bodies["pear"]
@@ -731,6 +758,7 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
                                   ("field_style_scale", "FieldStyleScale", 0.0, -1.0),
                                   ("field_style_radius", "FieldStyleRadius", 0.0, -1.0),
                                   ("field_looseness_scale", "FieldLoosenessScale", 0.3, -1.0),
+                                  ("field_neighbours", "FieldNeighbours", 8, 0),
                                   ("field_mirror", "FieldMirror", False, "maybe")):
         out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                        mode="field", garment=2, **{key: good})

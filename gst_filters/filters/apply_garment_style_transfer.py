@@ -16,6 +16,7 @@ from ..kernels.transfer import (
     FIELD_MIRROR,
     FIELD_STYLE_RADIUS,
     FIELD_LOOSENESS_SCALE,
+    FIELD_NEIGHBOURS,
     FIELD_TUNE,
     FIELD_STYLE_SCALE,
     GarmentTransfer,
@@ -26,6 +27,7 @@ from ..registry import (
     BoolParam,
     EnumParam,
     FloatParam,
+    IntParam,
     MeshParam,
     OpenFileParam,
     PercentParam,
@@ -114,13 +116,17 @@ NAME = "apply_garment_style_transfer"
                   "training styles came closest to the floors (2.5, 2 or 3 cm) instead of FieldAnchorLengthLoose "
                   "(and, in a table learned with TuneTightAnchor, the tight one too: 1 or 1.5 cm instead of "
                   "FieldAnchorLength)."),
+        IntParam("field_neighbours", "FieldNeighbours", FIELD_NEIGHBOURS,
+                 "Mode field: the nearest training samples each vertex's field is fitted from (the kernel's "
+                 "neighbour count).", min=1),
     ],
 )
 def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, mode,
                                  resolve_collisions, clearance, anchor_length, field_anchor_length, field_anchor_loose,
                                  field_offset_scale, field_slope_ridge, field_style_scale, field_style_radius,
                                  field_mirror, field_tune=FIELD_TUNE,
-                                 field_looseness_scale=FIELD_LOOSENESS_SCALE) -> dict:
+                                 field_looseness_scale=FIELD_LOOSENESS_SCALE,
+                                 field_neighbours=FIELD_NEIGHBOURS) -> dict:
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     Vg, Fg = read_layer(ms, garment, NAME, "garment")
@@ -147,7 +153,7 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
                      field_slope_ridge=field_slope_ridge, field_style_scale=field_style_scale,
                      field_style_radius=field_style_radius, field_looseness_scale=field_looseness_scale,
                      field_mirror=field_mirror,
-                     field_tune=field_tune)
+                     field_tune=field_tune, field_neighbours=field_neighbours)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,

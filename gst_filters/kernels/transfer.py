@@ -108,6 +108,7 @@ __all__ = [
     "check_field_mirror",
     "check_field_radius",
     "check_field_looseness",
+    "check_field_neighbours",
     "mirror_symmetric",
     "transfer_garment",
     "result_fields",
@@ -131,6 +132,8 @@ FIELD_ANCHOR_LENGTH = 0.01
 FIELD_ANCHOR_LOOSE = 0.025
 FIELD_ANCHOR_OFFSETS = (0.01, 0.03)
 FIELD_SIGMA = 0.03
+#: (the nearest samples a point's field is fitted from; 128 tied on the pear
+#: body in the twenty-eighth session, docs/evaluation.md)
 FIELD_NEIGHBOURS = 64
 #: mode "field": the Gaussian width (m) of its kernel in the cloth's offset
 #: from the skin (the distance to the standard body), beside sigma in
@@ -251,6 +254,18 @@ def check_field_looseness(scale) -> float:
     :class:`BadParameterError` where it is not a finite number >= 0."""
     return _metres(scale, zero_ok=True,
                    what="field looseness scale must be a number >= 0 (0: off)")
+
+
+def check_field_neighbours(neighbours) -> int:
+    """The neighbour count of mode ``field``'s kernel as an int, or
+    :class:`BadParameterError` where it is not a whole number >= 1."""
+    try:
+        a = float(neighbours)
+    except (TypeError, ValueError):
+        a = float("nan")
+    if isinstance(neighbours, (bool, np.bool_)) or not (np.isfinite(a) and a >= 1 and a == int(a)):
+        raise BadParameterError(f"field neighbours must be a whole number >= 1, got {neighbours!r}")
+    return int(a)
 
 
 def check_field_mirror(mirror) -> bool:
@@ -1031,7 +1046,8 @@ class GarmentTransfer:
                 field_style_radius: float | None = None,
                 field_looseness_scale: float | None = None,
                 field_mirror: bool | None = None,
-                field_tune: bool | None = None) -> TransferResult:
+                field_tune: bool | None = None,
+                field_neighbours: int | None = None) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -1091,6 +1107,10 @@ class GarmentTransfer:
             ``field_anchor_loose``, ``field_anchor_tight`` and
             ``field_tuned_on`` say what it chose and from which styles);
             ignored by the other modes.
+        field_neighbours : int, optional
+            mode ``"field"``: the kernel's neighbour count, the nearest
+            training samples each point's field is fitted from (default
+            ``FIELD_NEIGHBOURS``); ignored by the other modes.
         """
         V_t, _ = validate_mesh(V_target_body, self.Fb, "target body")
         if V_t.shape != self.Vb.shape:
@@ -1107,6 +1127,7 @@ class GarmentTransfer:
                        else check_field_looseness(field_looseness_scale))
             mirror = FIELD_MIRROR if field_mirror is None else check_field_mirror(field_mirror)
             tune = FIELD_TUNE if field_tune is None else check_field_tune(field_tune)
+            n_nb = FIELD_NEIGHBOURS if field_neighbours is None else check_field_neighbours(field_neighbours)
         t0 = time.perf_counter()
         D, beta = self.body_field(V_t, model=model, mode=mode)
         T = D[self.garment_to_body]
@@ -1138,14 +1159,15 @@ class GarmentTransfer:
             mirrored = mirror and self.mirror_ok(V_t, body)
             # the field does not depend on the anchor length: transfers that
             # differ only in it (the tuning's candidates) evaluate it once
-            key = (tau, ridge, h_style, r_style, s_loose, mirrored, hashlib.sha1(V_t.tobytes()).hexdigest())
+            key = (tau, ridge, h_style, r_style, s_loose, mirrored, n_nb, hashlib.sha1(V_t.tobytes()).hexdigest())
             cached = self._field_cache
             if cached is not None and cached[0] is model and cached[1] == key:
                 disp = cached[2]
             else:
                 disp = displacement_field(
                     model, self.Vg, fallback=anchors - self.Vg, slope_ridge=ridge, mirror=mirrored,
-                    style_weights=self.style_weights(model, h_style, r_style, tau, s_loose), **off)
+                    neighbours=n_nb, style_weights=self.style_weights(model, h_style, r_style, tau, s_loose),
+                    **off)
                 self._field_cache = (model, key, disp)
             anchors = self.Vg + disp
         else:

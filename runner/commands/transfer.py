@@ -52,6 +52,9 @@ def _field_options(f):
     f = click.option("--field-mirror/--no-field-mirror", "field_mirror", default=None,
                      help="Mode field: add the training cloth's mirror images (x -> -x) to the field where both "
                           "bodies are mirror-symmetric about x = 0 (default: on, docs/method.md).")(f)
+    f = click.option("--field-neighbours", "field_neighbours", type=int, default=None,
+                     help="Mode field: the nearest training samples each vertex's field is fitted from (the "
+                          "kernel's neighbour count; 128 tied on the pear body) (default: 64, docs/method.md).")(f)
     for opt, _, text in reversed(_FIELD_OPTIONS):
         f = click.option(opt, type=float, default=None, help=text)(f)
     return f
@@ -98,6 +101,8 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
         value = field[opt[2:].replace("-", "_")]
         if value is not None:
             getattr(kernel, check)(value)
+    if field["field_neighbours"] is not None:
+        kernel.check_field_neighbours(field["field_neighbours"])
     if field["field_anchor_loose"] is not None and field["field_tune"] is None:
         field["field_tune"] = False  # the loose anchor given is the one used
     m = load_model(model)
