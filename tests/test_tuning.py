@@ -37,6 +37,27 @@ def new_garment(seed=99, body="banana"):
     return garment_mesh(st, body, n_around=36, n_rows=16)
 
 
+def layer_set(smp):
+    """A MeshSet of the sample's bodies (layers 0, 1), each style's standard
+    and target drape, and a new garment (the last layer): ``(ms, "a:b, ..."
+    layer pairs, garment layer, Vg, Fg)``."""
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    for name in ("banana", "pear"):
+        V, F = smp.bodies[name]
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), name)
+    spec = []
+    for s in sorted(smp.styles):
+        for b in ("banana", "pear"):
+            V, F = smp.styles[s][b]
+            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), s if b == "banana" else f"{s}_{b}")
+        spec.append(f"{ms.mesh_number() - 2}:{ms.mesh_number() - 1}")
+    Vg, Fg = new_garment()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "new")
+    return ms, ", ".join(spec), ms.mesh_number() - 1, Vg, Fg
+
+
 def test_floor_term():
     assert tuning.floor_term(0.01, 0.04, 2.0, 8.0, 0) == 0.0  # every floor met
     # style ratio 0.75 against 0.5: 0.5; distance 6 mm against min(10, 4): 0.5; one vertex inside: 1
@@ -176,36 +197,23 @@ def test_model_file_keeps_the_table(sample, tuned, tmp_path):
 def test_learn_filter_and_cli_tune(sample, tmp_path):
     import json
 
-    import pymeshlab
     from click.testing import CliRunner
 
     import gst_filters
     from runner.cli import main
 
-    ms = pymeshlab.MeshSet()
-    for name in ("banana", "pear"):
-        V, F = sample.bodies[name]
-        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), name)
-    spec = []
-    for s in sorted(sample.styles):
-        for b in ("banana", "pear"):
-            V, F = sample.styles[s][b]
-            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), s if b == "banana" else f"{s}_{b}")
-        spec.append(f"{ms.mesh_number() - 2}:{ms.mesh_number() - 1}")
-    Vg, Fg = new_garment()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "new")
-    g = ms.mesh_number() - 1
+    ms, spec, g, Vg, Fg = layer_set(sample)
     out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"),
-                                   garment_layers=", ".join(spec), tune_for_garment=g)
+                                   garment_layers=spec, tune_for_garment=g)
     m = load_model(tmp_path / "g.npz")
     Vs, F = sample.bodies["banana"]
     sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), m)
     assert sorted(out["tuned_styles"]) == sorted(sib)
     out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "a.npz"),
-                                   garment_layers=", ".join(spec))
+                                   garment_layers=spec)
     assert len(out["tuned_styles"]) == len(sample.styles)
     out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "n.npz"),
-                                   garment_layers=", ".join(spec), tune_field_anchor=False)
+                                   garment_layers=spec, tune_field_anchor=False)
     assert out["tuned_styles"] == [] and load_model(tmp_path / "n.npz").tuning_terms is None
     # the transfer filter takes the table's choice (FieldTuneAnchor) or not
     ms.set_current_mesh(0)
@@ -352,27 +360,14 @@ def test_model_file_keeps_the_tight_table(sample, tuned, tight, tmp_path):
 
 
 def test_learn_filter_and_cli_tune_tight(sample, tmp_path):
-    import pymeshlab
     from click.testing import CliRunner
 
     import gst_filters
     from runner.cli import main
 
-    ms = pymeshlab.MeshSet()
-    for name in ("banana", "pear"):
-        V, F = sample.bodies[name]
-        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), name)
-    spec = []
-    for s in sorted(sample.styles):
-        for b in ("banana", "pear"):
-            V, F = sample.styles[s][b]
-            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), s)
-        spec.append(f"{ms.mesh_number() - 2}:{ms.mesh_number() - 1}")
-    Vg, Fg = new_garment()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "new")
-    g = ms.mesh_number() - 1
+    ms, spec, g, Vg, Fg = layer_set(sample)
     gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"),
-                             garment_layers=", ".join(spec), tune_for_garment=g, tune_tight_anchor=True)
+                             garment_layers=spec, tune_for_garment=g, tune_tight_anchor=True)
     m = load_model(tmp_path / "g.npz")
     c, a = tuning.tight_candidates()
     np.testing.assert_array_equal(m.tuning_loose, c)
