@@ -22,6 +22,13 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
   ``gst_filters.kernels.sparse_solve``), solve (per-triangle targets,
   anchors, back-substitution), collision (open3d signed distance,
   push-out);
+* the same transfers in mode ``field`` (``--no-field``: not), the mode
+  the sample projects use, with the model tuned for the garment as they
+  learn it (``tuning.tune_for_garment``: its three likest training styles'
+  rows, not timed with the transfer; its time is its own row): the
+  factorisation is then the field's anchor length's, and "solve" holds
+  the displacement field (the styles' likeness around each vertex and in
+  looseness, the local-linear fit) and the solve;
 * size run: the 18k garment to 20 target bodies, factorising once: the
   first body (with factorisation) and the median of each further body.
   From the dataset, the 20 bodies are blends of its three bodies (same
@@ -30,7 +37,7 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
 
 Peak RSS is the process's maximum resident set size.
 
-    python benchmarks/transfer.py [--runs 5] [--synthetic] [--overlap]
+    python benchmarks/transfer.py [--runs 5] [--synthetic] [--overlap] [--no-field]
 """
 
 from __future__ import annotations
@@ -49,6 +56,7 @@ import numpy as np  # noqa: E402
 from gst_filters.kernels.deformation_model import build_training_set, fit_model  # noqa: E402
 from gst_filters.kernels.sparse_solve import resolve_backend  # noqa: E402
 from gst_filters.kernels.transfer import GarmentTransfer  # noqa: E402
+from gst_filters.kernels.tuning import tune_for_garment  # noqa: E402
 from gst_filters.synthetic import (  # noqa: E402
     body_mesh,
     garment_mesh,
@@ -163,6 +171,8 @@ def main(argv=None):
     ap.add_argument("--overlap", action="store_true",
                     help="factorise in a second thread beside the correspondence")
     ap.add_argument("--backend", default=None, help="sparse backend: auto, cholmod, splu")
+    ap.add_argument("--no-field", dest="field", action="store_false",
+                    help="time mode mean only (not mode field too)")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     Vs, F, Vt, pairs, garments, bodies, models, desc = (
@@ -189,19 +199,32 @@ def main(argv=None):
 
     # -- transfer per size -----------------------------------------------------
     inside = {}
-    for label, (name, Vg, Fg) in garments.items():
-        st = []
-        for i in range(args.runs + 1):
-            t0 = time.perf_counter()
-            gt = GarmentTransfer(Vs, F, Vg, Fg, **kw)
-            r = gt.to_body(Vt, model=model, mode="mean")
-            total = time.perf_counter() - t0
-            if i:
-                st.append([r.timings["correspondence"], r.timings["factorisation"],
-                           r.timings["solve"], r.timings["collision"], total])
-        st = np.array(st)
-        rows.append((f"transfer {label}", f"{Vg.shape[0]}", *(f"{median(st[:, j]):.3f}" for j in range(5))))
-        inside[label] = r.stats["inside_1mm"]
+
+    def per_size(mode):
+        for label, (name, Vg, Fg) in garments.items():
+            m = model
+            if mode == "field":
+                # the sample projects' model: tuned for this garment (its
+                # likest styles' rows; learn-time work, timed on its own)
+                t0 = time.perf_counter()
+                m = tune_for_garment(model, pairs, Vs, Vt, F, Vg, Fg)
+                rows.append((f"tune for the {label} garment (3 styles)", "", "", "", "", "",
+                             f"{time.perf_counter() - t0:.3f}"))
+            st = []
+            for i in range(args.runs + 1):
+                t0 = time.perf_counter()
+                gt = GarmentTransfer(Vs, F, Vg, Fg, **kw)
+                r = gt.to_body(Vt, model=m, mode=mode)
+                total = time.perf_counter() - t0
+                if i:
+                    st.append([r.timings["correspondence"], r.timings["factorisation"],
+                               r.timings["solve"], r.timings["collision"], total])
+            st = np.array(st)
+            rows.append((f"transfer {label} ({mode})", f"{Vg.shape[0]}",
+                         *(f"{median(st[:, j]):.3f}" for j in range(5))))
+            inside[f"{label} {mode}"] = r.stats["inside_1mm"]
+
+    per_size("mean")
 
     # -- size run: one garment, many target bodies -------------------------------
     _, Vg, Fg = garments["18k"]
@@ -221,7 +244,11 @@ def main(argv=None):
             size_runs.append(median(per[1:]))
     rows.append((f"size run 18k x {len(bodies)}", f"{Vg.shape[0]}", "", "", "", "",
                  f"first {median(firsts):.3f}, each further {median(size_runs):.4f}"))
+    rss_mean = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
+    # -- mode field (the sample projects'), after the rest ----------------------
+    if args.field:
+        per_size("field")
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     head = ("case", "vertices", "correspondence", "factorisation", "solve", "collision", "total (s)")
     widths = [max(len(str(r[j])) for r in rows + [head]) for j in range(len(head))]
@@ -230,10 +257,12 @@ def main(argv=None):
     print("-+-".join("-" * w for w in widths))
     for r in rows:
         print(fmt.format(*r))
-    print(f"peak RSS: {rss:.0f} MiB; vertices > 1 mm inside the target body after each transfer: "
+    print(f"peak RSS: {rss_mean:.0f} MiB with mode mean (learning, transfers, size run)"
+          + (f", {rss:.0f} MiB with mode field and its tuning too" if args.field else "")
+          + "; vertices > 1 mm inside the target body after each transfer: "
           + ", ".join(f"{k} {v}" for k, v in inside.items()))
-    print(f"floors: 78k transfer <= 1 s; each further body (18k) <= 0.1 s; learn 20 pairs <= 5 s; "
-          f"peak <= 1.5 GB")
+    print(f"floors (mode mean, the paper's method): 78k transfer <= 1 s; each further body (18k) <= 0.1 s; "
+          f"learn 20 pairs <= 5 s; peak (mode mean) <= 1.5 GB")
 
 
 if __name__ == "__main__":

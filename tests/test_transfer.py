@@ -286,6 +286,33 @@ def test_displacement_field_local_linear_in_the_offset():
     assert err_mean > 5e-3 and err_ll < 1e-5
 
 
+def test_displacement_field_in_blocks_is_the_one_pass_field(monkeypatch):
+    # the field is computed block by block of points (its memory); each
+    # point's value depends on its own neighbours only, so blocks of 7 points
+    # give the same bytes as one pass, with every weight and the fallback
+    import gst_filters.kernels.transfer as T
+
+    model, _ = _affine_field_model(offsets=True)
+    model.field_counts = np.array([900, 600])
+    rng = np.random.default_rng(3)
+    x = rng.uniform([-0.12, -0.06, -0.06], [0.02, 0.06, 0.06], (50, 3))
+    kw = dict(offsets=rng.uniform(0.0, 0.03, len(x)), offset_scale=0.01, fallback=rng.normal(size=(len(x), 3)),
+              sample_weights=rng.uniform(0.5, 1.0, 1500), style_weights=rng.uniform(0.1, 1.0, (len(x), 2)),
+              mirror=True, neighbours=16)
+    for ridge in (0.0, 0.1):
+        monkeypatch.setattr(T, "_FIELD_BLOCK", 8192)
+        whole = T.displacement_field(model, x, slope_ridge=ridge, **kw)
+        monkeypatch.setattr(T, "_FIELD_BLOCK", 7)
+        blocks = T.displacement_field(model, x, slope_ridge=ridge, **kw)
+        assert blocks.tobytes() == whole.tobytes()
+        # (not a field that ignores its inputs: the style weights change it)
+        swapped = {**kw, "style_weights": kw["style_weights"][:, ::-1]}
+        other = T.displacement_field(model, x, slope_ridge=ridge, **swapped)
+        assert np.abs(other - whole).max() > 1e-6
+    assert T.displacement_field(model, x[:0], **{**kw, "offsets": kw["offsets"][:0], "fallback": None,
+                                                 "style_weights": None}).shape == (0, 3)
+
+
 def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path):
     from gst_filters.kernels.transfer import FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE, displacement_field
 

@@ -1317,14 +1317,14 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
             trees[key] = cKDTree(pts)
         tree, Q = trees[key], P
     k = int(min(neighbours, pts.shape[0]))
-    dist, idx = tree.query(Q, k=k, workers=-1)
-    dist, idx = dist.reshape(P.shape[0], k), idx.reshape(P.shape[0], k)
-    w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
+    sw = None
     if sample_weights is not None:
         sw = np.asarray(sample_weights, dtype=np.float64).reshape(-1)
         if sw.shape[0] != n_s or not (np.isfinite(sw).all() and (sw >= 0).all()):
             raise BadParameterError(f"displacement_field: sample weights must be {n_s} numbers >= 0")
-        w = w * (np.r_[sw, sw] if mirror else sw)[idx]
+        if mirror:
+            sw = np.r_[sw, sw]
+    W = style = None
     if style_weights is not None:
         counts = getattr(model, "field_counts", None)
         if counts is None:
@@ -1338,20 +1338,36 @@ def displacement_field(model: DeformationModel, P, *, fallback=None,
         style = np.repeat(np.arange(counts.shape[0]), counts)
         if mirror:
             style = np.r_[style, style]
-        w = w * np.take_along_axis(W, style[idx], axis=1)
     disp = np.asarray(model.field_displacements, dtype=np.float64)
     if mirror:
         disp = np.r_[disp, disp * flip]
     fb_w = 1e-3 if fallback is not None else 0.0
-    if ridge > 0:
-        fb = None if fallback is None else np.asarray(fallback, dtype=np.float64).reshape(-1, 3)
-        return _local_linear(tree.data, Q, idx, w, disp, float(sigma), ridge, fb, fb_w)
-    num = np.einsum("ik,ikc->ic", w, disp[idx])
-    den = w.sum(axis=1)
-    if fallback is not None:
-        num += fb_w * np.asarray(fallback, dtype=np.float64)
-        den = den + fb_w
-    return num / np.maximum(den, 1e-300)[:, None]
+    fb = None if fallback is None else np.asarray(fallback, dtype=np.float64).reshape(-1, 3)
+    out = np.empty((P.shape[0], 3))
+    # block by block of points: every point's value depends on its own
+    # neighbours only, so the blocks give the same numbers as one pass, and
+    # the (points, neighbours) arrays stay a block's (the 78k gown: 244 MiB
+    # at its peak in one pass)
+    for a in range(0, P.shape[0], _FIELD_BLOCK):
+        b = min(P.shape[0], a + _FIELD_BLOCK)
+        dist, idx = tree.query(Q[a:b], k=k, workers=-1)
+        dist, idx = dist.reshape(b - a, k), idx.reshape(b - a, k)
+        w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
+        if sw is not None:
+            w = w * sw[idx]
+        if W is not None:
+            w = w * np.take_along_axis(W[a:b], style[idx], axis=1)
+        fbb = None if fb is None else fb[a:b]
+        if ridge > 0:
+            out[a:b] = _local_linear(tree.data, Q[a:b], idx, w, disp, float(sigma), ridge, fbb, fb_w)
+            continue
+        num = np.einsum("ik,ikc->ic", w, disp[idx])
+        den = w.sum(axis=1)
+        if fbb is not None:
+            num += fb_w * fbb
+            den = den + fb_w
+        out[a:b] = num / np.maximum(den, 1e-300)[:, None]
+    return out
 
 
 def _style_trees(model: DeformationModel, kap: float, sample_offsets) -> list:
@@ -1378,6 +1394,9 @@ def _style_trees(model: DeformationModel, kap: float, sample_offsets) -> list:
 #: points per block of the local-linear fit (bounds its memory: a block
 #: holds (points, neighbours, 5) float64 twice)
 _LL_BLOCK = 8192
+#: points per block of :func:`displacement_field` (its neighbour queries,
+#: weights and fit)
+_FIELD_BLOCK = 8192
 
 
 def _local_linear(S, Q, idx, w, disp, sigma, ridge, fallback, fb_w):
