@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from gst_filters.meshio import write_mesh  # noqa: E402
+from gst_filters.io.mesh import write_mesh  # noqa: E402
 from runner.batch import run_batch  # noqa: E402
 
 SCRIPT = """<!DOCTYPE FilterScript>

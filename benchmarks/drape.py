@@ -39,20 +39,20 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from gst_filters.bodies import load_body  # noqa: E402
-from gst_filters.drape_check import self_intersecting_faces  # noqa: E402
-from gst_filters.kernels.collision import BodySDF  # noqa: E402
-from gst_filters.kernels.drape import DrapeParams, drape  # noqa: E402
-from gst_filters.kernels.pattern_mesh import weld_map  # noqa: E402
-from gst_filters.kernels.patterns import (  # noqa: E402
+from gst_filters.io.bodies import load_body  # noqa: E402
+from gst_filters.self_intersection import self_intersecting_faces  # noqa: E402
+from gst_filters.drape.contact import BodySDF  # noqa: E402
+from gst_filters.drape.solver import DrapeParams, drape  # noqa: E402
+from gst_filters.drape.placed import weld_map  # noqa: E402
+from gst_filters.patterns import (
     add_coarse_levels,
     edge_length_for_vertex_count,
     mesh_pattern,
     place_pattern,
     resolve_pattern,
 )
-from gst_filters.kernels.patterns.place import COARSE_VERTICES  # noqa: E402
-from gst_filters.kernels.pd_terms import deformation_singular_values, rest_frames  # noqa: E402
+from gst_filters.patterns.place import COARSE_VERTICES  # noqa: E402
+from gst_filters.drape.pd_terms import deformation_singular_values, rest_frames  # noqa: E402
 
 STAGES = ("body_sdf", "coarse", "factor", "sew", "settle", "gates", "total")
 

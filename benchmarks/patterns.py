@@ -18,14 +18,10 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import numpy as np  # noqa: E402
 import pymeshlab  # noqa: E402
 
-from gst_filters.bodies import SAMPLE_BODIES, load_body  # noqa: E402
-from gst_filters.kernels.patterns.frame import body_frame  # noqa: E402
-from gst_filters.kernels.patterns.library import garment_ease, library_pattern, style_names  # noqa: E402
-from gst_filters.kernels.patterns.place import (  # noqa: E402
-    edge_length_for_vertex_count,
-    mesh_pattern,
-    place_pattern,
-)
+from gst_filters.io.bodies import SAMPLE_BODIES, load_body  # noqa: E402
+from gst_filters.patterns.frame import body_frame  # noqa: E402
+from gst_filters.patterns.library import garment_ease, library_pattern, style_names  # noqa: E402
+from gst_filters.patterns.place import edge_length_for_vertex_count, mesh_pattern, place_pattern
 
 
 def self_intersections(V, F):

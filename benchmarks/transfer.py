@@ -8,7 +8,7 @@ standard drapes (a T-shirt, a dress, a gown) remeshed with pymeshlab's
 isotropic explicit remeshing to about the paper's sizes, 11k, 18k and 78k
 vertices (the drapes themselves are 1.4k vertices; remeshing keeps their
 shape and folds).  ``--synthetic`` uses generated bodies (35k faces) and
-garments instead (:mod:`gst_filters.synthetic`), with 20 training pairs.
+garments instead (:mod:`gst_filters.dataset.synthetic`), with 20 training pairs.
 
 What is timed: from arrays in memory to transferred vertices, the
 factorisation included; imports, data preparation and file I/O excluded.
@@ -19,7 +19,7 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
 * transfer, per garment size, broken into stages: correspondence
   (KD-tree queries of the garment's triangles and vertices), factorisation
   (assembly of the cotangent system and its sparse Cholesky / LU, see
-  ``gst_filters.kernels.sparse_solve``), solve (per-triangle targets,
+  ``gst_filters.geometry.sparse_solve``), solve (per-triangle targets,
   anchors, back-substitution), collision (open3d signed distance,
   push-out);
 * the same transfers in mode ``field`` (``--no-field``: not), the mode
@@ -53,16 +53,11 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
-from gst_filters.kernels.deformation_model import build_training_set, fit_model  # noqa: E402
-from gst_filters.kernels.sparse_solve import resolve_backend  # noqa: E402
-from gst_filters.kernels.transfer import GarmentTransfer  # noqa: E402
-from gst_filters.kernels.tuning import tune_for_garment  # noqa: E402
-from gst_filters.synthetic import (  # noqa: E402
-    body_mesh,
-    garment_mesh,
-    random_body_params,
-    random_style,
-)
+from gst_filters.transfer.model import build_training_set, fit_model  # noqa: E402
+from gst_filters.geometry.sparse_solve import resolve_backend  # noqa: E402
+from gst_filters.transfer.garment import GarmentTransfer  # noqa: E402
+from gst_filters.transfer.tuning import tune_for_garment  # noqa: E402
+from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_body_params, random_style
 
 BODY_RES = (160, 110)
 SIZES = {"11k": (128, 89), "18k": (160, 115), "78k": (320, 245)}
@@ -126,7 +121,7 @@ def synthetic_data(args, rng):
 
 
 def dataset_data(args, rng):
-    from gst_filters.dataset import read_dataset
+    from gst_filters.dataset.read import read_dataset
 
     ds = read_dataset(args.dataset)
     Vs, F = ds.bodies[ds.standard_body]

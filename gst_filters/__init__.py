@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .errors import (
+from gst_filters.errors import (
     BadDatasetError,
     BadFileError,
     BadMeshError,
@@ -31,7 +31,7 @@ from .errors import (
     GSTError,
     UnknownFilterError,
 )
-from .registry import (
+from gst_filters.registry import (
     Absolute,
     MeshParam,
     Percentage,
@@ -63,7 +63,7 @@ __all__ = [
 
 def _resolve_lengths(desc, values: dict, ms) -> dict:
     """Turn Percentage values into absolute lengths on the reference layer."""
-    from .layers import read_layer
+    from gst_filters.layers import read_layer
 
     out = dict(values)
     for p in desc.params:

@@ -3,7 +3,7 @@
 A self-contained job on generated data (the README's main job replays the
 real sample project ``sample_projects/tshirt_apple`` instead):
 
-1. a synthetic sample (:mod:`gst_filters.synthetic`): the banana standard
+1. a synthetic sample (:mod:`gst_filters.dataset.synthetic`): the banana standard
    body, a pear and an apple body, and ``n_styles`` garment styles draped on
    all three; the last style is held out;
 2. ``dataset/``: the other styles as a dataset folder (``docs/dataset.md``),
@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from .errors import BadFileError
+from gst_filters.errors import BadFileError
 
 __all__ = ["run_demo", "DEMO_FILES"]
 
@@ -39,8 +39,8 @@ DEMO_FILES = ("dataset", "heldout", "layers", "model_pear.npz", "model_apple.npz
 
 
 def _metrics(Vg, Fg, V, Vref, sd_fn) -> dict:
-    from .kernels.curvature import fold_curvature_difference
-    from .kernels.fit_metrics import distance_summary, inside_counts, surface_distance
+    from gst_filters.geometry.curvature import fold_curvature_difference
+    from gst_filters.geometry.fit_metrics import distance_summary, inside_counts, surface_distance
 
     _, r_ab = fold_curvature_difference(Vg, Fg, V, Fg)
     _, r_ref = fold_curvature_difference(Vref, Fg, V, Fg)
@@ -61,13 +61,13 @@ def run_demo(out, *, seed: int = 0, force: bool = False, n_styles: int = 8,
     BadFileError
         ``out`` holds demo outputs and ``force`` is False, or ``out`` is a file.
     """
-    from .colormap import quality_to_rgba
-    from .kernels.curvature import fold_curvature
-    from .kernels.deformation_model import fit_model, training_set_from_dataset
-    from .kernels.fit_metrics import SurfaceQuery
-    from .kernels.transfer import GarmentTransfer, result_fields
-    from .meshio import write_mesh
-    from .synthetic import make_sample
+    from gst_filters.geometry.colormap import quality_to_rgba
+    from gst_filters.geometry.curvature import fold_curvature
+    from gst_filters.transfer.model import fit_model, training_set_from_dataset
+    from gst_filters.geometry.fit_metrics import SurfaceQuery
+    from gst_filters.transfer.garment import GarmentTransfer, result_fields
+    from gst_filters.io.mesh import write_mesh
+    from gst_filters.dataset.synthetic import make_sample
 
     out = os.path.abspath(os.fspath(out))
     if os.path.exists(out) and not os.path.isdir(out):
@@ -89,7 +89,7 @@ def run_demo(out, *, seed: int = 0, force: bool = False, n_styles: int = 8,
         log(f"sample: {len(smp.bodies)} bodies of {smp.bodies['banana'][1].shape[0]} faces, "
             f"{len(styles)} styles of {smp.styles[held]['banana'][0].shape[0]} vertices "
             f"(held out: {held})")
-        from .synthetic import Sample
+        from gst_filters.dataset.synthetic import Sample
 
         Sample(standard_body="banana", bodies=smp.bodies, body_params=smp.body_params,
                styles=train, style_params={s: smp.style_params[s] for s in train}).write(
@@ -116,7 +116,7 @@ def run_demo(out, *, seed: int = 0, force: bool = False, n_styles: int = 8,
                 results[mode] = res
                 modes[mode] = _metrics(Vg, Fg, res.V, Vref, q.signed_distance)
             # baselines: the untouched garment, and the reference itself
-            from .kernels.transfer import resolve_penetration
+            from gst_filters.transfer.garment import resolve_penetration
 
             Vu, _, _ = resolve_penetration(Vg, Fg, q, neighbours=gt.neighbours)
             modes["untouched_pushed_out"] = _metrics(Vg, Fg, Vu, Vref, q.signed_distance)

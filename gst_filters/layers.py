@@ -11,7 +11,7 @@ Conventions
 * A per-vertex scalar that a filter computes is stored as vertex quality
   (``v_scalar_array``); where a filter computes several, each is also stored
   as a named custom per-vertex attribute.  Vertices are coloured by the main
-  quality with :func:`gst_filters.colormap.quality_to_rgba`.
+  quality with :func:`gst_filters.geometry.colormap.quality_to_rgba`.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import weakref
 
 import numpy as np
 
-from .colormap import quality_to_rgba
-from .errors import BadMeshError, BadParameterError
+from gst_filters.geometry.colormap import quality_to_rgba
+from gst_filters.errors import BadMeshError, BadParameterError
 
 __all__ = ["read_layer", "add_layer", "layer_label", "record_vertex_attribute",
            "vertex_attribute_names"]
@@ -170,7 +170,7 @@ def set_vertex_fields(
 
     The field becomes the custom per-vertex attribute ``name`` and the vertex
     quality, and the vertices are coloured by it with the ramp of
-    :mod:`gst_filters.colormap` (evaluated by MeshLab's per-vertex colour
+    :mod:`gst_filters.geometry.colormap` (evaluated by MeshLab's per-vertex colour
     function, so the colours match :func:`quality_to_rgba` to 8 bits).
     Further ``attributes`` are added as named custom attributes.
 

@@ -41,7 +41,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from .errors import BadParameterError, UnknownFilterError
+from gst_filters.errors import BadParameterError, UnknownFilterError
 
 CATEGORY = "Garment Style Transfer"
 
@@ -485,7 +485,7 @@ def register_filter(
 
 
 def _ensure_loaded() -> None:
-    from . import filters  # noqa: F401  (imports every filter module once)
+    from gst_filters import filters  # noqa: F401  (imports every filter module once)
 
     filters.load_all()
 

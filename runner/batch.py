@@ -42,7 +42,7 @@ from typing import Callable
 
 from gst_filters.errors import BadFileError, BadParameterError, GSTError
 
-from .manifest import Job, read_jobs
+from runner.manifest import Job, read_jobs
 
 __all__ = ["MARKER", "REPORT", "TIMINGS", "run_batch", "run_job"]
 
@@ -62,13 +62,13 @@ def _is_complete(out: str, job: Job) -> bool:
 
 
 def _write_atomic(path: str, text: str) -> None:
-    from gst_filters.meshio import atomic_path
+    from gst_filters.io.mesh import atomic_path
 
     tmp = atomic_path(path)
     try:
         with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
-        from .engine import _umask
+        from runner.engine import _umask
 
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
@@ -92,8 +92,8 @@ def run_job(job: Job, script_path: str, out: str) -> dict:
 def _run_job(job: Job, script_path: str, out: str) -> dict:
     import pymeshlab
 
-    from .engine import bind_script, dump_json, publish_dir, run_steps, temp_dir_beside, write_outputs
-    from .mlp import load_meshes
+    from runner.engine import bind_script, dump_json, publish_dir, run_steps, temp_dir_beside, write_outputs
+    from runner.mlp import load_meshes
 
     t0 = time.perf_counter()
     final = _job_dir(out, job)
@@ -175,7 +175,7 @@ def _clean_leftovers(out: str, jobs: list[Job]) -> int:
 
 
 def _report(jobs: list[Job], entries: dict[str, dict], dataset: str, script: str) -> str:
-    from .engine import dump_json
+    from runner.engine import dump_json
 
     rows = []
     for j in jobs:
@@ -207,7 +207,7 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
     Raises GSTError before any job runs when the dataset or script is bad,
     or ``out`` exists (without ``resume`` or ``force``).
     """
-    from .engine import bind_script
+    from runner.engine import bind_script
 
     jobs = read_jobs(dataset)
     bind_script(script)  # a bad script fails here, before any job
@@ -227,7 +227,7 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
 
 
 def _run_all(jobs, script, out, dataset, *, resume, force, workers, client, progress, job_fn) -> dict:
-    from .engine import dump_json
+    from runner.engine import dump_json
 
     if os.path.exists(out) and force and not resume:
         shutil.rmtree(out)

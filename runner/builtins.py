@@ -27,7 +27,7 @@ import numpy as np
 
 from gst_filters.errors import BadScriptError, UnknownFilterError
 
-from .mlx import AbsPerc, DynamicFloat, EnumValue, ScriptFilter, ScriptParam
+from runner.mlx import AbsPerc, DynamicFloat, EnumValue, ScriptFilter, ScriptParam
 
 __all__ = ["TABLE_PATH", "BuiltinFilter", "builtin_table", "find_builtin", "supported_builtins",
            "builtin_params", "unknown_filter_error"]

@@ -38,7 +38,7 @@ def main() -> None:
 
 
 def _load_commands() -> None:
-    from . import commands
+    from runner import commands
 
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
         if info.name.startswith("_"):

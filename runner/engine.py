@@ -31,8 +31,8 @@ import numpy as np
 
 from gst_filters.errors import BadFileError, BadMeshError, BadParameterError, BadScriptError, GSTError
 
-from .builtins import builtin_params, find_builtin, unknown_filter_error
-from .mlx import FilterScript, mlx_to_params, read_script
+from runner.builtins import builtin_params, find_builtin, unknown_filter_error
+from runner.mlx import FilterScript, mlx_to_params, read_script
 
 __all__ = ["Step", "bind_script", "run_steps", "jsonable", "dump_json", "write_outputs",
            "RESULTS_FORMAT", "prepare_output_dir", "publish_dir"]
@@ -248,7 +248,7 @@ def write_outputs(folder: str, ms, steps: list[Step], results: list[dict], times
                   extra_timings: dict | None = None) -> dict:
     """Write project, layers, results.json and timings.json into ``folder``
     (an empty folder); return the results document."""
-    from .mlp import _mesh_ids, layer_file_name, save_project
+    from runner.mlp import _mesh_ids, layer_file_name, save_project
 
     t0 = time.perf_counter()
     save_project(ms, os.path.join(folder, "project.mlp"), project=project)
@@ -303,7 +303,7 @@ def _relative_paths(v: Any, folder: str) -> Any:
 
 
 def _write_text(path: str, text: str) -> None:
-    from gst_filters.meshio import atomic_path
+    from gst_filters.io.mesh import atomic_path
 
     tmp = atomic_path(path)
     try:

@@ -34,7 +34,7 @@ class Job:
 
 
 def batch_jobs(ds) -> list[Job]:
-    """Jobs of a :class:`gst_filters.dataset.Dataset`: one per style and target
+    """Jobs of a :class:`gst_filters.dataset.read.Dataset`: one per style and target
     body (every body but the standard one), sorted by style then body."""
     root = os.path.abspath(ds.root)
     man = ds.manifest
@@ -62,6 +62,6 @@ def batch_jobs(ds) -> list[Job]:
 
 def read_jobs(dataset) -> list[Job]:
     """Read and check the dataset folder; return its jobs (BadDatasetError)."""
-    from gst_filters.dataset import read_dataset
+    from gst_filters.dataset.read import read_dataset
 
     return batch_jobs(read_dataset(dataset))

@@ -155,10 +155,10 @@ def vertex_attributes(path: str) -> dict[str, np.ndarray]:
 
     Binary PLY whose first element is the vertex element (as pymeshlab and
     MeshLab write them) is read straight with numpy, without parsing the
-    faces; anything else goes through :func:`gst_filters.meshio.read_vertex_attributes`
+    faces; anything else goes through :func:`gst_filters.io.mesh.read_vertex_attributes`
     (plyfile, which reads the face lists in Python: 0.18 s for 20k faces).
     """
-    from gst_filters.meshio import read_vertex_attributes
+    from gst_filters.io.mesh import read_vertex_attributes
 
     try:
         with open(path, "rb") as f:
@@ -326,7 +326,7 @@ def save_project(ms, path, *, project: Project | None = None, overwrite: bool = 
     Returns the written file paths (meshes, then the project).
     """
     from gst_filters.layers import vertex_attribute_names
-    from gst_filters.meshio import atomic_path, write_mesh
+    from gst_filters.io.mesh import atomic_path, write_mesh
 
     path = os.path.abspath(os.fspath(path))
     base = os.path.dirname(path)

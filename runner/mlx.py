@@ -474,7 +474,7 @@ def script_text(script: FilterScript) -> str:
 def write_script(script: FilterScript, path, *, overwrite: bool = False) -> None:
     """Write ``script`` to ``path`` atomically (temporary name, then rename)."""
     from gst_filters.errors import BadFileError
-    from gst_filters.meshio import atomic_path
+    from gst_filters.io.mesh import atomic_path
 
     path = os.fspath(path)
     if os.path.exists(path) and not overwrite:

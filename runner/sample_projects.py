@@ -67,7 +67,7 @@ def parse_project_spec(text: str) -> ProjectSpec:
 
 
 def _resolve_style(ds, spec: ProjectSpec) -> str:
-    from gst_filters.evaluation import paper_garment
+    from gst_filters.evaluation.leave_one_out import paper_garment
 
     mpath = os.path.join(ds.root, "manifest.json")
     if spec.target not in ds.bodies or spec.target == ds.standard_body:
@@ -101,7 +101,7 @@ def project_script(*, dataset_rel: str, target: str, style: str, mode: str = "me
     """The sample project's :class:`~runner.mlx.FilterScript`."""
     from gst_filters.registry import get_filter
 
-    from .mlx import FilterScript, filter_to_mlx
+    from runner.mlx import FilterScript, filter_to_mlx
 
     model = f"model_{target}.npz"
     steps = [
@@ -208,14 +208,14 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
     -------
     dict name -> expected numbers (also in each ``expected.json``).
     """
-    from gst_filters.dataset import read_dataset
-    from gst_filters.meshio import write_mesh
+    from gst_filters.dataset.read import read_dataset
+    from gst_filters.io.mesh import write_mesh
     from gst_filters.registry import get_filter
 
-    from .engine import dump_json, fix_modes
-    from .mlp import ProjectLayer, project_text
-    from .mlx import write_script
-    from .commands.run import run_script_to_folder
+    from runner.engine import dump_json, fix_modes
+    from runner.mlp import ProjectLayer, project_text
+    from runner.mlx import write_script
+    from runner.commands.run import run_script_to_folder
 
     log = log or (lambda m: None)
     out = os.path.abspath(os.fspath(out))

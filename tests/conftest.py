@@ -2,6 +2,8 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "2")
 
+import json
+
 import numpy as np
 import pytest
 
@@ -29,3 +31,51 @@ def empty_layer(ms, label="empty"):
     ms.apply_filter("compute_selection_by_condition_per_vertex", condselect="x>-1e30")
     ms.apply_filter("meshing_remove_selected_vertices")
     return ms.current_mesh_id()
+
+
+def sphere(radius=0.2, n=40):
+    # a UV sphere of our own, outward oriented like body_mesh
+    th = np.pi * (np.arange(n) + 0.5) / n
+    ph = 2 * np.pi * np.arange(2 * n) / (2 * n)
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    ring = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), -np.cos(T)], -1).reshape(-1, 3)
+    V = radius * np.concatenate([[[0, 0, -1.0]], ring, [[0, 0, 1.0]]])
+    idx = 1 + np.arange(n * 2 * n).reshape(n, 2 * n)
+    nxt = np.roll(idx, -1, axis=1)
+    quads = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
+                            np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    top = len(V) - 1
+    F = np.concatenate([np.stack([np.zeros(2 * n, int), nxt[0], idx[0]], 1), quads,
+                        np.stack([np.full(2 * n, top), idx[-1], nxt[-1]], 1)])
+    return V, F
+
+
+def make_dataset(root, bodies="abc", styles=(("s1", "abc"), ("s2", "ab")), n=6):
+    """A tiny dataset (docs/dataset.md): grid 'bodies' and 'garments'."""
+    os.makedirs(os.path.join(root, "bodies"))
+    bd = {}
+    for i, b in enumerate(bodies):
+        V, F = grid_mesh(n, n)
+        V[:, 2] = 0.1 * (i + 1) * np.sin(3 * V[:, 0])
+        _write_mesh(os.path.join(root, "bodies", f"{b}.ply"), V, F)
+        bd[b] = {"file": f"bodies/{b}.ply"}
+    st = {}
+    for s, bs in styles:
+        os.makedirs(os.path.join(root, "garments", s))
+        g = {}
+        for i, b in enumerate(bs):
+            V, F = grid_mesh(n + 1, n)
+            V[:, 2] = 0.05 * (i + 1) * np.cos(4 * V[:, 1]) + 0.1 * len(s)
+            _write_mesh(os.path.join(root, "garments", s, f"{b}.ply"), V, F)
+            g[b] = f"garments/{s}/{b}.ply"
+        st[s] = {"garments": g, "type": "test"}
+    doc = {"format": "gst-dataset", "version": 1, "standard_body": bodies[0], "bodies": bd, "styles": st}
+    with open(os.path.join(root, "manifest.json"), "w") as f:
+        json.dump(doc, f, indent=2, sort_keys=True)
+    return doc
+
+
+def _write_mesh(path, V, F):
+    from gst_filters.io.mesh import write_mesh
+
+    write_mesh(path, V, F)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import BadParameterError
-from ..kernels.deformation_model import MODES, load_model
-from ..kernels.transfer import (
+from gst_filters.errors import BadParameterError
+from gst_filters.transfer.model import MODES, load_model
+from gst_filters.transfer.garment import (
     ANCHOR_LENGTH,
     CLEARANCE,
     FIELD_ANCHOR_LENGTH,
@@ -22,8 +22,8 @@ from ..kernels.transfer import (
     GarmentTransfer,
     result_fields,
 )
-from ..layers import add_layer, layer_label, read_layer
-from ..registry import (
+from gst_filters.layers import add_layer, layer_label, read_layer
+from gst_filters.registry import (
     BoolParam,
     EnumParam,
     FloatParam,

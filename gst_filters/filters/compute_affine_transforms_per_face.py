@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.affine import affine_transforms
-from ..kernels.correspondence import face_to_vertex_mean
-from ..layers import read_layer, set_vertex_fields
-from ..registry import MeshParam, register_filter
+from gst_filters.geometry.affine import affine_transforms
+from gst_filters.geometry.correspondence import face_to_vertex_mean
+from gst_filters.layers import read_layer, set_vertex_fields
+from gst_filters.registry import MeshParam, register_filter
 
 
 @register_filter(

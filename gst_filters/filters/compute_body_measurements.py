@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from ..kernels.body import measure_body
-from ..layers import layer_label, read_layer
-from ..registry import MeshParam, register_filter
+from gst_filters.bodies.measure import measure_body
+from gst_filters.layers import layer_label, read_layer
+from gst_filters.registry import MeshParam, register_filter
 
 
 @register_filter(

@@ -6,11 +6,11 @@ import re
 
 import numpy as np
 
-from ..errors import BadParameterError
-from ..kernels.correspondence import VARIANTS
-from ..kernels.deformation_model import build_training_set, fit_model, training_set_from_dataset
-from ..layers import layer_label, read_layer
-from ..registry import (
+from gst_filters.errors import BadParameterError
+from gst_filters.geometry.correspondence import VARIANTS
+from gst_filters.transfer.model import build_training_set, fit_model, training_set_from_dataset
+from gst_filters.layers import layer_label, read_layer
+from gst_filters.registry import (
     BoolParam,
     EnumParam,
     FloatParam,
@@ -125,7 +125,7 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
             raise BadParameterError(
                 f"filter '{NAME}': with 'dataset', parameter 'target_body_name' is required"
             )
-        from ..dataset import read_dataset
+        from gst_filters.dataset.read import read_dataset
 
         ds = read_dataset(dataset)
         ts = training_set_from_dataset(ds, target_body_name, **kw)
@@ -165,7 +165,7 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
                       variance=None if components else variance, min_count=min_count)
     tuned_styles = []
     if tune_field_anchor and len(model.style_names) >= 2:  # (a style is tuned by the others)
-        from ..kernels import tuning
+        from gst_filters.transfer import tuning
 
         cand = dict(zip(("candidates", "anchors"), tuning.tight_candidates())) if tune_tight_anchor else {}
         if tune_for_garment >= 0:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.correspondence import face_to_vertex_mean, garment_body_correspondence
-from ..layers import read_layer, set_vertex_fields
-from ..registry import MeshParam, PercentParam, register_filter
+from gst_filters.geometry.correspondence import face_to_vertex_mean, garment_body_correspondence
+from gst_filters.layers import read_layer, set_vertex_fields
+from gst_filters.registry import MeshParam, PercentParam, register_filter
 
 
 @register_filter(

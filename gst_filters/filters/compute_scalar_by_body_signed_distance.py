@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.fit_metrics import SurfaceQuery, inside_counts
-from ..layers import read_layer, set_vertex_fields
-from ..registry import MeshParam, register_filter
+from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
+from gst_filters.layers import read_layer, set_vertex_fields
+from gst_filters.registry import MeshParam, register_filter
 
 NAME = "compute_scalar_by_body_signed_distance"
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from ..kernels.curvature import fold_curvature_difference
-from ..layers import add_layer, layer_label, read_layer
-from ..registry import MeshParam, register_filter
+from gst_filters.geometry.curvature import fold_curvature_difference
+from gst_filters.layers import add_layer, layer_label, read_layer
+from gst_filters.registry import MeshParam, register_filter
 
 
 @register_filter(

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from ..kernels.fit_metrics import distance_summary, surface_distance, vertex_distance
-from ..layers import read_layer, set_vertex_fields
-from ..registry import MeshParam, register_filter
+from gst_filters.geometry.fit_metrics import distance_summary, surface_distance, vertex_distance
+from gst_filters.layers import read_layer, set_vertex_fields
+from gst_filters.registry import MeshParam, register_filter
 
 NAME = "compute_scalar_by_garment_distance"
 

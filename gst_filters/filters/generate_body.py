@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from ..bodies import load_body
-from ..kernels.body import measure_body
-from ..layers import add_layer
-from ..registry import StringParam, register_filter
+from gst_filters.io.bodies import load_body
+from gst_filters.bodies.measure import measure_body
+from gst_filters.layers import add_layer
+from gst_filters.registry import StringParam, register_filter
 
 
 @register_filter(

@@ -6,13 +6,21 @@ import os
 
 import numpy as np
 
-from ..drape_check import self_intersecting_faces
-from ..errors import BadParameterError
-from ..kernels.drape import DrapeParams, drape
-from ..layers import add_layer, read_layer
-from ..kernels.patterns.place import COARSE_VERTICES
-from ..placed_io import pattern_input
-from ..registry import EnumParam, FloatParam, IntParam, MeshParam, OpenFileParam, StringParam, register_filter
+from gst_filters.self_intersection import self_intersecting_faces
+from gst_filters.errors import BadParameterError
+from gst_filters.drape.solver import DrapeParams, drape
+from gst_filters.layers import add_layer, read_layer
+from gst_filters.patterns.place import COARSE_VERTICES
+from gst_filters.io.placed import pattern_input
+from gst_filters.registry import (
+    EnumParam,
+    FloatParam,
+    IntParam,
+    MeshParam,
+    OpenFileParam,
+    StringParam,
+    register_filter,
+)
 
 _D = DrapeParams()
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.patterns import place_pattern, resolve_pattern
-from ..layers import add_layer, layer_label, read_layer
-from ..registry import EnumParam, FloatParam, MeshParam, StringParam, register_filter
+from gst_filters.patterns import place_pattern, resolve_pattern
+from gst_filters.layers import add_layer, layer_label, read_layer
+from gst_filters.registry import EnumParam, FloatParam, MeshParam, StringParam, register_filter
 
 
 @register_filter(

@@ -27,7 +27,7 @@ def batch_cmd(dataset, script, out, workers, resume, force, dask_address, quiet)
     3 target garment (where the dataset has it).  A failing job is recorded
     in OUT/batch_report.json while the others finish; the exit code is then 1.
     """
-    from ..batch import REPORT, run_batch
+    from runner.batch import REPORT, run_batch
 
     t0 = time.monotonic()
     state = {"bar": None}

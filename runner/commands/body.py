@@ -20,7 +20,7 @@ def body_group() -> None:
 def build_samples_cmd(out_dir, names, force) -> None:
     """Fit the banana, pear and apple bodies with Anny and bake them (needs the
     'body' extra: torch and anny)."""
-    from gst_filters.bodies import SAMPLE_BODIES, build_sample_bodies
+    from gst_filters.io.bodies import SAMPLE_BODIES, build_sample_bodies
 
     facts = build_sample_bodies(out_dir, names=tuple(names) or SAMPLE_BODIES, overwrite=force)
     for name, info in facts.items():
@@ -37,8 +37,8 @@ def build_samples_cmd(out_dir, names, force) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def measure_cmd(body, as_json) -> None:
     """Height, bust, waist, hip (cm) of BODY (a sample name or a mesh file)."""
-    from gst_filters.bodies import load_body
-    from gst_filters.kernels.body import measure_body
+    from gst_filters.io.bodies import load_body
+    from gst_filters.bodies.measure import measure_body
 
     V, F = load_body(body)
     m = measure_body(V, F, what=body)
@@ -55,7 +55,7 @@ def measure_cmd(body, as_json) -> None:
 def check_cmd(body) -> None:
     """Topology of BODY: components, closed, two-manifold, oriented (exit 2 if
     it cannot serve as a body)."""
-    from gst_filters.bodies import load_body
+    from gst_filters.io.bodies import load_body
 
     rep: dict = {}
     load_body(body, require_closed=False, report=rep)

@@ -19,7 +19,7 @@ def _drape_for(items, names) -> dict:
     value of its DrapeParams field's type."""
     import dataclasses
 
-    from gst_filters.kernels.drape import DrapeParams
+    from gst_filters.drape.solver import DrapeParams
 
     kinds = {f.name: type(getattr(DrapeParams(), f.name)) for f in dataclasses.fields(DrapeParams)}
     out: dict = {}
@@ -122,8 +122,8 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
     manifest.json and the meshes are the same bytes for the same options,
     whatever --jobs; wall-clock times go to OUT/times.json.
     """
-    from gst_filters.dataset_build import build_dataset, library_style_sources, sample_body_sources
-    from gst_filters.kernels.patterns import STYLES
+    from gst_filters.dataset.build import build_dataset, library_style_sources, sample_body_sources
+    from gst_filters.patterns import STYLES
 
     names = sorted(STYLES) if styles.strip() == "all" else _csv(styles)
     if not names:
@@ -161,7 +161,7 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
 
     if jobs < 1:
         raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
-    from gst_filters.kernels.patterns.place import ARM_PLACEMENTS, check_arm_placement
+    from gst_filters.patterns.place import ARM_PLACEMENTS, check_arm_placement
 
     check_arm_placement(arm_placement)  # before the (slow) triangulation
     arms = {}
@@ -194,7 +194,7 @@ def build_cmd(out, styles, bodies, vertices, edge_length, vertices_for, coarse_v
         raise BadFileError(f"{os.path.abspath(out)}: exists; refusing to overwrite (use --force)")
     reuse = list(reuse) or None
     if reuse is not None:
-        from gst_filters.dataset import read_dataset
+        from gst_filters.dataset.read import read_dataset
 
         for r in reuse:
             read_dataset(r)  # a bad folder is reported before the triangulation

@@ -7,8 +7,8 @@ import os
 
 import click
 
-from gst_filters.kernels.drape import DrapeParams
-from gst_filters.kernels.patterns.place import COARSE_VERTICES
+from gst_filters.drape.solver import DrapeParams
+from gst_filters.patterns.place import COARSE_VERTICES
 
 _D = DrapeParams()
 
@@ -79,7 +79,7 @@ def drape_cmd(pattern, body, out_path, stats_path, edge_length, vertices, coarse
     drape that does not settle or fails a quality gate writes no PLY, only
     its statistics, and exits with status 2.
     """
-    from gst_filters.drape_job import drape_files
+    from gst_filters.dataset.drape_job import drape_files
     from gst_filters.errors import BadParameterError
 
     if vertices is not None:

@@ -40,7 +40,7 @@ def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, tie_
     bytes on every run), times.json/times.md, meshes/ and report.html.
     """
     from gst_filters.errors import BadFileError, BadParameterError
-    from gst_filters.evaluation import (
+    from gst_filters.evaluation.leave_one_out import (
         OUTPUT_FILES,
         QUICK_VARIANTS,
         evaluate_dataset,

@@ -38,7 +38,7 @@ def _describe_builtin(bf) -> str:
 def filters_cmd(name: str | None, as_json: bool, only_ours: bool) -> None:
     """List our filters and the supported pymeshlab built-ins, or describe
     filter NAME (python or display name)."""
-    from ..builtins import find_builtin, supported_builtins
+    from runner.builtins import find_builtin, supported_builtins
 
     descs = all_filters()
     builtins = [] if only_ours else supported_builtins()
@@ -65,7 +65,7 @@ def filters_cmd(name: str | None, as_json: bool, only_ours: bool) -> None:
         return
     bf = find_builtin(name) or next((b for b in supported_builtins() if b.python_name == name), None)
     if bf is None:
-        from ..builtins import unknown_filter_error
+        from runner.builtins import unknown_filter_error
 
         raise unknown_filter_error("gst filters", name)
     if as_json:

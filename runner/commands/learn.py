@@ -41,7 +41,7 @@ from gst_filters.errors import BadFileError, BadParameterError
 def learn_cmd(dataset, target, output, components, variance, min_count, max_distance, variant,
               tune, tune_for, tune_tight, force):
     """Learn the deformation model for TARGET from the dataset folder DATASET."""
-    from gst_filters.kernels.deformation_model import fit_model, training_set_from_dataset
+    from gst_filters.transfer.model import fit_model, training_set_from_dataset
 
     if components is not None and variance is not None:
         raise BadParameterError("give --components or --variance, not both")
@@ -49,18 +49,18 @@ def learn_cmd(dataset, target, output, components, variance, min_count, max_dist
         raise BadFileError(f"{output}: a model file must end in .npz")
     if os.path.exists(output) and not force:
         raise BadFileError(f"{output}: exists; use --force to overwrite")
-    from gst_filters.dataset import read_dataset
+    from gst_filters.dataset.read import read_dataset
 
     garment = None
     if tune and tune_for is not None:
-        from gst_filters.meshio import read_mesh
+        from gst_filters.io.mesh import read_mesh
 
         garment = read_mesh(tune_for)
     ds = read_dataset(dataset)
     ts = training_set_from_dataset(ds, target, max_distance=max_distance, variant=variant)
     model = fit_model(ts, components=components, variance=variance, min_count=min_count)
     if tune and len(model.style_names) >= 2:
-        from gst_filters.kernels import tuning
+        from gst_filters.transfer import tuning
 
         Vs, Fs = ds.bodies[ds.standard_body]
         args = (model, ds.pairs(target), Vs, ds.bodies[target][0], Fs)

@@ -13,7 +13,7 @@ def pattern_group() -> None:
 @pattern_group.command("list")
 def list_cmd() -> None:
     """The library's styles: name, garment type, panels, seams, area."""
-    from gst_filters.kernels.patterns import STYLES, library_pattern, style_names
+    from gst_filters.patterns import STYLES, library_pattern, style_names
 
     for name in style_names():
         p = library_pattern(name)
@@ -31,7 +31,7 @@ def list_cmd() -> None:
 @click.option("--force", is_flag=True, help="Replace an existing file.")
 def export_cmd(style, out, force) -> None:
     """Write the JSON spec of library STYLE (sized for the sample bodies)."""
-    from gst_filters.kernels.patterns import library_pattern, save_pattern
+    from gst_filters.patterns import library_pattern, save_pattern
 
     save_pattern(library_pattern(style), out, overwrite=force)
     click.echo(f"wrote {out}")
@@ -54,10 +54,10 @@ def mesh_cmd(style, body, edge_length, arm_placement, out, force) -> None:
     BODY; writes a PLY (vertex quality and attribute 'panel' = panel index)."""
     import os
 
-    from gst_filters.bodies import load_body
+    from gst_filters.io.bodies import load_body
     from gst_filters.errors import BadFileError, BadParameterError
-    from gst_filters.kernels.patterns import place_pattern, resolve_pattern
-    from gst_filters.meshio import write_mesh
+    from gst_filters.patterns import place_pattern, resolve_pattern
+    from gst_filters.io.mesh import write_mesh
 
     if os.path.exists(out) and not force:
         raise BadFileError(f"{out}: exists; refusing to overwrite (use --force)")

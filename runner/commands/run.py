@@ -10,7 +10,14 @@ import click
 
 from gst_filters.errors import BadFileError
 
-from ..engine import bind_script, prepare_output_dir, publish_dir, run_steps, temp_dir_beside, write_outputs
+from runner.engine import (
+    bind_script,
+    prepare_output_dir,
+    publish_dir,
+    run_steps,
+    temp_dir_beside,
+    write_outputs,
+)
 
 
 def run_script_to_folder(script_path: str, outdir: str, *, project_path: str | None = None,
@@ -22,7 +29,7 @@ def run_script_to_folder(script_path: str, outdir: str, *, project_path: str | N
     """
     import pymeshlab
 
-    from ..mlp import load_meshes, load_project
+    from runner.mlp import load_meshes, load_project
 
     if bool(project_path) == bool(meshes):
         raise BadFileError("give either --project P.mlp or one or more -i MESH")
@@ -71,7 +78,7 @@ def run_cmd(script, project, meshes, outdir, force, quiet, as_json):
     values; the same bytes on every run) and timings.json.  Exit 0 on
     success, 2 on bad input, 1 on an internal failure.
     """
-    from ..engine import dump_json
+    from runner.engine import dump_json
 
     show = not quiet and not as_json
     open_line = [False]

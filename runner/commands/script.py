@@ -31,15 +31,15 @@ def export_cmd(filters, output, force, mesh):
     for MeshLab give --mesh: lengths are then absolute on that mesh with
     max = its diagonal, read alike by all three.
     """
-    from ..builtins import find_builtin, supported_builtins
-    from ..mlx import FilterScript, filter_to_mlx, write_script
+    from runner.builtins import find_builtin, supported_builtins
+    from runner.mlx import FilterScript, filter_to_mlx, write_script
     from gst_filters.registry import all_filters, get_filter_by_display_name
 
     diagonal = None
     if mesh is not None:
         import numpy as np
 
-        from gst_filters.meshio import read_mesh
+        from gst_filters.io.mesh import read_mesh
 
         V, _ = read_mesh(mesh)
         diagonal = float(np.linalg.norm(V.max(0) - V.min(0)))
@@ -65,7 +65,7 @@ def export_cmd(filters, output, force, mesh):
 def _python_default(p, value, diagonal=None):
     """The default pymeshlab lists (computed on its 1x1x1 cube, not on the
     generator's test mesh, whose selection and size leak into some values)."""
-    from ..mlx import AbsPerc, EnumValue
+    from runner.mlx import AbsPerc, EnumValue
 
     d = p.python_default
     if d is None:
@@ -96,7 +96,7 @@ def _python_default(p, value, diagonal=None):
 
 def builtin_default_filter(bf, diagonal: float | None = None):
     """A built-in's script form with its defaults (from the table)."""
-    from ..mlx import RICH_TYPES, AbsPerc, ScriptFilter, ScriptParam, rich_value
+    from runner.mlx import RICH_TYPES, AbsPerc, ScriptFilter, ScriptParam, rich_value
 
     sf = ScriptFilter(bf.display_name)
     for p in bf.params:

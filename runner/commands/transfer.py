@@ -87,11 +87,11 @@ def transfer_cmd(model, standard_body, target_body, garment, output, mode, clear
     and whose custom attributes are fold_curvature, fold_curvature_diff,
     displacement and body_signed_distance.
     """
-    from gst_filters.colormap import quality_to_rgba
-    from gst_filters.kernels.deformation_model import load_model
-    from gst_filters.kernels import transfer as kernel
-    from gst_filters.kernels.transfer import GarmentTransfer, result_fields
-    from gst_filters.meshio import read_mesh, write_mesh
+    from gst_filters.geometry.colormap import quality_to_rgba
+    from gst_filters.transfer.model import load_model
+    from gst_filters.transfer import garment as kernel
+    from gst_filters.transfer.garment import GarmentTransfer, result_fields
+    from gst_filters.io.mesh import read_mesh, write_mesh
 
     if not output.lower().endswith(".ply"):
         raise BadFileError(f"{output}: the output must be a .ply file")

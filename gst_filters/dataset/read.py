@@ -1,0 +1,262 @@
+"""Reader of the dataset folder (layout and rules: ``docs/dataset.md``).
+
+    DATASET/
+      manifest.json
+      bodies/<body>.ply
+      garments/<style>/<body>.ply
+
+:func:`read_dataset` checks every rule of ``docs/dataset.md`` and raises
+:class:`~gst_filters.errors.BadDatasetError` naming the offending file.
+Meshes are read once and kept in memory (a dataset is small: a few bodies
+and some tens of garments).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gst_filters.errors import BadDatasetError, BadFileError, BadMeshError
+
+__all__ = ["Dataset", "read_dataset", "read_times", "FORMAT", "VERSION", "TIMES_FILE"]
+
+FORMAT = "gst-dataset"
+VERSION = 1
+#: optional file of wall-clock build times beside the manifest (``gst dataset build``)
+TIMES_FILE = "times.json"
+
+
+@dataclass
+class Dataset:
+    """A validated dataset folder.
+
+    Attributes
+    ----------
+    root : str
+    manifest : dict
+        the parsed manifest (extra keys kept).
+    standard_body : str
+    bodies : dict name -> (V (n, 3) float64, F (m, 3) int64)
+    garments : dict style -> dict body -> (V, F)
+        only the files the manifest lists.
+    """
+
+    root: str
+    manifest: dict
+    standard_body: str
+    bodies: dict = field(default_factory=dict)
+    garments: dict = field(default_factory=dict)
+
+    @property
+    def styles(self) -> list[str]:
+        """Style names, sorted."""
+        return sorted(self.garments)
+
+    def pairs(self, target_body: str) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+        """``(style, V_standard, V_target, F)`` for every style draped on both the
+        standard body and ``target_body``, sorted by style name."""
+        if target_body not in self.bodies:
+            raise BadDatasetError(
+                f"{os.path.join(self.root, 'manifest.json')}: no body '{target_body}'; "
+                "bodies: " + ", ".join(sorted(self.bodies))
+            )
+        out = []
+        for s in self.styles:
+            g = self.garments[s]
+            if target_body in g:
+                VA, F = g[self.standard_body]
+                VB, _ = g[target_body]
+                out.append((s, VA, VB, F))
+        return out
+
+
+def _fail(path: str, msg: str) -> BadDatasetError:
+    return BadDatasetError(f"{path}: {msg}")
+
+
+def _rel_file(root: str, manifest_path: str, rel, what: str) -> str:
+    if not isinstance(rel, str) or not rel:
+        raise _fail(manifest_path, f"{what}: file must be a non-empty relative path, got {rel!r}")
+    if os.path.isabs(rel) or ".." in rel.replace("\\", "/").split("/"):
+        raise _fail(manifest_path, f"{what}: path '{rel}' must be relative to the dataset folder")
+    p = os.path.join(root, rel)
+    if not os.path.isfile(p):
+        raise _fail(p, f"{what}: file does not exist")
+    return p
+
+
+def _load(path: str):
+    from gst_filters.io.mesh import read_mesh
+
+    try:
+        return read_mesh(path)
+    except (BadFileError, BadMeshError) as exc:
+        raise BadDatasetError(str(exc)) from None
+
+
+def read_dataset(root) -> Dataset:
+    """Read and validate a dataset folder.
+
+    Parameters
+    ----------
+    root : str or path
+        the dataset folder (holding ``manifest.json``).
+
+    Returns
+    -------
+    Dataset
+
+    Raises
+    ------
+    BadDatasetError
+        the folder or manifest is missing or breaks a rule of
+        ``docs/dataset.md``; the message names the file.
+    """
+    root = os.fspath(root)
+    mpath = os.path.join(root, "manifest.json")
+    if not os.path.isdir(root):
+        raise _fail(root, "dataset folder does not exist")
+    if not os.path.isfile(mpath):
+        raise _fail(mpath, "no manifest.json in the dataset folder")
+    try:
+        with open(mpath, encoding="utf-8") as fh:
+            man = json.load(fh)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise _fail(mpath, f"cannot read manifest ({exc})") from None
+    if not isinstance(man, dict):
+        raise _fail(mpath, "manifest must be a JSON object")
+    if man.get("format") != FORMAT:
+        raise _fail(mpath, f"'format' must be '{FORMAT}', got {man.get('format')!r}")
+    if man.get("version") != VERSION:
+        raise _fail(mpath, f"'version' must be {VERSION}, got {man.get('version')!r}")
+    bodies = man.get("bodies")
+    if not isinstance(bodies, dict) or not bodies:
+        raise _fail(mpath, "'bodies' must be a non-empty object")
+    std = man.get("standard_body")
+    if not isinstance(std, str) or std not in bodies:
+        raise _fail(
+            mpath,
+            f"'standard_body' = {std!r} does not name an entry of 'bodies' ("
+            + ", ".join(sorted(bodies)) + ")",
+        )
+    styles = man.get("styles")
+    if not isinstance(styles, dict):
+        raise _fail(mpath, "'styles' must be an object")
+
+    ds = Dataset(root=root, manifest=man, standard_body=std)
+    # bodies: the standard first, so every other is checked against it
+    order = [std] + sorted(b for b in bodies if b != std)
+    for b in order:
+        entry = bodies[b]
+        if not isinstance(entry, dict):
+            raise _fail(mpath, f"body '{b}' must be an object with a 'file'")
+        p = _rel_file(root, mpath, entry.get("file"), f"body '{b}'")
+        V, F = _load(p)
+        if b != std:
+            V0, F0 = ds.bodies[std]
+            if V.shape != V0.shape or F.shape != F0.shape or not np.array_equal(F, F0):
+                raise _fail(
+                    p,
+                    f"body '{b}' has {V.shape[0]} vertices and {F.shape[0]} faces, the "
+                    f"standard body '{std}' has {V0.shape[0]} and {F0.shape[0]}"
+                    + (" (face lists differ)" if F.shape == F0.shape and V.shape == V0.shape else "")
+                    + "; all bodies must share one topology",
+                )
+        ds.bodies[b] = (V, F)
+
+    for s in sorted(styles):
+        entry = styles[s]
+        g = entry.get("garments") if isinstance(entry, dict) else None
+        if not isinstance(g, dict):
+            raise _fail(mpath, f"style '{s}' must have a 'garments' object")
+        if std not in g:
+            raise _fail(mpath, f"style '{s}' has no garment on the standard body '{std}'")
+        meshes = {}
+        for b in [std] + sorted(x for x in g if x != std):
+            if b not in bodies:
+                raise _fail(mpath, f"style '{s}' names body '{b}', which is not in 'bodies'")
+            p = _rel_file(root, mpath, g[b], f"style '{s}' on body '{b}'")
+            V, F = _load(p)
+            if b != std:
+                V0, F0 = meshes[std]
+                if V.shape != V0.shape or F.shape != F0.shape or not np.array_equal(F, F0):
+                    raise _fail(
+                        p,
+                        f"style '{s}' on body '{b}' has {V.shape[0]} vertices and "
+                        f"{F.shape[0]} faces, on the standard body it has {V0.shape[0]} and "
+                        f"{F0.shape[0]}"
+                        + (" (face lists differ)" if F.shape == F0.shape and V.shape == V0.shape else "")
+                        + "; a style's garments must share one topology",
+                    )
+            meshes[b] = (V, F)
+        ds.garments[s] = meshes
+    return ds
+
+
+def read_times(root) -> dict:
+    """The optional ``times.json`` of a dataset folder (``gst dataset build``
+    writes it: wall-clock seconds, kept out of the deterministic manifest).
+
+    Returns ``{}`` when the file is absent.  Layout::
+
+        {"format": "gst-dataset-times", "version": 1,
+         "styles": {"<style>": {"drape": {"<body>": {"total": 41.2, "sew": ..., ...}},
+                                "perturbed": {"<standard body>": {...}}}},
+         "total_seconds": ..., "jobs": ...}
+
+    Raises
+    ------
+    BadDatasetError
+        the file exists but is not a JSON object of that form.
+    """
+    path = os.path.join(os.fspath(root), TIMES_FILE)
+    if not os.path.isfile(path):
+        return {}
+    try:
+        with open(path, encoding="utf-8") as fh:
+            t = json.load(fh)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise _fail(path, f"cannot read build times ({exc})") from None
+    if not isinstance(t, dict) or not isinstance(t.get("styles", {}), dict):
+        raise _fail(path, "build times must be a JSON object with a 'styles' object")
+    return t
+
+
+def write_dataset(root, *, standard_body: str, bodies: dict, styles: dict,
+                  body_info: dict | None = None, style_info: dict | None = None) -> None:
+    """Write a dataset folder in the documented layout (used by the synthetic
+    sample and tests; the dataset builder of the instance issue writes its own).
+
+    Parameters
+    ----------
+    bodies : dict name -> (V, F)
+    styles : dict style -> dict body -> (V, F)
+    body_info, style_info : dict name -> dict of extra manifest keys
+    """
+    from gst_filters.io.mesh import write_mesh
+
+    root = os.fspath(root)
+    os.makedirs(os.path.join(root, "bodies"), exist_ok=True)
+    man = {"format": FORMAT, "version": VERSION, "standard_body": standard_body,
+           "bodies": {}, "styles": {}}
+    for b, (V, F) in bodies.items():
+        rel = f"bodies/{b}.ply"
+        write_mesh(os.path.join(root, rel), V, F, overwrite=True)
+        man["bodies"][b] = {"file": rel, "vertices": int(V.shape[0]), "faces": int(F.shape[0]),
+                            **(body_info or {}).get(b, {})}
+    for s, g in styles.items():
+        os.makedirs(os.path.join(root, "garments", s), exist_ok=True)
+        files = {}
+        for b, (V, F) in g.items():
+            rel = f"garments/{s}/{b}.ply"
+            write_mesh(os.path.join(root, rel), V, F, overwrite=True)
+            files[b] = rel
+        V0, F0 = g[standard_body]
+        man["styles"][s] = {"garments": files, "vertices": int(V0.shape[0]),
+                            "faces": int(F0.shape[0]), **(style_info or {}).get(s, {})}
+    with open(os.path.join(root, "manifest.json"), "w", encoding="utf-8") as fh:
+        json.dump(man, fh, indent=2, sort_keys=True)
+        fh.write("\n")

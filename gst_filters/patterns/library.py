@@ -1,0 +1,653 @@
+"""A parametric library of the paper's four garment types, sized to the bodies.
+
+Garment types: ``tshirt`` (short sleeves), ``dress`` (mid sleeves, one-piece
+front and back), ``gown`` (short sleeves, bodice + long full skirt, waist
+seam), ``jumpsuit`` (short sleeves, bodice + four trouser quarters).
+
+Style parameters (:class:`Style`, cm unless said): ``length`` (T-shirt: hem
+below the waist; dress: hem below the hip; gown and jumpsuit: hem height
+above the floor), ``ease_bust``, ``ease_waist``, ``ease_hip`` (girth ease,
+garment minus body), ``sleeve_length`` (from the underarm to the sleeve
+hem), ``flare`` (skirt or trouser-leg hem width over its width at the hip,
+minus 1), ``neckline_depth`` (front, below the neck side point),
+``sleeve_ease`` (sleeve girth over the upper arm), ``crotch_drop``
+(jumpsuits: the trousers' crotch point below the lowest body's crotch).
+
+Sizing (:func:`sizing`): the panels are drafted in the coordinates of the
+standard (banana) body, v being the height in cm on it; every body is
+aligned to it at the bust (a body's height z maps to
+``v = z - bust_z(body) + bust_z(banana)``).  At every height the garment's
+girth is the largest torso girth of all the sizing bodies there plus the
+ease interpolated between the bust, waist and hip lines (so ease >= the
+style's ease at every height, on every body); below the hip a skirt never
+narrows.  Sleeves take the largest upper-arm girth plus ``sleeve_ease``;
+the sleeve cap is solved so that its seam length equals the armhole's.
+:func:`garment_ease` measures the result on each body.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from gst_filters.errors import BadParameterError
+from gst_filters.patterns.spec import Edge, Panel, Pattern, Seam, pattern_from_dict, pattern_to_dict
+
+__all__ = [
+    "GARMENT_TYPES",
+    "Style",
+    "STYLES",
+    "style_names",
+    "sizing",
+    "sample_sizing",
+    "make_pattern",
+    "library_pattern",
+    "garment_ease",
+]
+
+GARMENT_TYPES = ("tshirt", "dress", "gown", "jumpsuit")
+
+#: armhole bottom below the armpit (cm)
+ARMHOLE_DROP = 5.5
+#: how far (cm) the armhole's upper half scoops in from the shoulder point
+ARMHOLE_SCOOP = 0.0
+#: first control point of the armhole curve, as fractions of the armhole's
+#: width (inwards from the underarm point) and height (up from it); (0.5, 0)
+#: leaves the side seam square, so that front, back and the sleeve's two
+#: underarm corners add up to about 360 degrees where they meet (the old
+#: (0.15, 0.25) gave 524 degrees there: a junction the sewn cloth can only
+#: take by stretching)
+ARMHOLE_C1 = (0.5, 0.0)
+#: if > 0, the armhole leaves the shoulder point square to the shoulder
+#: line (its second control point this fraction of the armhole's height
+#: away, square to the shoulder line) instead of straight down
+ARMHOLE_SQUARE = 0.3
+#: rise of the sleeve cap's first control point over the underarm corner,
+#: as a fraction of the cap height (0: the cap leaves the underarm seam
+#: square)
+CAP_RISE = 0.0
+#: crotch extension of each trouser quarter (cm): the centre seam curves
+#: out by this much at the crotch and arrives there level, and the inseam
+#: leaves the crotch point straight down, reaching the leg's own inner line
+#: ``CROTCH_THIGH`` cm lower.  Each quarter's crotch corner is then about
+#: 90 degrees, so the four that meet there add up to about 360 (without the
+#: extension they added up to 654 and the crotch seams could not close)
+CROTCH_EXT = 2.5
+CROTCH_THIGH = 15.0
+#: the trousers' crotch point this far below the lowest body's crotch (cm),
+#: the default of ``Style.crotch_drop``: with the extension, the cloth that
+#: passes between the legs
+CROTCH_DROP = 6.0
+
+
+@dataclass(frozen=True)
+class Style:
+    garment_type: str
+    length: float
+    ease_bust: float = 10.0
+    ease_waist: float = 12.0
+    ease_hip: float = 8.0
+    sleeve_length: float = 16.0
+    flare: float = 0.0
+    neckline_depth: float = 8.0
+    sleeve_ease: float = 8.0
+    crotch_drop: float = CROTCH_DROP
+
+
+#: the named styles (at least 5 per garment type)
+STYLES = {
+    # T-shirts: length = hem below the waist
+    "tshirt_classic": Style("tshirt", 22, 10, 14, 8, 16, 0.0, 8),
+    "tshirt_fitted": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 7, 5),
+    "tshirt_boxy": Style("tshirt", 20, 18, 24, 16, 18, 0.05, 9, 12),
+    "tshirt_long": Style("tshirt", 32, 10, 14, 10, 20, 0.0, 8),
+    "tshirt_cropped": Style("tshirt", 4, 8, 12, 8, 10, 0.0, 10),
+    "tshirt_vneck": Style("tshirt", 22, 10, 14, 8, 16, 0.0, 17),
+    "tshirt_fitted_long": Style("tshirt", 28, 4, 6, 4, 12, 0.0, 7, 5),
+    "tshirt_fitted_vneck": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 15, 5),
+    "tshirt_semi": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 8, 6),
+    "tshirt_long_vneck": Style("tshirt", 32, 10, 14, 10, 20, 0.0, 16),
+    "tshirt_semi_long": Style("tshirt", 28, 6, 8, 6, 14, 0.0, 8, 6),
+    "tshirt_semi_vneck": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 15, 6),
+    "tshirt_fitted_scoop": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 11, 5),
+    "tshirt_semi_scoop": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 11, 6),
+    "tshirt_fitted_mid": Style("tshirt", 23, 4, 6, 4, 12, 0.0, 7, 5),
+    "tshirt_fitted_sleeve": Style("tshirt", 18, 4, 6, 4, 18, 0.0, 7, 5),
+    # a sibling of the long fitted T-shirt (twenty-second session)
+    "tshirt_fitted_long_vneck": Style("tshirt", 28, 4, 6, 4, 12, 0.0, 15, 5),
+    # dresses: length = hem below the hip
+    "dress_shift": Style("dress", 35, 8, 12, 8, 30, 0.1, 9),
+    "dress_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 10),
+    "dress_midi": Style("dress", 55, 8, 10, 10, 32, 0.3, 9),
+    "dress_mini": Style("dress", 22, 8, 12, 8, 26, 0.2, 9),
+    "dress_scoop": Style("dress", 40, 8, 12, 8, 30, 0.25, 16),
+    "dress_loose": Style("dress", 45, 16, 24, 16, 30, 0.2, 9, 12),
+    "dress_shift_long": Style("dress", 48, 8, 12, 8, 30, 0.1, 9),
+    "dress_shift_vneck": Style("dress", 35, 8, 12, 8, 30, 0.1, 15),
+    "dress_aline_short": Style("dress", 30, 8, 10, 10, 28, 0.45, 10),
+    "dress_sheath": Style("dress", 38, 6, 8, 6, 30, 0.1, 9, 6),
+    "dress_scoop_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 16),
+    "dress_sheath_scoop": Style("dress", 38, 6, 8, 6, 30, 0.1, 15, 6),
+    "dress_sheath_short": Style("dress", 30, 6, 8, 6, 30, 0.1, 9, 6),
+    "dress_sheath_flare": Style("dress", 38, 6, 8, 6, 30, 0.2, 9, 6),
+    "dress_shift_scoop": Style("dress", 35, 8, 12, 8, 30, 0.1, 12),
+    "dress_sheath_sleeve": Style("dress", 38, 6, 8, 6, 34, 0.1, 9, 6),
+    # siblings of the loosest dress and the midi (twentieth session)
+    "dress_loose_short": Style("dress", 35, 16, 24, 16, 30, 0.2, 9, 12),
+    "dress_loose_scoop": Style("dress", 45, 16, 24, 16, 30, 0.2, 15, 12),
+    "dress_midi_scoop": Style("dress", 55, 8, 10, 10, 32, 0.3, 15),
+    # an A-line dress between the A-line's 40 cm and the midi's 55
+    # (twenty-second session)
+    "dress_aline_long": Style("dress", 48, 8, 10, 10, 28, 0.45, 10),
+    # siblings of the garments whose transfers still missed a floor within
+    # reach (twenty-fifth session): the loose dress between its 35 and 45
+    # cm (it drapes at 5600 vertices) and beyond them (it does not drape
+    # on all three bodies at 5000 or 5600; at 6200 with a 4500-step cap it
+    # does, twenty-sixth session, docs/drape.md), the A-line at the midi's
+    # length and the long A-line's scoop neck
+    "dress_loose_mid": Style("dress", 40, 16, 24, 16, 30, 0.2, 9, 12),
+    "dress_loose_long": Style("dress", 52, 16, 24, 16, 30, 0.2, 9, 12),
+    # the 40 and 52 cm loose dresses' scoop-neck siblings (twenty-sixth
+    # session)
+    "dress_loose_mid_scoop": Style("dress", 40, 16, 24, 16, 30, 0.2, 15, 12),
+    "dress_loose_long_scoop": Style("dress", 52, 16, 24, 16, 30, 0.2, 15, 12),
+    "dress_aline_midi": Style("dress", 55, 8, 10, 10, 28, 0.45, 10),
+    "dress_aline_long_scoop": Style("dress", 48, 8, 10, 10, 28, 0.45, 16),
+    # gowns: length = hem height above the floor
+    "gown_ball": Style("gown", 3, 6, 4, 20, 10, 1.4, 9),
+    "gown_aline": Style("gown", 5, 6, 4, 14, 12, 0.8, 9),
+    "gown_column": Style("gown", 4, 6, 6, 10, 12, 0.3, 9),
+    "gown_column_vneck": Style("gown", 4, 6, 6, 10, 12, 0.3, 16),
+    "gown_sheath": Style("gown", 4, 6, 6, 10, 12, 0.15, 9),
+    "gown_column_short": Style("gown", 12, 6, 6, 10, 12, 0.3, 9),
+    "gown_sheath_vneck": Style("gown", 4, 6, 6, 10, 12, 0.15, 16),
+    "gown_column_scoop": Style("gown", 4, 6, 6, 10, 12, 0.3, 12),
+    "gown_sheath_scoop": Style("gown", 4, 6, 6, 10, 12, 0.15, 12),
+    "gown_sheath_flare": Style("gown", 4, 6, 6, 10, 12, 0.22, 9),
+    "gown_column_flare": Style("gown", 4, 6, 6, 10, 12, 0.45, 9),
+    "gown_vneck": Style("gown", 4, 6, 4, 16, 12, 1.0, 18),
+    "gown_ankle": Style("gown", 10, 8, 6, 16, 14, 1.2, 10),
+    # siblings of the A-line and the flared column (twentieth session)
+    "gown_aline_scoop": Style("gown", 5, 6, 4, 14, 12, 0.8, 13),
+    "gown_aline_short": Style("gown", 12, 6, 4, 14, 12, 0.8, 9),
+    "gown_column_flare_vneck": Style("gown", 4, 6, 6, 10, 12, 0.45, 16),
+    # a third flared column (twenty-second session)
+    "gown_column_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.45, 12),
+    # and a second batch that session: a fourth A-line and flared column,
+    # a sibling of the flared sheath
+    "gown_aline_vneck": Style("gown", 5, 6, 4, 14, 12, 0.8, 16),
+    "gown_column_flare_short": Style("gown", 12, 6, 6, 10, 12, 0.45, 9),
+    "gown_sheath_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.22, 12),
+    # between the A-line (flare 0.8, hip ease 14) and the flared column
+    # (0.45, 10), the two families that miss the style floor on apple
+    # (twenty-third session)
+    "gown_aline_mid": Style("gown", 5, 6, 5, 12, 12, 0.6, 9),
+    "gown_aline_mid_scoop": Style("gown", 5, 6, 5, 12, 12, 0.6, 12),
+    # the short A-line and the short flared column's middle (twenty-fifth
+    # session)
+    "gown_aline_mid_short": Style("gown", 12, 6, 5, 12, 12, 0.6, 9),
+    # jumpsuits: length = trouser hem height above the floor
+    "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
+    "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
+    # the capri and the romper with a dropped crotch: the pattern's heights
+    # are the banana's, and the cloth over the apple body's belly and
+    # between the legs needs the length (docs/patterns.md, "The crotch")
+    "jumpsuit_capri": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 10, crotch_drop=16.0),
+    "jumpsuit_romper": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
+    "jumpsuit_relaxed": Style("jumpsuit", 6, 16, 22, 18, 16, 0.2, 9, 12),
+    # siblings of the romper (twentieth session)
+    "jumpsuit_romper_scoop": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 15, crotch_drop=16.0),
+    "jumpsuit_knee": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 10, crotch_drop=16.0),
+    # siblings of the capri, the knee-length and the romper (twenty-second
+    # session): the type with the fewest styles
+    "jumpsuit_capri_scoop": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 15, crotch_drop=16.0),
+    "jumpsuit_knee_scoop": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 15, crotch_drop=16.0),
+    "jumpsuit_romper_long": Style("jumpsuit", 48, 10, 12, 12, 11, 0.08, 10, crotch_drop=16.0),
+    # a shorter romper (twenty-fifth session)
+    "jumpsuit_romper_short": Style("jumpsuit", 60, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
+    # the short romper's scoop-neck sibling and a romper between the two
+    # lengths (twenty-sixth session)
+    "jumpsuit_romper_short_scoop": Style("jumpsuit", 60, 10, 12, 12, 10, 0.1, 15, crotch_drop=16.0),
+    "jumpsuit_romper_mid": Style("jumpsuit", 57.5, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
+}
+
+
+def style_names():
+    return sorted(STYLES)
+
+
+# ---------------------------------------------------------------------------
+# sizing
+# ---------------------------------------------------------------------------
+def sizing(frames: dict, standard: str | None = None) -> dict:
+    """Combine the :func:`body_frame` of several bodies into drafting sizes.
+
+    Parameters
+    ----------
+    frames : dict name -> body_frame dict (cm)
+    standard : str
+        the body whose landmark heights the pattern is drafted on (default:
+        ``banana`` if present, else the first).
+
+    Returns
+    -------
+    dict (cm): the standard's landmark heights (``shoulder_z``,
+    ``armpit_z``, ``bust_z``, ``waist_z``, ``hip_z``, ``crotch_z``),
+    ``shoulder_half_width``, ``neck_half_width``, ``arm_girth`` (max),
+    ``v`` grid with ``girth`` and ``leg_girth`` (max over the bodies, at
+    pattern heights), ``leg_x``, the lowest mapped crotch ``crotch_v``, and
+    per body the mapped landmark heights ``landmarks_v``.
+    """
+    if not frames:
+        raise BadParameterError("sizing needs at least one body")
+    std = standard or ("banana" if "banana" in frames else next(iter(frames)))
+    fs = frames[std]
+    vb = fs["bust_z"]
+    v = np.arange(0.0, fs["shoulder_z"] + 10.0, 1.0)
+    G = np.zeros_like(v)
+    LG = np.zeros_like(v)
+    LX = np.zeros_like(v)
+    lms = {}
+    crotch_v = np.inf
+    for name, f in frames.items():
+        shift = vb - f["bust_z"]
+        T = f["table"]
+        zv = T["z"] + shift
+        ok = T["z"] < f["armpit_z"] - 0.5
+        G = np.maximum(G, np.interp(v, zv[ok], T["girth"][ok], left=0.0, right=0.0))
+        LG = np.maximum(LG, np.interp(v, zv, T["leg_girth"], left=0.0, right=0.0))
+        LX = np.maximum(LX, np.interp(v, zv, T["leg_x"], left=0.0, right=0.0))
+        crotch_v = min(crotch_v, f["crotch_z"] + shift)
+        lms[name] = {
+            k: f[k + "_z"] + shift for k in ("bust", "waist", "hip", "armpit", "crotch", "shoulder")
+        } | {"floor": shift, "bust_girth": f["bust"], "waist_girth": f["waist"],
+             "hip_girth": f["hip"], "arm_girth": f["arm_girth"]}
+    # robust: max over +-2 cm
+    G = np.maximum.reduce([np.roll(G, k) for k in range(-2, 3)])
+    return {
+        "standard": std,
+        **{k: fs[k] for k in ("shoulder_z", "armpit_z", "bust_z", "waist_z", "hip_z", "crotch_z")},
+        "shoulder_half_width": max(f["shoulder_half_width"] for f in frames.values()),
+        "neck_half_width": max(f["neck_half_width"] for f in frames.values()),
+        "arm_girth": max(f["arm_girth"] for f in frames.values()),
+        "waist_v": max(l["waist"] for l in lms.values()),
+        "hip_v": max(l["hip"] for l in lms.values()),
+        "v": v,
+        "girth": G,
+        "leg_girth": LG,
+        "leg_x": LX,
+        "crotch_v": crotch_v,
+        "landmarks_v": lms,
+    }
+
+
+@lru_cache(maxsize=1)
+def _sample_frames():
+    from gst_filters.io.bodies import SAMPLE_BODIES, load_body
+    from gst_filters.patterns.frame import body_frame
+
+    return {n: body_frame(*load_body(n), what=n) for n in SAMPLE_BODIES}
+
+
+def sample_sizing() -> dict:
+    """:func:`sizing` of the three baked sample bodies (cached)."""
+    return sizing(_sample_frames())
+
+
+# ---------------------------------------------------------------------------
+# drafting helpers
+# ---------------------------------------------------------------------------
+def _ease_at(v, S, st: Style):
+    """Girth ease at pattern height v: bust above the bust line, hip below
+    the hip line, linear in between through the waist."""
+    vb, vw, vh = S["bust_z"], S["waist_z"], S["hip_z"]
+    return np.interp(v, [vh, vw, vb], [st.ease_hip, st.ease_waist, st.ease_bust])
+
+
+def _quarter(v, S, st):
+    """Quarter girth (front or back half-panel width) at pattern height v."""
+    g = np.interp(v, S["v"], S["girth"])
+    return (g + _ease_at(v, S, st)) / 4.0
+
+
+def _side_points(S, st, v_top, v_bot, skirt: bool):
+    vs = np.unique(np.concatenate([
+        np.arange(v_top, v_bot, -3.0), [v_bot],
+        [x for x in (S["bust_z"], S["waist_z"], S["hip_z"]) if v_bot < x < v_top],
+    ]))[::-1]
+    u = np.array([_quarter(x, S, st) for x in vs])
+    if skirt:
+        vh = S["hip_v"]
+        uh = _quarter(vh, S, st)
+        below = vs < vh
+        span = max(vh - v_bot, 1e-6)
+        grow = uh * (1.0 + st.flare * (vh - vs) / span)
+        u = np.where(below, np.maximum(np.maximum(u, uh), grow), u)
+    return np.column_stack([u, vs])
+
+
+def _mirror_edges(right, top, left_names):
+    """Full CCW outline from a right half (bottom centre to top centre).
+
+    ``right``: list of (name, kind, points) going up the u >= 0 side, the
+    first starting on the hem; ``top``: the end point on u = 0.  The left
+    half is the mirror, traversed downwards, named by ``left_names``.
+    """
+    edges = [Edge(n, k, np.asarray(p, float)) for n, k, p in right]
+    ends = [e.points[0] for e in edges[1:]] + [np.asarray(top, float)]
+    mirrored = []
+    for e, end, ln in zip(edges[::-1], ends[::-1], left_names[::-1]):
+        P = np.vstack([e.points, end[None]]) * [-1.0, 1.0]
+        rev = P[::-1]
+        mirrored.append(Edge(ln, e.kind, rev[:-1]))
+    return edges, mirrored
+
+
+def _cubic_len(p0, c1, c2, p1):
+    t = np.linspace(0, 1, 401)[:, None]
+    P = (1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c1 + 3 * (1 - t) * t**2 * c2 + t**3 * p1
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+
+
+def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: str):
+    """Front or back bodice (or one-piece dress) panel, symmetric in u."""
+    v_sp = S["shoulder_z"] - 1.5
+    v_np = S["shoulder_z"] + 3.5
+    # the armhole's bottom, 5.5 cm under the armpit (the arm and the torso
+    # are 6 cm apart there: room for the clearance on both sides); loose
+    # bodies (bust ease over 10 cm) get a deeper armhole
+    v_ap = S["armpit_z"] - ARMHOLE_DROP - 0.15 * max(0.0, st.ease_bust - 10.0)
+    u_sp = S["shoulder_half_width"] + 0.5
+    u_np = S["neck_half_width"] + 2.0
+    side = _side_points(S, st, v_ap, v_hem, skirt)[::-1]  # bottom -> top
+    u_ap = side[-1, 0]
+    depth = st.neckline_depth if front else 2.5
+    # the armhole leaves the side seam square (ARMHOLE_C1); where the bust
+    # line is above the armhole's bottom, widen the underarm point until the
+    # bust keeps its width
+    target = _quarter(S["bust_z"], S, st)
+    for _ in range(12):
+        arm_c1 = [u_ap - ARMHOLE_C1[0] * (u_ap - u_sp), v_ap + ARMHOLE_C1[1] * (v_sp - v_ap)]
+        arm_c2 = [u_sp - ARMHOLE_SCOOP, v_ap + 0.45 * (v_sp - v_ap)]
+        if ARMHOLE_SQUARE > 0:
+            sx, sy = u_np - u_sp, v_np - v_sp
+            sl = math.hypot(sx, sy)
+            hnd = ARMHOLE_SQUARE * (v_sp - v_ap)
+            arm_c2 = [u_sp - hnd * sy / sl - ARMHOLE_SCOOP, v_sp + hnd * sx / sl]
+        if S["bust_z"] <= v_ap:
+            break
+        cur = Edge("a", "cubic", np.array([[u_ap, v_ap], arm_c1, arm_c2])).dense([u_sp, v_sp])
+        u_b = float(np.interp(S["bust_z"], cur[:, 1], cur[:, 0]))
+        if u_b >= target - 1e-3:
+            break
+        u_ap += target - u_b
+    side[-1, 0] = u_ap
+    near, far = ("left", "right") if front else ("right", "left")
+    right = []
+    if split_hem:
+        right.append((f"hem_{near}", "line", [[0.0, v_hem]]))
+    right += [
+        (f"side_{near}", "polyline", side[:-1].tolist()),
+        (f"armhole_{near}", "cubic", [[u_ap, v_ap], arm_c1, arm_c2]),
+        (f"shoulder_{near}", "line", [[u_sp, v_sp]]),
+        (f"neck_{near}", "cubic", [[u_np, v_np], [u_np, v_np - 0.6 * depth],
+                                     [0.55 * u_np, v_np - depth]]),
+    ]
+    top = [0.0, v_np - depth]
+    names = [r[0].replace(near, far) for r in right]
+    if split_hem:
+        # the hem's left half starts at the mirrored hem corner
+        edges, mirrored = _mirror_edges(right[1:], top, names[1:])
+        hem_r = Edge(f"hem_{near}", "line", np.array([[0.0, v_hem]]))
+        hem_l = Edge(f"hem_{far}", "line", np.array([[-side[0, 0], v_hem]]))
+        all_edges = [hem_r] + edges + mirrored
+        # hem_l runs from the left corner to the centre: put it first
+        all_edges = [hem_l] + all_edges
+    else:
+        edges, mirrored = _mirror_edges(right, top, names)
+        hem = Edge("hem", "line", np.array([[-side[0, 0], v_hem]]))
+        all_edges = [hem] + edges + mirrored
+    placement = {"kind": "torso", "facing": "front" if front else "back",
+                 "anchor_v": S["bust_z"], "landmark": "bust", "offset": 0.0, "clearance": 2.0}
+    arm_len = _cubic_len(np.array([u_ap, v_ap]), np.array(arm_c1), np.array(arm_c2),
+                         np.array([u_sp, v_sp]))
+    return Panel(name, all_edges, placement), arm_len
+
+
+def _sleeve(S, st, side: str, armhole_front: float, armhole_back: float, name: str):
+    Wb = S["arm_girth"] + st.sleeve_ease
+    x0 = Wb / 2.0
+    L = st.sleeve_length
+    target = 0.5 * (armhole_front + armhole_back)
+
+    def cap_len(ch):
+        return _cubic_len(np.array([x0, L]), np.array([0.6 * x0, L + CAP_RISE * ch]),
+                          np.array([0.35 * x0, L + ch]), np.array([0.0, L + ch]))
+
+    lo, hi = 0.5, 40.0
+    if cap_len(hi) < target or cap_len(lo) > target:
+        raise BadParameterError(
+            f"sleeve {name}: cannot fit a cap of length {target:.1f} cm to a sleeve {Wb:.1f} cm wide"
+        )
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cap_len(mid) < target else (lo, mid)
+    ch = 0.5 * (lo + hi)
+    a_name, b_name = ("cap_back", "cap_front") if side == "left" else ("cap_front", "cap_back")
+    edges = [
+        Edge("hem", "line", np.array([[-x0, 0.0]])),
+        Edge("underarm_a", "line", np.array([[x0, 0.0]])),
+        Edge(a_name, "cubic", np.array([[x0, L], [0.6 * x0, L + CAP_RISE * ch], [0.35 * x0, L + ch]])),
+        Edge(b_name, "cubic", np.array([[0.0, L + ch], [-0.35 * x0, L + ch], [-0.6 * x0, L + CAP_RISE * ch]])),
+        Edge("underarm_b", "line", np.array([[-x0, L]])),
+    ]
+    placement = {"kind": "arm", "side": side, "anchor_v": L, "clearance": 2.0}
+    return Panel(name, edges, placement)
+
+
+def _trouser_front_left(S, st, v_top, v_hem):
+    """Front-left trouser quarter: u from the centre front (0) to the side."""
+    v_cr = S["crotch_v"] - st.crotch_drop
+    vs_up = np.unique(np.concatenate([np.arange(v_top, v_cr, -3.0), [v_cr]]))[::-1]
+    u_up = np.array([_quarter(x, S, st) for x in vs_up])
+    e_leg = max(6.0, 0.6 * st.ease_hip)
+    vs_leg = np.unique(np.concatenate([np.arange(v_cr - 3.0, v_hem, -3.0), [v_hem]]))[::-1]
+    lg = np.interp(vs_leg, S["v"], S["leg_girth"])
+    lx = np.interp(vs_leg, S["v"], S["leg_x"])
+    span = max(v_cr - v_hem, 1e-6)
+    w = (lg + e_leg) / 2.0 * (1.0 + st.flare * (v_cr - vs_leg) / span)
+    # the leg's half-panel: from the inseam to the side
+    u_in = np.maximum(1.0, lx - w / 2.0)
+    u_out = np.maximum(u_in + w, 0.0)
+    side = np.vstack([np.column_stack([u_out[::-1], vs_leg[::-1]]),
+                      np.column_stack([np.maximum(u_up[::-1], 0.0), vs_up[::-1]])])
+    side[len(vs_leg):, 0] = np.maximum(side[len(vs_leg):, 0], 0.0)
+    # make the crotch-level side at least as wide as the leg top
+    side[len(vs_leg), 0] = max(side[len(vs_leg), 0], side[len(vs_leg) - 1, 0])
+    u_w = side[-1, 0]
+    # crotch extension: the inseam starts at u = -ext, straight down, and
+    # joins the leg's inner line CROTCH_THIGH lower (a smoothstep blend,
+    # level at both ends)
+    ext = CROTCH_EXT
+    thigh = min(CROTCH_THIGH, 0.8 * span)
+    s_dn = np.clip((v_cr - vs_leg) / thigh, 0.0, 1.0)
+    u_in = u_in + (-ext - u_in) * (1.0 - s_dn * s_dn * (3.0 - 2.0 * s_dn))
+    inseam = np.column_stack([u_in, vs_leg])  # top -> bottom
+    # the centre seam: straight down, then a quarter circle of radius ext
+    # that arrives at the crotch point level
+    th = np.linspace(0.0, 0.5 * np.pi, 7)[:-1]
+    arc = np.column_stack([-ext + ext * np.cos(th), v_cr + ext - ext * np.sin(th)])
+    edges = [
+        Edge("hem", "line", np.array([[u_in[-1], v_hem]])),
+        Edge("side", "polyline", side[:-1]),
+        Edge("waist", "line", np.array([[u_w, v_top]])),
+        Edge("centre", "polyline", np.vstack([[0.0, v_top], arc])),
+        Edge("inseam", "polyline", np.vstack([[-ext, v_cr], inseam[:-1]])),
+    ]
+    return edges
+
+
+def _mirror_panel_edges(edges):
+    """Mirror a closed CCW outline in u (stays CCW), same edge names."""
+    pts = [e.points for e in edges]
+    ends = [edges[(i + 1) % len(edges)].points[0] for i in range(len(edges))]
+    out = []
+    for e, end in zip(edges[::-1], ends[::-1]):
+        P = np.vstack([e.points, end[None]]) * [-1.0, 1.0]
+        out.append(Edge(e.name, e.kind, P[::-1][:-1]))
+    del pts
+    return out
+
+
+# ---------------------------------------------------------------------------
+# garments
+# ---------------------------------------------------------------------------
+def make_pattern(name: str, style: Style, S: dict | None = None) -> Pattern:
+    """Draft a pattern of a style for the sizing ``S`` (default: the samples).
+
+    Returns
+    -------
+    Pattern
+        validated (round-tripped through :func:`pattern_from_dict`).
+    """
+    if style.garment_type not in GARMENT_TYPES:
+        raise BadParameterError(
+            f"style {name}: garment type {style.garment_type!r} unknown; valid: {', '.join(GARMENT_TYPES)}"
+        )
+    S = S or sample_sizing()
+    gt = style.garment_type
+    if gt == "tshirt":
+        v_hem = S["waist_z"] - style.length
+        bodies = dict(v_hem=v_hem, split_hem=False, skirt=False)
+    elif gt == "dress":
+        v_hem = S["hip_z"] - style.length
+        bodies = dict(v_hem=v_hem, split_hem=False, skirt=True)
+    elif gt == "gown":
+        bodies = dict(v_hem=S["waist_z"], split_hem=False, skirt=False)
+    else:
+        bodies = dict(v_hem=S["waist_z"], split_hem=True, skirt=False)
+    front, arm_f = _bodice(S, style, front=True, name="front", **bodies)
+    back, arm_b = _bodice(S, style, front=False, name="back", **bodies)
+    panels = [front, back]
+    seams = []
+    for sd in ("left", "right"):
+        seams += [
+            Seam(("front", f"shoulder_{sd}"), ("back", f"shoulder_{sd}")),
+            Seam(("front", f"side_{sd}"), ("back", f"side_{sd}")),
+        ]
+    for sd in ("left", "right"):
+        sl = _sleeve(S, style, sd, arm_f, arm_b, f"sleeve_{sd}")
+        panels.append(sl)
+        seams += [
+            Seam((f"sleeve_{sd}", "cap_front"), ("front", f"armhole_{sd}")),
+            Seam((f"sleeve_{sd}", "cap_back"), ("back", f"armhole_{sd}")),
+            Seam((f"sleeve_{sd}", "underarm_a"), (f"sleeve_{sd}", "underarm_b")),
+        ]
+    if gt == "gown":
+        v_w = S["waist_z"]
+        v_hem = style.length
+        side = _side_points(S, style, v_w, v_hem, skirt=True)[::-1]
+        for nm, facing in (("skirt_front", "front"), ("skirt_back", "back")):
+            near, far = ("left", "right") if facing == "front" else ("right", "left")
+            right = [(f"side_{near}", "polyline", side[:-1].tolist())]
+            edges, mirrored = _mirror_edges(right, [side[-1, 0], v_w], [f"side_{far}"])
+            # outline: hem, side (up), waist (right->left), side (down)
+            hem = Edge("hem", "line", np.array([[-side[0, 0], v_hem]]))
+            waist = Edge("waist", "line", np.array([side[-1]]))
+            m = mirrored[0]
+            m = Edge(m.name, m.kind, np.vstack([[-side[-1, 0], v_w], m.points[1:]]))
+            panel_edges = [hem, edges[0], waist, m]
+            panels.append(Panel(nm, panel_edges, {
+                "kind": "torso", "facing": facing, "anchor_v": S["bust_z"], "landmark": "bust",
+                "offset": 0.0, "clearance": 2.0}))
+        seams += [
+            Seam(("front", "hem"), ("skirt_front", "waist")),
+            Seam(("back", "hem"), ("skirt_back", "waist")),
+            Seam(("skirt_front", "side_left"), ("skirt_back", "side_left")),
+            Seam(("skirt_front", "side_right"), ("skirt_back", "side_right")),
+        ]
+    if gt == "jumpsuit":
+        v_w = S["waist_z"]
+        fl = _trouser_front_left(S, style, v_w, style.length)
+        fr = _mirror_panel_edges(fl)
+        quarters = {"trousers_front_left": (fl, "front"), "trousers_front_right": (fr, "front"),
+                    "trousers_back_left": (fr, "back"), "trousers_back_right": (fl, "back")}
+        for nm, (edges, facing) in quarters.items():
+            # left and right quarters' crotch points start 1 cm either side
+            # of the centre line (their waists CROTCH_EXT further out)
+            au = -(1.0 + CROTCH_EXT) if nm.endswith("front_left") or nm.endswith("back_right") else 1.0 + CROTCH_EXT
+            panels.append(Panel(nm, [Edge(e.name, e.kind, e.points.copy()) for e in edges], {
+                "kind": "torso", "facing": facing, "anchor_u": au, "anchor_v": S["bust_z"],
+                "landmark": "bust", "offset": 0.0, "clearance": 2.0}))
+        for sd in ("left", "right"):
+            seams += [
+                Seam(("front", f"hem_{sd}"), (f"trousers_front_{sd}", "waist")),
+                Seam(("back", f"hem_{sd}"), (f"trousers_back_{sd}", "waist")),
+                Seam((f"trousers_front_{sd}", "side"), (f"trousers_back_{sd}", "side")),
+                Seam((f"trousers_front_{sd}", "inseam"), (f"trousers_back_{sd}", "inseam")),
+            ]
+        seams += [
+            Seam(("trousers_front_left", "centre"), ("trousers_front_right", "centre")),
+            Seam(("trousers_back_left", "centre"), ("trousers_back_right", "centre")),
+        ]
+    params = {"style": name, **asdict(style)}
+    pat = Pattern(name=name, panels=panels, seams=seams, garment_type=gt, parameters=params)
+    # validate through the public spec (catches any drafting error)
+    return pattern_from_dict(pattern_to_dict(pat), source=f"library style {name}")
+
+
+def library_pattern(name: str, S: dict | None = None) -> Pattern:
+    """The pattern of a named library style (see :data:`STYLES`)."""
+    if name not in STYLES:
+        raise BadParameterError(f"unknown style {name!r}; valid: {', '.join(style_names())}")
+    return make_pattern(name, STYLES[name], S)
+
+
+# ---------------------------------------------------------------------------
+# ease check
+# ---------------------------------------------------------------------------
+def _width_at(panel: Panel, v: float) -> float:
+    """Total length of the panel's horizontal cross-section at height v."""
+    P = panel.outline()
+    A = P
+    B = np.roll(P, -1, axis=0)
+    cond = (A[:, 1] > v) != (B[:, 1] > v)
+    if not cond.any():
+        return 0.0
+    t = (v - A[cond, 1]) / (B[cond, 1] - A[cond, 1])
+    x = np.sort(A[cond, 0] + t * (B[cond, 0] - A[cond, 0]))
+    return float((x[1::2] - x[0::2]).sum())
+
+
+def garment_ease(pattern: Pattern, S: dict | None = None) -> dict:
+    """Ease (cm, garment girth minus body girth) of a pattern on each body.
+
+    The garment girth at a body's bust, waist or hip line is the sum of the
+    widths of the torso panels at that (bust-aligned) pattern height; a line
+    the garment does not reach is left out.  The sleeve ease is the sleeve's
+    width at its underarm line minus the body's upper-arm girth.
+
+    Returns
+    -------
+    dict body -> {"bust", "waist", "hip", "arm"} (only those covered).
+    """
+    S = S or sample_sizing()
+    torso = [p for p in pattern.panels if p.placement["kind"] == "torso"]
+    arms = [p for p in pattern.panels if p.placement["kind"] == "arm"]
+    out = {}
+    for name, lm in S["landmarks_v"].items():
+        e = {}
+        for k in ("bust", "waist", "hip"):
+            v = lm[k]
+            w = sum(_width_at(p, v) for p in torso)
+            lo = min(p.outline()[:, 1].min() for p in torso)
+            hi = max(p.outline()[:, 1].max() for p in torso)
+            if lo < v < hi and w > 0:
+                e[k] = w - lm[f"{k}_girth"]
+        if arms:
+            e["arm"] = min(_width_at(p, p.placement["anchor_v"] - 1e-6) for p in arms) - lm["arm_girth"]
+        out[name] = e
+    return out

@@ -1,0 +1,203 @@
+"""gst batch: jobs from a dataset folder, failures, resume after SIGKILL, Dask."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import make_dataset, grid_mesh
+
+from gst_filters.errors import BadDatasetError
+from gst_filters.io.mesh import read_vertex_attributes, write_mesh
+from runner.batch import MARKER, run_batch
+from runner.cli import main
+from runner.manifest import read_jobs
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+SCRIPT = """<!DOCTYPE FilterScript>
+<FilterScript>
+ <filter name="Garment Style Transfer: Fold Curvature per Vertex">
+  <Param type="RichMesh" value="2" name="Mesh"/>
+ </filter>
+ <filter name="Discrete Curvatures">
+  <Param value="0" type="RichEnum" enum_val0="Mean Curvature" enum_val1="Gaussian Curvature" name="CurvatureType" enum_val3="ABS Curvature" enum_val2="RMS Curvature" enum_cardinality="4"/>
+ </filter>
+ <filter name="Garment Style Transfer: Fold Curvature per Vertex">
+  <Param type="RichMesh" value="1" name="Mesh"/>
+ </filter>
+</FilterScript>
+"""
+
+
+def _tree(root, skip=("timings.json", "batch_timings.json")):
+    """{relative path: bytes} of every file under root, timings aside."""
+    out = {}
+    for d, _, files in os.walk(root):
+        for f in files:
+            if f not in skip:
+                p = os.path.join(d, f)
+                with open(p, "rb") as fh:
+                    out[os.path.relpath(p, root)] = fh.read()
+    return out
+
+
+@pytest.fixture
+def dataset(tmp_path):
+    root = str(tmp_path / "ds")
+    make_dataset(root)
+    script = tmp_path / "s.mlx"
+    script.write_text(SCRIPT)
+    return root, str(script)
+
+
+def test_jobs_and_layer_order(dataset):
+    root, _ = dataset
+    jobs = read_jobs(root)
+    assert [j.id for j in jobs] == ["s1/b", "s1/c", "s2/b", "s2/c"]
+    assert [lab for lab, _ in jobs[0].layers] == [
+        "standard_body_a", "target_body_b", "standard_garment_s1", "target_garment_s1_b"]
+    assert [lab for lab, _ in jobs[3].layers] == ["standard_body_a", "target_body_c", "standard_garment_s2"]
+
+
+def test_batch_outputs(dataset, tmp_path):
+    root, script = dataset
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["batch", root, "--script", script, "-o", str(out), "-j", "2", "--quiet"])
+    assert r.exit_code == 0, r.output
+    report = json.loads((out / "batch_report.json").read_text())
+    assert report["counts"] == {"ok": 4}
+    for job in ("s1/b", "s1/c", "s2/b", "s2/c"):
+        d = out / job
+        assert (d / MARKER).is_file()
+        res = json.loads((d / "results.json").read_text())
+        assert [f["name"] for f in res["filters"]] == [
+            "compute_scalar_by_fold_curvature_per_vertex", "compute_scalar_by_discrete_curvature_per_vertex",
+            "compute_scalar_by_fold_curvature_per_vertex"]
+        assert res["layers"][2]["label"].startswith("standard_garment_")
+        assert res["inputs"][0] == "bodies/a.ply"
+        attrs = read_vertex_attributes(d / res["layers"][1]["file"])
+        assert "fold_curvature" in attrs
+    assert len(json.loads((out / "s2/c/results.json").read_text())["layers"]) == 3
+    # --resume on a complete batch runs nothing; without it OUT is refused
+    r = CliRunner().invoke(main, ["batch", root, "--script", script, "-o", str(out), "--resume"])
+    assert r.exit_code == 0 and "0 run, 4 already complete" in r.output
+    r = CliRunner().invoke(main, ["batch", root, "--script", script, "-o", str(out)])
+    assert r.exit_code == 2
+    assert r.output.strip() == f"error: {out}: exists; use --resume to complete it or --force to start again"
+
+
+def test_failing_job_is_recorded_while_others_finish(dataset, tmp_path):
+    root, _ = dataset
+    script = tmp_path / "diff.mlx"  # needs layer 3, the re-draped garment, which job s2/c lacks
+    script.write_text(SCRIPT.replace("</FilterScript>", """ <filter name="Garment Style Transfer: Fold Curvature Difference">
+  <Param type="RichMesh" value="2" name="MeshA"/><Param type="RichMesh" value="3" name="MeshB"/>
+ </filter>
+</FilterScript>"""))
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["batch", root, "--script", str(script), "-o", str(out), "-j", "2", "--quiet"])
+    assert r.exit_code == 1
+    assert r.output.strip().endswith(f"error: 1 of 4 job(s) failed; see {out / 'batch_report.json'}")
+    report = json.loads((out / "batch_report.json").read_text())
+    assert report["counts"] == {"failed": 1, "ok": 3}
+    (failed,) = [j for j in report["jobs"] if j["status"] == "failed"]
+    assert failed["id"] == "s2/c"
+    assert failed["error"] == (
+        "diff.mlx:12: filter 'Garment Style Transfer: Fold Curvature Difference': filter "
+        "'compute_scalar_by_fold_curvature_difference': parameter 'mesh_b' = 3 is not a layer; "
+        "the MeshSet has 3 layer(s), ids 0..2")
+    assert not (out / "s2" / "c").exists()
+    assert all((out / j / MARKER).is_file() for j in ("s1/b", "s1/c", "s2/b"))
+    assert not [p for p in os.listdir(out / "s2") if p.startswith(".")]
+
+
+def crash_on_s1_c(job, script, out):
+    """A job function whose worker dies on job s1/c (as when a filter aborts)."""
+    from runner.batch import run_job
+
+    if job.id == "s1/c":
+        os._exit(70)
+    return run_job(job, script, out)
+
+
+def test_worker_crash_fails_only_its_job(tmp_path):
+    root = str(tmp_path / "ds")
+    make_dataset(root, styles=(("s1", "abc"),))
+    script = tmp_path / "s.mlx"
+    script.write_text(SCRIPT)
+    res = run_batch(root, str(script), str(tmp_path / "out"), workers=2, job_fn=crash_on_s1_c)
+    jobs = {j["id"]: j for j in res["report"]["jobs"]}
+    assert res["failed"] == 1 and jobs["s1/c"]["status"] == "failed"
+    assert jobs["s1/c"]["error"] == (
+        "the worker process died while running this job (a filter crashed the interpreter)")
+    assert jobs["s1/b"]["status"] == "ok" and (tmp_path / "out" / "s1/b" / MARKER).is_file()
+    assert not (tmp_path / "out" / "s1" / "c").exists()
+
+
+def test_bad_dataset_and_script_fail_before_any_job(dataset, tmp_path):
+    root, script = dataset
+    r = CliRunner().invoke(main, ["batch", str(tmp_path / "none"), "--script", script, "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2 and r.output.strip() == f"error: {tmp_path / 'none'}: dataset folder does not exist"
+    bad = tmp_path / "bad.mlx"
+    bad.write_text('<FilterScript>\n<filter name="No Such Filter"/></FilterScript>')
+    r = CliRunner().invoke(main, ["batch", root, "--script", str(bad), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2 and r.output.startswith(f"error: {bad}:2: unknown filter 'No Such Filter'")
+    assert not (tmp_path / "o").exists()
+    m = json.load(open(os.path.join(root, "manifest.json")))
+    del m["styles"]["s2"]["garments"]["a"]
+    json.dump(m, open(os.path.join(root, "manifest.json"), "w"))
+    with pytest.raises(BadDatasetError, match="style 's2' has no garment on the standard body 'a'"):
+        read_jobs(root)
+
+
+def test_dask_cluster_equals_local_run(dataset, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    root, script = dataset
+    local = tmp_path / "local"
+    run_batch(root, script, str(local), workers=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        res = run_batch(root, script, str(tmp_path / "dask"), dask_address=cluster.scheduler_address)
+    assert res["failed"] == 0 and res["ran"] == 4
+    a, b = _tree(local), _tree(tmp_path / "dask")
+    # the report, and per job: 3 or 4 layers, project.mlp, results.json, COMPLETE
+    assert sorted(a) == sorted(b) and len(a) == 1 + 3 * 7 + 6
+    assert all(a[k] == b[k] for k in a)
+
+
+def test_sigkill_then_resume(tmp_path):
+    root = str(tmp_path / "ds")
+    make_dataset(root, bodies="abcdefg", styles=(("s1", "abcdefg"), ("s2", "abcdefg")), n=40)
+    script = tmp_path / "s.mlx"
+    script.write_text(SCRIPT)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "runner", "batch", root, "--script", str(script), "-o", str(out), "-j", "1", "--quiet"]
+    env = dict(os.environ, PYTHONPATH=REPO)
+    proc = subprocess.Popen(cmd, cwd=str(tmp_path), env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    markers = []
+    while time.monotonic() < deadline and proc.poll() is None:
+        markers = [d for d in out.glob("*/*") if (d / MARKER).exists()] if out.exists() else []
+        if len(markers) >= 2:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "batch finished before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before = {str(d.relative_to(out)) for d in out.glob("*/*") if (d / MARKER).exists()}
+    assert 2 <= len(done_before) < 12
+    r = CliRunner().invoke(main, ["batch", root, "--script", str(script), "-o", str(out), "--resume", "-j", "2"])
+    assert r.exit_code == 0, r.output
+    assert f"{12 - len(done_before)} run, {len(done_before)} already complete, 0 failed" in r.output
+    # no duplicate and no partial output: exactly what an uninterrupted run writes
+    ref = tmp_path / "ref"
+    run_batch(root, str(script), str(ref), workers=2)
+    assert _tree(out) == _tree(ref)
+    leftovers = [p for p in out.rglob(".*")]
+    assert leftovers == []
