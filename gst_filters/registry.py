@@ -65,6 +65,7 @@ __all__ = [
     "all_filters",
     "Percentage",
     "Absolute",
+    "params_from_settings",
 ]
 
 
@@ -528,4 +529,43 @@ def validate_params(desc: FilterDescriptor, given: Mapping[str, Any]) -> dict[st
     for p in desc.params:
         if p.name not in out:
             out[p.name] = p.validate(p.default, desc.name)
+    return out
+
+
+# --------------------------------------------------------------------------
+# filter parameters from a stage's parameter object
+# --------------------------------------------------------------------------
+def params_from_settings(cls: type, *, names: tuple[str, ...] | None = None) -> list[Param]:
+    """The filter parameters of the public settings of ``cls`` (a
+    :class:`gst_filters.settings.Settings` dataclass; ``names``: only these,
+    in this order), with the setting's default, range and description: the
+    descriptor and the parameter object cannot disagree.
+
+    A ``bool`` setting becomes a :class:`BoolParam`, ``int`` an
+    :class:`IntParam`, ``float`` a :class:`FloatParam` (a
+    :class:`PercentParam` where the setting is a ``length`` of a mesh
+    parameter), ``str`` with choices an :class:`EnumParam`.
+    """
+    rows = {f.name: (f, s, kind) for f, s, kind in public_settings(cls)}
+    order = list(rows) if names is None else list(names)
+    out: list[Param] = []
+    for name in order:
+        if name not in rows:
+            raise RuntimeError(f"{cls.__name__} has no public setting '{name}'")
+        f, s, kind = rows[name]
+        lo = s.ge if s.ge is not None else s.gt
+        common = dict(name=f.name, mlx_name=s.mlx, default=f.default, description=s.description)
+        if kind is bool:
+            out.append(BoolParam(**common))
+        elif kind is int:
+            out.append(IntParam(**common, min=None if lo is None else int(lo),
+                                max=None if s.le is None else int(s.le)))
+        elif kind is float and s.length:
+            out.append(PercentParam(**common, reference=s.length, min=lo, max=s.le))
+        elif kind is float:
+            out.append(FloatParam(**common, min=lo, max=s.le))
+        elif kind is str and s.choices:
+            out.append(EnumParam(**common, values=s.choices))
+        else:
+            raise RuntimeError(f"{cls.__name__}.{name}: no filter parameter type for {kind!r}")
     return out

@@ -1,0 +1,68 @@
+"""Click options generated from a stage's parameter object.
+
+A command that exposes a stage's public settings (those with an ``mlx`` name,
+:mod:`gst_filters.settings`) decorates itself with :func:`settings_options`
+and builds the object with :func:`settings_from_options`: the option names,
+types, help texts and defaults come from the settings, so the command can
+neither copy a default by hand nor disagree with the filter.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import click
+
+from gst_filters.settings import public_settings
+
+__all__ = ["option_name", "settings_options", "settings_from_options"]
+
+
+def option_name(field_name: str) -> str:
+    """``--field-anchor-length`` of ``field_anchor_length``."""
+    return "--" + field_name.replace("_", "-")
+
+
+def _help(description: str, default: Any, kind: type) -> str:
+    shown = ("on" if default else "off") if kind is bool else default
+    return f"{description} [default: {shown}]"
+
+
+def settings_options(cls: type, *, names: tuple[str, ...] | None = None,
+                     flags: dict[str, str] | None = None) -> Callable:
+    """Decorator: one option per public setting of ``cls`` (``names``: only
+    these, in this order).  A bool setting is an on/off switch pair
+    (``--x/--no-x``) unless ``flags`` maps it to a single flag that turns
+    it off (``{"resolve_collisions": "--no-collisions"}``).  Every option
+    defaults to None: the setting's own default applies unless given."""
+    rows = {f.name: (f, s, kind) for f, s, kind in public_settings(cls)}
+    order = list(rows) if names is None else list(names)
+    flags = flags or {}
+
+    def deco(func: Callable) -> Callable:
+        for name in reversed(order):
+            f, s, kind = rows[name]
+            text = _help(s.description, f.default, kind)
+            if kind is bool and name in flags:
+                func = click.option(flags[name], name, flag_value=not f.default, default=None,
+                                    help=s.description)(func)
+            elif kind is bool:
+                opt = option_name(name)
+                func = click.option(f"{opt}/--no-{opt[2:]}", name, default=None, help=text)(func)
+            elif s.choices:
+                func = click.option(option_name(name), name, type=click.Choice(list(s.choices)),
+                                    default=None, help=text)(func)
+            else:
+                func = click.option(option_name(name), name, type=kind, default=None, help=text)(func)
+        return func
+
+    return deco
+
+
+def settings_from_options(cls: type, options: dict[str, Any], **fixed: Any) -> Any:
+    """``cls`` built from the options of :func:`settings_options` that were
+    given (the others keep the setting's default), plus ``fixed``; the
+    options used are removed from ``options``."""
+    names = {f.name for f, _, _ in public_settings(cls)}
+    given = {k: options.pop(k) for k in list(options) if k in names}
+    return cls(**{k: v for k, v in given.items() if v is not None}, **fixed)
