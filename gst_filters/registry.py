@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 from gst_filters.errors import BadParameterError, UnknownFilterError
+from gst_filters.settings import public_settings
 
 CATEGORY = "Garment Style Transfer"
 
