@@ -9,13 +9,16 @@ neither copy a default by hand nor disagree with the filter.
 
 from __future__ import annotations
 
+import os
 from typing import Any, Callable
 
 import click
 
+from gst_filters.errors import BadFileError
+from gst_filters.io.atomic import check_new_file
 from gst_filters.settings import public_settings
 
-__all__ = ["option_name", "settings_options", "settings_from_options"]
+__all__ = ["option_name", "settings_options", "settings_from_options", "check_output"]
 
 
 def option_name(field_name: str) -> str:
@@ -29,12 +32,13 @@ def _help(description: str, default: Any, kind: type) -> str:
 
 
 def settings_options(cls: type, *, names: tuple[str, ...] | None = None,
-                     flags: dict[str, str] | None = None) -> Callable:
+                     flags: dict[str, tuple[str, str]] | None = None) -> Callable:
     """Decorator: one option per public setting of ``cls`` (``names``: only
     these, in this order).  A bool setting is an on/off switch pair
-    (``--x/--no-x``) unless ``flags`` maps it to a single flag that turns
-    it off (``{"resolve_collisions": "--no-collisions"}``).  Every option
-    defaults to None: the setting's own default applies unless given."""
+    (``--x/--no-x``) unless ``flags`` maps it to a single flag that flips
+    its default, with that flag's help
+    (``{"resolve_collisions": ("--no-collisions", "Skip ...")}``).  Every
+    option defaults to None: the setting's own default applies unless given."""
     rows = {f.name: (f, s, kind) for f, s, kind in public_settings(cls)}
     order = list(rows) if names is None else list(names)
     flags = flags or {}
@@ -44,8 +48,9 @@ def settings_options(cls: type, *, names: tuple[str, ...] | None = None,
             f, s, kind = rows[name]
             text = _help(s.description, f.default, kind)
             if kind is bool and name in flags:
-                func = click.option(flags[name], name, flag_value=not f.default, default=None,
-                                    help=s.description)(func)
+                flag, flag_help = flags[name]
+                func = click.option(flag, name, flag_value=not f.default, default=None,
+                                    help=flag_help)(func)
             elif kind is bool:
                 opt = option_name(name)
                 func = click.option(f"{opt}/--no-{opt[2:]}", name, default=None, help=text)(func)
@@ -66,3 +71,12 @@ def settings_from_options(cls: type, options: dict[str, Any], **fixed: Any) -> A
     names = {f.name for f, _, _ in public_settings(cls)}
     given = {k: options.pop(k) for k in list(options) if k in names}
     return cls(**{k: v for k, v in given.items() if v is not None}, **fixed)
+
+
+def check_output(path, force: bool) -> str:
+    """``path`` for a command's output file: an existing one only with
+    ``--force``, in an existing folder (the library checks again when it
+    writes; this says how to go on)."""
+    if os.path.lexists(path) and not force:
+        raise BadFileError(f"{path}: exists; use --force to replace it")
+    return check_new_file(path, overwrite=force)

@@ -2,26 +2,30 @@
 
 from __future__ import annotations
 
+import os
 import re
 
 import numpy as np
 
+from gst_filters.dataset.read import read_dataset
+from gst_filters.dataset.training import training_set_from_dataset
 from gst_filters.errors import BadParameterError
-from gst_filters.geometry.correspondence import VARIANTS
-from gst_filters.transfer.model import build_training_set, fit_model, training_set_from_dataset
+from gst_filters.io.model_file import save_model
 from gst_filters.layers import layer_label, read_layer
 from gst_filters.registry import (
     BoolParam,
-    EnumParam,
-    FloatParam,
     IntParam,
     MeshParam,
     OpenFileParam,
-    PercentParam,
     SaveFileParam,
     StringParam,
+    params_from_settings,
     register_filter,
 )
+from gst_filters.transfer.learn import build_training_set, fit_model
+from gst_filters.transfer.params import LearnParams
+from gst_filters.transfer.tuning import tight_candidates
+from gst_filters.transfer import tuning_measure
 
 NAME = "compute_deformation_model"
 
@@ -57,10 +61,9 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         "own transform. ExcludeStyles leaves the named dataset styles (or layer labels) out "
         "of the learning, e.g. the garment being transferred in a leave-one-out sample "
         "project. TuneFieldAnchor (on) also measures, for each training style, how close to the "
-        "issue's floors it comes transferred in mode field by the model of the other styles with each "
+        "style and fit floors it comes transferred in mode field by the model of the other styles with each "
         "loose anchor length (2.5, 2, 3 cm), so that a transfer can take the best for the garment's 3 "
-        "likest styles; TuneForGarment limits that to the styles one garment layer reads; TuneTightAnchor "
-        "tries the tight anchor length 1.5 cm beside 1 cm too. Returns the "
+        "likest styles; TuneForGarment limits that to the styles one garment layer reads. Returns the "
         "model summary (and tuned_styles)."
     ),
     params=[
@@ -74,110 +77,84 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         MeshParam("target_body", "TargetBody", 1, "Without Dataset: the target body layer."),
         StringParam("garment_layers", "GarmentLayers", "2:3",
                     "Without Dataset: comma-separated 'standard:target' layer pairs, one per style."),
-        IntParam("components", "Components", 0,
-                 "Principal components to keep; 0 = choose by ExplainedVariance.", min=0),
-        FloatParam("variance", "ExplainedVariance", 0.95,
-                   "With Components = 0: keep the fewest components reaching this "
-                   "explained-variance fraction.", min=1e-6, max=1.0),
-        IntParam("min_count", "MinCount", 1,
-                 "Body triangles valid in fewer styles fall back to the body transform.", min=1),
-        PercentParam("max_distance", "MaxDistance", 0.08,
-                     "Coverage threshold of the correspondence (absolute, metres, or % of the "
-                     "standard body's bbox diagonal).", reference="standard_body"),
-        EnumParam("variant", "Variant", "pass1",
-                  "Per body triangle: the pass-1 garment triangle's transform (pass1) or the "
-                  "mean of the garment triangles pass 2 maps to it (averaged).", values=VARIANTS),
+        *params_from_settings(LearnParams),
         StringParam("exclude_styles", "ExcludeStyles", "",
                     "Comma-separated style names (dataset) or layer labels (layers) to leave "
                     "out of the learning; empty: learn from all."),
         BoolParam("overwrite", "Overwrite", False, "Replace an existing model file."),
-        BoolParam("tune_field_anchor", "TuneFieldAnchor", True,
-                  "Mode field's loose anchor length tuned on the training styles: each style is transferred by "
-                  "the model of the other styles with 2.5, 2 and 3 cm and scored against its own target drape "
-                  "(the issue's floors), and a transfer takes the length best for the garment's 3 likest styles "
-                  "(docs/method.md). With TuneForGarment only those styles are measured (seconds); with -1 every "
-                  "style (about 2 s a style)."),
         IntParam("tune_for_garment", "TuneForGarment", -1,
                  "With TuneFieldAnchor: the layer of the garment to be transferred (on the standard body): "
                  "only its 3 likest styles are measured; -1: every style (the model then tunes any garment).",
                  min=-1),
-        BoolParam("tune_tight_anchor", "TuneTightAnchor", False,
-                  "With TuneFieldAnchor: tune the tight anchor length too (each loose length also with 1.5 cm "
-                  "instead of 1 cm; twice the time): fitted jumpsuits on the apple body keep more of their "
-                  "folds; off by default, as it ties on the pear body (docs/evaluation.md)."),
     ],
 )
-def compute_deformation_model(ms, *, model_file, dataset, target_body_name, standard_body,
-                              target_body, garment_layers, components, variance, min_count,
-                              max_distance, variant, overwrite, exclude_styles="",
-                              tune_field_anchor=True, tune_for_garment=-1, tune_tight_anchor=False) -> dict:
-    import os
-
+def compute_deformation_model(ms, *, model_file, dataset, target_body_name, standard_body, target_body,
+                              garment_layers, exclude_styles, overwrite, tune_for_garment, **settings) -> dict:
+    prm = LearnParams(**settings)
     if not model_file:
         raise BadParameterError(f"filter '{NAME}': parameter 'model_file' (ModelFile) is required")
     if os.path.exists(model_file) and not overwrite:
-        raise BadParameterError(
-            f"filter '{NAME}': model file {model_file} exists; set 'overwrite' to replace it"
-        )
-    kw = dict(max_distance=max_distance, variant=variant)
-    if dataset:
-        if not target_body_name:
-            raise BadParameterError(
-                f"filter '{NAME}': with 'dataset', parameter 'target_body_name' is required"
-            )
-        from gst_filters.dataset.read import read_dataset
-
-        ds = read_dataset(dataset)
-        ts = training_set_from_dataset(ds, target_body_name, **kw)
-        source = {"dataset": dataset, "target_body": target_body_name}
-        Vs, Fs = ds.bodies[ds.standard_body]
-        Vt = ds.bodies[target_body_name][0]
-        pairs = ds.pairs(target_body_name)
-    else:
-        Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
-        Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
-        pairs = []
-        for a, b in parse_layer_pairs(garment_layers):
-            VA, FA = read_layer(ms, a, NAME, "garment_layers")
-            VB, _ = read_layer(ms, b, NAME, "garment_layers")
-            pairs.append((layer_label(ms, a), VA, VB, FA))
-        if not pairs:
-            raise BadParameterError(f"filter '{NAME}': 'garment_layers' names no layer pair")
-        if Vs.shape != Vt.shape or Fs.shape != Ft.shape:
-            raise BadParameterError(
-                f"filter '{NAME}': standard body ({Vs.shape[0]} vertices) and target body "
-                f"({Vt.shape[0]} vertices) differ in topology"
-            )
-        ts = build_training_set(Vs, Vt, Fs, pairs, **kw)
-        source = {"layers": garment_layers}
-    exclude = [x.strip() for x in exclude_styles.split(",") if x.strip()]
-    unknown = [x for x in exclude if x not in ts.styles]
-    if unknown:
-        raise BadParameterError(
-            f"filter '{NAME}': parameter 'exclude_styles' names unknown style(s) "
-            + ", ".join(unknown) + "; styles: " + ", ".join(ts.styles)
-        )
-    if len(exclude) >= len(ts.styles):
-        raise BadParameterError(
-            f"filter '{NAME}': parameter 'exclude_styles' leaves no style to learn from"
-        )
-    model = fit_model(ts, exclude=exclude or None, components=components or None,
-                      variance=None if components else variance, min_count=min_count)
+        raise BadParameterError(f"filter '{NAME}': model file {model_file} exists; set 'overwrite' to replace it")
+    ts, pairs, (Vs, Fs, Vt), source = _training_set(ms, dataset, target_body_name, standard_body, target_body,
+                                                    garment_layers, prm)
+    exclude = _excluded(exclude_styles, ts.styles)
+    model = fit_model(ts, exclude=exclude or None, **prm.fit_kwargs())
     tuned_styles = []
-    if tune_field_anchor and len(model.style_names) >= 2:  # (a style is tuned by the others)
-        from gst_filters.transfer import tuning
-
-        cand = dict(zip(("candidates", "anchors"), tuning.tight_candidates())) if tune_tight_anchor else {}
+    if prm.tune_field_anchor and len(model.style_names) >= 2:  # (a style is tuned by the others)
+        cand = dict(zip(("candidates", "anchors"), tight_candidates())) if prm.tune_tight_anchor else {}
         if tune_for_garment >= 0:
             Vg, Fg = read_layer(ms, tune_for_garment, NAME, "tune_for_garment")
-            model = tuning.tune_for_garment(model, pairs, Vs, Vt, Fs, Vg, Fg, **cand)
+            model = tuning_measure.tune_for_garment(model, pairs, Vs, Vt, Fs, Vg, Fg, **cand)
         else:
-            model = tuning.tune_model(model, pairs, Vs, Vt, Fs, **cand)
+            model = tuning_measure.tune_model(model, pairs, Vs, Vt, Fs, **cand)
         names = [str(x) for x in model.style_names]
         tuned_styles = [names[i] for i in range(len(names)) if np.isfinite(model.tuning_terms[i]).all()]
-    model.save(model_file, overwrite=overwrite)
+    save_model(model, model_file, overwrite=overwrite)
     out = model.summary()
     out["tuned_styles"] = tuned_styles
     out.update(source=source, model_file=model_file, excluded=exclude,
                degenerate_faces={k: int(v) for k, v in ts.degenerate.items()})
     return out
+
+
+def _training_set(ms, dataset, target_body_name, standard_body, target_body, garment_layers, prm: LearnParams):
+    """``(training set, pairs, (V standard body, F body, V target body), source)``
+    from the dataset folder or from the MeshSet's layers."""
+    kw = dict(max_distance=prm.max_distance, variant=prm.variant)
+    if dataset:
+        if not target_body_name:
+            raise BadParameterError(f"filter '{NAME}': with 'dataset', parameter 'target_body_name' is required")
+        ds = read_dataset(dataset)
+        ts = training_set_from_dataset(ds, target_body_name, **kw)
+        Vs, Fs = ds.bodies[ds.standard_body]
+        return (ts, ds.pairs(target_body_name), (Vs, Fs, ds.bodies[target_body_name][0]),
+                {"dataset": dataset, "target_body": target_body_name})
+    Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
+    Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
+    pairs = []
+    for a, b in parse_layer_pairs(garment_layers):
+        VA, FA = read_layer(ms, a, NAME, "garment_layers")
+        VB, _ = read_layer(ms, b, NAME, "garment_layers")
+        pairs.append((layer_label(ms, a), VA, VB, FA))
+    if not pairs:
+        raise BadParameterError(f"filter '{NAME}': 'garment_layers' names no layer pair")
+    if Vs.shape != Vt.shape or Fs.shape != Ft.shape:
+        raise BadParameterError(
+            f"filter '{NAME}': standard body ({Vs.shape[0]} vertices) and target body "
+            f"({Vt.shape[0]} vertices) differ in topology"
+        )
+    return build_training_set(Vs, Vt, Fs, pairs, **kw), pairs, (Vs, Fs, Vt), {"layers": garment_layers}
+
+
+def _excluded(exclude_styles: str, styles: list) -> list[str]:
+    """The styles named by ExcludeStyles, checked."""
+    exclude = [x.strip() for x in exclude_styles.split(",") if x.strip()]
+    unknown = [x for x in exclude if x not in styles]
+    if unknown:
+        raise BadParameterError(
+            f"filter '{NAME}': parameter 'exclude_styles' names unknown style(s) "
+            + ", ".join(unknown) + "; styles: " + ", ".join(styles)
+        )
+    if len(exclude) >= len(styles):
+        raise BadParameterError(f"filter '{NAME}': parameter 'exclude_styles' leaves no style to learn from")
+    return exclude

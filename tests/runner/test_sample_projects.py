@@ -1,19 +1,26 @@
-"""Sample projects: ``gst sample-projects build`` and their replay through ``gst run``."""
+"""Sample projects: scripts/make_sample_projects.py and their replay through ``gst run``."""
 
+import importlib.util
 import json
 import os
 import shutil
+import sys
 
 import pytest
 from click.testing import CliRunner
 
+from gst_filters.dataset.synthetic import make_sample
 from gst_filters.errors import BadDatasetError, BadFileError, BadParameterError
 from gst_filters.evaluation.leave_one_out import evaluate_dataset
-from gst_filters.dataset.synthetic import make_sample
 from runner.cli import main
-from runner.sample_projects import ProjectSpec, build_sample_projects, expected_numbers, parse_project_spec
 
 CHECKOUT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+_spec = importlib.util.spec_from_file_location(
+    "make_sample_projects", os.path.join(CHECKOUT, "scripts", "make_sample_projects.py"))
+msp = sys.modules["make_sample_projects"] = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(msp)
+ProjectSpec, build_sample_projects = msp.ProjectSpec, msp.build_sample_projects
+expected_numbers, parse_project_spec = msp.expected_numbers, msp.parse_project_spec
 TYPES = {"style_00": "tshirt", "style_01": "mid_sleeve_dress", "style_02": "gown",
          "style_03": "skirt"}
 
@@ -29,9 +36,7 @@ def built(tmp_path_factory):
         man["styles"][s]["type"] = t
     (root / "dataset" / "manifest.json").write_text(json.dumps(man, indent=2, sort_keys=True))
     (root / "projects").mkdir()
-    r = CliRunner().invoke(main, ["sample-projects", "build", str(root / "dataset"),
-                                  "-o", str(root / "projects")])
-    assert r.exit_code == 0, r.output
+    assert msp.main([str(root / "dataset"), "-o", str(root / "projects")]) == 0
     return root
 
 
@@ -78,11 +83,12 @@ def test_projects_replay_to_their_expected_numbers(built, tmp_path):
 def test_project_numbers_equal_the_evaluation(built):
     """Two pipelines, one answer: the replayed project (MeshSet layers, .mlx,
     PLY round trip) and gst evaluate's row for the same garment and variant."""
-    ev = evaluate_dataset(built / "dataset", variants=["mean/pass1/mask"])
+    ev = evaluate_dataset(built / "dataset", variants=["field/pass1/nomask"])
     for name in ("tshirt_apple", "gown_apple"):
         exp = json.loads((built / "projects" / name / "expected.json").read_text())
+        assert exp["mode"] == "field"  # the filters' default
         (row,) = [r for r in ev.results["rows"] if r["target"] == exp["target"]
-                  and r["style"] == exp["style"] and r["method"] == "mean/pass1/mask"]
+                  and r["style"] == exp["style"] and r["method"] == "field/pass1/nomask"]
         assert row["r_ab"] == pytest.approx(exp["r_ab_transferred"], abs=2e-6)
         assert row["r_ab_redraped"] == pytest.approx(exp["r_ab_redraped"], abs=2e-6)
         assert row["surface_mean"] == pytest.approx(exp["surface_mean_mm"], abs=2e-3)
@@ -91,10 +97,9 @@ def test_project_numbers_equal_the_evaluation(built):
 
 def test_build_errors(built, tmp_path):
     ds = built / "dataset"
-    r = CliRunner().invoke(main, ["sample-projects", "build", str(ds), "-o", str(built / "projects")])
-    assert r.exit_code == 2
-    assert r.output.strip() == (f"error: {built / 'projects' / 'tshirt_apple'}: exists; "
-                                "use --force to replace it")
+    assert msp.main([str(ds), "-o", str(built / "projects")]) == 2
+    with pytest.raises(BadFileError, match=f"{built / 'projects' / 'tshirt_apple'}: exists; refusing to replace it"):
+        build_sample_projects(ds, built / "projects")
     with pytest.raises(BadDatasetError, match="no style named 'coat' and no style of that garment type"):
         build_sample_projects(ds, tmp_path, [ProjectSpec("x", "coat", "apple")])
     with pytest.raises(BadDatasetError, match="target body 'banana' is not a non-standard body"):
@@ -115,6 +120,7 @@ def _committed_projects():
                   if os.path.isfile(os.path.join(base, n, "transfer.mlx")))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", _committed_projects() or ["(none committed)"])
 def test_committed_sample_projects_replay(name, tmp_path):
     """Every sample project of the checkout replays to its expected numbers

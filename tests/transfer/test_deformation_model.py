@@ -8,13 +8,13 @@ import pytest
 import gst_filters
 from gst_filters.dataset.read import read_dataset
 from gst_filters.errors import BadDatasetError, BadFileError, BadModelError, BadParameterError
-from gst_filters.transfer.model import (
+from gst_filters.dataset.training import training_set_from_dataset
+from gst_filters.io.model_file import load_model, save_model
+from gst_filters.transfer.learn import (
     build_training_set,
     fit_model,
     learn_deformation_model,
     leave_one_out_models,
-    load_model,
-    training_set_from_dataset,
 )
 from gst_filters.dataset.synthetic import make_sample
 
@@ -105,7 +105,7 @@ def test_leave_one_out(training):
 def test_ridge_recovers_linear_coefficients(training):
     """If beta is an exact linear function of the features, leave-one-out
     picks a small alpha and the prediction reproduces the training beta."""
-    from gst_filters.transfer.model import _ridge_loo
+    from gst_filters.transfer.learn import _ridge_loo
 
     rng = np.random.default_rng(0)
     X = rng.normal(size=(12, 4))
@@ -118,7 +118,7 @@ def test_ridge_recovers_linear_coefficients(training):
 def test_save_load_identical(training, tmp_path):
     m = fit_model(training, components=2)
     p = tmp_path / "m.npz"
-    m.save(p)
+    save_model(m, p)
     m2 = load_model(p)
     for k in ("mean", "components", "train_coefficients", "ridge_weights", "fallback", "valid_count",
               "style_names", "body_transform", "region_edges"):
@@ -127,8 +127,8 @@ def test_save_load_identical(training, tmp_path):
     assert m2.mean.dtype == np.float32
     assert m2.bodies == m.bodies and m2.params == m.params
     with pytest.raises(BadFileError, match="exists; refusing to overwrite"):
-        m.save(p)
-    m.save(p, overwrite=True)
+        save_model(m, p)
+    save_model(m, p, overwrite=True)
 
 
 def test_model_on_wrong_body(training, sample):

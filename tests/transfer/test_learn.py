@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gst_filters.transfer.model import load_model
+from gst_filters.io.model_file import load_model
 from gst_filters.io.mesh import read_mesh, read_vertex_attributes
 from gst_filters.dataset.synthetic import make_sample
 from runner.cli import main
@@ -30,9 +30,9 @@ def test_learn_then_transfer(dataset, tmp_path):
     assert r.exit_code == 0, r.output
     assert load_model(model).n_components == 2
     out = tmp_path / "t.ply"
-    r = run("transfer", model, "--standard-body", dataset / "bodies/banana.ply",
-            "--target-body", dataset / "bodies/pear.ply",
-            "--garment", dataset / "garments/style_00/banana.ply", "-o", out, "--mode", "predicted")
+    r = run("transfer", model, dataset / "garments/style_00/banana.ply", "--standard-body",
+            dataset / "bodies/banana.ply", "--target-body", dataset / "bodies/pear.ply", "-o", out,
+            "--mode", "predicted")
     assert r.exit_code == 0, r.output
     info = json.loads(r.output.strip().splitlines()[-1])
     assert info["inside_1mm"] == 0 and info["mode"] == "predicted"
@@ -51,7 +51,7 @@ def test_learn_errors(dataset, tmp_path):
     model.write_bytes(b"x")
     r = run("learn", dataset, "--target", "pear", "-o", model)
     assert r.exit_code == 2
-    assert r.output.strip() == f"error: {model}: exists; use --force to overwrite"
+    assert r.output.strip() == f"error: {model}: exists; use --force to replace it"
     assert model.read_bytes() == b"x"
     r = run("learn", dataset, "--target", "pear", "-o", tmp_path / "n.npz", "--components", 1,
             "--variance", 0.9)
@@ -68,8 +68,7 @@ def test_learn_errors(dataset, tmp_path):
 def test_transfer_errors(dataset, tmp_path):
     model = tmp_path / "pear.npz"
     assert run("learn", dataset, "--target", "pear", "-o", model).exit_code == 0
-    args = ["--standard-body", dataset / "bodies/banana.ply", "--garment",
-            dataset / "garments/style_01/banana.ply"]
+    args = [dataset / "garments/style_01/banana.ply", "--standard-body", dataset / "bodies/banana.ply"]
     # the model applied to the wrong body
     r = run("transfer", model, *args, "--target-body", dataset / "bodies/banana.ply",
             "-o", tmp_path / "o.ply")
@@ -84,26 +83,19 @@ def test_transfer_errors(dataset, tmp_path):
     r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "o.ply")
     assert r.exit_code == 2
-    assert r.output.strip() == f"error: {tmp_path / 'o.ply'}: exists; use --force to overwrite"
+    assert r.output.strip() == f"error: {tmp_path / 'o.ply'}: exists; use --force to replace it"
     assert (tmp_path / "o.ply").read_text() == "keep"
     r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "o.ply", "--force")
     assert r.exit_code == 0, r.output
-    # a field anchor length that is not > 0, a negative offset scale: one
-    # line, exit 2, nothing written; a good value transfers
+    # a field anchor length out of its range, a clearance out of its range:
+    # one line, exit 2, nothing written; a good value transfers
     for out, opt, bad, msg, good in [
-        ("f.ply", "--field-anchor-length", 0, "field anchor length must be a number > 0 (metres), got 0.0", 0.02),
-        ("g.ply", "--field-offset-scale", -0.01,
-         "field offset scale must be a number >= 0 (metres; 0: off), got -0.01", 0),
-        ("h.ply", "--field-slope-ridge", -1,
-         "field slope ridge must be a number >= 0 (0: no slope term, the kernel mean), got -1.0", 0.1),
-        ("j.ply", "--field-anchor-loose", -1,
-         "field loose anchor length must be a number >= 0 (metres; 0: the anchor length for all), got -1.0", 0),
-        ("i.ply", "--field-style-scale", -1,
-         "field style scale must be a number >= 0 (0: every training style alike), got -1.0", 0),
-        ("k.ply", "--field-style-radius", -1,
-         "field style radius must be a number >= 0 (metres; 0: one likeness per style), got -1.0", 0),
-        ("l.ply", "--field-neighbours", 0, "field neighbours must be a whole number >= 1, got 0", 32),
+        ("f.ply", "--field-anchor-length", 0, "transfer setting 'field_anchor_length' must be >= 0.001 and <= 1, "
+                                              "got 0.0", 0.02),
+        ("j.ply", "--field-anchor-loose", -1, "transfer setting 'field_anchor_loose' must be >= 0 and <= 1, got -1.0",
+         0.02),
+        ("c.ply", "--clearance", 0.5, "transfer setting 'clearance' must be >= 0 and <= 0.05, got 0.5", 0.002),
     ]:
         field = (*args, "--target-body", dataset / "bodies/pear.ply", "-o", tmp_path / out, "--mode", "field", opt)
         r = run("transfer", model, *field, bad)
@@ -112,15 +104,18 @@ def test_transfer_errors(dataset, tmp_path):
         assert not (tmp_path / out).exists()
         r = run("transfer", model, *field, good)
         assert r.exit_code == 0, r.output
-    # the mirror: on by default where both bodies are mirror-symmetric (the
-    # sample bodies are), off on request; the output says which
+    # the research settings are not options (the evaluation measures them)
+    for opt in ("--field-offset-scale", "--field-slope-ridge", "--field-style-scale", "--field-neighbours",
+                "--no-field-mirror", "--anchor-length"):
+        r = run("transfer", model, *args, "--target-body", dataset / "bodies/pear.ply", "-o", tmp_path / "x.ply",
+                opt, "1")
+        assert r.exit_code == 2 and f"No such option '{opt}'" in r.output and not (tmp_path / "x.ply").exists()
+    # the mirror: on where both bodies are mirror-symmetric (the sample
+    # bodies are); the output says so
     field = (*args, "--target-body", dataset / "bodies/pear.ply", "--mode", "field", "--force")
     on = run("transfer", model, *field, "-o", tmp_path / "m1.ply")
-    off = run("transfer", model, *field, "-o", tmp_path / "m0.ply", "--no-field-mirror")
-    assert on.exit_code == 0 and off.exit_code == 0, on.output + off.output
+    assert on.exit_code == 0, on.output
     assert json.loads(on.output.splitlines()[-1])["field_mirrored"] is True
-    assert json.loads(off.output.splitlines()[-1])["field_mirrored"] is False
-    assert (tmp_path / "m1.ply").read_bytes() != (tmp_path / "m0.ply").read_bytes()
     # not a model file
     r = run("transfer", tmp_path / "o.ply", *args, "--target-body", dataset / "bodies/pear.ply",
             "-o", tmp_path / "p.ply")
@@ -128,28 +123,20 @@ def test_transfer_errors(dataset, tmp_path):
     assert r.output.strip().startswith(f"error: {tmp_path / 'o.ply'}: not a readable model file")
 
 
-def test_transfer_help_names_the_field_defaults():
-    # the help of gst transfer states mode field's defaults; they are the
-    # kernel's constants (the help is written without importing the kernel)
-    from gst_filters.transfer.garment import (
-        FIELD_ANCHOR_LENGTH,
-        FIELD_ANCHOR_LOOSE,
-        FIELD_MIRROR,
-        FIELD_OFFSET_SCALE,
-        FIELD_SLOPE_RIDGE,
-        FIELD_STYLE_RADIUS,
-        FIELD_STYLE_SCALE,
-        FIELD_NEIGHBOURS,
-    )
+def test_transfer_help_names_the_defaults():
+    # the help of gst transfer states the defaults of its settings, made from
+    # the settings object itself (runner/options.py); at most ~10 options
+    from gst_filters.transfer.params import TransferParams
 
+    P0 = TransferParams()
     r = run("transfer", "--help")
     assert r.exit_code == 0
     text = " ".join(r.output.split())
-    for opt, value in (("--field-anchor-length", FIELD_ANCHOR_LENGTH), ("--field-anchor-loose", FIELD_ANCHOR_LOOSE),
-                       ("--field-offset-scale", FIELD_OFFSET_SCALE),
-                       ("--field-slope-ridge", FIELD_SLOPE_RIDGE), ("--field-style-scale", FIELD_STYLE_SCALE),
-                       ("--field-style-radius", FIELD_STYLE_RADIUS), ("--field-neighbours", FIELD_NEIGHBOURS)):
+    for opt, value in (("--field-anchor-length", P0.field_anchor_length), ("--field-anchor-loose",
+                                                                           P0.field_anchor_loose),
+                       ("--clearance", P0.clearance), ("--mode", P0.mode)):
         after = text[text.index(opt):]
-        assert f"(default: {value:g}," in after[:400], opt
-    after = text[text.index("--field-mirror / --no-field-mirror"):]
-    assert "(default: " + ("on" if FIELD_MIRROR else "off") + "," in after[:400]
+        assert f"[default: {value}]" in after[:600], opt
+    assert P0.mode == "field"
+    options = [line.split()[0] for line in r.output.splitlines() if line.strip().startswith("-")]
+    assert len(options) <= 11, options

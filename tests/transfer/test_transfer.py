@@ -8,11 +8,17 @@ from conftest import sphere
 import gst_filters
 from gst_filters.errors import BadModelError, BadParameterError
 from gst_filters.geometry.correspondence import face_centroids
-from gst_filters.transfer.model import learn_deformation_model, load_model
+from gst_filters.io.model_file import load_model, save_model
+from gst_filters.transfer.learn import learn_deformation_model
 from gst_filters.geometry.fit_metrics import SurfaceQuery
-from gst_filters.transfer.garment import GarmentTransfer, resolve_penetration, transfer_garment
+from gst_filters.transfer.penetration import resolve_penetration
+from gst_filters.transfer.garment import GarmentTransfer, transfer_garment
 from gst_filters.dataset.synthetic import garment_mesh, make_sample, random_style
+from gst_filters.transfer.params import TransferParams
+from gst_filters.transfer.likeness import looseness_log
+from gst_filters.transfer.tuning import FIELD_TUNE_LOOSE
 
+P0 = TransferParams()
 BODY = (24, 20)
 GARMENT = (30, 14)
 
@@ -37,9 +43,9 @@ def test_identity_model_returns_garment_unchanged(sample):
     pairs = [(n, A, A, FA) for n, A, _, FA in pairs_of(sample)]
     model = learn_deformation_model(Vs, Vs, F, pairs)
     Vg, Fg = new_garment()
-    r = transfer_garment(Vs, Vs, F, Vg, Fg, model=model, mode="mean", clearance=None)
+    r = transfer_garment(Vs, Vs, F, Vg, Fg, model=model, mode="mean", resolve_collisions=False)
     np.testing.assert_allclose(r.V, Vg, atol=1e-6)  # the model is float32
-    r = transfer_garment(Vs, Vs, F, Vg, Fg, mode="identity", clearance=None)
+    r = transfer_garment(Vs, Vs, F, Vg, Fg, mode="identity", resolve_collisions=False)
     np.testing.assert_allclose(r.V, Vg, atol=1e-10)
     # with collision handling on: the garment clears the body by more than the clearance
     sd = SurfaceQuery(Vs, F).signed_distance(Vg)
@@ -64,7 +70,7 @@ def test_global_similarity_is_reproduced(sample):
     np.testing.assert_allclose(model.mean.reshape(-1, 3, 3), np.broadcast_to(s * R, (len(F), 3, 3)),
                                atol=1e-5)
     Vg, Fg = new_garment()
-    r = transfer_garment(Vs, S(Vs), F, Vg, Fg, model=model, mode="mean", clearance=None)
+    r = transfer_garment(Vs, S(Vs), F, Vg, Fg, model=model, mode="mean", resolve_collisions=False)
     gt = GarmentTransfer(Vs, F, Vg, Fg)
     offset = np.linalg.norm(Vg - face_centroids(Vs, F)[gt.vertex_to_body], axis=1).max()
     bound = np.linalg.norm(np.eye(3) - s * R, 2) * offset
@@ -85,7 +91,7 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     assert model.field_points.shape == model.field_displacements.shape
     assert model.field_points.shape[0] == sum(p[1].shape[0] for p in pairs)
     Vg, Fg = new_garment()
-    r = transfer_garment(Vs, Vs + t, F, Vg, Fg, model=model, mode="field", clearance=None)
+    r = transfer_garment(Vs, Vs + t, F, Vg, Fg, model=model, mode="field", resolve_collisions=False)
     np.testing.assert_allclose(r.V, Vg + t, atol=1e-6)  # float32 samples
     # a field that varies: the real sample pairs; the result is finite, moved,
     # and no vertex is inside the target body after the collision step
@@ -94,71 +100,73 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     gt = GarmentTransfer(Vs, F, Vg, Fg)
     r = gt.to_body(Vt, model=model, mode="field")
     assert np.isfinite(r.V).all() and r.stats["inside_1mm"] == 0
-    assert r.timings["factorisation"] == gt.field_solver().factor_seconds
+    assert r.timings["factorisation"] == gt.solver_for(gt.field_anchor(P0)).factor_seconds
     with pytest.raises(BadParameterError, match="needs a deformation model"):
         gt.to_body(Vt, mode="field")
-    # the anchor length: the default is FIELD_ANCHOR_LENGTH (the same
+    # the anchor length: the default is P0.field_anchor_length (the same
     # factorisation, the same bytes); a shorter one follows the field more
     # closely (a smaller residual to the anchors v + phi(v)); one system per length
-    from gst_filters.transfer.garment import (
-        FIELD_ANCHOR_LENGTH,
-        FIELD_OFFSET_SCALE,
-        FIELD_SLOPE_RIDGE,
-        displacement_field,
-    )
+    from gst_filters.transfer.field import displacement_field
 
-    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None)
-    r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=FIELD_ANCHOR_LENGTH)
+    r0 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False)
+    r1 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_anchor_length=P0.field_anchor_length)
     assert r0.V.tobytes() == r1.V.tobytes()
-    assert gt.field_solver(gt.field_anchor()) is gt.field_solver()
+    assert gt.solver_for(0.01) is gt.solver_for(0.01)  # one system per anchor length, kept
     j = gt.vertex_to_body
     target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                                     offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE,
-                                     slope_ridge=FIELD_SLOPE_RIDGE, style_weights=gt.style_weights(model),
-                                     mirror=gt.mirror_ok(Vt))
-    # (loose 0: the one anchor length for this garment whatever its offset)
-    res = [np.abs(gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=a,
-                             field_anchor_loose=0).V - target).mean() for a in (0.01, 0.03, 0.1)]
+                                     offsets=gt.offsets(), offset_scale=P0.field_offset_scale,
+                                     slope_ridge=P0.field_slope_ridge, style_weights=gt.style_weights(model, P0),
+                                     mirror=gt.mirror_ok(Vt, P0))
+    # (loose = tight: the one anchor length for this garment whatever its offset)
+    res = [np.abs(gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_anchor_length=a,
+                             field_anchor_loose=a).V - target).mean() for a in (0.01, 0.03, 0.1)]
     assert res[0] < res[1] < res[2]
-    assert gt.field_solver(0.01) is not gt.field_solver(0.03)
-    for bad in (0, -0.02, float("nan"), "x"):
-        with pytest.raises(BadParameterError, match="field anchor length must be a number > 0"):
+    assert gt.solver_for(0.01) is not gt.solver_for(0.03)
+    for bad, why in ((0, "must be >= 0.001"), (-0.02, "must be >= 0.001"), (float("nan"), "a finite number"),
+                     ("x", "a finite number")):
+        with pytest.raises(BadParameterError, match=f"transfer setting 'field_anchor_length' .*{why}"):
             gt.to_body(Vt, model=model, mode="field", field_anchor_length=bad)
 
 
 def test_field_anchor_follows_the_garments_offset(sample):
-    # the anchor length goes from FIELD_ANCHOR_LENGTH (median offset from the
-    # skin <= 1 cm) to FIELD_ANCHOR_LOOSE (>= 3 cm), linear between; loose 0:
-    # the one length; the transfer solves with that length's system
-    from gst_filters.transfer.garment import FIELD_ANCHOR_LENGTH, FIELD_ANCHOR_LOOSE, FIELD_ANCHOR_OFFSETS
-
+    # the anchor length goes from the tight length (median offset from the
+    # skin <= 1 cm) to the loose one (>= 3 cm; by default, without a tuning
+    # table, the first tuning candidate), linear between; loose = tight: the
+    # one length; the transfer solves with that length's system
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
     model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
     Vg, Fg = new_garment()
     gt = GarmentTransfer(Vs, F, Vg, Fg)
-    o0, o1 = FIELD_ANCHOR_OFFSETS
-    for med, want in ((0.5 * o0, FIELD_ANCHOR_LENGTH), (o0, FIELD_ANCHOR_LENGTH), (2 * o1, FIELD_ANCHOR_LOOSE),
-                      (0.5 * (o0 + o1), 0.5 * (FIELD_ANCHOR_LENGTH + FIELD_ANCHOR_LOOSE))):
+    o0, o1 = P0.field_anchor_offsets
+    tight, loose = P0.field_anchor_length, FIELD_TUNE_LOOSE[0]
+    same = P0.replace(field_anchor_length=0.01, field_anchor_loose=0.01)
+    for med, want in ((0.5 * o0, tight), (o0, tight), (2 * o1, loose), (0.5 * (o0 + o1), 0.5 * (tight + loose))):
         gt._offsets = np.full(len(Vg), med)
-        assert gt.field_anchor() == pytest.approx(want, abs=1e-15)
-        assert gt.field_anchor(0.01, 0) == 0.01
-        assert gt.field_anchor(0.01, 0.01) == 0.01
+        assert gt.field_anchor(P0) == pytest.approx(want, abs=1e-15)
+        assert gt.field_anchor(same) == 0.01
+        # the tuning's choice replaces the loose (and the tight) setting
+        assert gt.field_anchor(P0, loose=0.01) == 0.01
+        assert gt.field_anchor(P0, loose=0.02, tight=0.02) == 0.02
     gt._offsets = None
     med = float(np.median(gt.offsets()))
     t = min(1.0, max(0.0, (med - o0) / (o1 - o0)))
-    assert gt.field_anchor(0.01, 0.04) == pytest.approx(0.01 + 0.03 * t)
-    r = gt.to_body(Vt, model=model, mode="field", clearance=None, field_anchor_length=0.01, field_anchor_loose=0.04)
-    same = gt.to_body(Vt, model=model, mode="field", clearance=None,
-                      field_anchor_length=gt.field_anchor(0.01, 0.04), field_anchor_loose=0)
+    p = P0.replace(field_anchor_length=0.01, field_anchor_loose=0.04)
+    assert gt.field_anchor(p) == pytest.approx(0.01 + 0.03 * t)
+    r = gt.to_body(Vt, model=model, params=p, resolve_collisions=False)
+    a = gt.field_anchor(p)
+    same = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_anchor_length=a,
+                      field_anchor_loose=a)
     assert r.V.tobytes() == same.V.tobytes()
-    for bad in (-0.01, float("nan"), "x"):
-        with pytest.raises(BadParameterError, match="field loose anchor length must be a number >= 0"):
+    assert r.stats["field_anchor_length"] == a
+    for bad, why in ((-0.01, "must be >= 0"), (float("nan"), "a finite number"), ("x", "a finite number"),
+                     (1.5, "must be >= 0 and <= 1")):
+        with pytest.raises(BadParameterError, match=f"transfer setting 'field_anchor_loose' .*{why}"):
             gt.to_body(Vt, model=model, mode="field", field_anchor_loose=bad)
 
 
 def test_displacement_field_weights_and_fallback(sample):
-    from gst_filters.transfer.garment import displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     Vs, F = sample.bodies["banana"]
     pairs = pairs_of(sample)
@@ -182,7 +190,7 @@ def test_displacement_field_offset_kernel(sample):
     # the samples' offsets are their distances to the standard body; with an
     # offset scale tau the kernel is Gaussian in (space, offset), its
     # neighbours the nearest in that metric (brute force over all samples)
-    from gst_filters.transfer.garment import displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     Vs, F = sample.bodies["banana"]
     model = learn_deformation_model(Vs, sample.bodies["pear"][0], F, pairs_of(sample))
@@ -207,7 +215,7 @@ def test_displacement_field_offset_kernel(sample):
         displacement_field(model, x, offset_scale=tau)
     with pytest.raises(BadParameterError, match="2 offsets for 3 points"):
         displacement_field(model, x, offsets=ox[:2], offset_scale=tau)
-    with pytest.raises(BadParameterError, match="field offset scale must be a number >= 0"):
+    with pytest.raises(BadParameterError, match="the offset scale must be a number >= 0"):
         displacement_field(model, x, offsets=ox, offset_scale=-0.01)
 
 
@@ -230,7 +238,7 @@ def _affine_field_model(offsets=False):
 
 
 def test_displacement_field_local_linear_follows_an_affine_trend():
-    from gst_filters.transfer.garment import check_field_slope, displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     model, truth = _affine_field_model()
     P, D = model.field_points.astype(np.float64), model.field_displacements.astype(np.float64)
@@ -266,9 +274,9 @@ def test_displacement_field_local_linear_follows_an_affine_trend():
                                [[1.0, 2.0, 3.0]])
     assert displacement_field(model, far, slope_ridge=0.1).tolist() == [[0.0, 0.0, 0.0]]
     for bad in (-0.1, float("nan"), "x"):
-        with pytest.raises(BadParameterError, match="field slope ridge must be a number >= 0"):
-            check_field_slope(bad)
-        with pytest.raises(BadParameterError, match="field slope ridge must be a number >= 0"):
+        with pytest.raises(BadParameterError, match="transfer setting 'field_slope_ridge'"):
+            TransferParams(field_slope_ridge=bad)
+        with pytest.raises(BadParameterError, match="the slope ridge must be a number >= 0"):
             displacement_field(model, x, slope_ridge=bad)
 
 
@@ -276,7 +284,7 @@ def test_displacement_field_local_linear_in_the_offset():
     # with an offset scale the fit is affine in (place, offset) too: a new
     # garment hanging farther off the skin than every sample gets the
     # trend's value, the kernel mean that of the samples' offsets
-    from gst_filters.transfer.garment import displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     model, truth = _affine_field_model(offsets=True)
     x = np.array([[-0.05, 0.0, 0.0], [-0.02, 0.04, 0.01]])
@@ -291,7 +299,7 @@ def test_displacement_field_in_blocks_is_the_one_pass_field(monkeypatch):
     # the field is computed block by block of points (its memory); each
     # point's value depends on its own neighbours only, so blocks of 7 points
     # give the same bytes as one pass, with every weight and the fallback
-    import gst_filters.transfer.garment as T
+    import gst_filters.transfer.field as T
 
     model, _ = _affine_field_model(offsets=True)
     model.field_counts = np.array([900, 600])
@@ -315,7 +323,7 @@ def test_displacement_field_in_blocks_is_the_one_pass_field(monkeypatch):
 
 
 def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path):
-    from gst_filters.transfer.garment import FIELD_OFFSET_SCALE, FIELD_SLOPE_RIDGE, displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
@@ -325,58 +333,50 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     np.testing.assert_allclose(gt.offsets(), SurfaceQuery(Vs, F).distance(Vg))
     assert gt.offsets() is gt.offsets()  # measured once
     # (every style alike here: the style weights have their own test)
-    # the default is FIELD_OFFSET_SCALE; 0 is the field of space alone
-    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
-    r1 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=FIELD_OFFSET_SCALE,
+    # the default is P0.field_offset_scale; 0 is the field of space alone
+    r0 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_style_scale=0)
+    r1 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_offset_scale=P0.field_offset_scale,
                     field_style_scale=0)
-    assert FIELD_OFFSET_SCALE > 0 and r0.V.tobytes() == r1.V.tobytes()
-    plain = gt.to_body(Vt, model=model, mode="field", clearance=None, field_offset_scale=0,
+    assert P0.field_offset_scale > 0 and r0.V.tobytes() == r1.V.tobytes()
+    plain = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_offset_scale=0,
                        field_style_scale=0)
     j = gt.vertex_to_body
-    assert gt.mirror_ok(Vt)  # the synthetic bodies are mirror-symmetric: the mirror is on
+    assert gt.mirror_ok(Vt, P0)  # the synthetic bodies are mirror-symmetric: the mirror is on
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             slope_ridge=FIELD_SLOPE_RIDGE, mirror=True)
-    np.testing.assert_allclose(plain.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
+                             slope_ridge=P0.field_slope_ridge, mirror=True)
+    np.testing.assert_allclose(plain.V, gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                                  Vg + phi), atol=1e-12)
     assert np.abs(plain.V - r0.V).max() > 1e-5
     for bad in (-0.01, float("nan"), float("inf"), "x"):
-        with pytest.raises(BadParameterError, match="field offset scale must be a number >= 0"):
+        with pytest.raises(BadParameterError, match="transfer setting 'field_offset_scale'"):
             gt.to_body(Vt, model=model, mode="field", field_offset_scale=bad)
-    # the slope ridge (default FIELD_SLOPE_RIDGE > 0, the local-linear
+    # the slope ridge (default P0.field_slope_ridge > 0, the local-linear
     # field): 0 is the kernel mean, fed to the same solve
-    assert FIELD_SLOPE_RIDGE > 0
-    assert gt.to_body(Vt, model=model, mode="field", clearance=None,
-                      field_slope_ridge=FIELD_SLOPE_RIDGE, field_style_scale=0).V.tobytes() == r0.V.tobytes()
-    km = gt.to_body(Vt, model=model, mode="field", clearance=None, field_slope_ridge=0,
+    assert P0.field_slope_ridge > 0
+    assert gt.to_body(Vt, model=model, mode="field", resolve_collisions=False,
+                      field_slope_ridge=P0.field_slope_ridge, field_style_scale=0).V.tobytes() == r0.V.tobytes()
+    km = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_slope_ridge=0,
                     field_style_scale=0)
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE, mirror=True)
-    np.testing.assert_allclose(km.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
+                             offsets=gt.offsets(), offset_scale=P0.field_offset_scale, mirror=True)
+    np.testing.assert_allclose(km.V, gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                               Vg + phi), atol=1e-12)
     assert np.abs(km.V - r0.V).max() > 1e-5
-    with pytest.raises(BadParameterError, match="field slope ridge must be a number >= 0"):
+    with pytest.raises(BadParameterError, match="transfer setting 'field_slope_ridge' must be >= 0"):
         gt.to_body(Vt, model=model, mode="field", field_slope_ridge=-1)
-    # a model file keeps the offsets; one of format version 2 has none, and
-    # the transfer measures them on the standard body: the same field
-    model.save(tmp_path / "m.npz")
+    # a model file keeps the offsets; a file of another format version is
+    # refused with the way out
+    save_model(model, tmp_path / "m.npz")
     back = load_model(tmp_path / "m.npz")
     np.testing.assert_array_equal(back.field_offsets, model.field_offsets)
     with np.load(tmp_path / "m.npz") as z:
         old = {k: z[k] for k in z.files if k != "field_offsets"}
-    old["format_version"] = np.array(2, dtype=np.int32)
-    np.savez_compressed(tmp_path / "v2.npz", **old)
-    v2 = load_model(tmp_path / "v2.npz")
-    assert v2.field_offsets.shape == (0,)
-    r2 = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=v2, mode="field", clearance=None)
-    assert v2.field_offsets.shape == model.field_offsets.shape
-    # (nor counts per style: its field weighs every style alike)
-    assert v2.field_counts is None
-    alike = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
-    np.testing.assert_allclose(r2.V, alike.V, atol=1e-6)
-    old["format_version"] = np.array(1, dtype=np.int32)
-    np.savez_compressed(tmp_path / "v1.npz", **old)
-    with pytest.raises(BadModelError, match="model format version 1, this program reads 2, 3, 4"):
-        load_model(tmp_path / "v1.npz")
+    for ver in (1, 2, 6):
+        old["format_version"] = np.array(ver, dtype=np.int32)
+        np.savez_compressed(tmp_path / f"v{ver}.npz", **old)
+        with pytest.raises(BadModelError, match=f"model format version {ver}; this program reads version 7: "
+                                                "learn the model again"):
+            load_model(tmp_path / f"v{ver}.npz")
 
 
 def test_field_style_weights(sample, tmp_path):
@@ -385,16 +385,8 @@ def test_field_style_weights(sample, tmp_path):
     # sample (place and scaled offset) at the garment's likeness points,
     # averaged over those within the radius (Gaussian, sd R / 2), then
     # exp(-(D_i - min D) / h); recomputed here by brute force
-    from gst_filters.transfer.model import field_sample_indices
-    from gst_filters.transfer.garment import (
-        FIELD_LIKENESS_CELL,
-        FIELD_OFFSET_SCALE,
-        FIELD_SIGMA,
-        FIELD_SLOPE_RIDGE,
-        FIELD_STYLE_RADIUS,
-        FIELD_STYLE_SCALE,
-        displacement_field,
-    )
+    from gst_filters.transfer.learn import field_sample_indices
+    from gst_filters.transfer.field import displacement_field
 
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
@@ -403,16 +395,16 @@ def test_field_style_weights(sample, tmp_path):
     assert model.field_counts.shape == (k,) and int(model.field_counts.sum()) == len(model.field_points)
     Vg, Fg = new_garment()
     gt = GarmentTransfer(Vs, F, Vg, Fg)
-    kap = FIELD_SIGMA / FIELD_OFFSET_SCALE
-    sub = field_sample_indices(Vg, Fg, cell=FIELD_LIKENESS_CELL)
+    kap = P0.field_sigma / P0.field_offset_scale
+    sub = field_sample_indices(Vg, Fg, cell=P0.field_likeness_cell)
     Pq = np.c_[Vg[sub], kap * gt.offsets()[sub]]
     S = np.c_[model.field_points.astype(np.float64), kap * model.field_offsets.astype(np.float64)]
     style = np.repeat(np.arange(k), model.field_counts)
     d2 = ((Pq[:, None, :] - S[None, :, :]) ** 2).sum(axis=2)
-    C = np.stack([np.minimum(1.0, d2[:, style == i].min(axis=1) / FIELD_SIGMA ** 2) for i in range(k)], axis=1)
+    C = np.stack([np.minimum(1.0, d2[:, style == i].min(axis=1) / P0.field_sigma ** 2) for i in range(k)], axis=1)
     nearest = ((Vg[:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2).argmin(axis=1)
-    for h, R in ((FIELD_STYLE_SCALE, FIELD_STYLE_RADIUS), (0.1, 0.05), (0.05, 0.0)):
-        w = gt.style_weights(model, h, R, None, 0.0)  # (the likeness in looseness off: its own test)
+    for h, R in ((P0.field_style_scale, P0.field_style_radius), (0.1, 0.05), (0.05, 0.0)):
+        w = gt.style_weights(model, P0.replace(field_style_scale=h, field_style_radius=R, field_looseness_scale=0.0))  # (the likeness in looseness off: its own test)
         assert w.shape == (len(Vg), k)
         if R > 0:
             dd = np.sqrt(((Vg[sub][:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2))
@@ -425,60 +417,47 @@ def test_field_style_weights(sample, tmp_path):
         np.testing.assert_allclose(w, want, rtol=1e-9, atol=1e-12)
         assert np.allclose(w.max(axis=1), 1.0)
     # one likeness per style at radius 0; around each vertex otherwise
-    assert np.ptp(gt.style_weights(model, 0.05, 0.0, None, 0.0), axis=0).max() == 0.0
-    assert np.ptp(gt.style_weights(model, 0.05, 0.05, None, 0.0), axis=0).max() > 1e-3
-    assert np.ptp(gt.style_weights(model, 0.05, 0.0), axis=0).max() == 0.0
-    assert gt.style_weights(model).tobytes() == gt.style_weights(model, FIELD_STYLE_SCALE, FIELD_STYLE_RADIUS).tobytes()
-    assert gt.style_weights(model, 0) is None
+    assert np.ptp(gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=0.0, field_looseness_scale=0.0)), axis=0).max() == 0.0
+    assert np.ptp(gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=0.05, field_looseness_scale=0.0)), axis=0).max() > 1e-3
+    assert np.ptp(gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=0.0)), axis=0).max() == 0.0
+    assert gt.style_weights(model, P0.replace(field_style_scale=0)) is None
     for bad in (-0.1, float("nan"), "x"):
-        with pytest.raises(BadParameterError, match="field style radius must be a number >= 0"):
+        with pytest.raises(BadParameterError, match="transfer setting 'field_style_radius'"):
             gt.to_body(Vt, model=model, mode="field", field_style_radius=bad)
     # the transfer: the field with those weights (and the mirror), fed to the solve
-    r = gt.to_body(Vt, model=model, mode="field", clearance=None)
+    r = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False)
     assert r.stats["field_mirrored"] is True
     j = gt.vertex_to_body
     phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             offsets=gt.offsets(), offset_scale=FIELD_OFFSET_SCALE, slope_ridge=FIELD_SLOPE_RIDGE,
-                             style_weights=gt.style_weights(model), mirror=True)
-    np.testing.assert_allclose(r.V, gt.field_solver().solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
+                             offsets=gt.offsets(), offset_scale=P0.field_offset_scale, slope_ridge=P0.field_slope_ridge,
+                             style_weights=gt.style_weights(model, P0), mirror=True)
+    np.testing.assert_allclose(r.V, gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
                                                              Vg + phi), atol=1e-12)
     # (on these synthetic styles the likeness in looseness leaves the likest
     # style nearly alone, so the radius is measured without it)
-    r0 = gt.to_body(Vt, model=model, mode="field", clearance=None, field_looseness_scale=0)
-    one = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_radius=0, field_looseness_scale=0)
+    r0 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_looseness_scale=0)
+    one = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_style_radius=0, field_looseness_scale=0)
     assert np.abs(one.V - r0.V).max() > 1e-7
-    alike = gt.to_body(Vt, model=model, mode="field", clearance=None, field_style_scale=0)
+    alike = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_style_scale=0)
     assert np.abs(alike.V - r.V).max() > 1e-6
     for bad in (-0.5, float("nan"), "x"):
-        with pytest.raises(BadParameterError, match="field style scale must be a number >= 0"):
+        with pytest.raises(BadParameterError, match="transfer setting 'field_style_scale'"):
             gt.to_body(Vt, model=model, mode="field", field_style_scale=bad)
     # the counts survive the file; wrong counts are refused by name
-    model.save(tmp_path / "m.npz")
+    save_model(model, tmp_path / "m.npz")
     back = load_model(tmp_path / "m.npz")
     assert back.field_counts.tolist() == model.field_counts.tolist()
-    assert GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=back, mode="field", clearance=None).V.tobytes() \
+    assert GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=back, mode="field", resolve_collisions=False).V.tobytes() \
         == r.V.tobytes()
     with np.load(tmp_path / "m.npz") as zf:
         data = {key: zf[key] for key in zf.files}
     for bad in (model.field_counts[:-1], model.field_counts + 1):
         np.savez_compressed(tmp_path / "bad.npz", **{**data, "field_counts": bad})
-        with pytest.raises(BadModelError, match="field_counts do not give the"):
+        with pytest.raises(BadModelError, match="field_counts (do not give the|has shape)"):
             load_model(tmp_path / "bad.npz")
     np.savez_compressed(tmp_path / "none.npz", **{key: v for key, v in data.items() if key != "field_counts"})
     with pytest.raises(BadModelError, match="lacks field_counts"):
         load_model(tmp_path / "none.npz")
-    # a version 3 file (no counts) is read, weighs every style alike, and is
-    # written back as version 3
-    v3_data = {key: v for key, v in data.items() if key != "field_counts"}
-    v3_data["format_version"] = np.array(3, dtype=np.int32)
-    np.savez_compressed(tmp_path / "v3.npz", **v3_data)
-    v3 = load_model(tmp_path / "v3.npz")
-    assert v3.field_counts is None
-    assert GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=v3, mode="field", clearance=None).V.tobytes() \
-        == alike.V.tobytes()
-    v3.save(tmp_path / "v3b.npz")
-    with np.load(tmp_path / "v3b.npz") as zf:
-        assert int(zf["format_version"]) == 3 and "field_counts" not in zf.files
 
 
 def test_displacement_field_sample_weights():
@@ -486,7 +465,7 @@ def test_displacement_field_sample_weights():
     # that keep one style give its field; bad weights are refused
     from types import SimpleNamespace
 
-    from gst_filters.transfer.garment import displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     rng = np.random.default_rng(2)
     P = rng.uniform(-0.05, 0.05, (400, 3))
@@ -523,7 +502,7 @@ def test_displacement_field_mirror():
     # the displacement negated): the same as a model that holds both
     from types import SimpleNamespace
 
-    from gst_filters.transfer.garment import check_field_mirror, displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     rng = np.random.default_rng(5)
     P = rng.uniform(-0.1, 0.1, (300, 3)) + [0.05, 0.0, 0.0]
@@ -546,23 +525,24 @@ def test_displacement_field_mirror():
     np.testing.assert_allclose(displacement_field(model, x * f, mirror=True),
                                displacement_field(model, x, mirror=True) * f, atol=1e-12)
     assert np.abs(displacement_field(model, x, mirror=True) - displacement_field(model, x)).max() > 1e-4
-    assert check_field_mirror("0") is False and check_field_mirror(1) is True and check_field_mirror(True) is True
-    for bad in ("maybe", 2, None):
-        with pytest.raises(BadParameterError, match="field mirror must be true or false"):
-            check_field_mirror(bad)
+    assert TransferParams(field_mirror=False).field_mirror is False
+    for bad in ("maybe", 2, None, "0"):
+        with pytest.raises(BadParameterError, match="transfer setting 'field_mirror'"):
+            TransferParams(field_mirror=bad)
 
 
 def test_mirror_symmetric_bodies(sample):
-    from gst_filters.transfer.garment import mirror_symmetric
+    from gst_filters.transfer.field import mirror_symmetric
 
     Vb, Fb = sphere()
-    assert mirror_symmetric(Vb, Fb)
-    assert not mirror_symmetric(Vb + [0.01, 0.0, 0.0], Fb)  # 1 cm off the plane x = 0
+    tol = P0.field_mirror_tolerance
+    assert mirror_symmetric(Vb, Fb, tolerance=tol)
+    assert not mirror_symmetric(Vb + [0.01, 0.0, 0.0], Fb, tolerance=tol)  # 1 cm off the plane x = 0
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
     gt = GarmentTransfer(Vs, F, *new_garment())
-    assert gt.mirror_ok(Vt) and gt.mirror_ok(Vt)  # (the second from the kept answer)
-    assert not gt.mirror_ok(Vt + [0.004, 0.0, 0.0])
+    assert gt.mirror_ok(Vt, P0) and gt.mirror_ok(Vt, P0)  # (the second from the kept answer)
+    assert not gt.mirror_ok(Vt + [0.004, 0.0, 0.0], P0)
 
 
 def test_translation_pinned_per_component(sample):
@@ -578,7 +558,7 @@ def test_translation_pinned_per_component(sample):
     Vg = np.vstack([VA, VB])
     Fg = np.vstack([FA, FB + len(VA)])
     gt = GarmentTransfer(Vs, F, Vg, Fg)
-    r = gt.to_body(Vt, mode="body", clearance=None)
+    r = gt.to_body(Vt, mode="body", resolve_collisions=False)
     m = gt.solver.mass
     disp = (face_centroids(Vt, F) - face_centroids(Vs, F))[gt.vertex_to_body]
     for sel in (slice(0, len(VA)), slice(len(VA), None)):
@@ -631,10 +611,10 @@ def test_solver_reused_across_bodies(sample):
     Vt, _ = sample.bodies["pear"]
     Vg, Fg = new_garment()
     gt = GarmentTransfer(Vs, F, Vg, Fg)
-    lu = gt.solver._lu
+    lu = gt.solver.factor  # (factorised on first use)
     a = gt.to_body(Vt, mode="body")
-    b = gt.to_body(Vs, mode="body", clearance=None)
-    assert gt.solver._lu is lu
+    b = gt.to_body(Vs, mode="body", resolve_collisions=False)
+    assert gt.solver.factor is lu
     np.testing.assert_allclose(a.V, transfer_garment(Vs, Vt, F, Vg, Fg, mode="body").V, atol=1e-12)
     np.testing.assert_allclose(b.V, Vg, atol=1e-9)  # body onto itself: Q = I, anchors = v
 
@@ -648,7 +628,7 @@ def test_transfer_errors(sample):
         transfer_garment(Vs, Vt * 1.02, F, Vg, Fg, model=model)
     with pytest.raises(BadParameterError, match="mode 'mean' needs a deformation model"):
         transfer_garment(Vs, Vt, F, Vg, Fg, mode="mean")
-    with pytest.raises(BadParameterError, match="mode 'avg' is not one of mean, predicted, body, identity"):
+    with pytest.raises(BadParameterError, match="transfer setting 'mode' expects one of 'mean', 'predicted', 'body'"):
         transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="avg")
     r = transfer_garment(Vs, Vt, F, Vg, Fg, model=model, mode="predicted")
     assert r.beta is not None and r.beta.shape == (model.n_components,)
@@ -661,8 +641,6 @@ def test_field_looseness_likeness(sample):
     # of the cloth's mean distance off the body, in units of the styles'
     # spread there (the looseness features of mode predicted); recomputed
     # here band by band, and the field's weights are times it
-    from gst_filters.transfer.garment import FIELD_LOOSENESS_SCALE
-
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
     model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
@@ -691,53 +669,54 @@ def test_field_looseness_likeness(sample):
     assert gt.looseness_likeness(twin, 0.7)[0] == pytest.approx(1.0, abs=1e-6)
     # the field's weights: the place likeness times it, each row's largest 1
     for R in (0.0, 0.05):
-        w0 = gt.style_weights(model, 0.05, R, None, 0.0)
-        w = gt.style_weights(model, 0.05, R, None, 0.7)
+        w0 = gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=0.0))
+        w = gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=0.7))
         u = w0 * got[None, :]
         np.testing.assert_allclose(w, u / u.max(axis=1, keepdims=True), rtol=1e-12)
         assert np.allclose(w.max(axis=1), 1.0)
-    assert gt.style_weights(model).tobytes() == \
-        gt.style_weights(model, None, None, None, FIELD_LOOSENESS_SCALE).tobytes()
+    assert gt.style_weights(model, P0).tobytes() == \
+        gt.style_weights(model, P0.replace(field_looseness_scale=P0.field_looseness_scale)).tobytes()
     # a scale so small that every product underflows: the weights are taken
     # in the exponent, the likest style in looseness weighs 1 everywhere
     tiny = gt.looseness_likeness(model, 1e-4)
     assert tiny.max() == 0.0
     for R in (0.0, 0.05):
-        w = gt.style_weights(model, 0.05, R, None, 1e-4)
+        w = gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=1e-4))
         assert np.isfinite(w).all() and np.allclose(w.max(axis=1), 1.0)
-        assert (w[:, np.argmax(gt._looseness_log(model, 1e-4))] == 1.0).all()
+        log_like = looseness_log(model.train_features, gt.features(model), 1e-4)
+        assert (w[:, np.argmax(log_like)] == 1.0).all()
     # the transfer with it differs from the one without, and takes its value
-    a = gt.to_body(Vt, model=model, mode="field", clearance=None, field_looseness_scale=0.0, field_tune=False)
-    b = gt.to_body(Vt, model=model, mode="field", clearance=None, field_looseness_scale=0.3, field_tune=False)
+    a = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_looseness_scale=0.0, field_tune=False)
+    b = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_looseness_scale=0.3, field_tune=False)
     assert np.abs(a.V - b.V).max() > 1e-5
     for bad in (-0.1, float("nan"), "x"):
-        with pytest.raises(BadParameterError, match="field looseness scale must be a number >= 0"):
+        with pytest.raises(BadParameterError, match="transfer setting 'field_looseness_scale'"):
             gt.to_body(Vt, model=model, mode="field", field_looseness_scale=bad)
 
 
 def test_field_neighbours(sample):
-    # the kernel's neighbour count: the default's bytes at FIELD_NEIGHBOURS,
+    # the kernel's neighbour count: the default's bytes at P0.field_neighbours,
     # another field at another count (not a cached one), bad values refused
-    from gst_filters.transfer.garment import FIELD_NEIGHBOURS, displacement_field
+    from gst_filters.transfer.field import displacement_field
 
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
     model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
     Vg, Fg = new_garment()
     gt = GarmentTransfer(Vs, F, Vg, Fg)
-    kw = dict(model=model, mode="field", clearance=None, field_tune=False)
+    kw = dict(model=model, mode="field", resolve_collisions=False, field_tune=False)
     a = gt.to_body(Vt, **kw)
-    b = gt.to_body(Vt, field_neighbours=FIELD_NEIGHBOURS, **kw)
+    b = gt.to_body(Vt, field_neighbours=P0.field_neighbours, **kw)
     c = gt.to_body(Vt, field_neighbours=4, **kw)  # after the default's, on the same object
     d = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, field_neighbours=4, **kw)
     assert a.V.tobytes() == b.V.tobytes()
     assert c.V.tobytes() == d.V.tobytes() and np.abs(c.V - a.V).max() > 1e-5
     # the field itself: the kernel fitted from 4 samples differs from 64
     f4 = displacement_field(model, Vg, neighbours=4)
-    f64 = displacement_field(model, Vg, neighbours=FIELD_NEIGHBOURS)
+    f64 = displacement_field(model, Vg, neighbours=P0.field_neighbours)
     assert np.abs(f4 - f64).max() > 1e-5
     for bad in (0, -3, 2.5, "x", True, float("nan")):
-        with pytest.raises(BadParameterError, match="field neighbours must be a whole number >= 1"):
+        with pytest.raises(BadParameterError, match="transfer setting 'field_neighbours'"):
             gt.to_body(Vt, field_neighbours=bad, **kw)
     assert gt.to_body(Vt, field_neighbours=4.0, **kw).V.tobytes() == c.V.tobytes()
 
@@ -745,13 +724,13 @@ def test_field_neighbours(sample):
 def test_filter_apply_garment_style_transfer(sample, tmp_path):
     Vs, F = sample.bodies["banana"]
     Vt, _ = sample.bodies["pear"]
-    learn_deformation_model(Vs, Vt, F, pairs_of(sample)).save(tmp_path / "m.npz")
+    save_model(learn_deformation_model(Vs, Vt, F, pairs_of(sample)), tmp_path / "m.npz")
     Vg, Fg = new_garment()
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vs, face_matrix=F), "banana")
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vt, face_matrix=F), "pear")
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "dress")
-    with pytest.raises(BadParameterError, match="mode 'mean' needs parameter 'model_file'"):
+    with pytest.raises(BadParameterError, match="mode 'field' needs parameter 'model_file'"):
         gst_filters.apply_filter(ms, "apply_garment_style_transfer")
     out = gst_filters.apply_filter(ms, "apply_garment_style_transfer",
                                    model_file=str(tmp_path / "m.npz"), mode="mean")
@@ -769,14 +748,8 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     # scale (FieldOffsetScale; 0: space alone): the kernel's result; a bad
     # value is refused by name and adds no layer
     for key, label, good, bad in (("field_anchor_length", "FieldAnchorLength", 0.015, 0.0),
-                                  ("field_anchor_loose", "FieldAnchorLengthLoose", 0.0, -0.01),
-                                  ("field_offset_scale", "FieldOffsetScale", 0.0, -0.01),
-                                  ("field_slope_ridge", "FieldSlopeRidge", 0.0, -1.0),
-                                  ("field_style_scale", "FieldStyleScale", 0.0, -1.0),
-                                  ("field_style_radius", "FieldStyleRadius", 0.0, -1.0),
-                                  ("field_looseness_scale", "FieldLoosenessScale", 0.3, -1.0),
-                                  ("field_neighbours", "FieldNeighbours", 8, 0),
-                                  ("field_mirror", "FieldMirror", False, "maybe")):
+                                  ("field_anchor_loose", "FieldAnchorLengthLoose", 0.015, -0.01),
+                                  ("clearance", "Clearance", 0.002, 0.2)):
         out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                        mode="field", garment=2, **{key: good})
         ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", **{key: good})
@@ -786,6 +759,16 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
             gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
                                      mode="field", garment=2, **{key: bad})
         assert ms.mesh_number() == n
+    # the research settings are not the filter's: refused by name
+    for key in ("field_offset_scale", "field_slope_ridge", "field_style_scale", "field_neighbours",
+                "field_mirror", "anchor_length"):
+        with pytest.raises(BadParameterError, match=f"has no parameter '{key}'"):
+            gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
+                                     **{key: 1})
+    # the default mode is field (the sample projects' too)
+    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"))
+    assert out["mode"] == "field"
+
 
 def test_candidate_grid_is_conservative():
     # every point within delta of the surface, or inside it, is a candidate
@@ -839,7 +822,7 @@ def test_field_samples_of_a_fine_garment_are_thinned(sample):
     per cube of that side (the vertex nearest the cube's centre), so its
     density alone does not fill the field's nearest samples; coarser ones
     keep every vertex."""
-    from gst_filters.transfer import model as dm
+    from gst_filters.transfer import learn as dm
 
     Vs, F = sample.bodies["banana"]
     coarse = pairs_of(sample)

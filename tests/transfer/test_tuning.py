@@ -4,12 +4,15 @@ import numpy as np
 import pytest
 
 from gst_filters.errors import BadModelError, BadParameterError
-from gst_filters.transfer.model import learn_deformation_model, load_model
+from gst_filters.io.model_file import load_model, save_model
+from gst_filters.transfer.learn import learn_deformation_model
 from gst_filters.geometry.fit_metrics import SurfaceQuery
 from gst_filters.transfer.garment import GarmentTransfer
-from gst_filters.transfer import tuning
+from gst_filters.transfer import tuning, tuning_measure
+from gst_filters.transfer.params import TransferParams
 from gst_filters.dataset.synthetic import garment_mesh, make_sample, random_style
 
+P0 = TransferParams()
 BODY = (24, 20)
 GARMENT = (30, 14)
 
@@ -29,7 +32,7 @@ def tuned(sample):
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
     model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
-    return model, tuning.tune_model(model, pairs_of(sample), Vs, Vt, F)
+    return model, tuning_measure.tune_model(model, pairs_of(sample), Vs, Vt, F)
 
 
 def new_garment(seed=99, body="banana"):
@@ -100,10 +103,10 @@ def test_tune_model_rows_are_the_styles_own_transfers(sample, tuned):
     body = SurfaceQuery(Vt, F)
     ref = SurfaceQuery(VB, FA)
     from gst_filters.geometry.curvature import fold_curvature
-    from gst_filters.transfer.garment import resolve_penetration
+    from gst_filters.transfer.penetration import resolve_penetration
 
     rA, rB = fold_curvature(VA, FA), fold_curvature(VB, FA)
-    Vu, _, _ = resolve_penetration(VA, FA, body, neighbours=gt.neighbours)
+    Vu, _, _ = resolve_penetration(VA, FA, body, clearance=P0.clearance, neighbours=gt.neighbours)
     push = ref.distance(Vu).mean() * 1000
     want = []
     for b in tuning.FIELD_TUNE_LOOSE:
@@ -125,9 +128,9 @@ def test_the_transfer_takes_the_likest_styles_choice(sample, tuned):
     gt = GarmentTransfer(Vs, F, Vg, Fg)
     names = [str(s) for s in tm.style_names]
     # the likeness: the lowest mean miss (style_weights at radius 0)
-    W = gt.style_weights(tm, 1.0, 0.0)[0]
-    sib = tuning.likest_styles(gt, tm)
-    assert sib == [names[i] for i in np.argsort(-W, kind="stable")[:tuning.FIELD_TUNE_STYLES]]
+    W = gt.style_weights(tm, P0.replace(field_style_scale=1.0, field_style_radius=0.0))[0]
+    sib = tuning.likest_styles(gt, tm, P0)
+    assert sib == [names[i] for i in np.argsort(-W, kind="stable")[:P0.field_tune_styles]]
     mean = tm.tuning_terms[[names.index(s) for s in sib]].mean(axis=0)
     want = tuning.FIELD_TUNE_LOOSE[int(np.argmin(mean))]
     r = gt.to_body(Vt, model=tm, mode="field", field_tune=True)
@@ -141,14 +144,14 @@ def test_the_transfer_takes_the_likest_styles_choice(sample, tuned):
     # ties go to the first candidate (the default); a table without the
     # garment's likest styles does not tune it
     tie = tuning.with_tuning(tm, tuning.FIELD_TUNE_LOOSE, np.ones_like(tm.tuning_terms))
-    assert tuning.choose_loose(gt, tie)[0] == tuning.FIELD_TUNE_LOOSE[0]
+    assert tuning.choose_loose(gt, tie, P0)[0] == tuning.FIELD_TUNE_LOOSE[0]
     T = tm.tuning_terms.copy()
     T[names.index(sib[0])] = np.nan
     part = tuning.with_tuning(tm, tuning.FIELD_TUNE_LOOSE, T)
-    assert tuning.choose_loose(gt, part) is None
+    assert tuning.choose_loose(gt, part, P0) is None
     r = gt.to_body(Vt, model=part, mode="field", field_tune=True)
     assert "likest styles" in r.stats["field_untuned"] and r.V.tobytes() == off.V.tobytes()
-    with pytest.raises(BadParameterError, match="field tuning must be on or off"):
+    with pytest.raises(BadParameterError, match="transfer setting 'field_tune' expects true or false"):
         gt.to_body(Vt, model=tm, mode="field", field_tune="maybe")
 
 
@@ -157,9 +160,9 @@ def test_tune_for_garment_measures_its_likest_styles_only(sample, tuned):
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
     Vg, Fg = new_garment()
-    one = tuning.tune_for_garment(model, pairs_of(sample), Vs, Vt, F, Vg, Fg)
+    one = tuning_measure.tune_for_garment(model, pairs_of(sample), Vs, Vt, F, Vg, Fg)
     names = [str(s) for s in one.style_names]
-    sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), model)
+    sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), model, P0)
     rows = [names[i] for i in range(len(names)) if np.isfinite(one.tuning_terms[i]).all()]
     assert sorted(rows) == sorted(sib)
     for s in sib:  # the same rows as the whole table's
@@ -168,21 +171,21 @@ def test_tune_for_garment_measures_its_likest_styles_only(sample, tuned):
     b = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=tm, mode="field", field_tune=True)
     assert a.V.tobytes() == b.V.tobytes() and a.stats["field_tuned_on"] == sib
     with pytest.raises(BadParameterError, match="no drapes of the style"):
-        tuning.tune_model(model, pairs_of(sample)[1:], Vs, Vt, F)
+        tuning_measure.tune_model(model, pairs_of(sample)[1:], Vs, Vt, F)
 
 
 def test_model_file_keeps_the_table(sample, tuned, tmp_path):
     model, tm = tuned
-    tm.save(tmp_path / "t.npz")
+    save_model(tm, tmp_path / "t.npz")
     back = load_model(tmp_path / "t.npz")
     np.testing.assert_array_equal(back.tuning_terms, tm.tuning_terms)
     np.testing.assert_array_equal(back.tuning_loose, tm.tuning_loose)
     with np.load(tmp_path / "t.npz") as z:
-        assert int(z["format_version"]) == 5
+        assert int(z["format_version"]) == 7
         data = {k: z[k] for k in z.files}
-    model.save(tmp_path / "m.npz")  # without a table: version 4, as before
+    save_model(model, tmp_path / "m.npz")  # without a table: the same format, no table arrays
     with np.load(tmp_path / "m.npz") as z:
-        assert int(z["format_version"]) == 4 and "tuning_terms" not in z.files
+        assert int(z["format_version"]) == 7 and "tuning_terms" not in z.files
     assert load_model(tmp_path / "m.npz").tuning_terms is None
     for bad in (data["tuning_terms"][:-1], -data["tuning_terms"] - 1.0,
                 np.full_like(data["tuning_terms"], np.inf)):
@@ -207,7 +210,7 @@ def test_learn_filter_and_cli_tune(sample, tmp_path):
                                    garment_layers=spec, tune_for_garment=g)
     m = load_model(tmp_path / "g.npz")
     Vs, F = sample.bodies["banana"]
-    sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), m)
+    sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), m, P0)
     assert sorted(out["tuned_styles"]) == sorted(sib)
     out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "a.npz"),
                                    garment_layers=spec)
@@ -215,13 +218,14 @@ def test_learn_filter_and_cli_tune(sample, tmp_path):
     out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "n.npz"),
                                    garment_layers=spec, tune_field_anchor=False)
     assert out["tuned_styles"] == [] and load_model(tmp_path / "n.npz").tuning_terms is None
-    # the transfer filter takes the table's choice (FieldTuneAnchor) or not
+    # the transfer filter takes the table's choice (FieldAnchorLengthLoose 0, the
+    # default), or the loose length it is given
     ms.set_current_mesh(0)
     res = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "a.npz"),
-                                   mode="field", garment=g, field_tune=True)
+                                   mode="field", garment=g)
     assert res["stats"]["field_tuned_on"] == sib
     res = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "a.npz"),
-                                   mode="field", garment=g, field_tune=False)
+                                   mode="field", garment=g, field_anchor_loose=0.025)
     assert "field_tuned_on" not in res["stats"]
     # the command line
     root = tmp_path / "ds"
@@ -235,16 +239,17 @@ def test_learn_filter_and_cli_tune(sample, tmp_path):
     garment = root / "garments" / sorted(sample.styles)[0] / "banana.ply"
     r = run("learn", root, "--target", "pear", "-o", tmp_path / "c1.npz", "--tune-for", garment)
     assert r.exit_code == 0, r.output
-    assert np.isfinite(load_model(tmp_path / "c1.npz").tuning_terms).all(axis=1).sum() == tuning.FIELD_TUNE_STYLES
+    assert np.isfinite(load_model(tmp_path / "c1.npz").tuning_terms).all(axis=1).sum() == P0.field_tune_styles
     r = run("learn", root, "--target", "pear", "-o", tmp_path / "c2.npz", "--tune-for", tmp_path / "none.ply")
     assert r.exit_code == 2 and "none.ply" in r.output and not (tmp_path / "c2.npz").exists()
     args = ["--standard-body", root / "bodies/banana.ply", "--target-body", root / "bodies/pear.ply",
-            "--garment", garment, "--mode", "field"]
-    r = run("transfer", tmp_path / "c.npz", *args, "-o", tmp_path / "t.ply", "--field-tune")
+            "--mode", "field"]
+    r = run("transfer", tmp_path / "c.npz", garment, *args, "-o", tmp_path / "t.ply")
     assert r.exit_code == 0, r.output
     info = json.loads(r.output.strip().splitlines()[-1])
     assert info["field_anchor_loose"] in tuning.FIELD_TUNE_LOOSE and len(info["field_tuned_on"]) == 3
-    r = run("transfer", tmp_path / "c.npz", *args, "-o", tmp_path / "t0.ply", "--no-field-tune")
+    r = run("transfer", tmp_path / "c.npz", garment, *args, "-o", tmp_path / "t0.ply", "--field-anchor-loose",
+            "0.025")
     assert r.exit_code == 0 and "field_tuned_on" not in json.loads(r.output.strip().splitlines()[-1])
 
 
@@ -270,7 +275,7 @@ def tight(sample, tuned):
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
     c, a = tuning.tight_candidates()
-    return tuning.tune_model(model, pairs_of(sample), Vs, Vt, F, candidates=c, anchors=a)
+    return tuning_measure.tune_model(model, pairs_of(sample), Vs, Vt, F, candidates=c, anchors=a)
 
 
 def test_tight_table_holds_the_styles_transfers_with_each_tight_length(sample, tuned, tight):
@@ -287,8 +292,8 @@ def test_tight_table_holds_the_styles_transfers_with_each_tight_length(sample, t
     VA, VB, FA = sample.styles[s]["banana"][0], sample.styles[s]["pear"][0], sample.styles[s]["banana"][1]
     gt = GarmentTransfer(Vs, F, VA, FA)
     q = SurfaceQuery(Vt, F)
-    want = tuning.style_terms(gt, tuning.without_styles(model, s), Vt, VB, q, tuning.FIELD_TUNE_LOOSE,
-                              field_kw={"field_anchor_length": tuning.FIELD_TUNE_TIGHT[0]})
+    want = tuning_measure.style_terms(gt, tuning.without_styles(model, s), Vt, VB, q, tuning.FIELD_TUNE_LOOSE,
+                              params=P0.replace(field_anchor_length=tuning.FIELD_TUNE_TIGHT[0]))
     np.testing.assert_allclose(tight.tuning_terms[1, n:], want, rtol=1e-9, atol=1e-12)
     assert np.abs(tight.tuning_terms[:, n:] - tight.tuning_terms[:, :n]).max() > 1e-4  # not vacuous
 
@@ -305,7 +310,7 @@ def test_the_transfer_takes_a_tight_choice(sample, tuned, tight):
     T = np.ones((len(tm.style_names), c.size))
     T[:, n + 1] = 0.0
     forced = tuning.with_tuning(tm, c, T, anchors=a)
-    b, sib, al = tuning.choose_loose(gt, forced)
+    b, sib, al = tuning.choose_loose(gt, forced, P0)
     assert (b, al) == (tuning.FIELD_TUNE_LOOSE[1], tuning.FIELD_TUNE_TIGHT[0])
     r = gt.to_body(Vt, model=forced, mode="field", field_tune=True)
     same = gt.to_body(Vt, model=tm, mode="field", field_tune=False, field_anchor_loose=b, field_anchor_length=al)
@@ -316,40 +321,40 @@ def test_the_transfer_takes_a_tight_choice(sample, tuned, tight):
     T[:, n + 1] = 1.0
     T[:, 2] = 0.0
     own = tuning.with_tuning(tm, c, T, anchors=a)
-    assert tuning.choose_loose(gt, own)[2] is None
+    assert tuning.choose_loose(gt, own, P0)[2] is None
     r = gt.to_body(Vt, model=own, mode="field", field_tune=True, field_anchor_length=0.012)
     same = gt.to_body(Vt, model=tm, mode="field", field_tune=False, field_anchor_loose=tuning.FIELD_TUNE_LOOSE[2],
                       field_anchor_length=0.012)
     assert r.V.tobytes() == same.V.tobytes() and "field_anchor_tight" not in r.stats
     # ties: the first candidate, the transfer's own tight length
     tie = tuning.with_tuning(tm, c, np.ones_like(T), anchors=a)
-    assert tuning.choose_loose(gt, tie)[::2] == (tuning.FIELD_TUNE_LOOSE[0], None)
+    assert tuning.choose_loose(gt, tie, P0)[::2] == (tuning.FIELD_TUNE_LOOSE[0], None)
     # the real table's choice is one of its candidates
-    b, sib, al = tuning.choose_loose(gt, tight)
+    b, sib, al = tuning.choose_loose(gt, tight, P0)
     assert b in tuning.FIELD_TUNE_LOOSE and al in (None,) + tuning.FIELD_TUNE_TIGHT
 
 
 def test_model_file_keeps_the_tight_table(sample, tuned, tight, tmp_path):
-    tight.save(tmp_path / "t.npz")
+    save_model(tight, tmp_path / "t.npz")
     back = load_model(tmp_path / "t.npz")
     for k in ("tuning_terms", "tuning_loose", "tuning_anchor"):
         np.testing.assert_array_equal(getattr(back, k), getattr(tight, k))
     with np.load(tmp_path / "t.npz") as z:
-        assert int(z["format_version"]) == 6
+        assert int(z["format_version"]) == 7
         data = {k: z[k] for k in z.files}
-    # a table of loose lengths only is written as version 5, as before
+    # a table of loose lengths only has no tight anchors in the file
     _, tm = tuned
-    tm.save(tmp_path / "l.npz")
+    save_model(tm, tmp_path / "l.npz")
     with np.load(tmp_path / "l.npz") as z:
-        assert int(z["format_version"]) == 5 and "tuning_anchor" not in z.files
+        assert int(z["format_version"]) == 7 and "tuning_anchor" not in z.files
     assert load_model(tmp_path / "l.npz").tuning_anchor is None
     for bad in (data["tuning_anchor"][:-1], -data["tuning_anchor"] - 0.01, np.full_like(data["tuning_anchor"], np.nan)):
         np.savez_compressed(tmp_path / "bad.npz", **{**data, "tuning_anchor": bad})
         with pytest.raises(BadModelError, match="tight anchor lengths are not"):
             load_model(tmp_path / "bad.npz")
+    # without its tight anchors the table is one of loose lengths only
     np.savez_compressed(tmp_path / "lack.npz", **{k: v for k, v in data.items() if k != "tuning_anchor"})
-    with pytest.raises(BadModelError, match="lacks tuning_anchor"):
-        load_model(tmp_path / "lack.npz")
+    assert load_model(tmp_path / "lack.npz").tuning_anchor is None
     # a transfer reads the same choice from the file as from memory
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
@@ -360,27 +365,34 @@ def test_model_file_keeps_the_tight_table(sample, tuned, tight, tmp_path):
 
 
 def test_learn_filter_and_cli_tune_tight(sample, tmp_path):
+    # tuning the tight anchor too ties with the loose tuning alone on the
+    # selection body (docs/decisions.md): a research setting, reached from
+    # Python (LearnParams, tight_candidates), not a filter parameter or an option
     from click.testing import CliRunner
 
     import gst_filters
+    from gst_filters.transfer.params import LearnParams
     from runner.cli import main
 
     ms, spec, g, Vg, Fg = layer_set(sample)
-    gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"),
-                             garment_layers=spec, tune_for_garment=g, tune_tight_anchor=True)
-    m = load_model(tmp_path / "g.npz")
+    with pytest.raises(BadParameterError, match="has no parameter 'tune_tight_anchor'"):
+        gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"),
+                                 garment_layers=spec, tune_for_garment=g, tune_tight_anchor=True)
+    assert LearnParams(tune_tight_anchor=True).tune_tight_anchor is True
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    model = learn_deformation_model(Vs, Vt, F, pairs_of(sample))
     c, a = tuning.tight_candidates()
+    m = tuning_measure.tune_for_garment(model, pairs_of(sample), Vs, Vt, F, Vg, Fg, candidates=c, anchors=a)
     np.testing.assert_array_equal(m.tuning_loose, c)
     np.testing.assert_array_equal(m.tuning_anchor, a)
-    assert np.isfinite(m.tuning_terms).all(axis=1).sum() == tuning.FIELD_TUNE_STYLES
+    assert np.isfinite(m.tuning_terms).all(axis=1).sum() == P0.field_tune_styles
     root = tmp_path / "ds"
     sample.write(root)
     garment = root / "garments" / sorted(sample.styles)[0] / "banana.ply"
     r = CliRunner().invoke(main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "c.npz"),
                                   "--tune-for", str(garment), "--tune-tight"])
-    assert r.exit_code == 0, r.output
-    m = load_model(tmp_path / "c.npz")
-    np.testing.assert_array_equal(m.tuning_anchor, a)
+    assert r.exit_code == 2 and "--tune-tight" in r.output and not (tmp_path / "c.npz").exists()
     r = CliRunner().invoke(main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "d.npz"),
                                   "--tune-for", str(garment)])
     assert r.exit_code == 0 and load_model(tmp_path / "d.npz").tuning_anchor is None

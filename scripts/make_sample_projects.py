@@ -1,5 +1,11 @@
-"""Sample projects: a MeshLab project and a filter script per (garment,
-target body), generated from a dataset folder, with their expected numbers.
+"""Make the sample projects: a MeshLab project and a filter script per
+(garment, target body), generated from a dataset folder, with their expected
+numbers.
+
+    .venv/bin/python scripts/make_sample_projects.py DATASET -o FOLDER [--force]
+        [--project NAME=STYLE:TARGET ...]
+
+(``scripts/regenerate_samples`` runs it on ``sample_projects/``.)
 
 Each project folder ``<out>/<name>/`` holds
 
@@ -21,18 +27,29 @@ The script names the dataset by a path relative to the script's folder
 (``../dataset`` when the projects sit beside the dataset, as in
 ``sample_projects/``); the model it learns (``model_<target>.npz``, a
 relative RichSaveFile) is written into the run's output folder, beside the
-replayed layers (see docs/runner.md).
+replayed layers (see docs/runner.md).  The projects use the filters'
+defaults (mode ``field``).
 """
 
 from __future__ import annotations
 
-import json
+import argparse
 import os
-import shutil
+import re
+import sys
 import tempfile
 from dataclasses import dataclass
 
-from gst_filters.errors import BadDatasetError, BadFileError, BadParameterError
+from gst_filters.dataset.read import read_dataset
+from gst_filters.errors import BadDatasetError, BadFileError, BadParameterError, GSTError
+from gst_filters.evaluation.paper import paper_garment
+from gst_filters.io.atomic import dump_json, staging_folder, write_text
+from gst_filters.io.mesh import write_mesh
+from gst_filters.registry import get_filter
+from gst_filters.transfer.params import LearnParams, TransferParams
+from runner.commands.run import run_script_to_folder
+from runner.mlp import ProjectLayer, project_text
+from runner.mlx import FilterScript, filter_to_mlx, write_script
 
 __all__ = ["ProjectSpec", "DEFAULT_PROJECTS", "parse_project_spec", "build_sample_projects",
            "expected_numbers", "project_script"]
@@ -49,7 +66,7 @@ class ProjectSpec:
     target: str
 
 
-#: the projects of issue 5
+#: the paper-sized garments of the three types, on the two target bodies
 DEFAULT_PROJECTS = (ProjectSpec("tshirt_apple", "tshirt", "apple"),
                     ProjectSpec("dress_pear", "dress", "pear"),
                     ProjectSpec("gown_apple", "gown", "apple"))
@@ -57,8 +74,6 @@ DEFAULT_PROJECTS = (ProjectSpec("tshirt_apple", "tshirt", "apple"),
 
 def parse_project_spec(text: str) -> ProjectSpec:
     """``NAME=STYLE:TARGET`` -> :class:`ProjectSpec`."""
-    import re
-
     m = re.fullmatch(r"\s*([A-Za-z0-9_.-]+)\s*=\s*([^:\s]+)\s*:\s*([^:\s]+)\s*", str(text))
     if not m:
         raise BadParameterError(f"project must be NAME=STYLE:TARGET (e.g. tshirt_apple=tshirt_03:apple), "
@@ -67,8 +82,6 @@ def parse_project_spec(text: str) -> ProjectSpec:
 
 
 def _resolve_style(ds, spec: ProjectSpec) -> str:
-    from gst_filters.evaluation.leave_one_out import paper_garment
-
     mpath = os.path.join(ds.root, "manifest.json")
     if spec.target not in ds.bodies or spec.target == ds.standard_body:
         raise BadDatasetError(f"{mpath}: project '{spec.name}': target body '{spec.target}' is not a "
@@ -95,23 +108,13 @@ def _resolve_style(ds, spec: ProjectSpec) -> str:
     return style
 
 
-def project_script(*, dataset_rel: str, target: str, style: str, mode: str = "mean",
-                   variant: str = "pass1", max_distance: float = 0.08, components: int = 0,
-                   variance: float = 0.95):
-    """The sample project's :class:`~runner.mlx.FilterScript`."""
-    from gst_filters.registry import get_filter
-
-    from runner.mlx import FilterScript, filter_to_mlx
-
+def project_script(*, dataset_rel: str, target: str, style: str) -> FilterScript:
+    """The sample project's filter script, at the filters' defaults."""
     model = f"model_{target}.npz"
     steps = [
-        ("compute_deformation_model", dict(model_file=model, dataset=dataset_rel,
-                                           target_body_name=target, exclude_styles=style,
-                                           components=components, variance=variance,
-                                           max_distance=max_distance, variant=variant,
-                                           overwrite=True, tune_field_anchor=True,
-                                           tune_for_garment=2)),
-        ("apply_garment_style_transfer", dict(model_file=model, mode=mode)),
+        ("compute_deformation_model", dict(model_file=model, dataset=dataset_rel, target_body_name=target,
+                                           exclude_styles=style, overwrite=True, tune_for_garment=2)),
+        ("apply_garment_style_transfer", dict(model_file=model)),
         ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=4, mesh_b=2)),
         ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=3, mesh_b=2)),
         # the transferred garment's own signed distance is stored by the
@@ -185,9 +188,7 @@ standard. `out/{spec.name}/results.json` holds every filter's numbers, and
 """
 
 
-def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool = False,
-                          mode: str | None = None, variant: str | None = None,
-                          max_distance: float = 0.08, log=None) -> dict:
+def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool = False, log=None) -> dict:
     """Write the sample projects into folder ``out`` and replay each once
     to record its expected numbers.
 
@@ -200,23 +201,11 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
     specs : sequence of ProjectSpec
     force : bool
         replace existing project folders of the same names.
-    mode, variant : str, optional
-        transfer mode and correspondence variant (default: the filters'
-        defaults).
 
     Returns
     -------
     dict name -> expected numbers (also in each ``expected.json``).
     """
-    from gst_filters.dataset.read import read_dataset
-    from gst_filters.io.mesh import write_mesh
-    from gst_filters.registry import get_filter
-
-    from runner.engine import dump_json, fix_modes
-    from runner.mlp import ProjectLayer, project_text
-    from runner.mlx import write_script
-    from runner.commands.run import run_script_to_folder
-
     log = log or (lambda m: None)
     out = os.path.abspath(os.fspath(out))
     if not os.path.isdir(out):
@@ -228,62 +217,76 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
     for s in specs:
         p = os.path.join(out, s.name)
         if os.path.exists(p) and not force:
-            raise BadFileError(f"{p}: exists; use --force to replace it")
+            raise BadFileError(f"{p}: exists; refusing to replace it")
     ds = read_dataset(dataset)
     styles = {s.name: _resolve_style(ds, s) for s in specs}
-    mode = mode or get_filter("apply_garment_style_transfer").param("mode").default
-    variant = variant or get_filter("compute_deformation_model").param("variant").default
-    std = ds.standard_body
     expected = {}
     for spec in specs:
-        style = styles[spec.name]
         final = os.path.join(out, spec.name)
-        tmp = tempfile.mkdtemp(prefix=f".{spec.name}.", dir=out)
-        try:
-            files = [("0_standard_body", ds.bodies[std]), ("1_target_body", ds.bodies[spec.target]),
-                     (f"2_{style}_{std}", ds.garments[style][std]),
-                     (f"3_{style}_{spec.target}_redraped", ds.garments[style][spec.target])]
-            labels = [f"standard_body_{std}", f"target_body_{spec.target}", f"{style}_{std}",
-                      f"{style}_{spec.target}_redraped"]
-            layers = []
-            for (fn, (V, F)), label in zip(files, labels):
-                path = os.path.join(tmp, fn + ".ply")
-                write_mesh(path, V, F)
-                layers.append(ProjectLayer(label, os.path.join(final, fn + ".ply")))
-            with open(os.path.join(tmp, "project.mlp"), "w", encoding="utf-8") as fh:
-                fh.write(project_text(layers, final))
-            ds_rel = os.path.relpath(os.path.abspath(ds.root), final).replace(os.sep, "/")
-            script = project_script(dataset_rel=ds_rel, target=spec.target, style=style, mode=mode,
-                                    variant=variant, max_distance=max_distance)
-            write_script(script, os.path.join(tmp, "transfer.mlx"))
-            # replay from where the project will live (relative paths), then move
-            if os.path.exists(final):
-                shutil.rmtree(final)
-            os.replace(tmp, final)
-            replay = tempfile.mkdtemp(prefix=f".{spec.name}.run.", dir=out)
-            try:
-                doc = run_script_to_folder(os.path.join(final, "transfer.mlx"),
-                                           os.path.join(replay, "out"),
-                                           project_path=os.path.join(final, "project.mlp"))
-            finally:
-                shutil.rmtree(replay, ignore_errors=True)
-            exp = {"project": spec.name, "style": style, "target": spec.target,
-                   "standard_body": std, "mode": mode, "variant": variant,
-                   **expected_numbers(doc)}
-            with open(os.path.join(final, "expected.json"), "w", encoding="utf-8") as fh:
-                fh.write(dump_json(exp))
-            with open(os.path.join(final, "README.md"), "w", encoding="utf-8") as fh:
-                fh.write(_readme(spec, style, std, ds.manifest["styles"][style], exp,
-                                 len(ds.pairs(spec.target)), mode))
-            fix_modes(final)
-            expected[spec.name] = exp
-            log(f"{spec.name}: {style} -> {spec.target}: r_AB {exp['r_ab_transferred']:.4f} "
-                f"(re-draped {exp['r_ab_redraped']:.4f}), {exp['inside_1mm']} vertices > 1 mm "
-                f"inside, {exp['surface_mean_mm']:.2f} mm to re-draped")
-        except BaseException:
-            # a failed project leaves nothing half-written
-            shutil.rmtree(tmp, ignore_errors=True)
-            if os.path.exists(final) and spec.name not in expected:
-                shutil.rmtree(final, ignore_errors=True)
-            raise
+        with staging_folder(final, replace=True) as tmp:
+            _write_inputs(ds, spec, styles[spec.name], tmp, final)
+        # replayed from where the project lives (its paths are relative)
+        with tempfile.TemporaryDirectory(prefix=f".{spec.name}.replay-", dir=out) as replay:
+            doc = run_script_to_folder(os.path.join(final, "transfer.mlx"), os.path.join(replay, "out"),
+                                       project_path=os.path.join(final, "project.mlp"))
+        exp = _write_expected(ds, spec, styles[spec.name], final, doc)
+        expected[spec.name] = exp
+        log(f"{spec.name}: {styles[spec.name]} -> {spec.target}: r_AB {exp['r_ab_transferred']:.4f} "
+            f"(re-draped {exp['r_ab_redraped']:.4f}), {exp['inside_1mm']} vertices > 1 mm "
+            f"inside, {exp['surface_mean_mm']:.2f} mm to re-draped")
     return expected
+
+
+def _write_inputs(ds, spec: ProjectSpec, style: str, tmp: str, final: str) -> None:
+    """The project's layers, project.mlp and transfer.mlx into ``tmp`` (to
+    be published as ``final``)."""
+    std = ds.standard_body
+    files = [("0_standard_body", ds.bodies[std]), ("1_target_body", ds.bodies[spec.target]),
+             (f"2_{style}_{std}", ds.garments[style][std]),
+             (f"3_{style}_{spec.target}_redraped", ds.garments[style][spec.target])]
+    labels = [f"standard_body_{std}", f"target_body_{spec.target}", f"{style}_{std}",
+              f"{style}_{spec.target}_redraped"]
+    layers = []
+    for (fn, (V, F)), label in zip(files, labels):
+        write_mesh(os.path.join(tmp, fn + ".ply"), V, F)
+        layers.append(ProjectLayer(label, os.path.join(final, fn + ".ply")))
+    write_text(os.path.join(tmp, "project.mlp"), project_text(layers, final))
+    ds_rel = os.path.relpath(os.path.abspath(ds.root), final).replace(os.sep, "/")
+    write_script(project_script(dataset_rel=ds_rel, target=spec.target, style=style),
+                 os.path.join(tmp, "transfer.mlx"))
+
+
+def _write_expected(ds, spec: ProjectSpec, style: str, final: str, doc: dict) -> dict:
+    """``expected.json`` and ``README.md`` of a replayed project; its numbers."""
+    mode, variant = TransferParams().mode, LearnParams().variant
+    exp = {"project": spec.name, "style": style, "target": spec.target, "standard_body": ds.standard_body,
+           "mode": mode, "variant": variant, **expected_numbers(doc)}
+    write_text(os.path.join(final, "expected.json"), dump_json(exp), overwrite=True)
+    write_text(os.path.join(final, "README.md"),
+               _readme(spec, style, ds.standard_body, ds.manifest["styles"][style], exp,
+                       len(ds.pairs(spec.target)), mode), overwrite=True)
+    return exp
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Write the sample projects of DATASET into OUTPUT and record "
+                                             "their expected numbers by replaying each script once.")
+    ap.add_argument("dataset")
+    ap.add_argument("-o", "--output", required=True, help="folder of the projects (must exist)")
+    ap.add_argument("--project", action="append", default=[],
+                    help="NAME=STYLE:TARGET (repeatable; STYLE a dataset style or a garment type "
+                         "tshirt/dress/gown); default: tshirt_apple=tshirt:apple, dress_pear=dress:pear, "
+                         "gown_apple=gown:apple")
+    ap.add_argument("--force", action="store_true", help="replace existing project folders of the same names")
+    a = ap.parse_args(argv)
+    try:
+        specs = [parse_project_spec(p) for p in a.project] if a.project else list(DEFAULT_PROJECTS)
+        build_sample_projects(a.dataset, a.output, specs, force=a.force, log=print)
+    except GSTError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,187 @@
+"""The deformation-model file: one versioned ``.npz`` format.
+
+:func:`save_model` writes a :class:`~gst_filters.transfer.model.DeformationModel`
+(atomically; an existing file only with ``overwrite``), :func:`load_model`
+reads and checks it: every array's presence, shape, dtype and finiteness,
+before anything uses it.  A file of another format version is refused with
+a message that says how to re-learn it.
+
+Layout (``np.savez_compressed``, no pickles): ``format`` =
+``"gst-deformation-model"``, ``format_version`` = :data:`MODEL_VERSION`, the
+float arrays of :data:`~gst_filters.transfer.model.FLOAT_ARRAYS` as float32,
+``style_names``, ``ridge_alpha``, ``valid_count``, ``fallback``,
+``field_counts``, ``body_<fact>`` and ``param_<name>`` scalars, and, where
+the model holds a tuning table, ``tuning_loose``, ``tuning_terms`` and
+(where it tunes the tight anchor too) ``tuning_anchor``.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+
+import numpy as np
+
+from gst_filters.errors import BadFileError, BadModelError
+from gst_filters.io.atomic import atomic_file
+from gst_filters.transfer.model import FLOAT_ARRAYS, DeformationModel
+
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "save_model", "load_model"]
+
+MODEL_FORMAT = "gst-deformation-model"
+MODEL_VERSION = 7
+
+_BODY_KEYS = ("standard_vertices", "standard_faces", "standard_vertices_hash", "standard_faces_hash",
+              "target_vertices", "target_faces", "target_vertices_hash", "target_faces_hash")
+_PARAM_KEYS = ("max_distance", "min_count", "variant", "components", "variance")
+#: a model file larger than this is not a model of ours (the 78k gown's, 68 styles: ~40 MB)
+_MAX_UNCOMPRESSED = 4 << 30
+
+
+def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> None:
+    """Write ``model`` to ``path`` (``.npz``), atomically.
+
+    Raises
+    ------
+    BadFileError
+        ``path`` does not end in ``.npz``, exists (without ``overwrite``), or
+        its folder does not exist.
+    """
+    path = os.fspath(path)
+    if not path.endswith(".npz"):
+        raise BadFileError(f"{path}: a model file must end in .npz")
+    arrays = {k: np.ascontiguousarray(getattr(model, k), dtype=np.float32) for k in FLOAT_ARRAYS}
+    arrays.update(
+        format=np.array(MODEL_FORMAT),
+        format_version=np.array(MODEL_VERSION, dtype=np.int32),
+        style_names=np.asarray(model.style_names, dtype=str),
+        ridge_alpha=np.array(model.ridge_alpha, dtype=np.float64),
+        valid_count=np.asarray(model.valid_count, dtype=np.int32),
+        fallback=np.asarray(model.fallback, dtype=bool),
+        field_counts=np.asarray(model.field_counts, dtype=np.int32),
+    )
+    if model.tuning_terms is not None:
+        arrays["tuning_loose"] = np.asarray(model.tuning_loose, dtype=np.float64)
+        arrays["tuning_terms"] = np.asarray(model.tuning_terms, dtype=np.float64)
+        if model.tuning_anchor is not None and np.any(np.asarray(model.tuning_anchor) > 0):
+            arrays["tuning_anchor"] = np.asarray(model.tuning_anchor, dtype=np.float64)
+    for k, v in model.bodies.items():
+        arrays[f"body_{k}"] = np.array(v)
+    for k, v in model.params.items():
+        arrays[f"param_{k}"] = np.array("" if v is None else v)
+    with atomic_file(path, overwrite=overwrite) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+
+def _read_arrays(path: str) -> dict:
+    """Every array of the ``.npz`` at ``path`` (no pickles), or BadModelError."""
+    if not os.path.isfile(path):
+        raise BadModelError(f"{path}: no such model file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            size = sum(i.file_size for i in zf.infolist())
+        if size > _MAX_UNCOMPRESSED:
+            raise BadModelError(f"{path}: not a model file (it unpacks to {size / 2**30:.0f} GiB)")
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+        raise BadModelError(f"{path}: not a readable model file ({exc})") from None
+
+
+def load_model(path) -> DeformationModel:
+    """Read and check a model file written by :func:`save_model`.
+
+    Raises
+    ------
+    BadModelError
+        missing, unreadable, not a model, another format version, or arrays
+        of the wrong shape or with non-finite values.
+    """
+    path = os.fspath(path)
+    data = _read_arrays(path)
+    if "format" not in data or str(data["format"]) != MODEL_FORMAT:
+        raise BadModelError(f"{path}: not a {MODEL_FORMAT} file")
+    ver = int(data["format_version"]) if np.shape(data.get("format_version")) == () else -1
+    if ver != MODEL_VERSION:
+        raise BadModelError(f"{path}: model format version {ver}; this program reads version {MODEL_VERSION}: "
+                            "learn the model again (gst learn, or the Learn Deformation Model filter)")
+    need = set(FLOAT_ARRAYS) | {"style_names", "ridge_alpha", "valid_count", "fallback", "field_counts"}
+    need |= {f"body_{k}" for k in _BODY_KEYS} | {f"param_{k}" for k in _PARAM_KEYS}
+    missing = sorted(need - set(data))
+    if missing:
+        raise BadModelError(f"{path}: model file lacks " + ", ".join(missing))
+    _check_arrays(data, path)
+
+    def scalar(a):
+        v = a.item()
+        return None if v == "" else v
+
+    return DeformationModel(
+        **{k: data[k] for k in FLOAT_ARRAYS},
+        style_names=data["style_names"],
+        ridge_alpha=float(data["ridge_alpha"]),
+        valid_count=data["valid_count"],
+        fallback=data["fallback"],
+        bodies={k: scalar(data[f"body_{k}"]) for k in _BODY_KEYS},
+        params={k: scalar(data[f"param_{k}"]) for k in _PARAM_KEYS},
+        source=path,
+        field_counts=data["field_counts"].astype(np.int32),
+        **_tuning(data, path),
+    )
+
+
+def _check_arrays(data: dict, path: str) -> None:
+    """The arrays' shapes agree with each other and hold finite numbers."""
+    def bad(what: str) -> BadModelError:
+        return BadModelError(f"{path}: {what}")
+
+    for k in FLOAT_ARRAYS:
+        a = data[k]
+        if a.dtype.kind != "f" or not np.isfinite(a).all():
+            raise bad(f"array {k} is not finite floats")
+    t = data["mean"].shape[0] if data["mean"].ndim == 2 else -1
+    k = data["style_names"].shape[0] if data["style_names"].ndim == 1 else -1
+    x = data["components"].shape[0] if data["components"].ndim == 2 else -1
+    n = data["field_points"].shape[0] if data["field_points"].ndim == 2 else -1
+    shapes = {"mean": (t, 9), "components": (x, 9 * t), "singular_values": (x,),
+              "train_coefficients": (k, x), "body_transform": (t, 9), "valid_count": (t,),
+              "fallback": (t,), "field_points": (n, 3), "field_displacements": (n, 3),
+              "field_offsets": (n,), "field_counts": (k,)}
+    if min(t, k, x, n) < 0 or t == 0:
+        raise bad("its arrays do not have the shapes of a model")
+    for name, shape in shapes.items():
+        if data[name].shape != shape:
+            raise bad(f"array {name} has shape {data[name].shape}, expected {shape}")
+    p = data["feature_mean"].shape
+    if data["train_features"].shape != (k,) + p or data["feature_scale"].shape != p or \
+            data["ridge_weights"].shape != p + (x,) or data["ridge_intercept"].shape != (x,):
+        raise bad("its ridge-regression arrays do not fit its features and components")
+    c = data["field_counts"]
+    if c.dtype.kind not in "iu" or (c < 0).any() or int(c.sum()) != n:
+        raise bad(f"field_counts do not give the {n} field samples of the {k} styles")
+    if data["body_standard_faces"].item() != t:
+        raise bad(f"its transforms are of {t} body triangles, its standard body has "
+                  f"{data['body_standard_faces'].item()}")
+
+
+def _tuning(data: dict, path: str) -> dict:
+    """The tuning table, checked: ``{}`` where the file has none."""
+    if "tuning_loose" not in data and "tuning_terms" not in data:
+        return {}
+    for k in ("tuning_loose", "tuning_terms"):
+        if k not in data:
+            raise BadModelError(f"{path}: model file lacks {k}")
+    c = np.asarray(data["tuning_loose"], dtype=np.float64)
+    T = np.asarray(data["tuning_terms"], dtype=np.float64)
+    k = len(data["style_names"])
+    if c.ndim != 1 or c.size == 0 or not (np.isfinite(c).all() and (c > 0).all()) or T.shape != (k, c.size) \
+            or (T[np.isfinite(T)] < 0).any() or np.isinf(T).any():
+        raise BadModelError(f"{path}: its tuning table is not {k} styles by {c.size} candidates of terms >= 0")
+    out = {"tuning_loose": c, "tuning_terms": T}
+    if "tuning_anchor" in data:
+        a = np.asarray(data["tuning_anchor"], dtype=np.float64)
+        if a.shape != c.shape or not (np.isfinite(a).all() and (a >= 0).all()):
+            raise BadModelError(f"{path}: its tuning table's tight anchor lengths are not {c.size} lengths >= 0")
+        out["tuning_anchor"] = a
+    return out
