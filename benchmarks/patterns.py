@@ -15,13 +15,12 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import numpy as np  # noqa: E402
 import pymeshlab  # noqa: E402
 
 from gst_filters.io.bodies import SAMPLE_BODIES, load_body  # noqa: E402
 from gst_filters.patterns.frame import body_frame  # noqa: E402
-from gst_filters.patterns.library import garment_ease, library_pattern, style_names  # noqa: E402
-from gst_filters.patterns.place import edge_length_for_vertex_count, mesh_pattern, place_pattern
+from gst_filters.patterns.library import garment_ease, library_pattern, sizing, style_names  # noqa: E402
+from gst_filters.patterns.place import edge_length_for_vertex_count, mesh_pattern, place_pattern  # noqa: E402
 
 
 def self_intersections(V, F):
@@ -38,12 +37,13 @@ def main():
     ap.add_argument("--targets", action="store_true")
     a = ap.parse_args()
     bodies = {n: load_body(n) for n in SAMPLE_BODIES}
-    frames = {n: body_frame(*bodies[n]) for n in SAMPLE_BODIES}
+    frames = {n: body_frame(*bodies[n], what=n) for n in SAMPLE_BODIES}
+    S = sizing(frames)
     if a.targets:
         print(f"{'style':18s} {'target':>7s} {'h cm':>6s} {'verts':>7s} {'min ang':>7s} "
               f"{'p01 ang':>7s} {'edge/h':>6s} {'mesh s':>6s} {'place s':>7s} {'selfint':>7s}")
         for style, n in (("tshirt_classic", 11000), ("dress_shift", 18000), ("gown_ball", 78000)):
-            p = library_pattern(style)
+            p = library_pattern(style, S)
             h = edge_length_for_vertex_count(p, n)
             t = time.perf_counter()
             m = mesh_pattern(p, h)
@@ -60,8 +60,8 @@ def main():
     print(f"{'style':18s} {'body':7s} {'verts':>6s} {'tris':>6s} {'seam pr':>7s} {'min ang':>7s} "
           f"{'ease min':>8s} {'min d mm':>8s} {'selfint':>7s} {'mesh s':>6s} {'place s':>7s}")
     for s in styles:
-        p = library_pattern(s)
-        ease = garment_ease(p)
+        p = library_pattern(s, S)
+        ease = garment_ease(p, S)
         t = time.perf_counter()
         m = mesh_pattern(p, a.edge_length_cm)
         tm = time.perf_counter() - t

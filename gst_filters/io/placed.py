@@ -18,7 +18,16 @@ import numpy as np
 
 from gst_filters.errors import BadFileError
 from gst_filters.drape.placed import PlacedPattern
-from gst_filters.io.mesh import atomic_path
+from gst_filters.io.atomic import atomic_file
+from gst_filters.io.pattern_files import load_pattern, sample_pattern
+from gst_filters.patterns.library import STYLES, style_names
+from gst_filters.patterns.place import (
+    COARSE_VERTICES,
+    add_coarse_levels,
+    edge_length_for_vertex_count,
+    mesh_pattern,
+    place_pattern,
+)
 
 __all__ = ["save_placed_pattern", "load_placed_pattern", "pattern_input"]
 
@@ -26,24 +35,22 @@ _ARRAYS = ("rest_uv", "placed", "faces", "panel", "seam_pairs")
 
 
 def save_placed_pattern(path, p: PlacedPattern, *, overwrite: bool = False) -> None:
-    """Write ``p`` to ``path`` (.npz), atomically."""
-    path = os.fspath(path)
-    if os.path.exists(path) and not overwrite:
-        raise BadFileError(f"{path}: exists; refusing to overwrite")
-    tmp = atomic_path(path)
-    try:
-        arrays = {}
-        for level, q in enumerate(p.levels()):
-            pre = f"coarse{level}_" if level else ""
-            arrays.update({pre + k: np.asarray(getattr(q, k)) for k in _ARRAYS})
-            arrays[pre + "panel_names"] = np.array(json.dumps(list(q.panel_names)))
-            arrays[pre + "meta"] = np.array(json.dumps(q.meta, sort_keys=True))
+    """Write ``p`` (and its coarse levels) to ``path`` (.npz), atomically.
+
+    Raises
+    ------
+    BadFileError
+        ``path`` exists and ``overwrite`` is False, or its folder does not exist.
+    """
+    arrays = {}
+    for level, q in enumerate(p.levels()):
+        pre = f"coarse{level}_" if level else ""
+        arrays.update({pre + k: np.asarray(getattr(q, k)) for k in _ARRAYS})
+        arrays[pre + "panel_names"] = np.array(json.dumps(list(q.panel_names)))
+        arrays[pre + "meta"] = np.array(json.dumps(q.meta, sort_keys=True))
+    with atomic_file(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def load_placed_pattern(path) -> PlacedPattern:
@@ -97,16 +104,12 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
     (:func:`~gst_filters.patterns.place_pattern`; a spec or library
     style only).
     """
-    from gst_filters.patterns.place import COARSE_VERTICES
-
     cv = COARSE_VERTICES if coarse_vertices is None else coarse_vertices
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".npz", ".json") and not os.path.exists(path):
-        from gst_filters.patterns import STYLES, library_pattern, style_names
-
         if path in STYLES:
-            return _place(library_pattern(path), body_V, body_F, edge_length_m, cv, vertices, arm_placement)
+            return _place(sample_pattern(path), body_V, body_F, edge_length_m, cv, vertices, arm_placement)
         raise BadFileError(
             f"{path}: not a placed pattern (.npz), a pattern spec (.json) nor a library style "
             f"({', '.join(style_names())})"
@@ -122,26 +125,15 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
     if ext == ".json":
         if not os.path.isfile(path):
             raise BadFileError(f"{path}: no such file")
-        try:
-            from gst_filters.patterns.spec import load_pattern
-        except ImportError as exc:  # pragma: no cover - until the pattern library lands
-            raise BadFileError(f"{path}: JSON pattern specs need the pattern library ({exc})") from None
         return _place(load_pattern(path), body_V, body_F, edge_length_m, cv, vertices, arm_placement)
     raise BadFileError(f"{path}: a pattern must be a placed pattern (.npz) or a pattern spec (.json)")
 
 
 def _place(pattern, body_V, body_F, edge_length_m, coarse_vertices, vertices, arm_placement="axis"):
-    from gst_filters.patterns.place import (
-        add_coarse_levels,
-        edge_length_for_vertex_count,
-        mesh_pattern,
-        place_pattern,
-    )
-
     if vertices is None:
         return place_pattern(pattern, body_V, body_F, edge_length_m, coarse_vertices=coarse_vertices,
                              arm_placement=arm_placement)
-    # as dataset_build.library_style_sources meshes a style given a count
+    # as gst_filters.dataset.build.library_style_sources meshes a style given a count
     h_cm = edge_length_for_vertex_count(pattern, int(vertices))
     mesh = add_coarse_levels(pattern, mesh_pattern(pattern, h_cm), coarse_vertices)
     return place_pattern(pattern, body_V, body_F, mesh=mesh, arm_placement=arm_placement)

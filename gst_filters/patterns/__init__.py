@@ -3,22 +3,26 @@ placement around a body (see docs/patterns.md).
 
 The drape's entry points::
 
-    from gst_filters.patterns import resolve_pattern, place_pattern
+    from gst_filters.io.pattern_files import resolve_pattern
+    from gst_filters.patterns import place_pattern
     pattern = resolve_pattern("tshirt_classic")        # or a spec .json path
     placed = place_pattern(pattern, body_V, body_F, edge_length_m=0.012)
+
+On plain data, without files: ``library_pattern(name, sizing(frames))``
+with ``frames`` the :func:`~gst_filters.patterns.frame.body_frame` of the
+bodies to fit, or :func:`pattern_from_dict` of a spec.
 """
 
 from __future__ import annotations
 
-import os
-
-from gst_filters.errors import BadParameterError
+from gst_filters.patterns.frame import body_frame
 from gst_filters.patterns.library import (
     STYLES,
+    Style,
     garment_ease,
     library_pattern,
     make_pattern,
-    sample_sizing,
+    sizing,
     style_names,
 )
 from gst_filters.patterns.place import (
@@ -28,36 +32,23 @@ from gst_filters.patterns.place import (
     mesh_pattern,
     place_pattern,
 )
-from gst_filters.patterns.spec import Pattern, load_pattern, pattern_from_dict, pattern_to_dict, save_pattern
+from gst_filters.patterns.spec import Pattern, pattern_from_dict, pattern_to_dict
 
 __all__ = [
     "STYLES",
+    "Style",
     "Pattern",
     "PatternMesh",
-    "resolve_pattern",
+    "body_frame",
     "library_pattern",
     "make_pattern",
     "style_names",
-    "sample_sizing",
+    "sizing",
     "garment_ease",
     "mesh_pattern",
     "place_pattern",
     "edge_length_for_vertex_count",
     "add_coarse_levels",
-    "load_pattern",
-    "save_pattern",
     "pattern_from_dict",
     "pattern_to_dict",
 ]
-
-
-def resolve_pattern(style_or_path) -> Pattern:
-    """A library style name (``tshirt_classic``) or the path of a spec JSON."""
-    s = os.fspath(style_or_path)
-    if s in STYLES:
-        return library_pattern(s)
-    if s.lower().endswith(".json") or os.path.exists(s):
-        return load_pattern(s)
-    raise BadParameterError(
-        f"unknown style {s!r}: not a library style ({', '.join(style_names())}) nor a .json spec"
-    )

@@ -12,6 +12,8 @@ hem), ``flare`` (skirt or trouser-leg hem width over its width at the hip,
 minus 1), ``neckline_depth`` (front, below the neck side point),
 ``sleeve_ease`` (sleeve girth over the upper arm), ``crotch_drop``
 (jumpsuits: the trousers' crotch point below the lowest body's crotch).
+The named styles (:data:`STYLES`) are data: the package's ``styles.json``
+(its format in docs/patterns.md).
 
 Sizing (:func:`sizing`): the panels are drafted in the coordinates of the
 standard (banana) body, v being the height in cm on it; every body is
@@ -22,14 +24,19 @@ ease interpolated between the bust, waist and hip lines (so ease >= the
 style's ease at every height, on every body); below the hip a skirt never
 narrows.  Sleeves take the largest upper-arm girth plus ``sleeve_ease``;
 the sleeve cap is solved so that its seam length equals the armhole's.
-:func:`garment_ease` measures the result on each body.
+:func:`garment_ease` measures the result on each body.  The sizing is an
+argument of every drafting function: :func:`sizing` of the
+:func:`~gst_filters.patterns.frame.body_frame` of the bodies to fit
+(:func:`gst_filters.io.pattern_files.sample_sizing`: the three sample
+bodies).
 """
 
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import asdict, dataclass
-from functools import lru_cache
+from dataclasses import asdict, dataclass, fields
+from importlib import resources
 
 import numpy as np
 
@@ -40,9 +47,9 @@ __all__ = [
     "GARMENT_TYPES",
     "Style",
     "STYLES",
+    "parse_styles",
     "style_names",
     "sizing",
-    "sample_sizing",
     "make_pattern",
     "library_pattern",
     "garment_ease",
@@ -57,9 +64,9 @@ ARMHOLE_SCOOP = 0.0
 #: first control point of the armhole curve, as fractions of the armhole's
 #: width (inwards from the underarm point) and height (up from it); (0.5, 0)
 #: leaves the side seam square, so that front, back and the sleeve's two
-#: underarm corners add up to about 360 degrees where they meet (the old
-#: (0.15, 0.25) gave 524 degrees there: a junction the sewn cloth can only
-#: take by stretching)
+#: underarm corners add up to about 360 degrees where they meet (a control
+#: point higher up and further in, as (0.15, 0.25), makes that sum 524
+#: degrees: a junction the sewn cloth can only take by stretching)
 ARMHOLE_C1 = (0.5, 0.0)
 #: if > 0, the armhole leaves the shoulder point square to the shoulder
 #: line (its second control point this fraction of the armhole's height
@@ -73,8 +80,9 @@ CAP_RISE = 0.0
 #: out by this much at the crotch and arrives there level, and the inseam
 #: leaves the crotch point straight down, reaching the leg's own inner line
 #: ``CROTCH_THIGH`` cm lower.  Each quarter's crotch corner is then about
-#: 90 degrees, so the four that meet there add up to about 360 (without the
-#: extension they added up to 654 and the crotch seams could not close)
+#: 90 degrees, so the four that meet there add up to about 360 (a straight
+#: centre seam meets the inseam at about 160 degrees: the four corners add
+#: up to 654 and the crotch seams cannot close)
 CROTCH_EXT = 2.5
 CROTCH_THIGH = 15.0
 #: the trousers' crotch point this far below the lowest body's crotch (cm),
@@ -85,6 +93,8 @@ CROTCH_DROP = 6.0
 
 @dataclass(frozen=True)
 class Style:
+    """The parameters of a garment style (cm; see the module notes)."""
+
     garment_type: str
     length: float
     ease_bust: float = 10.0
@@ -97,125 +107,72 @@ class Style:
     crotch_drop: float = CROTCH_DROP
 
 
-#: the named styles (at least 5 per garment type)
-STYLES = {
-    # T-shirts: length = hem below the waist
-    "tshirt_classic": Style("tshirt", 22, 10, 14, 8, 16, 0.0, 8),
-    "tshirt_fitted": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 7, 5),
-    "tshirt_boxy": Style("tshirt", 20, 18, 24, 16, 18, 0.05, 9, 12),
-    "tshirt_long": Style("tshirt", 32, 10, 14, 10, 20, 0.0, 8),
-    "tshirt_cropped": Style("tshirt", 4, 8, 12, 8, 10, 0.0, 10),
-    "tshirt_vneck": Style("tshirt", 22, 10, 14, 8, 16, 0.0, 17),
-    "tshirt_fitted_long": Style("tshirt", 28, 4, 6, 4, 12, 0.0, 7, 5),
-    "tshirt_fitted_vneck": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 15, 5),
-    "tshirt_semi": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 8, 6),
-    "tshirt_long_vneck": Style("tshirt", 32, 10, 14, 10, 20, 0.0, 16),
-    "tshirt_semi_long": Style("tshirt", 28, 6, 8, 6, 14, 0.0, 8, 6),
-    "tshirt_semi_vneck": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 15, 6),
-    "tshirt_fitted_scoop": Style("tshirt", 18, 4, 6, 4, 12, 0.0, 11, 5),
-    "tshirt_semi_scoop": Style("tshirt", 22, 6, 8, 6, 14, 0.0, 11, 6),
-    "tshirt_fitted_mid": Style("tshirt", 23, 4, 6, 4, 12, 0.0, 7, 5),
-    "tshirt_fitted_sleeve": Style("tshirt", 18, 4, 6, 4, 18, 0.0, 7, 5),
-    # a sibling of the long fitted T-shirt (twenty-second session)
-    "tshirt_fitted_long_vneck": Style("tshirt", 28, 4, 6, 4, 12, 0.0, 15, 5),
-    # dresses: length = hem below the hip
-    "dress_shift": Style("dress", 35, 8, 12, 8, 30, 0.1, 9),
-    "dress_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 10),
-    "dress_midi": Style("dress", 55, 8, 10, 10, 32, 0.3, 9),
-    "dress_mini": Style("dress", 22, 8, 12, 8, 26, 0.2, 9),
-    "dress_scoop": Style("dress", 40, 8, 12, 8, 30, 0.25, 16),
-    "dress_loose": Style("dress", 45, 16, 24, 16, 30, 0.2, 9, 12),
-    "dress_shift_long": Style("dress", 48, 8, 12, 8, 30, 0.1, 9),
-    "dress_shift_vneck": Style("dress", 35, 8, 12, 8, 30, 0.1, 15),
-    "dress_aline_short": Style("dress", 30, 8, 10, 10, 28, 0.45, 10),
-    "dress_sheath": Style("dress", 38, 6, 8, 6, 30, 0.1, 9, 6),
-    "dress_scoop_aline": Style("dress", 40, 8, 10, 10, 28, 0.45, 16),
-    "dress_sheath_scoop": Style("dress", 38, 6, 8, 6, 30, 0.1, 15, 6),
-    "dress_sheath_short": Style("dress", 30, 6, 8, 6, 30, 0.1, 9, 6),
-    "dress_sheath_flare": Style("dress", 38, 6, 8, 6, 30, 0.2, 9, 6),
-    "dress_shift_scoop": Style("dress", 35, 8, 12, 8, 30, 0.1, 12),
-    "dress_sheath_sleeve": Style("dress", 38, 6, 8, 6, 34, 0.1, 9, 6),
-    # siblings of the loosest dress and the midi (twentieth session)
-    "dress_loose_short": Style("dress", 35, 16, 24, 16, 30, 0.2, 9, 12),
-    "dress_loose_scoop": Style("dress", 45, 16, 24, 16, 30, 0.2, 15, 12),
-    "dress_midi_scoop": Style("dress", 55, 8, 10, 10, 32, 0.3, 15),
-    # an A-line dress between the A-line's 40 cm and the midi's 55
-    # (twenty-second session)
-    "dress_aline_long": Style("dress", 48, 8, 10, 10, 28, 0.45, 10),
-    # siblings of the garments whose transfers still missed a floor within
-    # reach (twenty-fifth session): the loose dress between its 35 and 45
-    # cm (it drapes at 5600 vertices) and beyond them (it does not drape
-    # on all three bodies at 5000 or 5600; at 6200 with a 4500-step cap it
-    # does, twenty-sixth session, docs/drape.md), the A-line at the midi's
-    # length and the long A-line's scoop neck
-    "dress_loose_mid": Style("dress", 40, 16, 24, 16, 30, 0.2, 9, 12),
-    "dress_loose_long": Style("dress", 52, 16, 24, 16, 30, 0.2, 9, 12),
-    # the 40 and 52 cm loose dresses' scoop-neck siblings (twenty-sixth
-    # session)
-    "dress_loose_mid_scoop": Style("dress", 40, 16, 24, 16, 30, 0.2, 15, 12),
-    "dress_loose_long_scoop": Style("dress", 52, 16, 24, 16, 30, 0.2, 15, 12),
-    "dress_aline_midi": Style("dress", 55, 8, 10, 10, 28, 0.45, 10),
-    "dress_aline_long_scoop": Style("dress", 48, 8, 10, 10, 28, 0.45, 16),
-    # gowns: length = hem height above the floor
-    "gown_ball": Style("gown", 3, 6, 4, 20, 10, 1.4, 9),
-    "gown_aline": Style("gown", 5, 6, 4, 14, 12, 0.8, 9),
-    "gown_column": Style("gown", 4, 6, 6, 10, 12, 0.3, 9),
-    "gown_column_vneck": Style("gown", 4, 6, 6, 10, 12, 0.3, 16),
-    "gown_sheath": Style("gown", 4, 6, 6, 10, 12, 0.15, 9),
-    "gown_column_short": Style("gown", 12, 6, 6, 10, 12, 0.3, 9),
-    "gown_sheath_vneck": Style("gown", 4, 6, 6, 10, 12, 0.15, 16),
-    "gown_column_scoop": Style("gown", 4, 6, 6, 10, 12, 0.3, 12),
-    "gown_sheath_scoop": Style("gown", 4, 6, 6, 10, 12, 0.15, 12),
-    "gown_sheath_flare": Style("gown", 4, 6, 6, 10, 12, 0.22, 9),
-    "gown_column_flare": Style("gown", 4, 6, 6, 10, 12, 0.45, 9),
-    "gown_vneck": Style("gown", 4, 6, 4, 16, 12, 1.0, 18),
-    "gown_ankle": Style("gown", 10, 8, 6, 16, 14, 1.2, 10),
-    # siblings of the A-line and the flared column (twentieth session)
-    "gown_aline_scoop": Style("gown", 5, 6, 4, 14, 12, 0.8, 13),
-    "gown_aline_short": Style("gown", 12, 6, 4, 14, 12, 0.8, 9),
-    "gown_column_flare_vneck": Style("gown", 4, 6, 6, 10, 12, 0.45, 16),
-    # a third flared column (twenty-second session)
-    "gown_column_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.45, 12),
-    # and a second batch that session: a fourth A-line and flared column,
-    # a sibling of the flared sheath
-    "gown_aline_vneck": Style("gown", 5, 6, 4, 14, 12, 0.8, 16),
-    "gown_column_flare_short": Style("gown", 12, 6, 6, 10, 12, 0.45, 9),
-    "gown_sheath_flare_scoop": Style("gown", 4, 6, 6, 10, 12, 0.22, 12),
-    # between the A-line (flare 0.8, hip ease 14) and the flared column
-    # (0.45, 10), the two families that miss the style floor on apple
-    # (twenty-third session)
-    "gown_aline_mid": Style("gown", 5, 6, 5, 12, 12, 0.6, 9),
-    "gown_aline_mid_scoop": Style("gown", 5, 6, 5, 12, 12, 0.6, 12),
-    # the short A-line and the short flared column's middle (twenty-fifth
-    # session)
-    "gown_aline_mid_short": Style("gown", 12, 6, 5, 12, 12, 0.6, 9),
-    # jumpsuits: length = trouser hem height above the floor
-    "jumpsuit_classic": Style("jumpsuit", 4, 10, 12, 10, 14, 0.0, 9),
-    "jumpsuit_wide": Style("jumpsuit", 4, 10, 12, 14, 14, 0.5, 9),
-    # the capri and the romper with a dropped crotch: the pattern's heights
-    # are the banana's, and the cloth over the apple body's belly and
-    # between the legs needs the length (docs/patterns.md, "The crotch")
-    "jumpsuit_capri": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 10, crotch_drop=16.0),
-    "jumpsuit_romper": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
-    "jumpsuit_relaxed": Style("jumpsuit", 6, 16, 22, 18, 16, 0.2, 9, 12),
-    # siblings of the romper (twentieth session)
-    "jumpsuit_romper_scoop": Style("jumpsuit", 55, 10, 12, 12, 10, 0.1, 15, crotch_drop=16.0),
-    "jumpsuit_knee": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 10, crotch_drop=16.0),
-    # siblings of the capri, the knee-length and the romper (twenty-second
-    # session): the type with the fewest styles
-    "jumpsuit_capri_scoop": Style("jumpsuit", 25, 10, 12, 10, 12, 0.0, 15, crotch_drop=16.0),
-    "jumpsuit_knee_scoop": Style("jumpsuit", 40, 10, 12, 12, 12, 0.05, 15, crotch_drop=16.0),
-    "jumpsuit_romper_long": Style("jumpsuit", 48, 10, 12, 12, 11, 0.08, 10, crotch_drop=16.0),
-    # a shorter romper (twenty-fifth session)
-    "jumpsuit_romper_short": Style("jumpsuit", 60, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
-    # the short romper's scoop-neck sibling and a romper between the two
-    # lengths (twenty-sixth session)
-    "jumpsuit_romper_short_scoop": Style("jumpsuit", 60, 10, 12, 12, 10, 0.1, 15, crotch_drop=16.0),
-    "jumpsuit_romper_mid": Style("jumpsuit", 57.5, 10, 12, 12, 10, 0.1, 10, crotch_drop=16.0),
-}
+#: the style data file of the package (docs/patterns.md, "The style file")
+STYLE_FILE = "styles.json"
+
+
+def parse_styles(rows, source: str = "styles") -> dict:
+    """Named styles from the rows of a style file.
+
+    Parameters
+    ----------
+    rows : list of dict
+        one a style: ``name``, every :class:`Style` field by name (numbers
+        kept as given: an ``int`` stays an ``int`` in the pattern's
+        ``parameters``), and an optional ``note`` (text, not used).
+    source : str
+        what the rows came from, the start of every error.
+
+    Returns
+    -------
+    dict
+        name -> :class:`Style`, in the rows' order.
+
+    Raises
+    ------
+    BadParameterError
+        a row that is not a style (a missing, unknown or mistyped field, an
+        unknown garment type, a name given twice).
+    """
+    names = [f.name for f in fields(Style)]
+    if not isinstance(rows, list):
+        raise BadParameterError(f"{source}: expects a list of styles, got {type(rows).__name__}")
+    out = {}
+    for k, row in enumerate(rows):
+        where = f"{source}: styles[{k}]"
+        if not isinstance(row, dict) or not isinstance(row.get("name"), str):
+            raise BadParameterError(f"{where}: expects an object with a 'name', got {row!r}")
+        where += f" ({row['name']})"
+        missing = [n for n in names if n not in row]
+        extra = sorted(set(row) - set(names) - {"name", "note"})
+        if missing or extra:
+            what = f"missing field {missing[0]!r}" if missing else f"unknown field {extra[0]!r}"
+            raise BadParameterError(f"{where}: {what}; fields: name, {', '.join(names)}, note")
+        if row["garment_type"] not in GARMENT_TYPES:
+            raise BadParameterError(f"{where}: garment_type expects one of {', '.join(GARMENT_TYPES)}, "
+                                    f"got {row['garment_type']!r}")
+        for n in names[1:]:
+            v = row[n]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise BadParameterError(f"{where}: {n} expects a finite number, got {v!r}")
+        if row["name"] in out:
+            raise BadParameterError(f"{where}: style {row['name']!r} given twice")
+        out[row["name"]] = Style(**{n: row[n] for n in names})
+    return out
+
+
+def _load_styles() -> dict:
+    """The named styles of the package's :data:`STYLE_FILE`."""
+    text = resources.files(__package__).joinpath(STYLE_FILE).read_text(encoding="utf-8")
+    return parse_styles(json.loads(text)["styles"], STYLE_FILE)
+
+
+#: the named styles (at least 5 per garment type), name -> :class:`Style`
+STYLES = _load_styles()
 
 
 def style_names():
+    """The library's style names, sorted."""
     return sorted(STYLES)
 
 
@@ -223,7 +180,8 @@ def style_names():
 # sizing
 # ---------------------------------------------------------------------------
 def sizing(frames: dict, standard: str | None = None) -> dict:
-    """Combine the :func:`body_frame` of several bodies into drafting sizes.
+    """Combine the :func:`~gst_filters.patterns.frame.body_frame` of several
+    bodies into drafting sizes (the ``S`` of :func:`make_pattern`).
 
     Parameters
     ----------
@@ -284,19 +242,6 @@ def sizing(frames: dict, standard: str | None = None) -> dict:
     }
 
 
-@lru_cache(maxsize=1)
-def _sample_frames():
-    from gst_filters.io.bodies import SAMPLE_BODIES, load_body
-    from gst_filters.patterns.frame import body_frame
-
-    return {n: body_frame(*load_body(n), what=n) for n in SAMPLE_BODIES}
-
-
-def sample_sizing() -> dict:
-    """:func:`sizing` of the three baked sample bodies (cached)."""
-    return sizing(_sample_frames())
-
-
 # ---------------------------------------------------------------------------
 # drafting helpers
 # ---------------------------------------------------------------------------
@@ -352,22 +297,19 @@ def _cubic_len(p0, c1, c2, p1):
     return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
 
 
-def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: str):
-    """Front or back bodice (or one-piece dress) panel, symmetric in u."""
-    v_sp = S["shoulder_z"] - 1.5
-    v_np = S["shoulder_z"] + 3.5
-    # the armhole's bottom, 5.5 cm under the armpit (the arm and the torso
-    # are 6 cm apart there: room for the clearance on both sides); loose
-    # bodies (bust ease over 10 cm) get a deeper armhole
-    v_ap = S["armpit_z"] - ARMHOLE_DROP - 0.15 * max(0.0, st.ease_bust - 10.0)
-    u_sp = S["shoulder_half_width"] + 0.5
-    u_np = S["neck_half_width"] + 2.0
-    side = _side_points(S, st, v_ap, v_hem, skirt)[::-1]  # bottom -> top
-    u_ap = side[-1, 0]
-    depth = st.neckline_depth if front else 2.5
-    # the armhole leaves the side seam square (ARMHOLE_C1); where the bust
-    # line is above the armhole's bottom, widen the underarm point until the
-    # bust keeps its width
+def _armhole(S, st, underarm, shoulder, neck):
+    """The armhole cubic of a bodice: ``(u_ap, c1, c2)``, the underarm
+    point's u and the two control points (the curve runs from
+    ``(u_ap, v_ap)`` to the shoulder point).
+
+    The armhole leaves the side seam square (``ARMHOLE_C1``) and, with
+    ``ARMHOLE_SQUARE``, the shoulder line square; where the bust line is
+    above the armhole's bottom, the underarm point is widened until the
+    bust keeps its width.
+    """
+    u_ap, v_ap = underarm
+    u_sp, v_sp = shoulder
+    u_np, v_np = neck
     target = _quarter(S["bust_z"], S, st)
     for _ in range(12):
         arm_c1 = [u_ap - ARMHOLE_C1[0] * (u_ap - u_sp), v_ap + ARMHOLE_C1[1] * (v_sp - v_ap)]
@@ -384,6 +326,23 @@ def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: st
         if u_b >= target - 1e-3:
             break
         u_ap += target - u_b
+    return u_ap, arm_c1, arm_c2
+
+
+def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: str):
+    """Front or back bodice (or one-piece dress) panel, symmetric in u."""
+    v_sp = S["shoulder_z"] - 1.5
+    v_np = S["shoulder_z"] + 3.5
+    # the armhole's bottom, 5.5 cm under the armpit (the arm and the torso
+    # are 6 cm apart there: room for the clearance on both sides); loose
+    # bodies (bust ease over 10 cm) get a deeper armhole
+    v_ap = S["armpit_z"] - ARMHOLE_DROP - 0.15 * max(0.0, st.ease_bust - 10.0)
+    u_sp = S["shoulder_half_width"] + 0.5
+    u_np = S["neck_half_width"] + 2.0
+    side = _side_points(S, st, v_ap, v_hem, skirt)[::-1]  # bottom -> top
+    u_ap = side[-1, 0]
+    depth = st.neckline_depth if front else 2.5
+    u_ap, arm_c1, arm_c2 = _armhole(S, st, (u_ap, v_ap), (u_sp, v_sp), (u_np, v_np))
     side[-1, 0] = u_ap
     near, far = ("left", "right") if front else ("right", "left")
     right = []
@@ -492,45 +451,77 @@ def _trouser_front_left(S, st, v_top, v_hem):
 
 def _mirror_panel_edges(edges):
     """Mirror a closed CCW outline in u (stays CCW), same edge names."""
-    pts = [e.points for e in edges]
     ends = [edges[(i + 1) % len(edges)].points[0] for i in range(len(edges))]
     out = []
     for e, end in zip(edges[::-1], ends[::-1]):
         P = np.vstack([e.points, end[None]]) * [-1.0, 1.0]
         out.append(Edge(e.name, e.kind, P[::-1][:-1]))
-    del pts
     return out
 
 
 # ---------------------------------------------------------------------------
 # garments
 # ---------------------------------------------------------------------------
-def make_pattern(name: str, style: Style, S: dict | None = None) -> Pattern:
-    """Draft a pattern of a style for the sizing ``S`` (default: the samples).
+def make_pattern(name: str, style: Style, S: dict) -> Pattern:
+    """Draft a pattern of a style for the sizing ``S``.
+
+    Parameters
+    ----------
+    name : str
+        the pattern's name (and ``parameters["style"]``).
+    style : Style
+    S : dict
+        the drafting sizes, :func:`sizing` of the bodies to fit.
 
     Returns
     -------
     Pattern
-        validated (round-tripped through :func:`pattern_from_dict`).
+        validated (round-tripped through :func:`pattern_from_dict`):
+        front, back and two sleeves, then the gown's skirt or the
+        jumpsuit's trouser quarters.
+
+    Raises
+    ------
+    BadParameterError
+        an unknown garment type, or a sleeve cap that cannot fit its armhole.
     """
     if style.garment_type not in GARMENT_TYPES:
         raise BadParameterError(
             f"style {name}: garment type {style.garment_type!r} unknown; valid: {', '.join(GARMENT_TYPES)}"
         )
-    S = S or sample_sizing()
+    gt = style.garment_type
+    panels, seams = _bodice_and_sleeves(S, style)
+    if gt == "gown":
+        more, more_seams = _skirt(S, style)
+        panels += more
+        seams += more_seams
+    if gt == "jumpsuit":
+        more, more_seams = _trousers(S, style)
+        panels += more
+        seams += more_seams
+    params = {"style": name, **asdict(style)}
+    pat = Pattern(name=name, panels=panels, seams=seams, garment_type=gt, parameters=params)
+    # validate through the public spec (catches any drafting error)
+    return pattern_from_dict(pattern_to_dict(pat), source=f"library style {name}")
+
+
+def _bodice_and_sleeves(S, style):
+    """Front, back and the two sleeves, and their seams: ``(panels, seams)``.
+
+    The bodice ends at the hem (T-shirt, dress) or at the waist, where the
+    gown's skirt or the jumpsuit's trousers are sewn on (the jumpsuit's
+    waist in two halves, one a trouser quarter)."""
     gt = style.garment_type
     if gt == "tshirt":
-        v_hem = S["waist_z"] - style.length
-        bodies = dict(v_hem=v_hem, split_hem=False, skirt=False)
+        hem = dict(v_hem=S["waist_z"] - style.length, split_hem=False, skirt=False)
     elif gt == "dress":
-        v_hem = S["hip_z"] - style.length
-        bodies = dict(v_hem=v_hem, split_hem=False, skirt=True)
+        hem = dict(v_hem=S["hip_z"] - style.length, split_hem=False, skirt=True)
     elif gt == "gown":
-        bodies = dict(v_hem=S["waist_z"], split_hem=False, skirt=False)
+        hem = dict(v_hem=S["waist_z"], split_hem=False, skirt=False)
     else:
-        bodies = dict(v_hem=S["waist_z"], split_hem=True, skirt=False)
-    front, arm_f = _bodice(S, style, front=True, name="front", **bodies)
-    back, arm_b = _bodice(S, style, front=False, name="back", **bodies)
+        hem = dict(v_hem=S["waist_z"], split_hem=True, skirt=False)
+    front, arm_f = _bodice(S, style, front=True, name="front", **hem)
+    back, arm_b = _bodice(S, style, front=False, name="back", **hem)
     panels = [front, back]
     seams = []
     for sd in ("left", "right"):
@@ -539,68 +530,84 @@ def make_pattern(name: str, style: Style, S: dict | None = None) -> Pattern:
             Seam(("front", f"side_{sd}"), ("back", f"side_{sd}")),
         ]
     for sd in ("left", "right"):
-        sl = _sleeve(S, style, sd, arm_f, arm_b, f"sleeve_{sd}")
-        panels.append(sl)
+        panels.append(_sleeve(S, style, sd, arm_f, arm_b, f"sleeve_{sd}"))
         seams += [
             Seam((f"sleeve_{sd}", "cap_front"), ("front", f"armhole_{sd}")),
             Seam((f"sleeve_{sd}", "cap_back"), ("back", f"armhole_{sd}")),
             Seam((f"sleeve_{sd}", "underarm_a"), (f"sleeve_{sd}", "underarm_b")),
         ]
-    if gt == "gown":
-        v_w = S["waist_z"]
-        v_hem = style.length
-        side = _side_points(S, style, v_w, v_hem, skirt=True)[::-1]
-        for nm, facing in (("skirt_front", "front"), ("skirt_back", "back")):
-            near, far = ("left", "right") if facing == "front" else ("right", "left")
-            right = [(f"side_{near}", "polyline", side[:-1].tolist())]
-            edges, mirrored = _mirror_edges(right, [side[-1, 0], v_w], [f"side_{far}"])
-            # outline: hem, side (up), waist (right->left), side (down)
-            hem = Edge("hem", "line", np.array([[-side[0, 0], v_hem]]))
-            waist = Edge("waist", "line", np.array([side[-1]]))
-            m = mirrored[0]
-            m = Edge(m.name, m.kind, np.vstack([[-side[-1, 0], v_w], m.points[1:]]))
-            panel_edges = [hem, edges[0], waist, m]
-            panels.append(Panel(nm, panel_edges, {
-                "kind": "torso", "facing": facing, "anchor_v": S["bust_z"], "landmark": "bust",
-                "offset": 0.0, "clearance": 2.0}))
-        seams += [
-            Seam(("front", "hem"), ("skirt_front", "waist")),
-            Seam(("back", "hem"), ("skirt_back", "waist")),
-            Seam(("skirt_front", "side_left"), ("skirt_back", "side_left")),
-            Seam(("skirt_front", "side_right"), ("skirt_back", "side_right")),
-        ]
-    if gt == "jumpsuit":
-        v_w = S["waist_z"]
-        fl = _trouser_front_left(S, style, v_w, style.length)
-        fr = _mirror_panel_edges(fl)
-        quarters = {"trousers_front_left": (fl, "front"), "trousers_front_right": (fr, "front"),
-                    "trousers_back_left": (fr, "back"), "trousers_back_right": (fl, "back")}
-        for nm, (edges, facing) in quarters.items():
-            # left and right quarters' crotch points start 1 cm either side
-            # of the centre line (their waists CROTCH_EXT further out)
-            au = -(1.0 + CROTCH_EXT) if nm.endswith("front_left") or nm.endswith("back_right") else 1.0 + CROTCH_EXT
-            panels.append(Panel(nm, [Edge(e.name, e.kind, e.points.copy()) for e in edges], {
-                "kind": "torso", "facing": facing, "anchor_u": au, "anchor_v": S["bust_z"],
-                "landmark": "bust", "offset": 0.0, "clearance": 2.0}))
-        for sd in ("left", "right"):
-            seams += [
-                Seam(("front", f"hem_{sd}"), (f"trousers_front_{sd}", "waist")),
-                Seam(("back", f"hem_{sd}"), (f"trousers_back_{sd}", "waist")),
-                Seam((f"trousers_front_{sd}", "side"), (f"trousers_back_{sd}", "side")),
-                Seam((f"trousers_front_{sd}", "inseam"), (f"trousers_back_{sd}", "inseam")),
-            ]
-        seams += [
-            Seam(("trousers_front_left", "centre"), ("trousers_front_right", "centre")),
-            Seam(("trousers_back_left", "centre"), ("trousers_back_right", "centre")),
-        ]
-    params = {"style": name, **asdict(style)}
-    pat = Pattern(name=name, panels=panels, seams=seams, garment_type=gt, parameters=params)
-    # validate through the public spec (catches any drafting error)
-    return pattern_from_dict(pattern_to_dict(pat), source=f"library style {name}")
+    return panels, seams
 
 
-def library_pattern(name: str, S: dict | None = None) -> Pattern:
-    """The pattern of a named library style (see :data:`STYLES`)."""
+def _skirt(S, style):
+    """The gown's skirt, front and back from the waist to the hem:
+    ``(panels, seams)``."""
+    v_w = S["waist_z"]
+    v_hem = style.length
+    side = _side_points(S, style, v_w, v_hem, skirt=True)[::-1]
+    panels = []
+    for nm, facing in (("skirt_front", "front"), ("skirt_back", "back")):
+        near, far = ("left", "right") if facing == "front" else ("right", "left")
+        right = [(f"side_{near}", "polyline", side[:-1].tolist())]
+        edges, mirrored = _mirror_edges(right, [side[-1, 0], v_w], [f"side_{far}"])
+        # outline: hem, side (up), waist (right->left), side (down)
+        hem = Edge("hem", "line", np.array([[-side[0, 0], v_hem]]))
+        waist = Edge("waist", "line", np.array([side[-1]]))
+        m = mirrored[0]
+        m = Edge(m.name, m.kind, np.vstack([[-side[-1, 0], v_w], m.points[1:]]))
+        panel_edges = [hem, edges[0], waist, m]
+        panels.append(Panel(nm, panel_edges, {
+            "kind": "torso", "facing": facing, "anchor_v": S["bust_z"], "landmark": "bust",
+            "offset": 0.0, "clearance": 2.0}))
+    seams = [
+        Seam(("front", "hem"), ("skirt_front", "waist")),
+        Seam(("back", "hem"), ("skirt_back", "waist")),
+        Seam(("skirt_front", "side_left"), ("skirt_back", "side_left")),
+        Seam(("skirt_front", "side_right"), ("skirt_back", "side_right")),
+    ]
+    return panels, seams
+
+
+def _trousers(S, style):
+    """The jumpsuit's four trouser quarters from the waist to the hem:
+    ``(panels, seams)``."""
+    v_w = S["waist_z"]
+    fl = _trouser_front_left(S, style, v_w, style.length)
+    fr = _mirror_panel_edges(fl)
+    quarters = {"trousers_front_left": (fl, "front"), "trousers_front_right": (fr, "front"),
+                "trousers_back_left": (fr, "back"), "trousers_back_right": (fl, "back")}
+    panels = []
+    for nm, (edges, facing) in quarters.items():
+        # left and right quarters' crotch points start 1 cm either side
+        # of the centre line (their waists CROTCH_EXT further out)
+        au = -(1.0 + CROTCH_EXT) if nm.endswith("front_left") or nm.endswith("back_right") else 1.0 + CROTCH_EXT
+        panels.append(Panel(nm, [Edge(e.name, e.kind, e.points.copy()) for e in edges], {
+            "kind": "torso", "facing": facing, "anchor_u": au, "anchor_v": S["bust_z"],
+            "landmark": "bust", "offset": 0.0, "clearance": 2.0}))
+    seams = []
+    for sd in ("left", "right"):
+        seams += [
+            Seam(("front", f"hem_{sd}"), (f"trousers_front_{sd}", "waist")),
+            Seam(("back", f"hem_{sd}"), (f"trousers_back_{sd}", "waist")),
+            Seam((f"trousers_front_{sd}", "side"), (f"trousers_back_{sd}", "side")),
+            Seam((f"trousers_front_{sd}", "inseam"), (f"trousers_back_{sd}", "inseam")),
+        ]
+    seams += [
+        Seam(("trousers_front_left", "centre"), ("trousers_front_right", "centre")),
+        Seam(("trousers_back_left", "centre"), ("trousers_back_right", "centre")),
+    ]
+    return panels, seams
+
+
+def library_pattern(name: str, S: dict) -> Pattern:
+    """The pattern of a named library style (see :data:`STYLES`) for the
+    sizing ``S`` (:func:`sizing`).
+
+    Raises
+    ------
+    BadParameterError
+        ``name`` is not a library style.
+    """
     if name not in STYLES:
         raise BadParameterError(f"unknown style {name!r}; valid: {', '.join(style_names())}")
     return make_pattern(name, STYLES[name], S)
@@ -622,7 +629,7 @@ def _width_at(panel: Panel, v: float) -> float:
     return float((x[1::2] - x[0::2]).sum())
 
 
-def garment_ease(pattern: Pattern, S: dict | None = None) -> dict:
+def garment_ease(pattern: Pattern, S: dict) -> dict:
     """Ease (cm, garment girth minus body girth) of a pattern on each body.
 
     The garment girth at a body's bust, waist or hip line is the sum of the
@@ -630,11 +637,16 @@ def garment_ease(pattern: Pattern, S: dict | None = None) -> dict:
     the garment does not reach is left out.  The sleeve ease is the sleeve's
     width at its underarm line minus the body's upper-arm girth.
 
+    Parameters
+    ----------
+    pattern : Pattern
+    S : dict
+        the :func:`sizing` of the bodies (their ``landmarks_v``).
+
     Returns
     -------
     dict body -> {"bust", "waist", "hip", "arm"} (only those covered).
     """
-    S = S or sample_sizing()
     torso = [p for p in pattern.panels if p.placement["kind"] == "torso"]
     arms = [p for p in pattern.panels if p.placement["kind"] == "arm"]
     out = {}

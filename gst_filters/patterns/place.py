@@ -46,9 +46,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
+from gst_filters.bodies.measure import slice_loops
 from gst_filters.errors import BadMeshError, BadParameterError
-from gst_filters.drape.contact import scene_signed_distance
+from gst_filters.geometry.signed_distance import scene_signed_distance
+from gst_filters.geometry.mesh import validate_mesh
 from gst_filters.drape.placed import PlacedPattern
 from gst_filters.patterns.frame import arm_axis_fit, body_frame
 from gst_filters.patterns.spec import FACINGS, Pattern
@@ -57,7 +61,7 @@ from gst_filters.patterns.triangulate import resample_polyline, triangle_quality
 __all__ = ["PatternMesh", "mesh_pattern", "place_pattern", "edge_length_for_vertex_count", "add_coarse_levels",
            "COARSE_VERTICES", "COARSE_RATIO"]
 
-# the coarse start (pattern_mesh.prolong, docs/drape.md): a pattern meshed with
+# the coarse start (gst_filters.drape.placed.prolong, docs/drape.md): a pattern meshed with
 # more than COARSE_MIN_FACTOR x COARSE_VERTICES vertices gets a coarser
 # triangulation of about 1 / COARSE_RATIO of its vertices (never fewer than
 # COARSE_VERTICES), which may get one in turn: 78k -> 9.7k -> 1.5k, 20k -> 2.5k,
@@ -258,8 +262,6 @@ def _arm_band(body_V, body_F, frame, clearance):
     torso; above it, the part of the slice wider than the torso just under
     the armpit (where there is none, over the shoulder: the torso's half-width
     and its centre depth).  NaN where a side has no arm below the armpit."""
-    from gst_filters.bodies.measure import slice_loops
-
     T = frame["table"]
     z0 = frame["z0"]
     ap = frame["armpit_z"]
@@ -517,34 +519,91 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
     """Move vertices closer than a quarter of the clearance (or inside) out
     to half the clearance, smoothing the displacement over the mesh.
 
-    Returns the moved positions, their signed distances, the number of
-    pushes, which vertices were inside the body before the push (bool) and
-    the edges (k, 2) that still pass through it after (a point at 1/4, 1/2
-    or 3/4 of the edge inside)."""
+    Up to ``iterations`` pushes along the panel's own normals; then, only
+    where a vertex is still inside (its normal runs along the skin, so the
+    push along it stalls), up to ``iterations`` pushes along the skin's
+    normal.
+
+    Parameters
+    ----------
+    P : (n, 3) float64, m
+    faces : (m, 3) int64
+    body_V : (nb, 3) float64, m
+    body_F : (mb, 3) int64
+    clearance_m : float
+
+    Returns
+    -------
+    P : (n, 3) float64
+        the moved positions.
+    sd : (n,) float64
+        their signed distances to the body.
+    moved : int
+        the number of vertex pushes.
+    inside0 : (n,) bool
+        the vertices inside the body before the push.
+    crossing : (k, 2) int64
+        the edges that still pass through the body (a point at 1/4, 1/2 or
+        3/4 of the edge inside).
+    """
     import open3d as o3d
-    import scipy.sparse as sp
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor(body_V.astype(np.float32)), o3d.core.Tensor(body_F.astype(np.uint32))
     )
-    n = len(P)
+    spread = _spreader(faces, len(P))
+    P, moved, inside0 = _push_along_panel_normals(scene, P, faces, clearance_m, iterations, spread)
+    sd = scene_signed_distance(scene, P)
+    if (sd < 0).any():
+        # a vertex still inside after them (its normal along the skin, so
+        # the push along it stalls: dress_loose at 5k on banana and pear)
+        # goes out along the skin's own normal, the neighbours after it
+        P, sd, more = _push_along_skin_normals(scene, P, sd, clearance_m, iterations, spread)
+        moved += more
+    crossing = _edges_through_body(scene, P, faces)
+    if inside0 is None:
+        inside0 = sd < 0
+    return P, sd, moved, inside0, crossing
+
+
+def _spreader(faces, n):
+    """``spread(D, bad)``: the displacements ``D`` (n, 3) of the pushed
+    vertices ``bad`` spread to their neighbours (8 halving averaging
+    rounds), kept in full at the pushed vertices."""
     E = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
     A = ((A + A.T) > 0).astype(np.float64)
     deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1)
-    moved = 0
-    sd = None
-    inside0 = None
 
     def spread(D, bad):
-        # the push spread to the neighbours (kept in full at pushed vertices)
         for _k in range(8):
             Ds = (A @ D) / deg[:, None]
             D = np.where(bad[:, None], D, 0.5 * Ds)
         return D
+
+    return spread
+
+
+def _away_from_body(scene, P, sd):
+    """Unit vectors (n, 3) from the closest body point to each vertex (out
+    of the body for the vertices inside it)."""
+    import open3d as o3d
+
+    cp = scene.compute_closest_points(o3d.core.Tensor(P.astype(np.float32)))["points"].numpy().astype(np.float64)
+    dirn = (P - cp) * np.sign(sd)[:, None]
+    nrm = np.linalg.norm(dirn, axis=1)
+    nrm[nrm == 0] = 1.0
+    dirn /= nrm[:, None]
+    return dirn
+
+
+def _push_along_panel_normals(scene, P, faces, clearance_m, iterations, spread):
+    """The first pushes: ``(P, moved, inside0)``, ``inside0`` None when
+    ``iterations`` is 0."""
+    moved = 0
+    inside0 = None
     for _ in range(iterations):
-        q = o3d.core.Tensor(P.astype(np.float32))
         sd = scene_signed_distance(scene, P)
         if inside0 is None:
             inside0 = sd < 0
@@ -552,11 +611,7 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
         if not bad.any():
             break
         moved += int(bad.sum())
-        cp = scene.compute_closest_points(q)["points"].numpy().astype(np.float64)
-        dirn = (P - cp) * np.sign(sd)[:, None]
-        nrm = np.linalg.norm(dirn, axis=1)
-        nrm[nrm == 0] = 1.0
-        dirn /= nrm[:, None]
+        dirn = _away_from_body(scene, P, sd)
         # move along the panel's own normal (towards the side away from the
         # body): a move in the panel's plane would fold its triangles
         vn = _vertex_normals(P, faces)
@@ -567,17 +622,16 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
         D = np.zeros_like(P)
         D[bad] = (amount * sgn)[bad, None] * vn[bad]
         P = P + spread(D, bad)
-    sd = scene_signed_distance(scene, P)
-    # a vertex still inside after them (its normal along the skin, so the
-    # push along it stalls: dress_loose at 5k on banana and pear) goes out
-    # along the skin's own normal, the neighbours after it
-    for _ in range(iterations if (sd < 0).any() else 0):
+    return P, moved, inside0
+
+
+def _push_along_skin_normals(scene, P, sd, clearance_m, iterations, spread):
+    """The pushes along the direction to the closest body point, until no
+    vertex is inside: ``(P, sd, moved)``."""
+    moved = 0
+    for _ in range(iterations):
         bad = sd < 0.25 * clearance_m
-        cp = scene.compute_closest_points(o3d.core.Tensor(P.astype(np.float32)))["points"].numpy().astype(np.float64)
-        dirn = (P - cp) * np.sign(sd)[:, None]
-        nrm = np.linalg.norm(dirn, axis=1)
-        nrm[nrm == 0] = 1.0
-        dirn /= nrm[:, None]
+        dirn = _away_from_body(scene, P, sd)
         D = np.zeros_like(P)
         D[bad] = np.minimum(0.5 * clearance_m - sd, 2.0 * clearance_m)[bad, None] * dirn[bad]
         P = P + spread(D, bad)
@@ -585,14 +639,16 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
         sd = scene_signed_distance(scene, P)
         if not (sd < 0).any():
             break
-    # edges through the body: a point at 1/4, 1/2 or 3/4 of an edge inside
+    return P, sd, moved
+
+
+def _edges_through_body(scene, P, faces):
+    """The mesh edges (k, 2) with a point at 1/4, 1/2 or 3/4 inside the body."""
+    E = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     Eu = np.unique(np.sort(E, axis=1), axis=0)
     Q = np.concatenate([P[Eu[:, 0]] * (1 - t) + P[Eu[:, 1]] * t for t in (0.25, 0.5, 0.75)])
     de = scene_signed_distance(scene, Q)
-    crossing = Eu[de.reshape(3, -1).min(axis=0) < 0]
-    if inside0 is None:
-        inside0 = sd < 0
-    return P, sd, moved, inside0, crossing
+    return Eu[de.reshape(3, -1).min(axis=0) < 0]
 
 
 def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015, *,
@@ -637,16 +693,13 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
         the body after placement in m, ``placement_inside_before_push`` and
         ``placement_crossing_edges``: per panel, its vertices inside the body
         before the push-out and its edges through the body after it, and
-        ``seams``: for each seam its two
-        edges and the range of its rows in ``seam_pairs``).
+        ``seams``: each seam's two edges and its rows in ``seam_pairs``).
 
     Raises
     ------
     BadMeshError
         a vertex still inside the body after the push-out.
     """
-    from gst_filters.geometry.mesh import validate_mesh
-
     check_arm_placement(arm_placement)
     body_V, body_F = validate_mesh(body_V, body_F, what)
     if frame is None:
@@ -654,71 +707,22 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     if mesh is None:
         mesh = add_coarse_levels(pattern, mesh_pattern(pattern, 100.0 * float(edge_length_m)), coarse_vertices)
     h = mesh.edge_length_cm
-    P = np.zeros((len(mesh.uv), 3))
-    torso = np.zeros(len(mesh.uv), dtype=bool)
-    P_ell = np.zeros_like(P)  # the torso panels on their ellipses only
-    band = None
-    for pi, p in enumerate(pattern.panels):
-        if p.placement["kind"] == "torso":
-            sel = mesh.panel == pi
-            if band is None and not p.placement.get("radius"):
-                band = _arm_band(body_V, body_F, frame, p.placement["clearance"])
-            P_ell[sel] = _place_torso(mesh.uv[sel], p.placement, frame, h)
-            P[sel] = P_ell[sel] if band is None else _place_torso(mesh.uv[sel], p.placement, frame, h, band)
-            torso |= sel
-    cmin = min(p.placement["clearance"] for p in pattern.panels)
-    inside = _torso_inside_fn(frame, P_ell[torso], cmin)
-    flap = torso & (np.linalg.norm(P - P_ell, axis=1) > 0.1)
-    if flap.any():
-        # and FLAP_GAP clear of the panel parts moved off their ellipse (in
-        # front of and behind the arms)
-        from scipy.spatial import cKDTree
-
-        tree = cKDTree(P[flap])
-        ell_inside = inside
-
-        def inside(Q, c):
-            return ell_inside(Q, c) | (tree.query(Q)[0] < FLAP_GAP)
-
+    P, P_ell, torso = _place_torso_panels(pattern, mesh, body_V, body_F, frame, h)
+    inside = _sleeve_obstacle(pattern, frame, P, P_ell, torso)
     for pi, p in enumerate(pattern.panels):
         if p.placement["kind"] == "arm":
             sel = mesh.panel == pi
             P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside, arm_placement)
-    P = P / 100.0
+    P = P / 100.0  # cm -> m
     clearance = min(p.placement["clearance"] for p in pattern.panels) / 100.0
     P, sd, moved, inside0, crossing = _push_out(P, mesh.faces, body_V, body_F, clearance)
     if (sd < 0).any():
         raise BadMeshError(
             f"pattern {pattern.name}: {int((sd < 0).sum())} vertices remain inside {what} after placement"
         )
-    seams = []
-    row = 0
-    for s in pattern.seams:
-        k = len(mesh.edge_vertices[s.a])
-        seams.append({"a": list(s.a), "b": list(s.b), "rows": [row, row + k]})
-        row += k
-    meta = {
-        "pattern": pattern.name,
-        "garment_type": pattern.garment_type,
-        "parameters": pattern.parameters,
-        "edge_length_m": h / 100.0,
-        "quality": mesh.quality,
-        "placement_min_distance_m": float(sd.min()),
-        "placement_pushed_vertices": int(moved),
-        "placement_inside_before_push": {
-            n: int(inside0[mesh.panel == i].sum()) for i, n in enumerate(mesh.panel_names)},
-        "placement_crossing_edges": {
-            n: int((mesh.panel[crossing[:, 0]] == i).sum()) for i, n in enumerate(mesh.panel_names)},
-        "seams": seams,
-        "arm_placement": arm_placement,
-    }
-    coarse = None
-    if mesh.coarse is not None:
-        try:
-            coarse = place_pattern(pattern, body_V, body_F, frame=frame, mesh=mesh.coarse, what=what,
-                                   arm_placement=arm_placement)
-        except BadMeshError as exc:
-            meta["coarse_placement_failed"] = f"{len(mesh.coarse.uv)} vertices: {exc}"
+    meta = _placement_meta(pattern, mesh, sd, moved, inside0, crossing, arm_placement)
+    coarse = None if mesh.coarse is None else _place_coarse(pattern, body_V, body_F, frame, mesh.coarse,
+                                                              what, arm_placement, meta)
     return PlacedPattern(
         rest_uv=mesh.uv / 100.0,
         placed=P,
@@ -729,3 +733,75 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
         meta=meta,
         coarse=coarse,
     )
+
+
+def _place_coarse(pattern, body_V, body_F, frame, coarse_mesh, what, arm_placement, meta):
+    """The coarse levels placed (:func:`place_pattern` of ``coarse_mesh``),
+    or None with ``meta["coarse_placement_failed"]`` saying why."""
+    try:
+        return place_pattern(pattern, body_V, body_F, frame=frame, mesh=coarse_mesh, what=what,
+                             arm_placement=arm_placement)
+    except BadMeshError as exc:
+        meta["coarse_placement_failed"] = f"{len(coarse_mesh.uv)} vertices: {exc}"
+        return None
+
+
+def _place_torso_panels(pattern, mesh, body_V, body_F, frame, h):
+    """The torso panels placed (cm): ``(P, P_ell, torso)``, ``P`` (n, 3)
+    with the flaps in front of and behind the arms, ``P_ell`` on their
+    ellipses only, ``torso`` (n,) bool their vertices (the other rows 0)."""
+    P = np.zeros((len(mesh.uv), 3))
+    torso = np.zeros(len(mesh.uv), dtype=bool)
+    P_ell = np.zeros_like(P)
+    band = None
+    for pi, p in enumerate(pattern.panels):
+        if p.placement["kind"] == "torso":
+            sel = mesh.panel == pi
+            if band is None and not p.placement.get("radius"):
+                band = _arm_band(body_V, body_F, frame, p.placement["clearance"])
+            P_ell[sel] = _place_torso(mesh.uv[sel], p.placement, frame, h)
+            P[sel] = P_ell[sel] if band is None else _place_torso(mesh.uv[sel], p.placement, frame, h, band)
+            torso |= sel
+    return P, P_ell, torso
+
+
+def _sleeve_obstacle(pattern, frame, P, P_ell, torso):
+    """``inside(Q, c)``: what a sleeve must be clear of, the placed torso
+    panels (:func:`_torso_inside_fn`) and ``FLAP_GAP`` around the parts of
+    them moved off their ellipses (in front of and behind the arms)."""
+    cmin = min(p.placement["clearance"] for p in pattern.panels)
+    ell_inside = _torso_inside_fn(frame, P_ell[torso], cmin)
+    flap = torso & (np.linalg.norm(P - P_ell, axis=1) > 0.1)
+    if not flap.any():
+        return ell_inside
+    tree = cKDTree(P[flap])
+
+    def inside(Q, c):
+        return ell_inside(Q, c) | (tree.query(Q)[0] < FLAP_GAP)
+
+    return inside
+
+
+def _placement_meta(pattern, mesh, sd, moved, inside0, crossing, arm_placement) -> dict:
+    """The ``meta`` of a placed pattern (:func:`place_pattern`)."""
+    seams = []
+    row = 0
+    for s in pattern.seams:
+        k = len(mesh.edge_vertices[s.a])
+        seams.append({"a": list(s.a), "b": list(s.b), "rows": [row, row + k]})
+        row += k
+    return {
+        "pattern": pattern.name,
+        "garment_type": pattern.garment_type,
+        "parameters": pattern.parameters,
+        "edge_length_m": mesh.edge_length_cm / 100.0,
+        "quality": mesh.quality,
+        "placement_min_distance_m": float(sd.min()),
+        "placement_pushed_vertices": int(moved),
+        "placement_inside_before_push": {
+            n: int(inside0[mesh.panel == i].sum()) for i, n in enumerate(mesh.panel_names)},
+        "placement_crossing_edges": {
+            n: int((mesh.panel[crossing[:, 0]] == i).sum()) for i, n in enumerate(mesh.panel_names)},
+        "seams": seams,
+        "arm_placement": arm_placement,
+    }

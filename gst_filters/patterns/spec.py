@@ -11,18 +11,18 @@ Every error is a :class:`~gst_filters.errors.BadParameterError` naming the
 source (a file name or ``"pattern"``) and the JSON path of the bad field,
 for example ``tee.json: panels.front.edges[3].points: expects 3 points
 (start and 2 controls) for a cubic edge, got 2``.
+
+Spec files are read and written by :mod:`gst_filters.io.pattern_files`.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from gst_filters.errors import BadFileError, BadParameterError
+from gst_filters.errors import BadParameterError
 
 __all__ = [
     "SPEC_VERSION",
@@ -33,8 +33,6 @@ __all__ = [
     "Pattern",
     "pattern_from_dict",
     "pattern_to_dict",
-    "load_pattern",
-    "save_pattern",
     "polygon_area",
 ]
 
@@ -280,6 +278,17 @@ def _parse_placement(ctx, d, path):
 def pattern_from_dict(d, source: str = "pattern") -> Pattern:
     """Parse and validate a pattern spec (a dict as read from JSON).
 
+    Parameters
+    ----------
+    d : dict
+        the spec (docs/patterns.md).
+    source : str
+        what the spec came from (a file name), the start of every error.
+
+    Returns
+    -------
+    Pattern
+
     Raises
     ------
     BadParameterError
@@ -301,51 +310,64 @@ def pattern_from_dict(d, source: str = "pattern") -> Pattern:
     panels_d = ctx.get(d, "panels", "", dict)
     if not panels_d:
         raise ctx.fail("panels", "expects at least one panel")
-    panels = []
-    for pname, pd in panels_d.items():
-        path = f"panels.{pname}"
-        if not isinstance(pd, dict):
-            raise ctx.fail(path, f"expects an object, got {pd!r}")
-        ctx.unknown(pd, {"edges", "placement"}, path)
-        edges_d = ctx.get(pd, "edges", path, list)
-        if len(edges_d) < 3:
-            raise ctx.fail(f"{path}.edges", f"expects at least 3 edges, got {len(edges_d)}")
-        edges = []
-        seen = set()
-        for i, ed in enumerate(edges_d):
-            ep = f"{path}.edges[{i}]"
-            if not isinstance(ed, dict):
-                raise ctx.fail(ep, f"expects an object, got {ed!r}")
-            ctx.unknown(ed, {"name", "kind", "points"}, ep)
-            en = ctx.get(ed, "name", ep, str)
-            if en in seen:
-                raise ctx.fail(f"{ep}.name", f"duplicate edge name {en!r} in panel {pname!r}")
-            seen.add(en)
-            kind = ctx.get(ed, "kind", ep, str)
-            if kind not in EDGE_KINDS:
-                raise ctx.fail(f"{ep}.kind", f"expects one of {', '.join(EDGE_KINDS)}, got {kind!r}")
-            pts = _parse_points(ctx, ctx.get(ed, "points", ep, list), f"{ep}.points", kind)
-            edges.append(Edge(en, kind, pts))
-        placement = _parse_placement(ctx, ctx.get(pd, "placement", path, dict), f"{path}.placement")
-        panel = Panel(pname, edges, placement)
-        for i in range(len(edges)):
-            if panel.edge_length(i) <= 1e-6:
-                raise ctx.fail(f"{path}.edges[{i}]", f"edge {edges[i].name!r} has zero length")
-        outline = panel.outline()
-        a = polygon_area(outline)
-        if a <= 0:
-            raise ctx.fail(
-                f"{path}.edges",
-                f"outline must run counter-clockwise (seen from outside the garment); "
-                f"its signed area is {a:.3g} cm^2",
-            )
-        if _segments_intersect(outline):
-            raise ctx.fail(f"{path}.edges", "outline crosses itself")
-        panels.append(panel)
-    seams_d = ctx.get(d, "seams", "", list)
+    panels = [_parse_panel(ctx, pname, pd) for pname, pd in panels_d.items()]
+    seams = _parse_seams(ctx, ctx.get(d, "seams", "", list), {p.name: p for p in panels})
+    return Pattern(name=name, panels=panels, seams=seams, garment_type=gtype, parameters=params)
+
+
+def _parse_panel(ctx, pname, pd) -> Panel:
+    """One panel: its edges, its placement, and the checks of its outline
+    (no zero-length edge, counter-clockwise, not crossing itself)."""
+    path = f"panels.{pname}"
+    if not isinstance(pd, dict):
+        raise ctx.fail(path, f"expects an object, got {pd!r}")
+    ctx.unknown(pd, {"edges", "placement"}, path)
+    edges = _parse_edges(ctx, ctx.get(pd, "edges", path, list), path, pname)
+    placement = _parse_placement(ctx, ctx.get(pd, "placement", path, dict), f"{path}.placement")
+    panel = Panel(pname, edges, placement)
+    for i in range(len(edges)):
+        if panel.edge_length(i) <= 1e-6:
+            raise ctx.fail(f"{path}.edges[{i}]", f"edge {edges[i].name!r} has zero length")
+    outline = panel.outline()
+    a = polygon_area(outline)
+    if a <= 0:
+        raise ctx.fail(
+            f"{path}.edges",
+            f"outline must run counter-clockwise (seen from outside the garment); "
+            f"its signed area is {a:.3g} cm^2",
+        )
+    if _segments_intersect(outline):
+        raise ctx.fail(f"{path}.edges", "outline crosses itself")
+    return panel
+
+
+def _parse_edges(ctx, edges_d, path, pname) -> list:
+    """The edges of panel ``pname`` (at least 3, names unique)."""
+    if len(edges_d) < 3:
+        raise ctx.fail(f"{path}.edges", f"expects at least 3 edges, got {len(edges_d)}")
+    edges = []
+    seen = set()
+    for i, ed in enumerate(edges_d):
+        ep = f"{path}.edges[{i}]"
+        if not isinstance(ed, dict):
+            raise ctx.fail(ep, f"expects an object, got {ed!r}")
+        ctx.unknown(ed, {"name", "kind", "points"}, ep)
+        en = ctx.get(ed, "name", ep, str)
+        if en in seen:
+            raise ctx.fail(f"{ep}.name", f"duplicate edge name {en!r} in panel {pname!r}")
+        seen.add(en)
+        kind = ctx.get(ed, "kind", ep, str)
+        if kind not in EDGE_KINDS:
+            raise ctx.fail(f"{ep}.kind", f"expects one of {', '.join(EDGE_KINDS)}, got {kind!r}")
+        pts = _parse_points(ctx, ctx.get(ed, "points", ep, list), f"{ep}.points", kind)
+        edges.append(Edge(en, kind, pts))
+    return edges
+
+
+def _parse_seams(ctx, seams_d, by_name) -> list:
+    """The seams, each joining two different edges, each edge on one seam at most."""
     seams = []
     used = {}
-    by_name = {p.name: p for p in panels}
     for k, sd in enumerate(seams_d):
         sp_ = f"seams[{k}]"
         if not isinstance(sd, dict):
@@ -353,22 +375,9 @@ def pattern_from_dict(d, source: str = "pattern") -> Pattern:
         ctx.unknown(sd, {"a", "b", "orientation"}, sp_)
         ends = []
         for side in ("a", "b"):
-            v = ctx.get(sd, side, sp_, list)
-            if len(v) != 2 or not all(isinstance(s, str) for s in v):
-                raise ctx.fail(f"{sp_}.{side}", f"expects [panel, edge], got {v!r}")
-            pn, en = v
-            if pn not in by_name:
-                raise ctx.fail(f"{sp_}.{side}", f"unknown panel {pn!r}; panels: {', '.join(by_name)}")
-            try:
-                by_name[pn].edge_index(en)
-            except KeyError:
-                names = ", ".join(e.name for e in by_name[pn].edges)
-                raise ctx.fail(
-                    f"{sp_}.{side}", f"panel {pn!r} has no edge {en!r}; edges: {names}"
-                ) from None
-            key = (pn, en)
+            key = _parse_seam_end(ctx, ctx.get(sd, side, sp_, list), f"{sp_}.{side}", by_name)
             if key in used:
-                raise ctx.fail(f"{sp_}.{side}", f"edge {pn}.{en} is already sewn in seams[{used[key]}]")
+                raise ctx.fail(f"{sp_}.{side}", f"edge {key[0]}.{key[1]} is already sewn in seams[{used[key]}]")
             used[key] = k
             ends.append(key)
         if ends[0] == ends[1]:
@@ -377,7 +386,22 @@ def pattern_from_dict(d, source: str = "pattern") -> Pattern:
         if ori not in ORIENTATIONS:
             raise ctx.fail(f"{sp_}.orientation", f"expects one of {', '.join(ORIENTATIONS)}, got {ori!r}")
         seams.append(Seam(ends[0], ends[1], ori))
-    return Pattern(name=name, panels=panels, seams=seams, garment_type=gtype, parameters=params)
+    return seams
+
+
+def _parse_seam_end(ctx, v, path, by_name) -> tuple:
+    """``(panel, edge)`` of one end of a seam, both names checked."""
+    if len(v) != 2 or not all(isinstance(s, str) for s in v):
+        raise ctx.fail(path, f"expects [panel, edge], got {v!r}")
+    pn, en = v
+    if pn not in by_name:
+        raise ctx.fail(path, f"unknown panel {pn!r}; panels: {', '.join(by_name)}")
+    try:
+        by_name[pn].edge_index(en)
+    except KeyError:
+        names = ", ".join(e.name for e in by_name[pn].edges)
+        raise ctx.fail(path, f"panel {pn!r} has no edge {en!r}; edges: {names}") from None
+    return (pn, en)
 
 
 def pattern_to_dict(p: Pattern) -> dict:
@@ -406,36 +430,3 @@ def pattern_to_dict(p: Pattern) -> dict:
             {"a": list(s.a), "b": list(s.b), "orientation": s.orientation} for s in p.seams
         ],
     }
-
-
-def load_pattern(path) -> Pattern:
-    """Read and validate a pattern JSON file."""
-    path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            d = json.load(fh)
-    except FileNotFoundError:
-        raise BadFileError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadFileError(f"{path}: cannot read ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise BadParameterError(f"{path}: not valid JSON ({exc})") from None
-    return pattern_from_dict(d, source=os.path.basename(path))
-
-
-def save_pattern(p: Pattern, path, *, overwrite: bool = False) -> None:
-    """Write a pattern spec as JSON (atomic; refuses to overwrite unless asked)."""
-    from gst_filters.io.mesh import atomic_path
-
-    path = os.fspath(path)
-    if os.path.exists(path) and not overwrite:
-        raise BadFileError(f"{path}: exists; refusing to overwrite (use --force)")
-    tmp = atomic_path(path)
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(pattern_to_dict(p), fh, indent=1, sort_keys=True)
-            fh.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)

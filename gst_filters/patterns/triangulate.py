@@ -100,13 +100,49 @@ def triangulate_polygon(B, h: float, *, smooth_iterations: int = 20, what: str =
     nb = len(B)
     if h <= 0:
         raise BadParameterError(f"{what}: edge length must be > 0, got {h}")
+    G = _interior_points(B, h)
+    X, T, missing = _delaunay_keeping_boundary(B, G, h)
+    if missing:
+        raise BadParameterError(
+            f"{what}: {len(missing)} boundary edges cannot be recovered at edge length {h:.3g}; "
+            "use a smaller edge length"
+        )
+    # orient counter-clockwise
+    a = _signed_areas(X, T)
+    T[a < 0] = T[a < 0][:, [0, 2, 1]]
+    # drop unused interior points (points removed from every kept triangle)
+    used = np.zeros(len(X), bool)
+    used[T.ravel()] = True
+    used[:nb] = True
+    new = np.cumsum(used) - 1
+    X, T = X[used], new[T]
+    X = _smooth(X, T, nb, smooth_iterations)
+    return X, T
+
+
+def _interior_points(B, h):
+    """The hexagonal grid of spacing ``h`` inside the polygon ``B``, less
+    the points closer than ``0.55 h`` to its boundary."""
+    nb = len(B)
     # boundary distance from a dense copy of the outline
     dense = np.vstack([resample_polyline(np.vstack([B[k], B[(k + 1) % nb]]), 4)[:-1] for k in range(nb)])
     tree = cKDTree(dense)
     G = _hex_grid(B.min(axis=0), B.max(axis=0), h)
     G = G[points_in_polygon(G, B)]
     d, _ = tree.query(G)
-    G = G[d > 0.55 * h]
+    return G[d > 0.55 * h]
+
+
+def _delaunay_keeping_boundary(B, G, h):
+    """Delaunay triangulation of the boundary ``B`` and interior points
+    ``G``, triangles outside ``B`` dropped: ``(X, T, missing)``, ``missing``
+    the boundary segments (index pairs) that are not mesh edges.
+
+    Where a boundary segment is missing, the interior points within its
+    length (at least ``h``) of its midpoint are removed and the
+    triangulation redone, up to 8 times.
+    """
+    nb = len(B)
     bidx = np.arange(nb)
     bnd = np.stack([bidx, (bidx + 1) % nb], axis=1)
     bkey = set(map(tuple, np.sort(bnd, axis=1).tolist()))
@@ -136,24 +172,7 @@ def triangulate_polygon(B, h: float, *, smooth_iterations: int = 20, what: str =
         if not drop:
             break
         G = np.delete(G, sorted(drop), axis=0)
-    else:  # pragma: no cover - defensive
-        missing = missing
-    if missing:
-        raise BadParameterError(
-            f"{what}: {len(missing)} boundary edges cannot be recovered at edge length {h:.3g}; "
-            "use a smaller edge length"
-        )
-    # orient counter-clockwise
-    a = _signed_areas(X, T)
-    T[a < 0] = T[a < 0][:, [0, 2, 1]]
-    # drop unused interior points (points removed from every kept triangle)
-    used = np.zeros(len(X), bool)
-    used[T.ravel()] = True
-    used[:nb] = True
-    new = np.cumsum(used) - 1
-    X, T = X[used], new[T]
-    X = _smooth(X, T, nb, smooth_iterations)
-    return X, T
+    return X, T, missing
 
 
 def _signed_areas(X, T):
@@ -200,7 +219,6 @@ def triangle_quality(X, T, h: float | None = None) -> dict:
         X = np.column_stack([X, np.zeros(len(X))])
     P = X[T]
     e = [P[:, 1] - P[:, 0], P[:, 2] - P[:, 1], P[:, 0] - P[:, 2]]
-    L = np.stack([np.linalg.norm(v, axis=1) for v in e], axis=1)
 
     def ang(u, v):
         c = -(u * v).sum(axis=1) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1))
@@ -223,5 +241,4 @@ def triangle_quality(X, T, h: float | None = None) -> dict:
     }
     if h:
         out["edge_mean_over_h"] = out["edge_mean"] / h
-    del L
     return out

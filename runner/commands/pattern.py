@@ -13,10 +13,12 @@ def pattern_group() -> None:
 @pattern_group.command("list")
 def list_cmd() -> None:
     """The library's styles: name, garment type, panels, seams, area."""
+    from gst_filters.io.pattern_files import sample_sizing
     from gst_filters.patterns import STYLES, library_pattern, style_names
 
+    S = sample_sizing()
     for name in style_names():
-        p = library_pattern(name)
+        p = library_pattern(name, S)
         st = STYLES[name]
         click.echo(
             f"{name:18s} {st.garment_type:9s} {len(p.panels)} panels {len(p.seams):2d} seams "
@@ -31,9 +33,9 @@ def list_cmd() -> None:
 @click.option("--force", is_flag=True, help="Replace an existing file.")
 def export_cmd(style, out, force) -> None:
     """Write the JSON spec of library STYLE (sized for the sample bodies)."""
-    from gst_filters.patterns import library_pattern, save_pattern
+    from gst_filters.io.pattern_files import sample_pattern, save_pattern
 
-    save_pattern(library_pattern(style), out, overwrite=force)
+    save_pattern(sample_pattern(style), out, overwrite=force)
     click.echo(f"wrote {out}")
 
 
@@ -52,15 +54,14 @@ def export_cmd(style, out, force) -> None:
 def mesh_cmd(style, body, edge_length, arm_placement, out, force) -> None:
     """Triangulate STYLE (a library style or a spec .json) and place it around
     BODY; writes a PLY (vertex quality and attribute 'panel' = panel index)."""
-    import os
-
+    from gst_filters.errors import BadParameterError
+    from gst_filters.io.atomic import check_new_file
     from gst_filters.io.bodies import load_body
-    from gst_filters.errors import BadFileError, BadParameterError
-    from gst_filters.patterns import place_pattern, resolve_pattern
     from gst_filters.io.mesh import write_mesh
+    from gst_filters.io.pattern_files import resolve_pattern
+    from gst_filters.patterns import place_pattern
 
-    if os.path.exists(out) and not force:
-        raise BadFileError(f"{out}: exists; refusing to overwrite (use --force)")
+    check_new_file(out, overwrite=force)  # before the placement, which takes seconds
     if not edge_length > 0:
         raise BadParameterError(f"--edge-length must be > 0, got {edge_length}")
     pattern = resolve_pattern(style)

@@ -1,5 +1,6 @@
-"""Sewing patterns: spec validation, library sizing, triangulation, placement,
-the generate_placed_pattern filter and the `gst pattern` commands."""
+"""Sewing patterns: spec validation, the style library and its sizing,
+triangulation, placement, the generate_placed_pattern filter and the
+`gst pattern` commands."""
 
 import copy
 import json
@@ -14,20 +15,18 @@ from gst_filters.io.bodies import SAMPLE_BODIES, load_body
 from gst_filters.errors import BadParameterError
 from gst_filters.bodies.measure import mesh_topology
 from gst_filters.drape.placed import weld_map
+from gst_filters.io.pattern_files import resolve_pattern, sample_sizing
 from gst_filters.patterns import (
     STYLES,
     edge_length_for_vertex_count,
     garment_ease,
     library_pattern,
-    load_pattern,
     mesh_pattern,
     pattern_from_dict,
     pattern_to_dict,
     place_pattern,
-    resolve_pattern,
     style_names,
 )
-from gst_filters.patterns.spec import polygon_area
 from gst_filters.patterns.triangulate import triangle_quality, triangulate_polygon
 from runner.cli import main
 
@@ -64,6 +63,12 @@ def square_spec():
 @pytest.fixture(scope="module")
 def banana():
     return load_body("banana")
+
+
+@pytest.fixture(scope="module")
+def sizes():
+    """The library's sizing of the three sample bodies."""
+    return sample_sizing()
 
 
 # ---------------------------------------------------------------- spec
@@ -130,28 +135,22 @@ def test_self_crossing_outline_rejected():
         pattern_from_dict(d, "bow.json")
 
 
-def test_load_pattern_bad_json(tmp_path):
-    p = tmp_path / "bad.json"
-    p.write_text("{not json")
-    with pytest.raises(BadParameterError, match=r"^.*bad.json: not valid JSON"):
-        load_pattern(p)
-
-
 # ---------------------------------------------------------------- library
-def test_library_has_20_styles_of_4_types():
+@pytest.mark.slow
+def test_library_has_20_styles_of_4_types(sizes):
     names = style_names()
     assert len(names) >= 20
     types = {STYLES[n].garment_type for n in names}
     assert types == {"tshirt", "dress", "gown", "jumpsuit"}
     # distinct: no two styles draft the same outline
-    areas = {round(library_pattern(n).area(), 3) for n in names}
+    areas = {round(library_pattern(n, sizes).area(), 3) for n in names}
     assert len(areas) == len(names)
 
 
 @pytest.mark.parametrize("name", sorted(STYLES))
-def test_ease_non_negative_on_every_body(name):
-    p = library_pattern(name)
-    ease = garment_ease(p)
+def test_ease_non_negative_on_every_body(name, sizes):
+    p = library_pattern(name, sizes)
+    ease = garment_ease(p, sizes)
     assert set(ease) == set(SAMPLE_BODIES)
     st = STYLES[name]
     for body, e in ease.items():
@@ -161,6 +160,78 @@ def test_ease_non_negative_on_every_body(name):
         # the drafted bust ease is kept (the underarm point is widened where
         # the bust line is above the armhole's bottom)
         assert e["bust"] >= st.ease_bust - 0.5
+
+
+def test_style_file_holds_every_style_by_named_fields():
+    import json
+    from dataclasses import fields
+    from importlib import resources
+
+    from gst_filters.patterns.library import STYLE_FILE, Style
+
+    rows = json.loads(resources.files("gst_filters.patterns").joinpath(STYLE_FILE).read_text())["styles"]
+    names = [f.name for f in fields(Style)]
+    assert [r["name"] for r in rows] == list(STYLES)
+    for r in rows:
+        assert set(r) - {"note"} == {"name", *names}
+        assert STYLES[r["name"]] == Style(**{k: r[k] for k in names})
+    # the form of a number is kept: the pattern's parameters (and the
+    # dataset manifests that record them) hold the value as written
+    p = STYLES["tshirt_classic"]
+    assert type(p.length) is int and type(p.flare) is float
+
+
+def _row(**over):
+    row = {"name": "tee", "garment_type": "tshirt", "length": 22, "ease_bust": 10, "ease_waist": 14,
+           "ease_hip": 8, "sleeve_length": 16, "flare": 0.0, "neckline_depth": 8, "sleeve_ease": 8.0,
+           "crotch_drop": 6.0}
+    row.update(over)
+    return {k: v for k, v in row.items() if v is not None}
+
+
+@pytest.mark.parametrize(
+    "rows, message",
+    [
+        ([_row(flare=None)], "s.json: styles[0] (tee): missing field 'flare'; fields: name, garment_type, "),
+        ([_row(colour="red")], "s.json: styles[0] (tee): unknown field 'colour'"),
+        ([_row(garment_type="toga")],
+         "s.json: styles[0] (tee): garment_type expects one of tshirt, dress, gown, jumpsuit, got 'toga'"),
+        ([_row(length=True)], "s.json: styles[0] (tee): length expects a finite number, got True"),
+        ([_row(ease_hip="8")], "s.json: styles[0] (tee): ease_hip expects a finite number, got '8'"),
+        ([_row(), _row(length=30)], "s.json: styles[1] (tee): style 'tee' given twice"),
+        ([{"length": 22}], "s.json: styles[0]: expects an object with a 'name'"),
+        ({"tee": _row()}, "s.json: expects a list of styles, got dict"),
+    ],
+)
+def test_parse_styles_errors(rows, message):
+    from gst_filters.patterns.library import parse_styles
+
+    with pytest.raises(BadParameterError) as exc:
+        parse_styles(rows, "s.json")
+    assert str(exc.value).startswith(message)
+
+
+def test_parse_styles_note_is_not_a_parameter():
+    from gst_filters.patterns.library import Style, parse_styles
+
+    st = parse_styles([_row(note="why")], "s.json")
+    assert st == {"tee": Style("tshirt", 22, 10, 14, 8, 16, 0.0, 8, 8.0, 6.0)}
+
+
+def test_library_is_sized_by_its_argument(sizes):
+    # drafted for one body only, the garment is no wider than for all three
+    # (whose girth at every height is the largest of theirs), and the ease
+    # is measured on that body only
+    from gst_filters.io.pattern_files import sample_frames
+    from gst_filters.patterns import sizing
+
+    one = sizing({"banana": sample_frames()["banana"]})
+    p1 = library_pattern("tshirt_classic", one)
+    p3 = library_pattern("tshirt_classic", sizes)
+    assert p1.area() < p3.area()
+    assert set(garment_ease(p1, one)) == {"banana"}
+    with pytest.raises(BadParameterError, match="unknown style 'toga'; valid: dress_aline"):
+        library_pattern("toga", sizes)
 
 
 # ---------------------------------------------------------------- triangulation
@@ -180,8 +251,8 @@ def test_triangulate_square_area_and_quality():
 
 
 @pytest.mark.parametrize("name", ["tshirt_classic", "dress_aline", "gown_ball", "jumpsuit_wide"])
-def test_pattern_mesh_seams_areas_quality(name):
-    p = library_pattern(name)
+def test_pattern_mesh_seams_areas_quality(name, sizes):
+    p = library_pattern(name, sizes)
     m = mesh_pattern(p, H_TEST)
     # seams: both edges the same vertex count, pairs follow the orientation
     for s in p.seams:
@@ -208,8 +279,9 @@ def test_pattern_mesh_seams_areas_quality(name):
     assert topo["two_manifold"] and topo["oriented"] and topo["components"] == 1
 
 
-def test_edge_length_for_vertex_count():
-    p = library_pattern("tshirt_classic")
+@pytest.mark.slow
+def test_edge_length_for_vertex_count(sizes):
+    p = library_pattern("tshirt_classic", sizes)
     h = edge_length_for_vertex_count(p, 11000)
     n = len(mesh_pattern(p, h).uv)
     assert abs(n - 11000) <= 0.03 * 11000
@@ -255,11 +327,12 @@ def test_push_out_gets_out_a_vertex_whose_normal_runs_along_the_skin():
     assert sdq.min() > 0.0 and Q2.tobytes() == Q3.tobytes()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, body", [("tshirt_classic", "apple"), ("gown_ball", "pear"),
                                          ("jumpsuit_classic", "banana"), ("dress_loose", "pear")])
-def test_placed_pattern_outside_body(name, body):
+def test_placed_pattern_outside_body(name, body, sizes):
     V, F = load_body(body)
-    p = library_pattern(name)
+    p = library_pattern(name, sizes)
     pp = place_pattern(p, V, F, edge_length_m=H_TEST / 100)
     n = len(pp.rest_uv)
     assert pp.placed.shape == (n, 3) and pp.panel.shape == (n,)
@@ -298,19 +371,19 @@ def test_placed_pattern_outside_body(name, body):
 
 
 @pytest.mark.parametrize("body", ["banana", "apple", "pear"])
-def test_torso_panels_clear_the_arms(body):
+def test_torso_panels_clear_the_arms(body, sizes):
     # the torso panels pass in front of / behind the arm roots: none of
     # their vertices starts inside the body (the push-out has nothing to
     # do), no edge runs through it, and the placement stretch stays small
-    # (it was about 4 at the armholes when the panels went through the arms)
+    # (panels wrapped through the arms stretch about 4 at the armholes)
     from gst_filters.drape.pd_terms import deformation_singular_values, rest_frames
 
     V, F = load_body(body)
-    pp = place_pattern(library_pattern("tshirt_classic"), V, F, edge_length_m=H_TEST / 100)
+    pp = place_pattern(library_pattern("tshirt_classic", sizes), V, F, edge_length_m=H_TEST / 100)
     for name in ("front", "back"):
         assert pp.meta["placement_inside_before_push"][name] == 0
         assert pp.meta["placement_crossing_edges"][name] == 0
-    # the sleeve caps (taller since the armhole leaves the side seam and the
+    # the sleeve caps (tall: the armhole leaves the side seam and the
     # shoulder line square) start with a few edges through the shoulder;
     # the drape's edge contact pushes them out in the first sew steps
     for name in ("sleeve_left", "sleeve_right"):
@@ -318,13 +391,13 @@ def test_torso_panels_clear_the_arms(body):
     Dinv, _ = rest_frames(pp.rest_uv, pp.faces)
     s, _ = deformation_singular_values(pp.placed, pp.faces, Dinv)
     torso = np.isin(pp.panel[pp.faces[:, 0]], [pp.panel_names.index("front"), pp.panel_names.index("back")])
-    # (2.8 since the armhole leaves the side seam and the shoulder square)
+    # (about 2.8: the armhole leaves the side seam and the shoulder line square)
     assert s[torso].max() < 3.0
     assert np.percentile(s[torso], 99) < 1.7
 
 
-def test_placement_is_deterministic(banana):
-    p = library_pattern("tshirt_fitted")
+def test_placement_is_deterministic(banana, sizes):
+    p = library_pattern("tshirt_fitted", sizes)
     a = place_pattern(p, *banana, edge_length_m=0.025)
     b = place_pattern(p, *banana, edge_length_m=0.025)
     np.testing.assert_array_equal(a.placed, b.placed)
@@ -341,13 +414,14 @@ def test_spec_with_radius_wrap(banana):
     assert r.min() > 0.29  # on (or pushed out of) the 30 cm cylinder
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, body", [("dress_scoop", "banana"), ("tshirt_fitted", "pear")])
-def test_sleeves_round_the_arm_centreline_start_outside_the_arm(name, body):
+def test_sleeves_round_the_arm_centreline_start_outside_the_arm(name, body, sizes):
     # a straight tube along the fitted arm line starts with vertices inside
     # the arm near the hem (the A-pose arm bends); rings centred on the
     # arm's own slice centres start (almost) clear of it
     V, F = load_body(body)
-    p = library_pattern(name)
+    p = library_pattern(name, sizes)
     ax = place_pattern(p, V, F, edge_length_m=H_TEST / 100)
     cl = place_pattern(p, V, F, edge_length_m=H_TEST / 100, arm_placement="centreline")
     assert ax.meta["arm_placement"] == "axis" and cl.meta["arm_placement"] == "centreline"
@@ -369,6 +443,7 @@ def test_sleeves_round_the_arm_centreline_start_outside_the_arm(name, body):
 
 
 # ---------------------------------------------------------------- filter + CLI
+@pytest.mark.slow
 def test_filter_generate_placed_pattern():
     ms = pymeshlab.MeshSet()
     gst_filters.apply_filter(ms, "generate_body", body="banana")
@@ -390,7 +465,8 @@ def test_filter_generate_placed_pattern():
         gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="toga", body=0, edge_length=0.03)
 
 
-def test_cli_pattern_list_export_mesh(tmp_path):
+@pytest.mark.slow
+def test_cli_pattern_list_export_mesh(tmp_path, sizes):
     runner = CliRunner()
     res = runner.invoke(main, ["pattern", "list"])
     assert res.exit_code == 0
@@ -398,10 +474,10 @@ def test_cli_pattern_list_export_mesh(tmp_path):
     spec = tmp_path / "tee.json"
     res = runner.invoke(main, ["pattern", "export", "tshirt_cropped", "-o", str(spec)])
     assert res.exit_code == 0, res.output
-    assert pattern_to_dict(resolve_pattern(str(spec))) == pattern_to_dict(library_pattern("tshirt_cropped"))
+    assert pattern_to_dict(resolve_pattern(str(spec))) == pattern_to_dict(library_pattern("tshirt_cropped", sizes))
     res = runner.invoke(main, ["pattern", "export", "tshirt_cropped", "-o", str(spec)])
     assert res.exit_code == 2
-    assert res.stderr.strip() == f"error: {spec}: exists; refusing to overwrite (use --force)"
+    assert res.stderr.strip() == f"error: {spec}: exists; refusing to overwrite"
     out = tmp_path / "placed.ply"
     res = runner.invoke(main, ["pattern", "mesh", str(spec), "--body", "pear",
                                "--edge-length", "0.03", "-o", str(out)])
@@ -431,3 +507,29 @@ def test_cli_pattern_list_export_mesh(tmp_path):
     assert res.stderr.strip() == (
         "error: bad.json: seams[0].orientation: expects one of reversed, same, got 'twisted'"
     )
+
+
+# ---------------------------------------------------------------- layering
+def test_patterns_package_reads_no_files_and_imports_nothing_above_it():
+    # patterns/ works on plain data: its only read is its own style data
+    # (importlib.resources); spec files and the sample bodies are io/'s
+    import ast
+    from pathlib import Path
+
+    import gst_filters.patterns as pkg
+
+    below = ("gst_filters.errors", "gst_filters.geometry", "gst_filters.bodies", "gst_filters.drape",
+             "gst_filters.patterns")
+    banned_calls = {"open", "os.replace", "os.rename", "os.remove", "os.unlink", "np.save", "np.savez",
+                    "np.load", "json.dump", "json.load"}
+    for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("gst_filters"):
+                assert node.module.startswith(below), (path.name, node.module)
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] + [getattr(node, "module", None) or ""]
+                assert not {"shutil", "tempfile", "pickle"} & set(names), (path.name, names)
+            if isinstance(node, ast.Call):
+                name = ast.unparse(node.func)
+                assert name not in banned_calls, (path.name, node.lineno, name)
