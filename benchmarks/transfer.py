@@ -1,4 +1,4 @@
-"""Benchmark of learning and transfer (issue 2, section 5).
+"""Benchmark of learning and transfer: time and peak memory against their limits.
 
 Data, by default from the sample dataset (``--dataset``, default
 ``sample_projects/dataset``): its standard body (banana, 26.7k faces) and a
@@ -22,10 +22,10 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
   ``gst_filters.geometry.sparse_solve``), solve (per-triangle targets,
   anchors, back-substitution), collision (open3d signed distance,
   push-out);
-* the same transfers in mode ``field`` (``--no-field``: not), the mode
-  the sample projects use, with the model tuned for the garment as they
-  learn it (``tuning.tune_for_garment``: its three likest training styles'
-  rows, not timed with the transfer; its time is its own row): the
+* the same transfers in mode ``field`` (``--no-field``: not), the default
+  mode, with the model tuned for the garment as the sample projects learn
+  it (``tuning_measure.tune_for_garment``: its three likest training
+  styles' rows, not timed with the transfer; its time is its own row): the
   factorisation is then the field's anchor length's, and "solve" holds
   the displacement field (the styles' likeness around each vertex and in
   looseness, the local-linear fit) and the solve;
@@ -37,7 +37,7 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
 
 Peak RSS is the process's maximum resident set size.
 
-    python benchmarks/transfer.py [--runs 5] [--synthetic] [--overlap] [--no-field]
+    python benchmarks/transfer.py [--runs 5] [--synthetic] [--no-field]
 """
 
 from __future__ import annotations
@@ -53,10 +53,10 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
-from gst_filters.transfer.model import build_training_set, fit_model  # noqa: E402
 from gst_filters.geometry.sparse_solve import resolve_backend  # noqa: E402
 from gst_filters.transfer.garment import GarmentTransfer  # noqa: E402
-from gst_filters.transfer.tuning import tune_for_garment  # noqa: E402
+from gst_filters.transfer.learn import build_training_set, fit_model  # noqa: E402
+from gst_filters.transfer.tuning_measure import tune_for_garment  # noqa: E402
 from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_body_params, random_style
 
 BODY_RES = (160, 110)
@@ -163,8 +163,6 @@ def main(argv=None):
     ap.add_argument("--dataset", default=os.path.join(ROOT, "sample_projects", "dataset"))
     ap.add_argument("--target", default="apple", help="target body (dataset)")
     ap.add_argument("--synthetic", action="store_true", help="generated bodies and garments")
-    ap.add_argument("--overlap", action="store_true",
-                    help="factorise in a second thread beside the correspondence")
     ap.add_argument("--backend", default=None, help="sparse backend: auto, cholmod, splu")
     ap.add_argument("--no-field", dest="field", action="store_false",
                     help="time mode mean only (not mode field too)")
@@ -173,9 +171,9 @@ def main(argv=None):
     Vs, F, Vt, pairs, garments, bodies, models, desc = (
         synthetic_data if args.synthetic else dataset_data)(args, rng)
     backend = resolve_backend(args.backend)
-    print(f"{desc}; sparse backend {backend}; overlap {args.overlap}; "
+    print(f"{desc}; sparse backend {backend}; "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, {os.cpu_count()} CPUs")
-    kw = dict(overlap=args.overlap, backend=backend)
+    kw = dict(backend=backend)
 
     # -- learning --------------------------------------------------------------
     t_learn = []
@@ -194,6 +192,7 @@ def main(argv=None):
 
     # -- transfer per size -----------------------------------------------------
     inside = {}
+    totals: dict = {}
 
     def per_size(mode):
         for label, (name, Vg, Fg) in garments.items():
@@ -218,6 +217,7 @@ def main(argv=None):
             rows.append((f"transfer {label} ({mode})", f"{Vg.shape[0]}",
                          *(f"{median(st[:, j]):.3f}" for j in range(5))))
             inside[f"{label} {mode}"] = r.stats["inside_1mm"]
+            totals[f"{label} {mode}"] = float(median(st[:, 4]))
 
     per_size("mean")
 
@@ -256,8 +256,16 @@ def main(argv=None):
           + (f", {rss:.0f} MiB with mode field and its tuning too" if args.field else "")
           + "; vertices > 1 mm inside the target body after each transfer: "
           + ", ".join(f"{k} {v}" for k, v in inside.items()))
-    print(f"floors (mode mean, the paper's method): 78k transfer <= 1 s; each further body (18k) <= 0.1 s; "
-          f"learn 20 pairs <= 5 s; peak (mode mean) <= 1.5 GB")
+    limits = [("learn", float(rows[0][-1]), 5.0),
+              ("transfer 78k (mean)", totals.get("78k mean"), 1.0),
+              ("transfer 78k (field)", totals.get("78k field"), 1.0),
+              ("transfer 18k (field)", totals.get("18k field"), 0.3),
+              ("each further body 18k (mean)", median(size_runs), 0.1),
+              ("peak RSS (MiB)", rss, 1536.0)]
+    print("ratio to the limit (<= 1 meets it):")
+    for name, got, limit in limits:
+        if got is not None:
+            print(f"  {name}: {got:.3f} / {limit:g} = {got / limit:.2f}")
 
 
 if __name__ == "__main__":

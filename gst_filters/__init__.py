@@ -31,6 +31,7 @@ from gst_filters.errors import (
     GSTError,
     UnknownFilterError,
 )
+from gst_filters.layers import read_layer
 from gst_filters.registry import (
     Absolute,
     MeshParam,
@@ -63,8 +64,6 @@ __all__ = [
 
 def _resolve_lengths(desc, values: dict, ms) -> dict:
     """Turn Percentage values into absolute lengths on the reference layer."""
-    from gst_filters.layers import read_layer
-
     out = dict(values)
     for p in desc.params:
         if isinstance(p, PercentParam):

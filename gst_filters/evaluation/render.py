@@ -17,11 +17,15 @@ from __future__ import annotations
 import numpy as np
 
 from gst_filters.errors import BadParameterError
+from gst_filters.geometry.colormap import quality_to_rgba
+from gst_filters.io.atomic import atomic_file
 
-__all__ = ["Scene", "render_panels", "face_colors_from_vertex"]
+__all__ = ["Scene", "render_panels", "face_colors_from_vertex", "matplotlib_modules"]
 
 
-def _mpl():
+def matplotlib_modules():
+    """``(matplotlib, matplotlib.pyplot)`` with the Agg backend (the
+    ``report`` extra; ImportError saying what to install where it is missing)."""
     try:
         import matplotlib
     except ImportError as exc:
@@ -132,9 +136,7 @@ def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6),
     -------
     str : ``path``
     """
-    import os
-
-    _, plt = _mpl()
+    _, plt = matplotlib_modules()
     if not panels:
         raise BadParameterError("render: no panels")
     n = len(panels)
@@ -154,10 +156,8 @@ def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6),
         if title:
             fig.suptitle(title, fontsize=10, y=0.995)
         if colorbar:
-            from matplotlib.colors import ListedColormap, Normalize
             from matplotlib.cm import ScalarMappable
-
-            from gst_filters.geometry.colormap import quality_to_rgba
+            from matplotlib.colors import ListedColormap, Normalize
 
             label, (lo, hi) = colorbar
             cmap = ListedColormap(quality_to_rgba(np.linspace(0, 1, 256), (0, 1)))
@@ -166,9 +166,8 @@ def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6),
             cb = fig.colorbar(ScalarMappable(Normalize(lo, hi), cmap), cax=cax, orientation="horizontal")
             cb.set_label(label, fontsize=8)
             cb.ax.tick_params(labelsize=7)
-        tmp = f"{path}.tmp{os.getpid()}.png"
-        fig.savefig(tmp, dpi=dpi, facecolor="white")
-        os.replace(tmp, path)
+        with atomic_file(path, overwrite=True) as tmp:
+            fig.savefig(tmp, format="png", dpi=dpi, facecolor="white")
     finally:
         plt.close(fig)
     return path

@@ -23,8 +23,16 @@ from __future__ import annotations
 
 import html
 import os
+import re
 
 import numpy as np
+
+from gst_filters.evaluation.paper import paper_garment
+from gst_filters.evaluation.references import DELTA_R_BINS, SIGNED_DISTANCE_BINS_MM
+from gst_filters.evaluation.render import Scene, matplotlib_modules, render_panels
+from gst_filters.evaluation.tables import markdown_text
+from gst_filters.geometry.colormap import quality_to_rgba
+from gst_filters.io.atomic import atomic_file, write_text
 
 __all__ = ["write_report", "render_comparison", "markdown_to_html"]
 
@@ -35,17 +43,14 @@ _COLOURS = {"method": "#1f77b4", "mean_only": "#9467bd", "body_transform": "#ff7
 
 
 def _plt():
-    from gst_filters.evaluation.render import _mpl
-
-    return _mpl()[1]
+    return matplotlib_modules()[1]
 
 
 def _save(fig, path):
     plt = _plt()
     try:
-        tmp = f"{path}.tmp{os.getpid()}.png"
-        fig.savefig(tmp, dpi=100, facecolor="white")
-        os.replace(tmp, path)
+        with atomic_file(path, overwrite=True) as tmp:
+            fig.savefig(tmp, format="png", dpi=100, facecolor="white")
     finally:
         plt.close(fig)
     return path
@@ -163,9 +168,6 @@ def plot_variants(path, results: dict) -> str:
 
 def render_comparison(path, ev, target: str, style: str) -> str:
     """Fig. 4-style render: standard / re-draped / transferred, coloured by r."""
-    from gst_filters.geometry.colormap import quality_to_rgba
-    from gst_filters.evaluation.render import Scene, render_panels
-
     ds = ev.dataset
     std = ds.standard_body
     Vs, Fb = ds.bodies[std]
@@ -194,10 +196,8 @@ def render_comparison(path, ev, target: str, style: str) -> str:
 
 
 def markdown_to_html(md: str) -> str:
-    """The subset of Markdown that :func:`gst_filters.evaluation.leave_one_out.markdown_text`
+    """The subset of Markdown that :func:`gst_filters.evaluation.tables.markdown_text`
     writes (headings, paragraphs, pipe tables, `code`, **bold**, *em*) as HTML."""
-    import re
-
     def inline(s):
         s = html.escape(s)
         s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
@@ -243,8 +243,6 @@ td.fail{color:#b00;font-weight:bold}img{max-width:100%}code{background:#f4f4f4}"
 
 def _pick_renders(ev, target: str, n: int) -> list[str]:
     """The garments rendered for a target: the paper's types first, then by name."""
-    from gst_filters.evaluation.leave_one_out import paper_garment
-
     styles = ev.results["styles"][target]
     typ = {r["style"]: r["type"] for r in ev.results["rows"] if r["target"] == target}
     first = [s for s in styles if paper_garment(typ.get(s))]
@@ -255,8 +253,6 @@ def _pick_renders(ev, target: str, n: int) -> list[str]:
 def write_report(folder, ev, *, renders: int = 3, log=None) -> str:
     """Write ``report.html`` and ``report/*.png`` into ``folder``; return the
     HTML path."""
-    from gst_filters.evaluation.leave_one_out import DELTA_R_BINS, SIGNED_DISTANCE_BINS_MM, markdown_text
-
     log = log or (lambda m: None)
     res = ev.results
     d = os.path.join(folder, "report")
@@ -297,6 +293,5 @@ def write_report(folder, ev, *, renders: int = 3, log=None) -> str:
                  "per garment and row in <a href='results.csv'>results.csv</a> and "
                  "<a href='results.json'>results.json</a>.</p></body></html>")
     path = os.path.join(folder, "report.html")
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("\n".join(parts) + "\n")
+    write_text(path, "\n".join(parts) + "\n", overwrite=True)
     return path

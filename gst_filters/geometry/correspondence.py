@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from gst_filters.errors import BadParameterError
 from gst_filters.geometry.mesh import validate_mesh
 
 __all__ = [
@@ -161,8 +162,6 @@ def body_transform_field(corr: Correspondence, Q, Q_valid=None, *, variant: str 
         covered (``corr.body_valid``) and taken from a non-degenerate triangle.
     """
     if variant not in VARIANTS:
-        from gst_filters.errors import BadParameterError
-
         raise BadParameterError(
             f"correspondence variant '{variant}' is not one of " + ", ".join(VARIANTS)
         )

@@ -17,6 +17,7 @@ Units are those of the meshes (metres for ours).
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from gst_filters.errors import BadMeshError
 from gst_filters.geometry.mesh import validate_mesh
@@ -148,8 +149,6 @@ class SurfaceQuery:
         key = float(delta)
         g = self._grids.get(key)
         if g is None:
-            from scipy import ndimage
-
             V, F = self.V, self.F
             lo0, hi0 = V.min(axis=0), V.max(axis=0)
             # cell size: 3 delta (fewer cells, a looser bound), at most

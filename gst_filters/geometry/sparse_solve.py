@@ -51,6 +51,7 @@ import os
 import time
 
 import numpy as np
+import pymetis
 import scipy.sparse as sp
 from numba import njit, prange
 from scipy.sparse.linalg import splu
@@ -329,8 +330,6 @@ def nested_dissection(K) -> np.ndarray:
     (``perm``: row ``i`` of the permuted matrix is row ``perm[i]``).  METIS
     seeds its random numbers with a constant: the same matrix gives the same
     ordering on every run."""
-    import pymetis
-
     A = _graph(K)
     if A.shape[0] < 3 or A.nnz == 0:  # nothing to dissect: any order is fill-free
         return np.arange(A.shape[0])
@@ -345,8 +344,6 @@ def two_way_dissection(K) -> tuple[np.ndarray, tuple[int, int]]:
     :func:`nested_dissection`.  No edge joins A and B, so the Cholesky (or
     symmetric LU) factor has no entries between them.  Returns ``perm`` and
     ``(len(A), len(B))``; a graph too small to cut is one half."""
-    import pymetis
-
     A = _graph(K)
     n = A.shape[0]
     if n < 64 or A.nnz == 0:

@@ -376,12 +376,16 @@ class GarmentTransfer:
         if params.mode == "field":
             t_f = time.perf_counter()
             solver, a_len, tuned = self._field_solver(model, params)
-            t0 += time.perf_counter() - t_f  # its factorisation is not the solve
+            solver.factor  # noqa: B018 (factorised here: its time is not the solve's)
+            t0 += time.perf_counter() - t_f
             disp, mirrored = self.field_displacement(model, V_t, params, anchors - self.Vg, body)
             anchors = self.Vg + disp
             stats.update(field_mirrored=bool(mirrored), field_anchor_length=a_len, **tuned)
         else:
+            t_f = time.perf_counter()
             solver = self.solver_for(params.anchor_length)
+            solver.factor  # noqa: B018
+            t0 += time.perf_counter() - t_f
         Vs = solver.solve(T, anchors)
         timings = dict(self.timings, factorisation=solver.factor_seconds,
                        solve=time.perf_counter() - t0)
@@ -470,8 +474,6 @@ def result_fields(V_garment, F_garment, result: TransferResult) -> dict:
     ``displacement`` (|v' - v|), and, when collisions were resolved,
     ``body_signed_distance`` (to the target body, positive outside).
     """
-    from gst_filters.geometry.curvature import fold_curvature, fold_curvature_difference
-
     r = fold_curvature(result.V, F_garment)
     delta, _ = fold_curvature_difference(V_garment, F_garment, result.V, F_garment)
     out = {"fold_curvature": r, "fold_curvature_diff": delta,

@@ -40,6 +40,7 @@ models that each leave one style out.
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -287,8 +288,6 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
     # (numpy and the KD-tree release the GIL) give the same arrays as a loop
     workers = min(k, os.cpu_count() or 1)
     if workers > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for _ in pool.map(one, range(k)):
                 pass

@@ -6,6 +6,13 @@ import os
 
 import click
 
+from gst_filters.errors import BadParameterError
+from gst_filters.evaluation.leave_one_out import evaluate_dataset
+from gst_filters.evaluation.scoring import TIE_MARGIN
+from gst_filters.evaluation.variants import QUICK_VARIANTS, parse_variant
+from gst_filters.evaluation.write import check_output_folder, write_evaluation
+from gst_filters.transfer.params import LearnParams
+
 
 @click.command("evaluate")
 @click.argument("dataset", type=click.Path(file_okay=False))
@@ -14,16 +21,18 @@ import click
 @click.option("--targets", default=None,
               help="Comma-separated target bodies (default: pear,apple where present).")
 @click.option("--variant", "variants", multiple=True,
-              help="Variant to measure, MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F][/radius=F][/looseness=F][/mirror=0|1][/tune=0|1|2] (repeatable; "
+              help="Variant to measure, MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F]"
+                   "[/style=F][/radius=F][/looseness=F][/neighbours=N][/mirror=0|1][/tune=0|1|2] (repeatable; "
                    "default: the whole grid of docs/evaluation.md).")
-@click.option("--quick", is_flag=True, help="A small grid of 5 variants instead of the whole grid.")
+@click.option("--quick", is_flag=True,
+              help=f"A small grid of {len(QUICK_VARIANTS)} variants instead of the whole grid.")
 @click.option("--selection-body", default="pear", show_default=True,
               help="Body on which the default variant ('method') is chosen.")
-@click.option("--tie-margin", type=float, default=0.03, show_default=True,
+@click.option("--tie-margin", type=float, default=TIE_MARGIN, show_default=True,
               help="The library's default variant stays 'method' unless another variant's floor shortfall "
                    "on the selection body is lower by more than this fraction of the default's (0: the "
                    "lowest shortfall wins).")
-@click.option("--max-distance", type=float, default=0.08, show_default=True,
+@click.option("--max-distance", type=float, default=LearnParams().max_distance, show_default=True,
               help="Coverage threshold (metres) of the masked variants.")
 @click.option("--renders", type=int, default=3, show_default=True,
               help="Garments rendered per target body in the report.")
@@ -39,31 +48,13 @@ def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, tie_
     (the paper's Table 1 plus fit columns), results.csv, results.json (same
     bytes on every run), times.json/times.md, meshes/ and report.html.
     """
-    from gst_filters.errors import BadFileError, BadParameterError
-    from gst_filters.evaluation.leave_one_out import (
-        OUTPUT_FILES,
-        QUICK_VARIANTS,
-        evaluate_dataset,
-        parse_variant,
-        write_evaluation,
-    )
-
     if quick and variants:
         raise BadParameterError("give --quick or --variant, not both")
     if renders < 0:
         raise BadParameterError(f"--renders must be >= 0, got {renders}")
     if not (0.0 <= tie_margin < 1.0):
         raise BadParameterError(f"--tie-margin must be in [0, 1), got {tie_margin}")
-    out = os.path.abspath(output)
-    # refuse early, before the (long) evaluation
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise BadFileError(f"{out}: exists and is not a folder")
-    clash = [f for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]
-    if clash and not force:
-        raise BadFileError(f"{out}: already holds evaluation output ({', '.join(clash)}); "
-                           "use --force to replace it")
-    if not os.path.isdir(os.path.dirname(out)):
-        raise BadFileError(f"{out}: folder {os.path.dirname(out)} does not exist")
+    out = check_output_folder(output, force=force)  # refused before the (long) evaluation
     vlist = [parse_variant(v) for v in variants] if variants else (QUICK_VARIANTS if quick else None)
     tlist = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
     ev = evaluate_dataset(dataset, targets=tlist, variants=vlist, selection_body=selection_body,

@@ -1,4 +1,4 @@
-"""``gst evaluate`` and :mod:`gst_filters.evaluation.leave_one_out` on tiny generated datasets."""
+"""``gst evaluate`` and :mod:`gst_filters.evaluation` on tiny generated datasets."""
 
 import json
 import os
@@ -8,21 +8,15 @@ import pytest
 from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
-from gst_filters.dataset.read import write_dataset
+from gst_filters.dataset.write import write_dataset
 from gst_filters.errors import BadDatasetError, BadParameterError
-from gst_filters.evaluation.leave_one_out import (
-    BASELINES,
-    FIELD_VARIANT,
-    QUICK_VARIANTS,
-    TIE_MARGIN,
-    Variant,
-    choose_variant,
-    evaluate_dataset,
-    markdown_text,
-    paper_garment,
-    parse_variant,
-    write_evaluation,
-)
+from gst_filters.evaluation.leave_one_out import evaluate_dataset
+from gst_filters.evaluation.paper import paper_garment
+from gst_filters.evaluation.references import BASELINES
+from gst_filters.evaluation.scoring import TIE_MARGIN, choose_variant
+from gst_filters.evaluation.variants import FIELD_VARIANT, QUICK_VARIANTS, Variant, parse_variant
+from gst_filters.evaluation.write import write_evaluation
+from gst_filters.transfer.params import TransferParams
 from gst_filters.geometry.correspondence import face_centroids
 from gst_filters.dataset.synthetic import make_sample
 from runner.cli import main
@@ -65,6 +59,7 @@ def _row(ev, t, s, m):
     return r
 
 
+@pytest.mark.slow
 def test_rows_hang_together(tiny):
     root, smp, ev = tiny
     res = ev.results
@@ -154,6 +149,7 @@ def test_rows_hang_together(tiny):
     assert set(res["floors"]["apple"]["garments"]) == set(styles)
 
 
+@pytest.mark.slow
 def test_metric_values_recomputed_independently(tiny):
     """r_AB and distances of one row recomputed with the kernels directly."""
     from gst_filters.geometry.curvature import fold_curvature_difference
@@ -173,6 +169,7 @@ def test_metric_values_recomputed_independently(tiny):
     assert r["surface_mean"] == pytest.approx(sd, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_pure_scaling_is_recovered(tmp_path):
     """Training pairs that differ by a global scaling s about the origin:
     every transform is s I, so the gradient fit is S(A) up to the anchors'
@@ -186,7 +183,6 @@ def test_pure_scaling_is_recovered(tmp_path):
     import dataclasses
 
     from gst_filters.geometry.fit_metrics import SurfaceQuery
-    from gst_filters.transfer.garment import CLEARANCE
     from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_style
 
     s = 1.03
@@ -211,7 +207,7 @@ def test_pure_scaling_is_recovered(tmp_path):
     for n, (VA, F) in garments.items():
         d, _ = tree.query(VA)
         tol = abs(s - 1.0) * d.max() + 1e-5
-        assert q.signed_distance(s * VA).min() > CLEARANCE + tol  # the premise
+        assert q.signed_distance(s * VA).min() > TransferParams().clearance + tol  # the premise
         for row in ("method", "mean_only", "body_transform"):
             X = ev.meshes[("scaled", n)][row].astype(np.float64)
             err = np.linalg.norm(X - s * VA, axis=1).max()
@@ -220,6 +216,7 @@ def test_pure_scaling_is_recovered(tmp_path):
         assert np.linalg.norm(ev.meshes[("scaled", n)]["pushed_out"] - s * VA, axis=1).max() > 3 * tol
 
 
+@pytest.mark.slow
 def test_write_evaluation_files_and_determinism(tiny, tmp_path):
     root, smp, ev = tiny
     out = tmp_path / "out"
@@ -251,6 +248,7 @@ def test_write_evaluation_files_and_determinism(tiny, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left
 
 
+@pytest.mark.slow
 def test_report_pngs_are_not_blank(tiny, tmp_path):
     import matplotlib.image as mpimg
 
@@ -413,8 +411,8 @@ def test_bad_perturbed_drapes_are_named(tmp_path):
 
 def test_features_cache_follows_threshold():
     """GarmentTransfer.features depends on the model's coverage threshold."""
-    from gst_filters.transfer.model import build_training_set, fit_model
     from gst_filters.transfer.garment import GarmentTransfer
+    from gst_filters.transfer.learn import build_training_set, fit_model
 
     smp = make_sample(1, n_styles=3, body_res=(24, 20), garment_res=(28, 12))
     Vs, Fb = smp.bodies["banana"]
@@ -427,6 +425,7 @@ def test_features_cache_follows_threshold():
     assert np.all(f[1][8:] == 1.0)  # no mask: every region fully covered
 
 
+@pytest.mark.slow
 def test_cli_evaluate(tmp_path):
     root = tmp_path / "ds"
     _tiny(str(root), n_styles=3, perturbed=False)
@@ -439,7 +438,7 @@ def test_cli_evaluate(tmp_path):
     assert r.exit_code == 2
     assert r.output.strip() == (
         f"error: {out}: already holds evaluation output (results.json, results.csv, table.md, "
-        "times.json, times.md, meshes); use --force to replace it")
+        "times.json, times.md, meshes); refusing to overwrite")
     r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e2"),
                                   "--variant", "mean/pass3/mask"])
     assert r.exit_code == 2 and r.output.startswith("error: variant must be MODE/")
@@ -483,35 +482,80 @@ def test_render_keeps_a_coarse_body_behind_its_garment(tmp_path):
 
 
 def test_field_variants_tune_unless_the_loose_anchor_is_given():
-    from gst_filters.evaluation.leave_one_out import (
-        DEFAULT_VARIANTS,
-        FIELD_TIGHT_VARIANT,
-        FIELD_VARIANT,
-        _tunes,
-    )
+    from gst_filters.evaluation.variants import DEFAULT_VARIANTS, FIELD_TIGHT_VARIANT
 
-    assert _tunes(FIELD_VARIANT)
-    assert not _tunes(Variant("field", "pass1", False, loose=0.03))
-    assert _tunes(Variant("field", "pass1", False, loose=0.03, tune=1.0))
-    assert not _tunes(Variant("field", "pass1", False, tune=0.0))
-    assert _tunes(FIELD_TIGHT_VARIANT)
+    assert FIELD_VARIANT.tunes()
+    assert not Variant("field", "pass1", False, loose=0.03).tunes()
+    assert Variant("field", "pass1", False, loose=0.03, tune=1.0).tunes()
+    assert not Variant("field", "pass1", False, tune=0.0).tunes()
+    assert FIELD_TIGHT_VARIANT.tunes()
     # the grid tunes the default only, and with the tight anchor (each tuned
     # variant costs its own rows)
-    assert [v for v in DEFAULT_VARIANTS if v.mode == "field" and _tunes(v)] == [FIELD_VARIANT, FIELD_TIGHT_VARIANT]
+    assert [v for v in DEFAULT_VARIANTS if v.mode == "field" and v.tunes()] == [FIELD_VARIANT, FIELD_TIGHT_VARIANT]
     assert Variant("field", "pass1", False, tune=0.0) in DEFAULT_VARIANTS
     assert Variant("field", "pass1", False, neighbours=128.0, tune=0.0) in DEFAULT_VARIANTS
+    # base settings that leave the loose anchor to the table or not
+    assert not FIELD_VARIANT.tunes(TransferParams(field_tune=False))
+    assert not FIELD_VARIANT.tunes(TransferParams(field_anchor_loose=0.03))
+    assert not Variant("mean", "pass1", True).tunes()
 
 
+def test_variant_transfer_params():
+    """Each variant key sets its transfer setting; the loose anchor: tuned
+    (0, the table on), untuned at 2.5 cm (0, the table off), as given, or
+    0 for the tight length of every garment."""
+    from gst_filters.evaluation.variants import DEFAULT_VARIANTS
+    from gst_filters.transfer.tuning import FIELD_TUNE_LOOSE
+
+    base = TransferParams()
+    p = FIELD_VARIANT.transfer_params(base)
+    assert p == base.replace(mode="field", field_anchor_loose=0.0, field_tune=True)
+    p = Variant("field", "pass1", False, tune=0.0).transfer_params(base)
+    assert (p.field_anchor_loose, p.field_tune) == (0.0, False)
+    p = Variant("field", "pass1", False, loose=0.03).transfer_params(base)
+    assert (p.field_anchor_loose, p.field_tune) == (0.03, False)
+    p = Variant("field", "pass1", False, loose=0.0, tune=0.0).transfer_params(base)
+    assert p.field_anchor_loose == p.field_anchor_length == base.field_anchor_length and not p.field_tune
+    p = Variant("field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0,
+                tune=0.0).transfer_params(base)
+    assert (p.field_anchor_length, p.field_anchor_loose, p.field_slope_ridge, p.field_style_scale,
+            p.field_mirror, p.field_tune) == (0.03, 0.03, 0.0, 0.0, False, False)
+    p = Variant("field", "pass1", False, offset=0.02, radius=0.15, looseness=1.0, neighbours=128.0,
+                tune=0.0).transfer_params(base)
+    assert (p.field_offset_scale, p.field_style_radius, p.field_looseness_scale, p.field_neighbours) == \
+        (0.02, 0.15, 1.0, 128)
+    assert isinstance(p.field_neighbours, int)
+    assert Variant("field", "pass1", False, loose=0.03, tune=1.0).transfer_params(base).field_anchor_loose == 0.0
+    assert Variant("predicted", "pass1", True, variance=0.95).transfer_params(base) == base.replace(mode="predicted")
+    # the variants' base: other clearances and anchor lengths carry through
+    base2 = TransferParams(clearance=0.004, anchor_length=0.2)
+    for v in DEFAULT_VARIANTS:
+        p = v.transfer_params(base2)
+        assert (p.mode, p.clearance, p.anchor_length) == (v.mode, 0.004, 0.2)
+    # the untuned default's loose length (2.5 cm) for a loose garment
+    smp = make_sample(1, n_styles=1, body_res=(24, 20), garment_res=(28, 12))
+    from gst_filters.transfer.garment import GarmentTransfer
+
+    gt = GarmentTransfer(*smp.bodies["banana"], *smp.styles["style_00"]["banana"])
+    untuned = Variant("field", "pass1", False, tune=0.0).transfer_params(base)
+    loose = Variant("field", "pass1", False, loose=FIELD_TUNE_LOOSE[0], tune=0.0).transfer_params(base)
+    assert gt.field_anchor(untuned) == gt.field_anchor(loose)
+    tight = Variant("field", "pass1", False, loose=0.0, tune=0.0).transfer_params(base)
+    assert gt.field_anchor(tight) == base.field_anchor_length
+
+
+@pytest.mark.slow
 def test_tight_tuning_reuses_the_default_tables_columns(tiny):
     """The nested table of tune=2 takes its loose columns from the tune=1
     table (the same transfers) and measures the tight ones; the same table
     as measured whole, and its transfer as the kernel's."""
     from gst_filters.dataset.read import read_dataset
-    from gst_filters.evaluation.leave_one_out import FIELD_TIGHT_VARIANT, FIELD_VARIANT, _nested_tuning
-    from gst_filters.transfer.model import build_training_set, fit_model
+    from gst_filters.evaluation.nested_tuning import TuningCache, nested_tuning
+    from gst_filters.evaluation.variants import FIELD_TIGHT_VARIANT
     from gst_filters.geometry.fit_metrics import SurfaceQuery
-    from gst_filters.transfer.garment import CLEARANCE, GarmentTransfer
     from gst_filters.transfer import tuning
+    from gst_filters.transfer.garment import GarmentTransfer
+    from gst_filters.transfer.learn import build_training_set, fit_model
 
     root, smp, ev = tiny
     ds = read_dataset(str(root))
@@ -523,24 +567,26 @@ def test_tight_tuning_reuses_the_default_tables_columns(tiny):
     model = fit_model(ts, exclude=s, variance=1.0, min_count=1)
     VA, F = ds.garments[s][std]
     gt = GarmentTransfer(Vs, Fb, VA, F)
-    sib = {"ds": ds, "std": std, "queries": {"pear": SurfaceQuery(Vt, Fb)}, "clearance": CLEARANCE,
-           "gt": {}, "ref": {}}
-    base = _nested_tuning(model, gt, FIELD_VARIANT, "pear", s, sib)
-    reused = _nested_tuning(model, gt, FIELD_TIGHT_VARIANT, "pear", s, sib, base=base)
-    whole = _nested_tuning(model, gt, FIELD_TIGHT_VARIANT, "pear", s, sib)
+    base_params = TransferParams()
+    cache = TuningCache(ds, {"pear": SurfaceQuery(Vt, Fb)}, clearance=base_params.clearance)
+
+    def table(v, base=None):
+        return nested_tuning(model, gt, v, v.transfer_params(base_params), "pear", cache, base=base)
+
+    base = table(FIELD_VARIANT)
+    reused = table(FIELD_TIGHT_VARIANT, base=base)
+    whole = table(FIELD_TIGHT_VARIANT)
     c, a = tuning.tight_candidates()
     n = len(tuning.FIELD_TUNE_LOOSE)
     np.testing.assert_array_equal(whole.tuning_loose, c)
     np.testing.assert_array_equal(whole.tuning_anchor, a)
     np.testing.assert_array_equal(reused.tuning_terms, whole.tuning_terms)
     rows = np.isfinite(whole.tuning_terms).all(axis=1)
-    assert rows.sum() == tuning.FIELD_TUNE_STYLES
+    assert rows.sum() == base_params.field_tune_styles
     np.testing.assert_array_equal(whole.tuning_terms[rows, :n], base.tuning_terms[rows])
     # the evaluation's row is the transfer with that table
-    r = gt.to_body(Vt, model=whole, mode="field", body=sib["queries"]["pear"], clearance=CLEARANCE)
+    r = gt.to_body(Vt, model=whole, params=base_params, body=cache.queries["pear"])
     ev2 = evaluate_dataset(str(root), variants=(FIELD_VARIANT, FIELD_TIGHT_VARIANT))
     row = _row(ev2, "pear", s, FIELD_TIGHT_VARIANT.name)
-    from gst_filters.geometry.fit_metrics import SurfaceQuery as Q
-
     VB = ds.garments[s]["pear"][0]
-    assert row["surface_mean"] == pytest.approx(Q(VB, F).distance(r.V).mean() * 1000, abs=1e-3)
+    assert row["surface_mean"] == pytest.approx(SurfaceQuery(VB, F).distance(r.V).mean() * 1000, abs=1e-3)

@@ -1,0 +1,96 @@
+"""Writing an evaluation into its folder (``gst evaluate -o OUT``): the
+tables, the ``method`` meshes and the report, published at once
+(:func:`gst_filters.io.atomic.staging_folder`)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from gst_filters.errors import BadFileError
+from gst_filters.evaluation.leave_one_out import Evaluation
+from gst_filters.evaluation.report import write_report
+from gst_filters.evaluation.tables import csv_text, markdown_text, times_markdown
+from gst_filters.geometry.colormap import quality_to_rgba
+from gst_filters.io.atomic import staging_folder, write_json, write_text
+from gst_filters.io.mesh import write_mesh
+
+__all__ = ["OUTPUT_FILES", "check_output_folder", "write_evaluation"]
+
+#: files :func:`write_evaluation` writes into its folder
+OUTPUT_FILES = ("results.json", "results.csv", "table.md", "times.json", "times.md", "meshes",
+                "report.html", "report")
+
+
+def check_output_folder(out, *, force: bool = False) -> str:
+    """``out`` as an absolute path where an evaluation may be written.
+
+    Raises
+    ------
+    BadFileError
+        ``out`` is a file; it holds evaluation output and not ``force``;
+        its parent folder does not exist.
+    """
+    out = os.path.abspath(os.fspath(out))
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise BadFileError(f"{out}: exists and is not a folder")
+    clash = [f for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]
+    if clash and not force:
+        raise BadFileError(f"{out}: already holds evaluation output ({', '.join(clash)}); "
+                           "refusing to overwrite")
+    parent = os.path.dirname(out)
+    if not os.path.isdir(parent):
+        raise BadFileError(f"{out}: folder {parent} does not exist")
+    return out
+
+
+def _write_meshes(folder: str, ev: Evaluation) -> None:
+    """``meshes/<target>/<style>.ply``: the ``method`` result with its fold
+    curvature as quality, colours and attributes."""
+    for (t, s), m in sorted(ev.meshes.items()):
+        d = os.path.join(folder, "meshes", t)
+        os.makedirs(d, exist_ok=True)
+        F = ev.dataset.garments[s][ev.dataset.standard_body][1]
+        r = ev.fold_curvature[(t, s)]["method"].astype(np.float64)
+        write_mesh(os.path.join(d, f"{s}.ply"), m["method"].astype(np.float64), F,
+                   quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
+                   attributes={"fold_curvature": r,
+                               "fold_curvature_diff": np.abs(r - ev.fold_curvature[(t, s)]["standard"])})
+
+
+def write_evaluation(out, ev: Evaluation, *, force: bool = False, report: bool = True,
+                     renders: int = 3, log=None) -> list[str]:
+    """Write an evaluation into folder ``out``: built in a folder beside it
+    and moved into place at the end (entries of an existing ``out`` that
+    this does not write are kept).
+
+    Files: ``results.json`` (deterministic), ``results.csv``, ``table.md``,
+    ``times.json`` and ``times.md`` (wall clock), ``meshes/<target>/<style>.ply``
+    (the ``method`` result with fold-curvature quality and attributes),
+    and with ``report`` ``report.html`` + ``report/*.png``
+    (:func:`gst_filters.evaluation.report.write_report`; ``renders`` garments
+    rendered per target).
+
+    Returns
+    -------
+    list of str
+        the paths written (of :data:`OUTPUT_FILES`).
+
+    Raises
+    ------
+    BadFileError
+        as :func:`check_output_folder`.
+    """
+    out = check_output_folder(out, force=force)
+    res = ev.results
+    with staging_folder(out, merge=True) as tmp:
+        write_json(os.path.join(tmp, "results.json"), res)
+        write_text(os.path.join(tmp, "results.csv"), csv_text(res))
+        write_text(os.path.join(tmp, "table.md"), markdown_text(res))
+        write_json(os.path.join(tmp, "times.json"), ev.times)
+        write_text(os.path.join(tmp, "times.md"), times_markdown(res, ev.times))
+        _write_meshes(tmp, ev)
+        if report:
+            write_report(tmp, ev, renders=renders, log=log)
+    return [os.path.join(out, f) for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]
