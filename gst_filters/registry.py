@@ -555,7 +555,7 @@ def params_from_settings(cls: type, *, names: tuple[str, ...] | None = None) -> 
             raise RuntimeError(f"{cls.__name__} has no public setting '{name}'")
         f, s, kind = rows[name]
         lo = s.ge if s.ge is not None else s.gt
-        common = dict(name=f.name, mlx_name=s.mlx, default=f.default, description=s.description)
+        common: dict[str, Any] = dict(name=f.name, mlx_name=s.mlx, default=f.default, description=s.description)
         if kind is bool:
             out.append(BoolParam(**common))
         elif kind is int:

@@ -115,9 +115,10 @@ def _coerce(kind: type, value: Any, s: Setting, where: str) -> Any:
     if kind is int:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise fail("a whole number")
-        if not (math.isfinite(float(value)) and float(value) == int(value)):
+        f = float(value)
+        if not (math.isfinite(f) and f == int(f)):
             raise fail("a whole number")
-        return int(value)
+        return int(f)
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
             raise fail("a finite number")

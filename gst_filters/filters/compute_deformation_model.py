@@ -120,12 +120,11 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
 def _training_set(ms, dataset, target_body_name, standard_body, target_body, garment_layers, prm: LearnParams):
     """``(training set, pairs, (V standard body, F body, V target body), source)``
     from the dataset folder or from the MeshSet's layers."""
-    kw = dict(max_distance=prm.max_distance, variant=prm.variant)
     if dataset:
         if not target_body_name:
             raise BadParameterError(f"filter '{NAME}': with 'dataset', parameter 'target_body_name' is required")
         ds = read_dataset(dataset)
-        ts = training_set_from_dataset(ds, target_body_name, **kw)
+        ts = training_set_from_dataset(ds, target_body_name, max_distance=prm.max_distance, variant=prm.variant)
         Vs, Fs = ds.bodies[ds.standard_body]
         return (ts, ds.pairs(target_body_name), (Vs, Fs, ds.bodies[target_body_name][0]),
                 {"dataset": dataset, "target_body": target_body_name})
@@ -143,7 +142,8 @@ def _training_set(ms, dataset, target_body_name, standard_body, target_body, gar
             f"filter '{NAME}': standard body ({Vs.shape[0]} vertices) and target body "
             f"({Vt.shape[0]} vertices) differ in topology"
         )
-    return build_training_set(Vs, Vt, Fs, pairs, **kw), pairs, (Vs, Fs, Vt), {"layers": garment_layers}
+    ts = build_training_set(Vs, Vt, Fs, pairs, max_distance=prm.max_distance, variant=prm.variant)
+    return ts, pairs, (Vs, Fs, Vt), {"layers": garment_layers}
 
 
 def _excluded(exclude_styles: str, styles: list) -> list[str]:

@@ -95,7 +95,7 @@ class SurfaceQuery:
         # enclosed volume (divergence theorem)
         vol = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum()
         self.orientation = 1.0 if vol >= 0 else -1.0
-        self._grids = {}
+        self._grids: dict = {}
 
     def _tensor(self, P):
         o3d = _o3d()

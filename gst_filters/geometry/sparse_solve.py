@@ -70,7 +70,7 @@ def _cholmod_module():
     global _cholmod
     if _cholmod is None:
         try:
-            from sksparse import cholmod as mod  # type: ignore
+            from sksparse import cholmod as mod
 
             _cholmod = mod
         except Exception:  # not installed, or its shared library is missing
@@ -348,8 +348,8 @@ def two_way_dissection(K) -> tuple[np.ndarray, tuple[int, int]]:
     n = A.shape[0]
     if n < 64 or A.nnz == 0:
         return nested_dissection(K), (n, 0)
-    _, part = pymetis.part_graph(2, pymetis.CSRAdjacency(A.indptr, A.indices))
-    part = np.asarray(part)
+    _, parts = pymetis.part_graph(2, pymetis.CSRAdjacency(A.indptr, A.indices))
+    part = np.asarray(parts)
     C = A.tocoo()
     cut = (part[C.row] == 1) & (part[C.col] == 0)
     sep = np.zeros(n, dtype=bool)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> Non
     path = os.fspath(path)
     if not path.endswith(".npz"):
         raise BadFileError(f"{path}: a model file must end in .npz")
-    arrays = {k: np.ascontiguousarray(getattr(model, k), dtype=np.float32) for k in FLOAT_ARRAYS}
+    arrays: dict[str, Any] = {k: np.ascontiguousarray(getattr(model, k), dtype=np.float32) for k in FLOAT_ARRAYS}
     arrays.update(
         format=np.array(MODEL_FORMAT),
         format_version=np.array(MODEL_VERSION, dtype=np.int32),
@@ -102,7 +103,8 @@ def load_model(path) -> DeformationModel:
     data = _read_arrays(path)
     if "format" not in data or str(data["format"]) != MODEL_FORMAT:
         raise BadModelError(f"{path}: not a {MODEL_FORMAT} file")
-    ver = int(data["format_version"]) if np.shape(data.get("format_version")) == () else -1
+    fv = data.get("format_version")
+    ver = int(fv) if fv is not None and fv.shape == () else -1
     if ver != MODEL_VERSION:
         raise BadModelError(f"{path}: model format version {ver}; this program reads version {MODEL_VERSION}: "
                             "learn the model again (gst learn, or the Learn Deformation Model filter)")
@@ -141,25 +143,25 @@ def _check_arrays(data: dict, path: str) -> None:
         if a.dtype.kind != "f" or not np.isfinite(a).all():
             raise bad(f"array {k} is not finite floats")
     t = data["mean"].shape[0] if data["mean"].ndim == 2 else -1
-    k = data["style_names"].shape[0] if data["style_names"].ndim == 1 else -1
+    k_ = data["style_names"].shape[0] if data["style_names"].ndim == 1 else -1
     x = data["components"].shape[0] if data["components"].ndim == 2 else -1
     n = data["field_points"].shape[0] if data["field_points"].ndim == 2 else -1
     shapes = {"mean": (t, 9), "components": (x, 9 * t), "singular_values": (x,),
-              "train_coefficients": (k, x), "body_transform": (t, 9), "valid_count": (t,),
+              "train_coefficients": (k_, x), "body_transform": (t, 9), "valid_count": (t,),
               "fallback": (t,), "field_points": (n, 3), "field_displacements": (n, 3),
-              "field_offsets": (n,), "field_counts": (k,)}
-    if min(t, k, x, n) < 0 or t == 0:
+              "field_offsets": (n,), "field_counts": (k_,)}
+    if min(t, k_, x, n) < 0 or t == 0:
         raise bad("its arrays do not have the shapes of a model")
     for name, shape in shapes.items():
         if data[name].shape != shape:
             raise bad(f"array {name} has shape {data[name].shape}, expected {shape}")
     p = data["feature_mean"].shape
-    if data["train_features"].shape != (k,) + p or data["feature_scale"].shape != p or \
+    if data["train_features"].shape != (k_,) + p or data["feature_scale"].shape != p or \
             data["ridge_weights"].shape != p + (x,) or data["ridge_intercept"].shape != (x,):
         raise bad("its ridge-regression arrays do not fit its features and components")
     c = data["field_counts"]
     if c.dtype.kind not in "iu" or (c < 0).any() or int(c.sum()) != n:
-        raise bad(f"field_counts do not give the {n} field samples of the {k} styles")
+        raise bad(f"field_counts do not give the {n} field samples of the {k_} styles")
     if data["body_standard_faces"].item() != t:
         raise bad(f"its transforms are of {t} body triangles, its standard body has "
                   f"{data['body_standard_faces'].item()}")
@@ -174,10 +176,10 @@ def _tuning(data: dict, path: str) -> dict:
             raise BadModelError(f"{path}: model file lacks {k}")
     c = np.asarray(data["tuning_loose"], dtype=np.float64)
     T = np.asarray(data["tuning_terms"], dtype=np.float64)
-    k = len(data["style_names"])
-    if c.ndim != 1 or c.size == 0 or not (np.isfinite(c).all() and (c > 0).all()) or T.shape != (k, c.size) \
+    n_styles = len(data["style_names"])
+    if c.ndim != 1 or c.size == 0 or not (np.isfinite(c).all() and (c > 0).all()) or T.shape != (n_styles, c.size) \
             or (T[np.isfinite(T)] < 0).any() or np.isinf(T).any():
-        raise BadModelError(f"{path}: its tuning table is not {k} styles by {c.size} candidates of terms >= 0")
+        raise BadModelError(f"{path}: its tuning table is not {n_styles} styles by {c.size} candidates of terms >= 0")
     out = {"tuning_loose": c, "tuning_terms": T}
     if "tuning_anchor" in data:
         a = np.asarray(data["tuning_anchor"], dtype=np.float64)

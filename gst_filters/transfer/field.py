@@ -175,9 +175,7 @@ def _field_tree(model: DeformationModel, P, sigma: float, tau: float, offsets, s
         pts = np.r_[pts, pts * _FLIP]
     # one tree per metric, kept on the model (a transfer to many bodies or
     # of many garments with one model builds it once)
-    trees = getattr(model, "_field_trees", None)
-    if trees is None:
-        trees = model._field_trees = {}
+    trees = vars(model).setdefault("_field_trees", {})
     if tau <= 0:
         key: tuple = (0.0, mirror)
         if key not in trees:
@@ -267,9 +265,7 @@ def style_trees(model: DeformationModel, kap: float, sample_offsets) -> list:
     """One KD-tree per training style over its field samples in the field's
     metric (place, and ``kap`` times the offset), kept on the model; None
     for a style without samples."""
-    cache = getattr(model, "_style_trees", None)
-    if cache is None:
-        cache = model._style_trees = {}
+    cache = vars(model).setdefault("_style_trees", {})
     so = np.asarray(sample_offsets, dtype=np.float64)
     key = (kap, hashlib.sha1(so.tobytes()).hexdigest())
     if key not in cache:

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+from typing import Any, cast
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -98,7 +99,9 @@ class TransferResult:
     def stats(self) -> dict:
         if self._lazy_min:
             self._lazy_min = False
-            self._stats["min_signed_distance"] = float(self.signed_distance.min())
+            sd = self.signed_distance
+            if sd is not None:
+                self._stats["min_signed_distance"] = float(sd.min())
         return self._stats
 
     @stats.setter
@@ -304,8 +307,8 @@ class GarmentTransfer:
         if cached is not None and cached[0] is model and cached[1] == key:
             return cached[2], mirrored
         tau = params.field_offset_scale
-        off = (dict(offsets=self.offsets(), sample_offsets=self.model_offsets(model), offset_scale=tau)
-               if tau > 0 else {})
+        off: dict[str, Any] = (dict(offsets=self.offsets(), sample_offsets=self.model_offsets(model),
+                                    offset_scale=tau) if tau > 0 else {})
         disp = displacement_field(model, self.Vg, fallback=fallback, sigma=params.field_sigma,
                                   slope_ridge=params.field_slope_ridge, mirror=mirrored,
                                   neighbours=params.field_neighbours,
@@ -375,6 +378,7 @@ class GarmentTransfer:
         stats: dict = {"degenerate_garment_faces": int(self.solver.degenerate.shape[0])}
         if params.mode == "field":
             t_f = time.perf_counter()
+            model = cast(DeformationModel, model)  # (body_field checked it)
             solver, a_len, tuned = self._field_solver(model, params)
             solver.factor  # noqa: B018 (factorised here: its time is not the solve's)
             t0 += time.perf_counter() - t_f

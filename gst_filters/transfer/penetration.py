@@ -25,7 +25,7 @@ __all__ = ["resolve_penetration", "contact_distance"]
 
 def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float,
                         rounds: int = 4, spread: int = 4, falloff: float = 0.7,
-                        neighbours=None, exact_far: bool = True) -> tuple[np.ndarray, dict]:
+                        neighbours=None, exact_far: bool = True) -> tuple[np.ndarray, np.ndarray, dict]:
     """Push a garment out of a body (module notes).
 
     Parameters
