@@ -1,5 +1,5 @@
-"""Leave-one-out evaluation of the garment style transfer (issue 5;
-docs/evaluation.md): the seed paper's Table 1 on a dataset folder, beside
+"""Leave-one-out evaluation of the garment style transfer
+(docs/evaluation.md): the seed paper's Table 1 on a dataset folder, beside
 baselines and fit metrics.
 
 For every target body (pear and apple by default) and every style that has

@@ -12,7 +12,7 @@ Plots (per target body):
 * ``penetration_<target>.png``: distribution of the signed distance of the
   result's vertices to the target body (negative = inside);
 * ``variants.png``: the floor shortfall and the selection score of every variant on every target
-  (the whole comparison of issue 5, section 2);
+  (the whole variant grid);
 * ``render_<target>_<style>.png``: the standard garment on the standard
   body, the re-draped and the transferred garment on the target body,
   coloured by fold curvature r (Eq. 15), side by side as in the seed

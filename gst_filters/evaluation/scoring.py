@@ -1,7 +1,7 @@
 """How the rows of an evaluation are judged: the floors, the floor
 shortfall that chooses the ``method`` row, and its tie-break score.
 
-The floors (issue 5) of a transfer X of a held-out garment, against its
+The floors of a transfer X of a held-out garment, against its
 re-drape B on the target body and the standard garment A:
 
 * style: ``r_AB(X, A) <= 0.5 r_AB(B, A)`` (Eq. 16 of the seed paper);

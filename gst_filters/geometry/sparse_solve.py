@@ -25,24 +25,9 @@ environment variable ``GST_SPARSE_BACKEND`` (``auto``, ``cholmod``,
 is deterministic (the same matrix gives the same bytes on a rerun), but the
 bytes of a result can differ between backends in the last bits.
 
-Measured on the 2-core benchmark machine of 2026-12-16 (78k-vertex
-garment, cotangent Laplacian + anchors, 7.3M fill; the machine of
-2026-12-17 ran the same factorisations 2-3x faster: CHOLMOD 0.32 s on
-the 78k synthetic garment, 0.35 s on the 83k gown, SuperLU 0.87 s): SuperLU 1.2-1.4 s (1.5 s after RCM;
-on an 83k-vertex remeshed gown 29 s without RCM, 2.2 s with it, CHOLMOD
-0.7-1.0 s); CHOLMOD supernodal with
-OpenBLAS 0.55-0.6 s (0.07 s of it the AMD ordering; one BLAS thread), with
-Debian's reference BLAS 1.5 s; CHOLMOD simplicial 1.1 s; MKL PARDISO (pypardiso)
-0.45 s but 0.3 s a solve; QDLDL 1.7 s; SuperLU in float32 0.8-0.95 s.
-Iterative, 3 right-hand sides warm-started from the anchors (the solution
-is within 2.3 mm of them): PCG with a two-level smoothed-aggregation
-preconditioner 0.3 s setup + 1.8 s (to a relative residual of 1e-10, 32
-iterations); pyamg Ruge-Stuben 0.2 s + 1.25 s (0.22 s + 0.88 s to 1e-6, 8
-iterations); ILU-PCG did not converge in 300 iterations.  A geometric
-nested-dissection ordering for SuperLU gave more fill (8.3M vs 7.3M) and
-no speed-up; before CHOLMOD (natural ordering after a coordinate-bisection
-nested dissection of the 78k garment) it filled 4.68M against AMD's 4.85M
-and METIS's 4.0M, and took 0.56 s to compute in numpy: no gain either.
+CHOLMOD factorises the 78k-vertex garment's system about twice as fast as
+SuperLU; the direct and iterative solvers measured beside them are listed
+in docs/decisions.md ("The transfer's sparse solver").
 """
 
 from __future__ import annotations

@@ -1,1 +1,0 @@
-"""Maintenance tools (not commands): regenerate committed data files."""
