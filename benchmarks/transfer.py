@@ -40,6 +40,7 @@ Peak RSS is the process's maximum resident set size.
     python benchmarks/transfer.py [--runs 5] [--synthetic] [--no-field]
 """
 
+# ruff: noqa: E402  (the imports follow the sys.path entry of the checkout)
 from __future__ import annotations
 
 import argparse
@@ -51,13 +52,13 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from gst_filters.geometry.sparse_solve import resolve_backend  # noqa: E402
-from gst_filters.transfer.garment import GarmentTransfer  # noqa: E402
-from gst_filters.transfer.learn import build_training_set, fit_model  # noqa: E402
-from gst_filters.transfer.tuning_measure import tune_for_garment  # noqa: E402
 from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_body_params, random_style
+from gst_filters.geometry.sparse_solve import resolve_backend
+from gst_filters.transfer.garment import GarmentTransfer
+from gst_filters.transfer.learn import build_training_set, fit_model
+from gst_filters.transfer.tuning_measure import tune_for_garment
 
 BODY_RES = (160, 110)
 SIZES = {"11k": (128, 89), "18k": (160, 115), "78k": (320, 245)}
@@ -98,13 +99,19 @@ def synthetic_data(args, rng):
     Vt, _ = body_mesh("pear", n_around=BODY_RES[0], n_rings=BODY_RES[1])
     styles = [random_style(rng, f"style_{i:02d}") for i in range(args.pairs + 1)]
     res18 = SIZES["18k"]
-    pairs = [(st.name, garment_mesh(st, "banana", n_around=res18[0], n_rows=res18[1])[0],
-              garment_mesh(st, "pear", n_around=res18[0], n_rows=res18[1])[0],
-              garment_mesh(st, "banana", n_around=res18[0], n_rows=res18[1])[1])
-             for st in styles[:-1]]
+    pairs = [
+        (
+            st.name,
+            garment_mesh(st, "banana", n_around=res18[0], n_rows=res18[1])[0],
+            garment_mesh(st, "pear", n_around=res18[0], n_rows=res18[1])[0],
+            garment_mesh(st, "banana", n_around=res18[0], n_rows=res18[1])[1],
+        )
+        for st in styles[:-1]
+    ]
     new = styles[-1]
-    garments = {label: ("synthetic",) + garment_mesh(new, "banana", n_around=na, n_rows=nr)
-                for label, (na, nr) in SIZES.items()}
+    garments = {
+        label: ("synthetic",) + garment_mesh(new, "banana", n_around=na, n_rows=nr) for label, (na, nr) in SIZES.items()
+    }
     bparams = [random_body_params(rng) for _ in range(args.bodies)]
     bodies = [body_mesh(bp, n_around=BODY_RES[0], n_rings=BODY_RES[1])[0] for bp in bparams]
     models = []
@@ -115,8 +122,10 @@ def synthetic_data(args, rng):
             B, _ = garment_mesh(st, bp, n_around=40, n_rows=24)
             p.append((st.name, A, B, FA))
         models.append(fit_model(build_training_set(Vs, Vb, F, p), components=2))
-    desc = (f"synthetic: body {Vs.shape[0]} vertices, {F.shape[0]} faces; {len(pairs)} training pairs of "
-            f"{pairs[0][1].shape[0]} vertices")
+    desc = (
+        f"synthetic: body {Vs.shape[0]} vertices, {F.shape[0]} faces; {len(pairs)} training pairs of "
+        f"{pairs[0][1].shape[0]} vertices"
+    )
     return Vs, F, Vt, pairs, garments, bodies, models, desc
 
 
@@ -148,10 +157,12 @@ def dataset_data(args, rng):
             p.append((style, A, B, FA))
         bodies.append(Vb)
         models.append(fit_model(build_training_set(Vs, Vb, F, p), components=2))
-    desc = (f"{args.dataset}: {ds.standard_body} -> {args.target}, body {Vs.shape[0]} vertices, "
-            f"{F.shape[0]} faces; {len(pairs)} training pairs of {pairs[0][1].shape[0]}-"
-            f"{max(p[1].shape[0] for p in pairs)} vertices; garments "
-            + ", ".join(f"{g[0]} remeshed to {g[1].shape[0]}" for g in garments.values()))
+    desc = (
+        f"{args.dataset}: {ds.standard_body} -> {args.target}, body {Vs.shape[0]} vertices, "
+        f"{F.shape[0]} faces; {len(pairs)} training pairs of {pairs[0][1].shape[0]}-"
+        f"{max(p[1].shape[0] for p in pairs)} vertices; garments "
+        + ", ".join(f"{g[0]} remeshed to {g[1].shape[0]}" for g in garments.values())
+    )
     return Vs, F, Vt, pairs, garments, bodies, models, desc
 
 
@@ -164,15 +175,15 @@ def main(argv=None):
     ap.add_argument("--target", default="apple", help="target body (dataset)")
     ap.add_argument("--synthetic", action="store_true", help="generated bodies and garments")
     ap.add_argument("--backend", default=None, help="sparse backend: auto, cholmod, splu")
-    ap.add_argument("--no-field", dest="field", action="store_false",
-                    help="time mode mean only (not mode field too)")
+    ap.add_argument("--no-field", dest="field", action="store_false", help="time mode mean only (not mode field too)")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
-    Vs, F, Vt, pairs, garments, bodies, models, desc = (
-        synthetic_data if args.synthetic else dataset_data)(args, rng)
+    Vs, F, Vt, pairs, garments, bodies, models, desc = (synthetic_data if args.synthetic else dataset_data)(args, rng)
     backend = resolve_backend(args.backend)
-    print(f"{desc}; sparse backend {backend}; "
-          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, {os.cpu_count()} CPUs")
+    print(
+        f"{desc}; sparse backend {backend}; "
+        f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, {os.cpu_count()} CPUs"
+    )
     kw = dict(backend=backend)
 
     # -- learning --------------------------------------------------------------
@@ -187,23 +198,33 @@ def main(argv=None):
         if i:
             t_learn.append((t1 - t0, t2 - t1, t2 - t0))
     lt = np.array(t_learn)
-    rows = [(f"learn {len(pairs)} pairs", "", f"{median(lt[:, 0]):.3f} (per-style data)",
-             f"{median(lt[:, 1]):.3f} (PCA + ridge)", "", "", f"{median(lt[:, 2]):.3f}")]
+    rows = [
+        (
+            f"learn {len(pairs)} pairs",
+            "",
+            f"{median(lt[:, 0]):.3f} (per-style data)",
+            f"{median(lt[:, 1]):.3f} (PCA + ridge)",
+            "",
+            "",
+            f"{median(lt[:, 2]):.3f}",
+        )
+    ]
 
     # -- transfer per size -----------------------------------------------------
     inside = {}
     totals: dict = {}
 
     def per_size(mode):
-        for label, (name, Vg, Fg) in garments.items():
+        for label, (_, Vg, Fg) in garments.items():
             m = model
             if mode == "field":
                 # the sample projects' model: tuned for this garment (its
                 # likest styles' rows; learn-time work, timed on its own)
                 t0 = time.perf_counter()
                 m = tune_for_garment(model, pairs, Vs, Vt, F, Vg, Fg)
-                rows.append((f"tune for the {label} garment (3 styles)", "", "", "", "", "",
-                             f"{time.perf_counter() - t0:.3f}"))
+                rows.append(
+                    (f"tune for the {label} garment (3 styles)", "", "", "", "", "", f"{time.perf_counter() - t0:.3f}")
+                )
             st = []
             for i in range(args.runs + 1):
                 t0 = time.perf_counter()
@@ -211,11 +232,19 @@ def main(argv=None):
                 r = gt.to_body(Vt, model=m, mode=mode)
                 total = time.perf_counter() - t0
                 if i:
-                    st.append([r.timings["correspondence"], r.timings["factorisation"],
-                               r.timings["solve"], r.timings["collision"], total])
+                    st.append(
+                        [
+                            r.timings["correspondence"],
+                            r.timings["factorisation"],
+                            r.timings["solve"],
+                            r.timings["collision"],
+                            total,
+                        ]
+                    )
             st = np.array(st)
-            rows.append((f"transfer {label} ({mode})", f"{Vg.shape[0]}",
-                         *(f"{median(st[:, j]):.3f}" for j in range(5))))
+            rows.append(
+                (f"transfer {label} ({mode})", f"{Vg.shape[0]}", *(f"{median(st[:, j]):.3f}" for j in range(5)))
+            )
             inside[f"{label} {mode}"] = r.stats["inside_1mm"]
             totals[f"{label} {mode}"] = float(median(st[:, 4]))
 
@@ -233,12 +262,21 @@ def main(argv=None):
             t1 = time.perf_counter()
             gt.to_body(Vb, model=m, mode="mean")
             per.append(time.perf_counter() - t1)
-        first = (per[0] + (time.perf_counter() - t0 - sum(per)))
+        first = per[0] + (time.perf_counter() - t0 - sum(per))
         if i:
             firsts.append(first)
             size_runs.append(median(per[1:]))
-    rows.append((f"size run 18k x {len(bodies)}", f"{Vg.shape[0]}", "", "", "", "",
-                 f"first {median(firsts):.3f}, each further {median(size_runs):.4f}"))
+    rows.append(
+        (
+            f"size run 18k x {len(bodies)}",
+            f"{Vg.shape[0]}",
+            "",
+            "",
+            "",
+            "",
+            f"first {median(firsts):.3f}, each further {median(size_runs):.4f}",
+        )
+    )
     rss_mean = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
     # -- mode field (the sample projects'), after the rest ----------------------
@@ -252,16 +290,20 @@ def main(argv=None):
     print("-+-".join("-" * w for w in widths))
     for r in rows:
         print(fmt.format(*r))
-    print(f"peak RSS: {rss_mean:.0f} MiB with mode mean (learning, transfers, size run)"
-          + (f", {rss:.0f} MiB with mode field and its tuning too" if args.field else "")
-          + "; vertices > 1 mm inside the target body after each transfer: "
-          + ", ".join(f"{k} {v}" for k, v in inside.items()))
-    limits = [("learn", float(rows[0][-1]), 5.0),
-              ("transfer 78k (mean)", totals.get("78k mean"), 1.0),
-              ("transfer 78k (field)", totals.get("78k field"), 1.0),
-              ("transfer 18k (field)", totals.get("18k field"), 0.3),
-              ("each further body 18k (mean)", median(size_runs), 0.1),
-              ("peak RSS (MiB)", rss, 1536.0)]
+    print(
+        f"peak RSS: {rss_mean:.0f} MiB with mode mean (learning, transfers, size run)"
+        + (f", {rss:.0f} MiB with mode field and its tuning too" if args.field else "")
+        + "; vertices > 1 mm inside the target body after each transfer: "
+        + ", ".join(f"{k} {v}" for k, v in inside.items())
+    )
+    limits = [
+        ("learn", float(rows[0][-1]), 5.0),
+        ("transfer 78k (mean)", totals.get("78k mean"), 1.0),
+        ("transfer 78k (field)", totals.get("78k field"), 1.0),
+        ("transfer 18k (field)", totals.get("18k field"), 0.3),
+        ("each further body 18k (mean)", median(size_runs), 0.1),
+        ("peak RSS (MiB)", rss, 1536.0),
+    ]
     print("ratio to the limit (<= 1 meets it):")
     for name, got, limit in limits:
         if got is not None:

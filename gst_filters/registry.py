@@ -41,6 +41,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
+import numpy as np
+
 from gst_filters.errors import BadParameterError, UnknownFilterError
 from gst_filters.settings import public_settings
 
@@ -130,8 +132,7 @@ class Param:
 
     def _fail(self, filter_name: str, got: Any, expected: str) -> BadParameterError:
         return BadParameterError(
-            f"filter '{filter_name}': parameter '{self.name}' ({self.mlx_name}) "
-            f"expects {expected}, got {got!r}"
+            f"filter '{filter_name}': parameter '{self.name}' ({self.mlx_name}) expects {expected}, got {got!r}"
         )
 
     def validate(self, value: Any, filter_name: str) -> Any:  # pragma: no cover - abstract
@@ -168,15 +169,8 @@ class BoolParam(Param):
     type_name = "bool"
 
     def validate(self, value, filter_name):
-        if isinstance(value, bool):
-            return value
-        try:
-            import numpy as np
-
-            if isinstance(value, np.bool_):
-                return bool(value)
-        except ImportError:  # pragma: no cover
-            pass
+        if isinstance(value, (bool, np.bool_)):
+            return bool(value)
         raise self._fail(filter_name, value, "a bool (True or False)")
 
 
@@ -254,9 +248,7 @@ class EnumParam(Param):
         if isinstance(value, numbers.Integral) and not isinstance(value, bool):
             if 0 <= int(value) < len(self.values):
                 return self.values[int(value)]
-            raise self._fail(
-                filter_name, value, f"an index 0..{len(self.values) - 1} or one of {valid}"
-            )
+            raise self._fail(filter_name, value, f"an index 0..{len(self.values) - 1} or one of {valid}")
         raise self._fail(filter_name, value, f"one of {valid}")
 
     def describe_type(self):
@@ -358,8 +350,7 @@ class ColorParam(Param):
         if len(vals) == 3:
             vals = vals + (255,)
         if len(vals) != 4 or not all(
-            isinstance(c, numbers.Integral) and not isinstance(c, bool) and 0 <= c <= 255
-            for c in vals
+            isinstance(c, numbers.Integral) and not isinstance(c, bool) and 0 <= c <= 255 for c in vals
         ):
             raise self._fail(filter_name, value, "an (r, g, b, a) tuple of ints 0..255")
         return tuple(int(c) for c in vals)
@@ -421,9 +412,8 @@ class FilterDescriptor:
         for n in names:
             if n.lower() == name.lower():
                 hint = f" (did you mean '{n}'? names are case-sensitive)"
-        return (
-            f"filter '{self.name}' has no parameter '{name}'{hint}; valid: "
-            + (", ".join(names) if names else "(none)")
+        return f"filter '{self.name}' has no parameter '{name}'{hint}; valid: " + (
+            ", ".join(names) if names else "(none)"
         )
 
     def to_json(self) -> dict:
@@ -466,9 +456,7 @@ def register_filter(
             seen_py.add(p.name)
             seen_mlx.add(p.mlx_name)
             p.validate(p.default, name)
-            if isinstance(p, PercentParam) and p.reference not in {
-                q.name for q in params if isinstance(q, MeshParam)
-            }:
+            if isinstance(p, PercentParam) and p.reference not in {q.name for q in params if isinstance(q, MeshParam)}:
                 raise RuntimeError(f"filter '{name}': '{p.name}' has no mesh reference")
         desc = FilterDescriptor(
             name=name,
@@ -500,9 +488,7 @@ def get_filter(name: str) -> FilterDescriptor:
     except KeyError:
         close = [n for n in _REGISTRY if n.lower() == str(name).lower()]
         hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise UnknownFilterError(
-            f"unknown filter '{name}'{hint}; valid: " + ", ".join(sorted(_REGISTRY))
-        ) from None
+        raise UnknownFilterError(f"unknown filter '{name}'{hint}; valid: " + ", ".join(sorted(_REGISTRY))) from None
 
 
 def get_filter_by_display_name(display_name: str) -> FilterDescriptor | None:
@@ -559,8 +545,7 @@ def params_from_settings(cls: type, *, names: tuple[str, ...] | None = None) -> 
         if kind is bool:
             out.append(BoolParam(**common))
         elif kind is int:
-            out.append(IntParam(**common, min=None if lo is None else int(lo),
-                                max=None if s.le is None else int(s.le)))
+            out.append(IntParam(**common, min=None if lo is None else int(lo), max=None if s.le is None else int(s.le)))
         elif kind is float and s.length:
             out.append(PercentParam(**common, reference=s.length, min=lo, max=s.le))
         elif kind is float:

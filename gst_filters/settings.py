@@ -83,13 +83,31 @@ class Setting:
         return " and ".join(parts)
 
 
-def setting(default: Any, description: str, *, mlx: str | None = None, ge: float | None = None,
-            gt: float | None = None, le: float | None = None, choices: tuple[str, ...] | None = None,
-            zero_ok: bool = False, optional: bool = False, length: str | None = None) -> Any:
+def setting(
+    default: Any,
+    description: str,
+    *,
+    mlx: str | None = None,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    zero_ok: bool = False,
+    optional: bool = False,
+    length: str | None = None,
+) -> Any:
     """A dataclass field with its :class:`Setting` (see the module notes)."""
-    meta = Setting(description=description, mlx=mlx, ge=ge, gt=gt, le=le,
-                   choices=None if choices is None else tuple(choices), zero_ok=zero_ok,
-                   optional=optional or default is None, length=length)
+    meta = Setting(
+        description=description,
+        mlx=mlx,
+        ge=ge,
+        gt=gt,
+        le=le,
+        choices=None if choices is None else tuple(choices),
+        zero_ok=zero_ok,
+        optional=optional or default is None,
+        length=length,
+    )
     if isinstance(default, (list, dict, set)):
         raise TypeError("a setting's default must be immutable")
     return dataclasses.field(default=default, metadata={"setting": meta})
@@ -185,30 +203,36 @@ class Settings:
         names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
         unknown = sorted(set(d) - names)
         if unknown:
-            raise BadParameterError(f"unknown {cls.STAGE} setting(s) {', '.join(unknown)}; valid: "
-                                    + ", ".join(sorted(names)))
+            raise BadParameterError(
+                f"unknown {cls.STAGE} setting(s) {', '.join(unknown)}; valid: " + ", ".join(sorted(names))
+            )
         return cls(**d)
 
     def to_dict(self) -> dict:
         """Every field by name (JSON-serialisable)."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        return {
+            f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in dataclasses.fields(self)
+        }  # type: ignore[arg-type]
 
     def replace(self, **changes: Any) -> Any:
         """A copy with ``changes`` (validated; an unknown name is an error)."""
         names = {f.name for f in dataclasses.fields(self)}  # type: ignore[arg-type]
         unknown = sorted(set(changes) - names)
         if unknown:
-            raise BadParameterError(f"unknown {self.STAGE} setting(s) {', '.join(unknown)}; valid: "
-                                    + ", ".join(sorted(names)))
+            raise BadParameterError(
+                f"unknown {self.STAGE} setting(s) {', '.join(unknown)}; valid: " + ", ".join(sorted(names))
+            )
         return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
 
 def settings_of(cls: type) -> list[tuple[dataclasses.Field, Setting, type]]:
     """``(field, setting, base type)`` of every declared setting of ``cls``, in order."""
     hints = typing.get_type_hints(cls)
-    return [(f, f.metadata["setting"], _base_type(hints[f.name]))
-            for f in dataclasses.fields(cls) if "setting" in f.metadata]
+    return [
+        (f, f.metadata["setting"], _base_type(hints[f.name]))
+        for f in dataclasses.fields(cls)
+        if "setting" in f.metadata
+    ]
 
 
 def public_settings(cls: type) -> list[tuple[dataclasses.Field, Setting, type]]:

@@ -31,8 +31,9 @@ def _help(description: str, default: Any, kind: type) -> str:
     return f"{description} [default: {shown}]"
 
 
-def settings_options(cls: type, *, names: tuple[str, ...] | None = None,
-                     flags: dict[str, tuple[str, str]] | None = None) -> Callable:
+def settings_options(
+    cls: type, *, names: tuple[str, ...] | None = None, flags: dict[str, tuple[str, str]] | None = None
+) -> Callable:
     """Decorator: one option per public setting of ``cls`` (``names``: only
     these, in this order).  A bool setting is an on/off switch pair
     (``--x/--no-x``) unless ``flags`` maps it to a single flag that flips
@@ -49,14 +50,14 @@ def settings_options(cls: type, *, names: tuple[str, ...] | None = None,
             text = _help(s.description, f.default, kind)
             if kind is bool and name in flags:
                 flag, flag_help = flags[name]
-                func = click.option(flag, name, flag_value=not f.default, default=None,
-                                    help=flag_help)(func)
+                func = click.option(flag, name, flag_value=not f.default, default=None, help=flag_help)(func)
             elif kind is bool:
                 opt = option_name(name)
                 func = click.option(f"{opt}/--no-{opt[2:]}", name, default=None, help=text)(func)
             elif s.choices:
-                func = click.option(option_name(name), name, type=click.Choice(list(s.choices)),
-                                    default=None, help=text)(func)
+                func = click.option(
+                    option_name(name), name, type=click.Choice(list(s.choices)), default=None, help=text
+                )(func)
             else:
                 func = click.option(option_name(name), name, type=kind, default=None, help=text)(func)
         return func

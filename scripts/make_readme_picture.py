@@ -32,8 +32,9 @@ GREY = (0.82, 0.80, 0.78, 1.0)
 def render(out: str) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         run = os.path.join(tmp, "run")
-        doc = run_script_to_folder(os.path.join(PROJECT, "transfer.mlx"), run,
-                                   project_path=os.path.join(PROJECT, "project.mlp"))
+        doc = run_script_to_folder(
+            os.path.join(PROJECT, "transfer.mlx"), run, project_path=os.path.join(PROJECT, "project.mlp")
+        )
         files = [os.path.join(run, f) for f in sorted(os.listdir(run)) if f.endswith(".ply")]
         (Vs, Fb), (Vt, _), (VA, F), (VB, _), (X, _) = (read_mesh(f) for f in files[:5])
     r = [fold_curvature(V, F) for V in (VA, VB, X)]
@@ -41,12 +42,18 @@ def render(out: str) -> str:
     rng = (lo, 1.0)
     f = [x["result"] for x in doc["filters"]]
     panels = [
-        ("standard T-shirt on banana", Scene().add(Vs, Fb, GREY, depth_bias=0.02)
-         .add(VA, F, quality_to_rgba(r[0], rng))),
-        (f"re-draped on apple\nr_AB {f[3]['r_ab']:.3f}", Scene().add(Vt, Fb, GREY, depth_bias=0.02)
-         .add(VB, F, quality_to_rgba(r[1], rng))),
-        (f"transferred to apple\nr_AB {f[2]['r_ab']:.3f}, {1000 * f[5]['surface_mean']:.1f} mm from re-draped",
-         Scene().add(Vt, Fb, GREY, depth_bias=0.02).add(X, F, quality_to_rgba(r[2], rng))),
+        (
+            "standard T-shirt on banana",
+            Scene().add(Vs, Fb, GREY, depth_bias=0.02).add(VA, F, quality_to_rgba(r[0], rng)),
+        ),
+        (
+            f"re-draped on apple\nr_AB {f[3]['r_ab']:.3f}",
+            Scene().add(Vt, Fb, GREY, depth_bias=0.02).add(VB, F, quality_to_rgba(r[1], rng)),
+        ),
+        (
+            f"transferred to apple\nr_AB {f[2]['r_ab']:.3f}, {1000 * f[5]['surface_mean']:.1f} mm from re-draped",
+            Scene().add(Vt, Fb, GREY, depth_bias=0.02).add(X, F, quality_to_rgba(r[2], rng)),
+        ),
     ]
     return render_panels(out, panels, colorbar=("fold curvature r (Eq. 15)", rng), dpi=90)
 

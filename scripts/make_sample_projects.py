@@ -47,12 +47,18 @@ from gst_filters.io.atomic import dump_json, staging_folder, write_text
 from gst_filters.io.mesh import write_mesh
 from gst_filters.registry import get_filter
 from gst_filters.transfer.params import LearnParams, TransferParams
-from runner.commands.run import run_script_to_folder
+from runner.engine import run_script_to_folder
 from runner.mlp import ProjectLayer, project_text
 from runner.mlx import FilterScript, filter_to_mlx, write_script
 
-__all__ = ["ProjectSpec", "DEFAULT_PROJECTS", "parse_project_spec", "build_sample_projects",
-           "expected_numbers", "project_script"]
+__all__ = [
+    "ProjectSpec",
+    "DEFAULT_PROJECTS",
+    "parse_project_spec",
+    "build_sample_projects",
+    "expected_numbers",
+    "project_script",
+]
 
 
 @dataclass(frozen=True)
@@ -67,44 +73,52 @@ class ProjectSpec:
 
 
 #: the paper-sized garments of the three types, on the two target bodies
-DEFAULT_PROJECTS = (ProjectSpec("tshirt_apple", "tshirt", "apple"),
-                    ProjectSpec("dress_pear", "dress", "pear"),
-                    ProjectSpec("gown_apple", "gown", "apple"))
+DEFAULT_PROJECTS = (
+    ProjectSpec("tshirt_apple", "tshirt", "apple"),
+    ProjectSpec("dress_pear", "dress", "pear"),
+    ProjectSpec("gown_apple", "gown", "apple"),
+)
 
 
 def parse_project_spec(text: str) -> ProjectSpec:
     """``NAME=STYLE:TARGET`` -> :class:`ProjectSpec`."""
     m = re.fullmatch(r"\s*([A-Za-z0-9_.-]+)\s*=\s*([^:\s]+)\s*:\s*([^:\s]+)\s*", str(text))
     if not m:
-        raise BadParameterError(f"project must be NAME=STYLE:TARGET (e.g. tshirt_apple=tshirt_03:apple), "
-                                f"got '{text}'")
+        raise BadParameterError(f"project must be NAME=STYLE:TARGET (e.g. tshirt_apple=tshirt_03:apple), got '{text}'")
     return ProjectSpec(*m.groups())
 
 
 def _resolve_style(ds, spec: ProjectSpec) -> str:
     mpath = os.path.join(ds.root, "manifest.json")
     if spec.target not in ds.bodies or spec.target == ds.standard_body:
-        raise BadDatasetError(f"{mpath}: project '{spec.name}': target body '{spec.target}' is not a "
-                              "non-standard body of the dataset (" +
-                              ", ".join(b for b in sorted(ds.bodies) if b != ds.standard_body) + ")")
+        raise BadDatasetError(
+            f"{mpath}: project '{spec.name}': target body '{spec.target}' is not a "
+            "non-standard body of the dataset ("
+            + ", ".join(b for b in sorted(ds.bodies) if b != ds.standard_body)
+            + ")"
+        )
     if spec.style in ds.garments:
         style = spec.style
     else:
-        cands = [s for s in ds.styles
-                 if (paper_garment(ds.manifest["styles"][s].get("type")) or {}).get("key") == spec.style
-                 and spec.target in ds.garments[s]]
+        cands = [
+            s
+            for s in ds.styles
+            if (paper_garment(ds.manifest["styles"][s].get("type")) or {}).get("key") == spec.style
+            and spec.target in ds.garments[s]
+        ]
         if not cands:
             raise BadDatasetError(
                 f"{mpath}: project '{spec.name}': no style named '{spec.style}' and no style of "
                 f"that garment type draped on '{spec.target}'; give NAME=STYLE:TARGET with one of: "
-                + ", ".join(ds.styles))
+                + ", ".join(ds.styles)
+            )
         style = cands[0]
     if spec.target not in ds.garments[style]:
-        raise BadDatasetError(f"{mpath}: project '{spec.name}': style '{style}' has no drape on "
-                              f"'{spec.target}'")
+        raise BadDatasetError(f"{mpath}: project '{spec.name}': style '{style}' has no drape on '{spec.target}'")
     if len(ds.pairs(spec.target)) < 2:
-        raise BadDatasetError(f"{mpath}: project '{spec.name}': learning without '{style}' needs "
-                              f"another style draped on '{spec.target}'")
+        raise BadDatasetError(
+            f"{mpath}: project '{spec.name}': learning without '{style}' needs another style draped on '{spec.target}'"
+        )
     return style
 
 
@@ -112,8 +126,17 @@ def project_script(*, dataset_rel: str, target: str, style: str) -> FilterScript
     """The sample project's filter script, at the filters' defaults."""
     model = f"model_{target}.npz"
     steps = [
-        ("compute_deformation_model", dict(model_file=model, dataset=dataset_rel, target_body_name=target,
-                                           exclude_styles=style, overwrite=True, tune_for_garment=2)),
+        (
+            "compute_deformation_model",
+            dict(
+                model_file=model,
+                dataset=dataset_rel,
+                target_body_name=target,
+                exclude_styles=style,
+                overwrite=True,
+                tune_for_garment=2,
+            ),
+        ),
         ("apply_garment_style_transfer", dict(model_file=model)),
         ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=4, mesh_b=2)),
         ("compute_scalar_by_fold_curvature_difference", dict(mesh_a=3, mesh_b=2)),
@@ -123,8 +146,7 @@ def project_script(*, dataset_rel: str, target: str, style: str) -> FilterScript
         ("compute_scalar_by_body_signed_distance", dict(mesh=3, body=1)),
         ("compute_scalar_by_garment_distance", dict(mesh=4, reference=3)),
     ]
-    return FilterScript(path="transfer.mlx",
-                        filters=[filter_to_mlx(get_filter(n), v) for n, v in steps])
+    return FilterScript(path="transfer.mlx", filters=[filter_to_mlx(get_filter(n), v) for n, v in steps])
 
 
 def expected_numbers(doc: dict) -> dict:
@@ -151,9 +173,10 @@ def expected_numbers(doc: dict) -> dict:
 
 def _readme(spec, style, std, entry, exp, n_styles, mode) -> str:
     ratio = exp["r_ab_transferred"] / exp["r_ab_redraped"] if exp["r_ab_redraped"] > 0 else float("nan")
+    inside = " / ".join(str(exp[f"inside_{d}mm"]) for d in (0, 1, 2, 5))
     return f"""# Sample project `{spec.name}`: {style} from {std} to {spec.target}
 
-Garment style `{style}` (type `{entry.get('type', '')}`), designed and draped on the
+Garment style `{style}` (type `{entry.get("type", "")}`), designed and draped on the
 standard body `{std}`, transferred to the `{spec.target}` body with a deformation
 model learned from the other {n_styles - 1} styles of the dataset (the garment
 itself is left out of the learning, `ExcludeStyles`), mode `{mode}`; the
@@ -177,14 +200,14 @@ standard. `out/{spec.name}/results.json` holds every filter's numbers, and
 
 | quantity | value |
 |---|---:|
-| r_AB(transferred, standard) | {exp['r_ab_transferred']:.4f} |
-| r_AB(re-draped, standard) | {exp['r_ab_redraped']:.4f} |
+| r_AB(transferred, standard) | {exp["r_ab_transferred"]:.4f} |
+| r_AB(re-draped, standard) | {exp["r_ab_redraped"]:.4f} |
 | ratio | {ratio:.2f} |
-| transferred vertices inside the target body (0 / 1 / 2 / 5 mm) | {exp['inside_0mm']} / {exp['inside_1mm']} / {exp['inside_2mm']} / {exp['inside_5mm']} |
-| re-draped vertices more than 1 mm inside the target body | {exp['redraped_inside_1mm']} |
-| point-to-surface distance to re-draped, mean / p95 (mm) | {exp['surface_mean_mm']:.2f} / {exp['surface_p95_mm']:.2f} |
-| per-vertex distance to re-draped, mean / p95 (mm) | {exp['vertex_mean_mm']:.2f} / {exp['vertex_p95_mm']:.2f} |
-| model components | {exp['model_components']} |
+| transferred vertices inside the target body (0 / 1 / 2 / 5 mm) | {inside} |
+| re-draped vertices more than 1 mm inside the target body | {exp["redraped_inside_1mm"]} |
+| point-to-surface distance to re-draped, mean / p95 (mm) | {exp["surface_mean_mm"]:.2f} / {exp["surface_p95_mm"]:.2f} |
+| per-vertex distance to re-draped, mean / p95 (mm) | {exp["vertex_mean_mm"]:.2f} / {exp["vertex_p95_mm"]:.2f} |
+| model components | {exp["model_components"]} |
 """
 
 
@@ -227,13 +250,18 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
             _write_inputs(ds, spec, styles[spec.name], tmp, final)
         # replayed from where the project lives (its paths are relative)
         with tempfile.TemporaryDirectory(prefix=f".{spec.name}.replay-", dir=out) as replay:
-            doc = run_script_to_folder(os.path.join(final, "transfer.mlx"), os.path.join(replay, "out"),
-                                       project_path=os.path.join(final, "project.mlp"))
+            doc = run_script_to_folder(
+                os.path.join(final, "transfer.mlx"),
+                os.path.join(replay, "out"),
+                project_path=os.path.join(final, "project.mlp"),
+            )
         exp = _write_expected(ds, spec, styles[spec.name], final, doc)
         expected[spec.name] = exp
-        log(f"{spec.name}: {styles[spec.name]} -> {spec.target}: r_AB {exp['r_ab_transferred']:.4f} "
+        log(
+            f"{spec.name}: {styles[spec.name]} -> {spec.target}: r_AB {exp['r_ab_transferred']:.4f} "
             f"(re-draped {exp['r_ab_redraped']:.4f}), {exp['inside_1mm']} vertices > 1 mm "
-            f"inside, {exp['surface_mean_mm']:.2f} mm to re-draped")
+            f"inside, {exp['surface_mean_mm']:.2f} mm to re-draped"
+        )
     return expected
 
 
@@ -241,42 +269,58 @@ def _write_inputs(ds, spec: ProjectSpec, style: str, tmp: str, final: str) -> No
     """The project's layers, project.mlp and transfer.mlx into ``tmp`` (to
     be published as ``final``)."""
     std = ds.standard_body
-    files = [("0_standard_body", ds.bodies[std]), ("1_target_body", ds.bodies[spec.target]),
-             (f"2_{style}_{std}", ds.garments[style][std]),
-             (f"3_{style}_{spec.target}_redraped", ds.garments[style][spec.target])]
-    labels = [f"standard_body_{std}", f"target_body_{spec.target}", f"{style}_{std}",
-              f"{style}_{spec.target}_redraped"]
+    files = [
+        ("0_standard_body", ds.bodies[std]),
+        ("1_target_body", ds.bodies[spec.target]),
+        (f"2_{style}_{std}", ds.garments[style][std]),
+        (f"3_{style}_{spec.target}_redraped", ds.garments[style][spec.target]),
+    ]
+    labels = [f"standard_body_{std}", f"target_body_{spec.target}", f"{style}_{std}", f"{style}_{spec.target}_redraped"]
     layers = []
     for (fn, (V, F)), label in zip(files, labels):
         write_mesh(os.path.join(tmp, fn + ".ply"), V, F)
         layers.append(ProjectLayer(label, os.path.join(final, fn + ".ply")))
     write_text(os.path.join(tmp, "project.mlp"), project_text(layers, final))
     ds_rel = os.path.relpath(os.path.abspath(ds.root), final).replace(os.sep, "/")
-    write_script(project_script(dataset_rel=ds_rel, target=spec.target, style=style),
-                 os.path.join(tmp, "transfer.mlx"))
+    write_script(project_script(dataset_rel=ds_rel, target=spec.target, style=style), os.path.join(tmp, "transfer.mlx"))
 
 
 def _write_expected(ds, spec: ProjectSpec, style: str, final: str, doc: dict) -> dict:
     """``expected.json`` and ``README.md`` of a replayed project; its numbers."""
     mode, variant = TransferParams().mode, LearnParams().variant
-    exp = {"project": spec.name, "style": style, "target": spec.target, "standard_body": ds.standard_body,
-           "mode": mode, "variant": variant, **expected_numbers(doc)}
+    exp = {
+        "project": spec.name,
+        "style": style,
+        "target": spec.target,
+        "standard_body": ds.standard_body,
+        "mode": mode,
+        "variant": variant,
+        **expected_numbers(doc),
+    }
     write_text(os.path.join(final, "expected.json"), dump_json(exp), overwrite=True)
-    write_text(os.path.join(final, "README.md"),
-               _readme(spec, style, ds.standard_body, ds.manifest["styles"][style], exp,
-                       len(ds.pairs(spec.target)), mode), overwrite=True)
+    write_text(
+        os.path.join(final, "README.md"),
+        _readme(spec, style, ds.standard_body, ds.manifest["styles"][style], exp, len(ds.pairs(spec.target)), mode),
+        overwrite=True,
+    )
     return exp
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Write the sample projects of DATASET into OUTPUT and record "
-                                             "their expected numbers by replaying each script once.")
+    ap = argparse.ArgumentParser(
+        description="Write the sample projects of DATASET into OUTPUT and record "
+        "their expected numbers by replaying each script once."
+    )
     ap.add_argument("dataset")
     ap.add_argument("-o", "--output", required=True, help="folder of the projects (must exist)")
-    ap.add_argument("--project", action="append", default=[],
-                    help="NAME=STYLE:TARGET (repeatable; STYLE a dataset style or a garment type "
-                         "tshirt/dress/gown); default: tshirt_apple=tshirt:apple, dress_pear=dress:pear, "
-                         "gown_apple=gown:apple")
+    ap.add_argument(
+        "--project",
+        action="append",
+        default=[],
+        help="NAME=STYLE:TARGET (repeatable; STYLE a dataset style or a garment type "
+        "tshirt/dress/gown); default: tshirt_apple=tshirt:apple, dress_pear=dress:pear, "
+        "gown_apple=gown:apple",
+    )
     ap.add_argument("--force", action="store_true", help="replace existing project folders of the same names")
     a = ap.parse_args(argv)
     try:

@@ -33,10 +33,24 @@ SHARED = {"gst_filters.errors", "gst_filters.settings"}
 KERNEL_FORBIDDEN = ("pymeshlab", "click", "plyfile")
 #: calls that read or write files
 FILE_CALLS = {
-    ("", "open"), ("np", "load"), ("np", "save"), ("np", "savez"), ("np", "savez_compressed"),
-    ("np", "loadtxt"), ("np", "savetxt"), ("np", "fromfile"), ("json", "load"), ("json", "dump"),
-    ("os", "replace"), ("os", "rename"), ("os", "remove"), ("os", "unlink"), ("os", "makedirs"),
-    ("os", "mkdir"), ("pickle", "load"), ("pickle", "dump"),
+    ("", "open"),
+    ("np", "load"),
+    ("np", "save"),
+    ("np", "savez"),
+    ("np", "savez_compressed"),
+    ("np", "loadtxt"),
+    ("np", "savetxt"),
+    ("np", "fromfile"),
+    ("json", "load"),
+    ("json", "dump"),
+    ("os", "replace"),
+    ("os", "rename"),
+    ("os", "remove"),
+    ("os", "unlink"),
+    ("os", "makedirs"),
+    ("os", "mkdir"),
+    ("pickle", "load"),
+    ("pickle", "dump"),
 }
 FILE_METHODS = {"write_text", "write_bytes", "read_text", "read_bytes", "mkdir", "unlink", "rename"}
 FILE_MODULES = ("shutil", "tempfile", "pathlib")
@@ -47,8 +61,21 @@ PACKAGE_DATA_READERS = {("gst_filters/patterns/library.py", "_load_styles")}
 #: about half a second or more to import (numba 0.7 s, open3d 1.2 s,
 #: pymeshlab 0.4 s: a command that does not need them does not wait for
 #: them), ctypes (BLAS threads), and the filter plug-in loader
-LOCAL_IMPORTS_OK = ("anny", "torch", "matplotlib", "dask", "distributed", "sksparse", "newton", "warp",
-                    "numba", "open3d", "pymeshlab", "ctypes", "gst_filters.filters")
+LOCAL_IMPORTS_OK = (
+    "anny",
+    "torch",
+    "matplotlib",
+    "dask",
+    "distributed",
+    "sksparse",
+    "newton",
+    "warp",
+    "numba",
+    "open3d",
+    "pymeshlab",
+    "ctypes",
+    "gst_filters.filters",
+)
 MAX_FUNCTION_LINES = 90
 
 
@@ -99,8 +126,8 @@ def _imports(tree, mod, is_pkg):
 
 def _internal_edges():
     edges = {}
-    for mod, (rel, is_pkg, tree) in MODULES.items():
-        for target, _, func in _imports(tree, mod, is_pkg):
+    for mod, (_, is_pkg, tree) in MODULES.items():
+        for target, _, _ in _imports(tree, mod, is_pkg):
             if target in MODULES and target != mod and not MODULES[target][1]:
                 # (packages' __init__ modules are entry points, not rooms)
                 if mod == "gst_filters.registry" and target.startswith("gst_filters.filters"):
@@ -118,7 +145,7 @@ def test_no_import_cycles():
         stack.append(v)
         for w in sorted(edges.get(v, ())):
             if state.get(w) == 1:
-                cycles.append(stack[stack.index(w):] + [w])
+                cycles.append(stack[stack.index(w) :] + [w])
             elif w not in state:
                 dfs(w)
         stack.pop()
@@ -140,7 +167,7 @@ def test_kernel_rooms_import_only_downwards(mod):
     rel, is_pkg, tree = MODULES[mod]
     room = _room(mod)
     bad = []
-    for target, node, _ in _imports(tree, mod, is_pkg):
+    for target, _, _ in _imports(tree, mod, is_pkg):
         top = target.split(".")[0]
         if top in KERNEL_FORBIDDEN or top == "runner":
             bad.append(target)
@@ -183,17 +210,24 @@ def test_kernel_rooms_do_no_file_io(mod):
 @pytest.mark.parametrize("mod", sorted(MODULES))
 def test_function_local_imports_are_for_optional_or_heavy_dependencies(mod):
     rel, is_pkg, tree = MODULES[mod]
-    bad = sorted({target for target, _, func in _imports(tree, mod, is_pkg)
-                  if func is not None and not target.startswith(LOCAL_IMPORTS_OK)})
+    bad = sorted(
+        {
+            target
+            for target, _, func in _imports(tree, mod, is_pkg)
+            if func is not None and not target.startswith(LOCAL_IMPORTS_OK)
+        }
+    )
     assert not bad, f"{rel}: function-local imports of " + ", ".join(bad)
 
 
 @pytest.mark.parametrize("mod", sorted(MODULES))
 def test_functions_are_short(mod):
     rel, _, tree = MODULES[mod]
-    long = [(n.name, n.end_lineno - n.lineno + 1) for n in ast.walk(tree)
-            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
-            and n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES]
+    long = [
+        (n.name, n.end_lineno - n.lineno + 1)
+        for n in ast.walk(tree)
+        if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES
+    ]
     assert not long, f"{rel}: " + ", ".join(f"{name} ({n} lines)" for name, n in long)
 
 
@@ -204,4 +238,6 @@ def test_the_checks_see_the_code():
     assert "gst_filters.transfer.solver" in edges["gst_filters.transfer.garment"]
     assert any(t.startswith("gst_filters.io") for t in edges["gst_filters.filters.apply_garment_style_transfer"])
     assert _file_io(ast.parse("def f(p):\n    open(p).read()\n    np.save(p, 1)\n")) == [
-        ("f", "open", 2), ("f", "np.save", 3)]
+        ("f", "open", 2),
+        ("f", "np.save", 3),
+    ]

@@ -32,17 +32,19 @@ def test_validation_coerces_and_refuses_by_name():
     d = Demo(length=1, count=5.0, off_or_more=2)
     assert d.length == 1.0 and isinstance(d.length, float) and d.count == 5 and isinstance(d.count, int)
     assert Demo(pair=[3, 4]).pair == (3.0, 4.0)
-    for kw, msg in (({"length": 0}, "demo setting 'length' must be > 0 and <= 10, got 0.0"),
-                    ({"length": float("nan")}, "demo setting 'length' expects a finite number, got nan"),
-                    ({"length": "1"}, "demo setting 'length' expects a finite number, got '1'"),
-                    ({"count": 2.5}, "demo setting 'count' expects a whole number, got 2.5"),
-                    ({"count": True}, "demo setting 'count' expects a whole number, got True"),
-                    ({"count": 0}, "demo setting 'count' must be >= 1, got 0"),
-                    ({"switch": 1}, "demo setting 'switch' expects true or false, got 1"),
-                    ({"kind": "c"}, "demo setting 'kind' expects one of 'a', 'b', got 'c'"),
-                    ({"off_or_more": 0.5}, "demo setting 'off_or_more' must be > 1 or 0, got 0.5"),
-                    ({"pair": (1.0, -1.0)}, r"demo setting 'pair' must be >= 0, got \(1.0, -1.0\)"),
-                    ({"length": None}, "demo setting 'length' needs a value, got None")):
+    for kw, msg in (
+        ({"length": 0}, "demo setting 'length' must be > 0 and <= 10, got 0.0"),
+        ({"length": float("nan")}, "demo setting 'length' expects a finite number, got nan"),
+        ({"length": "1"}, "demo setting 'length' expects a finite number, got '1'"),
+        ({"count": 2.5}, "demo setting 'count' expects a whole number, got 2.5"),
+        ({"count": True}, "demo setting 'count' expects a whole number, got True"),
+        ({"count": 0}, "demo setting 'count' must be >= 1, got 0"),
+        ({"switch": 1}, "demo setting 'switch' expects true or false, got 1"),
+        ({"kind": "c"}, "demo setting 'kind' expects one of 'a', 'b', got 'c'"),
+        ({"off_or_more": 0.5}, "demo setting 'off_or_more' must be > 1 or 0, got 0.5"),
+        ({"pair": (1.0, -1.0)}, r"demo setting 'pair' must be >= 0, got \(1.0, -1.0\)"),
+        ({"length": None}, "demo setting 'length' needs a value, got None"),
+    ):
         with pytest.raises(BadParameterError, match=f"^{msg}$"):
             Demo(**kw)
 
@@ -68,8 +70,9 @@ def test_filter_parameters_are_made_from_the_settings():
     assert ps["kind"].values == ("a", "b") and ps["switch"].description == "A switch"
 
 
-@pytest.mark.parametrize("filter_name, cls", [("apply_garment_style_transfer", TransferParams),
-                                              ("compute_deformation_model", LearnParams)])
+@pytest.mark.parametrize(
+    "filter_name, cls", [("apply_garment_style_transfer", TransferParams), ("compute_deformation_model", LearnParams)]
+)
 def test_the_filters_parameters_are_their_settings(filter_name, cls):
     desc = get_filter(filter_name)
     by_name = {p.name: p for p in desc.params}

@@ -99,8 +99,20 @@ __all__ = ["Evaluation", "evaluate_dataset"]
 #: the learning settings whose defaults the evaluation takes
 _LEARN = LearnParams()
 #: the scalar columns of the summaries
-_SCALARS = ("r_ab", "r_ab_redraped", "r_ab_vs_redraped", "inside_0mm", "inside_1mm", "inside_2mm",
-            "inside_5mm", "min_signed_distance", "vertex_mean", "vertex_p95", "surface_mean", "surface_p95")
+_SCALARS = (
+    "r_ab",
+    "r_ab_redraped",
+    "r_ab_vs_redraped",
+    "inside_0mm",
+    "inside_1mm",
+    "inside_2mm",
+    "inside_5mm",
+    "min_signed_distance",
+    "vertex_mean",
+    "vertex_p95",
+    "surface_mean",
+    "surface_p95",
+)
 
 
 @dataclass
@@ -129,10 +141,18 @@ class Evaluation:
     dataset: object = None
 
 
-def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: str = "pear",
-                     max_distance: float = _LEARN.max_distance, min_count: int = _LEARN.min_count,
-                     params: TransferParams | None = None, tie_margin: float = TIE_MARGIN,
-                     log=None) -> Evaluation:
+def evaluate_dataset(
+    dataset,
+    *,
+    targets=None,
+    variants=None,
+    selection_body: str = "pear",
+    max_distance: float = _LEARN.max_distance,
+    min_count: int = _LEARN.min_count,
+    params: TransferParams | None = None,
+    tie_margin: float = TIE_MARGIN,
+    log=None,
+) -> Evaluation:
     """Leave-one-out evaluation of a dataset folder (module notes).
 
     Parameters
@@ -195,12 +215,15 @@ def evaluate_dataset(dataset, *, targets=None, variants=None, selection_body: st
     _training_sets(run, log)
     for si, s in enumerate(run.styles):
         _evaluate_style(run, s)
-        log(f"[{si + 1}/{len(run.styles)}] {s}: evaluated on " +
-            ", ".join(t for t in run.targets if s in run.pairs_of[t]))
+        log(
+            f"[{si + 1}/{len(run.styles)}] {s}: evaluated on "
+            + ", ".join(t for t in run.targets if s in run.pairs_of[t])
+        )
     selection = _select(run, sel_body, tie_margin)
     _add_method_rows(run, selection["chosen"])
-    return Evaluation(results=_results(run, selection), times=run.times, meshes=run.meshes,
-                      fold_curvature=run.curv, dataset=ds)
+    return Evaluation(
+        results=_results(run, selection), times=run.times, meshes=run.meshes, fold_curvature=run.curv, dataset=ds
+    )
 
 
 # --------------------------------------------------------------------------
@@ -235,8 +258,15 @@ class _Run:
     """The state of one evaluation: its settings, training sets, and the
     rows, histograms and meshes measured so far."""
 
-    def __init__(self, ds: Dataset, targets: list[str], variants: list[Variant], params: TransferParams,
-                 max_distance: float, min_count: int):
+    def __init__(
+        self,
+        ds: Dataset,
+        targets: list[str],
+        variants: list[Variant],
+        params: TransferParams,
+        max_distance: float,
+        min_count: int,
+    ):
         self.ds, self.std, self.targets = ds, ds.standard_body, targets
         self.variants, self.names = variants, [v.name for v in variants]
         self.params, self.max_distance, self.min_count = params, max_distance, min_count
@@ -281,19 +311,27 @@ class _Garment:
         self.Vt = run.ds.bodies[t][0]
         self.query: SurfaceQuery = run.queries[t]
         self.ref = Reference(VA, run.ds.garments[s][t][0], F, self.query)
-        self.base = {"target": t, "style": s, "type": str(run.ds.manifest["styles"][s].get("type", "")),
-                     "vertices": int(VA.shape[0]), "faces": int(F.shape[0]),
-                     "body_faces": int(run.ds.bodies[run.std][1].shape[0])}
+        self.base = {
+            "target": t,
+            "style": s,
+            "type": str(run.ds.manifest["styles"][s].get("type", "")),
+            "vertices": int(VA.shape[0]),
+            "faces": int(F.shape[0]),
+            "body_faces": int(run.ds.bodies[run.std][1].shape[0]),
+        }
         self.times = {"prepare": prep}
         run.meshes[self.key] = {}
-        run.curv[self.key] = {"standard": self.ref.rA.astype(np.float32),
-                              "redraped": self.ref.rB.astype(np.float32)}
+        run.curv[self.key] = {"standard": self.ref.rA.astype(np.float32), "redraped": self.ref.rB.astype(np.float32)}
 
 
 def _transfer_seconds(gt: GarmentTransfer, res: TransferResult) -> float:
     """One transfer's time: correspondence, its solver's factorisation, solve and collision step."""
-    return gt.timings["correspondence"] + res.timings["factorisation"] + res.timings["solve"] + \
-        res.timings.get("collision", 0.0)
+    return (
+        gt.timings["correspondence"]
+        + res.timings["factorisation"]
+        + res.timings["solve"]
+        + res.timings.get("collision", 0.0)
+    )
 
 
 # --------------------------------------------------------------------------
@@ -308,20 +346,24 @@ def _training_sets(run: _Run, log) -> None:
         pairs = ds.pairs(t)
         if len(pairs) < 2:
             raise BadDatasetError(
-                f"{mpath}: body '{t}' has {len(pairs)} style(s) draped on it; leave-one-out "
-                "needs at least 2"
+                f"{mpath}: body '{t}' has {len(pairs)} style(s) draped on it; leave-one-out needs at least 2"
             )
         run.pairs_of[t] = [p[0] for p in pairs]
         body = None
         for corr, mask in sorted({(v.correspondence, v.mask) for v in run.variants}):
             t0 = time.perf_counter()
-            ts = build_training_set(Vs, ds.bodies[t][0], Fb, pairs,
-                                    max_distance=run.max_distance if mask else np.inf,
-                                    variant=corr, body=body)
+            ts = build_training_set(
+                Vs,
+                ds.bodies[t][0],
+                Fb,
+                pairs,
+                max_distance=run.max_distance if mask else np.inf,
+                variant=corr,
+                body=body,
+            )
             body = ts.body
             run.tsets[(t, corr, mask)] = ts
-            run.times["training_sets"][f"{t}/{corr}/{'mask' if mask else 'nomask'}"] = \
-                time.perf_counter() - t0
+            run.times["training_sets"][f"{t}/{corr}/{'mask' if mask else 'nomask'}"] = time.perf_counter() - t0
         log(f"{t}: training sets of {len(pairs)} styles built")
     run.queries.update({t: SurfaceQuery(ds.bodies[t][0], Fb, what=f"body '{t}'") for t in run.targets})
     run.std_query = SurfaceQuery(Vs, Fb, what=f"body '{std}'")
@@ -350,8 +392,7 @@ def _baselines(run: _Run, g: _Garment) -> None:
     re-drape and, where the dataset has them, the perturbed drapes."""
     ref = g.ref
     t1 = time.perf_counter()
-    Vu, _, _ = resolve_penetration(ref.VA, ref.F, g.query, clearance=run.params.clearance,
-                                   neighbours=g.gt.neighbours)
+    Vu, _, _ = resolve_penetration(ref.VA, ref.F, g.query, clearance=run.params.clearance, neighbours=g.gt.neighbours)
     g.times["pushed_out"] = time.perf_counter() - t1
     run.add(g, "pushed_out", *ref.metrics(Vu))
     run.meshes[g.key]["pushed_out"] = Vu.astype(np.float32)
@@ -362,9 +403,17 @@ def _baselines(run: _Run, g: _Garment) -> None:
     run.add(g, "redraped", *ref.metrics(ref.VB))
     VP = run.perturbed[(g.s, run.std)]
     if VP is not None:  # the re-drape's own noise on the standard body
-        run.add(g, "noise_floor", *ref.metrics(VP, sd=run.std_query.signed_distance(VP), VR=ref.VA,
-                                               ref_query=SurfaceQuery(ref.VA, ref.F, what="standard garment"),
-                                               rR=ref.rA))
+        run.add(
+            g,
+            "noise_floor",
+            *ref.metrics(
+                VP,
+                sd=run.std_query.signed_distance(VP),
+                VR=ref.VA,
+                ref_query=SurfaceQuery(ref.VA, ref.F, what="standard garment"),
+                rR=ref.rA,
+            ),
+        )
     VPt = run.perturbed[(g.s, g.t)]
     if VPt is not None:  # and on the target body
         run.add(g, "noise_floor_target", *ref.metrics(VPt, sd=g.query.signed_distance(VPt)))
@@ -389,8 +438,15 @@ def _fold_model(run: _Run, fold: dict, g: _Garment, v: Variant):
     if v.tunes(run.params):
         tk = tuning_key(v)
         if tk not in models:
-            models[tk] = nested_tuning(model, g.gt, v, v.transfer_params(run.params), g.t, run.cache,
-                                       base=models.get(("tuned", False) + tk[2:]))
+            models[tk] = nested_tuning(
+                model,
+                g.gt,
+                v,
+                v.transfer_params(run.params),
+                g.t,
+                run.cache,
+                base=models.get(("tuned", False) + tk[2:]),
+            )
         model = models[tk]
     return model
 
@@ -437,9 +493,17 @@ def _select(run: _Run, sel_body: str, tie_margin: float) -> dict:
     scores = {n: rounded(selection_score(run.rows_of(sel_body, n), push)) for n in run.names}
     shortfalls = {n: rounded(floor_shortfall(run.rows_of(sel_body, n), push, noise)) for n in run.names}
     chosen, ties = choose_variant(run.names, shortfalls, scores, tie_margin)
-    return {"body": sel_body, "chosen": chosen, "shortfalls": shortfalls, "scores": scores,
-            "default": FIELD_VARIANT.name, "tie_margin": rounded(tie_margin), "ties": ties,
-            "within_reach": sorted(within_reach(push, noise)), "criterion": CRITERION}
+    return {
+        "body": sel_body,
+        "chosen": chosen,
+        "shortfalls": shortfalls,
+        "scores": scores,
+        "default": FIELD_VARIANT.name,
+        "tie_margin": rounded(tie_margin),
+        "ties": ties,
+        "within_reach": sorted(within_reach(push, noise)),
+        "criterion": CRITERION,
+    }
 
 
 def _add_method_rows(run: _Run, chosen: str) -> None:
@@ -467,8 +531,11 @@ def _summary(run: _Run, t: str, order: list[str]) -> dict:
         d = {"garments": len(rs)}
         for c in _SCALARS:
             vals = [r[c] for r in rs]
-            d[c] = int(sum(vals)) if c.startswith("inside") else \
-                (rounded(min(vals), 4) if c == "min_signed_distance" else rounded(np.mean(vals), 6))
+            d[c] = (
+                int(sum(vals))
+                if c.startswith("inside")
+                else (rounded(min(vals), 4) if c == "min_signed_distance" else rounded(np.mean(vals), 6))
+            )
         if n not in REFERENCE_ROWS:
             d["shortfall"] = rounded(floor_shortfall(rs, push, noise))
             d["score"] = rounded(selection_score(rs, push))
@@ -483,7 +550,8 @@ def _results(run: _Run, selection: dict) -> dict:
     run.rows.sort(key=lambda r: (run.targets.index(r["target"]), r["style"], rank[r["method"]]))
     of = {t: [r for r in run.rows if r["target"] == t] for t in run.targets}
     return {
-        "format": "gst-evaluation", "version": 1,
+        "format": "gst-evaluation",
+        "version": 1,
         "dataset": os.path.abspath(run.ds.root),
         "standard_body": run.std,
         "targets": run.targets,
@@ -494,11 +562,19 @@ def _results(run: _Run, selection: dict) -> dict:
         "summary": {t: _summary(run, t, order) for t in run.targets},
         "floors": {t: floors_of(of[t]) for t in run.targets},
         "table1": {t: table1_rows(of[t]) for t in run.targets},
-        "distributions": {t: {n: {k: [int(x) for x in v] for k, v in h.items()}
-                              for n, h in sorted(run.hists[t].items(), key=lambda kv: rank[kv[0]])}
-                          for t in run.targets},
+        "distributions": {
+            t: {
+                n: {k: [int(x) for x in v] for k, v in h.items()}
+                for n, h in sorted(run.hists[t].items(), key=lambda kv: rank[kv[0]])
+            }
+            for t in run.targets
+        },
         "bins": {"delta_r": list(DELTA_R_BINS), "signed_distance_mm": list(SIGNED_DISTANCE_BINS_MM)},
         "paper": [dict(p) for p in PAPER_TABLE1],
-        "params": {"max_distance": run.max_distance, "min_count": run.min_count,
-                   "clearance": run.params.clearance, "anchor_length": run.params.anchor_length},
+        "params": {
+            "max_distance": run.max_distance,
+            "min_count": run.min_count,
+            "clearance": run.params.clearance,
+            "anchor_length": run.params.anchor_length,
+        },
     }

@@ -59,8 +59,9 @@ class TuningCache:
     def reference(self, target: str, style: str) -> tuple:
         if (target, style) not in self._ref:
             VB = self.ds.garments[style][target][0]
-            self._ref[(target, style)] = style_reference(self.transfer(style), VB, self.queries[target],
-                                                         clearance=self.clearance)
+            self._ref[(target, style)] = style_reference(
+                self.transfer(style), VB, self.queries[target], clearance=self.clearance
+            )
         return self._ref[(target, style)]
 
 
@@ -73,12 +74,17 @@ def tuning_key(v: Variant) -> tuple:
 
 def _reusable(base, cand: np.ndarray, n0: int) -> bool:
     """Whether ``base`` (a loose-only table) holds the first ``n0`` columns of ``cand``."""
-    return base is not None and base.tuning_terms is not None and base.tuning_anchor is None and \
-        np.array_equal(np.asarray(base.tuning_loose), cand[:n0])
+    return (
+        base is not None
+        and base.tuning_terms is not None
+        and base.tuning_anchor is None
+        and np.array_equal(np.asarray(base.tuning_loose), cand[:n0])
+    )
 
 
-def nested_tuning(model, gt: GarmentTransfer, v: Variant, params: TransferParams, target: str,
-                  cache: TuningCache, base=None):
+def nested_tuning(
+    model, gt: GarmentTransfer, v: Variant, params: TransferParams, target: str, cache: TuningCache, base=None
+):
     """``model`` (learned without the held-out garment of ``gt``) with the
     tuning rows of that garment's likest styles, each measured with
     ``model`` without the style (module notes); the other rows NaN.
@@ -114,9 +120,11 @@ def nested_tuning(model, gt: GarmentTransfer, v: Variant, params: TransferParams
         row = np.asarray(base.tuning_terms)[names.index(i)] if reuse else None
         if row is not None and np.isfinite(row).all():
             T[names.index(i), :n0] = row
-            T[names.index(i), n0:] = style_terms(gi, without_styles(model, i), Vt, VB, q_t, cand[n0:],
-                                                 reference=ref, params=params, anchors=anchors[n0:])
+            T[names.index(i), n0:] = style_terms(
+                gi, without_styles(model, i), Vt, VB, q_t, cand[n0:], reference=ref, params=params, anchors=anchors[n0:]
+            )
         else:
-            T[names.index(i)] = style_terms(gi, without_styles(model, i), Vt, VB, q_t, cand,
-                                            reference=ref, params=params, anchors=anchors)
+            T[names.index(i)] = style_terms(
+                gi, without_styles(model, i), Vt, VB, q_t, cand, reference=ref, params=params, anchors=anchors
+            )
     return with_tuning(model, cand, T, anchors=anchors)

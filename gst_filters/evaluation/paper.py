@@ -7,12 +7,33 @@ __all__ = ["PAPER_TABLE1", "paper_garment"]
 
 #: the seed paper's Table 1 (standard body -> apple body)
 PAPER_TABLE1 = (
-    {"garment": "mid-sleeve dress", "key": "dress", "vertices": 18352, "faces": 36475,
-     "body_faces": 37744, "r_ab": 0.0440, "r_ab_redraped": 0.0700},
-    {"garment": "short-sleeve T-shirt", "key": "tshirt", "vertices": 11413, "faces": 22866,
-     "body_faces": 37744, "r_ab": 0.0974, "r_ab_redraped": 0.2619},
-    {"garment": "short-sleeve gown", "key": "gown", "vertices": 78169, "faces": 156054,
-     "body_faces": 37744, "r_ab": 0.0606, "r_ab_redraped": 0.2107},
+    {
+        "garment": "mid-sleeve dress",
+        "key": "dress",
+        "vertices": 18352,
+        "faces": 36475,
+        "body_faces": 37744,
+        "r_ab": 0.0440,
+        "r_ab_redraped": 0.0700,
+    },
+    {
+        "garment": "short-sleeve T-shirt",
+        "key": "tshirt",
+        "vertices": 11413,
+        "faces": 22866,
+        "body_faces": 37744,
+        "r_ab": 0.0974,
+        "r_ab_redraped": 0.2619,
+    },
+    {
+        "garment": "short-sleeve gown",
+        "key": "gown",
+        "vertices": 78169,
+        "faces": 156054,
+        "body_faces": 37744,
+        "r_ab": 0.0606,
+        "r_ab_redraped": 0.2107,
+    },
 )
 
 

@@ -23,12 +23,28 @@ from gst_filters.errors import BadDatasetError
 from gst_filters.geometry.curvature import fold_curvature
 from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 
-__all__ = ["BASELINES", "REFERENCE_ROWS", "DELTA_R_BINS", "SIGNED_DISTANCE_BINS_MM", "Reference",
-           "rounded", "perturbed_drape", "perturbed_drapes", "drape_seconds"]
+__all__ = [
+    "BASELINES",
+    "REFERENCE_ROWS",
+    "DELTA_R_BINS",
+    "SIGNED_DISTANCE_BINS_MM",
+    "Reference",
+    "rounded",
+    "perturbed_drape",
+    "perturbed_drapes",
+    "drape_seconds",
+]
 
 #: rows that are not variants of the method
-BASELINES = ("pushed_out", "mean_only", "body_transform", "oracle_field", "noise_floor",
-             "noise_floor_target", "redraped")
+BASELINES = (
+    "pushed_out",
+    "mean_only",
+    "body_transform",
+    "oracle_field",
+    "noise_floor",
+    "noise_floor_target",
+    "redraped",
+)
 #: rows that are not transfers (no selection score)
 REFERENCE_ROWS = ("pushed_out", "redraped", "noise_floor", "noise_floor_target", "oracle_field")
 
@@ -93,8 +109,7 @@ class Reference:
             "surface_mean": rounded(sdist.mean() * 1000, 4),
             "surface_p95": rounded(np.percentile(sdist, 95) * 1000, 4),
         }
-        h = {"delta_r": _hist(delta, DELTA_R_BINS),
-             "signed_distance": _hist(sd * 1000, SIGNED_DISTANCE_BINS_MM)}
+        h = {"delta_r": _hist(delta, DELTA_R_BINS), "signed_distance": _hist(sd * 1000, SIGNED_DISTANCE_BINS_MM)}
         return m, h
 
 
@@ -117,8 +132,7 @@ def perturbed_drape(ds: Dataset, style: str, body: str | None = None):
     mpath = os.path.join(ds.root, "manifest.json")
     if not isinstance(p, dict) or not p or not all(isinstance(k, str) and k in ds.bodies for k in p):
         raise BadDatasetError(
-            f"{mpath}: style '{style}': 'perturbed' must be an object naming a file per body "
-            "(bodies of the dataset)"
+            f"{mpath}: style '{style}': 'perturbed' must be an object naming a file per body (bodies of the dataset)"
         )
     if body not in p:
         return None

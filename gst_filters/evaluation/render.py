@@ -61,8 +61,7 @@ class Scene:
         V = np.asarray(V, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)
         if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
-            raise BadParameterError(f"render: expected (n, 3) vertices and (m, 3) faces, got "
-                                    f"{V.shape} and {F.shape}")
+            raise BadParameterError(f"render: expected (n, 3) vertices and (m, 3) faces, got {V.shape} and {F.shape}")
         C = np.asarray(color, dtype=np.float64)
         if C.ndim == 1:
             C = np.broadcast_to(C, (F.shape[0], C.shape[0]))
@@ -96,8 +95,9 @@ class Scene:
         polys = np.concatenate(polys)
         cols = np.clip(np.concatenate(cols), 0.0, 1.0)
         order = np.argsort(-np.concatenate(depth), kind="stable")  # far (large y) first
-        pc = PolyCollection(polys[order], facecolors=cols[order], edgecolors=cols[order],
-                            linewidths=0.25, antialiased=False)
+        pc = PolyCollection(
+            polys[order], facecolors=cols[order], edgecolors=cols[order], linewidths=0.25, antialiased=False
+        )
         ax.add_collection(pc)
         if bounds is None:
             lo, hi = polys.reshape(-1, 2).min(axis=0), polys.reshape(-1, 2).max(axis=0)
@@ -116,8 +116,17 @@ class Scene:
         return P[:, [0, 2]].min(axis=0), P[:, [0, 2]].max(axis=0)
 
 
-def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6), dpi: int = 110,
-                  title: str | None = None, colorbar=None, share_bounds: bool = True) -> str:
+def render_panels(
+    path,
+    panels,
+    *,
+    azimuth: float = 20.0,
+    panel_size=(3.2, 4.6),
+    dpi: int = 110,
+    title: str | None = None,
+    colorbar=None,
+    share_bounds: bool = True,
+) -> str:
     """Render scenes side by side into a PNG.
 
     Parameters
@@ -149,8 +158,9 @@ def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6),
             bs = [sc.bounds(azimuth) for _, sc in panels]
             bounds = (np.min([b[0] for b in bs], axis=0), np.max([b[1] for b in bs], axis=0))
         for i, (cap, sc) in enumerate(panels):
-            ax = fig.add_axes([i / n, extra / (panel_size[1] + extra), 1.0 / n,
-                               (panel_size[1] - top) / (panel_size[1] + extra)])
+            ax = fig.add_axes(
+                [i / n, extra / (panel_size[1] + extra), 1.0 / n, (panel_size[1] - top) / (panel_size[1] + extra)]
+            )
             sc.draw(ax, azimuth=azimuth, bounds=bounds)
             ax.set_title(cap, fontsize=9)
         if title:
@@ -161,8 +171,9 @@ def render_panels(path, panels, *, azimuth: float = 20.0, panel_size=(3.2, 4.6),
 
             label, (lo, hi) = colorbar
             cmap = ListedColormap(quality_to_rgba(np.linspace(0, 1, 256), (0, 1)))
-            cax = fig.add_axes([0.25, 0.55 * extra / (panel_size[1] + extra), 0.5,
-                                0.3 * extra / (panel_size[1] + extra)])
+            cax = fig.add_axes(
+                [0.25, 0.55 * extra / (panel_size[1] + extra), 0.5, 0.3 * extra / (panel_size[1] + extra)]
+            )
             cb = fig.colorbar(ScalarMappable(Normalize(lo, hi), cmap), cax=cax, orientation="horizontal")
             cb.set_label(label, fontsize=8)
             cb.ax.tick_params(labelsize=7)

@@ -37,9 +37,15 @@ from gst_filters.io.atomic import atomic_file, write_text
 __all__ = ["write_report", "render_comparison", "markdown_to_html"]
 
 _ROWS = ("method", "mean_only", "body_transform", "pushed_out", "noise_floor", "redraped")
-_COLOURS = {"method": "#1f77b4", "mean_only": "#9467bd", "body_transform": "#ff7f0e",
-            "pushed_out": "#7f7f7f", "noise_floor": "#bcbd22", "noise_floor_target": "#17becf",
-            "redraped": "#2ca02c"}
+_COLOURS = {
+    "method": "#1f77b4",
+    "mean_only": "#9467bd",
+    "body_transform": "#ff7f0e",
+    "pushed_out": "#7f7f7f",
+    "noise_floor": "#bcbd22",
+    "noise_floor_target": "#17becf",
+    "redraped": "#2ca02c",
+}
 
 
 def _plt():
@@ -69,8 +75,13 @@ def _garment_bars(results: dict, target: str, rows, key: str):
     w = 0.8 / len(present)
     x = np.arange(len(styles))
     for i, n in enumerate(present):
-        ax.bar(x + (i - (len(present) - 1) / 2) * w, [val.get((s, n), np.nan) for s in styles], w,
-               label=n, color=_COLOURS[n])
+        ax.bar(
+            x + (i - (len(present) - 1) / 2) * w,
+            [val.get((s, n), np.nan) for s in styles],
+            w,
+            label=n,
+            color=_COLOURS[n],
+        )
     ax.set_xticks(x, styles, rotation=60, ha="right", fontsize=7)
     return fig, ax, x, val
 
@@ -79,8 +90,11 @@ def plot_r_ab(path, results: dict, target: str) -> str:
     """Grouped bars of r_AB per garment and row."""
     fig, ax, _, _ = _garment_bars(results, target, _ROWS, "r_ab")
     ax.set_ylabel("r_AB vs standard garment")
-    ax.set_title(f"{results['standard_body']} -> {target}: style change per held-out garment "
-                 "(lower = closer to the standard's style)", fontsize=9)
+    ax.set_title(
+        f"{results['standard_body']} -> {target}: style change per held-out garment "
+        "(lower = closer to the standard's style)",
+        fontsize=9,
+    )
     ax.legend(fontsize=7, ncol=3)
     fig.tight_layout()
     return _save(fig, path)
@@ -91,14 +105,15 @@ def plot_distance(path, results: dict, target: str) -> str:
     ``method``, of the pushed-out garment and (where the dataset has it) of
     the re-drape from a perturbed start on the target body, with the
     distance floor (half the pushed-out distance, at most 10 mm) marked."""
-    fig, ax, x, val = _garment_bars(results, target, ("method", "pushed_out", "noise_floor_target"),
-                                    "surface_mean")
+    fig, ax, x, val = _garment_bars(results, target, ("method", "pushed_out", "noise_floor_target"), "surface_mean")
     floor = [min(10.0, 0.5 * val.get((s, "pushed_out"), np.nan)) for s in results["styles"][target]]
-    ax.scatter(x, floor, marker="_", s=220, color="k", linewidths=1.6, zorder=3,
-               label="distance floor")
+    ax.scatter(x, floor, marker="_", s=220, color="k", linewidths=1.6, zorder=3, label="distance floor")
     ax.set_ylabel("mean distance to the re-drape (mm)")
-    ax.set_title(f"{results['standard_body']} -> {target}: fit per held-out garment "
-                 "(the floor: at most half the pushed-out garment's)", fontsize=9)
+    ax.set_title(
+        f"{results['standard_body']} -> {target}: fit per held-out garment "
+        "(the floor: at most half the pushed-out garment's)",
+        fontsize=9,
+    )
     ax.legend(fontsize=7, ncol=4)
     fig.tight_layout()
     return _save(fig, path)
@@ -148,9 +163,9 @@ def plot_variants(path, results: dict) -> str:
     y = np.arange(len(names))
     h = 0.8 / len(targets)
     for ax, key, label, line in (
-            (axes[0], "shortfall", "floor shortfall (0: every floor met; garments within reach)", None),
-            (axes[1], "score", "score = surface / surface(pushed_out) + r_AB / r_AB(re-draped); floors: <= 1",
-             1.0)):
+        (axes[0], "shortfall", "floor shortfall (0: every floor met; garments within reach)", None),
+        (axes[1], "score", "score = surface / surface(pushed_out) + r_AB / r_AB(re-draped); floors: <= 1", 1.0),
+    ):
         for i, t in enumerate(targets):
             v = [results["summary"][t][n].get(key, np.nan) for n in names]
             ax.barh(y + (i - (len(targets) - 1) / 2) * h, v, h, label=t)
@@ -160,8 +175,7 @@ def plot_variants(path, results: dict) -> str:
     axes[0].set_yticks(y, names, fontsize=7)
     axes[0].invert_yaxis()
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"variants (chosen on {results['selection']['body']}: "
-                 f"{results['selection']['chosen']})", fontsize=9)
+    fig.suptitle(f"variants (chosen on {results['selection']['body']}: {results['selection']['chosen']})", fontsize=9)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -181,23 +195,26 @@ def render_comparison(path, ev, target: str, style: str) -> str:
     lo = min(lo, 0.999)
     rng = (lo, 1.0)
     grey = (0.82, 0.80, 0.78, 1.0)
-    row = {r["method"]: r for r in ev.results["rows"]
-           if r["target"] == target and r["style"] == style}
+    row = {r["method"]: r for r in ev.results["rows"] if r["target"] == target and r["style"] == style}
     panels = [
         (f"standard on {std}", Scene().add(Vs, Fb, grey, depth_bias=0.02).add(VA, F, quality_to_rgba(rs[0], rng))),
-        (f"re-draped on {target}\nr_AB {row['redraped']['r_ab']:.4f}",
-         Scene().add(Vt, Fb, grey, depth_bias=0.02).add(VB, F, quality_to_rgba(rs[1], rng))),
-        (f"transferred on {target}\nr_AB {row['method']['r_ab']:.4f}, "
-         f"{row['method']['surface_mean']:.1f} mm to re-draped",
-         Scene().add(Vt, Fb, grey, depth_bias=0.02).add(X, F, quality_to_rgba(rs[2], rng))),
+        (
+            f"re-draped on {target}\nr_AB {row['redraped']['r_ab']:.4f}",
+            Scene().add(Vt, Fb, grey, depth_bias=0.02).add(VB, F, quality_to_rgba(rs[1], rng)),
+        ),
+        (
+            f"transferred on {target}\nr_AB {row['method']['r_ab']:.4f}, "
+            f"{row['method']['surface_mean']:.1f} mm to re-draped",
+            Scene().add(Vt, Fb, grey, depth_bias=0.02).add(X, F, quality_to_rgba(rs[2], rng)),
+        ),
     ]
-    return render_panels(path, panels, title=f"{style}: {std} -> {target}",
-                         colorbar=("fold curvature r (Eq. 15)", rng))
+    return render_panels(path, panels, title=f"{style}: {std} -> {target}", colorbar=("fold curvature r (Eq. 15)", rng))
 
 
 def markdown_to_html(md: str) -> str:
     """The subset of Markdown that :func:`gst_filters.evaluation.tables.markdown_text`
     writes (headings, paragraphs, pipe tables, `code`, **bold**, *em*) as HTML."""
+
     def inline(s):
         s = html.escape(s)
         s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
@@ -257,8 +274,10 @@ def write_report(folder, ev, *, renders: int = 3, log=None) -> str:
     res = ev.results
     d = os.path.join(folder, "report")
     os.makedirs(d, exist_ok=True)
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>gst evaluation</title>"
-             f"<style>{_CSS}</style></head><body>"]
+    parts = [
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>gst evaluation</title>"
+        f"<style>{_CSS}</style></head><body>"
+    ]
     figs = []
     plot_variants(os.path.join(d, "variants.png"), res)
     figs.append(("Variants", ["variants.png"]))
@@ -268,14 +287,27 @@ def write_report(folder, ev, *, renders: int = 3, log=None) -> str:
         names.append(f"r_ab_{t}.png")
         plot_distance(os.path.join(d, f"distance_{t}.png"), res, t)
         names.append(f"distance_{t}.png")
-        _hist_plot(os.path.join(d, f"delta_r_{t}.png"), res, t, "delta_r", DELTA_R_BINS,
-                   "|delta r| per vertex (vs standard garment)",
-                   f"{t}: distribution of the per-vertex style change", xlim=(0, 1.05))
+        _hist_plot(
+            os.path.join(d, f"delta_r_{t}.png"),
+            res,
+            t,
+            "delta_r",
+            DELTA_R_BINS,
+            "|delta r| per vertex (vs standard garment)",
+            f"{t}: distribution of the per-vertex style change",
+            xlim=(0, 1.05),
+        )
         names.append(f"delta_r_{t}.png")
-        _hist_plot(os.path.join(d, f"penetration_{t}.png"), res, t, "signed_distance",
-                   SIGNED_DISTANCE_BINS_MM, "signed distance to the target body (mm; < 0 inside)",
-                   f"{t}: garment-body distance of the vertices",
-                   rows=("method", "body_transform", "pushed_out", "redraped"))
+        _hist_plot(
+            os.path.join(d, f"penetration_{t}.png"),
+            res,
+            t,
+            "signed_distance",
+            SIGNED_DISTANCE_BINS_MM,
+            "signed distance to the target body (mm; < 0 inside)",
+            f"{t}: garment-body distance of the vertices",
+            rows=("method", "body_transform", "pushed_out", "redraped"),
+        )
         names.append(f"penetration_{t}.png")
         for s in _pick_renders(ev, t, renders):
             fn = f"render_{t}_{s}.png"
@@ -289,9 +321,11 @@ def write_report(folder, ev, *, renders: int = 3, log=None) -> str:
         parts.append(f"<h3>{html.escape(title)}</h3>")
         for n in names:
             parts.append(f"<p><img src='report/{html.escape(n)}' alt='{html.escape(n)}'></p>")
-    parts.append("<p>Times (wall clock) are in <a href='times.md'>times.md</a>; every number "
-                 "per garment and row in <a href='results.csv'>results.csv</a> and "
-                 "<a href='results.json'>results.json</a>.</p></body></html>")
+    parts.append(
+        "<p>Times (wall clock) are in <a href='times.md'>times.md</a>; every number "
+        "per garment and row in <a href='results.csv'>results.csv</a> and "
+        "<a href='results.json'>results.json</a>.</p></body></html>"
+    )
     path = os.path.join(folder, "report.html")
     write_text(path, "\n".join(parts) + "\n", overwrite=True)
     return path

@@ -23,8 +23,17 @@ from gst_filters.evaluation.references import rounded
 from gst_filters.evaluation.variants import FIELD_VARIANT
 from gst_filters.transfer.tuning import floor_term
 
-__all__ = ["TIE_MARGIN", "CRITERION", "check_tie_margin", "choose_variant", "selection_score",
-           "distance_ok", "within_reach", "floor_shortfall", "floors_of"]
+__all__ = [
+    "TIE_MARGIN",
+    "CRITERION",
+    "check_tie_margin",
+    "choose_variant",
+    "selection_score",
+    "distance_ok",
+    "within_reach",
+    "floor_shortfall",
+    "floors_of",
+]
 
 #: the margin of :func:`choose_variant`: a variant displaces the library's
 #: default as the ``method`` row only where its floor shortfall is lower by
@@ -33,13 +42,15 @@ __all__ = ["TIE_MARGIN", "CRITERION", "check_tie_margin", "choose_variant", "sel
 TIE_MARGIN = 0.03
 
 #: the selection rule, as ``results.json`` states it
-CRITERION = ("floor shortfall: mean over the held-out garments within reach of "
-             "max(0, surface_mean / min(10 mm, 0.5 surface_mean(pushed_out)) - 1) + "
-             "max(0, r_ab / (0.5 r_ab_redraped) - 1) (+1 where inside_1mm > 0); "
-             "the library's default variant unless another one's is lower by more "
-             "than the tie margin (a fraction of the default's); else the lowest, "
-             "ties by the score, the mean of surface_mean / surface_mean(pushed_out) "
-             "+ r_ab / r_ab_redraped")
+CRITERION = (
+    "floor shortfall: mean over the held-out garments within reach of "
+    "max(0, surface_mean / min(10 mm, 0.5 surface_mean(pushed_out)) - 1) + "
+    "max(0, r_ab / (0.5 r_ab_redraped) - 1) (+1 where inside_1mm > 0); "
+    "the library's default variant unless another one's is lower by more "
+    "than the tie margin (a fraction of the default's); else the lowest, "
+    "ties by the score, the mean of surface_mean / surface_mean(pushed_out) "
+    "+ r_ab / r_ab_redraped"
+)
 
 
 def check_tie_margin(tie_margin) -> float:
@@ -49,8 +60,7 @@ def check_tie_margin(tie_margin) -> float:
     return float(tie_margin)
 
 
-def choose_variant(names, shortfalls: dict, scores: dict, tie_margin: float = TIE_MARGIN,
-                   default: str | None = None):
+def choose_variant(names, shortfalls: dict, scores: dict, tie_margin: float = TIE_MARGIN, default: str | None = None):
     """The ``method`` row: ``default`` (the library's default variant,
     :data:`~gst_filters.evaluation.variants.FIELD_VARIANT`, where measured)
     unless another variant's floor shortfall is below ``(1 - tie_margin)``
@@ -77,8 +87,10 @@ def choose_variant(names, shortfalls: dict, scores: dict, tie_margin: float = TI
     if default in names and not shortfalls[best] < (1.0 - tie_margin) * shortfalls[default]:
         chosen = default
     lim = shortfalls[chosen] / (1.0 - tie_margin)
-    ties = sorted((n for n in names if n != chosen and shortfalls[n] <= lim),
-                  key=lambda n: (shortfalls[n], scores[n], names.index(n)))
+    ties = sorted(
+        (n for n in names if n != chosen and shortfalls[n] <= lim),
+        key=lambda n: (shortfalls[n], scores[n], names.index(n)),
+    )
     return chosen, ties
 
 
@@ -116,8 +128,7 @@ def within_reach(baseline_rows: dict, noise_rows: dict) -> set:
     """Styles on which the distance floor is within reach: those whose
     ``noise_floor_target`` row (``noise_rows``, style -> row) meets it, and
     those with no such row (not known to be out of reach)."""
-    return {s for s, b in baseline_rows.items()
-            if s not in noise_rows or distance_ok(noise_rows[s], b)}
+    return {s for s, b in baseline_rows.items() if s not in noise_rows or distance_ok(noise_rows[s], b)}
 
 
 def floor_shortfall(rows: list[dict], baseline_rows: dict, noise_rows: dict | None = None) -> float:
@@ -138,8 +149,16 @@ def floor_shortfall(rows: list[dict], baseline_rows: dict, noise_rows: dict | No
     is within reach, over all.  A zero denominator adds nothing."""
     reach = within_reach(baseline_rows, noise_rows or {})
     use = [r for r in rows if r["style"] in reach] or list(rows)
-    terms = [floor_term(r["r_ab"], r["r_ab_redraped"], r["surface_mean"],
-                        baseline_rows[r["style"]]["surface_mean"], r.get("inside_1mm", 0)) for r in use]
+    terms = [
+        floor_term(
+            r["r_ab"],
+            r["r_ab_redraped"],
+            r["surface_mean"],
+            baseline_rows[r["style"]]["surface_mean"],
+            r.get("inside_1mm", 0),
+        )
+        for r in use
+    ]
     return float(np.mean(terms)) if terms else float("inf")
 
 
@@ -160,26 +179,33 @@ def floors_of(rows: list[dict]) -> dict:
         p = push[r["style"]]
         nz = noise.get(r["style"])
         per[r["style"]] = {
-            "style": bool(r["r_ab"] <= 0.5 * r["r_ab_redraped"]), "penetration": bool(r["inside_1mm"] == 0),
+            "style": bool(r["r_ab"] <= 0.5 * r["r_ab_redraped"]),
+            "penetration": bool(r["inside_1mm"] == 0),
             "distance": distance_ok(r, p),
             "r_ab_ratio": rounded(r["r_ab"] / r["r_ab_redraped"]) if r["r_ab_redraped"] > 0 else None,
             "surface_ratio_to_pushed_out": rounded(r["surface_mean"] / p["surface_mean"])
-            if p["surface_mean"] > 0 else None,
+            if p["surface_mean"] > 0
+            else None,
             "distance_reachable": None if nz is None else distance_ok(nz, p),
-            "noise_surface_ratio_to_pushed_out": None if nz is None or not p["surface_mean"] > 0
+            "noise_surface_ratio_to_pushed_out": None
+            if nz is None or not p["surface_mean"] > 0
             else rounded(nz["surface_mean"] / p["surface_mean"]),
         }
     known = [v for v in per.values() if v["distance_reachable"] is not None]
-    return {"garments": per,
-            "passed": {k: int(sum(v[k] for v in per.values())) for k in ("style", "penetration", "distance")},
-            "of": len(per),
-            "distance_reachable": {"garments": len(known),
-                                   "reachable": int(sum(v["distance_reachable"] for v in known)),
-                                   "passed_where_reachable": int(sum(v["distance"] for v in known
-                                                                     if v["distance_reachable"])),
-                                   "passed_where_not": int(sum(v["distance"] for v in known
-                                                               if not v["distance_reachable"]))},
-            "rules": {"style": "r_ab <= 0.5 * r_ab_redraped",
-                      "penetration": "inside_1mm == 0",
-                      "distance": "surface_mean <= 10 mm and <= 0.5 * surface_mean(pushed_out)",
-                      "distance_reachable": "noise_floor_target meets the distance rule"}}
+    return {
+        "garments": per,
+        "passed": {k: int(sum(v[k] for v in per.values())) for k in ("style", "penetration", "distance")},
+        "of": len(per),
+        "distance_reachable": {
+            "garments": len(known),
+            "reachable": int(sum(v["distance_reachable"] for v in known)),
+            "passed_where_reachable": int(sum(v["distance"] for v in known if v["distance_reachable"])),
+            "passed_where_not": int(sum(v["distance"] for v in known if not v["distance_reachable"])),
+        },
+        "rules": {
+            "style": "r_ab <= 0.5 * r_ab_redraped",
+            "penetration": "inside_1mm == 0",
+            "distance": "surface_mean <= 10 mm and <= 0.5 * surface_mean(pushed_out)",
+            "distance_reachable": "noise_floor_target meets the distance rule",
+        },
+    }

@@ -11,10 +11,29 @@ from gst_filters.evaluation.references import rounded
 
 __all__ = ["CSV_COLUMNS", "table1_rows", "csv_text", "markdown_text", "times_markdown"]
 
-CSV_COLUMNS = ("target", "style", "type", "method", "vertices", "faces", "body_faces", "r_ab",
-               "r_ab_redraped", "r_ab_vs_redraped", "inside_0mm", "inside_1mm", "inside_2mm",
-               "inside_5mm", "min_signed_distance", "vertex_mean", "vertex_p95", "surface_mean",
-               "surface_p95", "components", "pre_collision_inside_1mm")
+CSV_COLUMNS = (
+    "target",
+    "style",
+    "type",
+    "method",
+    "vertices",
+    "faces",
+    "body_faces",
+    "r_ab",
+    "r_ab_redraped",
+    "r_ab_vs_redraped",
+    "inside_0mm",
+    "inside_1mm",
+    "inside_2mm",
+    "inside_5mm",
+    "min_signed_distance",
+    "vertex_mean",
+    "vertex_p95",
+    "surface_mean",
+    "surface_p95",
+    "components",
+    "pre_collision_inside_1mm",
+)
 
 
 def table1_rows(rows: list[dict]) -> list[dict]:
@@ -27,16 +46,25 @@ def table1_rows(rows: list[dict]) -> list[dict]:
         if r["method"] != "method":
             continue
         nz = noise.get(r["style"])
-        out.append({
-            "garment": r["style"], "type": r["type"], "vertices": r["vertices"], "faces": r["faces"],
-            "body_faces": r["body_faces"], "r_ab": r["r_ab"], "r_ab_redraped": r["r_ab_redraped"],
-            "ratio": rounded(r["r_ab"] / r["r_ab_redraped"]) if r["r_ab_redraped"] > 0 else None,
-            "inside_1mm": r["inside_1mm"], "surface_mean": r["surface_mean"],
-            "surface_p95": r["surface_p95"], "vertex_mean": r["vertex_mean"],
-            "pushed_out_surface_mean": push[r["style"]]["surface_mean"],
-            "noise_target_surface_mean": None if nz is None else nz["surface_mean"],
-            "paper": paper_garment(r["type"]),
-        })
+        out.append(
+            {
+                "garment": r["style"],
+                "type": r["type"],
+                "vertices": r["vertices"],
+                "faces": r["faces"],
+                "body_faces": r["body_faces"],
+                "r_ab": r["r_ab"],
+                "r_ab_redraped": r["r_ab_redraped"],
+                "ratio": rounded(r["r_ab"] / r["r_ab_redraped"]) if r["r_ab_redraped"] > 0 else None,
+                "inside_1mm": r["inside_1mm"],
+                "surface_mean": r["surface_mean"],
+                "surface_p95": r["surface_p95"],
+                "vertex_mean": r["vertex_mean"],
+                "pushed_out_surface_mean": push[r["style"]]["surface_mean"],
+                "noise_target_surface_mean": None if nz is None else nz["surface_mean"],
+                "paper": paper_garment(r["type"]),
+            }
+        )
     return out
 
 
@@ -62,41 +90,60 @@ def csv_text(results: dict) -> str:
 
 def _header(results: dict) -> list[str]:
     sel = results["selection"]
-    return ["# Leave-one-out evaluation", "",
-            f"Dataset `{results['dataset']}`, standard body `{results['standard_body']}`; "
-            f"each style held out in turn, the model learned from the others.", "",
-            f"`method` = variant **{sel['chosen']}**, chosen on the **{sel['body']}** body by "
-            f"the {sel['criterion']} (lower is better; 0: every floor met).",
-            *([f"Within the tie margin ({sel['tie_margin']:.0%}) of its shortfall: "
-               + ", ".join(f"{n} ({sel['shortfalls'][n]:.4f})" for n in sel["ties"]) + "."]
-              if sel.get("ties") else []),
-            "", "Lengths in mm. r_AB is Eq. (16) of the seed paper: `ours` = r_AB(transferred, "
-            "standard), `re-draped` = r_AB(re-draped, standard).", ""]
+    return [
+        "# Leave-one-out evaluation",
+        "",
+        f"Dataset `{results['dataset']}`, standard body `{results['standard_body']}`; "
+        f"each style held out in turn, the model learned from the others.",
+        "",
+        f"`method` = variant **{sel['chosen']}**, chosen on the **{sel['body']}** body by "
+        f"the {sel['criterion']} (lower is better; 0: every floor met).",
+        *(
+            [
+                f"Within the tie margin ({sel['tie_margin']:.0%}) of its shortfall: "
+                + ", ".join(f"{n} ({sel['shortfalls'][n]:.4f})" for n in sel["ties"])
+                + "."
+            ]
+            if sel.get("ties")
+            else []
+        ),
+        "",
+        "Lengths in mm. r_AB is Eq. (16) of the seed paper: `ours` = r_AB(transferred, "
+        "standard), `re-draped` = r_AB(re-draped, standard).",
+        "",
+    ]
 
 
 def _table1(results: dict, t: str) -> list[str]:
     """The paper-shaped table of target ``t``, the paper's rows beside ours."""
-    L = ["### Table 1 (the paper's shape, plus fit)", "",
-         "| garment | vertices | faces | body faces | r_AB ours | r_AB re-draped | ratio | "
-         "inside > 1 mm | surface mean | surface p95 | pushed-out surface mean | "
-         "re-drape noise surface mean | vertex mean | floors (style/pen./dist.) |",
-         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    L = [
+        "### Table 1 (the paper's shape, plus fit)",
+        "",
+        "| garment | vertices | faces | body faces | r_AB ours | r_AB re-draped | ratio | "
+        "inside > 1 mm | surface mean | surface p95 | pushed-out surface mean | "
+        "re-drape noise surface mean | vertex mean | floors (style/pen./dist.) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
     fl = results["floors"][t]["garments"]
     for r in results["table1"][t]:
         f = fl[r["garment"]]
         ok = "/".join("pass" if f[k] else "FAIL" for k in ("style", "penetration", "distance"))
         if f.get("distance_reachable") is False:
             ok += " (out of reach)"
-        L.append(f"| {r['garment']} | {_fmt(r['vertices'])} | {_fmt(r['faces'])} | "
-                 f"{_fmt(r['body_faces'])} | {_fmt(r['r_ab'])} | {_fmt(r['r_ab_redraped'])} | "
-                 f"{_fmt(r['ratio'], 2)} | {_fmt(r['inside_1mm'])} | {_fmt(r['surface_mean'], 2)} | "
-                 f"{_fmt(r['surface_p95'], 2)} | {_fmt(r['pushed_out_surface_mean'], 2)} | "
-                 f"{_fmt(r.get('noise_target_surface_mean'), 2)} | {_fmt(r['vertex_mean'], 2)} | {ok} |")
+        L.append(
+            f"| {r['garment']} | {_fmt(r['vertices'])} | {_fmt(r['faces'])} | "
+            f"{_fmt(r['body_faces'])} | {_fmt(r['r_ab'])} | {_fmt(r['r_ab_redraped'])} | "
+            f"{_fmt(r['ratio'], 2)} | {_fmt(r['inside_1mm'])} | {_fmt(r['surface_mean'], 2)} | "
+            f"{_fmt(r['surface_p95'], 2)} | {_fmt(r['pushed_out_surface_mean'], 2)} | "
+            f"{_fmt(r.get('noise_target_surface_mean'), 2)} | {_fmt(r['vertex_mean'], 2)} | {ok} |"
+        )
         if r["paper"]:
             p = r["paper"]
-            L.append(f"| *paper: {p['garment']}* | {_fmt(p['vertices'])} | {_fmt(p['faces'])} | "
-                     f"{_fmt(p['body_faces'])} | {_fmt(p['r_ab'])} | {_fmt(p['r_ab_redraped'])} | "
-                     f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} | | | | | | | |")
+            L.append(
+                f"| *paper: {p['garment']}* | {_fmt(p['vertices'])} | {_fmt(p['faces'])} | "
+                f"{_fmt(p['body_faces'])} | {_fmt(p['r_ab'])} | {_fmt(p['r_ab_redraped'])} | "
+                f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} | | | | | | | |"
+            )
     return L
 
 
@@ -104,48 +151,69 @@ def _floors_text(results: dict, t: str) -> list[str]:
     """The floors met on target ``t`` and, where known, how many are within reach."""
     fp = results["floors"][t]
     fl = fp["garments"]
-    L = ["", f"Floors passed by `method` on {fp['of']} held-out garments: style "
-         f"{fp['passed']['style']}, penetration {fp['passed']['penetration']}, distance "
-         f"{fp['passed']['distance']}.", ""]
+    L = [
+        "",
+        f"Floors passed by `method` on {fp['of']} held-out garments: style "
+        f"{fp['passed']['style']}, penetration {fp['passed']['penetration']}, distance "
+        f"{fp['passed']['distance']}.",
+        "",
+    ]
     dr = fp.get("distance_reachable") or {}
     if dr.get("garments"):
         miss = sorted(g for g, v in fl.items() if v["distance_reachable"] is False)
-        L += [f"The re-drape's own noise on this body (`noise_floor_target`, {dr['garments']} "
-              f"garments): the distance floor is within its reach on {dr['reachable']}, and `method` "
-              f"meets it on {dr['passed_where_reachable']} of those; on {len(miss)} a re-drape from "
-              "a perturbed start is itself farther from the re-drape than the floor allows"
-              + (f" ({', '.join(miss)})" if miss else "") + ".", ""]
+        L += [
+            f"The re-drape's own noise on this body (`noise_floor_target`, {dr['garments']} "
+            f"garments): the distance floor is within its reach on {dr['reachable']}, and `method` "
+            f"meets it on {dr['passed_where_reachable']} of those; on {len(miss)} a re-drape from "
+            "a perturbed start is itself farther from the re-drape than the floor allows"
+            + (f" ({', '.join(miss)})" if miss else "")
+            + ".",
+            "",
+        ]
     return L
 
 
 def _all_rows(results: dict, t: str) -> list[str]:
     """Every row's means over the held-out garments of target ``t``."""
-    L = ["### All rows (means over the held-out garments; inside: totals)", "",
-         "| row | r_AB ours | r_AB re-draped | r_AB vs re-draped | inside 0/1/2/5 mm | "
-         "vertex mean | vertex p95 | surface mean | surface p95 | shortfall | score |",
-         "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
+    L = [
+        "### All rows (means over the held-out garments; inside: totals)",
+        "",
+        "| row | r_AB ours | r_AB re-draped | r_AB vs re-draped | inside 0/1/2/5 mm | "
+        "vertex mean | vertex p95 | surface mean | surface p95 | shortfall | score |",
+        "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for n, d in results["summary"][t].items():
         ins = "/".join(str(d[f"inside_{k}mm"]) for k in (0, 1, 2, 5))
-        L.append(f"| {n} | {_fmt(d['r_ab'])} | {_fmt(d['r_ab_redraped'])} | "
-                 f"{_fmt(d['r_ab_vs_redraped'])} | {ins} | {_fmt(d['vertex_mean'], 2)} | "
-                 f"{_fmt(d['vertex_p95'], 2)} | {_fmt(d['surface_mean'], 2)} | "
-                 f"{_fmt(d['surface_p95'], 2)} | {_fmt(d.get('shortfall'), 4)} | "
-                 f"{_fmt(d.get('score'), 3)} |")
+        L.append(
+            f"| {n} | {_fmt(d['r_ab'])} | {_fmt(d['r_ab_redraped'])} | "
+            f"{_fmt(d['r_ab_vs_redraped'])} | {ins} | {_fmt(d['vertex_mean'], 2)} | "
+            f"{_fmt(d['vertex_p95'], 2)} | {_fmt(d['surface_mean'], 2)} | "
+            f"{_fmt(d['surface_p95'], 2)} | {_fmt(d.get('shortfall'), 4)} | "
+            f"{_fmt(d.get('score'), 3)} |"
+        )
     return L + [""]
 
 
 def _paper_table(results: dict) -> list[str]:
-    L = ["## The seed paper's Table 1 (standard -> apple body)", "",
-         "| garment | vertices | faces | body faces | ours | re-draped | ratio |",
-         "|---|---:|---:|---:|---:|---:|---:|"]
+    L = [
+        "## The seed paper's Table 1 (standard -> apple body)",
+        "",
+        "| garment | vertices | faces | body faces | ours | re-draped | ratio |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for p in results["paper"]:
-        L.append(f"| {p['garment']} | {_fmt(p['vertices'])} | {_fmt(p['faces'])} | "
-                 f"{_fmt(p['body_faces'])} | {_fmt(p['r_ab'])} | {_fmt(p['r_ab_redraped'])} | "
-                 f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} |")
+        L.append(
+            f"| {p['garment']} | {_fmt(p['vertices'])} | {_fmt(p['faces'])} | "
+            f"{_fmt(p['body_faces'])} | {_fmt(p['r_ab'])} | {_fmt(p['r_ab_redraped'])} | "
+            f"{_fmt(p['r_ab'] / p['r_ab_redraped'], 2)} |"
+        )
     matched = {r["paper"]["key"] for t in results["targets"] for r in results["table1"][t] if r["paper"]}
     if not matched:
-        L += ["", "No style of this dataset has the type of one of the paper's three garments "
-              "(tshirt, sleeved dress, gown), so no row is set beside them."]
+        L += [
+            "",
+            "No style of this dataset has the type of one of the paper's three garments "
+            "(tshirt, sleeved dress, gown), so no row is set beside them.",
+        ]
     return L
 
 
@@ -156,8 +224,7 @@ def markdown_text(results: dict) -> str:
     sel = results["selection"]
     L = _header(results)
     for t in results["targets"]:
-        L += [f"## {results['standard_body']} -> {t}" +
-              (" (selection body)" if t == sel["body"] else ""), ""]
+        L += [f"## {results['standard_body']} -> {t}" + (" (selection body)" if t == sel["body"] else ""), ""]
         L += _table1(results, t) + _floors_text(results, t) + _all_rows(results, t)
     L += _paper_table(results)
     return "\n".join(L) + "\n"
@@ -166,15 +233,19 @@ def markdown_text(results: dict) -> str:
 def times_markdown(results: dict, times: dict) -> str:
     """Transfer vs re-drape time per garment (the wall-clock part, not deterministic)."""
     chosen = results["selection"]["chosen"]
-    L = ["# Times (seconds, wall clock)", "",
-         f"Transfer = correspondence + factorisation + solve + collision of one transfer by "
-         f"`method` ({chosen}); re-drape from the dataset's `times.json` (`gst dataset build`) or its manifest "
-         "(`drape.<body>.seconds` or `build_times`), n/a where neither has it.", "",
-         "| target | garment | transfer | re-drape | speed-up |", "|---|---|---:|---:|---:|"]
+    L = [
+        "# Times (seconds, wall clock)",
+        "",
+        f"Transfer = correspondence + factorisation + solve + collision of one transfer by "
+        f"`method` ({chosen}); re-drape from the dataset's `times.json` (`gst dataset build`) or its manifest "
+        "(`drape.<body>.seconds` or `build_times`), n/a where neither has it.",
+        "",
+        "| target | garment | transfer | re-drape | speed-up |",
+        "|---|---|---:|---:|---:|",
+    ]
     for t in results["targets"]:
         for s in results["styles"][t]:
             tr = times["transfer"][f"{t}/{s}"]["method"]
             rd = times["redrape"][f"{t}/{s}"]
-            L.append(f"| {t} | {s} | {tr:.3f} | {_fmt(rd, 1)} | "
-                     f"{'n/a' if rd is None else f'{rd / tr:.0f}x'} |")
+            L.append(f"| {t} | {s} | {tr:.3f} | {_fmt(rd, 1)} | {'n/a' if rd is None else f'{rd / tr:.0f}x'} |")
     return "\n".join(L) + "\n"

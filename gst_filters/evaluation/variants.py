@@ -59,13 +59,19 @@ __all__ = [
 ]
 
 #: mode field's settings of a variant, in the order of its name
-FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "looseness", "neighbours", "mirror",
-              "tune")
+FIELD_KEYS = ("anchor", "loose", "offset", "slope", "style", "radius", "looseness", "neighbours", "mirror", "tune")
 #: the :class:`~gst_filters.transfer.params.TransferParams` field each
 #: plain key sets (``loose`` and ``tune`` together set the loose anchor)
-_SETTING_OF = {"anchor": "field_anchor_length", "offset": "field_offset_scale", "slope": "field_slope_ridge",
-               "style": "field_style_scale", "radius": "field_style_radius",
-               "looseness": "field_looseness_scale", "neighbours": "field_neighbours", "mirror": "field_mirror"}
+_SETTING_OF = {
+    "anchor": "field_anchor_length",
+    "offset": "field_offset_scale",
+    "slope": "field_slope_ridge",
+    "style": "field_style_scale",
+    "radius": "field_style_radius",
+    "looseness": "field_looseness_scale",
+    "neighbours": "field_neighbours",
+    "mirror": "field_mirror",
+}
 _KIND_OF = {"neighbours": int, "mirror": bool}
 
 
@@ -107,18 +113,30 @@ class Variant:
     def name(self) -> str:
         parts = [self.mode, self.correspondence, "mask" if self.mask else "nomask"]
         if self.mode == "predicted":
-            parts.append(f"x={self.components}" if self.components is not None
-                         else f"var={self.variance:g}")
+            parts.append(f"x={self.components}" if self.components is not None else f"var={self.variance:g}")
         if self.mode == "field":
             parts += [f"{k}={getattr(self, k):g}" for k in FIELD_KEYS if getattr(self, k) is not None]
         return "/".join(parts)
 
     def to_json(self) -> dict:
-        return {"name": self.name, "mode": self.mode, "correspondence": self.correspondence,
-                "mask": self.mask, "components": self.components, "variance": self.variance,
-                "anchor": self.anchor, "loose": self.loose, "offset": self.offset, "slope": self.slope,
-                "style": self.style, "radius": self.radius, "looseness": self.looseness,
-                "neighbours": self.neighbours, "mirror": self.mirror, "tune": self.tune}
+        return {
+            "name": self.name,
+            "mode": self.mode,
+            "correspondence": self.correspondence,
+            "mask": self.mask,
+            "components": self.components,
+            "variance": self.variance,
+            "anchor": self.anchor,
+            "loose": self.loose,
+            "offset": self.offset,
+            "slope": self.slope,
+            "style": self.style,
+            "radius": self.radius,
+            "looseness": self.looseness,
+            "neighbours": self.neighbours,
+            "mirror": self.mirror,
+            "tune": self.tune,
+        }
 
     @property
     def tight_tuning(self) -> bool:
@@ -165,14 +183,16 @@ class Variant:
         return base.replace(**kw)
 
 
-_USAGE = ("variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F]"
-          "[/radius=F][/looseness=F][/neighbours=N][/mirror=0|1][/tune=0|1|2] "
-          "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
-          "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
-          "(>= 0), radius= (metres, >= 0), looseness= (>= 0), neighbours= (a whole number >= 1), mirror= (0 or 1) "
-          "and tune= (0, 1, or 2: the tight anchor too), in that order, for field (e.g. mean/pass1/mask, "
-          "predicted/averaged/nomask/x=3, field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); "
-          "got '{text}'")
+_USAGE = (
+    "variant must be MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F][/style=F]"
+    "[/radius=F][/looseness=F][/neighbours=N][/mirror=0|1][/tune=0|1|2] "
+    "with MODE mean, predicted or field, CORRESPONDENCE pass1 or averaged, MASK mask or nomask, "
+    "x= or var= for predicted, anchor= (metres, > 0), loose= and offset= (metres, >= 0), slope= and style= "
+    "(>= 0), radius= (metres, >= 0), looseness= (>= 0), neighbours= (a whole number >= 1), mirror= (0 or 1) "
+    "and tune= (0, 1, or 2: the tight anchor too), in that order, for field (e.g. mean/pass1/mask, "
+    "predicted/averaged/nomask/x=3, field/pass1/nomask/anchor=0.02, field/pass1/nomask/offset=0/slope=0.1); "
+    "got '{text}'"
+)
 
 
 def _field_value(key: str, val: str, text: str) -> float:
@@ -181,9 +201,12 @@ def _field_value(key: str, val: str, text: str) -> float:
         x = float(val)
     except ValueError:
         raise BadParameterError(_USAGE.format(text=text)) from None
-    if not (np.isfinite(x) and (x > 0.0 if key == "anchor" else x >= 0.0)) or \
-            (key == "mirror" and x not in (0.0, 1.0)) or (key == "tune" and x not in (0.0, 1.0, 2.0)) or \
-            (key == "neighbours" and not (x >= 1.0 and x == int(x))):
+    if (
+        not (np.isfinite(x) and (x > 0.0 if key == "anchor" else x >= 0.0))
+        or (key == "mirror" and x not in (0.0, 1.0))
+        or (key == "tune" and x not in (0.0, 1.0, 2.0))
+        or (key == "neighbours" and not (x >= 1.0 and x == int(x)))
+    ):
         raise BadParameterError(_USAGE.format(text=text))
     return x
 
@@ -198,8 +221,12 @@ def parse_variant(text: str) -> Variant:
         the text is not of that form.
     """
     parts = [p.strip() for p in str(text).split("/")]
-    if len(parts) < 3 or parts[0] not in ("mean", "predicted", "field") or \
-            parts[1] not in ("pass1", "averaged") or parts[2] not in ("mask", "nomask"):
+    if (
+        len(parts) < 3
+        or parts[0] not in ("mean", "predicted", "field")
+        or parts[1] not in ("pass1", "averaged")
+        or parts[2] not in ("mask", "nomask")
+    ):
         raise BadParameterError(_USAGE.format(text=text))
     mode, corr, mask = parts[0], parts[1], parts[2] == "mask"
     if len(parts) == 3 and mode in ("mean", "field"):
@@ -282,22 +309,33 @@ FIELD_NEIGHBOUR_COUNTS = (128,)
 #: field (one 3 cm anchor for every garment, the kernel mean, every style
 #: alike, no mirror); the anchor by looseness and the local-linear fit with
 #: every style alike and no mirror; one likeness per style and no mirror
-FIELD_MORE = (_untuned(), _untuned(mirror=0.0),
-              _untuned(anchor=0.015, slope=0.1),
-              _untuned(anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0),
-              _untuned(style=0.0, mirror=0.0),
-              _untuned(radius=0.0, mirror=0.0))
+FIELD_MORE = (
+    _untuned(),
+    _untuned(mirror=0.0),
+    _untuned(anchor=0.015, slope=0.1),
+    _untuned(anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0),
+    _untuned(style=0.0, mirror=0.0),
+    _untuned(radius=0.0, mirror=0.0),
+)
 #: the measured grid (46 variants, docs/evaluation.md)
-DEFAULT_VARIANTS = _paper_grid((1, 3, 0.8, 0.95)) + (FIELD_VARIANT, FIELD_TIGHT_VARIANT) + tuple(
-    _untuned(anchor=a) for a in FIELD_ANCHORS) + tuple(
-    _untuned(loose=b) for b in FIELD_LOOSE) + tuple(
-    _untuned(offset=o) for o in FIELD_OFFSETS) + tuple(
-    _untuned(slope=r) for r in FIELD_SLOPES) + tuple(
-    _untuned(style=h) for h in FIELD_STYLES) + tuple(
-    _untuned(radius=r) for r in FIELD_RADII) + tuple(
-    _untuned(looseness=x) for x in FIELD_LOOSENESS) + tuple(
-    _untuned(neighbours=float(n)) for n in FIELD_NEIGHBOUR_COUNTS) + FIELD_MORE
+DEFAULT_VARIANTS = (
+    _paper_grid((1, 3, 0.8, 0.95))
+    + (FIELD_VARIANT, FIELD_TIGHT_VARIANT)
+    + tuple(_untuned(anchor=a) for a in FIELD_ANCHORS)
+    + tuple(_untuned(loose=b) for b in FIELD_LOOSE)
+    + tuple(_untuned(offset=o) for o in FIELD_OFFSETS)
+    + tuple(_untuned(slope=r) for r in FIELD_SLOPES)
+    + tuple(_untuned(style=h) for h in FIELD_STYLES)
+    + tuple(_untuned(radius=r) for r in FIELD_RADII)
+    + tuple(_untuned(looseness=x) for x in FIELD_LOOSENESS)
+    + tuple(_untuned(neighbours=float(n)) for n in FIELD_NEIGHBOUR_COUNTS)
+    + FIELD_MORE
+)
 #: a smaller grid (tests, quick looks)
-QUICK_VARIANTS = (MEAN_ONLY, Variant("mean", "pass1", False),
-                  Variant("predicted", "pass1", True, variance=0.95),
-                  Variant("mean", "averaged", True), FIELD_VARIANT)
+QUICK_VARIANTS = (
+    MEAN_ONLY,
+    Variant("mean", "pass1", False),
+    Variant("predicted", "pass1", True, variance=0.95),
+    Variant("mean", "averaged", True),
+    FIELD_VARIANT,
+)

@@ -19,8 +19,7 @@ from gst_filters.io.mesh import write_mesh
 __all__ = ["OUTPUT_FILES", "check_output_folder", "write_evaluation"]
 
 #: files :func:`write_evaluation` writes into its folder
-OUTPUT_FILES = ("results.json", "results.csv", "table.md", "times.json", "times.md", "meshes",
-                "report.html", "report")
+OUTPUT_FILES = ("results.json", "results.csv", "table.md", "times.json", "times.md", "meshes", "report.html", "report")
 
 
 def check_output_folder(out, *, force: bool = False) -> str:
@@ -37,8 +36,7 @@ def check_output_folder(out, *, force: bool = False) -> str:
         raise BadFileError(f"{out}: exists and is not a folder")
     clash = [f for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]
     if clash and not force:
-        raise BadFileError(f"{out}: already holds evaluation output ({', '.join(clash)}); "
-                           "refusing to overwrite")
+        raise BadFileError(f"{out}: already holds evaluation output ({', '.join(clash)}); refusing to overwrite")
     parent = os.path.dirname(out)
     if not os.path.isdir(parent):
         raise BadFileError(f"{out}: folder {parent} does not exist")
@@ -53,14 +51,19 @@ def _write_meshes(folder: str, ev: Evaluation) -> None:
         os.makedirs(d, exist_ok=True)
         F = ev.dataset.garments[s][ev.dataset.standard_body][1]
         r = ev.fold_curvature[(t, s)]["method"].astype(np.float64)
-        write_mesh(os.path.join(d, f"{s}.ply"), m["method"].astype(np.float64), F,
-                   quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
-                   attributes={"fold_curvature": r,
-                               "fold_curvature_diff": np.abs(r - ev.fold_curvature[(t, s)]["standard"])})
+        write_mesh(
+            os.path.join(d, f"{s}.ply"),
+            m["method"].astype(np.float64),
+            F,
+            quality=r,
+            colors=quality_to_rgba(r, (-1.0, 1.0)),
+            attributes={"fold_curvature": r, "fold_curvature_diff": np.abs(r - ev.fold_curvature[(t, s)]["standard"])},
+        )
 
 
-def write_evaluation(out, ev: Evaluation, *, force: bool = False, report: bool = True,
-                     renders: int = 3, log=None) -> list[str]:
+def write_evaluation(
+    out, ev: Evaluation, *, force: bool = False, report: bool = True, renders: int = 3, log=None
+) -> list[str]:
     """Write an evaluation into folder ``out``: built in a folder beside it
     and moved into place at the end (entries of an existing ``out`` that
     this does not write are kept).

@@ -31,9 +31,13 @@ NAME = "apply_garment_style_transfer"
         "model was learned on."
     ),
     params=[
-        OpenFileParam("model_file", "ModelFile", "",
-                      "Deformation model (.npz) from 'Learn Deformation Model'; required for modes field, "
-                      "mean and predicted.", extensions=(".npz",)),
+        OpenFileParam(
+            "model_file",
+            "ModelFile",
+            "",
+            "Deformation model (.npz) from 'Learn Deformation Model'; required for modes field, mean and predicted.",
+            extensions=(".npz",),
+        ),
         MeshParam("standard_body", "StandardBody", 0, "The standard body (layer 0)."),
         MeshParam("target_body", "TargetBody", 1, "The target body (layer 1)."),
         MeshParam("garment", "Garment", 2, "The garment on the standard body (layer 2)."),
@@ -58,8 +62,9 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
     res = GarmentTransfer(Vs, Fs, Vg, Fg).to_body(Vt, model=model, params=params)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
-    layer = add_layer(ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields,
-                      color_range=(-1.0, 1.0))
+    layer = add_layer(
+        ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields, color_range=(-1.0, 1.0)
+    )
     return {
         "layer": layer,
         "label": label,

@@ -22,10 +22,10 @@ from gst_filters.registry import (
     params_from_settings,
     register_filter,
 )
+from gst_filters.transfer import tuning_measure
 from gst_filters.transfer.learn import build_training_set, fit_model
 from gst_filters.transfer.params import LearnParams
 from gst_filters.transfer.tuning import tight_candidates
-from gst_filters.transfer import tuning_measure
 
 NAME = "compute_deformation_model"
 
@@ -67,36 +67,58 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         "model summary (and tuned_styles)."
     ),
     params=[
-        SaveFileParam("model_file", "ModelFile", "", "Model file to write (.npz). Required.",
-                      extensions=(".npz",)),
-        OpenFileParam("dataset", "Dataset", "",
-                      "Dataset folder to learn from; empty: learn from the MeshSet layers."),
-        StringParam("target_body_name", "TargetBodyName", "",
-                    "With Dataset: the manifest's name of the target body."),
+        SaveFileParam("model_file", "ModelFile", "", "Model file to write (.npz). Required.", extensions=(".npz",)),
+        OpenFileParam("dataset", "Dataset", "", "Dataset folder to learn from; empty: learn from the MeshSet layers."),
+        StringParam("target_body_name", "TargetBodyName", "", "With Dataset: the manifest's name of the target body."),
         MeshParam("standard_body", "StandardBody", 0, "Without Dataset: the standard body layer."),
         MeshParam("target_body", "TargetBody", 1, "Without Dataset: the target body layer."),
-        StringParam("garment_layers", "GarmentLayers", "2:3",
-                    "Without Dataset: comma-separated 'standard:target' layer pairs, one per style."),
+        StringParam(
+            "garment_layers",
+            "GarmentLayers",
+            "2:3",
+            "Without Dataset: comma-separated 'standard:target' layer pairs, one per style.",
+        ),
         *params_from_settings(LearnParams),
-        StringParam("exclude_styles", "ExcludeStyles", "",
-                    "Comma-separated style names (dataset) or layer labels (layers) to leave "
-                    "out of the learning; empty: learn from all."),
+        StringParam(
+            "exclude_styles",
+            "ExcludeStyles",
+            "",
+            "Comma-separated style names (dataset) or layer labels (layers) to leave "
+            "out of the learning; empty: learn from all.",
+        ),
         BoolParam("overwrite", "Overwrite", False, "Replace an existing model file."),
-        IntParam("tune_for_garment", "TuneForGarment", -1,
-                 "With TuneFieldAnchor: the layer of the garment to be transferred (on the standard body): "
-                 "only its 3 likest styles are measured; -1: every style (the model then tunes any garment).",
-                 min=-1),
+        IntParam(
+            "tune_for_garment",
+            "TuneForGarment",
+            -1,
+            "With TuneFieldAnchor: the layer of the garment to be transferred (on the standard body): "
+            "only its 3 likest styles are measured; -1: every style (the model then tunes any garment).",
+            min=-1,
+        ),
     ],
 )
-def compute_deformation_model(ms, *, model_file, dataset, target_body_name, standard_body, target_body,
-                              garment_layers, exclude_styles, overwrite, tune_for_garment, **settings) -> dict:
+def compute_deformation_model(
+    ms,
+    *,
+    model_file,
+    dataset,
+    target_body_name,
+    standard_body,
+    target_body,
+    garment_layers,
+    exclude_styles,
+    overwrite,
+    tune_for_garment,
+    **settings,
+) -> dict:
     prm = LearnParams(**settings)
     if not model_file:
         raise BadParameterError(f"filter '{NAME}': parameter 'model_file' (ModelFile) is required")
     if os.path.exists(model_file) and not overwrite:
         raise BadParameterError(f"filter '{NAME}': model file {model_file} exists; set 'overwrite' to replace it")
-    ts, pairs, (Vs, Fs, Vt), source = _training_set(ms, dataset, target_body_name, standard_body, target_body,
-                                                    garment_layers, prm)
+    ts, pairs, (Vs, Fs, Vt), source = _training_set(
+        ms, dataset, target_body_name, standard_body, target_body, garment_layers, prm
+    )
     exclude = _excluded(exclude_styles, ts.styles)
     model = fit_model(ts, exclude=exclude or None, **prm.fit_kwargs())
     tuned_styles = []
@@ -112,8 +134,12 @@ def compute_deformation_model(ms, *, model_file, dataset, target_body_name, stan
     save_model(model, model_file, overwrite=overwrite)
     out = model.summary()
     out["tuned_styles"] = tuned_styles
-    out.update(source=source, model_file=model_file, excluded=exclude,
-               degenerate_faces={k: int(v) for k, v in ts.degenerate.items()})
+    out.update(
+        source=source,
+        model_file=model_file,
+        excluded=exclude,
+        degenerate_faces={k: int(v) for k, v in ts.degenerate.items()},
+    )
     return out
 
 
@@ -126,8 +152,12 @@ def _training_set(ms, dataset, target_body_name, standard_body, target_body, gar
         ds = read_dataset(dataset)
         ts = training_set_from_dataset(ds, target_body_name, max_distance=prm.max_distance, variant=prm.variant)
         Vs, Fs = ds.bodies[ds.standard_body]
-        return (ts, ds.pairs(target_body_name), (Vs, Fs, ds.bodies[target_body_name][0]),
-                {"dataset": dataset, "target_body": target_body_name})
+        return (
+            ts,
+            ds.pairs(target_body_name),
+            (Vs, Fs, ds.bodies[target_body_name][0]),
+            {"dataset": dataset, "target_body": target_body_name},
+        )
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
     pairs = []
@@ -153,7 +183,9 @@ def _excluded(exclude_styles: str, styles: list) -> list[str]:
     if unknown:
         raise BadParameterError(
             f"filter '{NAME}': parameter 'exclude_styles' names unknown style(s) "
-            + ", ".join(unknown) + "; styles: " + ", ".join(styles)
+            + ", ".join(unknown)
+            + "; styles: "
+            + ", ".join(styles)
         )
     if len(exclude) >= len(styles):
         raise BadParameterError(f"filter '{NAME}': parameter 'exclude_styles' leaves no style to learn from")

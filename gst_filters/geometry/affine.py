@@ -79,8 +79,9 @@ def _frames(V, F, rel_area: float):
     e3 = e2 - e1
     n = np.cross(e1, e2)
     nn = np.sqrt(np.einsum("ij,ij->i", n, n))
-    lmax2 = np.maximum(np.maximum(np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)),
-                       np.einsum("ij,ij->i", e3, e3))
+    lmax2 = np.maximum(
+        np.maximum(np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)), np.einsum("ij,ij->i", e3, e3)
+    )
     scale = max(float(np.abs(V).max()), 1e-300)
     degenerate = (nn <= rel_area * lmax2) | (lmax2 <= (1e-12 * scale) ** 2)
     s = np.zeros_like(nn)
@@ -155,8 +156,9 @@ def _pair_transforms(VA, VB, F, rel_area: float, what: str) -> AffineTransforms:
     return AffineTransforms(Q=Q, valid=valid, degenerate=np.flatnonzero(~valid))
 
 
-def affine_transforms(VA, FA, VB, FB=None, *, rel_area: float = REL_AREA,
-                      what: str = "affine transforms") -> AffineTransforms:
+def affine_transforms(
+    VA, FA, VB, FB=None, *, rel_area: float = REL_AREA, what: str = "affine transforms"
+) -> AffineTransforms:
     """Per-triangle affine maps from mesh A onto mesh B, Eqs. (1)-(4).
 
     Parameters
@@ -204,8 +206,9 @@ def body_transforms(V_standard, V_target, F, *, rel_area: float = REL_AREA) -> A
     F : (m, 3) int
         the bodies' shared faces.
     """
-    return affine_transforms(V_standard, F, V_target, F, rel_area=rel_area,
-                             what="body transforms (standard -> target body)")
+    return affine_transforms(
+        V_standard, F, V_target, F, rel_area=rel_area, what="body transforms (standard -> target body)"
+    )
 
 
 class FrameInverse:
@@ -233,9 +236,7 @@ class FrameInverse:
         """Eq. (4) from this mesh onto ``V_target`` (same topology)."""
         Vt = np.asarray(V_target, dtype=np.float64)
         if Vt.shape != self.V.shape:
-            raise BadMeshError(
-                f"{self.what}: target has {Vt.shape[0]} vertices, expected {self.V.shape[0]}"
-            )
+            raise BadMeshError(f"{self.what}: target has {Vt.shape[0]} vertices, expected {self.V.shape[0]}")
         if not np.isfinite(Vt).all():
             raise BadMeshError(f"{self.what}: target has NaN or inf vertices")
         m = self.F.shape[0]

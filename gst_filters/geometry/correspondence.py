@@ -87,9 +87,9 @@ class Correspondence:
         return np.bincount(self.garment_to_body, minlength=self.body_to_garment.shape[0])
 
 
-def garment_body_correspondence(V_body, F_body, V_garment, F_garment, *,
-                                max_distance: float = 0.08, body_tree=None,
-                                bounded: bool = False) -> Correspondence:
+def garment_body_correspondence(
+    V_body, F_body, V_garment, F_garment, *, max_distance: float = 0.08, body_tree=None, bounded: bool = False
+) -> Correspondence:
     """Both passes of the nearest-centroid correspondence.
 
     Parameters
@@ -120,8 +120,7 @@ def garment_body_correspondence(V_body, F_body, V_garment, F_garment, *,
     tree_g = cKDTree(cg, **TREE_OPTIONS)
     if bounded:
         # far body triangles are invalid anyway: skip their (slow) exact search
-        d1, k1 = tree_g.query(cb, k=1, distance_upper_bound=float(max_distance) * (1 + 1e-12),
-                              workers=-1)
+        d1, k1 = tree_g.query(cb, k=1, distance_upper_bound=float(max_distance) * (1 + 1e-12), workers=-1)
         far = ~np.isfinite(d1)
         k1 = np.where(far, -1, k1)
     else:
@@ -162,9 +161,7 @@ def body_transform_field(corr: Correspondence, Q, Q_valid=None, *, variant: str 
         covered (``corr.body_valid``) and taken from a non-degenerate triangle.
     """
     if variant not in VARIANTS:
-        raise BadParameterError(
-            f"correspondence variant '{variant}' is not one of " + ", ".join(VARIANTS)
-        )
+        raise BadParameterError(f"correspondence variant '{variant}' is not one of " + ", ".join(VARIANTS))
     Q = np.asarray(Q, dtype=np.float64)
     tg = Q.shape[0]
     Qv = np.ones(tg, dtype=bool) if Q_valid is None else np.asarray(Q_valid, dtype=bool)

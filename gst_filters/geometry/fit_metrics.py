@@ -223,8 +223,7 @@ def vertex_distance(V, V_ref) -> np.ndarray:
     V_ref = np.asarray(V_ref, dtype=np.float64)
     if V.shape != V_ref.shape:
         raise BadMeshError(
-            "per-vertex distance needs two versions of one garment: "
-            f"{V.shape[0]} vs {V_ref.shape[0]} vertices"
+            f"per-vertex distance needs two versions of one garment: {V.shape[0]} vs {V_ref.shape[0]} vertices"
         )
     return np.linalg.norm(V - V_ref, axis=1)
 
@@ -237,8 +236,11 @@ def surface_distance(V, V_ref, F_ref) -> np.ndarray:
 def distance_summary(d, prefix: str = "") -> dict:
     """``{prefix}mean``, ``{prefix}p95``, ``{prefix}max`` of a distance array."""
     d = np.asarray(d, dtype=np.float64)
-    return {f"{prefix}mean": float(d.mean()), f"{prefix}p95": float(np.percentile(d, 95)),
-            f"{prefix}max": float(d.max())}
+    return {
+        f"{prefix}mean": float(d.mean()),
+        f"{prefix}p95": float(np.percentile(d, 95)),
+        f"{prefix}max": float(d.max()),
+    }
 
 
 def fit_report(V, F, V_body, F_body, *, V_ref=None, F_ref=None) -> dict:

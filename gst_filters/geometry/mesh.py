@@ -59,8 +59,7 @@ def validate_mesh(V, F, what: str = "mesh"):
         )
     if F.min() < 0 or F.max() >= V.shape[0]:
         raise BadMeshError(
-            f"{what}: face index out of range: indices span {F.min()}..{F.max()}, "
-            f"mesh has {V.shape[0]} vertices"
+            f"{what}: face index out of range: indices span {F.min()}..{F.max()}, mesh has {V.shape[0]} vertices"
         )
     return V, F
 

@@ -7,7 +7,8 @@ Two backends, one interface (:func:`factorize` -> :class:`SPDFactor`):
   which builds against Debian's ``libsuitesparse-dev`` and wants an
   optimised BLAS such as ``libopenblas0-pthread``: ``scripts/setup``
   installs both).  AMD ordering (METIS was slower to order than it saved in
-  the factorisation here); BLAS on one thread (:func:`_single_thread_blas`).  Note the licence: CHOLMOD's supernodal module
+  the factorisation here); BLAS on one thread (:func:`_single_thread_blas`).
+  Note the licence: CHOLMOD's supernodal module
   is GPL-2.0+, so a program that ships with this extra installed carries
   that licence; the package itself needs only SciPy.
 * ``splu``: SciPy's SuperLU in symmetric mode (no pivoting off the
@@ -105,7 +106,8 @@ def resolve_backend(backend: str | None) -> str:
     if name == "cholmod" and _cholmod_module() is None:
         raise BadParameterError(
             "sparse backend 'cholmod' is not installed (pip install "
-            "'garment-style-transfer[cholmod]', which needs libsuitesparse-dev)")
+            "'garment-style-transfer[cholmod]', which needs libsuitesparse-dev)"
+        )
     return name
 
 
@@ -262,8 +264,12 @@ class _BlockTriangular:
 
         self.bounds = np.array([0, nA, m], dtype=np.int64)
         self.parts = (
-            *arrays(L[:m, :m], "csc"), *arrays(L[m:, :m], "csr"), *arrays(L[m:, m:], "csc"),
-            *arrays(U[:m, :m], "csc"), *arrays(U[:m, m:], "csr"), *arrays(U[m:, m:], "csc"),
+            *arrays(L[:m, :m], "csc"),
+            *arrays(L[m:, :m], "csr"),
+            *arrays(L[m:, m:], "csc"),
+            *arrays(U[:m, :m], "csc"),
+            *arrays(U[:m, m:], "csr"),
+            *arrays(U[m:, m:], "csc"),
         )
         self.n = n
 

@@ -32,8 +32,16 @@ __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "save_model", "load_model"]
 MODEL_FORMAT = "gst-deformation-model"
 MODEL_VERSION = 7
 
-_BODY_KEYS = ("standard_vertices", "standard_faces", "standard_vertices_hash", "standard_faces_hash",
-              "target_vertices", "target_faces", "target_vertices_hash", "target_faces_hash")
+_BODY_KEYS = (
+    "standard_vertices",
+    "standard_faces",
+    "standard_vertices_hash",
+    "standard_faces_hash",
+    "target_vertices",
+    "target_faces",
+    "target_vertices_hash",
+    "target_faces_hash",
+)
 _PARAM_KEYS = ("max_distance", "min_count", "variant", "components", "variance")
 #: a model file larger than this is not a model of ours (the 78k gown's, 68 styles: ~40 MB)
 _MAX_UNCOMPRESSED = 4 << 30
@@ -106,8 +114,10 @@ def load_model(path) -> DeformationModel:
     fv = data.get("format_version")
     ver = int(fv) if fv is not None and fv.shape == () else -1
     if ver != MODEL_VERSION:
-        raise BadModelError(f"{path}: model format version {ver}; this program reads version {MODEL_VERSION}: "
-                            "learn the model again (gst learn, or the Learn Deformation Model filter)")
+        raise BadModelError(
+            f"{path}: model format version {ver}; this program reads version {MODEL_VERSION}: "
+            "learn the model again (gst learn, or the Learn Deformation Model filter)"
+        )
     need = set(FLOAT_ARRAYS) | {"style_names", "ridge_alpha", "valid_count", "fallback", "field_counts"}
     need |= {f"body_{k}" for k in _BODY_KEYS} | {f"param_{k}" for k in _PARAM_KEYS}
     missing = sorted(need - set(data))
@@ -135,6 +145,7 @@ def load_model(path) -> DeformationModel:
 
 def _check_arrays(data: dict, path: str) -> None:
     """The arrays' shapes agree with each other and hold finite numbers."""
+
     def bad(what: str) -> BadModelError:
         return BadModelError(f"{path}: {what}")
 
@@ -146,25 +157,39 @@ def _check_arrays(data: dict, path: str) -> None:
     k_ = data["style_names"].shape[0] if data["style_names"].ndim == 1 else -1
     x = data["components"].shape[0] if data["components"].ndim == 2 else -1
     n = data["field_points"].shape[0] if data["field_points"].ndim == 2 else -1
-    shapes = {"mean": (t, 9), "components": (x, 9 * t), "singular_values": (x,),
-              "train_coefficients": (k_, x), "body_transform": (t, 9), "valid_count": (t,),
-              "fallback": (t,), "field_points": (n, 3), "field_displacements": (n, 3),
-              "field_offsets": (n,), "field_counts": (k_,)}
+    shapes = {
+        "mean": (t, 9),
+        "components": (x, 9 * t),
+        "singular_values": (x,),
+        "train_coefficients": (k_, x),
+        "body_transform": (t, 9),
+        "valid_count": (t,),
+        "fallback": (t,),
+        "field_points": (n, 3),
+        "field_displacements": (n, 3),
+        "field_offsets": (n,),
+        "field_counts": (k_,),
+    }
     if min(t, k_, x, n) < 0 or t == 0:
         raise bad("its arrays do not have the shapes of a model")
     for name, shape in shapes.items():
         if data[name].shape != shape:
             raise bad(f"array {name} has shape {data[name].shape}, expected {shape}")
     p = data["feature_mean"].shape
-    if data["train_features"].shape != (k_,) + p or data["feature_scale"].shape != p or \
-            data["ridge_weights"].shape != p + (x,) or data["ridge_intercept"].shape != (x,):
+    if (
+        data["train_features"].shape != (k_,) + p
+        or data["feature_scale"].shape != p
+        or data["ridge_weights"].shape != p + (x,)
+        or data["ridge_intercept"].shape != (x,)
+    ):
         raise bad("its ridge-regression arrays do not fit its features and components")
     c = data["field_counts"]
     if c.dtype.kind not in "iu" or (c < 0).any() or int(c.sum()) != n:
         raise bad(f"field_counts do not give the {n} field samples of the {k_} styles")
     if data["body_standard_faces"].item() != t:
-        raise bad(f"its transforms are of {t} body triangles, its standard body has "
-                  f"{data['body_standard_faces'].item()}")
+        raise bad(
+            f"its transforms are of {t} body triangles, its standard body has {data['body_standard_faces'].item()}"
+        )
 
 
 def _tuning(data: dict, path: str) -> dict:
@@ -177,8 +202,14 @@ def _tuning(data: dict, path: str) -> dict:
     c = np.asarray(data["tuning_loose"], dtype=np.float64)
     T = np.asarray(data["tuning_terms"], dtype=np.float64)
     n_styles = len(data["style_names"])
-    if c.ndim != 1 or c.size == 0 or not (np.isfinite(c).all() and (c > 0).all()) or T.shape != (n_styles, c.size) \
-            or (T[np.isfinite(T)] < 0).any() or np.isinf(T).any():
+    if (
+        c.ndim != 1
+        or c.size == 0
+        or not (np.isfinite(c).all() and (c > 0).all())
+        or T.shape != (n_styles, c.size)
+        or (T[np.isfinite(T)] < 0).any()
+        or np.isinf(T).any()
+    ):
         raise BadModelError(f"{path}: its tuning table is not {n_styles} styles by {c.size} candidates of terms >= 0")
     out = {"tuning_loose": c, "tuning_terms": T}
     if "tuning_anchor" in data:

@@ -84,10 +84,21 @@ def _nonnegative(x, what: str) -> float:
     return a
 
 
-def displacement_field(model: DeformationModel, P, *, fallback=None, sigma: float = 0.03,
-                       neighbours: int = 64, offsets=None, sample_offsets=None, offset_scale: float = 0.0,
-                       slope_ridge: float = 0.0, sample_weights=None, style_weights=None,
-                       mirror: bool = False) -> np.ndarray:
+def displacement_field(
+    model: DeformationModel,
+    P,
+    *,
+    fallback=None,
+    sigma: float = 0.03,
+    neighbours: int = 64,
+    offsets=None,
+    sample_offsets=None,
+    offset_scale: float = 0.0,
+    slope_ridge: float = 0.0,
+    sample_weights=None,
+    style_weights=None,
+    mirror: bool = False,
+) -> np.ndarray:
     """The learned displacement at points ``P`` on the standard body's side
     (mode ``field``; the module notes give the kernel and the fit).
 
@@ -183,8 +194,9 @@ def _field_tree(model: DeformationModel, P, sigma: float, tau: float, offsets, s
         return trees[key], P
     so = np.asarray(model.field_offsets if sample_offsets is None else sample_offsets, dtype=np.float64)
     if offsets is None or so.shape != (n_s,):
-        raise BadParameterError("displacement_field: an offset scale needs the offsets of the points and of "
-                                f"the model's {n_s} samples")
+        raise BadParameterError(
+            f"displacement_field: an offset scale needs the offsets of the points and of the model's {n_s} samples"
+        )
     o = np.asarray(offsets, dtype=np.float64).reshape(-1)
     if o.shape[0] != P.shape[0]:
         raise BadParameterError(f"displacement_field: {o.shape[0]} offsets for {P.shape[0]} points")
@@ -219,8 +231,10 @@ def _style_columns(model: DeformationModel, style_weights, n_points: int, mirror
     counts = np.asarray(counts, dtype=np.int64)
     W = np.asarray(style_weights, dtype=np.float64)
     if W.shape != (n_points, counts.shape[0]) or not (np.isfinite(W).all() and (W >= 0).all()):
-        raise BadParameterError(f"displacement_field: style weights must be ({n_points}, {counts.shape[0]}) "
-                                "numbers >= 0 (one per point and style)")
+        raise BadParameterError(
+            f"displacement_field: style weights must be ({n_points}, {counts.shape[0]}) "
+            "numbers >= 0 (one per point and style)"
+        )
     style = np.repeat(np.arange(counts.shape[0]), counts)
     return W, (np.r_[style, style] if mirror else style)
 

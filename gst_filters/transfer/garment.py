@@ -41,7 +41,7 @@ from typing import Any, cast
 import numpy as np
 from scipy.spatial import cKDTree
 
-from gst_filters.errors import BadMeshError, BadModelError, BadParameterError
+from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.geometry.affine import FrameInverse
 from gst_filters.geometry.correspondence import face_centroids, garment_body_correspondence
 from gst_filters.geometry.curvature import fold_curvature, fold_curvature_difference
@@ -86,8 +86,19 @@ class TransferResult:
     are those of a full query.
     """
 
-    def __init__(self, V, V_solved, mode, beta=None, signed_distance=None, stats=None,
-                 timings=None, *, fill_signed_distance=None, lazy_min_signed_distance=False):
+    def __init__(
+        self,
+        V,
+        V_solved,
+        mode,
+        beta=None,
+        signed_distance=None,
+        stats=None,
+        timings=None,
+        *,
+        fill_signed_distance=None,
+        lazy_min_signed_distance=False,
+    ):
         self.V, self.V_solved, self.mode, self.beta = V, V_solved, mode, beta
         self._sd = signed_distance
         self._fill = fill_signed_distance
@@ -120,8 +131,7 @@ class TransferResult:
         self._sd, self._fill = value, None
 
     def __repr__(self):
-        return (f"TransferResult(mode={self.mode!r}, vertices={np.shape(self.V)[0]}, "
-                f"stats={self.stats!r})")
+        return f"TransferResult(mode={self.mode!r}, vertices={np.shape(self.V)[0]}, stats={self.stats!r})"
 
 
 class GarmentTransfer:
@@ -201,14 +211,17 @@ class GarmentTransfer:
         model's regions and coverage threshold."""
         # keyed by what the features depend on (not id(model): ids of freed
         # models are reused, and models differ in regions and threshold)
-        key = (np.asarray(model.region_edges, dtype=np.float64).tobytes(),
-               float(model.params["max_distance"]))
+        key = (np.asarray(model.region_edges, dtype=np.float64).tobytes(), float(model.params["max_distance"]))
         if key not in self._features:
-            body = BodyPair.from_arrays(self.Vb, self.Vb, self.Fb,
-                                        region_edges=model.region_edges.astype(np.float64))
-            corr = garment_body_correspondence(self.Vb, self.Fb, self.Vg, self.Fg,
-                                               max_distance=float(model.params["max_distance"]),
-                                               body_tree=self.tree)
+            body = BodyPair.from_arrays(self.Vb, self.Vb, self.Fb, region_edges=model.region_edges.astype(np.float64))
+            corr = garment_body_correspondence(
+                self.Vb,
+                self.Fb,
+                self.Vg,
+                self.Fg,
+                max_distance=float(model.params["max_distance"]),
+                body_tree=self.tree,
+            )
             self._features[key] = garment_features(body, corr, self.Vg, self.Fg)
         return self._features[key]
 
@@ -229,8 +242,7 @@ class GarmentTransfer:
         return model
 
     # -- mode field's pieces --------------------------------------------------
-    def field_anchor(self, params: TransferParams, loose: float | None = None,
-                     tight: float | None = None) -> float:
+    def field_anchor(self, params: TransferParams, loose: float | None = None, tight: float | None = None) -> float:
         """This garment's anchor length (m) in mode ``field``: the tight
         length where the median of its vertices' distances to the standard
         body is the first of ``params.field_anchor_offsets`` or less, the
@@ -270,13 +282,27 @@ class GarmentTransfer:
         if cached is not None and cached[0] is model and cached[1] == (kap, params.field_likeness_cell):
             sub, C = cached[2], cached[3]
         else:
-            sub, C = style_misses(model, self.Vg, self.Fg, self.offsets(), self.model_offsets(model),
-                                  sigma=params.field_sigma, kap=kap, cell=params.field_likeness_cell)
+            sub, C = style_misses(
+                model,
+                self.Vg,
+                self.Fg,
+                self.offsets(),
+                self.model_offsets(model),
+                sigma=params.field_sigma,
+                kap=kap,
+                cell=params.field_likeness_cell,
+            )
             self._likeness_cache = (model, (kap, params.field_likeness_cell), sub, C)
         s = params.field_looseness_scale
         log_like = looseness_log(model.train_features, self.features(model), s) if s > 0 else None
-        return likeness_weights(self.Vg, sub, C, style_scale=params.field_style_scale,
-                                style_radius=params.field_style_radius, log_like=log_like)
+        return likeness_weights(
+            self.Vg,
+            sub,
+            C,
+            style_scale=params.field_style_scale,
+            style_radius=params.field_style_radius,
+            log_like=log_like,
+        )
 
     def mirror_ok(self, V_target_body, params: TransferParams, query: SurfaceQuery | None = None) -> bool:
         """Whether both bodies are mirror-symmetric about x = 0
@@ -292,33 +318,55 @@ class GarmentTransfer:
             self._symmetric[key] = mirror_symmetric(V, self.Fb, tolerance=tol, query=query)
         return self._symmetric[std] and self._symmetric[key]
 
-    def field_displacement(self, model: DeformationModel, V_target_body, params: TransferParams,
-                           fallback, query: SurfaceQuery | None = None) -> tuple[np.ndarray, bool]:
+    def field_displacement(
+        self,
+        model: DeformationModel,
+        V_target_body,
+        params: TransferParams,
+        fallback,
+        query: SurfaceQuery | None = None,
+    ) -> tuple[np.ndarray, bool]:
         """The learned displacement at every garment vertex (n, 3) and
         whether the mirror images took part; the last one is kept (transfers
         that differ only in the anchor length, the tuning's candidates,
         evaluate it once)."""
         mirrored = params.field_mirror and self.mirror_ok(V_target_body, params, query)
         V_t = np.ascontiguousarray(V_target_body, dtype=np.float64)
-        key = (params.field_sigma, params.field_offset_scale, params.field_slope_ridge, params.field_style_scale,
-               params.field_style_radius, params.field_looseness_scale, params.field_likeness_cell, mirrored,
-               params.field_neighbours, hashlib.sha1(V_t.tobytes()).hexdigest())
+        key = (
+            params.field_sigma,
+            params.field_offset_scale,
+            params.field_slope_ridge,
+            params.field_style_scale,
+            params.field_style_radius,
+            params.field_looseness_scale,
+            params.field_likeness_cell,
+            mirrored,
+            params.field_neighbours,
+            hashlib.sha1(V_t.tobytes()).hexdigest(),
+        )
         cached = self._field_cache
         if cached is not None and cached[0] is model and cached[1] == key:
             return cached[2], mirrored
         tau = params.field_offset_scale
-        off: dict[str, Any] = (dict(offsets=self.offsets(), sample_offsets=self.model_offsets(model),
-                                    offset_scale=tau) if tau > 0 else {})
-        disp = displacement_field(model, self.Vg, fallback=fallback, sigma=params.field_sigma,
-                                  slope_ridge=params.field_slope_ridge, mirror=mirrored,
-                                  neighbours=params.field_neighbours,
-                                  style_weights=self.style_weights(model, params), **off)
+        off: dict[str, Any] = (
+            dict(offsets=self.offsets(), sample_offsets=self.model_offsets(model), offset_scale=tau) if tau > 0 else {}
+        )
+        disp = displacement_field(
+            model,
+            self.Vg,
+            fallback=fallback,
+            sigma=params.field_sigma,
+            slope_ridge=params.field_slope_ridge,
+            mirror=mirrored,
+            neighbours=params.field_neighbours,
+            style_weights=self.style_weights(model, params),
+            **off,
+        )
         self._field_cache = (model, key, disp)
         return disp, mirrored
 
     # -- the transfer ------------------------------------------------------------
-    def body_field(self, V_target_body, *, model: DeformationModel | None = None,
-                   mode: str = "mean", body_Q=None):
+    def body_field(self, V_target_body, *, model: DeformationModel | None = None, mode: str = "mean", body_Q=None):
         """One 3x3 per body triangle for ``mode``; returns ``(D, beta)``."""
         if mode not in MODES:
             raise BadParameterError(f"mode '{mode}' is not one of " + ", ".join(MODES))
@@ -337,9 +385,15 @@ class GarmentTransfer:
         beta = model.predict_coefficients(self.features(model))
         return model.reconstruct(beta), beta
 
-    def to_body(self, V_target_body, *, model: DeformationModel | None = None,
-                params: TransferParams | None = None, body: SurfaceQuery | None = None,
-                **settings) -> TransferResult:
+    def to_body(
+        self,
+        V_target_body,
+        *,
+        model: DeformationModel | None = None,
+        params: TransferParams | None = None,
+        body: SurfaceQuery | None = None,
+        **settings,
+    ) -> TransferResult:
         """Transfer the garment to one target body.
 
         Parameters
@@ -391,8 +445,7 @@ class GarmentTransfer:
             solver.factor  # noqa: B018
             t0 += time.perf_counter() - t_f
         Vs = solver.solve(T, anchors)
-        timings = dict(self.timings, factorisation=solver.factor_seconds,
-                       solve=time.perf_counter() - t0)
+        timings = dict(self.timings, factorisation=solver.factor_seconds, solve=time.perf_counter() - t0)
         if not params.resolve_collisions:
             return TransferResult(V=Vs, V_solved=Vs, mode=params.mode, beta=beta, stats=stats, timings=timings)
         return self._resolve(Vs, V_t, params, body, beta, stats, timings)
@@ -423,23 +476,25 @@ class GarmentTransfer:
         a_len = self.field_anchor(params, loose, tight)
         return self.solver_for(a_len), a_len, stats
 
-    def _resolve(self, Vs, V_t, params: TransferParams, body, beta, stats: dict,
-                 timings: dict) -> TransferResult:
+    def _resolve(self, Vs, V_t, params: TransferParams, body, beta, stats: dict, timings: dict) -> TransferResult:
         """The collision step and the result (the signed distance of the
         vertices far from the body left to the result's first read)."""
         t1 = time.perf_counter()
         q = body if body is not None else SurfaceQuery(V_t, self.Fb, what="target body")
-        V, sd, info = resolve_penetration(Vs, self.Fg, q, clearance=params.clearance,
-                                          neighbours=self.neighbours, exact_far=False)
+        V, sd, info = resolve_penetration(
+            Vs, self.Fg, q, clearance=params.clearance, neighbours=self.neighbours, exact_far=False
+        )
         far = np.flatnonzero(np.isnan(sd))
         known = sd[np.isfinite(sd)]
         bound = info.pop("unqueried_bound")
         fill = None
         if far.size:
+
             def fill(sd_, V_=V, far_=far, q_=q):
                 sd_ = sd_.copy()
                 sd_[far_] = q_.signed_distance(V_[far_])
                 return sd_
+
         stats.update(info)
         stats.update(inside_counts(sd))  # far vertices (NaN) are outside
         # exact when some queried vertex is nearer than every unqueried one
@@ -448,14 +503,30 @@ class GarmentTransfer:
         if not lazy_min:
             stats["min_signed_distance"] = float(np.nanmin(sd))
         timings["collision"] = time.perf_counter() - t1
-        return TransferResult(V=V, V_solved=Vs, mode=params.mode, beta=beta, signed_distance=sd,
-                              stats=stats, timings=timings, fill_signed_distance=fill,
-                              lazy_min_signed_distance=lazy_min)
+        return TransferResult(
+            V=V,
+            V_solved=Vs,
+            mode=params.mode,
+            beta=beta,
+            signed_distance=sd,
+            stats=stats,
+            timings=timings,
+            fill_signed_distance=fill,
+            lazy_min_signed_distance=lazy_min,
+        )
 
 
-def transfer_garment(V_standard_body, V_target_body, F_body, V_garment, F_garment, *,
-                     model: DeformationModel | None = None, params: TransferParams | None = None,
-                     **settings) -> TransferResult:
+def transfer_garment(
+    V_standard_body,
+    V_target_body,
+    F_body,
+    V_garment,
+    F_garment,
+    *,
+    model: DeformationModel | None = None,
+    params: TransferParams | None = None,
+    **settings,
+) -> TransferResult:
     """Transfer one garment to one target body in a single call (a
     :class:`GarmentTransfer` used once; see :meth:`GarmentTransfer.to_body`)."""
     params = (params or TransferParams()).replace(**settings) if settings else (params or TransferParams())
@@ -480,8 +551,11 @@ def result_fields(V_garment, F_garment, result: TransferResult) -> dict:
     """
     r = fold_curvature(result.V, F_garment)
     delta, _ = fold_curvature_difference(V_garment, F_garment, result.V, F_garment)
-    out = {"fold_curvature": r, "fold_curvature_diff": delta,
-           "displacement": np.linalg.norm(result.V - np.asarray(V_garment), axis=1)}
+    out = {
+        "fold_curvature": r,
+        "fold_curvature_diff": delta,
+        "displacement": np.linalg.norm(result.V - np.asarray(V_garment), axis=1),
+    }
     if result.signed_distance is not None:
         out["body_signed_distance"] = result.signed_distance
     return out

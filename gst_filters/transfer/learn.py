@@ -79,7 +79,6 @@ __all__ = [
 FIELD_SAMPLE_CELL = 0.008
 
 
-
 @dataclass
 class BodyPair:
     """The standard and the target body (one topology) with what every
@@ -101,8 +100,7 @@ class BodyPair:
     face_region: np.ndarray
 
     @classmethod
-    def from_arrays(cls, V_standard, V_target, F, *, n_regions: int = 8,
-                    region_edges=None) -> "BodyPair":
+    def from_arrays(cls, V_standard, V_target, F, *, n_regions: int = 8, region_edges=None) -> "BodyPair":
         """Parameters
         ----------
         V_standard, V_target : (n, 3) float
@@ -117,8 +115,7 @@ class BodyPair:
         Vt, Ft = validate_mesh(V_target, F, "target body")
         if Vs.shape != Vt.shape:
             raise BadParameterError(
-                f"standard and target body differ in topology: {Vs.shape[0]} vs "
-                f"{Vt.shape[0]} vertices"
+                f"standard and target body differ in topology: {Vs.shape[0]} vs {Vt.shape[0]} vertices"
             )
         tr = body_transforms(Vs, Vt, F)
         c = face_centroids(Vs, F)
@@ -159,7 +156,6 @@ def garment_features(body: BodyPair, corr, V_garment, F_garment) -> np.ndarray:
     cov = np.bincount(body.face_region, weights=corr.body_valid.astype(float), minlength=nr)
     cover = cov / np.maximum(tot, 1)
     return np.concatenate([loose, cover])
-
 
 
 @dataclass
@@ -226,9 +222,17 @@ def field_sample_indices(V, F, *, cell: float | None = None) -> np.ndarray:
     return np.sort(order[first])
 
 
-def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
-                       max_distance: float = 0.08, variant: str = "pass1",
-                       n_regions: int = 8, body: BodyPair | None = None) -> TrainingSet:
+def build_training_set(
+    V_standard_body,
+    V_target_body,
+    F_body,
+    pairs,
+    *,
+    max_distance: float = 0.08,
+    variant: str = "pass1",
+    n_regions: int = 8,
+    body: BodyPair | None = None,
+) -> TrainingSet:
     """Correspondence and per-triangle transforms of every training pair.
 
     Parameters
@@ -275,9 +279,9 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
         tr = affine_transforms(VA, F, VB, F, what=f"garment pair '{name}'")
         VA = np.asarray(VA, dtype=np.float64)
         F = np.asarray(F, dtype=np.int64)
-        corr = garment_body_correspondence(body.V_standard, body.F, VA, F,
-                                           max_distance=max_distance, body_tree=body.tree,
-                                           bounded=True)
+        corr = garment_body_correspondence(
+            body.V_standard, body.F, VA, F, max_distance=max_distance, body_tree=body.tree, bounded=True
+        )
         Di, vi = body_transform_field(corr, tr.Q, tr.valid, variant=variant)
         D[i] = Di.reshape(t, 9)
         valid[i] = vi
@@ -301,10 +305,19 @@ def build_training_set(V_standard_body, V_target_body, F_body, pairs, *,
     # one query structure, the styles in turn (in order: the same arrays)
     q = SurfaceQuery(body.V_standard, body.F, what="standard body")
     fo = [q.distance(a) for a in fp]
-    return TrainingSet(body=body, styles=names, D=D, valid=valid, features=np.array(feats),
-                       degenerate=degenerate, max_distance=float(max_distance), variant=variant,
-                       field_points=fp, field_displacements=fd, field_offsets=fo)
-
+    return TrainingSet(
+        body=body,
+        styles=names,
+        D=D,
+        valid=valid,
+        features=np.array(feats),
+        degenerate=degenerate,
+        max_distance=float(max_distance),
+        variant=variant,
+        field_points=fp,
+        field_displacements=fd,
+        field_offsets=fo,
+    )
 
 
 def _ridge_loo(X, Y, alphas=None):
@@ -341,8 +354,15 @@ def _ridge_loo(X, Y, alphas=None):
     return W, ym, float(a), mu, sd
 
 
-def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | None = None,
-              variance: float | None = None, min_count: int = 1) -> DeformationModel:
+def fit_model(
+    ts: TrainingSet,
+    *,
+    styles=None,
+    exclude=None,
+    components: int | None = None,
+    variance: float | None = None,
+    min_count: int = 1,
+) -> DeformationModel:
     """Fit the PCA deformation model on (a subset of) a training set.
 
     Parameters
@@ -380,7 +400,8 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
     fallback = count < int(min_count)
     Bq = ts.body.transforms.Q.reshape(t, 9)
     mean = np.where(
-        fallback[:, None], Bq,
+        fallback[:, None],
+        Bq,
         np.einsum("kt,ktc->tc", M.astype(np.float64), D) / np.maximum(count, 1)[:, None],
     )
     use = M & ~fallback[None, :]
@@ -393,16 +414,34 @@ def fit_model(ts: TrainingSet, *, styles=None, exclude=None, components: int | N
     fpts, fdis, foff, fcnt = _field_samples(ts, idx)
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     return DeformationModel(
-        mean=f32(mean), components=f32(C), singular_values=f32(s), explained_variance_ratio=f32(evr),
-        train_coefficients=f32(beta), style_names=np.array([ts.styles[i] for i in idx], dtype=str),
-        train_features=f32(feats), feature_mean=f32(fmu), feature_scale=f32(fsd), ridge_weights=f32(Wr),
-        ridge_intercept=f32(b), ridge_alpha=float(alpha), valid_count=count.astype(np.int32),
-        fallback=fallback, body_transform=f32(Bq), region_edges=f32(ts.body.region_edges),
-        field_points=f32(fpts), field_displacements=f32(fdis), field_offsets=f32(foff), field_counts=fcnt,
+        mean=f32(mean),
+        components=f32(C),
+        singular_values=f32(s),
+        explained_variance_ratio=f32(evr),
+        train_coefficients=f32(beta),
+        style_names=np.array([ts.styles[i] for i in idx], dtype=str),
+        train_features=f32(feats),
+        feature_mean=f32(fmu),
+        feature_scale=f32(fsd),
+        ridge_weights=f32(Wr),
+        ridge_intercept=f32(b),
+        ridge_alpha=float(alpha),
+        valid_count=count.astype(np.int32),
+        fallback=fallback,
+        body_transform=f32(Bq),
+        region_edges=f32(ts.body.region_edges),
+        field_points=f32(fpts),
+        field_displacements=f32(fdis),
+        field_offsets=f32(foff),
+        field_counts=fcnt,
         bodies=_body_facts(ts.body),
-        params={"max_distance": float(ts.max_distance), "min_count": int(min_count),
-                "variant": ts.variant, "components": None if components is None else int(components),
-                "variance": None if variance is None else float(variance)},
+        params={
+            "max_distance": float(ts.max_distance),
+            "min_count": int(min_count),
+            "variant": ts.variant,
+            "components": None if components is None else int(components),
+            "variance": None if variance is None else float(variance),
+        },
     )
 
 
@@ -413,8 +452,7 @@ def _check_fit_args(components, variance, min_count) -> float | None:
         raise BadParameterError("give either components or variance, not both")
     if components is None and variance is None:
         variance = 0.95
-    if components is not None and (isinstance(components, bool) or int(components) != components
-                                   or components < 0):
+    if components is not None and (isinstance(components, bool) or int(components) != components or components < 0):
         raise BadParameterError(f"components must be an int >= 0, got {components!r}")
     if variance is not None and not (0.0 < float(variance) <= 1.0):
         raise BadParameterError(f"variance must be in (0, 1], got {variance!r}")
@@ -444,9 +482,7 @@ def _pca(L, components, variance):
     if components is not None:
         x = int(components)
         if x > nz:
-            raise BadParameterError(
-                f"components = {x} but the {k} training styles give only {nz} non-zero components"
-            )
+            raise BadParameterError(f"components = {x} but the {k} training styles give only {nz} non-zero components")
     else:
         x = int(np.searchsorted(np.cumsum(evr), float(variance) - 1e-12) + 1) if nz else 0
         x = min(x, nz)
@@ -461,8 +497,7 @@ def _field_samples(ts: TrainingSet, idx: list[int]):
     if ts.field_points:
         fpts = np.concatenate([ts.field_points[i] for i in idx])
         fdis = np.concatenate([ts.field_displacements[i] for i in idx])
-        foff = (np.concatenate([ts.field_offsets[i] for i in idx]) if ts.field_offsets
-                else np.zeros(0))
+        foff = np.concatenate([ts.field_offsets[i] for i in idx]) if ts.field_offsets else np.zeros(0)
         counts = [len(ts.field_points[i]) for i in idx]
     else:
         fpts = fdis = np.zeros((0, 3))
@@ -476,10 +511,16 @@ def _body_facts(body: BodyPair) -> dict:
     vs, fs = mesh_hashes(body.V_standard, body.F)
     vt, ft = mesh_hashes(body.V_target, body.F)
     t = int(body.F.shape[0])
-    return {"standard_vertices": int(body.V_standard.shape[0]), "standard_faces": t,
-            "standard_vertices_hash": vs, "standard_faces_hash": fs,
-            "target_vertices": int(body.V_target.shape[0]), "target_faces": t,
-            "target_vertices_hash": vt, "target_faces_hash": ft}
+    return {
+        "standard_vertices": int(body.V_standard.shape[0]),
+        "standard_faces": t,
+        "standard_vertices_hash": vs,
+        "standard_faces_hash": fs,
+        "target_vertices": int(body.V_target.shape[0]),
+        "target_faces": t,
+        "target_vertices_hash": vt,
+        "target_faces_hash": ft,
+    }
 
 
 def _select(ts: TrainingSet, styles, exclude) -> list[int]:
@@ -504,14 +545,24 @@ def _select(ts: TrainingSet, styles, exclude) -> list[int]:
     return idx
 
 
-def learn_deformation_model(V_standard_body, V_target_body, F_body, pairs, *,
-                            components=None, variance=None, min_count: int = 1,
-                            max_distance: float = 0.08, variant: str = "pass1",
-                            n_regions: int = 8) -> DeformationModel:
+def learn_deformation_model(
+    V_standard_body,
+    V_target_body,
+    F_body,
+    pairs,
+    *,
+    components=None,
+    variance=None,
+    min_count: int = 1,
+    max_distance: float = 0.08,
+    variant: str = "pass1",
+    n_regions: int = 8,
+) -> DeformationModel:
     """Learn a model from k garment pairs in one call
     (:func:`build_training_set` then :func:`fit_model`)."""
-    ts = build_training_set(V_standard_body, V_target_body, F_body, pairs,
-                            max_distance=max_distance, variant=variant, n_regions=n_regions)
+    ts = build_training_set(
+        V_standard_body, V_target_body, F_body, pairs, max_distance=max_distance, variant=variant, n_regions=n_regions
+    )
     return fit_model(ts, components=components, variance=variance, min_count=min_count)
 
 

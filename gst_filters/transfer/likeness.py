@@ -53,11 +53,12 @@ def looseness_log(train_features, garment_features, scale: float) -> np.ndarray:
     z2 = np.where(use, ((L - g[None, :]) / np.where(spread > 0, spread, 1.0)[None, :]) ** 2, 0.0)
     n = use.sum(axis=1)
     d2 = np.where(n > 0, z2.sum(axis=1) / np.maximum(n, 1), 0.0)
-    return -0.5 * d2 / scale ** 2
+    return -0.5 * d2 / scale**2
 
 
-def style_misses(model: DeformationModel, V, F, offsets, sample_offsets, *, sigma: float, kap: float,
-                 cell: float) -> tuple[np.ndarray, np.ndarray]:
+def style_misses(
+    model: DeformationModel, V, F, offsets, sample_offsets, *, sigma: float, kap: float, cell: float
+) -> tuple[np.ndarray, np.ndarray]:
     """``(sub, C)``: the garment points at which the likeness is measured
     (indices into ``V``, one per cube of ``cell``) and each style's miss
     there, (len(sub), k) in [0, 1] (module notes); ``kap`` = sigma / tau
@@ -87,8 +88,7 @@ def _times_likeness(W, D, h, log_like):
     return W / m
 
 
-def likeness_weights(V, sub, C, *, style_scale: float, style_radius: float,
-                     log_like: np.ndarray | None) -> np.ndarray:
+def likeness_weights(V, sub, C, *, style_scale: float, style_radius: float, log_like: np.ndarray | None) -> np.ndarray:
     """Each style's weight around each garment vertex, (len(V), k), from the
     misses ``C`` at the points ``sub`` (:func:`style_misses`; module notes):
     each vertex takes its nearest point's weights; ``log_like``: the

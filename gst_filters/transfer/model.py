@@ -33,10 +33,23 @@ def mesh_hashes(V, F) -> tuple[str, str]:
 
 
 #: the model's float arrays (stored as float32)
-FLOAT_ARRAYS = ("mean", "components", "singular_values", "explained_variance_ratio",
-                "train_coefficients", "train_features", "feature_mean", "feature_scale",
-                "ridge_weights", "ridge_intercept", "body_transform", "region_edges",
-                "field_points", "field_displacements", "field_offsets")
+FLOAT_ARRAYS = (
+    "mean",
+    "components",
+    "singular_values",
+    "explained_variance_ratio",
+    "train_coefficients",
+    "train_features",
+    "feature_mean",
+    "feature_scale",
+    "ridge_weights",
+    "ridge_intercept",
+    "body_transform",
+    "region_edges",
+    "field_points",
+    "field_displacements",
+    "field_offsets",
+)
 
 
 @dataclass
@@ -134,8 +147,7 @@ class DeformationModel:
         return int(self.components.shape[0])
 
     # -- checks -------------------------------------------------------------
-    def check_bodies(self, V_standard, F_standard, V_target, F_target=None, *,
-                     standard_hashes=None) -> None:
+    def check_bodies(self, V_standard, F_standard, V_target, F_target=None, *, standard_hashes=None) -> None:
         """Raise :class:`BadModelError` unless these are the bodies the model
         was learned on (same vertex and face counts, same faces, same
         vertices to float32 precision).  ``standard_hashes``: the
@@ -180,9 +192,7 @@ class DeformationModel:
         f = np.asarray(features, dtype=np.float64).reshape(-1)
         p = self.feature_mean.shape[0]
         if f.shape[0] != p:
-            raise BadModelError(
-                f"model {self.source}: expects {p} garment features, got {f.shape[0]}"
-            )
+            raise BadModelError(f"model {self.source}: expects {p} garment features, got {f.shape[0]}")
         z = (f - self.feature_mean) / self.feature_scale
         return z @ self.ridge_weights.astype(np.float64) + self.ridge_intercept.astype(np.float64)
 
@@ -193,8 +203,7 @@ class DeformationModel:
             beta = np.asarray(beta, dtype=np.float64).reshape(-1)
             if beta.shape[0] != self.n_components:
                 raise BadModelError(
-                    f"model {self.source}: has {self.n_components} components, "
-                    f"got {beta.shape[0]} coefficients"
+                    f"model {self.source}: has {self.n_components} components, got {beta.shape[0]} coefficients"
                 )
             D = D + (beta @ self.components.astype(np.float64)).reshape(-1, 9)
         return D.reshape(-1, 3, 3)
@@ -204,8 +213,7 @@ class DeformationModel:
         """JSON-serialisable description."""
         alpha = float(self.ridge_alpha)
         return {
-            "params": {k: (v.item() if isinstance(v, np.generic) else v)
-                       for k, v in self.params.items()},
+            "params": {k: (v.item() if isinstance(v, np.generic) else v) for k, v in self.params.items()},
             "styles": [str(s) for s in self.style_names],
             "components": self.n_components,
             "explained_variance": float(np.sum(self.explained_variance_ratio[: self.n_components])),
@@ -213,4 +221,3 @@ class DeformationModel:
             "fallback_faces": int(self.fallback.sum()),
             "ridge_alpha": alpha if np.isfinite(alpha) else None,
         }
-

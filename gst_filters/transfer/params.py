@@ -42,51 +42,84 @@ class TransferParams(Settings):
         "the default), 'mean' (the paper's method: the model's mean per-triangle deformation), "
         "'predicted' (mean + components, coefficients predicted from the garment's looseness), "
         "'body' (the body's own per-triangle transform; no model), 'identity' (a solver check)",
-        mlx="Mode", choices=MODES)
+        mlx="Mode",
+        choices=MODES,
+    )
     resolve_collisions: bool = setting(True, "Push the result out of the target body", mlx="ResolveCollisions")
     clearance: float = setting(
-        0.003, "Gap (metres) kept between the garment and the target body", mlx="Clearance", ge=0.0, le=0.05, length="target_body")
+        0.003,
+        "Gap (metres) kept between the garment and the target body",
+        mlx="Clearance",
+        ge=0.0,
+        le=0.05,
+        length="target_body",
+    )
     field_anchor_length: float = setting(
-        0.01, "Mode field: length (metres) above which a tight garment follows the learned displacement "
-        "field; shorter detail, its own folds, is kept", mlx="FieldAnchorLength", ge=1e-3, le=1.0)
+        0.01,
+        "Mode field: length (metres) above which a tight garment follows the learned displacement "
+        "field; shorter detail, its own folds, is kept",
+        mlx="FieldAnchorLength",
+        ge=1e-3,
+        le=1.0,
+    )
     field_anchor_loose: float = setting(
-        0.0, "Mode field: the same length for a loose garment (median offset from the skin 3 cm or more, "
+        0.0,
+        "Mode field: the same length for a loose garment (median offset from the skin 3 cm or more, "
         "linear from 1 cm); 0: the length the model's tuning table gives for this garment, 2.5 cm "
-        "where the model has none", mlx="FieldAnchorLengthLoose", ge=0.0, le=1.0)
+        "where the model has none",
+        mlx="FieldAnchorLengthLoose",
+        ge=0.0,
+        le=1.0,
+    )
 
     # -- research settings (Python API and the evaluation's grid) ----------
     anchor_length: float = setting(
-        0.3, "Modes other than field: length above which the body displacement corrects drift", gt=0.0, le=1e3)
+        0.3, "Modes other than field: length above which the body displacement corrects drift", gt=0.0, le=1e3
+    )
     field_anchor_offsets: tuple = setting(
-        (0.01, 0.03), "Mode field: the median offsets from the skin of a tight and of a loose garment "
-        "(the anchor length goes linearly between)", ge=0.0)
+        (0.01, 0.03),
+        "Mode field: the median offsets from the skin of a tight and of a loose garment "
+        "(the anchor length goes linearly between)",
+        ge=0.0,
+    )
     field_sigma: float = setting(0.03, "Mode field: Gaussian width of the field's kernel in space", gt=0.0)
-    field_neighbours: int = setting(64, "Mode field: the nearest training samples each point's field is "
-                                    "fitted from", ge=1, le=4096)
+    field_neighbours: int = setting(
+        64, "Mode field: the nearest training samples each point's field is fitted from", ge=1, le=4096
+    )
     field_offset_scale: float = setting(
-        0.01, "Mode field: Gaussian width of the kernel in the cloth's offset from the skin (0: space alone)",
-        ge=0.0)
+        0.01, "Mode field: Gaussian width of the kernel in the cloth's offset from the skin (0: space alone)", ge=0.0
+    )
     field_slope_ridge: float = setting(
-        0.03, "Mode field: ridge on the slopes of the local-linear fit, in units of the kernel width "
-        "(0: the kernel mean)", ge=0.0)
+        0.03,
+        "Mode field: ridge on the slopes of the local-linear fit, in units of the kernel width (0: the kernel mean)",
+        ge=0.0,
+    )
     field_style_scale: float = setting(
-        0.04, "Mode field: scale of the training styles' likeness to the garment (0: every style alike)",
-        ge=0.0)
+        0.04, "Mode field: scale of the training styles' likeness to the garment (0: every style alike)", ge=0.0
+    )
     field_style_radius: float = setting(
-        0.3, "Mode field: radius over the garment of that likeness (0: one likeness per style)", ge=0.0)
+        0.3, "Mode field: radius over the garment of that likeness (0: one likeness per style)", ge=0.0
+    )
     field_looseness_scale: float = setting(
-        0.5, "Mode field: scale of the styles' likeness to the garment in looseness (0: off)", ge=0.0)
+        0.5, "Mode field: scale of the styles' likeness to the garment in looseness (0: off)", ge=0.0
+    )
     field_likeness_cell: float = setting(
-        0.03, "Mode field: the cell of the garment points at which the likeness is measured", gt=0.0)
+        0.03, "Mode field: the cell of the garment points at which the likeness is measured", gt=0.0
+    )
     field_mirror: bool = setting(
-        True, "Mode field: add the training cloth's mirror images where both bodies are mirror-symmetric")
+        True, "Mode field: add the training cloth's mirror images where both bodies are mirror-symmetric"
+    )
     field_mirror_tolerance: float = setting(
-        0.001, "Mode field: a body is mirror-symmetric where its mirrored vertices lie on average within "
-        "this of its surface", gt=0.0)
+        0.001,
+        "Mode field: a body is mirror-symmetric where its mirrored vertices lie on average within this of its surface",
+        gt=0.0,
+    )
     field_tune: bool = setting(
-        True, "Mode field: with FieldAnchorLengthLoose 0, use the model's tuning table where it has one")
+        True, "Mode field: with FieldAnchorLengthLoose 0, use the model's tuning table where it has one"
+    )
     field_tune_styles: int = setting(
-        3, "Mode field: the likest training styles whose tuning rows choose the anchor length", ge=1)
+        3, "Mode field: the likest training styles whose tuning rows choose the anchor length", ge=1
+    )
 
     @property
     def needs_model(self) -> bool:
@@ -105,23 +138,46 @@ class LearnParams(Settings):
 
     STAGE = "learn"
 
-    components: int = setting(0, "Principal components to keep; 0: the fewest that reach the explained-variance fraction",
-                              mlx="Components", ge=0)
-    variance: float = setting(0.95, "With 0 components: the explained-variance fraction the kept components "
-                              "reach", mlx="ExplainedVariance", gt=0.0, le=1.0)
-    min_count: int = setting(1, "Body triangles valid in fewer styles take the body's own transform",
-                             mlx="MinCount", ge=1)
+    components: int = setting(
+        0,
+        "Principal components to keep; 0: the fewest that reach the explained-variance fraction",
+        mlx="Components",
+        ge=0,
+    )
+    variance: float = setting(
+        0.95,
+        "With 0 components: the explained-variance fraction the kept components reach",
+        mlx="ExplainedVariance",
+        gt=0.0,
+        le=1.0,
+    )
+    min_count: int = setting(
+        1, "Body triangles valid in fewer styles take the body's own transform", mlx="MinCount", ge=1
+    )
     max_distance: float = setting(
-        0.08, "Coverage threshold (metres) of the garment-body correspondence", mlx="MaxDistance", ge=0.0, length="standard_body")
+        0.08,
+        "Coverage threshold (metres) of the garment-body correspondence",
+        mlx="MaxDistance",
+        ge=0.0,
+        length="standard_body",
+    )
     variant: str = setting(
-        "pass1", "Per body triangle: the transform of its nearest garment triangle (pass1, the paper) or the "
-        "mean of the garment triangles mapped to it (averaged)", mlx="Variant", choices=VARIANTS)
+        "pass1",
+        "Per body triangle: the transform of its nearest garment triangle (pass1, the paper) or the "
+        "mean of the garment triangles mapped to it (averaged)",
+        mlx="Variant",
+        choices=VARIANTS,
+    )
     tune_field_anchor: bool = setting(
-        True, "Measure mode field's tuning table: each training style transferred by the model of the others "
+        True,
+        "Measure mode field's tuning table: each training style transferred by the model of the others "
         "with each loose anchor length (2.5, 2, 3 cm), so that a transfer takes the best for the garment's "
-        "likest styles (about 2 s a style)", mlx="TuneFieldAnchor")
+        "likest styles (about 2 s a style)",
+        mlx="TuneFieldAnchor",
+    )
     tune_tight_anchor: bool = setting(
-        False, "With the tuning table: the tight anchor length 1.5 cm tried beside 1 cm too (twice the time)")
+        False, "With the tuning table: the tight anchor length 1.5 cm tried beside 1 cm too (twice the time)"
+    )
 
     def fit_kwargs(self) -> dict:
         """The keyword arguments of :func:`~gst_filters.transfer.learn.fit_model`."""

@@ -23,9 +23,19 @@ from gst_filters.transfer.solver import neighbour_operator
 
 __all__ = ["resolve_penetration", "contact_distance"]
 
-def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float,
-                        rounds: int = 4, spread: int = 4, falloff: float = 0.7,
-                        neighbours=None, exact_far: bool = True) -> tuple[np.ndarray, np.ndarray, dict]:
+
+def resolve_penetration(
+    V,
+    F,
+    body: SurfaceQuery,
+    *,
+    clearance: float,
+    rounds: int = 4,
+    spread: int = 4,
+    falloff: float = 0.7,
+    neighbours=None,
+    exact_far: bool = True,
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """Push a garment out of a body (module notes).
 
     Parameters
@@ -65,8 +75,9 @@ def resolve_penetration(V, F, body: SurfaceQuery, *, clearance: float,
     V = np.array(V, dtype=np.float64)
     n = V.shape[0]
     A = neighbours if neighbours is not None else neighbour_operator(F, n)
-    V, sd_all, lb, moved, max_push = _push_rounds(V, A, body, float(clearance), int(rounds), int(spread),
-                                                   float(falloff))
+    V, sd_all, lb, moved, max_push = _push_rounds(
+        V, A, body, float(clearance), int(rounds), int(spread), float(falloff)
+    )
     projected = _project_inside(V, sd_all, body, float(clearance))
     moved |= projected
     info = {"moved": int(moved.sum()), "projected": int(projected.sum()), "max_push": max_push}
@@ -221,12 +232,18 @@ def _spread(A, p, d, rings: int, falloff: float):
 
         _SPREAD_KERNEL = kernel
     A = A.tocsr() if not sp.isspmatrix_csr(A) else A
-    _SPREAD_KERNEL(A.indptr.astype(np.int64), A.indices.astype(np.int64),
-                   np.asarray(A.data, dtype=np.float64), p, d,
-                   np.flatnonzero(p > 0), int(rings), float(falloff))
+    _SPREAD_KERNEL(
+        A.indptr.astype(np.int64),
+        A.indices.astype(np.int64),
+        np.asarray(A.data, dtype=np.float64),
+        p,
+        d,
+        np.flatnonzero(p > 0),
+        int(rings),
+        float(falloff),
+    )
 
 
 def contact_distance(clearance: float) -> float:
     """Distance within which :func:`resolve_penetration` queries exactly."""
     return clearance + max(1e-6 * max(clearance, 1e-3), 1e-4) + 1e-3
-

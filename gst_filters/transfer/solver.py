@@ -58,8 +58,8 @@ def _ops_kernel():
                     e1 = V[b, r] - V[a, r]
                     e2 = V[c, r] - V[a, r]
                     E[0, r] = e2 - e1  # opposite corner 0: p2 - p1
-                    E[1, r] = -e2      # opposite corner 1: p0 - p2
-                    E[2, r] = e1       # opposite corner 2: p1 - p0
+                    E[1, r] = -e2  # opposite corner 1: p0 - p2
+                    E[2, r] = e1  # opposite corner 2: p1 - p0
                 # N = e1 x e2 = E2 x (-E1)
                 n0 = E[2, 1] * -E[1, 2] - E[2, 2] * -E[1, 1]
                 n1 = E[2, 2] * -E[1, 0] - E[2, 0] * -E[1, 2]
@@ -85,8 +85,7 @@ def _ops_kernel():
                     agB[k, i, 1] = (n2 * E[i, 0] - n0 * E[i, 2]) * inv
                     agB[k, i, 2] = (n0 * E[i, 1] - n1 * E[i, 0]) * inv
                     for j in range(3):
-                        W[k, i, j] = (E[i, 0] * E[j, 0] + E[i, 1] * E[j, 1]
-                                      + E[i, 2] * E[j, 2]) * inv
+                        W[k, i, j] = (E[i, 0] * E[j, 0] + E[i, 1] * E[j, 1] + E[i, 2] * E[j, 2]) * inv
 
         _OPS_KERNEL = ops
     return _OPS_KERNEL
@@ -114,8 +113,16 @@ def triangle_operators(V, F):
     area = np.empty(m)
     bad = np.empty(m, dtype=np.bool_)
     scale = max(float(np.abs(V).max()), 1e-300)
-    _ops_kernel()(np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64),
-                  REL_AREA, (1e-12 * scale) ** 2, agB, W, area, bad)
+    _ops_kernel()(
+        np.ascontiguousarray(V, dtype=np.float64),
+        np.ascontiguousarray(F, dtype=np.int64),
+        REL_AREA,
+        (1e-12 * scale) ** 2,
+        agB,
+        W,
+        area,
+        bad,
+    )
     return agB, W, area, bad
 
 
@@ -171,8 +178,10 @@ class GarmentSolver:
         cols = np.tile(F, (1, 3)).ravel()
         diag = np.arange(n)
         K = sp.csc_matrix(
-            (np.concatenate([Wl.ravel(), self.lam * self.mass]),
-             (np.concatenate([rows, diag]), np.concatenate([cols, diag]))),
+            (
+                np.concatenate([Wl.ravel(), self.lam * self.mass]),
+                (np.concatenate([rows, diag]), np.concatenate([cols, diag])),
+            ),
             shape=(n, n),
         )
         K.sum_duplicates()
@@ -183,8 +192,8 @@ class GarmentSolver:
         # T[k, r, s] laid out as (s m + k, r); built as CSC directly
         # (column s m + k holds triangle k's three corners, no sorting)
         self._div = sp.csc_matrix(
-            (agB.transpose(2, 0, 1).ravel(), np.tile(F.ravel(), 3),
-             np.arange(0, 9 * m + 1, 3)), shape=(n, 3 * m))
+            (agB.transpose(2, 0, 1).ravel(), np.tile(F.ravel(), 3), np.arange(0, 9 * m + 1, 3)), shape=(n, 3 * m)
+        )
         self._backend = backend
         self._lu: SPDFactor | None = None
         self.factor_seconds = time.perf_counter() - t0
@@ -245,4 +254,3 @@ def neighbour_operator(F, n: int) -> sp.csr_matrix:
     A.data[:] = 1.0
     deg = np.asarray(A.sum(axis=1)).ravel()
     return (sp.diags(1.0 / np.maximum(deg, 1)) @ A).tocsr()
-

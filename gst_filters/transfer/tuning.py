@@ -31,8 +31,18 @@ import numpy as np
 
 from gst_filters.errors import BadParameterError
 
-__all__ = ["FIELD_TUNE_LOOSE", "FIELD_TUNE_TIGHT", "floor_term", "check_candidates", "check_anchors",
-           "tight_candidates", "with_tuning", "without_styles", "likest_styles", "choose_loose"]
+__all__ = [
+    "FIELD_TUNE_LOOSE",
+    "FIELD_TUNE_TIGHT",
+    "floor_term",
+    "check_candidates",
+    "check_anchors",
+    "tight_candidates",
+    "with_tuning",
+    "without_styles",
+    "likest_styles",
+    "choose_loose",
+]
 
 #: the candidates of the loose anchor length (m); the first is the length
 #: of a model without a table and wins ties
@@ -42,8 +52,9 @@ FIELD_TUNE_LOOSE = (0.025, 0.02, 0.03)
 FIELD_TUNE_TIGHT = (0.015,)
 
 
-def floor_term(r_ab: float, r_ab_redraped: float, surface_mean: float, pushed_surface_mean: float,
-               inside_1mm: int) -> float:
+def floor_term(
+    r_ab: float, r_ab_redraped: float, surface_mean: float, pushed_surface_mean: float, inside_1mm: int
+) -> float:
     """How far one transfer is from the floors (0: all met): the
     style ratio's miss ``max(0, r_ab / (0.5 r_ab_redraped) - 1)``, the
     distance's ``max(0, surface_mean / d_floor - 1)`` with ``d_floor =
@@ -72,8 +83,10 @@ def check_anchors(anchors, n: int) -> np.ndarray:
         return np.zeros(n)
     a = np.asarray(anchors, dtype=np.float64).reshape(-1)
     if a.size != n or not (np.isfinite(a).all() and (a >= 0).all()):
-        raise BadParameterError(f"tuning: the tight anchor lengths must be {n} lengths >= 0 (metres; 0: the "
-                                f"transfer's own), got {anchors!r}")
+        raise BadParameterError(
+            f"tuning: the tight anchor lengths must be {n} lengths >= 0 (metres; 0: the "
+            f"transfer's own), got {anchors!r}"
+        )
     return a
 
 
@@ -96,8 +109,7 @@ def with_tuning(model, candidates, terms, anchors=None):
     T = np.asarray(terms, dtype=np.float64)
     if T.shape != (len(model.style_names), c.size):
         raise BadParameterError(f"tuning terms must be ({len(model.style_names)}, {c.size}), got {T.shape}")
-    return dataclasses.replace(model, tuning_loose=c, tuning_terms=T,
-                               tuning_anchor=a_c if (a_c > 0).any() else None)
+    return dataclasses.replace(model, tuning_loose=c, tuning_terms=T, tuning_anchor=a_c if (a_c > 0).any() else None)
 
 
 def without_styles(model, drop):
@@ -116,8 +128,11 @@ def without_styles(model, drop):
         train_features=np.asarray(model.train_features)[keep],
         field_points=np.asarray(model.field_points)[per_sample],
         field_displacements=np.asarray(model.field_displacements)[per_sample],
-        field_offsets=(np.asarray(model.field_offsets)[per_sample]
-                       if len(model.field_offsets) == per_sample.shape[0] else model.field_offsets),
+        field_offsets=(
+            np.asarray(model.field_offsets)[per_sample]
+            if len(model.field_offsets) == per_sample.shape[0]
+            else model.field_offsets
+        ),
         field_counts=counts[keep].astype(np.int32),
     )
     if model.tuning_terms is not None:
@@ -139,7 +154,7 @@ def likest_styles(gt, model, params, *, among=None) -> list[str]:
     w = np.asarray(W[0], dtype=np.float64)
     order = sorted(range(len(names)), key=lambda i: (-w[i], i))
     pick = [names[i] for i in order if among is None or names[i] in among]
-    return pick[:int(params.field_tune_styles)]
+    return pick[: int(params.field_tune_styles)]
 
 
 def choose_loose(gt, model, params):

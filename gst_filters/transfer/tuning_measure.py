@@ -40,8 +40,18 @@ def style_reference(gt: GarmentTransfer, VB, body_query: SurfaceQuery, *, cleara
     return fold_curvature(gt.Vg, F), fold_curvature(VB, F), q, float(q.distance(Vu).mean()) * 1000.0
 
 
-def style_terms(gt: GarmentTransfer, model_without, V_target_body, VB, body_query, candidates, *,
-                reference=None, params: TransferParams | None = None, anchors=None) -> np.ndarray:
+def style_terms(
+    gt: GarmentTransfer,
+    model_without,
+    V_target_body,
+    VB,
+    body_query,
+    candidates,
+    *,
+    reference=None,
+    params: TransferParams | None = None,
+    anchors=None,
+) -> np.ndarray:
     """The floor term (:func:`~gst_filters.transfer.tuning.floor_term`) of one
     training style transferred with each loose anchor length of
     ``candidates`` by ``model_without`` (a model without that style), against
@@ -62,18 +72,35 @@ def style_terms(gt: GarmentTransfer, model_without, V_target_body, VB, body_quer
     a_c = check_anchors(anchors, c.size)
     out = []
     for b, a in zip(c, a_c):
-        p = params.replace(field_anchor_loose=float(b),
-                           **({"field_anchor_length": float(a)} if a > 0 else {}))
+        p = params.replace(field_anchor_loose=float(b), **({"field_anchor_length": float(a)} if a > 0 else {}))
         res = gt.to_body(V_target_body, model=model_without, params=p, body=body_query)
         r = fold_curvature(res.V, F)
-        out.append(floor_term(float(np.abs(r - rA).mean()), r_red, float(q.distance(res.V).mean()) * 1000.0,
-                              pushed_surface_mean, int(res.stats.get("inside_1mm", 0))))
+        out.append(
+            floor_term(
+                float(np.abs(r - rA).mean()),
+                r_red,
+                float(q.distance(res.V).mean()) * 1000.0,
+                pushed_surface_mean,
+                int(res.stats.get("inside_1mm", 0)),
+            )
+        )
     gt._field_cache = gt._likeness_cache = None  # (they hold the model)
     return np.asarray(out, dtype=np.float64)
 
 
-def tune_model(model, pairs, V_standard_body, V_target_body, F_body, *, candidates=FIELD_TUNE_LOOSE,
-               styles=None, log=None, params: TransferParams | None = None, anchors=None):
+def tune_model(
+    model,
+    pairs,
+    V_standard_body,
+    V_target_body,
+    F_body,
+    *,
+    candidates=FIELD_TUNE_LOOSE,
+    styles=None,
+    log=None,
+    params: TransferParams | None = None,
+    anchors=None,
+):
     """``model`` with its tuning table: for each style of ``styles`` (default
     all of the model's) the terms of :func:`style_terms` with the model
     learned from the others (:func:`~gst_filters.transfer.tuning.without_styles`);
@@ -97,28 +124,53 @@ def tune_model(model, pairs, V_standard_body, V_target_body, F_body, *, candidat
     if unknown:
         raise BadParameterError("tuning: style(s) not in the model: " + ", ".join(unknown))
     T = np.full((len(names), c.size), np.nan)
-    if model.tuning_terms is not None and model.tuning_loose is not None and \
-            np.array_equal(np.asarray(model.tuning_loose), c) and \
-            np.array_equal(check_anchors(model.tuning_anchor, c.size), a_c):
+    if (
+        model.tuning_terms is not None
+        and model.tuning_loose is not None
+        and np.array_equal(np.asarray(model.tuning_loose), c)
+        and np.array_equal(check_anchors(model.tuning_anchor, c.size), a_c)
+    ):
         T[:] = np.asarray(model.tuning_terms)
     q = SurfaceQuery(V_target_body, F_body, what="target body")
     for j, s in enumerate(want):
         _, VA, VB, F = by_name[s]
         gt = GarmentTransfer(V_standard_body, F_body, VA, F)
-        T[names.index(s)] = style_terms(gt, without_styles(model, s), V_target_body, VB, q, c,
-                                        params=params, anchors=a_c)
+        T[names.index(s)] = style_terms(
+            gt, without_styles(model, s), V_target_body, VB, q, c, params=params, anchors=a_c
+        )
         if log:
             log(f"tuning: {s} ({j + 1}/{len(want)})")
     return with_tuning(model, c, T, anchors=a_c)
 
 
-def tune_for_garment(model, pairs, V_standard_body, V_target_body, F_body, V_garment, F_garment, *,
-                     candidates=FIELD_TUNE_LOOSE, log=None, params: TransferParams | None = None,
-                     anchors=None):
+def tune_for_garment(
+    model,
+    pairs,
+    V_standard_body,
+    V_target_body,
+    F_body,
+    V_garment,
+    F_garment,
+    *,
+    candidates=FIELD_TUNE_LOOSE,
+    log=None,
+    params: TransferParams | None = None,
+    anchors=None,
+):
     """:func:`tune_model` for the rows one garment reads: those of its
     likest styles (seconds instead of minutes; a transfer of another garment
     whose likest styles differ is not tuned)."""
     params = params or TransferParams()
     gt = GarmentTransfer(V_standard_body, F_body, V_garment, F_garment)
-    return tune_model(model, pairs, V_standard_body, V_target_body, F_body, candidates=candidates,
-                      styles=likest_styles(gt, model, params), log=log, params=params, anchors=anchors)
+    return tune_model(
+        model,
+        pairs,
+        V_standard_body,
+        V_target_body,
+        F_body,
+        candidates=candidates,
+        styles=likest_styles(gt, model, params),
+        log=log,
+        params=params,
+        anchors=anchors,
+    )

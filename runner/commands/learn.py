@@ -7,8 +7,8 @@ import json
 import click
 
 from gst_filters.dataset.read import read_dataset
-from gst_filters.errors import BadFileError, BadParameterError
 from gst_filters.dataset.training import training_set_from_dataset
+from gst_filters.errors import BadFileError, BadParameterError
 from gst_filters.io.mesh import read_mesh
 from gst_filters.io.model_file import save_model
 from gst_filters.transfer.learn import fit_model
@@ -21,13 +21,20 @@ from runner.options import check_output, settings_from_options, settings_options
 @click.command("learn")
 @click.argument("dataset", type=click.Path(file_okay=False))
 @click.option("--target", "target", required=True, help="Target body name (from the manifest).")
-@click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
-              help="Model file to write (.npz).")
-@settings_options(LearnParams, flags={"tune_field_anchor": ("--no-tune", "Learn without mode field's "
-                                                            "tuning table (faster).")})
-@click.option("--tune-for", "tune_for", type=click.Path(dir_okay=False), default=None,
-              help="Measure the tuning table only for the styles this garment (a mesh on the standard body) "
-                   "reads: its 3 likest (seconds); a transfer of another garment is then not tuned.")
+@click.option(
+    "-o", "--output", "output", required=True, type=click.Path(dir_okay=False), help="Model file to write (.npz)."
+)
+@settings_options(
+    LearnParams, flags={"tune_field_anchor": ("--no-tune", "Learn without mode field's tuning table (faster).")}
+)
+@click.option(
+    "--tune-for",
+    "tune_for",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Measure the tuning table only for the styles this garment (a mesh on the standard body) "
+    "reads: its 3 likest (seconds); a transfer of another garment is then not tuned.",
+)
 @click.option("--force", is_flag=True, help="Replace an existing model file.")
 def learn_cmd(dataset, target, output, tune_for, force, **options):
     """Learn the deformation model for TARGET from the dataset folder DATASET."""
@@ -45,8 +52,11 @@ def learn_cmd(dataset, target, output, tune_for, force, **options):
         Vs, Fs = ds.bodies[ds.standard_body]
         args = (model, ds.pairs(target), Vs, ds.bodies[target][0], Fs)
         cand = dict(zip(("candidates", "anchors"), tight_candidates())) if prm.tune_tight_anchor else {}
-        model = (tune_for_garment(*args, *garment, **cand) if garment is not None
-                 else tune_model(*args, log=lambda m: click.echo(m, err=True), **cand))
+        model = (
+            tune_for_garment(*args, *garment, **cand)
+            if garment is not None
+            else tune_model(*args, log=lambda m: click.echo(m, err=True), **cand)
+        )
     save_model(model, output, overwrite=force)
     s = model.summary()
     click.echo(

@@ -18,12 +18,21 @@ from runner.options import check_output, settings_from_options, settings_options
 @click.command("transfer")
 @click.argument("model", type=click.Path(dir_okay=False))
 @click.argument("garment", type=click.Path(dir_okay=False))
-@click.option("--standard-body", required=True, type=click.Path(dir_okay=False),
-              help="The standard body the model was learned on (a mesh file).")
-@click.option("--target-body", required=True, type=click.Path(dir_okay=False),
-              help="The target body the model was learned on (a mesh file).")
-@click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
-              help="The transferred garment (.ply).")
+@click.option(
+    "--standard-body",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The standard body the model was learned on (a mesh file).",
+)
+@click.option(
+    "--target-body",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The target body the model was learned on (a mesh file).",
+)
+@click.option(
+    "-o", "--output", "output", required=True, type=click.Path(dir_okay=False), help="The transferred garment (.ply)."
+)
 @settings_options(TransferParams, flags={"resolve_collisions": ("--no-collisions", "Skip the penetration resolution.")})
 @click.option("--force", is_flag=True, help="Replace an existing output file.")
 def transfer_cmd(model, garment, standard_body, target_body, output, force, **options):
@@ -46,15 +55,21 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, **op
     res = GarmentTransfer(Vs, Fs, Vg, Fg).to_body(Vt, model=m, params=params)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
-    write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)),
-               attributes=fields, overwrite=force)
-    out = {"output": output, "mode": params.mode, "r_ab": float(fields["fold_curvature_diff"].mean()),
-           "mean_displacement": float(fields["displacement"].mean()), **res.stats,
-           "seconds": {k: round(v, 4) for k, v in res.timings.items()}}
+    write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)), attributes=fields, overwrite=force)
+    out = {
+        "output": output,
+        "mode": params.mode,
+        "r_ab": float(fields["fold_curvature_diff"].mean()),
+        "mean_displacement": float(fields["displacement"].mean()),
+        **res.stats,
+        "seconds": {k: round(v, 4) for k, v in res.timings.items()},
+    }
     if res.beta is not None:
         out["beta"] = [float(b) for b in res.beta]
-    click.echo(f"{output}: {Vg.shape[0]} vertices transferred ({params.mode}), r_AB {out['r_ab']:.4f}, "
-               f"{res.stats.get('inside_1mm', 'n/a')} vertices more than 1 mm inside the body")
+    click.echo(
+        f"{output}: {Vg.shape[0]} vertices transferred ({params.mode}), r_AB {out['r_ab']:.4f}, "
+        f"{res.stats.get('inside_1mm', 'n/a')} vertices more than 1 mm inside the body"
+    )
     click.echo(json.dumps(out, sort_keys=True))
 
 

@@ -8,6 +8,7 @@ import pytest
 from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
+from gst_filters.dataset.synthetic import make_sample
 from gst_filters.dataset.write import write_dataset
 from gst_filters.errors import BadDatasetError, BadParameterError
 from gst_filters.evaluation.leave_one_out import evaluate_dataset
@@ -16,9 +17,8 @@ from gst_filters.evaluation.references import BASELINES
 from gst_filters.evaluation.scoring import TIE_MARGIN, choose_variant
 from gst_filters.evaluation.variants import FIELD_VARIANT, QUICK_VARIANTS, Variant, parse_variant
 from gst_filters.evaluation.write import write_evaluation
-from gst_filters.transfer.params import TransferParams
 from gst_filters.geometry.correspondence import face_centroids
-from gst_filters.dataset.synthetic import make_sample
+from gst_filters.transfer.params import TransferParams
 from runner.cli import main
 
 
@@ -78,8 +78,7 @@ def test_rows_hang_together(tiny):
             assert red["r_ab_vs_redraped"] == 0.0
             assert red["vertex_mean"] == 0.0 and red["surface_mean"] == 0.0
             # its r_AB against the standard is the paper's second column of every row
-            assert all(r["r_ab_redraped"] == red["r_ab"] for r in res["rows"]
-                       if r["target"] == t and r["style"] == s)
+            assert all(r["r_ab_redraped"] == red["r_ab"] for r in res["rows"] if r["target"] == t and r["style"] == s)
             # method is the chosen variant, row for row
             m = dict(_row(ev, t, s, "method"))
             c = dict(_row(ev, t, s, res["selection"]["chosen"]))
@@ -114,9 +113,11 @@ def test_rows_hang_together(tiny):
         assert fa["garments"][s]["distance_reachable"] is None
     reach = [s for s in styles if fp["garments"][s]["distance_reachable"]]
     assert fp["distance_reachable"] == {
-        "garments": len(styles), "reachable": len(reach),
+        "garments": len(styles),
+        "reachable": len(reach),
         "passed_where_reachable": sum(fp["garments"][s]["distance"] for s in reach),
-        "passed_where_not": sum(fp["garments"][s]["distance"] for s in styles if s not in reach)}
+        "passed_where_not": sum(fp["garments"][s]["distance"] for s in styles if s not in reach),
+    }
     assert fa["distance_reachable"]["garments"] == 0
     # the method beats the untouched garment on the fit
     for t in res["targets"]:
@@ -132,7 +133,8 @@ def test_rows_hang_together(tiny):
     assert res["selection"]["chosen"] == want
     assert res["selection"]["ties"] == sorted(
         (n for n in names if n != want and sh[n] <= sh[want] / (1 - TIE_MARGIN)),
-        key=lambda n: (sh[n], sc[n], names.index(n)))
+        key=lambda n: (sh[n], sc[n], names.index(n)),
+    )
     # the shortfall recomputed: over the pear garments within reach, each
     # floor's miss relative to it
     reach = [s for s in styles if fp["garments"][s]["distance_reachable"]] or styles
@@ -141,9 +143,11 @@ def test_rows_hang_together(tiny):
         terms = []
         for s in reach:
             r, po = _row(ev, "pear", s, n), _row(ev, "pear", s, "pushed_out")
-            terms.append(max(0.0, r["surface_mean"] / min(10.0, 0.5 * po["surface_mean"]) - 1.0)
-                         + max(0.0, r["r_ab"] / (0.5 * r["r_ab_redraped"]) - 1.0)
-                         + (r["inside_1mm"] > 0))
+            terms.append(
+                max(0.0, r["surface_mean"] / min(10.0, 0.5 * po["surface_mean"]) - 1.0)
+                + max(0.0, r["r_ab"] / (0.5 * r["r_ab_redraped"]) - 1.0)
+                + (r["inside_1mm"] > 0)
+            )
         assert sh[n] == pytest.approx(np.mean(terms), abs=2e-6)
         assert res["summary"]["pear"][n]["shortfall"] == sh[n]
     assert set(res["floors"]["apple"]["garments"]) == set(styles)
@@ -182,8 +186,8 @@ def test_pure_scaling_is_recovered(tmp_path):
     step has nothing to move."""
     import dataclasses
 
-    from gst_filters.geometry.fit_metrics import SurfaceQuery
     from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_style
+    from gst_filters.geometry.fit_metrics import SurfaceQuery
 
     s = 1.03
     rng = np.random.default_rng(2)
@@ -193,8 +197,9 @@ def test_pure_scaling_is_recovered(tmp_path):
         st = dataclasses.replace(random_style(rng, f"style_{i:02d}"), ease_min=0.02)
         garments[st.name] = garment_mesh(st, "banana", n_around=28, n_rows=12)
     styles = {n: {"banana": (V, F), "scaled": (s * V, F)} for n, (V, F) in garments.items()}
-    write_dataset(tmp_path / "ds", standard_body="banana",
-                  bodies={"banana": (Vb, Fb), "scaled": (s * Vb, Fb)}, styles=styles)
+    write_dataset(
+        tmp_path / "ds", standard_body="banana", bodies={"banana": (Vb, Fb), "scaled": (s * Vb, Fb)}, styles=styles
+    )
     # the paper's variants: the bound above is of their per-triangle solve
     # (the displacement field, the library's default, interpolates the
     # training displacements and is not bound by it)
@@ -204,7 +209,7 @@ def test_pure_scaling_is_recovered(tmp_path):
     assert ev.results["targets"] == ["scaled"] and ev.results["selection"]["body"] == "scaled"
     tree = cKDTree(face_centroids(Vb, Fb))
     q = SurfaceQuery(s * Vb, Fb)
-    for n, (VA, F) in garments.items():
+    for n, (VA, _) in garments.items():
         d, _ = tree.query(VA)
         tol = abs(s - 1.0) * d.max() + 1e-5
         assert q.signed_distance(s * VA).min() > TransferParams().clearance + tol  # the premise
@@ -222,8 +227,16 @@ def test_write_evaluation_files_and_determinism(tiny, tmp_path):
     out = tmp_path / "out"
     write_evaluation(out, ev, renders=1)
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["meshes", "report", "report.html", "results.csv", "results.json", "table.md",
-                     "times.json", "times.md"]
+    assert names == [
+        "meshes",
+        "report",
+        "report.html",
+        "results.csv",
+        "results.json",
+        "table.md",
+        "times.json",
+        "times.md",
+    ]
     first = (out / "results.json").read_bytes()
     ev2 = evaluate_dataset(str(root), variants=QUICK_VARIANTS)
     write_evaluation(out, ev2, force=True, report=False)
@@ -233,8 +246,10 @@ def test_write_evaluation_files_and_determinism(tiny, tmp_path):
     # the target-noise sentence on pear (which has the perturbed drapes), not on apple
     pear_md, apple_md = md.split("## banana -> apple")
     dr = ev.results["floors"]["pear"]["distance_reachable"]
-    assert (f"(`noise_floor_target`, {dr['garments']} garments): the distance floor is within its "
-            f"reach on {dr['reachable']}") in pear_md
+    assert (
+        f"(`noise_floor_target`, {dr['garments']} garments): the distance floor is within its "
+        f"reach on {dr['reachable']}"
+    ) in pear_md
     assert "noise_floor_target" not in apple_md.split("### All rows")[0]
     assert "No style of this dataset has the type" in md
     times = (out / "times.md").read_text()
@@ -257,8 +272,15 @@ def test_report_pngs_are_not_blank(tiny, tmp_path):
     _, _, ev = tiny
     write_report(str(tmp_path), ev, renders=1)
     pngs = sorted(os.listdir(tmp_path / "report"))
-    assert {"variants.png", "r_ab_pear.png", "delta_r_apple.png", "penetration_apple.png",
-            "distance_pear.png", "distance_apple.png", "render_apple_style_00.png"} <= set(pngs)
+    assert {
+        "variants.png",
+        "r_ab_pear.png",
+        "delta_r_apple.png",
+        "penetration_apple.png",
+        "distance_pear.png",
+        "distance_apple.png",
+        "render_apple_style_00.png",
+    } <= set(pngs)
     for n in pngs:
         img = mpimg.imread(tmp_path / "report" / n)[..., :3]
         ink = np.any(img < 0.95, axis=-1).mean()
@@ -273,12 +295,11 @@ def test_report_pngs_are_not_blank(tiny, tmp_path):
 def test_render_panels_front_and_side(tmp_path):
     import matplotlib.image as mpimg
 
-    from gst_filters.evaluation.render import Scene, render_panels
     from gst_filters.dataset.synthetic import body_mesh
+    from gst_filters.evaluation.render import Scene, render_panels
 
     V, F = body_mesh("pear", n_around=16, n_rings=12)
-    p = render_panels(str(tmp_path / "a.png"), [("front", Scene().add(V, F, (1, 0, 0, 1)))],
-                      azimuth=0.0)
+    p = render_panels(str(tmp_path / "a.png"), [("front", Scene().add(V, F, (1, 0, 0, 1)))], azimuth=0.0)
     img = mpimg.imread(p)[..., :3]
     red = (img[..., 0] > 0.2) & (img[..., 1] < 0.1) & (img[..., 2] < 0.1)
     assert red.mean() > 0.05
@@ -289,45 +310,81 @@ def test_render_panels_front_and_side(tmp_path):
 
 
 def test_parse_variant_round_trip_and_errors():
-    for v in (Variant("mean", "pass1", True), Variant("predicted", "averaged", False, components=3),
-              Variant("predicted", "pass1", True, variance=0.95), Variant("field", "pass1", False),
-              Variant("field", "pass1", False, anchor=0.02), Variant("field", "pass1", False, offset=0.0),
-              Variant("field", "pass1", False, anchor=0.02, offset=0.005),
-              Variant("field", "pass1", False, slope=0.1), Variant("field", "pass1", False, slope=0.0),
-              Variant("field", "pass1", False, anchor=0.03, offset=0.0, slope=1.0),
-              Variant("field", "pass1", False, style=0.0), Variant("field", "pass1", False, slope=0.0, style=1.0),
-              Variant("field", "pass1", False, loose=0.0), Variant("field", "pass1", False, anchor=0.02, loose=0.03,
-                                                                   offset=0.0, slope=0.1, style=0.5),
-              Variant("field", "pass1", False, radius=0.0), Variant("field", "pass1", False, mirror=0.0),
-              Variant("field", "pass1", False, style=0.02, radius=0.3, mirror=1.0),
-              Variant("field", "pass1", False, tune=0.0), Variant("field", "pass1", False, loose=0.03, tune=1.0),
-              Variant("field", "pass1", False, tune=2.0), Variant("field", "pass1", False, style=0.02, tune=2.0),
-              Variant("field", "pass1", False, neighbours=128.0),
-              Variant("field", "pass1", False, looseness=1.0, neighbours=32.0, mirror=0.0, tune=0.0)):
+    for v in (
+        Variant("mean", "pass1", True),
+        Variant("predicted", "averaged", False, components=3),
+        Variant("predicted", "pass1", True, variance=0.95),
+        Variant("field", "pass1", False),
+        Variant("field", "pass1", False, anchor=0.02),
+        Variant("field", "pass1", False, offset=0.0),
+        Variant("field", "pass1", False, anchor=0.02, offset=0.005),
+        Variant("field", "pass1", False, slope=0.1),
+        Variant("field", "pass1", False, slope=0.0),
+        Variant("field", "pass1", False, anchor=0.03, offset=0.0, slope=1.0),
+        Variant("field", "pass1", False, style=0.0),
+        Variant("field", "pass1", False, slope=0.0, style=1.0),
+        Variant("field", "pass1", False, loose=0.0),
+        Variant("field", "pass1", False, anchor=0.02, loose=0.03, offset=0.0, slope=0.1, style=0.5),
+        Variant("field", "pass1", False, radius=0.0),
+        Variant("field", "pass1", False, mirror=0.0),
+        Variant("field", "pass1", False, style=0.02, radius=0.3, mirror=1.0),
+        Variant("field", "pass1", False, tune=0.0),
+        Variant("field", "pass1", False, loose=0.03, tune=1.0),
+        Variant("field", "pass1", False, tune=2.0),
+        Variant("field", "pass1", False, style=0.02, tune=2.0),
+        Variant("field", "pass1", False, neighbours=128.0),
+        Variant("field", "pass1", False, looseness=1.0, neighbours=32.0, mirror=0.0, tune=0.0),
+    ):
         assert parse_variant(v.name) == v
     assert Variant("field", "pass1", False, loose=0.03, tune=0.0).name == "field/pass1/nomask/loose=0.03/tune=0"
     assert Variant("field", "pass1", False, tune=2.0).name == "field/pass1/nomask/tune=2"
-    assert Variant("field", "pass1", False, neighbours=128.0, tune=0.0).name == \
-        "field/pass1/nomask/neighbours=128/tune=0"
+    assert (
+        Variant("field", "pass1", False, neighbours=128.0, tune=0.0).name == "field/pass1/nomask/neighbours=128/tune=0"
+    )
     assert Variant("field", "pass1", False, anchor=0.015).name == "field/pass1/nomask/anchor=0.015"
     assert Variant("field", "pass1", False, radius=0.0, mirror=0.0).name == "field/pass1/nomask/radius=0/mirror=0"
     assert Variant("field", "pass1", False, anchor=0.02, offset=0).name == "field/pass1/nomask/anchor=0.02/offset=0"
-    for bad in ("mean", "mean/pass2/mask", "predicted/pass1/mask", "predicted/pass1/mask/x=0",
-                "mean/pass1/mask/x=2", "predicted/pass1/mask/var=1.5", "field/pass1/nomask/anchor=0",
-                "field/pass1/nomask/anchor=-1", "field/pass1/nomask/x=3", "mean/pass1/mask/anchor=0.02",
-                "predicted/pass1/mask/anchor=0.02", "field/pass1/nomask/anchor=inf",
-                "field/pass1/nomask/offset=-0.01", "field/pass1/nomask/offset=0.01/anchor=0.02",
-                "field/pass1/nomask/offset=0/offset=0", "field/pass1/nomask/anchor=0.02/offset=x",
-                "mean/pass1/mask/offset=0", "field/pass1/nomask/anchor=0.02/offset=0/x=1",
-                "field/pass1/nomask/slope=-0.1", "field/pass1/nomask/slope=0.1/offset=0",
-                "predicted/pass1/mask/slope=0.1", "field/pass1/nomask/slope=nan",
-                "field/pass1/nomask/style=-1", "field/pass1/nomask/style=1/slope=0",
-                "field/pass1/nomask/loose=-0.01", "field/pass1/nomask/loose=0.02/anchor=0.01",
-                "field/pass1/nomask/radius=-0.1", "field/pass1/nomask/radius=0.1/style=0.02",
-                "field/pass1/nomask/mirror=0.5", "field/pass1/nomask/mirror=2", "field/pass1/nomask/mirror=0/radius=0",
-                "field/pass1/nomask/tune=0.5", "field/pass1/nomask/tune=1/mirror=0", "mean/pass1/mask/tune=1",
-                "field/pass1/nomask/tune=3", "field/pass1/nomask/tune=-1", "field/pass1/nomask/neighbours=0",
-                "field/pass1/nomask/neighbours=1.5", "field/pass1/nomask/mirror=0/neighbours=64"):
+    for bad in (
+        "mean",
+        "mean/pass2/mask",
+        "predicted/pass1/mask",
+        "predicted/pass1/mask/x=0",
+        "mean/pass1/mask/x=2",
+        "predicted/pass1/mask/var=1.5",
+        "field/pass1/nomask/anchor=0",
+        "field/pass1/nomask/anchor=-1",
+        "field/pass1/nomask/x=3",
+        "mean/pass1/mask/anchor=0.02",
+        "predicted/pass1/mask/anchor=0.02",
+        "field/pass1/nomask/anchor=inf",
+        "field/pass1/nomask/offset=-0.01",
+        "field/pass1/nomask/offset=0.01/anchor=0.02",
+        "field/pass1/nomask/offset=0/offset=0",
+        "field/pass1/nomask/anchor=0.02/offset=x",
+        "mean/pass1/mask/offset=0",
+        "field/pass1/nomask/anchor=0.02/offset=0/x=1",
+        "field/pass1/nomask/slope=-0.1",
+        "field/pass1/nomask/slope=0.1/offset=0",
+        "predicted/pass1/mask/slope=0.1",
+        "field/pass1/nomask/slope=nan",
+        "field/pass1/nomask/style=-1",
+        "field/pass1/nomask/style=1/slope=0",
+        "field/pass1/nomask/loose=-0.01",
+        "field/pass1/nomask/loose=0.02/anchor=0.01",
+        "field/pass1/nomask/radius=-0.1",
+        "field/pass1/nomask/radius=0.1/style=0.02",
+        "field/pass1/nomask/mirror=0.5",
+        "field/pass1/nomask/mirror=2",
+        "field/pass1/nomask/mirror=0/radius=0",
+        "field/pass1/nomask/tune=0.5",
+        "field/pass1/nomask/tune=1/mirror=0",
+        "mean/pass1/mask/tune=1",
+        "field/pass1/nomask/tune=3",
+        "field/pass1/nomask/tune=-1",
+        "field/pass1/nomask/neighbours=0",
+        "field/pass1/nomask/neighbours=1.5",
+        "field/pass1/nomask/mirror=0/neighbours=64",
+    ):
         with pytest.raises(BadParameterError, match="variant must be MODE/"):
             parse_variant(bad)
     assert paper_garment("tshirt")["r_ab"] == 0.0974
@@ -350,7 +407,6 @@ def test_evaluate_errors(tmp_path):
     (root / "manifest.json").write_text(json.dumps(man))
     with pytest.raises(BadDatasetError, match="body 'apple' has 1 style"):
         evaluate_dataset(root, targets=["apple"])
-
 
 
 def test_choose_variant_keeps_the_default_within_the_margin():
@@ -393,14 +449,20 @@ def test_bad_perturbed_drapes_are_named(tmp_path):
     write_mesh(str(root / "garments/style_00/pear_perturbed.ply"), V, F)
     man["styles"]["style_00"]["perturbed"] = {"plum": "garments/style_00/pear_perturbed.ply"}
     (root / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(BadDatasetError, match=r"manifest.json: style 'style_00': 'perturbed' must be an "
-                                              r"object naming a file per body"):
+    with pytest.raises(
+        BadDatasetError,
+        match=r"manifest.json: style 'style_00': 'perturbed' must be an "
+        r"object naming a file per body",
+    ):
         evaluate_dataset(root, variants=QUICK_VARIANTS[:1])
     write_mesh(str(root / "garments/style_00/pear_perturbed2.ply"), V, F[:-1])
     man["styles"]["style_00"]["perturbed"] = {"pear": "garments/style_00/pear_perturbed2.ply"}
     (root / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(BadDatasetError, match=r"pear_perturbed2.ply: the perturbed drape of style 'style_00' "
-                                              r"on 'pear' must have the style's topology"):
+    with pytest.raises(
+        BadDatasetError,
+        match=r"pear_perturbed2.ply: the perturbed drape of style 'style_00' "
+        r"on 'pear' must have the style's topology",
+    ):
         evaluate_dataset(root, variants=QUICK_VARIANTS[:1])
     r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "ev"), "--quick"])
     # reported before any work (the training sets are built after the check)
@@ -418,9 +480,10 @@ def test_features_cache_follows_threshold():
     Vs, Fb = smp.bodies["banana"]
     pairs = [(n, g["banana"][0], g["pear"][0], g["banana"][1]) for n, g in sorted(smp.styles.items())]
     gt = GarmentTransfer(Vs, Fb, *smp.styles["style_00"]["banana"])
-    f = [gt.features(fit_model(build_training_set(Vs, smp.bodies["pear"][0], Fb, pairs,
-                                                  max_distance=d)))
-         for d in (0.01, np.inf)]
+    f = [
+        gt.features(fit_model(build_training_set(Vs, smp.bodies["pear"][0], Fb, pairs, max_distance=d)))
+        for d in (0.01, np.inf)
+    ]
     assert not np.array_equal(f[0], f[1])
     assert np.all(f[1][8:] == 1.0)  # no mask: every region fully covered
 
@@ -438,21 +501,30 @@ def test_cli_evaluate(tmp_path):
     assert r.exit_code == 2
     assert r.output.strip() == (
         f"error: {out}: already holds evaluation output (results.json, results.csv, table.md, "
-        "times.json, times.md, meshes); refusing to overwrite")
-    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e2"),
-                                  "--variant", "mean/pass3/mask"])
+        "times.json, times.md, meshes); refusing to overwrite"
+    )
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e2"), "--variant", "mean/pass3/mask"])
     assert r.exit_code == 2 and r.output.startswith("error: variant must be MODE/")
-    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e3"),
-                                  "--targets", "plum"])
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e3"), "--targets", "plum"])
     assert r.exit_code == 2 and "no body 'plum'" in r.output
-    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e5"),
-                                  "--tie-margin", "1.5"])
+    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e5"), "--tie-margin", "1.5"])
     assert r.exit_code == 2 and r.output.strip() == "error: --tie-margin must be in [0, 1), got 1.5"
     assert not (tmp_path / "e5").exists()
     assert not (tmp_path / "e2").exists() and not (tmp_path / "e3").exists()
-    r = CliRunner().invoke(main, ["evaluate", str(root), "-o", str(tmp_path / "e4"),
-                                  "--variant", "mean/pass1/nomask", "--targets", "apple",
-                                  "--no-report"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            str(root),
+            "-o",
+            str(tmp_path / "e4"),
+            "--variant",
+            "mean/pass1/nomask",
+            "--targets",
+            "apple",
+            "--no-report",
+        ],
+    )
     assert r.exit_code == 0, r.output
     res = json.loads((tmp_path / "e4" / "results.json").read_text())
     assert [v["name"] for v in res["variants"]] == ["mean/pass1/mask", "mean/pass1/nomask"]
@@ -516,14 +588,26 @@ def test_variant_transfer_params():
     assert (p.field_anchor_loose, p.field_tune) == (0.03, False)
     p = Variant("field", "pass1", False, loose=0.0, tune=0.0).transfer_params(base)
     assert p.field_anchor_loose == p.field_anchor_length == base.field_anchor_length and not p.field_tune
-    p = Variant("field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0,
-                tune=0.0).transfer_params(base)
-    assert (p.field_anchor_length, p.field_anchor_loose, p.field_slope_ridge, p.field_style_scale,
-            p.field_mirror, p.field_tune) == (0.03, 0.03, 0.0, 0.0, False, False)
-    p = Variant("field", "pass1", False, offset=0.02, radius=0.15, looseness=1.0, neighbours=128.0,
-                tune=0.0).transfer_params(base)
-    assert (p.field_offset_scale, p.field_style_radius, p.field_looseness_scale, p.field_neighbours) == \
-        (0.02, 0.15, 1.0, 128)
+    p = Variant(
+        "field", "pass1", False, anchor=0.03, loose=0.0, slope=0.0, style=0.0, mirror=0.0, tune=0.0
+    ).transfer_params(base)
+    assert (
+        p.field_anchor_length,
+        p.field_anchor_loose,
+        p.field_slope_ridge,
+        p.field_style_scale,
+        p.field_mirror,
+        p.field_tune,
+    ) == (0.03, 0.03, 0.0, 0.0, False, False)
+    p = Variant(
+        "field", "pass1", False, offset=0.02, radius=0.15, looseness=1.0, neighbours=128.0, tune=0.0
+    ).transfer_params(base)
+    assert (p.field_offset_scale, p.field_style_radius, p.field_looseness_scale, p.field_neighbours) == (
+        0.02,
+        0.15,
+        1.0,
+        128,
+    )
     assert isinstance(p.field_neighbours, int)
     assert Variant("field", "pass1", False, loose=0.03, tune=1.0).transfer_params(base).field_anchor_loose == 0.0
     assert Variant("predicted", "pass1", True, variance=0.95).transfer_params(base) == base.replace(mode="predicted")

@@ -1,12 +1,11 @@
 import numpy as np
 import pymeshlab
 import pytest
+from conftest import empty_layer, grid_mesh
 
 import gst_filters
 from gst_filters.errors import BadMeshError
 from gst_filters.geometry.affine import affine_transforms, body_transforms, degenerate_faces
-
-from conftest import empty_layer, grid_mesh
 
 
 def bumpy_mesh(rng, nx=7, ny=6):

@@ -1,8 +1,10 @@
 import numpy as np
 import pymeshlab
 import pytest
+from conftest import grid_mesh
 
 import gst_filters
+from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_style
 from gst_filters.errors import BadParameterError
 from gst_filters.geometry.correspondence import (
     body_transform_field,
@@ -10,9 +12,6 @@ from gst_filters.geometry.correspondence import (
     face_to_vertex_mean,
     garment_body_correspondence,
 )
-from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_style
-
-from conftest import grid_mesh
 
 
 @pytest.fixture
@@ -69,8 +68,7 @@ def test_filter_compute_garment_body_correspondence(body_and_garment):
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vb, face_matrix=Fb), "body")
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "garment")
-    out = gst_filters.apply_filter(ms, "compute_garment_body_correspondence", body=0, garment=1,
-                                   max_distance=0.05)
+    out = gst_filters.apply_filter(ms, "compute_garment_body_correspondence", body=0, garment=1, max_distance=0.05)
     corr = garment_body_correspondence(Vb, Fb, Vg, Fg, max_distance=0.05)
     assert out["covered_body_faces"] == int(corr.body_valid.sum())
     q = ms.mesh(1).vertex_scalar_array()
@@ -82,7 +80,8 @@ def test_filter_compute_garment_body_correspondence(body_and_garment):
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vb, face_matrix=Fb), "body")
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "garment")
-    out2 = gst_filters.apply_filter(ms, "compute_garment_body_correspondence", body=0, garment=1,
-                                    max_distance=pymeshlab.PercentageValue(1.0))
+    out2 = gst_filters.apply_filter(
+        ms, "compute_garment_body_correspondence", body=0, garment=1, max_distance=pymeshlab.PercentageValue(1.0)
+    )
     diag = np.linalg.norm(Vb.max(0) - Vb.min(0))
     assert out2["max_distance"] == pytest.approx(0.01 * diag)

@@ -1,12 +1,11 @@
 import numpy as np
 import pymeshlab
 import pytest
+from conftest import grid_mesh
 
 import gst_filters
 from gst_filters.errors import BadMeshError
 from gst_filters.geometry.curvature import fold_curvature, fold_curvature_difference
-
-from conftest import grid_mesh
 
 
 def test_flat_patch_is_one():
@@ -18,9 +17,7 @@ def test_flat_patch_is_one():
 @pytest.mark.parametrize("phi", [0.1, 0.7, 1.5, 2.5])
 def test_two_faces_give_cos_phi(phi):
     # two triangles sharing edge (0,1) along x; the second is rotated by phi
-    V = np.array(
-        [[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -np.cos(phi), -np.sin(phi)]], dtype=float
-    )
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -np.cos(phi), -np.sin(phi)]], dtype=float)
     F = np.array([[0, 1, 2], [1, 0, 3]])
     r = fold_curvature(V, F)
     np.testing.assert_allclose(r[[0, 1]], np.cos(phi), atol=1e-12)
@@ -56,9 +53,7 @@ def test_filters_on_meshset(rng):
     q = ms.mesh(1).vertex_scalar_array()
     np.testing.assert_allclose(q, fold_curvature(W, F))
     assert out["mean_r"] == pytest.approx(q.mean())
-    res = gst_filters.apply_filter(
-        ms, "compute_scalar_by_fold_curvature_difference", mesh_a=0, mesh_b=1
-    )
+    res = gst_filters.apply_filter(ms, "compute_scalar_by_fold_curvature_difference", mesh_a=0, mesh_b=1)
     assert ms.mesh_number() == 3
     assert ms.mesh(2).label() == "a_curvature_diff"
     assert res["r_ab"] == pytest.approx(np.mean(ms.mesh(2).vertex_scalar_array()))

@@ -1,6 +1,7 @@
 import numpy as np
 import pymeshlab
 import pytest
+from conftest import empty_layer, grid_mesh, sphere
 
 import gst_filters
 from gst_filters.errors import BadMeshError
@@ -13,9 +14,6 @@ from gst_filters.geometry.fit_metrics import (
     surface_distance,
     vertex_distance,
 )
-
-from conftest import empty_layer, grid_mesh
-from conftest import sphere
 
 
 def test_signed_distance_to_sphere(rng):
@@ -41,8 +39,13 @@ def test_signed_distance_sign_matches_ray_parity_on_the_sample_body(rng):
 
     V, F = load_body("banana")
     q = SurfaceQuery(V, F)
-    P = np.concatenate([V + rng.normal(0, 0.005, V.shape), V + rng.normal(0, 0.0005, V.shape),
-                        rng.uniform(V.min(0), V.max(0), (100000, 3))])
+    P = np.concatenate(
+        [
+            V + rng.normal(0, 0.005, V.shape),
+            V + rng.normal(0, 0.0005, V.shape),
+            rng.uniform(V.min(0), V.max(0), (100000, 3)),
+        ]
+    )
     sd = q.signed_distance(P)
     pts, _, _ = q.closest(P)
     ref = np.where(q.inside(P), -1.0, 1.0) * np.linalg.norm(P - pts, axis=1)
@@ -91,8 +94,9 @@ def test_filters_signed_distance_and_garment_distance():
     q = ms.mesh(1).vertex_scalar_array()
     np.testing.assert_allclose(q, SurfaceQuery(Vb, Fb).signed_distance(Vg))
     out = gst_filters.apply_filter(ms, "compute_scalar_by_garment_distance", mesh=1, reference=2)
-    np.testing.assert_allclose(ms.mesh(1).vertex_custom_scalar_attribute_array("vertex_distance"),
-                               0.1 * np.linalg.norm(Vg, axis=1))
+    np.testing.assert_allclose(
+        ms.mesh(1).vertex_custom_scalar_attribute_array("vertex_distance"), 0.1 * np.linalg.norm(Vg, axis=1)
+    )
     assert out["vertex_max"] == pytest.approx(0.019)
     assert out["surface_max"] <= out["vertex_max"] + 1e-6
     empty_layer(ms)

@@ -4,18 +4,19 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from gst_filters.dataset.synthetic import garment_mesh, random_style
 from gst_filters.errors import BadParameterError
 from gst_filters.geometry import sparse_solve
 from gst_filters.geometry.sparse_solve import available_backends, default_backend, factorize
 from gst_filters.transfer.garment import GarmentSolver
-from gst_filters.dataset.synthetic import garment_mesh, random_style
 
 
 def _grid_laplacian(k=30, shift=1e-3):
     """A k x k grid graph Laplacian plus a small diagonal shift (SPD)."""
     i = np.arange(k * k).reshape(k, k)
-    e = np.concatenate([np.stack([i[:, :-1].ravel(), i[:, 1:].ravel()], 1),
-                        np.stack([i[:-1].ravel(), i[1:].ravel()], 1)])
+    e = np.concatenate(
+        [np.stack([i[:, :-1].ravel(), i[:, 1:].ravel()], 1), np.stack([i[:-1].ravel(), i[1:].ravel()], 1)]
+    )
     A = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(k * k, k * k))
     A = (A + A.T).tocsc()
     return (sp.diags(np.asarray(A.sum(1)).ravel() + shift) - A).tocsc()
@@ -93,7 +94,7 @@ def test_assembly_matches_degenerate_faces_and_cotangent_weights():
     V, F = garment_mesh(random_style(np.random.default_rng(3), "s"), "banana", n_around=24, n_rows=12)
     V = V + np.random.default_rng(4).normal(0, 1e-3, V.shape)
     F = F.copy()
-    F[3] = [F[3, 0], F[3, 0], F[3, 1]]      # a repeated vertex
+    F[3] = [F[3, 0], F[3, 0], F[3, 1]]  # a repeated vertex
     F[7] = [F[7, 0], F[7, 1], F[7, 1]]
     gs = GarmentSolver(V, F, backend="splu")
     np.testing.assert_array_equal(gs.degenerate, np.flatnonzero(degenerate_faces(V, F)))
@@ -119,7 +120,7 @@ def test_two_way_dissection_splits_the_graph():
     assert sorted(perm.tolist()) == list(range(n))
     assert na > n // 3 and nb > n // 3 and n - na - nb < 80  # two halves, a separator of about one row
     Kp = sp.csr_matrix(K[perm][:, perm])
-    assert Kp[:na, na:na + nb].nnz == 0  # no edge between the halves
+    assert Kp[:na, na : na + nb].nnz == 0  # no edge between the halves
     assert sparse_solve.two_way_dissection(K)[0].tobytes() == perm.tobytes()  # deterministic
     # too small to cut: one half, no separator
     small = _grid_laplacian(5)

@@ -7,8 +7,9 @@ import pytest
 
 import gst_filters
 from gst_filters.dataset.read import read_dataset
-from gst_filters.errors import BadDatasetError, BadFileError, BadModelError, BadParameterError
+from gst_filters.dataset.synthetic import make_sample
 from gst_filters.dataset.training import training_set_from_dataset
+from gst_filters.errors import BadDatasetError, BadFileError, BadModelError, BadParameterError
 from gst_filters.io.model_file import load_model, save_model
 from gst_filters.transfer.learn import (
     build_training_set,
@@ -16,7 +17,6 @@ from gst_filters.transfer.learn import (
     learn_deformation_model,
     leave_one_out_models,
 )
-from gst_filters.dataset.synthetic import make_sample
 
 BODY = (24, 20)
 GARMENT = (30, 14)
@@ -29,8 +29,7 @@ def sample():
 
 def pairs_of(smp, target="pear", names=None):
     names = sorted(smp.styles) if names is None else names
-    return [(n, smp.styles[n]["banana"][0], smp.styles[n][target][0], smp.styles[n]["banana"][1])
-            for n in names]
+    return [(n, smp.styles[n]["banana"][0], smp.styles[n][target][0], smp.styles[n]["banana"][1]) for n in names]
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +43,7 @@ def test_identical_pairs_give_identity_mean(sample):
     Vs, F = sample.bodies["banana"]
     pairs = [(n, A, A, FA) for n, A, _, FA in pairs_of(sample)]
     m = learn_deformation_model(Vs, Vs, F, pairs)
-    np.testing.assert_allclose(m.mean.reshape(-1, 3, 3), np.broadcast_to(np.eye(3), (len(F), 3, 3)),
-                               atol=1e-6)
+    np.testing.assert_allclose(m.mean.reshape(-1, 3, 3), np.broadcast_to(np.eye(3), (len(F), 3, 3)), atol=1e-6)
     assert m.n_components == 0
 
 
@@ -120,8 +118,17 @@ def test_save_load_identical(training, tmp_path):
     p = tmp_path / "m.npz"
     save_model(m, p)
     m2 = load_model(p)
-    for k in ("mean", "components", "train_coefficients", "ridge_weights", "fallback", "valid_count",
-              "style_names", "body_transform", "region_edges"):
+    for k in (
+        "mean",
+        "components",
+        "train_coefficients",
+        "ridge_weights",
+        "fallback",
+        "valid_count",
+        "style_names",
+        "body_transform",
+        "region_edges",
+    ):
         a, b = getattr(m, k), getattr(m2, k)
         assert a.dtype == b.dtype and np.array_equal(a, b), k
     assert m2.mean.dtype == np.float32
@@ -202,15 +209,17 @@ def test_dataset_errors(dataset_dir, tmp_path, sample):
         read_dataset(d)
     d = _copy(dataset_dir, tmp_path / "c")
     os.unlink(os.path.join(d, "garments", "style_01", "pear.ply"))
-    with pytest.raises(BadDatasetError, match=r"style_01/pear.ply: style 'style_01' on body 'pear': file does not exist"):
+    with pytest.raises(
+        BadDatasetError, match=r"style_01/pear.ply: style 'style_01' on body 'pear': file does not exist"
+    ):
         read_dataset(d)
     d = _copy(dataset_dir, tmp_path / "e")
     _edit_manifest(d, lambda m: m["styles"]["style_02"]["garments"].pop("banana"))
     with pytest.raises(BadDatasetError, match="style 'style_02' has no garment on the standard body"):
         read_dataset(d)
     # a body of another topology
-    from gst_filters.io.mesh import write_mesh
     from gst_filters.dataset.synthetic import body_mesh
+    from gst_filters.io.mesh import write_mesh
 
     d = _copy(dataset_dir, tmp_path / "f")
     V, F = body_mesh("pear", n_around=20, n_rings=20)
@@ -231,16 +240,27 @@ def test_filter_compute_deformation_model(sample, dataset_dir, tmp_path):
             V, F = sample.styles[s][b]
             ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F), f"{s}_{b}")
         spec.append(f"{ms.mesh_number() - 2}:{ms.mesh_number() - 1}")
-    out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "l.npz"),
-                                   garment_layers=", ".join(spec), components=2)
+    out = gst_filters.apply_filter(
+        ms,
+        "compute_deformation_model",
+        model_file=str(tmp_path / "l.npz"),
+        garment_layers=", ".join(spec),
+        components=2,
+    )
     assert out["components"] == 2 and len(out["styles"]) == 4
     m = load_model(tmp_path / "l.npz")
     assert m.n_components == 2
     with pytest.raises(BadParameterError, match="exists; set 'overwrite'"):
         gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "l.npz"))
     with pytest.raises(BadParameterError, match="item '2-3' is not"):
-        gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "x.npz"),
-                                 garment_layers="2-3")
-    out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "d.npz"),
-                                   dataset=str(dataset_dir), target_body_name="pear")
+        gst_filters.apply_filter(
+            ms, "compute_deformation_model", model_file=str(tmp_path / "x.npz"), garment_layers="2-3"
+        )
+    out = gst_filters.apply_filter(
+        ms,
+        "compute_deformation_model",
+        model_file=str(tmp_path / "d.npz"),
+        dataset=str(dataset_dir),
+        target_body_name="pear",
+    )
     assert len(out["styles"]) == 6

@@ -6,16 +6,16 @@ import pytest
 from conftest import sphere
 
 import gst_filters
+from gst_filters.dataset.synthetic import garment_mesh, make_sample, random_style
 from gst_filters.errors import BadModelError, BadParameterError
 from gst_filters.geometry.correspondence import face_centroids
-from gst_filters.io.model_file import load_model, save_model
-from gst_filters.transfer.learn import learn_deformation_model
 from gst_filters.geometry.fit_metrics import SurfaceQuery
-from gst_filters.transfer.penetration import resolve_penetration
+from gst_filters.io.model_file import load_model, save_model
 from gst_filters.transfer.garment import GarmentTransfer, transfer_garment
-from gst_filters.dataset.synthetic import garment_mesh, make_sample, random_style
-from gst_filters.transfer.params import TransferParams
+from gst_filters.transfer.learn import learn_deformation_model
 from gst_filters.transfer.likeness import looseness_log
+from gst_filters.transfer.params import TransferParams
+from gst_filters.transfer.penetration import resolve_penetration
 from gst_filters.transfer.tuning import FIELD_TUNE_LOOSE
 
 P0 = TransferParams()
@@ -29,8 +29,10 @@ def sample():
 
 
 def pairs_of(smp, target="pear"):
-    return [(n, smp.styles[n]["banana"][0], smp.styles[n][target][0], smp.styles[n]["banana"][1])
-            for n in sorted(smp.styles)]
+    return [
+        (n, smp.styles[n]["banana"][0], smp.styles[n][target][0], smp.styles[n]["banana"][1])
+        for n in sorted(smp.styles)
+    ]
 
 
 def new_garment(seed=99, body="banana"):
@@ -67,8 +69,7 @@ def test_global_similarity_is_reproduced(sample):
     Vs, F = sample.bodies["banana"]
     pairs = [(n, A, S(A), FA) for n, A, _, FA in pairs_of(sample)]
     model = learn_deformation_model(Vs, S(Vs), F, pairs)
-    np.testing.assert_allclose(model.mean.reshape(-1, 3, 3), np.broadcast_to(s * R, (len(F), 3, 3)),
-                               atol=1e-5)
+    np.testing.assert_allclose(model.mean.reshape(-1, 3, 3), np.broadcast_to(s * R, (len(F), 3, 3)), atol=1e-5)
     Vg, Fg = new_garment()
     r = transfer_garment(Vs, S(Vs), F, Vg, Fg, model=model, mode="mean", resolve_collisions=False)
     gt = GarmentTransfer(Vs, F, Vg, Fg)
@@ -113,17 +114,34 @@ def test_field_mode_reproduces_a_translation_and_keeps_folds(sample):
     assert r0.V.tobytes() == r1.V.tobytes()
     assert gt.solver_for(0.01) is gt.solver_for(0.01)  # one system per anchor length, kept
     j = gt.vertex_to_body
-    target = Vg + displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                                     offsets=gt.offsets(), offset_scale=P0.field_offset_scale,
-                                     slope_ridge=P0.field_slope_ridge, style_weights=gt.style_weights(model, P0),
-                                     mirror=gt.mirror_ok(Vt, P0))
+    target = Vg + displacement_field(
+        model,
+        Vg,
+        fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+        offsets=gt.offsets(),
+        offset_scale=P0.field_offset_scale,
+        slope_ridge=P0.field_slope_ridge,
+        style_weights=gt.style_weights(model, P0),
+        mirror=gt.mirror_ok(Vt, P0),
+    )
     # (loose = tight: the one anchor length for this garment whatever its offset)
-    res = [np.abs(gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_anchor_length=a,
-                             field_anchor_loose=a).V - target).mean() for a in (0.01, 0.03, 0.1)]
+    res = [
+        np.abs(
+            gt.to_body(
+                Vt, model=model, mode="field", resolve_collisions=False, field_anchor_length=a, field_anchor_loose=a
+            ).V
+            - target
+        ).mean()
+        for a in (0.01, 0.03, 0.1)
+    ]
     assert res[0] < res[1] < res[2]
     assert gt.solver_for(0.01) is not gt.solver_for(0.03)
-    for bad, why in ((0, "must be >= 0.001"), (-0.02, "must be >= 0.001"), (float("nan"), "a finite number"),
-                     ("x", "a finite number")):
+    for bad, why in (
+        (0, "must be >= 0.001"),
+        (-0.02, "must be >= 0.001"),
+        (float("nan"), "a finite number"),
+        ("x", "a finite number"),
+    ):
         with pytest.raises(BadParameterError, match=f"transfer setting 'field_anchor_length' .*{why}"):
             gt.to_body(Vt, model=model, mode="field", field_anchor_length=bad)
 
@@ -155,12 +173,17 @@ def test_field_anchor_follows_the_garments_offset(sample):
     assert gt.field_anchor(p) == pytest.approx(0.01 + 0.03 * t)
     r = gt.to_body(Vt, model=model, params=p, resolve_collisions=False)
     a = gt.field_anchor(p)
-    same = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_anchor_length=a,
-                      field_anchor_loose=a)
+    same = gt.to_body(
+        Vt, model=model, mode="field", resolve_collisions=False, field_anchor_length=a, field_anchor_loose=a
+    )
     assert r.V.tobytes() == same.V.tobytes()
     assert r.stats["field_anchor_length"] == a
-    for bad, why in ((-0.01, "must be >= 0"), (float("nan"), "a finite number"), ("x", "a finite number"),
-                     (1.5, "must be >= 0 and <= 1")):
+    for bad, why in (
+        (-0.01, "must be >= 0"),
+        (float("nan"), "a finite number"),
+        ("x", "a finite number"),
+        (1.5, "must be >= 0 and <= 1"),
+    ):
         with pytest.raises(BadParameterError, match=f"transfer setting 'field_anchor_loose' .*{why}"):
             gt.to_body(Vt, model=model, mode="field", field_anchor_loose=bad)
 
@@ -182,8 +205,7 @@ def test_displacement_field_weights_and_fallback(sample):
     np.testing.assert_allclose(phi, ref, atol=1e-12)
     # far from every sample the fallback takes over
     far = np.array([[10.0, 10.0, 10.0]])
-    np.testing.assert_allclose(displacement_field(model, far, fallback=[[1.0, 2.0, 3.0]]),
-                               [[1.0, 2.0, 3.0]])
+    np.testing.assert_allclose(displacement_field(model, far, fallback=[[1.0, 2.0, 3.0]]), [[1.0, 2.0, 3.0]])
 
 
 def test_displacement_field_offset_kernel(sample):
@@ -209,8 +231,9 @@ def test_displacement_field_offset_kernel(sample):
     np.testing.assert_allclose(phi, ref, atol=1e-12)
     # the offset changes the answer; scale 0 is space alone
     assert np.abs(phi - displacement_field(model, x, sigma=sigma, neighbours=16)).max() > 1e-4
-    np.testing.assert_array_equal(displacement_field(model, x, offsets=ox, offset_scale=0.0),
-                                  displacement_field(model, x))
+    np.testing.assert_array_equal(
+        displacement_field(model, x, offsets=ox, offset_scale=0.0), displacement_field(model, x)
+    )
     with pytest.raises(BadParameterError, match="offset scale needs the offsets"):
         displacement_field(model, x, offset_scale=tau)
     with pytest.raises(BadParameterError, match="2 offsets for 3 points"):
@@ -231,8 +254,12 @@ def _affine_field_model(offsets=False):
     t = np.array([0.01, -0.02, 0.005])
     c = np.array([0.5, -1.0, 0.25]) if offsets else np.zeros(3)
     D = P @ A.T + t + O[:, None] * c
-    model = SimpleNamespace(field_points=P.astype(np.float32), field_displacements=D.astype(np.float32),
-                            field_offsets=O.astype(np.float32), source="affine")
+    model = SimpleNamespace(
+        field_points=P.astype(np.float32),
+        field_displacements=D.astype(np.float32),
+        field_offsets=O.astype(np.float32),
+        source="affine",
+    )
     truth = lambda x, o=0.0: x @ A.T + t + np.asarray(o).reshape(-1, 1) * c  # noqa: E731
     return model, truth
 
@@ -270,8 +297,9 @@ def test_displacement_field_local_linear_follows_an_affine_trend():
     flat = type(model)(**{**vars(model), "field_points": np.c_[P[:, :2], np.zeros(len(P))].astype(np.float32)})
     assert np.isfinite(displacement_field(flat, x, slope_ridge=1e-3)).all()
     far = np.array([[10.0, 10.0, 10.0]])
-    np.testing.assert_allclose(displacement_field(model, far, fallback=[[1.0, 2.0, 3.0]], slope_ridge=0.1),
-                               [[1.0, 2.0, 3.0]])
+    np.testing.assert_allclose(
+        displacement_field(model, far, fallback=[[1.0, 2.0, 3.0]], slope_ridge=0.1), [[1.0, 2.0, 3.0]]
+    )
     assert displacement_field(model, far, slope_ridge=0.1).tolist() == [[0.0, 0.0, 0.0]]
     for bad in (-0.1, float("nan"), "x"):
         with pytest.raises(BadParameterError, match="transfer setting 'field_slope_ridge'"):
@@ -305,9 +333,15 @@ def test_displacement_field_in_blocks_is_the_one_pass_field(monkeypatch):
     model.field_counts = np.array([900, 600])
     rng = np.random.default_rng(3)
     x = rng.uniform([-0.12, -0.06, -0.06], [0.02, 0.06, 0.06], (50, 3))
-    kw = dict(offsets=rng.uniform(0.0, 0.03, len(x)), offset_scale=0.01, fallback=rng.normal(size=(len(x), 3)),
-              sample_weights=rng.uniform(0.5, 1.0, 1500), style_weights=rng.uniform(0.1, 1.0, (len(x), 2)),
-              mirror=True, neighbours=16)
+    kw = dict(
+        offsets=rng.uniform(0.0, 0.03, len(x)),
+        offset_scale=0.01,
+        fallback=rng.normal(size=(len(x), 3)),
+        sample_weights=rng.uniform(0.5, 1.0, 1500),
+        style_weights=rng.uniform(0.1, 1.0, (len(x), 2)),
+        mirror=True,
+        neighbours=16,
+    )
     for ridge in (0.0, 0.1):
         monkeypatch.setattr(T, "_FIELD_BLOCK", 8192)
         whole = T.displacement_field(model, x, slope_ridge=ridge, **kw)
@@ -318,8 +352,9 @@ def test_displacement_field_in_blocks_is_the_one_pass_field(monkeypatch):
         swapped = {**kw, "style_weights": kw["style_weights"][:, ::-1]}
         other = T.displacement_field(model, x, slope_ridge=ridge, **swapped)
         assert np.abs(other - whole).max() > 1e-6
-    assert T.displacement_field(model, x[:0], **{**kw, "offsets": kw["offsets"][:0], "fallback": None,
-                                                 "style_weights": None}).shape == (0, 3)
+    assert T.displacement_field(
+        model, x[:0], **{**kw, "offsets": kw["offsets"][:0], "fallback": None, "style_weights": None}
+    ).shape == (0, 3)
 
 
 def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path):
@@ -335,17 +370,32 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     # (every style alike here: the style weights have their own test)
     # the default is P0.field_offset_scale; 0 is the field of space alone
     r0 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_style_scale=0)
-    r1 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_offset_scale=P0.field_offset_scale,
-                    field_style_scale=0)
+    r1 = gt.to_body(
+        Vt,
+        model=model,
+        mode="field",
+        resolve_collisions=False,
+        field_offset_scale=P0.field_offset_scale,
+        field_style_scale=0,
+    )
     assert P0.field_offset_scale > 0 and r0.V.tobytes() == r1.V.tobytes()
-    plain = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_offset_scale=0,
-                       field_style_scale=0)
+    plain = gt.to_body(
+        Vt, model=model, mode="field", resolve_collisions=False, field_offset_scale=0, field_style_scale=0
+    )
     j = gt.vertex_to_body
     assert gt.mirror_ok(Vt, P0)  # the synthetic bodies are mirror-symmetric: the mirror is on
-    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             slope_ridge=P0.field_slope_ridge, mirror=True)
-    np.testing.assert_allclose(plain.V, gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
-                                                                 Vg + phi), atol=1e-12)
+    phi = displacement_field(
+        model,
+        Vg,
+        fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+        slope_ridge=P0.field_slope_ridge,
+        mirror=True,
+    )
+    np.testing.assert_allclose(
+        plain.V,
+        gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)), Vg + phi),
+        atol=1e-12,
+    )
     assert np.abs(plain.V - r0.V).max() > 1e-5
     for bad in (-0.01, float("nan"), float("inf"), "x"):
         with pytest.raises(BadParameterError, match="transfer setting 'field_offset_scale'"):
@@ -353,14 +403,31 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     # the slope ridge (default P0.field_slope_ridge > 0, the local-linear
     # field): 0 is the kernel mean, fed to the same solve
     assert P0.field_slope_ridge > 0
-    assert gt.to_body(Vt, model=model, mode="field", resolve_collisions=False,
-                      field_slope_ridge=P0.field_slope_ridge, field_style_scale=0).V.tobytes() == r0.V.tobytes()
-    km = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_slope_ridge=0,
-                    field_style_scale=0)
-    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             offsets=gt.offsets(), offset_scale=P0.field_offset_scale, mirror=True)
-    np.testing.assert_allclose(km.V, gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
-                                                              Vg + phi), atol=1e-12)
+    assert (
+        gt.to_body(
+            Vt,
+            model=model,
+            mode="field",
+            resolve_collisions=False,
+            field_slope_ridge=P0.field_slope_ridge,
+            field_style_scale=0,
+        ).V.tobytes()
+        == r0.V.tobytes()
+    )
+    km = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_slope_ridge=0, field_style_scale=0)
+    phi = displacement_field(
+        model,
+        Vg,
+        fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+        offsets=gt.offsets(),
+        offset_scale=P0.field_offset_scale,
+        mirror=True,
+    )
+    np.testing.assert_allclose(
+        km.V,
+        gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)), Vg + phi),
+        atol=1e-12,
+    )
     assert np.abs(km.V - r0.V).max() > 1e-5
     with pytest.raises(BadParameterError, match="transfer setting 'field_slope_ridge' must be >= 0"):
         gt.to_body(Vt, model=model, mode="field", field_slope_ridge=-1)
@@ -374,8 +441,9 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
     for ver in (1, 2, 6):
         old["format_version"] = np.array(ver, dtype=np.int32)
         np.savez_compressed(tmp_path / f"v{ver}.npz", **old)
-        with pytest.raises(BadModelError, match=f"model format version {ver}; this program reads version 7: "
-                                                "learn the model again"):
+        with pytest.raises(
+            BadModelError, match=f"model format version {ver}; this program reads version 7: learn the model again"
+        ):
             load_model(tmp_path / f"v{ver}.npz")
 
 
@@ -385,8 +453,8 @@ def test_field_style_weights(sample, tmp_path):
     # sample (place and scaled offset) at the garment's likeness points,
     # averaged over those within the radius (Gaussian, sd R / 2), then
     # exp(-(D_i - min D) / h); recomputed here by brute force
-    from gst_filters.transfer.learn import field_sample_indices
     from gst_filters.transfer.field import displacement_field
+    from gst_filters.transfer.learn import field_sample_indices
 
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
@@ -401,10 +469,12 @@ def test_field_style_weights(sample, tmp_path):
     S = np.c_[model.field_points.astype(np.float64), kap * model.field_offsets.astype(np.float64)]
     style = np.repeat(np.arange(k), model.field_counts)
     d2 = ((Pq[:, None, :] - S[None, :, :]) ** 2).sum(axis=2)
-    C = np.stack([np.minimum(1.0, d2[:, style == i].min(axis=1) / P0.field_sigma ** 2) for i in range(k)], axis=1)
+    C = np.stack([np.minimum(1.0, d2[:, style == i].min(axis=1) / P0.field_sigma**2) for i in range(k)], axis=1)
     nearest = ((Vg[:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2).argmin(axis=1)
     for h, R in ((P0.field_style_scale, P0.field_style_radius), (0.1, 0.05), (0.05, 0.0)):
-        w = gt.style_weights(model, P0.replace(field_style_scale=h, field_style_radius=R, field_looseness_scale=0.0))  # (the likeness in looseness off: its own test)
+        w = gt.style_weights(
+            model, P0.replace(field_style_scale=h, field_style_radius=R, field_looseness_scale=0.0)
+        )  # (the likeness in looseness off: its own test)
         assert w.shape == (len(Vg), k)
         if R > 0:
             dd = np.sqrt(((Vg[sub][:, None, :] - Vg[sub][None, :, :]) ** 2).sum(axis=2))
@@ -417,9 +487,27 @@ def test_field_style_weights(sample, tmp_path):
         np.testing.assert_allclose(w, want, rtol=1e-9, atol=1e-12)
         assert np.allclose(w.max(axis=1), 1.0)
     # one likeness per style at radius 0; around each vertex otherwise
-    assert np.ptp(gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=0.0, field_looseness_scale=0.0)), axis=0).max() == 0.0
-    assert np.ptp(gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=0.05, field_looseness_scale=0.0)), axis=0).max() > 1e-3
-    assert np.ptp(gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=0.0)), axis=0).max() == 0.0
+    assert (
+        np.ptp(
+            gt.style_weights(
+                model, P0.replace(field_style_scale=0.05, field_style_radius=0.0, field_looseness_scale=0.0)
+            ),
+            axis=0,
+        ).max()
+        == 0.0
+    )
+    assert (
+        np.ptp(
+            gt.style_weights(
+                model, P0.replace(field_style_scale=0.05, field_style_radius=0.05, field_looseness_scale=0.0)
+            ),
+            axis=0,
+        ).max()
+        > 1e-3
+    )
+    assert (
+        np.ptp(gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=0.0)), axis=0).max() == 0.0
+    )
     assert gt.style_weights(model, P0.replace(field_style_scale=0)) is None
     for bad in (-0.1, float("nan"), "x"):
         with pytest.raises(BadParameterError, match="transfer setting 'field_style_radius'"):
@@ -428,15 +516,25 @@ def test_field_style_weights(sample, tmp_path):
     r = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False)
     assert r.stats["field_mirrored"] is True
     j = gt.vertex_to_body
-    phi = displacement_field(model, Vg, fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
-                             offsets=gt.offsets(), offset_scale=P0.field_offset_scale, slope_ridge=P0.field_slope_ridge,
-                             style_weights=gt.style_weights(model, P0), mirror=True)
-    np.testing.assert_allclose(r.V, gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)),
-                                                             Vg + phi), atol=1e-12)
+    phi = displacement_field(
+        model,
+        Vg,
+        fallback=face_centroids(Vt, F)[j] - face_centroids(Vs, F)[j],
+        offsets=gt.offsets(),
+        offset_scale=P0.field_offset_scale,
+        slope_ridge=P0.field_slope_ridge,
+        style_weights=gt.style_weights(model, P0),
+        mirror=True,
+    )
+    np.testing.assert_allclose(
+        r.V, gt.solver_for(gt.field_anchor(P0)).solve(np.broadcast_to(np.eye(3), (len(Fg), 3, 3)), Vg + phi), atol=1e-12
+    )
     # (on these synthetic styles the likeness in looseness leaves the likest
     # style nearly alone, so the radius is measured without it)
     r0 = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_looseness_scale=0)
-    one = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_style_radius=0, field_looseness_scale=0)
+    one = gt.to_body(
+        Vt, model=model, mode="field", resolve_collisions=False, field_style_radius=0, field_looseness_scale=0
+    )
     assert np.abs(one.V - r0.V).max() > 1e-7
     alike = gt.to_body(Vt, model=model, mode="field", resolve_collisions=False, field_style_scale=0)
     assert np.abs(alike.V - r.V).max() > 1e-6
@@ -447,8 +545,10 @@ def test_field_style_weights(sample, tmp_path):
     save_model(model, tmp_path / "m.npz")
     back = load_model(tmp_path / "m.npz")
     assert back.field_counts.tolist() == model.field_counts.tolist()
-    assert GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=back, mode="field", resolve_collisions=False).V.tobytes() \
+    assert (
+        GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=back, mode="field", resolve_collisions=False).V.tobytes()
         == r.V.tobytes()
+    )
     with np.load(tmp_path / "m.npz") as zf:
         data = {key: zf[key] for key in zf.files}
     for bad in (model.field_counts[:-1], model.field_counts + 1):
@@ -471,14 +571,20 @@ def test_displacement_field_sample_weights():
     P = rng.uniform(-0.05, 0.05, (400, 3))
     pts = np.r_[P, P]
     D = np.r_[np.tile([0.01, 0.0, 0.0], (400, 1)), np.tile([0.0, 0.02, 0.0], (400, 1))]
-    model = SimpleNamespace(field_points=pts.astype(np.float32), field_displacements=D.astype(np.float32),
-                            field_offsets=np.zeros(800, np.float32), source="two")
+    model = SimpleNamespace(
+        field_points=pts.astype(np.float32),
+        field_displacements=D.astype(np.float32),
+        field_offsets=np.zeros(800, np.float32),
+        source="two",
+    )
     x = np.zeros((2, 3))
     sw = np.r_[np.zeros(400), np.ones(400)]
     for ridge in (0.0, 0.1):
-        np.testing.assert_allclose(displacement_field(model, x, sample_weights=sw, slope_ridge=ridge,
-                                                      neighbours=200),
-                                   [[0.0, 0.02, 0.0]] * 2, atol=1e-7)
+        np.testing.assert_allclose(
+            displacement_field(model, x, sample_weights=sw, slope_ridge=ridge, neighbours=200),
+            [[0.0, 0.02, 0.0]] * 2,
+            atol=1e-7,
+        )
     both = displacement_field(model, x, neighbours=200)
     np.testing.assert_allclose(both, [[0.005, 0.01, 0.0]] * 2, atol=1e-7)
     np.testing.assert_array_equal(displacement_field(model, x, sample_weights=np.ones(800), neighbours=200), both)
@@ -508,22 +614,33 @@ def test_displacement_field_mirror():
     P = rng.uniform(-0.1, 0.1, (300, 3)) + [0.05, 0.0, 0.0]
     D = rng.normal(scale=0.01, size=(300, 3))
     O = rng.uniform(0.0, 0.03, 300)
-    model = SimpleNamespace(field_points=P, field_displacements=D, field_offsets=O, source="m",
-                            field_counts=np.array([100, 200]))
+    model = SimpleNamespace(
+        field_points=P, field_displacements=D, field_offsets=O, source="m", field_counts=np.array([100, 200])
+    )
     f = np.array([-1.0, 1.0, 1.0])
-    both = SimpleNamespace(field_points=np.r_[P, P * f], field_displacements=np.r_[D, D * f],
-                           field_offsets=np.r_[O, O], source="b", field_counts=np.array([100, 200, 100, 200]))
+    both = SimpleNamespace(
+        field_points=np.r_[P, P * f],
+        field_displacements=np.r_[D, D * f],
+        field_offsets=np.r_[O, O],
+        source="b",
+        field_counts=np.array([100, 200, 100, 200]),
+    )
     x = rng.uniform(-0.1, 0.1, (50, 3))
     ox = rng.uniform(0.0, 0.03, 50)
     sw = rng.uniform(0.1, 1.0, (50, 2))
     for kw in ({}, {"offsets": ox, "offset_scale": 0.01}, {"slope_ridge": 0.1, "offsets": ox, "offset_scale": 0.01}):
-        np.testing.assert_allclose(displacement_field(model, x, mirror=True, **kw),
-                                   displacement_field(both, x, **kw), atol=1e-12)
-        np.testing.assert_allclose(displacement_field(model, x, mirror=True, style_weights=sw, **kw),
-                                   displacement_field(both, x, style_weights=np.c_[sw, sw], **kw), atol=1e-12)
+        np.testing.assert_allclose(
+            displacement_field(model, x, mirror=True, **kw), displacement_field(both, x, **kw), atol=1e-12
+        )
+        np.testing.assert_allclose(
+            displacement_field(model, x, mirror=True, style_weights=sw, **kw),
+            displacement_field(both, x, style_weights=np.c_[sw, sw], **kw),
+            atol=1e-12,
+        )
     # a field of mirrored points is the mirror of the field
-    np.testing.assert_allclose(displacement_field(model, x * f, mirror=True),
-                               displacement_field(model, x, mirror=True) * f, atol=1e-12)
+    np.testing.assert_allclose(
+        displacement_field(model, x * f, mirror=True), displacement_field(model, x, mirror=True) * f, atol=1e-12
+    )
     assert np.abs(displacement_field(model, x, mirror=True) - displacement_field(model, x)).max() > 1e-4
     assert TransferParams(field_mirror=False).field_mirror is False
     for bad in ("maybe", 2, None, "0"):
@@ -581,8 +698,12 @@ def wavy_tube():
     Vg = np.stack([rho * np.cos(P), rho * np.sin(P), Z], -1).reshape(-1, 3)
     idx = np.arange(n_z * n_a).reshape(n_z, n_a)
     nxt = np.roll(idx, -1, axis=1)
-    Fg = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
-                         np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    Fg = np.concatenate(
+        [
+            np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
+            np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3),
+        ]
+    )
     return Vg, Fg
 
 
@@ -647,8 +768,8 @@ def test_field_looseness_likeness(sample):
     k = len(model.style_names)
     Vg, Fg = new_garment()
     gt = GarmentTransfer(Vs, F, Vg, Fg)
-    L = np.asarray(model.train_features, dtype=np.float64)[:, :model.train_features.shape[1] // 2]
-    g = gt.features(model)[:L.shape[1]]
+    L = np.asarray(model.train_features, dtype=np.float64)[:, : model.train_features.shape[1] // 2]
+    g = gt.features(model)[: L.shape[1]]
     want = np.ones(k)
     for i in range(k):
         terms = []
@@ -657,7 +778,7 @@ def test_field_looseness_likeness(sample):
             if L[i, j] > 0 and g[j] > 0 and there.sum() > 1 and L[there, j].std() > 0:
                 terms.append(((L[i, j] - g[j]) / L[there, j].std()) ** 2)
         if terms:
-            want[i] = np.exp(-0.5 * np.mean(terms) / 0.7 ** 2)
+            want[i] = np.exp(-0.5 * np.mean(terms) / 0.7**2)
     got = gt.looseness_likeness(model, 0.7)
     np.testing.assert_allclose(got, want, rtol=1e-12)
     assert got.min() < 0.99 and got.max() <= 1.0  # the styles differ in looseness
@@ -669,19 +790,25 @@ def test_field_looseness_likeness(sample):
     assert gt.looseness_likeness(twin, 0.7)[0] == pytest.approx(1.0, abs=1e-6)
     # the field's weights: the place likeness times it, each row's largest 1
     for R in (0.0, 0.05):
-        w0 = gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=0.0))
+        w0 = gt.style_weights(
+            model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=0.0)
+        )
         w = gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=0.7))
         u = w0 * got[None, :]
         np.testing.assert_allclose(w, u / u.max(axis=1, keepdims=True), rtol=1e-12)
         assert np.allclose(w.max(axis=1), 1.0)
-    assert gt.style_weights(model, P0).tobytes() == \
-        gt.style_weights(model, P0.replace(field_looseness_scale=P0.field_looseness_scale)).tobytes()
+    assert (
+        gt.style_weights(model, P0).tobytes()
+        == gt.style_weights(model, P0.replace(field_looseness_scale=P0.field_looseness_scale)).tobytes()
+    )
     # a scale so small that every product underflows: the weights are taken
     # in the exponent, the likest style in looseness weighs 1 everywhere
     tiny = gt.looseness_likeness(model, 1e-4)
     assert tiny.max() == 0.0
     for R in (0.0, 0.05):
-        w = gt.style_weights(model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=1e-4))
+        w = gt.style_weights(
+            model, P0.replace(field_style_scale=0.05, field_style_radius=R, field_looseness_scale=1e-4)
+        )
         assert np.isfinite(w).all() and np.allclose(w.max(axis=1), 1.0)
         log_like = looseness_log(model.train_features, gt.features(model), 1e-4)
         assert (w[:, np.argmax(log_like)] == 1.0).all()
@@ -732,8 +859,7 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=Vg, face_matrix=Fg), "dress")
     with pytest.raises(BadParameterError, match="mode 'field' needs parameter 'model_file'"):
         gst_filters.apply_filter(ms, "apply_garment_style_transfer")
-    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer",
-                                   model_file=str(tmp_path / "m.npz"), mode="mean")
+    out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"), mode="mean")
     assert out["label"] == "dress_transferred" and ms.mesh(out["layer"]).label() == "dress_transferred"
     assert out["stats"]["inside_0mm"] == 0
     m = ms.mesh(out["layer"])
@@ -747,24 +873,43 @@ def test_filter_apply_garment_style_transfer(sample, tmp_path):
     # mode field with its anchor length (FieldAnchorLength) and its offset
     # scale (FieldOffsetScale; 0: space alone): the kernel's result; a bad
     # value is refused by name and adds no layer
-    for key, label, good, bad in (("field_anchor_length", "FieldAnchorLength", 0.015, 0.0),
-                                  ("field_anchor_loose", "FieldAnchorLengthLoose", 0.015, -0.01),
-                                  ("clearance", "Clearance", 0.002, 0.2)):
-        out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
-                                       mode="field", garment=2, **{key: good})
+    for key, label, good, bad in (
+        ("field_anchor_length", "FieldAnchorLength", 0.015, 0.0),
+        ("field_anchor_loose", "FieldAnchorLengthLoose", 0.015, -0.01),
+        ("clearance", "Clearance", 0.002, 0.2),
+    ):
+        out = gst_filters.apply_filter(
+            ms,
+            "apply_garment_style_transfer",
+            model_file=str(tmp_path / "m.npz"),
+            mode="field",
+            garment=2,
+            **{key: good},
+        )
         ref = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=model, mode="field", **{key: good})
         np.testing.assert_allclose(ms.mesh(out["layer"]).vertex_matrix(), ref.V, atol=1e-12)
         n = ms.mesh_number()
         with pytest.raises(BadParameterError, match=label):
-            gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
-                                     mode="field", garment=2, **{key: bad})
+            gst_filters.apply_filter(
+                ms,
+                "apply_garment_style_transfer",
+                model_file=str(tmp_path / "m.npz"),
+                mode="field",
+                garment=2,
+                **{key: bad},
+            )
         assert ms.mesh_number() == n
     # the research settings are not the filter's: refused by name
-    for key in ("field_offset_scale", "field_slope_ridge", "field_style_scale", "field_neighbours",
-                "field_mirror", "anchor_length"):
+    for key in (
+        "field_offset_scale",
+        "field_slope_ridge",
+        "field_style_scale",
+        "field_neighbours",
+        "field_mirror",
+        "anchor_length",
+    ):
         with pytest.raises(BadParameterError, match=f"has no parameter '{key}'"):
-            gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"),
-                                     **{key: 1})
+            gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"), **{key: 1})
     # the default mode is field (the sample projects' too)
     out = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "m.npz"))
     assert out["mode"] == "field"

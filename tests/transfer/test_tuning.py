@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from gst_filters.errors import BadModelError, BadParameterError
-from gst_filters.io.model_file import load_model, save_model
-from gst_filters.transfer.learn import learn_deformation_model
-from gst_filters.geometry.fit_metrics import SurfaceQuery
-from gst_filters.transfer.garment import GarmentTransfer
-from gst_filters.transfer import tuning, tuning_measure
-from gst_filters.transfer.params import TransferParams
 from gst_filters.dataset.synthetic import garment_mesh, make_sample, random_style
+from gst_filters.errors import BadModelError, BadParameterError
+from gst_filters.geometry.fit_metrics import SurfaceQuery
+from gst_filters.io.model_file import load_model, save_model
+from gst_filters.transfer import tuning, tuning_measure
+from gst_filters.transfer.garment import GarmentTransfer
+from gst_filters.transfer.learn import learn_deformation_model
+from gst_filters.transfer.params import TransferParams
 
 P0 = TransferParams()
 BODY = (24, 20)
@@ -23,8 +23,11 @@ def sample():
 
 
 def pairs_of(smp, target="pear", skip=()):
-    return [(n, smp.styles[n]["banana"][0], smp.styles[n][target][0], smp.styles[n]["banana"][1])
-            for n in sorted(smp.styles) if n not in skip]
+    return [
+        (n, smp.styles[n]["banana"][0], smp.styles[n][target][0], smp.styles[n]["banana"][1])
+        for n in sorted(smp.styles)
+        if n not in skip
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -110,11 +113,19 @@ def test_tune_model_rows_are_the_styles_own_transfers(sample, tuned):
     push = ref.distance(Vu).mean() * 1000
     want = []
     for b in tuning.FIELD_TUNE_LOOSE:
-        res = GarmentTransfer(Vs, F, VA, FA).to_body(Vt, model=others, mode="field", field_anchor_loose=b,
-                                                     field_tune=False)
+        res = GarmentTransfer(Vs, F, VA, FA).to_body(
+            Vt, model=others, mode="field", field_anchor_loose=b, field_tune=False
+        )
         r = fold_curvature(res.V, FA)
-        want.append(tuning.floor_term(np.abs(r - rA).mean(), np.abs(rB - rA).mean(),
-                                      ref.distance(res.V).mean() * 1000, push, res.stats["inside_1mm"]))
+        want.append(
+            tuning.floor_term(
+                np.abs(r - rA).mean(),
+                np.abs(rB - rA).mean(),
+                ref.distance(res.V).mean() * 1000,
+                push,
+                res.stats["inside_1mm"],
+            )
+        )
     np.testing.assert_allclose(tm.tuning_terms[2], want, rtol=1e-9, atol=1e-12)
     # the candidates differ on this sample (the check is not vacuous)
     assert np.ptp(tm.tuning_terms, axis=1).max() > 1e-4
@@ -130,7 +141,7 @@ def test_the_transfer_takes_the_likest_styles_choice(sample, tuned):
     # the likeness: the lowest mean miss (style_weights at radius 0)
     W = gt.style_weights(tm, P0.replace(field_style_scale=1.0, field_style_radius=0.0))[0]
     sib = tuning.likest_styles(gt, tm, P0)
-    assert sib == [names[i] for i in np.argsort(-W, kind="stable")[:P0.field_tune_styles]]
+    assert sib == [names[i] for i in np.argsort(-W, kind="stable")[: P0.field_tune_styles]]
     mean = tm.tuning_terms[[names.index(s) for s in sib]].mean(axis=0)
     want = tuning.FIELD_TUNE_LOOSE[int(np.argmin(mean))]
     r = gt.to_body(Vt, model=tm, mode="field", field_tune=True)
@@ -187,8 +198,7 @@ def test_model_file_keeps_the_table(sample, tuned, tmp_path):
     with np.load(tmp_path / "m.npz") as z:
         assert int(z["format_version"]) == 7 and "tuning_terms" not in z.files
     assert load_model(tmp_path / "m.npz").tuning_terms is None
-    for bad in (data["tuning_terms"][:-1], -data["tuning_terms"] - 1.0,
-                np.full_like(data["tuning_terms"], np.inf)):
+    for bad in (data["tuning_terms"][:-1], -data["tuning_terms"] - 1.0, np.full_like(data["tuning_terms"], np.inf)):
         np.savez_compressed(tmp_path / "bad.npz", **{**data, "tuning_terms": bad})
         with pytest.raises(BadModelError, match="tuning table is not"):
             load_model(tmp_path / "bad.npz")
@@ -206,26 +216,40 @@ def test_learn_filter_and_cli_tune(sample, tmp_path):
     from runner.cli import main
 
     ms, spec, g, Vg, Fg = layer_set(sample)
-    out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"),
-                                   garment_layers=spec, tune_for_garment=g)
+    out = gst_filters.apply_filter(
+        ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"), garment_layers=spec, tune_for_garment=g
+    )
     m = load_model(tmp_path / "g.npz")
     Vs, F = sample.bodies["banana"]
     sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), m, P0)
     assert sorted(out["tuned_styles"]) == sorted(sib)
-    out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "a.npz"),
-                                   garment_layers=spec)
+    out = gst_filters.apply_filter(
+        ms, "compute_deformation_model", model_file=str(tmp_path / "a.npz"), garment_layers=spec
+    )
     assert len(out["tuned_styles"]) == len(sample.styles)
-    out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "n.npz"),
-                                   garment_layers=spec, tune_field_anchor=False)
+    out = gst_filters.apply_filter(
+        ms,
+        "compute_deformation_model",
+        model_file=str(tmp_path / "n.npz"),
+        garment_layers=spec,
+        tune_field_anchor=False,
+    )
     assert out["tuned_styles"] == [] and load_model(tmp_path / "n.npz").tuning_terms is None
     # the transfer filter takes the table's choice (FieldAnchorLengthLoose 0, the
     # default), or the loose length it is given
     ms.set_current_mesh(0)
-    res = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "a.npz"),
-                                   mode="field", garment=g)
+    res = gst_filters.apply_filter(
+        ms, "apply_garment_style_transfer", model_file=str(tmp_path / "a.npz"), mode="field", garment=g
+    )
     assert res["stats"]["field_tuned_on"] == sib
-    res = gst_filters.apply_filter(ms, "apply_garment_style_transfer", model_file=str(tmp_path / "a.npz"),
-                                   mode="field", garment=g, field_anchor_loose=0.025)
+    res = gst_filters.apply_filter(
+        ms,
+        "apply_garment_style_transfer",
+        model_file=str(tmp_path / "a.npz"),
+        mode="field",
+        garment=g,
+        field_anchor_loose=0.025,
+    )
     assert "field_tuned_on" not in res["stats"]
     # the command line
     root = tmp_path / "ds"
@@ -242,14 +266,12 @@ def test_learn_filter_and_cli_tune(sample, tmp_path):
     assert np.isfinite(load_model(tmp_path / "c1.npz").tuning_terms).all(axis=1).sum() == P0.field_tune_styles
     r = run("learn", root, "--target", "pear", "-o", tmp_path / "c2.npz", "--tune-for", tmp_path / "none.ply")
     assert r.exit_code == 2 and "none.ply" in r.output and not (tmp_path / "c2.npz").exists()
-    args = ["--standard-body", root / "bodies/banana.ply", "--target-body", root / "bodies/pear.ply",
-            "--mode", "field"]
+    args = ["--standard-body", root / "bodies/banana.ply", "--target-body", root / "bodies/pear.ply", "--mode", "field"]
     r = run("transfer", tmp_path / "c.npz", garment, *args, "-o", tmp_path / "t.ply")
     assert r.exit_code == 0, r.output
     info = json.loads(r.output.strip().splitlines()[-1])
     assert info["field_anchor_loose"] in tuning.FIELD_TUNE_LOOSE and len(info["field_tuned_on"]) == 3
-    r = run("transfer", tmp_path / "c.npz", garment, *args, "-o", tmp_path / "t0.ply", "--field-anchor-loose",
-            "0.025")
+    r = run("transfer", tmp_path / "c.npz", garment, *args, "-o", tmp_path / "t0.ply", "--field-anchor-loose", "0.025")
     assert r.exit_code == 0 and "field_tuned_on" not in json.loads(r.output.strip().splitlines()[-1])
 
 
@@ -292,8 +314,15 @@ def test_tight_table_holds_the_styles_transfers_with_each_tight_length(sample, t
     VA, VB, FA = sample.styles[s]["banana"][0], sample.styles[s]["pear"][0], sample.styles[s]["banana"][1]
     gt = GarmentTransfer(Vs, F, VA, FA)
     q = SurfaceQuery(Vt, F)
-    want = tuning_measure.style_terms(gt, tuning.without_styles(model, s), Vt, VB, q, tuning.FIELD_TUNE_LOOSE,
-                              params=P0.replace(field_anchor_length=tuning.FIELD_TUNE_TIGHT[0]))
+    want = tuning_measure.style_terms(
+        gt,
+        tuning.without_styles(model, s),
+        Vt,
+        VB,
+        q,
+        tuning.FIELD_TUNE_LOOSE,
+        params=P0.replace(field_anchor_length=tuning.FIELD_TUNE_TIGHT[0]),
+    )
     np.testing.assert_allclose(tight.tuning_terms[1, n:], want, rtol=1e-9, atol=1e-12)
     assert np.abs(tight.tuning_terms[:, n:] - tight.tuning_terms[:, :n]).max() > 1e-4  # not vacuous
 
@@ -323,8 +352,14 @@ def test_the_transfer_takes_a_tight_choice(sample, tuned, tight):
     own = tuning.with_tuning(tm, c, T, anchors=a)
     assert tuning.choose_loose(gt, own, P0)[2] is None
     r = gt.to_body(Vt, model=own, mode="field", field_tune=True, field_anchor_length=0.012)
-    same = gt.to_body(Vt, model=tm, mode="field", field_tune=False, field_anchor_loose=tuning.FIELD_TUNE_LOOSE[2],
-                      field_anchor_length=0.012)
+    same = gt.to_body(
+        Vt,
+        model=tm,
+        mode="field",
+        field_tune=False,
+        field_anchor_loose=tuning.FIELD_TUNE_LOOSE[2],
+        field_anchor_length=0.012,
+    )
     assert r.V.tobytes() == same.V.tobytes() and "field_anchor_tight" not in r.stats
     # ties: the first candidate, the transfer's own tight length
     tie = tuning.with_tuning(tm, c, np.ones_like(T), anchors=a)
@@ -376,8 +411,14 @@ def test_learn_filter_and_cli_tune_tight(sample, tmp_path):
 
     ms, spec, g, Vg, Fg = layer_set(sample)
     with pytest.raises(BadParameterError, match="has no parameter 'tune_tight_anchor'"):
-        gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "g.npz"),
-                                 garment_layers=spec, tune_for_garment=g, tune_tight_anchor=True)
+        gst_filters.apply_filter(
+            ms,
+            "compute_deformation_model",
+            model_file=str(tmp_path / "g.npz"),
+            garment_layers=spec,
+            tune_for_garment=g,
+            tune_tight_anchor=True,
+        )
     assert LearnParams(tune_tight_anchor=True).tune_tight_anchor is True
     Vs, F = sample.bodies["banana"]
     Vt = sample.bodies["pear"][0]
@@ -390,9 +431,27 @@ def test_learn_filter_and_cli_tune_tight(sample, tmp_path):
     root = tmp_path / "ds"
     sample.write(root)
     garment = root / "garments" / sorted(sample.styles)[0] / "banana.ply"
-    r = CliRunner().invoke(main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "c.npz"),
-                                  "--tune-for", str(garment), "--tune-tight"])
-    assert r.exit_code == 2 and "--tune-tight" in r.output and not (tmp_path / "c.npz").exists()
-    r = CliRunner().invoke(main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "d.npz"),
-                                  "--tune-for", str(garment)])
+    r = CliRunner().invoke(
+        main,
+        [
+            "learn",
+            str(root),
+            "--target",
+            "pear",
+            "-o",
+            str(tmp_path / "c.npz"),
+            "--tune-for",
+            str(garment),
+            "--tune-tight",
+        ],
+    )
+    assert (
+        r.exit_code == 2
+        and r.output.startswith("error: No such option '--tune-tight'.")
+        and r.output.count("\n") == 1
+        and not (tmp_path / "c.npz").exists()
+    )
+    r = CliRunner().invoke(
+        main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "d.npz"), "--tune-for", str(garment)]
+    )
     assert r.exit_code == 0 and load_model(tmp_path / "d.npz").tuning_anchor is None
