@@ -19,12 +19,12 @@ from __future__ import annotations
 import weakref
 
 import numpy as np
+import pymeshlab
 
-from gst_filters.geometry.colormap import quality_to_rgba
 from gst_filters.errors import BadMeshError, BadParameterError
+from gst_filters.geometry.colormap import quality_to_rgba
 
-__all__ = ["read_layer", "add_layer", "layer_label", "record_vertex_attribute",
-           "vertex_attribute_names"]
+__all__ = ["read_layer", "add_layer", "layer_label", "record_vertex_attribute", "vertex_attribute_names"]
 
 # pymeshlab cannot list a mesh's custom attributes: the names we attach are
 # recorded here (MeshSet -> {mesh id: [names]}), so projects can save them.
@@ -59,9 +59,7 @@ def vertex_attribute_names(ms, layer: int) -> list[str]:
 def _mesh(ms, layer: int, filter_name: str, param: str):
     n = ms.mesh_number()
     if n == 0:
-        raise BadParameterError(
-            f"filter '{filter_name}': parameter '{param}' = {layer} but the MeshSet has no layers"
-        )
+        raise BadParameterError(f"filter '{filter_name}': parameter '{param}' = {layer} but the MeshSet has no layers")
     if not ms.mesh_id_exists(int(layer)):
         raise BadParameterError(
             f"filter '{filter_name}': parameter '{param}' = {layer} is not a layer; "
@@ -132,8 +130,6 @@ def add_layer(
     color_range : (lo, hi), optional
         quality range of the colour map (default: min and max of ``quality``).
     """
-    import pymeshlab
-
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int32).reshape(-1, 3)
     kwargs = {"vertex_matrix": V, "face_matrix": F}
@@ -187,9 +183,7 @@ def set_vertex_fields(
     m.add_vertex_custom_scalar_attribute(q, name)
     record_vertex_attribute(ms, layer, name)
     for an, arr in (attributes or {}).items():
-        m.add_vertex_custom_scalar_attribute(
-            np.ascontiguousarray(arr, dtype=np.float64).reshape(-1), an
-        )
+        m.add_vertex_custom_scalar_attribute(np.ascontiguousarray(arr, dtype=np.float64).reshape(-1), an)
         record_vertex_attribute(ms, layer, an)
     ms.set_current_mesh(int(layer))
     ms.compute_scalar_by_function_per_vertex(q=name)

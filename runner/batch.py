@@ -14,9 +14,10 @@ target body, 2 the garment of the style on the standard body, 3 the garment
 of the style draped on the target body (only where the dataset has it).
 
 A job's folder is built under a temporary name beside it and renamed into
-place; the marker is written after the rename.  ``--resume`` skips jobs with
-a marker and removes anything else a killed run left (temporary folders,
-folders without marker), so no partial or duplicate output survives.
+place (:func:`gst_filters.io.atomic.staging_folder`); the marker is written
+after the rename.  Resuming (``resume=True``) skips jobs with a marker and
+removes anything else a killed run left (temporary folders, folders without
+marker), so no partial or duplicate output survives.
 
 Jobs run in worker processes (``spawn``; BLAS/OpenMP threads pinned to 1 a
 worker) or, with ``dask_address``, on a Dask distributed cluster.
@@ -24,13 +25,14 @@ worker) or, with ``dask_address``, on a Dask distributed cluster.
 pymeshlab is not thread-safe (two filters running at once in one process
 crash it: measured with a threaded Dask worker), so jobs that share a
 process take turns (a process-wide lock); parallelism comes from processes:
-Dask workers with ``--nthreads 1`` and several ``--nworkers``.
+Dask workers started with one thread each and several worker processes.
 """
 
 from __future__ import annotations
 
 import glob
 import json
+import multiprocessing
 import os
 import shutil
 import sys
@@ -38,19 +40,30 @@ import threading
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from typing import Callable
 
-from gst_filters.errors import BadFileError, BadParameterError, GSTError
+import pymeshlab
 
+from gst_filters.errors import BadFileError, BadParameterError, GSTError
+from gst_filters.io.atomic import dump_json, staging_folder, write_text
+from runner.engine import bind_script, run_steps, write_outputs
 from runner.manifest import Job, read_jobs
+from runner.mlp import load_meshes
 
 __all__ = ["MARKER", "REPORT", "TIMINGS", "run_batch", "run_job"]
 
 MARKER = "COMPLETE"
 REPORT = "batch_report.json"
 TIMINGS = "batch_timings.json"
-_PIN = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
-        "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+_PIN = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
 
 
 def _job_dir(out: str, job: Job) -> str:
@@ -59,22 +72,6 @@ def _job_dir(out: str, job: Job) -> str:
 
 def _is_complete(out: str, job: Job) -> bool:
     return os.path.isfile(os.path.join(_job_dir(out, job), MARKER))
-
-
-def _write_atomic(path: str, text: str) -> None:
-    from gst_filters.io.mesh import atomic_path
-
-    tmp = atomic_path(path)
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-        from runner.engine import _umask
-
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 _PYMESHLAB_LOCK = threading.Lock()
@@ -90,39 +87,45 @@ def run_job(job: Job, script_path: str, out: str) -> dict:
 
 
 def _run_job(job: Job, script_path: str, out: str) -> dict:
-    import pymeshlab
-
-    from runner.engine import bind_script, dump_json, publish_dir, run_steps, temp_dir_beside, write_outputs
-    from runner.mlp import load_meshes
-
     t0 = time.perf_counter()
     final = _job_dir(out, job)
-    tmp = None
     try:
         os.makedirs(os.path.dirname(final), exist_ok=True)
         steps = bind_script(script_path)
         ms = pymeshlab.MeshSet()
         load_meshes(ms, [p for _, p in job.layers], labels=[lab for lab, _ in job.layers])
-        tmp = temp_dir_beside(final)
-        results, times = run_steps(ms, steps, os.path.basename(script_path), save_dir=tmp,
-                                   script_dir=os.path.dirname(os.path.abspath(script_path)))
-        write_outputs(tmp, ms, steps, results, times, script_name=os.path.basename(script_path),
-                      inputs=[os.path.relpath(p, job.root).replace(os.sep, "/") for _, p in job.layers])
-        publish_dir(tmp, final, force=True)
-        tmp = None
-        _write_atomic(os.path.join(final, MARKER), dump_json({"job": job.id, "status": "complete"}))
-        return {"id": job.id, "style": job.style, "body": job.body, "status": "ok",
-                "seconds": time.perf_counter() - t0}
+        with staging_folder(final, replace=True) as tmp:
+            results, times = run_steps(
+                ms,
+                steps,
+                os.path.basename(script_path),
+                save_dir=tmp,
+                script_dir=os.path.dirname(os.path.abspath(script_path)),
+            )
+            write_outputs(
+                tmp,
+                ms,
+                steps,
+                results,
+                times,
+                script_name=os.path.basename(script_path),
+                inputs=[os.path.relpath(p, job.root).replace(os.sep, "/") for _, p in job.layers],
+            )
+        write_text(os.path.join(final, MARKER), dump_json({"job": job.id, "status": "complete"}), overwrite=True)
+        return {"id": job.id, "style": job.style, "body": job.body, "status": "ok", "seconds": time.perf_counter() - t0}
     except GSTError as exc:
         err = str(exc)
     except Exception as exc:  # noqa: BLE001 - a job's internal failure is recorded, others go on
         err = f"internal error: {type(exc).__name__}: {exc}"
         traceback.print_exc(file=sys.stderr)
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            shutil.rmtree(tmp, ignore_errors=True)
-    return {"id": job.id, "style": job.style, "body": job.body, "status": "failed", "error": err,
-            "seconds": time.perf_counter() - t0}
+    return {
+        "id": job.id,
+        "style": job.style,
+        "body": job.body,
+        "status": "failed",
+        "error": err,
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def _dask_client(address: str):
@@ -130,21 +133,19 @@ def _dask_client(address: str):
         from dask.distributed import Client
     except ImportError:
         raise BadFileError(
-            "--dask needs dask.distributed: pip install 'garment-style-transfer[dask]'"
+            "running jobs on a Dask cluster needs dask.distributed: pip install 'garment-style-transfer[dask]'"
         ) from None
     try:
         return Client(address, timeout="20s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise BadParameterError(
-            f"--dask {address}: cannot connect to the Dask scheduler ({type(exc).__name__}: {exc})"
+            f"{address}: cannot connect to the Dask scheduler ({type(exc).__name__}: {exc})"
         ) from None
 
 
 def _run_pool(jobs, job_fn, script, out, n, ctx, finish) -> list:
     """Run ``jobs`` in a pool of ``n`` spawned workers; return the jobs lost
     to a dead worker (BrokenProcessPool)."""
-    from concurrent.futures.process import BrokenProcessPool
-
     lost = []
     with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
         futs = {pool.submit(job_fn, j, script, out): j for j in jobs}
@@ -161,8 +162,7 @@ def _run_pool(jobs, job_fn, script, out, n, ctx, finish) -> list:
 def _clean_leftovers(out: str, jobs: list[Job]) -> int:
     """Remove temporary folders and marker-less job folders; return how many."""
     n = 0
-    for pat in (os.path.join(out, "*", ".*.tmp-*"), os.path.join(out, "*", ".*.old-*"),
-                os.path.join(out, ".*.tmp*")):
+    for pat in (os.path.join(out, "*", ".*.tmp-*"), os.path.join(out, "*", ".*.old-*"), os.path.join(out, ".*.tmp*")):
         for p in glob.glob(pat):
             shutil.rmtree(p, ignore_errors=True) if os.path.isdir(p) else os.unlink(p)
             n += 1
@@ -175,28 +175,40 @@ def _clean_leftovers(out: str, jobs: list[Job]) -> int:
 
 
 def _report(jobs: list[Job], entries: dict[str, dict], dataset: str, script: str) -> str:
-    from runner.engine import dump_json
-
     rows = []
+    counts: dict[str, int] = {}
     for j in jobs:
         e = entries.get(j.id)
         status = e["status"] if e else "pending"
-        row = {"id": j.id, "style": j.style, "body": j.body, "status": status,
-               "layers": [lab for lab, _ in j.layers]}
+        counts[status] = counts.get(status, 0) + 1
+        row = {"id": j.id, "style": j.style, "body": j.body, "status": status, "layers": [lab for lab, _ in j.layers]}
         if e and e.get("error"):
             row["error"] = e["error"]
         rows.append(row)
-    counts = {}
-    for r in rows:
-        counts[r["status"]] = counts.get(r["status"], 0) + 1
-    return dump_json({"format": "gst-batch-report", "version": 1, "dataset": os.path.basename(dataset),
-                      "script": os.path.basename(script), "counts": counts, "jobs": rows})
+    return dump_json(
+        {
+            "format": "gst-batch-report",
+            "version": 1,
+            "dataset": os.path.basename(dataset),
+            "script": os.path.basename(script),
+            "counts": counts,
+            "jobs": rows,
+        }
+    )
 
 
-def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None,
-              resume: bool = False, force: bool = False, dask_address: str | None = None,
-              progress: Callable[[int, int, dict | None], None] | None = None,
-              job_fn: Callable[[Job, str, str], dict] = run_job) -> dict:
+def run_batch(
+    dataset: str,
+    script: str,
+    out: str,
+    *,
+    workers: int | None = None,
+    resume: bool = False,
+    force: bool = False,
+    dask_address: str | None = None,
+    progress: Callable[[int, int, dict | None], None] | None = None,
+    job_fn: Callable[[Job, str, str], dict] = run_job,
+) -> dict:
     """Run every job; return {"report": dict, "failed": int, "skipped": int, "ran": int}.
 
     ``progress(done, total, entry)`` is called once with ``done=0`` before
@@ -207,33 +219,40 @@ def run_batch(dataset: str, script: str, out: str, *, workers: int | None = None
     Raises GSTError before any job runs when the dataset or script is bad,
     or ``out`` exists (without ``resume`` or ``force``).
     """
-    from runner.engine import bind_script
-
     jobs = read_jobs(dataset)
     bind_script(script)  # a bad script fails here, before any job
     script = os.path.abspath(script)
     out = os.path.abspath(out)
     if os.path.exists(out) and not (resume or force):
-        raise BadFileError(f"{out}: exists; use --resume to complete it or --force to start again")
+        raise BadFileError(f"{out}: exists; refusing to overwrite")
     if not os.path.isdir(os.path.dirname(out)):
         raise BadFileError(f"{out}: parent folder {os.path.dirname(out)} does not exist")
     client = _dask_client(dask_address) if dask_address else None  # before OUT is touched
     try:
-        return _run_all(jobs, script, out, dataset, resume=resume, force=force, workers=workers,
-                        client=client, progress=progress, job_fn=job_fn)
+        return _run_all(
+            jobs,
+            script,
+            out,
+            dataset,
+            resume=resume,
+            force=force,
+            workers=workers,
+            client=client,
+            progress=progress,
+            job_fn=job_fn,
+        )
     finally:
         if client is not None:
             client.close()
 
 
-def _run_all(jobs, script, out, dataset, *, resume, force, workers, client, progress, job_fn) -> dict:
-    from runner.engine import dump_json
-
+def _prepare_out(out: str, jobs: list[Job], *, resume: bool, force: bool) -> dict[str, float]:
+    """Make ``out`` ready for the jobs: start afresh (``force``) or clean
+    what a killed run left (``resume``); return the job timings kept."""
     if os.path.exists(out) and force and not resume:
         shutil.rmtree(out)
     os.makedirs(out, exist_ok=True)
     _clean_leftovers(out, jobs)
-    entries: dict[str, dict] = {}
     timings: dict[str, float] = {}
     old_timings = os.path.join(out, TIMINGS)
     if resume and os.path.isfile(old_timings):
@@ -242,15 +261,71 @@ def _run_all(jobs, script, out, dataset, *, resume, force, workers, client, prog
                 timings.update(json.load(f).get("jobs", {}))
         except (OSError, ValueError):
             pass
-    todo = []
-    for j in jobs:
-        if _is_complete(out, j):
-            entries[j.id] = {"status": "ok"}
-        else:
-            todo.append(j)
+    return timings
+
+
+def _run_on_dask(client, todo: list[Job], job_fn, script: str, out: str, finish) -> None:
+    """Run ``todo`` on the Dask cluster of ``client``; a job lost with its
+    worker (e.g. KilledWorker) is recorded as failed."""
+    from dask.distributed import as_completed as dask_completed
+
+    futs = [client.submit(job_fn, j, script, out, pure=False, key=f"gst-job-{j.id}") for j in todo]
+    jobs_by_key = {f.key: j for f, j in zip(futs, todo)}
+    for fut in dask_completed(futs):
+        try:
+            e = fut.result()
+        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+            j = jobs_by_key[fut.key]
+            e = {
+                "id": j.id,
+                "style": j.style,
+                "body": j.body,
+                "status": "failed",
+                "error": f"dask: {type(exc).__name__}: {exc}",
+                "seconds": 0.0,
+            }
+        finish(e)
+
+
+def _run_local(todo: list[Job], job_fn, script: str, out: str, workers: int | None, finish) -> None:
+    """Run ``todo`` in spawned worker processes, BLAS/OpenMP threads pinned to 1."""
+    n = workers or os.cpu_count() or 1
+    saved = {k: os.environ.get(k) for k in _PIN}
+    os.environ.update({k: "1" for k in _PIN})  # spawned workers inherit this
+    ctx = multiprocessing.get_context("spawn")
+    try:
+        crashed = _run_pool(todo, job_fn, script, out, min(n, len(todo)), ctx, finish)
+        # a worker died (a pymeshlab filter can abort the interpreter): every job
+        # still pending in that pool failed with it; run those one per fresh
+        # worker, so the job that crashes is the only one recorded as failed
+        for j in crashed:
+            again = _run_pool([j], job_fn, script, out, 1, ctx, finish)
+            if again:
+                finish(
+                    {
+                        "id": j.id,
+                        "style": j.style,
+                        "body": j.body,
+                        "status": "failed",
+                        "error": "the worker process died while running this job (a filter crashed the interpreter)",
+                        "seconds": 0.0,
+                    }
+                )
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _run_all(jobs, script, out, dataset, *, resume, force, workers, client, progress, job_fn) -> dict:
+    timings = _prepare_out(out, jobs, resume=resume, force=force)
+    entries: dict[str, dict] = {j.id: {"status": "ok"} for j in jobs if _is_complete(out, j)}
+    todo = [j for j in jobs if j.id not in entries]
     skipped = len(jobs) - len(todo)
     report_path = os.path.join(out, REPORT)
-    _write_atomic(report_path, _report(jobs, entries, dataset, script))
+    write_text(report_path, _report(jobs, entries, dataset, script), overwrite=True)
     done = 0
     if progress and todo:
         progress(0, len(todo), None)
@@ -260,49 +335,15 @@ def _run_all(jobs, script, out, dataset, *, resume, force, workers, client, prog
         done += 1
         entries[e["id"]] = e
         timings[e["id"]] = round(e.get("seconds", 0.0), 6)
-        _write_atomic(report_path, _report(jobs, entries, dataset, script))
+        write_text(report_path, _report(jobs, entries, dataset, script), overwrite=True)
         if progress:
             progress(done, len(todo), e)
 
     if todo and client is not None:
-        from dask.distributed import as_completed as dask_completed
-
-        futs = [client.submit(job_fn, j, script, out, pure=False, key=f"gst-job-{j.id}")
-                for j in todo]
-        jobs_by_key = {f.key: j for f, j in zip(futs, todo)}
-        for fut in dask_completed(futs):
-            try:
-                e = fut.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
-                j = jobs_by_key[fut.key]
-                e = {"id": j.id, "style": j.style, "body": j.body, "status": "failed",
-                     "error": f"dask: {type(exc).__name__}: {exc}", "seconds": 0.0}
-            finish(e)
+        _run_on_dask(client, todo, job_fn, script, out, finish)
     elif todo:
-        n = workers or os.cpu_count() or 1
-        import multiprocessing
-
-        saved = {k: os.environ.get(k) for k in _PIN}
-        os.environ.update({k: "1" for k in _PIN})  # spawned workers inherit this
-        ctx = multiprocessing.get_context("spawn")
-        try:
-            crashed = _run_pool(todo, job_fn, script, out, min(n, len(todo)), ctx, finish)
-            # a worker died (a pymeshlab filter can abort the interpreter): every job
-            # still pending in that pool failed with it; run those one per fresh
-            # worker, so the job that crashes is the only one recorded as failed
-            for j in crashed:
-                again = _run_pool([j], job_fn, script, out, 1, ctx, finish)
-                if again:
-                    finish({"id": j.id, "style": j.style, "body": j.body, "status": "failed",
-                            "error": "the worker process died while running this job "
-                                     "(a filter crashed the interpreter)", "seconds": 0.0})
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-    _write_atomic(old_timings, dump_json({"jobs": dict(sorted(timings.items()))}))
+        _run_local(todo, job_fn, script, out, workers, finish)
+    write_text(os.path.join(out, TIMINGS), dump_json({"jobs": dict(sorted(timings.items()))}), overwrite=True)
     with open(report_path) as f:
         report = json.load(f)
     failed = sum(1 for e in entries.values() if e["status"] == "failed")

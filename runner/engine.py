@@ -1,6 +1,7 @@
 """Replaying a filter script on a MeshSet, and writing a run's output folder.
 
-Used by ``gst run`` and by every ``gst batch`` job; holds no geometry.
+Used by ``gst run`` (:func:`run_script_to_folder`) and by every ``gst
+batch`` job; holds no geometry.
 
 A script is bound completely before anything runs, so a bad script fails
 before any work is done.  Our filters (looked up by display name in the
@@ -8,7 +9,7 @@ registry) run through :func:`gst_filters.apply_filter`; MeshLab built-ins
 through pymeshlab's ``apply_filter`` with only the stated parameters.
 
 Output folder (``write_outputs``), built in a temporary folder beside it and
-renamed into place when complete:
+renamed into place when complete (:func:`gst_filters.io.atomic.staging_folder`):
 
 * ``project.mlp`` and ``NN_<label>.ply`` per layer (see :mod:`runner.mlp`);
 * ``results.json``: each filter's returned values and the layers (no times,
@@ -18,24 +19,39 @@ renamed into place when complete:
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+import pymeshlab
 
+import gst_filters
 from gst_filters.errors import BadFileError, BadMeshError, BadParameterError, BadScriptError, GSTError
-
+from gst_filters.io.atomic import dump_json, staging_folder, write_text
+from gst_filters.registry import (
+    Absolute,
+    OpenFileParam,
+    Percentage,
+    SaveFileParam,
+    get_filter_by_display_name,
+)
 from runner.builtins import builtin_params, find_builtin, unknown_filter_error
+from runner.mlp import layer_file_name, load_meshes, load_project, mesh_ids, save_project
 from runner.mlx import FilterScript, mlx_to_params, read_script
 
-__all__ = ["Step", "bind_script", "run_steps", "jsonable", "dump_json", "write_outputs",
-           "RESULTS_FORMAT", "prepare_output_dir", "publish_dir"]
+__all__ = [
+    "Step",
+    "bind_script",
+    "run_steps",
+    "jsonable",
+    "write_outputs",
+    "RESULTS_FORMAT",
+    "prepare_output_dir",
+    "run_script_to_folder",
+]
 
 RESULTS_FORMAT = "gst-run-results"
 
@@ -58,19 +74,18 @@ class Step:
 
 def bind_script(script: FilterScript | str) -> list[Step]:
     """Bind every filter of ``script`` (a FilterScript or a path) to its implementation."""
-    from gst_filters.registry import get_filter_by_display_name
-
     if not isinstance(script, FilterScript):
         script = read_script(script)
-    from gst_filters.registry import OpenFileParam, SaveFileParam
-
     steps = []
     for i, sf in enumerate(script.filters):
         desc = get_filter_by_display_name(sf.name)
         if desc is not None:
             params = mlx_to_params(desc, sf, script.path)
-            files = {p.name: ("save" if isinstance(p, SaveFileParam) else "open")
-                     for p in desc.params if isinstance(p, OpenFileParam) and p.name in params}
+            files = {
+                p.name: ("save" if isinstance(p, SaveFileParam) else "open")
+                for p in desc.params
+                if isinstance(p, OpenFileParam) and p.name in params
+            }
             steps.append(Step(i, sf.name, desc.name, "gst", params, sf.line, files=files))
             continue
         bf = find_builtin(sf.name)
@@ -78,8 +93,11 @@ def bind_script(script: FilterScript | str) -> list[Step]:
             raise unknown_filter_error(f"{script.path}:{sf.line}", sf.name)
         params = builtin_params(bf, sf, script.path)
         by_mlx = {p.mlx_name: p.python_name for p in bf.params}
-        files = {by_mlx[q.name]: ("save" if q.rich_type == "RichSaveFile" else "open")
-                 for q in sf.params if q.rich_type in ("RichOpenFile", "RichSaveFile")}
+        files = {
+            by_mlx[q.name]: ("save" if q.rich_type == "RichSaveFile" else "open")
+            for q in sf.params
+            if q.rich_type in ("RichOpenFile", "RichSaveFile")
+        }
         steps.append(Step(i, sf.name, bf.python_name, "pymeshlab", params, sf.line, files=files))
     for s in steps:
         s.stated = {k: jsonable(v) for k, v in s.params.items()}
@@ -89,8 +107,6 @@ def bind_script(script: FilterScript | str) -> list[Step]:
 
 def jsonable(v: Any) -> Any:
     """A JSON-serialisable form of a filter result or parameter value."""
-    from gst_filters.registry import Absolute, Percentage
-
     if isinstance(v, dict):
         return {str(k): jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
@@ -120,11 +136,6 @@ def jsonable(v: Any) -> Any:
     return repr(v)
 
 
-def dump_json(obj: Any) -> str:
-    """Deterministic JSON text (sorted keys, 2-space indent, trailing newline)."""
-    return json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n"
-
-
 def _file_params(steps: list[Step], script_dir: str, save_dir: str) -> list[dict]:
     """Each step's parameters with relative file paths resolved.
 
@@ -150,10 +161,15 @@ def _file_params(steps: list[Step], script_dir: str, save_dir: str) -> list[dict
     return out
 
 
-def run_steps(ms, steps: list[Step], script_path: str,
-              on_step: Callable[[Step, str, float], None] | None = None,
-              *, save_dir: str | None = None,
-              script_dir: str | None = None) -> tuple[list[dict], list[float]]:
+def run_steps(
+    ms,
+    steps: list[Step],
+    script_path: str,
+    on_step: Callable[[Step, str, float], None] | None = None,
+    *,
+    save_dir: str | None = None,
+    script_dir: str | None = None,
+) -> tuple[list[dict], list[float]]:
     """Apply ``steps`` to ``ms`` in order; return (results, seconds per step).
 
     ``on_step(step, phase, seconds)`` is called with phase "start" and "done".
@@ -161,10 +177,6 @@ def run_steps(ms, steps: list[Step], script_path: str,
     :func:`_file_params` (``script_dir`` defaults to the folder of
     ``script_path``, ``save_dir`` to ``script_dir``).
     """
-    import pymeshlab
-
-    import gst_filters
-
     script_dir = script_dir or os.path.dirname(os.path.abspath(script_path))
     resolved = _file_params(steps, script_dir, save_dir or script_dir)
     results, times = [], []
@@ -194,97 +206,152 @@ def run_steps(ms, steps: list[Step], script_path: str,
 
 
 def prepare_output_dir(outdir: str, force: bool) -> None:
-    """Refuse an existing ``outdir`` unless ``force``; its parent must exist."""
+    """Refuse an existing ``outdir`` unless ``force``; its parent must exist.
+
+    Raises
+    ------
+    BadFileError
+        the parent folder does not exist, ``outdir`` exists and ``force`` is
+        False, or ``outdir`` exists and is not a folder.
+    """
     outdir = os.path.abspath(outdir)
     parent = os.path.dirname(outdir)
     if not os.path.isdir(parent):
         raise BadFileError(f"{outdir}: parent folder {parent} does not exist")
     if os.path.exists(outdir) and not force:
-        raise BadFileError(f"{outdir}: exists; refusing to overwrite (use --force)")
+        raise BadFileError(f"{outdir}: exists; refusing to overwrite")
     if os.path.exists(outdir) and not os.path.isdir(outdir):
         raise BadFileError(f"{outdir}: exists and is not a folder")
 
 
-def temp_dir_beside(outdir: str) -> str:
-    outdir = os.path.abspath(outdir)
-    return tempfile.mkdtemp(prefix=f".{os.path.basename(outdir)}.tmp-", dir=os.path.dirname(outdir))
+def run_script_to_folder(
+    script_path: str,
+    outdir: str,
+    *,
+    project_path: str | None = None,
+    meshes: tuple[str, ...] = (),
+    force: bool = False,
+    on_step: Callable[[Step, str, float], None] | None = None,
+) -> dict:
+    """Replay ``script_path`` on a project or on meshes; write ``outdir`` atomically.
 
+    Parameters
+    ----------
+    script_path : str
+        the filter script (.mlx).
+    outdir : str
+        the output folder (see the module docstring); built beside itself
+        and renamed into place when complete.
+    project_path : str, optional
+        a MeshLab project (.mlp) to start from; or else
+    meshes : tuple of str
+        mesh files, one layer each, in order.
+    force : bool
+        replace an existing ``outdir`` (once the new one is complete).
+    on_step : callable, optional
+        ``on_step(step, phase, seconds)``, see :func:`run_steps`.
 
-def _umask() -> int:
-    m = os.umask(0)
-    os.umask(m)
-    return m
+    Returns
+    -------
+    dict
+        the results document (what ``results.json`` holds).
 
-
-def fix_modes(folder: str) -> None:
-    """Give ``folder`` and its files the modes a plain mkdir/open would
-    (temporary names are created private)."""
-    um = _umask()
-    os.chmod(folder, 0o777 & ~um)
-    for dirpath, dirnames, filenames in os.walk(folder):
-        for d in dirnames:
-            os.chmod(os.path.join(dirpath, d), 0o777 & ~um)
-        for f in filenames:
-            os.chmod(os.path.join(dirpath, f), 0o666 & ~um)
-
-
-def publish_dir(tmp: str, outdir: str, force: bool) -> None:
-    """Rename the finished ``tmp`` folder to ``outdir`` (replacing it if ``force``)."""
-    outdir = os.path.abspath(outdir)
-    fix_modes(tmp)
-    if os.path.exists(outdir):
-        if not force:
-            raise BadFileError(f"{outdir}: exists; refusing to overwrite (use --force)")
-        trash = tempfile.mkdtemp(prefix=f".{os.path.basename(outdir)}.old-", dir=os.path.dirname(outdir))
-        os.rename(outdir, os.path.join(trash, "old"))
-        os.rename(tmp, outdir)
-        shutil.rmtree(trash, ignore_errors=True)
+    Raises
+    ------
+    BadFileError
+        neither or both of ``project_path`` and ``meshes``; ``outdir``
+        exists without ``force``; an unreadable input.
+    GSTError
+        a bad script, or a filter that fails on the data (nothing is written).
+    """
+    if bool(project_path) == bool(meshes):
+        raise BadFileError("give either a project or one or more meshes")
+    prepare_output_dir(outdir, force)
+    steps = bind_script(script_path)
+    t0 = time.perf_counter()
+    project = None
+    if project_path:
+        ms, project = load_project(project_path)
+        inputs = [os.path.basename(project_path)]
     else:
-        os.rename(tmp, outdir)
+        ms = pymeshlab.MeshSet()
+        load_meshes(ms, meshes)
+        inputs = [os.path.basename(m) for m in meshes]
+    load_s = time.perf_counter() - t0
+    with staging_folder(outdir, replace=force) as tmp:
+        # files the script saves under relative names go into the output folder
+        results, times = run_steps(ms, steps, script_path, on_step, save_dir=tmp)
+        return write_outputs(
+            tmp,
+            ms,
+            steps,
+            results,
+            times,
+            project=project,
+            script_name=os.path.basename(script_path),
+            inputs=inputs,
+            extra_timings={"load_seconds": round(load_s, 6), "total_seconds": round(time.perf_counter() - t0, 6)},
+        )
 
 
-def write_outputs(folder: str, ms, steps: list[Step], results: list[dict], times: list[float],
-                  *, project=None, script_name: str, inputs: list[str],
-                  extra_timings: dict | None = None) -> dict:
+def write_outputs(
+    folder: str,
+    ms,
+    steps: list[Step],
+    results: list[dict],
+    times: list[float],
+    *,
+    project=None,
+    script_name: str,
+    inputs: list[str],
+    extra_timings: dict | None = None,
+) -> dict:
     """Write project, layers, results.json and timings.json into ``folder``
     (an empty folder); return the results document."""
-    from runner.mlp import _mesh_ids, layer_file_name, save_project
-
     t0 = time.perf_counter()
     save_project(ms, os.path.join(folder, "project.mlp"), project=project)
     save_s = time.perf_counter() - t0
     hidden = project.hidden if project is not None else set()
     layers = []
-    for pos, lid in enumerate(_mesh_ids(ms)):
+    for pos, lid in enumerate(mesh_ids(ms)):
         m = ms.mesh(lid)
-        layers.append({
-            "index": pos,
-            "label": m.label(),
-            "file": layer_file_name(pos, m.label()),
-            "vertices": int(m.vertex_number()),
-            "faces": int(m.face_number()),
-            "visible": lid not in hidden,
-        })
+        layers.append(
+            {
+                "index": pos,
+                "label": m.label(),
+                "file": layer_file_name(pos, m.label()),
+                "vertices": int(m.vertex_number()),
+                "faces": int(m.face_number()),
+                "visible": lid not in hidden,
+            }
+        )
     doc = {
         "format": RESULTS_FORMAT,
         "version": 1,
         "script": script_name,
         "inputs": inputs,
         "filters": [
-            {"index": s.index, "display_name": s.display_name, "name": s.python_name,
-             "kind": s.kind, "params": s.stated, "result": _relative_paths(r, folder)}
+            {
+                "index": s.index,
+                "display_name": s.display_name,
+                "name": s.python_name,
+                "kind": s.kind,
+                "params": s.stated,
+                "result": _relative_paths(r, folder),
+            }
             for s, r in zip(steps, results)
         ],
         "layers": layers,
     }
-    _write_text(os.path.join(folder, "results.json"), dump_json(doc))
+    write_text(os.path.join(folder, "results.json"), dump_json(doc), overwrite=True)
     timing = {
-        "filters": [{"index": s.index, "display_name": s.display_name, "seconds": round(t, 6)}
-                    for s, t in zip(steps, times)],
+        "filters": [
+            {"index": s.index, "display_name": s.display_name, "seconds": round(t, 6)} for s, t in zip(steps, times)
+        ],
         "save_seconds": round(save_s, 6),
     }
     timing.update(extra_timings or {})
-    _write_text(os.path.join(folder, "timings.json"), dump_json(timing))
+    write_text(os.path.join(folder, "timings.json"), dump_json(timing), overwrite=True)
     return doc
 
 
@@ -300,16 +367,3 @@ def _relative_paths(v: Any, folder: str) -> Any:
         if not rel.startswith(".."):
             return rel.replace(os.sep, "/")
     return v
-
-
-def _write_text(path: str, text: str) -> None:
-    from gst_filters.io.mesh import atomic_path
-
-    tmp = atomic_path(path)
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

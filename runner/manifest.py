@@ -1,6 +1,6 @@
 """The jobs of ``gst batch``, from a dataset folder (``docs/dataset.md``).
 
-The folder is read and checked by :func:`gst_filters.dataset.read_dataset`
+The folder is read and checked by :func:`gst_filters.dataset.read.read_dataset`
 (every rule of the layout, every mesh read once); this module turns it into
 one job per style and target body.
 """
@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+
+from gst_filters.dataset.read import read_dataset
 
 __all__ = ["Job", "read_jobs", "batch_jobs"]
 
@@ -62,6 +64,4 @@ def batch_jobs(ds) -> list[Job]:
 
 def read_jobs(dataset) -> list[Job]:
     """Read and check the dataset folder; return its jobs (BadDatasetError)."""
-    from gst_filters.dataset.read import read_dataset
-
     return batch_jobs(read_dataset(dataset))

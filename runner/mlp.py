@@ -48,8 +48,12 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
 import numpy as np
+import pymeshlab
 
 from gst_filters.errors import BadFileError, BadProjectError, GSTError
+from gst_filters.io.atomic import check_new_file, write_text
+from gst_filters.io.mesh import read_vertex_attributes, write_mesh
+from gst_filters.layers import record_vertex_attribute, vertex_attribute_names
 
 __all__ = [
     "ProjectLayer",
@@ -60,6 +64,8 @@ __all__ = [
     "save_project",
     "project_text",
     "layer_file_name",
+    "mesh_ids",
+    "vertex_attributes",
 ]
 
 
@@ -84,7 +90,7 @@ class Project:
     """mesh ids of hidden layers once loaded into a MeshSet"""
 
 
-def _parse_matrix(text: str, where: str) -> np.ndarray:
+def _parse_matrix(text: str | None, where: str) -> np.ndarray:
     parts = (text or "").split()
     try:
         vals = [float(x) for x in parts]
@@ -142,9 +148,22 @@ def read_project(path) -> Project:
 
 
 _PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
 }
 _NOT_ATTRIBUTES = {"x", "y", "z", "red", "green", "blue", "alpha", "nx", "ny", "nz"}
 
@@ -158,8 +177,6 @@ def vertex_attributes(path: str) -> dict[str, np.ndarray]:
     faces; anything else goes through :func:`gst_filters.io.mesh.read_vertex_attributes`
     (plyfile, which reads the face lists in Python: 0.18 s for 20k faces).
     """
-    from gst_filters.io.mesh import read_vertex_attributes
-
     try:
         with open(path, "rb") as f:
             head = f.read(65536)
@@ -188,13 +205,10 @@ def vertex_attributes(path: str) -> dict[str, np.ndarray]:
     data = np.fromfile(path, dtype=np.dtype(fields), count=n, offset=end + len(b"end_header\n"))
     if data.shape[0] != n:
         raise BadFileError(f"{path}: PLY ends before its {n} vertices")
-    return {name: np.asarray(data[name], dtype=np.float64) for name, _ in fields
-            if name not in _NOT_ATTRIBUTES}
+    return {name: np.asarray(data[name], dtype=np.float64) for name, _ in fields if name not in _NOT_ATTRIBUTES}
 
 
 def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
-    from gst_filters.layers import record_vertex_attribute
-
     attrs = vertex_attributes(path)
     m = ms.mesh(layer_id)
     n = m.vertex_number()
@@ -202,9 +216,7 @@ def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
         if name == "quality":
             continue
         if arr.shape[0] != n:
-            raise BadProjectError(
-                f"{where}: attribute '{name}' has {arr.shape[0]} values, the mesh {n} vertices"
-            )
+            raise BadProjectError(f"{where}: attribute '{name}' has {arr.shape[0]} values, the mesh {n} vertices")
         m.add_vertex_custom_scalar_attribute(np.ascontiguousarray(arr, dtype=np.float64), name)
         record_vertex_attribute(ms, layer_id, name)
 
@@ -214,8 +226,6 @@ def load_meshes(ms, paths, labels=None) -> list[int]:
 
     PLY custom attributes are attached; the label defaults to the file stem.
     """
-    import pymeshlab
-
     ids = []
     for i, p in enumerate(paths):
         p = os.fspath(p)
@@ -243,8 +253,6 @@ def load_project(path, ms=None):
     project : Project
         with ``hidden`` holding the mesh ids of the hidden layers.
     """
-    import pymeshlab
-
     proj = read_project(path)
     if ms is None:
         ms = pymeshlab.MeshSet()
@@ -284,8 +292,9 @@ def project_text(layers: list[ProjectLayer], base: str, rasters: ET.Element | No
     out = ["<!DOCTYPE MeshLabDocument>", "<MeshLabProject>", " <MeshGroup>"]
     for L in layers:
         fn = os.path.relpath(L.filename, base) if os.path.isabs(L.filename) else L.filename
-        attrs = ET.Element("x", {"label": L.label, "filename": fn.replace(os.sep, "/"),
-                                 "visible": "1" if L.visible else "0"})
+        attrs = ET.Element(
+            "x", {"label": L.label, "filename": fn.replace(os.sep, "/"), "visible": "1" if L.visible else "0"}
+        )
         a = ET.tostring(attrs, encoding="unicode")[2:-2].strip()
         # ElementTree writes attributes in insertion order: label filename visible
         out.append(f"  <MLMesh {a}>")
@@ -300,9 +309,9 @@ def project_text(layers: list[ProjectLayer], base: str, rasters: ET.Element | No
     else:
         rg = copy.deepcopy(rasters)
         for plane in rg.iter("Plane"):
-            fn = plane.get("fileName")
-            if fn and os.path.isabs(fn):
-                plane.set("fileName", os.path.relpath(fn, base).replace(os.sep, "/"))
+            image = plane.get("fileName")
+            if image and os.path.isabs(image):
+                plane.set("fileName", os.path.relpath(image, base).replace(os.sep, "/"))
         ET.indent(rg, space=" ", level=1)
         out.append(" " + ET.tostring(rg, encoding="unicode").strip())
     out.append("</MeshLabProject>")
@@ -324,20 +333,19 @@ def save_project(ms, path, *, project: Project | None = None, overwrite: bool = 
     matrices, hidden layers (``project.hidden``) as ``visible="0"``.
 
     Returns the written file paths (meshes, then the project).
-    """
-    from gst_filters.layers import vertex_attribute_names
-    from gst_filters.io.mesh import atomic_path, write_mesh
 
-    path = os.path.abspath(os.fspath(path))
+    Raises
+    ------
+    BadFileError
+        ``path`` exists and ``overwrite`` is False, its folder does not
+        exist, or a layer cannot be written.
+    """
+    path = check_new_file(os.path.abspath(os.fspath(path)), overwrite=overwrite)
     base = os.path.dirname(path)
-    if not os.path.isdir(base):
-        raise BadFileError(f"{path}: folder {base} does not exist")
-    if os.path.exists(path) and not overwrite:
-        raise BadFileError(f"{path}: exists; refusing to overwrite (use --force)")
     hidden = project.hidden if project is not None else set()
     layers: list[ProjectLayer] = []
     written: list[str] = []
-    ids = _mesh_ids(ms)
+    ids = mesh_ids(ms)
     for pos, lid in enumerate(ids):
         m = ms.mesh(lid)
         fn = os.path.join(base, layer_file_name(pos, m.label()))
@@ -345,8 +353,10 @@ def save_project(ms, path, *, project: Project | None = None, overwrite: bool = 
         F = np.asarray(m.face_matrix(), dtype=np.int64).reshape(-1, 3)
         q = np.asarray(m.vertex_scalar_array(), dtype=np.float64) if m.has_vertex_scalar() else None
         C = np.asarray(m.vertex_color_matrix(), dtype=np.float64) if m.has_vertex_color() else None
-        attrs = {n: np.asarray(m.vertex_custom_scalar_attribute_array(n), dtype=np.float64)
-                 for n in vertex_attribute_names(ms, lid)}
+        attrs = {
+            n: np.asarray(m.vertex_custom_scalar_attribute_array(n), dtype=np.float64)
+            for n in vertex_attribute_names(ms, lid)
+        }
         try:
             write_mesh(fn, V, F, quality=q, colors=C, attributes=attrs, overwrite=overwrite)
         except GSTError as exc:
@@ -354,19 +364,12 @@ def save_project(ms, path, *, project: Project | None = None, overwrite: bool = 
         written.append(fn)
         layers.append(ProjectLayer(m.label(), fn, lid not in hidden, np.eye(4)))
     text = project_text(layers, base, project.rasters if project is not None else None)
-    tmp = atomic_path(path)
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_text(path, text, overwrite=overwrite)
     written.append(path)
     return written
 
 
-def _mesh_ids(ms) -> list[int]:
+def mesh_ids(ms) -> list[int]:
     """Ids of the MeshSet's layers in order (ids survive deletions)."""
     n = ms.mesh_number()
     ids: list[int] = []

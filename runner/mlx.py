@@ -60,6 +60,7 @@ from typing import Any
 from xml.sax.saxutils import quoteattr
 
 from gst_filters.errors import BadParameterError, BadScriptError
+from gst_filters.io.atomic import write_text
 from gst_filters.registry import (
     Absolute,
     BoolParam,
@@ -75,6 +76,7 @@ from gst_filters.registry import (
     PercentParam,
     SaveFileParam,
     StringParam,
+    validate_params,
 )
 
 __all__ = [
@@ -237,8 +239,9 @@ def _parse_enum(a):
 def _range3(a, cls):
     v, lo, hi = _float(a, "value"), _float(a, "min"), _float(a, "max")
     if not hi > lo:
-        raise _Fail(f"{'RichDynamicFloat' if cls is DynamicFloat else 'RichAbsPerc'} needs max > min, "
-                    f"got min={lo!r} max={hi!r}")
+        raise _Fail(
+            f"{'RichDynamicFloat' if cls is DynamicFloat else 'RichAbsPerc'} needs max > min, got min={lo!r} max={hi!r}"
+        )
     # RichAbsPerc: min/max are the slider's range; the value may lie beyond it
     # (a percentage over 100); a RichDynamicFloat must lie within its range.
     if cls is DynamicFloat and not lo <= v <= hi:
@@ -362,90 +365,109 @@ def read_script(path) -> FilterScript:
     return parse_script(data, path)
 
 
-def parse_script(data: bytes | str, path: str = "<script>") -> FilterScript:
-    """Parse ``.mlx`` text; ``path`` is used in messages."""
-    if isinstance(data, str):
-        data = data.encode("utf-8")
-    script = FilterScript(path=path)
-    stack: list[str] = []
-    state = {"doctype": None, "root": False}
-    p = xml.parsers.expat.ParserCreate()
+class _ScriptReader:
+    """The expat handlers of :func:`parse_script`, one element at a time:
+    ``<FilterScript>`` (depth 0), ``<filter>`` (1), ``<Param>`` (2)."""
 
-    def where(line=None):
-        return f"{path}:{line if line is not None else p.CurrentLineNumber}"
+    def __init__(self, path: str):
+        self.path = path
+        self.script = FilterScript(path=path)
+        self.stack: list[str] = []
+        self.doctype: str | None = None
+        self.root = False
+        self.parser = xml.parsers.expat.ParserCreate()
+        self.parser.StartDoctypeDeclHandler = self.on_doctype
+        self.parser.StartElementHandler = self.on_start
+        self.parser.EndElementHandler = self.on_end
+        self.parser.CharacterDataHandler = self.on_text
 
-    def doctype(name, *_):
-        state["doctype"] = name
+    def where(self, line: int | None = None) -> str:
+        return f"{self.path}:{line if line is not None else self.parser.CurrentLineNumber}"
 
-    def start(tag, attrs):
-        line = p.CurrentLineNumber
-        depth = len(stack)
-        stack.append(tag)
+    def on_doctype(self, name, *_):
+        self.doctype = name
+
+    def on_start(self, tag, attrs):
+        line = self.parser.CurrentLineNumber
+        depth = len(self.stack)
+        self.stack.append(tag)
         if depth == 0:
             if tag != "FilterScript":
-                raise BadScriptError(f"{where(line)}: root element is <{tag}>, expected <FilterScript>")
-            state["root"] = True
-            return
-        if depth == 1:
-            if tag == "xmlfilter":
-                raise BadScriptError(
-                    f"{where(line)}: <xmlfilter> elements (MeshLab's old XML plugin filters) "
-                    "are not supported; use <filter>"
-                )
-            if tag != "filter":
-                raise BadScriptError(f"{where(line)}: unexpected element <{tag}> in <FilterScript>")
-            if "name" not in attrs or not attrs["name"].strip():
-                raise BadScriptError(f"{where(line)}: <filter> without a name")
-            script.filters.append(ScriptFilter(attrs["name"], [], line))
-            return
-        flt = script.filters[-1]
-        if depth == 2 and tag == "Param":
-            a = dict(attrs)
-            name = a.pop("name", None)
-            if not name:
-                raise BadScriptError(f"{where(line)}: filter '{flt.name}': <Param> without a name")
-            loc = f"{where(line)}: filter '{flt.name}': parameter '{name}'"
-            if flt.param(name) is not None:
-                raise BadScriptError(f"{loc}: given twice")
-            rt = a.pop("type", None)
-            if rt is None:
-                raise BadScriptError(f"{loc}: missing attribute 'type'")
-            if rt not in _PARSERS:
-                raise BadScriptError(
-                    f"{loc}: unknown type '{rt}'; known: " + ", ".join(RICH_TYPES)
-                )
-            try:
-                value = _PARSERS[rt](a)
-            except _Fail as exc:
-                raise BadScriptError(f"{loc}: {exc}") from None
-            flt.params.append(ScriptParam(name, rt, value, dict(sorted(a.items())), line))
-            return
-        raise BadScriptError(
-            f"{where(line)}: filter '{flt.name}': unexpected element <{tag}>"
-        )
+                raise BadScriptError(f"{self.where(line)}: root element is <{tag}>, expected <FilterScript>")
+            self.root = True
+        elif depth == 1:
+            self._start_filter(tag, attrs, line)
+        elif depth == 2 and tag == "Param":
+            self._start_param(attrs, line)
+        else:
+            raise BadScriptError(
+                f"{self.where(line)}: filter '{self.script.filters[-1].name}': unexpected element <{tag}>"
+            )
 
-    def end(tag):
-        stack.pop()
+    def _start_filter(self, tag, attrs, line):
+        if tag == "xmlfilter":
+            raise BadScriptError(
+                f"{self.where(line)}: <xmlfilter> elements (MeshLab's old XML plugin filters) "
+                "are not supported; use <filter>"
+            )
+        if tag != "filter":
+            raise BadScriptError(f"{self.where(line)}: unexpected element <{tag}> in <FilterScript>")
+        if "name" not in attrs or not attrs["name"].strip():
+            raise BadScriptError(f"{self.where(line)}: <filter> without a name")
+        self.script.filters.append(ScriptFilter(attrs["name"], [], line))
 
-    def chardata(text):
+    def _start_param(self, attrs, line):
+        flt = self.script.filters[-1]
+        a = dict(attrs)
+        name = a.pop("name", None)
+        if not name:
+            raise BadScriptError(f"{self.where(line)}: filter '{flt.name}': <Param> without a name")
+        loc = f"{self.where(line)}: filter '{flt.name}': parameter '{name}'"
+        if flt.param(name) is not None:
+            raise BadScriptError(f"{loc}: given twice")
+        rt = a.pop("type", None)
+        if rt is None:
+            raise BadScriptError(f"{loc}: missing attribute 'type'")
+        if rt not in _PARSERS:
+            raise BadScriptError(f"{loc}: unknown type '{rt}'; known: " + ", ".join(RICH_TYPES))
+        try:
+            value = _PARSERS[rt](a)
+        except _Fail as exc:
+            raise BadScriptError(f"{loc}: {exc}") from None
+        flt.params.append(ScriptParam(name, rt, value, dict(sorted(a.items())), line))
+
+    def on_end(self, tag):
+        self.stack.pop()
+
+    def on_text(self, text):
         if text.strip():
-            raise BadScriptError(f"{where()}: unexpected text {text.strip()[:40]!r}")
+            raise BadScriptError(f"{self.where()}: unexpected text {text.strip()[:40]!r}")
 
-    p.StartDoctypeDeclHandler = doctype
-    p.StartElementHandler = start
-    p.EndElementHandler = end
-    p.CharacterDataHandler = chardata
+
+def parse_script(data: bytes | str, path: str = "<script>") -> FilterScript:
+    """Parse ``.mlx`` text; ``path`` is used in messages.
+
+    Raises
+    ------
+    BadScriptError
+        not well-formed XML, an unexpected element or text, or a ``<Param>``
+        whose attributes do not fit its Rich type; the message starts with
+        ``FILE:LINE:``.
+    """
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    reader = _ScriptReader(path)
     try:
-        p.Parse(data, True)
+        reader.parser.Parse(data, True)
     except xml.parsers.expat.ExpatError as exc:
         raise BadScriptError(
             f"{path}:{exc.lineno}: not well-formed XML ({xml.parsers.expat.ErrorString(exc.code)})"
         ) from None
-    if not state["root"]:
+    if not reader.root:
         raise BadScriptError(f"{path}:1: no <FilterScript> element")
-    if state["doctype"] not in (None, "FilterScript"):
-        raise BadScriptError(f"{path}:1: DOCTYPE is {state['doctype']}, expected FilterScript")
-    return script
+    if reader.doctype not in (None, "FilterScript"):
+        raise BadScriptError(f"{path}:1: DOCTYPE is {reader.doctype}, expected FilterScript")
+    return reader.script
 
 
 # --------------------------------------------------------------------------
@@ -472,24 +494,14 @@ def script_text(script: FilterScript) -> str:
 
 
 def write_script(script: FilterScript, path, *, overwrite: bool = False) -> None:
-    """Write ``script`` to ``path`` atomically (temporary name, then rename)."""
-    from gst_filters.errors import BadFileError
-    from gst_filters.io.mesh import atomic_path
+    """Write ``script`` to ``path`` atomically (:func:`gst_filters.io.atomic.write_text`).
 
-    path = os.fspath(path)
-    if os.path.exists(path) and not overwrite:
-        raise BadFileError(f"{path}: exists; refusing to overwrite (use --force)")
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise BadFileError(f"{path}: folder {d} does not exist")
-    tmp = atomic_path(path)
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(script_text(script))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    Raises
+    ------
+    BadFileError
+        ``path`` exists and ``overwrite`` is False, or its folder does not exist.
+    """
+    write_text(path, script_text(script), overwrite=overwrite)
 
 
 # --------------------------------------------------------------------------
@@ -536,8 +548,7 @@ def param_to_mlx(p: Param, value: Any, diagonal: float | None = None) -> ScriptP
     raise TypeError(f"no Rich form for parameter type {type(p).__name__}")
 
 
-def filter_to_mlx(desc: FilterDescriptor, values: dict | None = None,
-                  diagonal: float | None = None) -> ScriptFilter:
+def filter_to_mlx(desc: FilterDescriptor, values: dict | None = None, diagonal: float | None = None) -> ScriptFilter:
     """Script form of our filter ``desc``: every parameter, defaults unless
     ``values`` (python names) says otherwise.
 
@@ -545,8 +556,6 @@ def filter_to_mlx(desc: FilterDescriptor, values: dict | None = None,
     lengths are then written as MeshLab writes them (absolute value,
     ``min=0 max=diagonal``), which MeshLab, pymeshlab and gst all read alike.
     """
-    from gst_filters.registry import validate_params
-
     vals = validate_params(desc, values or {})
     return ScriptFilter(desc.display_name, [param_to_mlx(p, vals[p.name], diagonal) for p in desc.params])
 
@@ -565,8 +574,10 @@ def _value_for(p: Param, prm: ScriptParam) -> Any:
         # a prefix of ours: every index means the same) is accepted
         if tuple(p.values[: len(v.values)]) != v.values:
             raise _Fail(
-                "enum values " + ", ".join(repr(x) for x in v.values)
-                + " differ from the filter's " + ", ".join(repr(x) for x in p.values)
+                "enum values "
+                + ", ".join(repr(x) for x in v.values)
+                + " differ from the filter's "
+                + ", ".join(repr(x) for x in p.values)
             )
         return v.name
     if isinstance(p, PercentParam):
@@ -574,8 +585,9 @@ def _value_for(p: Param, prm: ScriptParam) -> Any:
     return v
 
 
-def mlx_to_params(desc: FilterDescriptor, sf: ScriptFilter, script_path: str = "<script>",
-                  *, base_dir: str | None = None) -> dict:
+def mlx_to_params(
+    desc: FilterDescriptor, sf: ScriptFilter, script_path: str = "<script>", *, base_dir: str | None = None
+) -> dict:
     """Validated python keyword values of our filter ``desc`` from the stated
     parameters of script filter ``sf`` (unstated ones are left out).
 
@@ -589,13 +601,10 @@ def mlx_to_params(desc: FilterDescriptor, sf: ScriptFilter, script_path: str = "
         except BadParameterError:
             names = [q.mlx_name for q in desc.params]
             hint = next(
-                (f" (did you mean '{n}'? names are case-sensitive)" for n in names
-                 if n.lower() == prm.name.lower()),
+                (f" (did you mean '{n}'? names are case-sensitive)" for n in names if n.lower() == prm.name.lower()),
                 "",
             )
-            raise BadScriptError(
-                f"{loc}: unknown parameter{hint}; valid: " + (", ".join(names) or "(none)")
-            ) from None
+            raise BadScriptError(f"{loc}: unknown parameter{hint}; valid: " + (", ".join(names) or "(none)")) from None
         if prm.rich_type != p.rich_type:
             raise BadScriptError(f"{loc}: type {prm.rich_type}, expected {p.rich_type}")
         try:

@@ -21,9 +21,9 @@ subprocess, since some filters abort the interpreter):
    plugin strings that equal the python name ignoring case, and Rich types
    follow the python types.  Those entries say ``"source": "inferred"``.
 
-Usage::
+Usage (from the checkout, about 3-5 minutes on 2 cores)::
 
-    python -m runner.tools.make_builtin_table [-o runner/data/pymeshlab_filters.json] [-j N]
+    .venv/bin/python scripts/make_builtin_table.py [-o runner/data/pymeshlab_filters.json] [-j N]
 """
 
 from __future__ import annotations
@@ -38,9 +38,15 @@ import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from concurrent.futures import ThreadPoolExecutor
+from importlib.metadata import version as dist_version
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_OUT = os.path.join(os.path.dirname(HERE), "data", "pymeshlab_filters.json")
+import numpy as np
+import pymeshlab
+
+from gst_filters.io.atomic import write_text
+
+CHECKOUT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DEFAULT_OUT = os.path.join(CHECKOUT, "runner", "data", "pymeshlab_filters.json")
 
 
 @contextlib.contextmanager
@@ -62,8 +68,6 @@ def _capture_fd1():
 
 
 def _keys() -> dict[str, str]:
-    import pymeshlab
-
     path = os.path.join(os.path.dirname(pymeshlab.__file__), "keys.txt")
     out = {}
     with open(path) as f:
@@ -89,8 +93,6 @@ def _parse_printed_params(text: str) -> list[dict]:
 
 def _printed_script(path: str) -> tuple[list[str], list[list[dict]]]:
     """Old ids and python parameters of the filters of script ``path``."""
-    import pymeshlab
-
     ms = pymeshlab.MeshSet()
     with _capture_fd1() as box:
         ms.load_filter_script(path)
@@ -108,9 +110,6 @@ def _printed_script(path: str) -> tuple[list[str], list[list[dict]]]:
 
 
 def _test_meshset():
-    import numpy as np
-    import pymeshlab
-
     ms = pymeshlab.MeshSet()
     ms.create_sphere(subdiv=2)
     m = ms.current_mesh()
@@ -119,8 +118,7 @@ def _test_meshset():
     q = V[:, 2].copy()
     C = np.column_stack([(V + 1) / 2, np.ones(len(V))])
     ms.clear()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F, v_scalar_array=q,
-                               v_color_matrix=C), "sphere")
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F, v_scalar_array=q, v_color_matrix=C), "sphere")
     ms.compute_selection_by_condition_per_face(condselect="(z0 > 0.5)")
     ms.create_cube()
     ms.set_current_mesh(0)
@@ -130,9 +128,11 @@ def _test_meshset():
 def _second_meshset():
     """A textured, face-quality variant of the test MeshSet (second try)."""
     ms = _test_meshset()
-    for f, kw in (("compute_texcoord_parametrization_trivial_per_wedge", {}),
-                  ("compute_scalar_by_function_per_face", {"q": "x0"}),
-                  ("compute_color_from_scalar_per_face", {})):
+    for f, kw in (
+        ("compute_texcoord_parametrization_trivial_per_wedge", {}),
+        ("compute_scalar_by_function_per_face", {"q": "x0"}),
+        ("compute_color_from_scalar_per_face", {}),
+    ):
         try:
             with _capture_fd1():
                 ms.apply_filter(f, **kw)
@@ -143,7 +143,7 @@ def _second_meshset():
 
 def _rich_param(el: ET.Element) -> dict:
     a = dict(el.attrib)
-    d = {"mlx_name": a.pop("name"), "rich_type": a.pop("type")}
+    d: dict = {"mlx_name": a.pop("name"), "rich_type": a.pop("type")}
     a.pop("tooltip", None)
     d["description"] = a.pop("description", "")
     d["attributes"] = dict(sorted(a.items()))
@@ -152,8 +152,6 @@ def _rich_param(el: ET.Element) -> dict:
 
 def one(name: str, out_path: str) -> None:
     """Subprocess body: describe built-in ``name`` into ``out_path`` (JSON)."""
-    import pymeshlab
-
     rec: dict = {"python_name": name}
     with tempfile.TemporaryDirectory() as td:
         script = os.path.join(td, "one.mlx")
@@ -180,8 +178,7 @@ def one(name: str, out_path: str) -> None:
             one_script = os.path.join(td, "only.mlx")
             solo = ET.Element("FilterScript")
             solo.append(el)
-            with open(one_script, "w") as f:
-                f.write("<!DOCTYPE FilterScript>\n" + ET.tostring(solo, encoding="unicode"))
+            write_text(one_script, "<!DOCTYPE FilterScript>\n" + ET.tostring(solo, encoding="unicode"))
             ids, pparams = _printed_script(one_script)
             rec["old_id"] = ids[0] if ids else None
             py = pparams[0] if pparams else []
@@ -196,14 +193,11 @@ def one(name: str, out_path: str) -> None:
         with _capture_fd1() as box:
             pymeshlab.print_filter_parameter_list(name)
         rec["python_params"] = _parse_printed_params(box["text"])
-    with open(out_path, "w") as f:
-        json.dump(rec, f)
+    write_text(out_path, json.dumps(rec), overwrite=True)
 
 
 def _plugin_strings() -> list[str]:
     """Printable strings (length >= 3) of pymeshlab's filter plugin libraries."""
-    import pymeshlab
-
     d = os.path.join(os.path.dirname(pymeshlab.__file__), "lib", "plugins")
     out: set[str] = set()
     for fn in sorted(os.listdir(d)):
@@ -225,8 +219,7 @@ def _display_candidates(wanted: set[str], keys: dict[str, str]) -> dict[str, lis
     norm_to_new = dict(keys)
     for n in wanted:
         norm_to_new.setdefault(n, n)
-    cands = [s for s in strings if norm_to_new.get(_normalise(s)) in wanted
-             and not re.fullmatch(r"[a-z0-9_]+", s)]
+    cands = [s for s in strings if norm_to_new.get(_normalise(s)) in wanted and not re.fullmatch(r"[a-z0-9_]+", s)]
     if not cands:
         return {}
     with tempfile.TemporaryDirectory() as td:
@@ -234,8 +227,7 @@ def _display_candidates(wanted: set[str], keys: dict[str, str]) -> dict[str, lis
         root = ET.Element("FilterScript")
         for s in cands:
             ET.SubElement(root, "filter", name=s)
-        with open(path, "w") as f:
-            f.write("<!DOCTYPE FilterScript>\n" + ET.tostring(root, encoding="unicode"))
+        write_text(path, "<!DOCTYPE FilterScript>\n" + ET.tostring(root, encoding="unicode"))
         ids, _ = _printed_script(path)
     out: dict[str, list[str]] = {}
     for s, i in zip(cands, ids):
@@ -261,10 +253,8 @@ _PY_TO_RICH = {
 def _run_one(args):
     name, td = args
     out = os.path.join(td, name + ".json")
-    cmd = [sys.executable, "-m", "runner.tools.make_builtin_table", "--one", name, out]
-    repo = os.path.dirname(os.path.dirname(HERE))
-    env = dict(os.environ, OMP_NUM_THREADS="1", QT_QPA_PLATFORM="offscreen",
-               PYTHONPATH=os.pathsep.join([repo] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    cmd = [sys.executable, os.path.abspath(__file__), "--one", name, out]
+    env = dict(os.environ, OMP_NUM_THREADS="1", QT_QPA_PLATFORM="offscreen")
     work = os.path.join(td, "cwd-" + name)  # some filters write files into the working folder
     os.makedirs(work, exist_ok=True)
     try:
@@ -279,8 +269,8 @@ def _run_one(args):
 
 
 def build(jobs: int) -> dict:
-    import pymeshlab
-
+    """The whole table: every pymeshlab filter described in its own
+    subprocess (``jobs`` at a time), then the inferred entries completed."""
     keys = _keys()
     names = sorted(pymeshlab.filter_list())
     with tempfile.TemporaryDirectory() as td, ThreadPoolExecutor(jobs) as pool:
@@ -303,14 +293,16 @@ def build(jobs: int) -> dict:
             r["old_id"] = _normalise(c[0])
             r["params"] = []
             for p in r.get("python_params", []):
-                r["params"].append({
-                    "mlx_name": None,
-                    "python_name": p["name"],
-                    "python_type": p["python_type"],
-                    "rich_type": _PY_TO_RICH.get(p["python_type"]),
-                    "description": "",
-                    "attributes": {},
-                })
+                r["params"].append(
+                    {
+                        "mlx_name": None,
+                        "python_name": p["name"],
+                        "python_type": p["python_type"],
+                        "rich_type": _PY_TO_RICH.get(p["python_type"]),
+                        "description": "",
+                        "attributes": {},
+                    }
+                )
         else:
             new = keys.get(r.get("old_id"), r.get("old_id"))
             if new == r["python_name"]:
@@ -320,31 +312,31 @@ def build(jobs: int) -> dict:
             else:
                 r["id_check"] = f"MISMATCH: keys.txt maps {r.get('old_id')} to {new}"
         filters.append(r)
-    # MeshLab names of inferred parameters from the plugin strings
-    strings = _plugin_strings()
+    _infer_mlx_names(filters)
+    return {
+        "format": "gst-pymeshlab-filters",
+        "pymeshlab_version": dist_version("pymeshlab"),
+        "generated_by": "scripts/make_builtin_table.py",
+        "filters": sorted(filters, key=lambda r: r["python_name"]),
+    }
+
+
+def _infer_mlx_names(filters: list[dict]) -> None:
+    """MeshLab names of the inferred entries' parameters: the plugin string
+    that equals the python name ignoring case (the CamelCase one where
+    there are several; none where that is still ambiguous)."""
     by_lower: dict[str, set[str]] = {}
-    for s in strings:
+    for s in _plugin_strings():
         if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", s):
             by_lower.setdefault(s.lower(), set()).add(s)
     for r in filters:
         if r["source"] == "inferred":
             for p in r["params"]:
-                c = sorted(x for x in by_lower.get(p["python_name"], ()) if x != p["python_name"] or True)
+                c = sorted(by_lower.get(p["python_name"], ()))
                 camel = [x for x in c if x != x.lower()] or c
                 p["mlx_name"] = camel[0] if len(camel) == 1 else None
                 if len(camel) > 1:
                     p["mlx_name_candidates"] = camel
-    for r in filters:
-        pass
-    from importlib.metadata import version as _dist_version
-
-    version = _dist_version("pymeshlab")
-    return {
-        "format": "gst-pymeshlab-filters",
-        "pymeshlab_version": version,
-        "generated_by": "python -m runner.tools.make_builtin_table",
-        "filters": sorted(filters, key=lambda r: r["python_name"]),
-    }
 
 
 def main(argv=None) -> int:
@@ -357,11 +349,7 @@ def main(argv=None) -> int:
         one(*a.one)
         return 0
     table = build(a.jobs)
-    tmp = a.output + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(table, f, indent=1, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, a.output)
+    write_text(a.output, json.dumps(table, indent=1, sort_keys=True) + "\n", overwrite=True)
     counts: dict[str, int] = {}
     for r in table["filters"]:
         counts[r["source"]] = counts.get(r["source"], 0) + 1

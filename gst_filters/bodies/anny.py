@@ -27,10 +27,13 @@ bust, waist and hip.
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Any
 
-from gst_filters.errors import BadModelError, BadParameterError
+import numpy as np
+from scipy.optimize import least_squares
+
 from gst_filters.bodies.measure import largest_component, measure_body
+from gst_filters.errors import BadModelError, BadParameterError
 
 __all__ = ["PRESETS", "FIT_PARAMETERS", "AnnyBodyModel", "fit_anny_body"]
 
@@ -43,29 +46,23 @@ FIT_PARAMETERS = [
 ]
 
 #: figure-type presets: target measurements (cm) and the fixed style
-PRESETS = {
+PRESETS: dict[str, dict[str, Any]] = {
     "banana": {
-        "description": "standard straight (rectangle) figure: hip close to bust, "
-        "waist moderately defined",
+        "description": "standard straight (rectangle) figure: hip close to bust, waist moderately defined",
         "targets": {"height": 165.0, "bust": 88.0, "waist": 72.0, "hip": 94.0},
-        "phenotype": {"gender": 1.0, "age": 0.5, "muscle": 0.5, "weight": 0.5,
-                      "proportions": 0.5},
+        "phenotype": {"gender": 1.0, "age": 0.5, "muscle": 0.5, "weight": 0.5, "proportions": 0.5},
         "local_changes": {},
     },
     "pear": {
-        "description": "triangle figure: hip 14 cm over the banana's at the same "
-        "bust and waist",
+        "description": "triangle figure: hip 14 cm over the banana's at the same bust and waist",
         "targets": {"height": 165.0, "bust": 88.0, "waist": 72.0, "hip": 108.0},
-        "phenotype": {"gender": 1.0, "age": 0.5, "muscle": 0.5, "weight": 0.5,
-                      "proportions": 0.5},
+        "phenotype": {"gender": 1.0, "age": 0.5, "muscle": 0.5, "weight": 0.5, "proportions": 0.5},
         "local_changes": {"hip-scale-horiz-incr": 0.4, "buttocks-volume-incr": 0.4},
     },
     "apple": {
-        "description": "round figure: waist 21 cm over the banana's, full bust, "
-        "hip close to bust",
+        "description": "round figure: waist 21 cm over the banana's, full bust, hip close to bust",
         "targets": {"height": 165.0, "bust": 98.0, "waist": 93.0, "hip": 100.0},
-        "phenotype": {"gender": 1.0, "age": 0.5, "muscle": 0.5, "weight": 1.0,
-                      "proportions": 0.5},
+        "phenotype": {"gender": 1.0, "age": 0.5, "muscle": 0.5, "weight": 1.0, "proportions": 0.5},
         "local_changes": {"stomach-pregnant-incr": 0.7, "measure-underbust-circ-incr": 0.6},
     },
 }
@@ -73,12 +70,11 @@ PRESETS = {
 
 def _require_anny():
     try:
-        import torch  # noqa: F401
         import anny  # noqa: F401
+        import torch  # noqa: F401
     except ImportError:
         raise BadModelError(
-            "making bodies needs the optional 'body' extra: "
-            "pip install 'garment-style-transfer[body]' (torch and anny)"
+            "making bodies needs the optional 'body' extra: pip install 'garment-style-transfer[body]' (torch and anny)"
         ) from None
     return torch, anny
 
@@ -113,9 +109,7 @@ class AnnyBodyModel:
                 raise BadParameterError(f"anny: unknown local change {k!r}")
         for k in phenotype:
             if k not in self.phenotype_labels:
-                raise BadParameterError(
-                    f"anny: unknown phenotype {k!r}; valid: {', '.join(self.phenotype_labels)}"
-                )
+                raise BadParameterError(f"anny: unknown phenotype {k!r}; valid: {', '.join(self.phenotype_labels)}")
         with torch.no_grad():
             out = self.model(
                 phenotype_kwargs={k: float(v) for k, v in phenotype.items()},
@@ -181,8 +175,6 @@ def fit_anny_body(model: AnnyBodyModel, preset, *, tol_cm: float = 0.2, max_nfev
     BadModelError
         the optimiser ends more than 1 cm off a target.
     """
-    from scipy.optimize import least_squares
-
     keys = ("height", "bust", "waist", "hip")
     target = np.array([preset["targets"][k] for k in keys], dtype=np.float64)
 
@@ -212,16 +204,19 @@ def fit_anny_body(model: AnnyBodyModel, preset, *, tol_cm: float = 0.2, max_nfev
     lo = np.array([p[2] for p in FIT_PARAMETERS])
     hi = np.array([p[3] for p in FIT_PARAMETERS])
     sol = least_squares(
-        resid, x0, bounds=(lo, hi), diff_step=1e-2, x_scale=1.0, xtol=1e-6,
-        ftol=1e-8, max_nfev=max_nfev,
+        resid,
+        x0,
+        bounds=(lo, hi),
+        diff_step=1e-2,
+        x_scale=1.0,
+        xtol=1e-6,
+        ftol=1e-8,
+        max_nfev=max_nfev,
     )
     x = sol.x
     r = resid(x)
     if np.abs(r).max() > 1.0:
-        raise BadModelError(
-            "anny fit misses the targets by "
-            + ", ".join(f"{k} {v:+.2f} cm" for k, v in zip(keys, r))
-        )
+        raise BadModelError("anny fit misses the targets by " + ", ".join(f"{k} {v:+.2f} cm" for k, v in zip(keys, r)))
     V, rig, meas = evaluate(x)
     ph, lc = params(x)
     return {

@@ -281,9 +281,7 @@ def mesh_topology(V, F) -> dict:
         node_a = np.concatenate([corner_v * np.int64(n) + w1, corner_v * np.int64(n) + w2])
         node_c = np.concatenate([np.arange(3 * m), np.arange(3 * m)])
         _, key_id = np.unique(node_a, return_inverse=True)
-        A = sp.coo_matrix(
-            (np.ones(len(node_c)), (node_c, key_id)), shape=(3 * m, key_id.max() + 1)
-        ).tocsr()
+        A = sp.coo_matrix((np.ones(len(node_c)), (node_c, key_id)), shape=(3 * m, key_id.max() + 1)).tocsr()
         G = sp.bmat([[None, A], [A.T, None]])
         _, lab2 = connected_components(G, directed=False)
         fan = lab2[: 3 * m]

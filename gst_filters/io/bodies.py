@@ -20,9 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
+from gst_filters.bodies.anny import PRESETS, AnnyBodyModel, fit_anny_body
+from gst_filters.bodies.measure import measure_body, mesh_topology, signed_volume
 from gst_filters.errors import BadMeshError, BadParameterError
-from gst_filters.bodies.measure import mesh_topology, signed_volume
 from gst_filters.geometry.mesh import validate_mesh
+from gst_filters.io.atomic import atomic_file, check_new_file, write_json
+from gst_filters.io.mesh import read_mesh, write_mesh
 
 __all__ = [
     "SAMPLE_BODIES",
@@ -44,9 +47,7 @@ SAMPLE_BODY_DIR = Path(__file__).resolve().parents[2] / "sample_projects" / "bod
 def sample_body_path(name: str, kind: str = "ply") -> Path:
     """Path of a sample body's mesh (``ply``), rig (``npz``) or facts (``json``)."""
     if name not in SAMPLE_BODIES:
-        raise BadParameterError(
-            f"unknown sample body {name!r}; valid: {', '.join(SAMPLE_BODIES)} or a mesh file"
-        )
+        raise BadParameterError(f"unknown sample body {name!r}; valid: {', '.join(SAMPLE_BODIES)} or a mesh file")
     suffix = {"ply": ".ply", "npz": "_rig.npz", "json": ".json"}[kind]
     return SAMPLE_BODY_DIR / f"{name}{suffix}"
 
@@ -81,22 +82,17 @@ def load_body(path_or_name, *, require_closed: bool = True, report: dict | None 
         unreadable file; a mesh that is not closed / two-manifold / one
         component when ``require_closed``.
     """
-    from gst_filters.io.mesh import read_mesh
-
     src = os.fspath(path_or_name)
     if src in SAMPLE_BODIES:
         path = sample_body_path(src)
         if not path.is_file():
-            raise BadMeshError(
-                f"sample body {src!r}: {path} is missing (run `gst body build-samples`)"
-            )
+            raise BadMeshError(f"sample body {src!r}: {path} is missing (run `gst body build-samples`)")
     else:
         path = Path(src)
         if not path.is_file():
             if os.sep not in src and "." not in src:
                 raise BadParameterError(
-                    f"unknown sample body {src!r}; valid: {', '.join(SAMPLE_BODIES)} "
-                    "or a mesh file"
+                    f"unknown sample body {src!r}; valid: {', '.join(SAMPLE_BODIES)} or a mesh file"
                 )
     V, F = read_mesh(path)
     V, F = validate_mesh(V, F, str(path))
@@ -108,8 +104,7 @@ def load_body(path_or_name, *, require_closed: bool = True, report: dict | None 
         problems.append(f"{topo['boundary_edges']} boundary edges (not closed)")
     if not topo["two_manifold"]:
         problems.append(
-            f"{topo['non_manifold_edges']} non-manifold edges, "
-            f"{topo['non_manifold_vertices']} non-manifold vertices"
+            f"{topo['non_manifold_edges']} non-manifold edges, {topo['non_manifold_vertices']} non-manifold vertices"
         )
     if not topo["oriented"]:
         problems.append("faces not consistently oriented")
@@ -152,12 +147,10 @@ def load_rig(name: str) -> dict:
 def save_npz_deterministic(path, arrays: dict) -> None:
     """``np.savez_compressed`` with fixed zip timestamps (same bytes each run).
 
-    Written to a temporary name and renamed into place.
+    Written atomically (:func:`gst_filters.io.atomic.atomic_file`); an
+    existing file is replaced.
     """
-    from gst_filters.io.mesh import atomic_path
-
-    tmp = atomic_path(path)
-    try:
+    with atomic_file(path, overwrite=True) as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for key in sorted(arrays):
                 buf = io.BytesIO()
@@ -165,10 +158,6 @@ def save_npz_deterministic(path, arrays: dict) -> None:
                 info = zipfile.ZipInfo(key + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.compress_type = zipfile.ZIP_DEFLATED
                 zf.writestr(info, buf.getvalue())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def build_sample_bodies(out_dir=None, *, names=SAMPLE_BODIES, overwrite: bool = False) -> dict:
@@ -181,23 +170,24 @@ def build_sample_bodies(out_dir=None, *, names=SAMPLE_BODIES, overwrite: bool = 
     Returns
     -------
     dict name -> facts (what the JSON holds).
-    """
-    from gst_filters.bodies.measure import measure_body
-    from gst_filters.bodies.anny import PRESETS, AnnyBodyModel, fit_anny_body
-    from gst_filters.io.mesh import atomic_path, write_mesh
 
+    Raises
+    ------
+    BadParameterError
+        a name that is not a preset.
+    BadFileError
+        an output file exists and ``overwrite`` is False.
+    """
     out = Path(out_dir) if out_dir is not None else SAMPLE_BODY_DIR
     out.mkdir(parents=True, exist_ok=True)
     for name in names:
         if name not in PRESETS:
             raise BadParameterError(f"unknown body preset {name!r}; valid: {', '.join(PRESETS)}")
         for kind in ("ply", "npz", "json"):
-            p = out / sample_body_path(name, kind).name
-            if p.exists() and not overwrite:
-                raise BadMeshError(f"{p}: exists; pass --force to replace it")
+            check_new_file(out / sample_body_path(name, kind).name, overwrite=overwrite)
+    model = AnnyBodyModel()  # a clear error where the 'body' extra is missing
     import anny
 
-    model = AnnyBodyModel()
     facts = {}
     for name in names:
         preset = PRESETS[name]
@@ -209,25 +199,17 @@ def build_sample_bodies(out_dir=None, *, names=SAMPLE_BODIES, overwrite: bool = 
             "description": preset["description"],
             "targets_cm": preset["targets"],
             "measurements_cm": {k: round(float(v), 4) for k, v in meas.items()},
-            "max_error_cm": round(
-                max(abs(meas[k] - preset["targets"][k]) for k in preset["targets"]), 6
-            ),
+            "max_error_cm": round(max(abs(meas[k] - preset["targets"][k]) for k in preset["targets"]), 6),
             "anny": {
                 "version": anny.__version__,
                 "phenotype": {k: round(v, 8) for k, v in fit["parameters"]["phenotype"].items()},
-                "local_changes": {
-                    k: round(v, 8) for k, v in fit["parameters"]["local_changes"].items()
-                },
+                "local_changes": {k: round(v, 8) for k, v in fit["parameters"]["local_changes"].items()},
             },
             "topology": mesh_topology(V, F),
             "conventions": "metres, z up, feet on z = 0, facing -y, left side at +x, A-pose",
         }
         write_mesh(out / f"{name}.ply", V, F, overwrite=True)
         save_npz_deterministic(out / f"{name}_rig.npz", fit["rig"])
-        tmp = atomic_path(out / f"{name}.json")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(info, fh, indent=2, sort_keys=True)
-            fh.write("\n")
-        os.replace(tmp, out / f"{name}.json")
+        write_json(out / f"{name}.json", info, overwrite=True)
         facts[name] = info
     return facts

@@ -8,20 +8,23 @@ garments use: 16 bytes a vertex fewer, and MeshLab 2020.09 itself writes
 float); pymeshlab does not read custom attributes
 back, so :func:`read_vertex_attributes` reads them with ``plyfile``.
 
-Writes go to a temporary file in the destination folder and are renamed
-into place when complete, so a failed write leaves no partial file.
+Writes go through :func:`gst_filters.io.atomic.atomic_file`: a temporary
+file in the destination folder, renamed into place when complete, so a
+failed write leaves no partial file.
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
+import plyfile
+import pymeshlab
 
 from gst_filters.errors import BadFileError, BadMeshError
+from gst_filters.io.atomic import atomic_file, check_new_file
 
-__all__ = ["read_mesh", "read_vertex_attributes", "write_mesh", "atomic_path"]
+__all__ = ["read_mesh", "read_vertex_attributes", "write_mesh"]
 
 
 def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
@@ -39,8 +42,6 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     BadMeshError
         no vertices, NaN/inf vertices, or polygons that are not triangles.
     """
-    import pymeshlab
-
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise BadFileError(f"{path}: no such file")
@@ -63,8 +64,6 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
 def read_vertex_attributes(path) -> dict[str, np.ndarray]:
     """Per-vertex scalar properties of a PLY file other than x, y, z and colour
     (``quality`` and our named custom attributes), read with plyfile."""
-    import plyfile
-
     path = os.fspath(path)
     try:
         ply = plyfile.PlyData.read(path)
@@ -75,21 +74,6 @@ def read_vertex_attributes(path) -> dict[str, np.ndarray]:
     data = ply["vertex"].data
     skip = {"x", "y", "z", "red", "green", "blue", "alpha", "nx", "ny", "nz"}
     return {n: np.asarray(data[n], dtype=np.float64) for n in data.dtype.names if n not in skip}
-
-
-def atomic_path(path) -> str:
-    """A temporary file name beside ``path`` (same folder, same extension)."""
-    path = os.fspath(path)
-    d, base = os.path.split(os.path.abspath(path))
-    ext = os.path.splitext(base)[1]
-    fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=".tmp" + ext, dir=d)
-    os.close(fd)
-    # mkstemp makes the file private (0600); give it the permissions an
-    # ordinary new file gets (0666 less the umask), as the renamed output keeps them
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    return tmp
 
 
 def write_mesh(
@@ -119,15 +103,15 @@ def write_mesh(
         a binary PLY with positions, quality and attributes as 32-bit
         floats (rounded to nearest; about 1e-7 m at 1.7 m) instead of
         doubles; PLY only, no colours.
-    """
-    import pymeshlab
 
-    path = os.fspath(path)
-    if os.path.exists(path) and not overwrite:
-        raise BadFileError(f"{path}: exists; refusing to overwrite")
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise BadFileError(f"{path}: folder {d} does not exist")
+    Raises
+    ------
+    BadFileError
+        ``path`` exists and ``overwrite`` is False, or its folder does not exist.
+    BadMeshError
+        non-finite or malformed vertices.
+    """
+    path = check_new_file(path, overwrite=overwrite)
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int32).reshape(-1, 3)
     if V.ndim != 2 or V.shape[1] != 3 or not np.isfinite(V).all():
@@ -135,7 +119,7 @@ def write_mesh(
     if single_precision:
         if not path.lower().endswith(".ply") or colors is not None:
             raise BadMeshError(f"{path}: single precision is written as PLY without colours")
-        _write_ply_single(path, V, F, quality, attributes or {})
+        _write_ply_single(path, V, F, quality, attributes or {}, overwrite)
         return
     kw = {"vertex_matrix": V, "face_matrix": F}
     if quality is not None:
@@ -147,27 +131,18 @@ def write_mesh(
     m = ms.current_mesh()
     flags = {}
     for name, arr in (attributes or {}).items():
-        m.add_vertex_custom_scalar_attribute(
-            np.ascontiguousarray(arr, dtype=np.float64).reshape(-1), name
-        )
+        m.add_vertex_custom_scalar_attribute(np.ascontiguousarray(arr, dtype=np.float64).reshape(-1), name)
         flags[f"__ca_vs__{name}"] = True
     is_ply = path.lower().endswith(".ply")
     save_kw = dict(save_vertex_quality=quality is not None, save_vertex_color=colors is not None)
     if is_ply:
         save_kw.update(binary=True, **flags)
-    tmp = atomic_path(path)
-    try:
+    with atomic_file(path, overwrite=overwrite) as tmp:
         ms.save_current_mesh(tmp, **save_kw)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
-def _write_ply_single(path, V, F, quality, attributes: dict) -> None:
+def _write_ply_single(path, V, F, quality, attributes: dict, overwrite: bool) -> None:
     """A binary little-endian PLY of 32-bit floats (plyfile), atomically."""
-    import plyfile
-
     cols = [("x", V[:, 0]), ("y", V[:, 1]), ("z", V[:, 2])]
     if quality is not None:
         cols.append(("quality", np.asarray(quality, dtype=np.float64).reshape(-1)))
@@ -180,14 +155,14 @@ def _write_ply_single(path, V, F, quality, attributes: dict) -> None:
     face = np.empty(len(F), dtype=[("vertex_indices", "<i4", (3,))])
     face["vertex_indices"] = F
     ply = plyfile.PlyData(
-        [plyfile.PlyElement.describe(vert, "vertex"),
-         plyfile.PlyElement.describe(face, "face", len_types={"vertex_indices": "u1"},
-                                     val_types={"vertex_indices": "i4"})],
-        text=False, byte_order="<")
-    tmp = atomic_path(path)
-    try:
+        [
+            plyfile.PlyElement.describe(vert, "vertex"),
+            plyfile.PlyElement.describe(
+                face, "face", len_types={"vertex_indices": "u1"}, val_types={"vertex_indices": "i4"}
+            ),
+        ],
+        text=False,
+        byte_order="<",
+    )
+    with atomic_file(path, overwrite=overwrite) as tmp:
         ply.write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

@@ -9,11 +9,15 @@ import click
 
 import gst_filters
 from gst_filters.registry import all_filters, get_filter_by_display_name
+from runner.builtins import find_builtin, supported_builtins, unknown_filter_error
 
 
 def _describe_builtin(bf) -> str:
-    lines = [f"{bf.python_name} ({bf.display_name})  [pymeshlab built-in, {bf.source}]", "",
-             "Parameters: python name [MeshLab name] : Rich type = pymeshlab's default"]
+    lines = [
+        f"{bf.python_name} ({bf.display_name})  [pymeshlab built-in, {bf.source}]",
+        "",
+        "Parameters: python name [MeshLab name] : Rich type = pymeshlab's default",
+    ]
     for p in bf.params:
         d = p.python_default
         if d is None and p.default:
@@ -22,8 +26,10 @@ def _describe_builtin(bf) -> str:
             n = int(p.default.get("enum_cardinality", 0))
             vals = [p.default.get(f"enum_val{i}", "?") for i in range(n)]
             d = f"{d} of {{{', '.join(vals)}}}"
-        lines.append(f"  {p.python_name} [{p.mlx_name or '?'}] : {p.rich_type or p.python_type or '?'}"
-                     + (f" = {d}" if d is not None else ""))
+        lines.append(
+            f"  {p.python_name} [{p.mlx_name or '?'}] : {p.rich_type or p.python_type or '?'}"
+            + (f" = {d}" if d is not None else "")
+        )
         if p.description:
             lines.append(f"      {p.description}")
     if not bf.params:
@@ -38,8 +44,6 @@ def _describe_builtin(bf) -> str:
 def filters_cmd(name: str | None, as_json: bool, only_ours: bool) -> None:
     """List our filters and the supported pymeshlab built-ins, or describe
     filter NAME (python or display name)."""
-    from runner.builtins import find_builtin, supported_builtins
-
     descs = all_filters()
     builtins = [] if only_ours else supported_builtins()
     if name is None:
@@ -65,8 +69,6 @@ def filters_cmd(name: str | None, as_json: bool, only_ours: bool) -> None:
         return
     bf = find_builtin(name) or next((b for b in supported_builtins() if b.python_name == name), None)
     if bf is None:
-        from runner.builtins import unknown_filter_error
-
         raise unknown_filter_error("gst filters", name)
     if as_json:
         click.echo(json.dumps(bf.to_json(), indent=2, sort_keys=True))

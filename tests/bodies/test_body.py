@@ -8,9 +8,9 @@ import pytest
 from click.testing import CliRunner
 
 import gst_filters
-from gst_filters.io.bodies import SAMPLE_BODIES, load_body, load_body_info, load_rig
-from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.bodies.measure import measure_body, mesh_topology, signed_volume, slice_girth, slice_loops
+from gst_filters.errors import BadFileError, BadMeshError, BadParameterError
+from gst_filters.io.bodies import SAMPLE_BODIES, load_body, load_body_info, load_rig
 from gst_filters.io.mesh import write_mesh
 from runner.cli import main
 
@@ -101,7 +101,7 @@ def test_figure_types_differ(bodies):
 
 def test_bodies_topology(bodies):
     F0 = bodies["banana"][1]
-    for name, (V, F) in bodies.items():
+    for V, F in bodies.values():
         assert 25_000 <= len(F) <= 40_000
         np.testing.assert_array_equal(F, F0)  # shared topology
         assert len(V) == len(bodies["banana"][0])
@@ -145,6 +145,7 @@ def test_mesh_topology_detects_problems():
     assert t2["non_manifold_vertices"] >= 1 and not t2["two_manifold"]
 
 
+@pytest.mark.slow
 def test_user_mesh_file(tmp_path):
     V, F = load_body("banana")
     p = tmp_path / "me.obj"
@@ -191,6 +192,7 @@ def test_cli_measure_and_check(tmp_path):
     assert res.stderr.strip().splitlines()[-1].startswith(f"error: {q}: body is not usable:")
 
 
+@pytest.mark.slow
 def test_build_samples_reproduces_baked_banana(tmp_path):
     pytest.importorskip("anny")
     from gst_filters.io.bodies import SAMPLE_BODY_DIR, build_sample_bodies
@@ -199,5 +201,18 @@ def test_build_samples_reproduces_baked_banana(tmp_path):
     assert facts["banana"]["max_error_cm"] <= 1.0
     for f in ("banana.ply", "banana_rig.npz", "banana.json"):
         assert (tmp_path / f).read_bytes() == (SAMPLE_BODY_DIR / f).read_bytes(), f
-    with pytest.raises(BadMeshError, match="exists; pass --force"):
+    with pytest.raises(BadFileError, match="exists; refusing to overwrite"):
         build_sample_bodies(tmp_path, names=("banana",))
+
+
+def test_build_samples_refuses_existing_files(tmp_path):
+    """(before any fitting: Anny is not needed to be refused)"""
+    from gst_filters.io.bodies import build_sample_bodies
+
+    (tmp_path / "banana_rig.npz").write_bytes(b"")
+    with pytest.raises(BadFileError, match=f"^{tmp_path / 'banana_rig.npz'}: exists; refusing to overwrite$"):
+        build_sample_bodies(tmp_path, names=("banana",))
+    res = CliRunner().invoke(main, ["body", "build-samples", "-o", str(tmp_path), "--name", "banana"])
+    assert res.exit_code == 2
+    assert res.output == f"error: {tmp_path / 'banana_rig.npz'}: exists; use --force to replace it\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["banana_rig.npz"]

@@ -32,8 +32,7 @@ def test_descriptor_complete(desc):
 def test_every_filter_has_a_test_module(desc):
     mod = desc.module.rsplit(".", 1)[-1]
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    tests = " ".join(open(os.path.join(d, f)).read() for d, _, fs in os.walk(here) for f in fs
-                     if f.endswith(".py"))
+    tests = " ".join(open(os.path.join(d, f)).read() for d, _, fs in os.walk(here) for f in fs if f.endswith(".py"))
     assert desc.name in tests, f"no test mentions filter {desc.name}"
     assert mod
 

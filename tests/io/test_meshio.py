@@ -1,10 +1,9 @@
 import numpy as np
 import pytest
+from conftest import grid_mesh
 
 from gst_filters.errors import BadFileError
 from gst_filters.io.mesh import read_mesh, read_vertex_attributes, write_mesh
-
-from conftest import grid_mesh
 
 
 def test_roundtrip_with_attributes(tmp_path):
@@ -63,7 +62,7 @@ def test_single_precision_roundtrip(tmp_path):
     assert "double" not in head and "property list uchar int vertex_indices" in head
     V2, F2 = read_mesh(p)
     np.testing.assert_array_equal(V2, V.astype(np.float32))  # rounded to nearest, read back exactly
-    assert 0 < np.abs(V2 - V).max() <= 1.7 * 2.0 ** -24 * 2
+    assert 0 < np.abs(V2 - V).max() <= 1.7 * 2.0**-24 * 2
     np.testing.assert_array_equal(F2, F)
     attrs = read_vertex_attributes(p)
     np.testing.assert_array_equal(attrs["quality"], q.astype(np.float32))

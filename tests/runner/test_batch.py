@@ -7,13 +7,12 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import make_dataset, grid_mesh
+from conftest import make_dataset
 
-from gst_filters.errors import BadDatasetError
-from gst_filters.io.mesh import read_vertex_attributes, write_mesh
+from gst_filters.errors import BadDatasetError, BadFileError
+from gst_filters.io.mesh import read_vertex_attributes
 from runner.batch import MARKER, run_batch
 from runner.cli import main
 from runner.manifest import read_jobs
@@ -32,7 +31,7 @@ SCRIPT = """<!DOCTYPE FilterScript>
   <Param type="RichMesh" value="1" name="Mesh"/>
  </filter>
 </FilterScript>
-"""
+"""  # noqa: E501
 
 
 def _tree(root, skip=("timings.json", "batch_timings.json")):
@@ -61,10 +60,15 @@ def test_jobs_and_layer_order(dataset):
     jobs = read_jobs(root)
     assert [j.id for j in jobs] == ["s1/b", "s1/c", "s2/b", "s2/c"]
     assert [lab for lab, _ in jobs[0].layers] == [
-        "standard_body_a", "target_body_b", "standard_garment_s1", "target_garment_s1_b"]
+        "standard_body_a",
+        "target_body_b",
+        "standard_garment_s1",
+        "target_garment_s1_b",
+    ]
     assert [lab for lab, _ in jobs[3].layers] == ["standard_body_a", "target_body_c", "standard_garment_s2"]
 
 
+@pytest.mark.slow
 def test_batch_outputs(dataset, tmp_path):
     root, script = dataset
     out = tmp_path / "out"
@@ -77,8 +81,10 @@ def test_batch_outputs(dataset, tmp_path):
         assert (d / MARKER).is_file()
         res = json.loads((d / "results.json").read_text())
         assert [f["name"] for f in res["filters"]] == [
-            "compute_scalar_by_fold_curvature_per_vertex", "compute_scalar_by_discrete_curvature_per_vertex",
-            "compute_scalar_by_fold_curvature_per_vertex"]
+            "compute_scalar_by_fold_curvature_per_vertex",
+            "compute_scalar_by_discrete_curvature_per_vertex",
+            "compute_scalar_by_fold_curvature_per_vertex",
+        ]
         assert res["layers"][2]["label"].startswith("standard_garment_")
         assert res["inputs"][0] == "bodies/a.ply"
         attrs = read_vertex_attributes(d / res["layers"][1]["file"])
@@ -90,15 +96,23 @@ def test_batch_outputs(dataset, tmp_path):
     r = CliRunner().invoke(main, ["batch", root, "--script", script, "-o", str(out)])
     assert r.exit_code == 2
     assert r.output.strip() == f"error: {out}: exists; use --resume to complete it or --force to start again"
+    with pytest.raises(BadFileError, match=f"^{out}: exists; refusing to overwrite$"):
+        run_batch(root, script, str(out))
 
 
+@pytest.mark.slow
 def test_failing_job_is_recorded_while_others_finish(dataset, tmp_path):
     root, _ = dataset
     script = tmp_path / "diff.mlx"  # needs layer 3, the re-draped garment, which job s2/c lacks
-    script.write_text(SCRIPT.replace("</FilterScript>", """ <filter name="Garment Style Transfer: Fold Curvature Difference">
+    script.write_text(
+        SCRIPT.replace(
+            "</FilterScript>",
+            """ <filter name="Garment Style Transfer: Fold Curvature Difference">
   <Param type="RichMesh" value="2" name="MeshA"/><Param type="RichMesh" value="3" name="MeshB"/>
  </filter>
-</FilterScript>"""))
+</FilterScript>""",
+        )
+    )
     out = tmp_path / "out"
     r = CliRunner().invoke(main, ["batch", root, "--script", str(script), "-o", str(out), "-j", "2", "--quiet"])
     assert r.exit_code == 1
@@ -110,7 +124,8 @@ def test_failing_job_is_recorded_while_others_finish(dataset, tmp_path):
     assert failed["error"] == (
         "diff.mlx:12: filter 'Garment Style Transfer: Fold Curvature Difference': filter "
         "'compute_scalar_by_fold_curvature_difference': parameter 'mesh_b' = 3 is not a layer; "
-        "the MeshSet has 3 layer(s), ids 0..2")
+        "the MeshSet has 3 layer(s), ids 0..2"
+    )
     assert not (out / "s2" / "c").exists()
     assert all((out / j / MARKER).is_file() for j in ("s1/b", "s1/c", "s2/b"))
     assert not [p for p in os.listdir(out / "s2") if p.startswith(".")]
@@ -125,6 +140,7 @@ def crash_on_s1_c(job, script, out):
     return run_job(job, script, out)
 
 
+@pytest.mark.slow
 def test_worker_crash_fails_only_its_job(tmp_path):
     root = str(tmp_path / "ds")
     make_dataset(root, styles=(("s1", "abc"),))
@@ -134,7 +150,8 @@ def test_worker_crash_fails_only_its_job(tmp_path):
     jobs = {j["id"]: j for j in res["report"]["jobs"]}
     assert res["failed"] == 1 and jobs["s1/c"]["status"] == "failed"
     assert jobs["s1/c"]["error"] == (
-        "the worker process died while running this job (a filter crashed the interpreter)")
+        "the worker process died while running this job (a filter crashed the interpreter)"
+    )
     assert jobs["s1/b"]["status"] == "ok" and (tmp_path / "out" / "s1/b" / MARKER).is_file()
     assert not (tmp_path / "out" / "s1" / "c").exists()
 
@@ -155,13 +172,15 @@ def test_bad_dataset_and_script_fail_before_any_job(dataset, tmp_path):
         read_jobs(root)
 
 
+@pytest.mark.slow
 def test_dask_cluster_equals_local_run(dataset, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     root, script = dataset
     local = tmp_path / "local"
     run_batch(root, script, str(local), workers=2)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
         res = run_batch(root, script, str(tmp_path / "dask"), dask_address=cluster.scheduler_address)
     assert res["failed"] == 0 and res["ran"] == 4
     a, b = _tree(local), _tree(tmp_path / "dask")
@@ -170,6 +189,7 @@ def test_dask_cluster_equals_local_run(dataset, tmp_path):
     assert all(a[k] == b[k] for k in a)
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume(tmp_path):
     root = str(tmp_path / "ds")
     make_dataset(root, bodies="abcdefg", styles=(("s1", "abcdefg"), ("s2", "abcdefg")), n=40)
@@ -178,8 +198,9 @@ def test_sigkill_then_resume(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "runner", "batch", root, "--script", str(script), "-o", str(out), "-j", "1", "--quiet"]
     env = dict(os.environ, PYTHONPATH=REPO)
-    proc = subprocess.Popen(cmd, cwd=str(tmp_path), env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        cmd, cwd=str(tmp_path), env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 120
     markers = []
     while time.monotonic() < deadline and proc.poll() is None:

@@ -1,5 +1,6 @@
 """runner/data/pymeshlab_filters.json: the display-name table of pymeshlab's
-built-ins, checked against the installed pymeshlab and its generator."""
+built-ins, checked against the installed pymeshlab and its generator
+(scripts/make_builtin_table.py)."""
 
 import json
 import os
@@ -10,10 +11,12 @@ from importlib.metadata import version
 import pymeshlab
 import pytest
 
-from runner.builtins import TABLE_PATH, builtin_table, supported_builtins
-from runner.mlx import RICH_TYPES
+from runner.builtins import TABLE_PATH, builtin_default_filter, builtin_table, supported_builtins
+from runner.engine import bind_script
+from runner.mlx import RICH_TYPES, FilterScript, write_script
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+GENERATOR = os.path.join(REPO, "scripts", "make_builtin_table.py")
 
 with open(TABLE_PATH) as f:
     TABLE = json.load(f)
@@ -23,6 +26,7 @@ BY_PY = {r["python_name"]: r for r in TABLE["filters"]}
 def test_table_is_for_the_installed_pymeshlab():
     assert TABLE["format"] == "gst-pymeshlab-filters"
     assert TABLE["pymeshlab_version"] == version("pymeshlab")
+    assert TABLE["generated_by"] == "scripts/make_builtin_table.py" and os.path.isfile(GENERATOR)
     assert sorted(BY_PY) == sorted(pymeshlab.filter_list())
 
 
@@ -44,27 +48,30 @@ def test_supported_entries_are_complete():
     assert {p["rich_type"] for r in TABLE["filters"] for p in r.get("params", [])} - {None} <= known
 
 
-@pytest.mark.parametrize("name", ["compute_scalar_by_discrete_curvature_per_vertex", "meshing_close_holes",
-                                  "apply_coord_taubin_smoothing"])
+@pytest.mark.parametrize(
+    "name", ["compute_scalar_by_discrete_curvature_per_vertex", "meshing_close_holes", "apply_coord_taubin_smoothing"]
+)
 def test_generator_reproduces_committed_entries(name, tmp_path):
     out = tmp_path / "one.json"
-    subprocess.run([sys.executable, "-m", "runner.tools.make_builtin_table", "--one", name, str(out)],
-                   cwd=str(tmp_path), env=dict(os.environ, PYTHONPATH=REPO), check=True,
-                   capture_output=True, timeout=120)
+    subprocess.run(
+        [sys.executable, GENERATOR, "--one", name, str(out)],
+        cwd=str(tmp_path),
+        env=dict(os.environ, PYTHONPATH=REPO),
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     got = json.loads(out.read_text())
     want = BY_PY[name]
     assert got["display_name"] == want["display_name"]
     assert [(p["mlx_name"], p["python_name"], p["rich_type"], p["attributes"]) for p in got["params"]] == [
-        (p["mlx_name"], p["python_name"], p["rich_type"], p["attributes"]) for p in want["params"]]
+        (p["mlx_name"], p["python_name"], p["rich_type"], p["attributes"]) for p in want["params"]
+    ]
 
 
 def test_every_supported_builtin_exports_and_binds(tmp_path):
     """`gst script export` of each supported built-in gives a script that gst
     binds back to the same python name, with pymeshlab-typed values."""
-    from runner.commands.script import builtin_default_filter
-    from runner.engine import bind_script
-    from runner.mlx import FilterScript, write_script
-
     sup = supported_builtins()
     script = FilterScript([builtin_default_filter(b) for b in sup])
     path = tmp_path / "all.mlx"

@@ -27,8 +27,9 @@ FOLD = "Garment Style Transfer: Fold Curvature per Vertex"
 
 
 def meshlabserver(*args, cwd):
-    r = subprocess.run(["xvfb-run", "-a", "meshlabserver", *map(str, args)], cwd=cwd,
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        ["xvfb-run", "-a", "meshlabserver", *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     return r.stdout + r.stderr
 
@@ -54,8 +55,20 @@ def run_output(tmp_path):
 </FilterScript>
 """)
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["run", str(script), "-i", str(tmp_path / "garment.ply"),
-                                  "-i", str(tmp_path / "body.ply"), "-o", str(out), "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "run",
+            str(script),
+            "-i",
+            str(tmp_path / "garment.ply"),
+            "-i",
+            str(tmp_path / "body.ply"),
+            "-o",
+            str(out),
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     return out
 
@@ -104,9 +117,10 @@ def test_meshlab_keeps_our_vertex_quality(run_output, tmp_path):
     q_meshlab = np.asarray(b["quality"], dtype=np.float64)
     assert np.ptp(q_ours) > 0.01  # a real field, not a constant
     # MeshLab 2020.09 stores quality as float: equal within float precision
-    assert np.allclose(q_meshlab, q_ours, rtol=2 ** -23, atol=1e-7 * np.abs(q_ours).max())
-    assert np.allclose(np.column_stack([b["x"], b["y"], b["z"]]),
-                       np.column_stack([a["x"], a["y"], a["z"]]), rtol=2 ** -23, atol=1e-7)
+    assert np.allclose(q_meshlab, q_ours, rtol=2**-23, atol=1e-7 * np.abs(q_ours).max())
+    assert np.allclose(
+        np.column_stack([b["x"], b["y"], b["z"]]), np.column_stack([a["x"], a["y"], a["z"]]), rtol=2**-23, atol=1e-7
+    )
 
 
 @needs_meshlab
@@ -138,20 +152,33 @@ def test_pymeshlab_saved_script_replays_like_apply_filter_script(tmp_path):
     rec.meshing_remove_duplicate_vertices()
     rec.meshing_remove_unreferenced_vertices()
     rec.apply_coord_laplacian_smoothing(stepsmoothnum=2, boundary=False)
-    rec.meshing_close_holes(maxholesize=40, refinehole=True,
-                            refineholeedgelen=pymeshlab.PercentageValue(5.0))
+    rec.meshing_close_holes(maxholesize=40, refinehole=True, refineholeedgelen=pymeshlab.PercentageValue(5.0))
     rec.compute_scalar_by_discrete_curvature_per_vertex(curvaturetype="ABS Curvature")
     # RichColor, RichDynamicFloat, RichDirection/RichPosition, RichMatrix44f
     rec.set_color_per_vertex(color1=pymeshlab.Color(200, 30, 40, 255))
     rec.apply_color_brightness_contrast_gamma_per_vertex(brightness=20.0, contrast=10.0, gamma=1.2)
-    rec.compute_matrix_from_rotation(rotaxis="custom axis", customaxis=np.array([0.0, 1.0, 1.0]), angle=30.0,
-                                     rotcenter="custom point", customcenter=np.array([0.1, 0.2, 0.3]))
+    rec.compute_matrix_from_rotation(
+        rotaxis="custom axis",
+        customaxis=np.array([0.0, 1.0, 1.0]),
+        angle=30.0,
+        rotcenter="custom point",
+        customcenter=np.array([0.1, 0.2, 0.3]),
+    )
     M = np.array([[1.0, 0.1, 0.0, 0.5], [0.0, 1.0, 0.2, -0.25], [0.0, 0.0, 2.0, 1.0], [0.0, 0.0, 0.0, 1.0]])
     rec.set_matrix(transformmatrix=M)
     rec.save_filter_script(str(tmp_path / "pm.mlx"))
     types = {p.rich_type for f in read_script(tmp_path / "pm.mlx").filters for p in f.params}
-    assert {"RichColor", "RichDynamicFloat", "RichDirection", "RichPosition", "RichMatrix44f",
-            "RichAbsPerc", "RichEnum", "RichInt", "RichBool"} <= types
+    assert {
+        "RichColor",
+        "RichDynamicFloat",
+        "RichDirection",
+        "RichPosition",
+        "RichMatrix44f",
+        "RichAbsPerc",
+        "RichEnum",
+        "RichInt",
+        "RichBool",
+    } <= types
 
     ref = pymeshlab.MeshSet()
     ref.load_new_mesh(str(tmp_path / "in.ply"))
@@ -159,8 +186,9 @@ def test_pymeshlab_saved_script_replays_like_apply_filter_script(tmp_path):
     ref.apply_filter_script()
 
     out = tmp_path / "out"
-    r = CliRunner().invoke(main, ["run", str(tmp_path / "pm.mlx"), "-i", str(tmp_path / "in.ply"),
-                                  "-o", str(out), "--quiet"])
+    r = CliRunner().invoke(
+        main, ["run", str(tmp_path / "pm.mlx"), "-i", str(tmp_path / "in.ply"), "-o", str(out), "--quiet"]
+    )
     assert r.exit_code == 0, r.output
     got = pymeshlab.MeshSet()
     got.load_new_mesh(str(out / "00_in.ply"))
@@ -181,8 +209,19 @@ def test_exported_script_replays_in_meshlab_like_gst_run(tmp_path):
     V, F = _wavy(10)
     write_mesh(tmp_path / "in.ply", V, F)
     s = tmp_path / "smooth.mlx"
-    r = CliRunner().invoke(main, ["script", "export", "apply_coord_laplacian_smoothing", "Taubin Smooth",
-                                  "-o", str(s), "--mesh", str(tmp_path / "in.ply")])
+    r = CliRunner().invoke(
+        main,
+        [
+            "script",
+            "export",
+            "apply_coord_laplacian_smoothing",
+            "Taubin Smooth",
+            "-o",
+            str(s),
+            "--mesh",
+            str(tmp_path / "in.ply"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     meshlabserver("-i", tmp_path / "in.ply", "-o", tmp_path / "ml.ply", "-s", s, cwd=tmp_path)
     r = CliRunner().invoke(main, ["run", str(s), "-i", str(tmp_path / "in.ply"), "-o", str(tmp_path / "o"), "--quiet"])

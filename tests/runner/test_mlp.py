@@ -8,8 +8,8 @@ import pytest
 from conftest import grid_mesh
 
 from gst_filters.errors import BadProjectError
-from gst_filters.layers import add_layer, read_layer, vertex_attribute_names
 from gst_filters.io.mesh import read_vertex_attributes, write_mesh
+from gst_filters.layers import add_layer, read_layer, vertex_attribute_names
 from runner.mlp import layer_file_name, load_project, read_project, save_project
 
 M = np.array([[0.0, -1.0, 0.0, 1.5], [1.0, 0.0, 0.0, -2.0], [0.0, 0.0, 1.0, 0.25], [0.0, 0.0, 0.0, 1.0]])
@@ -31,7 +31,7 @@ def _two_layer_project(tmp_path):
 {rows}
 </MLMatrix44>
   </MLMesh>
-  <MLMesh label="hidden body" filename="{tmp_path / 'meshes' / 'b.ply'}" visible="0">
+  <MLMesh label="hidden body" filename="{tmp_path / "meshes" / "b.ply"}" visible="0">
    <MLMatrix44>
 1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1
 </MLMatrix44>
@@ -104,9 +104,14 @@ def test_save_freezes_matrices_keeps_hidden_and_attributes(tmp_path):
 def test_rastergroup_is_kept_with_relative_paths(tmp_path):
     _two_layer_project(tmp_path)
     (tmp_path / "img.png").write_bytes(b"")
-    text = (tmp_path / "p.mlp").read_text().replace(
-        "<RasterGroup/>",
-        '<RasterGroup>\n  <MLRaster label="img"><VCGCamera/><Plane semantic="1" fileName="img.png"/></MLRaster>\n </RasterGroup>',
+    text = (
+        (tmp_path / "p.mlp")
+        .read_text()
+        .replace(
+            "<RasterGroup/>",
+            '<RasterGroup>\n  <MLRaster label="img"><VCGCamera/><Plane semantic="1" fileName="img.png"/>'
+            "</MLRaster>\n </RasterGroup>",
+        )
     )
     (tmp_path / "p.mlp").write_text(text)
     ms, proj = load_project(tmp_path / "p.mlp")
@@ -120,12 +125,20 @@ def test_rastergroup_is_kept_with_relative_paths(tmp_path):
     "body, message",
     [
         ('<MLMesh label="x" filename="" visible="1"/>', "p.mlp: layer 0 ('x'): no filename (the mesh was never saved)"),
-        ('<MLMesh label="x" filename="gone.ply" visible="1"/>', "p.mlp: layer 0 ('x'): mesh file {d}/gone.ply does not exist"),
+        (
+            '<MLMesh label="x" filename="gone.ply" visible="1"/>',
+            "p.mlp: layer 0 ('x'): mesh file {d}/gone.ply does not exist",
+        ),
         ('<MLMesh label="x" filename="a.ply" visible="2"/>', "p.mlp: layer 0 ('x'): visible='2', expected 0 or 1"),
-        ('<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0</MLMatrix44></MLMesh>',
-         "p.mlp: layer 0 ('x'): MLMatrix44 has 3 numbers, expected 16"),
-        ('<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0 a 0 1 0 0 0 0 1 0 0 0 0 1</MLMatrix44></MLMesh>',
-         "p.mlp: layer 0 ('x'): MLMatrix44 has a value that is not a number"),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0</MLMatrix44></MLMesh>',
+            "p.mlp: layer 0 ('x'): MLMatrix44 has 3 numbers, expected 16",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1">'
+            "<MLMatrix44>1 0 0 a 0 1 0 0 0 0 1 0 0 0 0 1</MLMatrix44></MLMesh>",
+            "p.mlp: layer 0 ('x'): MLMatrix44 has a value that is not a number",
+        ),
     ],
 )
 def test_project_errors(tmp_path, body, message):
@@ -152,8 +165,14 @@ def test_project_document_errors(tmp_path):
 
 def test_fast_vertex_attribute_reader_agrees_with_plyfile(tmp_path):
     V, F = grid_mesh(6, 5)
-    write_mesh(tmp_path / "b.ply", V, F, quality=V[:, 0], colors=np.full((len(V), 4), 0.5),
-               attributes={"fold_curvature": V[:, 1], "heat": -V[:, 0]})
+    write_mesh(
+        tmp_path / "b.ply",
+        V,
+        F,
+        quality=V[:, 0],
+        colors=np.full((len(V), 4), 0.5),
+        attributes={"fold_curvature": V[:, 1], "heat": -V[:, 0]},
+    )
     from runner.mlp import vertex_attributes
 
     fast, ref = vertex_attributes(str(tmp_path / "b.ply")), read_vertex_attributes(tmp_path / "b.ply")
@@ -162,7 +181,8 @@ def test_fast_vertex_attribute_reader_agrees_with_plyfile(tmp_path):
     (tmp_path / "a.ply").write_text(
         "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
         "property float quality\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
-        "0 0 0 1.5\n1 0 0 2.5\n0 1 0 3.5\n3 0 1 2\n")
+        "0 0 0 1.5\n1 0 0 2.5\n0 1 0 3.5\n3 0 1 2\n"
+    )
     assert np.array_equal(vertex_attributes(str(tmp_path / "a.ply"))["quality"], [1.5, 2.5, 3.5])
     data = (tmp_path / "b.ply").read_bytes()
     (tmp_path / "t.ply").write_bytes(data[: data.index(b"end_header\n") + 11 + 50])

@@ -64,7 +64,7 @@ ALL_TYPES = """<!DOCTYPE FilterScript>
  </filter>
  <filter name="Empty"/>
 </FilterScript>
-"""
+"""  # noqa: E501
 
 EXPECTED = {
     "B": True,
@@ -109,9 +109,20 @@ def test_round_trip_text_and_values(tmp_path):
     assert script_text(s2) == path.read_text()  # deterministic writer: fixed point
     # pymeshlab reads what we write
     ms = pymeshlab.MeshSet()
-    one = FilterScript([ScriptFilter("Discrete Curvatures", [
-        ScriptParam("CurvatureType", "RichEnum",
-                    EnumValue(1, ("Mean Curvature", "Gaussian Curvature", "RMS Curvature", "ABS Curvature")))])])
+    one = FilterScript(
+        [
+            ScriptFilter(
+                "Discrete Curvatures",
+                [
+                    ScriptParam(
+                        "CurvatureType",
+                        "RichEnum",
+                        EnumValue(1, ("Mean Curvature", "Gaussian Curvature", "RMS Curvature", "ABS Curvature")),
+                    )
+                ],
+            )
+        ]
+    )
     write_script(one, tmp_path / "pm.mlx")
     ms.create_sphere(subdiv=2)  # (a filter applied after load_filter_script joins the script)
     ms.load_filter_script(str(tmp_path / "pm.mlx"))
@@ -145,46 +156,82 @@ def _one(param):
 @pytest.mark.parametrize(
     "param, message",
     [
-        ('<Param name="E" type="RichEnum" value="0" enum_val0="a"/>',
-         "s.mlx:4: filter 'F': parameter 'E': incomplete RichEnum: missing attribute 'enum_cardinality'"),
-        ('<Param name="E" type="RichEnum" value="0" enum_cardinality="2" enum_val0="a"/>',
-         "s.mlx:4: filter 'F': parameter 'E': incomplete RichEnum: missing attribute 'enum_val1' (enum_cardinality=2)"),
-        ('<Param name="E" type="RichEnum" value="2" enum_cardinality="2" enum_val0="a" enum_val1="b"/>',
-         "s.mlx:4: filter 'F': parameter 'E': RichEnum value=2 is not an index 0..1"),
-        ('<Param name="E" type="RichEnum" value="0" enum_cardinality="1" enum_val0="a" enum_val1="b"/>',
-         "s.mlx:4: filter 'F': parameter 'E': RichEnum attribute 'enum_val1' is beyond enum_cardinality=1"),
-        ('<Param name="A" type="RichAbsPerc" value="0.1"/>',
-         "s.mlx:4: filter 'F': parameter 'A': missing attribute 'min'"),
-        ('<Param name="D" type="RichDynamicFloat" value="5" min="0" max="2"/>',
-         "s.mlx:4: filter 'F': parameter 'D': value=5.0 is outside [min, max] = [0.0, 2.0]"),
-        ('<Param name="A" type="RichAbsPerc" value="0" min="1" max="1"/>',
-         "s.mlx:4: filter 'F': parameter 'A': RichAbsPerc needs max > min, got min=1.0 max=1.0"),
-        ('<Param name="B" type="RichBool" value="yes"/>',
-         "s.mlx:4: filter 'F': parameter 'B': attribute value='yes' is not 'true' or 'false'"),
-        ('<Param name="I" type="RichInt" value="1.5"/>',
-         "s.mlx:4: filter 'F': parameter 'I': attribute value='1.5' is not an integer"),
-        ('<Param name="X" type="RichFloat" value="nan"/>',
-         "s.mlx:4: filter 'F': parameter 'X': attribute value='nan' is not finite"),
-        ('<Param name="X" type="RichFloat" value="abc"/>',
-         "s.mlx:4: filter 'F': parameter 'X': attribute value='abc' is not a number"),
-        ('<Param name="C" type="RichColor" r="1" g="2" b="300" a="255"/>',
-         "s.mlx:4: filter 'F': parameter 'C': colour component b=300 is not in 0..255"),
-        ('<Param name="M" type="RichMatrix44f" val0="1"/>',
-         "s.mlx:4: filter 'F': parameter 'M': missing attribute 'val1'"),
-        ('<Param name="P" type="RichPosition" x="1" y="2"/>',
-         "s.mlx:4: filter 'F': parameter 'P': missing attribute 'z'"),
-        ('<Param name="L" type="RichMesh" value="-1"/>',
-         "s.mlx:4: filter 'F': parameter 'L': RichMesh value=-1 is not a layer index >= 0"),
-        ('<Param name="S" type="RichString"/>',
-         "s.mlx:4: filter 'F': parameter 'S': missing attribute 'value'"),
+        (
+            '<Param name="E" type="RichEnum" value="0" enum_val0="a"/>',
+            "s.mlx:4: filter 'F': parameter 'E': incomplete RichEnum: missing attribute 'enum_cardinality'",
+        ),
+        (
+            '<Param name="E" type="RichEnum" value="0" enum_cardinality="2" enum_val0="a"/>',
+            "s.mlx:4: filter 'F': parameter 'E': incomplete RichEnum: missing attribute 'enum_val1' "
+            "(enum_cardinality=2)",
+        ),
+        (
+            '<Param name="E" type="RichEnum" value="2" enum_cardinality="2" enum_val0="a" enum_val1="b"/>',
+            "s.mlx:4: filter 'F': parameter 'E': RichEnum value=2 is not an index 0..1",
+        ),
+        (
+            '<Param name="E" type="RichEnum" value="0" enum_cardinality="1" enum_val0="a" enum_val1="b"/>',
+            "s.mlx:4: filter 'F': parameter 'E': RichEnum attribute 'enum_val1' is beyond enum_cardinality=1",
+        ),
+        (
+            '<Param name="A" type="RichAbsPerc" value="0.1"/>',
+            "s.mlx:4: filter 'F': parameter 'A': missing attribute 'min'",
+        ),
+        (
+            '<Param name="D" type="RichDynamicFloat" value="5" min="0" max="2"/>',
+            "s.mlx:4: filter 'F': parameter 'D': value=5.0 is outside [min, max] = [0.0, 2.0]",
+        ),
+        (
+            '<Param name="A" type="RichAbsPerc" value="0" min="1" max="1"/>',
+            "s.mlx:4: filter 'F': parameter 'A': RichAbsPerc needs max > min, got min=1.0 max=1.0",
+        ),
+        (
+            '<Param name="B" type="RichBool" value="yes"/>',
+            "s.mlx:4: filter 'F': parameter 'B': attribute value='yes' is not 'true' or 'false'",
+        ),
+        (
+            '<Param name="I" type="RichInt" value="1.5"/>',
+            "s.mlx:4: filter 'F': parameter 'I': attribute value='1.5' is not an integer",
+        ),
+        (
+            '<Param name="X" type="RichFloat" value="nan"/>',
+            "s.mlx:4: filter 'F': parameter 'X': attribute value='nan' is not finite",
+        ),
+        (
+            '<Param name="X" type="RichFloat" value="abc"/>',
+            "s.mlx:4: filter 'F': parameter 'X': attribute value='abc' is not a number",
+        ),
+        (
+            '<Param name="C" type="RichColor" r="1" g="2" b="300" a="255"/>',
+            "s.mlx:4: filter 'F': parameter 'C': colour component b=300 is not in 0..255",
+        ),
+        (
+            '<Param name="M" type="RichMatrix44f" val0="1"/>',
+            "s.mlx:4: filter 'F': parameter 'M': missing attribute 'val1'",
+        ),
+        (
+            '<Param name="P" type="RichPosition" x="1" y="2"/>',
+            "s.mlx:4: filter 'F': parameter 'P': missing attribute 'z'",
+        ),
+        (
+            '<Param name="L" type="RichMesh" value="-1"/>',
+            "s.mlx:4: filter 'F': parameter 'L': RichMesh value=-1 is not a layer index >= 0",
+        ),
+        ('<Param name="S" type="RichString"/>', "s.mlx:4: filter 'F': parameter 'S': missing attribute 'value'"),
         ('<Param name="Q" value="1"/>', "s.mlx:4: filter 'F': parameter 'Q': missing attribute 'type'"),
         ('<Param type="RichInt" value="1"/>', "s.mlx:4: filter 'F': <Param> without a name"),
-        ('<Param name="Q" type="RichFoo" value="1"/>',
-         "s.mlx:4: filter 'F': parameter 'Q': unknown type 'RichFoo'; known: " + ", ".join(RICH_TYPES)),
-        ('<Param name="Q" type="RichInt" value="1"/><Param name="Q" type="RichInt" value="2"/>',
-         "s.mlx:4: filter 'F': parameter 'Q': given twice"),
-        ('<Param name="D" type="RichDynamicFloat" value="0.5" min="1" max="0"/>',
-         "s.mlx:4: filter 'F': parameter 'D': RichDynamicFloat needs max > min, got min=1.0 max=0.0"),
+        (
+            '<Param name="Q" type="RichFoo" value="1"/>',
+            "s.mlx:4: filter 'F': parameter 'Q': unknown type 'RichFoo'; known: " + ", ".join(RICH_TYPES),
+        ),
+        (
+            '<Param name="Q" type="RichInt" value="1"/><Param name="Q" type="RichInt" value="2"/>',
+            "s.mlx:4: filter 'F': parameter 'Q': given twice",
+        ),
+        (
+            '<Param name="D" type="RichDynamicFloat" value="0.5" min="1" max="0"/>',
+            "s.mlx:4: filter 'F': parameter 'D': RichDynamicFloat needs max > min, got min=1.0 max=0.0",
+        ),
         ("<Other/>", "s.mlx:4: filter 'F': unexpected element <Other>"),
     ],
 )
@@ -193,7 +240,7 @@ def test_param_errors(param, message):
 
 
 def test_document_errors(tmp_path):
-    assert _err("<FilterScript><filter name='a'>") .startswith("s.mlx:1: not well-formed XML (")
+    assert _err("<FilterScript><filter name='a'>").startswith("s.mlx:1: not well-formed XML (")
     assert _err("<Foo/>") == "s.mlx:1: root element is <Foo>, expected <FilterScript>"
     assert _err("<FilterScript>\n<xmlfilter name='x'/></FilterScript>") == (
         "s.mlx:2: <xmlfilter> elements (MeshLab's old XML plugin filters) are not supported; use <filter>"
@@ -201,7 +248,10 @@ def test_document_errors(tmp_path):
     assert _err("<FilterScript>\n<filter/></FilterScript>") == "s.mlx:2: <filter> without a name"
     assert _err("<FilterScript><foo/></FilterScript>") == "s.mlx:1: unexpected element <foo> in <FilterScript>"
     assert _err("<FilterScript>x</FilterScript>") == "s.mlx:1: unexpected text 'x'"
-    assert _err("<!DOCTYPE MeshLabDocument><FilterScript/>") == "s.mlx:1: DOCTYPE is MeshLabDocument, expected FilterScript"
+    assert (
+        _err("<!DOCTYPE MeshLabDocument><FilterScript/>")
+        == "s.mlx:1: DOCTYPE is MeshLabDocument, expected FilterScript"
+    )
     missing = tmp_path / "nope.mlx"
     with pytest.raises(BadScriptError, match=f"^{missing}: cannot read script"):
         read_script(missing)
@@ -346,8 +396,10 @@ def test_enum_values_must_match(tmp_path):
 
 # ---------------------------------------------------------------- built-ins
 CURV = '<filter name="Discrete Curvatures">{}</filter>'
-ENUM4 = ('enum_cardinality="4" enum_val0="Mean Curvature" enum_val1="Gaussian Curvature" '
-         'enum_val2="RMS Curvature" enum_val3="ABS Curvature"')
+ENUM4 = (
+    'enum_cardinality="4" enum_val0="Mean Curvature" enum_val1="Gaussian Curvature" '
+    'enum_val2="RMS Curvature" enum_val3="ABS Curvature"'
+)
 
 
 def _bind_text(tmp_path, body):
@@ -362,14 +414,22 @@ def _bind_text(tmp_path, body):
 def test_builtin_binding_types(tmp_path, capfd):
     (s,) = _bind_text(tmp_path, CURV.format(f'<Param name="CurvatureType" type="RichEnum" value="2" {ENUM4}/>'))
     assert (s.kind, s.python_name, s.params) == (
-        "pymeshlab", "compute_scalar_by_discrete_curvature_per_vertex", {"curvaturetype": "RMS Curvature"})
-    (s,) = _bind_text(tmp_path, '<filter name="Close Holes"><Param name="RefineHoleEdgeLen" '
-                                'type="RichAbsPerc" value="1" min="0" max="4"/></filter>')
+        "pymeshlab",
+        "compute_scalar_by_discrete_curvature_per_vertex",
+        {"curvaturetype": "RMS Curvature"},
+    )
+    (s,) = _bind_text(
+        tmp_path,
+        '<filter name="Close Holes"><Param name="RefineHoleEdgeLen" '
+        'type="RichAbsPerc" value="1" min="0" max="4"/></filter>',
+    )
     v = s.params["refineholeedgelen"]
     assert type(v).__name__ == "PercentageValue" and v.value() == pytest.approx(25.0)
     # a range not starting at 0: the same percentage pymeshlab's own loader gives
-    body = ('<filter name="Remove Vertices wrt Quality"><Param name="MaxQualityThr" type="RichAbsPerc" '
-            'value="0.5" min="-1" max="1"/></filter>')
+    body = (
+        '<filter name="Remove Vertices wrt Quality"><Param name="MaxQualityThr" type="RichAbsPerc" '
+        'value="0.5" min="-1" max="1"/></filter>'
+    )
     (s,) = _bind_text(tmp_path, body)
     assert s.params["maxqualitythr"].value() == pytest.approx(75.0)
     ms = pymeshlab.MeshSet()
@@ -377,8 +437,11 @@ def test_builtin_binding_types(tmp_path, capfd):
     ms.load_filter_script(str(tmp_path / "bi.mlx"))
     ms.print_filter_script()
     assert "maxqualitythr : PercentageValue = 75%" in capfd.readouterr().out
-    (s,) = _bind_text(tmp_path, '<filter name="Matrix: Set/Copy Transformation"><Param name="TransformMatrix" '
-                      'type="RichMatrix44f" ' + " ".join(f'val{i}="{i}"' for i in range(16)) + "/></filter>")
+    (s,) = _bind_text(
+        tmp_path,
+        '<filter name="Matrix: Set/Copy Transformation"><Param name="TransformMatrix" '
+        'type="RichMatrix44f" ' + " ".join(f'val{i}="{i}"' for i in range(16)) + "/></filter>",
+    )
     assert np.array_equal(s.params["transformmatrix"], np.arange(16.0).reshape(4, 4))
     bf = find_builtin("Vertex Attribute Transfer")
     assert bf is not None and bf.python_name == "transfer_attributes_per_vertex"
@@ -387,15 +450,21 @@ def test_builtin_binding_types(tmp_path, capfd):
 
 
 def test_builtin_errors(tmp_path):
-    assert _bind_text(tmp_path, CURV.format('<Param name="curvaturetype" type="RichEnum" value="0" ' + ENUM4 + "/>")) == (
+    assert _bind_text(
+        tmp_path, CURV.format('<Param name="curvaturetype" type="RichEnum" value="0" ' + ENUM4 + "/>")
+    ) == (
         "bi.mlx:3: filter 'Discrete Curvatures': parameter 'curvaturetype': unknown parameter "
         "(did you mean 'CurvatureType'? names are case-sensitive); valid: CurvatureType"
     )
     assert _bind_text(tmp_path, CURV.format('<Param name="CurvatureType" type="RichInt" value="0"/>')) == (
         "bi.mlx:3: filter 'Discrete Curvatures': parameter 'CurvatureType': type RichInt, expected RichEnum"
     )
-    assert _bind_text(tmp_path, CURV.format(
-        '<Param name="CurvatureType" type="RichEnum" value="0" enum_cardinality="1" enum_val0="Mean Curvature"/>')) == (
+    assert _bind_text(
+        tmp_path,
+        CURV.format(
+            '<Param name="CurvatureType" type="RichEnum" value="0" enum_cardinality="1" enum_val0="Mean Curvature"/>'
+        ),
+    ) == (
         "bi.mlx:3: filter 'Discrete Curvatures': parameter 'CurvatureType': enum values 'Mean Curvature' differ "
         "from the filter's 'Mean Curvature', 'Gaussian Curvature', 'RMS Curvature', 'ABS Curvature'"
     )
@@ -408,7 +477,8 @@ def test_builtin_errors(tmp_path):
     assert "pymeshlab built-ins, listed by `gst filters`" in msg
     # a python name inside an .mlx (pymeshlab loads it, then fails) is refused
     assert _bind_text(tmp_path, '<filter name="meshing_close_holes"/>').startswith(
-        "bi.mlx:3: unknown filter 'meshing_close_holes'")
+        "bi.mlx:3: unknown filter 'meshing_close_holes'"
+    )
 
 
 def test_relative_file_paths_are_relative_to_the_script(tmp_path):
@@ -423,8 +493,10 @@ from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 _finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
-_text = st.text(st.characters(blacklist_categories=("Cs", "Cc"), blacklist_characters="\ufffe\uffff")
-                | st.sampled_from("\t\n\r"), max_size=20)
+_text = st.text(
+    st.characters(blacklist_categories=("Cs", "Cc"), blacklist_characters="\ufffe\uffff") | st.sampled_from("\t\n\r"),
+    max_size=20,
+)
 
 
 @st.composite
@@ -433,7 +505,7 @@ def _param(draw, i):
     if t == "RichBool":
         v = draw(st.booleans())
     elif t in ("RichInt",):
-        v = draw(st.integers(-2**40, 2**40))
+        v = draw(st.integers(-(2**40), 2**40))
     elif t == "RichMesh":
         v = draw(st.integers(0, 2**20))
     elif t == "RichFloat":
@@ -460,15 +532,17 @@ def _param(draw, i):
 @st.composite
 def _scripts(draw):
     filters = []
-    for k in range(draw(st.integers(0, 3))):
+    for _ in range(draw(st.integers(0, 3))):
         n = draw(st.integers(0, 4))
         filters.append(ScriptFilter(draw(_text.filter(lambda s: s.strip())), [draw(_param(i)) for i in range(n)]))
     return FilterScript(filters, "h.mlx")
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(_scripts())
 def test_any_script_round_trips_through_text(script):
     back = parse_script(script_text(script), "h.mlx")
     assert [(f.name, [(p.name, p.rich_type, p.value, p.extra) for p in f.params]) for f in back.filters] == [
-        (f.name, [(p.name, p.rich_type, p.value, p.extra) for p in f.params]) for f in script.filters]
+        (f.name, [(p.name, p.rich_type, p.value, p.extra) for p in f.params]) for f in script.filters
+    ]

@@ -28,7 +28,7 @@ SCRIPT = f"""<!DOCTYPE FilterScript>
   <Param value="1" type="RichEnum" enum_val0="Mean Curvature" enum_val1="Gaussian Curvature" name="CurvatureType" enum_val3="ABS Curvature" enum_val2="RMS Curvature" enum_cardinality="4"/>
  </filter>
 </FilterScript>
-"""
+"""  # noqa: E501
 
 
 def invoke(*args):
@@ -57,8 +57,10 @@ def test_run_writes_layers_project_results(inputs, tmp_path):
     assert sorted(os.listdir(out)) == ["00_g.ply", "01_h.ply", "project.mlp", "results.json", "timings.json"]
     res = json.loads((out / "results.json").read_text())
     assert [f["name"] for f in res["filters"]] == [
-        "meshing_remove_duplicate_vertices", "compute_scalar_by_fold_curvature_per_vertex",
-        "compute_scalar_by_discrete_curvature_per_vertex"]
+        "meshing_remove_duplicate_vertices",
+        "compute_scalar_by_fold_curvature_per_vertex",
+        "compute_scalar_by_discrete_curvature_per_vertex",
+    ]
     assert res["filters"][2]["params"] == {"curvaturetype": "Gaussian Curvature"}
     assert res["filters"][1]["result"]["vertex_count"] == 56
     assert [L["label"] for L in res["layers"]] == ["g", "h"]
@@ -84,7 +86,7 @@ def test_results_are_the_same_bytes_every_run(inputs, tmp_path):
         assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes()
     r = invoke("run", script, "-i", mesh, "-o", outs[0], "--json")
     assert r.exit_code == 2
-    assert r.output == f"error: {outs[0]}: exists; refusing to overwrite (use --force)\n"
+    assert r.output == f"error: {outs[0]}: exists; use --force to replace it\n"
     r = invoke("run", script, "-i", mesh, "-o", outs[0], "--json", "--force")
     assert r.exit_code == 0
     assert json.loads(r.stdout) == json.loads((outs[1] / "results.json").read_text())
@@ -94,7 +96,7 @@ def test_results_are_the_same_bytes_every_run(inputs, tmp_path):
 def test_run_on_project_keeps_hidden_and_freezes_matrix(inputs, tmp_path):
     mesh, script = inputs
     proj = tmp_path / "p.mlp"
-    proj.write_text(f"""<!DOCTYPE MeshLabDocument>
+    proj.write_text("""<!DOCTYPE MeshLabDocument>
 <MeshLabProject><MeshGroup>
  <MLMesh label="g" filename="g.ply" visible="1"><MLMatrix44>
 1 0 0 5
@@ -120,8 +122,10 @@ def test_run_on_project_keeps_hidden_and_freezes_matrix(inputs, tmp_path):
     "args, message",
     [
         (["-o", "{t}/o"], "error: give either --project P.mlp or one or more -i MESH"),
-        (["-i", "{t}/g.ply", "--project", "{t}/p.mlp", "-o", "{t}/o"],
-         "error: give either --project P.mlp or one or more -i MESH"),
+        (
+            ["-i", "{t}/g.ply", "--project", "{t}/p.mlp", "-o", "{t}/o"],
+            "error: give either --project P.mlp or one or more -i MESH",
+        ),
         (["-i", "{t}/none.ply", "-o", "{t}/o"], "error: {t}/none.ply: no such file"),
         (["-i", "{t}/g.ply", "-o", "{t}/no/such/o"], "error: {t}/no/such/o: parent folder {t}/no/such does not exist"),
     ],
@@ -132,6 +136,20 @@ def test_run_input_errors(inputs, tmp_path, args, message):
     assert r.exit_code == 2
     assert r.output == message.format(t=tmp_path) + "\n"
     assert not (tmp_path / "o").exists()
+
+
+def test_library_refusals_name_no_flag(inputs, tmp_path):
+    from gst_filters.errors import BadFileError
+    from runner.engine import run_script_to_folder
+
+    mesh, script = inputs
+    with pytest.raises(BadFileError, match="^give either a project or one or more meshes$"):
+        run_script_to_folder(str(script), str(tmp_path / "o"))
+    (tmp_path / "o").mkdir()
+    with pytest.raises(BadFileError, match=f"^{tmp_path / 'o'}: exists; refusing to overwrite$"):
+        run_script_to_folder(str(script), str(tmp_path / "o"), meshes=(str(mesh),))
+    doc = run_script_to_folder(str(script), str(tmp_path / "o"), meshes=(str(mesh),), force=True)
+    assert json.loads((tmp_path / "o" / "results.json").read_text()) == doc
 
 
 def test_bad_script_and_failing_filter_exit_2_without_output(inputs, tmp_path):
@@ -146,7 +164,10 @@ def test_bad_script_and_failing_filter_exit_2_without_output(inputs, tmp_path):
     )
     # a filter that fails on the data: located error, nothing written
     fail = tmp_path / "fail.mlx"
-    fail.write_text(f'<FilterScript>\n<filter name="{FOLD}"><Param name="Mesh" type="RichMesh" value="3"/></filter>\n</FilterScript>')
+    fail.write_text(
+        f'<FilterScript>\n<filter name="{FOLD}"><Param name="Mesh" type="RichMesh" value="3"/></filter>\n'
+        "</FilterScript>"
+    )
     r = invoke("run", fail, "-i", mesh, "-o", tmp_path / "o", "--quiet")
     assert r.exit_code == 2
     assert r.output == (
@@ -160,7 +181,9 @@ def test_bad_script_and_failing_filter_exit_2_without_output(inputs, tmp_path):
     r = invoke("run", pm, "-i", mesh, "-o", tmp_path / "o", "--quiet")
     assert r.exit_code == 2
     assert r.output.startswith(
-        f"error: {pm}:2: filter 'Transfer Color: Face to Vertex' (pymeshlab compute_color_transfer_face_to_vertex) failed: ")
+        f"error: {pm}:2: filter 'Transfer Color: Face to Vertex' "
+        "(pymeshlab compute_color_transfer_face_to_vertex) failed: "
+    )
     assert sorted(os.listdir(tmp_path)) == ["bad.mlx", "fail.mlx", "g.ply", "h.ply", "pm.mlx", "s.mlx"]
 
 
@@ -172,11 +195,40 @@ def test_internal_failure_exits_1(inputs, tmp_path, monkeypatch):
         raise RuntimeError("boom")
 
     monkeypatch.setattr(runner.engine, "write_outputs", boom)
-    monkeypatch.setattr("runner.commands.run.write_outputs", boom)
     r = invoke("run", script, "-i", mesh, "-o", tmp_path / "o")
     assert r.exit_code == 1 and isinstance(r.exception, RuntimeError)
     assert not (tmp_path / "o").exists()
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]  # temp folder removed
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--nope"], "error: No such option '--nope'."),
+        (["nope"], "error: No such command 'nope'."),
+        (["run"], "error: Missing argument 'SCRIPT'."),
+        (["run", "s.mlx", "--quiet"], "error: Missing option '-o' / '--output'."),
+        (
+            ["batch", "ds", "--script", "s.mlx", "-o", "out", "-j", "0"],
+            "error: Invalid value for '-j' / '--jobs': 0 is not in the range x>=1.",
+        ),
+        (["script", "export", "-o", "s.mlx"], "error: Missing argument 'FILTERS...'."),
+    ],
+)
+def test_usage_errors_are_one_line(args, message):
+    r = invoke(*args)
+    assert r.exit_code == 2
+    assert r.output == message + "\n"
+
+
+def test_help_is_clicks():
+    # (CliRunner names the program after the function, main)
+    r = invoke("--help")
+    assert r.exit_code == 0 and r.output.startswith("Usage: main [OPTIONS] COMMAND [ARGS]...\n")
+    assert "  run " in r.output and "  batch " in r.output
+    r = invoke("script")  # a group without its command: its help, exit 2
+    assert r.exit_code == 2 and r.output.startswith("Usage: main script [OPTIONS] COMMAND [ARGS]...\n")
+    assert "  export " in r.output
 
 
 def test_filters_lists_ours_and_builtins():
@@ -198,7 +250,8 @@ def test_filters_lists_ours_and_builtins():
     assert "compute_scalar_by_fold_curvature_per_vertex" in r.output and "Mesh" in r.output
     r = invoke("filters", "Discrete Curvature")
     assert r.exit_code == 2 and r.output.startswith(
-        "error: gst filters: unknown filter 'Discrete Curvature' (did you mean 'Discrete Curvatures'")
+        "error: gst filters: unknown filter 'Discrete Curvature' (did you mean 'Discrete Curvatures'"
+    )
 
 
 def test_script_export_then_run(inputs, tmp_path):
@@ -220,9 +273,10 @@ def test_script_export_then_run(inputs, tmp_path):
     assert r.exit_code == 0, r.output
     r = invoke("script", "export", "nope", "-o", s)
     assert r.exit_code == 2 and r.output == (
-        "error: unknown filter 'nope': neither one of ours nor a supported pymeshlab built-in (see `gst filters`)\n")
+        "error: unknown filter 'nope': neither one of ours nor a supported pymeshlab built-in (see `gst filters`)\n"
+    )
     r = invoke("script", "export", names[0], "-o", s)
-    assert r.exit_code == 2 and r.output == f"error: {s}: exists; refusing to overwrite (use --force)\n"
+    assert r.exit_code == 2 and r.output == f"error: {s}: exists; use --force to replace it\n"
 
 
 def test_saved_files_go_into_the_output_folder_and_feed_later_filters(tmp_path):
@@ -232,12 +286,18 @@ def test_saved_files_go_into_the_output_folder_and_feed_later_filters(tmp_path):
 
     make_dataset(str(tmp_path / "ds"), bodies="ab", styles=(("s1", "ab"),))
     s = tmp_path / "learn.mlx"
-    assert invoke("script", "export", "compute_deformation_model", "apply_garment_style_transfer",
-                  "-o", s).exit_code == 0
-    s.write_text(s.read_text().replace('name="ModelFile" type="RichSaveFile" value=""',
-                                       'name="ModelFile" type="RichSaveFile" value="model.npz"')
-                 .replace('name="ModelFile" type="RichOpenFile" value=""',
-                          'name="ModelFile" type="RichOpenFile" value="model.npz"'))
+    assert (
+        invoke("script", "export", "compute_deformation_model", "apply_garment_style_transfer", "-o", s).exit_code == 0
+    )
+    s.write_text(
+        s.read_text()
+        .replace(
+            'name="ModelFile" type="RichSaveFile" value=""', 'name="ModelFile" type="RichSaveFile" value="model.npz"'
+        )
+        .replace(
+            'name="ModelFile" type="RichOpenFile" value=""', 'name="ModelFile" type="RichOpenFile" value="model.npz"'
+        )
+    )
     d = tmp_path / "ds"
     ins = [d / "bodies/a.ply", d / "bodies/b.ply", d / "garments/s1/a.ply", d / "garments/s1/b.ply"]
     out = tmp_path / "out"
@@ -253,10 +313,10 @@ def test_saved_files_go_into_the_output_folder_and_feed_later_filters(tmp_path):
 def test_file_parameter_resolution():
     from runner.engine import Step, _file_params
 
-    steps = [Step(0, "A", "a", "gst", {"out": "m.npz", "inp": "data/x.obj"}, 3,
-                  files={"out": "save", "inp": "open"}),
-             Step(1, "B", "b", "gst", {"inp": "./m.npz", "other": "/abs/y"}, 4,
-                  files={"inp": "open", "other": "open"})]
+    steps = [
+        Step(0, "A", "a", "gst", {"out": "m.npz", "inp": "data/x.obj"}, 3, files={"out": "save", "inp": "open"}),
+        Step(1, "B", "b", "gst", {"inp": "./m.npz", "other": "/abs/y"}, 4, files={"inp": "open", "other": "open"}),
+    ]
     first, second = _file_params(steps, "/scripts", "/out/tmp")
     assert first == {"out": "/out/tmp/m.npz", "inp": "/scripts/data/x.obj"}
     assert second == {"inp": "/out/tmp/m.npz", "other": "/abs/y"}
