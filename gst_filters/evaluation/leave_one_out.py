@@ -185,13 +185,8 @@ def evaluate_dataset(
     Returns
     -------
     Evaluation
-        ``results`` holds ``dataset``, ``standard_body``, ``targets``,
-        ``variants``, ``selection`` (``body``, ``scores`` and
-        ``shortfalls`` per variant, ``chosen``, ``ties``), ``rows`` (one
-        dict per target, style and row), ``summary`` (per target and row:
-        the means over garments), ``table1`` (per target: the paper-shaped
-        rows), ``floors``, ``distributions`` (histograms per target and
-        row, summed over garments), ``bins``, ``paper`` and ``params``.
+        ``results``: the document of ``results.json`` (docs/evaluation.md);
+        ``times``, ``meshes`` and ``fold_curvature`` beside it.
 
     Raises
     ------

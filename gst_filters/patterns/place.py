@@ -686,14 +686,10 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
     Returns
     -------
     PlacedPattern
-        ``rest_uv`` (m), ``placed`` (m), ``faces`` (outward normals),
-        ``panel``, ``seam_pairs`` (in order along each seam),
-        ``panel_names``, ``meta`` (pattern name, type, parameters, edge
-        length, per-panel triangle quality, the minimum signed distance to
-        the body after placement in m, ``placement_inside_before_push`` and
-        ``placement_crossing_edges``: per panel, its vertices inside the body
-        before the push-out and its edges through the body after it, and
-        ``seams``: each seam's two edges and its rows in ``seam_pairs``).
+        rest and placed positions (m), faces (outward normals), panels,
+        seam pairs (in order along each seam) and ``meta`` (the pattern, the
+        edge length, triangle quality, the placement's distances to the
+        body; docs/patterns.md).
 
     Raises
     ------

@@ -152,7 +152,6 @@ def displacement_field(
     disp = np.asarray(model.field_displacements, dtype=np.float64)
     if mirror:
         disp = np.r_[disp, disp * _FLIP]
-    fb_w = 1e-3 if fallback is not None else 0.0
     fb = None if fallback is None else np.asarray(fallback, dtype=np.float64).reshape(-1, 3)
     k = int(min(neighbours, tree.n))
     out = np.empty((P.shape[0], 3))
@@ -161,19 +160,25 @@ def displacement_field(
     # the (points, neighbours) arrays stay a block's
     for a in range(0, P.shape[0], _FIELD_BLOCK):
         b = min(P.shape[0], a + _FIELD_BLOCK)
-        dist, idx = tree.query(Q[a:b], k=k, workers=-1)
-        dist, idx = dist.reshape(b - a, k), idx.reshape(b - a, k)
-        w = np.exp(-0.5 * (dist / float(sigma)) ** 2)
-        if sw is not None:
-            w = w * sw[idx]
-        if W is not None:
-            w = w * np.take_along_axis(W[a:b], style[idx], axis=1)
         fbb = None if fb is None else fb[a:b]
-        if ridge > 0:
-            out[a:b] = _local_linear(tree.data, Q[a:b], idx, w, disp, float(sigma), ridge, fbb, fb_w)
-        else:
-            out[a:b] = _kernel_mean(idx, w, disp, fbb, fb_w)
+        out[a:b] = _block(tree, Q[a:b], k, float(sigma), ridge, disp, sw, None if W is None else W[a:b], style, fbb)
     return out
+
+
+def _block(tree, Q, k: int, sigma: float, ridge: float, disp, sw, W, style, fallback) -> np.ndarray:
+    """The field at the query points ``Q`` of one block (its neighbours,
+    weights and fit; ``W`` the block's rows of the style weights)."""
+    fb_w = 1e-3 if fallback is not None else 0.0
+    dist, idx = tree.query(Q, k=k, workers=-1)
+    dist, idx = dist.reshape(Q.shape[0], k), idx.reshape(Q.shape[0], k)
+    w = np.exp(-0.5 * (dist / sigma) ** 2)
+    if sw is not None:
+        w = w * sw[idx]
+    if W is not None:
+        w = w * np.take_along_axis(W, style[idx], axis=1)
+    if ridge > 0:
+        return _local_linear(tree.data, Q, idx, w, disp, sigma, ridge, fallback, fb_w)
+    return _kernel_mean(idx, w, disp, fallback, fb_w)
 
 
 def _field_tree(model: DeformationModel, P, sigma: float, tau: float, offsets, sample_offsets, mirror: bool):

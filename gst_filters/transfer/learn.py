@@ -268,10 +268,30 @@ def build_training_set(
     names = [str(p[0]) for p in pairs]
     if len(set(names)) != len(names):
         raise BadParameterError("garment pairs have duplicate style names: " + ", ".join(names))
+    D, valid, feats, degen = _style_transforms(body, pairs, max_distance, variant)
+    fp, fd, fo = _field_arrays(body, pairs)
+    return TrainingSet(
+        body=body,
+        styles=names,
+        D=D,
+        valid=valid,
+        features=feats,
+        degenerate=dict(zip(names, degen)),
+        max_distance=float(max_distance),
+        variant=variant,
+        field_points=fp,
+        field_displacements=fd,
+        field_offsets=fo,
+    )
+
+
+def _style_transforms(body: BodyPair, pairs: list, max_distance: float, variant: str):
+    """Eq. 7 for every pair: ``(D (k, t_m, 9), valid (k, t_m), features (k,
+    p), degenerate counts)``."""
     k, t = len(pairs), body.F.shape[0]
     D = np.empty((k, t, 9))
     valid = np.empty((k, t), dtype=bool)
-    feats = [None] * k
+    feats: list = [None] * k
     degen = [0] * k
 
     def one(i):
@@ -298,26 +318,18 @@ def build_training_set(
     else:
         for i in range(k):
             one(i)
-    degenerate = {names[i]: degen[i] for i in range(k)}
+    return D, valid, np.array(feats), degen
+
+
+def _field_arrays(body: BodyPair, pairs: list):
+    """The field's samples of every pair: points, displacements, offsets
+    (lists of per-style arrays)."""
     keep = [field_sample_indices(p[1], p[3]) for p in pairs]
     fp = [np.asarray(p[1], dtype=np.float64)[j] for p, j in zip(pairs, keep)]
     fd = [np.asarray(p[2], dtype=np.float64)[j] - a for p, a, j in zip(pairs, fp, keep)]
     # one query structure, the styles in turn (in order: the same arrays)
     q = SurfaceQuery(body.V_standard, body.F, what="standard body")
-    fo = [q.distance(a) for a in fp]
-    return TrainingSet(
-        body=body,
-        styles=names,
-        D=D,
-        valid=valid,
-        features=np.array(feats),
-        degenerate=degenerate,
-        max_distance=float(max_distance),
-        variant=variant,
-        field_points=fp,
-        field_displacements=fd,
-        field_offsets=fo,
-    )
+    return fp, fd, [q.distance(a) for a in fp]
 
 
 def _ridge_loo(X, Y, alphas=None):
@@ -393,22 +405,8 @@ def fit_model(
     """
     idx = _select(ts, styles, exclude)
     variance = _check_fit_args(components, variance, min_count)
-    t = ts.D.shape[1]
-    D = ts.D[np.asarray(idx)]
-    M = ts.valid[idx]
-    count = M.sum(axis=0)
-    fallback = count < int(min_count)
-    Bq = ts.body.transforms.Q.reshape(t, 9)
-    mean = np.where(
-        fallback[:, None],
-        Bq,
-        np.einsum("kt,ktc->tc", M.astype(np.float64), D) / np.maximum(count, 1)[:, None],
-    )
-    use = M & ~fallback[None, :]
-    L = D  # a copy of the subset (fancy indexing): centred in place
-    L -= mean[None]
-    L[~use] = 0.0
-    C, s, beta, evr = _pca(L.reshape(len(idx), t * 9), components, variance)
+    mean, L, count, fallback, Bq = _centred(ts, idx, int(min_count))
+    C, s, beta, evr = _pca(L, components, variance)
     feats = ts.features[idx]
     Wr, b, alpha, fmu, fsd = _ridge_loo(feats, beta)
     fpts, fdis, foff, fcnt = _field_samples(ts, idx)
@@ -435,14 +433,37 @@ def fit_model(
         field_offsets=f32(foff),
         field_counts=fcnt,
         bodies=_body_facts(ts.body),
-        params={
-            "max_distance": float(ts.max_distance),
-            "min_count": int(min_count),
-            "variant": ts.variant,
-            "components": None if components is None else int(components),
-            "variance": None if variance is None else float(variance),
-        },
+        params=dict(
+            max_distance=float(ts.max_distance),
+            min_count=int(min_count),
+            variant=ts.variant,
+            components=None if components is None else int(components),
+            variance=None if variance is None else float(variance),
+        ),
     )
+
+
+def _centred(ts: TrainingSet, idx: list[int], min_count: int):
+    """The masked mean per entry over the styles ``idx`` (Eq. 9; the body
+    transform where fewer than ``min_count`` styles are valid) and the
+    centred data (Eq. 11; 0 where missing): ``(mean (t_m, 9), L (k, 9 t_m),
+    valid count (t_m,), fallback (t_m,), body transforms (t_m, 9))``."""
+    t = ts.D.shape[1]
+    D = ts.D[np.asarray(idx)]
+    M = ts.valid[idx]
+    count = M.sum(axis=0)
+    fallback = count < min_count
+    Bq = ts.body.transforms.Q.reshape(t, 9)
+    mean = np.where(
+        fallback[:, None],
+        Bq,
+        np.einsum("kt,ktc->tc", M.astype(np.float64), D) / np.maximum(count, 1)[:, None],
+    )
+    use = M & ~fallback[None, :]
+    L = D  # a copy of the subset (fancy indexing): centred in place
+    L -= mean[None]
+    L[~use] = 0.0
+    return mean, L.reshape(len(idx), t * 9), count, fallback, Bq
 
 
 def _check_fit_args(components, variance, min_count) -> float | None:
