@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gst_filters.errors import BadDatasetError, BadFileError, BadMeshError
+from gst_filters.io.mesh import read_mesh
 
 __all__ = ["Dataset", "read_dataset", "read_times", "FORMAT", "VERSION", "TIMES_FILE"]
 
@@ -89,8 +90,6 @@ def _rel_file(root: str, manifest_path: str, rel, what: str) -> str:
 
 
 def _load(path: str):
-    from gst_filters.io.mesh import read_mesh
-
     try:
         return read_mesh(path)
     except (BadFileError, BadMeshError) as exc:
@@ -117,15 +116,31 @@ def read_dataset(root) -> Dataset:
     """
     root = os.fspath(root)
     mpath = os.path.join(root, "manifest.json")
+    man = _read_manifest(root, mpath)
+    std = man["standard_body"]
+    ds = Dataset(root=root, manifest=man, standard_body=std)
+    ds.bodies = _read_bodies(root, mpath, man["bodies"], std)
+    for s in sorted(man["styles"]):
+        ds.garments[s] = _read_style(root, mpath, s, man["styles"][s], man["bodies"], std)
+    return ds
+
+
+def _read_json(path: str, what: str):
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise _fail(path, f"cannot read {what} ({exc})") from None
+
+
+def _read_manifest(root: str, mpath: str) -> dict:
+    """The parsed manifest, its top-level keys checked (``format``,
+    ``version``, ``bodies``, ``standard_body``, ``styles``)."""
     if not os.path.isdir(root):
         raise _fail(root, "dataset folder does not exist")
     if not os.path.isfile(mpath):
         raise _fail(mpath, "no manifest.json in the dataset folder")
-    try:
-        with open(mpath, encoding="utf-8") as fh:
-            man = json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise _fail(mpath, f"cannot read manifest ({exc})") from None
+    man = _read_json(mpath, "manifest")
     if not isinstance(man, dict):
         raise _fail(mpath, "manifest must be a JSON object")
     if man.get("format") != FORMAT:
@@ -139,61 +154,71 @@ def read_dataset(root) -> Dataset:
     if not isinstance(std, str) or std not in bodies:
         raise _fail(
             mpath,
-            f"'standard_body' = {std!r} does not name an entry of 'bodies' ("
-            + ", ".join(sorted(bodies)) + ")",
+            f"'standard_body' = {std!r} does not name an entry of 'bodies' (" + ", ".join(sorted(bodies)) + ")",
         )
-    styles = man.get("styles")
-    if not isinstance(styles, dict):
+    if not isinstance(man.get("styles"), dict):
         raise _fail(mpath, "'styles' must be an object")
+    return man
 
-    ds = Dataset(root=root, manifest=man, standard_body=std)
-    # bodies: the standard first, so every other is checked against it
-    order = [std] + sorted(b for b in bodies if b != std)
-    for b in order:
+
+def _differs(V, F, V0, F0) -> str | None:
+    """None where ``(V, F)`` has the topology of ``(V0, F0)``; else what
+    differs: the counts, or ``" (face lists differ)"`` where they agree."""
+    if V.shape != V0.shape or F.shape != F0.shape or not np.array_equal(F, F0):
+        return " (face lists differ)" if F.shape == F0.shape and V.shape == V0.shape else ""
+    return None
+
+
+def _read_bodies(root: str, mpath: str, bodies: dict, std: str) -> dict:
+    """The body meshes, the standard first, each other checked against it."""
+    out: dict = {}
+    for b in [std] + sorted(b for b in bodies if b != std):
         entry = bodies[b]
         if not isinstance(entry, dict):
             raise _fail(mpath, f"body '{b}' must be an object with a 'file'")
         p = _rel_file(root, mpath, entry.get("file"), f"body '{b}'")
         V, F = _load(p)
         if b != std:
-            V0, F0 = ds.bodies[std]
-            if V.shape != V0.shape or F.shape != F0.shape or not np.array_equal(F, F0):
+            V0, F0 = out[std]
+            how = _differs(V, F, V0, F0)
+            if how is not None:
                 raise _fail(
                     p,
                     f"body '{b}' has {V.shape[0]} vertices and {F.shape[0]} faces, the "
                     f"standard body '{std}' has {V0.shape[0]} and {F0.shape[0]}"
-                    + (" (face lists differ)" if F.shape == F0.shape and V.shape == V0.shape else "")
+                    + how
                     + "; all bodies must share one topology",
                 )
-        ds.bodies[b] = (V, F)
+        out[b] = (V, F)
+    return out
 
-    for s in sorted(styles):
-        entry = styles[s]
-        g = entry.get("garments") if isinstance(entry, dict) else None
-        if not isinstance(g, dict):
-            raise _fail(mpath, f"style '{s}' must have a 'garments' object")
-        if std not in g:
-            raise _fail(mpath, f"style '{s}' has no garment on the standard body '{std}'")
-        meshes = {}
-        for b in [std] + sorted(x for x in g if x != std):
-            if b not in bodies:
-                raise _fail(mpath, f"style '{s}' names body '{b}', which is not in 'bodies'")
-            p = _rel_file(root, mpath, g[b], f"style '{s}' on body '{b}'")
-            V, F = _load(p)
-            if b != std:
-                V0, F0 = meshes[std]
-                if V.shape != V0.shape or F.shape != F0.shape or not np.array_equal(F, F0):
-                    raise _fail(
-                        p,
-                        f"style '{s}' on body '{b}' has {V.shape[0]} vertices and "
-                        f"{F.shape[0]} faces, on the standard body it has {V0.shape[0]} and "
-                        f"{F0.shape[0]}"
-                        + (" (face lists differ)" if F.shape == F0.shape and V.shape == V0.shape else "")
-                        + "; a style's garments must share one topology",
-                    )
-            meshes[b] = (V, F)
-        ds.garments[s] = meshes
-    return ds
+
+def _read_style(root: str, mpath: str, s: str, entry, bodies: dict, std: str) -> dict:
+    """A style's garment meshes by body, the standard body's first, each
+    other checked against it."""
+    g = entry.get("garments") if isinstance(entry, dict) else None
+    if not isinstance(g, dict):
+        raise _fail(mpath, f"style '{s}' must have a 'garments' object")
+    if std not in g:
+        raise _fail(mpath, f"style '{s}' has no garment on the standard body '{std}'")
+    meshes: dict = {}
+    for b in [std] + sorted(x for x in g if x != std):
+        if b not in bodies:
+            raise _fail(mpath, f"style '{s}' names body '{b}', which is not in 'bodies'")
+        p = _rel_file(root, mpath, g[b], f"style '{s}' on body '{b}'")
+        V, F = _load(p)
+        if b != std:
+            V0, F0 = meshes[std]
+            how = _differs(V, F, V0, F0)
+            if how is not None:
+                raise _fail(
+                    p,
+                    f"style '{s}' on body '{b}' has {V.shape[0]} vertices and "
+                    f"{F.shape[0]} faces, on the standard body it has {V0.shape[0]} and "
+                    f"{F0.shape[0]}" + how + "; a style's garments must share one topology",
+                )
+        meshes[b] = (V, F)
+    return meshes
 
 
 def read_times(root) -> dict:
@@ -215,48 +240,7 @@ def read_times(root) -> dict:
     path = os.path.join(os.fspath(root), TIMES_FILE)
     if not os.path.isfile(path):
         return {}
-    try:
-        with open(path, encoding="utf-8") as fh:
-            t = json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise _fail(path, f"cannot read build times ({exc})") from None
+    t = _read_json(path, "build times")
     if not isinstance(t, dict) or not isinstance(t.get("styles", {}), dict):
         raise _fail(path, "build times must be a JSON object with a 'styles' object")
     return t
-
-
-def write_dataset(root, *, standard_body: str, bodies: dict, styles: dict,
-                  body_info: dict | None = None, style_info: dict | None = None) -> None:
-    """Write a dataset folder in the documented layout (used by the synthetic
-    sample and tests; the dataset builder of the instance issue writes its own).
-
-    Parameters
-    ----------
-    bodies : dict name -> (V, F)
-    styles : dict style -> dict body -> (V, F)
-    body_info, style_info : dict name -> dict of extra manifest keys
-    """
-    from gst_filters.io.mesh import write_mesh
-
-    root = os.fspath(root)
-    os.makedirs(os.path.join(root, "bodies"), exist_ok=True)
-    man = {"format": FORMAT, "version": VERSION, "standard_body": standard_body,
-           "bodies": {}, "styles": {}}
-    for b, (V, F) in bodies.items():
-        rel = f"bodies/{b}.ply"
-        write_mesh(os.path.join(root, rel), V, F, overwrite=True)
-        man["bodies"][b] = {"file": rel, "vertices": int(V.shape[0]), "faces": int(F.shape[0]),
-                            **(body_info or {}).get(b, {})}
-    for s, g in styles.items():
-        os.makedirs(os.path.join(root, "garments", s), exist_ok=True)
-        files = {}
-        for b, (V, F) in g.items():
-            rel = f"garments/{s}/{b}.ply"
-            write_mesh(os.path.join(root, rel), V, F, overwrite=True)
-            files[b] = rel
-        V0, F0 = g[standard_body]
-        man["styles"][s] = {"garments": files, "vertices": int(V0.shape[0]),
-                            "faces": int(F0.shape[0]), **(style_info or {}).get(s, {})}
-    with open(os.path.join(root, "manifest.json"), "w", encoding="utf-8") as fh:
-        json.dump(man, fh, indent=2, sort_keys=True)
-        fh.write("\n")

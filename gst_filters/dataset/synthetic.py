@@ -1,8 +1,8 @@
 """A small synthetic sample: body-like surfaces and draped-looking garments.
 
-Used by ``gst demo``, the tests and the benchmark until the real sample
-dataset exists.  Everything is a deterministic function of its parameters
-and a seed.
+Used by ``gst demo``, the tests and the benchmarks: a dataset made in
+seconds, without a cloth simulation.  Everything is a deterministic
+function of its parameters and a seed.
 
 Bodies
 ------
@@ -27,7 +27,8 @@ axis.  At angle phi and height z its radius is
 with ``rho_b`` the body radius there and ``hang`` the radius cloth would
 take hanging from the body above it with inward slope ``k``
 (``hang(z) = max over z' >= z of rho_b(z') - k (z' - z)``; loose styles have
-a small k), plus an A-line flare below the hip line for skirts and dresses.  Folds are vertical waves whose amplitude grows with the gap to
+a small k), plus an A-line flare below the hip line for skirts and
+dresses.  Folds are vertical waves whose amplitude grows with the gap to
 the body.  The same style on another body uses that body's ``rho_b``, so a
 style's garments share one topology ("drape-looking", not simulated).
 """
@@ -38,6 +39,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
+
+from gst_filters.dataset.write import write_dataset
+from gst_filters.errors import BadParameterError
 
 __all__ = [
     "BODY_SHAPES",
@@ -53,12 +57,9 @@ __all__ = [
 
 HEIGHT = 1.65
 # height (m), half-width (m), depth ratio b / a of the base profile
-_Z = np.array([0.0, 0.015, 0.06, 0.25, 0.50, 0.75, 0.92, 1.05, 1.22, 1.36, 1.42, 1.47,
-               1.53, 1.60, 1.635, 1.65])
-_A = np.array([0.0, 0.09, 0.11, 0.12, 0.14, 0.165, 0.175, 0.14, 0.165, 0.185, 0.09, 0.06,
-               0.075, 0.085, 0.06, 0.0])
-_R = np.array([1.0, 0.8, 0.75, 0.8, 0.8, 0.8, 0.8, 0.8, 0.75, 0.65, 0.9, 1.0, 1.1, 1.15,
-               1.1, 1.0])
+_Z = np.array([0.0, 0.015, 0.06, 0.25, 0.50, 0.75, 0.92, 1.05, 1.22, 1.36, 1.42, 1.47, 1.53, 1.60, 1.635, 1.65])
+_A = np.array([0.0, 0.09, 0.11, 0.12, 0.14, 0.165, 0.175, 0.14, 0.165, 0.185, 0.09, 0.06, 0.075, 0.085, 0.06, 0.0])
+_R = np.array([1.0, 0.8, 0.75, 0.8, 0.8, 0.8, 0.8, 0.8, 0.75, 0.65, 0.9, 1.0, 1.1, 1.15, 1.1, 1.0])
 
 BODY_SHAPES = {
     "banana": {"hip": 1.0, "waist": 1.0, "bust": 1.0, "belly": 0.0},
@@ -69,8 +70,6 @@ BODY_SHAPES = {
 
 def body_params(kind: str) -> dict:
     """Shape parameters of a named body type (banana, pear, apple)."""
-    from gst_filters.errors import BadParameterError
-
     if kind not in BODY_SHAPES:
         raise BadParameterError(f"unknown body type '{kind}'; valid: " + ", ".join(BODY_SHAPES))
     return dict(BODY_SHAPES[kind])
@@ -78,8 +77,12 @@ def body_params(kind: str) -> dict:
 
 def random_body_params(rng) -> dict:
     """A random plausible body (between banana, pear and apple)."""
-    return {"hip": float(rng.uniform(0.95, 1.2)), "waist": float(rng.uniform(0.95, 1.22)),
-            "bust": float(rng.uniform(0.95, 1.1)), "belly": float(rng.uniform(0.0, 0.04))}
+    return {
+        "hip": float(rng.uniform(0.95, 1.2)),
+        "waist": float(rng.uniform(0.95, 1.22)),
+        "bust": float(rng.uniform(0.95, 1.1)),
+        "belly": float(rng.uniform(0.0, 0.04)),
+    }
 
 
 def _bump(z, c, w):
@@ -90,9 +93,12 @@ def _profile(z, p):
     """Half-width a(z) and half-depth b(z) of the body with shape p."""
     a0 = PchipInterpolator(_Z, _A)(z)
     r = PchipInterpolator(_Z, _R)(z)
-    s = (1.0 + (p["hip"] - 1.0) * _bump(z, 0.9, 0.09)
-         + (p["waist"] - 1.0) * _bump(z, 1.05, 0.06)
-         + (p["bust"] - 1.0) * _bump(z, 1.24, 0.06))
+    s = (
+        1.0
+        + (p["hip"] - 1.0) * _bump(z, 0.9, 0.09)
+        + (p["waist"] - 1.0) * _bump(z, 1.05, 0.06)
+        + (p["bust"] - 1.0) * _bump(z, 1.24, 0.06)
+    )
     a = a0 * s
     return a, a * r
 
@@ -134,8 +140,7 @@ def body_mesh(params: dict | str = "banana", *, n_around: int = 48, n_rings: int
     nxt = np.roll(idx, -1, axis=1)
     a, b = idx[:-1], nxt[:-1]
     c, d = nxt[1:], idx[1:]
-    quads = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
-                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    quads = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
     top = V.shape[0] - 1
     bottom_cap = np.stack([np.zeros(n_around, int), nxt[0], idx[0]], 1)
     top_cap = np.stack([np.full(n_around, top), idx[-1], nxt[-1]], 1)
@@ -160,8 +165,7 @@ class GarmentStyle:
     ease_min: float = 0.006
 
     def to_json(self) -> dict:
-        return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
-                for k, v in self.__dict__.items()}
+        return {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in self.__dict__.items()}
 
 
 def random_style(rng, name: str) -> GarmentStyle:
@@ -173,15 +177,21 @@ def random_style(rng, name: str) -> GarmentStyle:
         z_lo, z_hi = rng.uniform(0.45, 0.75), rng.uniform(1.0, 1.07)
     else:  # dress
         z_lo, z_hi = rng.uniform(0.45, 0.8), rng.uniform(1.32, 1.38)
-    return GarmentStyle(name=name, z_lo=float(z_lo), z_hi=float(z_hi),
-                        ease=float(rng.uniform(0.004, 0.03)), slope=float(rng.uniform(0.15, 1.5)),
-                        folds=int(rng.integers(5, 13)), fold_amp=float(rng.uniform(0.1, 0.45)),
-                        phase=float(rng.uniform(0, 2 * np.pi)), twist=float(rng.uniform(-2, 2)),
-                        flare=float(rng.uniform(0.0, 0.25)) if kind else 0.0)
+    return GarmentStyle(
+        name=name,
+        z_lo=float(z_lo),
+        z_hi=float(z_hi),
+        ease=float(rng.uniform(0.004, 0.03)),
+        slope=float(rng.uniform(0.15, 1.5)),
+        folds=int(rng.integers(5, 13)),
+        fold_amp=float(rng.uniform(0.1, 0.45)),
+        phase=float(rng.uniform(0, 2 * np.pi)),
+        twist=float(rng.uniform(-2, 2)),
+        flare=float(rng.uniform(0.0, 0.25)) if kind else 0.0,
+    )
 
 
-def garment_mesh(style: GarmentStyle, body: dict | str = "banana", *, n_around: int = 64,
-                 n_rows: int = 40):
+def garment_mesh(style: GarmentStyle, body: dict | str = "banana", *, n_around: int = 64, n_rows: int = 40):
     """The garment ``style`` on body ``body`` (see the module notes).
 
     Returns
@@ -210,8 +220,9 @@ def garment_mesh(style: GarmentStyle, body: dict | str = "banana", *, n_around: 
     idx = np.arange(n_rows * n_around).reshape(n_rows, n_around)
     nxt = np.roll(idx, -1, axis=1)
     a, b, c, d = idx[:-1], nxt[:-1], nxt[1:], idx[1:]
-    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
-                        np.stack([a, c, d], -1).reshape(-1, 3)]).astype(np.int64)
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)]).astype(
+        np.int64
+    )
     return V, F
 
 
@@ -236,20 +247,27 @@ class Sample:
 
     def write(self, root) -> None:
         """Write the sample as a dataset folder (``docs/dataset.md``)."""
-        from gst_filters.dataset.read import write_dataset
-
         write_dataset(
-            root, standard_body=self.standard_body, bodies=self.bodies, styles=self.styles,
-            body_info={b: {"type": b if b in BODY_SHAPES else "synthetic",
-                           "params": self.body_params[b]} for b in self.bodies},
-            style_info={s: {"type": "synthetic", "params": st.to_json()}
-                        for s, st in self.style_params.items()},
+            root,
+            standard_body=self.standard_body,
+            bodies=self.bodies,
+            styles=self.styles,
+            body_info={
+                b: {"type": b if b in BODY_SHAPES else "synthetic", "params": self.body_params[b]} for b in self.bodies
+            },
+            style_info={s: {"type": "synthetic", "params": st.to_json()} for s, st in self.style_params.items()},
         )
 
 
-def make_sample(seed: int = 0, *, n_styles: int = 8, targets=("pear", "apple"),
-                body_res: tuple[int, int] = (48, 40), garment_res: tuple[int, int] = (64, 40),
-                extra_bodies: int = 0) -> Sample:
+def make_sample(
+    seed: int = 0,
+    *,
+    n_styles: int = 8,
+    targets=("pear", "apple"),
+    body_res: tuple[int, int] = (48, 40),
+    garment_res: tuple[int, int] = (64, 40),
+    extra_bodies: int = 0,
+) -> Sample:
     """A deterministic synthetic sample: the banana standard body, the named
     target bodies (plus ``extra_bodies`` random ones, ``body_00``...), and
     ``n_styles`` random styles (``style_00``...) draped on every body.
@@ -272,7 +290,6 @@ def make_sample(seed: int = 0, *, n_styles: int = 8, targets=("pear", "apple"),
         st = random_style(rng, f"style_{i:02d}")
         smp.style_params[st.name] = st
         smp.styles[st.name] = {
-            b: garment_mesh(st, p, n_around=garment_res[0], n_rows=garment_res[1])
-            for b, p in params.items()
+            b: garment_mesh(st, p, n_around=garment_res[0], n_rows=garment_res[1]) for b, p in params.items()
         }
     return smp

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import os
 
-from gst_filters.errors import BadDatasetError
 from gst_filters.dataset.read import Dataset, read_dataset
+from gst_filters.errors import BadDatasetError
 from gst_filters.transfer.learn import TrainingSet, build_training_set
 
 __all__ = ["training_set_from_dataset"]
@@ -25,9 +25,7 @@ def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
     ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
     mpath = os.path.join(ds.root, "manifest.json")
     if target_body not in ds.bodies:
-        raise BadDatasetError(
-            f"{mpath}: no body '{target_body}'; bodies: " + ", ".join(sorted(ds.bodies))
-        )
+        raise BadDatasetError(f"{mpath}: no body '{target_body}'; bodies: " + ", ".join(sorted(ds.bodies)))
     if target_body == ds.standard_body:
         raise BadDatasetError(
             f"{mpath}: target body '{target_body}' is the standard body; choose another of: "
@@ -40,4 +38,3 @@ def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
     Vt, _ = ds.bodies[target_body]
     ts = build_training_set(Vs, Vt, F, pairs, **kw)
     return ts
-

@@ -1,7 +1,9 @@
 """The dataset builder (``gst dataset build``) on a tiny analytic case: the
 two-panel skirt on two radially scaled revolved bodies, so a build takes
 seconds; one style that always fails (a one-step sew cap) exercises the
-failure handling."""
+failure handling.  Every test that drapes, or uses the module's build
+(``built``, tens of seconds), is marked slow; the CLI's argument checks
+are not."""
 
 import json
 import os
@@ -12,15 +14,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gst_filters.dataset.read import read_dataset
-from gst_filters.dataset.build import (
-    TIMES_FILE,
-    build_dataset,
-    primitive_body_sources,
-    primitive_style_source,
-)
+from gst_filters.dataset.build import build_dataset, check_output_folder
+from gst_filters.dataset.jobs import job_list
+from gst_filters.dataset.read import TIMES_FILE, read_dataset
+from gst_filters.dataset.sources import primitive_body_sources, primitive_style_source
+from gst_filters.drape.params import DrapeParams
 from gst_filters.errors import BadFileError, BadParameterError, DrapeFailedError
-from gst_filters.drape.solver import DrapeParams
 from gst_filters.io.mesh import read_mesh, read_vertex_attributes, write_mesh
 from runner.cli import main
 
@@ -62,6 +61,7 @@ def _files(root):
     return out
 
 
+@pytest.mark.slow
 def test_layout_is_readable_and_complete(built, bodies):
     out, res, lines = built
     ds = read_dataset(out)
@@ -106,6 +106,7 @@ def test_layout_is_readable_and_complete(built, bodies):
     assert os.stat(out).st_mode & 0o777 == 0o777 & ~_umask()
 
 
+@pytest.mark.slow
 def test_rebuild_is_byte_identical_with_two_jobs(built, bodies, tmp_path):
     out, _, _ = built
     out2 = tmp_path / "again"
@@ -117,14 +118,17 @@ def test_rebuild_is_byte_identical_with_two_jobs(built, bodies, tmp_path):
             assert a[k] == b[k], k
 
 
+@pytest.mark.slow
 def test_failure_without_keep_going_writes_nothing(bodies, tmp_path):
     out = tmp_path / "data"
     styles = _styles()[::-1]  # the failing style first: the build stops at once
-    with pytest.raises(DrapeFailedError, match="style 'skirt_bad' failed on body 'standard'"):
+    with pytest.raises(DrapeFailedError, match="style 'skirt_bad' failed on body 'standard'") as exc:
         build_dataset(out, styles, bodies, params=PRM)
+    assert str(exc.value).endswith("; no dataset written")  # what is wrong, no option named
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_existing_out_refused_without_force(built, bodies, tmp_path):
     out, _, _ = built
     before = _files(out)
@@ -137,8 +141,15 @@ def test_existing_out_refused_without_force(built, bodies, tmp_path):
     for k, v in before.items():
         (copy / k).parent.mkdir(parents=True, exist_ok=True)
         (copy / k).write_bytes(v)
-    build_dataset(copy, [primitive_style_source("skirt_bad", 9, 7, max_sew_steps=1)], bodies,
-                  params=PRM, perturbed=False, force=True, keep_going=True)
+    build_dataset(
+        copy,
+        [primitive_style_source("skirt_bad", 9, 7, max_sew_steps=1)],
+        bodies,
+        params=PRM,
+        perturbed=False,
+        force=True,
+        keep_going=True,
+    )
     man = json.load(open(copy / "manifest.json"))
     assert man["styles"] == {} and list(man["failed"]) == ["skirt_bad"]
     assert not (copy / "garments/skirt").exists()
@@ -152,41 +163,146 @@ def test_existing_out_refused_without_force(built, bodies, tmp_path):
     assert os.listdir(other) == ["notes.txt"]
 
 
+def test_output_folder_checks(tmp_path):
+    """OUT: a new name, or with force an empty folder or a dataset; never a
+    file, a link or a folder of other files (the messages name no option)."""
+    with pytest.raises(BadFileError, match=r"parent folder .* does not exist"):
+        check_output_folder(tmp_path / "nowhere" / "data")
+    assert check_output_folder(tmp_path / "data") == str(tmp_path / "data")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(BadFileError) as exc:
+        check_output_folder(empty)
+    assert str(exc.value) == f"{empty}: exists; refusing to overwrite"
+    assert check_output_folder(empty, force=True) == str(empty)
+    ds = tmp_path / "ds"
+    ds.mkdir()
+    (ds / "manifest.json").write_text(json.dumps({"format": "gst-dataset"}))
+    assert check_output_folder(ds, force=True) == str(ds)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(BadFileError, match="exists and is not a folder; refusing to replace it"):
+        check_output_folder(tmp_path / "file", force=True)
+    os.symlink(ds, tmp_path / "link")
+    with pytest.raises(BadFileError, match="exists and is not a folder; refusing to replace it"):
+        check_output_folder(tmp_path / "link", force=True)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    (other / "manifest.json").write_text("[1]")
+    with pytest.raises(BadFileError, match="not empty and not a dataset folder; refusing to replace it"):
+        check_output_folder(other, force=True)
+
+
+def test_job_list_order_and_parameters():
+    """The fixed job order: per style its drapes on the standard body, then
+    the other bodies sorted, then its perturbed drapes; a style's overrides
+    in its drapes, the perturbation and seed in the perturbed ones only."""
+    styles = [
+        primitive_style_source("a"),
+        primitive_style_source("b", cloth_friction=0.5),
+        replace(primitive_style_source("c"), perturbed=False),
+    ]
+    todo = job_list(
+        styles, ["std", "x", "y"], PRM, perturbed=True, perturbation=0.003, seed=7, perturbed_bodies=["std", "y"]
+    )
+    assert [(styles[j.style].name, j.body, j.kind, j.rel) for j in todo] == [
+        ("a", "std", "drape", "garments/a/std.ply"),
+        ("a", "x", "drape", "garments/a/x.ply"),
+        ("a", "y", "drape", "garments/a/y.ply"),
+        ("a", "std", "perturbed", "garments/a/std_perturbed.ply"),
+        ("a", "y", "perturbed", "garments/a/y_perturbed.ply"),
+        ("b", "std", "drape", "garments/b/std.ply"),
+        ("b", "x", "drape", "garments/b/x.ply"),
+        ("b", "y", "drape", "garments/b/y.ply"),
+        ("b", "std", "perturbed", "garments/b/std_perturbed.ply"),
+        ("b", "y", "perturbed", "garments/b/y_perturbed.ply"),
+        ("c", "std", "drape", "garments/c/std.ply"),
+        ("c", "x", "drape", "garments/c/x.ply"),
+        ("c", "y", "drape", "garments/c/y.ply"),
+    ]
+    assert todo[0].params == PRM.to_dict()
+    assert todo[3].params == replace(PRM, perturbation=0.003, seed=7).to_dict()
+    assert todo[5].params == replace(PRM, cloth_friction=0.5).to_dict()
+    assert todo[8].params == replace(PRM, cloth_friction=0.5, perturbation=0.003, seed=7).to_dict()
+
+
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({"jobs": 0}, "the number of worker processes must be >= 1, got 0"),
+        ({"perturbation": 0.0}, "perturbation must be > 0 m, got 0.0"),
+        ({"standard_body": "tall"}, "standard body 'tall' is not among the bodies (standard, slim)"),
+        ({"perturbed_on": ["tall"]}, "perturbed drapes on body/bodies not built: tall (bodies: standard, slim)"),
+    ],
+)
+def test_bad_build_arguments_name_no_option(bodies, tmp_path, kw, msg):
+    with pytest.raises(BadParameterError) as exc:
+        build_dataset(tmp_path / "data", _styles(bad=False), bodies, params=PRM, **kw)
+    assert str(exc.value) == msg
+    assert os.listdir(tmp_path) == []
+
+
 def _invoke(*args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
-@pytest.mark.parametrize("args, msg", [
-    (["--styles", "tshirt_classic,nope"], "unknown style(s) nope"),
-    (["--bodies", "banana,giraffe"], "unknown body 'giraffe'"),
-    (["--styles", "tshirt_classic", "--vertices-for", "tshirt_classic:300"], "expected STYLE=N"),
-    (["--styles", "tshirt_classic", "--vertices-for", "dress_midi=300"], "not among the styles"),
-    (["--vertices", "500", "--edge-length", "0.02"], "exclude each other"),
-    (["--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300", "--jobs", "0"],
-     "--jobs must be >= 1"),
-    (["--styles", "tshirt_classic", "--arm-placement", "bent"],
-     "arm placement must be one of axis, centreline, got 'bent'"),
-    (["--styles", "tshirt_classic", "--arm-placement-for", "tshirt_classic=bent"],
-     "expected STYLE=axis|centreline"),
-    (["--styles", "tshirt_classic", "--arm-placement-for", "dress_midi=centreline"], "not among the styles"),
-    (["--styles", "tshirt_classic", "--no-perturbed-for", "dress_midi"], "not among the styles"),
-    (["--styles", "tshirt_classic", "--perturbed-on", "banana,giraffe"], "not among --bodies"),
-    (["--styles", "tshirt_classic", "--perturbed-on", " , "], "--perturbed-on: no body given"),
-    (["--styles", "tshirt_classic", "--no-perturbed", "--perturbed-on", "pear"], "needs --perturbed"),
-    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic=cloth_friction"], "expected STYLE:NAME=VALUE"),
-    (["--styles", "tshirt_classic", "--drape-for", "dress_midi:cloth_friction=1"], "not among the styles"),
-    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:stiffness=1"],
-     "unknown drape parameter 'stiffness'"),
-    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:iterations=2.5"],
-     "iterations must be an integer"),
-    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:self_collision=maybe"],
-     "self_collision must be true or false"),
-    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:cloth_friction=-1"],
-     "'cloth_friction' must be >= 0"),
-    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:seed=3"], "is the build's"),
-    (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:cloth_friction=1",
-      "--drape-for", "tshirt_classic:cloth_friction=0.5"], "given twice"),
-])
+@pytest.mark.parametrize(
+    "args, msg",
+    [
+        (["--styles", "tshirt_classic,nope"], "unknown style(s) nope"),
+        (["--bodies", "banana,giraffe"], "unknown body 'giraffe'"),
+        (["--styles", "tshirt_classic", "--vertices-for", "tshirt_classic:300"], "expected STYLE=N"),
+        (["--styles", "tshirt_classic", "--vertices-for", "dress_midi=300"], "not among the styles"),
+        (["--vertices", "500", "--edge-length", "0.02"], "exclude each other"),
+        (
+            ["--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300", "--jobs", "0"],
+            "--jobs must be >= 1",
+        ),
+        (
+            ["--styles", "tshirt_classic", "--arm-placement", "bent"],
+            "arm placement must be one of axis, centreline, got 'bent'",
+        ),
+        (
+            ["--styles", "tshirt_classic", "--arm-placement-for", "tshirt_classic=bent"],
+            "expected STYLE=axis|centreline",
+        ),
+        (["--styles", "tshirt_classic", "--arm-placement-for", "dress_midi=centreline"], "not among the styles"),
+        (["--styles", "tshirt_classic", "--no-perturbed-for", "dress_midi"], "not among the styles"),
+        (["--styles", "tshirt_classic", "--perturbed-on", "banana,giraffe"], "not among --bodies"),
+        (["--styles", "tshirt_classic", "--perturbed-on", " , "], "--perturbed-on: no body given"),
+        (["--styles", "tshirt_classic", "--no-perturbed", "--perturbed-on", "pear"], "needs --perturbed"),
+        (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic=cloth_friction"], "expected STYLE:NAME=VALUE"),
+        (["--styles", "tshirt_classic", "--drape-for", "dress_midi:cloth_friction=1"], "not among the styles"),
+        (
+            ["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:stiffness=1"],
+            "unknown drape parameter 'stiffness'",
+        ),
+        (
+            ["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:iterations=2.5"],
+            "iterations must be an integer",
+        ),
+        (
+            ["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:self_collision=maybe"],
+            "self_collision must be true or false",
+        ),
+        (
+            ["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:cloth_friction=-1"],
+            "'cloth_friction' must be >= 0",
+        ),
+        (["--styles", "tshirt_classic", "--drape-for", "tshirt_classic:seed=3"], "is the build's"),
+        (
+            [
+                "--styles",
+                "tshirt_classic",
+                "--drape-for",
+                "tshirt_classic:cloth_friction=1",
+                "--drape-for",
+                "tshirt_classic:cloth_friction=0.5",
+            ],
+            "given twice",
+        ),
+    ],
+)
 def test_cli_bad_arguments_one_line_exit_2(tmp_path, args, msg):
     out = tmp_path / "data"
     r = _invoke("dataset", "build", out, *args)
@@ -196,20 +312,35 @@ def test_cli_bad_arguments_one_line_exit_2(tmp_path, args, msg):
     assert os.listdir(tmp_path) == []
 
 
+def test_cli_refuses_a_folder_of_other_files_before_triangulating(tmp_path):
+    out = tmp_path / "data"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    r = _invoke(
+        "dataset", "build", out, "--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300", "--force"
+    )
+    assert r.exit_code == 2
+    assert r.stderr.strip().splitlines() == [
+        f"error: {out}: not empty and not a dataset folder; refusing to replace it"
+    ]
+    assert "triangulating" not in r.stderr
+    assert os.listdir(out) == ["keep.txt"]
+
+
 def test_cli_existing_out_refused(tmp_path):
     out = tmp_path / "data"
     out.mkdir()
     (out / "keep.txt").write_text("x")
-    r = _invoke("dataset", "build", out, "--styles", "tshirt_classic", "--bodies", "banana",
-                "--vertices", "300")
+    r = _invoke("dataset", "build", out, "--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300")
     assert r.exit_code == 2
     assert r.stderr.strip().splitlines() == [f"error: {out}: exists; refusing to overwrite (use --force)"]
     assert os.listdir(out) == ["keep.txt"]
 
 
+@pytest.mark.slow
 def test_evaluate_reads_drape_times_from_times_json(built):
     from gst_filters.dataset.read import read_times
-    from gst_filters.evaluation.leave_one_out import _drape_seconds
+    from gst_filters.evaluation.references import drape_seconds as _drape_seconds
 
     out, res, _ = built
     t = read_times(out)["styles"]["skirt"]
@@ -225,6 +356,7 @@ def _umask():
     return m
 
 
+@pytest.mark.slow
 def test_a_failing_perturbed_drape_leaves_the_style_without_its_noise_floor(bodies, tmp_path):
     # a start perturbed by 5 cm per vertex cannot drape cleanly; the style's
     # own drapes are fine, so it stays, without the perturbed garment
@@ -239,6 +371,7 @@ def test_a_failing_perturbed_drape_leaves_the_style_without_its_noise_floor(bodi
     assert set(read_dataset(str(out)).garments["skirt"]) == set(e["garments"])
 
 
+@pytest.mark.slow
 def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tmp_path):
     out, _, _ = built
     lines = []
@@ -259,21 +392,26 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     assert t["skirt"]["drape"]["slim"]["reused"] is True
     assert t["skirt"]["drape"]["slim"]["total"] == t0["skirt"]["drape"]["slim"]["total"]
     assert t["skirt_bad"]["drape"]["standard"]["reused"] is True
-    # without --keep-going a reused failure stops the build as a drape would
+    # without keep_going a reused failure stops the build as a drape would
     with pytest.raises(DrapeFailedError, match="style 'skirt_bad' failed on body 'standard'"):
         build_dataset(tmp_path / "stops", _styles()[::-1], bodies, params=PRM, reuse=out)
     assert not (tmp_path / "stops").exists()
     # a changed input is draped again: another pattern size, other drape parameters
     lines.clear()
     out3 = tmp_path / "changed"
-    build_dataset(out3, [primitive_style_source("skirt", 9, 6)], bodies, params=PRM, reuse=out,
-                  log=lines.append)
+    build_dataset(out3, [primitive_style_source("skirt", 9, 6)], bodies, params=PRM, reuse=out, log=lines.append)
     assert "reused 0 of 3 drapes from " + str(out) in lines
     # one style's own drape parameters: draped again, and recorded in each drape
     lines.clear()
     out4 = tmp_path / "override"
-    build_dataset(out4, [primitive_style_source("skirt", 9, 7, cloth_friction=0.5)], bodies, params=PRM,
-                  reuse=out, log=lines.append)
+    build_dataset(
+        out4,
+        [primitive_style_source("skirt", 9, 7, cloth_friction=0.5)],
+        bodies,
+        params=PRM,
+        reuse=out,
+        log=lines.append,
+    )
     assert "reused 0 of 3 drapes from " + str(out) in lines
     d4 = json.load(open(out4 / "manifest.json"))["styles"]["skirt"]["drape"]
     assert {b: st["params"]["cloth_friction"] for b, st in d4.items()} == {b: 0.5 for b in d4}
@@ -281,8 +419,14 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     # reused from a build that had one
     lines.clear()
     out6 = tmp_path / "no_perturbed"
-    build_dataset(out6, [replace(primitive_style_source("skirt", 9, 7), perturbed=False)], bodies,
-                  params=PRM, reuse=out, log=lines.append)
+    build_dataset(
+        out6,
+        [replace(primitive_style_source("skirt", 9, 7), perturbed=False)],
+        bodies,
+        params=PRM,
+        reuse=out,
+        log=lines.append,
+    )
     assert "reused 2 of 2 drapes from " + str(out) in lines
     e6 = json.load(open(out6 / "manifest.json"))["styles"]["skirt"]
     assert e6["no_perturbed"] is True and "perturbed" not in e6 and "perturbed_drape" not in e6
@@ -295,16 +439,18 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     # is another triangulation, so out's drapes are taken)
     lines.clear()
     out5 = tmp_path / "two"
-    build_dataset(out5, [primitive_style_source("skirt", 9, 7)], bodies, params=PRM, reuse=[out3, out],
-                  log=lines.append)
+    build_dataset(
+        out5, [primitive_style_source("skirt", 9, 7)], bodies, params=PRM, reuse=[out3, out], log=lines.append
+    )
     assert f"reused 3 of 3 drapes from {out3}, {out}" in lines
     for k, v in _files(out5).items():
         if k.startswith("garments"):
             assert v == a[k], k
     lines.clear()
     out4 = tmp_path / "changed_params"
-    build_dataset(out4, _styles(bad=False), bodies, params=replace(PRM, damping=5.0), perturbed=False,
-                  reuse=out, log=lines.append)
+    build_dataset(
+        out4, _styles(bad=False), bodies, params=replace(PRM, damping=5.0), perturbed=False, reuse=out, log=lines.append
+    )
     assert "reused 0 of 2 drapes from " + str(out) in lines
     # a dataset built before a drape parameter existed: its records lack it,
     # and it compares at its default (cloth_friction 0 matches; 0.5 does not);
@@ -336,8 +482,7 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
 
     def from_older(name, reused):
         lines.clear()
-        build_dataset(tmp_path / name, _styles(), bodies, params=PRM, keep_going=True, reuse=older,
-                      log=lines.append)
+        build_dataset(tmp_path / name, _styles(), bodies, params=PRM, keep_going=True, reuse=older, log=lines.append)
         assert f"reused {reused} of 6 drapes from {older}" in lines
         assert {k: v for k, v in _files(tmp_path / name).items() if k != TIMES_FILE} == fresh
 
@@ -350,22 +495,37 @@ def test_reuse_copies_matching_drapes_and_gives_the_same_bytes(built, bodies, tm
     from_older("from_capped", 5)
     # without that test in the parameters the recorded failure stands
     lines.clear()
-    build_dataset(tmp_path / "no_long", _styles(bad=False), bodies, params=replace(PRM, settle_long_window=0),
-                  perturbed=False, reuse=older, keep_going=True, log=lines.append)
+    build_dataset(
+        tmp_path / "no_long",
+        _styles(bad=False),
+        bodies,
+        params=replace(PRM, settle_long_window=0),
+        perturbed=False,
+        reuse=older,
+        keep_going=True,
+        log=lines.append,
+    )
     assert "reused 2 of 2 drapes from " + str(older) in lines
     assert any("skirt on slim: reused" in ln and "did not settle within 3000 steps" in ln for ln in lines)
     lines.clear()
-    build_dataset(tmp_path / "friction", _styles(bad=False), bodies, params=replace(PRM, cloth_friction=0.5),
-                  perturbed=False, reuse=older, log=lines.append)
+    build_dataset(
+        tmp_path / "friction",
+        _styles(bad=False),
+        bodies,
+        params=replace(PRM, cloth_friction=0.5),
+        perturbed=False,
+        reuse=older,
+        log=lines.append,
+    )
     assert "reused 0 of 2 drapes from " + str(older) in lines
     # the folder itself may be the one reused (rebuilt in place with --force)
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     build_dataset(copy, _styles(), bodies, params=PRM, keep_going=True, reuse=copy, force=True)
-    assert {k: v for k, v in _files(copy).items() if k != TIMES_FILE} == \
-        {k: v for k, v in a.items() if k != TIMES_FILE}
+    assert {k: v for k, v in _files(copy).items() if k != TIMES_FILE} == {k: v for k, v in a.items() if k != TIMES_FILE}
 
 
+@pytest.mark.slow
 def test_reuse_takes_a_failed_styles_good_drapes_only_beside_its_reused_failure(built, bodies, tmp_path):
     """A style left out for a failure on one body keeps no meshes: its good
     drapes are reused as records where the failure is reused (nothing is
@@ -391,13 +551,16 @@ def test_reuse_takes_a_failed_styles_good_drapes_only_beside_its_reused_failure(
     again = tmp_path / "again"
     build_dataset(again, _styles(), bodies, params=PRM, keep_going=True, reuse=older, log=lines.append)
     assert "reused 6 of 6 drapes from " + str(older) in lines
-    assert any(ln.endswith("skirt on standard: reused, " + str(e["drape"]["standard"]["vertices"]) + " vertices")
-               for ln in lines)
+    assert any(
+        ln.endswith("skirt on standard: reused, " + str(e["drape"]["standard"]["vertices"]) + " vertices")
+        for ln in lines
+    )
     m2 = json.load(open(again / "manifest.json"))
     assert m2["styles"] == {} and m2["failed"] == man["failed"]
     assert not (again / "garments/skirt").exists()
-    assert {k: v for k, v in _files(again).items() if k != TIMES_FILE} == \
-        {k: v for k, v in _files(older).items() if k != TIMES_FILE}
+    assert {k: v for k, v in _files(again).items() if k != TIMES_FILE} == {
+        k: v for k, v in _files(older).items() if k != TIMES_FILE
+    }
     # the failure on slim not reusable (another drape parameter in its
     # record): slim is draped again and passes, and so are the standard and
     # perturbed drapes, whose meshes were not kept; the result is the fresh
@@ -409,11 +572,12 @@ def test_reuse_takes_a_failed_styles_good_drapes_only_beside_its_reused_failure(
     build_dataset(redraped, _styles(), bodies, params=PRM, keep_going=True, reuse=older, log=lines.append)
     assert "reused 3 of 6 drapes from " + str(older) in lines
     assert {k: v for k, v in _files(redraped).items() if k != TIMES_FILE} == fresh
-    # without --keep-going a reused failure stops the build before anything is draped
+    # without keep_going a reused failure stops the build before anything is draped
     with pytest.raises(DrapeFailedError, match="style 'skirt_bad' failed on body 'standard'"):
         build_dataset(tmp_path / "stops", _styles(), bodies, params=PRM, reuse=older)
 
 
+@pytest.mark.slow
 def test_reuse_refuses_another_version_or_a_non_dataset(built, bodies, tmp_path):
     out, _, _ = built
     copy = tmp_path / "old"
@@ -421,35 +585,55 @@ def test_reuse_refuses_another_version_or_a_non_dataset(built, bodies, tmp_path)
     man = json.load(open(copy / "manifest.json"))
     man["build"]["generator"] = "gst dataset build (gst_filters 0.0.1)"
     (copy / "manifest.json").write_text(json.dumps(man))
-    with pytest.raises(BadParameterError, match="--reuse needs a dataset built by the same version"):
+    with pytest.raises(
+        BadParameterError,
+        match=r"built by gst dataset build \(gst_filters 0\.0\.1\), not by "
+        r"this version \(gst dataset build \(gst_filters .*\)\); its drapes cannot be reused",
+    ):
         build_dataset(tmp_path / "new", _styles(), bodies, params=PRM, reuse=copy)
     assert sorted(os.listdir(tmp_path)) == ["old"]
-    r = _invoke("dataset", "build", tmp_path / "new", "--styles", "tshirt_classic", "--bodies", "banana",
-                "--vertices", "300", "--reuse", tmp_path / "nowhere")
+    r = _invoke(
+        "dataset",
+        "build",
+        tmp_path / "new",
+        "--styles",
+        "tshirt_classic",
+        "--bodies",
+        "banana",
+        "--vertices",
+        "300",
+        "--reuse",
+        tmp_path / "nowhere",
+    )
     assert r.exit_code == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "dataset folder does not exist" in lines[0] and "nowhere" in lines[0]
     assert sorted(os.listdir(tmp_path)) == ["old"]
 
 
+@pytest.mark.slow
 def test_perturbed_drapes_on_a_target_body(built, bodies, tmp_path):
     """``perturbed_on``: the perturbed drape on the target body too (the
     standard body's and the three drapes reused from a build that had only
     the standard one), recorded per body, read by the evaluation as the
     ``noise_floor_target`` row."""
-    from gst_filters.evaluation.leave_one_out import QUICK_VARIANTS, evaluate_dataset
+    from gst_filters.evaluation.leave_one_out import evaluate_dataset
+    from gst_filters.evaluation.variants import QUICK_VARIANTS
 
     out, _, _ = built
     lines = []
     out2 = tmp_path / "both"
-    build_dataset(out2, _styles(bad=False), bodies, params=PRM, perturbed_on=["slim", "standard"],
-                  reuse=out, log=lines.append)
+    build_dataset(
+        out2, _styles(bad=False), bodies, params=PRM, perturbed_on=["slim", "standard"], reuse=out, log=lines.append
+    )
     assert "reused 3 of 4 drapes from " + str(out) in lines
     assert sum("skirt on slim (perturbed): ok" in ln for ln in lines) == 1
     man = json.load(open(out2 / "manifest.json"))
     e = man["styles"]["skirt"]
-    assert e["perturbed"] == {"standard": "garments/skirt/standard_perturbed.ply",
-                              "slim": "garments/skirt/slim_perturbed.ply"}
+    assert e["perturbed"] == {
+        "standard": "garments/skirt/standard_perturbed.ply",
+        "slim": "garments/skirt/slim_perturbed.ply",
+    }
     assert set(e["perturbed_drape"]) == {"standard", "slim"}
     assert e["perturbed_drape"]["slim"]["params"]["perturbation"] == 0.002
     assert man["build"]["perturbed_bodies"] == ["standard", "slim"]
@@ -457,8 +641,7 @@ def test_perturbed_drapes_on_a_target_body(built, bodies, tmp_path):
     assert set(t) == {"standard", "slim"} and t["standard"]["reused"] is True
     assert "reused" not in t["slim"]
     a, b = _files(out), _files(out2)
-    for k in ("garments/skirt/standard.ply", "garments/skirt/slim.ply",
-              "garments/skirt/standard_perturbed.ply"):
+    for k in ("garments/skirt/standard.ply", "garments/skirt/slim.ply", "garments/skirt/standard_perturbed.ply"):
         assert a[k] == b[k], k
     VP = read_mesh(str(out2 / "garments/skirt/slim_perturbed.ply"))[0]
     VB = read_mesh(str(out2 / "garments/skirt/slim.ply"))[0]
@@ -467,8 +650,7 @@ def test_perturbed_drapes_on_a_target_body(built, bodies, tmp_path):
     # reusing that build gives the perturbed target drape back, byte for byte
     lines.clear()
     out3 = tmp_path / "again"
-    build_dataset(out3, _styles(bad=False), bodies, params=PRM, perturbed_on=["slim"],
-                  reuse=out2, log=lines.append)
+    build_dataset(out3, _styles(bad=False), bodies, params=PRM, perturbed_on=["slim"], reuse=out2, log=lines.append)
     assert "reused 3 of 3 drapes from " + str(out2) in lines
     c = _files(out3)
     assert c["garments/skirt/slim_perturbed.ply"] == b["garments/skirt/slim_perturbed.ply"]
