@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from gst_filters.geometry.curvature import fold_curvature
 from gst_filters.layers import read_layer, set_vertex_fields
 from gst_filters.registry import MeshParam, register_filter

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from gst_filters.io.bodies import load_body
+import os
+
 from gst_filters.bodies.measure import measure_body
+from gst_filters.io.bodies import load_body
 from gst_filters.layers import add_layer
 from gst_filters.registry import StringParam, register_filter
 
@@ -22,7 +24,9 @@ from gst_filters.registry import StringParam, register_filter
     ),
     params=[
         StringParam(
-            "body", "Body", "banana",
+            "body",
+            "Body",
+            "banana",
             "A sample body name (banana, pear, apple) or the path of a body mesh file.",
         ),
         StringParam("label", "Label", "", "Layer name (default: the body name or file name)."),
@@ -31,8 +35,6 @@ from gst_filters.registry import StringParam, register_filter
 def generate_body(ms, *, body: str, label: str) -> dict:
     V, F = load_body(body)
     meas = measure_body(V, F, what=body)
-    import os
-
     layer = add_layer(ms, V, F, label or os.path.basename(body))
     return {
         "layer": int(layer),

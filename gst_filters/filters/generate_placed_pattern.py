@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from gst_filters.io.pattern_files import resolve_pattern
-from gst_filters.patterns import place_pattern
 from gst_filters.layers import add_layer, layer_label, read_layer
+from gst_filters.patterns import place_pattern
 from gst_filters.registry import EnumParam, FloatParam, MeshParam, StringParam, register_filter
 
 

@@ -18,6 +18,7 @@ triangle are undone), and the quality is reported: angles and edge lengths.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.spatial import Delaunay, cKDTree
 
 from gst_filters.errors import BadParameterError
@@ -182,7 +183,6 @@ def _signed_areas(X, T):
 
 def _smooth(X, T, nb, iterations):
     """Laplacian relaxation of the vertices after the first ``nb`` (fixed)."""
-    import scipy.sparse as sp
 
     n = len(X)
     if n == nb or iterations <= 0:

@@ -4,6 +4,13 @@ from __future__ import annotations
 
 import click
 
+from gst_filters.errors import BadParameterError
+from gst_filters.io.atomic import check_new_file
+from gst_filters.io.bodies import load_body
+from gst_filters.io.mesh import write_mesh
+from gst_filters.io.pattern_files import resolve_pattern, sample_pattern, sample_sizing, save_pattern
+from gst_filters.patterns import STYLES, library_pattern, place_pattern, style_names
+
 
 @click.group("pattern")
 def pattern_group() -> None:
@@ -13,27 +20,22 @@ def pattern_group() -> None:
 @pattern_group.command("list")
 def list_cmd() -> None:
     """The library's styles: name, garment type, panels, seams, area."""
-    from gst_filters.io.pattern_files import sample_sizing
-    from gst_filters.patterns import STYLES, library_pattern, style_names
 
     S = sample_sizing()
     for name in style_names():
         p = library_pattern(name, S)
         st = STYLES[name]
         click.echo(
-            f"{name:18s} {st.garment_type:9s} {len(p.panels)} panels {len(p.seams):2d} seams "
-            f"{p.area() / 1e4:5.2f} m2"
+            f"{name:18s} {st.garment_type:9s} {len(p.panels)} panels {len(p.seams):2d} seams {p.area() / 1e4:5.2f} m2"
         )
 
 
 @pattern_group.command("export")
 @click.argument("style")
-@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="Output .json spec.")
+@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False), help="Output .json spec.")
 @click.option("--force", is_flag=True, help="Replace an existing file.")
 def export_cmd(style, out, force) -> None:
     """Write the JSON spec of library STYLE (sized for the sample bodies)."""
-    from gst_filters.io.pattern_files import sample_pattern, save_pattern
 
     save_pattern(sample_pattern(style), out, overwrite=force)
     click.echo(f"wrote {out}")
@@ -41,25 +43,30 @@ def export_cmd(style, out, force) -> None:
 
 @pattern_group.command("mesh")
 @click.argument("style")
-@click.option("--body", default="banana", show_default=True,
-              help="Sample body name or a body mesh file.")
-@click.option("--edge-length", "edge_length", type=float, default=0.015, show_default=True,
-              help="Target edge length in metres.")
-@click.option("--arm-placement", default="axis", show_default=True, metavar="axis|centreline",
-              help="Sleeves placed as a tube round a line fitted to the arm, or each ring round the arm's own "
-                   "centre at its height (docs/patterns.md).")
-@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="Output PLY of the placed, unsewn panels.")
+@click.option("--body", default="banana", show_default=True, help="Sample body name or a body mesh file.")
+@click.option(
+    "--edge-length", "edge_length", type=float, default=0.015, show_default=True, help="Target edge length in metres."
+)
+@click.option(
+    "--arm-placement",
+    default="axis",
+    show_default=True,
+    metavar="axis|centreline",
+    help="Sleeves placed as a tube round a line fitted to the arm, or each ring round the arm's own "
+    "centre at its height (docs/patterns.md).",
+)
+@click.option(
+    "-o",
+    "--out",
+    "out",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Output PLY of the placed, unsewn panels.",
+)
 @click.option("--force", is_flag=True, help="Replace an existing file.")
 def mesh_cmd(style, body, edge_length, arm_placement, out, force) -> None:
     """Triangulate STYLE (a library style or a spec .json) and place it around
     BODY; writes a PLY (vertex quality and attribute 'panel' = panel index)."""
-    from gst_filters.errors import BadParameterError
-    from gst_filters.io.atomic import check_new_file
-    from gst_filters.io.bodies import load_body
-    from gst_filters.io.mesh import write_mesh
-    from gst_filters.io.pattern_files import resolve_pattern
-    from gst_filters.patterns import place_pattern
 
     check_new_file(out, overwrite=force)  # before the placement, which takes seconds
     if not edge_length > 0:
