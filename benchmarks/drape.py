@@ -39,20 +39,21 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from gst_filters.io.bodies import load_body  # noqa: E402
-from gst_filters.self_intersection import self_intersecting_faces  # noqa: E402
 from gst_filters.drape.contact import BodySDF  # noqa: E402
-from gst_filters.drape.solver import DrapeParams, drape  # noqa: E402
+from gst_filters.drape.params import DrapeParams  # noqa: E402
+from gst_filters.drape.pd_terms import deformation_singular_values, rest_frames  # noqa: E402
 from gst_filters.drape.placed import weld_map  # noqa: E402
-from gst_filters.patterns import (
+from gst_filters.drape.solver import drape  # noqa: E402
+from gst_filters.io.bodies import load_body  # noqa: E402
+from gst_filters.io.pattern_files import resolve_pattern  # noqa: E402
+from gst_filters.patterns import (  # noqa: E402
     add_coarse_levels,
     edge_length_for_vertex_count,
     mesh_pattern,
     place_pattern,
-    resolve_pattern,
 )
 from gst_filters.patterns.place import COARSE_VERTICES  # noqa: E402
-from gst_filters.drape.pd_terms import deformation_singular_values, rest_frames  # noqa: E402
+from gst_filters.self_intersection import self_intersecting_faces  # noqa: E402
 
 STAGES = ("body_sdf", "coarse", "factor", "sew", "settle", "gates", "total")
 
@@ -76,12 +77,14 @@ def placed_garment(style, n_vertices, BV, BF, coarse_vertices=0):
             placed = place_pattern(pattern, BV, BF, mesh=mesh)
         except BadMeshError as exc:
             errors.append(f"{n}: {exc}")
-            print(f"placement failed at {n} target vertices ({exc}); trying another count",
-                  file=sys.stderr, flush=True)
+            print(f"placement failed at {n} target vertices ({exc}); trying another count", file=sys.stderr, flush=True)
             continue
         if errors:
-            print(f"note: placement of {style} failed at " + "; ".join(errors)
-                  + f"; benchmarked at {n} target vertices instead")
+            print(
+                f"note: placement of {style} failed at "
+                + "; ".join(errors)
+                + f"; benchmarked at {n} target vertices instead"
+            )
         return placed
     raise SystemExit(f"error: placement of {style} failed at every count tried: " + "; ".join(errors))
 
@@ -96,67 +99,114 @@ def measures(X, F, placed, sdf, X_pattern=None):
     sp = placed.seam_pairs
     gap = float(np.linalg.norm(X[sp[:, 0]] - X[sp[:, 1]], axis=1).max()) if len(sp) else 0.0
     d = sdf.exact_signed_distance(X)
-    return {"seam_gap_mm": gap * 1000, "penetration_mm": max(0.0, -float(d.min())) * 1000,
-            "max_stretch": float(smax.max())}
+    return {
+        "seam_gap_mm": gap * 1000,
+        "penetration_mm": max(0.0, -float(d.min())) * 1000,
+        "max_stretch": float(smax.max()),
+    }
 
 
 def ours(placed, BV, BF, prm, sdf=None):
     t0 = time.perf_counter()
+
     def progress(phase, step, info):
         if step % 500 == 0:
-            print(f"    {phase} step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in info.items())
-                  + f" ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+            print(
+                f"    {phase} step {step}: "
+                + ", ".join(f"{k} {v:.4g}" for k, v in info.items())
+                + f" ({time.perf_counter() - t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
 
-    res = drape(placed, BV, BF, prm, sdf=sdf, self_intersections=self_intersecting_faces,
-                raise_on_failure=False, progress=progress)
+    res = drape(
+        placed,
+        BV,
+        BF,
+        prm,
+        sdf=sdf,
+        self_intersections=self_intersecting_faces,
+        raise_on_failure=False,
+        progress=progress,
+    )
     wall = time.perf_counter() - t0
     s = res.stats["seconds"]
-    st = {"body_sdf": s.get("body_sdf", 0.0), "coarse": s.get("coarse", 0.0), "factor": s.get("factor_sew", 0.0) + s.get("factor_settle", 0.0),
-          "sew": s.get("sew", 0.0), "settle": s.get("settle", 0.0), "gates": s.get("gates", 0.0),
-          "total": wall}
+    st = {
+        "body_sdf": s.get("body_sdf", 0.0),
+        "coarse": s.get("coarse", 0.0),
+        "factor": s.get("factor_sew", 0.0) + s.get("factor_settle", 0.0),
+        "sew": s.get("sew", 0.0),
+        "settle": s.get("settle", 0.0),
+        "gates": s.get("gates", 0.0),
+        "total": wall,
+    }
     return res, st
 
 
 def run_ours_repeats(style, n, repeats, BV, BF, prm, coarse_vertices):
     placed = placed_garment(style, n, BV, BF, coarse_vertices if prm.coarse_start else 0)
     chain = [len(q.placed) for q in placed.levels()[1:]]
-    print(f"ours: {style} at {len(placed.placed)} pattern vertices, {len(placed.faces)} faces, "
-          f"coarse start from {chain or 'none'}, "
-          f"{repeats} runs (the body SDF is rebuilt in each run)", file=sys.stderr, flush=True)
+    print(
+        f"ours: {style} at {len(placed.placed)} pattern vertices, {len(placed.faces)} faces, "
+        f"coarse start from {chain or 'none'}, "
+        f"{repeats} runs (the body SDF is rebuilt in each run)",
+        file=sys.stderr,
+        flush=True,
+    )
     runs = []
     for i in range(repeats):
         res, st = ours(placed, BV, BF, prm)
         runs.append((res, st))
-        print(f"  run {i + 1}: {st['total']:.1f} s, status {res.status}"
-              + (f" ({'; '.join(res.failures)})" if res.failures else ""), file=sys.stderr, flush=True)
+        print(
+            f"  run {i + 1}: {st['total']:.1f} s, status {res.status}"
+            + (f" ({'; '.join(res.failures)})" if res.failures else ""),
+            file=sys.stderr,
+            flush=True,
+        )
     med = {k: statistics.median(st[k] for _, st in runs) for k in STAGES}
     res = runs[0][0]
     print()
-    print(f"## our drape: {style}, {res.stats['vertices']} vertices (welded), {res.stats['faces']} faces, "
-          f"body banana, median of {repeats}; coarse start from "
-          + (" -> ".join(f"{c} pattern vertices" for c in chain) if chain else "none"))
+    print(
+        f"## our drape: {style}, {res.stats['vertices']} vertices (welded), {res.stats['faces']} faces, "
+        f"body banana, median of {repeats}; coarse start from "
+        + (" -> ".join(f"{c} pattern vertices" for c in chain) if chain else "none")
+    )
     print()
     print("| stage | median s | " + " | ".join(f"run {i + 1}" for i in range(repeats)) + " |")
     print("|---|---:|" + "---:|" * repeats)
     for k in STAGES:
         print(f"| {k} | {med[k]:.2f} | " + " | ".join(f"{st[k]:.2f}" for _, st in runs) + " |")
-    print("| sew / settle steps | | " + " | ".join(
-        f"{r.stats['sew_steps']} / {r.stats['settle_steps']}" for r, _ in runs) + " |")
+    print(
+        "| sew / settle steps | | "
+        + " | ".join(f"{r.stats['sew_steps']} / {r.stats['settle_steps']}" for r, _ in runs)
+        + " |"
+    )
     if chain:
-        print("| coarse levels' sew / settle steps | | " + " | ".join(
-            ", ".join(f"{c['sew_steps']} / {c['settle_steps']}" for c in _coarse_levels(r.stats)) for r, _ in runs)
-            + " |")
-    print("| ms per step (sew + settle) | | " + " | ".join(
-        f"{1000 * (st['sew'] + st['settle']) / max(1, r.stats['sew_steps'] + r.stats['settle_steps']):.1f}"
-        for r, st in runs) + " |")
+        print(
+            "| coarse levels' sew / settle steps | | "
+            + " | ".join(
+                ", ".join(f"{c['sew_steps']} / {c['settle_steps']}" for c in _coarse_levels(r.stats)) for r, _ in runs
+            )
+            + " |"
+        )
+    print(
+        "| ms per step (sew + settle) | | "
+        + " | ".join(
+            f"{1000 * (st['sew'] + st['settle']) / max(1, r.stats['sew_steps'] + r.stats['settle_steps']):.1f}"
+            for r, st in runs
+        )
+        + " |"
+    )
     print("| status | | " + " | ".join(r.status for r, _ in runs) + " |")
     if res.failures:
         print()
         print("failures (run 1): " + "; ".join(res.failures))
     print()
     floor = 90.0
-    print(f"floor: median total {med['total']:.1f} s {'<=' if med['total'] <= floor else '>'} {floor:.0f} s "
-          f"({'met' if med['total'] <= floor else 'NOT met'}) on {os.cpu_count()} CPU cores")
+    print(
+        f"floor: median total {med['total']:.1f} s {'<=' if med['total'] <= floor else '>'} {floor:.0f} s "
+        f"({'met' if med['total'] <= floor else 'NOT met'}) on {os.cpu_count()} CPU cores"
+    )
     return med
 
 
@@ -170,17 +220,11 @@ def _coarse_levels(stats):
 
 # ---------------------------------------------------------------------------
 # Newton VBD
-def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print):
-    """Drape ``placed`` with Newton's SolverVBD on the CPU. Returns
-    (positions of the pattern vertices, seconds of simulation, seconds of
-    set-up and first-call kernel compile, info)."""
-    import warp as wp
-
-    import newton
-
-    wp.config.quiet = True
+def _newton_model(placed, BV, BF, prm, newton, wp):
+    """Newton's model of the placed pattern: the flat pattern as each
+    triangle's rest shape, the body a static collider, the seams
+    zero-rest-length springs, our material numbers."""
     dev = "cpu"
-    t0 = time.perf_counter()
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -prm.gravity))
     builder.default_shape_cfg.ke = 1.0e4
     builder.default_shape_cfg.kd = 1.0e-2
@@ -190,10 +234,19 @@ def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print
     X0 = np.asarray(placed.placed, np.float64)
     Fp = np.asarray(placed.faces, np.int64)
     builder.add_cloth_mesh(
-        pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), scale=1.0, vel=wp.vec3(0.0, 0.0, 0.0),
-        vertices=[wp.vec3(*p) for p in X0], indices=Fp.ravel().tolist(), density=prm.density,
-        tri_ke=prm.stretch_stiffness, tri_ka=prm.stretch_stiffness, tri_kd=1.0e-3,
-        edge_ke=prm.bend_stiffness, edge_kd=1.0e-4, particle_radius=prm.thickness / 2,
+        pos=wp.vec3(0.0, 0.0, 0.0),
+        rot=wp.quat_identity(),
+        scale=1.0,
+        vel=wp.vec3(0.0, 0.0, 0.0),
+        vertices=[wp.vec3(*p) for p in X0],
+        indices=Fp.ravel().tolist(),
+        density=prm.density,
+        tri_ke=prm.stretch_stiffness,
+        tri_ka=prm.stretch_stiffness,
+        tri_kd=1.0e-3,
+        edge_ke=prm.bend_stiffness,
+        edge_kd=1.0e-4,
+        particle_radius=prm.thickness / 2,
     )
     nt = len(builder.tri_indices)
     if nt != len(Fp):
@@ -208,8 +261,7 @@ def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print
     builder.particle_mass = mass.tolist()
     E = np.asarray(builder.edge_indices, np.int64)
     builder.edge_rest_angle = [0.0] * len(E)
-    builder.edge_rest_length = np.linalg.norm(
-        placed.rest_uv[E[:, 2]] - placed.rest_uv[E[:, 3]], axis=1).tolist()
+    builder.edge_rest_length = np.linalg.norm(placed.rest_uv[E[:, 2]] - placed.rest_uv[E[:, 3]], axis=1).tolist()
     # seams: zero-rest-length springs
     s0 = len(builder.spring_rest_length)
     for a, b in placed.seam_pairs:
@@ -220,9 +272,24 @@ def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print
     model.soft_contact_ke = 1.0e4
     model.soft_contact_kd = 1.0e-2
     model.soft_contact_mu = prm.friction
+    return model
+
+
+def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print):
+    """Drape ``placed`` with Newton's SolverVBD on the CPU. Returns
+    (positions of the pattern vertices, seconds of simulation, seconds of
+    set-up and first-call kernel compile, info)."""
+    import newton
+    import warp as wp
+
+    wp.config.quiet = True
+    t0 = time.perf_counter()
+    model = _newton_model(placed, BV, BF, prm, newton, wp)
     pipeline = newton.CollisionPipeline(model, broad_phase="nxn", soft_contact_gap=prm.clearance + prm.thickness)
     solver = newton.solvers.SolverVBD(
-        model, iterations=10, particle_enable_self_contact=self_contact,
+        model,
+        iterations=10,
+        particle_enable_self_contact=self_contact,
         particle_self_contact_radius=prm.thickness / 2 if self_contact else None,
         particle_self_contact_margin=prm.thickness if self_contact else None,
         collision_pipeline=pipeline,
@@ -236,9 +303,11 @@ def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print
     s_a, s_b = s_b, s_a
     setup = time.perf_counter() - t0
     n_steps = max(1, int(round(sim_seconds / sub_dt))) - 1
-    log(f"  newton: {len(X0)} particles, {len(placed.seam_pairs)} seam springs, set-up + compile "
+    log(
+        f"  newton: {len(placed.placed)} particles, {len(placed.seam_pairs)} seam springs, set-up + compile "
         f"{setup:.1f} s; simulating {sim_seconds:.2f} s ({n_steps + 1} substeps of {sub_dt * 1000:.3f} ms, "
-        f"10 iterations)")
+        f"10 iterations)"
+    )
     t1 = time.perf_counter()
     for i in range(n_steps):
         s_a.clear_forces()
@@ -248,8 +317,62 @@ def newton_drape(placed, BV, BF, prm, sim_seconds, self_contact=False, log=print
             log(f"  newton: {(i + 2) * sub_dt:.2f} s simulated, {time.perf_counter() - t1:.0f} s wall")
     X = s_a.particle_q.numpy().astype(np.float64)
     sim = time.perf_counter() - t1
-    return X, sim, setup, {"substeps": n_steps + 1, "substep_s": sub_dt,
-                           "self_contact": self_contact, "finite": bool(np.isfinite(X).all())}
+    return (
+        X,
+        sim,
+        setup,
+        {
+            "substeps": n_steps + 1,
+            "substep_s": sub_dt,
+            "self_contact": self_contact,
+            "finite": bool(np.isfinite(X).all()),
+        },
+    )
+
+
+def _vbd_column(placed, BV, BF, prm, sim_seconds, sdf, args):
+    """Newton VBD's column of the comparison (None where it did not run)
+    and why not."""
+    col_vbd = None
+    why = None
+    if args.no_newton:
+        why = "Newton VBD: skipped (--no-newton)"
+    else:
+        try:
+            import warp
+
+            warp.config.quiet = True  # before newton initialises warp
+            import newton  # noqa: F401
+        except Exception as exc:  # noqa: BLE001
+            why = f"Newton VBD: not available ({type(exc).__name__}: {exc}); pip install newton (the 'bench' extra)"
+        if why is None:
+            try:
+                X, sim, setup, info = newton_drape(
+                    placed,
+                    BV,
+                    BF,
+                    prm,
+                    sim_seconds,
+                    self_contact=args.vbd_self_contact,
+                    log=lambda m: print(m, file=sys.stderr, flush=True),
+                )
+                if not info["finite"]:
+                    why = "Newton VBD: ran but its positions are not finite (the simulation blew up)"
+                else:
+                    col_vbd = {
+                        "time": sim,
+                        "setup": setup,
+                        **measures(X, placed.faces, placed, sdf),
+                        "sim": info["substeps"] * info["substep_s"],
+                        "steps": info["substeps"],
+                    }
+            except Exception as exc:  # noqa: BLE001
+                import traceback
+
+                traceback.print_exc(file=sys.stderr)
+                first = str(exc).splitlines()[0] if str(exc) else ""
+                why = f"Newton VBD: does not work here on the CPU ({type(exc).__name__}: {first})"
+    return col_vbd, why
 
 
 def compare(style, n, BV, BF, prm, args):
@@ -268,46 +391,25 @@ def compare(style, n, BV, BF, prm, args):
     steps = res.stats["sew_steps"] + res.stats["settle_steps"]
     sim_ours = steps * prm.dt
     sim_vbd = min(sim_ours, args.vbd_max_seconds)
-    col_vbd = None
-    why = None
-    if args.no_newton:
-        why = "Newton VBD: skipped (--no-newton)"
-    else:
-        try:
-            import warp
-
-            warp.config.quiet = True  # before newton initialises warp
-            import newton  # noqa: F401
-        except Exception as exc:  # noqa: BLE001
-            why = f"Newton VBD: not available ({type(exc).__name__}: {exc}); pip install newton (the 'bench' extra)"
-        if why is None:
-            try:
-                X, sim, setup, info = newton_drape(placed, BV, BF, prm, sim_vbd, self_contact=args.vbd_self_contact,
-                                                   log=lambda m: print(m, file=sys.stderr, flush=True))
-                if not info["finite"]:
-                    why = "Newton VBD: ran but its positions are not finite (the simulation blew up)"
-                else:
-                    col_vbd = {"time": sim, "setup": setup, **measures(X, placed.faces, placed, sdf),
-                               "sim": info["substeps"] * info["substep_s"], "steps": info["substeps"]}
-            except Exception as exc:  # noqa: BLE001
-                import traceback
-
-                traceback.print_exc(file=sys.stderr)
-                why = f"Newton VBD: does not work here on the CPU ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+    col_vbd, why = _vbd_column(placed, BV, BF, prm, sim_vbd, sdf, args)
     print()
     print(f"## ours vs Newton VBD (CPU): {style}, {len(placed.placed)} pattern vertices, body banana")
     print()
     rows = [
-        ("drape wall time s (excl. set-up)", f"{st['total'] - st['body_sdf']:.1f}",
-         lambda c: f"{c['time']:.1f}"),
-        ("set-up s (our body SDF / Newton build + kernel compile)", f"{sdf_s:.1f}",
-         lambda c: f"{c['setup']:.1f}"),
+        ("drape wall time s (excl. set-up)", f"{st['total'] - st['body_sdf']:.1f}", lambda c: f"{c['time']:.1f}"),
+        ("set-up s (our body SDF / Newton build + kernel compile)", f"{sdf_s:.1f}", lambda c: f"{c['setup']:.1f}"),
         ("simulated time s", f"{sim_ours:.2f}", lambda c: f"{c['sim']:.2f}"),
-        ("substeps", f"{steps} x {prm.dt * 1000:.1f} ms, {prm.iterations} it", lambda c: f"{c['steps']} x 1.667 ms, 10 it"),
-        ("ms per substep", f"{1000 * (st['sew'] + st['settle']) / max(1, steps):.1f}",
-         lambda c: f"{1000 * c['time'] / max(1, c['steps']):.1f}"),
-        ("self-contact", "yes" if prm.self_collision else "no",
-         lambda c: "yes" if args.vbd_self_contact else "no"),
+        (
+            "substeps",
+            f"{steps} x {prm.dt * 1000:.1f} ms, {prm.iterations} it",
+            lambda c: f"{c['steps']} x 1.667 ms, 10 it",
+        ),
+        (
+            "ms per substep",
+            f"{1000 * (st['sew'] + st['settle']) / max(1, steps):.1f}",
+            lambda c: f"{1000 * c['time'] / max(1, c['steps']):.1f}",
+        ),
+        ("self-contact", "yes" if prm.self_collision else "no", lambda c: "yes" if args.vbd_self_contact else "no"),
         ("seam gap mm", f"{m_ours['seam_gap_mm']:.2f}", lambda c: f"{c['seam_gap_mm']:.2f}"),
         ("penetration mm", f"{m_ours['penetration_mm']:.2f}", lambda c: f"{c['penetration_mm']:.2f}"),
         ("max stretch", f"{m_ours['max_stretch']:.3f}", lambda c: f"{c['max_stretch']:.3f}"),
@@ -331,16 +433,32 @@ def main():
     ap.add_argument("--vertices", type=int, default=20000, help="garment size of the timed drape")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--vbd-vertices", type=int, default=5000, help="garment size of the comparison")
-    ap.add_argument("--vbd-max-seconds", type=float, default=2.0,
-                    help="cap on Newton's simulated time (else: as long as our drape simulated)")
+    ap.add_argument(
+        "--vbd-max-seconds",
+        type=float,
+        default=2.0,
+        help="cap on Newton's simulated time (else: as long as our drape simulated)",
+    )
     ap.add_argument("--vbd-self-contact", action="store_true", help="enable VBD's cloth self-contact")
-    ap.add_argument("--max-settle-steps", type=int, default=None,
-                    help="our settle step cap (default: DrapeParams'); lower it to bound a failing drape")
-    ap.add_argument("--max-sew-steps", type=int, default=None,
-                    help="our sew step cap (default: DrapeParams'); lower it to bound a failing drape")
-    ap.add_argument("--coarse-vertices", type=int, default=COARSE_VERTICES,
-                    help="the timed drape's coarse start (docs/drape.md; 0: off, the garment sews from its "
-                         "placement); the comparison with Newton always starts from the placement")
+    ap.add_argument(
+        "--max-settle-steps",
+        type=int,
+        default=None,
+        help="our settle step cap (default: DrapeParams'); lower it to bound a failing drape",
+    )
+    ap.add_argument(
+        "--max-sew-steps",
+        type=int,
+        default=None,
+        help="our sew step cap (default: DrapeParams'); lower it to bound a failing drape",
+    )
+    ap.add_argument(
+        "--coarse-vertices",
+        type=int,
+        default=COARSE_VERTICES,
+        help="the timed drape's coarse start (docs/drape.md; 0: off, the garment sews from its "
+        "placement); the comparison with Newton always starts from the placement",
+    )
     ap.add_argument("--no-newton", action="store_true")
     ap.add_argument("--skip-timing", action="store_true", help="only the comparison")
     ap.add_argument("--skip-compare", action="store_true", help="only the timed drape")
@@ -356,9 +474,12 @@ def main():
         ap.error("--coarse-vertices must be >= 0")
     prm = DrapeParams(**caps, coarse_start=args.coarse_vertices > 0)
     BV, BF = load_body("banana")
-    print(f"# drape benchmark ({os.cpu_count()} CPU cores; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; "
-          f"step caps: sew {prm.max_sew_steps}, settle {prm.max_settle_steps}"
-          + (" (lowered: the times below are of capped drapes)" if caps else "") + ")")
+    print(
+        f"# drape benchmark ({os.cpu_count()} CPU cores; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; "
+        f"step caps: sew {prm.max_sew_steps}, settle {prm.max_settle_steps}"
+        + (" (lowered: the times below are of capped drapes)" if caps else "")
+        + ")"
+    )
     if not args.skip_timing:
         run_ours_repeats(args.style, args.vertices, args.repeats, BV, BF, prm, args.coarse_vertices)
     if not args.skip_compare:

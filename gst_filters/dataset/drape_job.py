@@ -14,51 +14,64 @@ from __future__ import annotations
 import json
 import os
 
+from gst_filters.drape.params import DrapeParams
+from gst_filters.drape.solver import drape
+from gst_filters.errors import DrapeFailedError
+from gst_filters.io.atomic import check_new_file, write_text
 from gst_filters.io.bodies import load_body
-from gst_filters.self_intersection import self_intersecting_faces
-from gst_filters.errors import BadFileError, DrapeFailedError
-from gst_filters.drape.solver import DrapeParams, drape
-from gst_filters.io.mesh import atomic_path, write_mesh
+from gst_filters.io.mesh import write_mesh
 from gst_filters.io.placed import pattern_input
+from gst_filters.self_intersection import self_intersecting_faces
 
 __all__ = ["write_json_atomic", "drape_files", "write_drape"]
 
 
 def write_json_atomic(path, obj, *, overwrite: bool = False) -> None:
-    """UTF-8 JSON, keys sorted, 2-space indent, newline at the end; atomic."""
-    path = os.fspath(path)
-    if os.path.exists(path) and not overwrite:
-        raise BadFileError(f"{path}: exists; refusing to overwrite (use --force)")
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise BadFileError(f"{path}: folder {d} does not exist")
-    tmp = atomic_path(path)
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(obj, fh, indent=2, sort_keys=True)
-            fh.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    """UTF-8 JSON, keys sorted, 2-space indent, newline at the end; atomic
+    (:func:`gst_filters.io.atomic.write_text`).  Unlike
+    :func:`~gst_filters.io.atomic.write_json` it accepts a NaN (written as
+    ``NaN``).
+
+    Raises
+    ------
+    BadFileError
+        ``path`` exists and ``overwrite`` is False, or its folder does not exist.
+    """
+    write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n", overwrite=overwrite)
 
 
-def write_drape(path, result, *, overwrite: bool = False, stretch_attribute: bool = True,
-                single_precision: bool = False) -> None:
+def write_drape(
+    path, result, *, overwrite: bool = False, stretch_attribute: bool = True, single_precision: bool = False
+) -> None:
     """The draped garment as binary PLY: stretch as vertex quality and, with
     ``stretch_attribute``, a second copy as the named attribute ``stretch``
     (the dataset leaves it out: 8 bytes a vertex, and writes
     ``single_precision``: 16 more)."""
     write_mesh(
-        path, result.V, result.F, quality=result.vertex_stretch,
-        attributes={"stretch": result.vertex_stretch} if stretch_attribute else None, overwrite=overwrite,
+        path,
+        result.V,
+        result.F,
+        quality=result.vertex_stretch,
+        attributes={"stretch": result.vertex_stretch} if stretch_attribute else None,
+        overwrite=overwrite,
         single_precision=single_precision,
     )
 
 
-def drape_files(pattern_path, body, out_path, *, stats_path=None, params: DrapeParams | None = None,
-                edge_length_m: float = 0.015, coarse_vertices: int | None = None, vertices: int | None = None,
-                arm_placement: str = "axis", overwrite: bool = False, progress=None) -> dict:
+def drape_files(
+    pattern_path,
+    body,
+    out_path,
+    *,
+    stats_path=None,
+    params: DrapeParams | None = None,
+    edge_length_m: float = 0.015,
+    coarse_vertices: int | None = None,
+    vertices: int | None = None,
+    arm_placement: str = "axis",
+    overwrite: bool = False,
+    progress=None,
+) -> dict:
     """Drape ``pattern_path`` on ``body`` and write ``out_path`` (+ stats).
 
     Returns the drape statistics.  Raises BadFileError (existing outputs
@@ -66,15 +79,21 @@ def drape_files(pattern_path, body, out_path, *, stats_path=None, params: DrapeP
     DrapeFailedError after writing the failed statistics.
     """
     for p in (out_path, stats_path):
-        if p is not None and os.path.exists(p) and not overwrite:
-            raise BadFileError(f"{p}: exists; refusing to overwrite (use --force)")
-        if p is not None and not os.path.isdir(os.path.dirname(os.path.abspath(p))):
-            raise BadFileError(f"{p}: folder {os.path.dirname(os.path.abspath(p))} does not exist")
+        if p is not None:
+            check_new_file(p, overwrite=overwrite)
     BV, BF = load_body(body)
-    pattern = pattern_input(pattern_path, BV, BF, edge_length_m=edge_length_m, coarse_vertices=coarse_vertices,
-                            vertices=vertices, arm_placement=arm_placement)
-    res = drape(pattern, BV, BF, params, self_intersections=self_intersecting_faces,
-                raise_on_failure=False, progress=progress)
+    pattern = pattern_input(
+        pattern_path,
+        BV,
+        BF,
+        edge_length_m=edge_length_m,
+        coarse_vertices=coarse_vertices,
+        vertices=vertices,
+        arm_placement=arm_placement,
+    )
+    res = drape(
+        pattern, BV, BF, params, self_intersections=self_intersecting_faces, raise_on_failure=False, progress=progress
+    )
     stats = dict(res.stats)
     stats["pattern"] = os.path.basename(os.fspath(pattern_path))
     stats["body"] = os.path.basename(os.fspath(body))

@@ -1,6 +1,11 @@
-"""Geometry kernels on plain numpy arrays (numpy, scipy, open3d; no
-pymeshlab, no click).  Each module is one algorithm and can be used from a
-notebook without a MeshSet.
+"""The cloth drape: a placed sewing pattern sewn, welded and settled on a body.
+
+:func:`~gst_filters.drape.solver.drape` with
+:class:`~gst_filters.drape.params.DrapeParams`; the projective-dynamics
+substep (:mod:`.system`), contact (:mod:`.contact`), strain and bending
+terms (:mod:`.pd_terms`), the untangle, the quality gates and the placed
+pattern it consumes (:mod:`.placed`).  Plain arrays in and out (numpy,
+scipy, open3d, numba; no pymeshlab, no click, no file I/O).
 """
 
 import os as _os
@@ -12,4 +17,4 @@ import os as _os
 if "NUMBA_THREADING_LAYER" not in _os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in _os.environ:
     import numba as _numba
 
-    _numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+    _numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]

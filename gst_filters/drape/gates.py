@@ -97,9 +97,7 @@ def compute_gates(
     F = np.asarray(F, dtype=np.int64)
     sp_ = np.asarray(seam_pairs, dtype=np.int64).reshape(-1, 2)
     weld = np.asarray(weld, dtype=np.int64)
-    after = (
-        float(np.linalg.norm(V[weld[sp_[:, 0]]] - V[weld[sp_[:, 1]]], axis=1).max()) if len(sp_) else 0.0
-    )
+    after = float(np.linalg.norm(V[weld[sp_[:, 0]]] - V[weld[sp_[:, 1]]], axis=1).max()) if len(sp_) else 0.0
     sd = np.asarray(signed_distance(V), dtype=np.float64)
     # normals away from the body: the face normal against the direction from
     # the nearest skin (finite difference of the signed distance)
@@ -111,8 +109,11 @@ def compute_gates(
     h = 1e-3
     grad = np.stack(
         [
-            (np.asarray(signed_distance(c + h * np.eye(3)[k]), dtype=np.float64)
-             - np.asarray(signed_distance(c - h * np.eye(3)[k]), dtype=np.float64)) / (2 * h)
+            (
+                np.asarray(signed_distance(c + h * np.eye(3)[k]), dtype=np.float64)
+                - np.asarray(signed_distance(c - h * np.eye(3)[k]), dtype=np.float64)
+            )
+            / (2 * h)
             for k in range(3)
         ],
         axis=1,
@@ -133,8 +134,9 @@ def compute_gates(
         "outward_area_fraction": float(area2[outward].sum() / max(area2.sum(), 1e-300)),
         "degenerate_faces": int((area2 <= 1e-14).sum()),
         **surf,
-        "self_intersecting_faces": (None if self_intersections is None
-                                    else int(np.count_nonzero(self_intersections(V, F)))),
+        "self_intersecting_faces": (
+            None if self_intersections is None else int(np.count_nonzero(self_intersections(V, F)))
+        ),
     }
     return g
 

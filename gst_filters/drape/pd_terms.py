@@ -105,7 +105,7 @@ def bending_matrix(n, rest_uv, F, weld, kb):
     # an edge shared by more than two faces (non-manifold): skip its hinges
     triple = np.zeros(len(ks), dtype=bool)
     if len(ks) > 2:
-        t3 = (ks[2:] == ks[:-2])
+        t3 = ks[2:] == ks[:-2]
         triple[:-2] |= t3
         triple[1:-1] |= t3
         triple[2:] |= t3
@@ -173,8 +173,12 @@ def _polar32(F00, F10, F20, F01, F11, F21):
         i01 = -t * b / dd
         i11 = t * p / dd
         return (
-            F00 * i00 + F01 * i01, F10 * i00 + F11 * i01, F20 * i00 + F21 * i01,
-            F00 * i01 + F01 * i11, F10 * i01 + F11 * i11, F20 * i01 + F21 * i11,
+            F00 * i00 + F01 * i01,
+            F10 * i00 + F11 * i01,
+            F20 * i00 + F21 * i01,
+            F00 * i01 + F01 * i11,
+            F10 * i01 + F11 * i11,
+            F20 * i01 + F21 * i11,
         )
     # degenerate: keep the longer column's direction, complete orthogonally
     if a >= c:
@@ -213,8 +217,14 @@ def _deformation(X, F, Dinv, t):
     d01 = Dinv[t, 0, 1]
     d10 = Dinv[t, 1, 0]
     d11 = Dinv[t, 1, 1]
-    return (e10 * d00 + e20 * d10, e11 * d00 + e21 * d10, e12 * d00 + e22 * d10,
-            e10 * d01 + e20 * d11, e11 * d01 + e21 * d11, e12 * d01 + e22 * d11)
+    return (
+        e10 * d00 + e20 * d10,
+        e11 * d00 + e21 * d10,
+        e12 * d00 + e22 * d10,
+        e10 * d01 + e20 * d11,
+        e11 * d01 + e21 * d11,
+        e12 * d01 + e22 * d11,
+    )
 
 
 @njit(cache=True, parallel=True)
@@ -230,9 +240,17 @@ def _strain_targets(X, F, Dinv, wa, G, e):
         d11 = Dinv[t, 1, 1]
         R00, R10, R20, R01, R11, R21 = _polar32(F00, F10, F20, F01, F11, F21)
         w = wa[t]
-        e[t] = 0.5 * w * (
-            (F00 - R00) ** 2 + (F10 - R10) ** 2 + (F20 - R20) ** 2
-            + (F01 - R01) ** 2 + (F11 - R11) ** 2 + (F21 - R21) ** 2
+        e[t] = (
+            0.5
+            * w
+            * (
+                (F00 - R00) ** 2
+                + (F10 - R10) ** 2
+                + (F20 - R20) ** 2
+                + (F01 - R01) ** 2
+                + (F11 - R11) ** 2
+                + (F21 - R21) ** 2
+            )
         )
         # g1 = (d00, d01), g2 = (d10, d11), g0 = -(g1 + g2)
         g0x = -(d00 + d10)

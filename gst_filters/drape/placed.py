@@ -22,6 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from gst_filters.errors import BadMeshError
 
 __all__ = ["PlacedPattern", "weld_map", "prolong"]
 
@@ -63,7 +68,8 @@ class PlacedPattern:
 
     def levels(self) -> list:
         """This pattern and its coarse ones, finest first."""
-        out, p = [], self
+        out: list = []
+        p: PlacedPattern | None = self
         while p is not None:
             out.append(p)
             p = p.coarse
@@ -81,13 +87,8 @@ def weld_map(n_vertices: int, seam_pairs) -> np.ndarray:
     -------
     new_index : (n,) int64
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     sp_ = np.asarray(seam_pairs, dtype=np.int64).reshape(-1, 2)
-    A = coo_matrix(
-        (np.ones(len(sp_)), (sp_[:, 0], sp_[:, 1])), shape=(n_vertices, n_vertices)
-    )
+    A = coo_matrix((np.ones(len(sp_)), (sp_[:, 0], sp_[:, 1])), shape=(n_vertices, n_vertices))
     _, lab = connected_components(A, directed=False)
     # representative = smallest original vertex of each component
     rep = np.full(lab.max() + 1, n_vertices, dtype=np.int64)
@@ -122,19 +123,17 @@ def prolong(fine: PlacedPattern, coarse: PlacedPattern, coarse_V, *, k: int = 12
     -------
     (n_fine, 3) float64
     """
-    from scipy.spatial import cKDTree
-
-    from gst_filters.errors import BadMeshError
-
     if list(fine.panel_names) != list(coarse.panel_names):
         raise BadMeshError(
             f"coarse start: the coarse pattern's panels {list(coarse.panel_names)} are not the "
-            f"fine pattern's {list(fine.panel_names)}")
+            f"fine pattern's {list(fine.panel_names)}"
+        )
     weld = weld_map(len(coarse.rest_uv), coarse.seam_pairs)
     coarse_V = np.asarray(coarse_V, dtype=np.float64)
     if coarse_V.shape != (int(weld.max()) + 1, 3):
-        raise BadMeshError(f"coarse start: {coarse_V.shape[0]} coarse positions for "
-                           f"{int(weld.max()) + 1} welded coarse vertices")
+        raise BadMeshError(
+            f"coarse start: {coarse_V.shape[0]} coarse positions for {int(weld.max()) + 1} welded coarse vertices"
+        )
     Xc = coarse_V[weld]
     out = np.zeros((len(fine.rest_uv), 3))
     fpan = np.asarray(fine.panel)

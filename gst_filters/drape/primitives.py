@@ -9,6 +9,7 @@ back trapezoids, two side seams) placed around it with open seams.
 from __future__ import annotations
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
 from gst_filters.drape.placed import PlacedPattern
 
@@ -27,22 +28,16 @@ def revolved_body(n_rings: int = 100, n_around: int = 80):
     -------
     V : (n, 3) float64, F : (m, 3) int64
     """
-    from scipy.interpolate import PchipInterpolator
-
     prof = PchipInterpolator(_PROFILE_Z, _PROFILE_R)
     z = np.linspace(0.0, 1.2, n_rings + 2)[1:-1]
     r = prof(z)
     th = 2 * np.pi * np.arange(n_around) / n_around
-    ring = np.stack(
-        [np.outer(r, np.cos(th)).ravel(), np.outer(r, np.sin(th)).ravel(), np.repeat(z, n_around)], axis=1
-    )
+    ring = np.stack([np.outer(r, np.cos(th)).ravel(), np.outer(r, np.sin(th)).ravel(), np.repeat(z, n_around)], axis=1)
     V = np.concatenate([[[0, 0, 0.0]], ring, [[0, 0, 1.2]]])
     idx = 1 + np.arange(n_rings * n_around).reshape(n_rings, n_around)
     nxt = np.roll(idx, -1, axis=1)
     a, b, c, d = idx[:-1], nxt[:-1], nxt[1:], idx[1:]
-    quads = np.concatenate(
-        [np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)]
-    )
+    quads = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
     bottom = np.stack([np.zeros(n_around, int), nxt[0], idx[0]], axis=1)
     top_id = len(V) - 1
     top = np.stack([np.full(n_around, top_id), idx[-1], nxt[-1]], axis=1)
@@ -87,16 +82,16 @@ def skirt_pattern(
     uv, X, F, panel = [], [], [], []
     for k, theta0 in enumerate([1.5 * np.pi, 0.5 * np.pi]):  # front faces -y
         th = theta0 + U / rho[:, None]
-        P = np.stack([rho[:, None] * np.cos(th), rho[:, None] * np.sin(th), top_z - np.repeat(depth[:, None], nu, 1)], -1)
+        P = np.stack(
+            [rho[:, None] * np.cos(th), rho[:, None] * np.sin(th), top_z - np.repeat(depth[:, None], nu, 1)], -1
+        )
         uv.append(np.stack([U + k * (bottom_width + 0.1), Vv], -1).reshape(-1, 2))
         X.append(P.reshape(-1, 3))
         F.append(Fp + k * nv * nu)
         panel.append(np.full(nv * nu, k))
     n1 = nv * nu
     # front left edge (theta near pi) <-> back right edge; front right <-> back left
-    seams = np.concatenate(
-        [np.stack([idx[:, 0], n1 + idx[:, -1]], 1), np.stack([idx[:, -1], n1 + idx[:, 0]], 1)]
-    )
+    seams = np.concatenate([np.stack([idx[:, 0], n1 + idx[:, -1]], 1), np.stack([idx[:, -1], n1 + idx[:, 0]], 1)])
     return PlacedPattern(
         rest_uv=np.concatenate(uv),
         placed=np.concatenate(X),
@@ -104,6 +99,12 @@ def skirt_pattern(
         panel=np.concatenate(panel).astype(np.int64),
         seam_pairs=seams.astype(np.int64),
         panel_names=["front", "back"],
-        meta={"type": "skirt_test", "nu": nu, "nv": nv, "top_width": top_width,
-              "bottom_width": bottom_width, "length": length},
+        meta={
+            "type": "skirt_test",
+            "nu": nu,
+            "nv": nv,
+            "top_width": top_width,
+            "bottom_width": bottom_width,
+            "length": length,
+        },
     )

@@ -39,5 +39,6 @@ def scene_signed_distance(scene, X) -> np.ndarray:
     """
     import open3d as o3d
 
-    q = o3d.core.Tensor(np.ascontiguousarray(np.asarray(X, dtype=np.float32).reshape(-1, 3)))
+    # open3d's stubs lack Tensor(np_array) without a dtype and device
+    q = o3d.core.Tensor(np.ascontiguousarray(np.asarray(X, dtype=np.float32).reshape(-1, 3)))  # type: ignore[call-overload]
     return scene.compute_signed_distance(q, nsamples=SIGN_RAYS).numpy().astype(np.float64)

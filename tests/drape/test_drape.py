@@ -6,21 +6,24 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gst_filters.self_intersection import count_self_intersecting_faces, self_intersecting_faces
-from gst_filters.errors import BadMeshError, BadParameterError, DrapeFailedError
 from gst_filters.drape import gates as drape_gates
+from gst_filters.drape import untangle as untangle_module
 from gst_filters.drape.contact import BodySDF, project_edges, ring_csr, self_contact
-from gst_filters.drape import solver as drape_module
-from gst_filters.drape.solver import DrapeParams, _untangle, drape, validate_pattern
-from gst_filters.drape.primitives import revolved_body, skirt_pattern
-from gst_filters.drape.placed import weld_map
+from gst_filters.drape.params import DrapeParams
 from gst_filters.drape.pd_terms import deformation_singular_values, rest_frames, rest_offsets, strain_limit
+from gst_filters.drape.placed import weld_map
+from gst_filters.drape.primitives import revolved_body, skirt_pattern
+from gst_filters.drape.solver import drape, validate_pattern
+from gst_filters.drape.system import inelastic_velocity, set_limit_order
+from gst_filters.drape.untangle import untangle
+from gst_filters.errors import BadMeshError, BadParameterError, DrapeFailedError
+from gst_filters.self_intersection import count_self_intersecting_faces, self_intersecting_faces
 
 # the analytic skirt on a body of revolution, with a coarser body SDF and
-# a weak contact term (1), on which these tests' figures were set: it
-# settles in 1029 steps there (737 at the default 100, which the library
-# garments on the sample bodies need, docs/drape.md; test_drape drapes it
-# at the default too)
+# a weak contact term (1), which these tests' figures are set for (the
+# library garments on the sample bodies need the default 100,
+# docs/drape.md; test_skirt_at_the_default_parameters_passes_every_gate
+# drapes the skirt at the defaults too)
 PRM = DrapeParams(sdf_spacing=0.008, contact_weight=1.0)
 
 
@@ -44,6 +47,7 @@ def result(body, sdf, pattern):
     return drape(pattern, *body, PRM, sdf=sdf, self_intersections=self_intersecting_faces)
 
 
+@pytest.mark.slow
 def test_skirt_passes_every_gate(result, pattern):
     g = result.stats["gates"]
     assert result.status == "ok" and result.failures == []
@@ -61,19 +65,23 @@ def test_skirt_passes_every_gate(result, pattern):
     assert result.vertex_stretch.max() == pytest.approx(g["stretch_max"])
 
 
+@pytest.mark.slow
 def test_skirt_at_the_default_parameters_passes_every_gate(body, pattern):
     # the figures of these tests were set with the weak contact term; the
     # default one drapes the skirt through every gate as well
     prm = DrapeParams(sdf_spacing=PRM.sdf_spacing)
     assert prm.contact_weight != PRM.contact_weight
-    r = drape(pattern, *body, prm, sdf=BodySDF(*body, spacing=prm.sdf_spacing),
-              self_intersections=self_intersecting_faces)
+    r = drape(
+        pattern, *body, prm, sdf=BodySDF(*body, spacing=prm.sdf_spacing), self_intersections=self_intersecting_faces
+    )
     g = r.stats["gates"]
     assert r.status == "ok" and r.stats["settled"] and r.stats["settle_steps"] < prm.max_settle_steps
     assert g["seam_gap_after_weld_m"] == 0.0 and g["penetration_max_m"] <= 1e-3
     assert g["self_intersecting_faces"] == 0 and g["stretch_max"] <= 1.10
     assert g["min_body_distance_m"] < 5e-3
 
+
+@pytest.mark.slow
 def test_topology_is_the_patterns_welded_faces(result, pattern):
     w = weld_map(len(pattern.placed), pattern.seam_pairs)
     np.testing.assert_array_equal(result.F, w[pattern.faces])
@@ -81,6 +89,7 @@ def test_topology_is_the_patterns_welded_faces(result, pattern):
     assert result.stats["vertices"] == len(pattern.placed) - len(pattern.seam_pairs)
 
 
+@pytest.mark.slow
 def test_settles_by_the_stopping_rule_and_energy_falls(result):
     s = result.stats
     assert s["settled"] and s["settle_steps"] >= PRM.min_settle_steps
@@ -92,18 +101,20 @@ def test_settles_by_the_stopping_rule_and_energy_falls(result):
     # contact and friction are projections, not strictly dissipative, so it
     # may wobble by a fraction of a per-mille while the cloth lands
     assert E[-1] < E[0] - 1e-3
-    late = E[len(E) // 5:]
+    late = E[len(E) // 5 :]
     assert late.max() - late.min() < 1e-3 * abs(E[0])
     # and at rest it is flat
     assert np.ptp(E[-50:]) < 1e-5
 
 
+@pytest.mark.slow
 def test_rerun_gives_the_same_bytes(result, body, sdf, pattern):
     again = drape(pattern, *body, PRM, sdf=sdf)
     assert again.V.tobytes() == result.V.tobytes()
     assert again.stats["vertices_sha256"] == result.stats["vertices_sha256"]
 
 
+@pytest.mark.slow
 def test_perturbed_start_changes_the_drape_a_little(result, body, sdf, pattern):
     prm = dataclasses.replace(PRM, perturbation=0.002, seed=7)
     other = drape(pattern, *body, prm, sdf=sdf)
@@ -113,6 +124,7 @@ def test_perturbed_start_changes_the_drape_a_little(result, body, sdf, pattern):
     assert same.V.tobytes() == other.V.tobytes()
 
 
+@pytest.mark.slow
 def test_stopping_rule_window_of_one_is_the_instantaneous_speed(body, sdf, pattern):
     r = drape(pattern, *body, dataclasses.replace(PRM, settle_window=1), sdf=sdf, raise_on_failure=False)
     s = r.stats
@@ -121,6 +133,7 @@ def test_stopping_rule_window_of_one_is_the_instantaneous_speed(body, sdf, patte
     assert s["final_window_speed_m_s"] == pytest.approx(s["final_max_speed_m_s"], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_step_cap_is_a_failure(body, sdf, pattern):
     prm = dataclasses.replace(PRM, max_settle_steps=5, min_settle_steps=0)
     with pytest.raises(DrapeFailedError, match="did not settle within 5 steps"):
@@ -129,6 +142,7 @@ def test_step_cap_is_a_failure(body, sdf, pattern):
     assert res.status == "failed" and res.stats["status"] == "failed"
 
 
+@pytest.mark.slow
 def test_the_test_at_the_cap_judges_the_last_window_and_moves_nothing(result, body, sdf, pattern):
     # the short rule can never hold (a run of 10**6 calm substeps), so every
     # drape reaches the cap, 250 substeps after the skirt settled by it
@@ -145,8 +159,13 @@ def test_the_test_at_the_cap_judges_the_last_window_and_moves_nothing(result, bo
     assert lw["excursion_m"] >= lw["speed_m_s"] * lw["substeps"] * PRM.dt * (1 - 1e-12)
     assert 0 < lw["excursion_m"]
     # a tighter swing bound fails the same state, with both figures named
-    tight = drape(pattern, *body, dataclasses.replace(prm, settle_excursion=lw["excursion_m"] / 2), sdf=sdf,
-                  raise_on_failure=False)
+    tight = drape(
+        pattern,
+        *body,
+        dataclasses.replace(prm, settle_excursion=lw["excursion_m"] / 2),
+        sdf=sdf,
+        raise_on_failure=False,
+    )
     assert tight.status == "failed" and not tight.stats["settled"] and tight.stats["settled_by"] is None
     msg = tight.failures[0]
     assert msg.startswith(f"did not settle within {cap} steps")
@@ -170,11 +189,24 @@ def _folded_sheet():
     the bottom one, far from the test body; then one vertex of the top layer
     pushed 3 mm below the bottom layer, so that its triangles cross it."""
     k, nv = 8, 9
-    V = np.array([[1.0 + 0.01 * (i if i <= k else 2 * k - i), 0.01 * j, 0.0 if i <= k else 0.002]
-                  for i in range(2 * k + 1) for j in range(nv)])
-    F = np.array([f for i in range(2 * k) for j in range(nv - 1)
-                  for f in ([i * nv + j, (i + 1) * nv + j, i * nv + j + 1],
-                            [i * nv + j + 1, (i + 1) * nv + j, (i + 1) * nv + j + 1])])
+    V = np.array(
+        [
+            [1.0 + 0.01 * (i if i <= k else 2 * k - i), 0.01 * j, 0.0 if i <= k else 0.002]
+            for i in range(2 * k + 1)
+            for j in range(nv)
+        ]
+    )
+    F = np.array(
+        [
+            f
+            for i in range(2 * k)
+            for j in range(nv - 1)
+            for f in (
+                [i * nv + j, (i + 1) * nv + j, i * nv + j + 1],
+                [i * nv + j + 1, (i + 1) * nv + j, (i + 1) * nv + j + 1],
+            )
+        ]
+    )
     assert count_self_intersecting_faces(V, F) == 0
     c = (2 * k - 3) * nv + 4
     V[c, 2] = -0.003
@@ -186,8 +218,9 @@ def test_untangle_smooths_crossed_layers_apart(sdf):
     mask = self_intersecting_faces(V, F)
     assert mask.sum() > 0
     X, Vel = V.copy(), np.ones_like(V)
-    rounds, left, moved, dmax = _untangle(X, Vel, F, mask, ring_csr(len(X), F), self_intersecting_faces, sdf,
-                                          DrapeParams())
+    rounds, left, moved, dmax = untangle(
+        X, Vel, F, mask, ring_csr(len(X), F), self_intersecting_faces, sdf, DrapeParams()
+    )
     assert rounds == 1 and left == 0 and count_self_intersecting_faces(X, F) == 0
     # the pushed vertex is back between the layers' heights, above the bottom one
     assert 0.0 < X[c, 2] < 0.002
@@ -198,6 +231,7 @@ def test_untangle_smooths_crossed_layers_apart(sdf):
     assert (d[~near] == 0).all() and (Vel[d > 0] == 0).all() and (Vel[~near] == 1).all()
 
 
+@pytest.mark.slow
 def test_settled_drape_with_crossed_faces_is_untangled_and_settles_again(result, body, sdf, pattern):
     # a test that reports three crossed faces the first time it is asked:
     # the drape untangles them, settles again by the rule and then passes
@@ -219,27 +253,28 @@ def test_settled_drape_with_crossed_faces_is_untangled_and_settles_again(result,
     assert result.stats["untangles"] == []
     # with untangle off the same report fails the gate
     calls.clear()
-    off = drape(pattern, *body, dataclasses.replace(PRM, untangle=0), sdf=sdf, self_intersections=found,
-                raise_on_failure=False)
+    off = drape(
+        pattern, *body, dataclasses.replace(PRM, untangle=0), sdf=sdf, self_intersections=found, raise_on_failure=False
+    )
     assert off.V.tobytes() == result.V.tobytes() and off.failures == ["3 self-intersecting faces"]
     # and so it does on a mesh fine against the thickness (the untangle
     # runs where the median rest edge is >= 1.75 x the thickness)
     calls.clear()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(drape_module, "_UNTANGLE_EDGES", 1e6)
+        mp.setattr(untangle_module, "UNTANGLE_EDGES", 1e6)
         fine = drape(pattern, *body, PRM, sdf=sdf, self_intersections=found, raise_on_failure=False)
     assert fine.stats["untangles"] == [] and fine.V.tobytes() == result.V.tobytes()
     assert fine.failures == ["3 self-intersecting faces"]
 
 
+@pytest.mark.slow
 def test_contact_thickness_follows_a_fine_mesh(result, body, sdf, pattern):
     # the skirt's edges are long against 4 mm: the thickness as given; where
     # thickness_per_edge x the median rest edge is smaller, that is used
     # (and recorded beside the parameters as given)
     assert result.stats["thickness_m"] == PRM.thickness
     uv, F = pattern.rest_uv, pattern.faces
-    median = np.median(np.concatenate([np.linalg.norm(uv[F[:, i]] - uv[F[:, (i + 1) % 3]], axis=1)
-                                       for i in range(3)]))
+    median = np.median(np.concatenate([np.linalg.norm(uv[F[:, i]] - uv[F[:, (i + 1) % 3]], axis=1) for i in range(3)]))
     assert 0.42 * median > PRM.thickness
     ratio = 0.5 * PRM.thickness / median
     prm = dataclasses.replace(PRM, thickness_per_edge=ratio, max_sew_steps=3)
@@ -250,6 +285,7 @@ def test_contact_thickness_follows_a_fine_mesh(result, body, sdf, pattern):
     assert off.stats["thickness_m"] == PRM.thickness and off.V.tobytes() != r.V.tobytes()
 
 
+@pytest.mark.slow
 def test_strain_limit_passes_follow_the_vertex_count(result, body, sdf, pattern):
     # a mesh of strain_limit_vertices or fewer gets strain_limit_passes; a
     # finer one ceil(passes x sqrt(n / strain_limit_vertices)), recorded in
@@ -268,17 +304,18 @@ def test_strain_limit_passes_follow_the_vertex_count(result, body, sdf, pattern)
     few = drape(pattern, *body, short, sdf=sdf, raise_on_failure=False)
     assert few.stats["strain_limit_passes"] == 1
     assert r.stats["gates"]["stretch_max"] < few.stats["gates"]["stretch_max"] - 0.01
-    off = drape(pattern, *body, dataclasses.replace(scaled, strain_limit_vertices=0), sdf=sdf,
-                raise_on_failure=False)
+    off = drape(pattern, *body, dataclasses.replace(scaled, strain_limit_vertices=0), sdf=sdf, raise_on_failure=False)
     assert off.V.tobytes() == few.V.tobytes()
 
 
+@pytest.mark.slow
 def test_seams_that_cannot_close_fail(body, sdf, pattern):
     prm = dataclasses.replace(PRM, max_sew_steps=3)
     with pytest.raises(DrapeFailedError, match="seams did not close within 3 sew steps"):
         drape(pattern, *body, prm, sdf=sdf)
 
 
+@pytest.mark.slow
 def test_gates_detect_each_defect(result, pattern, sdf):
     V, F = result.V, result.F
     Dinv, _ = rest_frames(pattern.rest_uv, pattern.faces)
@@ -287,15 +324,22 @@ def test_gates_detect_each_defect(result, pattern, sdf):
     def gates(V_, F_=F, gap=0.0):
         smax, smin = deformation_singular_values(V_, F_, Dinv)
         return drape_gates.compute_gates(
-            V_, F_, smax, smin, sdf.exact_signed_distance, seam_gap_before_weld=gap,
-            seam_pairs=pattern.seam_pairs, weld=weld, self_intersections=self_intersecting_faces,
+            V_,
+            F_,
+            smax,
+            smin,
+            sdf.exact_signed_distance,
+            seam_gap_before_weld=gap,
+            seam_pairs=pattern.seam_pairs,
+            weld=weld,
+            self_intersections=self_intersecting_faces,
         )
 
     assert drape_gates.gate_failures(gates(V)) == []
     # a vertex pushed 5 mm into the body
     W = V.copy()
     k = int(np.argmin(sdf.exact_signed_distance(V)))
-    d, g = sdf.query(W[k:k + 1])
+    d, g = sdf.query(W[k : k + 1])
     W[k] -= (d[0] + 0.005) * g[0] / np.linalg.norm(g[0])
     f = drape_gates.gate_failures(gates(W))
     assert any("inside the body" in m for m in f)
@@ -409,8 +453,6 @@ def _layered_cloth(layers=3, k=14, gap=0.002, seed=0):
 
 
 def test_inelastic_contact_stops_a_pushed_vertex_without_throwing_it():
-    from gst_filters.drape.solver import _inelastic
-
     dt = 0.005
     Xprev = np.zeros((4, 3))
     # before the push: vertex 0 approaching (-z) at 0.2 m/s, vertex 1 moving
@@ -419,7 +461,7 @@ def test_inelastic_contact_stops_a_pushed_vertex_without_throwing_it():
     push = np.array([[0, 0, 0.003], [0, 0, 0.002], [0, 0, 0.0001], [0, 0, 0]])
     Vel = (Zsc + push - Xprev) / dt
     V0 = Vel.copy()
-    _inelastic(Vel, Zsc, push, Xprev, dt)
+    inelastic_velocity(Vel, Zsc, push, Xprev, dt)
     assert Vel[0] == pytest.approx([0, 0, 0])  # stopped, not thrown up at 0.4 m/s
     assert Vel[1] == pytest.approx([0, 0, 0.1])  # keeps only its own 0.1 m/s
     # the small push leaves it approaching: untouched; the tangent part stays
@@ -428,8 +470,6 @@ def test_inelastic_contact_stops_a_pushed_vertex_without_throwing_it():
 
 
 def test_cloth_friction_slows_a_pushed_vertex_across_its_push():
-    from gst_filters.drape.solver import _inelastic
-
     dt = 0.005
     Xprev = np.zeros((3, 3))
     # each pushed up by 1 mm (normal impulse 0.2 m/s); sliding in x at 0.1,
@@ -438,10 +478,10 @@ def test_cloth_friction_slows_a_pushed_vertex_across_its_push():
     push = np.array([[0, 0, 0.001], [0, 0, 0.001], [0, 0, 0]])
     base = (Zsc + push - Xprev) / dt
     free = base.copy()
-    _inelastic(free, Zsc, push, Xprev, dt)
+    inelastic_velocity(free, Zsc, push, Xprev, dt)
     for mu, slow in ((0.3, 0.5 - 0.3 * 0.2), (1.0, 0.5 - 0.2)):
         Vel = base.copy()
-        _inelastic(Vel, Zsc, push, Xprev, dt, mu)
+        inelastic_velocity(Vel, Zsc, push, Xprev, dt, mu)
         # the normal part as without friction; across: Coulomb, mu x 0.2 m/s
         # off, never past a stop
         assert Vel[0, 2] == pytest.approx(free[0, 2]) and Vel[1, 2] == pytest.approx(free[1, 2])
@@ -449,7 +489,7 @@ def test_cloth_friction_slows_a_pushed_vertex_across_its_push():
         assert Vel[1, 0] == pytest.approx(slow)
         np.testing.assert_array_equal(Vel[2], base[2])
     Vel = base.copy()
-    _inelastic(Vel, Zsc, push, Xprev, dt, 0.0)
+    inelastic_velocity(Vel, Zsc, push, Xprev, dt, 0.0)
     np.testing.assert_array_equal(Vel, free)
     with pytest.raises(BadParameterError, match="'cloth_friction' must be >= 0"):
         DrapeParams(cloth_friction=-0.1)
@@ -572,9 +612,9 @@ def test_strain_limit_height_order():
     X0 = np.column_stack([uv[:, 0], np.zeros(len(uv)), uv[:, 1]])  # a hanging sheet, z up
     X0[:, 2] *= 1.0 + 2.0 * uv[:, 1]  # stretched more towards the top (up to 1.8)
     sysm = SimpleNamespace(F=F, Dinv=Dinv, R=rest_offsets(Dinv))
-    drape_module._set_limit_order(sysm, X0, "mesh")
+    set_limit_order(sysm, X0, "mesh")
     assert not hasattr(sysm, "limit_terms")
-    drape_module._set_limit_order(sysm, X0, "height")
+    set_limit_order(sysm, X0, "height")
     Fs, Ds, Rs = sysm.limit_terms
     z = X0[Fs, 2].sum(axis=1)
     assert sorted(map(tuple, Fs)) == sorted(map(tuple, F)) and np.all(np.diff(z) <= 0)
@@ -586,7 +626,7 @@ def test_strain_limit_height_order():
         assert deformation_singular_values(X, F, Dinv)[0].max() > 1.2
         strain_limit(X, *order[:3], 1.05, 500, order[3])
         assert deformation_singular_values(X, F, Dinv)[0].max() <= 1.05 + 1e-9
-    with pytest.raises(BadParameterError, match="'strain_limit_order' must be 'mesh' or 'height'"):
+    with pytest.raises(BadParameterError, match="'strain_limit_order' expects one of 'mesh', 'height'"):
         DrapeParams(strain_limit_order="random")
 
 
@@ -598,10 +638,12 @@ def test_body_sdf_matches_exact_distance(body, sdf):
     np.testing.assert_allclose(d, sdf.exact_signed_distance(P), atol=1e-3)
 
 
+@pytest.mark.slow
 def test_exact_distance_sign_is_a_majority_of_rays():
     # a skirt hem vertex 109 mm from the pear body, between the legs: one
-    # ray's parity read it 109 mm inside (a ray through an edge of the body),
-    # failing a drape that had passed; the sign is now a majority of rays
+    # ray's parity reads it 109 mm inside (a ray through an edge of the
+    # body), which would fail a drape that passes; the sign is a majority
+    # of rays
     from gst_filters.io.bodies import load_body
 
     V, F = load_body("pear")
@@ -615,17 +657,17 @@ def test_exact_distance_sign_is_a_majority_of_rays():
 def test_bad_inputs(body, pattern):
     with pytest.raises(BadParameterError, match="'thickness' must be > 0"):
         DrapeParams(thickness=0)
-    with pytest.raises(BadParameterError, match="unknown drape parameter"):
+    with pytest.raises(BadParameterError, match="unknown drape setting"):
         DrapeParams.from_dict({"stiffness": 1.0})
-    with pytest.raises(BadParameterError, match="'self_contact_near' must be in"):
+    with pytest.raises(BadParameterError, match="'self_contact_near' must be >= 0 and <= 1"):
         DrapeParams(self_contact_near=1.5)
     with pytest.raises(BadParameterError, match="'self_contact_near' must be >= 0"):
         DrapeParams(self_contact_near=-0.1)
     with pytest.raises(BadParameterError, match="'thickness_per_edge' must be >= 0"):
         DrapeParams(thickness_per_edge=-1)
-    with pytest.raises(BadParameterError, match="'strain_limit_vertices' must be an integer >= 0"):
+    with pytest.raises(BadParameterError, match="'strain_limit_vertices' must be >= 0"):
         DrapeParams(strain_limit_vertices=-1)
-    with pytest.raises(BadParameterError, match="'settle_long_window' must be an integer >= 0"):
+    with pytest.raises(BadParameterError, match="'settle_long_window' must be >= 0"):
         DrapeParams(settle_long_window=-1)
     with pytest.raises(BadParameterError, match="'settle_excursion' must be > 0"):
         DrapeParams(settle_excursion=0.0)
@@ -660,6 +702,7 @@ def test_placed_pattern_file_round_trip(files, pattern):
     assert q.panel_names == ["front", "back"] and q.meta == pattern.meta
 
 
+@pytest.mark.slow
 def test_filter_generate_garment_by_cloth_drape(files, result):
     import pymeshlab
 
@@ -668,14 +711,17 @@ def test_filter_generate_garment_by_cloth_drape(files, result):
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(str(files / "body.ply"))
     out = gst_filters.apply_filter(
-        ms, "generate_garment_by_cloth_drape", body=0, pattern_file=str(files / "skirt.npz"),
-        contact_weight=PRM.contact_weight,
+        ms,
+        "generate_garment_by_cloth_drape",
+        body=0,
+        pattern_file=str(files / "skirt.npz"),
     )
     assert ms.mesh_number() == 2 and ms.mesh(1).label() == "skirt"
     assert out["status"] == "ok" and out["gates"]["self_intersecting_faces"] == 0 and out["untangles"] == []
     q = ms.mesh(1).vertex_scalar_array()
     assert q.max() == pytest.approx(out["gates"]["stretch_max"])
-    # same topology as the kernel's drape (the SDF grid differs: 5 mm vs 8 mm)
+    # same topology as the kernel's drape (the filter drapes at the default
+    # settings: a 5 mm SDF grid against 8 mm, the contact weight 100 against 1)
     np.testing.assert_array_equal(ms.mesh(1).face_matrix(), result.F)
     with pytest.raises(BadParameterError, match="'pattern_file' \\(PatternFile\\) is required"):
         gst_filters.apply_filter(ms, "generate_garment_by_cloth_drape", body=0)
@@ -683,14 +729,17 @@ def test_filter_generate_garment_by_cloth_drape(files, result):
     from gst_filters.errors import BadFileError
 
     with pytest.raises(BadFileError, match="triangulated already"):
-        gst_filters.apply_filter(ms, "generate_garment_by_cloth_drape", body=0,
-                                 pattern_file=str(files / "skirt.npz"), vertices=2000)
+        gst_filters.apply_filter(
+            ms, "generate_garment_by_cloth_drape", body=0, pattern_file=str(files / "skirt.npz"), vertices=2000
+        )
     with pytest.raises(BadParameterError, match="'vertices' \\(Vertices\\) must be 0 or >= 50, got 10"):
-        gst_filters.apply_filter(ms, "generate_garment_by_cloth_drape", body=0,
-                                 pattern_file=str(files / "skirt.npz"), vertices=10)
+        gst_filters.apply_filter(
+            ms, "generate_garment_by_cloth_drape", body=0, pattern_file=str(files / "skirt.npz"), vertices=10
+        )
     assert ms.mesh_number() == 2
 
 
+@pytest.mark.slow
 def test_cli_drape(files, tmp_path):
     import json
 
@@ -700,8 +749,17 @@ def test_cli_drape(files, tmp_path):
     from runner.cli import main
 
     out = tmp_path / "skirt.ply"
-    args = ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"), "-o", str(out),
-            "--contact-weight", str(PRM.contact_weight), "-q"]
+    args = [
+        "drape",
+        str(files / "skirt.npz"),
+        "-b",
+        str(files / "body.ply"),
+        "-o",
+        str(out),
+        "--set",
+        f"contact_weight={PRM.contact_weight}",
+        "-q",
+    ]
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
     V, F = read_mesh(out)
@@ -712,70 +770,96 @@ def test_cli_drape(files, tmp_path):
     # no overwrite without --force; exit 2 with one line
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 2
-    assert r.output.strip().splitlines()[-1] == f"error: {out}: exists; refusing to overwrite (use --force)"
+    assert r.output.strip().splitlines()[-1] == f"error: {out}: exists; refusing to overwrite"
     assert CliRunner().invoke(main, args + ["--force"]).exit_code == 0
     # bad input: a file that is not a pattern, a bad parameter
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"nope")
     r = CliRunner().invoke(main, ["drape", str(bad), "-b", str(files / "body.ply"), "-o", str(tmp_path / "x.ply")])
     assert r.exit_code == 2 and r.output.startswith(f"error: {bad}: cannot read placed pattern")
-    r = CliRunner().invoke(main, args[:-1] + ["--thickness", "-1", "--force"])
-    assert r.exit_code == 2 and "error: drape parameter 'thickness' must be > 0" in r.output
-    r = CliRunner().invoke(main, args[:-1] + ["--settle-window", "0", "--force"])
-    assert r.exit_code == 2 and "error: drape parameter 'settle_window' must be an integer >= 1" in r.output
-    r = CliRunner().invoke(main, args[:-1] + ["--untangle", "-1", "--force"])
-    assert r.exit_code == 2 and "error: drape parameter 'untangle' must be an integer >= 0" in r.output
-    r = CliRunner().invoke(main, args[:-1] + ["--settle-long-window", "-5", "--force"])
-    assert r.exit_code == 2 and "error: drape parameter 'settle_long_window' must be an integer >= 0" in r.output
-    r = CliRunner().invoke(main, args[:-1] + ["--settle-excursion", "nan", "--force"])
-    assert r.exit_code == 2 and "error: drape parameter 'settle_excursion' must be > 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--set", "thickness=-1", "--force"])
+    assert r.exit_code == 2 and "error: drape setting 'thickness' must be > 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--set", "settle_window=0", "--force"])
+    assert r.exit_code == 2 and "error: drape setting 'settle_window' must be >= 1" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--set", "untangle=-1", "--force"])
+    assert r.exit_code == 2 and "error: drape setting 'untangle' must be >= 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--set", "settle_long_window=-5", "--force"])
+    assert r.exit_code == 2 and "error: drape setting 'settle_long_window' must be >= 0" in r.output
+    r = CliRunner().invoke(main, args[:-1] + ["--set", "settle_excursion=nan", "--force"])
+    assert r.exit_code == 2 and "error: drape setting 'settle_excursion' expects a finite number" in r.output
+    # a research setting is NAME=VALUE of its type; a public one has its own option
+    for bad, msg in (
+        (["--set", "stiffness=1"], "error: --set 'stiffness=1': unknown drape setting 'stiffness'"),
+        (["--set", "iterations=2.5"], "error: --set 'iterations=2.5': iterations must be an integer"),
+        (["--set", "untangle"], "error: --set 'untangle': expected NAME=VALUE"),
+        (["--set", "seed=3"], "error: --set 'seed=3': seed has its own option, --seed"),
+        (["--set", "untangle=1", "--set", "untangle=2"], "error: --set 'untangle=2': untangle is given twice"),
+    ):
+        r = CliRunner().invoke(main, args[:-1] + bad + ["--force"])
+        assert r.exit_code == 2 and r.output.strip().splitlines()[-1].startswith(msg), r.output
     r = CliRunner().invoke(main, args[:-1] + ["--arm-placement", "centreline", "--force"])
     assert r.exit_code == 2 and r.output.strip() == (
         f"error: {files / 'skirt.npz'}: a placed pattern is placed already; an arm placement applies to a "
-        "pattern spec (.json) or a library style")
+        "pattern spec (.json) or a library style"
+    )
     r = CliRunner().invoke(main, args[:-1] + ["--vertices", "2000", "--force"])
     assert r.exit_code == 2 and r.output.strip() == (
         f"error: {files / 'skirt.npz'}: a placed pattern is triangulated already; a vertex count applies to a "
-        "pattern spec (.json) or a library style")
+        "pattern spec (.json) or a library style"
+    )
     r = CliRunner().invoke(main, args[:-1] + ["--vertices", "2000", "--edge-length", "0.01", "--force"])
     assert r.exit_code == 2 and r.output.strip() == "error: --vertices and --edge-length exclude each other"
     r = CliRunner().invoke(main, args[:-1] + ["--vertices", "10", "--force"])
     assert r.exit_code == 2 and r.output.strip() == "error: --vertices must be >= 50, got 10"
-    r = CliRunner().invoke(main, args + ["--untangle", "0", "--force"])
+    r = CliRunner().invoke(main, args + ["--set", "untangle=0", "--force"])
     summary = json.loads(r.output.strip().splitlines()[-1])
     assert r.exit_code == 0 and summary["untangles"] == 0
     assert summary["settled_by"] == "speed" and summary["settle_steps"] < 3000
     assert json.loads((tmp_path / "skirt.json").read_text())["params"]["untangle"] == 0
     # a failed drape writes its stats but no mesh
     out2 = tmp_path / "capped.ply"
-    r = CliRunner().invoke(main, ["drape", str(files / "skirt.npz"), "-b", str(files / "body.ply"),
-                                  "-o", str(out2), "--max-steps", "3", "-q"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "drape",
+            str(files / "skirt.npz"),
+            "-b",
+            str(files / "body.ply"),
+            "-o",
+            str(out2),
+            "--set",
+            "max_settle_steps=3",
+            "-q",
+        ],
+    )
     assert r.exit_code == 2 and "did not settle within 3 steps" in r.output
     assert not out2.exists()
     assert json.loads((tmp_path / "capped.json").read_text())["status"] == "failed"
 
 
+@pytest.mark.slow
 def test_drape_input_accepts_library_style_names():
-    from gst_filters.io.bodies import load_body
     from gst_filters.errors import BadFileError
-    from gst_filters.patterns import library_pattern
+    from gst_filters.io.bodies import load_body
+    from gst_filters.io.pattern_files import sample_pattern
     from gst_filters.io.placed import pattern_input
 
     V, F = load_body("banana")
     pp = pattern_input("tshirt_fitted", V, F, edge_length_m=0.06)
     assert pp.meta["pattern"] == "tshirt_fitted"
-    assert pp.panel_names == [p.name for p in library_pattern("tshirt_fitted").panels]
+    assert pp.panel_names == [p.name for p in sample_pattern("tshirt_fitted").panels]
     with pytest.raises(BadFileError, match="nor a library style"):
         pattern_input("tshirt_nosuch", V, F)
 
 
+@pytest.mark.slow
 def test_a_vertex_count_places_a_style_as_the_dataset_build_does(files):
     # the same placement, bit for bit, as the build's for --vertices-for
     # (the manifest's edge length is rounded; placed from it, the pattern
     # is 1e-7 m off and drapes differently)
-    from gst_filters.io.bodies import load_body
-    from gst_filters.dataset.build import library_style_sources
+    from gst_filters.dataset.sources import library_style_sources
     from gst_filters.errors import BadFileError
+    from gst_filters.io.bodies import load_body
     from gst_filters.io.placed import pattern_input
 
     V, F = load_body("pear")
@@ -795,8 +879,9 @@ def test_a_vertex_count_places_a_style_as_the_dataset_build_does(files):
     # the sleeves round the arm's centreline: the build's and the drape's
     # placements agree too, the build records it (so --reuse tells them
     # apart) and the coarse levels are placed the same way
-    src_cl = library_style_sources(["tshirt_vneck"], vertices_for={"tshirt_vneck": 2000}, coarse_vertices=300,
-                                   arm_placement="centreline")[0]
+    src_cl = library_style_sources(
+        ["tshirt_vneck"], vertices_for={"tshirt_vneck": 2000}, coarse_vertices=300, arm_placement="centreline"
+    )[0]
     assert src_cl.info == {**src.info, "arm_placement": "centreline"} and "arm_placement" not in src.info
     built_cl = src_cl.placer(V, F, "pear")
     mine_cl = pattern_input("tshirt_vneck", V, F, vertices=2000, coarse_vertices=300, arm_placement="centreline")
@@ -809,13 +894,21 @@ def test_a_vertex_count_places_a_style_as_the_dataset_build_does(files):
     with pytest.raises(BadParameterError, match="arm placement must be one of"):
         library_style_sources(["tshirt_vneck"], arm_placement="bent")
     # one style's own placement
-    two = library_style_sources(["tshirt_vneck", "tshirt_fitted"], vertices=600, coarse_vertices=0,
-                                arm_placement_for={"tshirt_fitted": "centreline"})
+    two = library_style_sources(
+        ["tshirt_vneck", "tshirt_fitted"],
+        vertices=600,
+        coarse_vertices=0,
+        arm_placement_for={"tshirt_fitted": "centreline"},
+    )
     assert "arm_placement" not in two[0].info and two[1].info["arm_placement"] == "centreline"
     assert two[0].placer.arm_placement == "axis" and two[1].placer.arm_placement == "centreline"
     # one style's own drape parameters, recorded in its manifest entry
-    two = library_style_sources(["tshirt_vneck", "tshirt_fitted"], vertices=600, coarse_vertices=0,
-                                drape_for={"tshirt_fitted": {"contact_weight": 30.0, "cloth_friction": 1.0}})
+    two = library_style_sources(
+        ["tshirt_vneck", "tshirt_fitted"],
+        vertices=600,
+        coarse_vertices=0,
+        drape_for={"tshirt_fitted": {"contact_weight": 30.0, "cloth_friction": 1.0}},
+    )
     assert two[0].drape_overrides == {} and "drape_overrides" not in two[0].info
     assert two[1].drape_overrides == {"contact_weight": 30.0, "cloth_friction": 1.0}
     assert list(two[1].info["drape_overrides"]) == ["cloth_friction", "contact_weight"]
@@ -838,9 +931,14 @@ def test_prolong_reproduces_an_affine_coarse_drape_exactly():
     def sheet(h):  # h in cm
         X, T = triangulate_polygon(resample_polyline(corners, int(round(160 / h)))[:-1], h)
         n = len(X)
-        return PlacedPattern(rest_uv=X / 100.0, placed=np.zeros((n, 3)), faces=T.astype(np.int64),
-                             panel=np.zeros(n, np.int64), seam_pairs=np.zeros((0, 2), np.int64),
-                             panel_names=["sheet"])
+        return PlacedPattern(
+            rest_uv=X / 100.0,
+            placed=np.zeros((n, 3)),
+            faces=T.astype(np.int64),
+            panel=np.zeros(n, np.int64),
+            seam_pairs=np.zeros((0, 2), np.int64),
+            panel_names=["sheet"],
+        )
 
     fine, coarse = sheet(2.0), sheet(10.0)  # both outlines keep the corners
     assert len(fine.rest_uv) > 4 * len(coarse.rest_uv)
@@ -860,17 +958,24 @@ def test_prolong_puts_a_curved_library_pattern_on_its_coarse_surface():
     # panels need not meet): interior vertices exact, outline vertices
     # (curved edges cut by the coarse polygon) within a coarse edge
     from gst_filters.drape.placed import PlacedPattern, prolong
-    from gst_filters.patterns import mesh_pattern, resolve_pattern
+    from gst_filters.io.pattern_files import resolve_pattern
+    from gst_filters.patterns import mesh_pattern
 
     pat = resolve_pattern("tshirt_fitted")
 
     def level(h_cm):
         m = mesh_pattern(pat, h_cm)
         n = len(m.uv)
-        return PlacedPattern(rest_uv=m.uv / 100.0, placed=np.zeros((n, 3)), faces=m.faces, panel=m.panel,
-                             seam_pairs=np.zeros((0, 2), np.int64), panel_names=m.panel_names), m
+        return PlacedPattern(
+            rest_uv=m.uv / 100.0,
+            placed=np.zeros((n, 3)),
+            faces=m.faces,
+            panel=m.panel,
+            seam_pairs=np.zeros((0, 2), np.int64),
+            panel_names=m.panel_names,
+        ), m
 
-    (fine, mf), (coarse, mc) = level(2.0), level(6.0)
+    (fine, mf), (coarse, _) = level(2.0), level(6.0)
 
     def f(p):
         k = p.panel[:, None].astype(float)
@@ -894,6 +999,7 @@ def coarse_result(body, sdf, pattern, coarse_skirt):
     return drape(_with_coarse(pattern, coarse_skirt), *body, PRM, sdf=sdf, self_intersections=self_intersecting_faces)
 
 
+@pytest.mark.slow
 def test_coarse_start_drapes_the_coarse_level_first(result, coarse_result, body, sdf, pattern, coarse_skirt):
     r = coarse_result
     c = r.stats["coarse"]
@@ -908,26 +1014,33 @@ def test_coarse_start_drapes_the_coarse_level_first(result, coarse_result, body,
     assert r.stats["sew_steps"] < result.stats["sew_steps"]
     assert r.stats["seconds"]["coarse"] > 0
     # deterministic, and off means the drape from the placement, byte for byte
-    again = drape(_with_coarse(pattern, coarse_skirt), *body, PRM, sdf=sdf,
-                  self_intersections=self_intersecting_faces)
+    again = drape(_with_coarse(pattern, coarse_skirt), *body, PRM, sdf=sdf, self_intersections=self_intersecting_faces)
     assert again.stats["vertices_sha256"] == r.stats["vertices_sha256"]
     # every statistic but the times is the same on a rerun (a dataset
     # manifest holds them)
     strip = lambda st: {k: v for k, v in st.items() if k != "seconds"}  # noqa: E731
     assert strip(again.stats) == strip(r.stats)
-    off = drape(_with_coarse(pattern, coarse_skirt), *body, dataclasses.replace(PRM, coarse_start=False),
-                sdf=sdf, self_intersections=self_intersecting_faces)
+    off = drape(
+        _with_coarse(pattern, coarse_skirt),
+        *body,
+        dataclasses.replace(PRM, coarse_start=False),
+        sdf=sdf,
+        self_intersections=self_intersecting_faces,
+    )
     assert off.stats["coarse"] is None
     assert off.stats["vertices_sha256"] == result.stats["vertices_sha256"]
-    with pytest.raises(BadParameterError, match="'coarse_start' must be true or false"):
+    with pytest.raises(BadParameterError, match="'coarse_start' expects true or false"):
         drape(pattern, *body, dataclasses.replace(PRM, coarse_start="yes"), sdf=sdf)
 
 
+@pytest.mark.slow
 def test_coarse_level_that_cannot_sew_is_dropped(result, body, sdf, pattern, coarse_skirt):
     # the coarse back panel a metre away: its seams cannot close in 300
     # sew steps (0.45 m at the sew speed); the fine garment then sews from
     # its own placement and gives the plain drape's bytes
-    far = dataclasses.replace(coarse_skirt, placed=coarse_skirt.placed + (coarse_skirt.panel[:, None] == 1) * [0, 1.0, 0])
+    far = dataclasses.replace(
+        coarse_skirt, placed=coarse_skirt.placed + (coarse_skirt.panel[:, None] == 1) * [0, 1.0, 0]
+    )
     prm = dataclasses.replace(PRM, max_sew_steps=300)
     assert result.stats["sew_steps"] < 300
     r = drape(_with_coarse(pattern, far), *body, prm, sdf=sdf, self_intersections=self_intersecting_faces)
@@ -935,6 +1048,7 @@ def test_coarse_level_that_cannot_sew_is_dropped(result, body, sdf, pattern, coa
     assert r.status == "ok" and r.stats["vertices_sha256"] == result.stats["vertices_sha256"]
 
 
+@pytest.mark.slow
 def test_perturbation_goes_to_the_coarse_start(coarse_result, body, sdf, pattern, coarse_skirt):
     prm = dataclasses.replace(PRM, perturbation=0.002, seed=3)
     r = drape(_with_coarse(pattern, coarse_skirt), *body, prm, sdf=sdf, self_intersections=self_intersecting_faces)
@@ -964,9 +1078,11 @@ def test_placed_pattern_file_keeps_the_coarse_levels(tmp_path, pattern, coarse_s
         load_placed_pattern(tmp_path / "t.npz")
 
 
+@pytest.mark.slow
 def test_placement_makes_the_coarse_levels():
     from gst_filters.io.bodies import load_body
-    from gst_filters.patterns import add_coarse_levels, mesh_pattern, place_pattern, resolve_pattern
+    from gst_filters.io.pattern_files import resolve_pattern
+    from gst_filters.patterns import add_coarse_levels, mesh_pattern, place_pattern
 
     V, F = load_body("banana")
     pat = resolve_pattern("tshirt_fitted")
@@ -989,14 +1105,30 @@ def test_cli_coarse_vertices_is_checked(files, tmp_path):
     from runner.cli import main
 
     out = tmp_path / "g.ply"
-    r = CliRunner().invoke(main, ["drape", "tshirt_fitted", "-b", str(files / "body.ply"), "-o", str(out),
-                                  "--coarse-vertices", "-3", "-q"])
+    r = CliRunner().invoke(
+        main, ["drape", "tshirt_fitted", "-b", str(files / "body.ply"), "-o", str(out), "--coarse-vertices", "-3", "-q"]
+    )
     assert r.exit_code == 2 and "error: --coarse-vertices must be >= 0, got -3" in r.output
-    r = CliRunner().invoke(main, ["drape", "tshirt_fitted", "-b", "banana", "-o", str(out), "--edge-length", "0.05",
-                                  "--coarse-vertices", "20", "-q"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "drape",
+            "tshirt_fitted",
+            "-b",
+            "banana",
+            "-o",
+            str(out),
+            "--edge-length",
+            "0.05",
+            "--coarse-vertices",
+            "20",
+            "-q",
+        ],
+    )
     assert r.exit_code == 2 and "coarse vertex count must be 0 (off) or an integer >= 50, got 20" in r.output
     assert not out.exists()
-    r = CliRunner().invoke(main, ["dataset", "build", str(tmp_path / "ds"), "--styles", "tshirt_fitted",
-                                  "--coarse-vertices", "-1"])
+    r = CliRunner().invoke(
+        main, ["dataset", "build", str(tmp_path / "ds"), "--styles", "tshirt_fitted", "--coarse-vertices", "-1"]
+    )
     assert r.exit_code == 2 and "error: --coarse-vertices must be >= 0, got -1" in r.output
     assert not (tmp_path / "ds").exists()

@@ -192,7 +192,7 @@ def test_kept_body_distances_give_the_same_pushes():
 def test_body_sdf_mends_a_wrong_sign():
     import open3d as o3d
 
-    from gst_filters.drape.contact import _resample_sign_flips
+    from gst_filters.drape.contact.body_sdf import _resample_sign_flips
 
     sdf = _sphere_sdf()
     assert np.isfinite(sdf.lipschitz) and 0.9 < sdf.lipschitz < 2.0
@@ -233,7 +233,7 @@ def _edges(F):
 
 
 def test_edge_candidate_lists_hold_every_box_pair_once():
-    from gst_filters.drape.contact import _edge_boxes, _edge_lists
+    from gst_filters.drape.contact.edge_edge import _edge_boxes, _edge_lists
 
     X0, F = _folded_sheet(k=10)
     E = _edges(F)
@@ -241,16 +241,25 @@ def test_edge_candidate_lists_hold_every_box_pair_once():
     X = X0 + np.random.default_rng(2).normal(scale=5e-4, size=X0.shape)
     box = _edge_boxes(X, E, 0.002)
     ptr, cand = _edge_lists(X, E, weld, box, 0.011)
-    got = {(e, int(f)) for e in range(len(E)) for f in cand[ptr[e]:ptr[e + 1]]}
+    got = {(e, int(f)) for e in range(len(E)) for f in cand[ptr[e] : ptr[e + 1]]}
     assert int(ptr[-1]) == len(got)  # no pair twice
     for e in range(len(E)):
-        assert list(cand[ptr[e]:ptr[e + 1]]) == sorted(cand[ptr[e]:ptr[e + 1]])
+        assert list(cand[ptr[e] : ptr[e + 1]]) == sorted(cand[ptr[e] : ptr[e + 1]])
     # brute force: boxes meet, lower index first, no shared vertex
-    meet = ~((box[None, :, 0] > box[:, None, 3]) | (box[None, :, 3] < box[:, None, 0])
-             | (box[None, :, 1] > box[:, None, 4]) | (box[None, :, 4] < box[:, None, 1])
-             | (box[None, :, 2] > box[:, None, 5]) | (box[None, :, 5] < box[:, None, 2]))
-    share = ((E[:, None, 0] == E[None, :, 0]) | (E[:, None, 0] == E[None, :, 1])
-             | (E[:, None, 1] == E[None, :, 0]) | (E[:, None, 1] == E[None, :, 1]))
+    meet = ~(
+        (box[None, :, 0] > box[:, None, 3])
+        | (box[None, :, 3] < box[:, None, 0])
+        | (box[None, :, 1] > box[:, None, 4])
+        | (box[None, :, 4] < box[:, None, 1])
+        | (box[None, :, 2] > box[:, None, 5])
+        | (box[None, :, 5] < box[:, None, 2])
+    )
+    share = (
+        (E[:, None, 0] == E[None, :, 0])
+        | (E[:, None, 0] == E[None, :, 1])
+        | (E[:, None, 1] == E[None, :, 0])
+        | (E[:, None, 1] == E[None, :, 1])
+    )
     e, f = np.nonzero(meet & ~share & (np.arange(len(E))[:, None] < np.arange(len(E))[None, :]))
     assert got == set(zip(e.tolist(), f.tolist()))
     assert len(got) > 0
@@ -259,8 +268,7 @@ def test_edge_candidate_lists_hold_every_box_pair_once():
 def test_edge_contact_separates_two_edges_of_a_fold():
     # two triangles with no shared vertex: edge 0-1 along x, edge 3-4 along
     # y, 2 mm above it now and 10 mm above at the start of the substep
-    X = np.array([[-0.01, 0, 0], [0.01, 0, 0], [0, -0.02, -0.03],
-                  [0, -0.01, 0.002], [0, 0.01, 0.002], [0.02, 0, 0.04]])
+    X = np.array([[-0.01, 0, 0], [0.01, 0, 0], [0, -0.02, -0.03], [0, -0.01, 0.002], [0, 0.01, 0.002], [0.02, 0, 0.04]])
     Xprev = X.copy()
     Xprev[3:, 2] += 0.008
     F = np.array([[0, 1, 2], [3, 4, 5]], dtype=np.int64)
