@@ -25,6 +25,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from gst_filters.io.mesh import write_mesh  # noqa: E402
 from runner.batch import run_batch  # noqa: E402
 
+# a MeshLab script, its lines as MeshLab writes them
 SCRIPT = """<!DOCTYPE FilterScript>
 <FilterScript>
  <filter name="Garment Style Transfer: Fold Curvature per Vertex"><Param type="RichMesh" value="2" name="Mesh"/></filter>
@@ -62,8 +63,7 @@ def make(root, styles, bodies, n):
             g[b] = f"garments/s{s}/{b}.ply"
         st[f"s{s}"] = {"garments": g}
     with open(os.path.join(root, "manifest.json"), "w") as f:
-        json.dump({"format": "gst-dataset", "version": 1, "standard_body": names[0], "bodies": bd,
-                   "styles": st}, f)
+        json.dump({"format": "gst-dataset", "version": 1, "standard_body": names[0], "bodies": bd, "styles": st}, f)
 
 
 def _median_job(out):
@@ -100,8 +100,7 @@ def main():
             except ImportError:
                 pass
             else:
-                with LocalCluster(n_workers=cores, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cl:
+                with LocalCluster(n_workers=cores, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
                     out = os.path.join(td, "dask")
                     t0 = time.perf_counter()
                     res = run_batch(os.path.join(td, "ds"), script, out, dask_address=cl.scheduler_address)

@@ -40,8 +40,10 @@ def main():
     frames = {n: body_frame(*bodies[n], what=n) for n in SAMPLE_BODIES}
     S = sizing(frames)
     if a.targets:
-        print(f"{'style':18s} {'target':>7s} {'h cm':>6s} {'verts':>7s} {'min ang':>7s} "
-              f"{'p01 ang':>7s} {'edge/h':>6s} {'mesh s':>6s} {'place s':>7s} {'selfint':>7s}")
+        print(
+            f"{'style':18s} {'target':>7s} {'h cm':>6s} {'verts':>7s} {'min ang':>7s} "
+            f"{'p01 ang':>7s} {'edge/h':>6s} {'mesh s':>6s} {'place s':>7s} {'selfint':>7s}"
+        )
         for style, n in (("tshirt_classic", 11000), ("dress_shift", 18000), ("gown_ball", 78000)):
             p = library_pattern(style, S)
             h = edge_length_for_vertex_count(p, n)
@@ -53,12 +55,16 @@ def main():
             tp = time.perf_counter() - t
             q = m.quality["all"]
             si = self_intersections(pp.placed, pp.faces)
-            print(f"{style:18s} {n:7d} {h:6.3f} {len(m.uv):7d} {q['min_angle_deg']:7.1f} "
-                  f"{q['p01_angle_deg']:7.1f} {q['edge_mean_over_h']:6.3f} {tm:6.2f} {tp:7.2f} {si:7d}")
+            print(
+                f"{style:18s} {n:7d} {h:6.3f} {len(m.uv):7d} {q['min_angle_deg']:7.1f} "
+                f"{q['p01_angle_deg']:7.1f} {q['edge_mean_over_h']:6.3f} {tm:6.2f} {tp:7.2f} {si:7d}"
+            )
         return
     styles = a.styles.split(",") if a.styles else style_names()
-    print(f"{'style':18s} {'body':7s} {'verts':>6s} {'tris':>6s} {'seam pr':>7s} {'min ang':>7s} "
-          f"{'ease min':>8s} {'min d mm':>8s} {'selfint':>7s} {'mesh s':>6s} {'place s':>7s}")
+    print(
+        f"{'style':18s} {'body':7s} {'verts':>6s} {'tris':>6s} {'seam pr':>7s} {'min ang':>7s} "
+        f"{'ease min':>8s} {'min d mm':>8s} {'selfint':>7s} {'mesh s':>6s} {'place s':>7s}"
+    )
     for s in styles:
         p = library_pattern(s, S)
         ease = garment_ease(p, S)
@@ -71,9 +77,11 @@ def main():
             tp = time.perf_counter() - t
             si = self_intersections(pp.placed, pp.faces)
             emin = min(ease[b].values())
-            print(f"{s:18s} {b:7s} {len(m.uv):6d} {len(m.faces):6d} {len(m.seam_pairs):7d} "
-                  f"{m.quality['all']['min_angle_deg']:7.1f} {emin:8.1f} "
-                  f"{1000 * pp.meta['placement_min_distance_m']:8.1f} {si:7d} {tm:6.2f} {tp:7.2f}")
+            print(
+                f"{s:18s} {b:7s} {len(m.uv):6d} {len(m.faces):6d} {len(m.seam_pairs):7d} "
+                f"{m.quality['all']['min_angle_deg']:7.1f} {emin:8.1f} "
+                f"{1000 * pp.meta['placement_min_distance_m']:8.1f} {si:7d} {tm:6.2f} {tp:7.2f}"
+            )
 
 
 if __name__ == "__main__":

@@ -34,7 +34,6 @@ from gst_filters.errors import (
 from gst_filters.layers import read_layer
 from gst_filters.registry import (
     Absolute,
-    MeshParam,
     Percentage,
     PercentParam,
     all_filters,
@@ -111,9 +110,7 @@ def describe_filter(name: str) -> str:
     d = get_filter(name)
     lines = [f"{d.name} ({d.display_name})", "", d.description, "", "Parameters:"]
     for p in d.params:
-        lines.append(
-            f"  {p.name} [{p.mlx_name}] : {p.describe_type()} = {p.to_json()['default']!r}"
-        )
+        lines.append(f"  {p.name} [{p.mlx_name}] : {p.describe_type()} = {p.to_json()['default']!r}")
         lines.append(f"      {p.description}")
     if not d.params:
         lines.append("  (none)")

@@ -211,8 +211,9 @@ class Settings:
     def to_dict(self) -> dict:
         """Every field by name (JSON-serialisable)."""
         return {
-            f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in dataclasses.fields(self)
-        }  # type: ignore[arg-type]
+            f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+            for f in dataclasses.fields(self)  # type: ignore[arg-type]
+        }
 
     def replace(self, **changes: Any) -> Any:
         """A copy with ``changes`` (validated; an unknown name is an error)."""

@@ -42,11 +42,20 @@ def sphere(radius=0.2, n=40):
     V = radius * np.concatenate([[[0, 0, -1.0]], ring, [[0, 0, 1.0]]])
     idx = 1 + np.arange(n * 2 * n).reshape(n, 2 * n)
     nxt = np.roll(idx, -1, axis=1)
-    quads = np.concatenate([np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
-                            np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3)])
+    quads = np.concatenate(
+        [
+            np.stack([idx[:-1], nxt[:-1], nxt[1:]], -1).reshape(-1, 3),
+            np.stack([idx[:-1], nxt[1:], idx[1:]], -1).reshape(-1, 3),
+        ]
+    )
     top = len(V) - 1
-    F = np.concatenate([np.stack([np.zeros(2 * n, int), nxt[0], idx[0]], 1), quads,
-                        np.stack([np.full(2 * n, top), idx[-1], nxt[-1]], 1)])
+    F = np.concatenate(
+        [
+            np.stack([np.zeros(2 * n, int), nxt[0], idx[0]], 1),
+            quads,
+            np.stack([np.full(2 * n, top), idx[-1], nxt[-1]], 1),
+        ]
+    )
     return V, F
 
 

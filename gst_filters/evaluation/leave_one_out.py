@@ -58,6 +58,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -138,7 +139,7 @@ class Evaluation:
     times: dict
     meshes: dict
     fold_curvature: dict
-    dataset: object = None
+    dataset: Any = None
 
 
 def evaluate_dataset(
@@ -270,7 +271,8 @@ class _Run:
         self.tsets: dict = {}
         self.pairs_of: dict = {}
         self.queries: dict = {}
-        self.std_query: SurfaceQuery | None = None
+        # (set with the training sets)
+        self.std_query: SurfaceQuery = None  # type: ignore[assignment]
         self.rows: list[dict] = []
         self.hists: dict = {t: {} for t in targets}
         self.meshes: dict = {}
@@ -427,8 +429,10 @@ def _fold_model(run: _Run, fold: dict, g: _Garment, v: Variant):
         nz = models["all"].n_components
         ck = ("x", min(v.components, nz)) if v.components is not None else ("var", v.variance)
         if ck not in models:
-            kw = {"components": ck[1]} if ck[0] == "x" else {"variance": ck[1]}
-            models[ck] = fit_model(ts, exclude=g.s, min_count=run.min_count, **kw)
+            if ck[0] == "x":
+                models[ck] = fit_model(ts, exclude=g.s, min_count=run.min_count, components=int(ck[1] or 0))
+            else:
+                models[ck] = fit_model(ts, exclude=g.s, min_count=run.min_count, variance=ck[1])
         model = models[ck]
     if v.tunes(run.params):
         tk = tuning_key(v)
@@ -523,7 +527,7 @@ def _summary(run: _Run, t: str, order: list[str]) -> dict:
         rs = run.rows_of(t, n)
         if not rs:
             continue
-        d = {"garments": len(rs)}
+        d: dict[str, Any] = {"garments": len(rs)}
         for c in _SCALARS:
             vals = [r[c] for r in rs]
             d[c] = (

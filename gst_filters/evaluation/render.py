@@ -92,15 +92,15 @@ class Scene:
             depth.append(T[:, :, 1].mean(axis=1) + bias)
         if not polys:
             raise BadParameterError("render: the scene is empty")
-        polys = np.concatenate(polys)
-        cols = np.clip(np.concatenate(cols), 0.0, 1.0)
+        P2 = np.concatenate(polys)
+        C2 = np.clip(np.concatenate(cols), 0.0, 1.0)
         order = np.argsort(-np.concatenate(depth), kind="stable")  # far (large y) first
         pc = PolyCollection(
-            polys[order], facecolors=cols[order], edgecolors=cols[order], linewidths=0.25, antialiased=False
+            list(P2[order]), facecolors=C2[order], edgecolors=C2[order], linewidths=0.25, antialiased=False
         )
         ax.add_collection(pc)
         if bounds is None:
-            lo, hi = polys.reshape(-1, 2).min(axis=0), polys.reshape(-1, 2).max(axis=0)
+            lo, hi = P2.reshape(-1, 2).min(axis=0), P2.reshape(-1, 2).max(axis=0)
         else:
             lo, hi = bounds
         pad = 0.03 * float(np.max(hi - lo))

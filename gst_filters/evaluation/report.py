@@ -222,7 +222,8 @@ def markdown_to_html(md: str) -> str:
         s = re.sub(r"\*([^*]+)\*", r"<i>\1</i>", s)
         return s
 
-    out, table = [], []
+    out: list[str] = []
+    table: list[str] = []
 
     def flush():
         if not table:

@@ -194,13 +194,13 @@ def floors_of(rows: list[dict]) -> dict:
     known = [v for v in per.values() if v["distance_reachable"] is not None]
     return {
         "garments": per,
-        "passed": {k: int(sum(v[k] for v in per.values())) for k in ("style", "penetration", "distance")},
+        "passed": {k: int(sum(bool(v[k]) for v in per.values())) for k in ("style", "penetration", "distance")},
         "of": len(per),
         "distance_reachable": {
             "garments": len(known),
-            "reachable": int(sum(v["distance_reachable"] for v in known)),
-            "passed_where_reachable": int(sum(v["distance"] for v in known if v["distance_reachable"])),
-            "passed_where_not": int(sum(v["distance"] for v in known if not v["distance_reachable"])),
+            "reachable": int(sum(bool(v["distance_reachable"]) for v in known)),
+            "passed_where_reachable": int(sum(bool(v["distance"]) for v in known if v["distance_reachable"])),
+            "passed_where_not": int(sum(bool(v["distance"]) for v in known if not v["distance_reachable"])),
         },
         "rules": {
             "style": "r_ab <= 0.5 * r_ab_redraped",

@@ -32,6 +32,7 @@ A variant is named ``MODE/CORRESPONDENCE/MASK[/KEY=VALUE...]``
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -232,7 +233,8 @@ def parse_variant(text: str) -> Variant:
     if len(parts) == 3 and mode in ("mean", "field"):
         return Variant(mode, corr, mask)
     if mode == "field":
-        got, last = {}, -1
+        got: dict[str, Any] = {}
+        last = -1
         for part in parts[3:]:
             k, _, val = part.partition("=")
             if k not in FIELD_KEYS or FIELD_KEYS.index(k) <= last:

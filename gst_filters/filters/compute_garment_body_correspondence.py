@@ -25,10 +25,14 @@ from gst_filters.registry import MeshParam, PercentParam, register_filter
     params=[
         MeshParam("body", "Body", 0, "The body layer (default 0: the standard body)."),
         MeshParam("garment", "Garment", 2, "The garment layer on that body (default 2)."),
-        PercentParam("max_distance", "MaxDistance", 0.08,
-                     "Coverage threshold: a body triangle farther than this from every garment "
-                     "centroid is not covered (absolute, metres, or % of the body's bbox diagonal).",
-                     reference="body"),
+        PercentParam(
+            "max_distance",
+            "MaxDistance",
+            0.08,
+            "Coverage threshold: a body triangle farther than this from every garment "
+            "centroid is not covered (absolute, metres, or % of the body's bbox diagonal).",
+            reference="body",
+        ),
     ],
 )
 def compute_garment_body_correspondence(ms, *, body: int, garment: int, max_distance: float) -> dict:
@@ -40,8 +44,7 @@ def compute_garment_body_correspondence(ms, *, body: int, garment: int, max_dist
     set_vertex_fields(ms, garment, gd, "body_distance")
     cov = face_to_vertex_mean(Fb, Vb.shape[0], corr.body_valid.astype(np.float64))
     bd = face_to_vertex_mean(Fb, Vb.shape[0], corr.body_distance)
-    set_vertex_fields(ms, body, cov, "garment_coverage", attributes={"garment_distance": bd},
-                      color_range=(0.0, 1.0))
+    set_vertex_fields(ms, body, cov, "garment_coverage", attributes={"garment_distance": bd}, color_range=(0.0, 1.0))
     return {
         "body_faces": int(Fb.shape[0]),
         "garment_faces": int(Fg.shape[0]),

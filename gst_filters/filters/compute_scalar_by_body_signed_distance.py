@@ -33,5 +33,9 @@ def compute_scalar_by_body_signed_distance(ms, *, mesh: int, body: int) -> dict:
     sd = SurfaceQuery(Vb, Fb, what=f"filter '{NAME}': body").signed_distance(V)
     r = float(np.abs(sd).max()) or 1.0
     set_vertex_fields(ms, mesh, sd, "body_signed_distance", color_range=(-r, r))
-    return {**inside_counts(sd), "min_signed_distance": float(sd.min()),
-            "mean_signed_distance": float(sd.mean()), "vertex_count": int(sd.shape[0])}
+    return {
+        **inside_counts(sd),
+        "min_signed_distance": float(sd.min()),
+        "mean_signed_distance": float(sd.mean()),
+        "vertex_count": int(sd.shape[0]),
+    }

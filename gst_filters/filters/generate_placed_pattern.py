@@ -22,23 +22,29 @@ from gst_filters.registry import EnumParam, FloatParam, MeshParam, StringParam, 
         "quality and the custom attribute 'panel' hold each vertex's panel index."
     ),
     params=[
-        StringParam("pattern", "Pattern", "tshirt_classic",
-                    "A library style name (gst pattern list) or a pattern spec .json path."),
+        StringParam(
+            "pattern",
+            "Pattern",
+            "tshirt_classic",
+            "A library style name (gst pattern list) or a pattern spec .json path.",
+        ),
         MeshParam("body", "Body", 0, "Body layer to place the panels around (default 0)."),
-        FloatParam("edge_length", "EdgeLength", 0.015,
-                   "Target triangle edge length in metres.", min=0.002, max=0.1),
-        EnumParam("arm_placement", "ArmPlacement", "axis",
-                  "Sleeves placed as a tube round a line fitted to the arm (axis), or each ring round the "
-                  "arm's own centre at its height (centreline).", values=("axis", "centreline")),
+        FloatParam("edge_length", "EdgeLength", 0.015, "Target triangle edge length in metres.", min=0.002, max=0.1),
+        EnumParam(
+            "arm_placement",
+            "ArmPlacement",
+            "axis",
+            "Sleeves placed as a tube round a line fitted to the arm (axis), or each ring round the "
+            "arm's own centre at its height (centreline).",
+            values=("axis", "centreline"),
+        ),
         StringParam("label", "Label", "", "Layer name (default: the pattern name)."),
     ],
 )
-def generate_placed_pattern(ms, *, pattern: str, body: int, edge_length: float, arm_placement: str,
-                            label: str) -> dict:
+def generate_placed_pattern(ms, *, pattern: str, body: int, edge_length: float, arm_placement: str, label: str) -> dict:
     V, F = read_layer(ms, body, "generate_placed_pattern", "body")
     pat = resolve_pattern(pattern)
-    pp = place_pattern(pat, V, F, edge_length_m=edge_length, what=layer_label(ms, body),
-                       arm_placement=arm_placement)
+    pp = place_pattern(pat, V, F, edge_length_m=edge_length, what=layer_label(ms, body), arm_placement=arm_placement)
     q = pp.panel.astype(np.float64)
     layer = add_layer(ms, pp.placed, pp.faces, label or pat.name, quality=q, attributes={"panel": q})
     qa = pp.meta["quality"]["all"]

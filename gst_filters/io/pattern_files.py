@@ -23,8 +23,7 @@ from gst_filters.patterns.frame import body_frame
 from gst_filters.patterns.library import STYLES, library_pattern, sizing, style_names
 from gst_filters.patterns.spec import Pattern, pattern_from_dict, pattern_to_dict
 
-__all__ = ["load_pattern", "save_pattern", "sample_frames", "sample_sizing", "sample_pattern",
-           "resolve_pattern"]
+__all__ = ["load_pattern", "save_pattern", "sample_frames", "sample_sizing", "sample_pattern", "resolve_pattern"]
 
 
 def load_pattern(path) -> Pattern:
@@ -97,6 +96,4 @@ def resolve_pattern(style_or_path) -> Pattern:
         return sample_pattern(s)
     if s.lower().endswith(".json") or os.path.exists(s):
         return load_pattern(s)
-    raise BadParameterError(
-        f"unknown style {s!r}: not a library style ({', '.join(style_names())}) nor a .json spec"
-    )
+    raise BadParameterError(f"unknown style {s!r}: not a library style ({', '.join(style_names())}) nor a .json spec")

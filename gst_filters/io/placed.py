@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import json
 import os
+from typing import Any
 
 import numpy as np
 
-from gst_filters.errors import BadFileError
 from gst_filters.drape.placed import PlacedPattern
+from gst_filters.errors import BadFileError
 from gst_filters.io.atomic import atomic_file
 from gst_filters.io.pattern_files import load_pattern, sample_pattern
 from gst_filters.patterns.library import STYLES, style_names
@@ -42,7 +43,7 @@ def save_placed_pattern(path, p: PlacedPattern, *, overwrite: bool = False) -> N
     BadFileError
         ``path`` exists and ``overwrite`` is False, or its folder does not exist.
     """
-    arrays = {}
+    arrays: dict[str, Any] = {}
     for level, q in enumerate(p.levels()):
         pre = f"coarse{level}_" if level else ""
         arrays.update({pre + k: np.asarray(getattr(q, k)) for k in _ARRAYS})
@@ -84,9 +85,16 @@ def load_placed_pattern(path) -> PlacedPattern:
     return levels[0]
 
 
-def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
-                  coarse_vertices: int | None = None, vertices: int | None = None,
-                  arm_placement: str = "axis") -> PlacedPattern:
+def pattern_input(
+    path,
+    body_V,
+    body_F,
+    *,
+    edge_length_m: float = 0.015,
+    coarse_vertices: int | None = None,
+    vertices: int | None = None,
+    arm_placement: str = "axis",
+) -> PlacedPattern:
     """The PlacedPattern for a drape input file.
 
     ``.npz``: a saved PlacedPattern (used as is, with the coarse levels it
@@ -116,11 +124,15 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
         )
     if ext == ".npz":
         if vertices is not None:
-            raise BadFileError(f"{path}: a placed pattern is triangulated already; a vertex count applies to "
-                               "a pattern spec (.json) or a library style")
+            raise BadFileError(
+                f"{path}: a placed pattern is triangulated already; a vertex count applies to "
+                "a pattern spec (.json) or a library style"
+            )
         if arm_placement != "axis":
-            raise BadFileError(f"{path}: a placed pattern is placed already; an arm placement applies to "
-                               "a pattern spec (.json) or a library style")
+            raise BadFileError(
+                f"{path}: a placed pattern is placed already; an arm placement applies to "
+                "a pattern spec (.json) or a library style"
+            )
         return load_placed_pattern(path)
     if ext == ".json":
         if not os.path.isfile(path):
@@ -131,8 +143,9 @@ def pattern_input(path, body_V, body_F, *, edge_length_m: float = 0.015,
 
 def _place(pattern, body_V, body_F, edge_length_m, coarse_vertices, vertices, arm_placement="axis"):
     if vertices is None:
-        return place_pattern(pattern, body_V, body_F, edge_length_m, coarse_vertices=coarse_vertices,
-                             arm_placement=arm_placement)
+        return place_pattern(
+            pattern, body_V, body_F, edge_length_m, coarse_vertices=coarse_vertices, arm_placement=arm_placement
+        )
     # as gst_filters.dataset.build.library_style_sources meshes a style given a count
     h_cm = edge_length_for_vertex_count(pattern, int(vertices))
     mesh = add_coarse_levels(pattern, mesh_pattern(pattern, h_cm), coarse_vertices)

@@ -32,8 +32,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from gst_filters.errors import BadMeshError
 from gst_filters.bodies.measure import measure_body, slice_loops
+from gst_filters.errors import BadMeshError
 
 __all__ = ["body_frame", "arm_axis_fit"]
 

@@ -149,8 +149,9 @@ def parse_styles(rows, source: str = "styles") -> dict:
             what = f"missing field {missing[0]!r}" if missing else f"unknown field {extra[0]!r}"
             raise BadParameterError(f"{where}: {what}; fields: name, {', '.join(names)}, note")
         if row["garment_type"] not in GARMENT_TYPES:
-            raise BadParameterError(f"{where}: garment_type expects one of {', '.join(GARMENT_TYPES)}, "
-                                    f"got {row['garment_type']!r}")
+            raise BadParameterError(
+                f"{where}: garment_type expects one of {', '.join(GARMENT_TYPES)}, got {row['garment_type']!r}"
+            )
         for n in names[1:]:
             v = row[n]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -219,10 +220,13 @@ def sizing(frames: dict, standard: str | None = None) -> dict:
         LG = np.maximum(LG, np.interp(v, zv, T["leg_girth"], left=0.0, right=0.0))
         LX = np.maximum(LX, np.interp(v, zv, T["leg_x"], left=0.0, right=0.0))
         crotch_v = min(crotch_v, f["crotch_z"] + shift)
-        lms[name] = {
-            k: f[k + "_z"] + shift for k in ("bust", "waist", "hip", "armpit", "crotch", "shoulder")
-        } | {"floor": shift, "bust_girth": f["bust"], "waist_girth": f["waist"],
-             "hip_girth": f["hip"], "arm_girth": f["arm_girth"]}
+        lms[name] = {k: f[k + "_z"] + shift for k in ("bust", "waist", "hip", "armpit", "crotch", "shoulder")} | {
+            "floor": shift,
+            "bust_girth": f["bust"],
+            "waist_girth": f["waist"],
+            "hip_girth": f["hip"],
+            "arm_girth": f["arm_girth"],
+        }
     # robust: max over +-2 cm
     G = np.maximum.reduce([np.roll(G, k) for k in range(-2, 3)])
     return {
@@ -259,10 +263,15 @@ def _quarter(v, S, st):
 
 
 def _side_points(S, st, v_top, v_bot, skirt: bool):
-    vs = np.unique(np.concatenate([
-        np.arange(v_top, v_bot, -3.0), [v_bot],
-        [x for x in (S["bust_z"], S["waist_z"], S["hip_z"]) if v_bot < x < v_top],
-    ]))[::-1]
+    vs = np.unique(
+        np.concatenate(
+            [
+                np.arange(v_top, v_bot, -3.0),
+                [v_bot],
+                [x for x in (S["bust_z"], S["waist_z"], S["hip_z"]) if v_bot < x < v_top],
+            ]
+        )
+    )[::-1]
     u = np.array([_quarter(x, S, st) for x in vs])
     if skirt:
         vh = S["hip_v"]
@@ -352,8 +361,7 @@ def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: st
         (f"side_{near}", "polyline", side[:-1].tolist()),
         (f"armhole_{near}", "cubic", [[u_ap, v_ap], arm_c1, arm_c2]),
         (f"shoulder_{near}", "line", [[u_sp, v_sp]]),
-        (f"neck_{near}", "cubic", [[u_np, v_np], [u_np, v_np - 0.6 * depth],
-                                     [0.55 * u_np, v_np - depth]]),
+        (f"neck_{near}", "cubic", [[u_np, v_np], [u_np, v_np - 0.6 * depth], [0.55 * u_np, v_np - depth]]),
     ]
     top = [0.0, v_np - depth]
     names = [r[0].replace(near, far) for r in right]
@@ -369,10 +377,15 @@ def _bodice(S, st, v_hem, *, front: bool, split_hem: bool, skirt: bool, name: st
         edges, mirrored = _mirror_edges(right, top, names)
         hem = Edge("hem", "line", np.array([[-side[0, 0], v_hem]]))
         all_edges = [hem] + edges + mirrored
-    placement = {"kind": "torso", "facing": "front" if front else "back",
-                 "anchor_v": S["bust_z"], "landmark": "bust", "offset": 0.0, "clearance": 2.0}
-    arm_len = _cubic_len(np.array([u_ap, v_ap]), np.array(arm_c1), np.array(arm_c2),
-                         np.array([u_sp, v_sp]))
+    placement = {
+        "kind": "torso",
+        "facing": "front" if front else "back",
+        "anchor_v": S["bust_z"],
+        "landmark": "bust",
+        "offset": 0.0,
+        "clearance": 2.0,
+    }
+    arm_len = _cubic_len(np.array([u_ap, v_ap]), np.array(arm_c1), np.array(arm_c2), np.array([u_sp, v_sp]))
     return Panel(name, all_edges, placement), arm_len
 
 
@@ -383,8 +396,12 @@ def _sleeve(S, st, side: str, armhole_front: float, armhole_back: float, name: s
     target = 0.5 * (armhole_front + armhole_back)
 
     def cap_len(ch):
-        return _cubic_len(np.array([x0, L]), np.array([0.6 * x0, L + CAP_RISE * ch]),
-                          np.array([0.35 * x0, L + ch]), np.array([0.0, L + ch]))
+        return _cubic_len(
+            np.array([x0, L]),
+            np.array([0.6 * x0, L + CAP_RISE * ch]),
+            np.array([0.35 * x0, L + ch]),
+            np.array([0.0, L + ch]),
+        )
 
     lo, hi = 0.5, 40.0
     if cap_len(hi) < target or cap_len(lo) > target:
@@ -421,9 +438,10 @@ def _trouser_front_left(S, st, v_top, v_hem):
     # the leg's half-panel: from the inseam to the side
     u_in = np.maximum(1.0, lx - w / 2.0)
     u_out = np.maximum(u_in + w, 0.0)
-    side = np.vstack([np.column_stack([u_out[::-1], vs_leg[::-1]]),
-                      np.column_stack([np.maximum(u_up[::-1], 0.0), vs_up[::-1]])])
-    side[len(vs_leg):, 0] = np.maximum(side[len(vs_leg):, 0], 0.0)
+    side = np.vstack(
+        [np.column_stack([u_out[::-1], vs_leg[::-1]]), np.column_stack([np.maximum(u_up[::-1], 0.0), vs_up[::-1]])]
+    )
+    side[len(vs_leg) :, 0] = np.maximum(side[len(vs_leg) :, 0], 0.0)
     # make the crotch-level side at least as wide as the leg top
     side[len(vs_leg), 0] = max(side[len(vs_leg), 0], side[len(vs_leg) - 1, 0])
     u_w = side[-1, 0]
@@ -556,9 +574,20 @@ def _skirt(S, style):
         m = mirrored[0]
         m = Edge(m.name, m.kind, np.vstack([[-side[-1, 0], v_w], m.points[1:]]))
         panel_edges = [hem, edges[0], waist, m]
-        panels.append(Panel(nm, panel_edges, {
-            "kind": "torso", "facing": facing, "anchor_v": S["bust_z"], "landmark": "bust",
-            "offset": 0.0, "clearance": 2.0}))
+        panels.append(
+            Panel(
+                nm,
+                panel_edges,
+                {
+                    "kind": "torso",
+                    "facing": facing,
+                    "anchor_v": S["bust_z"],
+                    "landmark": "bust",
+                    "offset": 0.0,
+                    "clearance": 2.0,
+                },
+            )
+        )
     seams = [
         Seam(("front", "hem"), ("skirt_front", "waist")),
         Seam(("back", "hem"), ("skirt_back", "waist")),
@@ -574,16 +603,32 @@ def _trousers(S, style):
     v_w = S["waist_z"]
     fl = _trouser_front_left(S, style, v_w, style.length)
     fr = _mirror_panel_edges(fl)
-    quarters = {"trousers_front_left": (fl, "front"), "trousers_front_right": (fr, "front"),
-                "trousers_back_left": (fr, "back"), "trousers_back_right": (fl, "back")}
+    quarters = {
+        "trousers_front_left": (fl, "front"),
+        "trousers_front_right": (fr, "front"),
+        "trousers_back_left": (fr, "back"),
+        "trousers_back_right": (fl, "back"),
+    }
     panels = []
     for nm, (edges, facing) in quarters.items():
         # left and right quarters' crotch points start 1 cm either side
         # of the centre line (their waists CROTCH_EXT further out)
         au = -(1.0 + CROTCH_EXT) if nm.endswith("front_left") or nm.endswith("back_right") else 1.0 + CROTCH_EXT
-        panels.append(Panel(nm, [Edge(e.name, e.kind, e.points.copy()) for e in edges], {
-            "kind": "torso", "facing": facing, "anchor_u": au, "anchor_v": S["bust_z"],
-            "landmark": "bust", "offset": 0.0, "clearance": 2.0}))
+        panels.append(
+            Panel(
+                nm,
+                [Edge(e.name, e.kind, e.points.copy()) for e in edges],
+                {
+                    "kind": "torso",
+                    "facing": facing,
+                    "anchor_u": au,
+                    "anchor_v": S["bust_z"],
+                    "landmark": "bust",
+                    "offset": 0.0,
+                    "clearance": 2.0,
+                },
+            )
+        )
     seams = []
     for sd in ("left", "right"):
         seams += [

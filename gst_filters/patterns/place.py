@@ -50,16 +50,23 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from gst_filters.bodies.measure import slice_loops
-from gst_filters.errors import BadMeshError, BadParameterError
-from gst_filters.geometry.signed_distance import scene_signed_distance
-from gst_filters.geometry.mesh import validate_mesh
 from gst_filters.drape.placed import PlacedPattern
+from gst_filters.errors import BadMeshError, BadParameterError
+from gst_filters.geometry.mesh import validate_mesh
+from gst_filters.geometry.signed_distance import scene_signed_distance
 from gst_filters.patterns.frame import arm_axis_fit, body_frame
 from gst_filters.patterns.spec import FACINGS, Pattern
 from gst_filters.patterns.triangulate import resample_polyline, triangle_quality, triangulate_polygon
 
-__all__ = ["PatternMesh", "mesh_pattern", "place_pattern", "edge_length_for_vertex_count", "add_coarse_levels",
-           "COARSE_VERTICES", "COARSE_RATIO"]
+__all__ = [
+    "PatternMesh",
+    "mesh_pattern",
+    "place_pattern",
+    "edge_length_for_vertex_count",
+    "add_coarse_levels",
+    "COARSE_VERTICES",
+    "COARSE_RATIO",
+]
 
 # the coarse start (gst_filters.drape.placed.prolong, docs/drape.md): a pattern meshed with
 # more than COARSE_MIN_FACTOR x COARSE_VERTICES vertices gets a coarser
@@ -139,14 +146,14 @@ def mesh_pattern(pattern: Pattern, edge_length_cm: float, *, smooth_iterations: 
     quality = {}
     base = 0
     for pi, p in enumerate(pattern.panels):
-        B = []
+        parts: list[np.ndarray] = []
         starts = []
         for i, e in enumerate(p.edges):
             n = counts[(p.name, e.name)]
             pts = resample_polyline(p.edge_polyline(i), n)[:-1]
-            starts.append(sum(len(b) for b in B))
-            B.append(pts)
-        B = np.vstack(B)
+            starts.append(sum(len(b) for b in parts))
+            parts.append(pts)
+        B = np.vstack(parts)
         nb = len(B)
         X, T = triangulate_polygon(B, h, smooth_iterations=smooth_iterations, what=f"panel {p.name}")
         for i, e in enumerate(p.edges):
@@ -172,8 +179,7 @@ def mesh_pattern(pattern: Pattern, edge_length_cm: float, *, smooth_iterations: 
         pairs.append(np.stack([ia, ib], axis=1))
     seam_pairs = np.vstack(pairs) if pairs else np.zeros((0, 2), np.int64)
     quality["all"] = triangle_quality(uv, faces, h)
-    return PatternMesh(uv, faces, panel, seam_pairs, edge_vertices,
-                       [p.name for p in pattern.panels], quality, h)
+    return PatternMesh(uv, faces, panel, seam_pairs, edge_vertices, [p.name for p in pattern.panels], quality, h)
 
 
 def edge_length_for_vertex_count(pattern: Pattern, n_vertices: int) -> float:
@@ -192,8 +198,9 @@ def edge_length_for_vertex_count(pattern: Pattern, n_vertices: int) -> float:
     return h
 
 
-def add_coarse_levels(pattern: Pattern, mesh: PatternMesh, coarse_vertices: int = COARSE_VERTICES,
-                      ratio: float = COARSE_RATIO) -> PatternMesh:
+def add_coarse_levels(
+    pattern: Pattern, mesh: PatternMesh, coarse_vertices: int = COARSE_VERTICES, ratio: float = COARSE_RATIO
+) -> PatternMesh:
     """Give ``mesh`` its chain of coarser triangulations for the coarse start.
 
     While a level has more than ``COARSE_MIN_FACTOR x coarse_vertices``
@@ -351,8 +358,9 @@ def _place_torso(uv, pl, frame, h, band=None):
     x = a * np.cos(theta)
     y = yc + b * np.sin(theta)
     if band is not None and facing in ("front", "back"):
-        x, y = _clear_arms(uv[:, 0] - pl.get("anchor_u", 0.0), z - frame["z0"], x, y, a, b, yc,
-                           th_c, c, band, front=facing == "front")
+        x, y = _clear_arms(
+            uv[:, 0] - pl.get("anchor_u", 0.0), z - frame["z0"], x, y, a, b, yc, th_c, c, band, front=facing == "front"
+        )
     return np.column_stack([x, y, z])
 
 
@@ -451,16 +459,17 @@ def _place_arm(uv, pl, frame, h, torso_inside, arm_placement="axis"):
         # height (moved across the fitted line only, so that the rings keep
         # their spacing along it), where the slices reach
         z = c[:, 2]
-        off = np.stack([np.interp(z, C[:, 2], C[:, 0]) - c[:, 0],
-                        np.interp(z, C[:, 2], C[:, 1]) - c[:, 1], np.zeros_like(z)], axis=1)
+        off = np.stack(
+            [np.interp(z, C[:, 2], C[:, 0]) - c[:, 0], np.interp(z, C[:, 2], C[:, 1]) - c[:, 1], np.zeros_like(z)],
+            axis=1,
+        )
         off -= (off @ d)[:, None] * d[None]
         within = (z >= C[0, 2]) & (z <= C[-1, 2])
         return c + np.where(within[:, None], off, 0.0)
 
     def pos(t0):
         t = t0 + (pl["anchor_v"] - uv[:, 1])
-        return (centre(t)
-                + r[:, None] * (np.cos(theta)[:, None] * n_top + np.sin(theta)[:, None] * e_u))
+        return centre(t) + r[:, None] * (np.cos(theta)[:, None] * n_top + np.sin(theta)[:, None] * e_u)
 
     t0 = 0.0
     for _ in range(120):
@@ -549,9 +558,7 @@ def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(body_V.astype(np.float32)), o3d.core.Tensor(body_F.astype(np.uint32))
-    )
+    scene.add_triangles(o3d.core.Tensor(body_V.astype(np.float32)), o3d.core.Tensor(body_F.astype(np.uint32)))
     spread = _spreader(faces, len(P))
     P, moved, inside0 = _push_along_panel_normals(scene, P, faces, clearance_m, iterations, spread)
     sd = scene_signed_distance(scene, P)
@@ -651,10 +658,18 @@ def _edges_through_body(scene, P, faces):
     return Eu[de.reshape(3, -1).min(axis=0) < 0]
 
 
-def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015, *,
-                  frame: dict | None = None, mesh: PatternMesh | None = None,
-                  what: str = "body", coarse_vertices: int = COARSE_VERTICES,
-                  arm_placement: str = "axis") -> PlacedPattern:
+def place_pattern(
+    pattern: Pattern,
+    body_V,
+    body_F,
+    edge_length_m: float = 0.015,
+    *,
+    frame: dict | None = None,
+    mesh: PatternMesh | None = None,
+    what: str = "body",
+    coarse_vertices: int = COARSE_VERTICES,
+    arm_placement: str = "axis",
+) -> PlacedPattern:
     """Triangulate a pattern and place it around a body.
 
     Parameters
@@ -717,8 +732,11 @@ def place_pattern(pattern: Pattern, body_V, body_F, edge_length_m: float = 0.015
             f"pattern {pattern.name}: {int((sd < 0).sum())} vertices remain inside {what} after placement"
         )
     meta = _placement_meta(pattern, mesh, sd, moved, inside0, crossing, arm_placement)
-    coarse = None if mesh.coarse is None else _place_coarse(pattern, body_V, body_F, frame, mesh.coarse,
-                                                              what, arm_placement, meta)
+    coarse = (
+        None
+        if mesh.coarse is None
+        else _place_coarse(pattern, body_V, body_F, frame, mesh.coarse, what, arm_placement, meta)
+    )
     return PlacedPattern(
         rest_uv=mesh.uv / 100.0,
         placed=P,
@@ -735,8 +753,9 @@ def _place_coarse(pattern, body_V, body_F, frame, coarse_mesh, what, arm_placeme
     """The coarse levels placed (:func:`place_pattern` of ``coarse_mesh``),
     or None with ``meta["coarse_placement_failed"]`` saying why."""
     try:
-        return place_pattern(pattern, body_V, body_F, frame=frame, mesh=coarse_mesh, what=what,
-                             arm_placement=arm_placement)
+        return place_pattern(
+            pattern, body_V, body_F, frame=frame, mesh=coarse_mesh, what=what, arm_placement=arm_placement
+        )
     except BadMeshError as exc:
         meta["coarse_placement_failed"] = f"{len(coarse_mesh.uv)} vertices: {exc}"
         return None
@@ -795,9 +814,11 @@ def _placement_meta(pattern, mesh, sd, moved, inside0, crossing, arm_placement) 
         "placement_min_distance_m": float(sd.min()),
         "placement_pushed_vertices": int(moved),
         "placement_inside_before_push": {
-            n: int(inside0[mesh.panel == i].sum()) for i, n in enumerate(mesh.panel_names)},
+            n: int(inside0[mesh.panel == i].sum()) for i, n in enumerate(mesh.panel_names)
+        },
         "placement_crossing_edges": {
-            n: int((mesh.panel[crossing[:, 0]] == i).sum()) for i, n in enumerate(mesh.panel_names)},
+            n: int((mesh.panel[crossing[:, 0]] == i).sum()) for i, n in enumerate(mesh.panel_names)
+        },
         "seams": seams,
         "arm_placement": arm_placement,
     }

@@ -73,12 +73,7 @@ class Edge:
             p0, c, p1 = P
             return (1 - t) ** 2 * p0 + 2 * (1 - t) * t * c + t**2 * p1
         p0, c1, c2, p1 = P
-        return (
-            (1 - t) ** 3 * p0
-            + 3 * (1 - t) ** 2 * t * c1
-            + 3 * (1 - t) * t**2 * c2
-            + t**3 * p1
-        )
+        return (1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c1 + 3 * (1 - t) * t**2 * c2 + t**3 * p1
 
 
 @dataclass
@@ -248,8 +243,7 @@ def _parse_placement(ctx, d, path):
     out["anchor_v"] = ctx.number(d, "anchor_v", path)
     out["clearance"] = ctx.number(d, "clearance", path, required=False, default=2.0, lo=0.1, hi=30.0)
     if kind == "torso":
-        ctx.unknown(d, {"kind", "facing", "anchor_u", "anchor_v", "landmark", "offset", "clearance",
-                        "radius"}, path)
+        ctx.unknown(d, {"kind", "facing", "anchor_u", "anchor_v", "landmark", "offset", "clearance", "radius"}, path)
         out["anchor_u"] = ctx.number(d, "anchor_u", path, required=False, default=0.0)
         facing = ctx.get(d, "facing", path, (str, int, float))
         if isinstance(facing, str):
@@ -333,8 +327,7 @@ def _parse_panel(ctx, pname, pd) -> Panel:
     if a <= 0:
         raise ctx.fail(
             f"{path}.edges",
-            f"outline must run counter-clockwise (seen from outside the garment); "
-            f"its signed area is {a:.3g} cm^2",
+            f"outline must run counter-clockwise (seen from outside the garment); its signed area is {a:.3g} cm^2",
         )
     if _segments_intersect(outline):
         raise ctx.fail(f"{path}.edges", "outline crosses itself")
@@ -367,7 +360,7 @@ def _parse_edges(ctx, edges_d, path, pname) -> list:
 def _parse_seams(ctx, seams_d, by_name) -> list:
     """The seams, each joining two different edges, each edge on one seam at most."""
     seams = []
-    used = {}
+    used: dict = {}
     for k, sd in enumerate(seams_d):
         sp_ = f"seams[{k}]"
         if not isinstance(sd, dict):
@@ -414,9 +407,7 @@ def pattern_to_dict(p: Pattern) -> dict:
     for pn in p.panels:
         pl = {k: v for k, v in pn.placement.items() if v is not None}
         panels[pn.name] = {
-            "edges": [
-                {"name": e.name, "kind": e.kind, "points": [r(q) for q in e.points]} for e in pn.edges
-            ],
+            "edges": [{"name": e.name, "kind": e.kind, "points": [r(q) for q in e.points]} for e in pn.edges],
             "placement": pl,
         }
     return {
@@ -426,7 +417,5 @@ def pattern_to_dict(p: Pattern) -> dict:
         "units": "cm",
         "parameters": p.parameters,
         "panels": panels,
-        "seams": [
-            {"a": list(s.a), "b": list(s.b), "orientation": s.orientation} for s in p.seams
-        ],
+        "seams": [{"a": list(s.a), "b": list(s.b), "orientation": s.orientation} for s in p.seams],
     }

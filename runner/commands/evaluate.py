@@ -16,30 +16,56 @@ from gst_filters.transfer.params import LearnParams
 
 @click.command("evaluate")
 @click.argument("dataset", type=click.Path(file_okay=False))
-@click.option("-o", "--output", "output", required=True, type=click.Path(),
-              help="Output folder (created; must not hold evaluation output unless --force).")
-@click.option("--targets", default=None,
-              help="Comma-separated target bodies (default: pear,apple where present).")
-@click.option("--variant", "variants", multiple=True,
-              help="Variant to measure, MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F]"
-                   "[/style=F][/radius=F][/looseness=F][/neighbours=N][/mirror=0|1][/tune=0|1|2] (repeatable; "
-                   "default: the whole grid of docs/evaluation.md).")
-@click.option("--quick", is_flag=True,
-              help=f"A small grid of {len(QUICK_VARIANTS)} variants instead of the whole grid.")
-@click.option("--selection-body", default="pear", show_default=True,
-              help="Body on which the default variant ('method') is chosen.")
-@click.option("--tie-margin", type=float, default=TIE_MARGIN, show_default=True,
-              help="The library's default variant stays 'method' unless another variant's floor shortfall "
-                   "on the selection body is lower by more than this fraction of the default's (0: the "
-                   "lowest shortfall wins).")
-@click.option("--max-distance", type=float, default=LearnParams().max_distance, show_default=True,
-              help="Coverage threshold (metres) of the masked variants.")
-@click.option("--renders", type=int, default=3, show_default=True,
-              help="Garments rendered per target body in the report.")
+@click.option(
+    "-o",
+    "--output",
+    "output",
+    required=True,
+    type=click.Path(),
+    help="Output folder (created; must not hold evaluation output unless --force).",
+)
+@click.option("--targets", default=None, help="Comma-separated target bodies (default: pear,apple where present).")
+@click.option(
+    "--variant",
+    "variants",
+    multiple=True,
+    help="Variant to measure, MODE/CORRESPONDENCE/MASK[/x=N|/var=F|/anchor=F][/loose=F][/offset=F][/slope=F]"
+    "[/style=F][/radius=F][/looseness=F][/neighbours=N][/mirror=0|1][/tune=0|1|2] (repeatable; "
+    "default: the whole grid of docs/evaluation.md).",
+)
+@click.option(
+    "--quick", is_flag=True, help=f"A small grid of {len(QUICK_VARIANTS)} variants instead of the whole grid."
+)
+@click.option(
+    "--selection-body",
+    default="pear",
+    show_default=True,
+    help="Body on which the default variant ('method') is chosen.",
+)
+@click.option(
+    "--tie-margin",
+    type=float,
+    default=TIE_MARGIN,
+    show_default=True,
+    help="The library's default variant stays 'method' unless another variant's floor shortfall "
+    "on the selection body is lower by more than this fraction of the default's (0: the "
+    "lowest shortfall wins).",
+)
+@click.option(
+    "--max-distance",
+    type=float,
+    default=LearnParams().max_distance,
+    show_default=True,
+    help="Coverage threshold (metres) of the masked variants.",
+)
+@click.option(
+    "--renders", type=int, default=3, show_default=True, help="Garments rendered per target body in the report."
+)
 @click.option("--no-report", is_flag=True, help="Tables only: no report.html, plots or renders.")
 @click.option("--force", is_flag=True, help="Replace evaluation output already in OUT.")
-def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, tie_margin, max_distance,
-                 renders, no_report, force):
+def evaluate_cmd(
+    dataset, output, targets, variants, quick, selection_body, tie_margin, max_distance, renders, no_report, force
+):
     """Leave-one-out evaluation of the dataset folder DATASET.
 
     Every style is held out in turn, learned from the others and transferred
@@ -57,15 +83,23 @@ def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, tie_
     out = check_output_folder(output, force=force)  # refused before the (long) evaluation
     vlist = [parse_variant(v) for v in variants] if variants else (QUICK_VARIANTS if quick else None)
     tlist = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
-    ev = evaluate_dataset(dataset, targets=tlist, variants=vlist, selection_body=selection_body,
-                          tie_margin=tie_margin, max_distance=max_distance, log=lambda m: click.echo(m, err=True))
-    write_evaluation(out, ev, force=force, report=not no_report, renders=renders,
-                     log=lambda m: click.echo(m, err=True))
+    ev = evaluate_dataset(
+        dataset,
+        targets=tlist,
+        variants=vlist,
+        selection_body=selection_body,
+        tie_margin=tie_margin,
+        max_distance=max_distance,
+        log=lambda m: click.echo(m, err=True),
+    )
+    write_evaluation(out, ev, force=force, report=not no_report, renders=renders, log=lambda m: click.echo(m, err=True))
     res = ev.results
     sel = res["selection"]
     ties = f"; within {sel['tie_margin']:.0%}: " + ", ".join(sel["ties"]) if sel["ties"] else ""
-    click.echo(f"method = {sel['chosen']} (chosen on {sel['body']}, floor shortfall "
-               f"{sel['shortfalls'][sel['chosen']]:.4f}{ties})")
+    click.echo(
+        f"method = {sel['chosen']} (chosen on {sel['body']}, floor shortfall "
+        f"{sel['shortfalls'][sel['chosen']]:.4f}{ties})"
+    )
     for t in res["targets"]:
         m = res["summary"][t]["method"]
         p = res["summary"][t]["pushed_out"]
@@ -80,11 +114,14 @@ def evaluate_cmd(dataset, output, targets, variants, quick, selection_body, tie_
         for r in res["table1"][t]:
             if r["paper"]:
                 p = r["paper"]
-                click.echo(f"  {r['garment']}: r_AB ours {r['r_ab']:.4f}, re-draped "
-                           f"{r['r_ab_redraped']:.4f} | paper ({p['garment']}, to apple): ours "
-                           f"{p['r_ab']:.4f}, re-draped {p['r_ab_redraped']:.4f}")
-    click.echo(f"wrote {os.path.join(out, 'table.md')}" +
-               ("" if no_report else f" and {os.path.join(out, 'report.html')}"))
+                click.echo(
+                    f"  {r['garment']}: r_AB ours {r['r_ab']:.4f}, re-draped "
+                    f"{r['r_ab_redraped']:.4f} | paper ({p['garment']}, to apple): ours "
+                    f"{p['r_ab']:.4f}, re-draped {p['r_ab_redraped']:.4f}"
+                )
+    click.echo(
+        f"wrote {os.path.join(out, 'table.md')}" + ("" if no_report else f" and {os.path.join(out, 'report.html')}")
+    )
 
 
 COMMANDS = [evaluate_cmd]

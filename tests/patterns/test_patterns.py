@@ -11,10 +11,10 @@ import pytest
 from click.testing import CliRunner
 
 import gst_filters
-from gst_filters.io.bodies import SAMPLE_BODIES, load_body
-from gst_filters.errors import BadParameterError
 from gst_filters.bodies.measure import mesh_topology
 from gst_filters.drape.placed import weld_map
+from gst_filters.errors import BadParameterError
+from gst_filters.io.bodies import SAMPLE_BODIES, load_body
 from gst_filters.io.pattern_files import resolve_pattern, sample_sizing
 from gst_filters.patterns import (
     STYLES,
@@ -44,8 +44,7 @@ def square_spec():
                 {"name": "top", "kind": "quadratic", "points": [[20, 140], [0, 150]]},
                 {"name": "side_b", "kind": "line", "points": [[-20, 140]]},
             ],
-            "placement": {"kind": "torso", "facing": facing, "anchor_v": 120.0,
-                          "landmark": "bust", "clearance": 3.0},
+            "placement": {"kind": "torso", "facing": facing, "anchor_v": 120.0, "landmark": "bust", "clearance": 3.0},
         }
 
     return {
@@ -88,28 +87,50 @@ def test_spec_round_trip_and_area():
         (lambda d: d.pop("seams"), "tube.json: seams: missing"),
         (lambda d: d.update(colour="red"), "tube.json: pattern: unknown field 'colour'"),
         (lambda d: d.update(spec_version=2), "tube.json: spec_version: expects 1, got 2"),
-        (lambda d: d["panels"]["front"]["edges"][2].update(kind="spline"),
-         "tube.json: panels.front.edges[2].kind: expects one of line, quadratic, cubic, polyline, got 'spline'"),
-        (lambda d: d["panels"]["front"]["edges"][2].update(kind="cubic"),
-         "tube.json: panels.front.edges[2].points: expects 3 points (start and 2 controls) for a cubic edge, got 2"),
-        (lambda d: d["panels"]["front"]["edges"][1].update(points=[[20, "x"]]),
-         "tube.json: panels.front.edges[1].points[0]: expects a point [x, y] of two finite numbers, got [20, 'x']"),
-        (lambda d: d["panels"]["front"].update(edges=d["panels"]["front"]["edges"][::-1]),
-         "tube.json: panels.front.edges: outline must run counter-clockwise"),
-        (lambda d: d["panels"]["front"]["placement"].update(facing="up"),
-         "tube.json: panels.front.placement.facing: expects one of front, back, left, right or an angle"),
-        (lambda d: d["panels"]["back"]["placement"].pop("anchor_v"),
-         "tube.json: panels.back.placement.anchor_v: missing"),
-        (lambda d: d["seams"][0].update(b=["back", "sleeve"]),
-         "tube.json: seams[0].b: panel 'back' has no edge 'sleeve'; edges: hem, side_a, top, side_b"),
-        (lambda d: d["seams"][1].update(a=["front", "side_a"]),
-         "tube.json: seams[1].a: edge front.side_a is already sewn in seams[0]"),
-        (lambda d: d["seams"][0].update(orientation="twisted"),
-         "tube.json: seams[0].orientation: expects one of reversed, same, got 'twisted'"),
-        (lambda d: d["panels"]["front"]["edges"][1].update(points=[[-20, 80]]),
-         "tube.json: panels.front.edges[0]: edge 'hem' has zero length"),
-        (lambda d: d["panels"]["front"]["placement"].update(clearance=0),
-         "tube.json: panels.front.placement.clearance: expects a number >= 0.1, got 0"),
+        (
+            lambda d: d["panels"]["front"]["edges"][2].update(kind="spline"),
+            "tube.json: panels.front.edges[2].kind: expects one of line, quadratic, cubic, polyline, got 'spline'",
+        ),
+        (
+            lambda d: d["panels"]["front"]["edges"][2].update(kind="cubic"),
+            "tube.json: panels.front.edges[2].points: expects 3 points (start and 2 controls) for a cubic edge, got 2",
+        ),
+        (
+            lambda d: d["panels"]["front"]["edges"][1].update(points=[[20, "x"]]),
+            "tube.json: panels.front.edges[1].points[0]: expects a point [x, y] of two finite numbers, got [20, 'x']",
+        ),
+        (
+            lambda d: d["panels"]["front"].update(edges=d["panels"]["front"]["edges"][::-1]),
+            "tube.json: panels.front.edges: outline must run counter-clockwise",
+        ),
+        (
+            lambda d: d["panels"]["front"]["placement"].update(facing="up"),
+            "tube.json: panels.front.placement.facing: expects one of front, back, left, right or an angle",
+        ),
+        (
+            lambda d: d["panels"]["back"]["placement"].pop("anchor_v"),
+            "tube.json: panels.back.placement.anchor_v: missing",
+        ),
+        (
+            lambda d: d["seams"][0].update(b=["back", "sleeve"]),
+            "tube.json: seams[0].b: panel 'back' has no edge 'sleeve'; edges: hem, side_a, top, side_b",
+        ),
+        (
+            lambda d: d["seams"][1].update(a=["front", "side_a"]),
+            "tube.json: seams[1].a: edge front.side_a is already sewn in seams[0]",
+        ),
+        (
+            lambda d: d["seams"][0].update(orientation="twisted"),
+            "tube.json: seams[0].orientation: expects one of reversed, same, got 'twisted'",
+        ),
+        (
+            lambda d: d["panels"]["front"]["edges"][1].update(points=[[-20, 80]]),
+            "tube.json: panels.front.edges[0]: edge 'hem' has zero length",
+        ),
+        (
+            lambda d: d["panels"]["front"]["placement"].update(clearance=0),
+            "tube.json: panels.front.placement.clearance: expects a number >= 0.1, got 0",
+        ),
     ],
 )
 def test_spec_errors_name_file_and_field(mutate, message):
@@ -182,9 +203,19 @@ def test_style_file_holds_every_style_by_named_fields():
 
 
 def _row(**over):
-    row = {"name": "tee", "garment_type": "tshirt", "length": 22, "ease_bust": 10, "ease_waist": 14,
-           "ease_hip": 8, "sleeve_length": 16, "flare": 0.0, "neckline_depth": 8, "sleeve_ease": 8.0,
-           "crotch_drop": 6.0}
+    row = {
+        "name": "tee",
+        "garment_type": "tshirt",
+        "length": 22,
+        "ease_bust": 10,
+        "ease_waist": 14,
+        "ease_hip": 8,
+        "sleeve_length": 16,
+        "flare": 0.0,
+        "neckline_depth": 8,
+        "sleeve_ease": 8.0,
+        "crotch_drop": 6.0,
+    }
     row.update(over)
     return {k: v for k, v in row.items() if v is not None}
 
@@ -194,8 +225,10 @@ def _row(**over):
     [
         ([_row(flare=None)], "s.json: styles[0] (tee): missing field 'flare'; fields: name, garment_type, "),
         ([_row(colour="red")], "s.json: styles[0] (tee): unknown field 'colour'"),
-        ([_row(garment_type="toga")],
-         "s.json: styles[0] (tee): garment_type expects one of tshirt, dress, gown, jumpsuit, got 'toga'"),
+        (
+            [_row(garment_type="toga")],
+            "s.json: styles[0] (tee): garment_type expects one of tshirt, dress, gown, jumpsuit, got 'toga'",
+        ),
         ([_row(length=True)], "s.json: styles[0] (tee): length expects a finite number, got True"),
         ([_row(ease_hip="8")], "s.json: styles[0] (tee): ease_hip expects a finite number, got '8'"),
         ([_row(), _row(length=30)], "s.json: styles[1] (tee): style 'tee' given twice"),
@@ -239,8 +272,12 @@ def test_triangulate_square_area_and_quality():
     from gst_filters.patterns.triangulate import resample_polyline
 
     corners = np.array([[0, 0], [30, 0], [30, 20], [0, 20]], float)
-    B = np.vstack([resample_polyline(np.vstack([corners[k], corners[(k + 1) % 4]]), 15 if k % 2 == 0 else 10)[:-1]
-                   for k in range(4)])
+    B = np.vstack(
+        [
+            resample_polyline(np.vstack([corners[k], corners[(k + 1) % 4]]), 15 if k % 2 == 0 else 10)[:-1]
+            for k in range(4)
+        ]
+    )
     X, T = triangulate_polygon(B, 2.0)
     np.testing.assert_array_equal(X[: len(B)], B)  # boundary kept, in order
     q = triangle_quality(X, T, 2.0)
@@ -263,8 +300,10 @@ def test_pattern_mesh_seams_areas_quality(name, sizes):
     for pi, panel in enumerate(p.panels):
         F = m.faces[m.panel[m.faces[:, 0]] == pi]
         X = m.uv
-        a = 0.5 * ((X[F[:, 1], 0] - X[F[:, 0], 0]) * (X[F[:, 2], 1] - X[F[:, 0], 1])
-                   - (X[F[:, 1], 1] - X[F[:, 0], 1]) * (X[F[:, 2], 0] - X[F[:, 0], 0]))
+        a = 0.5 * (
+            (X[F[:, 1], 0] - X[F[:, 0], 0]) * (X[F[:, 2], 1] - X[F[:, 0], 1])
+            - (X[F[:, 1], 1] - X[F[:, 0], 1]) * (X[F[:, 2], 0] - X[F[:, 0], 0])
+        )
         assert (a > 0).all()  # counter-clockwise
         assert a.sum() == pytest.approx(panel.area(), rel=5e-3)
     # quality floor
@@ -328,8 +367,10 @@ def test_push_out_gets_out_a_vertex_whose_normal_runs_along_the_skin():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, body", [("tshirt_classic", "apple"), ("gown_ball", "pear"),
-                                         ("jumpsuit_classic", "banana"), ("dress_loose", "pear")])
+@pytest.mark.parametrize(
+    "name, body",
+    [("tshirt_classic", "apple"), ("gown_ball", "pear"), ("jumpsuit_classic", "banana"), ("dress_loose", "pear")],
+)
 def test_placed_pattern_outside_body(name, body, sizes):
     V, F = load_body(body)
     p = library_pattern(name, sizes)
@@ -436,8 +477,9 @@ def test_sleeves_round_the_arm_centreline_start_outside_the_arm(name, body, size
     sleeve = np.isin(cl.panel, [i for i, n in enumerate(cl.panel_names) if n.startswith("sleeve")])
     assert np.abs(cl.placed[sleeve] - ax.placed[sleeve]).max() > 0.005
     # the default is "axis", the same bytes
-    assert place_pattern(p, V, F, edge_length_m=H_TEST / 100, arm_placement="axis").placed.tobytes() == \
-        ax.placed.tobytes()
+    assert (
+        place_pattern(p, V, F, edge_length_m=H_TEST / 100, arm_placement="axis").placed.tobytes() == ax.placed.tobytes()
+    )
     with pytest.raises(BadParameterError, match="arm placement must be one of axis, centreline, got 'bent'"):
         place_pattern(p, V, F, edge_length_m=H_TEST / 100, arm_placement="bent")
 
@@ -447,19 +489,20 @@ def test_sleeves_round_the_arm_centreline_start_outside_the_arm(name, body, size
 def test_filter_generate_placed_pattern():
     ms = pymeshlab.MeshSet()
     gst_filters.apply_filter(ms, "generate_body", body="banana")
-    r = gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="tshirt_cropped",
-                                 body=0, edge_length=0.03)
+    r = gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="tshirt_cropped", body=0, edge_length=0.03)
     assert ms.mesh_number() == 2 and r["layer"] == 1
     assert r["panel_count"] == 4 and r["min_body_distance_m"] > 0
     assert ms.current_mesh().vertex_number() == r["vertex_count"]
     a = ms.current_mesh().vertex_matrix().copy()
-    r = gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="tshirt_cropped",
-                                 body=0, edge_length=0.03, arm_placement="centreline")
+    r = gst_filters.apply_filter(
+        ms, "generate_placed_pattern", pattern="tshirt_cropped", body=0, edge_length=0.03, arm_placement="centreline"
+    )
     assert r["layer"] == 2 and ms.current_mesh().vertex_number() == len(a)
     assert not np.array_equal(ms.current_mesh().vertex_matrix(), a)
     with pytest.raises(BadParameterError, match="ArmPlacement"):
-        gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="tshirt_cropped", body=0,
-                                 edge_length=0.03, arm_placement="bent")
+        gst_filters.apply_filter(
+            ms, "generate_placed_pattern", pattern="tshirt_cropped", body=0, edge_length=0.03, arm_placement="bent"
+        )
     assert ms.mesh_number() == 3
     with pytest.raises(BadParameterError, match="unknown style 'toga'"):
         gst_filters.apply_filter(ms, "generate_placed_pattern", pattern="toga", body=0, edge_length=0.03)
@@ -479,16 +522,29 @@ def test_cli_pattern_list_export_mesh(tmp_path, sizes):
     assert res.exit_code == 2
     assert res.stderr.strip() == f"error: {spec}: exists; refusing to overwrite"
     out = tmp_path / "placed.ply"
-    res = runner.invoke(main, ["pattern", "mesh", str(spec), "--body", "pear",
-                               "--edge-length", "0.03", "-o", str(out)])
+    res = runner.invoke(main, ["pattern", "mesh", str(spec), "--body", "pear", "--edge-length", "0.03", "-o", str(out)])
     assert res.exit_code == 0, res.output
     from gst_filters.io.mesh import read_mesh, read_vertex_attributes
 
     V, F = read_mesh(out)
     assert len(V) > 500 and read_vertex_attributes(out)["panel"].max() == 3
     out2 = tmp_path / "placed_cl.ply"
-    res = runner.invoke(main, ["pattern", "mesh", str(spec), "--body", "pear", "--edge-length", "0.03",
-                               "--arm-placement", "centreline", "-o", str(out2)])
+    res = runner.invoke(
+        main,
+        [
+            "pattern",
+            "mesh",
+            str(spec),
+            "--body",
+            "pear",
+            "--edge-length",
+            "0.03",
+            "--arm-placement",
+            "centreline",
+            "-o",
+            str(out2),
+        ],
+    )
     assert res.exit_code == 0, res.output
     V2, F2 = read_mesh(out2)
     assert np.array_equal(F2, F) and not np.array_equal(V2, V)
@@ -504,9 +560,7 @@ def test_cli_pattern_list_export_mesh(tmp_path, sizes):
     bp.write_text(json.dumps(bad))
     res = runner.invoke(main, ["pattern", "mesh", str(bp), "-o", str(tmp_path / "y.ply")])
     assert res.exit_code == 2
-    assert res.stderr.strip() == (
-        "error: bad.json: seams[0].orientation: expects one of reversed, same, got 'twisted'"
-    )
+    assert res.stderr.strip() == ("error: bad.json: seams[0].orientation: expects one of reversed, same, got 'twisted'")
 
 
 # ---------------------------------------------------------------- layering
@@ -518,10 +572,25 @@ def test_patterns_package_reads_no_files_and_imports_nothing_above_it():
 
     import gst_filters.patterns as pkg
 
-    below = ("gst_filters.errors", "gst_filters.geometry", "gst_filters.bodies", "gst_filters.drape",
-             "gst_filters.patterns")
-    banned_calls = {"open", "os.replace", "os.rename", "os.remove", "os.unlink", "np.save", "np.savez",
-                    "np.load", "json.dump", "json.load"}
+    below = (
+        "gst_filters.errors",
+        "gst_filters.geometry",
+        "gst_filters.bodies",
+        "gst_filters.drape",
+        "gst_filters.patterns",
+    )
+    banned_calls = {
+        "open",
+        "os.replace",
+        "os.rename",
+        "os.remove",
+        "os.unlink",
+        "np.save",
+        "np.savez",
+        "np.load",
+        "json.dump",
+        "json.load",
+    }
     for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):

@@ -16,13 +16,13 @@ from runner.cli import main
 
 CHECKOUT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _spec = importlib.util.spec_from_file_location(
-    "make_sample_projects", os.path.join(CHECKOUT, "scripts", "make_sample_projects.py"))
+    "make_sample_projects", os.path.join(CHECKOUT, "scripts", "make_sample_projects.py")
+)
 msp = sys.modules["make_sample_projects"] = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(msp)
 ProjectSpec, build_sample_projects = msp.ProjectSpec, msp.build_sample_projects
 expected_numbers, parse_project_spec = msp.expected_numbers, msp.parse_project_spec
-TYPES = {"style_00": "tshirt", "style_01": "mid_sleeve_dress", "style_02": "gown",
-         "style_03": "skirt"}
+TYPES = {"style_00": "tshirt", "style_01": "mid_sleeve_dress", "style_02": "gown", "style_03": "skirt"}
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +41,18 @@ def built(tmp_path_factory):
 
 
 def _replay(project_dir, out):
-    r = CliRunner().invoke(main, ["run", str(project_dir / "transfer.mlx"), "--project",
-                                  str(project_dir / "project.mlp"), "-o", str(out), "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "run",
+            str(project_dir / "transfer.mlx"),
+            "--project",
+            str(project_dir / "project.mlp"),
+            "-o",
+            str(out),
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     return json.loads((out / "results.json").read_text())
 
@@ -50,14 +60,25 @@ def _replay(project_dir, out):
 def test_default_projects_pick_the_paper_types(built):
     names = sorted(p.name for p in (built / "projects").iterdir())
     assert names == ["dress_pear", "gown_apple", "tshirt_apple"]
-    want = {"tshirt_apple": ("style_00", "apple"), "dress_pear": ("style_01", "pear"),
-            "gown_apple": ("style_02", "apple")}
+    want = {
+        "tshirt_apple": ("style_00", "apple"),
+        "dress_pear": ("style_01", "pear"),
+        "gown_apple": ("style_02", "apple"),
+    }
     for name, (style, target) in want.items():
         d = built / "projects" / name
-        assert sorted(os.listdir(d)) == sorted([
-            "0_standard_body.ply", "1_target_body.ply", f"2_{style}_banana.ply",
-            f"3_{style}_{target}_redraped.ply", "README.md", "expected.json", "project.mlp",
-            "transfer.mlx"])  # no model file shipped
+        assert sorted(os.listdir(d)) == sorted(
+            [
+                "0_standard_body.ply",
+                "1_target_body.ply",
+                f"2_{style}_banana.ply",
+                f"3_{style}_{target}_redraped.ply",
+                "README.md",
+                "expected.json",
+                "project.mlp",
+                "transfer.mlx",
+            ]
+        )  # no model file shipped
         exp = json.loads((d / "expected.json").read_text())
         assert (exp["style"], exp["target"]) == (style, target)
         assert style not in exp["training_styles"] and len(exp["training_styles"]) == 3
@@ -87,8 +108,11 @@ def test_project_numbers_equal_the_evaluation(built):
     for name in ("tshirt_apple", "gown_apple"):
         exp = json.loads((built / "projects" / name / "expected.json").read_text())
         assert exp["mode"] == "field"  # the filters' default
-        (row,) = [r for r in ev.results["rows"] if r["target"] == exp["target"]
-                  and r["style"] == exp["style"] and r["method"] == "field/pass1/nomask"]
+        (row,) = [
+            r
+            for r in ev.results["rows"]
+            if r["target"] == exp["target"] and r["style"] == exp["style"] and r["method"] == "field/pass1/nomask"
+        ]
         assert row["r_ab"] == pytest.approx(exp["r_ab_transferred"], abs=2e-6)
         assert row["r_ab_redraped"] == pytest.approx(exp["r_ab_redraped"], abs=2e-6)
         assert row["surface_mean"] == pytest.approx(exp["surface_mean_mm"], abs=2e-3)
@@ -116,8 +140,7 @@ def _committed_projects():
     base = os.path.join(CHECKOUT, "sample_projects")
     if not os.path.isdir(base):
         return []
-    return sorted(n for n in os.listdir(base)
-                  if os.path.isfile(os.path.join(base, n, "transfer.mlx")))
+    return sorted(n for n in os.listdir(base) if os.path.isfile(os.path.join(base, n, "transfer.mlx")))
 
 
 @pytest.mark.slow
@@ -148,13 +171,20 @@ def test_learning_filter_exclude_styles(built, tmp_path):
 
     ms = pymeshlab.MeshSet()
     kw = dict(dataset=str(built / "dataset"), target_body_name="pear")
-    out = gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "m.npz"),
-                                   exclude_styles="style_01, style_03", **kw)
+    out = gst_filters.apply_filter(
+        ms, "compute_deformation_model", model_file=str(tmp_path / "m.npz"), exclude_styles="style_01, style_03", **kw
+    )
     assert out["styles"] == ["style_00", "style_02"] and out["excluded"] == ["style_01", "style_03"]
     with pytest.raises(BadParameterError, match=r"names unknown style\(s\) nope; styles: style_00"):
-        gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "n.npz"),
-                                 exclude_styles="nope", **kw)
+        gst_filters.apply_filter(
+            ms, "compute_deformation_model", model_file=str(tmp_path / "n.npz"), exclude_styles="nope", **kw
+        )
     with pytest.raises(BadParameterError, match="leaves no style to learn from"):
-        gst_filters.apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "n.npz"),
-                                 exclude_styles="style_00,style_01,style_02,style_03", **kw)
+        gst_filters.apply_filter(
+            ms,
+            "compute_deformation_model",
+            model_file=str(tmp_path / "n.npz"),
+            exclude_styles="style_00,style_01,style_02,style_03",
+            **kw,
+        )
     assert sorted(os.listdir(tmp_path)) == ["m.npz"]
