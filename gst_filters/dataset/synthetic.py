@@ -1,6 +1,6 @@
 """A small synthetic sample: body-like surfaces and draped-looking garments.
 
-Used by ``gst demo``, the tests and the benchmarks: a dataset made in
+Used by the tests and the benchmarks: a dataset made in
 seconds, without a cloth simulation.  Everything is a deterministic
 function of its parameters and a seed.
 
