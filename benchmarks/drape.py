@@ -52,7 +52,7 @@ from gst_filters.patterns import (  # noqa: E402
     mesh_pattern,
     place_pattern,
 )
-from gst_filters.patterns.place import COARSE_VERTICES  # noqa: E402
+from gst_filters.patterns.panel_mesh import COARSE_VERTICES  # noqa: E402
 from gst_filters.self_intersection import self_intersecting_faces  # noqa: E402
 
 STAGES = ("body_sdf", "coarse", "factor", "sew", "settle", "gates", "total")

@@ -20,7 +20,8 @@ import pymeshlab  # noqa: E402
 from gst_filters.io.bodies import SAMPLE_BODIES, load_body  # noqa: E402
 from gst_filters.patterns.frame import body_frame  # noqa: E402
 from gst_filters.patterns.library import garment_ease, library_pattern, sizing, style_names  # noqa: E402
-from gst_filters.patterns.place import edge_length_for_vertex_count, mesh_pattern, place_pattern  # noqa: E402
+from gst_filters.patterns.panel_mesh import edge_length_for_vertex_count, mesh_pattern  # noqa: E402
+from gst_filters.patterns.place import place_pattern  # noqa: E402
 
 
 def self_intersections(V, F):

@@ -29,7 +29,8 @@ from gst_filters.patterns import (
     mesh_pattern,
     place_pattern,
 )
-from gst_filters.patterns.place import COARSE_VERTICES, check_arm_placement
+from gst_filters.patterns.panel_mesh import COARSE_VERTICES
+from gst_filters.patterns.place import check_arm_placement
 
 __all__ = [
     "BodySource",

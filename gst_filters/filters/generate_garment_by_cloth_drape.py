@@ -11,7 +11,7 @@ from gst_filters.drape.solver import drape
 from gst_filters.errors import BadParameterError
 from gst_filters.io.placed import pattern_input
 from gst_filters.layers import add_layer, read_layer
-from gst_filters.patterns.place import COARSE_VERTICES
+from gst_filters.patterns.panel_mesh import COARSE_VERTICES
 from gst_filters.registry import (
     EnumParam,
     FloatParam,

@@ -22,13 +22,13 @@ from gst_filters.errors import BadFileError
 from gst_filters.io.atomic import atomic_file
 from gst_filters.io.pattern_files import load_pattern, sample_pattern
 from gst_filters.patterns.library import STYLES, style_names
-from gst_filters.patterns.place import (
+from gst_filters.patterns.panel_mesh import (
     COARSE_VERTICES,
     add_coarse_levels,
     edge_length_for_vertex_count,
     mesh_pattern,
-    place_pattern,
 )
+from gst_filters.patterns.place import place_pattern
 
 __all__ = ["save_placed_pattern", "load_placed_pattern", "pattern_input"]
 

@@ -25,13 +25,13 @@ from gst_filters.patterns.library import (
     sizing,
     style_names,
 )
-from gst_filters.patterns.place import (
+from gst_filters.patterns.panel_mesh import (
     PatternMesh,
     add_coarse_levels,
     edge_length_for_vertex_count,
     mesh_pattern,
-    place_pattern,
 )
+from gst_filters.patterns.place import place_pattern
 from gst_filters.patterns.spec import Pattern, pattern_from_dict, pattern_to_dict
 
 __all__ = [

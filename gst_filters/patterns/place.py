@@ -1,10 +1,9 @@
-"""Triangulate a pattern and place its panels around a body.
+"""Place a pattern's panels around a body.
 
-:func:`mesh_pattern` triangulates every panel (seam edges resampled with a
-shared vertex count) and lists the seam vertex pairs; :func:`place_pattern`
-wraps each panel around the body and returns the
-:class:`~gst_filters.drape.placed.PlacedPattern` that the drape
-consumes.
+:func:`place_pattern` triangulates the pattern
+(:func:`~gst_filters.patterns.panel_mesh.mesh_pattern`), wraps each panel
+around the body and returns the :class:`~gst_filters.drape.placed.PlacedPattern`
+that the drape consumes.
 
 Placement (the ``placement`` object of each panel, see docs/patterns.md):
 
@@ -38,7 +37,8 @@ clearance (or inside it) is pushed out to half the clearance, moving
 along the panel's own normal (a move within the panel's plane would fold
 it) towards the side away from the body (the vertices sandwiched between
 the arm and the torso are the usual case), the displacement being spread
-over its neighbours; the result is checked (no vertex inside the body).
+over its neighbours (:mod:`gst_filters.patterns.push_out`); the result is
+checked (no vertex inside the body).
 """
 
 from __future__ import annotations
@@ -46,180 +46,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from gst_filters.bodies.measure import slice_loops
 from gst_filters.drape.placed import PlacedPattern
 from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.geometry.mesh import validate_mesh
-from gst_filters.geometry.signed_distance import scene_signed_distance
 from gst_filters.patterns.frame import arm_axis_fit, body_frame
+from gst_filters.patterns.panel_mesh import COARSE_VERTICES, PatternMesh, add_coarse_levels, mesh_pattern
+from gst_filters.patterns.push_out import push_out
 from gst_filters.patterns.spec import FACINGS, Pattern
-from gst_filters.patterns.triangulate import resample_polyline, triangle_quality, triangulate_polygon
 
-__all__ = [
-    "PatternMesh",
-    "mesh_pattern",
-    "place_pattern",
-    "edge_length_for_vertex_count",
-    "add_coarse_levels",
-    "COARSE_VERTICES",
-    "COARSE_RATIO",
-]
-
-# the coarse start (gst_filters.drape.placed.prolong, docs/drape.md): a pattern meshed with
-# more than COARSE_MIN_FACTOR x COARSE_VERTICES vertices gets a coarser
-# triangulation of about 1 / COARSE_RATIO of its vertices (never fewer than
-# COARSE_VERTICES), which may get one in turn: 78k -> 9.7k -> 1.5k, 20k -> 2.5k,
-# 11k -> 1.5k
-COARSE_VERTICES = 1500
-COARSE_RATIO = 8.0
-COARSE_MIN_FACTOR = 3.0
-
-
-class PatternMesh:
-    """A pattern triangulated in its rest (flat) state, in cm.
-
-    Attributes
-    ----------
-    uv : (n, 2) float64, cm
-    faces : (m, 3) int64, counter-clockwise in uv
-    panel : (n,) int64
-    seam_pairs : (k, 2) int64
-    edge_vertices : dict (panel name, edge name) -> (c,) int64
-        the vertices of each edge in outline order, both corners included.
-    quality : dict of dicts
-        :func:`triangle_quality` per panel (and ``all``).
-    """
-
-    def __init__(self, uv, faces, panel, seam_pairs, edge_vertices, panel_names, quality, h):
-        self.uv = uv
-        self.faces = faces
-        self.panel = panel
-        self.seam_pairs = seam_pairs
-        self.edge_vertices = edge_vertices
-        self.panel_names = panel_names
-        self.quality = quality
-        self.edge_length_cm = h
-        self.coarse = None  # a coarser PatternMesh of the same pattern (add_coarse_levels)
-
-    def levels(self) -> list:
-        """This triangulation and its coarse ones, finest first."""
-        out, m = [], self
-        while m is not None:
-            out.append(m)
-            m = m.coarse
-        return out
-
-
-def _edge_counts(pattern: Pattern, h: float) -> dict:
-    counts = {}
-    for p in pattern.panels:
-        for i, e in enumerate(p.edges):
-            counts[(p.name, e.name)] = max(1, int(math.ceil(p.edge_length(i) / h - 0.2)))
-    for s in pattern.seams:
-        n = max(counts[s.a], counts[s.b])
-        counts[s.a] = counts[s.b] = n
-    return counts
-
-
-def mesh_pattern(pattern: Pattern, edge_length_cm: float, *, smooth_iterations: int = 20) -> PatternMesh:
-    """Triangulate every panel; seam edges get equal vertex counts.
-
-    Parameters
-    ----------
-    pattern : Pattern
-    edge_length_cm : float
-        target edge length in cm (> 0).
-
-    Returns
-    -------
-    PatternMesh
-    """
-    h = float(edge_length_cm)
-    if not (h > 0 and math.isfinite(h)):
-        raise BadParameterError(f"pattern {pattern.name}: edge length must be > 0 cm, got {edge_length_cm!r}")
-    counts = _edge_counts(pattern, h)
-    UV, FF, PAN = [], [], []
-    edge_vertices = {}
-    quality = {}
-    base = 0
-    for pi, p in enumerate(pattern.panels):
-        parts: list[np.ndarray] = []
-        starts = []
-        for i, e in enumerate(p.edges):
-            n = counts[(p.name, e.name)]
-            pts = resample_polyline(p.edge_polyline(i), n)[:-1]
-            starts.append(sum(len(b) for b in parts))
-            parts.append(pts)
-        B = np.vstack(parts)
-        nb = len(B)
-        X, T = triangulate_polygon(B, h, smooth_iterations=smooth_iterations, what=f"panel {p.name}")
-        for i, e in enumerate(p.edges):
-            n = counts[(p.name, e.name)]
-            idx = (starts[i] + np.arange(n + 1)) % nb
-            edge_vertices[(p.name, e.name)] = base + idx
-        quality[p.name] = triangle_quality(X, T, h)
-        UV.append(X)
-        FF.append(T + base)
-        PAN.append(np.full(len(X), pi, dtype=np.int64))
-        base += len(X)
-    uv = np.vstack(UV)
-    faces = np.vstack(FF).astype(np.int64)
-    panel = np.concatenate(PAN)
-    pairs = []
-    for s in pattern.seams:
-        ia = edge_vertices[s.a]
-        ib = edge_vertices[s.b]
-        if len(ia) != len(ib):  # pragma: no cover - counts are shared
-            raise BadParameterError(f"seam {s.a} / {s.b}: vertex counts differ")
-        if s.orientation == "reversed":
-            ib = ib[::-1]
-        pairs.append(np.stack([ia, ib], axis=1))
-    seam_pairs = np.vstack(pairs) if pairs else np.zeros((0, 2), np.int64)
-    quality["all"] = triangle_quality(uv, faces, h)
-    return PatternMesh(uv, faces, panel, seam_pairs, edge_vertices, [p.name for p in pattern.panels], quality, h)
-
-
-def edge_length_for_vertex_count(pattern: Pattern, n_vertices: int) -> float:
-    """Target edge length (cm) that gives about ``n_vertices`` vertices.
-
-    A hexagonal mesh of edge h has 2 / (sqrt(3) h^2) vertices per unit area;
-    two triangulations refine the estimate (secant on log h).
-    """
-    if n_vertices < 50:
-        raise BadParameterError(f"vertex count must be >= 50, got {n_vertices}")
-    A = pattern.area()
-    h = math.sqrt(2.0 * A / (math.sqrt(3.0) * n_vertices))
-    for _ in range(2):
-        n = len(mesh_pattern(pattern, h, smooth_iterations=0).uv)
-        h *= math.sqrt(n / n_vertices)
-    return h
-
-
-def add_coarse_levels(
-    pattern: Pattern, mesh: PatternMesh, coarse_vertices: int = COARSE_VERTICES, ratio: float = COARSE_RATIO
-) -> PatternMesh:
-    """Give ``mesh`` its chain of coarser triangulations for the coarse start.
-
-    While a level has more than ``COARSE_MIN_FACTOR x coarse_vertices``
-    vertices it gets a coarser one of about ``1 / ratio`` of them, never
-    fewer than ``coarse_vertices`` (0: none).  Deterministic; returns
-    ``mesh`` (its ``coarse`` attribute set, replacing any chain it had).
-    """
-    cv = int(coarse_vertices)
-    if cv != coarse_vertices or cv < 0 or 0 < cv < 50:
-        raise BadParameterError(f"coarse vertex count must be 0 (off) or an integer >= 50, got {coarse_vertices!r}")
-    if not (ratio > 1 and math.isfinite(ratio)):
-        raise BadParameterError(f"coarse ratio must be > 1, got {ratio!r}")
-    mesh.coarse = None
-    m = mesh
-    while cv > 0 and len(m.uv) > COARSE_MIN_FACTOR * cv:
-        n = max(cv, int(round(len(m.uv) / ratio)))
-        m.coarse = mesh_pattern(pattern, edge_length_for_vertex_count(pattern, n))
-        m = m.coarse
-    return mesh
+__all__ = ["place_pattern", "check_arm_placement", "ARM_PLACEMENTS"]
 
 
 # ---------------------------------------------------------------------------
@@ -514,150 +352,6 @@ def _torso_inside_fn(frame, torso_points, clearance):
     return inside
 
 
-def _vertex_normals(P, faces):
-    N = np.cross(P[faces[:, 1]] - P[faces[:, 0]], P[faces[:, 2]] - P[faces[:, 0]])
-    vn = np.zeros_like(P)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], N)
-    n = np.linalg.norm(vn, axis=1)
-    n[n == 0] = 1.0
-    return vn / n[:, None]
-
-
-def _push_out(P, faces, body_V, body_F, clearance_m, iterations=12):
-    """Move vertices closer than a quarter of the clearance (or inside) out
-    to half the clearance, smoothing the displacement over the mesh.
-
-    Up to ``iterations`` pushes along the panel's own normals; then, only
-    where a vertex is still inside (its normal runs along the skin, so the
-    push along it stalls), up to ``iterations`` pushes along the skin's
-    normal.
-
-    Parameters
-    ----------
-    P : (n, 3) float64, m
-    faces : (m, 3) int64
-    body_V : (nb, 3) float64, m
-    body_F : (mb, 3) int64
-    clearance_m : float
-
-    Returns
-    -------
-    P : (n, 3) float64
-        the moved positions.
-    sd : (n,) float64
-        their signed distances to the body.
-    moved : int
-        the number of vertex pushes.
-    inside0 : (n,) bool
-        the vertices inside the body before the push.
-    crossing : (k, 2) int64
-        the edges that still pass through the body (a point at 1/4, 1/2 or
-        3/4 of the edge inside).
-    """
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(body_V.astype(np.float32)), o3d.core.Tensor(body_F.astype(np.uint32)))
-    spread = _spreader(faces, len(P))
-    P, moved, inside0 = _push_along_panel_normals(scene, P, faces, clearance_m, iterations, spread)
-    sd = scene_signed_distance(scene, P)
-    if (sd < 0).any():
-        # a vertex still inside after them (its normal along the skin, so
-        # the push along it stalls: dress_loose at 5k on banana and pear)
-        # goes out along the skin's own normal, the neighbours after it
-        P, sd, more = _push_along_skin_normals(scene, P, sd, clearance_m, iterations, spread)
-        moved += more
-    crossing = _edges_through_body(scene, P, faces)
-    if inside0 is None:
-        inside0 = sd < 0
-    return P, sd, moved, inside0, crossing
-
-
-def _spreader(faces, n):
-    """``spread(D, bad)``: the displacements ``D`` (n, 3) of the pushed
-    vertices ``bad`` spread to their neighbours (8 halving averaging
-    rounds), kept in full at the pushed vertices."""
-    E = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
-    A = ((A + A.T) > 0).astype(np.float64)
-    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1)
-
-    def spread(D, bad):
-        for _k in range(8):
-            Ds = (A @ D) / deg[:, None]
-            D = np.where(bad[:, None], D, 0.5 * Ds)
-        return D
-
-    return spread
-
-
-def _away_from_body(scene, P, sd):
-    """Unit vectors (n, 3) from the closest body point to each vertex (out
-    of the body for the vertices inside it)."""
-    import open3d as o3d
-
-    cp = scene.compute_closest_points(o3d.core.Tensor(P.astype(np.float32)))["points"].numpy().astype(np.float64)
-    dirn = (P - cp) * np.sign(sd)[:, None]
-    nrm = np.linalg.norm(dirn, axis=1)
-    nrm[nrm == 0] = 1.0
-    dirn /= nrm[:, None]
-    return dirn
-
-
-def _push_along_panel_normals(scene, P, faces, clearance_m, iterations, spread):
-    """The first pushes: ``(P, moved, inside0)``, ``inside0`` None when
-    ``iterations`` is 0."""
-    moved = 0
-    inside0 = None
-    for _ in range(iterations):
-        sd = scene_signed_distance(scene, P)
-        if inside0 is None:
-            inside0 = sd < 0
-        bad = sd < 0.25 * clearance_m
-        if not bad.any():
-            break
-        moved += int(bad.sum())
-        dirn = _away_from_body(scene, P, sd)
-        # move along the panel's own normal (towards the side away from the
-        # body): a move in the panel's plane would fold its triangles
-        vn = _vertex_normals(P, faces)
-        cosv = (vn * dirn).sum(axis=1)
-        sgn = np.where(cosv >= 0, 1.0, -1.0)
-        amount = (0.5 * clearance_m - sd) / np.maximum(np.abs(cosv), 0.3)
-        amount = np.minimum(amount, 2.0 * clearance_m)
-        D = np.zeros_like(P)
-        D[bad] = (amount * sgn)[bad, None] * vn[bad]
-        P = P + spread(D, bad)
-    return P, moved, inside0
-
-
-def _push_along_skin_normals(scene, P, sd, clearance_m, iterations, spread):
-    """The pushes along the direction to the closest body point, until no
-    vertex is inside: ``(P, sd, moved)``."""
-    moved = 0
-    for _ in range(iterations):
-        bad = sd < 0.25 * clearance_m
-        dirn = _away_from_body(scene, P, sd)
-        D = np.zeros_like(P)
-        D[bad] = np.minimum(0.5 * clearance_m - sd, 2.0 * clearance_m)[bad, None] * dirn[bad]
-        P = P + spread(D, bad)
-        moved += int(bad.sum())
-        sd = scene_signed_distance(scene, P)
-        if not (sd < 0).any():
-            break
-    return P, sd, moved
-
-
-def _edges_through_body(scene, P, faces):
-    """The mesh edges (k, 2) with a point at 1/4, 1/2 or 3/4 inside the body."""
-    E = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    Eu = np.unique(np.sort(E, axis=1), axis=0)
-    Q = np.concatenate([P[Eu[:, 0]] * (1 - t) + P[Eu[:, 1]] * t for t in (0.25, 0.5, 0.75)])
-    de = scene_signed_distance(scene, Q)
-    return Eu[de.reshape(3, -1).min(axis=0) < 0]
-
-
 def place_pattern(
     pattern: Pattern,
     body_V,
@@ -726,7 +420,7 @@ def place_pattern(
             P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside, arm_placement)
     P = P / 100.0  # cm -> m
     clearance = min(p.placement["clearance"] for p in pattern.panels) / 100.0
-    P, sd, moved, inside0, crossing = _push_out(P, mesh.faces, body_V, body_F, clearance)
+    P, sd, moved, inside0, crossing = push_out(P, mesh.faces, body_V, body_F, clearance)
     if (sd < 0).any():
         raise BadMeshError(
             f"pattern {pattern.name}: {int((sd < 0).sum())} vertices remain inside {what} after placement"

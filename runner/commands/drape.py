@@ -10,7 +10,7 @@ import click
 from gst_filters.dataset.drape_job import drape_files
 from gst_filters.drape.params import DrapeParams
 from gst_filters.errors import BadParameterError
-from gst_filters.patterns.place import COARSE_VERTICES
+from gst_filters.patterns.panel_mesh import COARSE_VERTICES
 from gst_filters.settings import public_settings, settings_of
 from runner.options import settings_from_options, settings_options
 

@@ -345,7 +345,7 @@ def test_push_out_gets_out_a_vertex_whose_normal_runs_along_the_skin():
     # them inside; the pushes along the skin's normal that follow get every
     # one out
     from gst_filters.drape.primitives import revolved_body
-    from gst_filters.patterns.place import _push_out
+    from gst_filters.patterns.push_out import push_out as _push_out
 
     V, F = revolved_body(60, 48)
     nu, nv = 21, 5
