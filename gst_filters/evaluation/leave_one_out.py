@@ -86,7 +86,7 @@ from gst_filters.evaluation.scoring import (
     selection_score,
     within_reach,
 )
-from gst_filters.evaluation.tables import table1_rows
+from gst_filters.evaluation.tables import METRIC_COLUMNS, table1_rows
 from gst_filters.evaluation.variants import DEFAULT_VARIANTS, FIELD_VARIANT, MEAN_ONLY, Variant, parse_variant
 from gst_filters.geometry.curvature import fold_curvature
 from gst_filters.geometry.fit_metrics import SurfaceQuery
@@ -99,21 +99,6 @@ __all__ = ["Evaluation", "evaluate_dataset"]
 
 #: the learning settings whose defaults the evaluation takes
 _LEARN = LearnParams()
-#: the scalar columns of the summaries
-_SCALARS = (
-    "r_ab",
-    "r_ab_redraped",
-    "r_ab_vs_redraped",
-    "inside_0mm",
-    "inside_1mm",
-    "inside_2mm",
-    "inside_5mm",
-    "min_signed_distance",
-    "vertex_mean",
-    "vertex_p95",
-    "surface_mean",
-    "surface_p95",
-)
 
 
 @dataclass
@@ -528,7 +513,7 @@ def _summary(run: _Run, t: str, order: list[str]) -> dict:
         if not rs:
             continue
         d: dict[str, Any] = {"garments": len(rs)}
-        for c in _SCALARS:
+        for c in METRIC_COLUMNS:
             vals = [r[c] for r in rs]
             d[c] = (
                 int(sum(vals))

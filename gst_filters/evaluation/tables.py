@@ -11,14 +11,8 @@ from gst_filters.evaluation.references import rounded
 
 __all__ = ["CSV_COLUMNS", "table1_rows", "csv_text", "markdown_text", "times_markdown"]
 
-CSV_COLUMNS = (
-    "target",
-    "style",
-    "type",
-    "method",
-    "vertices",
-    "faces",
-    "body_faces",
+#: the per-garment metrics of a row, in the order of the tables
+METRIC_COLUMNS = (
     "r_ab",
     "r_ab_redraped",
     "r_ab_vs_redraped",
@@ -31,6 +25,16 @@ CSV_COLUMNS = (
     "vertex_p95",
     "surface_mean",
     "surface_p95",
+)
+CSV_COLUMNS = (
+    "target",
+    "style",
+    "type",
+    "method",
+    "vertices",
+    "faces",
+    "body_faces",
+    *METRIC_COLUMNS,
     "components",
     "pre_collision_inside_1mm",
 )
