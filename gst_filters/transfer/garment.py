@@ -166,8 +166,10 @@ class GarmentTransfer:
         #: (model, kappa, likeness points, misses) of the last likeness measured
         self._likeness_cache: tuple | None = None
         t_corr = self._correspond()
-        default = TransferParams()
-        self.solver = self.solver_for(default.anchor_length)
+        # the system at the default anchor length: its matrix's pattern gives
+        # the vertex adjacency of the collision step (every anchor length's
+        # has the same pattern), and it serves the modes other than field
+        self.solver = self.solver_for(TransferParams().anchor_length)
         self.timings = {"correspondence": t_corr, "assembly": self.solver.factor_seconds}
         self.neighbours = self.solver.neighbours()
 
@@ -257,10 +259,6 @@ class GarmentTransfer:
         t = min(1.0, max(0.0, (float(np.median(self.offsets())) - o0) / (o1 - o0)))
         return float(a + (b - a) * t)
 
-    def model_offsets(self, model: DeformationModel) -> np.ndarray:
-        """The model's field-sample offsets from the standard body."""
-        return np.asarray(model.field_offsets)
-
     def looseness_likeness(self, model: DeformationModel, scale: float) -> np.ndarray:
         """Each training style's likeness to this garment in looseness, (k,)
         in the order of ``model.style_names``
@@ -287,7 +285,7 @@ class GarmentTransfer:
                 self.Vg,
                 self.Fg,
                 self.offsets(),
-                self.model_offsets(model),
+                np.asarray(model.field_offsets),
                 sigma=params.field_sigma,
                 kap=kap,
                 cell=params.field_likeness_cell,
@@ -348,9 +346,9 @@ class GarmentTransfer:
         if cached is not None and cached[0] is model and cached[1] == key:
             return cached[2], mirrored
         tau = params.field_offset_scale
-        off: dict[str, Any] = (
-            dict(offsets=self.offsets(), sample_offsets=self.model_offsets(model), offset_scale=tau) if tau > 0 else {}
-        )
+        off: dict[str, Any] = {}
+        if tau > 0:
+            off = dict(offsets=self.offsets(), sample_offsets=np.asarray(model.field_offsets), offset_scale=tau)
         disp = displacement_field(
             model,
             self.Vg,

@@ -123,12 +123,8 @@ class TransferParams(Settings):
 
     @property
     def needs_model(self) -> bool:
+        """Whether the mode applies a deformation model."""
         return self.mode in MODEL_MODES
-
-    @property
-    def collision_clearance(self) -> float | None:
-        """The clearance of the collision step, None where it is skipped."""
-        return self.clearance if self.resolve_collisions else None
 
 
 @dataclass(frozen=True)
