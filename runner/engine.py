@@ -307,7 +307,11 @@ def write_outputs(
     extra_timings: dict | None = None,
 ) -> dict:
     """Write project, layers, results.json and timings.json into ``folder``
-    (an empty folder); return the results document."""
+    (an empty folder); return the results document.  A filter result's
+    ``timings`` (seconds per stage) go to timings.json, so that results.json
+    is the same bytes on every run."""
+    stages = [r.get("timings") if isinstance(r, dict) else None for r in results]
+    results = [{k: v for k, v in r.items() if k != "timings"} if isinstance(r, dict) else r for r in results]
     t0 = time.perf_counter()
     save_project(ms, os.path.join(folder, "project.mlp"), project=project)
     save_s = time.perf_counter() - t0
@@ -346,7 +350,13 @@ def write_outputs(
     write_text(os.path.join(folder, "results.json"), dump_json(doc), overwrite=True)
     timing = {
         "filters": [
-            {"index": s.index, "display_name": s.display_name, "seconds": round(t, 6)} for s, t in zip(steps, times)
+            {
+                "index": s.index,
+                "display_name": s.display_name,
+                "seconds": round(t, 6),
+                **({"stages": {k: round(float(v), 6) for k, v in st.items()}} if st else {}),
+            }
+            for s, t, st in zip(steps, times, stages)
         ],
         "save_seconds": round(save_s, 6),
     }

@@ -95,6 +95,10 @@ def test_projects_replay_to_their_expected_numbers(built, tmp_path):
         got = expected_numbers(doc)
         assert got == {k: exp[k] for k in got}
         assert doc["layers"][4]["label"].endswith("_transferred")
+        # the transfer's stage times are in timings.json, not in results.json
+        assert "timings" not in doc["filters"][1]["result"]
+        times = json.loads((tmp_path / name / "timings.json").read_text())
+        assert {"solve", "collision"} <= set(times["filters"][1]["stages"])
         # the model the script saves goes into the run's output folder, never
         # beside the user's project
         assert (tmp_path / name / f"model_{exp['target']}.npz").is_file()
