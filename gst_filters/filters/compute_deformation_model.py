@@ -60,10 +60,10 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
         "leave-one-out). Body triangles valid in fewer than MinCount styles take the body's "
         "own transform. ExcludeStyles leaves the named dataset styles (or layer labels) out "
         "of the learning, e.g. the garment being transferred in a leave-one-out sample "
-        "project. TuneFieldAnchor (on) also measures, for each training style, how close to the "
-        "style and fit floors it comes transferred in mode field by the model of the other styles with each "
-        "loose anchor length (2.5, 2, 3 cm), so that a transfer can take the best for the garment's 3 "
-        "likest styles; TuneForGarment limits that to the styles one garment layer reads. Returns the "
+        "project. TuneFieldAnchor (on) also measures, for each training style transferred in mode field by "
+        "the model of the other styles with each loose anchor length (2.5, 2, 3 cm), how well it keeps its "
+        "folds and how close it lands to its own target drape, so that a transfer can take the best for "
+        "the garment's 3 likest styles; TuneForGarment limits that to the styles one garment layer reads. Returns the "
         "model summary (and tuned_styles)."
     ),
     params=[
