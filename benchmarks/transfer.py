@@ -166,6 +166,100 @@ def dataset_data(args, rng):
     return Vs, F, Vt, pairs, garments, bodies, models, desc
 
 
+def _row(case, vertices="", *cells):
+    """A table row: case, vertices, correspondence, factorisation, solve, collision, total."""
+    cells = list(cells) + [""] * (5 - len(cells))
+    return (case, vertices, *cells)
+
+
+def time_learning(Vs, Vt, F, pairs, runs):
+    """``(model, row)``: learning from the pairs, its median stages."""
+    t_learn, model = [], None
+    for i in range(runs + 1):
+        t0 = time.perf_counter()
+        ts = build_training_set(Vs, Vt, F, pairs)
+        t1 = time.perf_counter()
+        model = fit_model(ts)
+        t2 = time.perf_counter()
+        if i:
+            t_learn.append((t1 - t0, t2 - t1, t2 - t0))
+    lt = np.array(t_learn)
+    return model, _row(
+        f"learn {len(pairs)} pairs",
+        "",
+        f"{median(lt[:, 0]):.3f} (per-style data)",
+        f"{median(lt[:, 1]):.3f} (PCA + ridge)",
+        "",
+        "",
+        f"{median(lt[:, 2]):.3f}",
+    )
+
+
+def time_transfers(mode, model, data, runs, kw, rows, inside, totals):
+    """The transfer of each garment in ``mode`` (mode field with the model
+    tuned for the garment, its tuning a row of its own), by stage."""
+    Vs, F, Vt, pairs, garments = data
+    for label, (_, Vg, Fg) in garments.items():
+        m = model
+        if mode == "field":
+            # the sample projects' model: tuned for this garment (its likest
+            # styles' rows; learn-time work, timed on its own)
+            t0 = time.perf_counter()
+            m = tune_for_garment(model, pairs, Vs, Vt, F, Vg, Fg)
+            rows.append(
+                _row(f"tune for the {label} garment (3 styles)", "", "", "", "", "", f"{time.perf_counter() - t0:.3f}")
+            )
+        st = []
+        for i in range(runs + 1):
+            t0 = time.perf_counter()
+            r = GarmentTransfer(Vs, F, Vg, Fg, **kw).to_body(Vt, model=m, mode=mode)
+            total = time.perf_counter() - t0
+            if i:
+                t = r.timings
+                st.append([t["correspondence"], t["factorisation"], t["solve"], t["collision"], total])
+        st = np.array(st)
+        rows.append(
+            _row(f"transfer {label} ({mode})", f"{Vg.shape[0]}", *(f"{median(st[:, j]):.3f}" for j in range(5)))
+        )
+        inside[f"{label} {mode}"] = r.stats["inside_1mm"]
+        totals[f"{label} {mode}"] = float(median(st[:, 4]))
+
+
+def time_size_run(Vs, F, garment, bodies, models, runs, kw):
+    """``(first body, each further body)``: one garment to many target bodies."""
+    _, Vg, Fg = garment
+    size_runs, firsts = [], []
+    for i in range(runs + 1):
+        t0 = time.perf_counter()
+        gt = GarmentTransfer(Vs, F, Vg, Fg, **kw)
+        per = []
+        for Vb, m in zip(bodies, models):
+            t1 = time.perf_counter()
+            gt.to_body(Vb, model=m, mode="mean")
+            per.append(time.perf_counter() - t1)
+        if i:
+            firsts.append(per[0] + (time.perf_counter() - t0 - sum(per)))
+            size_runs.append(median(per[1:]))
+    return median(firsts), median(size_runs)
+
+
+def print_table(rows):
+    head = ("case", "vertices", "correspondence", "factorisation", "solve", "collision", "total (s)")
+    widths = [max(len(str(r[j])) for r in rows + [head]) for j in range(len(head))]
+    fmt = " | ".join(f"{{:{w}}}" for w in widths)
+    print(fmt.format(*head))
+    print("-+-".join("-" * w for w in widths))
+    for r in rows:
+        print(fmt.format(*r))
+
+
+def print_ratios(limits):
+    print("ratio to the limit (<= 1 meets it):")
+    for name, got, limit in limits:
+        if got is not None:
+            print(f"  {name}: {got:.3f} / {limit:g} = {got / limit:.2f}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
@@ -185,129 +279,43 @@ def main(argv=None):
         f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, {os.cpu_count()} CPUs"
     )
     kw = dict(backend=backend)
-
-    # -- learning --------------------------------------------------------------
-    t_learn = []
-    model = None
-    for i in range(args.runs + 1):
-        t0 = time.perf_counter()
-        ts = build_training_set(Vs, Vt, F, pairs)
-        t1 = time.perf_counter()
-        model = fit_model(ts)
-        t2 = time.perf_counter()
-        if i:
-            t_learn.append((t1 - t0, t2 - t1, t2 - t0))
-    lt = np.array(t_learn)
-    rows = [
-        (
-            f"learn {len(pairs)} pairs",
-            "",
-            f"{median(lt[:, 0]):.3f} (per-style data)",
-            f"{median(lt[:, 1]):.3f} (PCA + ridge)",
-            "",
-            "",
-            f"{median(lt[:, 2]):.3f}",
-        )
-    ]
-
-    # -- transfer per size -----------------------------------------------------
-    inside = {}
-    totals: dict = {}
-
-    def per_size(mode):
-        for label, (_, Vg, Fg) in garments.items():
-            m = model
-            if mode == "field":
-                # the sample projects' model: tuned for this garment (its
-                # likest styles' rows; learn-time work, timed on its own)
-                t0 = time.perf_counter()
-                m = tune_for_garment(model, pairs, Vs, Vt, F, Vg, Fg)
-                rows.append(
-                    (f"tune for the {label} garment (3 styles)", "", "", "", "", "", f"{time.perf_counter() - t0:.3f}")
-                )
-            st = []
-            for i in range(args.runs + 1):
-                t0 = time.perf_counter()
-                gt = GarmentTransfer(Vs, F, Vg, Fg, **kw)
-                r = gt.to_body(Vt, model=m, mode=mode)
-                total = time.perf_counter() - t0
-                if i:
-                    st.append(
-                        [
-                            r.timings["correspondence"],
-                            r.timings["factorisation"],
-                            r.timings["solve"],
-                            r.timings["collision"],
-                            total,
-                        ]
-                    )
-            st = np.array(st)
-            rows.append(
-                (f"transfer {label} ({mode})", f"{Vg.shape[0]}", *(f"{median(st[:, j]):.3f}" for j in range(5)))
-            )
-            inside[f"{label} {mode}"] = r.stats["inside_1mm"]
-            totals[f"{label} {mode}"] = float(median(st[:, 4]))
-
-    per_size("mean")
-
-    # -- size run: one garment, many target bodies -------------------------------
-    _, Vg, Fg = garments["18k"]
-    size_runs = []
-    firsts = []
-    for i in range(args.runs + 1):
-        t0 = time.perf_counter()
-        gt = GarmentTransfer(Vs, F, Vg, Fg, **kw)
-        per = []
-        for Vb, m in zip(bodies, models):
-            t1 = time.perf_counter()
-            gt.to_body(Vb, model=m, mode="mean")
-            per.append(time.perf_counter() - t1)
-        first = per[0] + (time.perf_counter() - t0 - sum(per))
-        if i:
-            firsts.append(first)
-            size_runs.append(median(per[1:]))
+    model, learn_row = time_learning(Vs, Vt, F, pairs, args.runs)
+    rows, inside, totals = [learn_row], {}, {}
+    data = (Vs, F, Vt, pairs, garments)
+    time_transfers("mean", model, data, args.runs, kw, rows, inside, totals)
+    first, further = time_size_run(Vs, F, garments["18k"], bodies, models, args.runs, kw)
     rows.append(
-        (
+        _row(
             f"size run 18k x {len(bodies)}",
-            f"{Vg.shape[0]}",
+            f"{garments['18k'][1].shape[0]}",
             "",
             "",
             "",
             "",
-            f"first {median(firsts):.3f}, each further {median(size_runs):.4f}",
+            f"first {first:.3f}, each further {further:.4f}",
         )
     )
     rss_mean = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-    # -- mode field (the sample projects'), after the rest ----------------------
-    if args.field:
-        per_size("field")
+    if args.field:  # mode field (the default), after the rest
+        time_transfers("field", model, data, args.runs, kw, rows, inside, totals)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    head = ("case", "vertices", "correspondence", "factorisation", "solve", "collision", "total (s)")
-    widths = [max(len(str(r[j])) for r in rows + [head]) for j in range(len(head))]
-    fmt = " | ".join(f"{{:{w}}}" for w in widths)
-    print(fmt.format(*head))
-    print("-+-".join("-" * w for w in widths))
-    for r in rows:
-        print(fmt.format(*r))
+    print_table(rows)
     print(
         f"peak RSS: {rss_mean:.0f} MiB with mode mean (learning, transfers, size run)"
         + (f", {rss:.0f} MiB with mode field and its tuning too" if args.field else "")
         + "; vertices > 1 mm inside the target body after each transfer: "
         + ", ".join(f"{k} {v}" for k, v in inside.items())
     )
-    limits = [
-        ("learn", float(rows[0][-1]), 5.0),
-        ("transfer 78k (mean)", totals.get("78k mean"), 1.0),
-        ("transfer 78k (field)", totals.get("78k field"), 1.0),
-        ("transfer 18k (field)", totals.get("18k field"), 0.3),
-        ("each further body 18k (mean)", median(size_runs), 0.1),
-        ("peak RSS (MiB)", rss, 1536.0),
-    ]
-    print("ratio to the limit (<= 1 meets it):")
-    for name, got, limit in limits:
-        if got is not None:
-            print(f"  {name}: {got:.3f} / {limit:g} = {got / limit:.2f}")
+    print_ratios(
+        [
+            ("learn", float(learn_row[-1]), 5.0),
+            ("transfer 78k (mean)", totals.get("78k mean"), 1.0),
+            ("transfer 78k (field)", totals.get("78k field"), 1.0),
+            ("transfer 18k (field)", totals.get("18k field"), 0.3),
+            ("each further body 18k (mean)", further, 0.1),
+            ("peak RSS (MiB)", rss, 1536.0),
+        ]
+    )
 
 
 if __name__ == "__main__":

@@ -411,14 +411,7 @@ def place_pattern(
         frame = body_frame(body_V, body_F, what=what)
     if mesh is None:
         mesh = add_coarse_levels(pattern, mesh_pattern(pattern, 100.0 * float(edge_length_m)), coarse_vertices)
-    h = mesh.edge_length_cm
-    P, P_ell, torso = _place_torso_panels(pattern, mesh, body_V, body_F, frame, h)
-    inside = _sleeve_obstacle(pattern, frame, P, P_ell, torso)
-    for pi, p in enumerate(pattern.panels):
-        if p.placement["kind"] == "arm":
-            sel = mesh.panel == pi
-            P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside, arm_placement)
-    P = P / 100.0  # cm -> m
+    P = _wrap_panels(pattern, mesh, body_V, body_F, frame, arm_placement) / 100.0  # cm -> m
     clearance = min(p.placement["clearance"] for p in pattern.panels) / 100.0
     P, sd, moved, inside0, crossing = push_out(P, mesh.faces, body_V, body_F, clearance)
     if (sd < 0).any():
@@ -441,6 +434,19 @@ def place_pattern(
         meta=meta,
         coarse=coarse,
     )
+
+
+def _wrap_panels(pattern, mesh, body_V, body_F, frame, arm_placement):
+    """Every panel wrapped around the body (cm): the torso panels first, then
+    the sleeves clear of them."""
+    h = mesh.edge_length_cm
+    P, P_ell, torso = _place_torso_panels(pattern, mesh, body_V, body_F, frame, h)
+    inside = _sleeve_obstacle(pattern, frame, P, P_ell, torso)
+    for pi, p in enumerate(pattern.panels):
+        if p.placement["kind"] == "arm":
+            sel = mesh.panel == pi
+            P[sel] = _place_arm(mesh.uv[sel], p.placement, frame, h, inside, arm_placement)
+    return P
 
 
 def _place_coarse(pattern, body_V, body_F, frame, coarse_mesh, what, arm_placement, meta):
