@@ -2,7 +2,8 @@
 
 Every error a user can cause derives from :class:`GSTError`; the CLI turns it
 into a single line on stderr and exit code 2.  Anything else escaping a
-command is an internal failure (exit code 1).
+command is an internal failure (exit code 1).  :func:`one_line` makes any
+message one line (pymeshlab's and the OS's embed newlines).
 """
 
 from __future__ import annotations
@@ -18,7 +19,17 @@ __all__ = [
     "BadDatasetError",
     "BadFileError",
     "DrapeFailedError",
+    "one_line",
 ]
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: its lines stripped, blank ones dropped, joined by ``"; "``.
+
+    pymeshlab's load errors run over five lines (the file, the loader, the
+    details); a terminal and a batch report get them as one.
+    """
+    return "; ".join(part.strip() for part in str(text).splitlines() if part.strip())
 
 
 class GSTError(Exception):

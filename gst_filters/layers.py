@@ -12,10 +12,23 @@ Conventions
   (``v_scalar_array``); where a filter computes several, each is also stored
   as a named custom per-vertex attribute.  Vertices are coloured by the main
   quality with :func:`gst_filters.geometry.colormap.quality_to_rgba`.
+* A filter that measures a layer in place replaces its own fields there, so
+  it runs again on a layer that already carries them (a transferred layer, a
+  project written by an earlier run of the same script).  pymeshlab can
+  neither remove a custom attribute nor overwrite one from numpy, but
+  MeshLab's "Define New Per Vertex Custom Scalar Attribute" overwrites an
+  existing attribute from an expression; a replaced field is therefore
+  attached under a fresh scratch name and copied over by that filter (exact
+  to the bit).  The layer keeps its id, label, geometry, colours and every
+  other attribute.  Each replacement leaves its scratch attribute behind
+  (one double per vertex), which is never recorded, so no listing, project
+  or PLY of ours shows it.
 """
 
 from __future__ import annotations
 
+import itertools
+import re
 import weakref
 
 import numpy as np
@@ -30,6 +43,13 @@ __all__ = ["read_layer", "add_layer", "layer_label", "record_vertex_attribute", 
 # recorded here (MeshSet -> {mesh id: [names]}), so projects can save them.
 _ATTRIBUTE_NAMES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 _ALL_NAMES: set[str] = set()
+# numbers of the scratch attributes that carry a replaced field's values
+_SCRATCH = itertools.count()
+# a name MeshLab's expressions (muparser) accept; on a layer with an
+# attribute of another name ("a-b", "1x") every expression filter fails with
+# "Caught an unknown exception!", after which a later pymeshlab call can
+# crash the process (a save did, in a test run)
+_EXPRESSION_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 def record_vertex_attribute(ms, layer: int, name: str) -> None:
@@ -48,12 +68,17 @@ def vertex_attribute_names(ms, layer: int) -> list[str]:
     recorded = list(_ATTRIBUTE_NAMES.get(ms, {}).get(int(layer), []))
     out = []
     for name in recorded + sorted(_ALL_NAMES.difference(recorded)):
-        try:
-            m.vertex_custom_scalar_attribute_array(name)
-        except Exception:  # noqa: BLE001 - pymeshlab: "No valid ... attribute named"
-            continue
-        out.append(name)
+        if _has_vertex_attribute(m, name):
+            out.append(name)
     return out
+
+
+def _has_vertex_attribute(m, name: str) -> bool:
+    try:
+        m.vertex_custom_scalar_attribute_array(name)
+    except pymeshlab.PyMeshLabException:  # "No valid per vertex scalar attribute named ..."
+        return False
+    return True
 
 
 def _mesh(ms, layer: int, filter_name: str, param: str):
@@ -159,34 +184,90 @@ def set_vertex_fields(
     quality,
     name: str,
     *,
+    filter_name: str,
     attributes: dict | None = None,
     color_range: tuple[float, float] | None = None,
+    set_quality: bool = True,
 ) -> None:
     """Store a per-vertex field on an existing layer, in place.
 
-    The field becomes the custom per-vertex attribute ``name`` and the vertex
-    quality, and the vertices are coloured by it with the ramp of
-    :mod:`gst_filters.geometry.colormap` (evaluated by MeshLab's per-vertex colour
-    function, so the colours match :func:`quality_to_rgba` to 8 bits).
-    Further ``attributes`` are added as named custom attributes.
+    The field becomes the custom per-vertex attribute ``name`` and, with
+    ``set_quality``, the vertex quality, the vertices then coloured by it with
+    the ramp of :mod:`gst_filters.geometry.colormap` (evaluated by MeshLab's
+    per-vertex colour function, so the colours match :func:`quality_to_rgba`
+    to 8 bits).  Further ``attributes`` are stored as named custom
+    attributes.  An attribute the layer already has is replaced (module
+    notes): the layer keeps its id, label and every other attribute.
 
     Parameters
     ----------
     quality : (n,) float, finite
     name : str
         attribute name (letters, digits, underscore).
+    filter_name : str
+        the filter storing the field, for messages.
+    attributes : dict of name -> (n,) float, optional
+    color_range : (lo, hi), optional
+        quality range of the colour map (default: min and max of ``quality``).
+    set_quality : bool
+        False: store the attributes only; the layer's vertex quality and
+        colours stay as they are.
+
+    Raises
+    ------
+    BadMeshError
+        the layer has an attribute whose name MeshLab's expressions do not
+        accept, or pymeshlab refuses to store a field (its message, on one
+        line).
     """
     m = ms.mesh(int(layer))
     q = np.ascontiguousarray(quality, dtype=np.float64).reshape(-1)
     if q.shape[0] != m.vertex_number():
         raise ValueError("field must have one value per vertex")
-    m.add_vertex_custom_scalar_attribute(q, name)
-    record_vertex_attribute(ms, layer, name)
-    for an, arr in (attributes or {}).items():
-        m.add_vertex_custom_scalar_attribute(np.ascontiguousarray(arr, dtype=np.float64).reshape(-1), an)
-        record_vertex_attribute(ms, layer, an)
+    fields = {name: q, **(attributes or {})}
+    if not all(_EXPRESSION_NAME.match(n) for n in fields):
+        raise ValueError(f"field names must be letters, digits and underscores: {sorted(fields)}")
+    bad = [n for n in vertex_attribute_names(ms, int(layer)) if not _EXPRESSION_NAME.match(n)]
+    if bad:
+        raise BadMeshError(
+            f"filter '{filter_name}': layer {layer} ('{m.label()}') has the attribute '{bad[0]}', a name "
+            "MeshLab's expressions do not accept (letters, digits, underscore), so no field can be stored on it"
+        )
     ms.set_current_mesh(int(layer))
-    ms.compute_scalar_by_function_per_vertex(q=name)
+    field = name
+    try:
+        for field, arr in fields.items():
+            _store_vertex_attribute(ms, int(layer), field, arr)
+        field = name
+        if set_quality:
+            ms.compute_scalar_by_function_per_vertex(q=name)
+            _color_by_quality(ms, q, color_range)
+    except (pymeshlab.PyMeshLabException, RuntimeError) as exc:  # a muparser error: "Caught an unknown exception!"
+        raise BadMeshError(
+            f"filter '{filter_name}': layer {layer} ('{m.label()}'): cannot store per-vertex field "
+            f"'{field}': {' '.join(str(exc).split())}"
+        ) from None
+
+
+def _store_vertex_attribute(ms, layer: int, name: str, values) -> None:
+    """Attach custom attribute ``name`` to layer ``layer`` (the current
+    mesh), replacing the one of that name it has (module notes)."""
+    m = ms.mesh(layer)
+    a = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    if not _has_vertex_attribute(m, name):
+        m.add_vertex_custom_scalar_attribute(a, name)
+    else:
+        scratch = f"gst_scratch_{next(_SCRATCH)}"
+        while _has_vertex_attribute(m, scratch):
+            scratch = f"gst_scratch_{next(_SCRATCH)}"
+        m.add_vertex_custom_scalar_attribute(a, scratch)
+        ms.compute_new_custom_scalar_attribute_per_vertex(name=name, expr=scratch)
+    record_vertex_attribute(ms, layer, name)
+
+
+def _color_by_quality(ms, q, color_range: tuple[float, float] | None) -> None:
+    """Colour the current mesh's vertices by their quality ``q`` (the ramp of
+    :func:`gst_filters.geometry.colormap.quality_to_rgba`, on ``color_range``)."""
     if color_range is None:
         lo, hi = (float(q.min()), float(q.max())) if q.size else (0.0, 1.0)
     else:

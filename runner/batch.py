@@ -3,6 +3,7 @@
 Layout of ``OUT``::
 
     OUT/
+      .gst-output                the marker of a batch output folder
       batch_report.json          one entry per job: ok / failed (+ message)
       batch_timings.json         seconds per job (apart, so reports compare)
       <style>/<body>/            a job's output folder, as ``gst run`` writes it
@@ -13,14 +14,21 @@ Each job's MeshSet has the layers, in this order: 0 the standard body, 1 the
 target body, 2 the garment of the style on the standard body, 3 the garment
 of the style draped on the target body (only where the dataset has it).
 
-A job's folder is built under a temporary name beside it and renamed into
-place (:func:`gst_filters.io.atomic.staging_folder`); the marker is written
-after the rename.  Resuming (``resume=True``) skips jobs with a marker and
-removes anything else a killed run left (temporary folders, folders without
-marker), so no partial or duplicate output survives.
+``OUT`` is checked as every output folder is
+(:func:`gst_filters.io.atomic.check_output_folder`: never an input or a
+folder holding one, never a folder of other files), and created with its
+marker.  A job's folder is built under a temporary name beside it and
+renamed into place (:func:`gst_filters.io.atomic.staging_folder`); the
+completion marker is written after the rename.  Every run on ``OUT``
+removes what a killed run left (temporary folders beside and inside
+``OUT``, job folders without completion marker), so no partial or
+duplicate output survives; resuming (``resume=True``) skips the jobs with a
+completion marker.
 
 Jobs run in worker processes (``spawn``; BLAS/OpenMP threads pinned to 1 a
-worker) or, with ``dask_address``, on a Dask distributed cluster.
+worker; each dies with the batch process, SIGKILL included:
+:func:`_die_with_parent`) or, with ``dask_address``, on a Dask distributed
+cluster.
 
 pymeshlab is not thread-safe (two filters running at once in one process
 crash it: measured with a threaded Dask worker), so jobs that share a
@@ -30,11 +38,13 @@ Dask workers started with one thread each and several worker processes.
 
 from __future__ import annotations
 
+import ctypes
 import glob
 import json
 import multiprocessing
 import os
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -46,8 +56,15 @@ from typing import Callable
 import pymeshlab
 
 from gst_filters.errors import BadFileError, BadParameterError, GSTError
-from gst_filters.io.atomic import dump_json, staging_folder, write_text
-from runner.engine import bind_script, run_steps, write_outputs
+from gst_filters.io.atomic import (
+    check_output_folder,
+    dump_json,
+    output_kind,
+    remove_stale_temporaries,
+    staging_folder,
+    write_text,
+)
+from runner.engine import bind_script, run_steps, script_inputs, write_outputs
 from runner.manifest import Job, read_jobs
 from runner.mlp import load_meshes
 
@@ -143,11 +160,45 @@ def _dask_client(address: str):
         ) from None
 
 
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: the worker ends when the batch process ``parent``
+    does, however it ends (SIGKILL included), instead of running jobs no one
+    collects.
+
+    On Linux the kernel sends the worker SIGKILL when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); elsewhere a thread checks the parent
+    every second.  A worker that starts after its parent died (it has
+    another parent by then) exits at once.
+    """
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            armed = ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent:
+        os._exit(1)
+    if not armed:
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(1.0)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="gst-parent-watch", daemon=True).start()
+
+
 def _run_pool(jobs, job_fn, script, out, n, ctx, finish) -> list:
-    """Run ``jobs`` in a pool of ``n`` spawned workers; return the jobs lost
-    to a dead worker (BrokenProcessPool)."""
+    """Run ``jobs`` in a pool of ``n`` spawned workers (each dies with this
+    process: :func:`_die_with_parent`); return the jobs lost to a dead
+    worker (BrokenProcessPool)."""
     lost = []
-    with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=n, mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         futs = {pool.submit(job_fn, j, script, out): j for j in jobs}
         for fut in as_completed(futs):
             try:
@@ -160,8 +211,11 @@ def _run_pool(jobs, job_fn, script, out, n, ctx, finish) -> list:
 
 
 def _clean_leftovers(out: str, jobs: list[Job]) -> int:
-    """Remove temporary folders and marker-less job folders; return how many."""
-    n = 0
+    """Remove what a killed run left in ``out`` (the temporary folders and
+    files of its writes, job folders without completion marker) and beside
+    it (:func:`gst_filters.io.atomic.remove_stale_temporaries`); return how
+    many."""
+    n = len(remove_stale_temporaries(out))
     for pat in (os.path.join(out, "*", ".*.tmp-*"), os.path.join(out, "*", ".*.old-*"), os.path.join(out, ".*.tmp*")):
         for p in glob.glob(pat):
             shutil.rmtree(p, ignore_errors=True) if os.path.isdir(p) else os.unlink(p)
@@ -189,7 +243,7 @@ def _report(jobs: list[Job], entries: dict[str, dict], dataset: str, script: str
         {
             "format": "gst-batch-report",
             "version": 1,
-            "dataset": os.path.basename(dataset),
+            "dataset": os.path.basename(os.path.normpath(os.path.abspath(dataset))),
             "script": os.path.basename(script),
             "counts": counts,
             "jobs": rows,
@@ -217,16 +271,17 @@ def run_batch(
     function, since it is sent to worker processes).
 
     Raises GSTError before any job runs when the dataset or script is bad,
-    or ``out`` exists (without ``resume`` or ``force``).
+    or ``out`` may not be written (:func:`gst_filters.io.atomic.check_output_folder`:
+    e.g. the dataset, a folder holding an input, a folder of other files or
+    of another command's output; ``OutputExistsError``: it exists, without
+    ``resume`` or ``force``).
     """
     jobs = read_jobs(dataset)
-    bind_script(script)  # a bad script fails here, before any job
+    steps = bind_script(script)  # a bad script fails here, before any job
     script = os.path.abspath(script)
-    out = os.path.abspath(out)
-    if os.path.exists(out) and not (resume or force):
-        raise BadFileError(f"{out}: exists; refusing to overwrite")
-    if not os.path.isdir(os.path.dirname(out)):
-        raise BadFileError(f"{out}: parent folder {os.path.dirname(out)} does not exist")
+    inputs = [dataset, script, *script_inputs(steps, os.path.dirname(script))]
+    inputs += sorted({p for j in jobs for _, p in j.layers})
+    out = check_output_folder(out, kind="batch", inputs=inputs, force=force, into=resume)
     client = _dask_client(dask_address) if dask_address else None  # before OUT is touched
     try:
         return _run_all(
@@ -247,11 +302,12 @@ def run_batch(
 
 
 def _prepare_out(out: str, jobs: list[Job], *, resume: bool, force: bool) -> dict[str, float]:
-    """Make ``out`` ready for the jobs: start afresh (``force``) or clean
-    what a killed run left (``resume``); return the job timings kept."""
-    if os.path.exists(out) and force and not resume:
-        shutil.rmtree(out)
-    os.makedirs(out, exist_ok=True)
+    """Make ``out`` ready for the jobs: created with its marker, replaced by
+    a new one (``force``) or kept (``resume``), cleaned of what a killed run
+    left; return the job timings kept."""
+    if not os.path.lexists(out) or (force and not resume) or output_kind(out) != "batch":  # (or an empty folder)
+        with staging_folder(out, replace=True, marker="batch"):
+            pass
     _clean_leftovers(out, jobs)
     timings: dict[str, float] = {}
     old_timings = os.path.join(out, TIMINGS)

@@ -170,7 +170,15 @@ def _convert(prm: ScriptParam, bp: BuiltinParam, base_dir: str | None) -> Any:
         return v.name
     if t == "RichAbsPerc":
         assert isinstance(v, AbsPerc)
-        return pymeshlab.PureValue(v.value) if v.absolute else pymeshlab.PercentageValue(v.percentage)
+        if v.absolute:
+            return pymeshlab.PureValue(v.value)
+        if not 0.0 <= v.percentage <= 100.0:
+            # pymeshlab's PercentageValue takes 0..100 % (InvalidPercentageException)
+            raise ValueError(
+                f"value={v.value!r} is {v.percentage:g}% of [min, max] = [{v.min!r}, {v.max!r}]; "
+                "a built-in filter's length is 0..100% of that range"
+            )
+        return pymeshlab.PercentageValue(v.percentage)
     if t == "RichDynamicFloat":
         assert isinstance(v, DynamicFloat)
         return float(v.value)

@@ -3,31 +3,68 @@
 Every module of :mod:`runner.commands` that defines ``COMMANDS`` (a list of
 click commands) is added to the group; nothing here lists them.
 
-Errors: a :class:`gst_filters.errors.GSTError` (bad input) and click's
-usage errors (an unknown option, a missing or bad argument) become one line
-on stderr, ``error: <message>``, and exit code 2; any other exception is an
-internal failure, exit code 1.  ``--help`` (and a group called without a
-command) prints the help as click does.
+No traceback reaches a user (:func:`error_line`): whatever a command raises
+becomes one line on stderr, ``error: <message>`` (newlines in a message,
+pymeshlab's among them, joined), and an exit code:
+
+* a :class:`gst_filters.errors.GSTError` (bad input), click's usage errors
+  (an unknown option, a missing or bad argument) and its other errors: the
+  message, exit code 2;
+* an OS error a user causes (no permission, no such file or folder, a
+  folder where a file is expected or the reverse, a full disk or quota, a
+  read-only file system): ``<file>: <the OS's reason>``, exit code 2;
+* ``MemoryError``: ``not enough memory for gst <command> (...)``, exit code 2;
+* Ctrl-C (``KeyboardInterrupt``): ``interrupted``, exit code 130;
+* anything else is an internal failure: ``internal error: <type>: <message>
+  (please report this)``, exit code 1.
+
+With ``GST_DEBUG=1`` in the environment the traceback is printed before
+that line.  ``--help`` (and a group called without a command) prints the
+help as click does.
 """
 
 from __future__ import annotations
 
+import errno
 import importlib
+import os
 import pkgutil
 import sys
+import traceback
 
 import click
 
 from gst_filters import __version__
-from gst_filters.errors import GSTError
+from gst_filters.errors import GSTError, one_line
 from runner import commands
+
+#: the OS errors a user causes (and can mend): exit code 2, not an internal failure
+USER_ERRNOS = frozenset(
+    getattr(errno, name)
+    for name in (
+        "EACCES",
+        "EPERM",
+        "ENOENT",
+        "EISDIR",
+        "ENOTDIR",
+        "ENOSPC",
+        "EDQUOT",
+        "EROFS",
+        "EFBIG",
+        "ENAMETOOLONG",
+        "ELOOP",
+        "EEXIST",
+        "ENOTEMPTY",
+    )
+    if hasattr(errno, name)
+)
 
 
 class OneLineUsageError(click.UsageError):
     """A click usage error shown as one line, ``error: <message>``."""
 
     def show(self, file=None) -> None:
-        click.echo(f"error: {self.format_message()}", file=file, err=file is None)
+        click.echo(f"error: {one_line(self.format_message())}", file=file, err=file is None)
 
 
 def _one_line(exc: click.UsageError) -> click.UsageError:
@@ -36,8 +73,39 @@ def _one_line(exc: click.UsageError) -> click.UsageError:
     return OneLineUsageError(exc.format_message(), exc.ctx)
 
 
+def error_line(exc: BaseException, command: str = "gst") -> tuple[int, str] | None:
+    """The exit code and the one line (without ``error: ``) for an exception
+    that ended ``command`` (``"gst run"``); None for those click handles
+    itself (an exit, an abort, a closed pipe) and ``SystemExit``."""
+    if isinstance(exc, (click.exceptions.Exit, click.Abort, SystemExit, GeneratorExit)):
+        return None
+    if isinstance(exc, GSTError):
+        return 2, one_line(str(exc))
+    if isinstance(exc, click.ClickException):
+        return 2, one_line(exc.format_message())
+    if isinstance(exc, OSError) and exc.errno == errno.EPIPE:
+        return None
+    if isinstance(exc, OSError) and exc.errno in USER_ERRNOS:
+        reason = exc.strerror or str(exc)
+        return 2, one_line(f"{exc.filename}: {reason}" if exc.filename is not None else reason)
+    if isinstance(exc, MemoryError):
+        detail = one_line(str(exc))
+        return 2, f"not enough memory for {command}" + (f" ({detail})" if detail else "")
+    if isinstance(exc, KeyboardInterrupt):
+        return 130, "interrupted"
+    if not isinstance(exc, Exception):
+        return None
+    detail = one_line(str(exc))
+    return 1, f"internal error: {type(exc).__name__}" + (f": {detail}" if detail else "") + " (please report this)"
+
+
+def _debug() -> bool:
+    return os.environ.get("GST_DEBUG", "") not in ("", "0")
+
+
 class GstGroup(click.Group):
-    """A click group that turns GSTError and usage errors into one line and exit code 2."""
+    """A click group that turns every exception of its commands into one line
+    and an exit code (:func:`error_line`)."""
 
     def make_context(self, info_name, args, parent=None, **extra):
         try:
@@ -48,11 +116,17 @@ class GstGroup(click.Group):
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
-        except GSTError as exc:
-            click.echo(f"error: {exc}", err=True)
-            ctx.exit(2)
         except click.UsageError as exc:
             raise _one_line(exc) from None
+        except BaseException as exc:
+            found = error_line(exc, " ".join(filter(None, ("gst", ctx.invoked_subcommand))))
+            if found is None:
+                raise
+            if _debug():
+                traceback.print_exception(exc, file=sys.stderr)
+            code, message = found
+            click.echo(f"error: {message}", err=True)
+            ctx.exit(code)
 
 
 @click.group(cls=GstGroup, context_settings={"help_option_names": ["-h", "--help"]})

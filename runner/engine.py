@@ -14,13 +14,21 @@ renamed into place when complete (:func:`gst_filters.io.atomic.staging_folder`):
 * ``project.mlp`` and ``NN_<label>.ply`` per layer (see :mod:`runner.mlp`);
 * ``results.json``: each filter's returned values and the layers (no times,
   no absolute paths: the same bytes on every run);
-* ``timings.json``: seconds per filter, load and save.
+* ``timings.json``: seconds per filter, load and save;
+* ``.gst-output``: the marker of a ``gst run`` output folder
+  (:func:`gst_filters.io.atomic.check_output_folder`: only such a folder,
+  or an empty one, is replaced).
+
+A file a script saves (a RichSaveFile parameter) is written into the output
+folder: its path is relative and stays inside it, which
+:func:`bind_script` checks before anything runs.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -30,7 +38,7 @@ import pymeshlab
 
 import gst_filters
 from gst_filters.errors import BadFileError, BadMeshError, BadParameterError, BadScriptError, GSTError
-from gst_filters.io.atomic import dump_json, staging_folder, write_text
+from gst_filters.io.atomic import OUTPUT_MARKER, check_output_folder, dump_json, staging_folder, write_text
 from gst_filters.registry import (
     Absolute,
     OpenFileParam,
@@ -39,7 +47,7 @@ from gst_filters.registry import (
     get_filter_by_display_name,
 )
 from runner.builtins import builtin_params, find_builtin, unknown_filter_error
-from runner.mlp import layer_file_name, load_meshes, load_project, mesh_ids, save_project
+from runner.mlp import layer_file_name, load_meshes, load_project, mesh_ids, read_project, save_project
 from runner.mlx import FilterScript, mlx_to_params, read_script
 
 __all__ = [
@@ -49,8 +57,8 @@ __all__ = [
     "jsonable",
     "write_outputs",
     "RESULTS_FORMAT",
-    "prepare_output_dir",
     "run_script_to_folder",
+    "script_inputs",
 ]
 
 RESULTS_FORMAT = "gst-run-results"
@@ -81,28 +89,55 @@ def bind_script(script: FilterScript | str) -> list[Step]:
         desc = get_filter_by_display_name(sf.name)
         if desc is not None:
             params = mlx_to_params(desc, sf, script.path)
+            saves = {p.mlx_name for p in desc.params if isinstance(p, SaveFileParam)}
             files = {
                 p.name: ("save" if isinstance(p, SaveFileParam) else "open")
                 for p in desc.params
                 if isinstance(p, OpenFileParam) and p.name in params
             }
             steps.append(Step(i, sf.name, desc.name, "gst", params, sf.line, files=files))
-            continue
-        bf = find_builtin(sf.name)
-        if bf is None:
-            raise unknown_filter_error(f"{script.path}:{sf.line}", sf.name)
-        params = builtin_params(bf, sf, script.path)
-        by_mlx = {p.mlx_name: p.python_name for p in bf.params}
-        files = {
-            by_mlx[q.name]: ("save" if q.rich_type == "RichSaveFile" else "open")
-            for q in sf.params
-            if q.rich_type in ("RichOpenFile", "RichSaveFile")
-        }
-        steps.append(Step(i, sf.name, bf.python_name, "pymeshlab", params, sf.line, files=files))
+        else:
+            bf = find_builtin(sf.name)
+            if bf is None:
+                raise unknown_filter_error(f"{script.path}:{sf.line}", sf.name)
+            params = builtin_params(bf, sf, script.path)
+            by_mlx = {p.mlx_name: p.python_name for p in bf.params}
+            saves = {q.name for q in sf.params if q.rich_type == "RichSaveFile"}
+            files = {
+                by_mlx[q.name]: ("save" if q.rich_type == "RichSaveFile" else "open")
+                for q in sf.params
+                if q.rich_type in ("RichOpenFile", "RichSaveFile")
+            }
+            steps.append(Step(i, sf.name, bf.python_name, "pymeshlab", params, sf.line, files=files))
+        for q in sf.params:
+            if q.name in saves:
+                _check_save_path(q.value, f"{script.path}:{q.line}: filter '{sf.name}': parameter '{q.name}'")
     for s in steps:
         s.stated = {k: jsonable(v) for k, v in s.params.items()}
         s.total = len(steps)
     return steps
+
+
+#: the names a run writes itself into its output folder (besides the layers, ``NN_<label>.ply``)
+_RUN_FILES = ("project.mlp", "results.json", "timings.json", OUTPUT_MARKER, "COMPLETE")
+_LAYER_FILE = re.compile(r"\d{2,}_.*\.ply")
+
+
+def _check_save_path(value: Any, where: str) -> None:
+    """BadScriptError where a file a script saves would not be a new file
+    inside the output folder: an absolute path, a path that leaves the
+    folder (``..``), the folder itself, or a name the run writes itself."""
+    if not isinstance(value, str) or not value:
+        return  # (the filter says what it needs)
+    if os.path.isabs(value):
+        raise BadScriptError(f"{where}: {value!r} is an absolute path; a script saves only inside the output folder")
+    key = os.path.normpath(value)
+    if key == os.pardir or key.startswith(os.pardir + os.sep):
+        raise BadScriptError(f"{where}: {value!r} leaves the output folder; a script saves only inside it")
+    if key == os.curdir:
+        raise BadScriptError(f"{where}: {value!r} names the output folder itself, not a file")
+    if key in _RUN_FILES or _LAYER_FILE.fullmatch(key):
+        raise BadScriptError(f"{where}: {value!r} is a file the run writes itself")
 
 
 def jsonable(v: Any) -> Any:
@@ -205,23 +240,23 @@ def run_steps(
     return results, times
 
 
-def prepare_output_dir(outdir: str, force: bool) -> None:
-    """Refuse an existing ``outdir`` unless ``force``; its parent must exist.
-
-    Raises
-    ------
-    BadFileError
-        the parent folder does not exist, ``outdir`` exists and ``force`` is
-        False, or ``outdir`` exists and is not a folder.
-    """
-    outdir = os.path.abspath(outdir)
-    parent = os.path.dirname(outdir)
-    if not os.path.isdir(parent):
-        raise BadFileError(f"{outdir}: parent folder {parent} does not exist")
-    if os.path.exists(outdir) and not force:
-        raise BadFileError(f"{outdir}: exists; refusing to overwrite")
-    if os.path.exists(outdir) and not os.path.isdir(outdir):
-        raise BadFileError(f"{outdir}: exists and is not a folder")
+def script_inputs(steps: list[Step], script_dir: str) -> list[str]:
+    """The files and folders the steps open that the run does not save
+    itself (resolved as :func:`_file_params` resolves them): inputs that
+    an output folder may not be, nor hold."""
+    saved: set[str] = set()
+    out = []
+    for s in steps:
+        for name, kind in s.files.items():
+            v = s.params.get(name)
+            if not isinstance(v, str) or not v:
+                continue
+            key = os.path.normpath(v)
+            if kind == "save":
+                saved.add(key)
+            elif os.path.isabs(v) or key not in saved:
+                out.append(v if os.path.isabs(v) else os.path.join(script_dir, key))
+    return out
 
 
 def run_script_to_folder(
@@ -247,7 +282,8 @@ def run_script_to_folder(
     meshes : tuple of str
         mesh files, one layer each, in order.
     force : bool
-        replace an existing ``outdir`` (once the new one is complete).
+        replace an existing ``outdir`` (once the new one is complete), where
+        it is empty or an earlier ``gst run`` output.
     on_step : callable, optional
         ``on_step(step, phase, seconds)``, see :func:`run_steps`.
 
@@ -259,27 +295,34 @@ def run_script_to_folder(
     Raises
     ------
     BadFileError
-        neither or both of ``project_path`` and ``meshes``; ``outdir``
-        exists without ``force``; an unreadable input.
+        neither or both of ``project_path`` and ``meshes``; ``outdir`` may
+        not be written (:func:`gst_filters.io.atomic.check_output_folder`:
+        e.g. an input, a folder holding one, a folder of other files); an
+        unreadable input.
+    OutputExistsError
+        ``outdir`` exists and not ``force``.
     GSTError
         a bad script, or a filter that fails on the data (nothing is written).
     """
     if bool(project_path) == bool(meshes):
         raise BadFileError("give either a project or one or more meshes")
-    prepare_output_dir(outdir, force)
     steps = bind_script(script_path)
+    layer_files = [L.filename for L in read_project(project_path).layers] if project_path else list(meshes)
+    script_dir = os.path.dirname(os.path.abspath(script_path))
+    inputs = [script_path, project_path, *layer_files, *script_inputs(steps, script_dir)]
+    outdir = check_output_folder(outdir, kind="run", inputs=inputs, force=force)
     t0 = time.perf_counter()
     project = None
     if project_path:
         ms, project = load_project(project_path)
-        inputs = [os.path.basename(project_path)]
+        names = [os.path.basename(project_path)]
     else:
         ms = pymeshlab.MeshSet()
         load_meshes(ms, meshes)
-        inputs = [os.path.basename(m) for m in meshes]
+        names = [os.path.basename(m) for m in meshes]
     load_s = time.perf_counter() - t0
-    with staging_folder(outdir, replace=force) as tmp:
-        # files the script saves under relative names go into the output folder
+    with staging_folder(outdir, replace=force, marker="run") as tmp:
+        # files the script saves (relative names, checked by bind_script) go into the output folder
         results, times = run_steps(ms, steps, script_path, on_step, save_dir=tmp)
         return write_outputs(
             tmp,
@@ -289,7 +332,7 @@ def run_script_to_folder(
             times,
             project=project,
             script_name=os.path.basename(script_path),
-            inputs=inputs,
+            inputs=names,
             extra_timings={"load_seconds": round(load_s, 6), "total_seconds": round(time.perf_counter() - t0, 6)},
         )
 

@@ -45,6 +45,7 @@ import copy
 import os
 import re
 import xml.etree.ElementTree as ET
+import xml.parsers.expat
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,7 +53,7 @@ import pymeshlab
 
 from gst_filters.errors import BadFileError, BadProjectError, GSTError
 from gst_filters.io.atomic import check_new_file, write_text
-from gst_filters.io.mesh import read_vertex_attributes, write_mesh
+from gst_filters.io.mesh import load_mesh_file, ply_element_data, read_ply_header, read_vertex_attributes, write_mesh
 from gst_filters.layers import record_vertex_attribute, vertex_attribute_names
 
 __all__ = [
@@ -71,12 +72,14 @@ __all__ = [
 
 @dataclass
 class ProjectLayer:
-    """One ``MLMesh``: label, absolute file path, visibility, matrix (4, 4)."""
+    """One ``MLMesh``: label, absolute file path, visibility, matrix (4, 4),
+    the line of its element in the project file (0: not read from one)."""
 
     label: str
     filename: str
     visible: bool = True
     matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
+    line: int = 0
 
 
 @dataclass
@@ -90,7 +93,14 @@ class Project:
     """mesh ids of hidden layers once loaded into a MeshSet"""
 
 
+#: a matrix entry beyond this is not a placement of a mesh (metres: 1000 km)
+_MAX_MATRIX_ENTRY = 1e6
+
+
 def _parse_matrix(text: str | None, where: str) -> np.ndarray:
+    """The (4, 4) matrix of an ``MLMatrix44``: 16 finite numbers, none beyond
+    :data:`_MAX_MATRIX_ENTRY`, a linear part that does not flatten the mesh
+    (its singular values within 1e9 of each other) and a last row not zero."""
     parts = (text or "").split()
     try:
         vals = [float(x) for x in parts]
@@ -101,21 +111,52 @@ def _parse_matrix(text: str | None, where: str) -> np.ndarray:
     M = np.array(vals, dtype=np.float64).reshape(4, 4)
     if not np.isfinite(M).all():
         raise BadProjectError(f"{where}: MLMatrix44 is not finite")
+    if not M.any():
+        raise BadProjectError(f"{where}: MLMatrix44 is all zeros")
+    big = float(np.abs(M).max())
+    if big > _MAX_MATRIX_ENTRY:
+        raise BadProjectError(
+            f"{where}: MLMatrix44 has an entry of {big:.6g}, beyond {_MAX_MATRIX_ENTRY:.0f} (not a mesh's placement)"
+        )
+    s = np.linalg.svd(M[:3, :3], compute_uv=False)
+    if s[0] == 0 or s[-1] <= 1e-9 * s[0] or not M[3].any():
+        raise BadProjectError(f"{where}: MLMatrix44 is singular (it flattens the mesh)")
     return M
 
 
+def _element_lines(data: bytes) -> list[int]:
+    """The line of every element's start tag, in document order (the order of
+    ElementTree's ``iter()``, which keeps no lines)."""
+    lines: list[int] = []
+    parser = xml.parsers.expat.ParserCreate()
+    parser.StartElementHandler = lambda *_: lines.append(parser.CurrentLineNumber)
+    parser.Parse(data, True)
+    return lines
+
+
 def read_project(path) -> Project:
-    """Parse the ``.mlp`` file ``path`` (files are resolved, not loaded)."""
+    """Parse the ``.mlp`` file ``path`` (files are resolved, not loaded).
+
+    Raises
+    ------
+    BadProjectError
+        unreadable, not well-formed, not a MeshLab project, or a layer without
+        a file, with a bad ``visible`` or matrix; the message starts with
+        ``FILE:LINE:`` (a layer's: its ``MLMesh`` or ``MLMatrix44`` element).
+    """
     path = os.fspath(path)
     try:
-        tree = ET.parse(path)
+        with open(path, "rb") as f:
+            data = f.read()
     except OSError as exc:
         raise BadProjectError(f"{path}: cannot read project ({exc.strerror or exc})") from None
+    try:
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise BadProjectError(f"{path}:{exc.position[0]}: not well-formed XML") from None
-    root = tree.getroot()
     if root.tag != "MeshLabProject":
         raise BadProjectError(f"{path}: root element is <{root.tag}>, expected <MeshLabProject>")
+    line_of = dict(zip(root.iter(), _element_lines(data)))
     base = os.path.dirname(os.path.abspath(path))
     proj = Project(path=os.path.abspath(path))
     groups = root.findall("MeshGroup")
@@ -123,7 +164,8 @@ def read_project(path) -> Project:
         raise BadProjectError(f"{path}: more than one <MeshGroup>")
     for i, el in enumerate(groups[0].findall("MLMesh") if groups else []):
         label = el.get("label")
-        where = f"{path}: layer {i}" + (f" ('{label}')" if label else "")
+        layer = f"layer {i}" + (f" ('{label}')" if label else "")
+        where = f"{path}:{line_of[el]}: {layer}"
         if not label:
             label = f"layer{i}"
         fn = el.get("filename")
@@ -134,8 +176,8 @@ def read_project(path) -> Project:
         if vis not in ("0", "1"):
             raise BadProjectError(f"{where}: visible={vis!r}, expected 0 or 1")
         mel = el.find("MLMatrix44")
-        M = np.eye(4) if mel is None else _parse_matrix(mel.text, where)
-        proj.layers.append(ProjectLayer(label, full, vis == "1", M))
+        M = np.eye(4) if mel is None else _parse_matrix(mel.text, f"{path}:{line_of[mel]}: {layer}")
+        proj.layers.append(ProjectLayer(label, full, vis == "1", M, line_of[el]))
     rg = root.find("RasterGroup")
     if rg is not None:
         rg = copy.deepcopy(rg)
@@ -147,24 +189,6 @@ def read_project(path) -> Project:
     return proj
 
 
-_PLY_TYPES = {
-    "char": "i1",
-    "int8": "i1",
-    "uchar": "u1",
-    "uint8": "u1",
-    "short": "i2",
-    "int16": "i2",
-    "ushort": "u2",
-    "uint16": "u2",
-    "int": "i4",
-    "int32": "i4",
-    "uint": "u4",
-    "uint32": "u4",
-    "float": "f4",
-    "float32": "f4",
-    "double": "f8",
-    "float64": "f8",
-}
 _NOT_ATTRIBUTES = {"x", "y", "z", "red", "green", "blue", "alpha", "nx", "ny", "nz"}
 
 
@@ -172,40 +196,21 @@ def vertex_attributes(path: str) -> dict[str, np.ndarray]:
     """Per-vertex scalar properties of a PLY file besides position, colour and
     normal (``quality`` and named custom attributes).
 
-    Binary PLY whose first element is the vertex element (as pymeshlab and
-    MeshLab write them) is read straight with numpy, without parsing the
-    faces; anything else goes through :func:`gst_filters.io.mesh.read_vertex_attributes`
-    (plyfile, which reads the face lists in Python: 0.18 s for 20k faces).
+    Binary PLY whose vertex rows are of fixed size, with no list before them
+    (as pymeshlab and MeshLab write them), is read straight with numpy,
+    without parsing the faces; anything else goes through
+    :func:`gst_filters.io.mesh.read_vertex_attributes` (plyfile, which reads
+    the face lists in Python: 0.18 s for 20k faces).
     """
     try:
-        with open(path, "rb") as f:
-            head = f.read(65536)
+        header = read_ply_header(path)
     except OSError as exc:
         raise BadFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    end = head.find(b"end_header\n")
-    if not head.startswith(b"ply") or end < 0:
+    data = ply_element_data(path, header, "vertex")
+    if data is None:
         return read_vertex_attributes(path)
-    lines = head[:end].decode("ascii", "replace").splitlines()
-    fmt = next((ln.split()[1] for ln in lines if ln.startswith("format ")), "")
-    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
-    elements = [ln.split() for ln in lines if ln.startswith("element ")]
-    if order is None or not elements or elements[0][1] != "vertex":
-        return read_vertex_attributes(path)
-    n = int(elements[0][2])
-    fields = []
-    in_vertex = False
-    for ln in lines:
-        parts = ln.split()
-        if parts[:1] == ["element"]:
-            in_vertex = parts[1] == "vertex"
-        elif in_vertex and parts[:1] == ["property"]:
-            if parts[1] == "list" or parts[1] not in _PLY_TYPES:
-                return read_vertex_attributes(path)
-            fields.append((parts[2], order + _PLY_TYPES[parts[1]]))
-    data = np.fromfile(path, dtype=np.dtype(fields), count=n, offset=end + len(b"end_header\n"))
-    if data.shape[0] != n:
-        raise BadFileError(f"{path}: PLY ends before its {n} vertices")
-    return {name: np.asarray(data[name], dtype=np.float64) for name, _ in fields if name not in _NOT_ATTRIBUTES}
+    names = data.dtype.names or ()
+    return {name: np.asarray(data[name], dtype=np.float64) for name in names if name not in _NOT_ATTRIBUTES}
 
 
 def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
@@ -229,12 +234,7 @@ def load_meshes(ms, paths, labels=None) -> list[int]:
     ids = []
     for i, p in enumerate(paths):
         p = os.fspath(p)
-        if not os.path.isfile(p):
-            raise BadFileError(f"{p}: no such file")
-        try:
-            ms.load_new_mesh(os.path.abspath(p))
-        except pymeshlab.PyMeshLabException as exc:
-            raise BadFileError(f"{p}: cannot read mesh ({str(exc).strip()})") from None
+        load_mesh_file(ms, p)
         lid = ms.current_mesh_id()
         label = labels[i] if labels else os.path.splitext(os.path.basename(p))[0]
         ms.current_mesh().set_label(label)
@@ -257,13 +257,13 @@ def load_project(path, ms=None):
     if ms is None:
         ms = pymeshlab.MeshSet()
     for i, layer in enumerate(proj.layers):
-        where = f"{proj.path}: layer {i} ('{layer.label}')"
+        where = f"{proj.path}:{layer.line}: layer {i} ('{layer.label}')"
         if not os.path.isfile(layer.filename):
             raise BadProjectError(f"{where}: mesh file {layer.filename} does not exist")
         try:
-            ms.load_new_mesh(layer.filename)
-        except pymeshlab.PyMeshLabException as exc:
-            raise BadProjectError(f"{where}: cannot read {layer.filename} ({str(exc).strip()})") from None
+            load_mesh_file(ms, layer.filename)
+        except GSTError as exc:
+            raise BadProjectError(f"{where}: {exc}") from None
         lid = ms.current_mesh_id()
         ms.current_mesh().set_label(layer.label)
         if layer.filename.lower().endswith(".ply"):

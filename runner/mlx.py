@@ -200,13 +200,18 @@ def _float(a: dict, key: str) -> float:
 
 
 _INT = re.compile(r"^\s*[+-]?\d+\s*$")
+#: MeshLab's integers (RichInt, RichMesh, RichEnum, RichColor) are C++ ints
+_INT_RANGE = (-(2**31), 2**31 - 1)
 
 
 def _int(a: dict, key: str) -> int:
     s = _need(a, key)
     if not _INT.match(s):
         raise _Fail(f"attribute {key}={s!r} is not an integer")
-    return int(s)
+    v = int(s) if len(s.strip()) <= 20 else None  # (int() refuses more than 4300 digits)
+    if v is None or not _INT_RANGE[0] <= v <= _INT_RANGE[1]:
+        raise _Fail(f"attribute {key}={s!r} is outside MeshLab's integer range {_INT_RANGE[0]}..{_INT_RANGE[1]}")
+    return v
 
 
 def _parse_bool(a):
@@ -512,7 +517,10 @@ def param_to_mlx(p: Param, value: Any, diagonal: float | None = None) -> ScriptP
 
     ``diagonal``: the reference layer's bbox diagonal, for absolute lengths.
     """
-    extra = {"description": p.description.split(". ")[0].rstrip("."), "tooltip": p.description}
+    # MeshLab shows ``description`` beside the parameter and ``tooltip`` over
+    # it: both get the whole description (cut at a full stop, "(e.g. ...)"
+    # would be shown as "(e.g")
+    extra = {"description": p.description, "tooltip": p.description}
     if isinstance(p, BoolParam):
         return ScriptParam(p.mlx_name, "RichBool", bool(value), extra)
     if isinstance(p, IntParam):

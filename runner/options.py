@@ -15,7 +15,7 @@ from typing import Any, Callable
 import click
 
 from gst_filters.errors import BadFileError
-from gst_filters.io.atomic import check_new_file
+from gst_filters.io.atomic import check_output_file
 from gst_filters.settings import public_settings
 
 __all__ = ["option_name", "settings_options", "settings_from_options", "check_output"]
@@ -74,10 +74,13 @@ def settings_from_options(cls: type, options: dict[str, Any], **fixed: Any) -> A
     return cls(**{k: v for k, v in given.items() if v is not None}, **fixed)
 
 
-def check_output(path, force: bool) -> str:
-    """``path`` for a command's output file: an existing one only with
-    ``--force``, in an existing folder (the library checks again when it
-    writes; this says how to go on)."""
+def check_output(path, force: bool, inputs=()) -> str:
+    """``path`` for a command's output file: never one of the command's
+    ``inputs``, never a folder, in an existing folder
+    (:func:`gst_filters.io.atomic.check_output_file`), and an existing file
+    only with ``--force`` (the library checks again when it writes; this
+    says how to go on)."""
+    check_output_file(path, inputs=inputs, overwrite=True)
     if os.path.lexists(path) and not force:
         raise BadFileError(f"{path}: exists; use --force to replace it")
-    return check_new_file(path, overwrite=force)
+    return os.fspath(path)

@@ -34,6 +34,7 @@ defaults (mode ``field``).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import sys
@@ -43,7 +44,7 @@ from dataclasses import dataclass
 from gst_filters.dataset.read import read_dataset
 from gst_filters.errors import BadDatasetError, BadFileError, BadParameterError, GSTError
 from gst_filters.evaluation.paper import paper_garment
-from gst_filters.io.atomic import dump_json, staging_folder, write_text
+from gst_filters.io.atomic import check_output_folder, dump_json, staging_folder, write_text
 from gst_filters.io.mesh import write_mesh
 from gst_filters.registry import get_filter
 from gst_filters.transfer.params import LearnParams, TransferParams
@@ -144,7 +145,10 @@ def project_script(*, dataset_rel: str, target: str, style: str) -> FilterScript
         # transfer (attribute body_signed_distance, inside counts in its
         # result); this one is the re-draped garment's, for comparison
         ("compute_scalar_by_body_signed_distance", dict(mesh=3, body=1)),
-        ("compute_scalar_by_garment_distance", dict(mesh=4, reference=3)),
+        # the distance to the re-draped garment goes into layer 4's attributes
+        # (vertex_distance, surface_distance) only: its vertex quality and
+        # colours stay the fold curvature that the transfer gave it
+        ("compute_scalar_by_garment_distance", dict(mesh=4, reference=3, set_quality=False)),
     ]
     return FilterScript(path="transfer.mlx", filters=[filter_to_mlx(get_filter(n), v) for n, v in steps])
 
@@ -223,11 +227,19 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
         the folder of the projects (e.g. ``sample_projects``), which must exist.
     specs : sequence of ProjectSpec
     force : bool
-        replace existing project folders of the same names.
+        replace existing project folders of the same names (each only where
+        it is a sample project, :func:`_is_project`, or empty).
 
     Returns
     -------
     dict name -> expected numbers (also in each ``expected.json``).
+
+    Raises
+    ------
+    BadFileError
+        ``out`` does not exist; a project folder may not be written
+        (:func:`gst_filters.io.atomic.check_output_folder`: e.g. it holds the
+        dataset or files this tool did not write); one exists and not ``force``.
     """
     log = log or (lambda m: None)
     out = os.path.abspath(os.fspath(out))
@@ -238,15 +250,13 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
     if len(set(names)) != len(names):
         raise BadParameterError("sample projects have duplicate names: " + ", ".join(names))
     for s in specs:
-        p = os.path.join(out, s.name)
-        if os.path.exists(p) and not force:
-            raise BadFileError(f"{p}: exists; refusing to replace it")
+        check_output_folder(os.path.join(out, s.name), kind="project", inputs=[dataset], force=force, ours=_is_project)
     ds = read_dataset(dataset)
     styles = {s.name: _resolve_style(ds, s) for s in specs}
     expected = {}
     for spec in specs:
         final = os.path.join(out, spec.name)
-        with staging_folder(final, replace=True) as tmp:
+        with staging_folder(final, replace=True, marker="project") as tmp:
             _write_inputs(ds, spec, styles[spec.name], tmp, final)
         # replayed from where the project lives (its paths are relative)
         with tempfile.TemporaryDirectory(prefix=f".{spec.name}.replay-", dir=out) as replay:
@@ -263,6 +273,19 @@ def build_sample_projects(dataset, out, specs=DEFAULT_PROJECTS, *, force: bool =
             f"inside, {exp['surface_mean_mm']:.2f} mm to re-draped"
         )
     return expected
+
+
+def _is_project(folder: str) -> bool:
+    """A sample project written by this script (before it marked its
+    folders): ``transfer.mlx``, ``project.mlp`` and an ``expected.json``
+    naming the folder as its project."""
+    try:
+        with open(os.path.join(folder, "expected.json"), encoding="utf-8") as fh:
+            named = json.load(fh).get("project")
+    except (OSError, ValueError, AttributeError):
+        return False
+    files = all(os.path.isfile(os.path.join(folder, f)) for f in ("transfer.mlx", "project.mlp"))
+    return files and named == os.path.basename(folder)
 
 
 def _write_inputs(ds, spec: ProjectSpec, style: str, tmp: str, final: str) -> None:

@@ -76,7 +76,8 @@ from gst_filters.dataset.records import build_record, new_manifest, new_times, s
 from gst_filters.dataset.reuse import copy_garment, find_reusable, previous_build
 from gst_filters.dataset.sources import library_style_sources, sample_body_sources
 from gst_filters.drape.params import DrapeParams
-from gst_filters.errors import BadFileError, BadParameterError, DrapeFailedError
+from gst_filters.errors import BadParameterError, DrapeFailedError
+from gst_filters.io import atomic
 from gst_filters.io.atomic import staging_folder, write_bytes, write_json
 from gst_filters.io.mesh import write_mesh
 
@@ -95,10 +96,10 @@ GENERATOR = f"gst dataset build (gst_filters {__version__})"
 
 # ---------------------------------------------------------------------------
 # the build
-def _is_replaceable(out: str) -> bool:
-    """An empty folder or one holding a gst dataset manifest."""
-    if not os.listdir(out):
-        return True
+def _is_dataset(out: str) -> bool:
+    """A folder holding a gst dataset manifest (a dataset built by this tool
+    before it marked its output folders, or written by
+    :mod:`~gst_filters.dataset.synthetic`)."""
     try:
         with open(os.path.join(out, "manifest.json"), encoding="utf-8") as fh:
             return json.load(fh).get("format") == "gst-dataset"
@@ -106,28 +107,36 @@ def _is_replaceable(out: str) -> bool:
         return False
 
 
-def check_output_folder(out, *, force: bool = False) -> str:
-    """``out`` as an absolute path, where a build may write it.
+def check_output_folder(out, *, force: bool = False, inputs=()) -> str:
+    """``out`` as an absolute path, where a build may write it: a new
+    folder, or with ``force`` an empty folder or a dataset (one marked as a
+    dataset build's output, or holding a dataset manifest), as
+    :func:`gst_filters.io.atomic.check_output_folder` checks it.
+
+    ``inputs``: the build's input files and folders (the bodies' files, the
+    folders it reuses drapes from, ``out`` itself excepted: a build may
+    reuse the drapes of the folder it replaces).
 
     Raises
     ------
     BadFileError
-        its parent folder does not exist; ``out`` exists and ``force`` is
-        False; or ``out`` is not a folder, or a folder that is neither empty
-        nor a dataset (a build replaces only a dataset).
+        as :func:`gst_filters.io.atomic.check_output_folder`: its parent
+        folder does not exist; ``out`` is not a folder, a folder holding
+        another command's output or files this tool did not write, an input
+        or a folder holding one.
+    OutputExistsError
+        ``out`` exists and ``force`` is False.
     """
-    out = os.path.abspath(os.fspath(out))
-    parent = os.path.dirname(out)
-    if not os.path.isdir(parent):
-        raise BadFileError(f"{out}: parent folder {parent} does not exist")
-    if os.path.lexists(out):
-        if not force:
-            raise BadFileError(f"{out}: exists; refusing to overwrite")
-        if not os.path.isdir(out) or os.path.islink(out):
-            raise BadFileError(f"{out}: exists and is not a folder; refusing to replace it")
-        if not _is_replaceable(out):
-            raise BadFileError(f"{out}: not empty and not a dataset folder; refusing to replace it")
-    return out
+    own = os.path.realpath(os.fspath(out)) if os.fspath(out) else None
+    inputs = [p for p in inputs if p is not None and os.path.realpath(os.fspath(p)) != own]
+    return atomic.check_output_folder(out, kind="dataset", inputs=inputs, force=force, ours=_is_dataset)
+
+
+def _inputs(bodies: list, reuse) -> list:
+    """The files and folders a build reads: the bodies' files and the
+    ``reuse`` folders (one or a list)."""
+    many = [] if reuse is None else list(reuse) if isinstance(reuse, (list, tuple)) else [reuse]
+    return [b.file for b in bodies if getattr(b, "file", None) is not None] + many
 
 
 def read_reuse_folders(reuse, bodies: list) -> list[dict] | None:
@@ -425,10 +434,10 @@ def build_dataset(
     """
     log = log or (lambda msg: None)
     plan = _checked_plan(styles, bodies, standard_body, params, perturbed, perturbation, seed, perturbed_on, jobs)
-    out = check_output_folder(out, force=force)
+    out = check_output_folder(out, force=force, inputs=_inputs(bodies, reuse))
     previous = read_reuse_folders(reuse, bodies)
     t_all = time.perf_counter()
-    with staging_folder(out, replace=force) as tmp:
+    with staging_folder(out, replace=force, marker="dataset") as tmp:
         results = _Results(plan.todo, styles, log, keep_going)
         man, times, failed = _build_into(tmp, out, plan, previous, results, t_all)
     log(
@@ -486,11 +495,11 @@ def build_library_dataset(
     log = log or (lambda msg: None)
     if not bodies:
         raise BadParameterError("no bodies to build on")
-    check_output_folder(out, force=force)
     reuse = None if reuse is None else list(reuse) if isinstance(reuse, (list, tuple)) else [reuse]
+    body_src = sample_body_sources(bodies)
+    check_output_folder(out, force=force, inputs=_inputs(body_src, reuse))
     for r in reuse or ():
         read_dataset(r)  # a bad folder is reported before the triangulation
-    body_src = sample_body_sources(bodies)
     log(f"triangulating {len(styles)} patterns")
     style_src = library_style_sources(
         styles,

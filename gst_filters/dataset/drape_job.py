@@ -16,8 +16,8 @@ import os
 
 from gst_filters.drape.params import DrapeParams
 from gst_filters.drape.solver import drape
-from gst_filters.errors import DrapeFailedError
-from gst_filters.io.atomic import check_new_file, write_text
+from gst_filters.errors import BadFileError, DrapeFailedError
+from gst_filters.io.atomic import check_output_file, write_text
 from gst_filters.io.bodies import load_body
 from gst_filters.io.mesh import write_mesh
 from gst_filters.io.placed import pattern_input
@@ -75,12 +75,16 @@ def drape_files(
     """Drape ``pattern_path`` on ``body`` and write ``out_path`` (+ stats).
 
     Returns the drape statistics.  Raises BadFileError (existing outputs
-    without ``overwrite``, unreadable inputs) before any simulation, and
-    DrapeFailedError after writing the failed statistics.
+    without ``overwrite``, an output that is an input or the other output,
+    unreadable inputs) before any simulation, and DrapeFailedError after
+    writing the failed statistics.
     """
+    inputs = [os.fspath(p) for p in (pattern_path, body) if os.path.isfile(os.fspath(p))]
     for p in (out_path, stats_path):
         if p is not None:
-            check_new_file(p, overwrite=overwrite)
+            check_output_file(p, inputs=inputs, overwrite=overwrite)
+    if stats_path is not None and os.path.realpath(os.fspath(stats_path)) == os.path.realpath(os.fspath(out_path)):
+        raise BadFileError(f"{out_path}: the garment and its statistics would be the same file")
     BV, BF = load_body(body)
     pattern = pattern_input(
         pattern_path,

@@ -1,6 +1,7 @@
 """Writing an evaluation into its folder (``gst evaluate -o OUT``): the
 tables, the ``method`` meshes and the report, published at once
-(:func:`gst_filters.io.atomic.staging_folder`)."""
+(:func:`gst_filters.io.atomic.staging_folder`) into a new folder or merged
+into an earlier evaluation's (its marker ``.gst-output`` says so)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from gst_filters.evaluation.leave_one_out import Evaluation
 from gst_filters.evaluation.report import write_report
 from gst_filters.evaluation.tables import csv_text, markdown_text, times_markdown
 from gst_filters.geometry.colormap import quality_to_rgba
+from gst_filters.io import atomic
 from gst_filters.io.atomic import staging_folder, write_json, write_text
 from gst_filters.io.mesh import write_mesh
 
@@ -22,24 +24,23 @@ __all__ = ["OUTPUT_FILES", "check_output_folder", "write_evaluation"]
 OUTPUT_FILES = ("results.json", "results.csv", "table.md", "times.json", "times.md", "meshes", "report.html", "report")
 
 
-def check_output_folder(out, *, force: bool = False) -> str:
-    """``out`` as an absolute path where an evaluation may be written.
+def check_output_folder(out, *, force: bool = False, inputs=()) -> str:
+    """``out`` as an absolute path where an evaluation may be written: a new
+    folder, an empty one or an earlier evaluation's (merged into), as
+    :func:`gst_filters.io.atomic.check_output_folder` checks it (``inputs``:
+    the dataset).
 
     Raises
     ------
     BadFileError
-        ``out`` is a file; it holds evaluation output and not ``force``;
-        its parent folder does not exist.
+        as :func:`gst_filters.io.atomic.check_output_folder` (e.g. ``out``
+        is the dataset, a file, or a folder of other files); ``out`` holds
+        evaluation output and not ``force``.
     """
-    out = os.path.abspath(os.fspath(out))
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise BadFileError(f"{out}: exists and is not a folder")
+    out = atomic.check_output_folder(out, kind="evaluation", inputs=inputs, force=force, into=True)
     clash = [f for f in OUTPUT_FILES if os.path.exists(os.path.join(out, f))]
     if clash and not force:
         raise BadFileError(f"{out}: already holds evaluation output ({', '.join(clash)}); refusing to overwrite")
-    parent = os.path.dirname(out)
-    if not os.path.isdir(parent):
-        raise BadFileError(f"{out}: folder {parent} does not exist")
     return out
 
 
@@ -66,7 +67,7 @@ def write_evaluation(
 ) -> list[str]:
     """Write an evaluation into folder ``out``: built in a folder beside it
     and moved into place at the end (entries of an existing ``out`` that
-    this does not write are kept).
+    this does not write are kept), with the marker of an evaluation folder.
 
     Files: ``results.json`` (deterministic), ``results.csv``, ``table.md``,
     ``times.json`` and ``times.md`` (wall clock), ``meshes/<target>/<style>.ply``
@@ -87,7 +88,7 @@ def write_evaluation(
     """
     out = check_output_folder(out, force=force)
     res = ev.results
-    with staging_folder(out, merge=True) as tmp:
+    with staging_folder(out, merge=True, marker="evaluation") as tmp:
         write_json(os.path.join(tmp, "results.json"), res)
         write_text(os.path.join(tmp, "results.csv"), csv_text(res))
         write_text(os.path.join(tmp, "table.md"), markdown_text(res))

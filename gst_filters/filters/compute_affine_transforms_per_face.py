@@ -40,7 +40,7 @@ def compute_affine_transforms_per_face(ms, *, mesh_a: int, mesh_b: int) -> dict:
     n = VA.shape[0]
     qv = face_to_vertex_mean(FA, n, dev, w)
     rv = face_to_vertex_mean(FA, n, ratio, w)
-    set_vertex_fields(ms, mesh_a, qv, "affine_deviation", attributes={"affine_area_ratio": rv})
+    set_vertex_fields(ms, mesh_a, qv, "affine_deviation", filter_name=name, attributes={"affine_area_ratio": rv})
     return {
         "face_count": int(FA.shape[0]),
         "degenerate_count": tr.degenerate_count,

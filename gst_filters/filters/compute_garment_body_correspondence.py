@@ -41,10 +41,12 @@ def compute_garment_body_correspondence(ms, *, body: int, garment: int, max_dist
     Vg, Fg = read_layer(ms, garment, name, "garment")
     corr = garment_body_correspondence(Vb, Fb, Vg, Fg, max_distance=max_distance)
     gd = face_to_vertex_mean(Fg, Vg.shape[0], corr.garment_distance)
-    set_vertex_fields(ms, garment, gd, "body_distance")
+    set_vertex_fields(ms, garment, gd, "body_distance", filter_name=name)
     cov = face_to_vertex_mean(Fb, Vb.shape[0], corr.body_valid.astype(np.float64))
     bd = face_to_vertex_mean(Fb, Vb.shape[0], corr.body_distance)
-    set_vertex_fields(ms, body, cov, "garment_coverage", attributes={"garment_distance": bd}, color_range=(0.0, 1.0))
+    set_vertex_fields(
+        ms, body, cov, "garment_coverage", filter_name=name, attributes={"garment_distance": bd}, color_range=(0.0, 1.0)
+    )
     return {
         "body_faces": int(Fb.shape[0]),
         "garment_faces": int(Fg.shape[0]),

@@ -26,7 +26,7 @@ def compute_scalar_by_fold_curvature_per_vertex(ms, *, mesh: int) -> dict:
     name = "compute_scalar_by_fold_curvature_per_vertex"
     V, F = read_layer(ms, mesh, name, "mesh")
     r = fold_curvature(V, F)
-    set_vertex_fields(ms, mesh, r, "fold_curvature", color_range=(-1.0, 1.0))
+    set_vertex_fields(ms, mesh, r, "fold_curvature", filter_name=name, color_range=(-1.0, 1.0))
     return {
         "mean_r": float(r.mean()),
         "min_r": float(r.min()),

@@ -1,5 +1,6 @@
-"""Small mesh utilities shared by the kernels: validation, normals, areas,
-vertex-face incidence, connected components, boundary vertices."""
+"""Small mesh utilities shared by the kernels: validation (of a mesh, and of
+a garment's units and placement on a body), normals, areas, vertex-face
+incidence, connected components, boundary vertices."""
 
 from __future__ import annotations
 
@@ -10,7 +11,10 @@ from scipy.sparse.csgraph import connected_components
 from gst_filters.errors import BadMeshError
 
 __all__ = [
+    "GARMENT_SIZE_RATIO",
+    "GARMENT_REACH",
     "validate_mesh",
+    "check_garment_on_body",
     "face_normals",
     "face_areas",
     "vertex_face_incidence",
@@ -62,6 +66,51 @@ def validate_mesh(V, F, what: str = "mesh"):
             f"{what}: face index out of range: indices span {F.min()}..{F.max()}, mesh has {V.shape[0]} vertices"
         )
     return V, F
+
+
+#: a garment whose bounding box is more than this many times the body's is in
+#: another unit (a garment's is at most about the body's: the sample gowns', 0.81 times)
+GARMENT_SIZE_RATIO = 10.0
+#: metres a garment's bounding box may lie outside the body's (a cape, a train)
+GARMENT_REACH = 0.2
+
+
+def _metres(x: float) -> str:
+    return f"{x:.3g}" if x < 1000 else f"{x:.0f}"
+
+
+def check_garment_on_body(V_body, V_garment, body: str = "standard body") -> None:
+    """Refuse a garment in another unit or away from the body it is on.
+
+    Parameters
+    ----------
+    V_body : (n_b, 3) float64
+    V_garment : (n, 3) float64
+        finite vertices (as :func:`validate_mesh` returns them), in metres.
+    body : str
+        the body's name in messages.
+
+    Raises
+    ------
+    BadMeshError
+        the garment's bounding-box diagonal is more than
+        :data:`GARMENT_SIZE_RATIO` times the body's (a garment in millimetres
+        is about 1000 times), or its bounding box does not meet the body's
+        grown by :data:`GARMENT_REACH` on every side.
+    """
+    lo_b, hi_b = V_body.min(axis=0), V_body.max(axis=0)
+    lo_g, hi_g = V_garment.min(axis=0), V_garment.max(axis=0)
+    d_body, d_garment = float(np.linalg.norm(hi_b - lo_b)), float(np.linalg.norm(hi_g - lo_g))
+    if d_body > 0 and d_garment > GARMENT_SIZE_RATIO * d_body:
+        ratio = d_garment / d_body
+        unit = "millimetres" if ratio > 300 else "centimetres" if ratio > 30 else "another unit"
+        raise BadMeshError(
+            f"garment: its bounding box ({_metres(d_garment)} m) is {ratio:.0f} times the {body}'s "
+            f"({_metres(d_body)} m): is it in {unit}? this tool works in metres"
+        )
+    gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(lo_g - hi_b, lo_b - hi_g))))
+    if gap > GARMENT_REACH:
+        raise BadMeshError(f"garment: {_metres(gap)} m from the {body}: it must be placed on it")
 
 
 def face_normals(V, F, *, eps: float = 0.0):

@@ -17,13 +17,15 @@ the model holds a tuning table, ``tuning_loose``, ``tuning_terms`` and
 
 from __future__ import annotations
 
+import math
 import os
 import zipfile
 from typing import Any
 
 import numpy as np
+from numpy.lib import format as npy_format
 
-from gst_filters.errors import BadFileError, BadModelError
+from gst_filters.errors import BadFileError, BadModelError, one_line
 from gst_filters.io.atomic import atomic_file
 from gst_filters.transfer.model import FLOAT_ARRAYS, DeformationModel
 
@@ -84,18 +86,47 @@ def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> Non
 
 
 def _read_arrays(path: str) -> dict:
-    """Every array of the ``.npz`` at ``path`` (no pickles), or BadModelError."""
+    """Every array of the ``.npz`` at ``path`` (no pickles), or BadModelError.
+
+    The sizes are checked before anything is allocated: the members' sizes in
+    the zip directory (at most :data:`_MAX_UNCOMPRESSED` in all) and, in each
+    member's ``.npy`` header, the array's size against the member's.
+    """
     if not os.path.isfile(path):
         raise BadModelError(f"{path}: no such model file")
     try:
         with zipfile.ZipFile(path) as zf:
             size = sum(i.file_size for i in zf.infolist())
-        if size > _MAX_UNCOMPRESSED:
-            raise BadModelError(f"{path}: not a model file (it unpacks to {size / 2**30:.0f} GiB)")
+            if size > _MAX_UNCOMPRESSED:
+                raise BadModelError(f"{path}: not a model file (it unpacks to {size / 2**30:.0f} GiB)")
+            for info in zf.infolist():
+                _check_member(zf, info, path)
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise BadModelError(f"{path}: not a readable model file ({exc})") from None
+        raise BadModelError(f"{path}: not a readable model file ({one_line(str(exc))})") from None
+
+
+def _check_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: str) -> None:
+    """A member is an ``.npy`` array of plain numbers or strings whose header
+    claims no more data than the member holds (ValueError where its header
+    is not an ``.npy`` header)."""
+    with zf.open(info) as f:
+        version = npy_format.read_magic(f)
+        if version == (1, 0):
+            shape, _, dtype = npy_format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, _, dtype = npy_format.read_array_header_2_0(f)
+        else:
+            raise BadModelError(f"{path}: not a model file (member {info.filename}: .npy format {version})")
+    if dtype.hasobject:
+        raise BadModelError(f"{path}: not a model file (member {info.filename} holds Python objects)")
+    nbytes = math.prod(shape) * dtype.itemsize
+    if nbytes > info.file_size:
+        raise BadModelError(
+            f"{path}: not a model file (member {info.filename} claims an array of {nbytes} bytes "
+            f"in {info.file_size} bytes)"
+        )
 
 
 def load_model(path) -> DeformationModel:
@@ -123,6 +154,7 @@ def load_model(path) -> DeformationModel:
     missing = sorted(need - set(data))
     if missing:
         raise BadModelError(f"{path}: model file lacks " + ", ".join(missing))
+    _check_kinds(data, path)
     _check_arrays(data, path)
 
     def scalar(a):
@@ -141,6 +173,31 @@ def load_model(path) -> DeformationModel:
         field_counts=data["field_counts"].astype(np.int32),
         **_tuning(data, path),
     )
+
+
+#: the kinds of number (numpy's ``dtype.kind``) of the arrays other than FLOAT_ARRAYS
+_KINDS = {
+    "style_names": ("U", "strings"),
+    "valid_count": ("iu", "integers"),
+    "fallback": ("b", "booleans"),
+    "field_counts": ("iu", "integers"),
+    "ridge_alpha": ("f", "a float"),
+    "body_standard_vertices": ("iu", "an integer"),
+    "body_standard_faces": ("iu", "an integer"),
+    "body_target_vertices": ("iu", "an integer"),
+    "body_target_faces": ("iu", "an integer"),
+}
+
+
+def _check_kinds(data: dict, path: str) -> None:
+    """The arrays other than the float ones hold what they should, and the
+    scalars (``ridge_alpha``, ``body_*``, ``param_*``) are single values."""
+    for k, (kinds, what) in _KINDS.items():
+        if data[k].dtype.kind not in kinds:
+            raise BadModelError(f"{path}: {k} is of type {data[k].dtype}, expected {what}")
+    for k in ["ridge_alpha"] + [f"body_{b}" for b in _BODY_KEYS] + [f"param_{p}" for p in _PARAM_KEYS]:
+        if data[k].shape != ():
+            raise BadModelError(f"{path}: {k} has shape {data[k].shape}, expected a single value")
 
 
 def _check_arrays(data: dict, path: str) -> None:
@@ -199,9 +256,11 @@ def _tuning(data: dict, path: str) -> dict:
     for k in ("tuning_loose", "tuning_terms"):
         if k not in data:
             raise BadModelError(f"{path}: model file lacks {k}")
+    n_styles = len(data["style_names"])
+    if any(data[k].dtype.kind not in "fiu" for k in ("tuning_loose", "tuning_terms", "tuning_anchor") if k in data):
+        raise BadModelError(f"{path}: its tuning table is not numbers")
     c = np.asarray(data["tuning_loose"], dtype=np.float64)
     T = np.asarray(data["tuning_terms"], dtype=np.float64)
-    n_styles = len(data["style_names"])
     if (
         c.ndim != 1
         or c.size == 0

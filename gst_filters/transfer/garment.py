@@ -46,7 +46,7 @@ from gst_filters.geometry.affine import FrameInverse
 from gst_filters.geometry.correspondence import face_centroids, garment_body_correspondence
 from gst_filters.geometry.curvature import fold_curvature, fold_curvature_difference
 from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
-from gst_filters.geometry.mesh import validate_mesh
+from gst_filters.geometry.mesh import check_garment_on_body, validate_mesh
 from gst_filters.transfer.field import displacement_field, mirror_symmetric
 from gst_filters.transfer.learn import BodyPair, garment_features
 from gst_filters.transfer.likeness import likeness_weights, looseness_log, style_misses
@@ -148,11 +148,19 @@ class GarmentTransfer:
         the new garment on the standard body.
     backend : str, optional
         sparse factorisation (see :class:`~gst_filters.transfer.solver.GarmentSolver`).
+
+    Raises
+    ------
+    BadMeshError
+        a mesh is malformed (:func:`~gst_filters.geometry.mesh.validate_mesh`),
+        or the garment is in another unit than the body or not on it
+        (:func:`~gst_filters.geometry.mesh.check_garment_on_body`).
     """
 
     def __init__(self, V_standard_body, F_body, V_garment, F_garment, *, backend: str | None = None):
         self.Vb, self.Fb = validate_mesh(V_standard_body, F_body, "standard body")
         self.Vg, self.Fg = validate_mesh(V_garment, F_garment, "garment")
+        check_garment_on_body(self.Vb, self.Vg)
         self._backend = backend
         self._body_frames: FrameInverse | None = None
         self._body_hashes: tuple[str, str] | None = None

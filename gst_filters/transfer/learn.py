@@ -391,12 +391,17 @@ def fit_model(
         keep the fewest components whose explained-variance ratio reaches
         it.  Give at most one of ``components`` and ``variance``; with
         neither, 0.95.
-    min_count : int >= 1
+    min_count : int in [1, number of styles]
         body triangles valid in fewer styles fall back to the body transform.
 
     Returns
     -------
     DeformationModel
+
+    Raises
+    ------
+    BadParameterError
+        an argument out of its range, or no body triangle valid in ``min_count`` styles.
 
     Notes
     -----
@@ -404,7 +409,7 @@ def fit_model(
     the Gram matrix ``L L^T`` and its eigen-decomposition.
     """
     idx = _select(ts, styles, exclude)
-    variance = _check_fit_args(components, variance, min_count)
+    variance = _check_fit_args(components, variance, min_count, len(idx))
     mean, L, count, fallback, Bq = _centred(ts, idx, int(min_count))
     C, s, beta, evr = _pca(L, components, variance)
     feats = ts.features[idx]
@@ -453,6 +458,11 @@ def _centred(ts: TrainingSet, idx: list[int], min_count: int):
     M = ts.valid[idx]
     count = M.sum(axis=0)
     fallback = count < min_count
+    if fallback.all():
+        raise BadParameterError(
+            f"no body triangle is valid in {min_count} or more of the {len(idx)} styles (a garment triangle "
+            f"within max_distance = {ts.max_distance:g} m): the model would learn nothing"
+        )
     Bq = ts.body.transforms.Q.reshape(t, 9)
     mean = np.where(
         fallback[:, None],
@@ -466,7 +476,7 @@ def _centred(ts: TrainingSet, idx: list[int], min_count: int):
     return mean, L.reshape(len(idx), t * 9), count, fallback, Bq
 
 
-def _check_fit_args(components, variance, min_count) -> float | None:
+def _check_fit_args(components, variance, min_count, n_styles: int) -> float | None:
     """The explained-variance fraction to use (0.95 where neither
     ``components`` nor ``variance`` is given), or BadParameterError."""
     if components is not None and variance is not None:
@@ -479,6 +489,11 @@ def _check_fit_args(components, variance, min_count) -> float | None:
         raise BadParameterError(f"variance must be in (0, 1], got {variance!r}")
     if int(min_count) < 1:
         raise BadParameterError(f"min_count must be >= 1, got {min_count!r}")
+    if int(min_count) > n_styles:
+        raise BadParameterError(
+            f"min_count = {min_count} but there are {n_styles} training styles: "
+            "every body triangle would take the body's own transform"
+        )
     return variance
 
 

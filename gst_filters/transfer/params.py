@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from gst_filters.errors import BadParameterError
 from gst_filters.geometry.correspondence import VARIANTS
 from gst_filters.settings import Settings, setting
 
@@ -121,6 +122,15 @@ class TransferParams(Settings):
         3, "Mode field: the likest training styles whose tuning rows choose the anchor length", ge=1
     )
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        o = self.field_anchor_offsets
+        if len(o) != 2 or not o[0] < o[1]:
+            raise BadParameterError(
+                f"{self.STAGE} setting 'field_anchor_offsets' must be two offsets, the tight one below the loose one, "
+                f"got {o!r}"
+            )
+
     @property
     def needs_model(self) -> bool:
         """Whether the mode applies a deformation model."""
@@ -154,7 +164,7 @@ class LearnParams(Settings):
         0.08,
         "Coverage threshold (metres) of the garment-body correspondence",
         mlx="MaxDistance",
-        ge=0.0,
+        gt=0.0,
         length="standard_body",
     )
     variant: str = setting(

@@ -9,6 +9,7 @@ import time
 import click
 
 from gst_filters.errors import BadFileError
+from gst_filters.io.atomic import OutputExistsError
 from runner.batch import REPORT, run_batch
 
 
@@ -25,7 +26,9 @@ from runner.batch import REPORT, run_batch
     help="Worker processes (default: the number of cores).",
 )
 @click.option("--resume", is_flag=True, help="Complete an interrupted batch: skip jobs already complete.")
-@click.option("--force", is_flag=True, help="Delete an existing OUT and start again.")
+@click.option(
+    "--force", is_flag=True, help="Replace an existing OUT of gst batch (or an empty folder) and start again."
+)
 @click.option(
     "--dask",
     "dask_address",
@@ -41,8 +44,6 @@ def batch_cmd(dataset, script, out, workers, resume, force, dask_address, quiet)
     3 target garment (where the dataset has it).  A failing job is recorded
     in OUT/batch_report.json while the others finish; the exit code is then 1.
     """
-    if os.path.exists(out) and not (resume or force):
-        raise BadFileError(f"{os.path.abspath(out)}: exists; use --resume to complete it or --force to start again")
     t0 = time.monotonic()
     state = {"bar": None}
 
@@ -69,6 +70,8 @@ def batch_cmd(dataset, script, out, workers, resume, force, dask_address, quiet)
             dask_address=dask_address,
             progress=progress,
         )
+    except OutputExistsError as exc:
+        raise BadFileError(f"{exc.path}: exists; use --resume to complete it or --force to start again") from None
     finally:
         if state["bar"] is not None:
             state["bar"].__exit__(None, None, None)

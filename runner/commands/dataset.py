@@ -4,13 +4,13 @@ dataset folder (layout: docs/dataset.md)."""
 from __future__ import annotations
 
 import dataclasses
-import os
 
 import click
 
 from gst_filters.dataset.build import build_library_dataset
 from gst_filters.drape.params import DrapeParams
 from gst_filters.errors import BadFileError, BadParameterError
+from gst_filters.io.atomic import OutputExistsError
 from gst_filters.patterns import STYLES
 from gst_filters.patterns.place import ARM_PLACEMENTS, check_arm_placement
 
@@ -289,31 +289,32 @@ def build_cmd(
     for s in no_perturbed_for:
         if s not in names:
             raise BadParameterError(f"--no-perturbed-for {s!r}: not among the styles built")
-    if os.path.lexists(out) and not force:  # before the (slow) triangulation
-        raise BadFileError(f"{os.path.abspath(out)}: exists; refusing to overwrite (use --force)")
     log = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
-    res = build_library_dataset(
-        out,
-        names,
-        body_names,
-        vertices=vertices,
-        edge_length_m=edge_length,
-        vertices_for=per,
-        coarse_vertices=coarse_vertices,
-        arm_placement=arm_placement,
-        arm_placement_for=arms,
-        drape_for=overrides,
-        no_perturbed=no_perturbed_for,
-        perturbed=perturbed,
-        perturbation=perturbation,
-        seed=seed,
-        perturbed_on=pert_on,
-        jobs=jobs,
-        force=force,
-        keep_going=keep_going,
-        reuse=list(reuse) or None,
-        log=log,
-    )
+    try:
+        res = build_library_dataset(
+            out,
+            names,
+            body_names,
+            vertices=vertices,
+            edge_length_m=edge_length,
+            vertices_for=per,
+            coarse_vertices=coarse_vertices,
+            arm_placement=arm_placement,
+            arm_placement_for=arms,
+            drape_for=overrides,
+            no_perturbed=no_perturbed_for,
+            perturbed=perturbed,
+            perturbation=perturbation,
+            seed=seed,
+            perturbed_on=pert_on,
+            jobs=jobs,
+            force=force,
+            keep_going=keep_going,
+            reuse=list(reuse) or None,
+            log=log,
+        )
+    except OutputExistsError as exc:  # (refused before the slow triangulation)
+        raise BadFileError(f"{exc.path}: exists; refusing to overwrite (use --force)") from None
     man = res["manifest"]
     click.echo(
         f"{out}: {len(man['styles'])} styles on {len(man['bodies'])} bodies"

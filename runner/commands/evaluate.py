@@ -22,7 +22,7 @@ from gst_filters.transfer.params import LearnParams
     "output",
     required=True,
     type=click.Path(),
-    help="Output folder (created; must not hold evaluation output unless --force).",
+    help="Output folder (created, or an earlier evaluation's; must not hold evaluation output unless --force).",
 )
 @click.option("--targets", default=None, help="Comma-separated target bodies (default: pear,apple where present).")
 @click.option(
@@ -80,7 +80,7 @@ def evaluate_cmd(
         raise BadParameterError(f"--renders must be >= 0, got {renders}")
     if not (0.0 <= tie_margin < 1.0):
         raise BadParameterError(f"--tie-margin must be in [0, 1), got {tie_margin}")
-    out = check_output_folder(output, force=force)  # refused before the (long) evaluation
+    out = check_output_folder(output, force=force, inputs=[dataset])  # refused before the (long) evaluation
     vlist = [parse_variant(v) for v in variants] if variants else (QUICK_VARIANTS if quick else None)
     tlist = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
     ev = evaluate_dataset(

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
 import click
 
 from gst_filters.errors import BadParameterError
-from gst_filters.io.atomic import check_new_file
+from gst_filters.io.atomic import check_output_file
 from gst_filters.io.bodies import load_body
 from gst_filters.io.mesh import write_mesh
 from gst_filters.io.pattern_files import resolve_pattern, sample_pattern, sample_sizing, save_pattern
@@ -68,7 +70,8 @@ def mesh_cmd(style, body, edge_length, arm_placement, out, force) -> None:
     """Triangulate STYLE (a library style or a spec .json) and place it around
     BODY; writes a PLY (vertex quality and attribute 'panel' = panel index)."""
 
-    check_new_file(out, overwrite=force)  # before the placement, which takes seconds
+    # before the placement, which takes seconds; never the spec or the body read
+    check_output_file(out, inputs=[p for p in (style, body) if os.path.isfile(p)], overwrite=force)
     if not edge_length > 0:
         raise BadParameterError(f"--edge-length must be > 0, got {edge_length}")
     pattern = resolve_pattern(style)

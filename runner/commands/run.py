@@ -2,21 +2,11 @@
 
 from __future__ import annotations
 
-import os
-
 import click
 
 from gst_filters.errors import BadFileError
-from gst_filters.io.atomic import dump_json
+from gst_filters.io.atomic import OutputExistsError, dump_json
 from runner.engine import run_script_to_folder
-
-
-def _check_inputs(project, meshes, outdir, force) -> None:
-    """The command's own words for what :func:`run_script_to_folder` refuses."""
-    if bool(project) == bool(meshes):
-        raise BadFileError("give either --project P.mlp or one or more -i MESH")
-    if os.path.exists(outdir) and not force:
-        raise BadFileError(f"{os.path.abspath(outdir)}: exists; use --force to replace it")
 
 
 @click.command("run")
@@ -38,7 +28,7 @@ def _check_inputs(project, meshes, outdir, force) -> None:
     type=click.Path(file_okay=False),
     help="Output folder (created; must not exist unless --force).",
 )
-@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+@click.option("--force", is_flag=True, help="Replace an existing output folder of gst run (or an empty folder).")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to stdout.")
 def run_cmd(script, project, meshes, outdir, force, quiet, as_json):
@@ -49,7 +39,8 @@ def run_cmd(script, project, meshes, outdir, force, quiet, as_json):
     values; the same bytes on every run) and timings.json.  Exit 0 on
     success, 2 on bad input, 1 on an internal failure.
     """
-    _check_inputs(project, meshes, outdir, force)
+    if bool(project) == bool(meshes):
+        raise BadFileError("give either --project P.mlp or one or more -i MESH")
     show = not quiet and not as_json
     open_line = [False]
 
@@ -65,6 +56,8 @@ def run_cmd(script, project, meshes, outdir, force, quiet, as_json):
 
     try:
         doc = run_script_to_folder(script, outdir, project_path=project, meshes=meshes, force=force, on_step=on_step)
+    except OutputExistsError as exc:
+        raise BadFileError(f"{exc.path}: exists; use --force to replace it") from None
     finally:
         if open_line[0]:
             click.echo("", err=True)  # end the progress line before the error line

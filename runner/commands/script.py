@@ -58,7 +58,7 @@ def export_cmd(filters, output, force, mesh):
                 f"unknown filter '{name}': neither one of ours nor a supported pymeshlab built-in (see `gst filters`)"
             )
         script.filters.append(builtin_default_filter(bf, diagonal))
-    check_output(output, force)
+    check_output(output, force, inputs=[mesh])
     write_script(script, output, overwrite=force)
     click.echo(f"wrote {output}: {len(script.filters)} filter(s)", err=True)
 

@@ -158,7 +158,7 @@ def test_existing_out_refused_without_force(built, bodies, tmp_path):
     other = tmp_path / "other"
     other.mkdir()
     (other / "notes.txt").write_text("mine")
-    with pytest.raises(BadFileError, match="not a dataset folder"):
+    with pytest.raises(BadFileError, match="holds files this tool did not write; refusing to replace it"):
         build_dataset(other, _styles(), bodies, params=PRM, force=True)
     assert os.listdir(other) == ["notes.txt"]
 
@@ -189,7 +189,7 @@ def test_output_folder_checks(tmp_path):
     other.mkdir()
     (other / "notes.txt").write_text("mine")
     (other / "manifest.json").write_text("[1]")
-    with pytest.raises(BadFileError, match="not empty and not a dataset folder; refusing to replace it"):
+    with pytest.raises(BadFileError, match="holds files this tool did not write; refusing to replace it"):
         check_output_folder(other, force=True)
 
 
@@ -321,7 +321,7 @@ def test_cli_refuses_a_folder_of_other_files_before_triangulating(tmp_path):
     )
     assert r.exit_code == 2
     assert r.stderr.strip().splitlines() == [
-        f"error: {out}: not empty and not a dataset folder; refusing to replace it"
+        f"error: {out}: holds files this tool did not write; refusing to replace it"
     ]
     assert "triangulating" not in r.stderr
     assert os.listdir(out) == ["keep.txt"]
@@ -333,8 +333,37 @@ def test_cli_existing_out_refused(tmp_path):
     (out / "keep.txt").write_text("x")
     r = _invoke("dataset", "build", out, "--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300")
     assert r.exit_code == 2
-    assert r.stderr.strip().splitlines() == [f"error: {out}: exists; refusing to overwrite (use --force)"]
+    # (not told to use --force, which would not replace it either)
+    assert r.stderr.strip().splitlines() == [
+        f"error: {out}: holds files this tool did not write; refusing to replace it"
+    ]
     assert os.listdir(out) == ["keep.txt"]
+    (out / "keep.txt").unlink()
+    r = _invoke("dataset", "build", out, "--styles", "tshirt_classic", "--bodies", "banana", "--vertices", "300")
+    assert r.exit_code == 2
+    assert r.stderr.strip().splitlines() == [f"error: {out}: exists; refusing to overwrite (use --force)"]
+    assert os.listdir(out) == []
+
+
+@pytest.mark.slow
+def test_cli_build_twice_gives_the_same_bytes(tmp_path):
+    """Two runs of ``gst dataset build`` (a library style at 200 vertices on
+    two sample bodies, with its perturbed drape), one and two jobs, into two
+    folders: manifest.json and every PLY the same bytes; only times.json
+    differs."""
+    runs = []
+    for out, jobs in (("a", 1), ("b", 2)):
+        args = ["dataset", "build", tmp_path / out, "--styles", "tshirt_cropped", "--bodies", "banana,pear"]
+        r = _invoke(*args, "--vertices", 200, "-j", jobs, "-q")
+        assert r.exit_code == 0, r.output
+        runs.append(_files(tmp_path / out))
+    a, b = runs
+    assert sorted(a) == sorted(b)
+    plys = [k for k in a if k.endswith(".ply")]
+    assert "manifest.json" in a and TIMES_FILE in a and len(plys) == 5, sorted(a)  # 2 bodies, 3 drapes
+    for k in a:
+        if k != TIMES_FILE:
+            assert a[k] == b[k], k
 
 
 @pytest.mark.slow

@@ -228,6 +228,7 @@ def test_write_evaluation_files_and_determinism(tiny, tmp_path):
     write_evaluation(out, ev, renders=1)
     names = sorted(p.name for p in out.iterdir())
     assert names == [
+        ".gst-output",
         "meshes",
         "report",
         "report.html",
@@ -486,6 +487,38 @@ def test_features_cache_follows_threshold():
     ]
     assert not np.array_equal(f[0], f[1])
     assert np.all(f[1][8:] == 1.0)  # no mask: every region fully covered
+
+
+def _files(root):
+    """Every file under ``root``: relative path -> bytes."""
+    out = {}
+    for d, _, fs in os.walk(root):
+        for f in fs:
+            p = os.path.join(d, f)
+            with open(p, "rb") as fh:
+                out[os.path.relpath(p, root)] = fh.read()
+    return out
+
+
+@pytest.mark.slow
+def test_cli_evaluate_twice_gives_the_same_bytes(tmp_path):
+    """Two runs of ``gst evaluate`` into two folders: every file the same
+    bytes (tables, meshes, report and its images) but the times files."""
+    root = tmp_path / "ds"
+    _tiny(str(root), n_styles=3)
+    runs = []
+    for out in ("e1", "e2"):
+        args = ["evaluate", str(root), "-o", str(tmp_path / out), "--quick", "--renders", "1"]
+        r = CliRunner().invoke(main, args)
+        assert r.exit_code == 0, r.output
+        runs.append(_files(tmp_path / out))
+    a, b = runs
+    assert sorted(a) == sorted(b)
+    assert {"results.json", "results.csv", "table.md", "report.html", "times.json", "times.md"} <= set(a)
+    assert any(k.startswith("meshes") for k in a) and any(k.endswith(".png") for k in a)
+    for k in a:
+        if k not in ("times.json", "times.md"):
+            assert a[k] == b[k], k
 
 
 @pytest.mark.slow

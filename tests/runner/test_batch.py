@@ -184,8 +184,8 @@ def test_dask_cluster_equals_local_run(dataset, tmp_path):
         res = run_batch(root, script, str(tmp_path / "dask"), dask_address=cluster.scheduler_address)
     assert res["failed"] == 0 and res["ran"] == 4
     a, b = _tree(local), _tree(tmp_path / "dask")
-    # the report, and per job: 3 or 4 layers, project.mlp, results.json, COMPLETE
-    assert sorted(a) == sorted(b) and len(a) == 1 + 3 * 7 + 6
+    # the marker and the report, and per job: 3 or 4 layers, project.mlp, results.json, COMPLETE
+    assert sorted(a) == sorted(b) and len(a) == 2 + 3 * 7 + 6
     assert all(a[k] == b[k] for k in a)
 
 
@@ -221,4 +221,144 @@ def test_sigkill_then_resume(tmp_path):
     run_batch(root, str(script), str(ref), workers=2)
     assert _tree(out) == _tree(ref)
     leftovers = [p for p in out.rglob(".*")]
-    assert leftovers == []
+    assert leftovers == [out / ".gst-output"]  # the marker of OUT, nothing else
+
+
+def _descendants(pid):
+    """The processes below ``pid`` (psutil)."""
+    psutil = pytest.importorskip("psutil")
+    return psutil.Process(pid).children(recursive=True)
+
+
+def _running(procs):
+    import psutil
+
+    out = []
+    for p in procs:
+        try:
+            if p.is_running() and p.status() != psutil.STATUS_ZOMBIE:
+                out.append(p)
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
+@pytest.mark.slow
+def test_sigkill_of_the_batch_leaves_no_process_behind(tmp_path):
+    """Only the batch process is killed (not its process group): its
+    workers die with it and finish no job after it."""
+    pytest.importorskip("psutil")
+    root = str(tmp_path / "ds")
+    make_dataset(root, bodies="abcdefg", styles=(("s1", "abcdefg"), ("s2", "abcdefg")), n=40)
+    script = tmp_path / "s.mlx"
+    script.write_text(SCRIPT)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "runner", "batch", root, "--script", str(script), "-o", str(out), "-j", "2", "--quiet"]
+    env = dict(os.environ, PYTHONPATH=REPO)
+    proc = subprocess.Popen(
+        cmd, cwd=str(tmp_path), env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    kids = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            kids = _descendants(proc.pid)
+            done = [d for d in out.glob("*/*") if (d / MARKER).exists()] if out.exists() else []
+            if len(done) >= 1 and len(kids) >= 2:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "batch finished before it could be killed"
+        kids = _descendants(proc.pid)  # the workers (and multiprocessing's resource tracker)
+        assert len(kids) >= 2
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 30
+        while _running(kids) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _running(kids) == []
+        done = {str(d.relative_to(out)) for d in out.glob("*/*") if (d / MARKER).exists()}
+        time.sleep(1.0)
+        assert {str(d.relative_to(out)) for d in out.glob("*/*") if (d / MARKER).exists()} == done
+        assert len(done) < 12
+    finally:
+        for p in _running(kids):  # (where the test fails: leave nothing running)
+            p.kill()
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_worker_exits_when_its_parent_is_gone():
+    """A worker started after the batch process died (it has another parent
+    by then) exits at once."""
+    code = (
+        "import os, sys; sys.path.insert(0, %r)\n"
+        "from runner.batch import _die_with_parent\n"
+        "_die_with_parent(os.getppid() + 1000000)\n"
+        "print('still running')\n"
+    ) % REPO
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "still running" not in r.stdout
+
+
+@pytest.mark.slow
+def test_stale_temporaries_of_a_killed_run_are_removed(dataset, tmp_path):
+    root, script = dataset
+    out = tmp_path / "out"
+    stale = [tmp_path / ".out.tmp-x", tmp_path / ".out.old-123456789-y"]
+    for d in stale:
+        d.mkdir()
+        (d / "batch_report.json").write_text("half written")
+    live = tmp_path / f".out.tmp-{os.getpid()}-z"  # a command in progress: kept
+    live.mkdir()
+    res = run_batch(root, script, str(out), workers=1)
+    assert res["failed"] == 0
+    assert not any(d.exists() for d in stale) and live.is_dir()
+    # inside OUT: a job's temporary folder, a job folder without its marker
+    # and a half-written report, removed by --resume
+    (out / "s1" / ".b.tmp-x").mkdir()
+    (out / ".batch_report.json.abcdefgh.tmp.json").write_text("{")
+    os.unlink(out / "s2" / "c" / MARKER)
+    (tmp_path / ".out.tmp-w").mkdir()
+    res = run_batch(root, script, str(out), workers=1, resume=True)
+    assert res["ran"] == 1 and res["skipped"] == 3
+    assert not (out / "s1" / ".b.tmp-x").exists() and not (tmp_path / ".out.tmp-w").exists()
+    assert sorted(p.name for p in out.rglob(".*")) == [".gst-output"]
+
+
+LEARN_APPLY = """<!DOCTYPE FilterScript>
+<FilterScript>
+ <filter name="Garment Style Transfer: Learn Deformation Model">
+  <Param name="ModelFile" type="RichSaveFile" value="model.npz"/>
+  <Param name="TuneFieldAnchor" type="RichBool" value="false"/>
+  <Param name="MaxDistance" type="RichAbsPerc" value="1" min="0" max="100" absolute="true"/>
+ </filter>
+ <filter name="Garment Style Transfer: Apply Garment Style Transfer">
+  <Param name="ModelFile" type="RichOpenFile" value="model.npz"/>
+ </filter>
+</FilterScript>
+"""
+
+
+@pytest.mark.slow
+def test_batch_files_are_the_same_bytes_on_every_run(tmp_path):
+    """Each job's results.json and the report: the same bytes on two runs
+    (the transfer's stage timings go to the job's timings.json); the model a
+    job's script saves is in the job's folder, recorded by its relative name."""
+    root = str(tmp_path / "ds")
+    make_dataset(root, styles=(("s1", "abc"),))
+    script = tmp_path / "la.mlx"
+    script.write_text(LEARN_APPLY)
+    outs = [tmp_path / "o1", tmp_path / "o2"]
+    for o in outs:
+        res = run_batch(root, str(script), str(o), workers=2)
+        assert res["failed"] == 0 and res["ran"] == 2
+    a, b = _tree(outs[0]), _tree(outs[1])
+    assert sorted(a) == sorted(b) and "s1/b/model.npz" in a
+    for k in a:
+        assert a[k] == b[k], k
+    doc = json.loads(a["s1/b/results.json"])
+    assert "timings" not in doc["filters"][1]["result"]
+    assert [f["params"]["model_file"] for f in doc["filters"]] == ["model.npz", "model.npz"]
+    assert str(tmp_path) not in a["s1/b/results.json"].decode() + a["batch_report.json"].decode()
+    times = json.loads((outs[0] / "s1" / "b" / "timings.json").read_text())
+    assert {"solve", "collision"} <= set(times["filters"][1]["stages"])

@@ -124,20 +124,57 @@ def test_rastergroup_is_kept_with_relative_paths(tmp_path):
 @pytest.mark.parametrize(
     "body, message",
     [
-        ('<MLMesh label="x" filename="" visible="1"/>', "p.mlp: layer 0 ('x'): no filename (the mesh was never saved)"),
+        (
+            '<MLMesh label="x" filename="" visible="1"/>',
+            "p.mlp:2: layer 0 ('x'): no filename (the mesh was never saved)",
+        ),
         (
             '<MLMesh label="x" filename="gone.ply" visible="1"/>',
-            "p.mlp: layer 0 ('x'): mesh file {d}/gone.ply does not exist",
+            "p.mlp:2: layer 0 ('x'): mesh file {d}/gone.ply does not exist",
         ),
-        ('<MLMesh label="x" filename="a.ply" visible="2"/>', "p.mlp: layer 0 ('x'): visible='2', expected 0 or 1"),
+        ('<MLMesh label="x" filename="a.ply" visible="2"/>', "p.mlp:2: layer 0 ('x'): visible='2', expected 0 or 1"),
         (
             '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0</MLMatrix44></MLMesh>',
-            "p.mlp: layer 0 ('x'): MLMatrix44 has 3 numbers, expected 16",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 has 3 numbers, expected 16",
         ),
         (
             '<MLMesh label="x" filename="a.ply" visible="1">'
             "<MLMatrix44>1 0 0 a 0 1 0 0 0 0 1 0 0 0 0 1</MLMatrix44></MLMesh>",
-            "p.mlp: layer 0 ('x'): MLMatrix44 has a value that is not a number",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 has a value that is not a number",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1">\n<MLMatrix44>\n' + "0 " * 16 + "\n</MLMatrix44></MLMesh>",
+            "p.mlp:3: layer 0 ('x'): MLMatrix44 is all zeros",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0 0 0 1 0 0 0 0 0 0 0 0 0 1</MLMatrix44>'
+            "</MLMesh>",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 is singular (it flattens the mesh)",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 0</MLMatrix44>'
+            "</MLMesh>",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 is singular (it flattens the mesh)",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0 0 0 1 0 0 0 0 1e-12 0 0 0 0 1'
+            "</MLMatrix44></MLMesh>",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 is singular (it flattens the mesh)",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1e300 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1'
+            "</MLMatrix44></MLMesh>",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 has an entry of 1e+300, beyond 1000000 (not a mesh's placement)",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>1 0 0 2e6 0 1 0 0 0 0 1 0 0 0 0 1'
+            "</MLMatrix44></MLMesh>",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 has an entry of 2e+06, beyond 1000000 (not a mesh's placement)",
+        ),
+        (
+            '<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>nan 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1'
+            "</MLMatrix44></MLMesh>",
+            "p.mlp:2: layer 0 ('x'): MLMatrix44 is not finite",
         ),
     ],
 )
@@ -149,6 +186,39 @@ def test_project_errors(tmp_path, body, message):
     with pytest.raises(BadProjectError) as ei:
         load_project(p)
     assert str(ei.value).replace(str(tmp_path), "{d}") == "{d}/" + message.replace("{d}", "{d}")
+
+
+def test_plausible_matrices_are_kept(tmp_path):
+    """A millimetre-to-metre scale, a rotation, a mirror and a translation of 1000 km are placements."""
+    V, F = grid_mesh(3, 3)
+    write_mesh(tmp_path / "a.ply", V, F)
+    th = np.deg2rad(30)
+    R = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1]])
+    for A, t in ((0.001 * np.eye(3), (0, 0, 0)), (R, (1e6, 0, -1e6)), (np.diag([-1.0, 1, 1]), (0.5, 0, 0))):
+        M = np.eye(4)
+        M[:3, :3], M[:3, 3] = A, t
+        text = " ".join(repr(float(x)) for x in M.ravel())
+        (tmp_path / "p.mlp").write_text(
+            "<!DOCTYPE MeshLabDocument>\n<MeshLabProject><MeshGroup>"
+            f'<MLMesh label="x" filename="a.ply" visible="1"><MLMatrix44>{text}</MLMatrix44></MLMesh>'
+            "</MeshGroup></MeshLabProject>"
+        )
+        np.testing.assert_array_equal(read_project(tmp_path / "p.mlp").layers[0].matrix, M)
+
+
+def test_project_layers_with_a_bad_mesh_name_the_line(tmp_path):
+    (tmp_path / "a.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n"
+    )
+    p = tmp_path / "p.mlp"
+    p.write_text(
+        '<!DOCTYPE MeshLabDocument>\n<MeshLabProject>\n <MeshGroup>\n  <MLMesh label="x" filename="a.ply"/>\n'
+        " </MeshGroup>\n</MeshLabProject>\n"
+    )
+    with pytest.raises(BadProjectError) as ei:
+        load_project(p)
+    assert str(ei.value) == f"{p}:4: layer 0 ('x'): {tmp_path / 'a.ply'}: vertex 1 has a non-finite coordinate"
 
 
 def test_project_document_errors(tmp_path):

@@ -2,6 +2,7 @@
 our filters (meta-test over the registry) and of pymeshlab built-ins."""
 
 import os
+import shutil
 
 import numpy as np
 import pymeshlab
@@ -217,6 +218,26 @@ def _one(param):
             '<Param name="L" type="RichMesh" value="-1"/>',
             "s.mlx:4: filter 'F': parameter 'L': RichMesh value=-1 is not a layer index >= 0",
         ),
+        (
+            '<Param name="L" type="RichMesh" value="99999999999999999999"/>',
+            "s.mlx:4: filter 'F': parameter 'L': attribute value='99999999999999999999' is outside MeshLab's "
+            "integer range -2147483648..2147483647",
+        ),
+        (
+            '<Param name="I" type="RichInt" value="2147483648"/>',
+            "s.mlx:4: filter 'F': parameter 'I': attribute value='2147483648' is outside MeshLab's "
+            "integer range -2147483648..2147483647",
+        ),
+        (
+            '<Param name="I" type="RichInt" value="-' + "9" * 5000 + '"/>',
+            "s.mlx:4: filter 'F': parameter 'I': attribute value='-" + "9" * 5000 + "' is outside MeshLab's "
+            "integer range -2147483648..2147483647",
+        ),
+        (
+            '<Param name="E" type="RichEnum" value="0" enum_cardinality="4294967296" enum_val0="a"/>',
+            "s.mlx:4: filter 'F': parameter 'E': attribute enum_cardinality='4294967296' is outside MeshLab's "
+            "integer range -2147483648..2147483647",
+        ),
         ('<Param name="S" type="RichString"/>', "s.mlx:4: filter 'F': parameter 'S': missing attribute 'value'"),
         ('<Param name="Q" value="1"/>', "s.mlx:4: filter 'F': parameter 'Q': missing attribute 'type'"),
         ('<Param type="RichInt" value="1"/>', "s.mlx:4: filter 'F': <Param> without a name"),
@@ -237,6 +258,13 @@ def _one(param):
 )
 def test_param_errors(param, message):
     assert _err(_one(param)) == message
+
+
+def test_meshlab_integer_range_is_read():
+    s = parse_script(
+        _one('<Param name="I" type="RichInt" value="2147483647"/><Param name="J" type="RichInt" value="-2147483648"/>')
+    )
+    assert [p.value for p in s.filters[0].params] == [2**31 - 1, -(2**31)]
 
 
 def test_document_errors(tmp_path):
@@ -268,10 +296,15 @@ def test_every_filter_round_trips(desc, tmp_path):
     assert sf.name == desc.display_name
     assert [p.name for p in sf.params] == [p.mlx_name for p in desc.params]
     assert [p.rich_type for p in sf.params] == [p.rich_type for p in desc.params]
+    # MeshLab shows description (beside the parameter) and tooltip (over it): both whole
+    assert [(p.extra["description"], p.extra["tooltip"]) for p in sf.params] == [
+        (p.description, p.description) for p in desc.params
+    ]
     path = tmp_path / "one.mlx"
     write_script(FilterScript([sf]), path)
     back = read_script(path)
     assert len(back.filters) == 1
+    assert [p.extra for p in back.filters[0].params] == [p.extra for p in sf.params]
     values = mlx_to_params(desc, back.filters[0], str(path))
     assert values == validate_params(desc, {})
     (step,) = bind_script(str(path))
@@ -323,6 +356,44 @@ def test_each_param_type_maps_to_its_rich_form(param, value, back):
     assert sp.rich_type == param.rich_type
     got = mlx_to_params(_Desc(param), ScriptFilter("X", [sp]), "p.mlx")[param.name]
     assert got == back  # exactly: the meta-test round trip compares defaults with ==
+
+
+def test_descriptions_are_written_whole():
+    """Not cut at the first full stop ("(e.g" is what MeshLab would show)."""
+    text = "The garment to measure (e.g. the transferred garment). Required."
+    sp = param_to_mlx(MeshParam("m", "Mesh", 0, text), 1)
+    out = script_text(FilterScript([ScriptFilter("X", [sp])]))
+    assert f'description="{text}" tooltip="{text}"' in out
+    (back,) = parse_script(out).filters[0].params
+    assert back.extra == {"description": text, "tooltip": text}
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    not (shutil.which("meshlabserver") and shutil.which("xvfb-run")), reason="meshlabserver or xvfb-run not installed"
+)
+def test_meshlab_runs_a_script_with_whole_descriptions(tmp_path):
+    """Real MeshLab 2020.09 reads a description with full stops, quotes and
+    markup characters and applies the filter with the script's value."""
+    import subprocess
+
+    from gst_filters.io.mesh import write_mesh
+
+    text = 'The curvature to compute (e.g. the mean one). Required: "H" & <K>; see Meyer et al. 2003.'
+    names = ("Mean Curvature", "Gaussian Curvature", "RMS Curvature", "ABS Curvature")
+    sp = ScriptParam("CurvatureType", "RichEnum", EnumValue(1, names), {"description": text, "tooltip": text})
+    write_script(FilterScript([ScriptFilter("Discrete Curvatures", [sp])]), tmp_path / "s.mlx")
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.5], [0, 1, 0], [0.5, 0.5, 0.3]], dtype=float)
+    write_mesh(tmp_path / "in.ply", V, [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    r = subprocess.run(
+        ["xvfb-run", "-a", "meshlabserver", "-i", "in.ply", "-o", "out.ply", "-m", "vq", "-s", "s.mlx"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0 and "Computed Gaussian Curvature" in r.stdout + r.stderr, r.stdout + r.stderr
+    assert (tmp_path / "out.ply").is_file()
 
 
 def test_absperc_reads_as_percentage_of_range():
@@ -449,6 +520,26 @@ def test_builtin_binding_types(tmp_path, capfd):
     assert builtin_params(bf, sf, "x.mlx") == {"sourcemesh": 1}
 
 
+def test_builtin_percentage_outside_0_100_is_a_script_error(tmp_path):
+    """pymeshlab's PercentageValue raises InvalidPercentageException outside
+    0..100 %: refused with file:line before pymeshlab sees it."""
+    close = '<filter name="Close Holes"><Param name="RefineHoleEdgeLen" type="RichAbsPerc" {}/></filter>'
+    assert _bind_text(tmp_path, close.format('value="150" min="0" max="100"')) == (
+        "bi.mlx:3: filter 'Close Holes': parameter 'RefineHoleEdgeLen': value=150.0 is 150% of [min, max] = "
+        "[0.0, 100.0]; a built-in filter's length is 0..100% of that range"
+    )
+    assert _bind_text(tmp_path, close.format('value="-1" min="0" max="4"')) == (
+        "bi.mlx:3: filter 'Close Holes': parameter 'RefineHoleEdgeLen': value=-1.0 is -25% of [min, max] = "
+        "[0.0, 4.0]; a built-in filter's length is 0..100% of that range"
+    )
+    for value, pct in (('value="0" min="0" max="4"', 0.0), ('value="4" min="0" max="4"', 100.0)):
+        (s,) = _bind_text(tmp_path, close.format(value))
+        assert s.params["refineholeedgelen"].value() == pct
+    # an absolute length is not a percentage: any value
+    (s,) = _bind_text(tmp_path, close.format('value="150" min="0" max="100" absolute="true"'))
+    assert type(s.params["refineholeedgelen"]).__name__ == "PureValue"
+
+
 def test_builtin_errors(tmp_path):
     assert _bind_text(
         tmp_path, CURV.format('<Param name="curvaturetype" type="RichEnum" value="0" ' + ENUM4 + "/>")
@@ -505,7 +596,7 @@ def _param(draw, i):
     if t == "RichBool":
         v = draw(st.booleans())
     elif t in ("RichInt",):
-        v = draw(st.integers(-(2**40), 2**40))
+        v = draw(st.integers(-(2**31), 2**31 - 1))  # MeshLab's int
     elif t == "RichMesh":
         v = draw(st.integers(0, 2**20))
     elif t == "RichFloat":

@@ -54,7 +54,15 @@ def test_run_writes_layers_project_results(inputs, tmp_path):
     r = invoke("run", script, "-i", mesh, "-i", tmp_path / "h.ply", "-o", out)
     assert r.exit_code == 0, r.output
     assert f"[2/3] {FOLD} ..." in r.output and "wrote" in r.output
-    assert sorted(os.listdir(out)) == ["00_g.ply", "01_h.ply", "project.mlp", "results.json", "timings.json"]
+    assert sorted(os.listdir(out)) == [
+        ".gst-output",
+        "00_g.ply",
+        "01_h.ply",
+        "project.mlp",
+        "results.json",
+        "timings.json",
+    ]
+    assert json.loads((out / ".gst-output").read_text()) == {"format": "gst-output", "kind": "run"}
     res = json.loads((out / "results.json").read_text())
     assert [f["name"] for f in res["filters"]] == [
         "meshing_remove_duplicate_vertices",
@@ -196,7 +204,8 @@ def test_internal_failure_exits_1(inputs, tmp_path, monkeypatch):
 
     monkeypatch.setattr(runner.engine, "write_outputs", boom)
     r = invoke("run", script, "-i", mesh, "-o", tmp_path / "o")
-    assert r.exit_code == 1 and isinstance(r.exception, RuntimeError)
+    assert r.exit_code == 1 and isinstance(r.exception, SystemExit)  # one line, no traceback
+    assert r.output.endswith("error: internal error: RuntimeError: boom (please report this)\n")
     assert not (tmp_path / "o").exists()
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]  # temp folder removed
 
@@ -296,6 +305,10 @@ def test_saved_files_go_into_the_output_folder_and_feed_later_filters(tmp_path):
         )
         .replace(
             'name="ModelFile" type="RichOpenFile" value=""', 'name="ModelFile" type="RichOpenFile" value="model.npz"'
+        )
+        # the tiny dataset's garments are 20 cm from its bodies: learn with a 1 m coverage threshold
+        .replace(
+            'name="MaxDistance" type="RichAbsPerc" value="0.08"', 'name="MaxDistance" type="RichAbsPerc" value="1"'
         )
     )
     d = tmp_path / "ds"

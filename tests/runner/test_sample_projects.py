@@ -13,6 +13,7 @@ from gst_filters.dataset.synthetic import make_sample
 from gst_filters.errors import BadDatasetError, BadFileError, BadParameterError
 from gst_filters.evaluation.leave_one_out import evaluate_dataset
 from runner.cli import main
+from runner.mlp import layer_file_name, vertex_attributes
 
 CHECKOUT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 _spec = importlib.util.spec_from_file_location(
@@ -69,6 +70,7 @@ def test_default_projects_pick_the_paper_types(built):
         d = built / "projects" / name
         assert sorted(os.listdir(d)) == sorted(
             [
+                ".gst-output",
                 "0_standard_body.ply",
                 "1_target_body.ply",
                 f"2_{style}_banana.ply",
@@ -95,6 +97,11 @@ def test_projects_replay_to_their_expected_numbers(built, tmp_path):
         got = expected_numbers(doc)
         assert got == {k: exp[k] for k in got}
         assert doc["layers"][4]["label"].endswith("_transferred")
+        # layer 4's vertex quality is its fold curvature, as the README says;
+        # the distance to the re-draped garment is in its attributes
+        a4 = vertex_attributes(str(tmp_path / name / layer_file_name(4, doc["layers"][4]["label"])))
+        assert (a4["quality"] == a4["fold_curvature"]).all()
+        assert {"vertex_distance", "surface_distance", "body_signed_distance"} <= set(a4)
         # the transfer's stage times are in timings.json, not in results.json
         assert "timings" not in doc["filters"][1]["result"]
         times = json.loads((tmp_path / name / "timings.json").read_text())
@@ -126,7 +133,7 @@ def test_project_numbers_equal_the_evaluation(built):
 def test_build_errors(built, tmp_path):
     ds = built / "dataset"
     assert msp.main([str(ds), "-o", str(built / "projects")]) == 2
-    with pytest.raises(BadFileError, match=f"{built / 'projects' / 'tshirt_apple'}: exists; refusing to replace it"):
+    with pytest.raises(BadFileError, match=f"{built / 'projects' / 'tshirt_apple'}: exists; refusing to overwrite"):
         build_sample_projects(ds, built / "projects")
     with pytest.raises(BadDatasetError, match="no style named 'coat' and no style of that garment type"):
         build_sample_projects(ds, tmp_path, [ProjectSpec("x", "coat", "apple")])

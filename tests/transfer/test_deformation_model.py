@@ -93,6 +93,38 @@ def test_component_selection_errors(training):
         fit_model(training, exclude="nope")
 
 
+def test_a_model_that_would_learn_nothing_is_refused(training, sample):
+    """min_count above the number of styles, or a coverage threshold no garment
+    meets: every body triangle would take the body's own transform."""
+    fit_model(training, components=1, min_count=6)
+    with pytest.raises(BadParameterError) as ei:
+        fit_model(training, components=1, min_count=7)
+    assert str(ei.value) == (
+        "min_count = 7 but there are 6 training styles: every body triangle would take the body's own transform"
+    )
+    with pytest.raises(BadParameterError, match="min_count = 6 but there are 5 training styles"):
+        fit_model(training, exclude=training.styles[0], min_count=6)
+    Vs, F = sample.bodies["banana"]
+    Vt, _ = sample.bodies["pear"]
+    tiny = build_training_set(Vs, Vt, F, pairs_of(sample), max_distance=1e-9)
+    with pytest.raises(BadParameterError) as ei:
+        fit_model(tiny, components=1)
+    assert str(ei.value) == (
+        "no body triangle is valid in 1 or more of the 6 styles (a garment triangle within "
+        "max_distance = 1e-09 m): the model would learn nothing"
+    )
+
+
+def test_learn_settings_ranges():
+    from gst_filters.transfer.params import LearnParams
+
+    assert LearnParams(max_distance=1e-3).max_distance == 1e-3
+    for bad in (0, -1, 0.0):
+        with pytest.raises(BadParameterError) as ei:
+            LearnParams(max_distance=bad)
+        assert str(ei.value) == f"learn setting 'max_distance' must be > 0, got {float(bad)!r}"
+
+
 def test_leave_one_out(training):
     models = dict(leave_one_out_models(training, components=2))
     assert set(models) == set(training.styles)

@@ -1004,3 +1004,60 @@ def test_field_samples_of_a_fine_garment_are_thinned(sample):
     # the cube side is a parameter; 0 keeps every vertex
     assert len(dm.field_sample_indices(A, FA, cell=2 * c)) < len(j)
     np.testing.assert_array_equal(dm.field_sample_indices(A, FA, cell=0), np.arange(len(A)))
+
+
+# -- plausibility: a garment in another unit or away from the body -----------
+def _box(lo, hi):
+    """The 8 corners of the box [lo, hi] (an (8, 3) vertex array)."""
+    lo, hi = np.broadcast_to(np.asarray(lo, float), 3), np.broadcast_to(np.asarray(hi, float), 3)
+    return np.array([[(hi if b >> k & 1 else lo)[k] for k in range(3)] for b in range(8)])
+
+
+@pytest.mark.parametrize(
+    "lo, hi, message",
+    [
+        (0, 1000, "its bounding box (1732 m) is 1000 times the standard body's (1.73 m): is it in millimetres?"),
+        (0, 100, "its bounding box (173 m) is 100 times the standard body's (1.73 m): is it in centimetres?"),
+        (0, 25.4, "its bounding box (44 m) is 25 times the standard body's (1.73 m): is it in another unit?"),
+        ((0, 0, 10.8), (1, 1, 11), "9.8 m from the standard body: it must be placed on it"),
+        ((-1, 0, 0), (-0.25, 1, 1), "0.25 m from the standard body: it must be placed on it"),
+    ],
+)
+def test_garment_in_another_unit_or_away_from_the_body_is_refused(lo, hi, message):
+    from gst_filters.errors import BadMeshError
+    from gst_filters.geometry.mesh import check_garment_on_body
+
+    with pytest.raises(BadMeshError) as ei:
+        check_garment_on_body(_box(0, 1), _box(lo, hi))
+    expected = f"garment: {message}" + (" this tool works in metres" if "?" in message else "")
+    assert str(ei.value) == expected
+
+
+def test_a_garment_on_the_body_passes_up_to_the_limits():
+    from gst_filters.geometry.mesh import GARMENT_REACH, GARMENT_SIZE_RATIO, check_garment_on_body
+
+    body = _box(0, 1)
+    check_garment_on_body(body, _box(0, 0.999 * GARMENT_SIZE_RATIO))  # 10 times: not a unit
+    check_garment_on_body(body, _box((0, 0, 1 + GARMENT_REACH), (1, 1, 1.5)))  # 20 cm off: a train
+    check_garment_on_body(body, _box(0.4, 0.6))
+
+
+def test_the_transfer_refuses_a_millimetre_garment_and_one_away_from_the_body(sample):
+    from gst_filters.errors import BadMeshError
+
+    Vs, F = sample.bodies["banana"]
+    Vg, Fg = new_garment()
+    mm = r"^garment: its bounding box \(\d+ m\) is \d+ times the standard body's \(1.\d+ m\): is it in millimetres"
+    with pytest.raises(BadMeshError, match=mm):
+        GarmentTransfer(Vs, F, Vg * 1000.0, Fg)
+    away = Vg + [0.0, 0.0, Vs[:, 2].max() + 9.8 - Vg[:, 2].min()]
+    with pytest.raises(BadMeshError) as ei:
+        transfer_garment(Vs, Vs, F, away, Fg, mode="identity")
+    assert str(ei.value) == "garment: 9.8 m from the standard body: it must be placed on it"
+
+
+def test_field_anchor_offsets_are_a_tight_and_a_loose_offset():
+    assert TransferParams(field_anchor_offsets=(0.0, 0.02)).field_anchor_offsets == (0.0, 0.02)
+    for bad in ((0.02, 0.02), (0.03, 0.01), (0.01,), (0.01, 0.02, 0.03)):
+        with pytest.raises(BadParameterError, match="'field_anchor_offsets' must be two offsets, the tight one"):
+            TransferParams(field_anchor_offsets=bad)
