@@ -55,7 +55,7 @@ from typing import Callable
 
 import pymeshlab
 
-from gst_filters.errors import BadFileError, BadParameterError, GSTError
+from gst_filters.errors import BadFileError, BadParameterError, GSTError, one_line
 from gst_filters.io.atomic import (
     check_output_folder,
     dump_json,
@@ -131,9 +131,9 @@ def _run_job(job: Job, script_path: str, out: str) -> dict:
         write_text(os.path.join(final, MARKER), dump_json({"job": job.id, "status": "complete"}), overwrite=True)
         return {"id": job.id, "style": job.style, "body": job.body, "status": "ok", "seconds": time.perf_counter() - t0}
     except GSTError as exc:
-        err = str(exc)
+        err = one_line(str(exc))
     except Exception as exc:  # noqa: BLE001 - a job's internal failure is recorded, others go on
-        err = f"internal error: {type(exc).__name__}: {exc}"
+        err = one_line(f"internal error: {type(exc).__name__}: {exc}")
         traceback.print_exc(file=sys.stderr)
     return {
         "id": job.id,

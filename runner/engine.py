@@ -225,9 +225,11 @@ def run_steps(
                 out = gst_filters.apply_filter(ms, s.python_name, **params)
             else:
                 out = ms.apply_filter(s.python_name, **params)
-        except pymeshlab.PyMeshLabException as exc:
+        except (pymeshlab.PyMeshLabException, RuntimeError) as exc:
+            # (pymeshlab raises RuntimeError too, e.g. for an expression it cannot parse)
             msg = " ".join(str(exc).split())
-            raise BadMeshError(f"{where} (pymeshlab {s.python_name}) failed: {msg}") from None
+            who = f"pymeshlab's {s.python_name}" if s.kind != "gst" else f"filter '{s.python_name}'"
+            raise BadMeshError(f"{where}: {who} failed: {msg}") from None
         except BadParameterError as exc:
             raise BadScriptError(f"{where}: {exc}") from None
         except GSTError as exc:

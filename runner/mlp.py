@@ -213,6 +213,10 @@ def vertex_attributes(path: str) -> dict[str, np.ndarray]:
     return {name: np.asarray(data[name], dtype=np.float64) for name in names if name not in _NOT_ATTRIBUTES}
 
 
+#: the names of per-vertex attributes MeshLab's expressions can use
+_ATTRIBUTE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
 def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
     attrs = vertex_attributes(path)
     m = ms.mesh(layer_id)
@@ -222,6 +226,13 @@ def _attach_attributes(ms, layer_id: int, path: str, where: str) -> None:
             continue
         if arr.shape[0] != n:
             raise BadProjectError(f"{where}: attribute '{name}' has {arr.shape[0]} values, the mesh {n} vertices")
+        if not _ATTRIBUTE_NAME.fullmatch(name):
+            # MeshLab's expressions (and the filters that replace a field
+            # through them) cannot name it, and pymeshlab fails on it later
+            raise BadProjectError(
+                f"{where}: vertex property '{name}' is not a name MeshLab can use "
+                "(letters, digits and _, not starting with a digit)"
+            )
         m.add_vertex_custom_scalar_attribute(np.ascontiguousarray(arr, dtype=np.float64), name)
         record_vertex_attribute(ms, layer_id, name)
 

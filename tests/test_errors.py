@@ -292,11 +292,14 @@ def test_a_garment_in_millimetres_or_away_from_the_body(tmp_path):
     r = invoke("transfer", "m.npz", tmp_path / "mm.ply", "-o", tmp_path / "out.ply", *common)
     assert (r.exit_code, r.output) == (
         2,
-        "error: garment: its bounding box (1414 m) is 1000 times the standard body's (1.41 m): "
+        f"error: {tmp_path / 'mm.ply'}: its bounding box (1414 m) is 1000 times the standard body's (1.41 m): "
         "is it in millimetres? this tool works in metres\n",
     )
     r = invoke("transfer", "m.npz", tmp_path / "away.ply", "-o", tmp_path / "out.ply", *common)
-    assert (r.exit_code, r.output) == (2, "error: garment: 9.8 m from the standard body: it must be placed on it\n")
+    assert (r.exit_code, r.output) == (
+        2,
+        f"error: {tmp_path / 'away.ply'}: 9.8 m from the standard body: it must be placed on it\n",
+    )
     assert not (tmp_path / "out.ply").exists()
 
 

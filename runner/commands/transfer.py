@@ -6,7 +6,7 @@ import json
 
 import click
 
-from gst_filters.errors import BadFileError
+from gst_filters.errors import BadFileError, BadMeshError
 from gst_filters.geometry.colormap import quality_to_rgba
 from gst_filters.io.mesh import read_mesh, write_mesh
 from gst_filters.io.model_file import load_model
@@ -52,7 +52,11 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, **op
     if m is not None:
         m.check_bodies(Vs, Fs, Vt, Ft)
     Vg, Fg = read_mesh(garment)
-    res = GarmentTransfer(Vs, Fs, Vg, Fg).to_body(Vt, model=m, params=params)
+    try:
+        gt = GarmentTransfer(Vs, Fs, Vg, Fg)
+    except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its file
+        raise BadMeshError(f"{garment}: {str(exc).removeprefix('garment: ')}") from None
+    res = gt.to_body(Vt, model=m, params=params)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)), attributes=fields, overwrite=force)

@@ -10,7 +10,7 @@ from conftest import grid_mesh
 from gst_filters.errors import BadProjectError
 from gst_filters.io.mesh import read_vertex_attributes, write_mesh
 from gst_filters.layers import add_layer, read_layer, vertex_attribute_names
-from runner.mlp import layer_file_name, load_project, read_project, save_project
+from runner.mlp import layer_file_name, load_meshes, load_project, read_project, save_project
 
 M = np.array([[0.0, -1.0, 0.0, 1.5], [1.0, 0.0, 0.0, -2.0], [0.0, 0.0, 1.0, 0.25], [0.0, 0.0, 0.0, 1.0]])
 
@@ -258,3 +258,20 @@ def test_fast_vertex_attribute_reader_agrees_with_plyfile(tmp_path):
     (tmp_path / "t.ply").write_bytes(data[: data.index(b"end_header\n") + 11 + 50])
     with pytest.raises(Exception, match="PLY ends before its 30 vertices"):
         vertex_attributes(str(tmp_path / "t.ply"))
+
+
+def test_a_vertex_property_meshlab_cannot_name_is_refused(tmp_path):
+    # (MeshLab's expressions cannot name 'a-b'; pymeshlab fails on it later)
+    import plyfile
+
+    V, F = grid_mesh(3, 3)
+    vert = np.empty(len(V), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("a-b", "<f4")])
+    vert["x"], vert["y"], vert["z"], vert["a-b"] = V[:, 0], V[:, 1], V[:, 2], 1.0
+    face = np.empty(len(F), dtype=[("vertex_indices", "<i4", (3,))])
+    face["vertex_indices"] = F
+    p = tmp_path / "odd.ply"
+    plyfile.PlyData([plyfile.PlyElement.describe(vert, "vertex"), plyfile.PlyElement.describe(face, "face")]).write(
+        str(p)
+    )
+    with pytest.raises(BadProjectError, match=r"vertex property 'a-b' is not a name MeshLab can use"):
+        load_meshes(pymeshlab.MeshSet(), [str(p)])

@@ -189,8 +189,8 @@ def test_bad_script_and_failing_filter_exit_2_without_output(inputs, tmp_path):
     r = invoke("run", pm, "-i", mesh, "-o", tmp_path / "o", "--quiet")
     assert r.exit_code == 2
     assert r.output.startswith(
-        f"error: {pm}:2: filter 'Transfer Color: Face to Vertex' "
-        "(pymeshlab compute_color_transfer_face_to_vertex) failed: "
+        f"error: {pm}:2: filter 'Transfer Color: Face to Vertex': "
+        "pymeshlab's compute_color_transfer_face_to_vertex failed: "
     )
     assert sorted(os.listdir(tmp_path)) == ["bad.mlx", "fail.mlx", "g.ply", "h.ply", "pm.mlx", "s.mlx"]
 
