@@ -32,6 +32,7 @@ from gst_filters.errors import (
     UnknownFilterError,
 )
 from gst_filters.layers import read_layer
+from gst_filters.numba_cache import ensure_cache_dir
 from gst_filters.registry import (
     Absolute,
     Percentage,
@@ -42,6 +43,8 @@ from gst_filters.registry import (
 )
 
 __version__ = "0.1.0"
+
+ensure_cache_dir()  # before any kernel module imports numba
 
 __all__ = [
     "apply_filter",
@@ -62,7 +65,8 @@ __all__ = [
 
 
 def _resolve_lengths(desc, values: dict, ms) -> dict:
-    """Turn Percentage values into absolute lengths on the reference layer."""
+    """Turn Percentage values into absolute lengths on the reference layer
+    (checked against the parameter's range, :func:`_check_length`)."""
     out = dict(values)
     for p in desc.params:
         if isinstance(p, PercentParam):
@@ -71,9 +75,25 @@ def _resolve_lengths(desc, values: dict, ms) -> dict:
                 V, _ = read_layer(ms, out[p.reference], desc.name, p.reference, need_faces=False)
                 diag = float(((V.max(0) - V.min(0)) ** 2).sum() ** 0.5)
                 out[p.name] = v.value / 100.0 * diag
+                _check_length(desc, p, v.value, out[p.reference], diag, out[p.name])
             else:
                 out[p.name] = v.value
     return out
+
+
+def _check_length(desc, p, percent: float, layer: int, diagonal: float, length: float) -> None:
+    """BadParameterError where ``percent`` % of a layer's bounding-box
+    diagonal is a length outside ``p``'s range, said in the terms the user
+    gave it (``Clearance`` 500 %: 8.6 m, not a clearance)."""
+    if (p.min is None or length >= p.min) and (p.max is None or length <= p.max):
+        return
+    valid = " and ".join(
+        t for t in (None if p.min is None else f">= {p.min:g}", None if p.max is None else f"<= {p.max:g}") if t
+    )
+    raise BadParameterError(
+        f"filter '{desc.name}': parameter '{p.name}' ({p.mlx_name}) = {percent:g}% of layer {layer}'s "
+        f"bounding-box diagonal ({diagonal:.4g} m) is {length:.4g} m, out of range, valid: {valid} m"
+    )
 
 
 def apply_filter(ms, name: str, **params: Any) -> dict:

@@ -65,7 +65,7 @@ from gst_filters.io.atomic import (
     write_text,
 )
 from runner.engine import bind_script, run_steps, script_inputs, write_outputs
-from runner.manifest import Job, read_jobs
+from runner.manifest import Job, check_job_layers, read_jobs
 from runner.mlp import load_meshes
 
 __all__ = ["MARKER", "REPORT", "TIMINGS", "run_batch", "run_job"]
@@ -110,7 +110,8 @@ def _run_job(job: Job, script_path: str, out: str) -> dict:
         os.makedirs(os.path.dirname(final), exist_ok=True)
         steps = bind_script(script_path)
         ms = pymeshlab.MeshSet()
-        load_meshes(ms, [p for _, p in job.layers], labels=[lab for lab, _ in job.layers])
+        ids = load_meshes(ms, [p for _, p in job.layers], labels=[lab for lab, _ in job.layers])
+        check_job_layers(ms, ids, job)
         with staging_folder(final, replace=True) as tmp:
             results, times = run_steps(
                 ms,
@@ -270,7 +271,8 @@ def run_batch(
     ``job_fn`` is what runs a job (default :func:`run_job`; a module-level
     function, since it is sent to worker processes).
 
-    Raises GSTError before any job runs when the dataset or script is bad,
+    Raises GSTError before any job runs when the dataset's layout or the
+    script is bad (a bad mesh fails the jobs that use it),
     or ``out`` may not be written (:func:`gst_filters.io.atomic.check_output_folder`:
     e.g. the dataset, a folder holding an input, a folder of other files or
     of another command's output; ``OutputExistsError``: it exists, without

@@ -124,12 +124,23 @@ def _parse_matrix(text: str | None, where: str) -> np.ndarray:
     return M
 
 
-def _element_lines(data: bytes) -> list[int]:
+def _element_lines(data: bytes, path: str) -> list[int]:
     """The line of every element's start tag, in document order (the order of
-    ElementTree's ``iter()``, which keeps no lines)."""
+    ElementTree's ``iter()``, which keeps no lines).
+
+    An XML entity declaration is refused (BadProjectError): an entity
+    expands (a "billion laughs" to gigabytes) or reads another file (an
+    external entity); MeshLab's projects declare none."""
     lines: list[int] = []
     parser = xml.parsers.expat.ParserCreate()
     parser.StartElementHandler = lambda *_: lines.append(parser.CurrentLineNumber)
+
+    def on_entity(name, *_):
+        raise BadProjectError(
+            f"{path}:{parser.CurrentLineNumber}: declares the XML entity '{name}'; a MeshLab project declares none"
+        )
+
+    parser.EntityDeclHandler = on_entity
     parser.Parse(data, True)
     return lines
 
@@ -140,7 +151,8 @@ def read_project(path) -> Project:
     Raises
     ------
     BadProjectError
-        unreadable, not well-formed, not a MeshLab project, or a layer without
+        unreadable, not well-formed, an XML entity declaration, not a
+        MeshLab project, or a layer without
         a file, with a bad ``visible`` or matrix; the message starts with
         ``FILE:LINE:`` (a layer's: its ``MLMesh`` or ``MLMatrix44`` element).
     """
@@ -151,12 +163,15 @@ def read_project(path) -> Project:
     except OSError as exc:
         raise BadProjectError(f"{path}: cannot read project ({exc.strerror or exc})") from None
     try:
+        lines = _element_lines(data, path)
         root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise BadProjectError(f"{path}:{exc.position[0]}: not well-formed XML") from None
+    except xml.parsers.expat.ExpatError as exc:
+        raise BadProjectError(f"{path}:{exc.lineno}: not well-formed XML") from None
     if root.tag != "MeshLabProject":
         raise BadProjectError(f"{path}: root element is <{root.tag}>, expected <MeshLabProject>")
-    line_of = dict(zip(root.iter(), _element_lines(data)))
+    line_of = dict(zip(root.iter(), lines))
     base = os.path.dirname(os.path.abspath(path))
     proj = Project(path=os.path.abspath(path))
     groups = root.findall("MeshGroup")
@@ -269,6 +284,8 @@ def load_project(path, ms=None):
         ms = pymeshlab.MeshSet()
     for i, layer in enumerate(proj.layers):
         where = f"{proj.path}:{layer.line}: layer {i} ('{layer.label}')"
+        if os.path.isdir(layer.filename):
+            raise BadProjectError(f"{where}: mesh file {layer.filename} is a folder")
         if not os.path.isfile(layer.filename):
             raise BadProjectError(f"{where}: mesh file {layer.filename} does not exist")
         try:

@@ -382,6 +382,7 @@ class _ScriptReader:
         self.root = False
         self.parser = xml.parsers.expat.ParserCreate()
         self.parser.StartDoctypeDeclHandler = self.on_doctype
+        self.parser.EntityDeclHandler = self.on_entity
         self.parser.StartElementHandler = self.on_start
         self.parser.EndElementHandler = self.on_end
         self.parser.CharacterDataHandler = self.on_text
@@ -391,6 +392,11 @@ class _ScriptReader:
 
     def on_doctype(self, name, *_):
         self.doctype = name
+
+    def on_entity(self, name, *_):
+        # an entity expands (a "billion laughs" to gigabytes) or reads
+        # another file (an external entity); MeshLab's scripts declare none
+        raise BadScriptError(f"{self.where()}: declares the XML entity '{name}'; a filter script declares none")
 
     def on_start(self, tag, attrs):
         line = self.parser.CurrentLineNumber
@@ -455,9 +461,9 @@ def parse_script(data: bytes | str, path: str = "<script>") -> FilterScript:
     Raises
     ------
     BadScriptError
-        not well-formed XML, an unexpected element or text, or a ``<Param>``
-        whose attributes do not fit its Rich type; the message starts with
-        ``FILE:LINE:``.
+        not well-formed XML, an XML entity declaration, an unexpected
+        element or text, or a ``<Param>`` whose attributes do not fit its
+        Rich type; the message starts with ``FILE:LINE:``.
     """
     if isinstance(data, str):
         data = data.encode("utf-8")

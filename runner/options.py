@@ -14,11 +14,11 @@ from typing import Any, Callable
 
 import click
 
-from gst_filters.errors import BadFileError
+from gst_filters.errors import BadFileError, BadParameterError
 from gst_filters.io.atomic import check_output_file
 from gst_filters.settings import public_settings
 
-__all__ = ["option_name", "settings_options", "settings_from_options", "check_output"]
+__all__ = ["option_name", "settings_options", "settings_from_options", "check_output", "check_edge_length"]
 
 
 def option_name(field_name: str) -> str:
@@ -84,3 +84,17 @@ def check_output(path, force: bool, inputs=()) -> str:
     if os.path.lexists(path) and not force:
         raise BadFileError(f"{path}: exists; use --force to replace it")
     return os.fspath(path)
+
+
+#: the triangulation edge lengths (metres) a pattern is meshed at: below 1 mm
+#: a garment has hundreds of millions of triangles, above 20 cm its panels
+#: lose their outline
+EDGE_LENGTH_RANGE = (0.001, 0.2)
+
+
+def check_edge_length(edge_length: float) -> float:
+    """``--edge-length`` in :data:`EDGE_LENGTH_RANGE` (metres)."""
+    lo, hi = EDGE_LENGTH_RANGE
+    if not lo <= edge_length <= hi:
+        raise BadParameterError(f"--edge-length must be in [{lo:g}, {hi:g}] m, got {edge_length}")
+    return edge_length

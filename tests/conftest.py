@@ -3,6 +3,7 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "2")
 
 import json
+import struct
 
 import numpy as np
 import pytest
@@ -82,6 +83,29 @@ def make_dataset(root, bodies="abc", styles=(("s1", "abc"), ("s2", "ab")), n=6):
     with open(os.path.join(root, "manifest.json"), "w") as f:
         json.dump(doc, f, indent=2, sort_keys=True)
     return doc
+
+
+def ply_head(fmt: str, n: int, m: int | None, kind: str = "double") -> str:
+    """A PLY header: ``n`` vertices of x, y, z (``kind``), ``m`` faces (None: no face element)."""
+    h = f"ply\nformat {fmt} 1.0\nelement vertex {n}\n" + "".join(f"property {kind} {c}\n" for c in "xyz")
+    if m is not None:
+        h += f"element face {m}\nproperty list uchar int vertex_indices\n"
+    return h + "end_header\n"
+
+
+def ascii_ply(V, F) -> bytes:
+    """An ASCII PLY of our own (not the code under test's writer): any
+    values, NaN and inf included, and polygons of any size."""
+    rows = "".join(" ".join(repr(float(x)) for x in v) + "\n" for v in V)
+    rows += "".join(f"{len(f)} " + " ".join(str(int(i)) for i in f) + "\n" for f in F)
+    return (ply_head("ascii", len(V), len(F)) + rows).encode()
+
+
+def binary_ply(V, F) -> bytes:
+    """A binary little-endian PLY of doubles and triangles, of our own."""
+    data = np.ascontiguousarray(V, dtype="<f8").tobytes()
+    data += b"".join(struct.pack("<B3i", 3, *map(int, f)) for f in F)
+    return ply_head("binary_little_endian", len(V), len(F)).encode() + data
 
 
 def _write_mesh(path, V, F):

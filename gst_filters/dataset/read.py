@@ -8,7 +8,11 @@
 :func:`read_dataset` checks every rule of ``docs/dataset.md`` and raises
 :class:`~gst_filters.errors.BadDatasetError` naming the offending file.
 Meshes are read once and kept in memory (a dataset is small: a few bodies
-and some tens of garments).
+and some tens of garments).  :func:`read_dataset_files` checks the layout
+alone (the manifest, its names, every file present) without reading a
+mesh: ``gst batch`` reads each job's meshes in the job, so that a bad mesh
+fails the jobs that use it and the others run; the topology rules are then
+checked per job (:func:`check_body_topology`, :func:`check_garment_topology`).
 """
 
 from __future__ import annotations
@@ -22,7 +26,18 @@ import numpy as np
 from gst_filters.errors import BadDatasetError, BadFileError, BadMeshError
 from gst_filters.io.mesh import read_mesh
 
-__all__ = ["Dataset", "read_dataset", "read_times", "FORMAT", "VERSION", "TIMES_FILE"]
+__all__ = [
+    "Dataset",
+    "DatasetFiles",
+    "read_dataset",
+    "read_dataset_files",
+    "check_body_topology",
+    "check_garment_topology",
+    "read_times",
+    "FORMAT",
+    "VERSION",
+    "TIMES_FILE",
+]
 
 FORMAT = "gst-dataset"
 VERSION = 1
@@ -74,6 +89,32 @@ class Dataset:
         return out
 
 
+@dataclass(frozen=True)
+class DatasetFiles:
+    """A dataset folder's layout, checked, without its meshes.
+
+    Attributes
+    ----------
+    root : str
+    manifest : dict
+    standard_body : str
+    bodies : dict name -> path
+        the path of each body's mesh file (``root`` joined with the manifest's).
+    garments : dict style -> dict body -> path
+    """
+
+    root: str
+    manifest: dict
+    standard_body: str
+    bodies: dict = field(default_factory=dict)
+    garments: dict = field(default_factory=dict)
+
+    @property
+    def styles(self) -> list[str]:
+        """Style names, sorted."""
+        return sorted(self.garments)
+
+
 def _fail(path: str, msg: str) -> BadDatasetError:
     return BadDatasetError(f"{path}: {msg}")
 
@@ -84,6 +125,8 @@ def _rel_file(root: str, manifest_path: str, rel, what: str) -> str:
     if os.path.isabs(rel) or ".." in rel.replace("\\", "/").split("/"):
         raise _fail(manifest_path, f"{what}: path '{rel}' must be relative to the dataset folder")
     p = os.path.join(root, rel)
+    if os.path.isdir(p):
+        raise _fail(p, f"{what}: is a folder, not a mesh file")
     if not os.path.isfile(p):
         raise _fail(p, f"{what}: file does not exist")
     return p
@@ -114,22 +157,46 @@ def read_dataset(root) -> Dataset:
         the folder or manifest is missing or breaks a rule of
         ``docs/dataset.md``; the message names the file.
     """
+    files = read_dataset_files(root)
+    ds = Dataset(root=files.root, manifest=files.manifest, standard_body=files.standard_body)
+    ds.bodies = _read_bodies(files)
+    for s in files.styles:
+        ds.garments[s] = _read_style(files, s)
+    return ds
+
+
+def read_dataset_files(root) -> DatasetFiles:
+    """Check a dataset folder's layout (``docs/dataset.md``): the manifest,
+    its names, and that every mesh file it lists exists; no mesh is read.
+
+    Raises
+    ------
+    BadDatasetError
+        the folder or manifest is missing, or breaks a rule of the layout;
+        the message names the file.
+    """
     root = os.fspath(root)
     mpath = os.path.join(root, "manifest.json")
     man = _read_manifest(root, mpath)
     std = man["standard_body"]
-    ds = Dataset(root=root, manifest=man, standard_body=std)
-    ds.bodies = _read_bodies(root, mpath, man["bodies"], std)
+    files = DatasetFiles(root=root, manifest=man, standard_body=std)
+    for b in [std] + sorted(b for b in man["bodies"] if b != std):
+        entry = man["bodies"][b]
+        if not isinstance(entry, dict):
+            raise _fail(mpath, f"body '{b}' must be an object with a 'file'")
+        files.bodies[b] = _rel_file(root, mpath, entry.get("file"), f"body '{b}'")
     for s in sorted(man["styles"]):
-        ds.garments[s] = _read_style(root, mpath, s, man["styles"][s], man["bodies"], std)
-    return ds
+        files.garments[s] = _style_files(root, mpath, s, man["styles"][s], man["bodies"], std)
+    return files
 
 
 def _read_json(path: str, what: str):
     try:
         with open(path, encoding="utf-8") as fh:
             return json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except OSError as exc:
+        raise _fail(path, f"cannot read {what} ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise _fail(path, f"cannot read {what} ({exc})") from None
 
 
@@ -169,54 +236,70 @@ def _differs(V, F, V0, F0) -> str | None:
     return None
 
 
-def _read_bodies(root: str, mpath: str, bodies: dict, std: str) -> dict:
+def check_body_topology(path: str, body: str, standard_body: str, V, F, V0, F0) -> None:
+    """BadDatasetError unless body ``body`` (file ``path``, ``V``, ``F``)
+    has the topology of the standard body (``V0``, ``F0``)."""
+    how = _differs(V, F, V0, F0)
+    if how is not None:
+        raise _fail(
+            path,
+            f"body '{body}' has {V.shape[0]} vertices and {F.shape[0]} faces, the "
+            f"standard body '{standard_body}' has {V0.shape[0]} and {F0.shape[0]}"
+            + how
+            + "; all bodies must share one topology",
+        )
+
+
+def check_garment_topology(path: str, style: str, body: str, V, F, V0, F0) -> None:
+    """BadDatasetError unless the garment of ``style`` on ``body`` (file
+    ``path``, ``V``, ``F``) has the topology of the style's garment on the
+    standard body (``V0``, ``F0``)."""
+    how = _differs(V, F, V0, F0)
+    if how is not None:
+        raise _fail(
+            path,
+            f"style '{style}' on body '{body}' has {V.shape[0]} vertices and "
+            f"{F.shape[0]} faces, on the standard body it has {V0.shape[0]} and "
+            f"{F0.shape[0]}" + how + "; a style's garments must share one topology",
+        )
+
+
+def _read_bodies(files: DatasetFiles) -> dict:
     """The body meshes, the standard first, each other checked against it."""
+    std = files.standard_body
     out: dict = {}
-    for b in [std] + sorted(b for b in bodies if b != std):
-        entry = bodies[b]
-        if not isinstance(entry, dict):
-            raise _fail(mpath, f"body '{b}' must be an object with a 'file'")
-        p = _rel_file(root, mpath, entry.get("file"), f"body '{b}'")
+    for b, p in files.bodies.items():
         V, F = _load(p)
         if b != std:
-            V0, F0 = out[std]
-            how = _differs(V, F, V0, F0)
-            if how is not None:
-                raise _fail(
-                    p,
-                    f"body '{b}' has {V.shape[0]} vertices and {F.shape[0]} faces, the "
-                    f"standard body '{std}' has {V0.shape[0]} and {F0.shape[0]}"
-                    + how
-                    + "; all bodies must share one topology",
-                )
+            check_body_topology(p, b, std, V, F, *out[std])
         out[b] = (V, F)
     return out
 
 
-def _read_style(root: str, mpath: str, s: str, entry, bodies: dict, std: str) -> dict:
-    """A style's garment meshes by body, the standard body's first, each
-    other checked against it."""
+def _style_files(root: str, mpath: str, s: str, entry, bodies: dict, std: str) -> dict:
+    """A style's garment files by body, the standard body's first."""
     g = entry.get("garments") if isinstance(entry, dict) else None
     if not isinstance(g, dict):
         raise _fail(mpath, f"style '{s}' must have a 'garments' object")
     if std not in g:
         raise _fail(mpath, f"style '{s}' has no garment on the standard body '{std}'")
-    meshes: dict = {}
+    out: dict = {}
     for b in [std] + sorted(x for x in g if x != std):
         if b not in bodies:
             raise _fail(mpath, f"style '{s}' names body '{b}', which is not in 'bodies'")
-        p = _rel_file(root, mpath, g[b], f"style '{s}' on body '{b}'")
+        out[b] = _rel_file(root, mpath, g[b], f"style '{s}' on body '{b}'")
+    return out
+
+
+def _read_style(files: DatasetFiles, s: str) -> dict:
+    """A style's garment meshes by body, the standard body's first, each
+    other checked against it."""
+    std = files.standard_body
+    meshes: dict = {}
+    for b, p in files.garments[s].items():
         V, F = _load(p)
         if b != std:
-            V0, F0 = meshes[std]
-            how = _differs(V, F, V0, F0)
-            if how is not None:
-                raise _fail(
-                    p,
-                    f"style '{s}' on body '{b}' has {V.shape[0]} vertices and "
-                    f"{F.shape[0]} faces, on the standard body it has {V0.shape[0]} and "
-                    f"{F0.shape[0]}" + how + "; a style's garments must share one topology",
-                )
+            check_garment_topology(p, s, b, V, F, *meshes[std])
         meshes[b] = (V, F)
     return meshes
 

@@ -132,7 +132,7 @@ def evaluate_dataset(
     *,
     targets=None,
     variants=None,
-    selection_body: str = "pear",
+    selection_body: str | None = None,
     max_distance: float = _LEARN.max_distance,
     min_count: int = _LEARN.min_count,
     params: TransferParams | None = None,
@@ -151,9 +151,9 @@ def evaluate_dataset(
         the variants measured (default
         :data:`~gst_filters.evaluation.variants.DEFAULT_VARIANTS`);
         ``mean/pass1/mask`` (the ``mean_only`` baseline) is always added.
-    selection_body : str
-        the body on which the ``method`` row is chosen (default pear; the
-        first target when the dataset has no such body).
+    selection_body : str, optional
+        the body on which the ``method`` row is chosen, one of the targets
+        (default: pear where it is a target, else the first target).
     max_distance : float
         coverage threshold (metres) of the ``mask`` variants.
     min_count : int
@@ -180,7 +180,7 @@ def evaluate_dataset(
         unknown target, no style to hold out, fewer than 2 styles on a
         target, a bad perturbed drape.
     BadParameterError
-        bad variant or parameter.
+        bad variant or parameter, a selection body that is not a target.
     """
     log = log or (lambda m: None)
     params = TransferParams() if params is None else params
@@ -191,7 +191,7 @@ def evaluate_dataset(
     tie_margin = check_tie_margin(tie_margin)
     ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
     tlist = _targets(ds, targets)
-    sel_body = selection_body if selection_body in tlist else tlist[0]
+    sel_body = _selection_body(selection_body, tlist)
     run = _Run(ds, tlist, _variant_list(variants), params, float(max_distance), int(min_count))
     _training_sets(run, log)
     for si, s in enumerate(run.styles):
@@ -210,6 +210,18 @@ def evaluate_dataset(
 # --------------------------------------------------------------------------
 # the run and its checks
 # --------------------------------------------------------------------------
+def _selection_body(selection_body: str | None, targets: list[str]) -> str:
+    """The body the ``method`` row is chosen on: the one named, which must be
+    a target; by default pear where it is one, else the first target."""
+    if selection_body is None:
+        return "pear" if "pear" in targets else targets[0]
+    if selection_body not in targets:
+        raise BadParameterError(
+            f"selection body {selection_body!r} is not a target body of the evaluation; targets: " + ", ".join(targets)
+        )
+    return selection_body
+
+
 def _targets(ds: Dataset, targets) -> list[str]:
     """The target bodies, checked (default: pear and apple, else every other body)."""
     mpath = os.path.join(ds.root, "manifest.json")

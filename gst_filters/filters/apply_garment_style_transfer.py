@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gst_filters.errors import BadParameterError
+from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.io.model_file import load_model
 from gst_filters.layers import add_layer, layer_label, read_layer
 from gst_filters.registry import MeshParam, OpenFileParam, params_from_settings, register_filter
@@ -59,7 +59,12 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
     model = load_model(model_file) if model_file else None
     if model is not None:
         model.check_bodies(Vs, Fs, Vt, Ft)
-    res = GarmentTransfer(Vs, Fs, Vg, Fg).to_body(Vt, model=model, params=params)
+    try:
+        gt = GarmentTransfer(Vs, Fs, Vg, Fg)
+    except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its layer
+        where = f"filter '{NAME}': layer {garment} ('{layer_label(ms, garment)}')"
+        raise BadMeshError(f"{where}: {str(exc).removeprefix('garment: ')}") from None
+    res = gt.to_body(Vt, model=model, params=params)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(

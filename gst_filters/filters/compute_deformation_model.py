@@ -9,7 +9,7 @@ import numpy as np
 
 from gst_filters.dataset.read import read_dataset
 from gst_filters.dataset.training import training_set_from_dataset
-from gst_filters.errors import BadParameterError
+from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.io.model_file import save_model
 from gst_filters.layers import layer_label, read_layer
 from gst_filters.registry import (
@@ -163,7 +163,13 @@ def _training_set(ms, dataset, target_body_name, standard_body, target_body, gar
     pairs = []
     for a, b in parse_layer_pairs(garment_layers):
         VA, FA = read_layer(ms, a, NAME, "garment_layers")
-        VB, _ = read_layer(ms, b, NAME, "garment_layers")
+        VB, FB = read_layer(ms, b, NAME, "garment_layers")
+        if VA.shape != VB.shape or not np.array_equal(FA, FB):
+            raise BadMeshError(
+                f"filter '{NAME}': parameter 'garment_layers' pair {a}:{b}: layer {a} ('{layer_label(ms, a)}', "
+                f"{VA.shape[0]} vertices, {FA.shape[0]} faces) and layer {b} ('{layer_label(ms, b)}', "
+                f"{VB.shape[0]} vertices, {FB.shape[0]} faces) must share one topology"
+            )
         pairs.append((layer_label(ms, a), VA, VB, FA))
     if not pairs:
         raise BadParameterError(f"filter '{NAME}': 'garment_layers' names no layer pair")

@@ -29,11 +29,14 @@ empty or the tool's own output of that kind, which the marker file
 :data:`OUTPUT_MARKER` proves (:func:`staging_folder` writes it into every
 output folder, so it is published with it).  :func:`check_output_file`
 is the check of an output file: never an input of the command, never a
-folder, in a folder that exists.
+folder, in a folder that exists.  Both make sure an entry can be created
+where the output will go (a permission, a read-only file system), so that
+a command refuses before its work rather than after it.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -105,13 +108,16 @@ def check_new_file(path, *, overwrite: bool) -> str:
 
 def check_output_file(path, *, inputs: Iterable = (), overwrite: bool = False) -> str:
     """``path`` as a string where a command may write its output file: as
-    :func:`check_new_file`, and never one of the command's ``inputs``
-    (compared as resolved paths: a link to an input is that input).
+    :func:`check_new_file`, never one of the command's ``inputs``
+    (compared as resolved paths: a link to an input is that input), and in
+    a folder where a file can be created (:func:`_check_writable`), so that
+    a command finds out before its work, not when it writes.
 
     Raises
     ------
     BadFileError
-        ``path`` is an input; or as :func:`check_new_file`.
+        ``path`` is an input, or no file can be created beside it; or as
+        :func:`check_new_file`.
     """
     path = os.fspath(path)
     if path:
@@ -119,7 +125,29 @@ def check_output_file(path, *, inputs: Iterable = (), overwrite: bool = False) -
         for p in inputs:
             if p is not None and os.fspath(p) and os.path.realpath(os.fspath(p)) == real:
                 raise BadFileError(f"{path}: is an input of this command; refusing to overwrite it")
-    return check_new_file(path, overwrite=overwrite)
+    path = check_new_file(path, overwrite=overwrite)
+    _check_writable(path, folder=False)
+    return path
+
+
+def _check_writable(path: str, *, folder: bool) -> None:
+    """BadFileError where nothing can be created beside ``path`` (no
+    permission, a read-only file system, a folder such as /proc): a
+    temporary entry of the name :func:`atomic_path` or :func:`staging_folder`
+    would create is made and removed at once, so the message is the one
+    the write itself would give."""
+    parent = os.path.dirname(os.path.abspath(path))
+    prefix = f".{os.path.basename(os.path.abspath(path))}.tmp-{os.getpid()}-"
+    try:
+        if folder:
+            os.rmdir(tempfile.mkdtemp(prefix=prefix, dir=parent))
+        else:
+            fd, tmp = tempfile.mkstemp(prefix=prefix, dir=parent)
+            os.close(fd)
+            os.unlink(tmp)
+    except OSError as exc:
+        what = "create a folder" if folder else "write"
+        raise BadFileError(f"{path}: cannot {what} beside it ({exc.strerror or exc})") from None
 
 
 def atomic_path(path) -> str:
@@ -411,9 +439,11 @@ def check_output_folder(
     BadFileError
         ``out`` is the empty name, the filesystem root, the home or the
         current folder or holds either, is an input or holds one; its
-        parent folder does not exist; it exists and is not a folder, or
-        holds files and is not the tool's output of ``kind`` (even with
-        ``force``).
+        parent folder does not exist or nothing can be created in it (no
+        permission, a read-only file system: found before the command's
+        work); it exists and is not a folder, holds files and is not the
+        tool's output of ``kind`` (even with ``force``), or may not be
+        replaced or written into (its own permissions).
     OutputExistsError
         ``out`` exists (and may be replaced) but neither ``force`` nor ``into``.
     """
@@ -426,6 +456,7 @@ def check_output_folder(
     if not os.path.isdir(parent):
         raise BadFileError(f"{out}: parent folder {parent} does not exist")
     if not os.path.lexists(out):
+        _check_writable(out, folder=True)
         return out
     if os.path.islink(out) or not os.path.isdir(out):
         raise BadFileError(f"{out}: exists and is not a folder; refusing to replace it")
@@ -442,4 +473,9 @@ def check_output_folder(
             raise BadFileError(f"{out}: holds {found} output, not {kind} output; refusing to {what}")
     if not (force or into):
         raise OutputExistsError(out)
+    if not os.access(out, os.W_OK | os.X_OK):
+        # (a folder is replaced by renaming it away, or written into: either
+        # needs its own write permission)
+        raise BadFileError(f"{out}: cannot {what} ({os.strerror(errno.EACCES)})")
+    _check_writable(out, folder=True)
     return out

@@ -63,12 +63,14 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     V : (n, 3) float64
     F : (m, 3) int64
 
+    Polygons are split into triangles as pymeshlab loads them.
+
     Raises
     ------
     BadFileError
-        missing or unreadable file, or a header the file cannot hold.
+        missing, empty or unreadable file, or a header the file cannot hold.
     BadMeshError
-        no vertices, NaN/inf vertices, or polygons that are not triangles.
+        no vertices, NaN/inf vertices.
     """
     path = os.fspath(path)
     ms = pymeshlab.MeshSet()
@@ -99,16 +101,21 @@ def load_mesh_file(ms, path) -> None:
     Raises
     ------
     BadFileError
-        missing or unreadable file (pymeshlab's message on one line), or a
-        header claiming more elements than the file can hold.
+        missing, empty or unreadable file (pymeshlab's message on one
+        line), a folder, or a header claiming more elements than the file
+        can hold.
     BadMeshError
         a vertex with a NaN or infinite coordinate (PLY, STL), or fewer
         vertices loaded than the file holds (OBJ, OFF: pymeshlab drops such
         vertices and malformed lines).
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise BadFileError(f"{path}: is a folder, not a mesh file")
     if not os.path.isfile(path):
         raise BadFileError(f"{path}: no such file")
+    if os.path.getsize(path) == 0:
+        raise BadFileError(f"{path}: cannot read mesh (the file is empty)")
     in_file = _check_mesh_file(path)
     try:
         ms.load_new_mesh(os.path.abspath(path))

@@ -103,7 +103,9 @@ def _read_arrays(path: str) -> dict:
                 _check_member(zf, info, path)
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+    except OSError as exc:  # (no permission, an I/O error: the OS's reason, without the path again)
+        raise BadModelError(f"{path}: not a readable model file ({one_line(exc.strerror or str(exc))})") from None
+    except (ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
         raise BadModelError(f"{path}: not a readable model file ({one_line(str(exc))})") from None
 
 

@@ -13,6 +13,7 @@ from gst_filters.errors import BadFileError, BadParameterError
 from gst_filters.io.atomic import OutputExistsError
 from gst_filters.patterns import STYLES
 from gst_filters.patterns.place import ARM_PLACEMENTS, check_arm_placement
+from runner.options import check_edge_length
 
 
 def _csv(value: str | None) -> list[str]:
@@ -86,8 +87,8 @@ def _check_numbers(vertices, edge_length, jobs, coarse_vertices) -> None:
         raise BadParameterError("--vertices and --edge-length exclude each other")
     if vertices is not None and vertices < 50:
         raise BadParameterError(f"--vertices must be >= 50, got {vertices}")
-    if edge_length is not None and not (0.001 <= edge_length <= 0.2):
-        raise BadParameterError(f"--edge-length must be in [0.001, 0.2] m, got {edge_length}")
+    if edge_length is not None:
+        check_edge_length(edge_length)
     if jobs < 1:
         raise BadParameterError(f"--jobs must be >= 1, got {jobs}")
     if coarse_vertices is not None and coarse_vertices < 0:

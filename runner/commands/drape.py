@@ -12,7 +12,7 @@ from gst_filters.drape.params import DrapeParams
 from gst_filters.errors import BadParameterError
 from gst_filters.patterns.panel_mesh import COARSE_VERTICES
 from gst_filters.settings import public_settings, settings_of
-from runner.options import settings_from_options, settings_options
+from runner.options import check_edge_length, settings_from_options, settings_options
 
 
 @click.command("drape")
@@ -90,6 +90,7 @@ def drape_cmd(
             raise BadParameterError("--vertices and --edge-length exclude each other")
         if vertices < 50:
             raise BadParameterError(f"--vertices must be >= 50, got {vertices}")
+    check_edge_length(edge_length)
     if coarse_vertices < 0:
         raise BadParameterError(f"--coarse-vertices must be >= 0, got {coarse_vertices}")
     research = _research_settings(overrides)

@@ -38,9 +38,9 @@ from gst_filters.transfer.params import LearnParams
 )
 @click.option(
     "--selection-body",
-    default="pear",
-    show_default=True,
-    help="Body on which the default variant ('method') is chosen.",
+    default=None,
+    help="Body on which the default variant ('method') is chosen, one of the targets "
+    "[default: pear, or the first target where pear is none].",
 )
 @click.option(
     "--tie-margin",

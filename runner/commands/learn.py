@@ -41,9 +41,9 @@ def learn_cmd(dataset, target, output, tune_for, force, **options):
     if options.get("components") and options.get("variance") is not None:
         raise BadParameterError("give --components or --variance, not both")
     prm = settings_from_options(LearnParams, options)
+    check_output(output, force, inputs=[dataset, tune_for])  # (the empty name too)
     if not output.endswith(".npz"):
         raise BadFileError(f"{output}: a model file must end in .npz")
-    check_output(output, force, inputs=[dataset, tune_for])
     garment = read_mesh(tune_for) if prm.tune_field_anchor and tune_for is not None else None
     ds = read_dataset(dataset)
     ts = training_set_from_dataset(ds, target, max_distance=prm.max_distance, variant=prm.variant)

@@ -6,12 +6,12 @@ import os
 
 import click
 
-from gst_filters.errors import BadParameterError
 from gst_filters.io.atomic import check_output_file
 from gst_filters.io.bodies import load_body
 from gst_filters.io.mesh import write_mesh
 from gst_filters.io.pattern_files import resolve_pattern, sample_pattern, sample_sizing, save_pattern
 from gst_filters.patterns import STYLES, library_pattern, place_pattern, style_names
+from runner.options import check_edge_length
 
 
 @click.group("pattern")
@@ -72,8 +72,7 @@ def mesh_cmd(style, body, edge_length, arm_placement, out, force) -> None:
 
     # before the placement, which takes seconds; never the spec or the body read
     check_output_file(out, inputs=[p for p in (style, body) if os.path.isfile(p)], overwrite=force)
-    if not edge_length > 0:
-        raise BadParameterError(f"--edge-length must be > 0, got {edge_length}")
+    check_edge_length(edge_length)
     pattern = resolve_pattern(style)
     V, F = load_body(body)
     pp = place_pattern(pattern, V, F, edge_length_m=edge_length, what=body, arm_placement=arm_placement)

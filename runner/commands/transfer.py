@@ -43,9 +43,9 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, **op
     displacement and body_signed_distance; prints its numbers as JSON.
     """
     params = settings_from_options(TransferParams, options)
+    check_output(output, force, inputs=[model, garment, standard_body, target_body])  # (the empty name too)
     if not output.lower().endswith(".ply"):
         raise BadFileError(f"{output}: the output must be a .ply file")
-    check_output(output, force, inputs=[model, garment, standard_body, target_body])
     m = load_model(model) if params.needs_model else None
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)

@@ -7,9 +7,11 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+import pymeshlab
 import pytest
 from click.testing import CliRunner
-from conftest import make_dataset
+from conftest import ascii_ply, binary_ply, make_dataset
 
 from gst_filters.errors import BadDatasetError, BadFileError
 from gst_filters.io.mesh import read_vertex_attributes
@@ -362,3 +364,139 @@ def test_batch_files_are_the_same_bytes_on_every_run(tmp_path):
     assert str(tmp_path) not in a["s1/b/results.json"].decode() + a["batch_report.json"].decode()
     times = json.loads((outs[0] / "s1" / "b" / "timings.json").read_text())
     assert {"solve", "collision"} <= set(times["filters"][1]["stages"])
+
+
+# -- a batch of 100 jobs, 10 of them bad -------------------------------------
+FOLD_OF_LAYER_3 = """<!DOCTYPE FilterScript>
+<FilterScript>
+ <filter name="Garment Style Transfer: Fold Curvature per Vertex">
+  <Param type="RichMesh" value="3" name="Mesh"/>
+ </filter>
+</FilterScript>
+"""
+
+
+def _break(path, how, V, F):
+    """Write the target garment ``path`` (``V``, ``F``: what it was) broken
+    in way ``how``; return the job's error line, written from the rule the
+    file breaks."""
+    std = f"on the standard body it has {len(V)} and {len(F)}"
+    style, body = path.parent.name, path.stem
+    rule = "; a style's garments must share one topology"
+    data = binary_ply(V, F)
+    head = data.index(b"end_header\n") + len(b"end_header\n")
+    if how == "nan":
+        W = V.copy()
+        W[3, 2] = np.nan
+        path.write_bytes(ascii_ply(W, F))
+        return f"{path}: vertex 3 has a non-finite coordinate"
+    if how == "inf":
+        W = V.copy()
+        W[[0, 4], 0] = [np.inf, -np.inf]
+        path.write_bytes(binary_ply(W, F))
+        return f"{path}: vertex 0 has a non-finite coordinate (2 have one)"
+    if how == "truncated":
+        path.write_bytes(data[: head + 30])
+        claims = f"{len(V)} vertices and {len(F)} faces"
+        return f"{path}: its PLY header claims {claims}, more than its 30 bytes of data can hold"
+    if how == "cut in the faces":
+        path.write_bytes(data[:-7])
+        return f"{path}: cannot read mesh (Unexpected EOF)"  # pymeshlab's own
+    if how == "empty":
+        path.write_bytes(b"")
+        return f"{path}: cannot read mesh (the file is empty)"
+    if how == "garbage":
+        path.write_bytes(b"\x00garbage" * 64)
+        return f"{path}: cannot read mesh (not a PLY file: it does not begin with 'ply')"
+    if how == "a header of 2e9 vertices":
+        path.write_bytes(data.replace(f"element vertex {len(V)}\n".encode(), b"element vertex 2000000000\n"))
+        size = len(data) - head
+        return (
+            f"{path}: its PLY header claims 2000000000 vertices and {len(F)} faces, more than its {size} bytes of "
+            "data can hold"
+        )
+    if how == "another topology":
+        keep = F.max(axis=1) < len(V) - 1  # the last vertex and its faces left out
+        Fk = F[keep]
+        path.write_bytes(binary_ply(V[:-1], Fk))
+        return f"{path}: style '{style}' on body '{body}' has {len(V) - 1} vertices and {len(Fk)} faces, {std}{rule}"
+    if how == "other faces":
+        path.write_bytes(binary_ply(V, F[:, [0, 2, 1]]))
+        return (
+            f"{path}: style '{style}' on body '{body}' has {len(V)} vertices and {len(F)} faces, {std} "
+            f"(face lists differ){rule}"
+        )
+    assert how == "a bad vertex index"
+    G = F.copy()
+    G[5, 1] = len(V) + 10
+    path.write_bytes(binary_ply(V, G))
+    return f"{path}: cannot read mesh (Bad vertex index in face)"  # pymeshlab's own
+
+
+BREAKS = (
+    "nan",
+    "inf",
+    "truncated",
+    "cut in the faces",
+    "empty",
+    "garbage",
+    "a header of 2e9 vertices",
+    "another topology",
+    "other faces",
+    "a bad vertex index",
+)
+
+
+@pytest.mark.slow
+def test_a_batch_of_100_jobs_with_10_bad_finishes_the_90(tmp_path):
+    """10 styles on 10 target bodies; the target garments of 10 jobs are
+    broken in 10 ways.  The batch runs the 90 to complete, correct outputs,
+    reports exactly the 10 with their one-line messages, exits 1; a resume
+    with nothing mended runs the 10 again and leaves the 90 as they are."""
+    import gst_filters
+    from gst_filters.dataset.synthetic import make_sample
+    from runner.mlp import load_meshes
+
+    smp = make_sample(11, n_styles=10, targets=(), extra_bodies=10, body_res=(10, 8), garment_res=(10, 6))
+    root = tmp_path / "ds"
+    smp.write(root)
+    styles, bodies = sorted(smp.styles), sorted(b for b in smp.bodies if b != smp.standard_body)
+    assert (len(styles), len(bodies)) == (10, 10)
+    expected = {}
+    for i, how in enumerate(BREAKS):  # style i on body (3 i) mod 10: every style and body once
+        s, b = styles[i], bodies[(3 * i) % 10]
+        V, F = smp.styles[s][b]
+        expected[f"{s}/{b}"] = _break(root / "garments" / s / f"{b}.ply", how, V, F)
+    script = tmp_path / "s.mlx"
+    script.write_text(FOLD_OF_LAYER_3)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["batch", str(root), "--script", str(script), "-o", str(out), "-j", "2", "--quiet"])
+    assert (r.exit_code, r.output) == (1, f"error: 10 of 100 job(s) failed; see {out / 'batch_report.json'}\n")
+    report = json.loads((out / "batch_report.json").read_text())
+    assert report["counts"] == {"failed": 10, "ok": 90}
+    failed = {j["id"]: j["error"] for j in report["jobs"] if j["status"] == "failed"}
+    assert failed == expected
+    ok = [j for j in report["jobs"] if j["status"] == "ok"]
+    # the 90: complete, and what the filter gives on the job's layers
+    for j in ok:
+        d = out / j["id"]
+        assert sorted(os.listdir(d)) == sorted(
+            [MARKER, "project.mlp", "results.json", "timings.json"]
+            + [f"{i:02d}_{lab}.ply" for i, lab in enumerate(j["layers"])]
+        )
+        s, b = j["style"], j["body"]
+        ms = pymeshlab.MeshSet()
+        files = [f"bodies/{smp.standard_body}.ply", f"bodies/{b}.ply", f"garments/{s}/{smp.standard_body}.ply"]
+        load_meshes(ms, [root / f for f in files + [f"garments/{s}/{b}.ply"]])
+        gst_filters.apply_filter(ms, "compute_scalar_by_fold_curvature_per_vertex", mesh=3)
+        want = ms.mesh(3).vertex_custom_scalar_attribute_array("fold_curvature")
+        got = read_vertex_attributes(d / f"03_{j['layers'][3]}.ply")["fold_curvature"]
+        np.testing.assert_array_equal(got, want)
+    assert not [p for p in out.rglob(".*") if p.name != ".gst-output"]
+    # --resume with nothing mended: the 10 again, the 90 untouched
+    done = {j["id"]: _tree(out / j["id"], skip=()) for j in ok}
+    res = run_batch(str(root), str(script), str(out), workers=2, resume=True)
+    assert (res["ran"], res["skipped"], res["failed"]) == (10, 90, 10)
+    assert {j["id"]: _tree(out / j["id"], skip=()) for j in ok} == done
+    again = json.loads((out / "batch_report.json").read_text())
+    assert {j["id"]: j["error"] for j in again["jobs"] if j["status"] == "failed"} == expected
