@@ -42,7 +42,7 @@ from gst_filters.dataset.synthetic import make_sample
 from gst_filters.drape.params import DrapeParams
 from gst_filters.errors import GSTError
 from gst_filters.evaluation.variants import _USAGE as VARIANT_USAGE
-from gst_filters.io.bodies import SAMPLE_BODIES
+from gst_filters.io.bodies import FAMILY_BODIES
 from gst_filters.io.model_file import MODEL_VERSION, save_model
 from gst_filters.patterns import STYLES, style_names
 from gst_filters.settings import public_settings, settings_of
@@ -698,6 +698,9 @@ def _mesh_cases_of_other_commands() -> list[Case]:
         (("drape", "tshirt_classic", "-o", "{w}/dr.ply", "-q", "-b"), "no_faces"),
         (("body", "measure"), "garbage"),
         (("body", "check"), "truncated"),
+        (("body", "fit", "-o", "{w}/fit.ply"), "garbage"),
+        (("body", "fit", "-o", "{w}/fit.ply"), "no_faces"),
+        (("body", "fit", "-o", "{w}/fit.ply"), "nan_binary"),
     ):
         bm = MESHES[kind]
         out.append(
@@ -1411,7 +1414,7 @@ def _option_cases() -> list[Case]:
         ),
         (build, ("--styles", " , "), "--styles: no style given"),
         (build, ("--styles", "tshirt_classic,tshirt_classic"), "--styles: a style is named twice"),
-        (build, ("--bodies", "nobody"), f"unknown body 'nobody'; valid: {', '.join(SAMPLE_BODIES)}"),
+        (build, ("--bodies", "nobody"), f"unknown body 'nobody'; valid: {', '.join(FAMILY_BODIES)}"),
         (build, ("--bodies", ","), "--bodies: no body given"),
         (build, ("--arm-placement", "sideways"), "arm placement must be one of axis, centreline, got 'sideways'"),
         (
@@ -1486,7 +1489,7 @@ def _option_cases() -> list[Case]:
             ("--set", "contact_weight=1", "--set", "contact_weight=2"),
             "--set 'contact_weight=2': contact_weight is given twice",
         ),
-        (drape, ("-b", "nobody"), f"unknown sample body 'nobody'; valid: {', '.join(SAMPLE_BODIES)} or a mesh file"),
+        (drape, ("-b", "nobody"), f"unknown sample body 'nobody'; valid: {', '.join(FAMILY_BODIES)} or a mesh file"),
         (drape, ("--arm-placement", "sideways"), "arm placement must be one of axis, centreline, got 'sideways'"),
         (
             ("drape", "nostyle", "-o", "{w}/dr.ply", "-q"),
@@ -1802,7 +1805,7 @@ def _filter_cases() -> list[FilterCase]:
             "a body preset that is not one",
             "generate_body",
             lambda w: {"body": "bogus"},
-            fixed(f"unknown sample body 'bogus'; valid: {', '.join(SAMPLE_BODIES)} or a mesh file"),
+            fixed(f"unknown sample body 'bogus'; valid: {', '.join(FAMILY_BODIES)} or a mesh file"),
         ),
     ]
 

@@ -70,7 +70,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gst_filters import __version__
-from gst_filters.dataset.jobs import DrapeJob, job_list, run_jobs
+from gst_filters.dataset.jobs import DrapeJob, dask_client, job_list, run_jobs
 from gst_filters.dataset.read import TIMES_FILE, read_dataset
 from gst_filters.dataset.records import build_record, new_manifest, new_times, style_records
 from gst_filters.dataset.reuse import copy_garment, find_reusable, previous_build
@@ -334,20 +334,63 @@ def _write_manifest(folder: str, man: dict, times: dict) -> None:
     read_dataset(folder)
 
 
-def _build_into(folder: str, out: str, plan: _Plan, previous, results: _Results, t_all: float):
+def _open_dask(dask, jobs: int):
+    """``(client, own)``: the Dask client of ``dask`` (an address, connected
+    here and ``own``; a client, as it is; None: none).  BadParameterError
+    for worker processes and a cluster together, or a cluster that cannot
+    be reached or run the drapes (:func:`~gst_filters.dataset.jobs.dask_client`)."""
+    if dask is None:
+        return None, False
+    if int(jobs) > 1:
+        raise BadParameterError(
+            f"worker processes ({int(jobs)}) and a Dask cluster exclude each other: "
+            "the cluster's workers run the drapes"
+        )
+    if isinstance(dask, str):
+        return dask_client(dask), True
+    return dask, False
+
+
+def _throughput(n: int, reused: int, seconds: float, ran: dict) -> dict:
+    """``times.json``'s ``throughput``: the drapes run (not reused), the
+    wall-clock seconds of that phase and drapes an hour, and what ran them."""
+    per_hour = round(3600.0 * n / seconds, 1) if n and seconds > 0 else None
+    return {"drapes": n, "reused": reused, "seconds": round(seconds, 3), "drapes_per_hour": per_hour, **ran}
+
+
+def _throughput_line(t: dict) -> str:
+    """The progress line of ``times.json``'s ``throughput``."""
+    where = {
+        "in-process": "in this process",
+        "processes": f"{t['workers']} worker processes",
+        "dask": f"Dask, {t['workers']} workers, {t.get('threads', t['workers'])} threads",
+    }[t["runner"]]
+    n = t["drapes"]
+    return f"{n} drape{'s' if n != 1 else ''} in {t['seconds']:.1f} s: {t['drapes_per_hour']:.1f} drapes/hour ({where})"
+
+
+def _build_into(folder: str, out: str, plan: _Plan, previous, results: _Results, t_all: float, client=None):
     """Every phase that writes, into the staging ``folder`` of ``out``: the
-    reused drapes copied, the others run, the bodies, the manifest and the
-    times.  Returns the manifest, the times and the failed styles' entries."""
+    reused drapes copied, the others run (on the Dask cluster of ``client``
+    where given), the bodies, the manifest and the times.  Returns the
+    manifest, the times and the failed styles' entries."""
     styles, todo = plan.styles, plan.todo
     _make_folders(folder, styles)
     results.log(
         f"building {out}: {len(styles)} styles x {len(plan.bodies)} bodies"
         + (" + perturbed" if plan.perturbed else "")
-        + f", {len(todo)} drapes, {plan.jobs} job(s)"
+        + f", {len(todo)} drapes, "
+        + (f"{plan.jobs} job(s)" if client is None else "on a Dask cluster")
     )
     run = list(range(len(todo))) if previous is None else _reuse_drapes(previous, todo, styles, folder, results)
     arrays = {b.name: (b.V, b.F) for b in plan.bodies}
-    run_jobs(todo, run, styles, arrays, plan.params.sdf_spacing, folder, results.record, jobs=plan.jobs)
+    t_run = time.perf_counter()
+    ran = run_jobs(
+        todo, run, styles, arrays, plan.params.sdf_spacing, folder, results.record, jobs=plan.jobs, dask=client
+    )
+    throughput = _throughput(len(run), len(todo) - len(run), time.perf_counter() - t_run, ran)
+    if run:
+        results.log(_throughput_line(throughput))
     man, times = new_manifest(plan.standard_body), new_times()
     _write_bodies(folder, plan.bodies, man)
     failed = _write_records(
@@ -364,7 +407,7 @@ def _build_into(folder: str, out: str, plan: _Plan, previous, results: _Results,
         styles=[s.name for s in styles],
         bodies=[b.name for b in plan.bodies],
     )
-    times.update(total_seconds=round(time.perf_counter() - t_all, 3), jobs=plan.jobs)
+    times.update(total_seconds=round(time.perf_counter() - t_all, 3), jobs=plan.jobs, throughput=throughput)
     _write_manifest(folder, man, times)
     return man, times, failed
 
@@ -381,6 +424,7 @@ def build_dataset(
     seed: int = 1,
     perturbed_on=None,
     jobs: int = 1,
+    dask=None,
     force: bool = False,
     keep_going: bool = False,
     reuse=None,
@@ -407,6 +451,11 @@ def build_dataset(
     jobs : int
         worker processes (1: everything in this process); the output bytes
         do not depend on it.
+    dask : str or dask.distributed.Client, optional
+        run the drapes on this Dask cluster (a scheduler address, connected
+        before anything is written, or a connected client; ``jobs`` 1): the
+        same bytes; the workers send the garments back, so they need no
+        access to ``out`` (:mod:`~gst_filters.dataset.jobs`).
     force : bool
         replace an existing ``out`` (only an empty folder or a dataset).
     keep_going : bool
@@ -428,7 +477,8 @@ def build_dataset(
     ------
     BadParameterError, BadFileError, BadDatasetError
         bad arguments, ``out`` exists (without ``force``) or cannot be written,
-        ``reuse`` is not a dataset of this version; nothing is written.
+        ``reuse`` is not a dataset of this version, the Dask cluster cannot
+        be reached; nothing is written.
     DrapeFailedError
         a style failed and ``keep_going`` is False; nothing is written.
     """
@@ -436,10 +486,15 @@ def build_dataset(
     plan = _checked_plan(styles, bodies, standard_body, params, perturbed, perturbation, seed, perturbed_on, jobs)
     out = check_output_folder(out, force=force, inputs=_inputs(bodies, reuse))
     previous = read_reuse_folders(reuse, bodies)
+    client, own = _open_dask(dask, plan.jobs)  # before anything is written
     t_all = time.perf_counter()
-    with staging_folder(out, replace=force, marker="dataset") as tmp:
-        results = _Results(plan.todo, styles, log, keep_going)
-        man, times, failed = _build_into(tmp, out, plan, previous, results, t_all)
+    try:
+        with staging_folder(out, replace=force, marker="dataset") as tmp:
+            results = _Results(plan.todo, styles, log, keep_going)
+            man, times, failed = _build_into(tmp, out, plan, previous, results, t_all, client)
+    finally:
+        if own:
+            client.close()
     log(
         f"wrote {out}: {len(man['styles'])} styles"
         + (f", {len(failed)} failed" if failed else "")
@@ -484,7 +539,8 @@ def build_library_dataset(
         as in :func:`build_dataset`.
     **build
         the other keywords of :func:`build_dataset` (``perturbed``,
-        ``perturbation``, ``seed``, ``perturbed_on``, ``jobs``,
+        ``perturbation``, ``seed``, ``perturbed_on``, ``jobs``, ``dask``
+        (an address is connected to before the triangulation),
         ``keep_going``, ``params``).
 
     Returns
@@ -500,18 +556,31 @@ def build_library_dataset(
     check_output_folder(out, force=force, inputs=_inputs(body_src, reuse))
     for r in reuse or ():
         read_dataset(r)  # a bad folder is reported before the triangulation
-    log(f"triangulating {len(styles)} patterns")
-    style_src = library_style_sources(
-        styles,
-        vertices=vertices,
-        edge_length_m=edge_length_m,
-        vertices_for=vertices_for,
-        coarse_vertices=coarse_vertices,
-        arm_placement=arm_placement,
-        arm_placement_for=arm_placement_for,
-        drape_for=drape_for,
-        no_perturbed=no_perturbed,
-    )
-    return build_dataset(
-        out, style_src, body_src, standard_body=bodies[0], force=force, reuse=reuse or None, log=log, **build
-    )
+    client, own = _open_dask(build.pop("dask", None), build.get("jobs", 1))  # before the triangulation
+    try:
+        log(f"triangulating {len(styles)} patterns")
+        style_src = library_style_sources(
+            styles,
+            vertices=vertices,
+            edge_length_m=edge_length_m,
+            vertices_for=vertices_for,
+            coarse_vertices=coarse_vertices,
+            arm_placement=arm_placement,
+            arm_placement_for=arm_placement_for,
+            drape_for=drape_for,
+            no_perturbed=no_perturbed,
+        )
+        return build_dataset(
+            out,
+            style_src,
+            body_src,
+            standard_body=bodies[0],
+            force=force,
+            reuse=reuse or None,
+            log=log,
+            dask=client,
+            **build,
+        )
+    finally:
+        if own:
+            client.close()

@@ -313,7 +313,9 @@ def read_times(root) -> dict:
         {"format": "gst-dataset-times", "version": 1,
          "styles": {"<style>": {"drape": {"<body>": {"total": 41.2, "sew": ..., ...}},
                                 "perturbed": {"<standard body>": {...}}}},
-         "total_seconds": ..., "jobs": ...}
+         "total_seconds": ..., "jobs": ...,
+         "throughput": {"drapes": 8, "reused": 0, "seconds": ..., "drapes_per_hour": ...,
+                        "runner": "in-process" | "processes" | "dask", "workers": ...}}
 
     Raises
     ------

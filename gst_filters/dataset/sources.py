@@ -20,7 +20,7 @@ import numpy as np
 from gst_filters.drape.params import DrapeParams
 from gst_filters.drape.primitives import revolved_body, skirt_pattern
 from gst_filters.errors import BadParameterError
-from gst_filters.io.bodies import SAMPLE_BODIES, load_body, load_body_info, sample_body_path
+from gst_filters.io.bodies import FAMILY_BODIES, load_body, load_body_info, sample_body_path
 from gst_filters.io.pattern_files import resolve_pattern
 from gst_filters.patterns import (
     STYLES,
@@ -126,7 +126,8 @@ class SkirtPlacer:
 
 
 def sample_body_sources(names) -> list[BodySource]:
-    """The baked sample bodies (``banana``, ``pear``, ``apple``), measurements
+    """Baked bodies of the family (``banana``, ``pear``, ``apple`` and the
+    others of :data:`~gst_filters.io.bodies.FAMILY_BODIES`), measurements
     from their facts JSON.
 
     Raises
@@ -136,8 +137,8 @@ def sample_body_sources(names) -> list[BodySource]:
     """
     out = []
     for n in names:
-        if n not in SAMPLE_BODIES:
-            raise BadParameterError(f"unknown body {n!r}; valid: {', '.join(SAMPLE_BODIES)}")
+        if n not in FAMILY_BODIES:
+            raise BadParameterError(f"unknown body {n!r}; valid: {', '.join(FAMILY_BODIES)}")
         V, F = load_body(n)
         facts = load_body_info(n)
         meas = {k: v for k, v in facts.get("measurements_cm", {}).items()}

@@ -8,7 +8,7 @@ from gst_filters.dataset.read import Dataset, read_dataset
 from gst_filters.errors import BadDatasetError
 from gst_filters.transfer.learn import TrainingSet, build_training_set
 
-__all__ = ["training_set_from_dataset"]
+__all__ = ["training_set_from_dataset", "any_body_family"]
 
 
 def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
@@ -38,3 +38,29 @@ def training_set_from_dataset(dataset, target_body: str, **kw) -> TrainingSet:
     Vt, _ = ds.bodies[target_body]
     ts = build_training_set(Vs, Vt, F, pairs, **kw)
     return ts
+
+
+def any_body_family(dataset, *, exclude=()) -> dict:
+    """Every body of a dataset folder but the standard body (and ``exclude``),
+    with its garment pairs: what
+    :func:`~gst_filters.transfer.any_body.learn_any_body_model` learns from.
+
+    Raises
+    ------
+    BadDatasetError
+        no body besides the standard body (and those excluded) has a garment.
+    """
+    ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
+    out = {}
+    for b in sorted(ds.bodies):
+        if b == ds.standard_body or b in exclude:
+            continue
+        pairs = ds.pairs(b)
+        if pairs:
+            out[b] = (ds.bodies[b][0], pairs)
+    if not out:
+        raise BadDatasetError(
+            f"{os.path.join(ds.root, 'manifest.json')}: no body besides the standard body has a garment "
+            "(a model for any body learns from a family of bodies)"
+        )
+    return out

@@ -79,6 +79,7 @@ from gst_filters.evaluation.references import (
 from gst_filters.evaluation.scoring import (
     CRITERION,
     TIE_MARGIN,
+    FitMeasures,
     check_tie_margin,
     choose_variant,
     floor_shortfall,
@@ -270,6 +271,7 @@ class _Run:
         self.queries: dict = {}
         # (set with the training sets)
         self.std_query: SurfaceQuery = None  # type: ignore[assignment]
+        self.fit: FitMeasures = None  # type: ignore[assignment]
         self.rows: list[dict] = []
         self.hists: dict = {t: {} for t in targets}
         self.meshes: dict = {}
@@ -304,7 +306,8 @@ class _Garment:
         self.gt, self.s, self.t, self.key = gt, s, t, (t, s)
         self.Vt = run.ds.bodies[t][0]
         self.query: SurfaceQuery = run.queries[t]
-        self.ref = Reference(VA, run.ds.garments[s][t][0], F, self.query)
+        VB = run.ds.garments[s][t][0]
+        self.ref = Reference(VA, VB, F, self.query, fit=run.fit.for_garment(s, t, VA, VB, F))
         self.base = {
             "target": t,
             "style": s,
@@ -361,6 +364,8 @@ def _training_sets(run: _Run, log) -> None:
         log(f"{t}: training sets of {len(pairs)} styles built")
     run.queries.update({t: SurfaceQuery(ds.bodies[t][0], Fb, what=f"body '{t}'") for t in run.targets})
     run.std_query = SurfaceQuery(Vs, Fb, what=f"body '{std}'")
+    names = [std, *run.targets]
+    run.fit = FitMeasures({b: ds.bodies[b] for b in names}, {**run.queries, std: run.std_query}, std)
 
 
 def _evaluate_style(run: _Run, s: str) -> None:

@@ -7,8 +7,10 @@ Metrics of a result X (:meth:`Reference.metrics`): ``r_ab`` = r_AB(X, A)
 "re-draped"), ``r_ab_vs_redraped`` = r_AB(X, B); ``inside_0mm`` ..
 ``inside_5mm`` (vertices of X deeper inside the target body);
 ``vertex_mean/p95`` (|x_i - b_i|, same indices) and ``surface_mean/p95``
-(every vertex of X to the surface of B), in mm; and histograms of the
-per-vertex |delta r| and of the signed distance to the body.
+(every vertex of X to the surface of B), in mm; the fit-measure columns
+against B (:data:`~gst_filters.evaluation.scoring.FIT_COLUMNS`, where the
+reference is given them); and histograms of the per-vertex |delta r| and
+of the signed distance to the body.
 """
 
 from __future__ import annotations
@@ -73,10 +75,15 @@ class Reference:
     F : (m, 3) int
     body_query : SurfaceQuery
         of the target body.
+    fit : optional
+        what gives a result's fit-measure columns on the target body
+        (:class:`~gst_filters.evaluation.scoring.FitColumns`: ``fit.columns(V,
+        sd)``); None: the rows have none.
     """
 
-    def __init__(self, VA, VB, F, body_query: SurfaceQuery):
+    def __init__(self, VA, VB, F, body_query: SurfaceQuery, fit=None):
         self.VA, self.VB, self.F = VA, VB, F
+        self.fit = fit
         self.rA = fold_curvature(VA, F)
         self.rB = fold_curvature(VB, F)
         self.body = body_query
@@ -87,7 +94,8 @@ class Reference:
         """Scalar metrics and histograms of result ``V`` (n, 3) against B, or
         against ``VR`` / ``ref_query`` / ``rR`` (the noise floor's
         standard garment); ``r``, ``sd``: its fold curvature and signed
-        distance to the body where already known."""
+        distance to the body where already known.  Against B, the scalars
+        include the fit-measure columns where the reference has ``fit``."""
         if r is None:
             r = fold_curvature(V, self.F)
         VR = self.VB if VR is None else VR
@@ -109,6 +117,8 @@ class Reference:
             "surface_mean": rounded(sdist.mean() * 1000, 4),
             "surface_p95": rounded(np.percentile(sdist, 95) * 1000, 4),
         }
+        if self.fit is not None and VR is self.VB:
+            m.update(self.fit.columns(V, sd))
         h = {"delta_r": _hist(delta, DELTA_R_BINS), "signed_distance": _hist(sd * 1000, SIGNED_DISTANCE_BINS_MM)}
         return m, h
 

@@ -12,13 +12,21 @@ re-drape B on the target body and the standard garment A:
 Where a garment has a ``noise_floor_target`` row (B re-draped from a
 perturbed start), the distance floor is *within reach* only where that row
 meets it itself (:func:`within_reach`).
+
+Beside the floors, every row on the target body gets the fit-measure
+columns :data:`FIT_COLUMNS` (:class:`FitColumns`;
+:mod:`gst_filters.bodies.fit_measures`): how far X's ease per region and
+its proportions (hem to knee, sleeve end to elbow, neckline below the neck
+base) are from B's on the same body, and from A's on the standard body.
+They judge nothing: no floor, shortfall or score reads them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from gst_filters.errors import BadParameterError
+from gst_filters.bodies.fit_measures import REGIONS, FitBody, boundary_loops
+from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.evaluation.references import rounded
 from gst_filters.evaluation.variants import FIELD_VARIANT
 from gst_filters.transfer.tuning import floor_term
@@ -33,6 +41,9 @@ __all__ = [
     "within_reach",
     "floor_shortfall",
     "floors_of",
+    "FIT_COLUMNS",
+    "FitColumns",
+    "FitMeasures",
 ]
 
 #: the margin of :func:`choose_variant`: a variant displaces the library's
@@ -209,3 +220,112 @@ def floors_of(rows: list[dict]) -> dict:
             "distance_reachable": "noise_floor_target meets the distance rule",
         },
     }
+
+
+#: the fit-measure columns of a row: ease errors in mm, proportion errors in cm
+FIT_COLUMNS = (
+    "ease_error",
+    "ease_error_standard",
+    *(f"ease_error_{r}" for r in REGIONS),
+    "hem_knee_error",
+    "hem_knee_error_standard",
+    "sleeve_elbow_error",
+    "sleeve_elbow_error_standard",
+    "neckline_error",
+    "neckline_error_standard",
+)
+#: (column stem, key of :func:`~gst_filters.bodies.fit_measures.proportions`)
+_PROPORTION_COLUMNS = (("hem_knee", "hem_to_knee"), ("sleeve_elbow", "sleeve_to_elbow"), ("neckline", "neckline_depth"))
+
+
+def _abs_diff(a, b):
+    return None if a is None or b is None else abs(a - b)
+
+
+def _mean_or_none(vals):
+    vals = [v for v in vals if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+class FitColumns:
+    """The fit-measure columns of the rows of one held-out garment on one
+    target body, against its re-drape B there and, where given, the
+    standard garment A on the standard body.
+
+    Parameters
+    ----------
+    target : FitBody
+        the target body.
+    VB : (n, 3) float64, F : (m, 3) int
+        the re-drape.
+    standard : (ease, proportions), optional
+        A's :meth:`~gst_filters.bodies.fit_measures.FitBody.ease_by_region`
+        and :meth:`~gst_filters.bodies.fit_measures.FitBody.proportions` on
+        the standard body.
+    """
+
+    def __init__(self, target: FitBody, VB, F, standard: tuple[dict, dict] | None = None):
+        self.target, self.F = target, F
+        self.loops = boundary_loops(F)
+        self.ease_B = target.ease_by_region(VB, F)
+        self.prop_B = target.proportions(VB, F, loops=self.loops)
+        self.standard = standard
+
+    def columns(self, V, signed_distance=None) -> dict:
+        """:data:`FIT_COLUMNS` of result ``V`` (n, 3) on the target body
+        (``signed_distance``: to that body, where known): per region
+        |ease(X) - ease(B)| (mm; None where either has too little of its
+        area there), ``ease_error`` their mean, ``ease_error_standard`` the
+        mean of |ease(X) - ease(A on the standard body)|; per proportion
+        |p(X) - p(B)| and |p(X) - p(A)| (cm)."""
+        ease = self.target.ease_by_region(V, self.F, signed_distance=signed_distance)
+        prop = self.target.proportions(V, self.F, loops=self.loops)
+        per = {r: _abs_diff(ease[r], self.ease_B[r]) for r in REGIONS}
+        out = {"ease_error": _mean_or_none(per.values()), "ease_error_standard": None}
+        out.update({f"ease_error_{r}": per[r] for r in REGIONS})
+        if self.standard is not None:
+            out["ease_error_standard"] = _mean_or_none(_abs_diff(ease[r], self.standard[0][r]) for r in REGIONS)
+        for col, key in _PROPORTION_COLUMNS:
+            out[f"{col}_error"] = _abs_diff(prop[key], self.prop_B[key])
+            out[f"{col}_error_standard"] = (
+                None if self.standard is None else _abs_diff(prop[key], self.standard[1][key])
+            )
+        return {k: None if (v := out[k]) is None else rounded(float(v), 4) for k in FIT_COLUMNS}
+
+
+class FitMeasures:
+    """The prepared bodies of an evaluation for its fit-measure columns.
+
+    Parameters
+    ----------
+    bodies : dict name -> (V, F)
+        the standard body and the targets.
+    queries : dict name -> SurfaceQuery
+        of those bodies (reused).
+    standard : str
+        the standard body's name.
+
+    A body on which the landmarks cannot be found (not a standing figure)
+    gets no fit columns; its rows are measured as before.
+    """
+
+    def __init__(self, bodies: dict, queries: dict, standard: str):
+        self.standard = standard
+        self.bodies: dict = {}
+        for name, (V, F) in bodies.items():
+            try:
+                self.bodies[name] = FitBody(V, F, query=queries[name], what=f"body '{name}'")
+            except BadMeshError:
+                self.bodies[name] = None
+        self._std: dict = {}
+
+    def for_garment(self, style: str, target: str, VA, VB, F) -> FitColumns | None:
+        """The :class:`FitColumns` of ``style`` on ``target`` (None where the
+        target body has no landmarks)."""
+        fit = self.bodies.get(target)
+        if fit is None:
+            return None
+        std = self.bodies.get(self.standard)
+        if std is not None and style not in self._std:
+            self._std[style] = (std.ease_by_region(VA, F), std.proportions(VA, F))
+        return FitColumns(fit, VB, F, self._std.get(style))

@@ -8,6 +8,7 @@ import io
 
 from gst_filters.evaluation.paper import paper_garment
 from gst_filters.evaluation.references import rounded
+from gst_filters.evaluation.scoring import FIT_COLUMNS
 
 __all__ = ["CSV_COLUMNS", "table1_rows", "csv_text", "markdown_text", "times_markdown"]
 
@@ -37,6 +38,18 @@ CSV_COLUMNS = (
     *METRIC_COLUMNS,
     "components",
     "pre_collision_inside_1mm",
+    *FIT_COLUMNS,
+)
+#: the fit-measure columns of ``table.md`` (means over the garments that have them)
+_FIT_TABLE = (
+    ("ease_error", "ease vs re-drape (mm)"),
+    ("ease_error_standard", "ease vs standard (mm)"),
+    ("hem_knee_error", "hem-knee vs re-drape (cm)"),
+    ("hem_knee_error_standard", "hem-knee vs standard (cm)"),
+    ("sleeve_elbow_error", "sleeve-elbow vs re-drape (cm)"),
+    ("sleeve_elbow_error_standard", "sleeve-elbow vs standard (cm)"),
+    ("neckline_error", "neckline vs re-drape (cm)"),
+    ("neckline_error_standard", "neckline vs standard (cm)"),
 )
 
 
@@ -198,6 +211,30 @@ def _all_rows(results: dict, t: str) -> list[str]:
     return L + [""]
 
 
+def _fit_rows(results: dict, t: str) -> list[str]:
+    """Every row's fit-measure errors on target ``t`` (means over the held-out
+    garments that have each), or nothing where no row has them."""
+    rows = [r for r in results["rows"] if r["target"] == t and "ease_error" in r]
+    if not rows:
+        return []
+    L = [
+        "### Fit measures (|transferred - re-drape| and |transferred - standard|, means over the held-out garments)",
+        "",
+        "| row | " + " | ".join(h for _, h in _FIT_TABLE) + " |",
+        "|---|" + "---:|" * len(_FIT_TABLE),
+    ]
+    for n in results["summary"][t]:
+        rs = [r for r in rows if r["method"] == n]
+        if not rs:
+            continue
+        means = []
+        for c, _ in _FIT_TABLE:
+            vals = [r[c] for r in rs if r.get(c) is not None]
+            means.append(_fmt(float(sum(vals) / len(vals)) if vals else None, 2))
+        L.append(f"| {n} | " + " | ".join(means) + " |")
+    return L + [""]
+
+
 def _paper_table(results: dict) -> list[str]:
     L = [
         "## The seed paper's Table 1 (standard -> apple body)",
@@ -224,12 +261,12 @@ def _paper_table(results: dict) -> list[str]:
 def markdown_text(results: dict) -> str:
     """The tables of ``table.md``: per target the paper-shaped Table 1 with
     the fit columns and the floors, then the whole comparison (means over
-    the held-out garments), then the paper's own Table 1."""
+    the held-out garments) and its fit measures, then the paper's own Table 1."""
     sel = results["selection"]
     L = _header(results)
     for t in results["targets"]:
         L += [f"## {results['standard_body']} -> {t}" + (" (selection body)" if t == sel["body"] else ""), ""]
-        L += _table1(results, t) + _floors_text(results, t) + _all_rows(results, t)
+        L += _table1(results, t) + _floors_text(results, t) + _all_rows(results, t) + _fit_rows(results, t)
     L += _paper_table(results)
     return "\n".join(L) + "\n"
 

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from gst_filters.errors import BadMeshError, BadParameterError
-from gst_filters.io.model_file import load_model
+from gst_filters.io.any_body_file import load_any_model
 from gst_filters.layers import add_layer, layer_label, read_layer
 from gst_filters.registry import MeshParam, OpenFileParam, params_from_settings, register_filter
+from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
 from gst_filters.transfer.params import TransferParams
 
@@ -28,14 +29,16 @@ NAME = "apply_garment_style_transfer"
         "to Clearance, keeping its folds. Adds the layer '<garment>_transferred' with vertex quality = "
         "fold curvature r (Eq. 15, red -1 to blue 1) and the attributes 'fold_curvature', "
         "'fold_curvature_diff', 'displacement', 'body_signed_distance'. The bodies must be those the "
-        "model was learned on."
+        "model was learned on; a model for any body (gst learn --any-body) takes any target body of the "
+        "standard body's topology (mode field)."
     ),
     params=[
         OpenFileParam(
             "model_file",
             "ModelFile",
             "",
-            "Deformation model (.npz) from 'Learn Deformation Model'; required for modes field, mean and predicted.",
+            "Deformation model (.npz) from 'Learn Deformation Model', or a model for any body; required for modes "
+            "field, mean and predicted.",
             extensions=(".npz",),
         ),
         MeshParam("standard_body", "StandardBody", 0, "The standard body (layer 0)."),
@@ -56,8 +59,10 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
         )
     if params.needs_model and not model_file:
         raise BadParameterError(f"filter '{NAME}': mode '{params.mode}' needs parameter 'model_file' (ModelFile)")
-    model = load_model(model_file) if model_file else None
-    if model is not None:
+    model = load_any_model(model_file) if model_file else None
+    if isinstance(model, AnyBodyModel):
+        model.check_standard(Vs, Fs)
+    elif model is not None:
         model.check_bodies(Vs, Fs, Vt, Ft)
     try:
         gt = GarmentTransfer(Vs, Fs, Vg, Fg)

@@ -29,7 +29,15 @@ from gst_filters.errors import BadFileError, BadModelError, one_line
 from gst_filters.io.atomic import atomic_file
 from gst_filters.transfer.model import FLOAT_ARRAYS, DeformationModel
 
-__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "save_model", "load_model"]
+__all__ = [
+    "MODEL_FORMAT",
+    "MODEL_VERSION",
+    "save_model",
+    "load_model",
+    "model_arrays",
+    "model_from_arrays",
+    "read_arrays",
+]
 
 MODEL_FORMAT = "gst-deformation-model"
 MODEL_VERSION = 7
@@ -49,21 +57,10 @@ _PARAM_KEYS = ("max_distance", "min_count", "variant", "components", "variance")
 _MAX_UNCOMPRESSED = 4 << 30
 
 
-def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> None:
-    """Write ``model`` to ``path`` (``.npz``), atomically.
-
-    Raises
-    ------
-    BadFileError
-        ``path`` does not end in ``.npz``, exists (without ``overwrite``), or
-        its folder does not exist.
-    """
-    path = os.fspath(path)
-    if not path.endswith(".npz"):
-        raise BadFileError(f"{path}: a model file must end in .npz")
+def model_arrays(model: DeformationModel) -> dict[str, Any]:
+    """The arrays of a model file (:func:`save_model`'s layout), without ``format``."""
     arrays: dict[str, Any] = {k: np.ascontiguousarray(getattr(model, k), dtype=np.float32) for k in FLOAT_ARRAYS}
     arrays.update(
-        format=np.array(MODEL_FORMAT),
         format_version=np.array(MODEL_VERSION, dtype=np.int32),
         style_names=np.asarray(model.style_names, dtype=str),
         ridge_alpha=np.array(model.ridge_alpha, dtype=np.float64),
@@ -80,12 +77,29 @@ def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> Non
         arrays[f"body_{k}"] = np.array(v)
     for k, v in model.params.items():
         arrays[f"param_{k}"] = np.array("" if v is None else v)
+    return arrays
+
+
+def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> None:
+    """Write ``model`` to ``path`` (``.npz``), atomically.
+
+    Raises
+    ------
+    BadFileError
+        ``path`` does not end in ``.npz``, exists (without ``overwrite``), or
+        its folder does not exist.
+    """
+    path = os.fspath(path)
+    if not path.endswith(".npz"):
+        raise BadFileError(f"{path}: a model file must end in .npz")
+    arrays = model_arrays(model)
+    arrays["format"] = np.array(MODEL_FORMAT)
     with atomic_file(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
 
 
-def _read_arrays(path: str) -> dict:
+def read_arrays(path: str) -> dict:
     """Every array of the ``.npz`` at ``path`` (no pickles), or BadModelError.
 
     The sizes are checked before anything is allocated: the members' sizes in
@@ -141,9 +155,14 @@ def load_model(path) -> DeformationModel:
         of the wrong shape or with non-finite values.
     """
     path = os.fspath(path)
-    data = _read_arrays(path)
+    data = read_arrays(path)
     if "format" not in data or str(data["format"]) != MODEL_FORMAT:
         raise BadModelError(f"{path}: not a {MODEL_FORMAT} file")
+    return model_from_arrays(data, path)
+
+
+def model_from_arrays(data: dict, path: str) -> DeformationModel:
+    """A model from a model file's arrays (:func:`model_arrays`), checked."""
     fv = data.get("format_version")
     ver = int(fv) if fv is not None and fv.shape == () else -1
     if ver != MODEL_VERSION:

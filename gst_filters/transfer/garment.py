@@ -47,6 +47,7 @@ from gst_filters.geometry.correspondence import face_centroids, garment_body_cor
 from gst_filters.geometry.curvature import fold_curvature, fold_curvature_difference
 from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.geometry.mesh import check_garment_on_body, validate_mesh
+from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.field import displacement_field, mirror_symmetric
 from gst_filters.transfer.learn import BodyPair, garment_features
 from gst_filters.transfer.likeness import likeness_weights, looseness_log, style_misses
@@ -395,7 +396,7 @@ class GarmentTransfer:
         self,
         V_target_body,
         *,
-        model: DeformationModel | None = None,
+        model: DeformationModel | AnyBodyModel | None = None,
         params: TransferParams | None = None,
         body: SurfaceQuery | None = None,
         **settings,
@@ -406,9 +407,12 @@ class GarmentTransfer:
         ----------
         V_target_body : (n_b, 3) float
             the target body (the standard body's topology).
-        model : DeformationModel, optional
-            required for modes ``field``, ``mean`` and ``predicted``; it must
-            have been learned on these two bodies (else :class:`BadModelError`).
+        model : DeformationModel or AnyBodyModel, optional
+            required for modes ``field``, ``mean`` and ``predicted``; a
+            per-pair model must have been learned on these two bodies (else
+            :class:`BadModelError`), a model for any body
+            (:mod:`~gst_filters.transfer.any_body`) on this standard body, and
+            serves mode ``field`` for any target body of its topology.
         params : TransferParams, optional
             the settings (default: ``TransferParams()``, mode ``field``).
         body : SurfaceQuery, optional
@@ -432,10 +436,12 @@ class GarmentTransfer:
                 "the two bodies must share one topology"
             )
         t0 = time.perf_counter()
+        stats: dict = {"degenerate_garment_faces": int(self.solver.degenerate.shape[0])}
+        if isinstance(model, AnyBodyModel):
+            model = self._for_body(model, V_t, params, stats)
         D, beta = self.body_field(V_t, model=model, mode=params.mode)
         T = D[self.garment_to_body]
         anchors = self._body_anchors(V_t)
-        stats: dict = {"degenerate_garment_faces": int(self.solver.degenerate.shape[0])}
         if params.mode == "field":
             t_f = time.perf_counter()
             model = cast(DeformationModel, model)  # (body_field checked it)
@@ -455,6 +461,21 @@ class GarmentTransfer:
         if not params.resolve_collisions:
             return TransferResult(V=Vs, V_solved=Vs, mode=params.mode, beta=beta, stats=stats, timings=timings)
         return self._resolve(Vs, V_t, params, body, beta, stats, timings)
+
+    def _for_body(self, model: AnyBodyModel, V_t, params: TransferParams, stats: dict) -> DeformationModel | None:
+        """A model for any body made into this pair's (the weights it used go
+        to ``stats["any_body"]``); None for the modes that need no model."""
+        if params.mode in ("body", "identity"):
+            return None
+        if params.mode != "field":
+            raise BadParameterError(
+                f"mode '{params.mode}' is not conditioned on the body: a model for any body serves mode field "
+                "(and the modes that need no model: body, identity)"
+            )
+        model.check_standard(self.Vb, self.Fb)
+        pair, info = model.for_body(self.Vb, self.Fb, V_t)
+        stats["any_body"] = info
+        return pair
 
     def _body_anchors(self, V_t) -> np.ndarray:
         """Every vertex moved by the body displacement at its body triangle

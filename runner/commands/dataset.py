@@ -233,6 +233,14 @@ def dataset_group() -> None:
 @click.option(
     "-j", "--jobs", type=int, default=1, show_default=True, help="Worker processes (the output does not depend on it)."
 )
+@click.option(
+    "--dask",
+    "dask_address",
+    default=None,
+    metavar="ADDRESS",
+    help="Run the drapes on this Dask distributed scheduler instead (needs the 'dask' extra; not with "
+    "--jobs > 1; workers of the same gst_filters version, no shared filesystem needed): the same bytes.",
+)
 @click.option("--force", is_flag=True, help="Replace an existing dataset folder OUT.")
 @click.option(
     "--keep-going", is_flag=True, help="Leave styles whose drape fails out (listed under 'failed') instead of stopping."
@@ -265,6 +273,7 @@ def build_cmd(
     perturbation,
     seed,
     jobs,
+    dask_address,
     force,
     keep_going,
     reuse,
@@ -276,13 +285,19 @@ def build_cmd(
     written under a temporary name and renamed when complete; a failing
     style stops the build (exit 2, nothing written) unless --keep-going.
     manifest.json and the meshes are the same bytes for the same options,
-    whatever --jobs; wall-clock times go to OUT/times.json.
+    whatever --jobs or --dask; wall-clock times go to OUT/times.json, with
+    the drapes an hour (also on stderr at the end, unless --quiet).
     """
     names = _style_names(styles)
     body_names = _csv(bodies)
     if not body_names:
         raise BadParameterError("--bodies: no body given")
     _check_numbers(vertices, edge_length, jobs, coarse_vertices)
+    if dask_address is not None and jobs > 1:
+        raise BadParameterError(
+            f"--dask and --jobs {jobs} exclude each other: "
+            "the Dask cluster's workers run the drapes (leave --jobs at 1)"
+        )
     per = _vertices_for(vertices_for, names)
     arms = _arm_placement_for(arm_placement, arm_placement_for, names)
     overrides = _drape_for(drape_for, names)
@@ -309,6 +324,7 @@ def build_cmd(
             seed=seed,
             perturbed_on=pert_on,
             jobs=jobs,
+            dask=dask_address,
             force=force,
             keep_going=keep_going,
             reuse=list(reuse) or None,

@@ -7,10 +7,12 @@ import os
 import click
 
 from gst_filters.errors import BadParameterError
+from gst_filters.evaluation.any_body import evaluate_any_body, write_any_body_evaluation
 from gst_filters.evaluation.leave_one_out import evaluate_dataset
 from gst_filters.evaluation.scoring import TIE_MARGIN
 from gst_filters.evaluation.variants import QUICK_VARIANTS, parse_variant
 from gst_filters.evaluation.write import check_output_folder, write_evaluation
+from gst_filters.io.atomic import check_output_folder as atomic_check_output_folder
 from gst_filters.transfer.params import LearnParams
 
 
@@ -62,9 +64,27 @@ from gst_filters.transfer.params import LearnParams
     "--renders", type=int, default=3, show_default=True, help="Garments rendered per target body in the report."
 )
 @click.option("--no-report", is_flag=True, help="Tables only: no report.html, plots or renders.")
+@click.option(
+    "--any-body",
+    "any_body",
+    is_flag=True,
+    help="Leave-one-body-out of the model for any body instead: each body (--targets, default all but the "
+    "standard) held out in turn (docs/evaluation.md).",
+)
 @click.option("--force", is_flag=True, help="Replace evaluation output already in OUT.")
 def evaluate_cmd(
-    dataset, output, targets, variants, quick, selection_body, tie_margin, max_distance, renders, no_report, force
+    dataset,
+    output,
+    targets,
+    variants,
+    quick,
+    selection_body,
+    tie_margin,
+    max_distance,
+    renders,
+    no_report,
+    any_body,
+    force,
 ):
     """Leave-one-out evaluation of the dataset folder DATASET.
 
@@ -76,6 +96,11 @@ def evaluate_cmd(
     """
     if quick and variants:
         raise BadParameterError("give --quick or --variant, not both")
+    if any_body:
+        if quick or variants or selection_body:
+            raise BadParameterError("--any-body takes neither --quick, --variant nor --selection-body")
+        _any_body(dataset, output, targets, force)
+        return
     if renders < 0:
         raise BadParameterError(f"--renders must be >= 0, got {renders}")
     if not (0.0 <= tie_margin < 1.0):
@@ -122,6 +147,23 @@ def evaluate_cmd(
     click.echo(
         f"wrote {os.path.join(out, 'table.md')}" + ("" if no_report else f" and {os.path.join(out, 'report.html')}")
     )
+
+
+def _any_body(dataset, output, targets, force) -> None:
+    out = atomic_check_output_folder(output, kind="evaluation", inputs=[dataset], force=force, into=True)
+    tlist = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
+    res = evaluate_any_body(dataset, bodies=tlist, log=lambda m: click.echo(m, err=True))
+    write_any_body_evaluation(out, res, force=force, inputs=[dataset])
+    sel = res["selection"]
+    click.echo(f"weights: {sel['chosen']} (chosen on {', '.join(sel['bodies'])})")
+    for b, f in sorted(res["floors"].items()):
+        a = res["summary"][b]["any_body"]
+        passed = ", ".join(k for k, v in f["passed"].items() if v) or "none"
+        click.echo(
+            f"{b}: surface distance {a['surface_mean']:.2f} mm ({f['distance_vs_noise']} x noise floor, "
+            f"{f['distance_vs_body']} x mode body); r_AB {a['r_ab']:.4f}; floors passed: {passed}"
+        )
+    click.echo(f"wrote {os.path.join(out, 'table.md')}")
 
 
 COMMANDS = [evaluate_cmd]

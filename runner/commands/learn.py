@@ -7,10 +7,12 @@ import json
 import click
 
 from gst_filters.dataset.read import read_dataset
-from gst_filters.dataset.training import training_set_from_dataset
+from gst_filters.dataset.training import any_body_family, training_set_from_dataset
 from gst_filters.errors import BadFileError, BadParameterError
+from gst_filters.io.any_body_file import save_any_body_model
 from gst_filters.io.mesh import read_mesh
 from gst_filters.io.model_file import save_model
+from gst_filters.transfer.any_body import learn_any_body_model
 from gst_filters.transfer.learn import fit_model
 from gst_filters.transfer.params import LearnParams
 from gst_filters.transfer.tuning import tight_candidates
@@ -20,7 +22,13 @@ from runner.options import check_output, settings_from_options, settings_options
 
 @click.command("learn")
 @click.argument("dataset", type=click.Path(file_okay=False))
-@click.option("--target", "target", required=True, help="Target body name (from the manifest).")
+@click.option("--target", "target", default=None, help="Target body name (from the manifest).")
+@click.option(
+    "--any-body",
+    "any_body",
+    is_flag=True,
+    help="Learn one model for any target body from every body of the dataset (mode field; no --target).",
+)
 @click.option(
     "-o", "--output", "output", required=True, type=click.Path(dir_okay=False), help="Model file to write (.npz)."
 )
@@ -36,14 +44,20 @@ from runner.options import check_output, settings_from_options, settings_options
     "reads: its 3 likest (seconds); a transfer of another garment is then not tuned.",
 )
 @click.option("--force", is_flag=True, help="Replace an existing model file.")
-def learn_cmd(dataset, target, output, tune_for, force, **options):
-    """Learn the deformation model for TARGET from the dataset folder DATASET."""
+def learn_cmd(dataset, target, any_body, output, tune_for, force, **options):
+    """Learn the deformation model for TARGET from the dataset folder DATASET,
+    or, with --any-body, one model for any body from the whole family."""
     if options.get("components") and options.get("variance") is not None:
         raise BadParameterError("give --components or --variance, not both")
+    if any_body == (target is not None):
+        raise BadParameterError("give --target BODY (a model for one body) or --any-body (one for any body)")
     prm = settings_from_options(LearnParams, options)
     check_output(output, force, inputs=[dataset, tune_for])  # (the empty name too)
     if not output.endswith(".npz"):
         raise BadFileError(f"{output}: a model file must end in .npz")
+    if any_body:
+        _learn_any_body(dataset, output, prm, force)
+        return
     garment = read_mesh(tune_for) if prm.tune_field_anchor and tune_for is not None else None
     ds = read_dataset(dataset)
     ts = training_set_from_dataset(ds, target, max_distance=prm.max_distance, variant=prm.variant)
@@ -63,6 +77,21 @@ def learn_cmd(dataset, target, output, tune_for, force, **options):
         f"{output}: {s['components']} components ({s['explained_variance']:.1%} of the variance) "
         f"from {len(s['styles'])} styles; {s['fallback_faces']} of {s['body_faces']} body "
         "triangles take the body transform"
+    )
+    click.echo(json.dumps(s, sort_keys=True))
+
+
+def _learn_any_body(dataset, output, prm: LearnParams, force: bool) -> None:
+    ds = read_dataset(dataset)
+    Vs, Fs = ds.bodies[ds.standard_body]
+    model = learn_any_body_model(
+        Vs, Fs, any_body_family(ds), fit_kwargs=prm.fit_kwargs(), log=lambda m: click.echo(m, err=True)
+    )
+    save_any_body_model(model, output, overwrite=force)
+    s = model.summary()
+    click.echo(
+        f"{output}: a model for any body from {len(s['family'])} family bodies and {len(s['styles'])} styles "
+        f"({s['samples']} field samples)"
     )
     click.echo(json.dumps(s, sort_keys=True))
 

@@ -8,8 +8,9 @@ import click
 
 from gst_filters.errors import BadFileError, BadMeshError
 from gst_filters.geometry.colormap import quality_to_rgba
+from gst_filters.io.any_body_file import load_any_model
 from gst_filters.io.mesh import read_mesh, write_mesh
-from gst_filters.io.model_file import load_model
+from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
 from gst_filters.transfer.params import TransferParams
 from runner.options import check_output, settings_from_options, settings_options
@@ -28,7 +29,8 @@ from runner.options import check_output, settings_from_options, settings_options
     "--target-body",
     required=True,
     type=click.Path(dir_okay=False),
-    help="The target body the model was learned on (a mesh file).",
+    help="The target body the model was learned on (a mesh file); with a model for any body, any body "
+    "of the standard body's topology.",
 )
 @click.option(
     "-o", "--output", "output", required=True, type=click.Path(dir_okay=False), help="The transferred garment (.ply)."
@@ -46,10 +48,12 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, **op
     check_output(output, force, inputs=[model, garment, standard_body, target_body])  # (the empty name too)
     if not output.lower().endswith(".ply"):
         raise BadFileError(f"{output}: the output must be a .ply file")
-    m = load_model(model) if params.needs_model else None
+    m = load_any_model(model) if params.needs_model else None
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
-    if m is not None:
+    if isinstance(m, AnyBodyModel):
+        m.check_standard(Vs, Fs)
+    elif m is not None:
         m.check_bodies(Vs, Fs, Vt, Ft)
     Vg, Fg = read_mesh(garment)
     try:

@@ -15,6 +15,7 @@ IN_PLACE = {
     "compute_scalar_by_fold_curvature_per_vertex": (dict(mesh=2), [2]),
     "compute_scalar_by_body_signed_distance": (dict(mesh=2, body=1), [2]),
     "compute_scalar_by_garment_distance": (dict(mesh=2, reference=3), [2]),
+    "compute_scalar_by_ease": (dict(mesh=2, body=0, reference=3), [2]),
     "compute_affine_transforms_per_face": (dict(mesh_a=2, mesh_b=3), [2]),
     "compute_garment_body_correspondence": (dict(body=0, garment=2), [0, 2]),
 }
@@ -116,7 +117,9 @@ def test_a_field_the_layer_carries_is_replaced(name):
     assert_same(got, want)
 
 
-@pytest.mark.parametrize("name", ["compute_scalar_by_body_signed_distance", "compute_scalar_by_garment_distance"])
+@pytest.mark.parametrize(
+    "name", ["compute_scalar_by_body_signed_distance", "compute_scalar_by_garment_distance", "compute_scalar_by_ease"]
+)
 def test_set_quality_off_keeps_quality_and_colours(name):
     params, (layer,) = IN_PLACE[name]
     on, off = meshset(), meshset()
@@ -216,6 +219,7 @@ MEASURE_TRANSFERRED = [
     ("compute_scalar_by_fold_curvature_per_vertex", dict(mesh=4)),
     ("compute_scalar_by_body_signed_distance", dict(mesh=4, body=1)),
     ("compute_scalar_by_garment_distance", dict(mesh=4, reference=3)),
+    ("compute_scalar_by_ease", dict(mesh=4, body=1, reference=3)),
     ("compute_affine_transforms_per_face", dict(mesh_a=4, mesh_b=3)),
     ("compute_garment_body_correspondence", dict(body=1, garment=4)),
 ]
