@@ -15,13 +15,14 @@ can be expected to come).
 Determinism
 -----------
 ``manifest.json`` and every mesh depend only on the inputs (styles, bodies,
-drape parameters, perturbation and seed), never on ``jobs`` or on the order
-in which jobs finish: the drape is deterministic (its parallel loops write
-disjoint rows, the sums are made serially), each job
-writes only its own file and the manifest is assembled in the job list's
-order.
+drape parameters, perturbation and seed), never on ``jobs``, on a Dask
+cluster (``dask``) or on the order in which jobs finish: the drape is
+deterministic (its parallel loops write disjoint rows, the sums are made
+serially), each job writes only its own file and the manifest is assembled
+in the job list's order.
 Wall-clock times are the one thing that differs between runs; they go to
-``times.json`` beside the manifest (read by ``gst evaluate``), not into it.
+``times.json`` beside the manifest (read by ``gst evaluate``), not into it,
+with the build's throughput (drapes an hour, and what ran them).
 
 Failures
 --------

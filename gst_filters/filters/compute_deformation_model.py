@@ -8,8 +8,9 @@ import re
 import numpy as np
 
 from gst_filters.dataset.read import read_dataset
-from gst_filters.dataset.training import training_set_from_dataset
+from gst_filters.dataset.training import any_body_family, training_set_from_dataset
 from gst_filters.errors import BadMeshError, BadParameterError
+from gst_filters.io.any_body_file import save_any_body_model
 from gst_filters.io.model_file import save_model
 from gst_filters.layers import layer_label, read_layer
 from gst_filters.registry import (
@@ -23,6 +24,7 @@ from gst_filters.registry import (
     register_filter,
 )
 from gst_filters.transfer import tuning_measure
+from gst_filters.transfer.any_body import learn_any_body_model
 from gst_filters.transfer.learn import build_training_set, fit_model
 from gst_filters.transfer.params import LearnParams
 from gst_filters.transfer.tuning import tight_candidates
@@ -95,6 +97,13 @@ def parse_layer_pairs(text: str) -> list[tuple[int, int]]:
             "only its 3 likest styles are measured; -1: every style (the model then tunes any garment).",
             min=-1,
         ),
+        BoolParam(
+            "any_body",
+            "AnyBody",
+            False,
+            "With Dataset: learn one model for any target body from every body of the dataset (mode field; "
+            "TargetBodyName and the tuning are not used).",
+        ),
     ],
 )
 def compute_deformation_model(
@@ -109,6 +118,7 @@ def compute_deformation_model(
     exclude_styles,
     overwrite,
     tune_for_garment,
+    any_body,
     **settings,
 ) -> dict:
     prm = LearnParams(**settings)
@@ -116,6 +126,8 @@ def compute_deformation_model(
         raise BadParameterError(f"filter '{NAME}': parameter 'model_file' (ModelFile) is required")
     if os.path.exists(model_file) and not overwrite:
         raise BadParameterError(f"filter '{NAME}': model file {model_file} exists; set 'overwrite' to replace it")
+    if any_body:
+        return _any_body(model_file, dataset, exclude_styles, overwrite, prm)
     ts, pairs, (Vs, Fs, Vt), source = _training_set(
         ms, dataset, target_body_name, standard_body, target_body, garment_layers, prm
     )
@@ -141,6 +153,21 @@ def compute_deformation_model(
         degenerate_faces={k: int(v) for k, v in ts.degenerate.items()},
     )
     return out
+
+
+def _any_body(model_file, dataset, exclude_styles, overwrite, prm: LearnParams) -> dict:
+    """The model for any body from a dataset's family, with ``exclude_styles`` left out."""
+    if not dataset:
+        raise BadParameterError(f"filter '{NAME}': 'any_body' learns from a dataset folder: set 'dataset'")
+    ds = read_dataset(dataset)
+    family = any_body_family(ds)
+    styles = sorted({str(p[0]) for _, pairs in family.values() for p in pairs})
+    drop = set(_excluded(exclude_styles, styles))
+    family = {b: (V, [p for p in pairs if str(p[0]) not in drop]) for b, (V, pairs) in family.items()}
+    Vs, Fs = ds.bodies[ds.standard_body]
+    model = learn_any_body_model(Vs, Fs, family, fit_kwargs=prm.fit_kwargs())
+    save_any_body_model(model, model_file, overwrite=overwrite)
+    return {**model.summary(), "source": {"dataset": dataset}, "model_file": model_file, "excluded": sorted(drop)}
 
 
 def _training_set(ms, dataset, target_body_name, standard_body, target_body, garment_layers, prm: LearnParams):

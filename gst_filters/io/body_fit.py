@@ -18,7 +18,7 @@ import os
 
 import numpy as np
 
-from gst_filters.bodies.measure import measure_body
+from gst_filters.bodies.measure import measure_body, mesh_topology
 from gst_filters.bodies.register import fit_body_to_scan
 from gst_filters.bodies.scan import normalise_scan
 from gst_filters.errors import BadMeshError
@@ -27,7 +27,14 @@ from gst_filters.io.bodies import FAMILY_BODIES, load_body, sample_body_path
 from gst_filters.io.mesh import read_mesh, write_mesh
 from gst_filters.self_intersection import self_intersecting_faces
 
-__all__ = ["template_bodies", "fit_scan_file", "fit_scan_arrays", "default_report_path", "write_fitted_body"]
+__all__ = [
+    "template_bodies",
+    "fit_scan_file",
+    "fit_scan_arrays",
+    "closed_scan",
+    "default_report_path",
+    "write_fitted_body",
+]
 
 
 def template_bodies(names=None):
@@ -149,3 +156,30 @@ def write_fitted_body(path, V, faces, distance, report: dict, report_path, *, ov
     check_new_file(report_path, overwrite=overwrite)
     write_mesh(path, V, faces, quality=distance, overwrite=overwrite)
     write_json(report_path, report, overwrite=overwrite)
+
+
+def closed_scan(V, F, *, units=None, up=None, what: str = "scan"):
+    """The scan itself, for the collision step of a transfer to it: its kept
+    pieces in the fitted body's frame (:func:`~gst_filters.bodies.scan.normalise_scan`)
+    with its holes closed (MeshLab's Close Holes), so that it has an inside.
+
+    Returns
+    -------
+    V, F : arrays, or None where the closed scan is still not closed and
+        two-manifold (the transfer then resolves collisions against the
+        fitted body only)
+    info : dict
+        ``holes`` closed, ``closed`` (bool), ``vertices``, ``faces``.
+    """
+    import pymeshlab
+
+    V2, F2, rep = normalise_scan(V, F, units=units, up=up, what=what)
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(np.ascontiguousarray(V2, dtype=np.float64), np.ascontiguousarray(F2, dtype=np.int32)))
+    ms.meshing_close_holes(maxholesize=max(100000, 4 * int(F2.shape[0])), selfintersection=False)
+    m = ms.current_mesh()
+    Vc, Fc = np.asarray(m.vertex_matrix(), dtype=np.float64), np.asarray(m.face_matrix(), dtype=np.int64)
+    topo = mesh_topology(Vc, Fc)
+    ok = bool(topo["closed"] and topo["two_manifold"])
+    info = {"holes": int(rep.get("holes", 0)), "closed": ok, "vertices": int(Vc.shape[0]), "faces": int(Fc.shape[0])}
+    return (Vc, Fc, info) if ok else (None, None, info)

@@ -5,14 +5,18 @@ from __future__ import annotations
 import json
 
 import click
+import numpy as np
 
 from gst_filters.errors import BadFileError, BadMeshError
 from gst_filters.geometry.colormap import quality_to_rgba
+from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.io.any_body_file import load_any_model
+from gst_filters.io.body_fit import closed_scan, fit_scan_arrays
 from gst_filters.io.mesh import read_mesh, write_mesh
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
 from gst_filters.transfer.params import TransferParams
+from gst_filters.transfer.penetration import resolve_penetration
 from runner.options import check_output, settings_from_options, settings_options
 
 
@@ -29,8 +33,8 @@ from runner.options import check_output, settings_from_options, settings_options
     "--target-body",
     required=True,
     type=click.Path(dir_okay=False),
-    help="The target body the model was learned on (a mesh file); with a model for any body, any body "
-    "of the standard body's topology.",
+    help="The target body the model was learned on (a mesh file); with a model for any body, any body: "
+    "one of the standard body's topology, or a scan (fitted on the way, collisions against the scan too).",
 )
 @click.option(
     "-o", "--output", "output", required=True, type=click.Path(dir_okay=False), help="The transferred garment (.ply)."
@@ -51,8 +55,11 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, **op
     m = load_any_model(model) if params.needs_model else None
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
+    scan = None
     if isinstance(m, AnyBodyModel):
         m.check_standard(Vs, Fs)
+        if Vt.shape != Vs.shape or not np.array_equal(Ft, Fs):
+            Vt, scan = _fit_target(Vt, Ft, target_body, params.resolve_collisions)
     elif m is not None:
         m.check_bodies(Vs, Fs, Vt, Ft)
     Vg, Fg = read_mesh(garment)
@@ -61,6 +68,8 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, **op
     except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its file
         raise BadMeshError(f"{garment}: {str(exc).removeprefix('garment: ')}") from None
     res = gt.to_body(Vt, model=m, params=params)
+    if scan is not None:
+        _push_out_of_scan(res, Fg, scan, gt, params)
     fields = result_fields(Vg, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)), attributes=fields, overwrite=force)
@@ -79,6 +88,40 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, **op
         f"{res.stats.get('inside_1mm', 'n/a')} vertices more than 1 mm inside the body"
     )
     click.echo(json.dumps(out, sort_keys=True))
+
+
+def _fit_target(V, F, path: str, collisions: bool):
+    """A target body on another topology (a scan), fitted on the way: the
+    fitted body and, for the collision step, the scan itself with its holes
+    closed (None where it cannot be closed, or without collisions)."""
+    V_fit, _, _, rep = fit_scan_arrays(V, F, what=path)
+    e = rep["fit_error"]["scan_to_body"]
+    click.echo(
+        f"{path}: not on the standard body's topology: fitted as a scan (scan -> body mean "
+        f"{e['mean_mm']:.2f} mm, p95 {e['p95_mm']:.2f} mm); the garment is in the fitted body's frame "
+        "(metres, z up, feet on z = 0)",
+        err=True,
+    )
+    if not collisions:
+        return V_fit, None
+    Vc, Fc, info = closed_scan(V, F, what=path)
+    if Vc is None:
+        click.echo(
+            f"{path}: its holes do not close into one surface: collisions against the fitted body only", err=True
+        )
+        return V_fit, None
+    return V_fit, (Vc, Fc, info)
+
+
+def _push_out_of_scan(res, Fg, scan, gt, params) -> None:
+    """The collision step against the scan itself, after the fitted body's."""
+    Vc, Fc, info = scan
+    q = SurfaceQuery(Vc, Fc, what="scan")
+    V, sd, moved = resolve_penetration(res.V, Fg, q, clearance=params.clearance, neighbours=gt.neighbours)
+    res.V, res.signed_distance = V, sd
+    res.stats.update({f"scan_{k}": v for k, v in inside_counts(sd).items()})
+    res.stats["collision_against"] = f"the fitted body, then the scan ({info['holes']} holes closed)"
+    res.stats["scan_moved"] = int(moved.get("moved", 0))
 
 
 COMMANDS = [transfer_cmd]

@@ -91,3 +91,27 @@ def test_body_make_meets_the_measurements(tmp_path):
     again = tmp_path / "c.ply"
     assert CliRunner().invoke(main, args + ["-o", str(again)]).exit_code == 0
     assert again.read_bytes() == out.read_bytes()
+
+
+def test_the_filter_refuses_impossible_measurements_before_any_work():
+    import pymeshlab
+
+    from gst_filters import apply_filter
+
+    ms = pymeshlab.MeshSet()
+    with pytest.raises(BadParameterError, match="waist - bust 40 cm is outside"):
+        apply_filter(ms, "generate_body_from_measurements", height=165.0, bust=80.0, waist=120.0, hip=110.0)
+    assert ms.mesh_number() == 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAS_ANNY, reason="needs the 'body' extra (torch, anny)")
+def test_the_filter_adds_the_body():
+    import pymeshlab
+
+    from gst_filters import apply_filter
+
+    ms = pymeshlab.MeshSet()
+    out = apply_filter(ms, "generate_body_from_measurements", height=175.0, bust=96.0, waist=78.0, hip=104.0)
+    assert ms.mesh_number() == 1 and out["vertex_count"] == 13348 and out["max_error_cm"] <= 1.0
+    assert abs(out["hip"] - 104.0) <= 1.0

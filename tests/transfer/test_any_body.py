@@ -164,3 +164,25 @@ def test_leave_one_body_out(small_dataset, tmp_path):
     first = open(os.path.join(out, "results.json"), "rb").read()
     res = r.invoke(main, ["evaluate", small_dataset, "--any-body", "-o", out, "--force"])
     assert res.exit_code == 0 and open(os.path.join(out, "results.json"), "rb").read() == first
+
+
+@pytest.mark.slow
+def test_learn_filter_any_body_and_the_apply_filter(small_dataset, tmp_path):
+    import pymeshlab
+
+    from gst_filters import apply_filter
+
+    m = str(tmp_path / "any.npz")
+    ms = pymeshlab.MeshSet()
+    kw = dict(model_file=m, dataset=small_dataset, any_body=True, exclude_styles="dress_shift")
+    out = apply_filter(ms, "compute_deformation_model", **kw)
+    assert out["kind"] == "any body" and out["styles"] == ["tshirt_semi"] and out["excluded"] == ["dress_shift"]
+    ds = read_dataset(small_dataset)
+    Vs, F = ds.bodies["banana"]
+    Vmid = 0.5 * (ds.bodies["pear"][0] + ds.bodies["apple"][0])
+    for V in (Vs, Vmid, ds.garments["dress_shift"]["banana"][0]):
+        ms.add_mesh(pymeshlab.Mesh(V, F if V.shape == Vs.shape else ds.garments["dress_shift"]["banana"][1]))
+    res = apply_filter(ms, "apply_garment_style_transfer", model_file=m, standard_body=0, target_body=1, garment=2)
+    assert res["stats"]["inside_1mm"] == 0 and "any_body" in res["stats"]
+    with pytest.raises(BadParameterError, match="learns from a dataset folder"):
+        apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "y.npz"), any_body=True)
