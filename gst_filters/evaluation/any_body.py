@@ -46,7 +46,7 @@ from gst_filters.transfer.penetration import resolve_penetration
 __all__ = ["evaluate_any_body", "floors", "write_any_body_evaluation", "markdown_table", "SETTINGS_GRID", "METRICS"]
 
 #: the weights' settings measured: (radius m, ridge)
-SETTINGS_GRID = ((0.0, 0.01), (0.15, 0.01), (0.15, 0.1), (0.3, 0.01))
+SETTINGS_GRID = ((0.0, 0.01), (0.15, 0.01), (0.15, 0.1), (0.15, 1.0), (0.3, 0.01))
 #: the metrics averaged per held-out body and row
 METRICS = (
     "surface_mean",
@@ -131,7 +131,8 @@ def evaluate_any_body(dataset, *, bodies=None, styles=None, grid=SETTINGS_GRID, 
     -------
     dict
         ``rows`` (one per held-out body, style and method), ``summary``
-        (per held-out body and method, the means of :data:`METRICS`),
+        (per held-out body and method, the means of :data:`METRICS` over the
+        styles draped on it),
         ``selection`` (the bodies the settings were chosen on, the chosen
         setting and each setting's score), ``floors`` (:func:`floors`).
     """
@@ -145,6 +146,8 @@ def evaluate_any_body(dataset, *, bodies=None, styles=None, grid=SETTINGS_GRID, 
     full = learn_any_body_model(Vs, F, family, log=log)
     common = [str(s) for s in full.style_names]
     todo = common if styles is None else [s for s in common if s in set(styles)]
+    if log is not None and full.imputed is not None and full.imputed.any():
+        log(f"imputed drapes (failed in the dataset): {full.summary()['imputed']}")
     queries = {b: SurfaceQuery(*ds.bodies[b], what=f"body '{b}'") for b in [ds.standard_body] + held}
     fitm = FitMeasures({b: ds.bodies[b] for b in queries}, queries, ds.standard_body)
     params = TransferParams()
@@ -153,6 +156,8 @@ def evaluate_any_body(dataset, *, bodies=None, styles=None, grid=SETTINGS_GRID, 
         VA, Fg = ds.garments[s][ds.standard_body]
         gt = GarmentTransfer(Vs, F, VA, Fg)
         for b in held:
+            if b not in ds.garments[s]:
+                continue  # its drape failed: nothing to compare with
             fold = _fold(ds, full, b, fitm, cache=_FOLDS)
             VB = ds.garments[s][b][0]
             ref = Reference(VA, VB, Fg, fold.query, fit=fitm.for_garment(s, b, VA, VB, Fg))

@@ -5,8 +5,9 @@ Layout (``np.savez_compressed``, no pickles): ``format`` =
 base per-pair model's arrays (:func:`~gst_filters.io.model_file.model_arrays`,
 format version 7) under the prefix ``base_``; ``family_names`` (B,),
 ``family_bodies`` (B, n_b, 3) float32, ``family_displacements`` (B, N, 3)
-float32, ``sample_triangles`` (N,) int32, ``weights_radius`` and
-``weights_ridge``.  :func:`load_any_model` reads either kind of model file.
+float32, ``sample_triangles`` (N,) int32, ``weights_radius``, ``weights_ridge`` and
+``family_imputed`` (B, k) bool (the failed drapes whose motion is imputed).
+:func:`load_any_model` reads either kind of model file.
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ def save_any_body_model(model: AnyBodyModel, path, *, overwrite: bool = False) -
         weights_radius=np.array(float(model.radius)),
         weights_ridge=np.array(float(model.ridge)),
     )
+    if model.imputed is not None:
+        arrays["family_imputed"] = np.asarray(model.imputed, dtype=bool)
     with atomic_file(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
@@ -91,6 +94,9 @@ def load_any_model(path) -> DeformationModel | AnyBodyModel:
     for k in ("family_bodies", "family_displacements"):
         if data[k].dtype.kind != "f" or not np.isfinite(data[k]).all():
             raise BadModelError(f"{path}: array {k} is not finite floats")
+    imputed = data.get("family_imputed")
+    if imputed is not None and (imputed.dtype.kind != "b" or imputed.shape != (B, base.style_names.shape[0])):
+        raise BadModelError(f"{path}: family_imputed is not one flag per family body and style")
     radius, ridge = float(data["weights_radius"]), float(data["weights_ridge"])
     if not (np.isfinite(radius) and np.isfinite(ridge) and radius >= 0 and ridge >= 0):
         raise BadModelError(f"{path}: its weights' radius and ridge must be numbers >= 0")
@@ -103,4 +109,5 @@ def load_any_model(path) -> DeformationModel | AnyBodyModel:
         radius=radius,
         ridge=ridge,
         source=path,
+        imputed=imputed,
     )

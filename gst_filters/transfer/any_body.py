@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 
 from gst_filters.errors import BadModelError, BadParameterError
 from gst_filters.geometry.correspondence import face_centroids
-from gst_filters.transfer.learn import build_training_set, fit_model
+from gst_filters.transfer.learn import build_training_set, field_sample_indices, fit_model
 from gst_filters.transfer.model import DeformationModel, mesh_hashes
 
 __all__ = ["AnyBodyModel", "body_weights", "learn_any_body_model", "drop_styles", "DEFAULT_RADIUS", "DEFAULT_RIDGE"]
@@ -150,6 +150,9 @@ class AnyBodyModel:
         the standard-body triangle nearest each sample (its centroid).
     radius, ridge : float
         the weights' settings (:func:`body_weights`).
+    imputed : (B, k) bool, optional
+        the (body, style) whose drape failed: their displacements are the
+        nearest body's cloth-beyond-body motion (:func:`learn_any_body_model`).
     """
 
     base: DeformationModel
@@ -160,6 +163,7 @@ class AnyBodyModel:
     radius: float = DEFAULT_RADIUS
     ridge: float = DEFAULT_RIDGE
     source: str = "<memory>"
+    imputed: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self._cache: dict = {}
@@ -174,6 +178,11 @@ class AnyBodyModel:
             "family": [str(n) for n in self.names],
             "styles": [str(s) for s in self.base.style_names],
             "samples": int(self.displacements.shape[1]),
+            "imputed": {
+                str(n): [str(st) for st, m in zip(self.base.style_names, row) if m]
+                for n, row in zip(self.names, self.imputed if self.imputed is not None else [])
+                if row.any()
+            },
             "radius": float(self.radius),
             "ridge": float(self.ridge),
         }
@@ -188,6 +197,7 @@ class AnyBodyModel:
             names=self.names[keep],
             bodies=self.bodies[keep],
             displacements=self.displacements[keep],
+            imputed=None if self.imputed is None else self.imputed[keep],
         )
 
     def pair_model(self, name: str, V_target, F) -> DeformationModel:
@@ -287,24 +297,30 @@ class AnyBodyModel:
         return model, info
 
     def _displacements(self, F, U, Ut, centres, alpha, Vs) -> np.ndarray:
-        """``d_T`` at every sample (step 2 of the module notes)."""
-        tri = np.asarray(self.sample_triangles, dtype=np.int64)
-        c = face_centroids(Vs, F)[tri]
+        """``d_T`` at every sample (step 2 of the module notes): the weights
+        and the bodies' displacements per body triangle under a sample (many
+        samples share one), the family's sum over the samples."""
+        tri_u, inv = np.unique(np.asarray(self.sample_triangles, dtype=np.int64), return_inverse=True)
+        c = face_centroids(Vs, F)[tri_u]
         if alpha.shape[0] == 1:
-            a = np.broadcast_to(alpha[0], (tri.size, alpha.shape[1]))
+            a = np.broadcast_to(alpha[0], (tri_u.size, alpha.shape[1]))
         else:
             k = min(8, centres.shape[0])
             dist, ni = cKDTree(centres).query(c, k=k)
-            dist = dist.reshape(tri.size, k)
-            ni = ni.reshape(tri.size, k)
+            dist = dist.reshape(tri_u.size, k)
+            ni = ni.reshape(tri_u.size, k)
             w = np.exp(-((dist / _CENTRE_CELL) ** 2))
             w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
             a = np.einsum("nk,nkb->nb", w, alpha[ni])
-        Ft = F[tri]
-        u_t = Ut[Ft].mean(axis=1)  # (N, 3)
-        u_b = U[:, Ft, :].mean(axis=2)  # (B, N, 3)
-        beyond = self.displacements.astype(np.float64) - u_b
-        return u_t + np.einsum("nb,bnx->nx", a, beyond)
+        Ft = F[tri_u]
+        u_t = Ut[Ft].mean(axis=1)  # (t_u, 3)
+        u_b = U[:, Ft, :].mean(axis=2)  # (B, t_u, 3)
+        body = u_t - np.einsum("nb,bnx->nx", a, u_b)  # u_T - sum_b a_b u_b, per triangle
+        a_s = a[inv]
+        fam = np.zeros((inv.size, 3))
+        for b in range(self.displacements.shape[0]):
+            fam += a_s[:, b : b + 1] * self.displacements[b]
+        return body[inv] + fam
 
 
 def learn_any_body_model(V_standard, F, family: dict, *, fit_kwargs: dict | None = None, log=None) -> AnyBodyModel:
@@ -319,42 +335,99 @@ def learn_any_body_model(V_standard, F, family: dict, *, fit_kwargs: dict | None
         every family body other than the standard body, with its garment
         pairs (style, V_standard_drape, V_body_drape, faces) as
         :func:`~gst_filters.transfer.learn.build_training_set` takes them.
-        Only the styles every body has are learned from.
+        Every style any body has is learned from; where a body lacks a
+        style (its drape failed), that style's cloth-beyond-body motion
+        there is the nearest body's that has it (RMS vertex distance), and
+        ``imputed`` says so.
     fit_kwargs : dict, optional
-        passed to :func:`~gst_filters.transfer.learn.fit_model`.
+        passed to :func:`~gst_filters.transfer.learn.fit_model` (the base
+        model: the standard body to itself, whose samples, offsets and
+        style features the field reads).
 
     Raises
     ------
     BadParameterError
-        no family body, or no style that every body has.
+        no family body, or no style.
     """
     if not family:
         raise BadParameterError("a model for any body needs at least one family body besides the standard body")
     names = sorted(family)
-    common = set.intersection(*[{str(p[0]) for p in family[n][1]} for n in names])
-    if not common:
-        raise BadParameterError("no style is draped on every family body")
     Vs = np.asarray(V_standard, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
-    models = []
+    std: dict = {}
     for n in names:
-        pairs = sorted((p for p in family[n][1] if str(p[0]) in common), key=lambda p: str(p[0]))
-        ts = build_training_set(Vs, family[n][0], F, pairs)
-        models.append(fit_model(ts, **(fit_kwargs or {})))
-        if log is not None:
-            log(f"learned {n}: {len(pairs)} styles, {models[-1].field_points.shape[0]} samples")
-    base = models[0]
-    for n, m in zip(names, models):
-        if m.field_points.shape != base.field_points.shape or not np.array_equal(m.field_points, base.field_points):
-            raise BadParameterError(f"family body {n}: its styles' standard drapes differ from the others'")
+        for p in family[n][1]:
+            std.setdefault(str(p[0]), (np.asarray(p[1], dtype=np.float64), np.asarray(p[3], dtype=np.int64)))
+    styles = sorted(std)
+    if not styles:
+        raise BadParameterError("no style is draped on a family body")
+    # the base: every style's standard drape to itself (the samples, their
+    # offsets, the styles' features; displacements 0)
+    ts = build_training_set(Vs, Vs, F, [(s, std[s][0], std[s][0], std[s][1]) for s in styles])
+    base = fit_model(ts, **(fit_kwargs or {}))
+    keep = [field_sample_indices(*std[s]) for s in styles]
+    bodies = np.stack([np.asarray(family[n][0], dtype=np.float64) for n in names])
+    disp, have = _family_displacements(names, family, styles, std, keep)
     _, tri = cKDTree(face_centroids(Vs, F)).query(base.field_points.astype(np.float64), k=1)
+    tri = np.asarray(tri, dtype=np.int64)
+    _impute(disp, have, bodies, Vs, F, tri, np.asarray(base.field_counts, dtype=np.int64))
+    if log is not None:
+        for i, n in enumerate(names):
+            miss = [s for s, h in zip(styles, have[i]) if not h]
+            log(
+                f"family body {n}: {len(styles) - len(miss)} styles"
+                + (f" (imputed: {', '.join(miss)})" if miss else "")
+            )
     return AnyBodyModel(
         base=base,
         names=np.array(names, dtype=str),
-        bodies=np.stack([np.asarray(family[n][0], dtype=np.float32) for n in names]),
-        displacements=np.stack([m.field_displacements for m in models]).astype(np.float32),
-        sample_triangles=np.asarray(tri, dtype=np.int32),
+        bodies=bodies.astype(np.float32),
+        displacements=disp.astype(np.float32),
+        sample_triangles=tri.astype(np.int32),
+        imputed=~have,
     )
+
+
+def _family_displacements(names, family, styles, std, keep):
+    """Each family body's sample displacements (B, N, 3) (NaN where the body
+    lacks the style) and which (body, style) it has (B, k)."""
+    counts = [k.size for k in keep]
+    disp = np.full((len(names), int(sum(counts)), 3), np.nan)
+    have = np.zeros((len(names), len(styles)), dtype=bool)
+    offs = np.concatenate([[0], np.cumsum(counts)])
+    for i, n in enumerate(names):
+        by_style = {str(p[0]): p for p in family[n][1]}
+        for j, s in enumerate(styles):
+            if s not in by_style:
+                continue
+            VA, F_s = std[s]
+            VB = np.asarray(by_style[s][2], dtype=np.float64)
+            if VB.shape != VA.shape or not np.array_equal(np.asarray(by_style[s][3]), F_s):
+                raise BadParameterError(
+                    f"family body {n}: style {s}'s drape has another topology than its standard drape"
+                )
+            disp[i, offs[j] : offs[j + 1]] = VB[keep[j]] - VA[keep[j]]
+            have[i, j] = True
+    return disp, have
+
+
+def _impute(disp, have, bodies, Vs, F, tri, counts) -> None:
+    """Fill a missing (body, style) with the nearest body's cloth-beyond-body
+    motion that has it, added to the body's own displacement under the
+    cloth (in place)."""
+    offs = np.concatenate([[0], np.cumsum(counts)])
+    U = bodies - Vs[None]
+    u = U[:, F[tri], :].mean(axis=2)  # (B, N, 3)
+    rms = np.sqrt(np.mean(np.sum((bodies[:, None] - bodies[None]) ** 2, axis=3), axis=2))
+    for j in range(have.shape[1]):
+        sl = slice(offs[j], offs[j + 1])
+        donors = np.flatnonzero(have[:, j])
+        for i in np.flatnonzero(~have[:, j]):
+            if donors.size == 0:
+                disp[i, sl] = u[i, sl]  # no body has it: the cloth moves with the body
+                continue
+            d = donors[np.argmin(rms[i, donors])]
+            disp[i, sl] = u[i, sl] + (disp[d, sl] - u[d, sl])
 
 
 def drop_styles(model: DeformationModel, styles) -> DeformationModel:

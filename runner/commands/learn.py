@@ -43,8 +43,14 @@ from runner.options import check_output, settings_from_options, settings_options
     help="Measure the tuning table only for the styles this garment (a mesh on the standard body) "
     "reads: its 3 likest (seconds); a transfer of another garment is then not tuned.",
 )
+@click.option(
+    "--exclude-styles",
+    "exclude",
+    default="",
+    help="Comma-separated styles to leave out of the learning (a garment new to the model).",
+)
 @click.option("--force", is_flag=True, help="Replace an existing model file.")
-def learn_cmd(dataset, target, any_body, output, tune_for, force, **options):
+def learn_cmd(dataset, target, any_body, output, tune_for, exclude, force, **options):
     """Learn the deformation model for TARGET from the dataset folder DATASET,
     or, with --any-body, one model for any body from the whole family."""
     if options.get("components") and options.get("variance") is not None:
@@ -55,16 +61,18 @@ def learn_cmd(dataset, target, any_body, output, tune_for, force, **options):
     check_output(output, force, inputs=[dataset, tune_for])  # (the empty name too)
     if not output.endswith(".npz"):
         raise BadFileError(f"{output}: a model file must end in .npz")
+    ds = read_dataset(dataset)
+    drop = _excluded(exclude, ds)
     if any_body:
-        _learn_any_body(dataset, output, prm, force)
+        _learn_any_body(ds, output, prm, force, drop)
         return
     garment = read_mesh(tune_for) if prm.tune_field_anchor and tune_for is not None else None
-    ds = read_dataset(dataset)
     ts = training_set_from_dataset(ds, target, max_distance=prm.max_distance, variant=prm.variant)
-    model = fit_model(ts, **prm.fit_kwargs())
+    model = fit_model(ts, exclude=sorted(drop) or None, **prm.fit_kwargs())
     if prm.tune_field_anchor and len(model.style_names) >= 2:
         Vs, Fs = ds.bodies[ds.standard_body]
-        args = (model, ds.pairs(target), Vs, ds.bodies[target][0], Fs)
+        pairs = [p for p in ds.pairs(target) if str(p[0]) not in drop]
+        args = (model, pairs, Vs, ds.bodies[target][0], Fs)
         cand = dict(zip(("candidates", "anchors"), tight_candidates())) if prm.tune_tight_anchor else {}
         model = (
             tune_for_garment(*args, *garment, **cand)
@@ -81,12 +89,19 @@ def learn_cmd(dataset, target, any_body, output, tune_for, force, **options):
     click.echo(json.dumps(s, sort_keys=True))
 
 
-def _learn_any_body(dataset, output, prm: LearnParams, force: bool) -> None:
-    ds = read_dataset(dataset)
+def _excluded(exclude: str, ds) -> set[str]:
+    """``--exclude-styles`` as a set of the dataset's style names."""
+    names = {s.strip() for s in exclude.split(",") if s.strip()}
+    unknown = sorted(names - set(ds.garments))
+    if unknown:
+        raise BadParameterError(f"--exclude-styles: no style {', '.join(unknown)} in {ds.root}")
+    return names
+
+
+def _learn_any_body(ds, output, prm: LearnParams, force: bool, drop: set[str]) -> None:
     Vs, Fs = ds.bodies[ds.standard_body]
-    model = learn_any_body_model(
-        Vs, Fs, any_body_family(ds), fit_kwargs=prm.fit_kwargs(), log=lambda m: click.echo(m, err=True)
-    )
+    family = {b: (V, [p for p in pairs if str(p[0]) not in drop]) for b, (V, pairs) in any_body_family(ds).items()}
+    model = learn_any_body_model(Vs, Fs, family, fit_kwargs=prm.fit_kwargs(), log=lambda m: click.echo(m, err=True))
     save_any_body_model(model, output, overwrite=force)
     s = model.summary()
     click.echo(

@@ -147,11 +147,25 @@ def test_build_errors(built, tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def _made_here(folder: str) -> bool:
+    """A project of scripts/make_sample_projects.py (its expected.json names
+    a style; own_body, of scripts/make_own_body_project.py, has its own test)."""
+    try:
+        with open(os.path.join(folder, "expected.json"), encoding="utf-8") as fh:
+            return "style" in json.load(fh)
+    except (OSError, ValueError):
+        return False
+
+
 def _committed_projects():
     base = os.path.join(CHECKOUT, "sample_projects")
     if not os.path.isdir(base):
         return []
-    return sorted(n for n in os.listdir(base) if os.path.isfile(os.path.join(base, n, "transfer.mlx")))
+    return sorted(
+        n
+        for n in os.listdir(base)
+        if os.path.isfile(os.path.join(base, n, "transfer.mlx")) and _made_here(os.path.join(base, n))
+    )
 
 
 @pytest.mark.slow
