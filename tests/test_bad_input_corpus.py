@@ -1175,7 +1175,7 @@ MODELS = [
         "another format",
         "fmt.npz",
         _model("fmt.npz", format=np.array("another-model")),
-        lambda w, f: "not a gst-deformation-model file",
+        lambda w, f: "not a gst-deformation-model or gst-any-body-model file",
     ),
     ("no mean", "lack.npz", _model("lack.npz", mean=None), lambda w, f: "model file lacks mean"),
     (

@@ -265,7 +265,7 @@ def test_bad_model_files_given_to_gst_transfer(run_inputs):
     np.savez(d / "other.npz", a=np.zeros(3))
     for name, problem in [
         ("m.npz", "not a readable model file (File is not a zip file)"),
-        ("other.npz", "not a gst-deformation-model file"),
+        ("other.npz", "not a gst-deformation-model or gst-any-body-model file"),
         ("none.npz", "no such model file"),
     ]:
         r = invoke(

@@ -159,7 +159,7 @@ def dataset_group() -> None:
     "--bodies",
     default="banana,pear,apple",
     show_default=True,
-    help="Comma-separated sample bodies; the first is the standard body.",
+    help="Comma-separated bodies of the family (gst body list); the first is the standard body.",
 )
 @click.option(
     "--vertices", type=int, default=None, help="Target vertex count of every pattern (sets the edge length per style)."

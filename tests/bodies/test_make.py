@@ -19,6 +19,7 @@ from runner.cli import main
 HAS_ANNY = importlib.util.find_spec("anny") is not None and importlib.util.find_spec("torch") is not None
 
 
+@pytest.mark.slow
 def test_family_spans_the_figures():
     assert len(FAMILY_BODIES) >= 12 and FAMILY_BODIES[:3] == ("banana", "pear", "apple")
     assert FAMILY_NAMES == FAMILY_BODIES and set(FAMILY) < set(FAMILY_BODIES)

@@ -186,3 +186,21 @@ def test_learn_filter_any_body_and_the_apply_filter(small_dataset, tmp_path):
     assert res["stats"]["inside_1mm"] == 0 and "any_body" in res["stats"]
     with pytest.raises(BadParameterError, match="learns from a dataset folder"):
         apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "y.npz"), any_body=True)
+
+
+def test_a_failed_drape_is_imputed_from_the_nearest_body(family):
+    ds, Vs, F, model = family
+    fam = {b: (ds.bodies[b][0], ds.pairs(b)) for b in ("pear", "apple")}
+    fam["apple"] = (fam["apple"][0], [p for p in fam["apple"][1] if p[0] != "dress_shift"])
+    m = learn_any_body_model(Vs, F, fam)
+    assert list(m.style_names) == ["dress_shift", "tshirt_semi"]
+    assert m.imputed.tolist() == [[True, False], [False, False]]
+    assert m.summary()["imputed"] == {"apple": ["dress_shift"]}
+    # apple's dress moves as the pear's cloth moved beyond the pear's body, on the apple's body
+    n = int(m.base.field_counts[0])
+    full = list(model.names).index("apple")
+    assert list(m.names) == ["apple", "pear"]
+    assert np.array_equal(m.displacements[0, n:], model.displacements[full, n:])
+    assert not np.allclose(m.displacements[0, :n], model.displacements[full, :n], atol=1e-3)
+    assert np.array_equal(m.displacements[1], model.displacements[list(model.names).index("pear")])
+    assert np.isfinite(m.displacements).all()
