@@ -238,8 +238,9 @@ class _Results:
     """The jobs' summaries as they come in, with a progress line each; a
     failure ends the build unless ``keep_going``."""
 
-    def __init__(self, todo: list, styles: list, log, keep_going: bool):
+    def __init__(self, todo: list, styles: list, log, keep_going: bool, partial: bool = False):
         self.todo, self.styles, self.log, self.keep_going = todo, styles, log, keep_going
+        self.partial = partial
         self.results: dict[int, dict] = {}
 
     def record(self, i: int, r: dict, reused: bool = False) -> None:
@@ -309,14 +310,25 @@ def _write_bodies(folder: str, bodies: list, man: dict) -> None:
 
 
 def _write_records(
-    folder: str, styles: list, todo: list, results: dict, man: dict, times: dict, *, standard_body: str, perturbed: bool
+    folder: str,
+    styles: list,
+    todo: list,
+    results: dict,
+    man: dict,
+    times: dict,
+    *,
+    standard_body: str,
+    perturbed: bool,
+    partial: bool = False,
 ) -> dict:
     """Each style's manifest entry and times; a failed style's garments
     removed from ``folder``.  Returns the failed styles' entries."""
     failed = {}
     for si, s in enumerate(styles):
         mine = [(j, results.get(i)) for i, j in enumerate(todo) if j.style == si]
-        entry, times["styles"][s.name], kept = style_records(s, mine, standard_body=standard_body, perturbed=perturbed)
+        entry, times["styles"][s.name], kept = style_records(
+            s, mine, standard_body=standard_body, perturbed=perturbed, partial=partial
+        )
         if kept:
             man["styles"][s.name] = entry
         else:
@@ -395,7 +407,15 @@ def _build_into(folder: str, out: str, plan: _Plan, previous, results: _Results,
     man, times = new_manifest(plan.standard_body), new_times()
     _write_bodies(folder, plan.bodies, man)
     failed = _write_records(
-        folder, styles, todo, results.results, man, times, standard_body=plan.standard_body, perturbed=plan.perturbed
+        folder,
+        styles,
+        todo,
+        results.results,
+        man,
+        times,
+        standard_body=plan.standard_body,
+        perturbed=plan.perturbed,
+        partial=results.partial,
     )
     man["build"] = build_record(
         GENERATOR,
@@ -408,6 +428,8 @@ def _build_into(folder: str, out: str, plan: _Plan, previous, results: _Results,
         styles=[s.name for s in styles],
         bodies=[b.name for b in plan.bodies],
     )
+    if results.partial:
+        man["build"]["partial_styles"] = True
     times.update(total_seconds=round(time.perf_counter() - t_all, 3), jobs=plan.jobs, throughput=throughput)
     _write_manifest(folder, man, times)
     return man, times, failed
@@ -428,6 +450,7 @@ def build_dataset(
     dask=None,
     force: bool = False,
     keep_going: bool = False,
+    partial_styles: bool = False,
     reuse=None,
     log=None,
 ) -> dict:
@@ -461,6 +484,12 @@ def build_dataset(
         replace an existing ``out`` (only an empty folder or a dataset).
     keep_going : bool
         leave failing styles out (listed under ``failed``) instead of stopping.
+    partial_styles : bool
+        with ``keep_going``: a style whose drape fails on bodies other than
+        the standard body keeps its other drapes (the failures under the
+        style's ``failed_bodies``); a failure on the standard body still
+        leaves it out (a body family where a pattern cut for the standard
+        body does not fit every figure).
     reuse : str or path, or a list of them, optional
         earlier dataset folders (``out`` itself allowed), built by the same
         gst_filters version: a drape whose inputs match one of theirs is
@@ -484,6 +513,8 @@ def build_dataset(
         a style failed and ``keep_going`` is False; nothing is written.
     """
     log = log or (lambda msg: None)
+    if partial_styles and not keep_going:
+        raise BadParameterError("partial styles are kept only when the build keeps going after a failure")
     plan = _checked_plan(styles, bodies, standard_body, params, perturbed, perturbation, seed, perturbed_on, jobs)
     out = check_output_folder(out, force=force, inputs=_inputs(bodies, reuse))
     previous = read_reuse_folders(reuse, bodies)
@@ -491,7 +522,7 @@ def build_dataset(
     t_all = time.perf_counter()
     try:
         with staging_folder(out, replace=force, marker="dataset") as tmp:
-            results = _Results(plan.todo, styles, log, keep_going)
+            results = _Results(plan.todo, styles, log, keep_going, partial_styles)
             man, times, failed = _build_into(tmp, out, plan, previous, results, t_all, client)
     finally:
         if own:

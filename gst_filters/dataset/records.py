@@ -36,7 +36,9 @@ def _drape_entry(r: dict) -> dict:
     return s
 
 
-def style_records(style, mine: list, *, standard_body: str, perturbed: bool) -> tuple[dict, dict, bool]:
+def style_records(
+    style, mine: list, *, standard_body: str, perturbed: bool, partial: bool = False
+) -> tuple[dict, dict, bool]:
     """The manifest entry and the times of one style.
 
     Parameters
@@ -48,6 +50,10 @@ def style_records(style, mine: list, *, standard_body: str, perturbed: bool) -> 
     standard_body : str
     perturbed : bool
         whether the build makes perturbed drapes.
+    partial : bool
+        a failed drape on a body other than the standard body leaves that
+        body out of the style (its reasons under ``failed_bodies``) instead
+        of the style out of the dataset.
 
     Returns
     -------
@@ -69,6 +75,7 @@ def style_records(style, mine: list, *, standard_body: str, perturbed: bool) -> 
     drape_stats: dict = {}
     garments: dict = {}
     pert: dict = {}
+    failed_bodies: dict = {}
     shas: set[str] = set()
     for j, r in mine:
         if r is None:
@@ -78,6 +85,8 @@ def style_records(style, mine: list, *, standard_body: str, perturbed: bool) -> 
             # its perturbed drape (the evaluation then has no noise-floor
             # row for it); the reasons are kept
             pert_reasons += [f"{j.body} (perturbed): {m}" for m in r["failures"]]
+        elif r["status"] != "ok" and partial and j.body != standard_body:
+            failed_bodies[j.body] = list(r["failures"])
         elif r["status"] != "ok":
             reasons += [f"{j.body}: {m}" for m in r["failures"]]
         if r["stats"] is not None:
@@ -105,6 +114,8 @@ def style_records(style, mine: list, *, standard_body: str, perturbed: bool) -> 
         entry["perturbed"] = pert
     if pert_reasons:
         entry["perturbed_failed"] = pert_reasons
+    if failed_bodies:
+        entry["failed_bodies"] = dict(sorted(failed_bodies.items()))
     return entry, times, True
 
 

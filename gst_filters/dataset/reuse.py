@@ -38,6 +38,7 @@ _ENTRY_KEYS = {
     "perturbed",
     "perturbed_drape",
     "perturbed_failed",
+    "failed_bodies",
     "reasons",
     "no_perturbed",
 }

@@ -246,6 +246,12 @@ def dataset_group() -> None:
     "--keep-going", is_flag=True, help="Leave styles whose drape fails out (listed under 'failed') instead of stopping."
 )
 @click.option(
+    "--partial-styles",
+    is_flag=True,
+    help="With --keep-going: a style whose drape fails on bodies other than the standard body keeps its other "
+    "drapes (the failures under the style's failed_bodies), for a body family a pattern does not fit everywhere.",
+)
+@click.option(
     "--reuse",
     type=click.Path(file_okay=False),
     multiple=True,
@@ -276,6 +282,7 @@ def build_cmd(
     dask_address,
     force,
     keep_going,
+    partial_styles,
     reuse,
     quiet,
 ) -> None:
@@ -293,6 +300,8 @@ def build_cmd(
     if not body_names:
         raise BadParameterError("--bodies: no body given")
     _check_numbers(vertices, edge_length, jobs, coarse_vertices)
+    if partial_styles and not keep_going:
+        raise BadParameterError("--partial-styles needs --keep-going")
     if dask_address is not None and jobs > 1:
         raise BadParameterError(
             f"--dask and --jobs {jobs} exclude each other: "
@@ -327,6 +336,7 @@ def build_cmd(
             dask=dask_address,
             force=force,
             keep_going=keep_going,
+            partial_styles=partial_styles,
             reuse=list(reuse) or None,
             log=log,
         )
