@@ -35,7 +35,7 @@ from scipy.optimize import least_squares
 from gst_filters.bodies.measure import largest_component, measure_body
 from gst_filters.errors import BadModelError, BadParameterError
 
-__all__ = ["PRESETS", "FIT_PARAMETERS", "AnnyBodyModel", "fit_anny_body"]
+__all__ = ["PRESETS", "FIT_PARAMETERS", "AnnyBodyModel", "fit_anny_body", "fit_result"]
 
 #: the fitted parameters: (kind, name, lower bound, upper bound)
 FIT_PARAMETERS = [
@@ -218,13 +218,19 @@ def fit_anny_body(model: AnnyBodyModel, preset, *, tol_cm: float = 0.2, max_nfev
     if np.abs(r).max() > 1.0:
         raise BadModelError("anny fit misses the targets by " + ", ".join(f"{k} {v:+.2f} cm" for k, v in zip(keys, r)))
     V, rig, meas = evaluate(x)
-    ph, lc = params(x)
+    return fit_result(model, V, rig, meas, params(x), r, sol.nfev)
+
+
+def fit_result(model: AnnyBodyModel, V, rig, meas, parameters, residual, evaluations) -> dict:
+    """What a fit of Anny's shape returns (:func:`fit_anny_body`,
+    :func:`gst_filters.bodies.make.make_body`)."""
+    ph, lc = parameters
     return {
         "V": V,
         "F": model.faces,
         "rig": rig,
         "measurements": meas,
         "parameters": {"phenotype": ph, "local_changes": lc},
-        "residual_cm": float(np.abs(r).max()),
-        "evaluations": int(sol.nfev),
+        "residual_cm": float(np.abs(residual).max()),
+        "evaluations": int(evaluations),
     }

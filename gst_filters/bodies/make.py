@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import lsq_linear
 
+from gst_filters.bodies.anny import fit_result
 from gst_filters.bodies.measure import measure_body
 from gst_filters.errors import BadParameterError
 
@@ -208,13 +209,4 @@ def make_body(model, targets: dict, *, starts=None, tol_cm: float = 0.3, max_ste
             "body measurements: the body model cannot make this combination; its closest body misses "
             + ", ".join(f"{k} by {v:+.1f} cm" for k, v in zip(MEASUREMENTS, r) if abs(v) > 1.0)
         )
-    ph, lc = _parameters(x)
-    return {
-        "V": V,
-        "F": model.faces,
-        "rig": rig,
-        "measurements": meas,
-        "parameters": {"phenotype": ph, "local_changes": lc},
-        "residual_cm": float(np.abs(r).max()),
-        "evaluations": int(evaluations),
-    }
+    return fit_result(model, V, rig, meas, _parameters(x), r, evaluations)

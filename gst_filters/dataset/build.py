@@ -435,6 +435,11 @@ def _build_into(folder: str, out: str, plan: _Plan, previous, results: _Results,
     return man, times, failed
 
 
+def _check_partial(partial_styles: bool, keep_going: bool) -> None:
+    if partial_styles and not keep_going:
+        raise BadParameterError("partial styles are kept only when the build keeps going after a failure")
+
+
 def build_dataset(
     out,
     styles: list,
@@ -460,8 +465,7 @@ def build_dataset(
     ----------
     out : str or path
         the dataset folder to create (its parent must exist).
-    styles : list of StyleSource
-    bodies : list of BodySource
+    styles : list of StyleSource, bodies : list of BodySource
         all of one topology; ``standard_body`` (default the first) is the
         standard body.
     params : DrapeParams, optional
@@ -470,31 +474,25 @@ def build_dataset(
         also drape each style on the standard body from a start perturbed by
         ``perturbation`` metres (std. dev.), seed ``seed``.
     perturbed_on : list of str, optional
-        the bodies that get the perturbed drape, each among ``bodies``
-        (default: the standard body alone); all of one perturbation and seed.
+        the bodies that get the perturbed drape (default: the standard body).
     jobs : int
         worker processes (1: everything in this process); the output bytes
         do not depend on it.
     dask : str or dask.distributed.Client, optional
-        run the drapes on this Dask cluster (a scheduler address, connected
-        before anything is written, or a connected client; ``jobs`` 1): the
-        same bytes; the workers send the garments back, so they need no
-        access to ``out`` (:mod:`~gst_filters.dataset.jobs`).
+        run the drapes on this Dask cluster (an address, connected before
+        anything is written, or a client; ``jobs`` 1): the same bytes; the
+        workers need no access to ``out`` (:mod:`~gst_filters.dataset.jobs`).
     force : bool
         replace an existing ``out`` (only an empty folder or a dataset).
     keep_going : bool
         leave failing styles out (listed under ``failed``) instead of stopping.
     partial_styles : bool
-        with ``keep_going``: a style whose drape fails on bodies other than
-        the standard body keeps its other drapes (the failures under the
-        style's ``failed_bodies``); a failure on the standard body still
-        leaves it out (a body family where a pattern cut for the standard
-        body does not fit every figure).
+        with ``keep_going``: a failure off the standard body drops that body
+        from the style (under its ``failed_bodies``), not the style.
     reuse : str or path, or a list of them, optional
-        earlier dataset folders (``out`` itself allowed), built by the same
-        gst_filters version: a drape whose inputs match one of theirs is
-        copied from the first that has it instead of simulated
-        (:mod:`~gst_filters.dataset.reuse`).
+        earlier dataset folders (``out`` itself allowed) of this version: a
+        drape whose inputs match one of theirs is copied from the first that
+        has it (:mod:`~gst_filters.dataset.reuse`).
     log : callable (str) -> None, optional
         progress lines.
 
@@ -513,8 +511,7 @@ def build_dataset(
         a style failed and ``keep_going`` is False; nothing is written.
     """
     log = log or (lambda msg: None)
-    if partial_styles and not keep_going:
-        raise BadParameterError("partial styles are kept only when the build keeps going after a failure")
+    _check_partial(partial_styles, keep_going)
     plan = _checked_plan(styles, bodies, standard_body, params, perturbed, perturbation, seed, perturbed_on, jobs)
     out = check_output_folder(out, force=force, inputs=_inputs(bodies, reuse))
     previous = read_reuse_folders(reuse, bodies)
