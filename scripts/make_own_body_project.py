@@ -3,11 +3,10 @@ body, transferred to a customer's own body given as a scan.
 
     .venv/bin/python scripts/make_own_body_project.py DATASET -o FOLDER [--force]
 
-The committed project is made from the sample dataset, beside it in
-``sample_projects/`` (``scripts/regenerate_samples`` runs this; a dataset
-of the whole body family, docs/dataset.md, serves as well):
+The committed project is made from the body-family dataset, beside it in
+``sample_projects/`` (``scripts/regenerate_samples`` runs this):
 
-    .venv/bin/python scripts/make_own_body_project.py sample_projects/dataset -o sample_projects --force
+    .venv/bin/python scripts/make_own_body_project.py sample_projects/family_dataset -o sample_projects --force
 
 Making the scan needs the ``body`` extra (the Anny model); replaying the
 project does not.  ``FOLDER/own_body/`` holds

@@ -49,7 +49,7 @@ from gst_filters.transfer.model import DeformationModel, mesh_hashes
 __all__ = ["AnyBodyModel", "body_weights", "learn_any_body_model", "drop_styles", "DEFAULT_RADIUS", "DEFAULT_RIDGE"]
 
 #: width (m) of the neighbourhood the family weights are fitted over
-DEFAULT_RADIUS = 0.15
+DEFAULT_RADIUS = 0.3
 #: ridge of the weights' fit, relative to the mean diagonal of its Gram matrix
 DEFAULT_RIDGE = 0.01
 #: spacing (m) of the places where the weights are fitted (interpolated between)
