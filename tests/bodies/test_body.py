@@ -199,8 +199,19 @@ def test_build_samples_reproduces_baked_banana(tmp_path):
 
     facts = build_sample_bodies(tmp_path, names=("banana",))
     assert facts["banana"]["max_error_cm"] <= 1.0
-    for f in ("banana.ply", "banana_rig.npz", "banana.json"):
-        assert (tmp_path / f).read_bytes() == (SAMPLE_BODY_DIR / f).read_bytes(), f
+    # the facts to the byte; the mesh and the rig to torch's rounding (its
+    # kernels' summation order is the machine's, ~1e-14 m)
+    assert (tmp_path / "banana.json").read_bytes() == (SAMPLE_BODY_DIR / "banana.json").read_bytes()
+    V, F = load_body(str(tmp_path / "banana.ply"))
+    V0, F0 = load_body("banana")
+    assert np.array_equal(F, F0) and np.abs(V - V0).max() < 1e-6
+    with np.load(tmp_path / "banana_rig.npz") as a, np.load(SAMPLE_BODY_DIR / "banana_rig.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for k in a.files:
+            if a[k].dtype.kind in "fc":
+                assert np.abs(a[k] - b[k]).max() < 1e-9, k
+            else:
+                assert np.array_equal(a[k], b[k]), k
     with pytest.raises(BadFileError, match="exists; refusing to overwrite"):
         build_sample_bodies(tmp_path, names=("banana",))
 
