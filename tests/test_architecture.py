@@ -27,6 +27,7 @@ KERNELS = {
     "bodies": {"geometry"},
     "drape": {"geometry"},
     "patterns": {"geometry", "bodies", "drape"},
+    "poses": {"geometry", "bodies", "drape"},
 }
 SHARED = {"gst_filters.errors", "gst_filters.settings"}
 #: third-party modules a kernel room must not import
@@ -55,9 +56,12 @@ FILE_CALLS = {
 FILE_METHODS = {"write_text", "write_bytes", "read_text", "read_bytes", "mkdir", "unlink", "rename"}
 FILE_MODULES = ("shutil", "tempfile", "pathlib")
 #: the one reader of a kernel room's own package data (not user input)
-PACKAGE_DATA_READERS = {("gst_filters/patterns/library.py", "_load_styles")}
+PACKAGE_DATA_READERS = {
+    ("gst_filters/patterns/library.py", "_load_styles"),
+    ("gst_filters/poses/library.py", "_load_motions"),
+}
 #: what a function may import locally: the optional extras (anny, torch,
-#: matplotlib, dask, scikit-sparse, newton/warp), the packages that take
+#: matplotlib and the Pillow it brings, dask, scikit-sparse, newton/warp), the packages that take
 #: about half a second or more to import (numba 0.7 s, open3d 1.2 s,
 #: pymeshlab 0.4 s: a command that does not need them does not wait for
 #: them), ctypes (BLAS threads), and the filter plug-in loader
@@ -65,6 +69,7 @@ LOCAL_IMPORTS_OK = (
     "anny",
     "torch",
     "matplotlib",
+    "PIL",
     "dask",
     "distributed",
     "sksparse",

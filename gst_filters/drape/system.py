@@ -169,6 +169,7 @@ def substep(
     cell: float,
     seam_target=None,
     self_collision: bool | None = None,
+    accel=None,
 ):
     """One implicit-Euler substep.
 
@@ -190,6 +191,9 @@ def substep(
         each seam pair's allowed gap (the sew phase); None after the weld.
     self_collision : bool, optional
         cloth-cloth contact this substep (default ``prm.self_collision``).
+    accel : (n, 3) float64, optional
+        acceleration besides gravity (m/s^2): the fictitious forces of a
+        moving frame (:mod:`gst_filters.poses.cloth`).
 
     Returns
     -------
@@ -198,7 +202,7 @@ def substep(
     """
     Xprev = X
     limit = 0.5 * prm.thickness
-    Z, e_strain = _global_solves(X, Vel, sysm, prm, sdf, seam_target, limit)
+    Z, e_strain = _global_solves(X, Vel, sysm, prm, sdf, seam_target, limit, accel)
     # strain limiting after the weld only: while sewing, the seam springs
     # must be able to stretch the cloth next to a seam (with the limit on,
     # seams stay 1.5-4 mm open)
@@ -218,13 +222,15 @@ def substep(
     return Z, Vel, e_strain
 
 
-def _global_solves(X, Vel, sysm: PhaseSystem, prm: DrapeParams, sdf: BodySDF, seam_target, limit: float):
+def _global_solves(X, Vel, sysm: PhaseSystem, prm: DrapeParams, sdf: BodySDF, seam_target, limit: float, accel=None):
     """The substep's local/global iterations from the inertial prediction;
     returns the positions (n, 3) and the last strain energy."""
     dt = prm.dt
     Xprev = X
     Y = X + dt * Vel
     Y[:, 2] -= dt * dt * prm.gravity
+    if accel is not None:
+        Y += dt * dt * accel
     MY = sysm.mdt2[:, None] * Y
     Z = Y.copy()
     e_strain = 0.0

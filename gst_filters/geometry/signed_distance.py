@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SIGN_RAYS", "scene_signed_distance"]
+__all__ = ["SIGN_RAYS", "scene_signed_distance", "signed_distance"]
 
 #: rays whose majority gives the sign of an exact signed distance: one ray's
 #: parity is wrong where it passes through an edge or vertex of the body (on
@@ -42,3 +42,14 @@ def scene_signed_distance(scene, X) -> np.ndarray:
     # open3d's stubs lack Tensor(np_array) without a dtype and device
     q = o3d.core.Tensor(np.ascontiguousarray(np.asarray(X, dtype=np.float32).reshape(-1, 3)))  # type: ignore[call-overload]
     return scene.compute_signed_distance(q, nsamples=SIGN_RAYS).numpy().astype(np.float64)
+
+
+def signed_distance(V, F, X) -> np.ndarray:
+    """(k,) :func:`scene_signed_distance` of points ``X`` to the closed mesh ``(V, F)``."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    verts = np.ascontiguousarray(np.asarray(V, dtype=np.float32))
+    tris = np.ascontiguousarray(np.asarray(F, dtype=np.uint32))
+    scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))  # type: ignore[call-overload]
+    return scene_signed_distance(scene, X)

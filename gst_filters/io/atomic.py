@@ -70,7 +70,7 @@ __all__ = [
 
 #: the file that marks a folder as the tool's output: JSON
 #: ``{"format": "gst-output", "kind": KIND}``, KIND one of ``run``,
-#: ``batch``, ``evaluation``, ``dataset``, ``project``
+#: ``batch``, ``evaluation``, ``dataset``, ``project``, ``pose``
 OUTPUT_MARKER = ".gst-output"
 _MARKER_FORMAT = "gst-output"
 

@@ -35,6 +35,14 @@ class BodySDF:
         radius is about 0.06 mm).
     margin : float
         how far the grid extends beyond the body's bounding box.
+    box : (2, 3) float, optional
+        the grid only within this box (lower and upper corner, clipped to
+        the body's box plus the margin): a garment in motion needs the
+        distance only near itself (:mod:`gst_filters.poses.garment`).
+    band : (inside, outside) float, optional
+        the exact distances only this far inside and outside the skin (m;
+        default eight grid spacings either way); a narrower band is
+        cheaper to build where the cloth never goes deep.
 
     Notes
     -----
@@ -42,7 +50,7 @@ class BodySDF:
     (cloth that far from the body does not touch it).
     """
 
-    def __init__(self, V, F, spacing: float = 0.005, margin: float = 0.06):
+    def __init__(self, V, F, spacing: float = 0.005, margin: float = 0.06, box=None, band=None):
         import open3d as o3d
 
         V = np.asarray(V, dtype=np.float64)
@@ -54,6 +62,9 @@ class BodySDF:
         self.margin = float(margin)
         lo = V.min(axis=0) - margin
         hi = V.max(axis=0) + margin
+        if box is not None:
+            lo = np.maximum(lo, np.asarray(box[0], dtype=np.float64))
+            hi = np.maximum(np.minimum(hi, np.asarray(box[1], dtype=np.float64)), lo + 2 * spacing)
         shape = np.ceil((hi - lo) / spacing).astype(np.int64) + 1
         self.origin = lo
         self.shape = shape
@@ -61,6 +72,7 @@ class BodySDF:
         verts, tris = V.astype(np.float32), F.astype(np.uint32)
         scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))  # type: ignore[call-overload]
         self._scene = scene
+        self.band = (8.0 * self.spacing, 8.0 * self.spacing) if band is None else (float(band[0]), float(band[1]))
         self.grid = self._banded_grid(scene, lo, shape)
         self.lipschitz = _outside_lipschitz(self.grid, self.spacing)
 
@@ -80,7 +92,7 @@ class BodySDF:
         xs = [lo[k] + h * np.arange(shape[k]) for k in range(3)]
         P = np.ascontiguousarray(np.stack(np.meshgrid(*xs, indexing="ij"), axis=-1).reshape(-1, 3))
         d, _ = _sdf_query(P, coarse, lo, hc, 1.0)
-        band = np.abs(d) < 2.0 * hc
+        band = (d > -self.band[0]) & (d < self.band[1])
         d[band] = scene.compute_signed_distance(o3d.core.Tensor(P[band].astype(np.float32))).numpy()
         _resample_sign_flips(scene, P, d, tuple(shape), h, only=band)
         return np.ascontiguousarray(d.reshape(tuple(shape)))

@@ -1,0 +1,269 @@
+"""A welded garment as cloth on a moving body: the drape's simulator driven
+by a motion.
+
+The garment's rest shape is the garment itself as given (fitted on the
+body in the A-pose): each triangle's rest is its own 3D shape laid flat, so
+the stretch of a posed frame is measured against the fitted garment and its
+seams are welded already (they cannot open).  The cloth terms, contact and
+substep are the drape's (:mod:`gst_filters.drape.system`).
+
+The motion is simulated in the frame of the body's root bone (its pelvis):
+the root's travel and turn enter as the fictitious forces of that frame
+(translation, Coriolis, centrifugal and Euler terms), so a walk at 1.2 m/s
+costs nothing against the drape's per-substep move limit while a hard stop
+still swings the skirt on and a turn still flares it.  The body's own
+movement within that frame (legs, arms, torso) moves the body under the
+cloth frame by frame (a new signed distance each frame); cloth lying on the
+skin is carried with it (by the garment's skinning weights, fully within
+``carry_near`` of the skin, fading to nothing at ``carry_far``), the rest
+follows from inertia, gravity and contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gst_filters.drape.contact import BodySDF, project_body, ring_csr
+from gst_filters.drape.params import DrapeParams
+from gst_filters.drape.pd_terms import (
+    bending_matrix,
+    deformation_singular_values,
+    lumped_mass,
+    rest_frames,
+    strain_limit,
+)
+from gst_filters.drape.system import PhaseSystem, set_limit_order, substep
+from gst_filters.errors import BadMeshError, BadParameterError
+from gst_filters.poses.skinning import blended_transforms
+
+__all__ = [
+    "Cloth",
+    "cloth_from_garment",
+    "rotation_log",
+    "fictitious",
+    "carry",
+    "settle",
+    "push_out",
+    "relax",
+    "frame_gates",
+]
+
+
+#: how far from the skin the push at the end of a substep puts the cloth (m)
+END_PUSH = 0.001
+
+
+@dataclass
+class Cloth:
+    """A welded garment ready to simulate.
+
+    Attributes
+    ----------
+    V0 : (n, 3) the garment as given (its rest shape).
+    F : (m, 3) triangles.
+    Dinv, area : the triangles' rest frames and areas.
+    system : PhaseSystem (factorised).
+    ring : the 1-ring CSR; cell : the cloth-cloth hash cell.
+    prm : the drape parameters as run on this mesh.
+    """
+
+    V0: np.ndarray
+    F: np.ndarray
+    Dinv: np.ndarray
+    area: np.ndarray
+    system: PhaseSystem
+    ring: tuple
+    cell: float
+    prm: DrapeParams
+
+
+def _flat_triangles(V, F):
+    """(3m, 2) every triangle laid flat in its own plane (counter-clockwise),
+    vertex ``3t + k`` the ``k``-th corner of triangle ``t``."""
+    P0, P1, P2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    e1 = P1 - P0
+    e2 = P2 - P0
+    L1 = np.linalg.norm(e1, axis=1)
+    n = np.cross(e1, e2)
+    A2 = np.linalg.norm(n, axis=1)
+    if np.any(L1 <= 1e-12) or np.any(A2 <= 1e-14):
+        bad = int(np.flatnonzero((L1 <= 1e-12) | (A2 <= 1e-14))[0])
+        raise BadMeshError(f"garment: triangle {bad} is degenerate (zero area); the cloth needs a rest shape")
+    x2 = np.einsum("ij,ij->i", e2, e1) / L1
+    y2 = A2 / L1
+    U = np.zeros((len(F), 3, 2))
+    U[:, 1, 0] = L1
+    U[:, 2, 0] = x2
+    U[:, 2, 1] = y2
+    return U.reshape(-1, 2)
+
+
+def cloth_from_garment(V, F, params: DrapeParams | None = None) -> Cloth:
+    """The cloth of a welded garment mesh, its rest shape its own.
+
+    Parameters
+    ----------
+    V : (n, 3) float, F : (m, 3) int
+        the garment (metres), every vertex on a triangle.
+    params : DrapeParams, optional
+        the cloth, contact and substep settings (the drape's defaults).
+    """
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise BadMeshError(f"garment: expected (n,3) vertices and (m,3) faces, got {V.shape} and {F.shape}")
+    n = len(V)
+    if F.min() < 0 or F.max() >= n or np.bincount(F.ravel(), minlength=n).min() == 0:
+        raise BadMeshError("garment: a face names a missing vertex or a vertex is on no face")
+    prm = params or DrapeParams()
+    U = _flat_triangles(V, F)
+    F0 = np.arange(3 * len(F), dtype=np.int64).reshape(-1, 3)
+    Dinv, area = rest_frames(U, F0)
+    weld = F.ravel()
+    edges = np.concatenate([np.linalg.norm(V[F[:, i]] - V[F[:, (i + 1) % 3]], axis=1) for i in range(3)])
+    median_edge = float(np.median(edges))
+    if prm.thickness_per_edge > 0 and prm.thickness_per_edge * median_edge < prm.thickness:
+        prm = prm.replace(thickness=prm.thickness_per_edge * median_edge)
+    if 0 < prm.strain_limit_vertices < n:
+        prm = prm.replace(
+            strain_limit_passes=int(np.ceil(prm.strain_limit_passes * np.sqrt(n / prm.strain_limit_vertices)))
+        )
+    edge_scale = np.full(n, np.inf)
+    m = len(F)
+    for i in range(3):
+        np.minimum.at(edge_scale, F[:, i], edges[i * m : (i + 1) * m])
+        np.minimum.at(edge_scale, F[:, (i + 1) % 3], edges[i * m : (i + 1) * m])
+    coarse = edge_scale >= 2.0 * prm.thickness
+    mass = lumped_mass(n, F, area, prm.density)
+    K, _ = bending_matrix(n, U, F0, weld, prm.bend_stiffness)
+    system = PhaseSystem(n, F, Dinv, area, mass, prm, K)
+    system.contact_edges = system.edges[coarse[system.edges].all(axis=1)]
+    system.near = np.where(coarse, prm.thickness, prm.self_contact_near * prm.thickness)
+    set_limit_order(system, V, prm.strain_limit_order)
+    cell = float(edges.max()) + prm.thickness
+    return Cloth(V0=V, F=F, Dinv=Dinv, area=area, system=system, ring=ring_csr(n, F), cell=cell, prm=prm)
+
+
+def rotation_log(R):
+    """Axis-angle vector of a rotation matrix."""
+    c = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
+    a = np.arccos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.sin(a)
+    if s < 1e-9:
+        return 0.5 * w
+    return a / (2.0 * s) * w
+
+
+def fictitious(X, Vel, R, omega, alpha, acc, gravity: float):
+    """(n, 3) the acceleration besides the simulator's own gravity (along
+    -z) of cloth at ``X`` moving at ``Vel`` in a frame turned by ``R``:
+    the world's gravity in frame axes less the simulator's, minus the
+    frame's own acceleration, Coriolis, Euler and centrifugal terms."""
+    g = np.array([0.0, 0.0, -gravity])
+    a = (R.T @ g - g) - acc
+    out = np.broadcast_to(a, X.shape).copy()
+    if np.any(omega) or np.any(alpha):
+        out -= 2.0 * np.cross(omega, Vel)
+        out -= np.cross(alpha, X)
+        out -= np.cross(omega, np.cross(omega, X))
+    return out
+
+
+def carry(X, Vel, dist, bones, weights, T_from, T_to, near: float, far: float, free_share: float = 0.0):
+    """Cloth moved with the skin between two body poses, in place.
+
+    Every vertex moves by its blended skinning transform from ``T_from`` to
+    ``T_to`` (dual quaternions), times its share ``c``: 1 within ``near``
+    of the skin (``dist``), fading linearly to ``free_share`` at ``far``
+    and beyond.  Its velocity turns with the carry's rotation (a velocity
+    relative to the moving skin stays relative to it).  Returns ``c``."""
+    if far <= near:
+        raise BadParameterError(f"cloth carry: far ({far}) must exceed near ({near})")
+    s = np.clip((far - dist) / (far - near), 0.0, 1.0)
+    c = free_share + (1.0 - free_share) * s
+    sel = np.flatnonzero(c > 0)
+    if len(sel) == 0:
+        return c
+    Ma = blended_transforms(bones[sel], weights[sel], T_from, "dqs")
+    Mb = blended_transforms(bones[sel], weights[sel], T_to, "dqs")
+    # back to the A-pose by Ma's inverse (rigid), then forward by Mb
+    Ra, ta = Ma[:, :, :3], Ma[:, :, 3]
+    rest = np.einsum("nji,nj->ni", Ra, X[sel] - ta)
+    moved = np.einsum("nij,nj->ni", Mb[:, :, :3], rest) + Mb[:, :, 3]
+    X[sel] += c[sel, None] * (moved - X[sel])
+    turned = np.einsum("nij,nkj,nk->ni", Mb[:, :, :3], Ra, Vel[sel])
+    Vel[sel] += c[sel, None] * (turned - Vel[sel])
+    return c
+
+
+def settle(cloth: Cloth, X, Vel, sdf: BodySDF, steps: int, accel=None):
+    """``steps`` substeps of the cloth on the body ``sdf``; ``accel(X,
+    Vel) -> (n, 3)``: an acceleration besides gravity, optional.  Returns
+    X, Vel.
+
+    Each substep ends with one more push out of the body, to
+    :data:`END_PUSH` from the skin: the drape's substep ends on its strain
+    limit, which on a body at rest moves a fraction of a millimetre, but
+    pulls cloth that a moving limb stretches back into that limb.  (A push
+    to the whole clearance would stretch the cloth taut over a shoulder
+    again.)"""
+    sysm, prm = cloth.system, cloth.prm
+    ident = np.arange(len(X))
+    for _ in range(steps):
+        acc = None if accel is None else accel(X, Vel)
+        X, Vel, _ = substep(X, Vel, sysm, prm, sdf, ident, cloth.ring, cloth.cell, accel=acc)
+        project_body(X, X.copy(), sdf, min(prm.clearance, END_PUSH), known=sysm.body_known)
+    return X, Vel
+
+
+def push_out(X, sdf: BodySDF, clearance: float, rounds: int = 8, count: bool = True) -> int | None:
+    """Every vertex closer than ``clearance`` pushed out, repeated until none
+    is (or ``rounds``), in place; returns the vertices still inside (exact
+    distances; None without ``count``)."""
+    for _ in range(rounds):
+        if project_body(X, X.copy(), sdf, clearance) == 0:
+            break
+    if not count:
+        return None
+    d = sdf.exact_signed_distance(X)
+    return int((np.asarray(d) < 0).sum())
+
+
+def relax(cloth: Cloth, X, sdf: BodySDF, rounds: int, passes: int = 50) -> None:
+    """The skinned garment made wearable before it settles, in place:
+    ``rounds`` alternations of the strain limit (``passes`` Gauss-Seidel
+    passes back to the cloth's limit, :func:`~gst_filters.drape.pd_terms.strain_limit`)
+    and the push out of the body.  Skinning stretches cloth where the
+    body's own skin stretches (a bent back, a raised arm); the limit is the
+    cloth's stiff branch, so this is where the settle would take it, at a
+    fraction of the substeps' cost."""
+    sysm, prm = cloth.system, cloth.prm
+    limit = prm.strain_limit if prm.strain_limit > 0 else 1.05
+    for _ in range(rounds):
+        strain_limit(X, *sysm.limit_terms, limit, passes, sysm.limit_adjacency)
+        project_body(X, X.copy(), sdf, prm.clearance, known=sysm.body_known)
+
+
+def frame_gates(cloth: Cloth, X, sdf, self_intersections=None) -> dict:
+    """A frame's figures: the deepest vertex inside the body (exact
+    distance), the stretch (largest singular value against the rest) and,
+    given the test, the self-intersecting faces."""
+    d = np.asarray(sdf.exact_signed_distance(X), dtype=np.float64)
+    smax, smin = deformation_singular_values(X, cloth.F, cloth.Dinv)
+    out = {
+        "penetration_max_m": float(max(0.0, -d.min())),
+        "vertices_inside_body": int((d < 0).sum()),
+        "vertices_over_1mm_inside": int((d < -1e-3).sum()),
+        "stretch_max": float(smax.max()),
+        # where on the garment as given (its A-pose place, m)
+        "stretch_max_at_m": [round(float(c), 4) for c in cloth.V0[cloth.F[int(np.argmax(smax))]].mean(axis=0)],
+        "stretch_p99": float(np.percentile(smax, 99)),
+        "compression_min": float(smin.min()),
+        "self_intersecting_faces": None,
+    }
+    if self_intersections is not None:
+        out["self_intersecting_faces"] = int(np.count_nonzero(self_intersections(X, cloth.F)))
+    return out
