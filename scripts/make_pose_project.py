@@ -21,7 +21,8 @@ the pear body, then through the four motions of the library.
   dress coloured by stretch).
 
 ``--no-full`` skips the ``full`` runs (minutes each) and keeps the
-``full`` numbers and animations already in the project.
+``full`` numbers and animations already in the project;
+``--full-motions`` runs them for some motions only.
 """
 
 from __future__ import annotations
@@ -159,6 +160,9 @@ def _readme(exp: dict) -> str:
     for m in MOTIONS:
         fa, fu = exp["fast"][m], exp.get("full", {}).get(m)
         if fu is None:
+            rows.append(
+                f"| {m} | - | - | - | - | {fa['penetration_max_mm']:.2f} | {fa['stretch_max']:.3f} | (full not run) |"
+            )
             continue
         d = fu["fast_vs_full_mm"]
         mean = np.mean([v["mean"] for v in d.values()])
@@ -170,6 +174,7 @@ def _readme(exp: dict) -> str:
             f"| {mean:.1f} / {p95:.1f} |"
         )
     table = "\n".join(rows)
+    a_pose_si = exp["fast"][MOTIONS[0]]["key_poses"]["a_pose"]["self_intersecting_faces"]
     return f"""# Sample project `{NAME}`: the transferred dress on the pear body, in motion
 
 The dress `dress_shift`, designed on the standard body `banana`, transferred
@@ -200,12 +205,16 @@ with every frame's gates and `animation.gif` (`dance.gif` and
 {HEADER}
 {table}
 
+The transferred dress has {a_pose_si} self-intersecting faces before it moves (the
+transfer's own: the `a_pose` key pose is the dress as transferred); `full`'s
+counts are at its key poses, which the simulation reaches without
+untangling.  The `fast` stretch is read against the dress as transferred.
 Floors (issue 40): 1 mm inside, stretch 1.10, no self-intersecting face,
 fast within 10 mm of full.  Made by `scripts/make_pose_project.py`.
 """
 
 
-def build(out: str, *, force: bool, full: bool) -> dict:
+def build(out: str, *, force: bool, full: bool, full_motions=MOTIONS) -> dict:
     final = os.path.join(os.path.abspath(out), NAME)
     old = None
     if os.path.isfile(os.path.join(final, "expected.json")):
@@ -228,16 +237,17 @@ def build(out: str, *, force: bool, full: bool) -> dict:
             exp = {"project": NAME, "layers": [x["label"] for x in doc["layers"]], "fast": fast_numbers(doc)}
             if full:
                 garment = os.path.join(run, next(f for f in sorted(os.listdir(run)) if f.startswith("04_")))
-                exp["full"] = {}
-                for m in MOTIONS:
+                exp["full"] = {m: old["full"][m] for m in MOTIONS if old and m in old.get("full", {})}
+                for m in full_motions:
                     exp["full"][m], gif = full_numbers(garment, work, m)
                     if m in GIFS:
                         shutil.copy(gif, os.path.join(tmp, f"{m}.gif"))
             elif old is not None and "full" in old:
                 exp["full"] = old["full"]
-                for m in GIFS:
-                    if os.path.isfile(os.path.join(final, f"{m}.gif")):
-                        shutil.copy(os.path.join(final, f"{m}.gif"), os.path.join(tmp, f"{m}.gif"))
+            for m in GIFS:  # the animations of the motions not run again
+                keep = os.path.join(final, f"{m}.gif")
+                if not os.path.exists(os.path.join(tmp, f"{m}.gif")) and os.path.isfile(keep):
+                    shutil.copy(keep, os.path.join(tmp, f"{m}.gif"))
         write_json(os.path.join(tmp, "expected.json"), exp)
         write_text(os.path.join(tmp, "README.md"), _readme(exp))
     return exp
@@ -250,8 +260,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--force", action="store_true")
     ap.add_argument("--no-full", action="store_true", help="keep the full numbers and animations already there")
+    ap.add_argument(
+        "--full-motions", default=",".join(MOTIONS), help="the motions to run full for (the others keep theirs)"
+    )
     a = ap.parse_args(argv)
-    exp = build(a.out, force=a.force, full=not a.no_full)
+    exp = build(a.out, force=a.force, full=not a.no_full, full_motions=tuple(a.full_motions.split(",")))
     print(json.dumps(exp.get("full", {}), indent=1))
     return 0
 

@@ -130,7 +130,8 @@ def rig_for_body(V, F, what: str, rig_path=None, report: dict | None = None) -> 
         same = next((n for n, (Vn, _) in family.items() if np.array_equal(Vn, V)), None)
         if same is not None:
             rig = family[same][1]
-            rep.update(rig="sample", rig_file=str(sample_body_path(same, "npz")))
+            # the file's name only: the report's bytes must not depend on where the checkout is
+            rep.update(rig="sample", rig_file=sample_body_path(same, "npz").name)
         else:
             sub: dict = {}
             rig = regress_rig(V, family, regressor=regressor, report=sub)
@@ -177,7 +178,7 @@ def load_posable_body(path_or_name, rig_path=None, report: dict | None = None):
         rig_path = rig_path_beside(src)
     rig = rig_for_body(V, F, src, rig_path, rep)
     if sample:
-        rep["rig"] = "sample"
+        rep.update(rig="sample", rig_file=Path(rig_path).name)
     if report is not None:
         report.update(rep)
     return V, F, rig

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from gst_filters.errors import BadParameterError
+from gst_filters.poses.rotations import matrix_quaternion, qmul, quaternion_matrix
 
 __all__ = ["skin", "skin_lbs", "skin_dqs", "blended_transforms", "SKINNINGS"]
 
@@ -42,55 +43,11 @@ def skin_lbs(V, bones, weights, T):
 
 def _to_dual_quaternions(T):
     """(b, 4) rotation quaternions (w, x, y, z) and (b, 4) dual parts of rigid transforms."""
-    R = T[:, :3, :3]
-    t = T[:, :3, 3]
-    q = _matrix_to_quaternion(R)
+    q = matrix_quaternion(T[:, :3, :3])
     # dual part: 0.5 * (0, t) * q
     tw = np.zeros((len(T), 4))
-    tw[:, 1:] = t
-    d = 0.5 * _qmul(tw, q)
-    return q, d
-
-
-def _matrix_to_quaternion(R):
-    """(b, 4) unit quaternions (w, x, y, z) of rotation matrices (Shepperd's method)."""
-    b = len(R)
-    q = np.empty((b, 4))
-    tr = np.trace(R, axis1=1, axis2=2)
-    diag = np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
-    pick = np.argmax(np.concatenate([tr[:, None], diag], axis=1), axis=1)
-    for i in range(b):
-        m = R[i]
-        k = pick[i]
-        if k == 0:
-            s = 2.0 * np.sqrt(max(1.0 + tr[i], 1e-300))
-            q[i] = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-        elif k == 1:
-            s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 1e-300))
-            q[i] = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-        elif k == 2:
-            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] + m[1, 1] - m[2, 2], 1e-300))
-            q[i] = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-        else:
-            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] - m[1, 1] + m[2, 2], 1e-300))
-            q[i] = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q
-
-
-def _qmul(a, b):
-    """Hamilton product of (..., 4) quaternions (w, x, y, z)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    tw[:, 1:] = T[:, :3, 3]
+    return q, 0.5 * qmul(tw, q)
 
 
 def blended_transforms(bones, weights, T, method: str = "dqs"):
@@ -115,22 +72,12 @@ def blended_transforms(bones, weights, T, method: str = "dqs"):
     norm = np.where(norm > 1e-12, norm, 1.0)
     qb /= norm[:, None]
     db /= norm[:, None]
-    qw, qx, qy, qz = qb.T
-    R = np.empty((len(qb), 3, 3))
-    R[:, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
-    R[:, 0, 1] = 2 * (qx * qy - qw * qz)
-    R[:, 0, 2] = 2 * (qx * qz + qw * qy)
-    R[:, 1, 0] = 2 * (qx * qy + qw * qz)
-    R[:, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
-    R[:, 1, 2] = 2 * (qy * qz - qw * qx)
-    R[:, 2, 0] = 2 * (qx * qz - qw * qy)
-    R[:, 2, 1] = 2 * (qy * qz + qw * qx)
-    R[:, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
-    # translation: 2 * d * conj(q), vector part (after the normalisation d . q = 0 is not needed)
+    R = quaternion_matrix(qb)
+    # translation: the vector part of 2 d conj(q), with the part of d along q
+    # removed (a blend of unit dual quaternions need not keep d . q = 0)
     conj = qb * np.array([1.0, -1.0, -1.0, -1.0])
-    # remove the part of d along q so that the blend is a rigid motion
     d_par = np.einsum("nc,nc->n", db, qb)[:, None] * qb
-    t = 2.0 * _qmul(db - d_par, conj)[:, 1:]
+    t = 2.0 * qmul(db - d_par, conj)[:, 1:]
     return np.concatenate([R, t[:, :, None]], axis=2)
 
 
