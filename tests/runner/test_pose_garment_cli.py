@@ -80,6 +80,7 @@ def test_fast_writes_the_key_poses_the_same_bytes_each_run(work):
     assert "fast: 2 frames" in r.output
     files = sorted(os.listdir(work / "a"))
     assert files == [
+        ".gst-output",
         "00_a_pose_body.ply",
         "00_a_pose_garment.ply",
         "01_leaning_body.ply",
