@@ -1,6 +1,8 @@
 """The filter compute_skin_weights_transfer: a garment layer takes the skin
 weights of the body layer under it, as per-vertex attributes."""
 
+import os
+
 import numpy as np
 import pymeshlab
 import pytest
@@ -13,8 +15,11 @@ from gst_filters.io.skin_weights import load_skin_weights, skin_weights_from_att
 from gst_filters.layers import add_layer, vertex_attribute_names
 from gst_filters.poses.weights import transfer_skin_weights
 
+CHECKOUT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
 NAME = "compute_skin_weights_transfer"
-GARMENT = "sample_projects/own_body/2_tshirt_semi_banana.ply"  # 2,377 vertices, on the standard body
+# 2,377 vertices, on the standard body
+GARMENT = os.path.join(CHECKOUT, "sample_projects/own_body/2_tshirt_semi_banana.ply")
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,8 @@
 """The filter generate_posed_garment: the garment layer through a motion,
 one posed body and one posed garment layer a key pose."""
 
+import os
+
 import numpy as np
 import pymeshlab
 import pytest
@@ -11,8 +13,10 @@ from gst_filters.io.bodies import load_body
 from gst_filters.io.mesh import read_mesh
 from gst_filters.layers import add_layer, layer_label
 
+CHECKOUT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
 NAME = "generate_posed_garment"
-GARMENT = "sample_projects/family_dataset/garments/tshirt_semi/pear.ply"  # 2,377 vertices, on the pear body
+GARMENT = os.path.join(CHECKOUT, "sample_projects/family_dataset/garments/tshirt_semi/pear.ply")  # on the pear body
 
 
 def meshset():

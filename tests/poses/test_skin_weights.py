@@ -2,6 +2,8 @@
 synthetic meshes for the method's properties, a T-shirt and a dress of the
 sample dataset on the pear body for the real thing."""
 
+import os
+
 import numpy as np
 import pytest
 from conftest import sphere
@@ -16,6 +18,8 @@ from gst_filters.poses.weights import (
     sparse_top_k,
     transfer_skin_weights,
 )
+
+CHECKOUT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 # ---------------------------------------------------------------- synthetic
 
@@ -204,7 +208,7 @@ def pear():
 def garment(style):
     from gst_filters.io.mesh import read_mesh
 
-    return read_mesh(f"sample_projects/dataset/garments/{style}/pear.ply")
+    return read_mesh(os.path.join(CHECKOUT, f"sample_projects/dataset/garments/{style}/pear.ply"))
 
 
 def posed(rig, rotations):
