@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from gst_filters.drape.pd_terms import deformation_singular_values
 from gst_filters.errors import GSTError
 from gst_filters.io.pose_files import load_motion, rig_for_body
 from gst_filters.io.skin_weights import skin_weights_from_attributes
 from gst_filters.layers import add_layer, layer_label, read_layer, vertex_attribute_names
+from gst_filters.poses.cloth import vertex_stretch
 from gst_filters.poses.garment import QUALITIES, PoseClothParams, garment_in_motion
 from gst_filters.registry import EnumParam, MeshParam, StringParam, params_from_settings, register_filter
 from gst_filters.self_intersection import self_intersecting_faces
@@ -24,13 +22,6 @@ def _stored_weights(ms, garment: int, n_bones: int):
     m = ms.mesh(int(garment))
     attrs = {n: m.vertex_custom_scalar_attribute_array(n) for n in names if n.startswith("skin_")}
     return skin_weights_from_attributes(attrs, f"layer {garment}", n_bones=n_bones)
-
-
-def _stretch(V, F, Dinv):
-    smax, _ = deformation_singular_values(V, F, Dinv)
-    out = np.zeros(len(V))
-    np.maximum.at(out, F.ravel(), np.repeat(smax, 3))
-    return out
 
 
 @register_filter(
@@ -90,7 +81,7 @@ def generate_posed_garment(ms, *, body: int, garment: int, motion: str, quality:
     layers = {}
     for name, k in sorted(fr.key.items(), key=lambda kv: (kv[1], kv[0])):
         add_layer(ms, fr.body[k], Fb, f"{name}_body")
-        q = _stretch(fr.V[k], gm.cloth.F, gm.cloth.Dinv)
+        q = vertex_stretch(gm.cloth, fr.V[k])
         layers[name] = add_layer(ms, fr.V[k], Fg, f"{label}_{name}", quality=q, color_range=(1.0, 1.1))
     return {
         "motion": mo.name,

@@ -247,6 +247,15 @@ def relax(cloth: Cloth, X, sdf: BodySDF, rounds: int, passes: int = 50) -> None:
         project_body(X, X.copy(), sdf, prm.clearance, known=sysm.body_known)
 
 
+def vertex_stretch(cloth: Cloth, X) -> np.ndarray:
+    """(n,) the largest stretch of the triangles around each vertex of the
+    garment at ``X`` (against its rest: 1 none)."""
+    smax, _ = deformation_singular_values(X, cloth.F, cloth.Dinv)
+    out = np.zeros(len(X))
+    np.maximum.at(out, cloth.F.ravel(), np.repeat(smax, 3))
+    return out
+
+
 def frame_gates(cloth: Cloth, X, sdf, self_intersections=None) -> dict:
     """A frame's figures: the deepest vertex inside the body (exact
     distance), the stretch (largest singular value against the rest) and,

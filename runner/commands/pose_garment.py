@@ -10,15 +10,14 @@ import os
 import time
 
 import click
-import numpy as np
 
-from gst_filters.drape.pd_terms import deformation_singular_values
 from gst_filters.errors import BadParameterError
 from gst_filters.evaluation.animation import write_animation
 from gst_filters.io.atomic import staging_folder, write_json, write_text
 from gst_filters.io.mesh import read_mesh, write_mesh
 from gst_filters.io.pose_files import load_motion, load_posable_body
 from gst_filters.io.skin_weights import load_skin_weights, save_skin_weights
+from gst_filters.poses.cloth import vertex_stretch
 from gst_filters.poses.garment import QUALITIES, GarmentMotion, PoseClothParams, garment_in_motion
 from gst_filters.self_intersection import self_intersecting_faces
 from runner.commands.pose import pose_group
@@ -26,14 +25,6 @@ from runner.frames import OUTPUT_KIND, check_frames_folder
 from runner.mlp import ProjectLayer, project_text
 
 COMMANDS: list = []  # the command joins the ``pose`` group, which runner.commands.pose registers
-
-
-def vertex_stretch(V, F, Dinv) -> np.ndarray:
-    """(n,) the largest stretch of the triangles around each vertex."""
-    smax, _ = deformation_singular_values(V, F, Dinv)
-    out = np.zeros(len(V))
-    np.maximum.at(out, F.ravel(), np.repeat(smax, 3))
-    return out
 
 
 def _write_layers(tmp: str, gm: GarmentMotion, body_F, quality: str) -> list[ProjectLayer]:
@@ -44,7 +35,7 @@ def _write_layers(tmp: str, gm: GarmentMotion, body_F, quality: str) -> list[Pro
     if quality == "full":
         os.makedirs(os.path.join(tmp, "frames"))
         for k in range(len(fr.times)):
-            q = vertex_stretch(fr.V[k], F, gm.cloth.Dinv)
+            q = vertex_stretch(gm.cloth, fr.V[k])
             write_mesh(
                 os.path.join(tmp, "frames", f"garment_{k:04d}.ply"), fr.V[k], F, quality=q, single_precision=True
             )
@@ -53,7 +44,7 @@ def _write_layers(tmp: str, gm: GarmentMotion, body_F, quality: str) -> list[Pro
         body = f"{i:02d}_{name}_body.ply"
         garment = f"{i:02d}_{name}_garment.ply"
         write_mesh(os.path.join(tmp, body), fr.body[k], body_F, single_precision=True)
-        q = vertex_stretch(fr.V[k], F, gm.cloth.Dinv)
+        q = vertex_stretch(gm.cloth, fr.V[k])
         write_mesh(os.path.join(tmp, garment), fr.V[k], F, quality=q, single_precision=True)
         layers += [
             ProjectLayer(f"{name}_body", body, visible=i == 0),
@@ -69,7 +60,7 @@ def _write_animation(tmp: str, gm: GarmentMotion, body_F, quality: str, fps: flo
     frames = [
         [
             (fr.body[k], body_F, (0.78, 0.78, 0.78, 1.0)),
-            (fr.V[k], gm.cloth.F, vertex_stretch(fr.V[k], gm.cloth.F, gm.cloth.Dinv)),
+            (fr.V[k], gm.cloth.F, vertex_stretch(gm.cloth, fr.V[k])),
         ]
         for k in order
     ]
