@@ -32,7 +32,7 @@ from gst_filters.errors import (
     UnknownFilterError,
 )
 from gst_filters.layers import read_layer
-from gst_filters.numba_cache import ensure_cache_dir
+from gst_filters.numba_cache import ensure_cache_dir, prefer_openmp
 from gst_filters.registry import (
     Absolute,
     Percentage,
@@ -45,6 +45,7 @@ from gst_filters.registry import (
 __version__ = "0.1.0"
 
 ensure_cache_dir()  # before any kernel module imports numba
+prefer_openmp()
 
 __all__ = [
     "apply_filter",

@@ -20,7 +20,7 @@ import stat
 import sys
 import tempfile
 
-__all__ = ["ensure_cache_dir"]
+__all__ = ["ensure_cache_dir", "prefer_openmp"]
 
 
 def _can_create(path: str) -> bool:
@@ -73,3 +73,18 @@ def ensure_cache_dir() -> None:
     numba = sys.modules.get("numba")
     if numba is not None:  # imported before us: its configuration is read already
         numba.core.config.CACHE_DIR = path
+
+
+def prefer_openmp() -> None:
+    """OpenMP first among numba's threading layers, unless the user chose
+    (``NUMBA_THREADING_LAYER``, ``NUMBA_THREADING_LAYER_PRIORITY``): numba
+    otherwise tries TBB first and warns on every run where an old TBB is
+    installed (Debian's 2021.5).  The parallel kernels write disjoint rows,
+    so their bytes do not depend on the layer or the thread count."""
+    if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
+        return
+    numba = sys.modules.get("numba")
+    if numba is None:
+        os.environ["NUMBA_THREADING_LAYER_PRIORITY"] = "omp workqueue tbb"
+    else:  # imported before us: its configuration is read already
+        numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]

@@ -88,7 +88,15 @@ class Correspondence:
 
 
 def garment_body_correspondence(
-    V_body, F_body, V_garment, F_garment, *, max_distance: float = 0.08, body_tree=None, bounded: bool = False
+    V_body,
+    F_body,
+    V_garment,
+    F_garment,
+    *,
+    max_distance: float = 0.08,
+    body_tree=None,
+    bounded: bool = False,
+    pass2=None,
 ) -> Correspondence:
     """Both passes of the nearest-centroid correspondence.
 
@@ -107,6 +115,9 @@ def garment_body_correspondence(
         search pass 1 only within ``max_distance`` (faster): body triangles
         beyond get ``body_to_garment = -1`` and ``body_distance = inf``
         (they are not covered either way).
+    pass2 : (garment_to_body, garment_distance), optional
+        pass 2 where it is known already (the query of the garment's
+        centroids in ``body_tree``).
 
     Returns
     -------
@@ -125,7 +136,10 @@ def garment_body_correspondence(
         k1 = np.where(far, -1, k1)
     else:
         d1, k1 = tree_g.query(cb, k=1, workers=-1)
-    d2, k2 = tree_b.query(cg, k=1, workers=-1)
+    if pass2 is None:
+        d2, k2 = tree_b.query(cg, k=1, workers=-1)
+    else:
+        k2, d2 = pass2
     return Correspondence(
         body_to_garment=np.asarray(k1, dtype=np.int64),
         body_distance=np.asarray(d1, dtype=np.float64),

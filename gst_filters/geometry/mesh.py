@@ -1,6 +1,6 @@
 """Small mesh utilities shared by the kernels: validation (of a mesh, and of
 a garment's units and placement on a body), normals, areas, vertex-face
-incidence, connected components, boundary vertices."""
+incidence, connected components, boundary vertices, one point per cube."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ __all__ = [
     "vertex_face_incidence",
     "vertex_components",
     "boundary_vertices",
+    "cube_representatives",
 ]
 
 
@@ -164,3 +165,22 @@ def boundary_vertices(F, n_vertices: int) -> np.ndarray:
     mask[b // n_vertices] = True
     mask[b % n_vertices] = True
     return mask
+
+
+def cube_representatives(P, cell: float) -> np.ndarray:
+    """One point of ``P`` (n, d) per cube of side ``cell`` of the grid
+    aligned with the origin: the point nearest the cube's centre, the lower
+    index on a tie; the indices ascending.  The same indices for the same
+    points whatever else is computed."""
+    P = np.asarray(P, dtype=np.float64)
+    n = P.shape[0]
+    if n == 0:
+        return np.arange(0)
+    key = np.floor(P / cell).astype(np.int64)
+    d = np.linalg.norm(P - (key + 0.5) * cell, axis=1)
+    # lexsort: the last key is the primary one
+    order = np.lexsort((np.arange(n), d) + tuple(key[:, j] for j in reversed(range(P.shape[1]))))
+    ks = key[order]
+    first = np.ones(n, dtype=bool)
+    first[1:] = np.any(ks[1:] != ks[:-1], axis=1)
+    return np.sort(order[first])

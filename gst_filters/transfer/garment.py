@@ -48,7 +48,7 @@ from gst_filters.geometry.curvature import fold_curvature, fold_curvature_differ
 from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.geometry.mesh import check_garment_on_body, validate_mesh
 from gst_filters.transfer.any_body import AnyBodyModel
-from gst_filters.transfer.field import displacement_field, mirror_symmetric
+from gst_filters.transfer.field import field_operator, mirror_symmetric, samples_key
 from gst_filters.transfer.learn import BodyPair, garment_features
 from gst_filters.transfer.likeness import likeness_weights, looseness_log, style_misses
 from gst_filters.transfer.model import DeformationModel, mesh_hashes
@@ -172,8 +172,10 @@ class GarmentTransfer:
         #: (model, settings, displacement) of the last field evaluated (the
         #: model held, so that `is` identifies it)
         self._field_cache: tuple | None = None
-        #: (model, kappa, likeness points, misses) of the last likeness measured
+        #: (samples key, kappa, cell), likeness points, misses of the last likeness measured
         self._likeness_cache: tuple | None = None
+        #: (samples key and settings, FieldOperator) of the last field's queries and fits
+        self._operator_cache: tuple | None = None
         t_corr = self._correspond()
         # the system at the default anchor length: its matrix's pattern gives
         # the vertex adjacency of the collision step (every anchor length's
@@ -187,8 +189,9 @@ class GarmentTransfer:
         t0 = time.perf_counter()
         self.cb = face_centroids(self.Vb, self.Fb)
         self.tree = cKDTree(self.cb, leafsize=32, balanced_tree=False, compact_nodes=False)
-        _, g2b = self.tree.query(face_centroids(self.Vg, self.Fg), k=1, workers=-1)
+        d2, g2b = self.tree.query(face_centroids(self.Vg, self.Fg), k=1, workers=-1)
         self.garment_to_body = np.asarray(g2b, dtype=np.int64)
+        self._garment_distance = np.asarray(d2, dtype=np.float64)
         # a vertex takes the body triangle of one of its faces (any: they are
         # neighbours); isolated vertices query the tree
         n, m = self.Vg.shape[0], self.Fg.shape[0]
@@ -207,7 +210,10 @@ class GarmentTransfer:
         first use and kept; factorised on its first solve)."""
         a = float(anchor_length)
         if a not in self._solvers:
-            self._solvers[a] = GarmentSolver(self.Vg, self.Fg, anchor_length=a, backend=self._backend)
+            if self._solvers:  # (the operators of the first one serve every length)
+                self._solvers[a] = next(iter(self._solvers.values())).with_anchor_length(a)
+            else:
+                self._solvers[a] = GarmentSolver(self.Vg, self.Fg, anchor_length=a, backend=self._backend)
         return self._solvers[a]
 
     @property
@@ -232,6 +238,8 @@ class GarmentTransfer:
                 self.Fg,
                 max_distance=float(model.params["max_distance"]),
                 body_tree=self.tree,
+                bounded=True,  # (the features read the covered triangles only)
+                pass2=(self.garment_to_body, self._garment_distance),
             )
             self._features[key] = garment_features(body, corr, self.Vg, self.Fg)
         return self._features[key]
@@ -286,8 +294,9 @@ class GarmentTransfer:
         # the misses depend on the model and the offset scale only: the
         # tuning's whole-garment likeness and the field's local one share them
         cached = self._likeness_cache
-        if cached is not None and cached[0] is model and cached[1] == (kap, params.field_likeness_cell):
-            sub, C = cached[2], cached[3]
+        lkey = (samples_key(model), kap, params.field_likeness_cell)
+        if cached is not None and cached[0] == lkey:
+            sub, C = cached[1], cached[2]
         else:
             sub, C = style_misses(
                 model,
@@ -299,7 +308,7 @@ class GarmentTransfer:
                 kap=kap,
                 cell=params.field_likeness_cell,
             )
-            self._likeness_cache = (model, (kap, params.field_likeness_cell), sub, C)
+            self._likeness_cache = (lkey, sub, C)
         s = params.field_looseness_scale
         log_like = looseness_log(model.train_features, self.features(model), s) if s > 0 else None
         return likeness_weights(
@@ -349,26 +358,36 @@ class GarmentTransfer:
             params.field_likeness_cell,
             mirrored,
             params.field_neighbours,
+            params.field_cell,
             hashlib.sha1(V_t.tobytes()).hexdigest(),
         )
         cached = self._field_cache
         if cached is not None and cached[0] is model and cached[1] == key:
             return cached[2], mirrored
-        tau = params.field_offset_scale
-        off: dict[str, Any] = {}
-        if tau > 0:
-            off = dict(offsets=self.offsets(), sample_offsets=np.asarray(model.field_offsets), offset_scale=tau)
-        disp = displacement_field(
-            model,
-            self.Vg,
-            fallback=fallback,
-            sigma=params.field_sigma,
-            slope_ridge=params.field_slope_ridge,
-            mirror=mirrored,
-            neighbours=params.field_neighbours,
-            style_weights=self.style_weights(model, params),
-            **off,
-        )
+        # the queries and fits depend on the training garments on the
+        # standard body only: models with the same ones (one per target
+        # body of a size run) share them
+        okey = (samples_key(model),) + key[:-1]
+        if self._operator_cache is None or self._operator_cache[0] != okey:
+            tau = params.field_offset_scale
+            off: dict[str, Any] = {}
+            if tau > 0:
+                off = dict(offsets=self.offsets(), offset_scale=tau)
+            self._operator_cache = None  # (its memory free before the next one is made)
+            op = field_operator(
+                model,
+                self.Vg,
+                with_fallback=True,
+                sigma=params.field_sigma,
+                slope_ridge=params.field_slope_ridge,
+                mirror=mirrored,
+                neighbours=params.field_neighbours,
+                style_weights=self.style_weights(model, params),
+                cell=params.field_cell,
+                **off,
+            )
+            self._operator_cache = (okey, op)
+        disp = self._operator_cache[1].apply(model.field_displacements, fallback)
         self._field_cache = (model, key, disp)
         return disp, mirrored
 
@@ -444,6 +463,8 @@ class GarmentTransfer:
         anchors = self._body_anchors(V_t)
         if params.mode == "field":
             t_f = time.perf_counter()
+            if body is None:  # (one query structure for the mirror test and the collision step)
+                body = SurfaceQuery(V_t, self.Fb, what="target body")
             model = cast(DeformationModel, model)  # (body_field checked it)
             solver, a_len, tuned = self._field_solver(model, params)
             solver.factor  # noqa: B018 (factorised here: its time is not the solve's)

@@ -56,7 +56,7 @@ from gst_filters.geometry.correspondence import (
     garment_body_correspondence,
 )
 from gst_filters.geometry.fit_metrics import SurfaceQuery
-from gst_filters.geometry.mesh import face_areas, validate_mesh
+from gst_filters.geometry.mesh import cube_representatives, face_areas, validate_mesh
 from gst_filters.transfer.model import DeformationModel, mesh_hashes
 
 __all__ = [
@@ -213,13 +213,7 @@ def field_sample_indices(V, F, *, cell: float | None = None) -> np.ndarray:
     E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     if float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1))) >= cell:
         return np.arange(n)
-    key = np.floor(V / cell).astype(np.int64)
-    d = np.linalg.norm(V - (key + 0.5) * cell, axis=1)
-    order = np.lexsort((np.arange(n), d, key[:, 2], key[:, 1], key[:, 0]))
-    ks = key[order]
-    first = np.ones(n, dtype=bool)
-    first[1:] = np.any(ks[1:] != ks[:-1], axis=1)
-    return np.sort(order[first])
+    return cube_representatives(V, cell)
 
 
 def build_training_set(

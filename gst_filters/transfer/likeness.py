@@ -21,6 +21,9 @@ like the garment"):
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
@@ -67,10 +70,16 @@ def style_misses(
     sub = field_sample_indices(V, F, cell=cell)
     Pq = np.c_[V[sub], kap * offsets[sub]] if kap > 0 else V[sub]
     C = np.ones((sub.shape[0], len(trees)))
-    for i, tr in enumerate(trees):
-        if tr is not None:
-            d, _ = tr.query(Pq, k=1)  # (one thread: a few thousand points)
-            C[:, i] = np.minimum(1.0, (d / sigma) ** 2)
+
+    def miss(i: int) -> None:
+        # farther than sigma is a miss of 1 (inf here); one column a style
+        d, _ = trees[i].query(Pq, k=1, distance_upper_bound=sigma)
+        C[:, i] = np.minimum(1.0, (d / sigma) ** 2)
+
+    # the styles' small queries spread over the cores (the trees release
+    # the interpreter's lock), not each query split
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        list(pool.map(miss, [i for i, tr in enumerate(trees) if tr is not None]))
     return sub, C
 
 

@@ -104,6 +104,12 @@ class TransferParams(Settings):
     field_looseness_scale: float = setting(
         0.5, "Mode field: scale of the styles' likeness to the garment in looseness (0: off)", ge=0.0
     )
+    field_cell: float = setting(
+        0.015,
+        "Mode field: the field fitted at one point per cube of this side in its metric (place, and the offset "
+        "scaled), the other vertices taking the nearest such fit extended by its slopes (0: fitted at every vertex)",
+        ge=0.0,
+    )
     field_likeness_cell: float = setting(
         0.03, "Mode field: the cell of the garment points at which the likeness is measured", gt=0.0
     )

@@ -27,6 +27,7 @@ garment); shorter detail (folds) follows the transforms.
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
@@ -173,19 +174,19 @@ class GarmentSolver:
         mass = np.bincount(F.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
         floor = 1e-6 * float(mass[mass > 0].mean())
         self.mass = np.maximum(mass, floor)
-        self.lam = 1.0 / float(anchor_length) ** 2
         rows = np.repeat(F, 3, axis=1).ravel()
         cols = np.tile(F, (1, 3)).ravel()
         diag = np.arange(n)
-        K = sp.csc_matrix(
-            (
-                np.concatenate([Wl.ravel(), self.lam * self.mass]),
-                (np.concatenate([rows, diag]), np.concatenate([cols, diag])),
-            ),
+        # the cotangent Laplacian with every diagonal entry stored (0 where
+        # a vertex has no triangle), so that every anchor length's matrix
+        # is it plus the anchors' diagonal, in one pattern
+        L = sp.csc_matrix(
+            (np.concatenate([Wl.ravel(), np.zeros(n)]), (np.concatenate([rows, diag]), np.concatenate([cols, diag]))),
             shape=(n, n),
         )
-        K.sum_duplicates()
-        self.K = K
+        L.sum_duplicates()
+        self._laplacian = L
+        self._set_anchor_length(anchor_length)
         # the divergence operator B (n x 3m): rhs[v, r] = sum over the
         # corners (k, i) at v of sum_s T_k[r, s] a_k gB_ki[s], i.e.
         # B[v, s m + k] = sum_i [F_ki = v] a_k gB_ki[s], applied to
@@ -197,6 +198,25 @@ class GarmentSolver:
         self._backend = backend
         self._lu: SPDFactor | None = None
         self.factor_seconds = time.perf_counter() - t0
+
+    def _set_anchor_length(self, anchor_length: float) -> None:
+        """``lam`` and ``K = L + lam M`` for this anchor length."""
+        self.lam = 1.0 / float(anchor_length) ** 2
+        self.K = (self._laplacian + sp.diags(self.lam * self.mass, format="csc")).tocsc()
+        self.K.sort_indices()
+
+    def with_anchor_length(self, anchor_length: float) -> GarmentSolver:
+        """The same garment's system at another anchor length: the
+        operators shared, the matrix assembled anew (not yet factorised);
+        the same numbers as a solver made from the garment at that length."""
+        if not (anchor_length > 0 and np.isfinite(anchor_length)):
+            raise BadParameterError(f"anchor_length must be > 0, got {anchor_length!r}")
+        t0 = time.perf_counter()
+        out = copy.copy(self)
+        out._set_anchor_length(anchor_length)
+        out._lu = None
+        out.factor_seconds = time.perf_counter() - t0
+        return out
 
     @property
     def factor(self) -> SPDFactor:
@@ -237,8 +257,9 @@ class GarmentSolver:
         return self.factor.solve(rhs)
 
     def neighbours(self) -> sp.csr_matrix:
-        """Row-normalised vertex adjacency (n x n), from the matrix's pattern."""
-        K = self.K.tocsr()
+        """Row-normalised vertex adjacency (n x n), from the Laplacian's
+        pattern (every edge of a triangle, whatever its weight)."""
+        K = self._laplacian.tocsr()
         A = sp.csr_matrix((np.ones(K.indices.shape[0]), K.indices, K.indptr), shape=K.shape)
         A.setdiag(0.0)
         A.eliminate_zeros()

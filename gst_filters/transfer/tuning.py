@@ -138,8 +138,22 @@ def without_styles(model, drop):
     if model.tuning_terms is not None:
         kw["tuning_terms"] = np.asarray(model.tuning_terms)[keep]
     out = dataclasses.replace(model, **kw)
-    for cache in ("_field_trees", "_style_trees"):
+    for cache in ("_field_trees", "_style_trees", "_field_parent"):
         out.__dict__.pop(cache, None)
+    if len(model.field_offsets) == per_sample.shape[0]:
+        # the field's query structures are the model's with these samples
+        # left out (transfer.field.parent_view); a copy of a copy points at
+        # the first model
+        parent = vars(model).get("_field_parent")
+        if parent is not None:
+            root, root_keep, root_styles = parent
+            sel = np.flatnonzero(root_keep)
+            per_sample = np.zeros(root_keep.shape[0], dtype=bool)
+            per_sample[sel[np.repeat(keep, counts)]] = True
+            keep_styles = np.zeros(root_styles.shape[0], dtype=bool)
+            keep_styles[np.flatnonzero(root_styles)[keep]] = True
+            model, keep = root, keep_styles
+        out.__dict__["_field_parent"] = (model, per_sample, keep)
     return out
 
 

@@ -84,7 +84,7 @@ def style_terms(
                 int(res.stats.get("inside_1mm", 0)),
             )
         )
-    gt._field_cache = gt._likeness_cache = None  # (they hold the model)
+    gt._field_cache = gt._likeness_cache = gt._operator_cache = None  # (the model's, and their memory)
     return np.asarray(out, dtype=np.float64)
 
 
