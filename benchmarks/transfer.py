@@ -30,12 +30,20 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
   the displacement field (the styles' likeness around each vertex and in
   looseness, the local-linear fit) and the solve;
 * size run: the 18k garment to 20 target bodies, factorising once: the
-  first body (with factorisation) and the median of each further body.
+  first body (with factorisation) and the median of each further body,
+  in mode mean and in mode field.
   From the dataset, the 20 bodies are blends of its three bodies (same
   topology), each with a model learned from 5 blended garment pairs (not
-  timed).
+  timed): the same training garments on the standard body, so mode
+  field's queries and fits are made once;
+* limit: the factorisation-bound cost of a transfer of the 78k garment
+  (its system assembled and factorised, one solve, the signed distance
+  of its vertices to the target body), the floor mode field is read
+  against.
 
-Peak RSS is the process's maximum resident set size.
+Peak RSS: of a fresh process that learns the model, tunes it for the 78k
+garment and transfers it in mode field, and of one that reads that model
+file and transfers (the user's ``gst transfer``).
 
     python benchmarks/transfer.py [--runs 5] [--synthetic] [--no-field]
 """
@@ -55,9 +63,12 @@ sys.path.insert(0, ROOT)
 import numpy as np
 
 from gst_filters.dataset.synthetic import body_mesh, garment_mesh, random_body_params, random_style
+from gst_filters.geometry.fit_metrics import SurfaceQuery
 from gst_filters.geometry.sparse_solve import resolve_backend
 from gst_filters.transfer.garment import GarmentTransfer
 from gst_filters.transfer.learn import build_training_set, fit_model
+from gst_filters.transfer.params import TransferParams
+from gst_filters.transfer.solver import GarmentSolver
 from gst_filters.transfer.tuning_measure import tune_for_garment
 
 BODY_RES = (160, 110)
@@ -129,7 +140,7 @@ def synthetic_data(args, rng):
     return Vs, F, Vt, pairs, garments, bodies, models, desc
 
 
-def dataset_data(args, rng):
+def dataset_data(args, rng, size_run=True):
     from gst_filters.dataset.read import read_dataset
 
     ds = read_dataset(args.dataset)
@@ -146,7 +157,7 @@ def dataset_data(args, rng):
     # 5 blended pairs (the same blend of each style's drapes)
     others = [b for b in sorted(ds.bodies) if b != ds.standard_body]
     bodies, models = [], []
-    for _ in range(args.bodies):
+    for _ in range(args.bodies if size_run else 0):
         w = rng.dirichlet(np.ones(len(others)))
         Vb = Vs + sum(wi * (ds.bodies[b][0] - Vs) for wi, b in zip(w, others))
         p = []
@@ -206,6 +217,7 @@ def time_transfers(mode, model, data, runs, kw, rows, inside, totals):
             # styles' rows; learn-time work, timed on its own)
             t0 = time.perf_counter()
             m = tune_for_garment(model, pairs, Vs, Vt, F, Vg, Fg)
+            totals[f"tune {label}"] = time.perf_counter() - t0
             rows.append(
                 _row(f"tune for the {label} garment (3 styles)", "", "", "", "", "", f"{time.perf_counter() - t0:.3f}")
             )
@@ -225,7 +237,7 @@ def time_transfers(mode, model, data, runs, kw, rows, inside, totals):
         totals[f"{label} {mode}"] = float(median(st[:, 4]))
 
 
-def time_size_run(Vs, F, garment, bodies, models, runs, kw):
+def time_size_run(Vs, F, garment, bodies, models, runs, kw, mode="mean"):
     """``(first body, each further body)``: one garment to many target bodies."""
     _, Vg, Fg = garment
     size_runs, firsts = [], []
@@ -235,12 +247,75 @@ def time_size_run(Vs, F, garment, bodies, models, runs, kw):
         per = []
         for Vb, m in zip(bodies, models):
             t1 = time.perf_counter()
-            gt.to_body(Vb, model=m, mode="mean")
+            gt.to_body(Vb, model=m, mode=mode)
             per.append(time.perf_counter() - t1)
         if i:
             firsts.append(per[0] + (time.perf_counter() - t0 - sum(per)))
             size_runs.append(median(per[1:]))
     return median(firsts), median(size_runs)
+
+
+def time_limit(Vs, F, Vt, garment, runs, kw):
+    """The factorisation-bound limit of a transfer: the garment's system at
+    mode field's tight anchor length assembled and factorised, one solve
+    (three right-hand sides) and the signed distance of its vertices to the
+    target body (open3d), median seconds."""
+    _, Vg, Fg = garment
+    ts = []
+    for i in range(runs + 1):
+        t0 = time.perf_counter()
+        solver = GarmentSolver(Vg, Fg, anchor_length=TransferParams().field_anchor_length, **kw)
+        X = solver.solve(np.broadcast_to(np.eye(3), (Fg.shape[0], 3, 3)), Vg)
+        SurfaceQuery(Vt, F, what="target body").signed_distance(X)
+        if i:
+            ts.append(time.perf_counter() - t0)
+    return median(ts)
+
+
+def peak_transfer_memory(args, label):
+    """Peak RSS (MiB) of a fresh process that learns the model, tunes it for
+    the ``label`` garment and transfers it in mode field (the default), and
+    of one that only reads the tuned model and transfers."""
+    import json
+    import subprocess
+    import tempfile
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for what in ("learn+tune+transfer", "transfer"):
+            cmd = [sys.executable, os.path.abspath(__file__), "--memory-child", label, "--memory-dir", tmp]
+            cmd += ["--dataset", args.dataset, "--target", args.target] + (
+                ["--memory-transfer-only"] if what == "transfer" else []
+            )
+            res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            out[what] = json.loads(res.stdout.strip().splitlines()[-1])["peak_mib"]
+    return out
+
+
+def memory_child(args):
+    """The child of :func:`peak_transfer_memory`: prints its peak RSS."""
+    import json
+
+    from gst_filters.io.model_file import load_model, save_model
+
+    path = os.path.join(args.memory_dir, "model.npz")
+    garment = os.path.join(args.memory_dir, "garment.npz")
+    if args.memory_transfer_only:
+        from gst_filters.dataset.read import read_dataset
+
+        ds = read_dataset(args.dataset)
+        Vs, F = ds.bodies[ds.standard_body]
+        Vt, _ = ds.bodies[args.target]
+        g = np.load(garment)
+        GarmentTransfer(Vs, F, g["V"], g["F"]).to_body(Vt, model=load_model(path))
+    else:
+        Vs, F, Vt, pairs, garments = dataset_data(args, np.random.default_rng(0), size_run=False)[:5]
+        _, Vg, Fg = garments[args.memory_child]
+        np.savez(garment, V=Vg, F=Fg)
+        m = tune_for_garment(fit_model(build_training_set(Vs, Vt, F, pairs)), pairs, Vs, Vt, F, Vg, Fg)
+        save_model(m, path)
+        GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=m)
+    print(json.dumps({"peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 
 
 def print_table(rows):
@@ -270,7 +345,12 @@ def main(argv=None):
     ap.add_argument("--synthetic", action="store_true", help="generated bodies and garments")
     ap.add_argument("--backend", default=None, help="sparse backend: auto, cholmod, splu")
     ap.add_argument("--no-field", dest="field", action="store_false", help="time mode mean only (not mode field too)")
+    ap.add_argument("--memory-child", help=argparse.SUPPRESS)
+    ap.add_argument("--memory-dir", help=argparse.SUPPRESS)
+    ap.add_argument("--memory-transfer-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.memory_child:
+        return memory_child(args)
     rng = np.random.default_rng(0)
     Vs, F, Vt, pairs, garments, bodies, models, desc = (synthetic_data if args.synthetic else dataset_data)(args, rng)
     backend = resolve_backend(args.backend)
@@ -295,14 +375,38 @@ def main(argv=None):
             f"first {first:.3f}, each further {further:.4f}",
         )
     )
-    rss_mean = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    limit = time_limit(Vs, F, Vt, garments["78k"], args.runs, kw)
+    rows.append(
+        _row(
+            "limit 78k: factorisation + solve + signed distance",
+            f"{garments['78k'][1].shape[0]}",
+            "",
+            "",
+            "",
+            "",
+            f"{limit:.3f}",
+        )
+    )
+    further_field = None
     if args.field:  # mode field (the default), after the rest
         time_transfers("field", model, data, args.runs, kw, rows, inside, totals)
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        first_f, further_field = time_size_run(Vs, F, garments["18k"], bodies, models, args.runs, kw, mode="field")
+        rows.append(
+            _row(
+                f"size run 18k x {len(bodies)} (field)",
+                f"{garments['18k'][1].shape[0]}",
+                "",
+                "",
+                "",
+                "",
+                f"first {first_f:.3f}, each further {further_field:.4f}",
+            )
+        )
     print_table(rows)
+    mem = peak_transfer_memory(args, "78k") if args.field and not args.synthetic else {}
     print(
-        f"peak RSS: {rss_mean:.0f} MiB with mode mean (learning, transfers, size run)"
-        + (f", {rss:.0f} MiB with mode field and its tuning too" if args.field else "")
+        "peak RSS of a fresh process, 78k garment, mode field: "
+        + ", ".join(f"{k} {v:.0f} MiB" for k, v in mem.items())
         + "; vertices > 1 mm inside the target body after each transfer: "
         + ", ".join(f"{k} {v}" for k, v in inside.items())
     )
@@ -311,9 +415,13 @@ def main(argv=None):
             ("learn", float(learn_row[-1]), 5.0),
             ("transfer 78k (mean)", totals.get("78k mean"), 1.0),
             ("transfer 78k (field)", totals.get("78k field"), 1.0),
+            ("transfer 78k (field) / its limit", totals.get("78k field", 0.0) / limit if args.field else None, 1.25),
             ("transfer 18k (field)", totals.get("18k field"), 0.3),
-            ("each further body 18k (mean)", further, 0.1),
-            ("peak RSS (MiB)", rss, 1536.0),
+            ("tune for the 78k garment", totals.get("tune 78k"), 2.0),
+            ("each further body 18k (mean)", further, 0.05),
+            ("each further body 18k (field)", further_field, 0.05),
+            ("peak RSS, learn+tune+transfer 78k (MiB)", mem.get("learn+tune+transfer"), 1024.0),
+            ("peak RSS, transfer 78k from the model file (MiB)", mem.get("transfer"), 1024.0),
         ]
     )
 
