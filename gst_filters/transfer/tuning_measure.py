@@ -71,19 +71,24 @@ def style_terms(
     c = check_candidates(candidates)
     a_c = check_anchors(anchors, c.size)
     out = []
+    # candidates that give this garment the same anchor length (every loose
+    # length, for a garment as tight as the tight offset) give the same
+    # transfer: measured once
+    by_length: dict[float, float] = {}
     for b, a in zip(c, a_c):
         p = params.replace(field_anchor_loose=float(b), **({"field_anchor_length": float(a)} if a > 0 else {}))
-        res = gt.to_body(V_target_body, model=model_without, params=p, body=body_query)
-        r = fold_curvature(res.V, F)
-        out.append(
-            floor_term(
+        length = gt.field_anchor(p, float(b))
+        if length not in by_length:
+            res = gt.to_body(V_target_body, model=model_without, params=p, body=body_query)
+            r = fold_curvature(res.V, F)
+            by_length[length] = floor_term(
                 float(np.abs(r - rA).mean()),
                 r_red,
                 float(q.distance(res.V).mean()) * 1000.0,
                 pushed_surface_mean,
                 int(res.stats.get("inside_1mm", 0)),
             )
-        )
+        out.append(by_length[length])
     gt._field_cache = gt._likeness_cache = gt._operator_cache = None  # (the model's, and their memory)
     return np.asarray(out, dtype=np.float64)
 
