@@ -455,3 +455,30 @@ def test_learn_filter_and_cli_tune_tight(sample, tmp_path):
         main, ["learn", str(root), "--target", "pear", "-o", str(tmp_path / "d.npz"), "--tune-for", str(garment)]
     )
     assert r.exit_code == 0 and load_model(tmp_path / "d.npz").tuning_anchor is None
+
+
+def test_candidates_of_one_anchor_length_are_measured_once(sample, tuned, monkeypatch):
+    # a garment as tight as the tight offset takes the tight anchor length
+    # whatever the loose candidate: one transfer gives every candidate's term
+    model, _ = tuned
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    s = str(model.style_names[1])
+    VA, VB, FA = sample.styles[s]["banana"][0], sample.styles[s]["pear"][0], sample.styles[s]["banana"][1]
+    gt = GarmentTransfer(Vs, F, VA, FA)
+    others = tuning.without_styles(model, s)
+    q = SurfaceQuery(Vt, F)
+    free = tuning_measure.style_terms(gt, others, Vt, VB, q, tuning.FIELD_TUNE_LOOSE)
+    calls = []
+    real = GarmentTransfer.to_body
+    monkeypatch.setattr(GarmentTransfer, "to_body", lambda self, *a, **k: calls.append(k) or real(self, *a, **k))
+    tight = P0.replace(field_anchor_offsets=(1.0, 2.0))  # every offset below the tight one
+    got = tuning_measure.style_terms(gt, others, Vt, VB, q, tuning.FIELD_TUNE_LOOSE, params=tight)
+    assert len(calls) == 1 and np.ptp(got) == 0.0
+    res = real(gt, Vt, model=others, params=tight.replace(mode="field", field_anchor_loose=0.03), body=q)
+    assert res.stats["field_anchor_length"] == P0.field_anchor_length
+    calls.clear()
+    tuning_measure.style_terms(gt, others, Vt, VB, q, tuning.FIELD_TUNE_LOOSE)
+    lengths = {gt.field_anchor(P0.replace(field_anchor_loose=b), b) for b in tuning.FIELD_TUNE_LOOSE}
+    assert len(calls) == len(lengths) > 1  # (this style is looser than the tight offset)
+    np.testing.assert_array_equal(tuning_measure.style_terms(gt, others, Vt, VB, q, tuning.FIELD_TUNE_LOOSE), free)
