@@ -168,6 +168,7 @@ class GarmentTransfer:
         self._features: dict = {}
         self._solvers: dict[float, GarmentSolver] = {}
         self._offsets: np.ndarray | None = None
+        self._std_query: SurfaceQuery | None = None
         self._symmetric: dict[str, bool] = {}
         #: (model, settings, displacement) of the last field evaluated (the
         #: model held, so that `is` identifies it)
@@ -244,10 +245,17 @@ class GarmentTransfer:
             self._features[key] = garment_features(body, corr, self.Vg, self.Fg)
         return self._features[key]
 
+    @property
+    def standard_query(self) -> SurfaceQuery:
+        """A query structure of the standard body, made once."""
+        if self._std_query is None:
+            self._std_query = SurfaceQuery(self.Vb, self.Fb, what="standard body")
+        return self._std_query
+
     def offsets(self) -> np.ndarray:
         """Each garment vertex's distance to the standard body (n,), measured once."""
         if self._offsets is None:
-            self._offsets = SurfaceQuery(self.Vb, self.Fb, what="standard body").distance(self.Vg)
+            self._offsets = self.standard_query.distance(self.Vg)
         return self._offsets
 
     def check_model(self, model: DeformationModel | None, V_target_body, mode: str) -> DeformationModel:
@@ -328,7 +336,7 @@ class GarmentTransfer:
         V = np.ascontiguousarray(V_target_body, dtype=np.float64)
         std = f"standard/{tol!r}"
         if std not in self._symmetric:
-            self._symmetric[std] = mirror_symmetric(self.Vb, self.Fb, tolerance=tol)
+            self._symmetric[std] = mirror_symmetric(self.Vb, self.Fb, tolerance=tol, query=self.standard_query)
         key = f"{hashlib.sha1(V.tobytes()).hexdigest()}/{tol!r}"
         if key not in self._symmetric:
             self._symmetric[key] = mirror_symmetric(V, self.Fb, tolerance=tol, query=query)
