@@ -26,6 +26,7 @@ __all__ = [
     "bending_matrix",
     "lumped_mass",
     "strain_project",
+    "strain_work",
     "strain_limit",
     "vertex_triangles",
     "vertex_corners",
@@ -305,22 +306,29 @@ def _gather_targets(ptr, corners, G, e, rhs):
     return energy
 
 
-def strain_project(X, F, Dinv, wa, rhs, corners=None):
+def strain_project(X, F, Dinv, wa, rhs, corners=None, work=None):
     """Local step of the strain constraint: adds ``w A R_t g_k`` of every
     triangle to ``rhs`` (n x 3, in place), in triangle order.
 
     The projections are computed in parallel, then added in triangle order
     (serially, or with ``corners`` = :func:`vertex_corners` of ``F`` by
     each vertex in parallel, the same sums), so the bytes do not depend on
-    the threads.  Returns the strain energy ``sum w A ||F - R||^2 / 2``.
+    the threads.  ``work``: :func:`strain_work` of ``F``, kept between
+    calls (made here when not given).  Returns the strain energy
+    ``sum w A ||F - R||^2 / 2``.
     """
-    m = F.shape[0]
-    G = np.empty((m, 3, 3))
-    e = np.empty(m)
+    G, e = strain_work(F) if work is None else work
     _strain_targets(X, F, Dinv, wa, G, e)
     if corners is not None:
         return _gather_targets(corners[0], corners[1], G, e, rhs)
     return _scatter_targets(F, G, e, rhs)
+
+
+def strain_work(F):
+    """The buffers of :func:`strain_project` for the triangles ``F``: each
+    triangle's nine right-hand-side terms and its energy."""
+    m = F.shape[0]
+    return np.empty((m, 3, 3)), np.empty(m)
 
 
 def rest_offsets(Dinv):

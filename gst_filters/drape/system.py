@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 from gst_filters.drape.contact import (
     BodyDistances,
@@ -30,6 +31,7 @@ from gst_filters.drape.pd_terms import (
     strain_limit,
     strain_matrix,
     strain_project,
+    strain_work,
     vertex_corners,
     vertex_triangles,
 )
@@ -80,6 +82,7 @@ class PhaseSystem:
         self.contact = ContactCandidates(1e-3)  # cloth-cloth candidates kept between passes
         self.body_known = BodyDistances(n)  # body distances kept between pushes
         self.wa = np.ascontiguousarray(prm.stretch_stiffness * area)
+        self.strain_work = strain_work(self.F)  # strain_project's buffers
         self.mass = mass
         self.mdt2 = mass / prm.dt**2
         # proximal contact weight: every vertex is pulled towards its own
@@ -142,20 +145,44 @@ def cap_moves(Z, Xprev, limit: float, pairs=None) -> None:
     The two vertices of a seam pair (``pairs`` (k, 2)) get the same
     (smaller) scale, so that the cap never pulls an almost closed seam
     apart again."""
-    d = Z - Xprev
-    L = np.sqrt(np.einsum("ij,ij->i", d, d))
-    over = L > limit
-    if not over.any():
+    sc = np.empty(len(Z))
+    if _move_scales(Z, Xprev, float(limit), sc) == 0:
         return
-    sc = np.ones(len(Z))
-    sc[over] = limit / L[over]
     if pairs is not None:
         for _ in range(2):  # a vertex on two seams (a corner): twice is enough
             m = np.minimum(sc[pairs[:, 0]], sc[pairs[:, 1]])
             np.minimum.at(sc, pairs[:, 0], m)
             np.minimum.at(sc, pairs[:, 1], m)
-    sel = sc < 1.0
-    Z[sel] = Xprev[sel] + d[sel] * sc[sel, None]
+    _scale_moves(Z, Xprev, sc)
+
+
+@njit(cache=True)
+def _move_scales(Z, Xprev, limit, sc):
+    # each vertex's scale: limit over the length of its move where that is
+    # longer, else 1; returns how many are capped.  The squared length is
+    # summed as numpy's einsum sums three terms, (x^2 + z^2) + y^2.
+    k = 0
+    for i in range(Z.shape[0]):
+        d0 = Z[i, 0] - Xprev[i, 0]
+        d1 = Z[i, 1] - Xprev[i, 1]
+        d2 = Z[i, 2] - Xprev[i, 2]
+        L = np.sqrt((d0 * d0 + d2 * d2) + d1 * d1)
+        if L > limit:
+            sc[i] = limit / L
+            k += 1
+        else:
+            sc[i] = 1.0
+    return k
+
+
+@njit(cache=True)
+def _scale_moves(Z, Xprev, sc):
+    # Z = Xprev + (Z - Xprev) sc where the scale is under 1
+    for i in range(Z.shape[0]):
+        s = sc[i]
+        if s < 1.0:
+            for c in range(3):
+                Z[i, c] = Xprev[i, c] + (Z[i, c] - Xprev[i, c]) * s
 
 
 def substep(
@@ -233,6 +260,9 @@ def _global_solves(X, Vel, sysm: PhaseSystem, prm: DrapeParams, sdf: BodySDF, se
         Y += dt * dt * accel
     MY = sysm.mdt2[:, None] * Y
     Z = Y.copy()
+    P = np.empty_like(Z)
+    rhs = np.empty_like(Z)
+    wc = sysm.wc[:, None]
     e_strain = 0.0
     for _ in range(prm.iterations):
         # contact as a proximal term: P is the current iterate with every
@@ -240,15 +270,15 @@ def _global_solves(X, Vel, sysm: PhaseSystem, prm: DrapeParams, sdf: BodySDF, se
         # gradient; the solve is pulled towards P with weight wc, so the
         # body's normal reaction is part of the global step (projecting only
         # after the solve lets a stiff cloth slide down the body rigidly)
-        P = Z.copy()
+        np.copyto(P, Z)
         if prm.edge_contact and seam_target is not None:
             # edge midpoints only while sewing: after the weld the edge term
             # keeps a few vertices next to the skin jittering (dress_shift:
             # 15 mm/s after 1500 steps with it, settled after 700 without)
             project_edges(P, sysm.edges, sdf, 0.5 * prm.clearance, pairs=sysm.pairs, known=sysm.edge_known)
         project_body(P, Xprev, sdf, prm.clearance, known=sysm.body_known)
-        rhs = MY + sysm.wc[:, None] * P
-        e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs, sysm.corners)
+        np.add(MY, np.multiply(wc, P, out=rhs), out=rhs)  # MY + wc P
+        e_strain = strain_project(Z, sysm.F, sysm.Dinv, sysm.wa, rhs, sysm.corners, sysm.strain_work)
         if sysm.seams is not None:
             _add_seam_projections(Z, sysm.seams, seam_target, rhs)
         Z = sysm.lu.solve(rhs)

@@ -44,6 +44,7 @@ class ContactCandidates:
         self.thickness = None
         self.ptr = None
         self.cand = None
+        self.room = 0  # the longest candidate row of the last build
         self._unused = False
         self._cold = 0
         self.builds = 0

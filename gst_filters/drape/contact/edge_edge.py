@@ -113,17 +113,22 @@ def _sort_rows(ptr, cand):
             cand[j + 1] = c
 
 
-def _edge_lists(X, E, weld, box, cell):
-    """The candidate partners of every edge as CSR, sorted per row."""
+def _edge_lists(X, E, weld, box, cell, cache=None):
+    """The candidate partners of every edge as CSR, sorted per row.  A
+    ``cache`` (:class:`~.candidates.ContactCandidates`) keeps the longest
+    row of its last build as the room of the next (the same lists; a row
+    longer than the room costs a second search)."""
     ext = X.max(axis=0) - X.min(axis=0) + 2.0 * (box[:, 3:] - box[:, :3]).max(initial=0.0) + 2.0 * cell
     cell = capped_cell(ext, cell)
     lo, dims, start, ents = hash_boxes(X, box, cell)
-    K = 32
+    K = max(32, cache.room if cache is not None else 0)
     while True:
         count, out = _edge_candidates(E, weld, box, cell, lo, dims, start, ents, K)
         if count.max(initial=0) <= K:
             break
         K = int(count.max())
+    if cache is not None:
+        cache.room = int(count.max(initial=0))
     ptr, cand = compact_rows(count, out)
     _sort_rows(ptr, cand)
     return ptr, cand
@@ -268,9 +273,13 @@ def _edge_pairs_list(X, Xprev, E, thickness, box, ptr, cand, xptr, xcand, K):
         iend = ptr[e + 1]
         j = xptr[e]
         jend = xptr[e + 1]
+        # e's box in registers (the writes below do not reload it)
+        lx, ly, lz, hx, hy, hz = box[e, 0], box[e, 1], box[e, 2], box[e, 3], box[e, 4], box[e, 5]
         while i < iend or j < jend:
             f, i, j = merged_next(cand, i, iend, xcand, j, jend)
-            if _boxes_meet(box, e, f):
+            if not (
+                box[f, 0] > hx or box[f, 3] < lx or box[f, 1] > hy or box[f, 4] < ly or box[f, 2] > hz or box[f, 5] < lz
+            ):  # the boxes meet (_boxes_meet)
                 k += _edge_pair(X, Xprev, E, thickness, e, f, k, oth, rec)
         count[e] = k
     return count, oth, rec
@@ -323,7 +332,7 @@ def edge_contact(X, Xprev, E, weld, thickness, cell, cache=None):
         X,
         thickness,
         lambda fast: _edge_patch(E, weld, box, fast),
-        lambda: _edge_lists(X, E, weld, _edge_boxes(X, E, half + cache.skin), cell + 2.0 * cache.skin),
+        lambda: _edge_lists(X, E, weld, _edge_boxes(X, E, half + cache.skin), cell + 2.0 * cache.skin, cache),
     )
     # without kept lists, lists of the pairs whose boxes meet now
     ptr, cand, extra = kept if kept is not None else (*_edge_lists(X, E, weld, box, cell), None)

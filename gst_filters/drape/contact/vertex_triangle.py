@@ -180,12 +180,14 @@ def _candidates(X, F, weld, rp, ri, ring1, box, cell, lo, dims, start, tris, K):
     return count, out
 
 
-def _candidate_lists(X, F, weld, rp, ri, ring1, box, cell):
+def _candidate_lists(X, F, weld, rp, ri, ring1, box, cell, cache):
+    # rows with room for the longest of the last build (a longer one costs a second search)
     lo, dims, start, tris = hash_boxes(X, box, cell)
-    K = 48
+    K = max(48, cache.room)
     while True:
         count, out = _candidates(X, F, weld, rp, ri, ring1, box, cell, lo, dims, start, tris, K)
         if count.max(initial=0) <= K:
+            cache.room = int(count.max(initial=0))
             return compact_rows(count, out)
         K = int(count.max())
 
@@ -298,9 +300,12 @@ def _contact_pairs_list(X, Xprev, F, weld, rp, ri, near, thickness, box, ptr, ca
         iend = ptr[v + 1]
         j = xptr[v]
         jend = xptr[v + 1]
+        px, py, pz = X[v, 0], X[v, 1], X[v, 2]  # in registers (the writes below do not reload them)
         while i < iend or j < jend:
             t, i, j = merged_next(cand, i, iend, xcand, j, jend)
-            if _in_box(X, v, box, t):
+            if not (
+                px < box[t, 0] or px > box[t, 3] or py < box[t, 1] or py > box[t, 4] or pz < box[t, 2] or pz > box[t, 5]
+            ):  # v in t's box (_in_box)
                 k += _pair(X, Xprev, F, thickness, v, t, k, tri, rec, weld, rp, ri, near)
         count[v] = k
     return count, tri, rec
@@ -391,7 +396,7 @@ def _self_contact(X, Xprev, F, weld, rp, ri, thickness, cell, ring1, near, cache
 
     def build():
         grow = thickness + 2.0 * cache.skin
-        return _candidate_lists(X, F, weld, rp, ri, ring1, _grown_boxes(X, F, grow), cell + grow - thickness)
+        return _candidate_lists(X, F, weld, rp, ri, ring1, _grown_boxes(X, F, grow), cell + grow - thickness, cache)
 
     kept = kept_lists(cache, X, thickness, lambda fast: _patch(X, F, weld, rp, ri, ring1, box, fast), build)
     lists = None
