@@ -1,7 +1,13 @@
 """The ``gst`` command-line entry point.
 
 Every module of :mod:`runner.commands` that defines ``COMMANDS`` (a list of
-click commands) is added to the group; nothing here lists them.
+click commands) is added to the group; nothing here lists them.  The modules
+are imported when a command is looked up (:class:`GstGroup`): ``gst NAME``
+imports ``runner/commands/NAME.py`` and the modules ``NAME_*.py`` that add to
+its group (``pose_garment`` to ``pose``), so that a command does not wait for
+the imports of the others (the body commands' Anny fit, the evaluation's
+renders); a name found there by no command, and ``gst --help``, import them
+all.
 
 No traceback reaches a user (:func:`error_line`): whatever a command raises
 becomes one line on stderr, ``error: <message>`` (newlines in a message,
@@ -105,7 +111,21 @@ def _debug() -> bool:
 
 class GstGroup(click.Group):
     """A click group that turns every exception of its commands into one line
-    and an exit code (:func:`error_line`)."""
+    and an exit code (:func:`error_line`), and imports the command modules
+    when a command is looked up (see the module notes)."""
+
+    def list_commands(self, ctx):
+        _load_commands(_command_modules())
+        return super().list_commands(ctx)
+
+    def get_command(self, ctx, cmd_name):
+        if cmd_name not in self.commands:
+            stem = cmd_name.replace("-", "_")
+            names = _command_modules()
+            _load_commands([n for n in names if n == stem or n.startswith(stem + "_")])
+            if cmd_name not in self.commands:
+                _load_commands(names)
+        return super().get_command(ctx, cmd_name)
 
     def make_context(self, info_name, args, parent=None, **extra):
         try:
@@ -135,16 +155,24 @@ def main() -> None:
     """Body-shape-oriented garment style transfer: filters, scripts, batch."""
 
 
-def _load_commands() -> None:
-    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
-        if info.name.startswith("_"):
+def _command_modules() -> list[str]:
+    """The names of the command modules, sorted (none imported)."""
+    return sorted(i.name for i in pkgutil.iter_modules(commands.__path__) if not i.name.startswith("_"))
+
+
+#: the command modules whose commands the group holds
+_LOADED: set[str] = set()
+
+
+def _load_commands(names) -> None:
+    """Import the command modules ``names`` (once each) and add their commands."""
+    for name in names:
+        if name in _LOADED:
             continue
-        mod = importlib.import_module(f"{commands.__name__}.{info.name}")
+        mod = importlib.import_module(f"{commands.__name__}.{name}")
+        _LOADED.add(name)
         for cmd in getattr(mod, "COMMANDS", ()):
             main.add_command(cmd)
-
-
-_load_commands()
 
 
 if __name__ == "__main__":  # pragma: no cover

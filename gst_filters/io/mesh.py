@@ -1,6 +1,8 @@
 """Mesh files: read with pymeshlab, write binary PLY atomically.
 
-PLY I/O goes through pymeshlab (OBJ, PLY, STL, OFF, ... are all readable).
+PLY I/O goes through pymeshlab (OBJ, PLY, STL, OFF, ... are all readable;
+:func:`read_mesh` reads a binary PLY of vertices and triangles alone with
+numpy, the same arrays).
 Our PLY files carry, per vertex, ``quality`` (double), RGBA colour and any
 named custom scalar attributes (``single_precision``: positions, quality
 and attributes as float, written with ``plyfile``, which the dataset's
@@ -63,7 +65,11 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     V : (n, 3) float64
     F : (m, 3) int64
 
-    Polygons are split into triangles as pymeshlab loads them.
+    Polygons are split into triangles as pymeshlab loads them.  A binary
+    PLY of vertices and triangles alone, every index in range (the
+    dataset's and our writer's files), is read with numpy
+    (:func:`_read_triangle_ply`: the same arrays, 7x faster); any other
+    file, or one that fails a check, goes through pymeshlab.
 
     Raises
     ------
@@ -73,6 +79,9 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
         no vertices, NaN/inf vertices.
     """
     path = os.fspath(path)
+    fast = _read_triangle_ply(path)
+    if fast is not None:
+        return fast
     ms = pymeshlab.MeshSet()
     load_mesh_file(ms, path)
     m = ms.current_mesh()
@@ -83,6 +92,49 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     bad = ~np.isfinite(V).all(axis=1)
     if bad.any():
         raise BadMeshError(f"{path}: {int(bad.sum())} vertices are NaN or inf")
+    return V, F
+
+
+#: the face rows :func:`_read_triangle_ply` reads: a uchar count 3 and three
+#: int indices, little-endian
+_TRIANGLE_ROWS = {t: np.dtype([("n", "u1"), ("i", "<" + t, 3)]) for t in ("i4", "u4")}
+
+
+def _read_triangle_ply(path: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(V, F)`` of a little-endian binary PLY file whose elements are a
+    vertex element without lists (x, y, z among its properties) and a face
+    element of one list of int indices, every face a triangle of three
+    vertices, every position finite, the file's size exactly that of its
+    data; None for any other file (then :func:`read_mesh` loads it with
+    pymeshlab and its checks say what is wrong; pymeshlab 2025.7 reads a
+    big-endian file's doubles byte-swapped, and this keeps to what it
+    reads)."""
+    if not path.lower().endswith(".ply") or not os.path.isfile(path):
+        return None
+    try:
+        header = read_ply_header(path)
+        if header.format != "binary_little_endian" or [e[0] for e in header.elements] != ["vertex", "face"]:
+            return None
+        (_, nv, _), (_, nf, fprops) = header.elements
+        vrow = header.row_dtype("vertex")
+        lst = fprops[0] if len(fprops) == 1 else ()
+        if vrow is None or nv == 0 or not {"x", "y", "z"} <= set(vrow.names or ()) or lst[1:3] != ("list", "uchar"):
+            return None
+        frow = _TRIANGLE_ROWS.get(_PLY_TYPES.get(lst[3], ""))
+        if frow is None or os.path.getsize(path) != header.data_offset + nv * vrow.itemsize + nf * frow.itemsize:
+            return None
+        vd = np.fromfile(path, dtype=vrow, count=nv, offset=header.data_offset)
+        fd = np.fromfile(path, dtype=frow, count=nf, offset=header.data_offset + nv * vrow.itemsize)
+    except (OSError, BadFileError, ValueError):
+        return None
+    V = np.stack([vd[c].astype(np.float64) for c in "xyz"], axis=1)
+    F = fd["i"].astype(np.int64)
+    if vd.shape[0] != nv or fd.shape[0] != nf or not np.isfinite(V).all() or (fd["n"] != 3).any():
+        return None
+    if nf and (F.min() < 0 or F.max() >= nv):
+        return None
+    if ((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])).any():
+        return None  # (pymeshlab drops a face that repeats a vertex)
     return V, F
 
 

@@ -6,17 +6,28 @@ reads and checks it: every array's presence, shape, dtype and finiteness,
 before anything uses it.  A file of another format version is refused with
 a message that says how to re-learn it.
 
-Layout (``np.savez_compressed``, no pickles): ``format`` =
+Layout (an ``.npz``: a zip of ``.npy`` members that ``np.load`` reads, no
+pickles; :func:`save_model` writes them in a fixed order with fixed
+timestamps, so the same model gives the same bytes): ``format`` =
 ``"gst-deformation-model"``, ``format_version`` = :data:`MODEL_VERSION`, the
 float arrays of :data:`~gst_filters.transfer.model.FLOAT_ARRAYS` as float32,
 ``style_names``, ``ridge_alpha``, ``valid_count``, ``fallback``,
 ``field_counts``, ``body_<fact>`` and ``param_<name>`` scalars, and, where
 the model holds a tuning table, ``tuning_loose``, ``tuning_terms`` and
-(where it tunes the tight anchor too) ``tuning_anchor``.
+(where it tunes the tight anchor too) ``tuning_anchor``, then ``format``.
+
+The members in :data:`_STORED` (float32 positions, displacements, offsets
+and transforms, which deflate to only 80-92 % of their size, at zlib's pace
+of about 40 MB/s) are stored as they are; the others are deflated at zlib
+level 1 (the components: their columns of the uncovered body triangles are
+zeros; integers, flags and names): 1 % larger than at level 6, a fifth
+faster.  (Storing the components too would write the sample model in a
+fifth of the time, at twice the size.)
 """
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import zipfile
@@ -55,6 +66,12 @@ _BODY_KEYS = (
 _PARAM_KEYS = ("max_distance", "min_count", "variant", "components", "variance")
 #: a model file larger than this is not a model of ours (the 78k gown's, 68 styles: ~40 MB)
 _MAX_UNCOMPRESSED = 4 << 30
+#: the members written without compression (see the module notes)
+_STORED = frozenset({"field_points", "field_displacements", "field_offsets", "mean", "body_transform"})
+#: the zlib level of the other members
+_ZLIB_LEVEL = 1
+#: the zip timestamp of every member (zip's epoch: the bytes do not depend on when)
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
 def model_arrays(model: DeformationModel) -> dict[str, Any]:
@@ -95,8 +112,15 @@ def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> Non
     arrays = model_arrays(model)
     arrays["format"] = np.array(MODEL_FORMAT)
     with atomic_file(path, overwrite=overwrite) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+        with zipfile.ZipFile(tmp, "w", allowZip64=True) as zf:
+            for key, value in arrays.items():
+                buf = io.BytesIO()
+                npy_format.write_array(buf, np.asanyarray(value), allow_pickle=False)
+                info = zipfile.ZipInfo(key + ".npy", date_time=_ZIP_TIME)
+                if key in _STORED:
+                    zf.writestr(info, buf.getbuffer(), compress_type=zipfile.ZIP_STORED)
+                else:
+                    zf.writestr(info, buf.getbuffer(), compress_type=zipfile.ZIP_DEFLATED, compresslevel=_ZLIB_LEVEL)
 
 
 def read_arrays(path: str) -> dict:

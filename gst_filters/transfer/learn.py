@@ -210,8 +210,9 @@ def field_sample_indices(V, F, *, cell: float | None = None) -> np.ndarray:
     n = V.shape[0]
     if n == 0 or F.shape[0] == 0 or cell <= 0:
         return np.arange(n)
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    if float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1))) >= cell:
+    P = V[F]
+    e = P - np.roll(P, -1, axis=1)  # the edges 0-1, 1-2, 2-0 of every triangle
+    if float(np.median(np.sqrt(np.einsum("tij,tij->ti", e, e)))) >= cell:
         return np.arange(n)
     return cube_representatives(V, cell)
 
@@ -404,15 +405,15 @@ def fit_model(
     """
     idx = _select(ts, styles, exclude)
     variance = _check_fit_args(components, variance, min_count, len(idx))
-    mean, L, count, fallback, Bq = _centred(ts, idx, int(min_count))
-    C, s, beta, evr = _pca(L, components, variance)
+    mean, L, cols, count, fallback, Bq = _centred(ts, idx, int(min_count))
+    C, s, beta, evr = _pca(L, components, variance, n_entries=mean.size)
     feats = ts.features[idx]
     Wr, b, alpha, fmu, fsd = _ridge_loo(feats, beta)
     fpts, fdis, foff, fcnt = _field_samples(ts, idx)
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     return DeformationModel(
         mean=f32(mean),
-        components=f32(C),
+        components=_spread(C, cols, mean.shape[0]),
         singular_values=f32(s),
         explained_variance_ratio=f32(evr),
         train_coefficients=f32(beta),
@@ -445,10 +446,11 @@ def fit_model(
 def _centred(ts: TrainingSet, idx: list[int], min_count: int):
     """The masked mean per entry over the styles ``idx`` (Eq. 9; the body
     transform where fewer than ``min_count`` styles are valid) and the
-    centred data (Eq. 11; 0 where missing): ``(mean (t_m, 9), L (k, 9 t_m),
-    valid count (t_m,), fallback (t_m,), body transforms (t_m, 9))``."""
+    centred data (Eq. 11; 0 where missing) of the u body triangles that do
+    not fall back (the others' columns of ``L`` would be zeros): ``(mean
+    (t_m, 9), L (k, 9 u), those triangles (u,), valid count (t_m,),
+    fallback (t_m,), body transforms (t_m, 9))``."""
     t = ts.D.shape[1]
-    D = ts.D[np.asarray(idx)]
     M = ts.valid[idx]
     count = M.sum(axis=0)
     fallback = count < min_count
@@ -458,16 +460,22 @@ def _centred(ts: TrainingSet, idx: list[int], min_count: int):
             f"within max_distance = {ts.max_distance:g} m): the model would learn nothing"
         )
     Bq = ts.body.transforms.Q.reshape(t, 9)
-    mean = np.where(
-        fallback[:, None],
-        Bq,
-        np.einsum("kt,ktc->tc", M.astype(np.float64), D) / np.maximum(count, 1)[:, None],
-    )
-    use = M & ~fallback[None, :]
-    L = D  # a copy of the subset (fancy indexing): centred in place
-    L -= mean[None]
+    cols = np.flatnonzero(~fallback)
+    L = ts.D[np.ix_(np.asarray(idx), cols)]  # a copy (k, u, 9): centred in place
+    use = M[:, cols]
+    mean = Bq.copy()
+    mean[cols] = np.einsum("ku,kuc->uc", use.astype(np.float64), L) / count[cols, None]
+    L -= mean[cols][None]
     L[~use] = 0.0
-    return mean, L.reshape(len(idx), t * 9), count, fallback, Bq
+    return mean, L.reshape(len(idx), cols.size * 9), cols, count, fallback, Bq
+
+
+def _spread(C, cols, t: int) -> np.ndarray:
+    """Components over the triangles ``cols`` (x, 9 u) as float32 over all
+    t_m body triangles (x, 9 t_m), zeros elsewhere."""
+    out = np.zeros((C.shape[0], t, 9), dtype=np.float32)
+    out[:, cols] = C.reshape(C.shape[0], cols.size, 9)
+    return out.reshape(C.shape[0], t * 9)
 
 
 def _check_fit_args(components, variance, min_count, n_styles: int) -> float | None:
@@ -491,12 +499,15 @@ def _check_fit_args(components, variance, min_count, n_styles: int) -> float | N
     return variance
 
 
-def _pca(L, components, variance):
-    """PCA of the centred data ``L`` (k, 9 t_m) through its k x k Gram
-    matrix (Eqs. 10, 12, 14): ``(C (x, 9 t_m), s (x,), beta (k, x),
-    explained-variance ratios of every non-zero component)``."""
+def _pca(L, components, variance, *, n_entries: int | None = None):
+    """PCA of the centred data ``L`` (k, n) through its k x k Gram matrix
+    (Eqs. 10, 12, 14): ``(C (x, n), s (x,), beta (k, x), explained-variance
+    ratios of every non-zero component)``.  ``n_entries``: the entries of
+    the whole data (9 t_m) where ``L`` holds only its non-zero columns
+    (the roundoff tolerance scales with it); default n."""
     k, n = L.shape
-    G = L @ L.T
+    n_all = n if n_entries is None else int(n_entries)
+    G = _gram(L)
     lam, W = np.linalg.eigh(G)
     order = np.argsort(lam)[::-1]
     lam, W = np.clip(lam[order], 0.0, None), W[:, order]
@@ -505,7 +516,7 @@ def _pca(L, components, variance):
     W = W * np.where(sgn == 0, 1.0, sgn)
     # zero components: relative to the largest, and absolutely (transform
     # entries are O(1): singular values below 1e-9 * sqrt(9 t_m) are roundoff)
-    tol = max(lam[0] * 1e-12, 1e-18 * n)
+    tol = max(lam[0] * 1e-12, 1e-18 * n_all)
     nz = int(np.sum(lam > tol))
     total = float(lam[:nz].sum())
     evr = lam[:nz] / total if total > 0 else np.zeros(0)
@@ -517,8 +528,55 @@ def _pca(L, components, variance):
         x = int(np.searchsorted(np.cumsum(evr), float(variance) - 1e-12) + 1) if nz else 0
         x = min(x, nz)
     s = np.sqrt(lam[:x])
-    C = (W[:, :x].T @ L) / s[:, None] if x else np.zeros((0, n))
+    C = _project(W[:, :x].T, L) / s[:, None] if x else np.zeros((0, n))
     return C, s, W[:, :x] * s[None, :], evr
+
+
+#: the most multiply-adds of one BLAS call in the PCA's products: OpenBLAS
+#: runs a product this small on one thread (its bound, 4 x 65536), and its
+#: threads on the whole k x 9 t_m product were 2-10x slower than one thread
+#: on a busy 2-core machine (0.1-1.1 s for the Gram matrix of the sample
+#: dataset, 67 x 115,000, against 0.05 s in blocks)
+_BLAS_CALL = 1 << 18
+#: the most bytes of a product's stack of block results at a time
+_BLOCK_STACK = 4 << 20
+
+
+def _column_steps(n: int, b: int, per_block: int):
+    """``(start, stop)`` of the column ranges of ``_gram`` and ``_project``:
+    whole blocks of ``b`` columns, as many a step as keep their stack of
+    results (``per_block`` bytes each) under _BLOCK_STACK, then the rest."""
+    whole = n - n % b
+    step = b * max(1, _BLOCK_STACK // max(per_block, 1))
+    out = [(j, min(j + step, whole)) for j in range(0, whole, step)]
+    return out + ([(whole, n)] if whole < n else [])
+
+
+def _gram(L) -> np.ndarray:
+    """``L L^T`` (k, k) of ``L`` (k, n), summed over column blocks small
+    enough for one BLAS thread each (:data:`_BLAS_CALL`)."""
+    k, n = L.shape
+    b = max(1, _BLAS_CALL // max(k * k, 1))
+    G = np.zeros((k, k))
+    for j0, j1 in _column_steps(n, b, 8 * k * k):
+        w = b if (j1 - j0) % b == 0 else j1 - j0
+        A = L[:, j0:j1].reshape(k, -1, w).transpose(1, 0, 2)
+        G += np.matmul(A, A.transpose(0, 2, 1)).sum(axis=0)
+    return G
+
+
+def _project(Wt, L) -> np.ndarray:
+    """``Wt @ L`` ((x, k) by (k, n)) in column blocks small enough for one
+    BLAS thread each (:data:`_BLAS_CALL`)."""
+    x, k = Wt.shape
+    n = L.shape[1]
+    b = max(1, _BLAS_CALL // max(x * k, 1))
+    out = np.empty((x, n))
+    for j0, j1 in _column_steps(n, b, 8 * x * b):
+        w = b if (j1 - j0) % b == 0 else j1 - j0
+        A = L[:, j0:j1].reshape(k, -1, w).transpose(1, 0, 2)
+        out[:, j0:j1].reshape(x, -1, w)[...] = np.matmul(Wt, A).transpose(1, 0, 2)
+    return out
 
 
 def _field_samples(ts: TrainingSet, idx: list[int]):

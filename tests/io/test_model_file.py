@@ -118,3 +118,23 @@ def test_arrays_of_the_wrong_shape_type_or_with_nan(arrays, tmp_path, change, me
     np.savez_compressed(tmp_path / "m.npz", **_with(arrays, **change(arrays)))
     got = _refused(tmp_path / "m.npz")
     assert got.startswith(f"m.npz: {message}"), got
+
+
+def test_the_same_model_gives_the_same_bytes_and_reads_back(arrays, tmp_path):
+    model = load_model(_written(arrays, tmp_path / "old.npz"))  # (a file of np.savez_compressed)
+    save_model(model, tmp_path / "a.npz")
+    save_model(model, tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    with zipfile.ZipFile(tmp_path / "a.npz") as zf:
+        kinds = {i.filename: i.compress_type for i in zf.infolist()}
+        assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+    assert kinds["field_points.npy"] == zipfile.ZIP_STORED and kinds["components.npy"] == zipfile.ZIP_DEFLATED
+    with np.load(tmp_path / "a.npz") as z:
+        assert sorted(z.files) == sorted(arrays)
+        for k in arrays:
+            np.testing.assert_array_equal(z[k], arrays[k])
+
+
+def _written(arrays, path):
+    np.savez_compressed(path, **arrays)
+    return path
