@@ -178,9 +178,19 @@ def cube_representatives(P, cell: float) -> np.ndarray:
         return np.arange(0)
     key = np.floor(P / cell).astype(np.int64)
     d = np.linalg.norm(P - (key + 0.5) * cell, axis=1)
-    # lexsort: the last key is the primary one
-    order = np.lexsort((np.arange(n), d) + tuple(key[:, j] for j in reversed(range(P.shape[1]))))
-    ks = key[order]
-    first = np.ones(n, dtype=bool)
-    first[1:] = np.any(ks[1:] != ks[:-1], axis=1)
+    # one integer a cube (row-major over the cubes the points span) where
+    # that fits in int64, else the cube's coordinates as keys
+    k0 = key - key.min(axis=0)
+    span = k0.max(axis=0) + 1
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:
+        flat = np.ravel_multi_index(tuple(k0.T), tuple(int(x) for x in span))
+        order = np.lexsort((np.arange(n), d, flat))
+        ks = flat[order]
+        first = np.ones(n, dtype=bool)
+        first[1:] = ks[1:] != ks[:-1]
+    else:  # (lexsort: the last key is the primary one)
+        order = np.lexsort((np.arange(n), d) + tuple(key[:, j] for j in reversed(range(P.shape[1]))))
+        kk = key[order]
+        first = np.ones(n, dtype=bool)
+        first[1:] = np.any(kk[1:] != kk[:-1], axis=1)
     return np.sort(order[first])

@@ -158,6 +158,7 @@ def displacement_field(
         the local-linear fit's ridge (0: the kernel mean).
     sample_weights : (N,) float >= 0, optional
     style_weights : (n, k) float >= 0, optional
+        or ``(rows, index)``: point p's weights ``rows[index[p]]``.
     mirror : bool
         the samples' mirror images about x = 0 join them.
     cell : float >= 0
@@ -308,9 +309,9 @@ def field_operator(
     if points is not None and points.shape[0] == P.shape[0]:
         points = None
     if points is None:
-        idx, G, g = _rows(fit, Q, W, 1)
+        idx, G, g = _rows(fit, Q, _weights_at(W), 1)
         return FieldOperator(idx, G, g, None, None, None, keep, mirror)
-    idx, G, g = _rows(fit, Q[points], None if W is None else W[points], Q.shape[1] + 1)
+    idx, G, g = _rows(fit, Q[points], _weights_at(W, points), Q.shape[1] + 1)
     _, near = cKDTree(Q[points]).query(Q, k=1, workers=-1)
     z = (Q - Q[points][near]) / float(sigma)
     return FieldOperator(idx, G, g, points, np.asarray(near, dtype=np.int64), z, keep, mirror)
@@ -429,14 +430,37 @@ def _style_columns(model: DeformationModel, style_weights, n_points: int, mirror
     if counts is None:
         raise BadParameterError("displacement_field: style weights need a model with the samples' count per style")
     counts = np.asarray(counts, dtype=np.int64)
-    W = np.asarray(style_weights, dtype=np.float64)
-    if W.shape != (n_points, counts.shape[0]) or not (np.isfinite(W).all() and (W >= 0).all()):
-        raise BadParameterError(
-            f"displacement_field: style weights must be ({n_points}, {counts.shape[0]}) "
-            "numbers >= 0 (one per point and style)"
-        )
+    bad = BadParameterError(
+        f"displacement_field: style weights must be ({n_points}, {counts.shape[0]}) "
+        "numbers >= 0 (one per point and style)"
+    )
+    if isinstance(style_weights, tuple):  # (rows, index): point p's weights rows[index[p]]
+        rows = np.asarray(style_weights[0], dtype=np.float64)
+        index = np.asarray(style_weights[1])
+        if rows.ndim != 2 or index.shape != (n_points,) or index.dtype.kind not in "iu":
+            raise bad
+        if index.size and (index.min() < 0 or index.max() >= rows.shape[0]):
+            raise bad
+        W: tuple | np.ndarray = (rows, index.astype(np.int64))
+    else:
+        rows = W = np.asarray(style_weights, dtype=np.float64)
+        if W.shape[0] != n_points:
+            raise bad
+    if rows.ndim != 2 or rows.shape[1] != counts.shape[0] or not (np.isfinite(rows).all() and (rows >= 0).all()):
+        raise bad
     style = np.repeat(np.arange(counts.shape[0]), counts)
     return W, (np.r_[style, style] if mirror else style)
+
+
+def _weights_at(W, sel=None):
+    """The style weights of the points ``sel`` (all: None) of what
+    :func:`_style_columns` checked; None without style weights."""
+    if W is None:
+        return None
+    if isinstance(W, tuple):
+        rows, index = W
+        return rows[index if sel is None else index[sel]]
+    return W if sel is None else W[sel]
 
 
 @njit(cache=True, parallel=True)

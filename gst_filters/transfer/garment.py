@@ -50,7 +50,7 @@ from gst_filters.geometry.mesh import check_garment_on_body, validate_mesh
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.field import field_operator, mirror_symmetric, samples_key
 from gst_filters.transfer.learn import BodyPair, garment_features
-from gst_filters.transfer.likeness import likeness_weights, looseness_log, style_misses
+from gst_filters.transfer.likeness import likeness_rows, likeness_weights, looseness_log, style_misses
 from gst_filters.transfer.model import DeformationModel, mesh_hashes
 from gst_filters.transfer.params import MODES, TransferParams
 from gst_filters.transfer.penetration import resolve_penetration
@@ -290,11 +290,13 @@ class GarmentTransfer:
         (:func:`~gst_filters.transfer.likeness.looseness_log`; 1 for scale 0)."""
         return np.exp(looseness_log(model.train_features, self.features(model), float(scale)))
 
-    def style_weights(self, model: DeformationModel, params: TransferParams) -> np.ndarray | None:
+    def style_weights(self, model: DeformationModel, params: TransferParams, *, as_rows: bool = False):
         """The likeness of each training style to this garment around each
         of its vertices, (n, k) in the order of ``model.style_names``
         (:mod:`gst_filters.transfer.likeness`), or None where the field
-        weighs every style alike (``field_style_scale`` 0)."""
+        weighs every style alike (``field_style_scale`` 0); ``as_rows``:
+        as ``(rows, index)``, vertex v's weights ``rows[index[v]]``
+        (:func:`~gst_filters.transfer.likeness.likeness_rows`)."""
         if params.field_style_scale == 0:
             return None
         tau = params.field_offset_scale
@@ -319,7 +321,7 @@ class GarmentTransfer:
             self._likeness_cache = (lkey, sub, C)
         s = params.field_looseness_scale
         log_like = looseness_log(model.train_features, self.features(model), s) if s > 0 else None
-        return likeness_weights(
+        return (likeness_rows if as_rows else likeness_weights)(
             self.Vg,
             sub,
             C,
@@ -390,7 +392,7 @@ class GarmentTransfer:
                 slope_ridge=params.field_slope_ridge,
                 mirror=mirrored,
                 neighbours=params.field_neighbours,
-                style_weights=self.style_weights(model, params),
+                style_weights=self.style_weights(model, params, as_rows=True),
                 cell=params.field_cell,
                 **off,
             )

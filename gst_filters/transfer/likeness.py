@@ -32,7 +32,7 @@ from gst_filters.transfer.field import style_trees
 from gst_filters.transfer.learn import field_sample_indices
 from gst_filters.transfer.model import DeformationModel
 
-__all__ = ["looseness_log", "style_misses", "likeness_weights"]
+__all__ = ["looseness_log", "style_misses", "likeness_rows", "likeness_weights"]
 
 
 def looseness_log(train_features, garment_features, scale: float) -> np.ndarray:
@@ -102,6 +102,16 @@ def likeness_weights(V, sub, C, *, style_scale: float, style_radius: float, log_
     misses ``C`` at the points ``sub`` (:func:`style_misses`; module notes):
     each vertex takes its nearest point's weights; ``log_like``: the
     looseness likeness (:func:`looseness_log`) or None."""
+    rows, index = likeness_rows(V, sub, C, style_scale=style_scale, style_radius=style_radius, log_like=log_like)
+    if rows.shape[0] == 1:
+        return np.broadcast_to(rows[0], (V.shape[0], C.shape[1]))
+    return rows[index]
+
+
+def likeness_rows(V, sub, C, *, style_scale: float, style_radius: float, log_like: np.ndarray | None):
+    """:func:`likeness_weights` as ``(rows, index)``: the weights of vertex v
+    are ``rows[index[v]]`` (a row per likeness point, or one row for the
+    whole garment with radius 0), without the (len(V), k) array."""
     h, R = style_scale, style_radius
     if R > 0:
         pts = V[sub]
@@ -114,9 +124,9 @@ def likeness_weights(V, sub, C, *, style_scale: float, style_radius: float, log_
         if log_like is not None:
             W = _times_likeness(W, D, h, log_like)
         _, nn = ptree.query(V, k=1, workers=-1)
-        return W[nn]
+        return W, np.asarray(nn, dtype=np.int64)
     D = C.mean(axis=0)
     w = np.exp(-(D - D.min()) / h)
     if log_like is not None:
         w = _times_likeness(w[None, :], D[None, :], h, log_like)[0]
-    return np.broadcast_to(w, (V.shape[0], C.shape[1]))
+    return w[None, :], np.zeros(V.shape[0], dtype=np.int64)
