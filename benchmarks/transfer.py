@@ -41,9 +41,9 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
   of its vertices to the target body), the floor mode field is read
   against.
 
-Peak RSS: of a fresh process that learns the model, tunes it for the 78k
-garment and transfers it in mode field, and of one that reads that model
-file and transfers (the user's ``gst transfer``).
+Peak RSS and wall time of the user's commands for the 78k garment, each
+in a fresh process: ``gst learn --tune-for`` (the model and its tuning for
+the garment) and ``gst transfer`` (mode field) from that model file.
 
     python benchmarks/transfer.py [--runs 5] [--synthetic] [--no-field]
 """
@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import sys
 import time
 
@@ -272,50 +271,63 @@ def time_limit(Vs, F, Vt, garment, runs, kw):
     return median(ts)
 
 
-def peak_transfer_memory(args, label):
-    """Peak RSS (MiB) of a fresh process that learns the model, tunes it for
-    the ``label`` garment and transfers it in mode field (the default), and
-    of one that only reads the tuned model and transfers."""
-    import json
+def peak_transfer_memory(args, garment):
+    """Peak RSS (MiB) and seconds of the user's two commands for the 78k
+    garment, each a fresh process: ``gst learn DATASET --target T --tune-for
+    G`` (the model and its tuning for the garment) and ``gst transfer`` in
+    mode field (the default) from that model file."""
     import subprocess
     import tempfile
 
+    from gst_filters.io.mesh import write_mesh
+
+    gst = os.path.join(os.path.dirname(sys.executable), "gst")
+    _, Vg, Fg = garment
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for what in ("learn+tune+transfer", "transfer"):
-            cmd = [sys.executable, os.path.abspath(__file__), "--memory-child", label, "--memory-dir", tmp]
-            cmd += ["--dataset", args.dataset, "--target", args.target] + (
-                ["--memory-transfer-only"] if what == "transfer" else []
+        g = os.path.join(tmp, "garment.ply")
+        write_mesh(g, Vg, Fg)
+        model = os.path.join(tmp, "model.npz")
+        bodies = os.path.join(ROOT, "sample_projects", "bodies")
+        runs = {
+            "gst learn --tune-for": [gst, "learn", args.dataset, "--target", args.target, "--tune-for", g, "-o", model],
+            "gst transfer": [
+                gst,
+                "transfer",
+                model,
+                g,
+                "--standard-body",
+                os.path.join(bodies, "banana.ply"),
+                "--target-body",
+                os.path.join(bodies, f"{args.target}.ply"),
+                "-o",
+                os.path.join(tmp, "out.ply"),
+            ],
+        }
+        for name, cmd in runs.items():
+            # a small process starts the command and reads its peak RSS
+            # (a child forked from this large process would count this
+            # process's pages until its exec)
+            res = subprocess.run(
+                [sys.executable, "-c", _PEAK_OF, *cmd], capture_output=True, text=True, stdin=subprocess.DEVNULL
             )
-            res = subprocess.run(cmd, capture_output=True, text=True, check=True)
-            out[what] = json.loads(res.stdout.strip().splitlines()[-1])["peak_mib"]
+            if res.returncode != 0:
+                raise SystemExit(f"{name}: {res.stderr.strip()}")
+            peak, seconds = res.stdout.split()
+            out[name] = (float(peak), float(seconds))
     return out
 
 
-def memory_child(args):
-    """The child of :func:`peak_transfer_memory`: prints its peak RSS."""
-    import json
-
-    from gst_filters.io.model_file import load_model, save_model
-
-    path = os.path.join(args.memory_dir, "model.npz")
-    garment = os.path.join(args.memory_dir, "garment.npz")
-    if args.memory_transfer_only:
-        from gst_filters.dataset.read import read_dataset
-
-        ds = read_dataset(args.dataset)
-        Vs, F = ds.bodies[ds.standard_body]
-        Vt, _ = ds.bodies[args.target]
-        g = np.load(garment)
-        GarmentTransfer(Vs, F, g["V"], g["F"]).to_body(Vt, model=load_model(path))
-    else:
-        Vs, F, Vt, pairs, garments = dataset_data(args, np.random.default_rng(0), size_run=False)[:5]
-        _, Vg, Fg = garments[args.memory_child]
-        np.savez(garment, V=Vg, F=Fg)
-        m = tune_for_garment(fit_model(build_training_set(Vs, Vt, F, pairs)), pairs, Vs, Vt, F, Vg, Fg)
-        save_model(m, path)
-        GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=m)
-    print(json.dumps({"peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+#: run argv[1:], print its peak RSS (MiB) and wall seconds
+_PEAK_OF = """
+import os, subprocess, sys, time
+t0 = time.perf_counter()
+p = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+_, status, usage = os.wait4(p.pid, 0)
+if status:
+    sys.exit(p.stderr.read().decode())
+print(usage.ru_maxrss / 1024.0, time.perf_counter() - t0)
+"""
 
 
 def print_table(rows):
@@ -345,12 +357,7 @@ def main(argv=None):
     ap.add_argument("--synthetic", action="store_true", help="generated bodies and garments")
     ap.add_argument("--backend", default=None, help="sparse backend: auto, cholmod, splu")
     ap.add_argument("--no-field", dest="field", action="store_false", help="time mode mean only (not mode field too)")
-    ap.add_argument("--memory-child", help=argparse.SUPPRESS)
-    ap.add_argument("--memory-dir", help=argparse.SUPPRESS)
-    ap.add_argument("--memory-transfer-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if args.memory_child:
-        return memory_child(args)
     rng = np.random.default_rng(0)
     Vs, F, Vt, pairs, garments, bodies, models, desc = (synthetic_data if args.synthetic else dataset_data)(args, rng)
     backend = resolve_backend(args.backend)
@@ -403,10 +410,10 @@ def main(argv=None):
             )
         )
     print_table(rows)
-    mem = peak_transfer_memory(args, "78k") if args.field and not args.synthetic else {}
+    mem = peak_transfer_memory(args, garments["78k"]) if args.field and not args.synthetic else {}
     print(
-        "peak RSS of a fresh process, 78k garment, mode field: "
-        + ", ".join(f"{k} {v:.0f} MiB" for k, v in mem.items())
+        "78k garment, mode field, each command a fresh process: "
+        + ", ".join(f"{k} {v[0]:.0f} MiB peak RSS, {v[1]:.1f} s" for k, v in mem.items())
         + "; vertices > 1 mm inside the target body after each transfer: "
         + ", ".join(f"{k} {v}" for k, v in inside.items())
     )
@@ -420,8 +427,12 @@ def main(argv=None):
             ("tune for the 78k garment", totals.get("tune 78k"), 2.0),
             ("each further body 18k (mean)", further, 0.05),
             ("each further body 18k (field)", further_field, 0.05),
-            ("peak RSS, learn+tune+transfer 78k (MiB)", mem.get("learn+tune+transfer"), 1024.0),
-            ("peak RSS, transfer 78k from the model file (MiB)", mem.get("transfer"), 1024.0),
+            (
+                "peak RSS, gst learn --tune-for the 78k garment (MiB)",
+                mem.get("gst learn --tune-for", (None,))[0],
+                1024.0,
+            ),
+            ("peak RSS, gst transfer of the 78k garment (MiB)", mem.get("gst transfer", (None,))[0], 1024.0),
         ]
     )
 
