@@ -5,7 +5,8 @@ both by ours and by NVIDIA Newton's VBD cloth solver on the CPU, side by side.
     python benchmarks/drape.py [--style tshirt_classic] [--vertices 20000]
                                [--repeats 3] [--vbd-vertices 5000] [--no-newton]
 
-Floor to report: the ~20k-vertex drape in <= 90 s (median) on a 2-core machine.
+Limit to report: the ~20k-vertex drape to rest in <= 45 s (median; goal 30 s) on a
+2-core machine, every gate passed; the ratio is printed.
 The timed drape uses the drape's defaults, the coarse start included (the
 garment draped first at 1/8 of its vertices and started from that;
 ``--coarse-vertices 0`` times the drape from the placement); its table has
@@ -202,10 +203,11 @@ def run_ours_repeats(style, n, repeats, BV, BF, prm, coarse_vertices):
         print()
         print("failures (run 1): " + "; ".join(res.failures))
     print()
-    floor = 90.0
+    limit, goal = 45.0, 30.0
     print(
-        f"floor: median total {med['total']:.1f} s {'<=' if med['total'] <= floor else '>'} {floor:.0f} s "
-        f"({'met' if med['total'] <= floor else 'NOT met'}) on {os.cpu_count()} CPU cores"
+        f"limit: median total {med['total']:.1f} s / {limit:.0f} s = {med['total'] / limit:.2f} "
+        f"({'met' if med['total'] <= limit else 'NOT met'}; goal {goal:.0f} s: {med['total'] / goal:.2f}) "
+        f"on {os.cpu_count()} CPU cores"
     )
     return med
 

@@ -43,6 +43,7 @@ from scipy.spatial import cKDTree
 
 from gst_filters.errors import BadModelError, BadParameterError
 from gst_filters.geometry.correspondence import face_centroids
+from gst_filters.transfer.field import samples_key
 from gst_filters.transfer.learn import build_training_set, field_sample_indices, fit_model
 from gst_filters.transfer.model import DeformationModel, mesh_hashes
 
@@ -283,6 +284,11 @@ class AnyBodyModel:
             tuning_anchor=None,
             source=f"{self.source} (for this body)",
         )
+        # the samples are the base's (only their displacements differ): its
+        # query structures and the key of its samples serve every body
+        for cache in ("_field_trees", "_style_trees"):
+            vars(model)[cache] = vars(base).setdefault(cache, {})
+        vars(model)["_samples_key"] = samples_key(base)
         mean_alpha = alpha.mean(axis=0)
         near, dist = self.nearest(Vt)
         info = {
