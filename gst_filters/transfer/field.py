@@ -69,6 +69,7 @@ from numba import njit, prange
 from scipy.spatial import cKDTree
 
 from gst_filters.errors import BadModelError, BadParameterError
+from gst_filters.geometry.correspondence import TREE_OPTIONS
 from gst_filters.geometry.fit_metrics import SurfaceQuery
 from gst_filters.geometry.mesh import cube_representatives
 from gst_filters.transfer.model import DeformationModel
@@ -312,7 +313,7 @@ def field_operator(
         idx, G, g = _rows(fit, Q, _weights_at(W), 1)
         return FieldOperator(idx, G, g, None, None, None, keep, mirror)
     idx, G, g = _rows(fit, Q[points], _weights_at(W, points), Q.shape[1] + 1)
-    _, near = cKDTree(Q[points]).query(Q, k=1, workers=-1)
+    _, near = cKDTree(Q[points], **TREE_OPTIONS).query(Q, k=1, workers=-1)
     z = (Q - Q[points][near]) / float(sigma)
     return FieldOperator(idx, G, g, points, np.asarray(near, dtype=np.int64), z, keep, mirror)
 
@@ -391,7 +392,7 @@ def _field_tree(model: DeformationModel, P, sigma: float, tau: float, offsets, s
     if tau <= 0:
         key: tuple = (0.0, mirror)
         if key not in trees:
-            trees[key] = cKDTree(pts)
+            trees[key] = cKDTree(pts, **TREE_OPTIONS)
         return trees[key], P
     so = np.asarray(model.field_offsets if sample_offsets is None else sample_offsets, dtype=np.float64)
     if offsets is None or so.shape != (n_s,):
@@ -406,7 +407,7 @@ def _field_tree(model: DeformationModel, P, sigma: float, tau: float, offsets, s
         so = np.r_[so, so]
     key = (kap, mirror, hashlib.sha1(so.tobytes()).hexdigest())
     if key not in trees:
-        trees[key] = cKDTree(np.c_[pts, kap * so])
+        trees[key] = cKDTree(np.c_[pts, kap * so], **TREE_OPTIONS)
     return trees[key], np.c_[P, kap * o]
 
 
@@ -639,7 +640,7 @@ def style_trees(model: DeformationModel, kap: float, sample_offsets) -> list:
         out, a = [], 0
         for b in ends:
             X = np.c_[pts[a:b], kap * so[a:b]] if kap > 0 else pts[a:b]
-            out.append(cKDTree(X) if b > a else None)
+            out.append(cKDTree(X, **TREE_OPTIONS) if b > a else None)
             a = b
         cache[key] = out
     return cache[key]
