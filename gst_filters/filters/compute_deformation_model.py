@@ -133,6 +133,8 @@ def compute_deformation_model(
     )
     exclude = _excluded(exclude_styles, ts.styles)
     model = fit_model(ts, exclude=exclude or None, **prm.fit_kwargs())
+    degenerate = {k: int(v) for k, v in ts.degenerate.items()}
+    del ts  # (its per-style transforms, before the tuning's transfers)
     tuned_styles = []
     if prm.tune_field_anchor and len(model.style_names) >= 2:  # (a style is tuned by the others)
         cand = dict(zip(("candidates", "anchors"), tight_candidates())) if prm.tune_tight_anchor else {}
@@ -150,7 +152,7 @@ def compute_deformation_model(
         source=source,
         model_file=model_file,
         excluded=exclude,
-        degenerate_faces={k: int(v) for k, v in ts.degenerate.items()},
+        degenerate_faces=degenerate,
     )
     return out
 

@@ -217,6 +217,12 @@ class GarmentTransfer:
                 self._solvers[a] = GarmentSolver(self.Vg, self.Fg, anchor_length=a, backend=self._backend)
         return self._solvers[a]
 
+    def drop_factors(self) -> None:
+        """Free every anchor length's factorisation (kept otherwise for the
+        next transfer at that length; the tuning uses each length once)."""
+        for solver in self._solvers.values():
+            solver.drop_factor()
+
     @property
     def body_frames(self) -> FrameInverse:
         """Frame inverses of the standard body (for the body transform), built once."""

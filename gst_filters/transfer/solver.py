@@ -227,6 +227,10 @@ class GarmentSolver:
             self.factor_seconds += time.perf_counter() - t0
         return self._lu
 
+    def drop_factor(self) -> None:
+        """Free the factorisation (made again on the next solve)."""
+        self._lu = None
+
     @property
     def backend(self) -> str:
         """The factorisation's backend (``cholmod`` or ``splu``)."""

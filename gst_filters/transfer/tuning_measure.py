@@ -80,6 +80,7 @@ def style_terms(
         length = gt.field_anchor(p, float(b))
         if length not in by_length:
             res = gt.to_body(V_target_body, model=model_without, params=p, body=body_query)
+            gt.drop_factors()  # (each length is transferred once: its memory free for the next)
             r = fold_curvature(res.V, F)
             by_length[length] = floor_term(
                 float(np.abs(r - rA).mean()),

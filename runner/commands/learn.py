@@ -69,6 +69,7 @@ def learn_cmd(dataset, target, any_body, output, tune_for, exclude, force, **opt
     garment = read_mesh(tune_for) if prm.tune_field_anchor and tune_for is not None else None
     ts = training_set_from_dataset(ds, target, max_distance=prm.max_distance, variant=prm.variant)
     model = fit_model(ts, exclude=sorted(drop) or None, **prm.fit_kwargs())
+    del ts  # (its per-style transforms, before the tuning's transfers)
     if prm.tune_field_anchor and len(model.style_names) >= 2:
         Vs, Fs = ds.bodies[ds.standard_body]
         pairs = [p for p in ds.pairs(target) if str(p[0]) not in drop]
