@@ -103,7 +103,7 @@ def likeness_weights(V, sub, C, *, style_scale: float, style_radius: float, log_
     each vertex takes its nearest point's weights; ``log_like``: the
     looseness likeness (:func:`looseness_log`) or None."""
     rows, index = likeness_rows(V, sub, C, style_scale=style_scale, style_radius=style_radius, log_like=log_like)
-    if rows.shape[0] == 1:
+    if style_radius <= 0:  # (one row for the whole garment)
         return np.broadcast_to(rows[0], (V.shape[0], C.shape[1]))
     return rows[index]
 

@@ -162,8 +162,6 @@ class GarmentSolver:
     def __init__(self, V, F, *, anchor_length: float = 0.3, backend: str | None = None):
         t0 = time.perf_counter()
         V, F = validate_mesh(V, F, "garment")
-        if not (anchor_length > 0 and np.isfinite(anchor_length)):
-            raise BadParameterError(f"anchor_length must be > 0, got {anchor_length!r}")
         self.V, self.F = V, F
         self.n, self.m = n, m = V.shape[0], F.shape[0]
         agB, Wl, area, bad = triangle_operators(V, F)
@@ -200,7 +198,9 @@ class GarmentSolver:
         self.factor_seconds = time.perf_counter() - t0
 
     def _set_anchor_length(self, anchor_length: float) -> None:
-        """``lam`` and ``K = L + lam M`` for this anchor length."""
+        """``lam`` and ``K = L + lam M`` for this anchor length (> 0)."""
+        if not (anchor_length > 0 and np.isfinite(anchor_length)):
+            raise BadParameterError(f"anchor_length must be > 0, got {anchor_length!r}")
         self.lam = 1.0 / float(anchor_length) ** 2
         self.K = (self._laplacian + sp.diags(self.lam * self.mass, format="csc")).tocsc()
         self.K.sort_indices()
@@ -209,8 +209,6 @@ class GarmentSolver:
         """The same garment's system at another anchor length: the
         operators shared, the matrix assembled anew (not yet factorised);
         the same numbers as a solver made from the garment at that length."""
-        if not (anchor_length > 0 and np.isfinite(anchor_length)):
-            raise BadParameterError(f"anchor_length must be > 0, got {anchor_length!r}")
         t0 = time.perf_counter()
         out = copy.copy(self)
         out._set_anchor_length(anchor_length)
