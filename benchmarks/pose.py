@@ -30,11 +30,16 @@ printed per simulated second.
 
 Every case is written to ``--cache`` (JSON) as it finishes, so a long run
 can be resumed (cases already there are not run again) and split over
-processes (``--jobs``).  The table is printed from the cache.
+processes (``--jobs``).  The table is printed from the cache.  With
+``--full-dir`` each case's ``full`` run (its figures and key poses, and the
+noise floor's) is kept in that folder and read back by later runs, so that
+a change to ``fast`` reruns ``fast`` only; ``fast / full`` then divides by
+the kept run's seconds.
 
     python benchmarks/pose.py [--garments tshirt_fitted,dress_aline,...]
         [--bodies pear,apple] [--motions stand,lean,sudden_stop,dance]
-        [--jobs 2] [--cache /tmp/pose_cases.json] [--no-speed]
+        [--jobs 2] [--cache /tmp/pose_cases.json] [--full-dir /tmp/pose_full]
+        [--no-speed]
 """
 
 # ruff: noqa: E402  (the imports follow the sys.path entry of the checkout)
@@ -101,56 +106,128 @@ def _load(dataset, style, body):
     return gV, gF, bV, bF, Rig.from_arrays(load_rig(body))
 
 
-def run_case(args_tuple) -> tuple[str, dict]:
-    """One (garment, body, motion): full, fast, the baselines and, asked, the noise floor."""
-    dataset, style, body, motion_name, noise = args_tuple
+class _KeyPoses:
+    """Key poses read back from a kept run (``V``, ``key``, ``gates``)."""
+
+    def __init__(self, V, names, gates):
+        self.V = V
+        self.key = {str(n): j for j, n in enumerate(names)}
+        self.gates = gates
+
+
+def _kept(full_dir, key):
+    """The kept ``full`` run of a case: ``(figures, key poses, noise key poses or None)`` or None."""
+    if not full_dir:
+        return None
+    stem = os.path.join(full_dir, key.replace("/", "__"))
+    if not (os.path.exists(stem + ".json") and os.path.exists(stem + ".npz")):
+        return None
+    with open(stem + ".json", encoding="utf-8") as fh:
+        figures = json.load(fh)
+    z = np.load(stem + ".npz")
+    names = [str(n) for n in z["names"]]
+    noise = _KeyPoses(z["noise"], names, None) if "noise" in z.files else None
+    return figures, _KeyPoses(z["full"], names, None), noise
+
+
+def _keep(full_dir, key, figures, full_frames, noise_frames) -> None:
+    """Write a case's ``full`` run (its figures and key poses) to ``full_dir``."""
+    os.makedirs(full_dir, exist_ok=True)
+    stem = os.path.join(full_dir, key.replace("/", "__"))
+    names = sorted(full_frames.key, key=lambda k: full_frames.key[k])
+    names_a = np.array(names)
+    full_a = np.array([full_frames.V[full_frames.key[n]] for n in names])
+    with open(stem + ".tmp.npz", "wb") as fh:
+        if noise_frames is None:
+            np.savez(fh, names=names_a, full=full_a)
+        else:
+            noise_a = np.array([noise_frames.V[noise_frames.key[n]] for n in names])
+            np.savez(fh, names=names_a, full=full_a, noise=noise_a)
+    os.replace(stem + ".tmp.npz", stem + ".npz")
+    with open(stem + ".tmp.json", "w", encoding="utf-8") as fh:
+        json.dump(figures, fh, indent=1, sort_keys=True)
+    os.replace(stem + ".tmp.json", stem + ".json")
+
+
+def _run_full(gV, gF, bV, bF, rig, motion, sw, noise_path):
+    """``full`` (and from ``noise_path``, the noise-floor run): ``(figures, frames, noise frames)``."""
     from gst_filters.io.mesh import read_mesh
+    from gst_filters.poses.garment import garment_in_motion
+    from gst_filters.self_intersection import self_intersecting_faces
+
+    a = time.perf_counter()
+    full = garment_in_motion(
+        gV, gF, bV, bF, rig, motion, "full", weights=sw, self_intersections=self_intersecting_faces
+    )
+    seconds = time.perf_counter() - a
+    fr = full.frames
+    figures = {
+        "penetration_mm": fr.stats["penetration_max_m"] * 1000,
+        "frames_over_1mm": fr.stats["frames_over_1mm_inside"],
+        "stretch": fr.stats["stretch_max"],
+        "frames_over_stretch": fr.stats["frames_over_stretch"],
+        "self_intersecting_faces": fr.stats["self_intersecting_faces_at_key_poses"],
+        "seconds": seconds,
+    }
+    noise = None
+    if noise_path and os.path.exists(noise_path):
+        again = garment_in_motion(read_mesh(noise_path)[0], gF, bV, bF, rig, motion, "full", weights=sw)
+        noise = again.frames
+    return figures, fr, noise
+
+
+def run_case(args_tuple) -> tuple[str, dict]:
+    """One (garment, body, motion): full, fast, the baselines and, asked, the
+    noise floor; ``full`` read from ``full_dir`` where kept there, else run
+    (and kept there, given a folder)."""
+    dataset, style, body, motion_name, noise, full_dir = args_tuple
     from gst_filters.poses.garment import garment_in_motion
     from gst_filters.poses.library import get_motion
     from gst_filters.poses.weights import transfer_skin_weights
-    from gst_filters.self_intersection import self_intersecting_faces
 
+    key = f"{style}/{body}/{motion_name}"
     gV, gF, bV, bF, rig = _load(dataset, style, body)
     motion = get_motion(motion_name)
     a = time.perf_counter()
     sw = transfer_skin_weights(bV, bF, rig.vertex_bones, rig.vertex_weights, gV, gF)
     t_weights = time.perf_counter() - a
-    a = time.perf_counter()
-    full = garment_in_motion(
-        gV, gF, bV, bF, rig, motion, "full", weights=sw, self_intersections=self_intersecting_faces
-    )
-    t_full = time.perf_counter() - a + t_weights
+    kept = _kept(full_dir, key)
+    if kept is None:
+        noise_path = os.path.join(dataset, "garments", style, f"{body}_perturbed.ply") if noise else None
+        figures, fr, noise_frames = _run_full(gV, gF, bV, bF, rig, motion, sw, noise_path)
+        figures["seconds"] += t_weights
+        if full_dir:
+            _keep(full_dir, key, figures, fr, noise_frames)
+    else:
+        figures, fr, noise_frames = kept
+        figures["kept"] = True  # full's seconds are from the run that kept it
     a = time.perf_counter()
     fast = garment_in_motion(gV, gF, bV, bF, rig, motion, "fast", weights=sw, baselines=True)
     t_fast = time.perf_counter() - a + t_weights
     # the baselines ran inside the same call: their time is not fast's
     t_fast -= sum(sum(b.seconds.values()) for b in fast.baselines.values())
-    fr = full.frames
     row = {
         "garment": style,
         "body": body,
         "motion": motion_name,
         "vertices": int(len(gV)),
         "duration_s": motion.duration,
-        "full": {
-            "penetration_mm": fr.stats["penetration_max_m"] * 1000,
-            "frames_over_1mm": fr.stats["frames_over_1mm_inside"],
-            "stretch": fr.stats["stretch_max"],
-            "frames_over_stretch": fr.stats["frames_over_stretch"],
-            "self_intersecting_faces": fr.stats["self_intersecting_faces_at_key_poses"],
-            "seconds": t_full,
-        },
+        "full": figures,
         "fast": {"seconds": t_fast, "poses": _against(fr, fast.frames, gF)},
         "skinned": {"poses": _against(fr, fast.baselines["skinned"], gF)},
         "skinned_pushed": {"poses": _against(fr, fast.baselines["skinned_pushed"], gF)},
     }
-    if noise:
-        path = os.path.join(dataset, "garments", style, f"{body}_perturbed.ply")
-        if os.path.exists(path):
-            pV = read_mesh(path)[0]
-            again = garment_in_motion(pV, gF, bV, bF, rig, motion, "full", weights=sw)
-            row["noise"] = {"poses": _against(fr, again.frames, gF)}
-    return f"{style}/{body}/{motion_name}", row
+    if noise_frames is not None:
+        row["noise"] = {"poses": _against(fr, _with_gates(noise_frames), gF)}
+    return key, row
+
+
+def _with_gates(frames):
+    """Key poses with gates (a kept run has none: zeros, which the noise rows do not read)."""
+    if frames.gates is not None:
+        return frames
+    zero = {"penetration_max_m": 0.0, "stretch_max": 0.0}
+    return _KeyPoses(frames.V, sorted(frames.key, key=lambda k: frames.key[k]), [zero] * len(frames.key))
 
 
 def speed_case(args_tuple) -> tuple[str, dict]:
@@ -233,6 +310,12 @@ def main() -> None:
     ap.add_argument("--no-speed", action="store_true")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--cache", default=None, help="JSON of finished cases (resumed; default: none)")
+    ap.add_argument(
+        "--full-dir",
+        default=None,
+        help="folder of each case's full run (key poses and figures): read where there, written where not, "
+        "so that a change to fast reruns fast only (default: none)",
+    )
     a = ap.parse_args()
     garments = a.garments.split(",")
     noise = set((a.noise or garments[0]).split(","))
@@ -241,7 +324,7 @@ def main() -> None:
         with open(a.cache, encoding="utf-8") as fh:
             cases = json.load(fh)
     todo = [
-        (a.dataset, g, b, m, g in noise)
+        (a.dataset, g, b, m, g in noise, a.full_dir)
         for b in a.bodies.split(",")
         for m in a.motions.split(",")
         for g in garments

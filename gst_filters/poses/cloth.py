@@ -21,9 +21,10 @@ follows from inertia, gravity and contact.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from gst_filters.drape.contact import BodySDF, project_body, ring_csr
 from gst_filters.drape.params import DrapeParams
@@ -33,9 +34,12 @@ from gst_filters.drape.pd_terms import (
     lumped_mass,
     rest_frames,
     strain_limit,
+    strain_matrix,
+    strain_project,
 )
 from gst_filters.drape.system import PhaseSystem, set_limit_order, substep
 from gst_filters.errors import BadMeshError, BadParameterError
+from gst_filters.geometry.sparse_solve import factorize
 from gst_filters.poses.skinning import blended_transforms
 
 __all__ = [
@@ -47,9 +51,22 @@ __all__ = [
     "settle",
     "push_out",
     "relax",
+    "unstretch",
     "frame_gates",
 ]
 
+
+#: :func:`unstretch`'s Chebyshev acceleration (Wang 2015, "A Chebyshev
+#: semi-iterative approach for accelerating projective and position-based
+#: dynamics"): the spectral radius is read from how fast the first
+#: ``UNSTRETCH_PLAIN`` plain steps shrink, at most ``UNSTRETCH_RHO`` (on a
+#: T-shirt with its arms raised, 50 accelerated steps leave as few
+#: triangles over the stretch limit as 300 plain ones)
+UNSTRETCH_PLAIN = 4
+UNSTRETCH_RHO = 0.99
+#: how deep inside the body (m) a step of :func:`unstretch` may take a
+#: vertex before the step is refused for that vertex
+UNSTRETCH_DEEP = 0.004
 
 #: how far from the skin the push at the end of a substep puts the cloth (m)
 END_PUSH = 0.001
@@ -77,6 +94,8 @@ class Cloth:
     ring: tuple
     cell: float
     prm: DrapeParams
+    #: the factorised matrices of :func:`unstretch`, by step length
+    unstretch_factors: dict = field(default_factory=dict)
 
 
 def _flat_triangles(V, F):
@@ -245,6 +264,66 @@ def relax(cloth: Cloth, X, sdf: BodySDF, rounds: int, passes: int = 50) -> None:
     for _ in range(rounds):
         strain_limit(X, *sysm.limit_terms, limit, passes, sysm.limit_adjacency)
         project_body(X, X.copy(), sdf, prm.clearance, known=sysm.body_known)
+
+
+def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> None:
+    """The skinned garment brought back towards its rest shape as a whole,
+    in place: ``iterations`` proximal as-rigid-as-possible steps, each the
+    global solve of ``sum_t A_t |F_t - R_t|^2 + sum_i a_i |x_i - x_i'|^2 /
+    length^2`` (``R_t`` the rotation nearest triangle t's deformation
+    gradient, ``x'`` the previous step's positions, ``a_i`` the vertex's
+    area), then the push out of the body.
+
+    Raised arms stretch the cloth between the sleeve and the body by up
+    to 90 %; the shirt must ride up to free it, a move of centimetres
+    spread over the whole garment, which the strain limit's local
+    Gauss-Seidel sweeps (:func:`relax`) spread only a ring a pass.  The
+    global step moves every vertex at once; the proximal term (``length``)
+    bounds each step, so that the push out keeps the cloth on its side of
+    the body, and vanishes at convergence (no pull back to the skinned
+    shape).  The steps are Chebyshev-accelerated (:data:`UNSTRETCH_RHO`),
+    the acceleration started again wherever the strain energy rises.  One factorisation per
+    garment and length."""
+    if iterations <= 0:
+        return
+    if length <= 0:
+        raise BadParameterError(f"unstretch: the step length must be > 0 (m), got {length}")
+    n = len(X)
+    got = cloth.unstretch_factors.get(length)
+    if got is None:
+        va = np.zeros(n)
+        np.add.at(va, cloth.F.ravel(), np.repeat(cloth.area / 3.0, 3))
+        w = va / length**2
+        A = strain_matrix(n, cloth.F, cloth.Dinv, cloth.area, 1.0) + sp.diags(w)
+        got = cloth.unstretch_factors[length] = (factorize(sp.csc_matrix(A), "splu", repeated=True), w)
+    lu, w = got
+    sysm = cloth.system
+    wa = np.ascontiguousarray(cloth.area, dtype=np.float64)
+    before = X.copy()  # the iterate before X (Chebyshev's)
+    omega, last, rho = 1.0, np.inf, 0.0
+    steps: list[float] = []
+    for k in range(iterations):
+        rhs = w[:, None] * X
+        energy = strain_project(X, cloth.F, cloth.Dinv, wa, rhs, sysm.corners, sysm.strain_work)
+        Xn = lu.solve(rhs)
+        if k < UNSTRETCH_PLAIN:  # plain steps: how fast they shrink
+            steps.append(float(np.linalg.norm(Xn - X)))
+            if k == UNSTRETCH_PLAIN - 1 and steps[-3] > 0:
+                rho = min(UNSTRETCH_RHO, float(np.sqrt(steps[-1] / steps[-3])))
+        elif energy > last:  # the acceleration overshot: start it again from here
+            omega = 1.0
+        else:
+            omega = 2.0 / (2.0 - rho**2) if omega == 1.0 else 4.0 / (4.0 - rho**2 * omega)
+        if omega != 1.0:
+            Xn = omega * (Xn - before) + before
+        last = energy
+        before[:] = X
+        X[:] = Xn
+        # a vertex that the step took deep into the body may have passed
+        # through a limb (a skirt between the legs): it stays where it was
+        deep = sdf.query(X)[0] < -UNSTRETCH_DEEP
+        X[deep] = before[deep]
+        project_body(X, before, sdf, cloth.prm.clearance, known=sysm.body_known)
 
 
 def vertex_stretch(cloth: Cloth, X) -> np.ndarray:

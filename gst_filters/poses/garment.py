@@ -59,6 +59,9 @@ class PoseClothParams(Settings):
     settle_steps : substeps of ``fast``'s settle at each key pose.
     relax_rounds : ``fast``'s rounds of strain limit and push out before the
         settle (:func:`~.cloth.relax`).
+    unstretch_iterations, unstretch_length : ``fast``'s global steps back
+        towards the rest shape before those rounds, and their step length
+        (:func:`~.cloth.unstretch`).
     """
 
     STAGE = "pose"
@@ -71,6 +74,10 @@ class PoseClothParams(Settings):
     preroll: float = setting(0.25, "Settle in the A-pose before the motion starts (s)", ge=0)
     settle_steps: int = setting(8, "Substeps of the fast quality's settle at each key pose", ge=0, mlx="SettleSteps")
     relax_rounds: int = setting(4, "Strain-limit and push-out rounds of the fast quality before its settle", ge=0)
+    unstretch_iterations: int = setting(
+        100, "Global steps of the fast quality back towards the garment's rest shape, before its strain limit", ge=0
+    )
+    unstretch_length: float = setting(0.05, "Step length of the fast quality's global steps (m)", gt=0)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -360,6 +367,7 @@ def fast_key_poses(
         if resolve and not rest:
             cl.push_out(X, sdf, cloth.prm.clearance, count=False)
             if settle:
+                cl.unstretch(cloth, X, sdf, prm.unstretch_iterations, prm.unstretch_length)
                 cl.relax(cloth, X, sdf, prm.relax_rounds)
         c = time.perf_counter()
         if settle and prm.settle_steps and not rest:

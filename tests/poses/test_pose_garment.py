@@ -193,3 +193,56 @@ def test_a_garment_off_the_body_is_refused(pear, tshirt):
         garment_in_motion(gV + [0.0, 0.0, 1.0], gF, V, F, rig, _walk(), "fast")
     with pytest.raises(BadParameterError, match="quality"):
         garment_in_motion(gV, gF, V, F, rig, _walk(), "medium")
+
+
+def _cube(centre, half):
+    c = np.asarray(centre, dtype=np.float64)
+    V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64) * half + c
+    F = np.array(
+        [
+            [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+            [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
+        ]
+    )  # fmt: skip
+    return V, F
+
+
+def test_unstretch_brings_a_stretched_sheet_back_to_its_rest():
+    from gst_filters.drape.contact import BodySDF
+
+    V, F = _square(11)
+    c = cl.cloth_from_garment(V, F)
+    far = BodySDF(*_cube([2.0, 2.0, 2.0], 0.05), spacing=0.01)  # no body near the sheet
+    X = V * np.array([1.3, 1.1, 1.0])
+    before, _ = deformation_singular_values(X, F, c.Dinv)
+    assert before.min() > 1.29
+    Y = X.copy()
+    cl.unstretch(c, Y, far, 60, 0.05)
+    after, smin = deformation_singular_values(Y, F, c.Dinv)
+    assert after.max() < 1.02 and smin.min() > 0.98
+    # the same steps give the same bytes; no steps change nothing
+    Z = X.copy()
+    cl.unstretch(c, Z, far, 60, 0.05)
+    assert np.array_equal(Y, Z)
+    W = X.copy()
+    cl.unstretch(c, W, far, 0, 0.05)
+    assert np.array_equal(W, X)
+    with pytest.raises(BadParameterError, match="step length"):
+        cl.unstretch(c, X.copy(), far, 5, 0.0)
+
+
+def test_unstretch_keeps_the_sheet_out_of_the_body():
+    from gst_filters.drape.contact import BodySDF
+
+    V, F = _square(11)
+    c = cl.cloth_from_garment(V, F)
+    # a stretched sheet lying on a box, its middle pressed 3 mm into it
+    box = _cube([0.065, 0.05, -0.05], 0.05)
+    sdf = BodySDF(*box, spacing=0.004)
+    X = V * np.array([1.3, 1.0, 1.0])
+    X[:, 2] -= 0.003 * np.exp(-((X[:, 0] - 0.065) ** 2 + (X[:, 1] - 0.05) ** 2) / 0.02**2)
+    assert sdf.exact_signed_distance(X).min() < -0.002
+    cl.unstretch(c, X, sdf, 60, 0.05)
+    assert sdf.exact_signed_distance(X).min() > -1e-3
+    smax, _ = deformation_singular_values(X, F, c.Dinv)
+    assert smax.max() < 1.05
