@@ -64,6 +64,10 @@ __all__ = [
 #: triangles over the stretch limit as 300 plain ones)
 UNSTRETCH_PLAIN = 4
 UNSTRETCH_RHO = 0.99
+#: :func:`unstretch` stops once its strain energy has fallen by less than
+#: this share over the last ``UNSTRETCH_WINDOW`` steps
+UNSTRETCH_STALL = 0.01
+UNSTRETCH_WINDOW = 10
 #: how deep inside the body (m) a step of :func:`unstretch` may take a
 #: vertex before the step is refused for that vertex
 UNSTRETCH_DEEP = 0.004
@@ -266,7 +270,7 @@ def relax(cloth: Cloth, X, sdf: BodySDF, rounds: int, passes: int = 50) -> None:
         project_body(X, X.copy(), sdf, prm.clearance, known=sysm.body_known)
 
 
-def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> None:
+def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> int:
     """The skinned garment brought back towards its rest shape as a whole,
     in place: ``iterations`` proximal as-rigid-as-possible steps, each the
     global solve of ``sum_t A_t |F_t - R_t|^2 + sum_i a_i |x_i - x_i'|^2 /
@@ -282,10 +286,12 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
     bounds each step, so that the push out keeps the cloth on its side of
     the body, and vanishes at convergence (no pull back to the skinned
     shape).  The steps are Chebyshev-accelerated (:data:`UNSTRETCH_RHO`),
-    the acceleration started again wherever the strain energy rises.  One factorisation per
-    garment and length."""
+    the acceleration started again wherever the strain energy rises; they
+    stop early once the energy has fallen by less than
+    :data:`UNSTRETCH_STALL` over :data:`UNSTRETCH_WINDOW` steps.  One
+    factorisation per garment and length.  Returns the steps taken."""
     if iterations <= 0:
-        return
+        return 0
     if length <= 0:
         raise BadParameterError(f"unstretch: the step length must be > 0 (m), got {length}")
     n = len(X)
@@ -302,6 +308,7 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
     before = X.copy()  # the iterate before X (Chebyshev's)
     omega, last, rho = 1.0, np.inf, 0.0
     steps: list[float] = []
+    history: list[float] = []
     for k in range(iterations):
         rhs = w[:, None] * X
         energy = strain_project(X, cloth.F, cloth.Dinv, wa, rhs, sysm.corners, sysm.strain_work)
@@ -317,6 +324,9 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
         if omega != 1.0:
             Xn = omega * (Xn - before) + before
         last = energy
+        history.append(energy)
+        if len(history) > UNSTRETCH_WINDOW and energy >= (1.0 - UNSTRETCH_STALL) * history[-1 - UNSTRETCH_WINDOW]:
+            return k + 1  # (converged: the energy no longer falls)
         before[:] = X
         X[:] = Xn
         # a vertex that the step took deep into the body may have passed
@@ -324,6 +334,7 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
         deep = sdf.query(X)[0] < -UNSTRETCH_DEEP
         X[deep] = before[deep]
         project_body(X, before, sdf, cloth.prm.clearance, known=sysm.body_known)
+    return iterations
 
 
 def vertex_stretch(cloth: Cloth, X) -> np.ndarray:

@@ -24,7 +24,7 @@ from gst_filters.poses import cloth as cl
 from gst_filters.poses.body import check_rig_fits
 from gst_filters.poses.kinematics import Rig
 from gst_filters.poses.motion import skinning_frames
-from gst_filters.poses.skinning import skin
+from gst_filters.poses.skinning import reskin, skin
 from gst_filters.poses.spec import Motion
 from gst_filters.poses.weights import SkinWeights, transfer_skin_weights
 from gst_filters.settings import Settings, setting
@@ -62,6 +62,9 @@ class PoseClothParams(Settings):
     unstretch_iterations, unstretch_length : ``fast``'s global steps back
         towards the rest shape before those rounds, and their step length
         (:func:`~.cloth.unstretch`).
+    chain_key_poses : ``fast``: each key pose starts from the garment of the
+        one before it, carried by the skinning (:func:`~.skinning.reskin`),
+        instead of from the garment as given.
     """
 
     STAGE = "pose"
@@ -78,6 +81,9 @@ class PoseClothParams(Settings):
         100, "Global steps of the fast quality back towards the garment's rest shape, before its strain limit", ge=0
     )
     unstretch_length: float = setting(0.05, "Step length of the fast quality's global steps (m)", gt=0)
+    chain_key_poses: bool = setting(
+        True, "Fast quality: each key pose starts from the one before it, carried by the skinning"
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -342,9 +348,12 @@ def fast_key_poses(
     self_intersections=None,
 ) -> GarmentFrames:
     """``fast``: the garment skinned to each key pose (dual quaternions),
-    pushed out of the body (``resolve``) and settled for
-    ``settle_steps`` substeps (``settle``); the two switches give the
-    baselines "skinned only" and "skinned + pushed out".
+    pushed out of the body (``resolve``), brought back towards its rest
+    shape (:func:`~.cloth.unstretch`, :func:`~.cloth.relax`) and settled
+    for ``settle_steps`` substeps (``settle``); the two switches give the
+    baselines "skinned only" and "skinned + pushed out".  With
+    ``chain_key_poses`` (and both switches) each key pose starts from the
+    one before it, in time order.
 
     ``key_transforms``: {name: (b, 4, 4)} the skinning transforms of each
     key pose; ``key_times``: {name: time}."""
@@ -355,12 +364,19 @@ def fast_key_poses(
     gb = np.asarray(garment_bones, dtype=np.int64)
     gw = np.asarray(garment_weights, dtype=np.float64)
     out_V, out_B, gates = [], [], []
+    chain = settle and resolve and prm.chain_key_poses
+    last = None  # (transforms, garment) of the key pose before, chained
     for name in names:
         a = time.perf_counter()
         T = key_transforms[name]
         B = skin(Vb0, rig.vertex_bones, rig.vertex_weights, T)
         rest = np.allclose(T, np.eye(4), atol=1e-12)  # the A-pose: the garment as given
-        X = cloth.V0.copy() if rest else skin(cloth.V0, gb, gw, T)
+        if rest:
+            X = cloth.V0.copy()
+        elif last is not None:
+            X = reskin(last[1], gb, gw, last[0], T)
+        else:
+            X = skin(cloth.V0, gb, gw, T)
         # the A-pose needs no grid: its gates read the exact distance
         sdf: Any = _ExactDistance(B, body_F) if rest else _frame_sdf(B, body_F, X, prm.sdf_spacing)
         b = time.perf_counter()
@@ -378,6 +394,8 @@ def fast_key_poses(
         gates.append(g)
         out_V.append(X)
         out_B.append(B)
+        if chain:
+            last = (T, X)
         clock["sdf"] += b - a
         clock["skin"] += c - b
         clock["settle"] += d - c

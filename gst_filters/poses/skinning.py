@@ -15,7 +15,7 @@ import numpy as np
 from gst_filters.errors import BadParameterError
 from gst_filters.poses.rotations import matrix_quaternion, qmul, quaternion_matrix
 
-__all__ = ["skin", "skin_lbs", "skin_dqs", "blended_transforms", "SKINNINGS"]
+__all__ = ["skin", "skin_lbs", "skin_dqs", "reskin", "blended_transforms", "SKINNINGS"]
 
 SKINNINGS = ("dqs", "lbs")
 
@@ -86,6 +86,20 @@ def skin_dqs(V, bones, weights, T):
     V, bones, weights, T = _check(V, bones, weights, T)
     M = blended_transforms(bones, weights, T, "dqs")
     return np.einsum("nij,nj->ni", M[:, :, :3], V) + M[:, :, 3]
+
+
+def reskin(X, bones, weights, T_from, T_to):
+    """(n, 3) points ``X`` of a garment skinned at ``T_from`` moved to
+    ``T_to``: back to the A-pose by each vertex's blended (rigid)
+    transform at ``T_from``, then forward by its blend at ``T_to``
+    (dual quaternions); where ``X`` is ``skin(V, ..., T_from)`` this is
+    ``skin(V, ..., T_to)``, and whatever the cloth did at ``T_from``
+    (a ride-up, a fold) goes along."""
+    X, bones, weights, T_from = _check(X, bones, weights, T_from)
+    Ma = blended_transforms(bones, weights, T_from, "dqs")
+    Mb = blended_transforms(bones, weights, np.asarray(T_to, dtype=np.float64), "dqs")
+    rest = np.einsum("nji,nj->ni", Ma[:, :, :3], X - Ma[:, :, 3])
+    return np.einsum("nij,nj->ni", Mb[:, :, :3], rest) + Mb[:, :, 3]
 
 
 def skin(V, bones, weights, T, method: str = "dqs"):

@@ -30,6 +30,7 @@ from gst_filters.poses.kinematics import Rig, bone_rotations, skinning_transform
 from gst_filters.poses.library import MOTIONS
 from gst_filters.poses.rig_fit import leave_one_out_joint_errors
 from gst_filters.poses.rotations import axis_angle_matrix
+from gst_filters.poses.skinning import blended_transforms, reskin, skin
 from gst_filters.self_intersection import self_intersecting_faces
 from runner.cli import main
 
@@ -99,6 +100,22 @@ def test_dual_quaternions_keep_the_elbow_and_the_shoulder(pear):
     for R in (rot(rig, lowerarm01__L=(X, -120)), rot(rig, upperarm01__L=(Y, -120))):
         dv = {m: (signed_volume(pose_body(V, rig, R, method=m), F) - v0) * 1e6 for m in ("dqs", "lbs")}
         assert dv["lbs"] < -100 and abs(dv["dqs"]) < 0.6 * abs(dv["lbs"]), dv
+
+
+def test_reskin_carries_a_skinned_mesh_from_one_pose_to_another(pear):
+    V, F, rig = pear
+    T1 = skinning_transforms(rig, rot(rig, upperarm01__L=(Y, -60), spine03=(X, 15)))
+    T2 = skinning_transforms(rig, rot(rig, lowerarm01__L=(X, -90), root=(Z, 40)))
+    bones, weights = rig.vertex_bones, rig.vertex_weights
+    at1 = skin(V, bones, weights, T1)
+    assert np.allclose(reskin(at1, bones, weights, T1, T2), skin(V, bones, weights, T2), atol=1e-9)
+    # what the mesh did at the first pose goes along: an offset along each
+    # vertex's own frame at T1 is the same offset in its frame at T2
+    M1 = blended_transforms(bones, weights, T1)
+    M2 = blended_transforms(bones, weights, T2)
+    off = np.array([0.0, 0.0, 0.01])
+    moved = reskin(at1 + np.einsum("nij,j->ni", M1[:, :, :3], off), bones, weights, T1, T2)
+    assert np.allclose(moved - skin(V, bones, weights, T2), np.einsum("nij,j->ni", M2[:, :, :3], off), atol=1e-9)
 
 
 # ---------------------------------------------------------------- self-intersection

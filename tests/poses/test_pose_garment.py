@@ -217,16 +217,20 @@ def test_unstretch_brings_a_stretched_sheet_back_to_its_rest():
     before, _ = deformation_singular_values(X, F, c.Dinv)
     assert before.min() > 1.29
     Y = X.copy()
-    cl.unstretch(c, Y, far, 60, 0.05)
+    assert cl.unstretch(c, Y, far, 20, 0.05) == 20
     after, smin = deformation_singular_values(Y, F, c.Dinv)
     assert after.max() < 1.02 and smin.min() > 0.98
     # the same steps give the same bytes; no steps change nothing
     Z = X.copy()
-    cl.unstretch(c, Z, far, 60, 0.05)
+    cl.unstretch(c, Z, far, 20, 0.05)
     assert np.array_equal(Y, Z)
     W = X.copy()
-    cl.unstretch(c, W, far, 0, 0.05)
+    assert cl.unstretch(c, W, far, 0, 0.05) == 0
     assert np.array_equal(W, X)
+    # once the energy no longer falls the steps stop, at the rest shape
+    steps = cl.unstretch(c, W, far, 100000, 0.05)
+    assert 20 < steps < 100000
+    assert np.allclose(deformation_singular_values(W, F, c.Dinv)[0], 1.0, atol=1e-6)
     with pytest.raises(BadParameterError, match="step length"):
         cl.unstretch(c, X.copy(), far, 5, 0.0)
 
