@@ -21,7 +21,8 @@ the pear body, then through the four motions of the library.
   dress coloured by stretch).
 
 ``--no-full`` skips the ``full`` runs (minutes each) and keeps the
-``full`` numbers and animations already in the project;
+``full`` numbers and animations already in the project (without fast's
+distance to them, which was of the fast that ran beside them);
 ``--full-motions`` runs them for some motions only.
 """
 
@@ -155,6 +156,14 @@ HEADER = (
 )
 
 
+def _without_fast(full: dict) -> dict:
+    """``full``'s numbers without those of the fast run beside it."""
+    out = {k: v for k, v in full.items() if k != "fast_vs_full_mm"}
+    if "seconds_on_the_machine_that_made_it" in out:
+        out["seconds_on_the_machine_that_made_it"] = {"full": out["seconds_on_the_machine_that_made_it"]["full"]}
+    return out
+
+
 def _readme(exp: dict) -> str:
     rows = []
     for m in MOTIONS:
@@ -164,14 +173,18 @@ def _readme(exp: dict) -> str:
                 f"| {m} | - | - | - | - | {fa['penetration_max_mm']:.2f} | {fa['stretch_max']:.3f} | (full not run) |"
             )
             continue
-        d = fu["fast_vs_full_mm"]
-        mean = np.mean([v["mean"] for v in d.values()])
-        p95 = np.mean([v["p95"] for v in d.values()])
+        d = fu.get("fast_vs_full_mm")
+        if d is None:
+            against = "(full not run for this fast)"
+        else:
+            mean = np.mean([v["mean"] for v in d.values()])
+            p95 = np.mean([v["p95"] for v in d.values()])
+            against = f"{mean:.1f} / {p95:.1f}"
         rows.append(
             f"| {m} | {fu['frames']} | {fu['penetration_max_mm']:.2f} | {fu['stretch_max']:.3f} "
             f"| {fu['self_intersecting_faces_at_key_poses']} | {fa['penetration_max_mm']:.2f} "
             f"| {fa['stretch_max']:.3f} "
-            f"| {mean:.1f} / {p95:.1f} |"
+            f"| {against} |"
         )
     table = "\n".join(rows)
     a_pose_si = exp["fast"][MOTIONS[0]]["key_poses"]["a_pose"]["self_intersecting_faces"]
@@ -243,7 +256,8 @@ def build(out: str, *, force: bool, full: bool, full_motions=MOTIONS) -> dict:
                     if m in GIFS:
                         shutil.copy(gif, os.path.join(tmp, f"{m}.gif"))
             elif old is not None and "full" in old:
-                exp["full"] = old["full"]
+                # full's own numbers hold; fast's distance to it was of the fast that ran then
+                exp["full"] = {m: _without_fast(f) for m, f in old["full"].items()}
             for m in GIFS:  # the animations of the motions not run again
                 keep = os.path.join(final, f"{m}.gif")
                 if not os.path.exists(os.path.join(tmp, f"{m}.gif")) and os.path.isfile(keep):
