@@ -297,9 +297,7 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
     n = len(X)
     got = cloth.unstretch_factors.get(length)
     if got is None:
-        va = np.zeros(n)
-        np.add.at(va, cloth.F.ravel(), np.repeat(cloth.area / 3.0, 3))
-        w = va / length**2
+        w = lumped_mass(n, cloth.F, cloth.area, 1.0) / length**2  # each vertex's area / length^2
         A = strain_matrix(n, cloth.F, cloth.Dinv, cloth.area, 1.0) + sp.diags(w)
         got = cloth.unstretch_factors[length] = (factorize(sp.csc_matrix(A), "splu", repeated=True), w)
     lu, w = got
