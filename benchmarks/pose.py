@@ -107,12 +107,13 @@ def _load(dataset, style, body):
 
 
 class _KeyPoses:
-    """Key poses read back from a kept run (``V``, ``key``, ``gates``)."""
+    """Key poses read back from a kept run (``V``, ``key``; ``gates`` zero:
+    only the distances to them are read)."""
 
-    def __init__(self, V, names, gates):
+    def __init__(self, V, names):
         self.V = V
         self.key = {str(n): j for j, n in enumerate(names)}
-        self.gates = gates
+        self.gates = [{"penetration_max_m": 0.0, "stretch_max": 0.0}] * len(self.key)
 
 
 def _kept(full_dir, key):
@@ -126,8 +127,8 @@ def _kept(full_dir, key):
         figures = json.load(fh)
     z = np.load(stem + ".npz")
     names = [str(n) for n in z["names"]]
-    noise = _KeyPoses(z["noise"], names, None) if "noise" in z.files else None
-    return figures, _KeyPoses(z["full"], names, None), noise
+    noise = _KeyPoses(z["noise"], names) if "noise" in z.files else None
+    return figures, _KeyPoses(z["full"], names), noise
 
 
 def _keep(full_dir, key, figures, full_frames, noise_frames) -> None:
@@ -218,16 +219,8 @@ def run_case(args_tuple) -> tuple[str, dict]:
         "skinned_pushed": {"poses": _against(fr, fast.baselines["skinned_pushed"], gF)},
     }
     if noise_frames is not None:
-        row["noise"] = {"poses": _against(fr, _with_gates(noise_frames), gF)}
+        row["noise"] = {"poses": _against(fr, noise_frames, gF)}
     return key, row
-
-
-def _with_gates(frames):
-    """Key poses with gates (a kept run has none: zeros, which the noise rows do not read)."""
-    if frames.gates is not None:
-        return frames
-    zero = {"penetration_max_m": 0.0, "stretch_max": 0.0}
-    return _KeyPoses(frames.V, sorted(frames.key, key=lambda k: frames.key[k]), [zero] * len(frames.key))
 
 
 def speed_case(args_tuple) -> tuple[str, dict]:
