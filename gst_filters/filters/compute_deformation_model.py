@@ -144,7 +144,7 @@ def compute_deformation_model(
         else:
             model = tuning_measure.tune_model(model, pairs, Vs, Vt, Fs, **cand)
         names = [str(x) for x in model.style_names]
-        tuned_styles = [names[i] for i in range(len(names)) if np.isfinite(model.tuning_terms[i]).all()]
+        tuned_styles = [names[i] for i in range(len(names)) if np.isfinite(model.tuning_terms[i, 0])]
     save_model(model, model_file, overwrite=overwrite)
     out = model.summary()
     out["tuned_styles"] = tuned_styles

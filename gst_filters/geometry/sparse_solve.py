@@ -7,7 +7,10 @@ Two backends, one interface (:func:`factorize` -> :class:`SPDFactor`):
   which builds against Debian's ``libsuitesparse-dev`` and wants an
   optimised BLAS such as ``libopenblas0-pthread``: ``scripts/setup``
   installs both).  AMD ordering (METIS was slower to order than it saved in
-  the factorisation here); BLAS on one thread (:func:`_single_thread_blas`).
+  the factorisation here); BLAS on one thread (:func:`_single_thread_blas`);
+  one ordering and symbolic analysis kept for the matrices of one pattern
+  (:class:`SymbolicCache`: a garment's system at another anchor length
+  differs in its diagonal only), the same factor as one from scratch.
   Note the licence: CHOLMOD's supernodal module
   is GPL-2.0+, so a program that ships with this extra installed carries
   that licence; the package itself needs only SciPy.
@@ -44,7 +47,15 @@ from scipy.sparse.linalg import splu
 
 from gst_filters.errors import BadParameterError
 
-__all__ = ["BACKENDS", "available_backends", "default_backend", "resolve_backend", "factorize", "SPDFactor"]
+__all__ = [
+    "BACKENDS",
+    "available_backends",
+    "default_backend",
+    "resolve_backend",
+    "factorize",
+    "SPDFactor",
+    "SymbolicCache",
+]
 
 BACKENDS = ("auto", "cholmod", "splu")
 ENV = "GST_SPARSE_BACKEND"
@@ -122,7 +133,7 @@ class SPDFactor:
         time of the ordering and factorisation.
     """
 
-    def __init__(self, K: sp.spmatrix, backend: str | None = None, repeated: bool = False):
+    def __init__(self, K: sp.spmatrix, backend: str | None = None, repeated: bool = False, symbolic=None):
         self.backend = resolve_backend(backend)
         K = sp.csc_matrix(K)
         if K.shape[0] != K.shape[1]:
@@ -130,7 +141,12 @@ class SPDFactor:
         self.n = K.shape[0]
         t0 = time.perf_counter()
         if self.backend == "cholmod":
-            self._f = _cholmod_module().cholesky(K, mode="supernodal", ordering_method="amd")
+            analysis = symbolic.get(K) if symbolic is not None else None
+            if analysis is None:
+                analysis = _cholmod_module().analyze(K, mode="supernodal", ordering_method="amd")
+                if symbolic is not None:
+                    symbolic.put(K, analysis)
+            self._f = analysis.cholesky(K)
         else:
             # METIS's nested dissection, SuperLU's own column ordering off.
             # With ``repeated`` (the drape: thousands of solves with one
@@ -350,9 +366,35 @@ def two_way_dissection(K) -> tuple[np.ndarray, tuple[int, int]]:
     return perm.astype(np.int64), (len(blocks[0]), len(blocks[1]))
 
 
-def factorize(K, backend: str | None = None, repeated: bool = False) -> SPDFactor:
+class SymbolicCache:
+    """CHOLMOD's ordering and symbolic analysis of one sparsity pattern, kept
+    for the matrices that share it (a garment's system at several anchor
+    lengths differs only in its diagonal's values): the analysis of the
+    first, the numeric factorisation of each.  The factor is the same as
+    one made from scratch (the same ordering, the same arithmetic)."""
+
+    def __init__(self):
+        self._key = None
+        self._analysis = None
+
+    @staticmethod
+    def _pattern(K) -> tuple:
+        return (K.shape, K.indptr.tobytes(), K.indices.tobytes())
+
+    def get(self, K):
+        """The analysis kept for ``K``'s pattern, or None."""
+        return self._analysis if self._key is not None and self._key == self._pattern(K) else None
+
+    def put(self, K, analysis) -> None:
+        self._key, self._analysis = self._pattern(K), analysis
+
+
+def factorize(
+    K, backend: str | None = None, repeated: bool = False, symbolic: SymbolicCache | None = None
+) -> SPDFactor:
     """Factorise a sparse SPD matrix with ``backend`` (``auto`` / ``cholmod``
     / ``splu``; None: :func:`default_backend`).  ``repeated``: many solves
     will follow (``splu``: the parallel block solves, whose set-up copies
-    the factor)."""
-    return SPDFactor(K, backend, repeated)
+    the factor).  ``symbolic``: a :class:`SymbolicCache` shared by matrices
+    of one pattern (``cholmod``; ``splu`` orders each anew)."""
+    return SPDFactor(K, backend, repeated, symbolic)

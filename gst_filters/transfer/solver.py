@@ -36,7 +36,7 @@ import scipy.sparse as sp
 from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.geometry.affine import REL_AREA
 from gst_filters.geometry.mesh import validate_mesh
-from gst_filters.geometry.sparse_solve import SPDFactor, factorize
+from gst_filters.geometry.sparse_solve import SPDFactor, SymbolicCache, factorize
 
 __all__ = ["GarmentSolver", "triangle_operators", "neighbour_operator"]
 
@@ -194,6 +194,8 @@ class GarmentSolver:
             (agB.transpose(2, 0, 1).ravel(), np.tile(F.ravel(), 3), np.arange(0, 9 * m + 1, 3)), shape=(n, 3 * m)
         )
         self._backend = backend
+        # one ordering for every anchor length (shared by with_anchor_length)
+        self._symbolic = SymbolicCache()
         self._lu: SPDFactor | None = None
         self.factor_seconds = time.perf_counter() - t0
 
@@ -221,7 +223,7 @@ class GarmentSolver:
         """The factorisation of ``K`` (computed on first use)."""
         if self._lu is None:
             t0 = time.perf_counter()
-            self._lu = factorize(self.K, self._backend)
+            self._lu = factorize(self.K, self._backend, symbolic=self._symbolic)
             self.factor_seconds += time.perf_counter() - t0
         return self._lu
 

@@ -177,16 +177,22 @@ def choose_loose(gt, model, params):
     garment's likest training styles (:func:`likest_styles`), the first
     candidate on a tie (the tight length None where the candidate keeps the
     transfer's own); None where the model has no table or the table lacks a
-    row of one of those styles (a model tuned for another garment)."""
+    row of one of those styles (a model tuned for another garment).  Rows
+    that hold only the first candidate's term, 0 in each (a table measured
+    for one garment whose first candidate met every floor:
+    :func:`~gst_filters.transfer.tuning_measure.tune_model`), choose it."""
     if model.tuning_terms is None or model.tuning_loose is None:
         return None
     T = np.asarray(model.tuning_terms, dtype=np.float64)
     names = [str(s) for s in model.style_names]
     sib = likest_styles(gt, model, params)
     rows = T[[names.index(s) for s in sib]]
-    if not np.isfinite(rows).all():
+    if np.isfinite(rows).all():
+        mean = rows.mean(axis=0)
+        j = int(np.flatnonzero(mean == mean.min())[0])
+    elif (rows[:, 0] == 0).all():  # (terms are >= 0: the first candidate wins whatever the others)
+        j = 0
+    else:
         return None
-    mean = rows.mean(axis=0)
-    j = int(np.flatnonzero(mean == mean.min())[0])
-    a = float(check_anchors(model.tuning_anchor, mean.size)[j])
+    a = float(check_anchors(model.tuning_anchor, rows.shape[1])[j])
     return float(np.asarray(model.tuning_loose)[j]), sib, (a if a > 0 else None)

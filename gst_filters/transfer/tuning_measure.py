@@ -51,6 +51,7 @@ def style_terms(
     reference=None,
     params: TransferParams | None = None,
     anchors=None,
+    known: dict | None = None,
 ) -> np.ndarray:
     """The floor term (:func:`~gst_filters.transfer.tuning.floor_term`) of one
     training style transferred with each loose anchor length of
@@ -61,7 +62,8 @@ def style_terms(
     ``gt``: the style's :class:`~gst_filters.transfer.garment.GarmentTransfer`;
     ``body_query``: a query structure of the target body; ``reference``:
     :func:`style_reference` (computed when None); ``params``: the other
-    settings of mode field."""
+    settings of mode field; ``known``: the terms by anchor length of this
+    style and model measured before (filled in here)."""
     params = (params or TransferParams()).replace(mode="field", resolve_collisions=True)
     F = gt.Fg
     if reference is None:
@@ -74,7 +76,7 @@ def style_terms(
     # candidates that give this garment the same anchor length (every loose
     # length, for a garment as tight as the tight offset) give the same
     # transfer: measured once
-    by_length: dict[float, float] = {}
+    by_length: dict[float, float] = {} if known is None else known
     for b, a in zip(c, a_c):
         p = params.replace(field_anchor_loose=float(b), **({"field_anchor_length": float(a)} if a > 0 else {}))
         length = gt.field_anchor(p, float(b))
@@ -106,12 +108,20 @@ def tune_model(
     log=None,
     params: TransferParams | None = None,
     anchors=None,
+    first_settles: bool = False,
 ):
     """``model`` with its tuning table: for each style of ``styles`` (default
     all of the model's) the terms of :func:`style_terms` with the model
     learned from the others (:func:`~gst_filters.transfer.tuning.without_styles`);
     the rows of the other styles NaN (a table of a few rows serves the
     garments whose likest styles they are).
+
+    ``first_settles`` (a table for one garment, whose likest styles are
+    ``styles``): the first candidate is measured for every style first,
+    and where each of its terms is 0 the other candidates are not measured
+    (NaN): a term is never below 0, so the first candidate, which wins
+    ties, is the choice whatever they would be
+    (:func:`~gst_filters.transfer.tuning.choose_loose`).
 
     ``pairs``: ``(name, V_standard_garment, V_target_garment, F)`` of the
     training styles (those of the model; others are ignored); ``anchors``:
@@ -138,15 +148,52 @@ def tune_model(
     ):
         T[:] = np.asarray(model.tuning_terms)
     q = SurfaceQuery(V_target_body, F_body, what="target body")
-    for j, s in enumerate(want):
+    ps = (params or TransferParams()).replace(mode="field", resolve_collisions=True)
+    if first_settles and c.size > 1:
+        firsts = [
+            _first_term(s, by_name[s], model, V_standard_body, V_target_body, F_body, q, c, a_c, ps) for s in want
+        ]
+        if all(f[0] == 0 for f in firsts):
+            for j, s in enumerate(want):
+                T[names.index(s), 0] = 0.0
+                if log:
+                    log(f"tuning: {s} ({j + 1}/{len(want)}; its first candidate meets every floor)")
+            return with_tuning(model, c, T, anchors=a_c)
+        work = [(s, *f[1:]) for s, f in zip(want, firsts)]
+    else:
+        work = [(s, None, None, None) for s in want]
+    for j, (s, gt, ref, known) in enumerate(work):
         _, VA, VB, F = by_name[s]
-        gt = GarmentTransfer(V_standard_body, F_body, VA, F)
+        gt = gt or GarmentTransfer(V_standard_body, F_body, VA, F)
         T[names.index(s)] = style_terms(
-            gt, without_styles(model, s), V_target_body, VB, q, c, params=params, anchors=a_c
+            gt, without_styles(model, s), V_target_body, VB, q, c, params=ps, anchors=a_c, reference=ref, known=known
         )
         if log:
             log(f"tuning: {s} ({j + 1}/{len(want)})")
     return with_tuning(model, c, T, anchors=a_c)
+
+
+def _first_term(name, pair, model, V_standard_body, V_target_body, F_body, q, c, a_c, params):
+    """``(term, transfer, reference, known)`` of style ``name``'s first
+    candidate (:func:`tune_model`'s ``first_settles``), what the others
+    would reuse kept."""
+    _, VA, VB, F = pair
+    gt = GarmentTransfer(V_standard_body, F_body, VA, F)
+    ref = style_reference(gt, VB, q, clearance=params.clearance)
+    known: dict[float, float] = {}
+    t = style_terms(
+        gt,
+        without_styles(model, name),
+        V_target_body,
+        VB,
+        q,
+        c[:1],
+        params=params,
+        anchors=a_c[:1],
+        reference=ref,
+        known=known,
+    )
+    return float(t[0]), gt, ref, known
 
 
 def tune_for_garment(
@@ -179,4 +226,5 @@ def tune_for_garment(
         log=log,
         params=params,
         anchors=anchors,
+        first_settles=True,
     )

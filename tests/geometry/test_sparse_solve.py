@@ -57,6 +57,38 @@ def test_transfer_solver_backends_agree():
     assert np.abs(xs[0] - xs[1]).max() < 1e-10
 
 
+def test_one_analysis_serves_every_matrix_of_its_pattern(monkeypatch):
+    if "cholmod" not in available_backends():
+        pytest.skip("the cholmod extra is not installed")
+    K1, K2 = _grid_laplacian(shift=1e-3), _grid_laplacian(shift=0.5)
+    B = np.random.default_rng(3).standard_normal((K1.shape[0], 3))
+    cache = sparse_solve.SymbolicCache()
+    analyses = []
+    real = sparse_solve._cholmod_module().analyze
+    monkeypatch.setattr(sparse_solve._cholmod_module(), "analyze", lambda *a, **k: analyses.append(1) or real(*a, **k))
+    got = [factorize(K, "cholmod", symbolic=cache).solve(B) for K in (K1, K2)]
+    assert len(analyses) == 1 and cache.get(K2) is not None
+    for K, X in zip((K1, K2), got):  # the bytes of a factorisation from scratch
+        assert X.tobytes() == factorize(K, "cholmod").solve(B).tobytes()
+    other = _grid_laplacian(k=20)  # another pattern: analysed anew
+    assert (
+        factorize(other, "cholmod", symbolic=cache).solve(B[:400]).tobytes()
+        == factorize(other, "cholmod").solve(B[:400]).tobytes()
+    )
+    assert cache.get(K1) is None  # (the last pattern kept)
+
+
+def test_transfer_solver_lengths_share_one_analysis():
+    V, F = garment_mesh(random_style(np.random.default_rng(4), "s"), "banana", n_around=40, n_rows=24)
+    T = np.tile(np.diag([1.05, 0.97, 1.0]), (F.shape[0], 1, 1))
+    s = GarmentSolver(V, F, anchor_length=0.02)
+    s.solve(T, V)
+    other = s.with_anchor_length(0.03)
+    assert other._symbolic is s._symbolic
+    got = other.solve(T, V + 0.01)
+    assert got.tobytes() == GarmentSolver(V, F, anchor_length=0.03).solve(T, V + 0.01).tobytes()
+
+
 def test_auto_and_env(monkeypatch):
     monkeypatch.delenv(sparse_solve.ENV, raising=False)
     assert default_backend() == "auto"

@@ -482,3 +482,58 @@ def test_candidates_of_one_anchor_length_are_measured_once(sample, tuned, monkey
     lengths = {gt.field_anchor(P0.replace(field_anchor_loose=b), b) for b in tuning.FIELD_TUNE_LOOSE}
     assert len(calls) == len(lengths) > 1  # (this style is looser than the tight offset)
     np.testing.assert_array_equal(tuning_measure.style_terms(gt, others, Vt, VB, q, tuning.FIELD_TUNE_LOOSE), free)
+
+
+def test_a_first_candidate_that_meets_every_floor_settles_the_garments_table(sample, tuned, monkeypatch, tmp_path):
+    # terms are >= 0 and the first candidate wins ties: where it scores 0 on
+    # each of the garment's likest styles, it is the choice whatever the
+    # others would score, and they are not measured
+    model, _ = tuned
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    Vg, Fg = new_garment()
+    sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), model, P0)
+    calls = []
+    real = GarmentTransfer.to_body
+    monkeypatch.setattr(GarmentTransfer, "to_body", lambda self, *a, **k: calls.append(k) or real(self, *a, **k))
+    monkeypatch.setattr(tuning_measure, "floor_term", lambda *a: 0.0)
+    met = tuning_measure.tune_for_garment(model, pairs_of(sample), Vs, Vt, F, Vg, Fg)
+    assert len(calls) == len(sib)  # one transfer a style: its first candidate's
+    names = [str(s) for s in met.style_names]
+    for s in sib:
+        row = met.tuning_terms[names.index(s)]
+        assert row[0] == 0.0 and np.isnan(row[1:]).all()
+    assert tuning.choose_loose(GarmentTransfer(Vs, F, Vg, Fg), met, P0) == (tuning.FIELD_TUNE_LOOSE[0], sib, None)
+    monkeypatch.setattr(GarmentTransfer, "to_body", real)
+    save_model(met, tmp_path / "met.npz")
+    back = load_model(tmp_path / "met.npz")
+    r = GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=back, mode="field", field_tune=True)
+    assert r.stats["field_tuned_on"] == sib and r.stats["field_anchor_loose"] == tuning.FIELD_TUNE_LOOSE[0]
+    # a row of the likest styles whose first term is not 0 beside a settled
+    # one: the unmeasured terms would decide, so the table does not choose
+    T = np.asarray(met.tuning_terms).copy()
+    T[names.index(sib[-1])] = [0.5, 0.1, 0.2]
+    mixed = tuning.with_tuning(met, tuning.FIELD_TUNE_LOOSE, T)
+    assert tuning.choose_loose(GarmentTransfer(Vs, F, Vg, Fg), mixed, P0) is None
+
+
+def test_a_first_candidate_that_misses_a_floor_measures_every_candidate(sample, tuned, monkeypatch):
+    model, tm = tuned
+    Vs, F = sample.bodies["banana"]
+    Vt = sample.bodies["pear"][0]
+    Vg, Fg = new_garment()
+    real = tuning_measure.floor_term
+    seen = []
+    monkeypatch.setattr(tuning_measure, "floor_term", lambda *a: seen.append(real(*a)) or seen[-1])
+    one = tuning_measure.tune_for_garment(model, pairs_of(sample), Vs, Vt, F, Vg, Fg)
+    names = [str(s) for s in one.style_names]
+    sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), model, P0)
+    firsts = [tm.tuning_terms[names.index(s), 0] for s in sib]
+    assert max(firsts) > 0  # (this garment's case)
+    for s in sib:  # each row whole, as the whole table's, its first candidate measured once
+        np.testing.assert_array_equal(one.tuning_terms[names.index(s)], tm.tuning_terms[names.index(s)])
+    lengths = 0
+    for s in sib:
+        gt = GarmentTransfer(Vs, F, *[(p[1], p[3]) for p in pairs_of(sample) if p[0] == s][0])
+        lengths += len({gt.field_anchor(P0.replace(field_anchor_loose=b), b) for b in tuning.FIELD_TUNE_LOOSE})
+    assert len(seen) == lengths
