@@ -1182,7 +1182,21 @@ MODELS = [
         "a mean of the wrong shape",
         "shape.npz",
         _model("shape.npz", mean=lambda a: a["mean"][:-1]),
-        lambda w, f: f"array components has shape (1, {9 * len(f.Fb)}), expected (1, {9 * (len(f.Fb) - 1)})",
+        lambda w, f: f"array body_transform has shape ({len(f.Fb)}, 9), expected ({len(f.Fb) - 1}, 9)",
+    ),
+    (
+        "component triangles off the body",
+        "tri.npz",
+        _model("tri.npz", component_triangles=lambda a: a["component_triangles"] + 10**6),
+        lambda w, f: f"component_triangles are not increasing indices of its {len(f.Fb)} body triangles",
+    ),
+    (
+        "components not of their triangles",
+        "ctri.npz",
+        _model("ctri.npz", component_triangles=lambda a: a["component_triangles"][:-1]),
+        lambda w, f: (lambda u: f"array components has shape (1, {9 * (u + 1)}), expected (1, {9 * u})")(
+            np.load(w / "bad" / "ctri.npz")["component_triangles"].size
+        ),
     ),
     (
         "components of nan",

@@ -3,7 +3,7 @@
 Layout (``np.savez_compressed``, no pickles): ``format`` =
 ``"gst-any-body-model"``, ``any_version`` = :data:`ANY_BODY_VERSION`; the
 base per-pair model's arrays (:func:`~gst_filters.io.model_file.model_arrays`,
-format version 7) under the prefix ``base_``; ``family_names`` (B,),
+format version 8) under the prefix ``base_``; ``family_names`` (B,),
 ``family_bodies`` (B, n_b, 3) float32, ``family_displacements`` (B, N, 3)
 float32, ``sample_triangles`` (N,) int32, ``weights_radius``, ``weights_ridge`` and
 ``family_imputed`` (B, k) bool (the failed drapes whose motion is imputed).

@@ -16,13 +16,18 @@ float arrays of :data:`~gst_filters.transfer.model.FLOAT_ARRAYS` as float32,
 the model holds a tuning table, ``tuning_loose``, ``tuning_terms`` and
 (where it tunes the tight anchor too) ``tuning_anchor``, then ``format``.
 
-The members in :data:`_STORED` (float32 positions, displacements, offsets
-and transforms, which deflate to only 80-92 % of their size, at zlib's pace
-of about 40 MB/s) are stored as they are; the others are deflated at zlib
-level 1 (the components: their columns of the uncovered body triangles are
-zeros; integers, flags and names): 1 % larger than at level 6, a fifth
-faster.  (Storing the components too would write the sample model in a
-fifth of the time, at twice the size.)
+The components are stored over the body triangles where some component is
+not 0 (``components`` (x, 9 u), the triangles' indices ``component_triangles``
+(u,) int32, increasing; the others' columns are zeros: the body triangles no
+training garment covers) and spread over all t_m triangles on reading, the
+same array.
+
+The members in :data:`_STORED` (float32 positions, displacements, offsets,
+transforms and components, which deflate to only 78-92 % of their size, at
+zlib's pace of about 40 MB/s) are stored as they are; the others (integers,
+flags, names, small arrays) are deflated at zlib level 1.  The sample
+model: 39 MB, written in a tenth of the time the deflated full-width
+components took (34 MB).
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from numpy.lib import format as npy_format
 
 from gst_filters.errors import BadFileError, BadModelError, one_line
 from gst_filters.io.atomic import atomic_file
-from gst_filters.transfer.model import FLOAT_ARRAYS, DeformationModel
+from gst_filters.transfer.model import FLOAT_ARRAYS, DeformationModel, spread_components
 
 __all__ = [
     "MODEL_FORMAT",
@@ -51,7 +56,7 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "gst-deformation-model"
-MODEL_VERSION = 7
+MODEL_VERSION = 8
 
 _BODY_KEYS = (
     "standard_vertices",
@@ -67,7 +72,7 @@ _PARAM_KEYS = ("max_distance", "min_count", "variant", "components", "variance")
 #: a model file larger than this is not a model of ours (the 78k gown's, 68 styles: ~40 MB)
 _MAX_UNCOMPRESSED = 4 << 30
 #: the members written without compression (see the module notes)
-_STORED = frozenset({"field_points", "field_displacements", "field_offsets", "mean", "body_transform"})
+_STORED = frozenset({"field_points", "field_displacements", "field_offsets", "mean", "body_transform", "components"})
 #: the zlib level of the other members
 _ZLIB_LEVEL = 1
 #: the zip timestamp of every member (zip's epoch: the bytes do not depend on when)
@@ -77,6 +82,8 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 def model_arrays(model: DeformationModel) -> dict[str, Any]:
     """The arrays of a model file (:func:`save_model`'s layout), without ``format``."""
     arrays: dict[str, Any] = {k: np.ascontiguousarray(getattr(model, k), dtype=np.float32) for k in FLOAT_ARRAYS}
+    t = np.asarray(model.mean).shape[0]
+    arrays["components"], arrays["component_triangles"] = _compact(arrays["components"], t)
     arrays.update(
         format_version=np.array(MODEL_VERSION, dtype=np.int32),
         style_names=np.asarray(model.style_names, dtype=str),
@@ -95,6 +102,15 @@ def model_arrays(model: DeformationModel) -> dict[str, Any]:
     for k, v in model.params.items():
         arrays[f"param_{k}"] = np.array("" if v is None else v)
     return arrays
+
+
+def _compact(C, t: int) -> tuple[np.ndarray, np.ndarray]:
+    """The components (x, 9 t) over the triangles where some entry is not 0:
+    ``(C' (x, 9 u), triangles (u,) int32)``."""
+    x = C.shape[0]
+    C3 = C.reshape(x, t, 9)
+    tri = np.flatnonzero((C3 != 0).any(axis=(0, 2))).astype(np.int32)
+    return np.ascontiguousarray(C3[:, tri].reshape(x, 9 * tri.size)), tri
 
 
 def save_model(model: DeformationModel, path, *, overwrite: bool = False) -> None:
@@ -195,6 +211,7 @@ def model_from_arrays(data: dict, path: str) -> DeformationModel:
             "learn the model again (gst learn, or the Learn Deformation Model filter)"
         )
     need = set(FLOAT_ARRAYS) | {"style_names", "ridge_alpha", "valid_count", "fallback", "field_counts"}
+    need |= {"component_triangles"}
     need |= {f"body_{k}" for k in _BODY_KEYS} | {f"param_{k}" for k in _PARAM_KEYS}
     missing = sorted(need - set(data))
     if missing:
@@ -206,8 +223,11 @@ def model_from_arrays(data: dict, path: str) -> DeformationModel:
         v = a.item()
         return None if v == "" else v
 
+    t = data["mean"].shape[0]
+    floats = {k: data[k] for k in FLOAT_ARRAYS}
+    floats["components"] = spread_components(data["components"], data["component_triangles"], t)
     return DeformationModel(
-        **{k: data[k] for k in FLOAT_ARRAYS},
+        **floats,
         style_names=data["style_names"],
         ridge_alpha=float(data["ridge_alpha"]),
         valid_count=data["valid_count"],
@@ -226,6 +246,7 @@ _KINDS = {
     "valid_count": ("iu", "integers"),
     "fallback": ("b", "booleans"),
     "field_counts": ("iu", "integers"),
+    "component_triangles": ("iu", "integers"),
     "ridge_alpha": ("f", "a float"),
     "body_standard_vertices": ("iu", "an integer"),
     "body_standard_faces": ("iu", "an integer"),
@@ -259,9 +280,13 @@ def _check_arrays(data: dict, path: str) -> None:
     k_ = data["style_names"].shape[0] if data["style_names"].ndim == 1 else -1
     x = data["components"].shape[0] if data["components"].ndim == 2 else -1
     n = data["field_points"].shape[0] if data["field_points"].ndim == 2 else -1
+    tri = data["component_triangles"]
+    u = tri.shape[0] if tri.ndim == 1 else -1
+    if u >= 0 and u and (tri.min() < 0 or tri.max() >= max(t, 0) or (np.diff(tri) <= 0).any()):
+        raise bad(f"component_triangles are not increasing indices of its {t} body triangles")
     shapes = {
         "mean": (t, 9),
-        "components": (x, 9 * t),
+        "components": (x, 9 * u),
         "singular_values": (x,),
         "train_coefficients": (k_, x),
         "body_transform": (t, 9),
@@ -272,7 +297,7 @@ def _check_arrays(data: dict, path: str) -> None:
         "field_offsets": (n,),
         "field_counts": (k_,),
     }
-    if min(t, k_, x, n) < 0 or t == 0:
+    if min(t, k_, x, n, u) < 0 or t == 0:
         raise bad("its arrays do not have the shapes of a model")
     for name, shape in shapes.items():
         if data[name].shape != shape:

@@ -57,7 +57,7 @@ from gst_filters.geometry.correspondence import (
 )
 from gst_filters.geometry.fit_metrics import SurfaceQuery
 from gst_filters.geometry.mesh import cube_representatives, face_areas, validate_mesh
-from gst_filters.transfer.model import DeformationModel, mesh_hashes
+from gst_filters.transfer.model import DeformationModel, mesh_hashes, spread_components
 
 __all__ = [
     "BodyPair",
@@ -413,7 +413,7 @@ def fit_model(
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     return DeformationModel(
         mean=f32(mean),
-        components=_spread(C, cols, mean.shape[0]),
+        components=spread_components(C, cols, mean.shape[0]),
         singular_values=f32(s),
         explained_variance_ratio=f32(evr),
         train_coefficients=f32(beta),
@@ -468,14 +468,6 @@ def _centred(ts: TrainingSet, idx: list[int], min_count: int):
     L -= mean[cols][None]
     L[~use] = 0.0
     return mean, L.reshape(len(idx), cols.size * 9), cols, count, fallback, Bq
-
-
-def _spread(C, cols, t: int) -> np.ndarray:
-    """Components over the triangles ``cols`` (x, 9 u) as float32 over all
-    t_m body triangles (x, 9 t_m), zeros elsewhere."""
-    out = np.zeros((C.shape[0], t, 9), dtype=np.float32)
-    out[:, cols] = C.reshape(C.shape[0], cols.size, 9)
-    return out.reshape(C.shape[0], t * 9)
 
 
 def _check_fit_args(components, variance, min_count, n_styles: int) -> float | None:

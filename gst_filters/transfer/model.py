@@ -21,7 +21,7 @@ import numpy as np
 
 from gst_filters.errors import BadModelError
 
-__all__ = ["DeformationModel", "mesh_hashes", "FLOAT_ARRAYS"]
+__all__ = ["DeformationModel", "mesh_hashes", "spread_components", "FLOAT_ARRAYS"]
 
 
 def mesh_hashes(V, F) -> tuple[str, str]:
@@ -30,6 +30,14 @@ def mesh_hashes(V, F) -> tuple[str, str]:
     V = np.ascontiguousarray(V, dtype="<f4")
     F = np.ascontiguousarray(F, dtype="<i8")
     return hashlib.sha256(V.tobytes()).hexdigest(), hashlib.sha256(F.tobytes()).hexdigest()
+
+
+def spread_components(C, triangles, t: int) -> np.ndarray:
+    """Components over the body triangles ``triangles`` (x, 9 u) as float32
+    over all t body triangles (x, 9 t), zeros elsewhere."""
+    out = np.zeros((C.shape[0], t, 9), dtype=np.float32)
+    out[:, triangles] = np.asarray(C).reshape(C.shape[0], len(triangles), 9)
+    return out.reshape(C.shape[0], t * 9)
 
 
 #: the model's float arrays (stored as float32)

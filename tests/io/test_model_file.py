@@ -90,7 +90,10 @@ def _with(arrays, **changes):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (lambda a: {"mean": a["mean"][:-1]}, "array components has shape"),
+        (lambda a: {"mean": a["mean"][:-1]}, "array body_transform has shape"),
+        (lambda a: {"component_triangles": a["component_triangles"][::-1]}, "component_triangles are not increasing"),
+        (lambda a: {"component_triangles": a["component_triangles"][1:]}, "array components has shape"),
+        (lambda a: {"component_triangles": a["component_triangles"] * 1.0}, "component_triangles is of type float64"),
         (lambda a: {"mean": a["mean"].astype(np.int32)}, "array mean is not finite floats"),
         (
             lambda a: {"mean": np.where(np.eye(*a["mean"].shape) > 0, np.nan, a["mean"])},
@@ -128,11 +131,26 @@ def test_the_same_model_gives_the_same_bytes_and_reads_back(arrays, tmp_path):
     with zipfile.ZipFile(tmp_path / "a.npz") as zf:
         kinds = {i.filename: i.compress_type for i in zf.infolist()}
         assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
-    assert kinds["field_points.npy"] == zipfile.ZIP_STORED and kinds["components.npy"] == zipfile.ZIP_DEFLATED
+    assert kinds["field_points.npy"] == kinds["components.npy"] == zipfile.ZIP_STORED
+    assert kinds["style_names.npy"] == zipfile.ZIP_DEFLATED
     with np.load(tmp_path / "a.npz") as z:
         assert sorted(z.files) == sorted(arrays)
         for k in arrays:
             np.testing.assert_array_equal(z[k], arrays[k])
+
+
+def test_components_are_stored_over_the_covered_triangles(arrays, tmp_path):
+    # the file holds the columns of the triangles where some component is
+    # not 0; reading spreads them back to the whole body, the same array
+    t = arrays["mean"].shape[0]
+    tri = arrays["component_triangles"]
+    assert 0 < tri.size < t and (np.diff(tri) > 0).all()
+    model = load_model(_written(arrays, tmp_path / "m.npz"))
+    C = np.asarray(model.components).reshape(-1, t, 9)
+    assert np.flatnonzero((C != 0).any(axis=(0, 2))).tolist() == tri.tolist()
+    np.testing.assert_array_equal(C[:, tri].reshape(C.shape[0], -1), arrays["components"])
+    save_model(model, tmp_path / "back.npz")
+    np.testing.assert_array_equal(load_model(tmp_path / "back.npz").components, model.components)
 
 
 def _written(arrays, path):

@@ -10,7 +10,7 @@ from gst_filters.dataset.synthetic import garment_mesh, make_sample, random_styl
 from gst_filters.errors import BadModelError, BadParameterError
 from gst_filters.geometry.correspondence import face_centroids
 from gst_filters.geometry.fit_metrics import SurfaceQuery
-from gst_filters.io.model_file import load_model, save_model
+from gst_filters.io.model_file import MODEL_VERSION, load_model, save_model
 from gst_filters.transfer.garment import GarmentTransfer, transfer_garment
 from gst_filters.transfer.learn import learn_deformation_model
 from gst_filters.transfer.likeness import looseness_log
@@ -442,7 +442,8 @@ def test_field_offset_scale_in_the_transfer_and_old_model_files(sample, tmp_path
         old["format_version"] = np.array(ver, dtype=np.int32)
         np.savez_compressed(tmp_path / f"v{ver}.npz", **old)
         with pytest.raises(
-            BadModelError, match=f"model format version {ver}; this program reads version 7: learn the model again"
+            BadModelError,
+            match=f"model format version {ver}; this program reads version {MODEL_VERSION}: learn the model again",
         ):
             load_model(tmp_path / f"v{ver}.npz")
 

@@ -6,7 +6,7 @@ import pytest
 from gst_filters.dataset.synthetic import garment_mesh, make_sample, random_style
 from gst_filters.errors import BadModelError, BadParameterError
 from gst_filters.geometry.fit_metrics import SurfaceQuery
-from gst_filters.io.model_file import load_model, save_model
+from gst_filters.io.model_file import MODEL_VERSION, load_model, save_model
 from gst_filters.transfer import tuning, tuning_measure
 from gst_filters.transfer.garment import GarmentTransfer
 from gst_filters.transfer.learn import learn_deformation_model
@@ -192,11 +192,11 @@ def test_model_file_keeps_the_table(sample, tuned, tmp_path):
     np.testing.assert_array_equal(back.tuning_terms, tm.tuning_terms)
     np.testing.assert_array_equal(back.tuning_loose, tm.tuning_loose)
     with np.load(tmp_path / "t.npz") as z:
-        assert int(z["format_version"]) == 7
+        assert int(z["format_version"]) == MODEL_VERSION
         data = {k: z[k] for k in z.files}
     save_model(model, tmp_path / "m.npz")  # without a table: the same format, no table arrays
     with np.load(tmp_path / "m.npz") as z:
-        assert int(z["format_version"]) == 7 and "tuning_terms" not in z.files
+        assert int(z["format_version"]) == MODEL_VERSION and "tuning_terms" not in z.files
     assert load_model(tmp_path / "m.npz").tuning_terms is None
     for bad in (data["tuning_terms"][:-1], -data["tuning_terms"] - 1.0, np.full_like(data["tuning_terms"], np.inf)):
         np.savez_compressed(tmp_path / "bad.npz", **{**data, "tuning_terms": bad})
@@ -375,13 +375,13 @@ def test_model_file_keeps_the_tight_table(sample, tuned, tight, tmp_path):
     for k in ("tuning_terms", "tuning_loose", "tuning_anchor"):
         np.testing.assert_array_equal(getattr(back, k), getattr(tight, k))
     with np.load(tmp_path / "t.npz") as z:
-        assert int(z["format_version"]) == 7
+        assert int(z["format_version"]) == MODEL_VERSION
         data = {k: z[k] for k in z.files}
     # a table of loose lengths only has no tight anchors in the file
     _, tm = tuned
     save_model(tm, tmp_path / "l.npz")
     with np.load(tmp_path / "l.npz") as z:
-        assert int(z["format_version"]) == 7 and "tuning_anchor" not in z.files
+        assert int(z["format_version"]) == MODEL_VERSION and "tuning_anchor" not in z.files
     assert load_model(tmp_path / "l.npz").tuning_anchor is None
     for bad in (data["tuning_anchor"][:-1], -data["tuning_anchor"] - 0.01, np.full_like(data["tuning_anchor"], np.nan)):
         np.savez_compressed(tmp_path / "bad.npz", **{**data, "tuning_anchor": bad})
