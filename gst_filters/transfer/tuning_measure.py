@@ -52,6 +52,7 @@ def style_terms(
     params: TransferParams | None = None,
     anchors=None,
     known: dict | None = None,
+    keep: bool = False,
 ) -> np.ndarray:
     """The floor term (:func:`~gst_filters.transfer.tuning.floor_term`) of one
     training style transferred with each loose anchor length of
@@ -63,7 +64,8 @@ def style_terms(
     ``body_query``: a query structure of the target body; ``reference``:
     :func:`style_reference` (computed when None); ``params``: the other
     settings of mode field; ``known``: the terms by anchor length of this
-    style and model measured before (filled in here)."""
+    style and model measured before (filled in here); ``keep``: the
+    transfer's caches of the model kept for more candidates (else freed)."""
     params = (params or TransferParams()).replace(mode="field", resolve_collisions=True)
     F = gt.Fg
     if reference is None:
@@ -92,8 +94,14 @@ def style_terms(
                 int(res.stats.get("inside_1mm", 0)),
             )
         out.append(by_length[length])
-    gt._field_cache = gt._likeness_cache = gt._operator_cache = None  # (the model's, and their memory)
+    if not keep:
+        _free(gt)
     return np.asarray(out, dtype=np.float64)
+
+
+def _free(gt: GarmentTransfer) -> None:
+    """Drop a transfer's caches of one model (their memory)."""
+    gt._field_cache = gt._likeness_cache = gt._operator_cache = None
 
 
 def tune_model(
@@ -154,6 +162,8 @@ def tune_model(
             _first_term(s, by_name[s], model, V_standard_body, V_target_body, F_body, q, c, a_c, ps) for s in want
         ]
         if all(f[0] == 0 for f in firsts):
+            for f in firsts:
+                _free(f[1])
             for j, s in enumerate(want):
                 T[names.index(s), 0] = 0.0
                 if log:
@@ -161,12 +171,13 @@ def tune_model(
             return with_tuning(model, c, T, anchors=a_c)
         work = [(s, *f[1:]) for s, f in zip(want, firsts)]
     else:
-        work = [(s, None, None, None) for s in want]
-    for j, (s, gt, ref, known) in enumerate(work):
+        work = [(s, None, None, None, None) for s in want]
+    for j, (s, gt, ref, known, others) in enumerate(work):
         _, VA, VB, F = by_name[s]
         gt = gt or GarmentTransfer(V_standard_body, F_body, VA, F)
+        others = others or without_styles(model, s)
         T[names.index(s)] = style_terms(
-            gt, without_styles(model, s), V_target_body, VB, q, c, params=ps, anchors=a_c, reference=ref, known=known
+            gt, others, V_target_body, VB, q, c, params=ps, anchors=a_c, reference=ref, known=known
         )
         if log:
             log(f"tuning: {s} ({j + 1}/{len(want)})")
@@ -174,26 +185,18 @@ def tune_model(
 
 
 def _first_term(name, pair, model, V_standard_body, V_target_body, F_body, q, c, a_c, params):
-    """``(term, transfer, reference, known)`` of style ``name``'s first
-    candidate (:func:`tune_model`'s ``first_settles``), what the others
-    would reuse kept."""
+    """``(term, transfer, reference, known, model without it)`` of style
+    ``name``'s first candidate (:func:`tune_model`'s ``first_settles``),
+    what the other candidates would reuse kept (the transfer's caches too)."""
     _, VA, VB, F = pair
     gt = GarmentTransfer(V_standard_body, F_body, VA, F)
     ref = style_reference(gt, VB, q, clearance=params.clearance)
     known: dict[float, float] = {}
+    others = without_styles(model, name)
     t = style_terms(
-        gt,
-        without_styles(model, name),
-        V_target_body,
-        VB,
-        q,
-        c[:1],
-        params=params,
-        anchors=a_c[:1],
-        reference=ref,
-        known=known,
+        gt, others, V_target_body, VB, q, c[:1], params=params, anchors=a_c[:1], reference=ref, known=known, keep=True
     )
-    return float(t[0]), gt, ref, known
+    return float(t[0]), gt, ref, known, others
 
 
 def tune_for_garment(

@@ -525,6 +525,10 @@ def test_a_first_candidate_that_misses_a_floor_measures_every_candidate(sample, 
     real = tuning_measure.floor_term
     seen = []
     monkeypatch.setattr(tuning_measure, "floor_term", lambda *a: seen.append(real(*a)) or seen[-1])
+    import gst_filters.transfer.garment as garment_module
+
+    fields, real_op = [], garment_module.field_operator
+    monkeypatch.setattr(garment_module, "field_operator", lambda *a, **k: fields.append(1) or real_op(*a, **k))
     one = tuning_measure.tune_for_garment(model, pairs_of(sample), Vs, Vt, F, Vg, Fg)
     names = [str(s) for s in one.style_names]
     sib = tuning.likest_styles(GarmentTransfer(Vs, F, Vg, Fg), model, P0)
@@ -537,3 +541,5 @@ def test_a_first_candidate_that_misses_a_floor_measures_every_candidate(sample, 
         gt = GarmentTransfer(Vs, F, *[(p[1], p[3]) for p in pairs_of(sample) if p[0] == s][0])
         lengths += len({gt.field_anchor(P0.replace(field_anchor_loose=b), b) for b in tuning.FIELD_TUNE_LOOSE})
     assert len(seen) == lengths
+    # one field a style, kept from its first candidate to the others
+    assert len(fields) == len(sib)
