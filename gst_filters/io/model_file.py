@@ -26,8 +26,8 @@ The members in :data:`_STORED` (float32 positions, displacements, offsets,
 transforms and components, which deflate to only 78-92 % of their size, at
 zlib's pace of about 40 MB/s) are stored as they are; the others (integers,
 flags, names, small arrays) are deflated at zlib level 1.  The sample
-model: 39 MB, written in a tenth of the time the deflated full-width
-components took (34 MB).
+model: 37 MiB, written in 0.1-0.2 s and read in 0.06 s (deflated
+full-width components: 32 MiB, 0.6 s and 0.24 s).
 """
 
 from __future__ import annotations
