@@ -335,6 +335,36 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
     return iterations
 
 
+#: the body's signed-distance grid of :func:`restore_rest_lengths`: its
+#: spacing (m) and its reach beyond the garment's box
+REST_SDF_SPACING = 0.005
+REST_SDF_MARGIN = 0.08
+#: :func:`restore_rest_lengths`'s steps and their bound (m) where a caller
+#: has no setting of its own (those of the pose settle's unstretch)
+REST_ITERATIONS = 100
+REST_STEP = 0.05
+
+
+def restore_rest_lengths(V_rest, F, X, body_V, body_F, *, iterations: int, length: float, clearance: float):
+    """A garment ``X`` (n, 3) on a body brought back to the lengths of its
+    rest shape ``V_rest`` (the same topology): :func:`unstretch` against the
+    rest shape's triangles, then a push out of the body (its signed
+    distance on a grid around the garment).  Returns ``(X', steps, cloth)``.
+
+    A transfer moves the garment with the body under it, so that on a
+    taller body the cloth stretches with the body; fabric does not, and a
+    re-drape's hem rides up instead (docs/evaluation.md, "Rest lengths")."""
+    cloth = cloth_from_garment(V_rest, F)
+    Y = np.array(X, dtype=np.float64)
+    if Y.shape != cloth.V0.shape:
+        raise BadMeshError(f"rest lengths: a garment of {len(Y)} vertices for a rest shape of {len(cloth.V0)}")
+    box = (Y.min(axis=0) - REST_SDF_MARGIN, Y.max(axis=0) + REST_SDF_MARGIN)
+    sdf = BodySDF(body_V, body_F, spacing=REST_SDF_SPACING, box=box)
+    steps = unstretch(cloth, Y, sdf, iterations, length)
+    push_out(Y, sdf, clearance, count=False)
+    return Y, steps, cloth
+
+
 def vertex_stretch(cloth: Cloth, X) -> np.ndarray:
     """(n,) the largest stretch of the triangles around each vertex of the
     garment at ``X`` (against its rest: 1 none)."""

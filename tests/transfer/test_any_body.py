@@ -159,6 +159,9 @@ def test_leave_one_body_out(small_dataset, tmp_path):
         results = json.load(fh)
     methods = {row["method"] for row in results["rows"]}
     assert {"any_body", "nearest_pair", "body_transform", "pushed_out", "noise_floor_target"} <= methods
+    assert "any_body_rest_lengths" in methods
+    for row in (r for r in results["rows"] if r["method"] == "any_body_rest_lengths"):
+        assert row["inside_1mm"] == 0
     assert results["selection"]["bodies"] == ["apple"] and set(results["floors"]) == {"pear"}
     assert all("seconds" not in row for row in results["rows"])
     first = open(os.path.join(out, "results.json"), "rb").read()
