@@ -169,13 +169,14 @@ def tune_model(
                 if log:
                     log(f"tuning: {s} ({j + 1}/{len(want)}; its first candidate meets every floor)")
             return with_tuning(model, c, T, anchors=a_c)
-        work = [(s, *f[1:]) for s, f in zip(want, firsts)]
-    else:
-        work = [(s, None, None, None, None) for s in want]
-    for j, (s, gt, ref, known, others) in enumerate(work):
+    kept: dict[str, tuple] = {s: f[1:] for s, f in zip(want, firsts)} if first_settles and c.size > 1 else {}
+    for j, s in enumerate(want):
         _, VA, VB, F = by_name[s]
-        gt = gt or GarmentTransfer(V_standard_body, F_body, VA, F)
-        others = others or without_styles(model, s)
+        if s in kept:
+            gt, ref, known, others = kept[s]
+        else:
+            gt, ref, known = GarmentTransfer(V_standard_body, F_body, VA, F), None, None
+            others = without_styles(model, s)
         T[names.index(s)] = style_terms(
             gt, others, V_target_body, VB, q, c, params=ps, anchors=a_c, reference=ref, known=known
         )
