@@ -21,8 +21,8 @@ Rows of each (held-out body, style):
   dataset has one (the drape's own noise on that body);
 - ``any_body_rest_lengths``: the model for any body at its default weights'
   settings, then brought back to the standard garment's lengths on the
-  held-out body (:func:`~gst_filters.poses.cloth.restore_rest_lengths`,
-  the Restore Rest Lengths filter), then the collision step.
+  held-out body (:func:`~gst_filters.rest_lengths.rest_lengths`, the
+  Restore Rest Lengths filter's defaults).
 
 The weights' settings are chosen on the *selection* bodies (every other
 held-out body, in name order) by the lowest mean surface distance, and the
@@ -42,7 +42,7 @@ from gst_filters.evaluation.references import Reference, perturbed_drape
 from gst_filters.evaluation.scoring import FitMeasures
 from gst_filters.geometry.fit_metrics import SurfaceQuery
 from gst_filters.io.atomic import check_output_folder, staging_folder, write_json, write_text
-from gst_filters.poses.cloth import REST_ITERATIONS, REST_STEP, restore_rest_lengths
+from gst_filters.rest_lengths import rest_lengths
 from gst_filters.transfer.any_body import DEFAULT_RADIUS, DEFAULT_RIDGE, AnyBodyModel, drop_styles, learn_any_body_model
 from gst_filters.transfer.garment import GarmentTransfer
 from gst_filters.transfer.params import TransferParams
@@ -105,17 +105,16 @@ def _transfer_rows(rows, fold: _Fold, style: str, gt: GarmentTransfer, ref: Refe
         _row(rows, fold.body, style, _setting_name(radius, ridge), ref.metrics(res.V, sd=res.signed_distance)[0], sec)
         if (radius, ridge) == (DEFAULT_RADIUS, DEFAULT_RIDGE):
             t0 = time.perf_counter()
-            X, _, _ = restore_rest_lengths(
+            X, sd, _ = rest_lengths(
                 ref.VA,
                 ref.F,
                 res.V,
                 fold.V,
                 fold.F,
-                iterations=REST_ITERATIONS,
-                length=REST_STEP,
                 clearance=params.clearance,
+                body=fold.query,
+                neighbours=gt.neighbours,
             )
-            X, sd, _ = resolve_penetration(X, ref.F, fold.query, clearance=params.clearance, neighbours=gt.neighbours)
             sec += time.perf_counter() - t0
             _row(rows, fold.body, style, "any_body_rest_lengths", ref.metrics(X, sd=sd)[0], sec)
     near = drop_styles(fold.model.pair_model(fold.nearest, fold.V, F), [style])

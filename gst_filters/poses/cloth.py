@@ -339,10 +339,6 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
 #: spacing (m) and its reach beyond the garment's box
 REST_SDF_SPACING = 0.005
 REST_SDF_MARGIN = 0.08
-#: :func:`restore_rest_lengths`'s steps and their bound (m) where a caller
-#: has no setting of its own (those of the pose settle's unstretch)
-REST_ITERATIONS = 100
-REST_STEP = 0.05
 
 
 def restore_rest_lengths(V_rest, F, X, body_V, body_F, *, iterations: int, length: float, clearance: float):
@@ -351,9 +347,7 @@ def restore_rest_lengths(V_rest, F, X, body_V, body_F, *, iterations: int, lengt
     rest shape's triangles, then a push out of the body (its signed
     distance on a grid around the garment).  Returns ``(X', steps, cloth)``.
 
-    A transfer moves the garment with the body under it, so that on a
-    taller body the cloth stretches with the body; fabric does not, and a
-    re-drape's hem rides up instead (docs/evaluation.md, "Rest lengths")."""
+    The first step of :func:`gst_filters.rest_lengths.rest_lengths`."""
     cloth = cloth_from_garment(V_rest, F)
     Y = np.array(X, dtype=np.float64)
     if Y.shape != cloth.V0.shape:

@@ -13,7 +13,7 @@ from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.io.any_body_file import load_any_model
 from gst_filters.io.body_fit import closed_scan, fit_scan_arrays
 from gst_filters.io.mesh import read_mesh, write_mesh
-from gst_filters.poses.cloth import REST_STEP, restore_rest_lengths
+from gst_filters.rest_lengths import rest_lengths
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
 from gst_filters.transfer.params import TransferParams
@@ -127,15 +127,12 @@ def _fit_target(V, F, path: str, collisions: bool):
 
 def _rest_lengths(res, Vg, Fg, Vt, Ft, gt, params, iterations: int) -> None:
     """The transfer brought back to the garment's own lengths on the target
-    body (:func:`~gst_filters.poses.cloth.restore_rest_lengths`), then its
-    collision step again."""
-    X, steps, _ = restore_rest_lengths(
-        Vg, Fg, res.V, Vt, Ft, iterations=iterations, length=REST_STEP, clearance=params.clearance
+    body (:func:`~gst_filters.rest_lengths.rest_lengths`)."""
+    V, sd, info = rest_lengths(
+        Vg, Fg, res.V, Vt, Ft, iterations=iterations, clearance=params.clearance, neighbours=gt.neighbours
     )
-    q = SurfaceQuery(Vt, Ft, what="target body")
-    V, sd, _ = resolve_penetration(X, Fg, q, clearance=params.clearance, neighbours=gt.neighbours)
     res.V, res.signed_distance = V, sd
-    res.stats.update(inside_counts(sd), min_signed_distance=float(sd.min()), rest_length_steps=int(steps))
+    res.stats.update(inside_counts(sd), min_signed_distance=float(sd.min()), rest_length_steps=info["steps"])
 
 
 def _push_out_of_scan(res, Fg, scan, gt, params) -> None:
