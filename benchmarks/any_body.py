@@ -20,9 +20,10 @@ Four cases in one run, each against its limit (the issue's floors, 2 cores):
    the *extra* seconds beyond (1): the median over runs of (2) - (1), the
    two timed one after the other in each run.  Its parts, measured inside
    the same calls: ``for_body`` (the family weights, the synthesised
-   displacements, the rest: checks and hashes) and the field evaluation
-   (``GarmentTransfer.field_displacement``, in both cases).  Limit 5 s,
-   goal 1 s.
+   displacements, the rest: checks and hashes), the field evaluation
+   (``GarmentTransfer.field_displacement``, in both cases) and the rest
+   lengths that a transfer with a model for any body ends with
+   (:func:`gst_filters.rest_lengths.on_result`).  Limit 5 s, goal 1 s.
 3. **fitting a 15k-vertex scan**: a family body (``--scan-body``, default
    plus) remeshed with pymeshlab's isotropic explicit remeshing to about
    ``--scan-vertices`` (15,000) vertices, cut and cluttered by
@@ -80,6 +81,7 @@ from gst_filters.errors import GSTError
 from gst_filters.geometry.sparse_solve import resolve_backend
 from gst_filters.io.bodies import FAMILY_BODIES, load_body, sample_body_path
 from gst_filters.io.body_fit import fit_scan_arrays
+from gst_filters.rest_lengths import REST_ITERATIONS, on_result
 from gst_filters.transfer.any_body import learn_any_body_model
 from gst_filters.transfer.garment import GarmentTransfer
 from gst_filters.transfer.learn import fit_model
@@ -210,6 +212,10 @@ def one_transfer(data, model, any_body: bool):
         gt = GarmentTransfer(Vs, F, Vg, Fg)
         stack.enter_context(sw.wrap(gt, "field_displacement", "field"))
         r = gt.to_body(V_new if any_body else Vt, model=model, mode="field")
+        if any_body:  # (as `gst transfer` and the Apply filter do with a model for any body)
+            t1 = time.perf_counter()
+            on_result(r, Vg, Fg, V_new, F, iterations=REST_ITERATIONS, clearance=0.003, neighbours=gt.neighbours)
+            sw.seconds["rest_lengths"] = time.perf_counter() - t1
         total = time.perf_counter() - t0
     parts = dict(sw.seconds)
     parts.update(
@@ -347,6 +353,7 @@ def transfer_rows(today, new, extra) -> list:
         fmt_row("    displacements", new["displacements"]),
         fmt_row("    the rest (checks, hashes, nearest body)", new["for_body"] - new["weights"] - new["displacements"]),
         fmt_row("  field evaluation", new["field"]),
+        fmt_row("  rest lengths (gst_filters.rest_lengths)", new["rest_lengths"]),
         (
             "  factorisation / collision",
             f"{new['factorisation']:.3f} / {new['collision']:.3f}",

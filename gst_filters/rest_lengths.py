@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from gst_filters.geometry.fit_metrics import SurfaceQuery
+from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.poses.cloth import restore_rest_lengths, vertex_stretch
+from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.penetration import resolve_penetration
 from gst_filters.transfer.solver import GarmentSolver
 
-__all__ = ["REST_ITERATIONS", "REST_STEP", "REST_SMOOTH", "rest_lengths"]
+__all__ = ["REST_ITERATIONS", "REST_STEP", "REST_SMOOTH", "rest_lengths", "default_iterations", "on_result"]
 
 #: the steps, their bound (m) and the shortest scale of their correction (m)
 REST_ITERATIONS = 100
@@ -77,3 +78,23 @@ def rest_lengths(
         "stretch_field": stretch,
     }
     return X, sd, info
+
+
+def default_iterations(model) -> int:
+    """The steps a transfer with ``model`` takes by default:
+    :data:`REST_ITERATIONS` with a model for any body (measured on the body
+    family: docs/evaluation.md, "Rest lengths"), none with a per-pair
+    model or none (not measured there)."""
+    return REST_ITERATIONS if isinstance(model, AnyBodyModel) else 0
+
+
+def on_result(res, V_garment, F, body_V, body_F, *, iterations: int, clearance: float, neighbours=None) -> None:
+    """:func:`rest_lengths` on a transfer's result (a
+    :class:`~gst_filters.transfer.garment.TransferResult` of ``V_garment``),
+    in place: its vertices, signed distance and inside counts, and
+    ``stats["rest_length_steps"]``."""
+    V, sd, info = rest_lengths(
+        V_garment, F, res.V, body_V, body_F, iterations=iterations, clearance=clearance, neighbours=neighbours
+    )
+    res.V, res.signed_distance = V, sd
+    res.stats.update(inside_counts(sd), min_signed_distance=float(sd.min()), rest_length_steps=info["steps"])

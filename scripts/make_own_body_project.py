@@ -353,8 +353,9 @@ def readme(exp: dict) -> str:
         f"The project fits the bodies' topology to the scan, learns the model for any body from the "
         f"dataset's family ({fam}) with the two garments left out (`AnyBody`, `ExcludeStyles`: the "
         f"garments are new to the model), transfers a T-shirt (`{s0}`) and a dress (`{s1}`) designed on "
-        f"the standard body `{std}` to the fitted body, and measures how each fits the customer (ease per "
-        f"body region, where the hem and the sleeves end) against the design on `{std}`."
+        f"the standard body `{std}` to the fitted body (each then brought back to its own lengths there, as "
+        f"fabric keeps them: the Apply filter's `RestLengths`), and measures how each fits the customer (ease "
+        f"per body region, where the hem and the sleeves end) against the design on `{std}`."
     )
     return f"""# Sample project `{PROJECT}`: garments on a customer's own body
 

@@ -26,7 +26,8 @@ Rows of each (held-out body, style):
 
 The weights' settings are chosen on the *selection* bodies (every other
 held-out body, in name order) by the lowest mean surface distance, and the
-floors are reported on the others (:func:`floors`).
+floors are reported on the others (:func:`floors`), on the row of the
+transfer as a user gets it (``any_body_rest_lengths``).
 """
 
 from __future__ import annotations
@@ -234,14 +235,18 @@ def _results(rows: list, held: list, grid) -> dict:
 
 
 def floors(summary: dict, bodies) -> dict:
-    """The issue's floors per held-out body (means over its garments):
+    """The issue's floors per held-out body (means over its garments of
+    ``any_body_rest_lengths``, the transfer as `gst transfer` and the Apply
+    filter make it with a model for any body; ``any_body`` without it):
     surface distance <= 1.5x the noise floor's and <= 0.5x mode body's,
     r_AB <= 0.5x the re-drape's, no vertex more than 1 mm inside, ease
     error <= 5 mm, hem-to-knee error <= 1 cm."""
     out = {}
     for b in bodies:
         s = summary[b]
-        a, body, noise = s["any_body"], s["body_transform"], s.get("noise_floor_target")
+        # (the transfer as `gst transfer` makes it: with its rest lengths where measured)
+        a = s.get("any_body_rest_lengths", s["any_body"])
+        body, noise = s["body_transform"], s.get("noise_floor_target")
         f = {
             "distance_vs_noise": None
             if noise is None or not noise["surface_mean"]

@@ -7,7 +7,8 @@ import numpy as np
 from gst_filters.errors import BadMeshError, BadParameterError
 from gst_filters.io.any_body_file import load_any_model
 from gst_filters.layers import add_layer, layer_label, read_layer
-from gst_filters.registry import MeshParam, OpenFileParam, params_from_settings, register_filter
+from gst_filters.registry import IntParam, MeshParam, OpenFileParam, params_from_settings, register_filter
+from gst_filters.rest_lengths import default_iterations, on_result
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
 from gst_filters.transfer.params import TransferParams
@@ -30,7 +31,8 @@ NAME = "apply_garment_style_transfer"
         "fold curvature r (Eq. 15, red -1 to blue 1) and the attributes 'fold_curvature', "
         "'fold_curvature_diff', 'displacement', 'body_signed_distance'. The bodies must be those the "
         "model was learned on; a model for any body (gst learn --any-body) takes any target body of the "
-        "standard body's topology (mode field)."
+        "standard body's topology (mode field), and its transfer is then brought back to the garment's own "
+        "lengths on the target body (RestLengths; the Restore Rest Lengths filter)."
     ),
     params=[
         OpenFileParam(
@@ -45,9 +47,19 @@ NAME = "apply_garment_style_transfer"
         MeshParam("target_body", "TargetBody", 1, "The target body (layer 1)."),
         MeshParam("garment", "Garment", 2, "The garment on the standard body (layer 2)."),
         *params_from_settings(TransferParams),
+        IntParam(
+            "rest_lengths",
+            "RestLengths",
+            -1,
+            "After the transfer, steps back to the garment's own lengths on the target body (the Restore Rest "
+            "Lengths filter's); 0: none; -1: 100 with a model for any body, 0 with a per-pair model",
+            min=-1,
+        ),
     ],
 )
-def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, garment, **settings) -> dict:
+def apply_garment_style_transfer(
+    ms, *, model_file, standard_body, target_body, garment, rest_lengths: int = -1, **settings
+) -> dict:
     params = TransferParams(**settings)
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
     Vt, Ft = read_layer(ms, target_body, NAME, "target_body")
@@ -70,6 +82,9 @@ def apply_garment_style_transfer(ms, *, model_file, standard_body, target_body, 
         where = f"filter '{NAME}': layer {garment} ('{layer_label(ms, garment)}')"
         raise BadMeshError(f"{where}: {str(exc).removeprefix('garment: ')}") from None
     res = gt.to_body(Vt, model=model, params=params)
+    steps = default_iterations(model) if rest_lengths < 0 else rest_lengths
+    if steps:
+        on_result(res, Vg, Fg, Vt, Ft, iterations=steps, clearance=params.clearance, neighbours=gt.neighbours)
     fields = result_fields(Vg, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(

@@ -339,6 +339,9 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
 #: spacing (m) and its reach beyond the garment's box
 REST_SDF_SPACING = 0.005
 REST_SDF_MARGIN = 0.08
+#: ... and how far inside and outside the skin it is exact (m): the steps
+#: keep the cloth within a few millimetres of the skin
+REST_SDF_BAND = (0.01, 0.02)
 
 
 def restore_rest_lengths(V_rest, F, X, body_V, body_F, *, iterations: int, length: float, clearance: float):
@@ -353,7 +356,7 @@ def restore_rest_lengths(V_rest, F, X, body_V, body_F, *, iterations: int, lengt
     if Y.shape != cloth.V0.shape:
         raise BadMeshError(f"rest lengths: a garment of {len(Y)} vertices for a rest shape of {len(cloth.V0)}")
     box = (Y.min(axis=0) - REST_SDF_MARGIN, Y.max(axis=0) + REST_SDF_MARGIN)
-    sdf = BodySDF(body_V, body_F, spacing=REST_SDF_SPACING, box=box)
+    sdf = BodySDF(body_V, body_F, spacing=REST_SDF_SPACING, box=box, band=REST_SDF_BAND)
     steps = unstretch(cloth, Y, sdf, iterations, length)
     push_out(Y, sdf, clearance, count=False)
     return Y, steps, cloth

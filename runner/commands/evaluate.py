@@ -157,7 +157,8 @@ def _any_body(dataset, output, targets, force) -> None:
     sel = res["selection"]
     click.echo(f"weights: {sel['chosen']} (chosen on {', '.join(sel['bodies'])})")
     for b, f in sorted(res["floors"].items()):
-        a = res["summary"][b]["any_body"]
+        per = res["summary"][b]
+        a = per.get("any_body_rest_lengths", per["any_body"])  # (the row the floors read)
         passed = ", ".join(k for k, v in f["passed"].items() if v) or "none"
         click.echo(
             f"{b}: surface distance {a['surface_mean']:.2f} mm ({f['distance_vs_noise']} x noise floor, "

@@ -13,7 +13,7 @@ from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.io.any_body_file import load_any_model
 from gst_filters.io.body_fit import closed_scan, fit_scan_arrays
 from gst_filters.io.mesh import read_mesh, write_mesh
-from gst_filters.rest_lengths import rest_lengths
+from gst_filters.rest_lengths import default_iterations, on_result
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
 from gst_filters.transfer.params import TransferParams
@@ -44,11 +44,10 @@ from runner.options import check_output, settings_from_options, settings_options
 @click.option(
     "--rest-lengths",
     type=click.IntRange(min=0),
-    default=0,
-    show_default=True,
+    default=None,
     help="After the transfer, this many steps back to the garment's own lengths on the target body "
-    "(the Restore Rest Lengths filter: its hem rides up on a taller body, as a re-drape's; the folds change "
-    "more); 0: none.",
+    "(the Restore Rest Lengths filter: its hem rides up on a taller body, as a re-drape's); 0: none; "
+    "default: 100 with a model for any body, 0 with a per-pair model.",
 )
 @click.option("--force", is_flag=True, help="Replace an existing output file.")
 def transfer_cmd(model, garment, standard_body, target_body, output, force, rest_lengths, **options):
@@ -78,8 +77,9 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, rest
     except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its file
         raise BadMeshError(f"{garment}: {str(exc).removeprefix('garment: ')}") from None
     res = gt.to_body(Vt, model=m, params=params)
-    if rest_lengths:
-        _rest_lengths(res, Vg, Fg, Vt, Fs, gt, params, rest_lengths)
+    steps = default_iterations(m) if rest_lengths is None else rest_lengths
+    if steps:
+        on_result(res, Vg, Fg, Vt, Fs, iterations=steps, clearance=params.clearance, neighbours=gt.neighbours)
     if scan is not None:
         _push_out_of_scan(res, Fg, scan, gt, params)
     fields = result_fields(Vg, Fg, res)
@@ -123,16 +123,6 @@ def _fit_target(V, F, path: str, collisions: bool):
         )
         return V_fit, None
     return V_fit, (Vc, Fc, info)
-
-
-def _rest_lengths(res, Vg, Fg, Vt, Ft, gt, params, iterations: int) -> None:
-    """The transfer brought back to the garment's own lengths on the target
-    body (:func:`~gst_filters.rest_lengths.rest_lengths`)."""
-    V, sd, info = rest_lengths(
-        Vg, Fg, res.V, Vt, Ft, iterations=iterations, clearance=params.clearance, neighbours=gt.neighbours
-    )
-    res.V, res.signed_distance = V, sd
-    res.stats.update(inside_counts(sd), min_signed_distance=float(sd.min()), rest_length_steps=info["steps"])
 
 
 def _push_out_of_scan(res, Fg, scan, gt, params) -> None:

@@ -145,6 +145,9 @@ def test_learn_and_transfer_commands(small_dataset, tmp_path):
     assert res.exit_code == 0, res.output
     stats = json.loads(res.output.strip().splitlines()[-1])
     assert stats["any_body"]["nearest_family_body"] == "apple" and stats["inside_1mm"] == 0
+    assert stats["rest_length_steps"] > 0  # (a model for any body: the rest lengths by default)
+    res = r.invoke(main, args[:-1] + [str(tmp_path / "n.ply"), "--rest-lengths", "0"])
+    assert res.exit_code == 0 and "rest_length_steps" not in json.loads(res.output.strip().splitlines()[-1])
     res = r.invoke(main, args[:-1] + [str(tmp_path / "u.ply"), "--mode", "mean"])
     assert res.exit_code == 2 and "not conditioned on the body" in res.output
 
@@ -187,6 +190,11 @@ def test_learn_filter_any_body_and_the_apply_filter(small_dataset, tmp_path):
         ms.add_mesh(pymeshlab.Mesh(V, F if V.shape == Vs.shape else ds.garments["dress_shift"]["banana"][1]))
     res = apply_filter(ms, "apply_garment_style_transfer", model_file=m, standard_body=0, target_body=1, garment=2)
     assert res["stats"]["inside_1mm"] == 0 and "any_body" in res["stats"]
+    assert res["stats"]["rest_length_steps"] > 0  # (RestLengths -1: a model for any body's default)
+    none = apply_filter(
+        ms, "apply_garment_style_transfer", model_file=m, standard_body=0, target_body=1, garment=2, rest_lengths=0
+    )
+    assert "rest_length_steps" not in none["stats"]
     with pytest.raises(BadParameterError, match="learns from a dataset folder"):
         apply_filter(ms, "compute_deformation_model", model_file=str(tmp_path / "y.npz"), any_body=True)
 
