@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from gst_filters.drape.contact import BodySDF, project_body, ring_csr
+from gst_filters.drape.contact import BodyDistances, BodySDF, project_body, ring_csr
 from gst_filters.drape.params import DrapeParams
 from gst_filters.drape.pd_terms import (
     bending_matrix,
@@ -36,6 +36,8 @@ from gst_filters.drape.pd_terms import (
     strain_limit,
     strain_matrix,
     strain_project,
+    strain_work,
+    vertex_corners,
 )
 from gst_filters.drape.system import PhaseSystem, set_limit_order, substep
 from gst_filters.errors import BadMeshError, BadParameterError
@@ -85,21 +87,33 @@ class Cloth:
     V0 : (n, 3) the garment as given (its rest shape).
     F : (m, 3) triangles.
     Dinv, area : the triangles' rest frames and areas.
-    system : PhaseSystem (factorised).
+    system : PhaseSystem (factorised), or None for a rest shape only
+        (:func:`unstretch`, :func:`vertex_stretch`; ``simulate=False`` of
+        :func:`cloth_from_garment`).
     ring : the 1-ring CSR; cell : the cloth-cloth hash cell.
     prm : the drape parameters as run on this mesh.
+    work : :func:`unstretch`'s ``(corners, strain buffers, body distances
+        known)``, the system's own where there is one.
     """
 
     V0: np.ndarray
     F: np.ndarray
     Dinv: np.ndarray
     area: np.ndarray
-    system: PhaseSystem
+    system: PhaseSystem | None
     ring: tuple
     cell: float
     prm: DrapeParams
+    work: tuple = ()
     #: the factorised matrices of :func:`unstretch`, by step length
     unstretch_factors: dict = field(default_factory=dict)
+
+    @property
+    def sim(self) -> PhaseSystem:
+        """The factorised system (a cloth made with ``simulate=False`` has none)."""
+        if self.system is None:
+            raise BadParameterError("cloth: a rest shape only (simulate=False) cannot be simulated")
+        return self.system
 
 
 def _flat_triangles(V, F):
@@ -123,7 +137,7 @@ def _flat_triangles(V, F):
     return U.reshape(-1, 2)
 
 
-def cloth_from_garment(V, F, params: DrapeParams | None = None) -> Cloth:
+def cloth_from_garment(V, F, params: DrapeParams | None = None, *, simulate: bool = True) -> Cloth:
     """The cloth of a welded garment mesh, its rest shape its own.
 
     Parameters
@@ -132,6 +146,9 @@ def cloth_from_garment(V, F, params: DrapeParams | None = None) -> Cloth:
         the garment (metres), every vertex on a triangle.
     params : DrapeParams, optional
         the cloth, contact and substep settings (the drape's defaults).
+    simulate : bool
+        False: the rest shape only, without the simulator's factorised
+        system (what :func:`unstretch` reads, at a tenth of the set-up).
     """
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
@@ -158,6 +175,10 @@ def cloth_from_garment(V, F, params: DrapeParams | None = None) -> Cloth:
     for i in range(3):
         np.minimum.at(edge_scale, F[:, i], edges[i * m : (i + 1) * m])
         np.minimum.at(edge_scale, F[:, (i + 1) % 3], edges[i * m : (i + 1) * m])
+    cell = float(edges.max()) + prm.thickness
+    if not simulate:
+        work = (vertex_corners(n, F), strain_work(F), BodyDistances(n))
+        return Cloth(V0=V, F=F, Dinv=Dinv, area=area, system=None, ring=(), cell=cell, prm=prm, work=work)
     coarse = edge_scale >= 2.0 * prm.thickness
     mass = lumped_mass(n, F, area, prm.density)
     K, _ = bending_matrix(n, U, F0, weld, prm.bend_stiffness)
@@ -165,8 +186,8 @@ def cloth_from_garment(V, F, params: DrapeParams | None = None) -> Cloth:
     system.contact_edges = system.edges[coarse[system.edges].all(axis=1)]
     system.near = np.where(coarse, prm.thickness, prm.self_contact_near * prm.thickness)
     set_limit_order(system, V, prm.strain_limit_order)
-    cell = float(edges.max()) + prm.thickness
-    return Cloth(V0=V, F=F, Dinv=Dinv, area=area, system=system, ring=ring_csr(n, F), cell=cell, prm=prm)
+    work = (system.corners, system.strain_work, system.body_known)
+    return Cloth(V0=V, F=F, Dinv=Dinv, area=area, system=system, ring=ring_csr(n, F), cell=cell, prm=prm, work=work)
 
 
 def rotation_log(R):
@@ -233,7 +254,7 @@ def settle(cloth: Cloth, X, Vel, sdf: BodySDF, steps: int, accel=None):
     pulls cloth that a moving limb stretches back into that limb.  (A push
     to the whole clearance would stretch the cloth taut over a shoulder
     again.)"""
-    sysm, prm = cloth.system, cloth.prm
+    sysm, prm = cloth.sim, cloth.prm
     ident = np.arange(len(X))
     for _ in range(steps):
         acc = None if accel is None else accel(X, Vel)
@@ -263,7 +284,7 @@ def relax(cloth: Cloth, X, sdf: BodySDF, rounds: int, passes: int = 50) -> None:
     body's own skin stretches (a bent back, a raised arm); the limit is the
     cloth's stiff branch, so this is where the settle would take it, at a
     fraction of the substeps' cost."""
-    sysm, prm = cloth.system, cloth.prm
+    sysm, prm = cloth.sim, cloth.prm
     limit = prm.strain_limit if prm.strain_limit > 0 else 1.05
     for _ in range(rounds):
         strain_limit(X, *sysm.limit_terms, limit, passes, sysm.limit_adjacency)
@@ -301,7 +322,7 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
         A = strain_matrix(n, cloth.F, cloth.Dinv, cloth.area, 1.0) + sp.diags(w)
         got = cloth.unstretch_factors[length] = (factorize(sp.csc_matrix(A), "splu", repeated=True), w)
     lu, w = got
-    sysm = cloth.system
+    corners, work, known = cloth.work
     wa = np.ascontiguousarray(cloth.area, dtype=np.float64)
     before = X.copy()  # the iterate before X (Chebyshev's)
     omega, last, rho = 1.0, np.inf, 0.0
@@ -309,7 +330,7 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
     history: list[float] = []
     for k in range(iterations):
         rhs = w[:, None] * X
-        energy = strain_project(X, cloth.F, cloth.Dinv, wa, rhs, sysm.corners, sysm.strain_work)
+        energy = strain_project(X, cloth.F, cloth.Dinv, wa, rhs, corners, work)
         Xn = lu.solve(rhs)
         if k < UNSTRETCH_PLAIN:  # plain steps: how fast they shrink
             steps.append(float(np.linalg.norm(Xn - X)))
@@ -331,7 +352,7 @@ def unstretch(cloth: Cloth, X, sdf: BodySDF, iterations: int, length: float) -> 
         # through a limb (a skirt between the legs): it stays where it was
         deep = sdf.query(X)[0] < -UNSTRETCH_DEEP
         X[deep] = before[deep]
-        project_body(X, before, sdf, cloth.prm.clearance, known=sysm.body_known)
+        project_body(X, before, sdf, cloth.prm.clearance, known=known)
     return iterations
 
 
@@ -351,7 +372,7 @@ def restore_rest_lengths(V_rest, F, X, body_V, body_F, *, iterations: int, lengt
     distance on a grid around the garment).  Returns ``(X', steps, cloth)``.
 
     The first step of :func:`gst_filters.rest_lengths.rest_lengths`."""
-    cloth = cloth_from_garment(V_rest, F)
+    cloth = cloth_from_garment(V_rest, F, simulate=False)
     Y = np.array(X, dtype=np.float64)
     if Y.shape != cloth.V0.shape:
         raise BadMeshError(f"rest lengths: a garment of {len(Y)} vertices for a rest shape of {len(cloth.V0)}")

@@ -233,6 +233,14 @@ def test_unstretch_brings_a_stretched_sheet_back_to_its_rest():
     assert np.allclose(deformation_singular_values(W, F, c.Dinv)[0], 1.0, atol=1e-6)
     with pytest.raises(BadParameterError, match="step length"):
         cl.unstretch(c, X.copy(), far, 5, 0.0)
+    # the rest shape alone (no simulator's system) takes the same steps
+    light = cl.cloth_from_garment(V, F, simulate=False)
+    assert light.system is None
+    L = X.copy()
+    cl.unstretch(light, L, far, 20, 0.05)
+    assert np.array_equal(L, Y)
+    with pytest.raises(BadParameterError, match="rest shape only"):
+        cl.settle(light, L, np.zeros_like(L), far, 1)
 
 
 def test_unstretch_keeps_the_sheet_out_of_the_body():
