@@ -57,6 +57,10 @@ class PoseClothParams(Settings):
         motion at ``carry_far`` (m) and beyond.
     preroll : A-pose settle before the motion starts (s).
     settle_steps : substeps of ``fast``'s settle at each key pose.
+    settle_inertia : ``fast``'s settle feels the motion at the key pose: the
+        fictitious forces of the body's root frame there (its acceleration,
+        its turn's centrifugal, Coriolis and Euler terms), so that a turn
+        flares a skirt and a hard stop swings it on.
     relax_rounds : ``fast``'s rounds of strain limit and push out before the
         settle (:func:`~.cloth.relax`).
     unstretch_iterations, unstretch_length : ``fast``'s global steps back
@@ -75,7 +79,10 @@ class PoseClothParams(Settings):
     carry_far: float = setting(0.03, "Cloth this far from the skin moves with carry_free of it (m)", gt=0)
     carry_free: float = setting(0.5, "Share of the skin's motion that cloth far from it follows", ge=0, le=1)
     preroll: float = setting(0.25, "Settle in the A-pose before the motion starts (s)", ge=0)
-    settle_steps: int = setting(8, "Substeps of the fast quality's settle at each key pose", ge=0, mlx="SettleSteps")
+    settle_steps: int = setting(24, "Substeps of the fast quality's settle at each key pose", ge=0, mlx="SettleSteps")
+    settle_inertia: bool = setting(
+        True, "Fast quality: the settle feels the body's acceleration and turn at each key pose"
+    )
     relax_rounds: int = setting(4, "Strain-limit and push-out rounds of the fast quality before its settle", ge=0)
     unstretch_iterations: int = setting(
         100, "Global steps of the fast quality back towards the garment's rest shape, before its strain limit", ge=0
@@ -198,6 +205,33 @@ def _check_fit(garment_V, body_V, body_F) -> float:
     return med
 
 
+def frame_motion(Tm, T0, Tp, h: float):
+    """``(omega, alpha, acc)`` of a moving frame at ``T0`` from its
+    transforms ``h`` before and after (central differences): its angular
+    velocity and acceleration and its origin's acceleration, in its own axes."""
+    wp = cl.rotation_log(T0[:3, :3].T @ Tp[:3, :3]) / h
+    wm = cl.rotation_log(Tm[:3, :3].T @ T0[:3, :3]) / h
+    acc = T0[:3, :3].T @ ((Tp[:3, 3] - 2.0 * T0[:3, 3] + Tm[:3, 3]) / (h * h))
+    return 0.5 * (wp + wm), (wp - wm) / h, acc
+
+
+def _world_inertia(T_root, motion3):
+    """The fictitious acceleration of cloth in the world (callable of X,
+    Vel) for a body whose root frame is ``T_root`` (4, 4) moving by
+    ``motion3`` (:func:`frame_motion`): the frame's terms, taken in its
+    axes and turned back (the world's gravity is the simulator's own)."""
+    R, t = T_root[:3, :3], T_root[:3, 3]
+    omega, alpha, acc = motion3
+
+    def accel(X, Vel):
+        a = cl.fictitious(
+            np.einsum("nj,jk->nk", X - t, R), np.einsum("nj,jk->nk", Vel, R), np.eye(3), omega, alpha, acc, 0.0
+        )
+        return np.einsum("nk,jk->nj", a, R)
+
+    return accel
+
+
 @dataclass
 class _Run:
     """The state of a ``full`` run between frames."""
@@ -224,13 +258,9 @@ class _Run:
     def accel(self, j: int):
         """The extra acceleration at substep ``j`` (callable of X, Vel)."""
         R = self.samples.root
-        h = self.samples.dt
-        Tm, T0, Tp = R[j], R[j + 1], R[j + 2]
-        wp = cl.rotation_log(T0[:3, :3].T @ Tp[:3, :3]) / h
-        wm = cl.rotation_log(Tm[:3, :3].T @ T0[:3, :3]) / h
-        acc = T0[:3, :3].T @ ((Tp[:3, 3] - 2.0 * T0[:3, 3] + Tm[:3, 3]) / (h * h))
-        g = self.cloth.prm.gravity
-        return lambda X, Vel: cl.fictitious(X, Vel, T0[:3, :3], 0.5 * (wp + wm), (wp - wm) / h, acc, g)
+        omega, alpha, acc = frame_motion(R[j], R[j + 1], R[j + 2], self.samples.dt)
+        T0, g = R[j + 1], self.cloth.prm.gravity
+        return lambda X, Vel: cl.fictitious(X, Vel, T0[:3, :3], omega, alpha, acc, g)
 
     def start(self) -> None:
         """The garment at the first frame, pushed out and settled (``preroll``)."""
@@ -346,6 +376,7 @@ def fast_key_poses(
     settle: bool = True,
     resolve: bool = True,
     self_intersections=None,
+    key_motion: dict | None = None,
 ) -> GarmentFrames:
     """``fast``: the garment skinned to each key pose (dual quaternions),
     pushed out of the body (``resolve``), brought back towards its rest
@@ -356,7 +387,9 @@ def fast_key_poses(
     one before it, in time order.
 
     ``key_transforms``: {name: (b, 4, 4)} the skinning transforms of each
-    key pose; ``key_times``: {name: time}."""
+    key pose; ``key_times``: {name: time}; ``key_motion``: {name: (root
+    transform (4, 4), :func:`frame_motion`)} of each key pose, which the
+    settle feels with ``settle_inertia`` (None: a body at rest)."""
     prm = params or PoseClothParams()
     clock = {"sdf": 0.0, "skin": 0.0, "settle": 0.0, "gates": 0.0}
     names = sorted(key_times, key=lambda s: (key_times[s], s))
@@ -387,7 +420,9 @@ def fast_key_poses(
                 cl.relax(cloth, X, sdf, prm.relax_rounds)
         c = time.perf_counter()
         if settle and prm.settle_steps and not rest:
-            X, _ = cl.settle(cloth, X, np.zeros_like(X), sdf, prm.settle_steps)
+            moving = prm.settle_inertia and key_motion is not None and name in key_motion
+            accel = _world_inertia(*key_motion[name]) if moving else None  # type: ignore[index]
+            X, _ = cl.settle(cloth, X, np.zeros_like(X), sdf, prm.settle_steps, accel)
         d = time.perf_counter()
         g = cl.frame_gates(cloth, X, sdf, self_intersections)
         g["time_s"] = float(key_times[name])
@@ -405,6 +440,15 @@ def fast_key_poses(
     stats["params"] = prm.to_dict()
     times = np.array([key_times[s] for s in names], dtype=np.float64)
     return GarmentFrames(times, np.array(out_V), np.array(out_B), gates, key, stats, clock)
+
+
+def _key_motion(motion: Motion, rig: Rig, keys: dict, h: float, root: int) -> dict:
+    """{name: (root transform, :func:`frame_motion`)} at each key pose's
+    time, by differences over ``h`` (s)."""
+    names = list(keys)
+    times = [keys[n] + d for n in names for d in (-h, 0.0, h)]
+    R = np.asarray(skinning_frames(motion, rig, times), dtype=np.float64)[:, root].reshape(len(names), 3, 4, 4)
+    return {n: (R[i, 1], frame_motion(R[i, 0], R[i, 1], R[i, 2], h)) for i, n in enumerate(names)}
 
 
 def _summary(gates: list, key: dict, quality: str) -> dict:
@@ -482,7 +526,8 @@ def garment_in_motion(
         return GarmentMotion(frames, sw, cloth)
     names = list(keys)
     KT = dict(zip(names, skinning_frames(motion, rig, [keys[n] for n in names])))
-    frames = fast_key_poses(*common, KT, keys, prm, self_intersections=self_intersections)
+    KM = _key_motion(motion, rig, keys, cloth.prm.dt, root) if prm.settle_inertia else None
+    frames = fast_key_poses(*common, KT, keys, prm, self_intersections=self_intersections, key_motion=KM)
     out = GarmentMotion(frames, sw, cloth)
     if baselines:
         out.baselines["skinned"] = fast_key_poses(*common, KT, keys, prm, settle=False, resolve=False)

@@ -86,6 +86,31 @@ def test_fictitious_forces_of_a_moving_frame():
     assert np.allclose(a + [0, 0, -9.81], R.T @ [0, 0, -9.81])
 
 
+def test_the_fast_settle_feels_the_motion_at_the_key_pose():
+    from gst_filters.poses.garment import _world_inertia, frame_motion
+
+    def frame(theta, t):
+        T = np.eye(4)
+        c, s = np.cos(theta), np.sin(theta)
+        T[:2, :2] = [[c, -s], [s, c]]
+        T[:3, 3] = t
+        return T
+
+    # a root frame at (1, 0, 0), turned 90 degrees about z, turning at 2 rad/s
+    h, t0 = 0.005, np.array([1.0, 0.0, 0.0])
+    T0 = frame(np.pi / 2, t0)
+    m3 = frame_motion(frame(np.pi / 2 - 2 * h, t0), T0, frame(np.pi / 2 + 2 * h, t0), h)
+    assert np.allclose(m3[0], [0, 0, 2.0]) and np.allclose(m3[1], 0, atol=1e-9) and np.allclose(m3[2], 0)
+    # cloth 0.5 m out along the frame's x (the world's +y): pushed further out, omega^2 r
+    X = np.array([t0 + [0.0, 0.5, 0.0], t0 + [0.0, 0.0, 0.3]])
+    a = _world_inertia(T0, m3)(X, np.zeros_like(X))
+    assert np.allclose(a[0], [0.0, 2.0, 0.0]) and np.allclose(a[1], 0, atol=1e-9)
+    # a frame braking at 3 m/s^2 along the world's x: the cloth swings on, +3 along x
+    stop = frame_motion(frame(0, [-0.003 * h, 0, 0]), frame(0, [0, 0, 0]), frame(0, [0.003 * h - 3 * h * h, 0, 0]), h)
+    a = _world_inertia(frame(0, [0, 0, 0]), stop)(X, np.zeros_like(X))
+    assert np.allclose(a, [[3.0, 0, 0], [3.0, 0, 0]])
+
+
 def test_carry_moves_cloth_on_the_skin_with_it(pear):
     V, F, rig = pear
     T0 = skinning_transforms(rig, bone_rotations(rig, {}))
