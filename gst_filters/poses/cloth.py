@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from gst_filters.drape.contact import BodyDistances, BodySDF, project_body, ring_csr
+from gst_filters.drape.contact import BodyDistances, BodySDF, ContactCandidates, project_body, ring_csr
 from gst_filters.drape.params import DrapeParams
 from gst_filters.drape.pd_terms import (
     bending_matrix,
@@ -76,6 +76,13 @@ UNSTRETCH_DEEP = 0.004
 
 #: how far from the skin the push at the end of a substep puts the cloth (m)
 END_PUSH = 0.001
+#: the skin (m) of the cloth-cloth candidate lists kept between passes
+#: (:class:`~gst_filters.drape.contact.ContactCandidates`; the same pairs, in
+#: the same order, whatever the skin): cloth on a moving body, or settling
+#: from a skinned pose, moves millimetres a substep, which makes the drape's
+#: 1 mm lists stale at every pass (the 18k dress in `dance`, `fast`: 35.4 s
+#: with 1 mm, 27.7 s with 3 mm, 26.6 s with 2 mm, the same bytes)
+CONTACT_SKIN = 0.003
 
 
 @dataclass
@@ -183,6 +190,8 @@ def cloth_from_garment(V, F, params: DrapeParams | None = None, *, simulate: boo
     mass = lumped_mass(n, F, area, prm.density)
     K, _ = bending_matrix(n, U, F0, weld, prm.bend_stiffness)
     system = PhaseSystem(n, F, Dinv, area, mass, prm, K)
+    system.contact = ContactCandidates(CONTACT_SKIN)
+    system.edge_contact = ContactCandidates(CONTACT_SKIN)
     system.contact_edges = system.edges[coarse[system.edges].all(axis=1)]
     system.near = np.where(coarse, prm.thickness, prm.self_contact_near * prm.thickness)
     set_limit_order(system, V, prm.strain_limit_order)

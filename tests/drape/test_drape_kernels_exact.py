@@ -11,6 +11,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from gst_filters.drape.contact import ContactCandidates, ring_csr, self_contact
 from gst_filters.drape.pd_terms import rest_frames, rest_offsets, strain_limit, vertex_triangles
@@ -130,14 +131,15 @@ def _moved(X, m, rng):
     return X + rng.normal(scale=m, size=X.shape)
 
 
-def test_self_contact_candidates_give_the_fresh_hashs_bytes():
+@pytest.mark.parametrize("skin", [0.001, 0.003])  # the drape's, the garment in motion's
+def test_self_contact_candidates_give_the_fresh_hashs_bytes(skin):
     X0, F = _folded_sheet()
     n = len(X0)
     ring = ring_csr(n, F)
     weld = np.arange(n)
     rng = np.random.default_rng(5)
     for ring1 in (True, False):
-        cache = ContactCandidates(skin=0.001, max_patched=4, backoff=2)
+        cache = ContactCandidates(skin=skin, max_patched=4, backoff=2)
         X = X0 + rng.normal(scale=2e-4, size=X0.shape)
         total = 0
         for m in _MOVES:
@@ -151,7 +153,8 @@ def test_self_contact_candidates_give_the_fresh_hashs_bytes():
             total += pa
             X = A
         assert total > 0
-        assert cache.uses > 0 and cache.patched > 0 and cache.builds > 1 and cache.cold > 0
+        assert cache.uses > 0 and cache.patched > 0 and cache.builds > 1
+        assert cache.cold > 0 or skin > 0.001  # (a wider skin outlasts the 3 mm moves)
 
 
 def _sphere_sdf(radius=0.1):
