@@ -50,9 +50,18 @@ def _time(motion, time: float, key_pose: str) -> tuple[float, str]:
     ),
     params=[
         MeshParam("body", "Body", 0, "The body layer in its A-pose (the sample topology unless a rig file is given)."),
-        StringParam("motion", "Motion", "stand", "A library motion (stand, lean, sudden_stop, dance) or a .json path."),
+        StringParam(
+            "motion",
+            "Motion",
+            "stand",
+            "A library motion (stand, lean, sudden_stop, dance), a .json motion file or a .bvh capture.",
+        ),
         OpenFileParam(
-            "motion_file", "MotionFile", "", "A motion file (.json); empty: the Motion above.", extensions=(".json",)
+            "motion_file",
+            "MotionFile",
+            "",
+            "A motion file (.json) or motion capture (.bvh); empty: the Motion above.",
+            extensions=(".json", ".bvh"),
         ),
         FloatParam("time", "Time", -1.0, "The time in the motion (s); negative: its last keyframe."),
         StringParam("key_pose", "KeyPose", "", "A key pose of the motion by name; empty: the Time above."),
@@ -83,7 +92,7 @@ def generate_posed_body(
     name = layer_label(ms, body)
     rep: dict = {}
     rig = rig_for_body(V, F, f"filter '{NAME}': layer {body} ('{name}')", rig_file or None, rep)
-    m = load_motion(motion_file or motion, rig.labels)
+    m = load_motion(motion_file or motion, rig=rig)
     t, when = _time(m, time, key_pose)
     (frame,) = posed_frames(V, F, rig, m, [t], method=skinning, self_intersections=self_intersecting_faces)
     si = frame["self_intersections"]

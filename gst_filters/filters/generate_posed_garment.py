@@ -42,7 +42,12 @@ def _stored_weights(ms, garment: int, n_bones: int):
     params=[
         MeshParam("body", "Body", 1, "The body layer the garment is fitted on (default 1: the target body)."),
         MeshParam("garment", "Garment", 4, "The garment layer (default 4: a transfer script's transferred garment)."),
-        StringParam("motion", "Motion", "dance", "A motion of the library (gst pose list) or a motion file (.json)."),
+        StringParam(
+            "motion",
+            "Motion",
+            "dance",
+            "A motion of the library (gst pose list), a motion file (.json) or motion capture (.bvh).",
+        ),
         EnumParam(
             "quality",
             "Quality",
@@ -60,7 +65,7 @@ def generate_posed_garment(ms, *, body: int, garment: int, motion: str, quality:
     info: dict = {}
     try:
         r = rig_for_body(Vb, Fb, f"layer {body}", rig or None, info)
-        mo = load_motion(motion, r.labels)
+        mo = load_motion(motion, rig=r)
     except GSTError as exc:
         raise type(exc)(f"filter '{NAME}': {exc}") from None
     sw = _stored_weights(ms, garment, r.n_bones)

@@ -6,8 +6,9 @@ a sample name (its baked rig), a mesh file with ``NAME_rig.npz`` beside it
 or a given rig file (``gst body make --rig``), or a body of the sample
 topology without one (a fitted scan, ``gst body fit``), whose rig is
 regressed from the body family (:func:`gst_filters.poses.rig_fit.regress_rig`).
-:func:`load_motion` reads a library motion by name or a motion file (JSON,
-docs/poses.md).
+:func:`load_motion` reads a library motion by name, a motion file (JSON,
+docs/poses.md) or motion capture (BVH, retargeted onto the body's rig:
+:mod:`gst_filters.poses.bvh`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from gst_filters.errors import BadFileError, BadMeshError, BadParameterError, GS
 from gst_filters.io.bodies import FAMILY_BODIES, load_body, load_rig, sample_body_path
 from gst_filters.io.mesh import read_mesh
 from gst_filters.poses.body import face_regions, self_intersection_report
+from gst_filters.poses.bvh import bvh_motion_object, parse_bvh
 from gst_filters.poses.kinematics import Rig
 from gst_filters.poses.library import MOTIONS, get_motion
 from gst_filters.poses.rig_fit import fit_joint_regressor, regress_rig
@@ -37,6 +39,7 @@ __all__ = [
     "rig_for_body",
     "load_posable_body",
     "load_motion",
+    "bvh_motion",
     "posed_self_intersections",
 ]
 
@@ -184,10 +187,15 @@ def load_posable_body(path_or_name, rig_path=None, report: dict | None = None):
     return V, F, rig
 
 
-def load_motion(name_or_path, rig_labels=None) -> Motion:
-    """A library motion by name, or a motion file (``.json``: one motion
-    object, docs/poses.md); its bones checked against ``rig_labels``."""
+def load_motion(name_or_path, rig_labels=None, *, rig: Rig | None = None, bvh_options=None) -> Motion:
+    """A library motion by name, a motion file (``.json``: one motion
+    object, docs/poses.md) or a BVH file (``.bvh``, retargeted onto ``rig``
+    with ``bvh_options``, :func:`~gst_filters.poses.bvh.bvh_motion_object`'s
+    settings); its bones checked against ``rig_labels`` (default: the
+    rig's)."""
     src = os.fspath(name_or_path)
+    if rig_labels is None and rig is not None:
+        rig_labels = rig.labels
     if src in MOTIONS and not os.path.isfile(src):
         m = get_motion(src)
         if rig_labels is not None:
@@ -195,10 +203,12 @@ def load_motion(name_or_path, rig_labels=None) -> Motion:
             if unknown:
                 raise BadParameterError(f"motion {src!r}: unknown bone {unknown[0]!r} for this rig")
         return m
+    if src.lower().endswith(".bvh"):
+        return parse_motion(bvh_motion(src, rig, **(bvh_options or {})), rig_labels, source=src)
     if not src.lower().endswith(".json"):
         if not os.path.exists(src):
             get_motion(src)  # the unknown name, with the valid ones
-        raise BadFileError(f"{src}: a motion file must be a .json file")
+        raise BadFileError(f"{src}: a motion file must be a .json (or .bvh) file")
     try:
         with open(src, encoding="utf-8") as fh:
             obj = json.load(fh)
@@ -207,6 +217,33 @@ def load_motion(name_or_path, rig_labels=None) -> Motion:
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise BadFileError(f"{src}: not a JSON file ({exc})") from None
     return parse_motion(obj, rig_labels, source=src)
+
+
+def bvh_motion(path, rig: Rig | None, **options) -> dict:
+    """The motion object of a BVH file retargeted onto ``rig``
+    (:func:`~gst_filters.poses.bvh.bvh_motion_object`; the motion named
+    after the file)."""
+    src = os.fspath(path)
+    if rig is None:
+        raise BadParameterError(f"{src}: motion capture needs the body's rig to be retargeted onto")
+    try:
+        with open(src, encoding="utf-8", errors="strict") as fh:
+            text = fh.read(_MAX_BVH_BYTES + 1)
+    except FileNotFoundError:
+        raise BadFileError(f"{src}: motion file does not exist") from None
+    except UnicodeDecodeError:
+        raise BadFileError(f"{src}: not a BVH file (not text)") from None
+    except OSError as exc:
+        raise BadFileError(f"{src}: cannot be read ({exc.strerror or exc})") from None
+    if len(text) > _MAX_BVH_BYTES:
+        raise BadFileError(f"{src}: larger than {_MAX_BVH_BYTES // 2**20} MiB")
+    bvh = parse_bvh(text, src)
+    name = os.path.splitext(os.path.basename(src))[0]
+    return bvh_motion_object(bvh, rig, name=name, source=src, **options)
+
+
+#: the largest BVH file read (an hour of 120 Hz capture of a 30-joint body is about 250 MiB)
+_MAX_BVH_BYTES = 512 * 2**20
 
 
 def posed_self_intersections(V, F, rig: Rig, regions=None) -> dict:

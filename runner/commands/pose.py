@@ -8,15 +8,18 @@ import time
 import click
 
 from gst_filters.errors import BadParameterError
+from gst_filters.io.atomic import write_json
 from gst_filters.io.bodies import load_rig
-from gst_filters.io.pose_files import load_motion, load_posable_body
+from gst_filters.io.pose_files import bvh_motion, load_motion, load_posable_body
 from gst_filters.poses.body import body_parts, posed_frames, summarise_self_intersections
 from gst_filters.poses.kinematics import Rig
 from gst_filters.poses.library import MOTIONS
 from gst_filters.poses.motion import frame_times, key_times
 from gst_filters.poses.skinning import SKINNINGS
+from gst_filters.poses.spec import parse_motion
 from gst_filters.self_intersection import self_intersecting_faces
 from runner.frames import FrameMesh, check_frames_folder, frame_file, keypose_file, write_frames_folder
+from runner.options import check_output
 
 __all__ = [
     "pose_group",
@@ -101,7 +104,9 @@ def self_intersection_lines(summary: dict, what: str = "the body") -> list:
 
 @pose_group.command("body")
 @click.argument("body")
-@click.option("--motion", required=True, help="A library motion (gst pose list) or a motion file (.json).")
+@click.option(
+    "--motion", required=True, help="A library motion (gst pose list), a motion file (.json) or motion capture (.bvh)."
+)
 @click.option("-o", "--out", required=True, type=click.Path(file_okay=False), help="The output folder.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Frames per second.")
 @click.option("--skinning", type=click.Choice(list(SKINNINGS)), default="dqs", show_default=True, help="Skinning.")
@@ -126,7 +131,7 @@ def body_cmd(body, motion, out, fps, skinning, rig_path, force) -> None:
     out = check_frames_folder(out, inputs=inputs, force=force)
     rep: dict = {}
     V, F, rig = load_posable_body(body, rig_path, report=rep)
-    m = load_motion(motion, rig.labels)
+    m = load_motion(motion, rig=rig)
     times = frame_times(m, fps)
     t_load = time.perf_counter()
     frames = posed_frames(V, F, rig, m, times, method=skinning, self_intersections=self_intersecting_faces)
@@ -171,6 +176,45 @@ def body_cmd(body, motion, out, fps, skinning, rig_path, force) -> None:
     for line in self_intersection_lines(summary):
         click.echo(line)
     click.echo(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
+
+
+@pose_group.command("convert")
+@click.argument("bvh_file", type=click.Path(dir_okay=False))
+@click.option(
+    "--body",
+    default="banana",
+    show_default=True,
+    help="The body whose rig the capture is retargeted onto (a family body's name or a body mesh).",
+)
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False), default=None, help="The body's rig (.npz).")
+@click.option("-o", "--out", required=True, type=click.Path(dir_okay=False), help="The motion file to write (.json).")
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Keyframes a second, at most.")
+@click.option("--key-every", type=float, default=0.5, show_default=True, help="A key pose every this many seconds.")
+@click.option(
+    "--lead-in", type=float, default=1.0, show_default=True, help="Seconds from the A-pose to the first frame."
+)
+@click.option("--start", type=float, default=0.0, show_default=True, help="The capture's first second taken.")
+@click.option("--end", type=float, default=None, help="The capture's last second taken [default: its end].")
+@click.option("--force", is_flag=True, help="Replace an existing output file.")
+def convert_cmd(bvh_file, body, rig_path, out, fps, key_every, lead_in, start, end, force) -> None:
+    """Retarget motion capture (BVH_FILE, a humanoid skeleton in any axes
+    and units) onto the rig: a motion file (.json) that every `gst pose`
+    command and the pose filters take, its keyframes and key poses there to
+    be read and edited.  A .bvh file given as --motion is retargeted the
+    same way, with these defaults."""
+    t0 = time.perf_counter()
+    if not out.lower().endswith(".json"):
+        raise BadParameterError(f"{out}: a motion file must end in .json")
+    out = check_output(out, force, inputs=[p for p in (bvh_file, body, rig_path) if p and os.path.exists(p)])
+    _, _, rig = load_posable_body(body, rig_path)
+    options = dict(fps=fps, key_every=key_every, lead_in=lead_in, start=start, end=end)
+    obj = bvh_motion(bvh_file, rig, **options)
+    m = parse_motion(obj, rig.labels, source=bvh_file)  # (what every command will read)
+    write_json(out, obj, overwrite=force)
+    click.echo(
+        f"{bvh_file}: {len(m.keyframes) - 1} frames onto the rig of {body}, {m.duration:g} s, "
+        f"{len(m.key_poses())} key poses; wrote {out} in {time.perf_counter() - t0:.1f} s"
+    )
 
 
 COMMANDS = [pose_group]

@@ -107,7 +107,12 @@ def frame_report(gm: GarmentMotion) -> dict:
 @pose_group.command("garment")
 @click.argument("garment", type=click.Path(dir_okay=False))
 @click.option("--body", "body", required=True, help="The body the garment is fitted on: a sample name or a mesh.")
-@click.option("--motion", "motion", required=True, help="A motion of `gst pose list` or a motion file (.json).")
+@click.option(
+    "--motion",
+    "motion",
+    required=True,
+    help="A motion of `gst pose list`, a motion file (.json) or motion capture (.bvh).",
+)
 @click.option("-o", "--out", "out", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option(
     "--quality",
@@ -151,7 +156,7 @@ def garment_cmd(garment, body, motion, out, quality, n_frames, rig_path, weights
     t0 = time.perf_counter()
     info: dict = {}
     bV, bF, rig = load_posable_body(body, rig_path=rig_path, report=info)
-    mo = load_motion(motion, rig.labels)
+    mo = load_motion(motion, rig=rig)
     gV, gF = read_mesh(garment)
     sw = None
     if weights_path is not None:
