@@ -92,7 +92,7 @@ def generate_posed_body(
     name = layer_label(ms, body)
     rep: dict = {}
     rig = rig_for_body(V, F, f"filter '{NAME}': layer {body} ('{name}')", rig_file or None, rep)
-    m = load_motion(motion_file or motion, rig=rig)
+    m = load_motion(motion_file or motion, rig=rig, body=V)
     t, when = _time(m, time, key_pose)
     (frame,) = posed_frames(V, F, rig, m, [t], method=skinning, self_intersections=self_intersecting_faces)
     si = frame["self_intersections"]

@@ -65,7 +65,7 @@ def generate_posed_garment(ms, *, body: int, garment: int, motion: str, quality:
     info: dict = {}
     try:
         r = rig_for_body(Vb, Fb, f"layer {body}", rig or None, info)
-        mo = load_motion(motion, rig=r)
+        mo = load_motion(motion, rig=r, body=Vb)
     except GSTError as exc:
         raise type(exc)(f"filter '{NAME}': {exc}") from None
     sw = _stored_weights(ms, garment, r.n_bones)

@@ -187,12 +187,12 @@ def load_posable_body(path_or_name, rig_path=None, report: dict | None = None):
     return V, F, rig
 
 
-def load_motion(name_or_path, rig_labels=None, *, rig: Rig | None = None, bvh_options=None) -> Motion:
+def load_motion(name_or_path, rig_labels=None, *, rig: Rig | None = None, body=None, bvh_options=None) -> Motion:
     """A library motion by name, a motion file (``.json``: one motion
     object, docs/poses.md) or a BVH file (``.bvh``, retargeted onto ``rig``
-    with ``bvh_options``, :func:`~gst_filters.poses.bvh.bvh_motion_object`'s
-    settings); its bones checked against ``rig_labels`` (default: the
-    rig's)."""
+    and the A-pose ``body`` vertices with ``bvh_options``,
+    :func:`~gst_filters.poses.bvh.bvh_motion_object`'s settings); its bones
+    checked against ``rig_labels`` (default: the rig's)."""
     src = os.fspath(name_or_path)
     if rig_labels is None and rig is not None:
         rig_labels = rig.labels
@@ -204,7 +204,7 @@ def load_motion(name_or_path, rig_labels=None, *, rig: Rig | None = None, bvh_op
                 raise BadParameterError(f"motion {src!r}: unknown bone {unknown[0]!r} for this rig")
         return m
     if src.lower().endswith(".bvh"):
-        return parse_motion(bvh_motion(src, rig, **(bvh_options or {})), rig_labels, source=src)
+        return parse_motion(bvh_motion(src, rig, body_V=body, **(bvh_options or {})), rig_labels, source=src)
     if not src.lower().endswith(".json"):
         if not os.path.exists(src):
             get_motion(src)  # the unknown name, with the valid ones

@@ -46,8 +46,10 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import maximum_filter
 
 from gst_filters.errors import BadFileError, BadParameterError
+from gst_filters.poses.body import body_parts
 from gst_filters.poses.kinematics import Rig, posed_bones
 from gst_filters.poses.rotations import axis_angle_matrix, matrix_quaternion
 
@@ -57,6 +59,7 @@ __all__ = [
     "humanoid_joints",
     "bvh_motion_object",
     "eased_times",
+    "arm_clearance",
     "zero_pose",
     "MAX_BVH_JOINTS",
     "MAX_BVH_FRAMES",
@@ -65,6 +68,25 @@ __all__ = [
 #: the most joints and frames a BVH file may have
 MAX_BVH_JOINTS = 1000
 MAX_BVH_FRAMES = 200_000
+
+#: the gap (m) kept between a hanging arm's skin and the body below it, and
+#: the softness of that bound
+ARM_GAP = 0.01
+ARM_SOFTNESS = 0.01
+#: where along the forearm (0: the elbow, 1: the wrist, beyond: the hand) the arm is kept clear
+ARM_POINTS = (0.0, 0.5, 1.0, 1.3)
+#: the least spread (degrees from straight down, outwards, in the chest's
+#: axes) of a hanging upper arm, and the softness of that bound: the A-pose's
+#: 43 lowered by the 14 that the library's motions lower it at most (more,
+#: and the upper arm sinks into the side of a fuller body's chest, where
+#: cloth is caught: docs/poses.md, "The motion library")
+ARM_SPREAD = 29.0
+ARM_SPREAD_SOFTNESS = 3.0
+#: the cells (m) of :func:`arm_clearance`'s table of the body's width, and
+#: how many cells either side a point is compared with
+ARM_CELL = 0.02
+ARM_REACH = 2
+
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _AXES = {"X": 0, "Y": 1, "Z": 2}
@@ -578,6 +600,9 @@ def bvh_motion_object(
     ease: float = 0.5,
     start: float = 0.0,
     end: float | None = None,
+    body_V=None,
+    arm_gap: bool = True,
+    arm_spread: float = ARM_SPREAD,
     source: str = "bvh",
 ) -> dict:
     """A motion object (:func:`~.spec.parse_motion`) of the file's frames
@@ -605,6 +630,7 @@ def bvh_motion_object(
         ("key_every", key_every, key_every > 0),
         ("lead_in", lead_in, lead_in > 0),
         ("ease", ease, ease >= 0),
+        ("arm_spread", arm_spread, 0 <= arm_spread < 90),
         ("start", start, start >= 0),
     ):
         if not (math.isfinite(x) and ok):
@@ -627,7 +653,8 @@ def bvh_motion_object(
     if not file_leg > 0:
         raise BadFileError(f"{source}: the left leg has length 0")
     move = (P[:, found["hips"]] - P[0, found["hips"]]) @ C * (rig_leg / file_leg)
-    rots = [_pose_rotations(D[k], pairs, align, rig) for k in range(len(rows))]
+    clear = None if body_V is None or not arm_gap else arm_clearance(body_V, rig, arm_spread)
+    rots = [_pose_rotations(D[k], pairs, align, rig, clear) for k in range(len(rows))]
     move[:, 2] += _floor_offset(rig, rots[0])
     t_file = (rows - rows[0]) * bvh.frame_time
     last = float(t_file[-1])
@@ -710,10 +737,11 @@ def _alignment_of(rig: Rig, align: dict, b: int) -> np.ndarray:
     return align[b] if b >= 0 else np.eye(3)
 
 
-def _pose_rotations(D, pairs: list, align: dict, rig: Rig) -> np.ndarray:
+def _pose_rotations(D, pairs: list, align: dict, rig: Rig, clear=None) -> np.ndarray:
     """(b, 3, 3) the pose's rotation of every bone (:mod:`.kinematics`):
     each mapped bone's world turn ``D[joint] A_bone`` relative to its
-    parent's; the others follow their parent."""
+    parent's; the others follow their parent.  ``clear``:
+    :func:`arm_clearance`'s angles, the arms kept out of the hips."""
     world = np.empty((rig.n_bones, 3, 3))
     mapped = {b: j for j, b, _ in pairs}
     for b in range(rig.n_bones):
@@ -722,11 +750,141 @@ def _pose_rotations(D, pairs: list, align: dict, rig: Rig) -> np.ndarray:
             world[b] = D[mapped[b]] @ _alignment_of(rig, align, b)
         else:
             world[b] = world[p] if p >= 0 else np.eye(3)
+    if clear is not None:
+        _clear_arms(world, rig, clear)
     out = np.tile(np.eye(3), (rig.n_bones, 1, 1))
     for b in mapped:
         p = rig.parents[b]
         out[b] = world[b] if p < 0 else world[p].T @ world[b]
     return out
+
+
+@dataclass(frozen=True)
+class ArmClearance:
+    """Per side, the body's width below the arm: ``width[s][i, k]`` the
+    largest outward distance from the midline (m) of the body's vertices
+    that no arm bone moves most (hips, thighs, torso) in the cell of depth
+    ``y0 + i cell`` and height ``z0 + k cell`` of the A-pose (-inf: none)."""
+
+    y0: float
+    z0: float
+    cell: float
+    width: dict
+    radius: dict  # per side, the arm's radius (m) at each of ARM_POINTS
+    spread: float = ARM_SPREAD  # the least spread of a hanging upper arm (degrees; 0: none)
+
+    def at(self, side: str, y: float, z: float) -> float:
+        W = self.width[side]
+        i = int(math.floor((y - self.y0) / self.cell))
+        k = int(math.floor((z - self.z0) / self.cell))
+        if not (0 <= i < W.shape[0] and 0 <= k < W.shape[1]):
+            return -math.inf
+        return float(W[i, k])
+
+
+def arm_clearance(body_V, rig: Rig, spread: float = ARM_SPREAD) -> ArmClearance:
+    """The :class:`ArmClearance` of an A-pose body (its vertices) on its rig."""
+    V = np.asarray(body_V, dtype=np.float64)
+    parts = np.array([q.split(".")[0] for q in body_parts(rig)])
+    dom = rig.vertex_bones[np.arange(len(V)), rig.vertex_weights.argmax(axis=1)]
+    keep = ~np.isin(parts[dom], ["upper_arm", "forearm", "hand"])
+    y0, z0 = float(V[:, 1].min()), float(V[:, 2].min())
+    shape = (int((V[:, 1].max() - y0) / ARM_CELL) + 1, int((V[:, 2].max() - z0) / ARM_CELL) + 1)
+    width = {}
+    for side, sign in (("L", 1.0), ("R", -1.0)):
+        mine = keep & (sign * V[:, 0] > 0)
+        W = np.full(shape, -np.inf)
+        i = ((V[mine, 1] - y0) / ARM_CELL).astype(np.int64)
+        k = ((V[mine, 2] - z0) / ARM_CELL).astype(np.int64)
+        np.maximum.at(W, (i, k), sign * V[mine, 0])
+        # (a cell the mesh's vertices miss takes its neighbours' width: a point
+        # beside the body is judged within ARM_REACH of it in depth and height)
+        width[side] = maximum_filter(W, size=2 * ARM_REACH + 1, mode="constant", cval=-np.inf)
+    radius = {side: _arm_radii(V, rig, parts[dom], side) for side in "LR"}
+    return ArmClearance(y0, z0, ARM_CELL, width, radius, float(spread))
+
+
+def _arm_radii(V, rig: Rig, vertex_parts, side: str) -> list:
+    """The arm's radius (m) at each of :data:`ARM_POINTS` in the A-pose: its
+    vertices' largest distance from the forearm's line (through the elbow
+    and the wrist) within 2 cm of the point along it."""
+    J = rig.joints()
+    el, wr = J[rig.index[f"lowerarm01.{side}"]], J[rig.index[f"wrist.{side}"]]
+    axis = wr - el
+    length = float(np.linalg.norm(axis))
+    axis = axis / length
+    arm = V[np.isin(vertex_parts, ["upper_arm", "forearm", "hand"]) & ((V[:, 0] > 0) == (side == "L"))]
+    along = (arm - el) @ axis
+    off = np.linalg.norm(arm - el - along[:, None] * axis, axis=1)
+    out = []
+    for t in ARM_POINTS:
+        near = np.abs(along - t * length) < 0.02
+        out.append(float(off[near].max()) if near.any() else 0.0)
+    return out
+
+
+def _clear_arms(world, rig: Rig, clear: ArmClearance) -> None:
+    """Each hanging arm turned out from the shoulder, in place, the forearm
+    and hand with it: first to the least spread ``clear.spread`` (a soft
+    bound, :data:`ARM_SPREAD_SOFTNESS` wide, less as the arm swings forwards
+    or back), then further where its elbow, forearm or hand is closer to
+    the body below it than its radius and :data:`ARM_GAP` (or inside it;
+    soft, :data:`ARM_SOFTNESS`).  The points are placed in the A-pose's axes
+    by the chest's turn (the hips below it are taken as turned with it);
+    where the body has no vertex at a point's depth and height (a hand in
+    front of the belly) nothing is needed.  A level or raised arm is left
+    as it is."""
+    J = rig.joints()
+    chest = world[rig.index["spine01"]]
+    for side, sign in (("L", 1.0), ("R", -1.0)):
+        ua, la = rig.index[f"upperarm01.{side}"], rig.index[f"lowerarm01.{side}"]
+        sh = J[ua]
+        elbow = chest.T @ (world[ua] @ (J[la] - sh))
+        if elbow[2] >= 0:
+            continue
+        d = elbow / np.linalg.norm(elbow)
+        spread = math.degrees(math.atan2(sign * d[0], -d[2]))
+        k, lo = ARM_SPREAD_SOFTNESS, clear.spread
+        turn = 0.0
+        if lo > 0 and spread - lo < 30 * k:
+            turn = (lo + k * math.log1p(math.exp((spread - lo) / k)) - spread) * math.cos(math.atan2(d[1], -d[2])) ** 2
+        turn += math.degrees(math.atan(_hip_need(clear, side, sign, sh, chest, world, rig, turn)))
+        if abs(turn) < 1e-9:
+            continue
+        Q = chest @ axis_angle_matrix([0.0, -sign, 0.0], turn) @ chest.T
+        for b in _subtree(rig, ua):
+            world[b] = Q @ world[b]
+
+
+def _hip_need(clear: ArmClearance, side: str, sign: float, sh, chest, world, rig: Rig, turn: float) -> float:
+    """The further turn out (as a tangent) that the arm, first turned out by
+    ``turn`` degrees, needs to clear the body below it (:func:`_clear_arms`)."""
+    J = rig.joints()
+    ua, la = rig.index[f"upperarm01.{side}"], rig.index[f"lowerarm01.{side}"]
+    Q = axis_angle_matrix([0.0, -sign, 0.0], turn)
+    elbow = Q @ (chest.T @ (world[ua] @ (J[la] - sh)))
+    fore = Q @ (chest.T @ (world[la] @ (J[rig.index[f"wrist.{side}"]] - J[la])))
+    need = 0.0
+    for t, r in zip(ARM_POINTS, clear.radius[side]):  # the elbow, the forearm, the wrist, the hand
+        q = sh + elbow + t * fore
+        drop = sh[2] - q[2]
+        if drop < 0.1:
+            continue
+        deficit = clear.at(side, q[1], q[2]) + r + ARM_GAP - sign * q[0]
+        if deficit > -4 * ARM_SOFTNESS:
+            deficit = ARM_SOFTNESS * math.log1p(math.exp(deficit / ARM_SOFTNESS))  # (soft: 0 well clear)
+            need = max(need, deficit / drop)
+    return need
+
+
+def _subtree(rig: Rig, b: int) -> list:
+    """Bone b and every bone below it."""
+    inside = np.zeros(rig.n_bones, dtype=bool)
+    inside[b] = True
+    for c in range(b + 1, rig.n_bones):  # (parents precede children)
+        p = rig.parents[c]
+        inside[c] = p >= 0 and inside[p]
+    return list(np.nonzero(inside)[0])
 
 
 def _quaternion(R) -> list:

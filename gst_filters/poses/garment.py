@@ -334,8 +334,10 @@ def simulate_motion(
         np.asarray(garment_weights, dtype=np.float64),
         prm,
     )
-    key_frames = {name: int(round(t * prm.fps)) for name, t in key_times.items()}
     n_frames = len(samples.times)
+    # the nearest frame (a key pose at the end of a motion whose duration is
+    # not a whole number of frames: the last frame, not one past it)
+    key_frames = {name: min(n_frames - 1, int(round(t * prm.fps))) for name, t in key_times.items()}
     frames_V = np.empty((n_frames, len(cloth.V0), 3))
     frames_B = np.empty((n_frames, len(run.body_V), 3))
     gates: list = []

@@ -131,7 +131,7 @@ def body_cmd(body, motion, out, fps, skinning, rig_path, force) -> None:
     out = check_frames_folder(out, inputs=inputs, force=force)
     rep: dict = {}
     V, F, rig = load_posable_body(body, rig_path, report=rep)
-    m = load_motion(motion, rig=rig)
+    m = load_motion(motion, rig=rig, body=V)
     times = frame_times(m, fps)
     t_load = time.perf_counter()
     frames = posed_frames(V, F, rig, m, times, method=skinning, self_intersections=self_intersecting_faces)
@@ -195,8 +195,23 @@ def body_cmd(body, motion, out, fps, skinning, rig_path, force) -> None:
 )
 @click.option("--start", type=float, default=0.0, show_default=True, help="The capture's first second taken.")
 @click.option("--end", type=float, default=None, help="The capture's last second taken [default: its end].")
+@click.option(
+    "--ease", type=float, default=0.5, show_default=True, help="Seconds of the capture eased from and to rest."
+)
+@click.option(
+    "--arm-spread",
+    type=float,
+    default=29.0,
+    show_default=True,
+    help="The least spread of a hanging upper arm, degrees from straight down (0: none).",
+)
+@click.option(
+    "--no-arm-gap", "arm_gap", flag_value=False, default=True, help="Leave hanging arms as captured, into wider hips."
+)
 @click.option("--force", is_flag=True, help="Replace an existing output file.")
-def convert_cmd(bvh_file, body, rig_path, out, fps, key_every, lead_in, start, end, force) -> None:
+def convert_cmd(
+    bvh_file, body, rig_path, out, fps, key_every, lead_in, ease, start, end, arm_spread, arm_gap, force
+) -> None:
     """Retarget motion capture (BVH_FILE, a humanoid skeleton in any axes
     and units) onto the rig: a motion file (.json) that every `gst pose`
     command and the pose filters take, its keyframes and key poses there to
@@ -206,9 +221,10 @@ def convert_cmd(bvh_file, body, rig_path, out, fps, key_every, lead_in, start, e
     if not out.lower().endswith(".json"):
         raise BadParameterError(f"{out}: a motion file must end in .json")
     out = check_output(out, force, inputs=[p for p in (bvh_file, body, rig_path) if p and os.path.exists(p)])
-    _, _, rig = load_posable_body(body, rig_path)
-    options = dict(fps=fps, key_every=key_every, lead_in=lead_in, start=start, end=end)
-    obj = bvh_motion(bvh_file, rig, **options)
+    V, _, rig = load_posable_body(body, rig_path)
+    options = dict(fps=fps, key_every=key_every, lead_in=lead_in, ease=ease, start=start, end=end)
+    options.update(arm_gap=arm_gap, arm_spread=arm_spread)
+    obj = bvh_motion(bvh_file, rig, body_V=V, **options)
     m = parse_motion(obj, rig.labels, source=bvh_file)  # (what every command will read)
     write_json(out, obj, overwrite=force)
     click.echo(

@@ -156,7 +156,7 @@ def garment_cmd(garment, body, motion, out, quality, n_frames, rig_path, weights
     t0 = time.perf_counter()
     info: dict = {}
     bV, bF, rig = load_posable_body(body, rig_path=rig_path, report=info)
-    mo = load_motion(motion, rig=rig)
+    mo = load_motion(motion, rig=rig, body=bV)
     gV, gF = read_mesh(garment)
     sw = None
     if weights_path is not None:

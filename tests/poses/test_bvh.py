@@ -10,12 +10,14 @@ from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
 from gst_filters.errors import BadFileError, BadParameterError
-from gst_filters.io.bodies import load_rig
+from gst_filters.io.bodies import load_body, load_rig
 from gst_filters.io.pose_files import load_motion
-from gst_filters.poses.bvh import bvh_motion_object, eased_times, humanoid_joints, parse_bvh, zero_pose
+from gst_filters.poses.body import posed_frames
+from gst_filters.poses.bvh import arm_clearance, bvh_motion_object, eased_times, humanoid_joints, parse_bvh, zero_pose
 from gst_filters.poses.kinematics import Rig, posed_bones
 from gst_filters.poses.motion import sample_motion
 from gst_filters.poses.spec import parse_motion
+from gst_filters.self_intersection import self_intersecting_faces
 from runner.cli import main
 
 # A CMU-like skeleton in its T-pose, y up, facing +z (left is +x), cm:
@@ -159,6 +161,19 @@ def test_joints_are_found_by_their_names_in_the_usual_conventions(tmp_path):
     assert [bvh.names[j] for j in found["neck"]] == ["Neck", "Neck1"]
 
 
+def test_shoulder_names_the_collar_or_the_upper_arm(tmp_path):
+    """CMU's LeftShoulder is the collar (LeftArm follows); in the Collar /
+    Shoulder / Elbow / Wrist convention it is the upper arm."""
+    names = {"LeftShoulder": "LeftCollar", "LeftArm": "LeftShoulder", "LeftForeArm": "LeftElbow"}
+    names |= {"LeftHand": "LeftWrist", "RightUpLeg": "RightHip", "RightLeg": "RightKnee", "RightFoot": "RightAnkle"}
+    bvh = parse_bvh(write_bvh(tmp_path / "a.bvh", [STAND], rename=names).read_text())
+    found = {k: bvh.names[v] for k, v in humanoid_joints(bvh).items() if not isinstance(v, list)}
+    assert found[("L", "collar")] == "LeftCollar" and found[("L", "arm")] == "LeftShoulder"
+    assert found[("L", "forearm")] == "LeftElbow" and found[("L", "hand")] == "LeftWrist"
+    assert found[("R", "collar")] == "RightShoulder" and found[("R", "arm")] == "RightArm"
+    assert found[("R", "upleg")] == "RightHip" and found[("R", "leg")] == "RightKnee"
+
+
 def test_a_t_pose_file_drives_the_a_pose_rig_by_bone_directions(tmp_path, rig):
     """The rig's bones point where the file's do (rig axes, the file's
     y-up / +z-front turned to the rig's z-up / -y-front), T-pose arms
@@ -268,6 +283,23 @@ def test_the_feet_stand_where_the_a_pose_has_them(tmp_path, rig):
     feet = [i for i, n in enumerate(rig.labels) if n.startswith(("foot", "toe"))]
     T0 = key_bones(m, rig, m.key_poses()[1][0])
     assert T0[feet, 2, 3].min() == pytest.approx(A[feet, 2, 3].min(), abs=1e-6)
+
+
+def test_hanging_arms_are_kept_out_of_wider_hips(tmp_path, rig):
+    """A capture's arms hang by its actor's hips; on the pear's wider hips the
+    hands would go through the thighs (MeshLab's test), unless turned out."""
+    V, F = load_body("pear")
+    down = (STAND[0], {"LeftArm": rz(-88), "RightArm": rz(88)})
+    bvh = parse_bvh(write_bvh(tmp_path / "a.bvh", [down, down]).read_text())
+    through = {}
+    for gap in (False, True):
+        m = parse_motion(bvh_motion_object(bvh, rig, body_V=V, arm_gap=gap, ease=0))
+        (frame,) = posed_frames(V, F, rig, m, [m.key_poses()[1][1]], self_intersections=self_intersecting_faces)
+        through[gap] = {frozenset(r["parts"]) for r in frame["self_intersections"]["pass_through"]}
+    assert frozenset({"hand.L", "thigh.L"}) in through[False] and frozenset({"hand.R", "thigh.R"}) in through[False]
+    assert not through[True]
+    clear = arm_clearance(V, rig)
+    assert 0.02 < clear.radius["L"][2] < 0.06  # the wrist's radius, from the mesh
 
 
 BAD = {

@@ -200,14 +200,15 @@ def _pose_of(rig, motion, t):
 def test_full_follows_the_body_and_keeps_its_gates(pear, tshirt):
     V, F, rig = pear
     gV, gF = tshirt
-    gm = garment_in_motion(gV, gF, V, F, rig, _walk(0.3), "full", PoseClothParams(fps=20.0, preroll=0.05))
+    # (0.33 s: the key pose at the end falls between frames, and is the last frame)
+    gm = garment_in_motion(gV, gF, V, F, rig, _walk(0.33), "full", PoseClothParams(fps=20.0, preroll=0.05))
     fr = gm.frames
-    assert len(fr.times) == 7 and fr.stats["frames"] == 7
+    assert len(fr.times) == 7 and fr.stats["frames"] == 7 and fr.key["turned"] == 6
     assert fr.stats["penetration_max_m"] <= 1e-3
     assert fr.stats["stretch_max"] <= 1.10
     assert fr.V[-1][:, 1].mean() - gV[:, 1].mean() == pytest.approx(-0.2, abs=0.03)
     # the same inputs give the same frames
-    again = garment_in_motion(gV, gF, V, F, rig, _walk(0.3), "full", PoseClothParams(fps=20.0, preroll=0.05))
+    again = garment_in_motion(gV, gF, V, F, rig, _walk(0.33), "full", PoseClothParams(fps=20.0, preroll=0.05))
     assert np.array_equal(again.frames.V, fr.V)
 
 
