@@ -1,42 +1,50 @@
-"""BVH motion capture onto the rig (docs/poses.md, "Motion capture (BVH)").
+"""BVH motion capture onto the rig, and a motion written as BVH (docs/poses.md,
+"Motion capture (BVH)").
 
 :func:`parse_bvh` reads a BVH file (Biovision's hierarchy and motion
 sections: joints, offsets, channels, frames).  :func:`bvh_motion_object`
 retargets its frames onto a body's rig as a plain motion object of the
 motion spec (:mod:`.spec`), which :func:`~.spec.parse_motion` checks and
-``gst pose convert`` writes as a motion file.
+``gst pose convert`` writes as a motion file.  :func:`bvh_text` writes a
+motion on a rig as a BVH file (``gst pose export``), which reads back to
+the same motion.
 
 Retargeting, in the rig's A-pose axes (x to the body's left, y to its
 back, z up):
 
-1. **Joints by name.**  The humanoid joints are found by their names in the
-   usual conventions (CMU's and Mixamo's ``LeftUpLeg`` / ``LeftArm``,
-   Poser's ``lThigh`` / ``lShldr``, ``thigh_l``, ``L UpperArm``; any
-   namespace such as ``mixamorig:`` dropped): the hips (the BVH root), head,
-   both legs (thigh, shin, foot) and arms (upper arm, forearm) are
-   required, the collars, hands, neck and spine joints used where present.
-   The spine and neck joints between the hips and the head are spread over
-   the rig's five spine and three neck bones.
-2. **The body's axes in the file** from its zero pose (every rotation
-   channel 0): up from the hips to the head, left from the right thigh to
-   the left one.  So a y-up or z-up file, facing any way, comes in upright
-   and facing the rig's front; the motion is also turned about the
-   vertical so that its first frame faces the front.
-3. **Each mapped bone's world rotation** from the zero pose at a frame is
-   carried over; for the limbs it is first preceded by the rotation that
-   takes the rig's A-pose bone (joint to its child) onto the file's
-   zero-pose bone, so a T-pose file's arms are not added to the A-pose's.
-   The spine, neck, head and hips carry their rotation as it is (both
-   zero poses stand upright).  Bones without a joint in the file (fingers,
-   twist bones, the eyes) keep their A-pose place on their parent.
+1. **Joints by name** (:func:`humanoid_joints`) in the usual conventions
+   (CMU's and Mixamo's ``LeftUpLeg`` / ``LeftArm``, Poser's ``lThigh`` /
+   ``lShldr``, ``thigh_l``, ``Bip01 L Thigh``, ``LeftHip`` / ``LeftKnee``,
+   the rig's own; any namespace such as ``mixamorig:`` dropped): the hips
+   (the BVH root), head, both legs (thigh, shin, foot) and arms (upper
+   arm, forearm) are required, the collars, hands, neck and spine joints
+   used where present.  The spine and neck joints between the hips and
+   the head are spread over the rig's five spine and three neck bones.
+2. **Axes**: the body's in the file's zero pose (every channel 0; up the
+   coordinate axis nearest its hips-to-head direction, left from its right
+   thigh to its left), and the world's at the first frame taken (up the
+   coordinate axis nearest the hips' up there, left the hips' left made
+   level), which faces the first frame to the rig's front.
+3. **Rotations**: each mapped joint's world turn from the zero pose is
+   given to its rig bone, after the turn of the rig's A-pose onto the
+   file's zero pose (the body axes for the hips, spine, neck and head; for
+   a limb bone, then the smallest turn laying it along the file's bone),
+   so that a T-pose file's arms are not added to the A-pose's.  Bones
+   without a joint in the file keep their A-pose place on their parent.
 4. **The root's path**: the hips' move from the first frame, scaled by the
-   rig's leg length over the file's (the file's units do not matter).
+   rig's leg length over the file's (the file's units do not matter), the
+   body raised or lowered so its lowest foot joint is where the A-pose has
+   it at the first frame.
+5. **Arms off the body** (with the body's mesh, :func:`arm_clearance`):
+   a hanging upper arm turned out to at least :data:`ARM_SPREAD` degrees,
+   and further out of the body's hips.
 
 The motion starts in the A-pose (``lead_in`` seconds before the file's
 first frame, as every motion of the library does, so a garment fitted in
-the A-pose starts where it is), takes the file's frames at up to ``fps``
-keyframes a second, and names a key pose every ``key_every`` seconds and
-at the last frame.
+the A-pose starts where it is), plays the file's first and last ``ease``
+seconds from and to rest (:func:`eased_times`), takes its frames at up to
+``fps`` keyframes a second and names a key pose every ``key_every``
+seconds of the capture and at its last frame.
 """
 
 from __future__ import annotations
@@ -47,6 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import maximum_filter
+from scipy.spatial.transform import Rotation
 
 from gst_filters.errors import BadFileError, BadParameterError
 from gst_filters.poses.body import body_parts
@@ -59,6 +68,7 @@ __all__ = [
     "humanoid_joints",
     "bvh_motion_object",
     "eased_times",
+    "bvh_text",
     "arm_clearance",
     "zero_pose",
     "MAX_BVH_JOINTS",
@@ -325,13 +335,13 @@ def zero_pose(bvh: Bvh) -> np.ndarray:
 
 # -- the humanoid joints --------------------------------------------------------
 #: the names of each limb joint (lower case, without side, namespace or separators)
-_LIMB = {
-    "upleg": ("upleg", "upperleg", "thigh", "hip", "femur", "uleg"),
-    "leg": ("leg", "lowerleg", "shin", "knee", "calf", "loleg", "tibia"),
+_LIMB = {  # (upperleg01 ... lowerarm01: the rig's own, as `gst pose export` writes them)
+    "upleg": ("upleg", "upperleg", "thigh", "hip", "femur", "uleg", "upperleg01"),
+    "leg": ("leg", "lowerleg", "shin", "knee", "calf", "loleg", "tibia", "lowerleg01"),
     "foot": ("foot", "ankle"),
     "collar": ("shoulder", "collar", "clavicle", "clav"),
-    "arm": ("arm", "upperarm", "uparm", "shldr", "humerus"),
-    "forearm": ("forearm", "lowerarm", "elbow", "loarm", "radius"),
+    "arm": ("arm", "upperarm", "uparm", "shldr", "humerus", "upperarm01"),
+    "forearm": ("forearm", "lowerarm", "elbow", "loarm", "radius", "lowerarm01"),
     "hand": ("hand", "wrist"),
 }
 _PART = {alias: part for part, names in _LIMB.items() for alias in names}
@@ -502,17 +512,15 @@ def _align(u, v) -> np.ndarray:
 
 
 def _subtree_mean(parents, places, ends, j: int):
-    """The mean place of joint j's descendants and their end sites (None:
-    none, or all at j: a hand whose finger joints start at the wrist still
-    points along its fingers' mean)."""
+    """The mean place of joint j's descendants, or of its end site where it
+    has none (None: neither, or all at j; a hand whose first finger joint
+    is at the wrist points along the mean of all its fingers' joints)."""
     inside = np.zeros(len(parents), dtype=bool)
     for c in range(j + 1, len(parents)):  # (parents precede children)
         inside[c] = parents[c] == j or (parents[c] > j and inside[parents[c]])
-    pts = [places[inside]]
-    if ends is not None:
-        has = (inside | (np.arange(len(parents)) == j)) & np.isfinite(ends).all(axis=1)
-        pts.append(places[has] + ends[has])
-    P = np.concatenate(pts)
+    P = places[inside]
+    if not len(P) and ends is not None and np.isfinite(ends[j]).all():  # (no joint beyond: its end site)
+        P = (places[j] + ends[j])[None, :]
     if not len(P):
         return None
     tip = P.mean(axis=0)
@@ -520,11 +528,18 @@ def _subtree_mean(parents, places, ends, j: int):
 
 
 def _body_axes(found: dict, P0) -> np.ndarray:
-    """(3, 3) the file's body axes as columns (left, back, up) in its zero pose."""
+    """(3, 3) the file's body axes as columns (left, back, up) in its zero
+    pose: up the coordinate axis nearest the hips-to-head direction (a
+    zero pose is drawn upright along one of its file's axes, lying or
+    standing; a skeleton's own lean, its head a little forward of its
+    hips, is part of its neutral stance, as the rig's is of its A-pose),
+    left from the right thigh to the left, made level."""
     try:
         up = _unit(P0[found["head"]] - P0[found["hips"]])
     except BadParameterError:
         raise BadParameterError("the head is at the hips in the zero pose: no up") from None
+    k = int(np.argmax(np.abs(up)))
+    up = np.eye(3)[k] * np.sign(up[k])
     left = P0[found[("L", "upleg")]] - P0[found[("R", "upleg")]]
     left = left - np.dot(left, up) * up
     try:
@@ -558,7 +573,8 @@ def _leg_length(P, a: int, b: int, c: int) -> float:
 def _alignments(bvh: Bvh, found: dict, pairs: list, rig: Rig, C, B, source: str) -> dict:
     """Per mapped bone, the rotation from its A-pose to the file's zero
     pose (rig axes, ``C`` the file's world axes): ``B``, the turn of the
-    rig's body axes onto the zero pose's, for the hips, spine, neck and
+    rig's body axes onto the zero pose's (each from its hips to its head
+    and from its right thigh to its left), for the hips, spine, neck and
     head; for a limb bone, ``B`` followed by the smallest turn that lays
     the bone (joint to its child) along the file's."""
     P0 = zero_pose(bvh) @ C  # the file's zero pose in the rig's axes
@@ -885,6 +901,69 @@ def _subtree(rig: Rig, b: int) -> list:
         p = rig.parents[c]
         inside[c] = p >= 0 and inside[p]
     return list(np.nonzero(inside)[0])
+
+
+#: the rig's axes (x left, y back, z up) in those of a written BVH file
+#: (x left, y up, z to the front: CMU's), and its unit (cm)
+_TO_FILE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+_FILE_UNIT = 100.0
+
+
+def bvh_text(rig: Rig, frames, frame_time: float) -> str:
+    """A BVH file of the rig's skeleton (every bone, by its name; its zero
+    pose the A-pose; y up, facing +z, cm) and ``frames``: a list of
+    ``(rotations (b, 3, 3), translation (3,))`` as
+    :func:`~.motion.sample_motion` gives them.  Each joint's channels are
+    its rotation in its parent, ZXY, degrees (the root's place first)."""
+    J = rig.joints()
+    kids: dict = {}
+    for b, p in enumerate(rig.parents.tolist()):
+        kids.setdefault(p, []).append(b)
+    lines = ["HIERARCHY"]
+
+    def block(b: int, depth: int) -> None:
+        pad = "\t" * depth
+        p = int(rig.parents[b])
+        off = _TO_FILE @ (J[b] - (J[p] if p >= 0 else 0.0)) * _FILE_UNIT
+        lines.append(f"{pad}{'ROOT' if p < 0 else 'JOINT'} {rig.labels[b]}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}\tOFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
+        chans = (
+            "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+            if p < 0
+            else "3 Zrotation Xrotation Yrotation"
+        )
+        lines.append(f"{pad}\tCHANNELS {chans}")
+        for c in kids.get(b, []):
+            block(c, depth + 1)
+        if b not in kids:  # an end site a little beyond the joint, along its bone
+            tip = off * 0.25 if p >= 0 else np.array([0.0, 10.0, 0.0])
+            lines.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {tip[0]:.6f} {tip[1]:.6f} {tip[2]:.6f}"])
+            lines.append(f"{pad}\t}}")
+        lines.append(f"{pad}}}")
+
+    for r in kids.get(-1, []):
+        block(r, 0)
+    lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {frame_time:.8f}"]
+    order = [b for b in _dfs(kids)]
+    for R, t in frames:
+        L = np.einsum("ij,bjk,lk->bil", _TO_FILE, np.asarray(R, dtype=np.float64), _TO_FILE)
+        angles = Rotation.from_matrix(L[order]).as_euler("ZXY", degrees=True)
+        root = _TO_FILE @ (J[order[0]] + np.asarray(t, dtype=np.float64)) * _FILE_UNIT
+        row = [f"{x:.6f}" for x in root] + [f"{x:.6f}" for x in angles.ravel()]
+        lines.append(" ".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def _dfs(kids: dict) -> list:
+    """The bones in the order a BVH file lists them (depth first)."""
+    out: list = []
+    stack = list(reversed(kids.get(-1, [])))
+    while stack:
+        b = stack.pop()
+        out.append(b)
+        stack.extend(reversed(kids.get(b, [])))
+    return out
 
 
 def _quaternion(R) -> list:

@@ -55,5 +55,7 @@ def motion_names() -> list:
 def get_motion(name: str) -> Motion:
     """A library motion by name (BadParameterError naming the valid ones)."""
     if name not in MOTIONS:
-        raise BadParameterError(f"unknown motion {name!r}; valid: {', '.join(MOTIONS)} or a motion file (.json)")
+        raise BadParameterError(
+            f"unknown motion {name!r}; valid: {', '.join(MOTIONS)}, a motion file (.json) or motion capture (.bvh)"
+        )
     return MOTIONS[name]

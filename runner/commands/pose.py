@@ -8,13 +8,14 @@ import time
 import click
 
 from gst_filters.errors import BadParameterError
-from gst_filters.io.atomic import write_json
+from gst_filters.io.atomic import write_json, write_text
 from gst_filters.io.bodies import load_rig
 from gst_filters.io.pose_files import bvh_motion, load_motion, load_posable_body
 from gst_filters.poses.body import body_parts, posed_frames, summarise_self_intersections
+from gst_filters.poses.bvh import bvh_text
 from gst_filters.poses.kinematics import Rig
 from gst_filters.poses.library import MOTIONS
-from gst_filters.poses.motion import frame_times, key_times
+from gst_filters.poses.motion import frame_times, key_times, sample_motion
 from gst_filters.poses.skinning import SKINNINGS
 from gst_filters.poses.spec import parse_motion
 from gst_filters.self_intersection import self_intersecting_faces
@@ -230,6 +231,35 @@ def convert_cmd(
     click.echo(
         f"{bvh_file}: {len(m.keyframes) - 1} frames onto the rig of {body}, {m.duration:g} s, "
         f"{len(m.key_poses())} key poses; wrote {out} in {time.perf_counter() - t0:.1f} s"
+    )
+
+
+@pose_group.command("export")
+@click.option("--motion", required=True, help="A library motion (gst pose list), a motion file (.json) or a .bvh file.")
+@click.option("--body", default="banana", show_default=True, help="The body whose rig the motion is written on.")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False), default=None, help="The body's rig (.npz).")
+@click.option("-o", "--out", required=True, type=click.Path(dir_okay=False), help="The BVH file to write (.bvh).")
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Frames per second.")
+@click.option("--force", is_flag=True, help="Replace an existing output file.")
+def export_cmd(motion, body, rig_path, out, fps, force) -> None:
+    """Write a motion on a body's rig as motion capture (BVH: every bone of
+    the rig by its name, the A-pose its zero pose, y up, facing +z, cm), for
+    Blender, MotionBuilder or any BVH reader; `gst pose convert` reads it
+    back to the same motion."""
+    t0 = time.perf_counter()
+    if not 0 < fps <= 1000:
+        raise BadParameterError(f"--fps must be in (0, 1000], got {fps:g}")
+    if not out.lower().endswith(".bvh"):
+        raise BadParameterError(f"{out}: a motion capture file must end in .bvh")
+    out = check_output(out, force, inputs=[p for p in (motion, body, rig_path) if p and os.path.exists(p)])
+    V, _, rig = load_posable_body(body, rig_path)
+    m = load_motion(motion, rig=rig, body=V)
+    times = frame_times(m, fps)
+    text = bvh_text(rig, sample_motion(m, rig, times), 1.0 / fps)
+    write_text(out, text, overwrite=force)
+    click.echo(
+        f"{m.name or motion}: {len(times)} frames of {rig.n_bones} bones ({m.duration:g} s at {fps:g} fps) "
+        f"on the rig of {body}; wrote {out} in {time.perf_counter() - t0:.1f} s"
     )
 
 

@@ -15,7 +15,8 @@ from gst_filters.io.pose_files import load_motion
 from gst_filters.poses.body import posed_frames
 from gst_filters.poses.bvh import arm_clearance, bvh_motion_object, eased_times, humanoid_joints, parse_bvh, zero_pose
 from gst_filters.poses.kinematics import Rig, posed_bones
-from gst_filters.poses.motion import sample_motion
+from gst_filters.poses.library import MOTIONS
+from gst_filters.poses.motion import frame_times, sample_motion
 from gst_filters.poses.spec import parse_motion
 from gst_filters.self_intersection import self_intersecting_faces
 from runner.cli import main
@@ -300,6 +301,19 @@ def test_hanging_arms_are_kept_out_of_wider_hips(tmp_path, rig):
     assert not through[True]
     clear = arm_clearance(V, rig)
     assert 0.02 < clear.radius["L"][2] < 0.06  # the wrist's radius, from the mesh
+
+
+@pytest.mark.parametrize("name", ["dance", "sudden_stop"])
+def test_a_motion_written_as_bvh_reads_back_the_same(tmp_path, rig, name):
+    out = tmp_path / f"{name}.bvh"
+    r = CliRunner().invoke(main, ["pose", "export", "--motion", name, "--body", "pear", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    bvh = parse_bvh(out.read_text())
+    assert bvh.names == rig.labels and len(bvh.frames) == len(frame_times(MOTIONS[name], 30))
+    back = parse_motion(bvh_motion_object(bvh, rig, ease=0, lead_in=1.0, body_V=load_body("pear")[0], arm_gap=False))
+    times = frame_times(MOTIONS[name], 30)
+    for (R0, t0), (R1, t1) in zip(sample_motion(MOTIONS[name], rig, times), sample_motion(back, rig, 1.0 + times)):
+        assert np.abs(posed_bones(rig, R0, t0)[:, :3, 3] - posed_bones(rig, R1, t1)[:, :3, 3]).max() < 1e-5
 
 
 BAD = {
