@@ -5,10 +5,12 @@ import json
 import os
 
 import numpy as np
+import pymeshlab
 import pytest
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
+import gst_filters
 from gst_filters.errors import BadFileError, BadParameterError
 from gst_filters.io.bodies import load_body, load_rig
 from gst_filters.io.pose_files import load_motion
@@ -314,6 +316,17 @@ def test_a_motion_written_as_bvh_reads_back_the_same(tmp_path, rig, name):
     times = frame_times(MOTIONS[name], 30)
     for (R0, t0), (R1, t1) in zip(sample_motion(MOTIONS[name], rig, times), sample_motion(back, rig, 1.0 + times)):
         assert np.abs(posed_bones(rig, R0, t0)[:, :3, 3] - posed_bones(rig, R1, t1)[:, :3, 3]).max() < 1e-5
+
+
+def test_the_posed_body_filter_takes_a_bvh_file(tmp_path):
+    bvh = str(write_bvh(tmp_path / "wave.bvh", [STAND, ARM_DOWN], frame_time=0.5))
+    ms = pymeshlab.MeshSet()
+    gst_filters.apply_filter(ms, "generate_body", body="pear")
+    res = gst_filters.apply_filter(ms, "generate_posed_body", body=0, motion_file=bvh, key_pose="at_1.00s")
+    assert res["layer"] == 1 and res["time"] == 1.0 and res["pass_through_faces"] == 0
+    # the T-pose's arms level: the hands out at about the shoulders' height
+    V = ms.mesh(1).vertex_matrix()
+    assert V[:, 0].max() > 0.7 and V[V[:, 0] > 0.7, 2].min() > 1.2
 
 
 BAD = {
