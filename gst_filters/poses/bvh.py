@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -219,19 +220,20 @@ def parse_bvh(text: str, source: str = "bvh") -> Bvh:
         match, a value that is not a finite number), no frames, or a
         frame time that is not positive.
     """
-    lines = text.splitlines()
-    cut = next((k for k, line in enumerate(lines) if line.strip() == "MOTION"), len(lines))
-    tok = _Tokens(lines[:cut], source)
+    motion = _MOTION_LINE.search(text)
+    tok = _Tokens(text[: motion.start() if motion else len(text)].splitlines(), source)
     tok.expect("HIERARCHY")
     tok.expect("ROOT")
     out: dict = {"names": [], "parents": [], "offsets": [], "channels": [], "ends": []}
     _joint(tok, tok.name(), -1, out)
     if tok.i < len(tok.t):
         raise tok.error(f"unexpected {tok.t[tok.i][0][:40]!r} after the hierarchy")
-    if cut == len(lines):
+    if motion is None:
         raise tok.error("no MOTION section")
-    words = " ".join(lines[cut + 1 :]).split()
-    head = _Tokens([" ".join(words[:5])], source)
+    # the header's five words, then the values (parsed in one pass: an hour
+    # of capture is tens of millions of them)
+    words, rest_text = _split_words(text[motion.end() :], 5)
+    head = _Tokens([" ".join(words)], source)
     head.expect("Frames:")
     n = head.number("Frames")
     head.expect("Frame")
@@ -244,14 +246,7 @@ def parse_bvh(text: str, source: str = "bvh") -> Bvh:
     if not dt > 0:
         raise BadFileError(f"{source}: Frame Time must be > 0 s, got {dt:g}")
     c = sum(len(ch) for ch in out["channels"])
-    rest = words[5:]
-    if len(rest) != int(n) * c:
-        raise tok.error(f"{int(n)} frames of {c} channels need {int(n) * c} values, the file has {len(rest)}")
-    try:
-        frames = np.array(rest, dtype=np.float64).reshape(int(n), c)
-    except ValueError:
-        bad = next(s for s in rest if not _is_number(s))
-        raise tok.error(f"frame data: expected a number, got {bad[:40]!r}") from None
+    frames = _values(rest_text, int(n), c, tok)
     if not np.isfinite(frames).all():
         row = int(np.nonzero(~np.isfinite(frames).all(axis=1))[0][0])
         raise tok.error(f"frame {row}: a value that is not a finite number")
@@ -268,6 +263,40 @@ def parse_bvh(text: str, source: str = "bvh") -> Bvh:
         frames,
         float(dt),
     )
+
+
+_MOTION_LINE = re.compile(r"^[ \t]*MOTION[ \t]*\r?$", re.MULTILINE)
+_WORD = re.compile(r"\S+")
+
+
+def _split_words(text: str, k: int) -> tuple[list, str]:
+    """The first ``k`` whitespace-separated words of ``text`` and the rest."""
+    words: list = []
+    i = 0
+    while len(words) < k:
+        m = _WORD.search(text, i)
+        if m is None:
+            break
+        words.append(m.group())
+        i = m.end()
+    return words, text[i:]
+
+
+def _values(text: str, n: int, c: int, tok: _Tokens) -> np.ndarray:
+    """(n, c) the frames' values, numbers separated by white space."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (older numpy warns where the text does not parse to its end)
+            data = np.fromstring(text, dtype=np.float64, sep=" ") if text.strip() else np.zeros(0)
+    except ValueError:  # (numpy 2 refuses it)
+        data = np.zeros(0)
+    if data.size != n * c:  # a word that is not a number, or a wrong count: find which
+        words = text.split()
+        bad = next((s for s in words if not _is_number(s)), None)
+        if bad is not None:
+            raise tok.error(f"frame data: expected a number, got {bad[:40]!r}")
+        raise tok.error(f"{n} frames of {c} channels need {n * c} values, the file has {len(words)}")
+    return data.reshape(n, c)
 
 
 def _is_number(s: str) -> bool:
