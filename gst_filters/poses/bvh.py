@@ -16,7 +16,7 @@ back, z up):
    (CMU's and Mixamo's ``LeftUpLeg`` / ``LeftArm``, Poser's ``lThigh`` /
    ``lShldr``, ``thigh_l``, ``Bip01 L Thigh``, ``LeftHip`` / ``LeftKnee``,
    the rig's own; any namespace such as ``mixamorig:`` dropped): the hips
-   (the BVH root), head, both legs (thigh, shin, foot) and arms (upper
+   (the last joint the legs and the head share), head, both legs (thigh, shin, foot) and arms (upper
    arm, forearm) are required, the collars, hands, neck and spine joints
    used where present.  The spine and neck joints between the hips and
    the head are spread over the rig's five spine and three neck bones.
@@ -410,7 +410,8 @@ def _side_part(name: str):
 def humanoid_joints(bvh: Bvh, source: str = "bvh") -> dict:
     """The file's humanoid joints: ``{"hips": j, "head": j, "spine": [j...],
     "neck": [j...], ("L"|"R", part): j}`` (the first joint of each name,
-    in file order).  "Shoulder" names the collar where the side has an
+    in file order; the hips are the last joint the legs and the head
+    share).  "Shoulder" names the collar where the side has an
     upper arm of another name (CMU's LeftShoulder, LeftArm), else the upper
     arm (LeftCollar, LeftShoulder, LeftElbow).
 
@@ -453,7 +454,13 @@ def humanoid_joints(bvh: Bvh, source: str = "bvh") -> dict:
                     raise BadFileError(
                         f"{source}: joint {bvh.names[found[(s, b)]]!r} does not follow {bvh.names[found[(s, a)]]!r}"
                     )
-    path = _path(bvh.parents, found["head"])[1:-1]  # the joints between the hips and the head
+    # the hips: the last joint the legs and the head share (the root, or a
+    # pelvis under a root on the floor)
+    paths = [_path(bvh.parents, found[k]) for k in (("L", "upleg"), ("R", "upleg"), "head")]
+    common = [j for j in paths[0] if all(j in q for q in paths[1:])]
+    found["hips"] = common[-1]
+    head_path = paths[2]
+    path = head_path[head_path.index(found["hips"]) + 1 : -1]  # the joints between the hips and the head
     found["neck"] = [j for j in path if _plain(bvh.names[j].lower().rsplit(":", 1)[-1]).startswith("neck")]
     found["spine"] = [j for j in path if j not in found["neck"]]
     return found

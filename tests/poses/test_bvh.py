@@ -60,9 +60,10 @@ SKELETON = [
 JOINTS = [r[0] for r in SKELETON if r[0] != "End"]
 
 
-def write_bvh(path, frames, *, M=None, scale=1.0, rename=None, frame_time=1 / 30):
+def write_bvh(path, frames, *, M=None, scale=1.0, rename=None, frame_time=1 / 30, floor_root=False):
     """A BVH file of :data:`SKELETON` turned by ``M`` (its axes in the file's),
-    scaled, with joints renamed (``rename``: {name: new}).  ``frames``: list
+    scaled, with joints renamed (``rename``: {name: new}), under a root on
+    the floor that holds the hips' place (``floor_root``).  ``frames``: list
     of (root place (3,), {joint: rotation (3, 3) in the skeleton's axes});
     each rotation is written in the file's axes as ZXY Euler angles."""
     rename = rename or {}
@@ -78,20 +79,29 @@ def write_bvh(path, frames, *, M=None, scale=1.0, rename=None, frame_time=1 / 30
         if name == "End":
             lines.extend([f"{pad}End Site", f"{pad}{{", f"{pad}  OFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}", f"{pad}}}"])
             return
-        head = "ROOT" if depth == 0 else "JOINT"
+        head = "ROOT" if depth == 0 and not floor_root else "JOINT"
         lines.extend([f"{pad}{head} {rename.get(name, name)}", f"{pad}{{"])
         lines.append(f"{pad}  OFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}")
         ch = "3 Zrotation Xrotation Yrotation"
-        ch = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if depth == 0 else ch
+        ch = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if depth == 0 and not floor_root else ch
         lines.append(f"{pad}  CHANNELS {ch}")
         for k, ko in kids.get(name, []):
             block(k, ko, depth + 1)
         lines.append(f"{pad}}}")
 
+    if floor_root:
+        lines += [
+            "ROOT root",
+            "{",
+            "  OFFSET 0 0 0",
+            "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
+        ]
     block("Hips", (0, 0, 0), 0)
+    if floor_root:
+        lines.append("}")
     lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {frame_time:.8f}"]
     for root, rots in frames:
-        row = list(M @ np.asarray(root, dtype=float) * scale)
+        row = list(M @ np.asarray(root, dtype=float) * scale) + ([0.0, 0.0, 0.0] if floor_root else [])
         for j in JOINTS:
             R = M @ rots.get(j, np.eye(3)) @ M.T
             row += list(Rotation.from_matrix(R).as_euler("ZXY", degrees=True))
@@ -218,6 +228,18 @@ def test_the_file_s_axes_facing_and_units_do_not_matter(tmp_path, rig, M, scale)
         for bone, q in a["pose"]["rotations"].items():
             q2 = np.array(b["pose"]["rotations"][bone]["quaternion"])
             assert abs(abs(np.dot(q["quaternion"], q2)) - 1) < 1e-6, bone
+
+
+def test_a_root_on_the_floor_above_the_hips_changes_nothing(tmp_path, rig):
+    frames = [STAND, ARM_DOWN, STEP]
+    ref = bvh_motion_object(parse_bvh(write_bvh(tmp_path / "a.bvh", frames).read_text()), rig)
+    bvh = parse_bvh(write_bvh(tmp_path / "b.bvh", frames, floor_root=True).read_text())
+    assert bvh.names[0] == "root" and bvh.names[humanoid_joints(bvh)["hips"]] == "Hips"
+    got = bvh_motion_object(bvh, rig)
+    for a, b in zip(ref["keyframes"][1:], got["keyframes"][1:]):
+        assert np.allclose(a["translation"], b["translation"], atol=1e-6)
+        for bone, q in a["pose"]["rotations"].items():
+            assert abs(abs(np.dot(q["quaternion"], b["pose"]["rotations"][bone]["quaternion"])) - 1) < 1e-7, bone
 
 
 def test_the_root_moves_and_turns_with_the_hips(tmp_path, rig):
