@@ -713,13 +713,14 @@ def bvh_motion_object(
     times = lead_in + eased_times(t_file, last, ease)
     keys = _key_rows(t_file, key_every)
     mapped = sorted({b for _, b, _ in pairs})
+    names = _key_names(times, sorted(keys))
     frames: list = [{"time": 0.0, "name": "a_pose", "pose": {}}]
     for k in range(len(rows)):
         pose = {rig.labels[b]: {"quaternion": _quaternion(rots[k][b])} for b in mapped}
         frame = {"time": round(float(times[k]), 6), "pose": {"rotations": pose}}
         frame["translation"] = [round(float(x), 6) for x in move[k]]
-        if k in keys:
-            frame["name"] = f"at_{float(times[k]):.2f}s"
+        if k in names:
+            frame["name"] = names[k]
         frames.append(frame)
     frames[1]["stop"] = ease > 0 or len(rows) == 1
     return {
@@ -728,6 +729,16 @@ def bvh_motion_object(
         "duration": round(float(times[-1]), 6),
         "keyframes": frames,
     }
+
+
+def _key_names(times, rows: list) -> dict:
+    """``{row: "at_<time>s"}``, the time to 2 decimals, or to as many more as
+    keep the names apart (key poses closer than a hundredth of a second)."""
+    for digits in range(2, 7):
+        names = {k: f"at_{float(times[k]):.{digits}f}s" for k in rows}
+        if len(set(names.values())) == len(names):
+            return names
+    return {k: f"at_{float(times[k]):.6f}s_{i}" for i, k in enumerate(rows)}
 
 
 def eased_times(t, length: float, ease: float) -> np.ndarray:

@@ -278,6 +278,9 @@ def test_frames_are_taken_at_up_to_fps_with_key_poses_every_key_every(tmp_path, 
         "at_1.25s",
         "at_1.50s",
     ]
+    dense = parse_motion(bvh_motion_object(bvh, rig, fps=240, key_every=0.001))  # every frame a key pose
+    names = [n for n, _, _ in dense.key_poses()]
+    assert len(names) == 1 + 121 and len(set(names)) == len(names) and names[2] == "at_1.129s"
     part = bvh_motion_object(bvh, rig, start=0.25, end=0.5, ease=0)
     assert len(part["keyframes"]) == 1 + 9 and part["duration"] == pytest.approx(1.25)
 
