@@ -227,16 +227,18 @@ def bvh_motion(path, rig: Rig | None, **options) -> dict:
     if rig is None:
         raise BadParameterError(f"{src}: motion capture needs the body's rig to be retargeted onto")
     try:
-        with open(src, encoding="utf-8", errors="strict") as fh:
-            text = fh.read(_MAX_BVH_BYTES + 1)
+        with open(src, "rb") as fh:
+            data = fh.read(_MAX_BVH_BYTES + 1)
     except FileNotFoundError:
         raise BadFileError(f"{src}: motion file does not exist") from None
-    except UnicodeDecodeError:
-        raise BadFileError(f"{src}: not a BVH file (not text)") from None
     except OSError as exc:
         raise BadFileError(f"{src}: cannot be read ({exc.strerror or exc})") from None
-    if len(text) > _MAX_BVH_BYTES:
+    if len(data) > _MAX_BVH_BYTES:
         raise BadFileError(f"{src}: larger than {_MAX_BVH_BYTES // 2**20} MiB")
+    if b"\x00" in data:
+        raise BadFileError(f"{src}: not a BVH file (not text)")
+    # (joint names in another encoding read as they can: the numbers are ASCII)
+    text = data.decode("utf-8", errors="replace")
     bvh = parse_bvh(text, src)
     name = os.path.splitext(os.path.basename(src))[0]
     return bvh_motion_object(bvh, rig, name=name, source=src, **options)

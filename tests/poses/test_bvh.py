@@ -389,6 +389,16 @@ def test_bad_files_are_one_clear_error(tmp_path, rig, case):
     assert want in str(err.value) and str(err.value).startswith(str(p)) and "\n" not in str(err.value)
 
 
+def test_binary_and_other_encodings(tmp_path, rig):
+    p = tmp_path / "b.bvh"
+    p.write_bytes(b"HIERARCHY\x00\x01\x02")
+    with pytest.raises(BadFileError, match="not a BVH file \\(not text\\)"):
+        load_motion(str(p), rig=rig)
+    text = write_bvh(tmp_path / "a.bvh", [STAND, ARM_DOWN]).read_text().replace("Neck1", "Nacke\u00e9")
+    p.write_bytes(text.encode("latin-1"))  # a name in Latin-1: still read
+    assert len(load_motion(str(p), rig=rig).keyframes) == 3
+
+
 def test_bad_settings_and_no_rig(tmp_path, rig):
     p = str(write_bvh(tmp_path / "a.bvh", [STAND, ARM_DOWN]))
     with pytest.raises(BadParameterError, match="needs the body's rig"):
