@@ -31,6 +31,14 @@ _spec.loader.exec_module(mob)
 LEARN = "Garment Style Transfer: Learn Deformation Model"
 
 
+#: the ease (mm) per region may stray this far from the committed number:
+#: a region's ease is a mean over the vertices that fall in it, and float
+#: rounding that differs between machines and library builds (the scan fit's
+#: p95 moving by 0.001 mm) moves vertices at a region's border (measured: up
+#: to 0.08 mm); a change of the method moves it by more
+_EASE_MM = 0.2
+
+
 def _param(script, filter_name: str, param: str) -> str:
     (f,) = [f for f in script.filters if f.name == filter_name]
     return f.param(param).value
@@ -50,7 +58,8 @@ def _files(root) -> dict:
 
 def _close(got, exp, where: str = "") -> None:
     """``got`` equals ``exp`` (nested dicts and lists); floats within their
-    rounding: r_AB to 6 decimals, the lengths and fractions to 3."""
+    rounding: r_AB to 6 decimals, the lengths and fractions to 3, the ease
+    within ``_EASE_MM``."""
     if isinstance(exp, dict):
         assert isinstance(got, dict) and sorted(got) == sorted(exp), where
         for k in exp:
@@ -61,6 +70,8 @@ def _close(got, exp, where: str = "") -> None:
             _close(g, e, f"{where}[{i}]")
     elif isinstance(exp, float):
         tol = 2e-6 if where.endswith("r_ab") else 1.1e-3
+        if ".ease_mm." in where:
+            tol = _EASE_MM
         assert got == pytest.approx(exp, rel=1e-4, abs=tol), where
     else:
         assert got == exp, where

@@ -23,6 +23,16 @@ mpp = sys.modules["make_pose_project"] = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(mpp)
 
 
+#: how far a key pose's count of self-intersecting faces may stray from the
+#: committed one: the count after fast's settle is the most chaotic number of
+#: the replay, and float rounding that differs between machines and library
+#: builds moves it (the same code gave 170 and 194 faces at one key pose on
+#: two machines) while stretch and depth inside the body stay within their
+#: rounding
+_SELF_INT_REL = 0.25
+_SELF_INT_ABS = 10
+
+
 def _expected():
     with open(os.path.join(PROJECT, "expected.json"), encoding="utf-8") as fh:
         return json.load(fh)
@@ -57,4 +67,5 @@ def test_replay_gives_the_expected_numbers(tmp_path):
         assert got[m]["stretch_max"] == pytest.approx(e["stretch_max"], abs=1e-3), m
         assert got[m]["penetration_max_mm"] == pytest.approx(e["penetration_max_mm"], abs=0.01), m
         for k, g in e["key_poses"].items():
-            assert got[m]["key_poses"][k]["self_intersecting_faces"] == g["self_intersecting_faces"], (m, k)
+            n, e_n = got[m]["key_poses"][k]["self_intersecting_faces"], g["self_intersecting_faces"]
+            assert abs(n - e_n) <= max(_SELF_INT_ABS, _SELF_INT_REL * e_n), (m, k, n, e_n)
