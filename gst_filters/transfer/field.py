@@ -384,15 +384,17 @@ def _field_tree(model: DeformationModel, P, sigma: float, tau: float, offsets, s
     appended), kept on the model, and the query points in that metric."""
     pts = np.asarray(model.field_points, dtype=np.float64)
     n_s = pts.shape[0]
-    if mirror:
-        pts = np.r_[pts, pts * _FLIP]
+
+    def places():
+        return np.r_[pts, pts * _FLIP] if mirror else pts
+
     # one tree per metric, kept on the model (a transfer to many bodies or
     # of many garments with one model builds it once)
     trees = vars(model).setdefault("_field_trees", {})
     if tau <= 0:
         key: tuple = (0.0, mirror)
         if key not in trees:
-            trees[key] = cKDTree(pts, **TREE_OPTIONS)
+            trees[key] = cKDTree(places(), **TREE_OPTIONS)
         return trees[key], P
     so = np.asarray(model.field_offsets if sample_offsets is None else sample_offsets, dtype=np.float64)
     if offsets is None or so.shape != (n_s,):
@@ -403,11 +405,13 @@ def _field_tree(model: DeformationModel, P, sigma: float, tau: float, offsets, s
     if o.shape[0] != P.shape[0]:
         raise BadParameterError(f"displacement_field: {o.shape[0]} offsets for {P.shape[0]} points")
     kap = sigma / tau
-    if mirror:
-        so = np.r_[so, so]
-    key = (kap, mirror, hashlib.sha1(so.tobytes()).hexdigest())
+    # the model's own offsets by name (hashing its 10^5-10^6 of them on every
+    # call costs more than the rest of this), other offsets by their hash
+    tag = "model" if sample_offsets is None else hashlib.sha1(so.tobytes()).hexdigest()
+    key = (kap, mirror, tag)
     if key not in trees:
-        trees[key] = cKDTree(np.c_[pts, kap * so], **TREE_OPTIONS)
+        sm = np.r_[so, so] if mirror else so
+        trees[key] = cKDTree(np.c_[places(), kap * sm], **TREE_OPTIONS)
     return trees[key], np.c_[P, kap * o]
 
 

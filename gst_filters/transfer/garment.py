@@ -49,7 +49,7 @@ from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.geometry.mesh import check_garment_on_body, validate_mesh
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.field import field_operator, mirror_symmetric, samples_key
-from gst_filters.transfer.learn import BodyPair, garment_features
+from gst_filters.transfer.learn import BodyBands, face_regions, garment_features
 from gst_filters.transfer.likeness import likeness_rows, likeness_weights, looseness_log, style_misses
 from gst_filters.transfer.model import DeformationModel, mesh_hashes
 from gst_filters.transfer.params import MODES, TransferParams
@@ -237,7 +237,9 @@ class GarmentTransfer:
         # models are reused, and models differ in regions and threshold)
         key = (np.asarray(model.region_edges, dtype=np.float64).tobytes(), float(model.params["max_distance"]))
         if key not in self._features:
-            body = BodyPair.from_arrays(self.Vb, self.Vb, self.Fb, region_edges=model.region_edges.astype(np.float64))
+            # (the bands alone: the features read no body transform)
+            edges = np.asarray(model.region_edges, dtype=np.float64)
+            body = BodyBands(face_regions(self.cb, edges), edges.shape[0] - 1)
             corr = garment_body_correspondence(
                 self.Vb,
                 self.Fb,

@@ -62,6 +62,8 @@ from gst_filters.transfer.model import DeformationModel, mesh_hashes, spread_com
 __all__ = [
     "BodyPair",
     "TrainingSet",
+    "BodyBands",
+    "face_regions",
     "garment_features",
     "field_sample_indices",
     "build_training_set",
@@ -123,8 +125,7 @@ class BodyPair:
             z0, z1 = float(Vs[:, 2].min()), float(Vs[:, 2].max())
             region_edges = np.linspace(z0, z1, int(n_regions) + 1)
         region_edges = np.asarray(region_edges, dtype=np.float64)
-        nr = region_edges.shape[0] - 1
-        reg = np.clip(np.searchsorted(region_edges, c[:, 2], side="right") - 1, 0, nr - 1)
+        reg = face_regions(c, region_edges)
         return cls(Vs, Vt, F, tr, c, face_centroids(Vt, F), cKDTree(c, **TREE_OPTIONS), region_edges, reg)
 
     @property
@@ -132,11 +133,22 @@ class BodyPair:
         return int(self.region_edges.shape[0] - 1)
 
 
+def face_regions(centroids, region_edges) -> np.ndarray:
+    """The height band of each body triangle (t,) int64 from its centroid
+    and the bands' edges (n_regions + 1,); below the first edge band 0, above
+    the last the top band."""
+    edges = np.asarray(region_edges, dtype=np.float64)
+    nr = edges.shape[0] - 1
+    return np.clip(np.searchsorted(edges, np.asarray(centroids)[:, 2], side="right") - 1, 0, nr - 1)
+
+
 def garment_features(body: BodyPair, corr, V_garment, F_garment) -> np.ndarray:
     """Looseness features of a standard garment, the regressors of the
     coefficient prediction.
 
-    For each height band r of the standard body (:class:`BodyPair`):
+    ``body``: anything with the standard body's ``face_region`` (t,) and
+    ``n_regions`` (a :class:`BodyPair`, or :class:`BodyBands`).
+    For each height band r of the standard body:
     ``loose_r`` = area-weighted mean centroid distance of the garment
     triangles that pass 2 maps into band r (0 where none), and
     ``cover_r`` = fraction of band r's body triangles that the garment covers
@@ -156,6 +168,15 @@ def garment_features(body: BodyPair, corr, V_garment, F_garment) -> np.ndarray:
     cov = np.bincount(body.face_region, weights=corr.body_valid.astype(float), minlength=nr)
     cover = cov / np.maximum(tot, 1)
     return np.concatenate([loose, cover])
+
+
+@dataclass(frozen=True)
+class BodyBands:
+    """The standard body's height bands alone (what :func:`garment_features`
+    reads of a :class:`BodyPair`), for a garment's features at transfer time."""
+
+    face_region: np.ndarray
+    n_regions: int
 
 
 @dataclass

@@ -25,7 +25,7 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-import scipy.sparse as sp
+from numba import njit, prange
 from scipy.spatial import cKDTree
 
 from gst_filters.transfer.field import style_trees
@@ -114,12 +114,9 @@ def likeness_rows(V, sub, C, *, style_scale: float, style_radius: float, log_lik
     whole garment with radius 0), without the (len(V), k) array."""
     h, R = style_scale, style_radius
     if R > 0:
-        pts = V[sub]
+        pts = np.ascontiguousarray(V[sub], dtype=np.float64)
         ptree = cKDTree(pts)
-        pairs = ptree.sparse_distance_matrix(ptree, R, output_type="ndarray")
-        g = np.exp(-0.5 * (pairs["v"] / (0.5 * R)) ** 2)  # every point pairs with itself
-        G = sp.coo_matrix((g, (pairs["i"], pairs["j"])), shape=(sub.shape[0],) * 2)
-        D = (G @ C) / np.bincount(pairs["i"], weights=g, minlength=sub.shape[0])[:, None]
+        D = _gaussian_average(pts, np.ascontiguousarray(C, dtype=np.float64), float(R))
         W = np.exp(-(D - D.min(axis=1, keepdims=True)) / h)
         if log_like is not None:
             W = _times_likeness(W, D, h, log_like)
@@ -130,3 +127,32 @@ def likeness_rows(V, sub, C, *, style_scale: float, style_radius: float, log_lik
     if log_like is not None:
         w = _times_likeness(w[None, :], D[None, :], h, log_like)[0]
     return w[None, :], np.zeros(V.shape[0], dtype=np.int64)
+
+
+@njit(cache=True, parallel=True)
+def _gaussian_average(P, C, R):  # pragma: no cover (numba)
+    """Each point's Gaussian average (standard deviation ``R / 2``) of the
+    rows of ``C`` (n, k) over the points ``P`` (n, 3) within ``R`` of it,
+    itself included.  The points are a garment's likeness points, one per
+    cube of a few centimetres (10^3-10^4): every pair is tested, each
+    point's sums run over the others in their order (the same numbers on
+    any number of threads)."""
+    n, k = C.shape
+    out = np.empty((n, k))
+    s2 = (0.5 * R) ** 2
+    for i in prange(n):
+        acc = np.zeros(k)
+        wsum = 0.0
+        for j in range(n):
+            d2 = 0.0
+            for a in range(3):
+                t = P[j, a] - P[i, a]
+                d2 += t * t
+            if np.sqrt(d2) <= R:
+                g = np.exp(-0.5 * d2 / s2)
+                wsum += g
+                for c in range(k):
+                    acc[c] += g * C[j, c]
+        for c in range(k):
+            out[i, c] = acc[c] / wsum
+    return out
