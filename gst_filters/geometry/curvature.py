@@ -17,6 +17,7 @@ Definitions where the paper is silent
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from gst_filters.errors import BadMeshError
 from gst_filters.geometry.mesh import face_normals, validate_mesh
@@ -38,30 +39,56 @@ def fold_curvature(V, F) -> np.ndarray:
 
     Notes
     -----
-    Vectorised by vertex degree: vertices of equal degree d are handled
-    together as an (count, d, d) block of normal dot products.
+    A compiled loop over the vertices, each over the pairs of its triangles
+    (the triangles of each vertex in the order of ``F``).
     """
     V, F = validate_mesh(V, F, "fold curvature")
     n = V.shape[0]
     N, norms = face_normals(V, F)
     scale = max(float(np.abs(V).max()), 1.0)
     ok = norms > (1e-14 * scale * scale)
-    face_ids = np.repeat(np.arange(F.shape[0]), 3)[np.repeat(ok, 3)]
-    verts = F[ok].reshape(-1)
-    order = np.argsort(verts, kind="stable")
-    verts, face_ids = verts[order], face_ids[order]
-    deg = np.bincount(verts, minlength=n)
-    start = np.concatenate([[0], np.cumsum(deg)[:-1]])
-    r = np.ones(n, dtype=np.float64)
-    for d in np.unique(deg):
-        if d < 2:
+    return _fold_min(np.ascontiguousarray(N), np.ascontiguousarray(F, dtype=np.int64), ok, n)
+
+
+@njit(cache=True)
+def _fold_min(N, F, ok, n):  # pragma: no cover (numba)
+    """r(v) clipped to [-1, 1]: the least dot product of the unit normals
+    ``N`` over the pairs (each triangle with itself too) of the triangles
+    around each vertex that ``ok`` keeps; 1 where a vertex has fewer than
+    two."""
+    m = F.shape[0]
+    deg = np.zeros(n + 1, dtype=np.int64)
+    for f in range(m):
+        if ok[f]:
+            for c in range(3):
+                deg[F[f, c] + 1] += 1
+    for v in range(n):
+        deg[v + 1] += deg[v]
+    fill = deg[:n].copy()
+    faces = np.empty(deg[n], dtype=np.int64)
+    for f in range(m):
+        if ok[f]:
+            for c in range(3):
+                v = F[f, c]
+                faces[fill[v]] = f
+                fill[v] += 1
+    r = np.ones(n)
+    for v in range(n):
+        a, b = deg[v], deg[v + 1]
+        if b - a < 2:
             continue
-        vs = np.flatnonzero(deg == d)
-        idx = start[vs][:, None] + np.arange(d)[None, :]
-        Nv = N[face_ids[idx]]  # (c, d, 3)
-        dots = np.einsum("cik,cjk->cij", Nv, Nv)
-        r[vs] = dots.reshape(len(vs), -1).min(axis=1)
-    return np.clip(r, -1.0, 1.0)
+        lo = np.inf
+        for i in range(a, b):
+            p = faces[i]
+            for j in range(a, b):
+                q = faces[j]
+                # (in the order NumPy's einsum sums three products on x86-64:
+                # the same bits as an einsum of the normals)
+                d = (N[p, 0] * N[q, 0] + N[p, 2] * N[q, 2]) + N[p, 1] * N[q, 1]
+                if d < lo:
+                    lo = d
+        r[v] = min(1.0, max(-1.0, lo))
+    return r
 
 
 def fold_curvature_difference(VA, FA, VB, FB):
