@@ -559,5 +559,15 @@ def _write_ply_single(path, V, F, quality, attributes: dict, overwrite: bool) ->
         text=False,
         byte_order="<",
     )
+    # plyfile's header, the elements' bytes as plyfile writes them: its own
+    # writer goes face by face through the list property in Python (0.1 s
+    # for 10^4 faces); a packed record of the count and three indices is
+    # the same bytes at once
+    packed = np.empty(len(F), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    packed["n"] = 3
+    packed["i"] = F
     with atomic_file(path, overwrite=overwrite) as tmp:
-        ply.write(tmp)
+        with open(tmp, "wb") as fh:
+            fh.write(ply.header.encode("ascii") + b"\n")
+            fh.write(vert.tobytes())
+            fh.write(packed.tobytes())
