@@ -286,7 +286,7 @@ class AnyBodyModel:
         )
         # the samples are the base's (only their displacements differ): its
         # query structures and the key of its samples serve every body
-        for cache in ("_field_trees", "_style_trees"):
+        for cache in ("_field_trees", "_style_grids"):
             vars(model)[cache] = vars(base).setdefault(cache, {})
         vars(model)["_samples_key"] = samples_key(base)
         mean_alpha = alpha.mean(axis=0)

@@ -71,6 +71,7 @@ from scipy.spatial import cKDTree
 from gst_filters.errors import BadModelError, BadParameterError
 from gst_filters.geometry.correspondence import TREE_OPTIONS
 from gst_filters.geometry.fit_metrics import SurfaceQuery
+from gst_filters.geometry.grid_search import PointGrid
 from gst_filters.geometry.mesh import cube_representatives
 from gst_filters.transfer.model import DeformationModel
 
@@ -81,7 +82,7 @@ __all__ = [
     "mirror_symmetric",
     "parent_view",
     "samples_key",
-    "style_trees",
+    "style_grid",
 ]
 
 #: points per block of :func:`field_operator` (its neighbour queries and
@@ -626,25 +627,30 @@ def parent_view(model: DeformationModel):
     return vars(model).get("_field_parent")
 
 
-def style_trees(model: DeformationModel, kap: float, sample_offsets) -> list:
-    """One KD-tree per training style over its field samples in the field's
-    metric (place, and ``kap`` times the offset), kept on the model; None
-    for a style without samples."""
+def style_grid(model: DeformationModel, kap: float, sample_offsets, cell: float):
+    """``(grid, style, n_styles, columns)``: a :class:`~gst_filters.geometry.grid_search.PointGrid`
+    of cell ``cell`` over the model's field samples in the field's metric
+    (place, and ``kap`` times the offset ``sample_offsets``; None without
+    samples), each sample's style index (N,), the styles of the grid's
+    model, and those of them this model has, in its order (None: all);
+    kept on the model.  A model made by
+    leaving styles out (:func:`parent_view`) with its parent's offsets uses
+    its parent's grid."""
+    own = sample_offsets is model.field_offsets
     so = np.asarray(sample_offsets, dtype=np.float64)
     view = parent_view(model)
-    if view is not None and np.array_equal(so, np.asarray(model.field_offsets, dtype=np.float64)):
+    if view is not None and (own or np.array_equal(so, np.asarray(model.field_offsets, dtype=np.float64))):
         parent, _, styles = view
-        trees = style_trees(parent, kap, np.asarray(parent.field_offsets, dtype=np.float64))
-        return [t for t, kept in zip(trees, styles) if kept]
-    cache = vars(model).setdefault("_style_trees", {})
-    key = (kap, hashlib.sha1(so.tobytes()).hexdigest())
+        grid, style, n, _ = style_grid(parent, kap, parent.field_offsets, cell)
+        return grid, style, n, np.flatnonzero(styles)
+    cache = vars(model).setdefault("_style_grids", {})
+    # the model's own offsets by name (no hash of 10^5-10^6 of them a call)
+    key = (kap, float(cell), "model" if own else hashlib.sha1(so.tobytes()).hexdigest())
     if key not in cache:
         pts = np.asarray(model.field_points, dtype=np.float64)
-        ends = np.cumsum(np.asarray(model.field_counts, dtype=np.int64))
-        out, a = [], 0
-        for b in ends:
-            X = np.c_[pts[a:b], kap * so[a:b]] if kap > 0 else pts[a:b]
-            out.append(cKDTree(X, **TREE_OPTIONS) if b > a else None)
-            a = b
-        cache[key] = out
-    return cache[key]
+        counts = np.asarray(model.field_counts, dtype=np.int64)
+        X = np.c_[pts, kap * so] if kap > 0 else pts
+        grid = PointGrid(X, cell) if X.shape[0] else None
+        cache[key] = (grid, np.repeat(np.arange(counts.shape[0]), counts), int(counts.shape[0]))
+    grid, style, n = cache[key]
+    return grid, style, n, None

@@ -21,14 +21,11 @@ like the garment"):
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 from numba import njit, prange
 from scipy.spatial import cKDTree
 
-from gst_filters.transfer.field import style_trees
+from gst_filters.transfer.field import style_grid
 from gst_filters.transfer.learn import field_sample_indices
 from gst_filters.transfer.model import DeformationModel
 
@@ -66,20 +63,17 @@ def style_misses(
     (indices into ``V``, one per cube of ``cell``) and each style's miss
     there, (len(sub), k) in [0, 1] (module notes); ``kap`` = sigma / tau
     (0: place alone)."""
-    trees = style_trees(model, kap, sample_offsets)
     sub = field_sample_indices(V, F, cell=cell)
     Pq = np.c_[V[sub], kap * offsets[sub]] if kap > 0 else V[sub]
-    C = np.ones((sub.shape[0], len(trees)))
-
-    def miss(i: int) -> None:
-        # farther than sigma is a miss of 1 (inf here); one column a style
-        d, _ = trees[i].query(Pq, k=1, distance_upper_bound=sigma)
-        C[:, i] = np.minimum(1.0, (d / sigma) ** 2)
-
-    # the styles' small queries spread over the cores (the trees release
-    # the interpreter's lock), not each query split
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        list(pool.map(miss, [i for i, tr in enumerate(trees) if tr is not None]))
+    grid, style, n_styles, columns = style_grid(model, kap, sample_offsets, sigma)
+    # farther than sigma is a miss of 1 (inf here)
+    if grid is None:
+        d = np.full((sub.shape[0], n_styles), np.inf)
+    else:
+        d = grid.nearest_by_group(Pq, style, n_styles, sigma)
+    if columns is not None:
+        d = d[:, columns]
+    C = np.minimum(1.0, (d / sigma) ** 2)
     return sub, C
 
 

@@ -138,7 +138,7 @@ def without_styles(model, drop):
     if model.tuning_terms is not None:
         kw["tuning_terms"] = np.asarray(model.tuning_terms)[keep]
     out = dataclasses.replace(model, **kw)
-    for cache in ("_field_trees", "_style_trees", "_field_parent"):
+    for cache in ("_field_trees", "_style_grids", "_field_parent"):
         out.__dict__.pop(cache, None)
     if len(model.field_offsets) == per_sample.shape[0]:
         # the field's query structures are the model's with these samples

@@ -9,7 +9,7 @@ import pytest
 
 from gst_filters.errors import BadParameterError
 from gst_filters.geometry.mesh import cube_representatives
-from gst_filters.transfer.field import displacement_field, parent_view, style_trees
+from gst_filters.transfer.field import displacement_field, parent_view, style_grid
 from gst_filters.transfer.solver import GarmentSolver
 
 
@@ -139,10 +139,15 @@ def test_a_model_without_styles_reads_its_parents_structures_with_the_same_numbe
             got = displacement_field(derived, x, **kw)
             want = displacement_field(ref, x, **kw)
             assert got.tobytes() == want.tobytes()
-        so = np.asarray(derived.field_offsets)
-        assert [t.data.tobytes() for t in style_trees(derived, 3.0, so)] == [
-            t.data.tobytes() for t in style_trees(ref, 3.0, so)
-        ]
+        # the likeness's misses through the parent's grid: the same as the rebuilt model's own
+        P = np.c_[x, 3.0 * o]
+        for mdl in (derived, ref):
+            grid, style, n, cols = style_grid(mdl, 3.0, mdl.field_offsets, 0.03)
+            d = grid.nearest_by_group(P, style, n, 0.03)
+            got_d = d if cols is None else d[:, cols]
+            if mdl is derived:
+                first = got_d
+        assert cols is None and got_d.shape == (300, int(np.sum(keep))) and first.tobytes() == got_d.tobytes()
     # the parent's structure served: no tree of the derived model's own
     assert "_field_trees" not in vars(one) and vars(m)["_field_trees"]
 
