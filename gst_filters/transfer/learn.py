@@ -142,7 +142,7 @@ def face_regions(centroids, region_edges) -> np.ndarray:
     return np.clip(np.searchsorted(edges, np.asarray(centroids)[:, 2], side="right") - 1, 0, nr - 1)
 
 
-def garment_features(body: BodyPair, corr, V_garment, F_garment) -> np.ndarray:
+def garment_features(body: BodyPair | BodyBands, corr, V_garment, F_garment) -> np.ndarray:
     """Looseness features of a standard garment, the regressors of the
     coefficient prediction.
 
