@@ -155,10 +155,11 @@ class SPDFactor:
             # no entries between the halves, and the two triangular solves
             # run the halves in parallel (_BlockTriangular).  The 20k-vertex
             # drape's system: 2.9M entries in L + U, 0.2 s to order and
-            # factorise, 6.5 ms a 3-column solve on 2 cores (SuperLU's own
-            # solve: 9.8 ms).  Splitting L and U out of SuperLU costs a
-            # copy of the factor, which a transfer's one or two solves do
-            # not earn back (83k gown: 1.26 s and 1.4 GB peak against 0.81 s
+            # factorise; a 3-column solve on 2 cores 3.4-4.1 ms by rows
+            # against 5.9-6.4 ms by columns, the same bytes, and SuperLU's
+            # own solve 1.5x the column solve.  Splitting L and U out of
+            # SuperLU costs a copy of the factor, which a transfer's one or
+            # two solves do not earn back (83k gown: 1.26 s and 1.4 GB peak against 0.81 s
             # and 0.86 GB).  SuperLU's MMD_AT_PLUS_A after a reverse
             # Cuthill-McKee permutation (the ordering before): 3.8M, 12.3 ms,
             # 0.26 s (and MMD alone, without RCM, filled a pymeshlab-remeshed
@@ -191,35 +192,47 @@ class SPDFactor:
 
 
 @njit(cache=True, inline="always")
-def _column_update(Ap, Ai, Ax, X, j, off, x0, x1, x2):
-    # X[off + i] -= A[i, j] (x0, x1, x2) over column j's entries (CSC)
-    for p in range(Ap[j], Ap[j + 1]):
-        i = off + Ai[p]
-        v = Ax[p]
-        X[i, 0] -= v * x0
-        X[i, 1] -= v * x1
-        X[i, 2] -= v * x2
-
-
-@njit(cache=True, inline="always")
 def _forward(Lp, Li, Lx, X, lo, hi, off):
-    # unit lower triangular, CSC, strictly lower entries; three columns
-    for j in range(lo, hi):
-        _column_update(Lp, Li, Lx, X, j, off, X[off + j, 0], X[off + j, 1], X[off + j, 2])
+    # unit lower triangular, CSR of the strictly lower entries, three
+    # columns; row by row, each row's entries in increasing column order:
+    # the subtractions of a column-by-column solve in the same order (the
+    # same bytes), with no stores to the rows below
+    for i in range(lo, hi):
+        r = off + i
+        s0 = X[r, 0]
+        s1 = X[r, 1]
+        s2 = X[r, 2]
+        for p in range(Lp[i], Lp[i + 1]):
+            j = off + Li[p]
+            v = Lx[p]
+            s0 -= v * X[j, 0]
+            s1 -= v * X[j, 1]
+            s2 -= v * X[j, 2]
+        X[r, 0] = s0
+        X[r, 1] = s1
+        X[r, 2] = s2
 
 
 @njit(cache=True, inline="always")
 def _backward(Up, Ui, Ux, dinv, X, lo, hi, off):
-    # upper triangular, CSC, strictly upper entries and the diagonal's inverse
-    for j in range(hi - 1, lo - 1, -1):
-        d = dinv[off + j]
-        x0 = X[off + j, 0] * d
-        x1 = X[off + j, 1] * d
-        x2 = X[off + j, 2] * d
-        X[off + j, 0] = x0
-        X[off + j, 1] = x1
-        X[off + j, 2] = x2
-        _column_update(Up, Ui, Ux, X, j, off, x0, x1, x2)
+    # upper triangular, CSR of the strictly upper entries and the diagonal's
+    # inverse; rows from the last, each row's entries in decreasing column
+    # order (those of a column-by-column solve)
+    for i in range(hi - 1, lo - 1, -1):
+        r = off + i
+        s0 = X[r, 0]
+        s1 = X[r, 1]
+        s2 = X[r, 2]
+        for p in range(Up[i + 1] - 1, Up[i] - 1, -1):
+            j = off + Ui[p]
+            v = Ux[p]
+            s0 -= v * X[j, 0]
+            s1 -= v * X[j, 1]
+            s2 -= v * X[j, 2]
+        d = dinv[r]
+        X[r, 0] = s0 * d
+        X[r, 1] = s1 * d
+        X[r, 2] = s2 * d
 
 
 @njit(cache=True, inline="always")
@@ -262,7 +275,10 @@ def _block_solve(bounds, Lp, Li, Lx, Cp, Ci, Cx, SLp, SLi, SLx, Up, Ui, Ux, Rp, 
 class _BlockTriangular:
     """SuperLU's L and U of a matrix ordered [half A, half B, separator]
     (:func:`two_way_dissection`), split into the blocks :func:`_block_solve`
-    reads; ``solve`` has SuperLU's signature (3 columns at a time)."""
+    reads, each in rows (CSR: a triangular solve row by row reads the rows
+    it needs and writes each row once, 15-20 % faster than column by column
+    with the same bytes); ``solve`` has SuperLU's signature (3 columns at a
+    time)."""
 
     def __init__(self, lu, halves):
         n = lu.shape[0]
@@ -280,12 +296,12 @@ class _BlockTriangular:
 
         self.bounds = np.array([0, nA, m], dtype=np.int64)
         self.parts = (
-            *arrays(L[:m, :m], "csc"),
+            *arrays(L[:m, :m], "csr"),
             *arrays(L[m:, :m], "csr"),
-            *arrays(L[m:, m:], "csc"),
-            *arrays(U[:m, :m], "csc"),
+            *arrays(L[m:, m:], "csr"),
+            *arrays(U[:m, :m], "csr"),
             *arrays(U[:m, m:], "csr"),
-            *arrays(U[m:, m:], "csc"),
+            *arrays(U[m:, m:], "csr"),
         )
         self.n = n
 
