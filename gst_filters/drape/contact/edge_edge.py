@@ -61,18 +61,35 @@ def _share_vertex(E, weld, e, f):
 
 
 @njit(cache=True, parallel=True)
+def _box_cells(box, cell, lo):
+    """The hash cell of every box's low corner: (k, 3)."""
+    m = box.shape[0]
+    c = np.empty((m, 3), dtype=np.int64)
+    for e in prange(m):
+        for k in range(3):
+            c[e, k] = int((box[e, k] - lo[k]) / cell)
+    return c
+
+
+@njit(cache=True, parallel=True)
 def _edge_candidates(E, weld, box, cell, lo, dims, start, ents, K):
     """Per edge ``e``, the edges ``f > e`` whose box meets its own and that
     share no (welded) vertex with it, each pair found once (in the first
     hash cell both boxes meet), at most ``K`` a row (``count`` says how
-    many there were).  Edges in parallel, each writes its own row."""
+    many there were).  Edges in parallel, each writes its own row.
+
+    A cell's edges are in index order (:func:`~.shared.hash_boxes`), so a
+    cell is read from its last edge down to the first ``f <= e``: half the
+    reads of a whole cell on average, the same pairs (rows are sorted
+    after: :func:`_sort_rows`)."""
     m = E.shape[0]
     count = np.zeros(m, dtype=np.int64)
     out = np.empty((m, K), dtype=np.int64)
+    c0 = _box_cells(box, cell, lo)
     for e in prange(m):
-        i0 = int((box[e, 0] - lo[0]) / cell)
-        j0 = int((box[e, 1] - lo[1]) / cell)
-        k0 = int((box[e, 2] - lo[2]) / cell)
+        i0 = c0[e, 0]
+        j0 = c0[e, 1]
+        k0 = c0[e, 2]
         i1 = int((box[e, 3] - lo[0]) / cell)
         j1 = int((box[e, 4] - lo[1]) / cell)
         k1 = int((box[e, 5] - lo[2]) / cell)
@@ -81,15 +98,13 @@ def _edge_candidates(E, weld, box, cell, lo, dims, start, ents, K):
             for iy in range(j0, j1 + 1):
                 for iz in range(k0, k1 + 1):
                     key = (ix * dims[1] + iy) * dims[2] + iz
-                    for q in range(start[key], start[key + 1]):
+                    for q in range(start[key + 1] - 1, start[key] - 1, -1):
                         f = ents[q]
-                        if f <= e or not _boxes_meet(box, e, f):
+                        if f <= e:
+                            break
+                        if not _boxes_meet(box, e, f):
                             continue
-                        if (
-                            ix != max(i0, int((box[f, 0] - lo[0]) / cell))
-                            or iy != max(j0, int((box[f, 1] - lo[1]) / cell))
-                            or iz != max(k0, int((box[f, 2] - lo[2]) / cell))
-                        ):
+                        if ix != max(i0, c0[f, 0]) or iy != max(j0, c0[f, 1]) or iz != max(k0, c0[f, 2]):
                             continue  # found in an earlier cell
                         if _share_vertex(E, weld, e, f):
                             continue
