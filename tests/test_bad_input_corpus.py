@@ -1644,7 +1644,7 @@ class FilterCase:
 
 _NAMES = (
     "model_file, standard_body, target_body, garment, mode, resolve_collisions, clearance, field_anchor_length, "
-    "field_anchor_loose, rest_lengths"
+    "field_anchor_loose, rest_lengths, garment_body"
 )
 
 

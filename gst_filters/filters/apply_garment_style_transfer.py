@@ -11,6 +11,7 @@ from gst_filters.registry import IntParam, MeshParam, OpenFileParam, params_from
 from gst_filters.rest_lengths import default_iterations, on_result
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
+from gst_filters.transfer.mannequin import to_standard_body
 from gst_filters.transfer.params import TransferParams
 
 NAME = "apply_garment_style_transfer"
@@ -55,10 +56,20 @@ NAME = "apply_garment_style_transfer"
             "Lengths filter's); 0: none; -1: 100 with a model for any body, 0 with a per-pair model",
             min=-1,
         ),
+        IntParam(
+            "garment_body",
+            "GarmentBody",
+            -1,
+            "The layer of the body the garment was designed on, where that is not the standard body (a "
+            "designer's own mannequin, the standard body's topology; a model for any body): the garment is "
+            "first brought onto the standard body, as the garment the model would carry to exactly this one; "
+            "-1: the garment is on the standard body",
+            min=-1,
+        ),
     ],
 )
 def apply_garment_style_transfer(
-    ms, *, model_file, standard_body, target_body, garment, rest_lengths: int = -1, **settings
+    ms, *, model_file, standard_body, target_body, garment, rest_lengths: int = -1, garment_body: int = -1, **settings
 ) -> dict:
     params = TransferParams(**settings)
     Vs, Fs = read_layer(ms, standard_body, NAME, "standard_body")
@@ -76,16 +87,31 @@ def apply_garment_style_transfer(
         model.check_standard(Vs, Fs)
     elif model is not None:
         model.check_bodies(Vs, Fs, Vt, Ft)
+    design, carried = Vg, None  # the garment as designed; and its report where it was on another body
     try:
+        if garment_body >= 0:
+            Vm, Fm = read_layer(ms, garment_body, NAME, "garment_body")
+            if not isinstance(model, AnyBodyModel):
+                raise BadParameterError(
+                    f"filter '{NAME}': GarmentBody needs a model for any body (gst learn --any-body)"
+                )
+            if Vm.shape != Vs.shape or not np.array_equal(Fm, Fs):
+                raise BadParameterError(
+                    f"filter '{NAME}': the garment's body (layer {garment_body}) must share the standard body's "
+                    "topology (fit a scan first: Fit Body to Scan)"
+                )
+            Vg, carried = to_standard_body(model, Vs, Fs, Vm, Vg, Fg, params=params)
         gt = GarmentTransfer(Vs, Fs, Vg, Fg)
     except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its layer
         where = f"filter '{NAME}': layer {garment} ('{layer_label(ms, garment)}')"
         raise BadMeshError(f"{where}: {str(exc).removeprefix('garment: ')}") from None
     res = gt.to_body(Vt, model=model, params=params)
     steps = default_iterations(model) if rest_lengths < 0 else rest_lengths
-    if steps:
-        on_result(res, Vg, Fg, Vt, Ft, iterations=steps, clearance=params.clearance, neighbours=gt.neighbours)
-    fields = result_fields(Vg, Fg, res)
+    if steps:  # (back to the lengths of the garment as designed)
+        on_result(res, design, Fg, Vt, Ft, iterations=steps, clearance=params.clearance, neighbours=gt.neighbours)
+    if carried is not None:
+        res.stats["garment_body"] = carried
+    fields = result_fields(design, Fg, res)
     label = f"{layer_label(ms, garment)}_transferred"
     layer = add_layer(
         ms, res.V, Fg, label, quality=fields["fold_curvature"], attributes=fields, color_range=(-1.0, 1.0)

@@ -7,7 +7,7 @@ import json
 import click
 import numpy as np
 
-from gst_filters.errors import BadFileError, BadMeshError
+from gst_filters.errors import BadFileError, BadMeshError, BadParameterError
 from gst_filters.geometry.colormap import quality_to_rgba
 from gst_filters.geometry.fit_metrics import SurfaceQuery, inside_counts
 from gst_filters.io.any_body_file import load_any_model
@@ -16,6 +16,7 @@ from gst_filters.io.mesh import read_mesh, write_mesh
 from gst_filters.rest_lengths import default_iterations, on_result
 from gst_filters.transfer.any_body import AnyBodyModel
 from gst_filters.transfer.garment import GarmentTransfer, result_fields
+from gst_filters.transfer.mannequin import to_standard_body
 from gst_filters.transfer.params import TransferParams
 from gst_filters.transfer.penetration import resolve_penetration
 from runner.options import check_output, settings_from_options, settings_options
@@ -38,6 +39,14 @@ from runner.options import check_output, settings_from_options, settings_options
     "one of the standard body's topology, or a scan (fitted on the way, collisions against the scan too).",
 )
 @click.option(
+    "--garment-body",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="The body GARMENT was designed on, where that is not the standard body (a designer's own mannequin: "
+    "the standard body's topology, or a scan, fitted on the way); needs a model for any body.  The garment is "
+    "first brought onto the standard body: the garment the model would carry to exactly this one.",
+)
+@click.option(
     "-o", "--output", "output", required=True, type=click.Path(dir_okay=False), help="The transferred garment (.ply)."
 )
 @settings_options(TransferParams, flags={"resolve_collisions": ("--no-collisions", "Skip the penetration resolution.")})
@@ -50,7 +59,7 @@ from runner.options import check_output, settings_from_options, settings_options
     "default: 100 with a model for any body, 0 with a per-pair model.",
 )
 @click.option("--force", is_flag=True, help="Replace an existing output file.")
-def transfer_cmd(model, garment, standard_body, target_body, output, force, rest_lengths, **options):
+def transfer_cmd(model, garment, standard_body, target_body, garment_body, output, force, rest_lengths, **options):
     """Transfer GARMENT (a mesh on the standard body) to the target body with MODEL.
 
     Writes a binary PLY whose vertex quality is the fold curvature r (Eq. 15)
@@ -58,7 +67,8 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, rest
     displacement and body_signed_distance; prints its numbers as JSON.
     """
     params = settings_from_options(TransferParams, options)
-    check_output(output, force, inputs=[model, garment, standard_body, target_body])  # (the empty name too)
+    inputs = [model, garment, standard_body, target_body] + ([garment_body] if garment_body is not None else [])
+    check_output(output, force, inputs=inputs)  # (the empty name too)
     if not output.lower().endswith(".ply"):
         raise BadFileError(f"{output}: the output must be a .ply file")
     m = load_any_model(model) if params.needs_model else None
@@ -72,17 +82,31 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, rest
     elif m is not None:
         m.check_bodies(Vs, Fs, Vt, Ft)
     Vg, Fg = read_mesh(garment)
+    design, carried, mannequin = Vg, None, None  # the garment as designed; where it was on another body
+    if garment_body is not None:
+        mannequin, design = _garment_body(m, Vs, Fs, garment_body, Vg)
     try:
+        if mannequin is not None:
+            Vg, rep = to_standard_body(m, Vs, Fs, mannequin, design, Fg, params=params)
+            click.echo(
+                f"{garment}: designed on {garment_body}: brought onto the standard body in {rep['steps']} "
+                f"step(s); the model carries it back to within {rep['residual_mean_mm']:.2f} mm mean, "
+                f"{rep['residual_p95_mm']:.2f} mm p95 of the design",
+                err=True,
+            )
+            carried = {"path": garment_body, **rep}
         gt = GarmentTransfer(Vs, Fs, Vg, Fg)
     except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its file
         raise BadMeshError(f"{garment}: {str(exc).removeprefix('garment: ')}") from None
     res = gt.to_body(Vt, model=m, params=params)
     steps = default_iterations(m) if rest_lengths is None else rest_lengths
-    if steps:
-        on_result(res, Vg, Fg, Vt, Fs, iterations=steps, clearance=params.clearance, neighbours=gt.neighbours)
+    if steps:  # (back to the lengths of the garment as designed)
+        on_result(res, design, Fg, Vt, Fs, iterations=steps, clearance=params.clearance, neighbours=gt.neighbours)
     if scan is not None:
         _push_out_of_scan(res, Fg, scan, gt, params)
-    fields = result_fields(Vg, Fg, res)
+    if carried is not None:
+        res.stats["garment_body"] = carried
+    fields = result_fields(design, Fg, res)
     r = fields["fold_curvature"]
     write_mesh(output, res.V, Fg, quality=r, colors=quality_to_rgba(r, (-1.0, 1.0)), attributes=fields, overwrite=force)
     out = {
@@ -100,6 +124,29 @@ def transfer_cmd(model, garment, standard_body, target_body, output, force, rest
         f"{res.stats.get('inside_1mm', 'n/a')} vertices more than 1 mm inside the body"
     )
     click.echo(json.dumps(out, sort_keys=True))
+
+
+def _garment_body(m, Vs, Fs, garment_body: str, Vg):
+    """``(body, garment)``: the body the garment was designed on, on the
+    standard body's topology (a scan fitted, the garment then taken into
+    the fitted body's frame by the scan's own normalisation: metres, z up,
+    feet on z = 0)."""
+    if not isinstance(m, AnyBodyModel):
+        raise BadParameterError(
+            "--garment-body: a garment designed on another body needs a model for any body (gst learn --any-body)"
+        )
+    Vm, Fm = read_mesh(garment_body)
+    if Vm.shape == Vs.shape and np.array_equal(Fm, Fs):
+        return Vm, Vg
+    Vm, _, _, fit = fit_scan_arrays(Vm, Fm, what=garment_body)
+    A = np.asarray(fit["scan"]["transform"], dtype=np.float64)
+    e = fit["fit_error"]["scan_to_body"]
+    click.echo(
+        f"{garment_body}: not on the standard body's topology: fitted as a scan (scan -> body mean "
+        f"{e['mean_mm']:.2f} mm, p95 {e['p95_mm']:.2f} mm); the garment goes into the fitted body's frame",
+        err=True,
+    )
+    return Vm, Vg @ A[:3, :3].T + A[:3, 3]
 
 
 def _fit_target(V, F, path: str, collisions: bool):

@@ -152,7 +152,7 @@ def test_transfer_errors(dataset, tmp_path):
 
 def test_transfer_help_names_the_defaults():
     # the help of gst transfer states the defaults of its settings, made from
-    # the settings object itself (runner/options.py); at most ~10 options
+    # the settings object itself (runner/options.py); at most a dozen options
     from gst_filters.transfer.params import TransferParams
 
     P0 = TransferParams()
@@ -169,4 +169,4 @@ def test_transfer_help_names_the_defaults():
         assert f"[default: {value}]" in after[:600], opt
     assert P0.mode == "field"
     options = [line.split()[0] for line in r.output.splitlines() if line.strip().startswith("-")]
-    assert len(options) <= 11, options
+    assert len(options) <= 12, options
