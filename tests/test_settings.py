@@ -98,4 +98,5 @@ def test_the_commands_options_are_their_settings(command, cls):
 def test_the_default_mode_is_the_evaluations_everywhere():
     assert TransferParams().mode == "field"
     assert get_filter("apply_garment_style_transfer").param("mode").default == "field"
-    assert len(get_filter("apply_garment_style_transfer").params) <= 10
+    # the public filter stays small: its layers, the model, the public settings, RestLengths, GarmentBody
+    assert len(get_filter("apply_garment_style_transfer").params) <= 11
