@@ -138,29 +138,29 @@ def _garment_body(m, Vs, Fs, garment_body: str, Vg):
     Vm, Fm = read_mesh(garment_body)
     if Vm.shape == Vs.shape and np.array_equal(Fm, Fs):
         return Vm, Vg
-    Vm, _, _, fit = fit_scan_arrays(Vm, Fm, what=garment_body)
+    Vm, fit = _fitted_scan(Vm, Fm, garment_body, "the garment goes into the fitted body's frame")
     A = np.asarray(fit["scan"]["transform"], dtype=np.float64)
-    e = fit["fit_error"]["scan_to_body"]
+    return Vm, Vg @ A[:3, :3].T + A[:3, 3]
+
+
+def _fitted_scan(V, F, path: str, frame: str):
+    """``(fitted body, fit report)`` of a body on another topology (a scan),
+    its fit error said on stderr with ``frame`` (where the garment is)."""
+    V_fit, _, _, rep = fit_scan_arrays(V, F, what=path)
+    e = rep["fit_error"]["scan_to_body"]
     click.echo(
-        f"{garment_body}: not on the standard body's topology: fitted as a scan (scan -> body mean "
-        f"{e['mean_mm']:.2f} mm, p95 {e['p95_mm']:.2f} mm); the garment goes into the fitted body's frame",
+        f"{path}: not on the standard body's topology: fitted as a scan (scan -> body mean "
+        f"{e['mean_mm']:.2f} mm, p95 {e['p95_mm']:.2f} mm); {frame}",
         err=True,
     )
-    return Vm, Vg @ A[:3, :3].T + A[:3, 3]
+    return V_fit, rep
 
 
 def _fit_target(V, F, path: str, collisions: bool):
     """A target body on another topology (a scan), fitted on the way: the
     fitted body and, for the collision step, the scan itself with its holes
     closed (None where it cannot be closed, or without collisions)."""
-    V_fit, _, _, rep = fit_scan_arrays(V, F, what=path)
-    e = rep["fit_error"]["scan_to_body"]
-    click.echo(
-        f"{path}: not on the standard body's topology: fitted as a scan (scan -> body mean "
-        f"{e['mean_mm']:.2f} mm, p95 {e['p95_mm']:.2f} mm); the garment is in the fitted body's frame "
-        "(metres, z up, feet on z = 0)",
-        err=True,
-    )
+    V_fit, _ = _fitted_scan(V, F, path, "the garment is in the fitted body's frame (metres, z up, feet on z = 0)")
     if not collisions:
         return V_fit, None
     Vc, Fc, info = closed_scan(V, F, what=path)
