@@ -43,9 +43,13 @@ Each figure is the median of ``--runs`` runs after one warm-up run.
 
 Peak RSS and wall time of the user's commands for the 78k garment, each
 in a fresh process: ``gst learn --tune-for`` (the model and its tuning for
-the garment) and ``gst transfer`` (mode field) from that model file.
+the garment) and ``gst transfer`` (mode field) from that model file; then
+``gst learn``'s default, the whole tuning table (every style's rows, so
+that no transfer from the model tunes: the tuning is then none at
+transfer time), and ``gst transfer`` from that model, whose output is
+checked to be the same bytes (``--no-whole-table``: not).
 
-    python benchmarks/transfer.py [--runs 5] [--synthetic] [--no-field]
+    python benchmarks/transfer.py [--runs 5] [--synthetic] [--no-field] [--no-whole-table]
 """
 
 # ruff: noqa: E402  (the imports follow the sys.path entry of the checkout)
@@ -272,10 +276,13 @@ def time_limit(Vs, F, Vt, garment, runs, kw):
 
 
 def peak_transfer_memory(args, garment):
-    """Peak RSS (MiB) and seconds of the user's two commands for the 78k
+    """Peak RSS (MiB) and seconds of the user's commands for the 78k
     garment, each a fresh process: ``gst learn DATASET --target T --tune-for
     G`` (the model and its tuning for the garment) and ``gst transfer`` in
-    mode field (the default) from that model file."""
+    mode field (the default) from that model file; then ``gst learn``'s
+    default (the whole tuning table, every style's rows: no transfer from
+    it tunes) and ``gst transfer`` from that model.  Also whether the two
+    transfers wrote the same bytes."""
     import subprocess
     import tempfile
 
@@ -288,22 +295,30 @@ def peak_transfer_memory(args, garment):
         g = os.path.join(tmp, "garment.ply")
         write_mesh(g, Vg, Fg)
         model = os.path.join(tmp, "model.npz")
+        whole = os.path.join(tmp, "whole.npz")
         bodies = os.path.join(ROOT, "sample_projects", "bodies")
-        runs = {
-            "gst learn --tune-for": [gst, "learn", args.dataset, "--target", args.target, "--tune-for", g, "-o", model],
-            "gst transfer": [
+
+        def transfer(m, out):
+            return [
                 gst,
                 "transfer",
-                model,
+                m,
                 g,
                 "--standard-body",
                 os.path.join(bodies, "banana.ply"),
                 "--target-body",
                 os.path.join(bodies, f"{args.target}.ply"),
                 "-o",
-                os.path.join(tmp, "out.ply"),
-            ],
+                os.path.join(tmp, out),
+            ]
+
+        runs = {
+            "gst learn --tune-for": [gst, "learn", args.dataset, "--target", args.target, "--tune-for", g, "-o", model],
+            "gst transfer": transfer(model, "out.ply"),
         }
+        if args.whole_table:
+            runs["gst learn (the whole table)"] = [gst, "learn", args.dataset, "--target", args.target, "-o", whole]
+            runs["gst transfer (from it)"] = transfer(whole, "out_whole.ply")
         for name, cmd in runs.items():
             # a small process starts the command and reads its peak RSS
             # (a child forked from this large process would count this
@@ -315,6 +330,9 @@ def peak_transfer_memory(args, garment):
                 raise SystemExit(f"{name}: {res.stderr.strip()}")
             peak, seconds = res.stdout.split()
             out[name] = (float(peak), float(seconds))
+        if args.whole_table:
+            with open(os.path.join(tmp, "out.ply"), "rb") as a, open(os.path.join(tmp, "out_whole.ply"), "rb") as b:
+                out["same bytes"] = a.read() == b.read()
     return out
 
 
@@ -357,6 +375,12 @@ def main(argv=None):
     ap.add_argument("--synthetic", action="store_true", help="generated bodies and garments")
     ap.add_argument("--backend", default=None, help="sparse backend: auto, cholmod, splu")
     ap.add_argument("--no-field", dest="field", action="store_false", help="time mode mean only (not mode field too)")
+    ap.add_argument(
+        "--no-whole-table",
+        dest="whole_table",
+        action="store_false",
+        help="skip gst learn's default (the whole tuning table, about a minute) and the transfer from it",
+    )
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     Vs, F, Vt, pairs, garments, bodies, models, desc = (synthetic_data if args.synthetic else dataset_data)(args, rng)
@@ -411,9 +435,16 @@ def main(argv=None):
         )
     print_table(rows)
     mem = peak_transfer_memory(args, garments["78k"]) if args.field and not args.synthetic else {}
+    same = mem.pop("same bytes", None)
     print(
         "78k garment, mode field, each command a fresh process: "
         + ", ".join(f"{k} {v[0]:.0f} MiB peak RSS, {v[1]:.1f} s" for k, v in mem.items())
+        + (
+            ""
+            if same is None
+            else f"; the transfers from the two models {'wrote the same bytes' if same else 'DIFFER'} "
+            "(the one from the whole table tuned nothing: its anchor length read from the table)"
+        )
         + "; vertices > 1 mm inside the target body after each transfer: "
         + ", ".join(f"{k} {v}" for k, v in inside.items())
     )
@@ -433,6 +464,11 @@ def main(argv=None):
                 1024.0,
             ),
             ("peak RSS, gst transfer of the 78k garment (MiB)", mem.get("gst transfer", (None,))[0], 1024.0),
+            (
+                "peak RSS, gst learn with the whole table (MiB)",
+                mem.get("gst learn (the whole table)", (None,))[0],
+                1024.0,
+            ),
         ]
     )
 
