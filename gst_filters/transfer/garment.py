@@ -267,14 +267,33 @@ class GarmentTransfer:
         return self._offsets
 
     def check_model(self, model: DeformationModel | None, V_target_body, mode: str) -> DeformationModel:
-        """``model``, or :class:`BadParameterError` where it is missing and
-        :class:`BadModelError` where it was learned on other bodies."""
+        """``model``, or :class:`BadParameterError` where it is missing,
+        :class:`BadModelError` where it was learned on other bodies, and
+        :class:`BadMeshError` where the garment does not sit on the standard
+        body (:meth:`check_coverage`)."""
         if model is None:
             raise BadParameterError(f"mode '{mode}' needs a deformation model")
         if self._body_hashes is None:
             self._body_hashes = mesh_hashes(self.Vb, self.Fb)
         model.check_bodies(self.Vb, self.Fb, V_target_body, self.Fb, standard_hashes=self._body_hashes)
+        self.check_coverage(model)
         return model
+
+    def check_coverage(self, model: DeformationModel) -> None:
+        """Refuse a garment that does not sit on the standard body: the
+        median distance of its vertices to the body beyond the model's
+        coverage threshold (``max_distance``, 8 cm by default; the sample
+        datasets' drapes: at most 4.2 cm, the long A-line gowns), where the
+        model learned nothing (a garment moved from its place, or placed on
+        another body).  The distances are mode field's offsets, kept."""
+        reach = float(model.params["max_distance"])
+        med = float(np.median(self.offsets()))
+        if med > reach:
+            raise BadMeshError(
+                f"garment: it does not sit on the standard body: the median distance of its vertices to the "
+                f"body is {med * 1000:.0f} mm, beyond the model's coverage threshold ({reach * 1000:.0f} mm); "
+                "is it placed on another body, or moved from its place?"
+            )
 
     # -- mode field's pieces --------------------------------------------------
     def field_anchor(self, params: TransferParams, loose: float | None = None, tight: float | None = None) -> float:

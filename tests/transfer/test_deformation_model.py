@@ -181,6 +181,32 @@ def test_model_on_wrong_body(training, sample):
         m.check_bodies(Vs[:-1], F[:-2], Vt, F)
 
 
+def test_a_garment_away_from_the_standard_body_is_refused(training, sample):
+    """A garment whose vertices lie, at the median, beyond the model's
+    coverage threshold from the standard body (moved from its place) is
+    refused in the modes that read a model; mode body reads none."""
+    from gst_filters.errors import BadMeshError
+    from gst_filters.transfer.garment import GarmentTransfer
+
+    m = fit_model(training, components=1)
+    Vs, F = sample.bodies["banana"]
+    Vt, _ = sample.bodies["pear"]
+    name = sorted(sample.styles)[0]
+    Vg, Fg = sample.styles[name]["banana"]
+    d = GarmentTransfer(Vs, F, Vg, Fg).offsets()
+    assert np.median(d) < m.params["max_distance"]
+    for mode in ("mean", "field"):
+        assert GarmentTransfer(Vs, F, Vg, Fg).to_body(Vt, model=m, mode=mode).V.shape == Vg.shape
+    moved = Vg + [0.25, 0.0, 0.0]  # within reach of the body's box: only the distances tell
+    gt = GarmentTransfer(Vs, F, moved, Fg)
+    med = np.median(gt.offsets())
+    assert med > m.params["max_distance"]
+    for mode in ("mean", "field"):
+        with pytest.raises(BadMeshError, match=f"median distance of its vertices to the body is {med * 1000:.0f} mm"):
+            gt.to_body(Vt, model=m, mode=mode)
+    assert gt.to_body(Vt, mode="body").V.shape == Vg.shape
+
+
 def test_bad_model_files(tmp_path):
     with pytest.raises(BadModelError, match="no such model file"):
         load_model(tmp_path / "none.npz")
