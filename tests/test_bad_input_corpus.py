@@ -294,6 +294,15 @@ MESHES = {
         lambda p, f: p.write_bytes(binary_ply(f.Vg + [10.0, 0, 0], f.Fg)),
         lambda p, f: f"{metres(_gap(f.Vg + [10.0, 0, 0], f.Vb))} m from the standard body: it must be placed on it",
     ),
+    "moved from its place": BadMesh(
+        "moved.ply",
+        lambda p, f: p.write_bytes(binary_ply(f.Vg + _MOVE, f.Fg)),
+        lambda p, f: (
+            "it does not sit on the standard body: the median distance of its vertices to the body is "
+            f"{_median_gap(f) * 1000:.0f} mm, beyond the model's coverage threshold (80 mm); is it placed on "
+            "another body, or moved from its place?"
+        ),
+    ),
     # where a mesh of the model's topology is needed
     "quads": BadMesh(
         "quads.ply",
@@ -315,6 +324,17 @@ def _units(f, scale: float, unit: str) -> str:
         f"its bounding box ({metres(d_g)} m) is {d_g / d_b:.0f} times the standard body's ({metres(d_b)} m): "
         f"is it in {unit}? this tool works in metres"
     )
+
+
+#: a shift that keeps the garment's box within reach of the body's: only the distances tell
+_MOVE = np.array([0.25, 0.0, 0.0])
+
+
+def _median_gap(f) -> float:
+    """The median distance of the moved garment's vertices to the standard body."""
+    from gst_filters.geometry.fit_metrics import SurfaceQuery
+
+    return float(np.median(SurfaceQuery(f.Vb, f.Fb).distance(f.Vg + _MOVE)))
 
 
 def _gap(Vg, Vb) -> float:
@@ -384,6 +404,7 @@ def _mesh_cases() -> list[Case]:
         "millimetres",
         "centimetres",
         "10 m away",
+        "moved from its place",
     ):
         bm = MESHES[kind]
         out.append(
@@ -492,7 +513,7 @@ def _mesh_cases_of_run() -> list[Case]:
             )
         )
     apply = _script(_one(APPLY, f'<Param name="ModelFile" type="RichOpenFile" value="{M}"/>'))
-    for kind in ("millimetres", "10 m away"):
+    for kind in ("millimetres", "10 m away", "moved from its place"):
         bm = MESHES[kind]
         out.append(
             Case(

@@ -102,6 +102,8 @@ def apply_garment_style_transfer(
                 )
             Vg, carried = to_standard_body(model, Vs, Fs, Vm, Vg, Fg, params=params)
         gt = GarmentTransfer(Vs, Fs, Vg, Fg)
+        if model is not None and params.needs_model:
+            gt.check_coverage(model)
     except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its layer
         where = f"filter '{NAME}': layer {garment} ('{layer_label(ms, garment)}')"
         raise BadMeshError(f"{where}: {str(exc).removeprefix('garment: ')}") from None

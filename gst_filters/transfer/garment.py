@@ -279,14 +279,15 @@ class GarmentTransfer:
         self.check_coverage(model)
         return model
 
-    def check_coverage(self, model: DeformationModel) -> None:
+    def check_coverage(self, model: DeformationModel | AnyBodyModel) -> None:
         """Refuse a garment that does not sit on the standard body: the
         median distance of its vertices to the body beyond the model's
         coverage threshold (``max_distance``, 8 cm by default; the sample
         datasets' drapes: at most 4.2 cm, the long A-line gowns), where the
         model learned nothing (a garment moved from its place, or placed on
         another body).  The distances are mode field's offsets, kept."""
-        reach = float(model.params["max_distance"])
+        base = model.base if isinstance(model, AnyBodyModel) else model
+        reach = float(base.params["max_distance"])
         med = float(np.median(self.offsets()))
         if med > reach:
             raise BadMeshError(

@@ -74,11 +74,8 @@ def transfer_cmd(model, garment, standard_body, target_body, garment_body, outpu
     m = load_any_model(model) if params.needs_model else None
     Vs, Fs = read_mesh(standard_body)
     Vt, Ft = read_mesh(target_body)
-    scan = None
     if isinstance(m, AnyBodyModel):
         m.check_standard(Vs, Fs)
-        if Vt.shape != Vs.shape or not np.array_equal(Ft, Fs):
-            Vt, scan = _fit_target(Vt, Ft, target_body, params.resolve_collisions)
     elif m is not None:
         m.check_bodies(Vs, Fs, Vt, Ft)
     Vg, Fg = read_mesh(garment)
@@ -96,8 +93,13 @@ def transfer_cmd(model, garment, standard_body, target_body, garment_body, outpu
             )
             carried = {"path": garment_body, **rep}
         gt = GarmentTransfer(Vs, Fs, Vg, Fg)
+        if m is not None:  # (loaded only where the mode needs a model)
+            gt.check_coverage(m)
     except BadMeshError as exc:  # the kernel names it "garment": the user knows it by its file
         raise BadMeshError(f"{garment}: {str(exc).removeprefix('garment: ')}") from None
+    scan = None  # (a raw scan as the target: fitted once the garment is known to be good)
+    if isinstance(m, AnyBodyModel) and (Vt.shape != Vs.shape or not np.array_equal(Ft, Fs)):
+        Vt, scan = _fit_target(Vt, Ft, target_body, params.resolve_collisions)
     res = gt.to_body(Vt, model=m, params=params)
     steps = default_iterations(m) if rest_lengths is None else rest_lengths
     if steps:  # (back to the lengths of the garment as designed)
