@@ -285,9 +285,17 @@ class GarmentTransfer:
         coverage threshold (``max_distance``, 8 cm by default; the sample
         datasets' drapes: at most 4.2 cm, the long A-line gowns), where the
         model learned nothing (a garment moved from its place, or placed on
-        another body).  The distances are mode field's offsets, kept."""
+        another body).  The distances are mode field's offsets, kept; they
+        are measured only where a bound does not settle it: each vertex's
+        distance to the centroid of its body triangle (a point of the body)
+        is at least its distance to the body, so a median of those within
+        the threshold passes the garment without a query."""
         base = model.base if isinstance(model, AnyBodyModel) else model
         reach = float(base.params["max_distance"])
+        if self._offsets is None:
+            bound = np.linalg.norm(self.Vg - self.cb[self.vertex_to_body], axis=1)
+            if float(np.median(bound)) <= reach:
+                return
         med = float(np.median(self.offsets()))
         if med > reach:
             raise BadMeshError(
